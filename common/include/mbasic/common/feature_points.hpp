@@ -1,0 +1,82 @@
+#pragma once
+// The feature point vocabulary: the 22 points of the paper plus the optional chin, in the
+// order of ../shared/FEATURE-POINTS.md. This table is the one definition that the analyzer,
+// the wire format and the synthesizer share; the wire order is the id order.
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <string_view>
+
+#include <nlohmann/json_fwd.hpp>
+
+#include "mbasic/common/geometry.hpp"
+#include "mbasic/common/result.hpp"
+
+namespace mbasic {
+
+enum class FeaturePointId : std::uint8_t {
+  brow_r_outer = 0, brow_l_outer, brow_r_mid, brow_l_mid, brow_r_inner, brow_l_inner,
+  eye_r_outer, eye_l_outer, eye_r_inner, eye_l_inner,
+  lid_r_upper, lid_l_upper, lid_r_lower, lid_l_lower,
+  nostril_r, nostril_l,
+  mouth_r, mouth_l, lip_upper_r, lip_upper_l, lip_lower_r, lip_lower_l,
+  chin,
+};
+
+inline constexpr std::size_t kCorePointCount = 22;     // ids 0..21, always sent
+inline constexpr std::size_t kFeaturePointCount = 23;  // plus the optional chin
+
+// Which part of the face a point belongs to; evaluation reports errors per group.
+enum class PointGroup : std::uint8_t { brows, eyes, lids, nostrils, mouth, chin };
+
+struct FeaturePointInfo {
+  FeaturePointId id;
+  std::string_view name;         // identifier in code, JSON and docs
+  char letter;                   // the paper's letter (S-X and Z are this project's)
+  PointGroup group;
+  std::string_view description;
+  // Nearest iBUG-68 landmarks (0-based, dlib numbering); the point is their mean.
+  std::array<std::int8_t, 2> ibug68;  // second entry -1 when a single landmark
+  bool optional;                 // only the chin
+  // Rigid points move with the skull, not with expressions; the pose solvers use them.
+  bool rigid;
+};
+
+const std::array<FeaturePointInfo, kFeaturePointCount>& feature_point_table() noexcept;
+const FeaturePointInfo& info(FeaturePointId id) noexcept;
+std::optional<FeaturePointId> feature_point_from_name(std::string_view name) noexcept;
+std::string_view to_string(PointGroup group) noexcept;
+
+constexpr std::size_t index(FeaturePointId id) noexcept { return static_cast<std::size_t>(id); }
+
+// One frame's (or image's) points in pixels: origin top-left, x right, y down.
+// A point is meaningful only where valid; invalid points hold (0, 0).
+struct FeaturePointSet {
+  std::array<Vec2, kFeaturePointCount> position{};
+  std::array<float, kFeaturePointCount> confidence{};  // 0..1, from the analyzer
+  std::uint32_t valid_mask = 0;                         // bit i = point i is valid
+
+  bool valid(FeaturePointId id) const noexcept { return (valid_mask >> index(id)) & 1u; }
+  const Vec2& at(FeaturePointId id) const noexcept { return position[index(id)]; }
+  void set(FeaturePointId id, Vec2 p, float conf = 1.0f) noexcept;
+  void clear(FeaturePointId id) noexcept;
+  // All 22 core points valid (the chin may be missing).
+  bool core_complete() const noexcept;
+  std::size_t valid_count() const noexcept;
+
+  // The paper's derived points: M = (A + B) / 2, N = (E + F) / 2; empty if an input is missing.
+  std::optional<Vec2> point_m() const noexcept;
+  std::optional<Vec2> point_n() const noexcept;
+};
+
+// Checks data from outside: valid points finite, confidences in [0, 1], no bits set past the
+// chin. On error, says which point is wrong.
+Result<void> validate(const FeaturePointSet& points);
+
+// The JSON form of ../shared/FEATURE-POINTS.md (the analyzer's --json line).
+nlohmann::json to_json(const FeaturePointSet& points, std::string_view image_name);
+// Parses that form back; rejects unknown point names, non-numeric or non-finite coordinates.
+Result<FeaturePointSet> feature_points_from_json(const nlohmann::json& j);
+
+}  // namespace mbasic

@@ -1,0 +1,73 @@
+#!/usr/bin/env bash
+# mbasic.sh: the one entry point. Installs what the project needs (Debian 12), builds, runs.
+#   ./mbasic.sh demo    the end-to-end demo (writes out/demo/)
+#   ./mbasic.sh test    the whole test suite: Release build, then the ASan+UBSan build
+#   ./mbasic.sh build   install and build only
+# Environment: MBASIC_JOBS (parallel jobs, default: nproc), MBASIC_SKIP_SANITIZE=1 (test:
+# skip the sanitizer pass), MBASIC_SKIP_INSTALL=1 (never call apt-get).
+set -euo pipefail
+
+root=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+cd "$root"
+jobs=${MBASIC_JOBS:-$(nproc)}
+
+log() { printf '[mbasic] %s\n' "$*" >&2; }
+
+as_root() {
+  if [ "$(id -u)" -eq 0 ]; then "$@"; else sudo "$@"; fi
+}
+
+# Installs the packages of debian-packages.txt that are missing; a warm machine calls no apt.
+install_packages() {
+  [ "${MBASIC_SKIP_INSTALL:-0}" = 1 ] && return 0
+  local wanted missing=()
+  wanted=$(sed -e 's/#.*//' debian-packages.txt | tr -s ' \t' '\n' | grep -v '^$')
+  for p in $wanted; do
+    if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q 'install ok installed'; then
+      missing+=("$p")
+    fi
+  done
+  [ ${#missing[@]} -eq 0 ] && return 0
+  log "installing ${#missing[@]} Debian packages: ${missing[*]}"
+  export DEBIAN_FRONTEND=noninteractive
+  # tshark asks whether non-root users may capture; answer no, without a prompt.
+  echo "wireshark-common wireshark-common/install-setuid boolean false" | as_root debconf-set-selections
+  as_root apt-get update -q
+  as_root apt-get install -y -q --no-install-recommends "${missing[@]}"
+}
+
+# configure_and_build DIR [cmake args...]
+configure_and_build() {
+  local dir=$1; shift
+  cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo "$@" >/dev/null
+  cmake --build "$dir" -j "$jobs"
+}
+
+run_tests() {
+  configure_and_build build
+  log "tests: Release build"
+  (cd build && ctest --output-on-failure -j "$jobs" --timeout 900)
+  if [ "${MBASIC_SKIP_SANITIZE:-0}" != 1 ]; then
+    log "tests: ASan + UBSan build (build-asan/)"
+    configure_and_build build-asan -DMBASIC_SANITIZE=ON
+    (cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
+       UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+       ctest --output-on-failure -j "$jobs" --timeout 900 -LE bench)
+  fi
+}
+
+run_demo() {
+  configure_and_build build
+  mkdir -p out/demo
+  log "demo: the end-to-end demo arrives with the daemons; running what exists"
+  build/bin/mbasic-encoder --version
+  build/bin/mbasic-decoder --version
+}
+
+cmd=${1:-}
+case "$cmd" in
+  demo) install_packages; run_demo ;;
+  test) install_packages; run_tests ;;
+  build) install_packages; configure_and_build build ;;
+  *) echo "usage: $0 demo|test|build" >&2; exit 2 ;;
+esac

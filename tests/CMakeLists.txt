@@ -1,0 +1,35 @@
+# Tests. Each test binary is one ctest entry with a label: unit, gl, integration or bench.
+#   ctest -L unit         only the fast pure-logic tests
+#   ctest -L integration  real sockets, real files, real processes
+function(mbasic_add_test name label)
+  add_executable(${name} ${ARGN})
+  target_link_libraries(${name} PRIVATE GTest::gtest GTest::gtest_main mbasic_warnings)
+  add_test(NAME ${name} COMMAND ${name} --gtest_brief=1)
+  set_tests_properties(${name} PROPERTIES LABELS ${label} TIMEOUT 600)
+endfunction()
+
+mbasic_add_test(common_test unit
+  common/camera_test.cpp
+  common/feature_points_test.cpp
+  common/geometry_test.cpp
+  common/params_test.cpp)
+target_link_libraries(common_test PRIVATE mbasic::common)
+
+mbasic_add_test(protocol_test unit
+  protocol/bit_io_test.cpp)
+target_link_libraries(protocol_test PRIVATE mbasic::protocol)
+
+mbasic_add_test(daemon_cli_test unit
+  daemons/command_line_test.cpp)
+target_link_libraries(daemon_cli_test PRIVATE mbasic::encoder mbasic::decoder)
+
+# The daemons as processes: --version and --help exit 0, a bad flag exits 2 with a message.
+foreach(daemon mbasic-encoder mbasic-decoder)
+  add_test(NAME ${daemon}_version COMMAND ${daemon} --version)
+  set_tests_properties(${daemon}_version PROPERTIES LABELS integration
+                       PASS_REGULAR_EXPRESSION "${daemon} ${PROJECT_VERSION}")
+  add_test(NAME ${daemon}_bad_flag COMMAND ${CMAKE_COMMAND} -E env ${CMAKE_COMMAND}
+           -DCMD=$<TARGET_FILE:${daemon}> -DARGS=--no-such-flag -DEXPECT_EXIT=2
+           -DEXPECT_STDERR=no-such-flag -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+  set_tests_properties(${daemon}_bad_flag PROPERTIES LABELS integration)
+endforeach()

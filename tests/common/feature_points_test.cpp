@@ -1,0 +1,143 @@
+#include "mbasic/common/feature_points.hpp"
+
+#include <cmath>
+#include <set>
+#include <string>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+namespace mbasic {
+namespace {
+
+TEST(FeaturePointTable, MatchesTheSharedContract) {
+  const auto& t = feature_point_table();
+  ASSERT_EQ(t.size(), 23u);
+  // Names and letters in id order, exactly as ../shared/FEATURE-POINTS.md lists them.
+  const char* names[] = {"brow_r_outer", "brow_l_outer", "brow_r_mid", "brow_l_mid",
+                         "brow_r_inner", "brow_l_inner", "eye_r_outer", "eye_l_outer",
+                         "eye_r_inner", "eye_l_inner", "lid_r_upper", "lid_l_upper",
+                         "lid_r_lower", "lid_l_lower", "nostril_r", "nostril_l",
+                         "mouth_r", "mouth_l", "lip_upper_r", "lip_upper_l",
+                         "lip_lower_r", "lip_lower_l", "chin"};
+  const std::string letters = "ABIJKLCDSTUVWXEFGHOPQRZ";
+  const int ibug_first[] = {17, 26, 19, 24, 21, 22, 36, 45, 39, 42, 37, 43,
+                            40, 46, 32, 34, 48, 54, 50, 52, 58, 56, 8};
+  std::set<std::string_view> seen_names;
+  std::set<char> seen_letters;
+  for (std::size_t i = 0; i < t.size(); ++i) {
+    EXPECT_EQ(index(t[i].id), i);
+    EXPECT_EQ(t[i].name, names[i]);
+    EXPECT_EQ(t[i].letter, letters[i]) << t[i].name;
+    EXPECT_EQ(t[i].ibug68[0], ibug_first[i]) << t[i].name;
+    EXPECT_EQ(t[i].optional, i == 22) << t[i].name;
+    seen_names.insert(t[i].name);
+    seen_letters.insert(t[i].letter);
+    EXPECT_EQ(feature_point_from_name(t[i].name), t[i].id);
+  }
+  EXPECT_EQ(seen_names.size(), 23u);
+  EXPECT_EQ(seen_letters.size(), 23u);
+  // The lids are means of two iBUG landmarks.
+  EXPECT_EQ(info(FeaturePointId::lid_l_lower).ibug68[1], 47);
+  EXPECT_EQ(info(FeaturePointId::nostril_r).ibug68[1], -1);
+  EXPECT_FALSE(feature_point_from_name("nose_tip").has_value());
+}
+
+FeaturePointSet some_points() {
+  FeaturePointSet s;
+  for (const auto& row : feature_point_table())
+    if (!row.optional) s.set(row.id, Vec2(100.0 + index(row.id) * 3.25, 200.0 - index(row.id)), 0.5f);
+  return s;
+}
+
+TEST(FeaturePointSet, ValidityAndDerivedPoints) {
+  FeaturePointSet s = some_points();
+  EXPECT_TRUE(s.core_complete());
+  EXPECT_EQ(s.valid_count(), 22u);
+  EXPECT_FALSE(s.valid(FeaturePointId::chin));
+  const auto m = s.point_m();
+  ASSERT_TRUE(m.has_value());
+  EXPECT_DOUBLE_EQ(m->x, 0.5 * (s.at(FeaturePointId::brow_r_outer).x + s.at(FeaturePointId::brow_l_outer).x));
+  s.clear(FeaturePointId::nostril_l);
+  EXPECT_FALSE(s.point_n().has_value());
+  EXPECT_FALSE(s.core_complete());
+  EXPECT_TRUE(validate(s).ok());
+}
+
+TEST(FeaturePointSet, RejectsNaNInfinityAndBadConfidence) {
+  FeaturePointSet s = some_points();
+  s.set(FeaturePointId::mouth_l, Vec2(std::nan(""), 3.0));
+  auto r = validate(s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::invalid_argument);
+  EXPECT_NE(r.error().message.find("mouth_l"), std::string::npos);
+
+  s = some_points();
+  s.set(FeaturePointId::eye_r_inner, Vec2(1.0, INFINITY));
+  EXPECT_FALSE(validate(s).ok());
+
+  s = some_points();
+  s.confidence[index(FeaturePointId::brow_l_mid)] = 1.5f;
+  r = validate(s);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("confidence"), std::string::npos);
+
+  s = some_points();
+  s.valid_mask |= 1u << 30;
+  EXPECT_FALSE(validate(s).ok());
+
+  // An invalid point may hold anything: it is not looked at.
+  s = some_points();
+  s.clear(FeaturePointId::chin);
+  s.position[index(FeaturePointId::chin)] = Vec2(std::nan(""));
+  EXPECT_TRUE(validate(s).ok());
+}
+
+TEST(FeaturePointJson, RoundTripsTheSharedForm) {
+  FeaturePointSet s = some_points();
+  s.set(FeaturePointId::chin, Vec2(150.125, 400.5), 0.25f);
+  const nlohmann::json j = to_json(s, "frame_0001.png");
+  EXPECT_EQ(j["image"], "frame_0001.png");
+  EXPECT_EQ(j["ok"], true);
+  EXPECT_EQ(j["points"]["chin"][0], 150.125);
+  const auto back = feature_points_from_json(nlohmann::json::parse(j.dump()));
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->valid_mask, s.valid_mask);
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+    EXPECT_EQ(back->position[i], s.position[i]);
+    EXPECT_FLOAT_EQ(back->confidence[i], s.confidence[i]);
+  }
+}
+
+struct BadJson {
+  const char* text;
+  ErrorCode code;
+  const char* message_part;
+};
+
+class FeaturePointJsonRejects : public testing::TestWithParam<BadJson> {};
+
+TEST_P(FeaturePointJsonRejects, WithAClearError) {
+  const auto r = feature_points_from_json(nlohmann::json::parse(GetParam().text));
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, GetParam().code);
+  EXPECT_NE(r.error().message.find(GetParam().message_part), std::string::npos) << r.error().message;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    BadInput, FeaturePointJsonRejects,
+    testing::Values(
+        BadJson{R"([1, 2])", ErrorCode::parse_error, "not an object"},
+        BadJson{R"({"points": {}})", ErrorCode::parse_error, "\"ok\""},
+        BadJson{R"({"ok": false, "error": "no face found"})", ErrorCode::no_face, "no face found"},
+        BadJson{R"({"ok": true})", ErrorCode::parse_error, "points"},
+        BadJson{R"({"ok": true, "points": {"nose": [1, 2]}})", ErrorCode::parse_error, "unknown point name"},
+        BadJson{R"({"ok": true, "points": {"chin": [1]}})", ErrorCode::parse_error, "[x, y]"},
+        BadJson{R"({"ok": true, "points": {"chin": ["a", 2]}})", ErrorCode::parse_error, "[x, y]"},
+        BadJson{R"({"ok": true, "points": {"chin": [1, 2]}, "confidence": {"chin": 7}})",
+                ErrorCode::invalid_argument, "confidence"},
+        BadJson{R"({"ok": true, "points": {"chin": [1, 2]}, "confidence": {"mouth_l": 0.5}})",
+                ErrorCode::parse_error, "absent point"}));
+
+}  // namespace
+}  // namespace mbasic

@@ -1,0 +1,51 @@
+#include <gtest/gtest.h>
+
+#include "mbasic/common/version.hpp"
+#include "mbasic/decoder.hpp"
+#include "mbasic/encoder.hpp"
+
+namespace mbasic {
+namespace {
+
+TEST(EncoderCommandLine, DefaultsAndFlags) {
+  auto r = encoder::parse_command_line({});
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->options.source, "synthetic");
+  r = encoder::parse_command_line({"--source", "v4l2:/dev/video0", "--log-level", "debug"});
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->options.source, "v4l2:/dev/video0");
+  EXPECT_EQ(r->options.log_level, "debug");
+  EXPECT_FALSE(r->exit_now);
+}
+
+TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
+  auto r = encoder::parse_command_line({"--help"});
+  ASSERT_TRUE(r.ok());
+  EXPECT_TRUE(r->exit_now);
+  EXPECT_NE(r->text.find("--source"), std::string::npos);
+  r = encoder::parse_command_line({"--version"});
+  ASSERT_TRUE(r.ok());
+  EXPECT_NE(r->text.find(kVersion), std::string::npos);
+}
+
+TEST(EncoderCommandLine, BadFlagsAreParseErrors) {
+  for (const auto& args : std::vector<std::vector<std::string>>{
+           {"--no-such-flag"}, {"--log-level", "loud"}, {"--source"}}) {
+    const auto r = encoder::parse_command_line(args);
+    ASSERT_FALSE(r.ok()) << args[0];
+    EXPECT_EQ(r.error().code, ErrorCode::parse_error);
+    EXPECT_NE(r.error().message.find("mbasic-encoder"), std::string::npos);
+  }
+}
+
+TEST(DecoderCommandLine, FlagsAndErrors) {
+  auto r = decoder::parse_command_line({"--listen", "[::1]:6000"});
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->options.listen, "[::1]:6000");
+  r = decoder::parse_command_line({"--bogus"});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::parse_error);
+}
+
+}  // namespace
+}  // namespace mbasic
