@@ -1,6 +1,8 @@
 # protocol: the pure parameter codec (bytes in, structs out). Knows no sockets, no clock.
 add_library(mbasic_protocol
-  src/bit_io.cpp)
+  src/arithmetic_coder.cpp
+  src/bit_io.cpp
+  src/frame_codec.cpp)
 add_library(mbasic::protocol ALIAS mbasic_protocol)
 target_include_directories(mbasic_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mbasic_protocol PUBLIC mbasic::common PRIVATE mbasic_warnings)

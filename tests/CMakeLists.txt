@@ -15,9 +15,6 @@ mbasic_add_test(common_test unit
   common/params_test.cpp)
 target_link_libraries(common_test PRIVATE mbasic::common)
 
-mbasic_add_test(protocol_test unit
-  protocol/bit_io_test.cpp)
-target_link_libraries(protocol_test PRIVATE mbasic::protocol)
 
 mbasic_add_test(daemon_cli_test unit
   daemons/command_line_test.cpp)
@@ -33,3 +30,21 @@ foreach(daemon mbasic-encoder mbasic-decoder)
            -DEXPECT_STDERR=no-such-flag -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties(${daemon}_bad_flag PROPERTIES LABELS integration)
 endforeach()
+
+# Shared test support: the stand-in face tracks.
+add_library(mbasic_test_support STATIC support/face_tracks.cpp)
+target_include_directories(mbasic_test_support PUBLIC support)
+target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_warnings)
+
+# mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
+add_executable(mbasic-bench bench/main.cpp bench/protocol_bench.cpp)
+target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic_test_support mbasic_warnings)
+add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
+set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench
+                     PASS_REGULAR_EXPRESSION "\"encoder_decoder_states_agree\": true")
+
+mbasic_add_test(protocol_test unit
+  protocol/arithmetic_coder_test.cpp
+  protocol/bit_io_test.cpp
+  protocol/frame_codec_test.cpp)
+target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic_test_support)

@@ -14,6 +14,8 @@ const char* to_string(ErrorCode code) noexcept {
     case ErrorCode::auth_failed: return "auth_failed";
     case ErrorCode::no_face: return "no_face";
     case ErrorCode::unavailable: return "unavailable";
+    case ErrorCode::missing_reference: return "missing_reference";
+    case ErrorCode::replayed: return "replayed";
   }
   return "unknown";
 }

@@ -22,6 +22,8 @@ enum class ErrorCode {
   auth_failed,        // a tag, key or challenge did not verify
   no_face,            // the analyzer found no face in the frame
   unavailable,        // a resource (GL context, camera, port) cannot be had
+  missing_reference,  // a predicted frame whose reference this decoder does not hold
+  replayed,           // a packet seen before (replay window)
 };
 
 const char* to_string(ErrorCode code) noexcept;
@@ -29,6 +31,9 @@ const char* to_string(ErrorCode code) noexcept;
 struct Error {
   ErrorCode code;
   std::string message;
+  // A module's finer code where it has one: for protocol/ the number n of the rule [Rn] of
+  // docs/protocol.md that the input broke; 0 when none.
+  int detail = 0;
 };
 
 template <typename T>
@@ -85,8 +90,8 @@ class [[nodiscard]] Result<void> {
   bool ok_ = true;
 };
 
-inline Error make_error(ErrorCode code, std::string message) {
-  return Error{code, std::move(message)};
+inline Error make_error(ErrorCode code, std::string message, int detail = 0) {
+  return Error{code, std::move(message), detail};
 }
 
 }  // namespace mbasic

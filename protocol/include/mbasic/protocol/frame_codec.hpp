@@ -1,0 +1,135 @@
+#pragma once
+// The feature point frame codec: one frame of 22 points + optional chin, their validity and
+// the capture timestamp, as key frames (absolute quantized coordinates, raw bit fields) and
+// predicted frames (residuals against an alpha-beta predictor run on what the decoder
+// holds, coded with the adaptive binary arithmetic coder). Bit-exact layout and the rules
+// for malformed input: docs/protocol.md.
+//
+// Pure: bytes in, structs out. No sockets, no clock, no logging.
+
+#include <array>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "mbasic/common/feature_points.hpp"
+#include "mbasic/common/result.hpp"
+#include "mbasic/protocol/arithmetic_coder.hpp"
+
+namespace mbasic::protocol {
+
+inline constexpr unsigned kCodecVersion = 1;
+
+enum class Profile : std::uint8_t { feature_points = 0 };
+enum class FrameType : std::uint8_t { key = 0, predicted = 1 };
+
+// What protects a decoder from hostile bytes; the fuzzers set these too.
+struct CodecLimits {
+  std::size_t max_payload_bytes = 1100;  // a datagram stays under 1200 with RTP and tag
+  double max_abs_coordinate_px = 32768;  // |x|, |y| of any point
+};
+
+struct CodecSettings {
+  double quant_step_px = 0.25;  // in (0, 4], a multiple of 1/64 px
+  double key_interval_s = 1.0;  // a key frame at least this often, in (0, 60]
+  CodecLimits limits;
+};
+Result<void> validate(const CodecSettings& settings);
+
+inline constexpr std::uint32_t kRtpClockHz = 90000;
+
+// One frame as the codec sees it. Confidences are not transmitted.
+struct Frame {
+  FeaturePointSet points;
+  std::uint32_t timestamp = 0;  // capture time, 90 kHz clock
+};
+
+struct EncodedFrame {
+  std::vector<std::uint8_t> bytes;
+  FrameType type = FrameType::key;
+  std::uint8_t frame_number = 0;
+};
+
+// The fixed fields every payload starts with, readable without decoder state (for tools,
+// the dissector's tests and the transport's marker bit).
+struct PayloadHeader {
+  unsigned version = 0;
+  unsigned profile = 0;
+  FrameType type = FrameType::key;
+  std::uint8_t frame_number = 0;
+  bool mask_present = false;
+  std::uint32_t mask = 0;  // only when mask_present (always for key frames)
+};
+Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload);
+
+namespace detail {
+// The state both sides keep identical: reconstruction, predictors and entropy contexts.
+struct PointPredictor {
+  std::int64_t position_q8 = 0;  // 1/256 quantum
+  std::int64_t velocity_q8 = 0;
+  bool seen = false;             // valid at least once since the key frame
+};
+struct SignedContexts {
+  BitContext zero, sign;
+  std::array<BitContext, 8> magnitude;
+};
+inline constexpr std::size_t kContextClasses = 5;  // rigid, brows, lids, mouth, chin
+struct CodecState {
+  bool synced = false;
+  std::uint8_t frame_number = 0;
+  std::uint32_t timestamp = 0;
+  std::int64_t timestamp_delta = 0;
+  unsigned quant_step_64 = 16;  // quantization step in 1/64 px
+  std::uint32_t mask = 0;
+  std::array<std::int32_t, 2 * kFeaturePointCount> value{};  // reconstruction, in quanta
+  std::array<PointPredictor, 2 * kFeaturePointCount> predictor{};
+  std::array<SignedContexts, 2 * kContextClasses> residual_ctx{};
+  SignedContexts fresh_ctx{}, timestamp_ctx{};
+  std::uint64_t hash() const noexcept;
+  Frame frame() const;
+};
+}  // namespace detail
+
+class FrameEncoder {
+ public:
+  static Result<FrameEncoder> create(const CodecSettings& settings);
+
+  // Validates the points (finite, inside the limits), quantizes and codes them. A key frame
+  // comes first, then whenever key_interval_s has passed or one was requested.
+  Result<EncodedFrame> encode(const Frame& frame);
+  void request_key_frame() noexcept { key_requested_ = true; }
+
+  // What the decoder holds after decoding the last frame: the encoder predicts from it.
+  Frame reconstruction() const { return state_.frame(); }
+  std::uint64_t state_hash() const noexcept { return state_.hash(); }
+  const CodecSettings& settings() const noexcept { return settings_; }
+
+ private:
+  explicit FrameEncoder(const CodecSettings& s) : settings_(s) {}
+  CodecSettings settings_;
+  detail::CodecState state_;
+  std::uint32_t last_key_timestamp_ = 0;
+  bool key_requested_ = true;
+};
+
+class FrameDecoder {
+ public:
+  explicit FrameDecoder(CodecLimits limits = {}) : limits_(limits) {}
+
+  // Decodes one payload. On any error the state is unchanged, and the error names the rule
+  // of docs/protocol.md (Error::detail = n of [Rn]). A predicted frame whose reference is
+  // not the last decoded frame is ErrorCode::missing_reference: wait for (or ask for) a key.
+  Result<Frame> decode(std::span<const std::uint8_t> payload);
+  // The transport saw packets go missing: predicted frames are refused until a key frame.
+  void note_loss() noexcept { state_.synced = false; }
+  bool needs_key_frame() const noexcept { return !state_.synced; }
+
+  Frame reconstruction() const { return state_.frame(); }
+  std::uint64_t state_hash() const noexcept { return state_.hash(); }
+
+ private:
+  CodecLimits limits_;
+  detail::CodecState state_;
+};
+
+}  // namespace mbasic::protocol

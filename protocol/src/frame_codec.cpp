@@ -1,0 +1,464 @@
+#include "mbasic/protocol/frame_codec.hpp"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <string>
+
+namespace mbasic::protocol {
+namespace {
+
+using detail::CodecState;
+using detail::PointPredictor;
+using detail::SignedContexts;
+
+constexpr unsigned kHeaderTypeKey = 0, kHeaderTypePredicted = 1;
+constexpr unsigned kMaskBits = kFeaturePointCount;  // 23
+constexpr unsigned kOriginBits = 24;                // signed, two's complement
+constexpr unsigned kMaxWidthBits = 24;
+constexpr unsigned kMaxEscapePrefix = 32;
+// Alpha-beta predictor gains in 1/256 (docs/protocol.md, "Prediction").
+// Per context class (rigid, brows, lids, mouth, chin): the rigid points and brows move with
+// the head, smoothly, so they get slow gains that average the jitter away; lids and mouth
+// move fast (blinks, speech) and get fast ones.
+constexpr std::array<std::int64_t, detail::kContextClasses> kAlpha = {80, 80, 160, 160, 160};
+constexpr std::array<std::int64_t, detail::kContextClasses> kBeta = {10, 10, 48, 48, 48};
+// The other point of a left/right pair; the chin's partner is the right lower lip.
+constexpr std::array<std::uint8_t, kFeaturePointCount> kPartner = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14, 17, 16, 19, 18, 21, 20, 20};
+
+Error rule_error(ErrorCode code, int rule, const std::string& what) {
+  return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
+}
+
+// Coding order: the rigid points first, so their common motion can steer the rest.
+constexpr std::array<std::uint8_t, kFeaturePointCount> kCodingOrder = [] {
+  std::array<std::uint8_t, kFeaturePointCount> order{};
+  constexpr std::uint8_t rigid[] = {6, 7, 8, 9, 14, 15};
+  std::size_t n = 0;
+  for (auto r : rigid) order[n++] = r;
+  for (std::uint8_t i = 0; i < kFeaturePointCount; ++i) {
+    bool is_rigid = false;
+    for (auto r : rigid) is_rigid |= (r == i);
+    if (!is_rigid) order[n++] = i;
+  }
+  return order;
+}();
+
+std::size_t context_class(std::size_t point) {
+  const auto& row = feature_point_table()[point];
+  if (row.rigid) return 0;
+  switch (row.group) {
+    case PointGroup::brows: return 1;
+    case PointGroup::lids: return 2;
+    case PointGroup::mouth: return 3;
+    default: return 4;
+  }
+}
+
+std::int64_t round_q8(std::int64_t v_q8) { return (v_q8 + 128) >> 8; }  // arithmetic shift
+
+// Encoder and decoder share one binarization: the encoder passes the value, the decoder
+// receives it. Each side supplies bit(value_for_encoder, ctx) and bypass(value).
+struct EncodeSide {
+  ArithmeticEncoder& coder;
+  unsigned bit(unsigned b, BitContext& ctx) { coder.encode(b, ctx); return b; }
+  unsigned bypass(unsigned b) { coder.encode_bypass(b); return b; }
+};
+struct DecodeSide {
+  ArithmeticDecoder& coder;
+  unsigned bit(unsigned, BitContext& ctx) { return coder.decode(ctx); }
+  unsigned bypass(unsigned) { return coder.decode_bypass(); }
+};
+
+// Signed integer: zero flag, sign, unary magnitude on 8 adaptive contexts, then an order-0
+// Exp-Golomb escape on bypass bits. Returns false on a prefix longer than kMaxEscapePrefix (32).
+template <typename Side>
+bool code_signed(Side& side, SignedContexts& ctx, std::int64_t& v) {
+  const unsigned nonzero = side.bit(v != 0, ctx.zero);
+  if (!nonzero) { v = 0; return true; }
+  const unsigned negative = side.bit(v < 0, ctx.sign);
+  const std::uint64_t mag_minus_1 = (v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v)) - 1;
+  std::uint64_t m = 0;
+  bool done = false;
+  for (unsigned i = 0; i < ctx.magnitude.size(); ++i) {
+    if (!side.bit(mag_minus_1 > i, ctx.magnitude[i])) { m = i; done = true; break; }
+  }
+  if (!done) {
+    const std::uint64_t rest_plus_1 = mag_minus_1 - ctx.magnitude.size() + 1;  // encoder only
+    const unsigned n_enc = rest_plus_1 ? static_cast<unsigned>(std::bit_width(rest_plus_1)) - 1 : 0;
+    unsigned n = 0;
+    while (side.bypass(n < n_enc)) {
+      if (++n > kMaxEscapePrefix) return false;
+    }
+    std::uint64_t r = 1;
+    for (unsigned i = n; i-- > 0;) r = (r << 1) | side.bypass((rest_plus_1 >> i) & 1u);
+    m = r - 1 + ctx.magnitude.size();
+  }
+  const auto mag = static_cast<std::int64_t>(m + 1);
+  v = negative ? -mag : mag;
+  return true;
+}
+
+void reset_for_key(CodecState& s) {
+  s.predictor = {};
+  s.residual_ctx = {};
+  s.fresh_ctx = {};
+  s.timestamp_ctx = {};
+  s.timestamp_delta = 0;
+}
+
+// The body of a predicted frame, shared by both sides. `values` holds the new frame's
+// quantized coordinates on the encoder side and receives them on the decoder side.
+// new_mask: the mask of the new frame. Returns false on a malformed escape code.
+template <typename Side>
+bool code_predicted_body(Side& side, CodecState& s, std::uint32_t new_mask,
+                         std::int64_t& timestamp_dd,
+                         std::array<std::int32_t, 2 * kFeaturePointCount>& values) {
+  if (!code_signed(side, s.timestamp_ctx, timestamp_dd)) return false;
+  // Points that left the mask lose their velocity: when they come back, hold position.
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+    if (!((new_mask >> i) & 1u))
+      for (int a = 0; a < 2; ++a) s.predictor[2 * i + a].velocity_q8 = 0;
+
+  std::array<std::int64_t, 2> innovation_sum{0, 0};
+  std::array<std::int64_t, 2> coded_sum{0, 0};
+  std::int64_t coded_count = 0;
+  // Innovation of each point coded so far in this frame (x, y), for its partner.
+  std::array<std::int64_t, 2 * kFeaturePointCount> innovation{};
+  std::uint32_t coded_mask = 0;
+  for (std::uint8_t point : kCodingOrder) {
+    if (!((new_mask >> point) & 1u)) continue;
+    const std::size_t cls = context_class(point);
+    for (int a = 0; a < 2; ++a) {
+      const std::size_t k = 2 * point + a;
+      PointPredictor& p = s.predictor[k];
+      std::int64_t v = values[k];
+      if (p.seen) {
+        const std::int64_t pred_q8 = p.position_q8 + p.velocity_q8;
+        // Common motion: the shrunk mean innovation of the points already coded in this
+        // frame, averaged with the partner point's innovation when the partner is coded.
+        std::int64_t offset_q8 = innovation_sum[a] / (coded_count + 1);
+        const std::uint8_t partner = kPartner[point];
+        if ((coded_mask >> partner) & 1u) offset_q8 = (offset_q8 + innovation[2 * partner + a]) / 2;
+        const std::int64_t pred = round_q8(pred_q8 + offset_q8);
+        std::int64_t residual = v - pred;
+        if (!code_signed(side, s.residual_ctx[2 * cls + a], residual)) return false;
+        v = pred + residual;
+        const std::int64_t e = v * 256 - pred_q8;
+        p.position_q8 = pred_q8 + ((kAlpha[cls] * e) >> 8);
+        p.velocity_q8 += (kBeta[cls] * e) >> 8;
+        innovation_sum[a] += e;
+        innovation[k] = e;
+      } else {
+        // First sight since the key frame: predict the mean of what this frame coded so far.
+        const std::int64_t pred = coded_count ? coded_sum[a] / coded_count : 0;
+        std::int64_t residual = v - pred;
+        if (!code_signed(side, s.fresh_ctx, residual)) return false;
+        v = pred + residual;
+        p.position_q8 = v * 256;
+        p.velocity_q8 = 0;
+        p.seen = true;
+      }
+      values[k] = static_cast<std::int32_t>(std::clamp<std::int64_t>(v, INT32_MIN, INT32_MAX));
+      coded_sum[a] += v;
+    }
+    coded_mask |= 1u << point;
+    ++coded_count;
+  }
+  return true;
+}
+
+unsigned bits_for(std::uint32_t span) { return span ? static_cast<unsigned>(std::bit_width(span)) : 0; }
+
+}  // namespace
+
+// ---------------------------------------------------------------------------------------
+
+Result<void> validate(const CodecSettings& s) {
+  const double q64 = s.quant_step_px * 64.0;
+  if (!std::isfinite(q64) || q64 < 1.0 || q64 > 255.0 || std::abs(q64 - std::round(q64)) > 1e-9)
+    return make_error(ErrorCode::invalid_argument,
+                      "codec: quantization step must be a multiple of 1/64 px in [1/64, 255/64]");
+  if (!std::isfinite(s.key_interval_s) || s.key_interval_s <= 0.0 || s.key_interval_s > 60.0)
+    return make_error(ErrorCode::invalid_argument, "codec: key interval must be in (0, 60] s");
+  if (s.limits.max_payload_bytes < 16 || s.limits.max_payload_bytes > 65000)
+    return make_error(ErrorCode::invalid_argument, "codec: max payload must be in [16, 65000] bytes");
+  if (!std::isfinite(s.limits.max_abs_coordinate_px) || s.limits.max_abs_coordinate_px <= 0.0 ||
+      s.limits.max_abs_coordinate_px > 65536.0)
+    return make_error(ErrorCode::invalid_argument, "codec: coordinate limit must be in (0, 65536] px");
+  return {};
+}
+
+std::uint64_t detail::CodecState::hash() const noexcept {
+  // FNV-1a over every field, in a fixed order and width.
+  std::uint64_t h = 0xcbf29ce484222325ull;
+  auto mix = [&h](std::uint64_t v, int bytes) {
+    for (int i = 0; i < bytes; ++i) {
+      h ^= (v >> (8 * i)) & 0xFFu;
+      h *= 0x100000001b3ull;
+    }
+  };
+  mix(synced, 1);
+  mix(frame_number, 1);
+  mix(timestamp, 4);
+  mix(static_cast<std::uint64_t>(timestamp_delta), 8);
+  mix(quant_step_64, 1);
+  mix(mask, 4);
+  for (auto v : value) mix(static_cast<std::uint32_t>(v), 4);
+  for (const auto& p : predictor) {
+    mix(static_cast<std::uint64_t>(p.position_q8), 8);
+    mix(static_cast<std::uint64_t>(p.velocity_q8), 8);
+    mix(p.seen, 1);
+  }
+  auto mix_ctx = [&](const SignedContexts& c) {
+    mix(c.zero.p0, 2);
+    mix(c.sign.p0, 2);
+    for (const auto& m : c.magnitude) mix(m.p0, 2);
+  };
+  for (const auto& c : residual_ctx) mix_ctx(c);
+  mix_ctx(fresh_ctx);
+  mix_ctx(timestamp_ctx);
+  return h;
+}
+
+Frame detail::CodecState::frame() const {
+  Frame f;
+  f.timestamp = timestamp;
+  const double q = quant_step_64 / 64.0;
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+    if ((mask >> i) & 1u)
+      f.points.set(static_cast<FeaturePointId>(i), Vec2(value[2 * i] * q, value[2 * i + 1] * q), 1.0f);
+  return f;
+}
+
+// ---------------------------------------------------------------------------------------
+
+Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload) {
+  BitReader r(payload);
+  PayloadHeader h;
+  h.version = r.get(2);
+  h.profile = r.get(2);
+  const unsigned type = r.get(2);
+  h.mask_present = r.get_bit();
+  const bool reserved = r.get_bit();
+  h.frame_number = static_cast<std::uint8_t>(r.get(8));
+  if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
+  if (h.version != kCodecVersion)
+    return rule_error(ErrorCode::unsupported, 2, "payload version " + std::to_string(h.version) + " is not 1");
+  if (h.profile != static_cast<unsigned>(Profile::feature_points))
+    return rule_error(ErrorCode::unsupported, 3, "payload profile " + std::to_string(h.profile) + " is not supported");
+  if (type > kHeaderTypePredicted)
+    return rule_error(ErrorCode::malformed_packet, 4, "reserved frame type " + std::to_string(type));
+  if (reserved) return rule_error(ErrorCode::malformed_packet, 5, "reserved header bit is set");
+  h.type = static_cast<FrameType>(type);
+  if (h.type == FrameType::key && !h.mask_present)
+    return rule_error(ErrorCode::malformed_packet, 5, "key frame without its validity mask");
+  if (h.type == FrameType::key) r.get(32 + 8);  // timestamp, quantization step
+  if (h.mask_present) h.mask = r.get(kMaskBits);
+  if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
+  return h;
+}
+
+// ---------------------------------------------------------------------------------------
+
+Result<FrameEncoder> FrameEncoder::create(const CodecSettings& settings) {
+  if (auto v = validate(settings); !v) return v.error();
+  FrameEncoder e(settings);
+  e.state_.quant_step_64 = static_cast<unsigned>(std::lround(settings.quant_step_px * 64.0));
+  return e;
+}
+
+Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
+  if (auto v = validate(frame.points); !v) return v.error();
+  const double q = state_.quant_step_64 / 64.0;
+  const double limit = settings_.limits.max_abs_coordinate_px;
+  std::array<std::int32_t, 2 * kFeaturePointCount> values{};
+  const std::uint32_t mask = frame.points.valid_mask;
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+    if (!((mask >> i) & 1u)) continue;
+    const Vec2 p = frame.points.position[i];
+    if (std::abs(p.x) > limit || std::abs(p.y) > limit)
+      return make_error(ErrorCode::invalid_argument,
+                        "codec: point " + std::string(feature_point_table()[i].name) +
+                            " outside the coordinate limit");
+    values[2 * i] = static_cast<std::int32_t>(std::lround(p.x / q));
+    values[2 * i + 1] = static_cast<std::int32_t>(std::lround(p.y / q));
+  }
+
+  const auto interval_ticks = static_cast<std::uint32_t>(settings_.key_interval_s * kRtpClockHz);
+  const bool key = key_requested_ || !state_.synced ||
+                   static_cast<std::uint32_t>(frame.timestamp - last_key_timestamp_) >= interval_ticks;
+
+  CodecState next = state_;
+  next.frame_number = static_cast<std::uint8_t>(state_.synced ? state_.frame_number + 1 : 0);
+  BitWriter w;
+  w.reserve_bytes(128);
+  w.put(kCodecVersion, 2);
+  w.put(static_cast<unsigned>(Profile::feature_points), 2);
+  if (key) {
+    w.put(kHeaderTypeKey, 2);
+    w.put_bit(true);   // mask present
+    w.put_bit(false);  // reserved
+    w.put(next.frame_number, 8);
+    w.put(frame.timestamp, 32);
+    w.put(next.quant_step_64, 8);
+    w.put(mask, kMaskBits);
+    if (mask) {
+      std::int32_t min_x = INT32_MAX, min_y = INT32_MAX, max_x = INT32_MIN, max_y = INT32_MIN;
+      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+        if (!((mask >> i) & 1u)) continue;
+        min_x = std::min(min_x, values[2 * i]); max_x = std::max(max_x, values[2 * i]);
+        min_y = std::min(min_y, values[2 * i + 1]); max_y = std::max(max_y, values[2 * i + 1]);
+      }
+      const unsigned wx = bits_for(static_cast<std::uint32_t>(max_x - min_x));
+      const unsigned wy = bits_for(static_cast<std::uint32_t>(max_y - min_y));
+      w.put(static_cast<std::uint32_t>(min_x) & 0xFFFFFFu, kOriginBits);
+      w.put(static_cast<std::uint32_t>(min_y) & 0xFFFFFFu, kOriginBits);
+      w.put(wx, 5);
+      w.put(wy, 5);
+      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+        if (!((mask >> i) & 1u)) continue;
+        w.put(static_cast<std::uint32_t>(values[2 * i] - min_x), wx);
+        w.put(static_cast<std::uint32_t>(values[2 * i + 1] - min_y), wy);
+      }
+    }
+    reset_for_key(next);
+    for (std::size_t k = 0; k < values.size(); ++k) {
+      next.predictor[k].position_q8 = std::int64_t{values[k]} * 256;
+      next.predictor[k].seen = (mask >> (k / 2)) & 1u;
+    }
+    next.value = values;
+  } else {
+    const bool mask_changed = mask != state_.mask;
+    w.put(kHeaderTypePredicted, 2);
+    w.put_bit(mask_changed);
+    w.put_bit(false);
+    w.put(next.frame_number, 8);
+    if (mask_changed) w.put(mask, kMaskBits);
+    ArithmeticEncoder enc(w);
+    EncodeSide side{enc};
+    std::int64_t dd = static_cast<std::int32_t>(frame.timestamp - state_.timestamp) - state_.timestamp_delta;
+    next.value = values;
+    if (!code_predicted_body(side, next, mask, dd, next.value))
+      return make_error(ErrorCode::invalid_argument, "codec: residual too large to code");
+    enc.finish();
+    next.timestamp_delta = static_cast<std::int32_t>(frame.timestamp - state_.timestamp);
+    for (std::size_t k = 0; k < values.size(); ++k)
+      if (!((mask >> (k / 2)) & 1u)) next.value[k] = 0;
+  }
+  next.synced = true;
+  next.timestamp = frame.timestamp;
+  next.mask = mask;
+
+  EncodedFrame out;
+  out.bytes = w.take();
+  if (out.bytes.size() > settings_.limits.max_payload_bytes)
+    return make_error(ErrorCode::invalid_argument, "codec: frame exceeds the payload limit");
+  out.type = key ? FrameType::key : FrameType::predicted;
+  out.frame_number = next.frame_number;
+  if (key) {
+    last_key_timestamp_ = frame.timestamp;
+    key_requested_ = false;
+  }
+  state_ = next;
+  return out;
+}
+
+// ---------------------------------------------------------------------------------------
+
+Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
+  if (payload.size() > limits_.max_payload_bytes)
+    return rule_error(ErrorCode::malformed_packet, 12,
+                      "payload of " + std::to_string(payload.size()) + " bytes exceeds the limit");
+  auto header = parse_payload_header(payload);
+  if (!header) return header.error();
+  BitReader r(payload);
+  r.get(16);  // the fixed header fields, checked above
+  CodecState next = state_;
+  std::size_t end_bit = 0;
+
+  if (header->type == FrameType::key) {
+    next.timestamp = r.get(32);
+    next.quant_step_64 = r.get(8);
+    next.mask = r.get(kMaskBits);
+    if (next.quant_step_64 == 0)
+      return rule_error(ErrorCode::malformed_packet, 6, "quantization step is zero");
+    std::array<std::int32_t, 2 * kFeaturePointCount> values{};
+    if (next.mask) {
+      auto sign_extend = [](std::uint32_t v) {
+        return static_cast<std::int32_t>(v << 8) >> 8;  // 24-bit two's complement
+      };
+      const std::int32_t ox = sign_extend(r.get(kOriginBits));
+      const std::int32_t oy = sign_extend(r.get(kOriginBits));
+      const unsigned wx = r.get(5), wy = r.get(5);
+      if (wx > kMaxWidthBits || wy > kMaxWidthBits)
+        return rule_error(ErrorCode::malformed_packet, 8, "coordinate width over 24 bits");
+      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+        if (!((next.mask >> i) & 1u)) continue;
+        values[2 * i] = ox + static_cast<std::int32_t>(r.get(wx));
+        values[2 * i + 1] = oy + static_cast<std::int32_t>(r.get(wy));
+      }
+    }
+    if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "key frame truncated");
+    reset_for_key(next);
+    for (std::size_t k = 0; k < values.size(); ++k) {
+      next.predictor[k].position_q8 = std::int64_t{values[k]} * 256;
+      next.predictor[k].seen = (next.mask >> (k / 2)) & 1u;
+    }
+    next.value = values;
+    end_bit = r.bit_position();
+  } else {
+    if (!state_.synced)
+      return rule_error(ErrorCode::missing_reference, 9,
+                        "predicted frame " + std::to_string(header->frame_number) +
+                            " but no key frame decoded since the last loss");
+    if (header->frame_number != static_cast<std::uint8_t>(state_.frame_number + 1))
+      return rule_error(ErrorCode::missing_reference, 9,
+                        "predicted frame " + std::to_string(header->frame_number) +
+                            " refers to frame " + std::to_string((header->frame_number + 255) % 256) +
+                            ", decoder holds frame " + std::to_string(state_.frame_number));
+    if (header->mask_present) {
+      r.get(kMaskBits);
+      next.mask = header->mask;
+    }
+    if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "predicted frame truncated");
+    ArithmeticDecoder dec(r);
+    DecodeSide side{dec};
+    std::int64_t dd = 0;
+    std::array<std::int32_t, 2 * kFeaturePointCount> values{};
+    if (!code_predicted_body(side, next, next.mask, dd, values))
+      return rule_error(ErrorCode::malformed_packet, 10, "escape code longer than 32 bits");
+    next.timestamp_delta = static_cast<std::int32_t>(static_cast<std::uint32_t>(state_.timestamp_delta + dd));
+    next.timestamp = static_cast<std::uint32_t>(state_.timestamp + static_cast<std::uint32_t>(next.timestamp_delta));
+    next.value = values;
+    end_bit = dec.end_bit_position();
+    if (end_bit > r.size_bits()) return rule_error(ErrorCode::malformed_packet, 1, "predicted frame truncated");
+    if (!dec.termination_matches())
+      return rule_error(ErrorCode::malformed_packet, 11, "arithmetic coder termination bits do not match");
+  }
+
+  // [R11] the payload ends in the byte holding the last coded bit, padded with zeros.
+  if ((end_bit + 7) / 8 != payload.size())
+    return rule_error(ErrorCode::malformed_packet, 11,
+                      "payload has " + std::to_string(payload.size()) + " bytes, the frame codes " +
+                          std::to_string((end_bit + 7) / 8));
+  if (end_bit % 8) {
+    const unsigned pad_bits = 8 - end_bit % 8;
+    if (payload.back() & ((1u << pad_bits) - 1u))
+      return rule_error(ErrorCode::malformed_packet, 11, "padding bits are not zero");
+  }
+  // [R7] every reconstructed coordinate inside the limit.
+  const double q = next.quant_step_64 / 64.0;
+  for (std::size_t k = 0; k < next.value.size(); ++k) {
+    if (!((next.mask >> (k / 2)) & 1u)) continue;
+    if (std::abs(next.value[k] * q) > limits_.max_abs_coordinate_px)
+      return rule_error(ErrorCode::malformed_packet, 7,
+                        "point " + std::string(feature_point_table()[k / 2].name) + " outside the coordinate limit");
+  }
+  next.frame_number = header->frame_number;
+  next.synced = true;
+  state_ = next;
+  return state_.frame();
+}
+
+}  // namespace mbasic::protocol

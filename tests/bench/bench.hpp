@@ -1,0 +1,18 @@
+#pragma once
+// mbasic-bench: evaluation commands, one JSON object on stdout each.
+#include <cstdint>
+
+#include <nlohmann/json.hpp>
+
+#include "mbasic/common/result.hpp"
+
+namespace mbasic::bench {
+
+struct Options {
+  std::uint32_t seed = 1;
+  bool quick = false;  // a shorter run, for the ctest smoke test
+};
+
+Result<nlohmann::json> run_protocol_bench(const Options& options);
+
+}  // namespace mbasic::bench

@@ -1,0 +1,47 @@
+// mbasic-bench SUITE [--json] [--seed N] [--quick]: runs one evaluation, prints one JSON object.
+#include <cstdio>
+#include <cstring>
+#include <string>
+
+#include "bench.hpp"
+
+namespace {
+int usage() {
+  std::fputs("usage: mbasic-bench protocol [--json] [--seed N] [--quick]\n", stderr);
+  return 2;
+}
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2) return usage();
+  const std::string suite = argv[1];
+  mbasic::bench::Options opt;
+  for (int i = 2; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--json") continue;  // JSON is the only output format
+    if (a == "--quick") { opt.quick = true; continue; }
+    if (a == "--seed" && i + 1 < argc) {
+      try {
+        opt.seed = static_cast<std::uint32_t>(std::stoul(argv[++i]));
+      } catch (const std::exception&) {
+        std::fprintf(stderr, "mbasic-bench: --seed wants a number, got '%s'\n", argv[i]);
+        return 2;
+      }
+      continue;
+    }
+    std::fprintf(stderr, "mbasic-bench: unknown argument '%s'\n", a.c_str());
+    return usage();
+  }
+  mbasic::Result<nlohmann::json> r = mbasic::make_error(mbasic::ErrorCode::not_found, "");
+  if (suite == "protocol") r = mbasic::bench::run_protocol_bench(opt);
+  else {
+    std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
+    return usage();
+  }
+  if (!r) {
+    std::fprintf(stderr, "mbasic-bench %s: %s\n", suite.c_str(), r.error().message.c_str());
+    return 1;
+  }
+  std::printf("%s\n", r->dump(2).c_str());
+  return 0;
+}

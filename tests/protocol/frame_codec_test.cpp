@@ -1,0 +1,311 @@
+#include "mbasic/protocol/frame_codec.hpp"
+
+#include <cmath>
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "face_tracks.hpp"
+
+namespace mbasic::protocol {
+namespace {
+
+std::vector<testing::TrackFrame> short_track(std::uint32_t seed = 3, double seconds = 4.0) {
+  testing::TrackSettings s;
+  s.seconds = seconds;
+  s.seed = seed;
+  return testing::make_face_tracks(s);
+}
+
+Frame frame_of(const testing::TrackFrame& f) { return Frame{f.points, f.timestamp_90k}; }
+
+TEST(FrameCodec, RoundTripKeepsBothSidesIdenticalAndWithinHalfAStep) {
+  for (double q : {0.125, 0.25, 0.5, 1.0}) {
+    CodecSettings settings;
+    settings.quant_step_px = q;
+    auto enc = FrameEncoder::create(settings);
+    ASSERT_TRUE(enc.ok());
+    FrameDecoder dec;
+    for (const auto& f : short_track()) {
+      auto e = enc->encode(frame_of(f));
+      ASSERT_TRUE(e.ok()) << e.error().message;
+      auto d = dec.decode(e->bytes);
+      ASSERT_TRUE(d.ok()) << d.error().message;
+      ASSERT_EQ(dec.state_hash(), enc->state_hash());
+      EXPECT_EQ(d->timestamp, f.timestamp_90k);
+      EXPECT_EQ(d->points.valid_mask, f.points.valid_mask);
+      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+        if (!f.points.valid(static_cast<FeaturePointId>(i))) continue;
+        EXPECT_LE(std::abs(d->points.position[i].x - f.points.position[i].x), q / 2 + 1e-9);
+        EXPECT_LE(std::abs(d->points.position[i].y - f.points.position[i].y), q / 2 + 1e-9);
+        EXPECT_EQ(d->points.position[i], enc->reconstruction().points.position[i]);
+      }
+    }
+  }
+}
+
+TEST(FrameCodec, KeyFramesAtTheIntervalAndOnRequest) {
+  CodecSettings settings;
+  settings.key_interval_s = 0.5;
+  auto enc = FrameEncoder::create(settings).value();
+  std::vector<FrameType> types;
+  for (const auto& f : short_track(3, 2.0)) types.push_back(enc.encode(frame_of(f))->type);
+  // 30 fps, 0.5 s: frames 0, 15, 30, 45 are keys.
+  for (std::size_t i = 0; i < types.size(); ++i)
+    EXPECT_EQ(types[i] == FrameType::key, i % 15 == 0) << "frame " << i;
+  enc.request_key_frame();
+  auto f = short_track(3, 2.0)[7];
+  f.timestamp_90k += 90000 * 2 + 3000;
+  EXPECT_EQ(enc.encode(frame_of(f))->type, FrameType::key);
+}
+
+TEST(FrameCodec, MissingReferenceIsRefusedWithStateUnchangedThenKeyResyncs) {
+  auto enc = FrameEncoder::create({}).value();
+  FrameDecoder dec;
+  const auto track = short_track(5, 3.0);
+  std::vector<EncodedFrame> packets;
+  for (const auto& f : track) packets.push_back(enc.encode(frame_of(f)).value());
+  ASSERT_TRUE(dec.decode(packets[0].bytes).ok());
+  ASSERT_TRUE(dec.decode(packets[1].bytes).ok());
+  const auto before = dec.state_hash();
+  // Frame 2 is lost; frame 3 names frame 2 as its reference.
+  auto r = dec.decode(packets[3].bytes);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::missing_reference);
+  EXPECT_EQ(r.error().detail, 9);
+  EXPECT_EQ(dec.state_hash(), before);
+  // The next key frame (frame 30, 1 s later) brings the decoder back, exact.
+  std::size_t i = 4;
+  for (; packets[i].type != FrameType::key; ++i) EXPECT_FALSE(dec.decode(packets[i].bytes).ok());
+  EXPECT_EQ(i, 30u);
+  ASSERT_TRUE(dec.decode(packets[i].bytes).ok());
+  for (++i; i < packets.size(); ++i) ASSERT_TRUE(dec.decode(packets[i].bytes).ok());
+  EXPECT_EQ(dec.state_hash(), enc.state_hash());
+}
+
+TEST(FrameCodec, NoteLossRefusesPredictedFramesUntilAKey) {
+  auto enc = FrameEncoder::create({}).value();
+  FrameDecoder dec;
+  const auto track = short_track();
+  ASSERT_TRUE(dec.decode(enc.encode(frame_of(track[0]))->bytes).ok());
+  dec.note_loss();
+  EXPECT_TRUE(dec.needs_key_frame());
+  auto r = dec.decode(enc.encode(frame_of(track[1]))->bytes);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::missing_reference);
+  enc.request_key_frame();
+  EXPECT_TRUE(dec.decode(enc.encode(frame_of(track[2]))->bytes).ok());
+  EXPECT_FALSE(dec.needs_key_frame());
+}
+
+TEST(FrameCodec, PointsComeAndGoAndTimestampsWrap) {
+  auto enc = FrameEncoder::create({}).value();
+  FrameDecoder dec;
+  std::mt19937 rng(11);
+  auto track = short_track(7, 3.0);
+  for (std::size_t i = 0; i < track.size(); ++i) {
+    Frame f = frame_of(track[i]);
+    f.timestamp = 0xFFFF0000u + static_cast<std::uint32_t>(i * 3000);  // wraps at frame 22
+    // Drop a random subset of points now and then, and the chin often.
+    if (i % 5 == 2)
+      for (std::size_t k = 0; k < kFeaturePointCount; ++k)
+        if (rng() % 4 == 0) f.points.clear(static_cast<FeaturePointId>(k));
+    if (i % 3 == 0) f.points.clear(FeaturePointId::chin);
+    if (i == 40) f.points = {};  // no face at all
+    auto e = enc.encode(f);
+    ASSERT_TRUE(e.ok()) << e.error().message;
+    auto d = dec.decode(e->bytes);
+    ASSERT_TRUE(d.ok()) << "frame " << i << ": " << d.error().message;
+    ASSERT_EQ(d->points.valid_mask, f.points.valid_mask);
+    ASSERT_EQ(d->timestamp, f.timestamp);
+    ASSERT_EQ(dec.state_hash(), enc.state_hash());
+  }
+}
+
+TEST(FrameCodec, EncoderRejectsBadPointsAndSettings) {
+  auto enc = FrameEncoder::create({}).value();
+  Frame f = frame_of(short_track()[0]);
+  f.points.set(FeaturePointId::mouth_l, Vec2(std::nan(""), 1.0));
+  auto r = enc.encode(f);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::invalid_argument);
+  f = frame_of(short_track()[0]);
+  f.points.set(FeaturePointId::chin, Vec2(1e6, 1.0));
+  EXPECT_FALSE(enc.encode(f).ok());
+  const auto hash = enc.state_hash();
+  EXPECT_EQ(enc.state_hash(), hash);
+
+  for (double q : {0.0, -0.25, 0.3, 5.0, std::nan("")}) {
+    CodecSettings s;
+    s.quant_step_px = q;
+    EXPECT_FALSE(FrameEncoder::create(s).ok()) << q;
+  }
+  CodecSettings s;
+  s.key_interval_s = 0.0;
+  EXPECT_FALSE(FrameEncoder::create(s).ok());
+  s = {};
+  s.limits.max_payload_bytes = 3;
+  EXPECT_FALSE(FrameEncoder::create(s).ok());
+}
+
+// Decodes `bytes` on a decoder that holds frame 0 of a stream; returns the error rule.
+struct Prepared {
+  FrameDecoder dec;
+  std::vector<std::uint8_t> key, predicted;
+};
+Prepared prepare() {
+  Prepared p;
+  auto enc = FrameEncoder::create({}).value();
+  const auto track = short_track();
+  p.key = enc.encode(frame_of(track[0]))->bytes;
+  p.predicted = enc.encode(frame_of(track[1]))->bytes;
+  EXPECT_TRUE(p.dec.decode(p.key).ok());
+  return p;
+}
+
+TEST(FrameCodecRules, EveryTruncationIsRejectedWithStateUnchanged) {
+  Prepared p = prepare();
+  const auto hash = p.dec.state_hash();
+  for (const auto* packet : {&p.key, &p.predicted}) {
+    for (std::size_t n = 0; n < packet->size(); ++n) {
+      const std::span<const std::uint8_t> cut(packet->data(), n);
+      auto r = p.dec.decode(cut);
+      ASSERT_FALSE(r.ok()) << "prefix of " << n << " bytes accepted";
+      EXPECT_EQ(r.error().code, ErrorCode::malformed_packet);
+      EXPECT_TRUE(r.error().detail == 1 || r.error().detail == 11) << r.error().message;
+      EXPECT_EQ(p.dec.state_hash(), hash);
+    }
+  }
+  EXPECT_TRUE(p.dec.decode(p.predicted).ok());
+}
+
+TEST(FrameCodecRules, OverlongPayloadsAndDirtyPaddingAreRejected) {
+  Prepared p = prepare();
+  const auto hash = p.dec.state_hash();
+  for (auto packet : {p.key, p.predicted}) {
+    packet.push_back(0);
+    auto r = p.dec.decode(packet);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.error().detail, 11) << r.error().message;
+  }
+  // Set the last bit of the payload: either padding (rule 11) or a coded bit whose change
+  // breaks the length or the values; never accepted silently as the same frame.
+  ASSERT_FALSE(p.predicted.empty());
+  auto dirty = p.predicted;
+  dirty[dirty.size() - 1] ^= 1;
+  FrameDecoder copy = p.dec;
+  auto r = copy.decode(dirty);
+  if (!r.ok()) {
+    EXPECT_EQ(copy.state_hash(), hash);
+  } else {
+    EXPECT_NE(copy.state_hash(), hash);
+  }
+  EXPECT_EQ(p.dec.state_hash(), hash);
+  EXPECT_TRUE(p.dec.decode(p.predicted).ok());
+}
+
+TEST(FrameCodecRules, HeaderFieldsAreRangeChecked) {
+  struct Case { std::uint8_t byte0; ErrorCode code; int rule; };
+  // byte 0: version(2) profile(2) type(2) mask_present(1) reserved(1)
+  const Case cases[] = {
+      {0b00000010, ErrorCode::unsupported, 2},      // version 0
+      {0b11000010, ErrorCode::unsupported, 2},      // version 3
+      {0b01010010, ErrorCode::unsupported, 3},      // profile 1
+      {0b01001000, ErrorCode::malformed_packet, 4}, // frame type 2
+      {0b01000011, ErrorCode::malformed_packet, 5}, // reserved bit
+      {0b01000000, ErrorCode::malformed_packet, 5}, // key frame without mask
+  };
+  Prepared p = prepare();
+  const auto hash = p.dec.state_hash();
+  for (const auto& c : cases) {
+    auto packet = p.key;
+    packet[0] = c.byte0;
+    auto r = p.dec.decode(packet);
+    ASSERT_FALSE(r.ok()) << int(c.byte0);
+    EXPECT_EQ(r.error().code, c.code) << r.error().message;
+    EXPECT_EQ(r.error().detail, c.rule) << r.error().message;
+    EXPECT_EQ(p.dec.state_hash(), hash);
+  }
+  // Quantization step 0 in a key frame: rule 6 (byte 6 holds it: 16 + 32 bits in).
+  auto packet = p.key;
+  packet[6] = 0;
+  auto r = p.dec.decode(packet);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 6);
+  // Oversized payload: rule 12.
+  std::vector<std::uint8_t> big(2000, 0x42);
+  r = p.dec.decode(big);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 12);
+  EXPECT_EQ(p.dec.state_hash(), hash);
+}
+
+TEST(FrameCodecRules, RandomBitFlipsNeverCrashAndAcceptedFramesStayInLimits) {
+  const unsigned seed = 2024;
+  std::mt19937 rng(seed);
+  Prepared p = prepare();
+  for (int i = 0; i < 20000; ++i) {
+    auto packet = (i % 2) ? p.key : p.predicted;
+    const int flips = 1 + rng() % 3;
+    for (int k = 0; k < flips; ++k) packet[rng() % packet.size()] ^= static_cast<std::uint8_t>(1u << (rng() % 8));
+    FrameDecoder copy = p.dec;
+    auto r = copy.decode(packet);
+    if (!r.ok()) {
+      EXPECT_EQ(copy.state_hash(), p.dec.state_hash()) << "seed " << seed << " i " << i;
+      continue;
+    }
+    EXPECT_TRUE(validate(r->points).ok());
+    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+      if (!r->points.valid(static_cast<FeaturePointId>(k))) continue;
+      EXPECT_LE(std::abs(r->points.position[k].x), 32768.0) << "seed " << seed << " i " << i;
+    }
+  }
+}
+
+TEST(PayloadHeader, ParsesWithoutState) {
+  Prepared p = prepare();
+  auto h = parse_payload_header(p.key);
+  ASSERT_TRUE(h.ok());
+  EXPECT_EQ(h->type, FrameType::key);
+  EXPECT_EQ(h->frame_number, 0);
+  EXPECT_TRUE(h->mask_present);
+  EXPECT_EQ(h->mask, (1u << 23) - 1);
+  h = parse_payload_header(p.predicted);
+  ASSERT_TRUE(h.ok());
+  EXPECT_EQ(h->type, FrameType::predicted);
+  EXPECT_EQ(h->frame_number, 1);
+  EXPECT_FALSE(h->mask_present);
+}
+
+}  // namespace
+}  // namespace mbasic::protocol
+
+namespace mbasic::protocol {
+namespace {
+
+// Over a whole 20 s stream, every truncation of every predicted frame is refused: the length
+// rule [R11] and the arithmetic coder's termination check together. (Bit flips inside a
+// frame cannot all be caught without redundancy; the transport's AEAD tag catches those.)
+TEST(FrameCodecRules, TruncatedPredictedFramesOfAWholeStreamAreRefused) {
+  testing::TrackSettings s;
+  s.seconds = 20.0;
+  s.seed = 8;
+  auto enc = FrameEncoder::create({}).value();
+  FrameDecoder dec;
+  std::size_t tried = 0;
+  for (const auto& f : testing::make_face_tracks(s)) {
+    const auto e = enc.encode(Frame{f.points, f.timestamp_90k}).value();
+    for (std::size_t n = 0; n < e.bytes.size(); ++n) {
+      FrameDecoder copy = dec;
+      ++tried;
+      ASSERT_FALSE(copy.decode(std::span<const std::uint8_t>(e.bytes.data(), n)).ok())
+          << "frame " << int(e.frame_number) << " cut to " << n << " of " << e.bytes.size();
+      ASSERT_EQ(copy.state_hash(), dec.state_hash());
+    }
+    ASSERT_TRUE(dec.decode(e.bytes).ok());
+  }
+  EXPECT_GT(tried, 10000u);
+}
+
+}  // namespace
+}  // namespace mbasic::protocol
