@@ -2,7 +2,11 @@
 add_library(mbasic_protocol
   src/arithmetic_coder.cpp
   src/bit_io.cpp
-  src/frame_codec.cpp)
+  src/frame_codec.cpp
+  src/rtp.cpp
+  src/secure.cpp)
 add_library(mbasic::protocol ALIAS mbasic_protocol)
 target_include_directories(mbasic_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
-target_link_libraries(mbasic_protocol PUBLIC mbasic::common PRIVATE mbasic_warnings)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+target_link_libraries(mbasic_protocol PUBLIC mbasic::common PRIVATE PkgConfig::SODIUM mbasic_warnings)

@@ -46,5 +46,6 @@ set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench
 mbasic_add_test(protocol_test unit
   protocol/arithmetic_coder_test.cpp
   protocol/bit_io_test.cpp
-  protocol/frame_codec_test.cpp)
+  protocol/frame_codec_test.cpp
+  protocol/transport_test.cpp)
 target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic_test_support)

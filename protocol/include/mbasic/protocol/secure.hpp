@@ -1,0 +1,92 @@
+#pragma once
+// Authentication of the parameter stream: every datagram sealed with ChaCha20-Poly1305-IETF
+// (libsodium), the RTP header as associated data, the nonce built from the SSRC and the
+// extended sequence number; a 64-packet replay window updated only after the tag verified
+// (RFC 3711 order). Session keys are derived from a pre-shared key and two nonces that the
+// control channel exchanges. Pure: bytes in, bytes out.
+
+#include <array>
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include "mbasic/common/result.hpp"
+#include "mbasic/protocol/rtp.hpp"
+
+namespace mbasic::protocol {
+
+inline constexpr std::size_t kKeyBytes = 32;
+inline constexpr std::size_t kTagBytes = 16;
+inline constexpr std::size_t kSessionNonceBytes = 16;
+using Key = std::array<std::uint8_t, kKeyBytes>;
+using SessionNonce = std::array<std::uint8_t, kSessionNonceBytes>;
+
+// A key file holds 64 hexadecimal digits (32 bytes) and optional surrounding whitespace.
+// `mbasic-encoder --generate-key FILE` (later) writes one; `head -c32 /dev/urandom | xxd -p -c64`
+// does too.
+Result<Key> parse_key_file_text(std::string_view text);
+Result<Key> load_key_file(const std::string& path);
+
+// Random bytes from libsodium's CSPRNG.
+SessionNonce random_session_nonce();
+std::uint32_t random_u32();
+
+// The media key of one session: keyed BLAKE2b over a label, both nonces and the SSRC.
+Key derive_media_key(const Key& psk, const SessionNonce& encoder_nonce,
+                     const SessionNonce& decoder_nonce, std::uint32_t ssrc);
+
+// 96-bit nonce: 16 zero bits, SSRC (32 bits), extended sequence number (48 bits), big-endian.
+std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t extended_seq) noexcept;
+
+// The sender: builds datagrams RTP header || (sealed) payload.
+class PacketSealer {
+ public:
+  // key empty: insecure mode (payload in clear, no tag); the daemons allow it only on
+  // loopback or with an explicit flag.
+  PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint16_t first_sequence,
+               std::uint8_t payload_type = kDefaultPayloadType);
+  Result<std::vector<std::uint8_t>> seal(std::span<const std::uint8_t> payload,
+                                         std::uint32_t timestamp, bool marker);
+  std::uint32_t ssrc() const noexcept { return ssrc_; }
+  std::uint64_t next_extended_sequence() const noexcept { return next_ext_; }
+
+ private:
+  std::optional<Key> key_;
+  std::uint32_t ssrc_;
+  std::uint64_t next_ext_;
+  std::uint8_t payload_type_;
+};
+
+struct OpenedPacket {
+  RtpHeader header;
+  std::uint64_t extended_sequence = 0;
+  SequenceTracker::Verdict verdict = SequenceTracker::Verdict::accepted;
+  std::vector<std::uint8_t> payload;
+};
+
+// The receiver side of one session (one SSRC). Every rejection leaves the state unchanged.
+class PacketOpener {
+ public:
+  PacketOpener(std::optional<Key> key, std::uint32_t ssrc,
+               std::uint8_t payload_type = kDefaultPayloadType);
+  // Order: RTP header rules, SSRC and payload type, replay window, tag; only then the
+  // replay window and the sequence statistics move.
+  Result<OpenedPacket> open(std::span<const std::uint8_t> datagram);
+
+  const SequenceTracker& sequence() const noexcept { return tracker_; }
+  std::uint64_t rejected() const noexcept { return rejected_; }
+  std::uint64_t auth_failures() const noexcept { return auth_failures_; }
+  std::uint64_t replays() const noexcept { return replays_; }
+
+ private:
+  std::optional<Key> key_;
+  std::uint32_t ssrc_;
+  std::uint8_t payload_type_;
+  SequenceTracker tracker_;
+  std::uint64_t rejected_ = 0, auth_failures_ = 0, replays_ = 0;
+};
+
+
+}  // namespace mbasic::protocol

@@ -1,0 +1,175 @@
+#include "mbasic/protocol/secure.hpp"
+
+#include <cctype>
+#include <fstream>
+#include <sstream>
+
+#include <sodium.h>
+
+namespace mbasic::protocol {
+namespace {
+
+// libsodium must be initialised once before use; sodium_init() is idempotent and
+// thread-safe, so a function-local static is enough (no global mutable state of ours).
+void ensure_sodium() {
+  static const int ok = sodium_init();
+  (void)ok;
+}
+
+Error rule_error(ErrorCode code, int rule, const std::string& what) {
+  return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
+}
+
+}  // namespace
+
+Result<Key> parse_key_file_text(std::string_view text) {
+  std::string hex;
+  for (char c : text) {
+    if (std::isspace(static_cast<unsigned char>(c))) continue;
+    if (!std::isxdigit(static_cast<unsigned char>(c)))
+      return make_error(ErrorCode::parse_error, "key file: non-hexadecimal character");
+    hex.push_back(c);
+  }
+  if (hex.size() != 2 * kKeyBytes)
+    return make_error(ErrorCode::parse_error, "key file: expected 64 hexadecimal digits, found " +
+                                                  std::to_string(hex.size()));
+  Key key{};
+  for (std::size_t i = 0; i < kKeyBytes; ++i)
+    key[i] = static_cast<std::uint8_t>(std::stoul(hex.substr(2 * i, 2), nullptr, 16));
+  return key;
+}
+
+Result<Key> load_key_file(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) return make_error(ErrorCode::io_error, "key file " + path + ": cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  auto key = parse_key_file_text(ss.str());
+  if (!key) return make_error(key.error().code, path + ": " + key.error().message);
+  return key;
+}
+
+SessionNonce random_session_nonce() {
+  ensure_sodium();
+  SessionNonce n{};
+  randombytes_buf(n.data(), n.size());
+  return n;
+}
+
+std::uint32_t random_u32() {
+  ensure_sodium();
+  return randombytes_random();
+}
+
+Key derive_media_key(const Key& psk, const SessionNonce& enc, const SessionNonce& dec,
+                     std::uint32_t ssrc) {
+  ensure_sodium();
+  crypto_generichash_state st;
+  crypto_generichash_init(&st, psk.data(), psk.size(), kKeyBytes);
+  static constexpr char kLabel[] = "mbasic v1 media key";
+  crypto_generichash_update(&st, reinterpret_cast<const unsigned char*>(kLabel), sizeof kLabel - 1);
+  crypto_generichash_update(&st, enc.data(), enc.size());
+  crypto_generichash_update(&st, dec.data(), dec.size());
+  const std::uint8_t s[4] = {static_cast<std::uint8_t>(ssrc >> 24), static_cast<std::uint8_t>(ssrc >> 16),
+                             static_cast<std::uint8_t>(ssrc >> 8), static_cast<std::uint8_t>(ssrc)};
+  crypto_generichash_update(&st, s, sizeof s);
+  Key out{};
+  crypto_generichash_final(&st, out.data(), out.size());
+  return out;
+}
+
+std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t ext) noexcept {
+  std::array<std::uint8_t, 12> n{};
+  for (int i = 0; i < 4; ++i) n[2 + i] = static_cast<std::uint8_t>(ssrc >> (24 - 8 * i));
+  for (int i = 0; i < 6; ++i) n[6 + i] = static_cast<std::uint8_t>(ext >> (40 - 8 * i));
+  return n;
+}
+
+PacketSealer::PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint16_t first_sequence,
+                           std::uint8_t payload_type)
+    : key_(key), ssrc_(ssrc), next_ext_(first_sequence), payload_type_(payload_type) {
+  ensure_sodium();
+}
+
+Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_t> payload,
+                                                     std::uint32_t timestamp, bool marker) {
+  const std::size_t size = kRtpHeaderBytes + payload.size() + (key_ ? kTagBytes : 0);
+  if (size > kMaxDatagramBytes)
+    return make_error(ErrorCode::invalid_argument, "seal: datagram would exceed 1200 bytes");
+  RtpHeader h{marker, payload_type_, static_cast<std::uint16_t>(next_ext_), timestamp, ssrc_};
+  const auto header = serialize(h);
+  std::vector<std::uint8_t> out(size);
+  std::copy(header.begin(), header.end(), out.begin());
+  if (key_) {
+    const auto nonce = media_nonce(ssrc_, next_ext_);
+    unsigned long long clen = 0;
+    crypto_aead_chacha20poly1305_ietf_encrypt(out.data() + kRtpHeaderBytes, &clen, payload.data(),
+                                              payload.size(), header.data(), header.size(), nullptr,
+                                              nonce.data(), key_->data());
+  } else {
+    std::copy(payload.begin(), payload.end(), out.begin() + kRtpHeaderBytes);
+  }
+  ++next_ext_;
+  return out;
+}
+
+PacketOpener::PacketOpener(std::optional<Key> key, std::uint32_t ssrc, std::uint8_t payload_type)
+    : key_(key), ssrc_(ssrc), payload_type_(payload_type), tracker_(true) {
+  ensure_sodium();
+}
+
+Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
+  auto header = parse_rtp_header(d);
+  if (!header) {
+    ++rejected_;
+    return header.error();
+  }
+  if (header->ssrc != ssrc_) {
+    ++rejected_;
+    return rule_error(ErrorCode::malformed_packet, 23, "datagram from foreign SSRC " + std::to_string(header->ssrc));
+  }
+  if (header->payload_type != payload_type_) {
+    ++rejected_;
+    return rule_error(ErrorCode::malformed_packet, 24, "unexpected RTP payload type " + std::to_string(header->payload_type));
+  }
+  if (key_ && d.size() < kRtpHeaderBytes + kTagBytes) {
+    ++rejected_;
+    return rule_error(ErrorCode::malformed_packet, 25, "datagram too short for its authentication tag");
+  }
+  // Replay check first, on a copy: the real state moves only after the tag verifies.
+  SequenceTracker trial = tracker_;
+  std::uint64_t ext = 0;
+  const auto verdict = trial.update(header->sequence, &ext);
+  if (verdict == SequenceTracker::Verdict::duplicate || verdict == SequenceTracker::Verdict::too_old) {
+    ++rejected_;
+    ++replays_;
+    return rule_error(ErrorCode::replayed, 26, "sequence number " + std::to_string(header->sequence) +
+                                                   " already received or older than the replay window");
+  }
+  if (verdict == SequenceTracker::Verdict::probation) {
+    ++rejected_;
+    return rule_error(ErrorCode::malformed_packet, 28, "sequence number jump not yet confirmed by a following packet");
+  }
+  OpenedPacket out;
+  out.header = *header;
+  out.extended_sequence = ext;
+  out.verdict = verdict;
+  const auto body = d.subspan(kRtpHeaderBytes);
+  if (key_) {
+    out.payload.resize(body.size() - kTagBytes);
+    const auto nonce = media_nonce(ssrc_, ext);
+    unsigned long long plen = 0;
+    if (crypto_aead_chacha20poly1305_ietf_decrypt(out.payload.data(), &plen, nullptr, body.data(), body.size(),
+                                                  d.data(), kRtpHeaderBytes, nonce.data(), key_->data()) != 0) {
+      ++rejected_;
+      ++auth_failures_;
+      return rule_error(ErrorCode::auth_failed, 27, "authentication tag does not verify");
+    }
+  } else {
+    out.payload.assign(body.begin(), body.end());
+  }
+  tracker_ = trial;
+  return out;
+}
+
+}  // namespace mbasic::protocol
