@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
 # mbasic.sh: the one entry point. Installs what the project needs (Debian 12), builds, runs.
 #   ./mbasic.sh demo    the end-to-end demo (writes out/demo/)
-#   ./mbasic.sh test    the whole test suite: Release build, then the ASan+UBSan build
+#   ./mbasic.sh test    the whole test suite: Release build, the ASan+UBSan build, and each
+#                       libFuzzer target for a bounded time when clang is there
 #   ./mbasic.sh build   install and build only
 # Environment: MBASIC_JOBS (parallel jobs, default: nproc), MBASIC_SKIP_SANITIZE=1 (test:
-# skip the sanitizer pass), MBASIC_SKIP_INSTALL=1 (never call apt-get).
+# skip the sanitizer pass), MBASIC_SKIP_INSTALL=1 (never call apt-get), MBASIC_FUZZ_SECONDS
+# (per fuzz target, default 20; 0 skips fuzzing).
 set -euo pipefail
 
 root=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -54,6 +56,40 @@ run_tests() {
        UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
        ctest --output-on-failure -j "$jobs" --timeout 900 -LE bench)
   fi
+  run_fuzzers
+}
+
+# Each libFuzzer target (clang, ASan+UBSan, halting on the first error) for a bounded time,
+# starting from the committed corpus (copied: new inputs stay out of the tree).
+run_fuzzers() {
+  local seconds=${MBASIC_FUZZ_SECONDS:-20}
+  [ "$seconds" = 0 ] && return 0
+  if ! command -v clang++ >/dev/null; then
+    log "fuzz: clang++ not found, fuzzers only replay their corpus (in ctest)"
+    return 0
+  fi
+  CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+    -DMBASIC_FUZZ=ON -DMBASIC_SANITIZE=ON >/dev/null
+  local targets
+  targets=$(ls tests/fuzz/corpus)
+  # shellcheck disable=SC2086
+  cmake --build build-fuzz -j "$jobs" --target $targets
+  for t in $targets; do
+    local work
+    work=$(mktemp -d)
+    cp tests/fuzz/corpus/"$t"/* "$work"/
+    log "fuzz: $t for ${seconds}s"
+    local rc=0
+    (cd "$work" && "$root"/build-fuzz/bin/"$t" -max_total_time="$seconds" -print_final_stats=1 \
+       "$work" >"$work.log" 2>&1) || rc=$?
+    grep -E '^(Done|stat::number_of_executed_units)' "$work.log" || true
+    if [ "$rc" != 0 ]; then
+      tail -n 60 "$work.log"
+      log "fuzz: $t failed (exit $rc); the input that failed is in $work"
+      return 1
+    fi
+    rm -rf "$work" "$work.log"
+  done
 }
 
 run_demo() {

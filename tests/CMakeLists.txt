@@ -49,3 +49,22 @@ mbasic_add_test(protocol_test unit
   protocol/frame_codec_test.cpp
   protocol/transport_test.cpp)
 target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic_test_support)
+
+# Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
+# plain main that replays the committed corpus, and ctest runs that.
+set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer)
+foreach(target ${MBASIC_FUZZ_TARGETS})
+  if(MBASIC_FUZZ)
+    add_executable(${target} fuzz/${target}.cpp)
+    target_compile_options(${target} PRIVATE -fsanitize=fuzzer)
+    target_link_options(${target} PRIVATE -fsanitize=fuzzer)
+  else()
+    add_executable(${target} fuzz/${target}.cpp fuzz/fuzz_main.cpp)
+    add_test(NAME ${target}_corpus COMMAND ${target} ${CMAKE_CURRENT_SOURCE_DIR}/fuzz/corpus/${target})
+    set_tests_properties(${target}_corpus PROPERTIES LABELS unit)
+  endif()
+  target_include_directories(${target} PRIVATE fuzz)
+  target_link_libraries(${target} PRIVATE mbasic::protocol mbasic_warnings)
+endforeach()
+add_executable(make_fuzz_corpus fuzz/make_corpus.cpp)
+target_link_libraries(make_fuzz_corpus PRIVATE mbasic::protocol mbasic_test_support mbasic_warnings)

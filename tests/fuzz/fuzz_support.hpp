@@ -1,0 +1,48 @@
+#pragma once
+// Shared checks of the fuzz targets: abort() on any broken invariant, so libFuzzer and the
+// corpus replay both report it.
+#include <cmath>
+#include <cstdlib>
+#include <span>
+
+#include "mbasic/protocol/frame_codec.hpp"
+
+namespace mbasic::fuzz {
+
+inline protocol::CodecLimits limits() {
+  protocol::CodecLimits l;
+  l.max_payload_bytes = 1100;
+  return l;
+}
+
+// A decoder holding a few frames of a plausible face, so predicted payloads get decoded.
+inline protocol::FrameDecoder synced_decoder() {
+  auto enc = protocol::FrameEncoder::create({}).value();
+  protocol::FrameDecoder dec(limits());
+  for (int i = 0; i < 3; ++i) {
+    protocol::Frame f;
+    for (std::size_t k = 0; k < kCorePointCount; ++k)
+      f.points.set(static_cast<FeaturePointId>(k), Vec2(200.0 + 7.5 * k + i, 150.0 + 3.25 * k - i));
+    f.timestamp = 3000u * i;
+    if (!dec.decode(enc.encode(f).value().bytes).ok()) std::abort();
+  }
+  return dec;
+}
+
+inline void check_decode(protocol::FrameDecoder& dec, std::span<const std::uint8_t> payload) {
+  const auto before = dec.state_hash();
+  auto r = dec.decode(payload);
+  if (!r.ok()) {
+    if (dec.state_hash() != before) std::abort();  // rejected but changed
+    if (r.error().message.empty() || r.error().detail == 0) std::abort();
+    return;
+  }
+  if (!validate(r->points).ok()) std::abort();
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    if (!r->points.valid(static_cast<FeaturePointId>(k))) continue;
+    const Vec2 p = r->points.position[k];
+    if (std::abs(p.x) > limits().max_abs_coordinate_px || std::abs(p.y) > limits().max_abs_coordinate_px) std::abort();
+  }
+}
+
+}  // namespace mbasic::fuzz

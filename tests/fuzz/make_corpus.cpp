@@ -1,0 +1,41 @@
+// Writes the seed corpus of the fuzz targets (real payloads and packet sequences) into the
+// directories given: make_corpus PAYLOAD_DIR STREAM_DIR. The seeds are committed under
+// tests/fuzz/corpus/; rerun this after a bitstream change.
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "face_tracks.hpp"
+#include "mbasic/protocol/frame_codec.hpp"
+
+int main(int argc, char** argv) {
+  using namespace mbasic;
+  if (argc != 3) {
+    std::fprintf(stderr, "usage: make_corpus PAYLOAD_DIR STREAM_DIR\n");
+    return 2;
+  }
+  testing::TrackSettings s;
+  s.seconds = 1.2;
+  auto track = testing::make_face_tracks(s);
+  auto enc = protocol::FrameEncoder::create({}).value();
+  std::string stream;
+  for (std::size_t i = 0; i < track.size(); ++i) {
+    auto e = enc.encode(protocol::Frame{track[i].points, track[i].timestamp_90k}).value();
+    if (i < 6 || i == 30) {
+      std::ofstream(std::string(argv[1]) + "/frame_" + std::to_string(i), std::ios::binary)
+          .write(reinterpret_cast<const char*>(e.bytes.data()), static_cast<std::streamsize>(e.bytes.size()));
+    }
+    if (i < 12 && e.bytes.size() < 256) {
+      const std::uint16_t seq = static_cast<std::uint16_t>(100 + i);
+      const std::uint32_t ts = track[i].timestamp_90k;
+      const unsigned char rec[8] = {static_cast<unsigned char>(e.bytes.size()), static_cast<unsigned char>(i % 3 ? 2 : 6),
+                                    static_cast<unsigned char>(seq >> 8), static_cast<unsigned char>(seq),
+                                    static_cast<unsigned char>(ts >> 24), static_cast<unsigned char>(ts >> 16),
+                                    static_cast<unsigned char>(ts >> 8), static_cast<unsigned char>(ts)};
+      stream.append(reinterpret_cast<const char*>(rec), 8);
+      stream.append(reinterpret_cast<const char*>(e.bytes.data()), e.bytes.size());
+    }
+  }
+  std::ofstream(std::string(argv[2]) + "/stream_0", std::ios::binary) << stream;
+  return 0;
+}

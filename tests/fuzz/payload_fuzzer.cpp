@@ -1,0 +1,19 @@
+// Fuzz target: the frame payload decoder, on a fresh decoder and on one that holds a frame
+// (so predicted-frame paths are reached). Every rejected payload must leave the state as it
+// was; every accepted frame must be valid points inside the limits.
+#include <cstdint>
+#include <cstdlib>
+#include <span>
+
+#include "fuzz_support.hpp"
+#include "mbasic/protocol/frame_codec.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  using namespace mbasic::protocol;
+  const std::span<const std::uint8_t> input(data, size);
+  FrameDecoder fresh(mbasic::fuzz::limits());
+  mbasic::fuzz::check_decode(fresh, input);
+  FrameDecoder synced = mbasic::fuzz::synced_decoder();
+  mbasic::fuzz::check_decode(synced, input);
+  return 0;
+}

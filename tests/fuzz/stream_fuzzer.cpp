@@ -1,0 +1,55 @@
+// Stateful fuzz target: a sequence of datagrams with fuzzed sequence numbers, timestamps,
+// SSRCs and payloads, through PacketOpener (keyed and insecure) and the frame decoder.
+// Input: records of [len:1][flags:1][seq:2][ts:4][payload:len]; flags bit 0 picks a
+// foreign SSRC, bit 1 seals with the right key (else the bytes go in as they are).
+#include <cstdint>
+#include <cstdlib>
+#include <span>
+#include <vector>
+
+#include "fuzz_support.hpp"
+#include "mbasic/protocol/rtp.hpp"
+#include "mbasic/protocol/secure.hpp"
+
+extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  using namespace mbasic::protocol;
+  Key key{};
+  key.fill(0x5A);
+  const std::uint32_t ssrc = 0x0BADF00D;
+  PacketOpener keyed(key, ssrc), open_mode(std::nullopt, ssrc);
+  FrameDecoder decoder = mbasic::fuzz::synced_decoder();
+  std::size_t pos = 0;
+  while (pos + 8 <= size) {
+    const std::size_t len = data[pos];
+    const std::uint8_t flags = data[pos + 1];
+    const auto seq = static_cast<std::uint16_t>(data[pos + 2] << 8 | data[pos + 3]);
+    const std::uint32_t ts = std::uint32_t{data[pos + 4]} << 24 | std::uint32_t{data[pos + 5]} << 16 |
+                             std::uint32_t{data[pos + 6]} << 8 | data[pos + 7];
+    pos += 8;
+    const std::size_t n = std::min(len, size - pos);
+    const std::span<const std::uint8_t> payload(data + pos, n);
+    pos += n;
+    const std::uint32_t which_ssrc = (flags & 1) ? ssrc ^ 0xFFFF : ssrc;
+    std::vector<std::uint8_t> datagram;
+    if (flags & 2) {
+      PacketSealer sealer(key, which_ssrc, seq);
+      datagram = sealer.seal(payload, ts, flags & 4).value();
+    } else {
+      RtpHeader h{bool(flags & 4), kDefaultPayloadType, seq, ts, which_ssrc};
+      const auto hb = serialize(h);
+      datagram.assign(hb.begin(), hb.end());
+      datagram.insert(datagram.end(), payload.begin(), payload.end());
+    }
+    const auto received_before = keyed.sequence().received();
+    auto r = keyed.open(datagram);
+    if (!r.ok() && keyed.sequence().received() != received_before) std::abort();
+    if (r.ok()) {
+      if (which_ssrc != ssrc || !(flags & 2)) std::abort();  // unauthenticated got through
+      mbasic::fuzz::check_decode(decoder, r->payload);
+    }
+    auto plain = open_mode.open(datagram);
+    if (plain.ok()) mbasic::fuzz::check_decode(decoder, plain->payload);
+    if (flags & 8) decoder.note_loss();
+  }
+  return 0;
+}
