@@ -2,6 +2,8 @@
 add_library(mbasic_protocol
   src/arithmetic_coder.cpp
   src/bit_io.cpp
+  src/control.cpp
+  src/control_session.cpp
   src/frame_codec.cpp
   src/rtp.cpp
   src/secure.cpp)
@@ -10,3 +12,8 @@ target_include_directories(mbasic_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/in
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 target_link_libraries(mbasic_protocol PUBLIC mbasic::common PRIVATE PkgConfig::SODIUM mbasic_warnings)
+# GCC 12 reports false "maybe uninitialized" warnings when variants of aggregates move
+# (a known false positive of that compiler); the rest of the warning set stays on.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(src/control_session.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+endif()

@@ -46,13 +46,14 @@ set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench
 mbasic_add_test(protocol_test unit
   protocol/arithmetic_coder_test.cpp
   protocol/bit_io_test.cpp
+  protocol/control_test.cpp
   protocol/frame_codec_test.cpp
   protocol/transport_test.cpp)
 target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic_test_support)
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
 # plain main that replays the committed corpus, and ctest runs that.
-set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer)
+set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer)
 foreach(target ${MBASIC_FUZZ_TARGETS})
   if(MBASIC_FUZZ)
     add_executable(${target} fuzz/${target}.cpp)

@@ -61,15 +61,13 @@ std::uint32_t random_u32() {
   return randombytes_random();
 }
 
-Key derive_media_key(const Key& psk, const SessionNonce& enc, const SessionNonce& dec,
-                     std::uint32_t ssrc) {
+Key derive_media_key(const Key& psk, const SessionNonce& enc, std::uint32_t ssrc) {
   ensure_sodium();
   crypto_generichash_state st;
   crypto_generichash_init(&st, psk.data(), psk.size(), kKeyBytes);
   static constexpr char kLabel[] = "mbasic v1 media key";
   crypto_generichash_update(&st, reinterpret_cast<const unsigned char*>(kLabel), sizeof kLabel - 1);
   crypto_generichash_update(&st, enc.data(), enc.size());
-  crypto_generichash_update(&st, dec.data(), dec.size());
   const std::uint8_t s[4] = {static_cast<std::uint8_t>(ssrc >> 24), static_cast<std::uint8_t>(ssrc >> 16),
                              static_cast<std::uint8_t>(ssrc >> 8), static_cast<std::uint8_t>(ssrc)};
   crypto_generichash_update(&st, s, sizeof s);

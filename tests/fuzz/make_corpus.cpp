@@ -1,17 +1,18 @@
 // Writes the seed corpus of the fuzz targets (real payloads and packet sequences) into the
-// directories given: make_corpus PAYLOAD_DIR STREAM_DIR. The seeds are committed under
+// directories given: make_corpus PAYLOAD_DIR STREAM_DIR CONTROL_DIR. The seeds are committed under
 // tests/fuzz/corpus/; rerun this after a bitstream change.
 #include <cstdio>
 #include <fstream>
 #include <string>
 
 #include "face_tracks.hpp"
+#include "mbasic/protocol/control.hpp"
 #include "mbasic/protocol/frame_codec.hpp"
 
 int main(int argc, char** argv) {
   using namespace mbasic;
-  if (argc != 3) {
-    std::fprintf(stderr, "usage: make_corpus PAYLOAD_DIR STREAM_DIR\n");
+  if (argc != 4) {
+    std::fprintf(stderr, "usage: make_corpus PAYLOAD_DIR STREAM_DIR CONTROL_DIR\n");
     return 2;
   }
   testing::TrackSettings s;
@@ -37,5 +38,23 @@ int main(int argc, char** argv) {
     }
   }
   std::ofstream(std::string(argv[2]) + "/stream_0", std::ios::binary) << stream;
+
+  // One of each control message, after the chunk-size byte.
+  using namespace mbasic::protocol;
+  std::vector<ControlMessage> all = {Hello{}, Auth{}, SessionParams{}, KeyFrameRequest{}, ReceiverReport{}, Bye{}};
+  Calibration c;
+  c.fx = c.fy = 800;
+  c.cx = 320;
+  c.cy = 240;
+  c.width = 640;
+  c.height = 480;
+  c.neutral.set(FeaturePointId::chin, {1, 2});
+  all.push_back(c);
+  std::string control(1, char(7));
+  for (const auto& m : all) {
+    const auto b = serialize(m);
+    control.append(reinterpret_cast<const char*>(b.data()), b.size());
+  }
+  std::ofstream(std::string(argv[3]) + "/session_0", std::ios::binary) << control;
   return 0;
 }

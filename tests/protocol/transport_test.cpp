@@ -96,11 +96,11 @@ TEST(Secure, DerivedKeysDependOnEveryInput) {
   const Key psk = test_key(7);
   SessionNonce a{}, b{};
   b[0] = 1;
-  const Key k1 = derive_media_key(psk, a, b, 1);
-  EXPECT_NE(k1, derive_media_key(psk, b, a, 1));
-  EXPECT_NE(k1, derive_media_key(psk, a, b, 2));
-  EXPECT_NE(k1, derive_media_key(test_key(8), a, b, 1));
-  EXPECT_EQ(k1, derive_media_key(psk, a, b, 1));
+  const Key k1 = derive_media_key(psk, a, 1);
+  EXPECT_NE(k1, derive_media_key(psk, b, 1));
+  EXPECT_NE(k1, derive_media_key(psk, a, 2));
+  EXPECT_NE(k1, derive_media_key(test_key(8), a, 1));
+  EXPECT_EQ(k1, derive_media_key(psk, a, 1));
   EXPECT_NE(random_session_nonce(), random_session_nonce());
 }
 

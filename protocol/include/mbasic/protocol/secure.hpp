@@ -2,8 +2,8 @@
 // Authentication of the parameter stream: every datagram sealed with ChaCha20-Poly1305-IETF
 // (libsodium), the RTP header as associated data, the nonce built from the SSRC and the
 // extended sequence number; a 64-packet replay window updated only after the tag verified
-// (RFC 3711 order). Session keys are derived from a pre-shared key and two nonces that the
-// control channel exchanges. Pure: bytes in, bytes out.
+// (RFC 3711 order). Stream keys are derived from a pre-shared key and the encoder's session
+// nonce, sent on the control channel. Pure: bytes in, bytes out.
 
 #include <array>
 #include <cstdint>
@@ -33,9 +33,11 @@ Result<Key> load_key_file(const std::string& path);
 SessionNonce random_session_nonce();
 std::uint32_t random_u32();
 
-// The media key of one session: keyed BLAKE2b over a label, both nonces and the SSRC.
-Key derive_media_key(const Key& psk, const SessionNonce& encoder_nonce,
-                     const SessionNonce& decoder_nonce, std::uint32_t ssrc);
+// The media key of one stream: keyed BLAKE2b over a label, the encoder's session nonce (its
+// Hello nonce, fresh at every encoder start) and the SSRC. One key per stream, not per
+// decoder, because one sealed datagram goes to every decoder (multicast, or unicast copies);
+// each decoder's own nonce goes into the challenge-response instead.
+Key derive_media_key(const Key& psk, const SessionNonce& encoder_nonce, std::uint32_t ssrc);
 
 // 96-bit nonce: 16 zero bits, SSRC (32 bits), extended sequence number (48 bits), big-endian.
 std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t extended_seq) noexcept;

@@ -1,0 +1,234 @@
+#include <gtest/gtest.h>
+
+#include "mbasic/protocol/control.hpp"
+#include "mbasic/protocol/control_session.hpp"
+
+namespace mbasic::protocol {
+namespace {
+
+Calibration sample_calibration() {
+  Calibration c;
+  c.fx = c.fy = 800;
+  c.cx = 319.5;
+  c.cy = 239.5;
+  c.width = 640;
+  c.height = 480;
+  for (std::size_t i = 0; i < kCorePointCount; ++i)
+    c.neutral.set(static_cast<FeaturePointId>(i), Vec2(250.0 + 5 * i, 200.0 + 2.5 * i));
+  c.jpeg = {0xFF, 0xD8, 0xFF, 0xE0, 1, 2, 3, 0xFF, 0xD9};
+  return c;
+}
+
+TEST(ControlMessages, EveryTypeRoundTrips) {
+  Hello h;
+  h.capabilities = kCapAuthenticated | kCapTexture;
+  h.nonce[3] = 9;
+  h.software = "mbasic-encoder 0.1.0";
+  SessionParams sp;
+  sp.ssrc = 0xDEADBEEF;
+  sp.multicast_group = "239.1.2.3";
+  ReceiverReport rr{7, 25, -3, 70000, 120, 4, 2, 1};
+  const std::vector<ControlMessage> all = {h, Auth{{1, 2, 3}}, sp, sample_calibration(), KeyFrameRequest{}, rr,
+                                           Bye{ByeReason::shutting_down, "bye now"}};
+  for (const auto& m : all) {
+    const auto bytes = serialize(m);
+    auto back = parse_control_message(bytes);
+    ASSERT_TRUE(back.ok()) << back.error().message;
+    EXPECT_EQ(back->index(), m.index());
+    EXPECT_EQ(serialize(*back), bytes);  // canonical
+  }
+  const auto cal = std::get<Calibration>(*parse_control_message(serialize(sample_calibration())));
+  EXPECT_EQ(cal.neutral.valid_mask, sample_calibration().neutral.valid_mask);
+  EXPECT_FLOAT_EQ(static_cast<float>(cal.neutral.position[3].x), 265.0f);
+  EXPECT_EQ(cal.jpeg.size(), 9u);
+}
+
+struct BadControl {
+  std::vector<std::uint8_t> frame;
+  int rule;
+};
+
+TEST(ControlMessages, MalformedFramesNameTheirRule) {
+  std::vector<BadControl> cases;
+  cases.push_back({{9, 0, 0, 0, 0}, 30});                // unknown type
+  cases.push_back({{5, 0x10, 0, 0, 0}, 31});             // length over the cap
+  cases.push_back({{5, 0, 0, 0, 1, 0}, 32});             // key frame request with a body
+  cases.push_back({{2, 0, 0, 0, 3, 1, 2, 3}, 32});       // auth too short
+  cases.push_back({{5, 0, 0}, 32});                      // header cut
+  auto sp = serialize(SessionParams{});
+  sp[kControlHeaderBytes + 4] = 12;                      // payload type 12
+  cases.push_back({sp, 33});
+  SessionParams zero_port;
+  zero_port.media_port = 0;
+  cases.push_back({serialize(zero_port), 33});
+  Calibration bad_cam = sample_calibration();
+  bad_cam.fx = 0;
+  cases.push_back({serialize(bad_cam), 33});
+  Calibration nan_points = sample_calibration();
+  nan_points.neutral.position[2].x = std::nan("");
+  cases.push_back({serialize(nan_points), 33});
+  Calibration not_jpeg = sample_calibration();
+  not_jpeg.jpeg = {1, 2, 3, 4};
+  cases.push_back({serialize(not_jpeg), 33});
+  Hello bad_name;
+  bad_name.software = "evil\x01";
+  cases.push_back({serialize(bad_name), 34});
+  auto bye = serialize(Bye{ByeReason::normal, ""});
+  bye[kControlHeaderBytes] = 77;
+  cases.push_back({bye, 33});
+  for (const auto& c : cases) {
+    auto r = parse_control_message(c.frame);
+    ASSERT_FALSE(r.ok()) << "rule " << c.rule;
+    EXPECT_EQ(r.error().detail, c.rule) << r.error().message;
+  }
+}
+
+TEST(ControlFramer, TellsNeedMoreFromMalformed) {
+  ControlFramer f;
+  const auto a = serialize(KeyFrameRequest{});
+  const auto b = serialize(sample_calibration());
+  std::vector<std::uint8_t> stream(a.begin(), a.end());
+  stream.insert(stream.end(), b.begin(), b.end());
+  std::size_t got = 0;
+  for (std::uint8_t byte : stream) {  // one byte at a time
+    f.feed(std::span(&byte, 1));
+    auto r = f.next();
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    if (r->has_value()) ++got;
+  }
+  EXPECT_EQ(got, 2u);
+  EXPECT_EQ(f.buffered(), 0u);
+  const std::uint8_t junk[] = {0x47};  // 'G', as in an HTTP "GET"
+  f.feed(junk);
+  auto r = f.next();
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 30);
+  f.feed(a);
+  EXPECT_FALSE(f.next().ok());  // poisoned: the connection must close
+  ControlFramer big({1000});
+  const std::uint8_t oversized[] = {4, 0, 0, 0x10, 0};
+  big.feed(oversized);
+  EXPECT_EQ(big.next().error().detail, 31);
+}
+
+// Runs both sessions against each other over an in-memory "stream", with a simulated clock.
+struct Pair {
+  SessionClock::time_point now{};
+  ControlSession enc, dec;
+  Pair(std::optional<Key> enc_key, std::optional<Key> dec_key)
+      : enc(ControlSession::encoder(enc_key, random_session_nonce(), SessionParams{0x1234, 96, 16, 1000, 5004, enc_key.has_value(), ""},
+                                    sample_calibration(), now)),
+        dec(ControlSession::decoder(dec_key, random_session_nonce(), now)) {}
+  // Delivers queued messages both ways (serialized and parsed, as on the wire) until quiet.
+  void pump() {
+    for (int round = 0; round < 10; ++round) {
+      auto to_dec = enc.take_outgoing();
+      auto to_enc = dec.take_outgoing();
+      if (to_dec.empty() && to_enc.empty()) return;
+      for (auto& m : to_dec) (void)dec.on_message(parse_control_message(serialize(m)).value(), now);
+      for (auto& m : to_enc) (void)enc.on_message(parse_control_message(serialize(m)).value(), now);
+    }
+  }
+};
+
+Key key_of(std::uint8_t v) {
+  Key k{};
+  k.fill(v);
+  return k;
+}
+
+TEST(ControlSession, KeyedHandshakeEstablishesAndBothDeriveTheSameMediaKey) {
+  Pair p(key_of(1), key_of(1));
+  p.pump();
+  ASSERT_EQ(p.enc.state(), SessionState::established);
+  ASSERT_EQ(p.dec.state(), SessionState::established);
+  ASSERT_TRUE(p.dec.params().has_value());
+  EXPECT_EQ(p.dec.params()->ssrc, 0x1234u);
+  EXPECT_EQ(p.dec.calibration()->width, 640);
+  ASSERT_TRUE(p.dec.media_key().has_value());
+  EXPECT_EQ(*p.dec.media_key(), derive_media_key(key_of(1), p.enc.own_nonce(), 0x1234));
+  // Key frame requests and reports reach the encoder.
+  p.dec.request_key_frame();
+  p.dec.set_report(ReceiverReport{0x1234, 10, 5, 100, 3, 0, 0, 0});
+  p.now += std::chrono::milliseconds(1100);
+  p.dec.on_tick(p.now);
+  p.pump();
+  EXPECT_TRUE(p.enc.take_key_frame_request());
+  EXPECT_FALSE(p.enc.take_key_frame_request());
+  ASSERT_TRUE(p.enc.last_report().has_value());
+  EXPECT_EQ(p.enc.last_report()->cumulative_lost, 5);
+}
+
+TEST(ControlSession, WrongKeyIsRefusedOnBothSides) {
+  Pair p(key_of(1), key_of(2));
+  p.pump();
+  EXPECT_EQ(p.enc.state(), SessionState::closed);
+  EXPECT_EQ(p.dec.state(), SessionState::closed);
+  ASSERT_TRUE(p.dec.close_error().has_value());
+  EXPECT_EQ(p.dec.close_error()->code, ErrorCode::auth_failed);
+  EXPECT_FALSE(p.dec.media_key().has_value());
+  EXPECT_FALSE(p.dec.params().has_value());  // nothing leaked before authentication
+}
+
+TEST(ControlSession, KeyOnOneSideOnlyIsRefused) {
+  Pair p(key_of(1), std::nullopt);
+  p.pump();
+  EXPECT_EQ(p.enc.state(), SessionState::closed);
+  EXPECT_EQ(p.dec.state(), SessionState::closed);
+  EXPECT_EQ(p.enc.close_error()->code, ErrorCode::auth_failed);
+}
+
+TEST(ControlSession, InsecureHandshakeWithoutKeys) {
+  Pair p(std::nullopt, std::nullopt);
+  p.pump();
+  EXPECT_EQ(p.dec.state(), SessionState::established);
+  EXPECT_FALSE(p.dec.media_key().has_value());
+}
+
+TEST(ControlSession, AnotherVersionIsRefusedWithAClearReason) {
+  auto enc = ControlSession::encoder(std::nullopt, random_session_nonce(), SessionParams{}, sample_calibration(), {});
+  Hello future;
+  future.version = 2;
+  auto r = enc.on_message(future, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::unsupported);
+  EXPECT_NE(r.error().message.find("version 2"), std::string::npos);
+  auto out = enc.take_outgoing();
+  ASSERT_FALSE(out.empty());
+  EXPECT_EQ(std::get<Bye>(out.back()).reason, ByeReason::unsupported_version);
+}
+
+TEST(ControlSession, MessagesOutOfOrderCloseTheSession) {
+  auto dec = ControlSession::decoder(key_of(1), random_session_nonce(), {});
+  auto r = dec.on_message(SessionParams{}, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(dec.state(), SessionState::closed);
+  // Params before the peer authenticated are refused too.
+  auto dec2 = ControlSession::decoder(key_of(1), random_session_nonce(), {});
+  Hello h;
+  h.capabilities = kCapAuthenticated;
+  ASSERT_TRUE(dec2.on_message(h, {}).ok());
+  EXPECT_FALSE(dec2.on_message(SessionParams{}, {}).ok());
+  EXPECT_FALSE(dec2.params().has_value());
+}
+
+TEST(ControlSession, TimeoutsOnTheSimulatedClock) {
+  SessionClock::time_point t{};
+  auto dec = ControlSession::decoder(std::nullopt, random_session_nonce(), t);
+  dec.on_tick(t + std::chrono::milliseconds(4900));
+  EXPECT_EQ(dec.state(), SessionState::handshaking);
+  dec.on_tick(t + std::chrono::milliseconds(5100));
+  EXPECT_EQ(dec.state(), SessionState::closed);
+  EXPECT_NE(dec.close_error()->message.find("handshake"), std::string::npos);
+
+  Pair p(std::nullopt, std::nullopt);
+  p.pump();
+  ASSERT_EQ(p.enc.state(), SessionState::established);
+  p.enc.on_tick(p.now + std::chrono::seconds(9));
+  EXPECT_EQ(p.enc.state(), SessionState::established);
+  p.enc.on_tick(p.now + std::chrono::seconds(11));
+  EXPECT_EQ(p.enc.state(), SessionState::closed);
+}
+
+}  // namespace
+}  // namespace mbasic::protocol
