@@ -69,3 +69,7 @@ foreach(target ${MBASIC_FUZZ_TARGETS})
 endforeach()
 add_executable(make_fuzz_corpus fuzz/make_corpus.cpp)
 target_link_libraries(make_fuzz_corpus PRIVATE mbasic::protocol mbasic_test_support mbasic_warnings)
+
+mbasic_add_test(transport_integration_test integration
+  integration/transport_test.cpp)
+target_link_libraries(transport_integration_test PRIVATE mbasic::transport mbasic_test_support)

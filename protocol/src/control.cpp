@@ -76,7 +76,8 @@ bool printable(const std::string& s) {
 struct BodyWriter {
   Writer& w;
   void operator()(const Hello& m) {
-    w.u16(m.version); w.u32(m.capabilities); w.u8(m.profile); w.bytes(m.nonce); w.str(m.software);
+    w.u16(m.version); w.u32(m.capabilities); w.u8(m.profile); w.bytes(m.nonce); w.u16(m.media_port);
+    w.str(m.software);
   }
   void operator()(const Auth& m) { w.bytes(m.mac); }
   void operator()(const SessionParams& m) {
@@ -117,6 +118,7 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
       m.profile = static_cast<std::uint8_t>(r.u8());
       const auto n = r.bytes(kSessionNonceBytes);
       if (!n.empty()) std::memcpy(m.nonce.data(), n.data(), n.size());
+      m.media_port = static_cast<std::uint16_t>(r.u16());
       m.software = r.str();
       if (!r.error() && !printable(m.software)) return rule_error(34, "hello: software name is not printable ASCII");
       out = std::move(m);

@@ -10,12 +10,14 @@ const char* role_name(ControlSession::Role r) {
 }  // namespace
 
 ControlSession::ControlSession(Role role, std::optional<Key> psk, SessionNonce nonce,
-                               SessionClock::time_point now, ControlTimeouts timeouts)
+                               SessionClock::time_point now, ControlTimeouts timeouts,
+                               std::uint16_t media_port)
     : role_(role), psk_(psk), nonce_(nonce), timeouts_(timeouts), started_(now),
       last_received_(now), last_report_sent_(now) {
   Hello hello;
   hello.capabilities = (psk_ ? kCapAuthenticated : 0) | kCapMulticast | kCapTexture;
   hello.nonce = nonce_;
+  hello.media_port = media_port;
   hello.software = std::string("mbasic-") + role_name(role) + " " + kVersion;
   outgoing_.push_back(hello);
   if (role_ == Role::encoder) encoder_nonce_ = nonce_;
@@ -24,15 +26,16 @@ ControlSession::ControlSession(Role role, std::optional<Key> psk, SessionNonce n
 ControlSession ControlSession::encoder(std::optional<Key> psk, SessionNonce nonce, SessionParams params,
                                        Calibration calibration, SessionClock::time_point now,
                                        ControlTimeouts timeouts) {
-  ControlSession s(Role::encoder, psk, nonce, now, timeouts);
+  ControlSession s(Role::encoder, psk, nonce, now, timeouts, 0);
   s.params_ = std::move(params);
   s.calibration_ = std::move(calibration);
   return s;
 }
 
 ControlSession ControlSession::decoder(std::optional<Key> psk, SessionNonce nonce,
-                                       SessionClock::time_point now, ControlTimeouts timeouts) {
-  return ControlSession(Role::decoder, psk, nonce, now, timeouts);
+                                       SessionClock::time_point now, ControlTimeouts timeouts,
+                                       std::uint16_t media_port) {
+  return ControlSession(Role::decoder, psk, nonce, now, timeouts, media_port);
 }
 
 Result<void> ControlSession::fail(ByeReason reason, ErrorCode code, std::string text) {
@@ -72,6 +75,7 @@ Result<void> ControlSession::on_hello(const Hello& m) {
                 psk_ ? "peer has no key but this side requires authentication"
                      : "peer requires authentication but this side has no key");
   peer_nonce_ = m.nonce;
+  peer_media_port_ = m.media_port;
   if (role_ == Role::decoder) encoder_nonce_ = m.nonce;
   if (psk_) outgoing_.push_back(Auth{auth_mac(*psk_, role_name(role_), m.nonce, nonce_)});
   else peer_authenticated_ = true;
@@ -142,6 +146,7 @@ Result<void> ControlSession::on_message(const ControlMessage& message, SessionCl
   }
   if (const auto* rr = std::get_if<ReceiverReport>(&message)) {
     peer_report_ = *rr;
+    ++reports_received_;
     return {};
   }
   return fail(ByeReason::protocol_error, ErrorCode::malformed_packet, "encoder got a message only an encoder sends");

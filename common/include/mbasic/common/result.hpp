@@ -3,6 +3,8 @@
 // flags). Programmer errors are assertions instead; see docs/conventions.md.
 
 #include <cassert>
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <utility>
 #include <variant>
@@ -45,16 +47,18 @@ class [[nodiscard]] Result {
   bool ok() const noexcept { return state_.index() == 0; }
   explicit operator bool() const noexcept { return ok(); }
 
+  // Taking the value of an error is a programmer error: it aborts with the error's message,
+  // in release builds too.
   const T& value() const& {
-    assert(ok() && "Result::value(): called on an error");
+    check();
     return std::get<0>(state_);
   }
   T& value() & {
-    assert(ok() && "Result::value(): called on an error");
+    check();
     return std::get<0>(state_);
   }
   T&& value() && {
-    assert(ok() && "Result::value(): called on an error");
+    check();
     return std::get<0>(std::move(state_));
   }
   const T& operator*() const& { return value(); }
@@ -68,6 +72,12 @@ class [[nodiscard]] Result {
   }
 
  private:
+  void check() const {
+    if (!ok()) [[unlikely]] {
+      std::fprintf(stderr, "Result::value(): called on an error: %s\n", std::get<1>(state_).message.c_str());
+      std::abort();
+    }
+  }
   std::variant<T, Error> state_;
 };
 

@@ -41,6 +41,7 @@ struct Hello {
   std::uint32_t capabilities = 0;
   std::uint8_t profile = 0;  // frame codec profile (0 = feature points)
   SessionNonce nonce{};      // the challenge for the peer, and key derivation input
+  std::uint16_t media_port = 0;  // decoder: its UDP port for a unicast stream (0: multicast)
   std::string software;      // at most 255 printable ASCII characters
 };
 

@@ -42,8 +42,10 @@ class ControlSession {
                                 Calibration calibration, SessionClock::time_point now,
                                 ControlTimeouts timeouts = {});
   // The decoder side.
+  // media_port: the UDP port this decoder receives a unicast stream on (0 for multicast).
   static ControlSession decoder(std::optional<Key> psk, SessionNonce nonce,
-                                SessionClock::time_point now, ControlTimeouts timeouts = {});
+                                SessionClock::time_point now, ControlTimeouts timeouts = {},
+                                std::uint16_t media_port = 0);
 
   // A message from the peer. An error ends the session (state closed, a Bye queued).
   Result<void> on_message(const ControlMessage& message, SessionClock::time_point now);
@@ -70,11 +72,14 @@ class ControlSession {
   const std::optional<Calibration>& calibration() const noexcept { return calibration_; }
   std::optional<Key> media_key() const;
   const std::optional<ReceiverReport>& last_report() const noexcept { return peer_report_; }
+  std::uint64_t reports_received() const noexcept { return reports_received_; }
   const SessionNonce& own_nonce() const noexcept { return nonce_; }
+  // Encoder: the decoder's unicast media port, from its Hello (0: none, multicast).
+  std::uint16_t peer_media_port() const noexcept { return peer_media_port_; }
 
  private:
   ControlSession(Role role, std::optional<Key> psk, SessionNonce nonce, SessionClock::time_point now,
-                 ControlTimeouts timeouts);
+                 ControlTimeouts timeouts, std::uint16_t media_port);
   Result<void> fail(ByeReason reason, ErrorCode code, std::string text);
   void maybe_establish();
   Result<void> on_hello(const Hello& m);
@@ -96,6 +101,8 @@ class ControlSession {
   std::optional<Error> close_error_;
   std::vector<ControlMessage> outgoing_;
   SessionNonce encoder_nonce_{};  // the encoder's nonce (own or peer's), for the media key
+  std::uint16_t peer_media_port_ = 0;
+  std::uint64_t reports_received_ = 0;
 };
 
 }  // namespace mbasic::protocol

@@ -1,0 +1,85 @@
+#pragma once
+// The TCP control channel on Boost.Asio: the encoder's server (many decoders at once) and
+// the decoder's client. Each connection runs a protocol::ControlSession (the pure state
+// machine) and only moves bytes and ticks its clock.
+
+#include <functional>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/steady_timer.hpp>
+
+#include "mbasic/protocol/control_session.hpp"
+#include "mbasic/transport/address.hpp"
+
+namespace mbasic::transport {
+
+class ControlConnection;
+
+class ControlServer {
+ public:
+  struct Config {
+    Endpoint listen;
+    std::optional<protocol::Key> psk;
+    protocol::SessionNonce nonce{};  // the encoder's session nonce (media key input)
+    protocol::SessionParams params;
+    protocol::Calibration calibration;
+    protocol::ControlTimeouts timeouts;
+  };
+  struct Callbacks {
+    // A decoder finished the handshake; media_to is its unicast destination, if it has one.
+    std::function<void(const Endpoint& peer, std::optional<Endpoint> media_to)> on_established;
+    std::function<void(const Endpoint& peer, std::optional<Endpoint> media_to, const Error& why)> on_closed;
+    std::function<void(const Endpoint& peer)> on_key_frame_request;
+    std::function<void(const Endpoint& peer, const protocol::ReceiverReport&)> on_report;
+  };
+
+  // Listens at once; a port in use is a clear error.
+  static Result<std::unique_ptr<ControlServer>> start(boost::asio::io_context& io, Config config,
+                                                      Callbacks callbacks);
+  ~ControlServer();
+  Endpoint local_endpoint() const;
+  std::size_t connection_count() const noexcept { return connections_.size(); }
+  // Says bye to every decoder and stops accepting.
+  void stop();
+
+ private:
+  ControlServer(boost::asio::io_context& io, Config config, Callbacks callbacks);
+  void accept_next();
+  friend class ControlConnection;
+  void forget(ControlConnection* c);
+  boost::asio::io_context& io_;
+  boost::asio::ip::tcp::acceptor acceptor_;
+  Config config_;
+  Callbacks callbacks_;
+  std::vector<std::shared_ptr<ControlConnection>> connections_;
+};
+
+class ControlClient {
+ public:
+  struct Callbacks {
+    std::function<void(const protocol::SessionParams&, const protocol::Calibration&,
+                        std::optional<protocol::Key> media_key)>
+        on_established;
+    std::function<void(const Error& why)> on_closed;
+  };
+  // Connects and handshakes in the background; the outcome arrives through callbacks.
+  static std::shared_ptr<ControlClient> connect(boost::asio::io_context& io, const Endpoint& server,
+                                                std::optional<protocol::Key> psk, std::uint16_t media_port,
+                                                protocol::ControlTimeouts timeouts, Callbacks callbacks);
+  ~ControlClient();
+  void request_key_frame();
+  void set_report(const protocol::ReceiverReport& report);
+  void close();
+  protocol::SessionState state() const;
+
+ private:
+  ControlClient() = default;
+  std::shared_ptr<ControlConnection> connection_;
+  Callbacks callbacks_;
+};
+
+}  // namespace mbasic::transport

@@ -1,0 +1,61 @@
+#pragma once
+// UDP for the parameter stream, on Boost.Asio: a sender to one or more unicast destinations
+// or a multicast group (IPv4 or IPv6), and a receiver bound to a port or joined to a group.
+// It moves datagrams only; sealing and decoding are protocol/'s.
+
+#include <array>
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <span>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/udp.hpp>
+
+#include "mbasic/common/result.hpp"
+#include "mbasic/transport/address.hpp"
+
+namespace mbasic::transport {
+
+class MediaSender {
+ public:
+  // Opens a socket for the address family of `family_of`; multicast_hops applies to groups.
+  static Result<MediaSender> open(boost::asio::io_context& io, const Endpoint& family_of,
+                                  int multicast_hops = 1);
+  void add_destination(const Endpoint& to);
+  void remove_destination(const Endpoint& to);
+  std::size_t destination_count() const noexcept { return destinations_.size(); }
+  // Sends one datagram to every destination; counts what the kernel refused.
+  Result<void> send(std::span<const std::uint8_t> datagram);
+  std::uint64_t send_errors() const noexcept { return send_errors_; }
+
+ private:
+  explicit MediaSender(boost::asio::ip::udp::socket s) : socket_(std::move(s)) {}
+  boost::asio::ip::udp::socket socket_;
+  std::vector<boost::asio::ip::udp::endpoint> destinations_;
+  std::uint64_t send_errors_ = 0;
+};
+
+class MediaReceiver {
+ public:
+  using Handler = std::function<void(std::span<const std::uint8_t> datagram, const Endpoint& from)>;
+  // Binds to `at`: a unicast address (or 0.0.0.0 / ::) and port, or a multicast group and
+  // port (then joins the group on the default interface). A port in use is a clear error.
+  static Result<std::unique_ptr<MediaReceiver>> open(boost::asio::io_context& io, const Endpoint& at);
+  // Delivers datagrams to handler until stop(). A datagram over the 1200-byte limit is
+  // handed on as its first 1201 bytes, enough for the RTP parser to refuse it by size.
+  void start(Handler handler);
+  void stop();
+  Endpoint local_endpoint() const;
+
+ private:
+  explicit MediaReceiver(boost::asio::ip::udp::socket s) : socket_(std::move(s)) {}
+  void receive_next();
+  boost::asio::ip::udp::socket socket_;
+  boost::asio::ip::udp::endpoint from_;
+  std::array<std::uint8_t, 2048> buffer_{};
+  Handler handler_;
+};
+
+}  // namespace mbasic::transport
