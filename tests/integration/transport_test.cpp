@@ -208,6 +208,32 @@ TEST(TransportIntegration, ClearErrorsForPortsInUseAndAMissingEncoder) {
   EXPECT_NE(why->message.find("cannot connect"), std::string::npos) << why->message;
 }
 
+TEST(TransportIntegration, OneMulticastStreamReachesSeveralDecoders) {
+  asio::io_context io;
+  MulticastInterface lo;
+  lo.v4_address = asio::ip::make_address_v4("127.0.0.1");
+  // A port from the kernel: bind a throwaway socket to learn a free one.
+  auto probe = MediaReceiver::open(io, parse_endpoint("127.0.0.1:0", true).value());
+  ASSERT_TRUE(probe.ok());
+  const std::uint16_t port = (*probe)->local_endpoint().port;
+  (*probe)->stop();
+  const Endpoint group = parse_endpoint("239.255.77.1:" + std::to_string(port)).value();
+  std::array<int, 3> got{};
+  std::vector<std::unique_ptr<MediaReceiver>> receivers;
+  for (int i = 0; i < 3; ++i) {
+    auto r = MediaReceiver::open(io, group, lo);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    (*r)->start([&got, i](std::span<const std::uint8_t> d, const Endpoint&) { got[i] += d.size() == 5; });
+    receivers.push_back(std::move(*r));
+  }
+  auto sender = MediaSender::open(io, group, 1, lo);
+  ASSERT_TRUE(sender.ok()) << sender.error().message;
+  sender->add_destination(group);
+  const std::uint8_t datagram[5] = {1, 2, 3, 4, 5};
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE(sender->send(datagram).ok());
+  ASSERT_TRUE(run_until(io, [&] { return got[0] == 10 && got[1] == 10 && got[2] == 10; }));
+}
+
 TEST(TransportAddresses, ParseAndPolicy) {
   EXPECT_TRUE(parse_endpoint("127.0.0.1:5004").ok());
   EXPECT_TRUE(parse_endpoint("[::1]:5004").ok());

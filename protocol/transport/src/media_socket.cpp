@@ -14,13 +14,20 @@ udp::endpoint to_asio(const Endpoint& e) { return udp::endpoint(e.address, e.por
 Endpoint from_asio(const udp::endpoint& e) { return Endpoint{e.address(), e.port()}; }
 }  // namespace
 
-Result<MediaSender> MediaSender::open(asio::io_context& io, const Endpoint& family_of, int hops) {
+Result<MediaSender> MediaSender::open(asio::io_context& io, const Endpoint& family_of, int hops,
+                                      MulticastInterface interface) {
   boost::system::error_code ec;
   udp::socket s(io);
   s.open(family_of.address.is_v6() ? udp::v6() : udp::v4(), ec);
   if (ec) return make_error(ErrorCode::unavailable, "UDP socket: " + ec.message());
   s.set_option(asio::ip::multicast::hops(hops), ec);
   s.set_option(asio::ip::multicast::enable_loopback(true), ec);
+  if (family_of.address.is_v6()) {
+    if (interface.v6_index) s.set_option(asio::ip::multicast::outbound_interface(interface.v6_index), ec);
+  } else if (!interface.v4_address.is_unspecified()) {
+    s.set_option(asio::ip::multicast::outbound_interface(interface.v4_address), ec);
+  }
+  if (ec) return make_error(ErrorCode::unavailable, "multicast interface: " + ec.message());
   return MediaSender(std::move(s));
 }
 
@@ -50,7 +57,8 @@ Result<void> MediaSender::send(std::span<const std::uint8_t> datagram) {
   return {};
 }
 
-Result<std::unique_ptr<MediaReceiver>> MediaReceiver::open(asio::io_context& io, const Endpoint& at) {
+Result<std::unique_ptr<MediaReceiver>> MediaReceiver::open(asio::io_context& io, const Endpoint& at,
+                                                           MulticastInterface interface) {
   boost::system::error_code ec;
   udp::socket s(io);
   const bool v6 = at.address.is_v6();
@@ -66,7 +74,8 @@ Result<std::unique_ptr<MediaReceiver>> MediaReceiver::open(asio::io_context& io,
     return make_error(ec == asio::error::address_in_use ? ErrorCode::unavailable : ErrorCode::io_error,
                       "cannot receive on " + at.to_string() + ": " + ec.message());
   if (at.address.is_multicast()) {
-    s.set_option(asio::ip::multicast::join_group(at.address), ec);
+    if (v6) s.set_option(asio::ip::multicast::join_group(at.address.to_v6(), interface.v6_index), ec);
+    else s.set_option(asio::ip::multicast::join_group(at.address.to_v4(), interface.v4_address), ec);
     if (ec) return make_error(ErrorCode::unavailable, "cannot join multicast group " + at.to_string() + ": " + ec.message());
   }
   return std::unique_ptr<MediaReceiver>(new MediaReceiver(std::move(s)));

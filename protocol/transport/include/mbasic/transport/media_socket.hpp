@@ -18,11 +18,18 @@
 
 namespace mbasic::transport {
 
+// Which interface multicast goes out of and is joined on: for IPv4 an interface address
+// (0.0.0.0: the kernel's choice), for IPv6 an interface index (0: the kernel's choice).
+struct MulticastInterface {
+  boost::asio::ip::address_v4 v4_address = boost::asio::ip::address_v4::any();
+  unsigned v6_index = 0;
+};
+
 class MediaSender {
  public:
   // Opens a socket for the address family of `family_of`; multicast_hops applies to groups.
   static Result<MediaSender> open(boost::asio::io_context& io, const Endpoint& family_of,
-                                  int multicast_hops = 1);
+                                  int multicast_hops = 1, MulticastInterface interface = {});
   void add_destination(const Endpoint& to);
   void remove_destination(const Endpoint& to);
   std::size_t destination_count() const noexcept { return destinations_.size(); }
@@ -42,7 +49,8 @@ class MediaReceiver {
   using Handler = std::function<void(std::span<const std::uint8_t> datagram, const Endpoint& from)>;
   // Binds to `at`: a unicast address (or 0.0.0.0 / ::) and port, or a multicast group and
   // port (then joins the group on the default interface). A port in use is a clear error.
-  static Result<std::unique_ptr<MediaReceiver>> open(boost::asio::io_context& io, const Endpoint& at);
+  static Result<std::unique_ptr<MediaReceiver>> open(boost::asio::io_context& io, const Endpoint& at,
+                                                     MulticastInterface interface = {});
   // Delivers datagrams to handler until stop(). A datagram over the 1200-byte limit is
   // handed on as its first 1201 bytes, enough for the RTP parser to refuse it by size.
   void start(Handler handler);
