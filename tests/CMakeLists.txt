@@ -73,3 +73,8 @@ target_link_libraries(make_fuzz_corpus PRIVATE mbasic::protocol mbasic_test_supp
 mbasic_add_test(transport_integration_test integration
   integration/transport_test.cpp)
 target_link_libraries(transport_integration_test PRIVATE mbasic::transport mbasic_test_support)
+
+mbasic_add_test(dissector_integration_test integration
+  integration/dissector_test.cpp)
+target_link_libraries(dissector_integration_test PRIVATE mbasic::transport mbasic_test_support)
+target_compile_definitions(dissector_integration_test PRIVATE MBASIC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
