@@ -78,3 +78,8 @@ mbasic_add_test(dissector_integration_test integration
   integration/dissector_test.cpp)
 target_link_libraries(dissector_integration_test PRIVATE mbasic::transport mbasic_test_support)
 target_compile_definitions(dissector_integration_test PRIVATE MBASIC_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+add_executable(codec_microbench bench/codec_microbench.cpp)
+target_link_libraries(codec_microbench PRIVATE mbasic::protocol mbasic_test_support benchmark::benchmark mbasic_warnings)
+add_test(NAME codec_microbench COMMAND codec_microbench --benchmark_min_time=0.05)
+set_tests_properties(codec_microbench PROPERTIES LABELS bench)

@@ -69,12 +69,6 @@ std::string_view to_string(PointGroup group) noexcept {
   return "unknown";
 }
 
-void FeaturePointSet::set(FeaturePointId id, Vec2 p, float conf) noexcept {
-  position[index(id)] = p;
-  confidence[index(id)] = conf;
-  valid_mask |= 1u << index(id);
-}
-
 void FeaturePointSet::clear(FeaturePointId id) noexcept {
   position[index(id)] = Vec2(0.0);
   confidence[index(id)] = 0.0f;

@@ -6,14 +6,12 @@ namespace mbasic::protocol {
 
 void BitWriter::put(std::uint32_t value, unsigned bits) {
   assert(bits <= 32 && "BitWriter::put(): at most 32 bits");
-  for (unsigned i = bits; i-- > 0;) {
-    if ((bits_ & 7) == 0) buf_.push_back(0);
-    if ((value >> i) & 1u) buf_.back() |= static_cast<std::uint8_t>(0x80u >> (bits_ & 7));
-    ++bits_;
-  }
+  for (unsigned i = bits; i-- > 0;) put_bit((value >> i) & 1u);
 }
 
-void BitWriter::align() { bits_ = (bits_ + 7) & ~std::size_t{7}; }
+void BitWriter::align() {
+  while (bits_ & 7) put_bit(0);
+}
 
 std::uint32_t BitReader::get(unsigned bits) noexcept {
   assert(bits <= 32 && "BitReader::get(): at most 32 bits");

@@ -44,15 +44,22 @@ constexpr std::array<std::uint8_t, kFeaturePointCount> kCodingOrder = [] {
   return order;
 }();
 
-std::size_t context_class(std::size_t point) {
-  const auto& row = feature_point_table()[point];
-  if (row.rigid) return 0;
-  switch (row.group) {
-    case PointGroup::brows: return 1;
-    case PointGroup::lids: return 2;
-    case PointGroup::mouth: return 3;
-    default: return 4;
-  }
+// Context class of each point: 0 rigid (eye corners, nostrils), 1 brows, 2 lids, 3 mouth,
+// 4 chin (the grouping of common/feature_points.hpp, written out for the hot loop).
+constexpr std::array<std::uint8_t, kFeaturePointCount> kContextClass = {
+    1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2, 2, 0, 0, 3, 3, 3, 3, 3, 3, 4};
+
+// 65536 / (n + 1), rounded: the shrunk mean divides by a multiply (a frame has at most 23
+// points). Integer, so both sides compute the same prediction.
+constexpr std::array<std::int64_t, kFeaturePointCount + 1> kShrinkReciprocal = [] {
+  std::array<std::int64_t, kFeaturePointCount + 1> r{};
+  for (std::size_t n = 0; n <= kFeaturePointCount; ++n) r[n] = (65536 + (n + 1) / 2) / (n + 1);
+  return r;
+}();
+
+// Quantizes a coordinate (|x / q| well inside int32), rounding half away from zero.
+std::int32_t quantize(double x_over_q) {
+  return x_over_q >= 0 ? static_cast<std::int32_t>(x_over_q + 0.5) : -static_cast<std::int32_t>(-x_over_q + 0.5);
 }
 
 std::int64_t round_q8(std::int64_t v_q8) { return (v_q8 + 128) >> 8; }  // arithmetic shift
@@ -128,7 +135,7 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint32_t new_mask,
   std::uint32_t coded_mask = 0;
   for (std::uint8_t point : kCodingOrder) {
     if (!((new_mask >> point) & 1u)) continue;
-    const std::size_t cls = context_class(point);
+    const std::size_t cls = kContextClass[point];
     for (int a = 0; a < 2; ++a) {
       const std::size_t k = 2 * point + a;
       PointPredictor& p = s.predictor[k];
@@ -137,7 +144,7 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint32_t new_mask,
         const std::int64_t pred_q8 = p.position_q8 + p.velocity_q8;
         // Common motion: the shrunk mean innovation of the points already coded in this
         // frame, averaged with the partner point's innovation when the partner is coded.
-        std::int64_t offset_q8 = innovation_sum[a] / (coded_count + 1);
+        std::int64_t offset_q8 = (innovation_sum[a] * kShrinkReciprocal[coded_count]) >> 16;
         const std::uint8_t partner = kPartner[point];
         if ((coded_mask >> partner) & 1u) offset_q8 = (offset_q8 + innovation[2 * partner + a]) / 2;
         const std::int64_t pred = round_q8(pred_q8 + offset_q8);
@@ -281,8 +288,8 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
       return make_error(ErrorCode::invalid_argument,
                         "codec: point " + std::string(feature_point_table()[i].name) +
                             " outside the coordinate limit");
-    values[2 * i] = static_cast<std::int32_t>(std::lround(p.x / q));
-    values[2 * i + 1] = static_cast<std::int32_t>(std::lround(p.y / q));
+    values[2 * i] = quantize(p.x / q);
+    values[2 * i + 1] = quantize(p.y / q);
   }
 
   const auto interval_ticks = static_cast<std::uint32_t>(settings_.key_interval_s * kRtpClockHz);
@@ -292,7 +299,6 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   CodecState next = state_;
   next.frame_number = static_cast<std::uint8_t>(state_.synced ? state_.frame_number + 1 : 0);
   BitWriter w;
-  w.reserve_bytes(128);
   w.put(kCodecVersion, 2);
   w.put(static_cast<unsigned>(Profile::feature_points), 2);
   if (key) {
@@ -351,6 +357,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   next.mask = mask;
 
   EncodedFrame out;
+  if (w.overflowed()) return make_error(ErrorCode::invalid_argument, "codec: frame exceeds the payload limit");
   out.bytes = w.take();
   if (out.bytes.size() > settings_.limits.max_payload_bytes)
     return make_error(ErrorCode::invalid_argument, "codec: frame exceeds the payload limit");

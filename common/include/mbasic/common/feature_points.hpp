@@ -59,7 +59,11 @@ struct FeaturePointSet {
 
   bool valid(FeaturePointId id) const noexcept { return (valid_mask >> index(id)) & 1u; }
   const Vec2& at(FeaturePointId id) const noexcept { return position[index(id)]; }
-  void set(FeaturePointId id, Vec2 p, float conf = 1.0f) noexcept;
+  void set(FeaturePointId id, Vec2 p, float conf = 1.0f) noexcept {
+    position[index(id)] = p;
+    confidence[index(id)] = conf;
+    valid_mask |= 1u << index(id);
+  }
   void clear(FeaturePointId id) noexcept;
   // All 22 core points valid (the chin may be missing).
   bool core_complete() const noexcept;

@@ -64,4 +64,102 @@ class ArithmeticDecoder {
   std::size_t pending_ = 0;  // mirrors the encoder's count of undecided bits
 };
 
+// Hot paths, inline: a frame makes a few hundred binary decisions on each side.
+namespace arithmetic_detail {
+inline constexpr std::uint32_t kHalf = 0x80000000u;
+inline constexpr std::uint32_t kQuarter = 0x40000000u;
+inline constexpr std::uint32_t kThreeQuarters = 0xC0000000u;
+
+// The split point: [low, split] codes 0, [split + 1, high] codes 1. Both sides compute it
+// identically in 64-bit integer arithmetic.
+inline std::uint32_t split_point(std::uint32_t low, std::uint32_t high, std::uint32_t p0) {
+  const std::uint64_t range = std::uint64_t{high} - low + 1;
+  return low + static_cast<std::uint32_t>((range * p0) >> 12) - 1;
+}
+}  // namespace arithmetic_detail
+
+inline void ArithmeticEncoder::emit(unsigned bit) {
+  out_.put_bit(bit);
+  for (; pending_ > 0; --pending_) out_.put_bit(!bit);
+}
+
+inline void ArithmeticEncoder::encode_with(unsigned bit, std::uint32_t p0) {
+  const std::uint32_t split = arithmetic_detail::split_point(low_, high_, p0);
+  if (bit) low_ = split + 1;
+  else high_ = split;
+  for (;;) {
+    if (high_ < arithmetic_detail::kHalf) {
+      emit(0);
+    } else if (low_ >= arithmetic_detail::kHalf) {
+      emit(1);
+      low_ -= arithmetic_detail::kHalf;
+      high_ -= arithmetic_detail::kHalf;
+    } else if (low_ >= arithmetic_detail::kQuarter && high_ < arithmetic_detail::kThreeQuarters) {
+      ++pending_;
+      low_ -= arithmetic_detail::kQuarter;
+      high_ -= arithmetic_detail::kQuarter;
+    } else {
+      break;
+    }
+    low_ <<= 1;
+    high_ = (high_ << 1) | 1u;
+  }
+}
+
+inline void ArithmeticEncoder::encode(unsigned bit, BitContext& ctx) {
+  encode_with(bit, ctx.p0);
+  ctx.update(bit);
+}
+
+inline void ArithmeticEncoder::encode_bypass(unsigned bit) { encode_with(bit, 2048); }
+
+inline void ArithmeticEncoder::finish() {
+  // After renormalisation low < 1/2 <= high and the interval is wider than a quarter, so
+  // "01" (then zero padding) or "10" lies inside it.
+  ++pending_;
+  emit(low_ < arithmetic_detail::kQuarter ? 0 : 1);
+}
+
+inline ArithmeticDecoder::ArithmeticDecoder(BitReader& in) noexcept
+    : in_(in), start_bit_(in.bit_position()) {
+  for (int i = 0; i < 32; ++i) code_ = (code_ << 1) | in_.get_bit_or_zero();
+}
+
+inline unsigned ArithmeticDecoder::decode_with(std::uint32_t p0) noexcept {
+  const std::uint32_t split = arithmetic_detail::split_point(low_, high_, p0);
+  const unsigned bit = code_ > split ? 1u : 0u;
+  if (bit) low_ = split + 1;
+  else high_ = split;
+  for (;;) {
+    if (high_ < arithmetic_detail::kHalf) {
+      pending_ = 0;
+    } else if (low_ >= arithmetic_detail::kHalf) {
+      low_ -= arithmetic_detail::kHalf;
+      high_ -= arithmetic_detail::kHalf;
+      code_ -= arithmetic_detail::kHalf;
+      pending_ = 0;
+    } else if (low_ >= arithmetic_detail::kQuarter && high_ < arithmetic_detail::kThreeQuarters) {
+      low_ -= arithmetic_detail::kQuarter;
+      high_ -= arithmetic_detail::kQuarter;
+      code_ -= arithmetic_detail::kQuarter;
+      ++pending_;
+    } else {
+      break;
+    }
+    low_ <<= 1;
+    high_ = (high_ << 1) | 1u;
+    code_ = (code_ << 1) | in_.get_bit_or_zero();
+    ++shifts_;
+  }
+  return bit;
+}
+
+inline unsigned ArithmeticDecoder::decode(BitContext& ctx) noexcept {
+  const unsigned bit = decode_with(ctx.p0);
+  ctx.update(bit);
+  return bit;
+}
+
+inline unsigned ArithmeticDecoder::decode_bypass() noexcept { return decode_with(2048); }
+
 }  // namespace mbasic::protocol

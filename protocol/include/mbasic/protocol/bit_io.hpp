@@ -3,6 +3,7 @@
 // past the end returns zeros and sets a sticky error that the caller checks once, after
 // parsing a whole structure (the dav1d getbits pattern).
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -10,26 +11,37 @@
 
 namespace mbasic::protocol {
 
+// Writes into a fixed buffer of kCapacity bytes (no allocation per bit: the arithmetic coder
+// emits bit by bit on the hot path). Writing past the capacity sets overflowed() and drops
+// the bits; the frame encoder checks it.
 class BitWriter {
  public:
+  static constexpr std::size_t kCapacity = 2048;
+
   // Appends the low `bits` bits of value (bits in 0..32), most significant first.
   void put(std::uint32_t value, unsigned bits);
   void put_bit(unsigned bit) {
-    if ((bits_ & 7) == 0) buf_.push_back(0);
-    if (bit) buf_.back() |= static_cast<std::uint8_t>(0x80u >> (bits_ & 7));
+    const std::size_t byte = bits_ >> 3;
+    if (byte >= kCapacity) {
+      overflowed_ = true;
+      return;
+    }
+    if ((bits_ & 7) == 0) buf_[byte] = 0;
+    buf_[byte] = static_cast<std::uint8_t>(buf_[byte] | ((bit & 1u) << (7 - (bits_ & 7))));
     ++bits_;
   }
-  void reserve_bytes(std::size_t n) { buf_.reserve(n); }
   // Pads with zero bits to the next byte boundary.
   void align();
   std::size_t bit_count() const noexcept { return bits_; }
+  bool overflowed() const noexcept { return overflowed_; }
   // The bytes so far; the last byte is zero-padded.
-  const std::vector<std::uint8_t>& bytes() const noexcept { return buf_; }
-  std::vector<std::uint8_t> take() { return std::move(buf_); }
+  std::span<const std::uint8_t> bytes() const noexcept { return {buf_.data(), (bits_ + 7) >> 3}; }
+  std::vector<std::uint8_t> take() const { return {buf_.begin(), buf_.begin() + static_cast<std::ptrdiff_t>((bits_ + 7) >> 3)}; }
 
  private:
-  std::vector<std::uint8_t> buf_;
+  std::array<std::uint8_t, kCapacity> buf_;
   std::size_t bits_ = 0;
+  bool overflowed_ = false;
 };
 
 class BitReader {
