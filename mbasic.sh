@@ -95,9 +95,16 @@ run_fuzzers() {
 run_demo() {
   configure_and_build build
   mkdir -p out/demo
-  log "demo: the end-to-end demo arrives with the daemons; running what exists"
+  log "demo: the end-to-end demo (daemons, synthetic camera, video) is not built yet;"
+  log "demo: running what exists: the parameter codec on the reference talking-head stream"
   build/bin/mbasic-encoder --version
   build/bin/mbasic-decoder --version
+  build/bin/mbasic-bench protocol --json > out/demo/protocol.json
+  log "demo: wrote out/demo/protocol.json"
+  # A one-line summary without extra tools: the default row's figures.
+  sed -n '/"default"/,/}/p' out/demo/protocol.json | grep -E '"(payload_kbps|wire_kbps|max_err_px)"' \
+    | tr -d ' ,' | sed 's/^/[mbasic] demo: 0.25 px, 1 s key interval: /' >&2
+  grep -E '"codec_us_per_frame"' out/demo/protocol.json | tr -d ' ,' | sed 's/^/[mbasic] demo: /' >&2
 }
 
 cmd=${1:-}

@@ -12,8 +12,9 @@ add_library(mbasic::common ALIAS mbasic_common)
 target_include_directories(mbasic_common PUBLIC
   ${CMAKE_CURRENT_SOURCE_DIR}/include
   ${CMAKE_CURRENT_BINARY_DIR}/include)
+find_package(CLI11 REQUIRED)
 target_link_libraries(mbasic_common
-  PUBLIC glm::glm nlohmann_json::nlohmann_json
+  PUBLIC glm::glm nlohmann_json::nlohmann_json CLI11::CLI11
   PRIVATE mbasic_warnings)
 # GLM: radians everywhere, and glm::dmat3 etc. without the experimental extensions.
 target_compile_definitions(mbasic_common PUBLIC GLM_FORCE_RADIANS GLM_FORCE_SILENT_WARNINGS)

@@ -1,11 +1,10 @@
 # decoder: pose and muscle solvers, the head model, the renderer, and the mbasic-decoder daemon.
-find_package(CLI11 REQUIRED)
 add_library(mbasic_decoder
   src/command_line.cpp)
 add_library(mbasic::decoder ALIAS mbasic_decoder)
 target_include_directories(mbasic_decoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mbasic_decoder PUBLIC mbasic::common mbasic::protocol
-                      PRIVATE CLI11::CLI11 mbasic_warnings)
+                      PRIVATE mbasic_warnings)
 
 add_executable(mbasic-decoder main.cpp)
 target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder mbasic_warnings)

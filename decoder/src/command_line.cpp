@@ -1,32 +1,18 @@
 #include "mbasic/decoder/command_line.hpp"
 
-#include <algorithm>
-
-#include <CLI/CLI.hpp>
-
-#include "mbasic/common/version.hpp"
+#include "mbasic/common/command_line.hpp"
 
 namespace mbasic::decoder {
 
 Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& args) {
   CommandLineOutcome out;
   CLI::App app{"mbasic-decoder: feature points in, a synthesized face out", "mbasic-decoder"};
-  app.set_version_flag("--version", std::string("mbasic-decoder ") + kVersion);
+  add_common_options(app, "mbasic-decoder", out.options.log_level);
   app.add_option("--listen", out.options.listen, "UDP address:port to receive the stream on");
-  app.add_option("--log-level", out.options.log_level, "trace|debug|info|warn|error")
-      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
-  std::vector<std::string> reversed(args.rbegin(), args.rend());  // CLI11 wants them reversed
-  try {
-    app.parse(reversed);
-  } catch (const CLI::CallForHelp&) {
-    out.exit_now = true;
-    out.text = app.help();
-  } catch (const CLI::CallForVersion&) {
-    out.exit_now = true;
-    out.text = app.version() + "\n";
-  } catch (const CLI::ParseError& e) {
-    return make_error(ErrorCode::parse_error, std::string("mbasic-decoder: ") + e.what());
-  }
+  auto parsed = mbasic::parse_command_line(app, "mbasic-decoder", args);
+  if (!parsed) return parsed.error();
+  out.exit_now = parsed->exit_now;
+  out.text = parsed->text;
   return out;
 }
 

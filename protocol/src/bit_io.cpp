@@ -4,15 +4,6 @@
 
 namespace mbasic::protocol {
 
-void BitWriter::put(std::uint32_t value, unsigned bits) {
-  assert(bits <= 32 && "BitWriter::put(): at most 32 bits");
-  for (unsigned i = bits; i-- > 0;) put_bit((value >> i) & 1u);
-}
-
-void BitWriter::align() {
-  while (bits_ & 7) put_bit(0);
-}
-
 std::uint32_t BitReader::get(unsigned bits) noexcept {
   assert(bits <= 32 && "BitReader::get(): at most 32 bits");
   if (error_ || pos_ + bits > data_.size() * 8) {

@@ -96,6 +96,18 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
   const double bits = std::log2(ts.jitter_px / 0.25 * std::sqrt(2 * kPi * std::exp(1.0)));
   out["jitter_floor_kbps_at_0_25px"] = coords * bits * ts.fps / 1000.0;
 
+  // Where the bits go: the same stream at the default settings with less jitter (0 is the
+  // smooth track itself).
+  nlohmann::json sweep = nlohmann::json::array();
+  for (double jitter : {0.0, 0.1, 0.2, 0.3}) {
+    testing::TrackSettings js = ts;
+    js.jitter_px = jitter;
+    auto r = run(testing::make_face_tracks(js), ts.seconds, 0.25, 1.0);
+    if (!r) return r.error();
+    sweep.push_back({{"jitter_px", jitter}, {"payload_kbps", r->payload_kbps}, {"max_err_px", r->max_err_px}});
+  }
+  out["jitter_sweep"] = sweep;
+
   // Speed: encode + decode of the whole stream at the default settings, best of 5.
   double best_us = 1e30;
   for (int rep = 0; rep < 5; ++rep) {

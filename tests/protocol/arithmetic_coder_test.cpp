@@ -47,3 +47,77 @@ TEST(ArithmeticCoder, SkewedInputCompresses) {
 
 }  // namespace
 }  // namespace mbasic::protocol
+
+namespace mbasic::protocol {
+namespace {
+
+// The textbook bit-by-bit renormalisation (Witten, Neal and Cleary), kept as the reference
+// for the batched fast path in arithmetic_coder.hpp: both must write identical bits.
+class ReferenceEncoder {
+ public:
+  explicit ReferenceEncoder(std::vector<unsigned>& out) : out_(out) {}
+  void encode(unsigned bit, std::uint32_t p0) {
+    const std::uint64_t range = std::uint64_t{high_} - low_ + 1;
+    const std::uint32_t split = low_ + static_cast<std::uint32_t>((range * p0) >> 12) - 1;
+    if (bit) low_ = split + 1;
+    else high_ = split;
+    for (;;) {
+      if (high_ < 0x80000000u) {
+        emit(0);
+      } else if (low_ >= 0x80000000u) {
+        emit(1);
+        low_ -= 0x80000000u;
+        high_ -= 0x80000000u;
+      } else if (low_ >= 0x40000000u && high_ < 0xC0000000u) {
+        ++pending_;
+        low_ -= 0x40000000u;
+        high_ -= 0x40000000u;
+      } else {
+        break;
+      }
+      low_ <<= 1;
+      high_ = (high_ << 1) | 1u;
+    }
+  }
+  void finish() {
+    ++pending_;
+    emit(low_ < 0x40000000u ? 0 : 1);
+  }
+
+ private:
+  void emit(unsigned b) {
+    out_.push_back(b);
+    for (; pending_ > 0; --pending_) out_.push_back(!b);
+  }
+  std::vector<unsigned>& out_;
+  std::uint32_t low_ = 0, high_ = 0xFFFFFFFFu, pending_ = 0;
+};
+
+TEST(ArithmeticCoder, FastPathWritesExactlyTheReferenceBits) {
+  for (unsigned seed = 1; seed <= 200; ++seed) {
+    std::mt19937 rng(seed);
+    BitWriter w;
+    ArithmeticEncoder fast(w);
+    std::vector<unsigned> reference_bits;
+    ReferenceEncoder reference(reference_bits);
+    BitContext ctx;
+    const int n = 1 + static_cast<int>(rng() % 2000);
+    // Skewed, balanced and extreme probabilities, so long pending runs occur too.
+    const unsigned skew = rng() % 3;
+    for (int i = 0; i < n; ++i) {
+      const unsigned bit = skew == 0 ? (rng() % 64 == 0) : skew == 1 ? (rng() & 1) : (rng() % 1000 != 0);
+      const std::uint32_t p0 = ctx.p0;
+      fast.encode(bit, ctx);
+      reference.encode(bit, p0);
+    }
+    fast.finish();
+    reference.finish();
+    ASSERT_EQ(w.bit_count(), reference_bits.size()) << "seed " << seed;
+    BitReader r(w.bytes());
+    for (std::size_t i = 0; i < reference_bits.size(); ++i)
+      ASSERT_EQ(r.get(1), reference_bits[i]) << "seed " << seed << " bit " << i;
+  }
+}
+
+}  // namespace
+}  // namespace mbasic::protocol

@@ -309,3 +309,60 @@ TEST(FrameCodecRules, TruncatedPredictedFramesOfAWholeStreamAreRefused) {
 
 }  // namespace
 }  // namespace mbasic::protocol
+
+namespace mbasic::protocol {
+namespace {
+
+// A key frame written field by field, to break one rule at a time.
+std::vector<std::uint8_t> crafted_key(unsigned q64, std::uint32_t origin_x, unsigned wx) {
+  BitWriter w;
+  w.put(1, 2);  // version
+  w.put(0, 2);  // profile
+  w.put(0, 2);  // key
+  w.put(1, 1);  // mask present
+  w.put(0, 1);  // reserved
+  w.put(0, 8);  // frame number
+  w.put(0, 32);
+  w.put(q64, 8);
+  w.put(1, 23);  // one point: brow_r_outer
+  w.put(origin_x & 0xFFFFFF, 24);
+  w.put(0, 24);
+  w.put(wx, 5);
+  w.put(0, 5);
+  w.put(0, wx > 24 ? 0 : wx);
+  w.align();
+  return w.take();
+}
+
+TEST(FrameCodecRules, CraftedKeyFramesBreakingR7AndR8) {
+  FrameDecoder dec;
+  EXPECT_TRUE(dec.decode(crafted_key(16, 1000, 3)).ok());  // the well-formed twin
+  const auto hash = dec.state_hash();
+  auto r = dec.decode(crafted_key(255, 0x7FFFFF, 3));  // 8388607 quanta of 3.98 px
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 7) << r.error().message;
+  r = dec.decode(crafted_key(16, 1000, 31));
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 8) << r.error().message;
+  EXPECT_EQ(dec.state_hash(), hash);
+}
+
+TEST(FrameCodecRules, EndlessEscapePrefixBreaksR10) {
+  // A synced decoder, then a predicted frame whose body is all ones: the timestamp's
+  // escape prefix never ends.
+  auto enc = FrameEncoder::create({}).value();
+  FrameDecoder dec;
+  Frame f;
+  f.points.set(FeaturePointId::eye_r_outer, Vec2(100, 100));
+  ASSERT_TRUE(dec.decode(enc.encode(f).value().bytes).ok());
+  const auto hash = dec.state_hash();
+  std::vector<std::uint8_t> bad = {0x44, 0x01};  // version 1, predicted, frame 1
+  bad.resize(40, 0xFF);
+  auto r = dec.decode(bad);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 10) << r.error().message;
+  EXPECT_EQ(dec.state_hash(), hash);
+}
+
+}  // namespace
+}  // namespace mbasic::protocol

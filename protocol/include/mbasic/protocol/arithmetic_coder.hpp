@@ -8,6 +8,7 @@
 // header fields, and its decoder knows from its own state exactly how many bits the encoder
 // wrote, so a truncated or overlong packet is detected exactly.
 
+#include <bit>
 #include <cstdint>
 
 #include "mbasic/protocol/bit_io.hpp"
@@ -57,7 +58,26 @@ class ArithmeticDecoder {
 
  private:
   unsigned decode_with(std::uint32_t p0) noexcept;
+  // The next n (0..31) bits past the end are zeros; a 64-bit window refilled by bytes.
+  std::uint32_t take_bits(unsigned n) noexcept {
+    const auto v = static_cast<std::uint32_t>((window_ >> 1) >> (63 - n));  // n = 0 gives 0
+    window_ <<= n;
+    available_ -= n;
+    if (available_ < 32) refill();
+    return v;
+  }
+  void refill() noexcept {
+    while (available_ <= 56) {
+      const std::uint64_t b = next_byte_ < in_.size_bits() / 8 ? in_.byte_at(next_byte_) : 0u;
+      ++next_byte_;
+      window_ |= b << (56 - available_);
+      available_ += 8;
+    }
+  }
   BitReader& in_;
+  std::uint64_t window_ = 0;
+  unsigned available_ = 0;
+  std::size_t next_byte_ = 0;
   std::size_t start_bit_;
   std::uint32_t low_ = 0, high_ = 0xFFFFFFFFu, code_ = 0;
   std::size_t shifts_ = 0;
@@ -80,30 +100,35 @@ inline std::uint32_t split_point(std::uint32_t low, std::uint32_t high, std::uin
 
 inline void ArithmeticEncoder::emit(unsigned bit) {
   out_.put_bit(bit);
-  for (; pending_ > 0; --pending_) out_.put_bit(!bit);
+  out_.put_run(!bit, pending_);
+  pending_ = 0;
 }
 
+// Renormalisation in two batches instead of a bit-by-bit loop (the classic loop is the
+// reference in tests/protocol/arithmetic_coder_test.cpp, and both write the same bits):
+// first every leading bit where low and high agree is output (E1/E2), then every
+// following position where low has 1 and high has 0 becomes a pending bit (E3). After the
+// first batch the top bits differ, and E3 keeps them so, so no third batch is needed.
 inline void ArithmeticEncoder::encode_with(unsigned bit, std::uint32_t p0) {
   const std::uint32_t split = arithmetic_detail::split_point(low_, high_, p0);
-  if (bit) low_ = split + 1;
-  else high_ = split;
-  for (;;) {
-    if (high_ < arithmetic_detail::kHalf) {
-      emit(0);
-    } else if (low_ >= arithmetic_detail::kHalf) {
-      emit(1);
-      low_ -= arithmetic_detail::kHalf;
-      high_ -= arithmetic_detail::kHalf;
-    } else if (low_ >= arithmetic_detail::kQuarter && high_ < arithmetic_detail::kThreeQuarters) {
-      ++pending_;
-      low_ -= arithmetic_detail::kQuarter;
-      high_ -= arithmetic_detail::kQuarter;
-    } else {
-      break;
-    }
-    low_ <<= 1;
-    high_ = (high_ << 1) | 1u;
+  // Written so the compiler can use conditional moves: the bit is unpredictable.
+  low_ = bit ? split + 1 : low_;
+  high_ = bit ? high_ : split;
+  const unsigned n = static_cast<unsigned>(std::countl_zero(low_ ^ high_));  // high > low
+  if (pending_ == 0) {
+    out_.put(n ? low_ >> (32 - n) : 0u, n);  // the common case: no pending bits to release
+  } else if (n) {
+    emit(low_ >> 31);
+    out_.put((low_ >> (32 - n)) & ((1u << (n - 1)) - 1u), n - 1);
   }
+  low_ <<= n;
+  high_ = (high_ << n) | ((1u << n) - 1u);
+  // After the first batch low's top bit is 0 and high's is 1, so these masks are no-ops
+  // when m is 0.
+  const unsigned m = static_cast<unsigned>(std::countl_zero(~(low_ << 1) | (high_ << 1)));
+  pending_ += m;
+  low_ = (low_ << m) & 0x7FFFFFFFu;
+  high_ = (high_ << m) | ((1u << m) - 1u) | 0x80000000u;
 }
 
 inline void ArithmeticEncoder::encode(unsigned bit, BitContext& ctx) {
@@ -122,35 +147,31 @@ inline void ArithmeticEncoder::finish() {
 
 inline ArithmeticDecoder::ArithmeticDecoder(BitReader& in) noexcept
     : in_(in), start_bit_(in.bit_position()) {
-  for (int i = 0; i < 32; ++i) code_ = (code_ << 1) | in_.get_bit_or_zero();
+  std::size_t pos = start_bit_;
+  for (; pos & 7; ++pos, ++available_) window_ |= std::uint64_t{in_.bit_at(pos)} << (63 - available_);
+  next_byte_ = pos >> 3;
+  refill();
+  code_ = take_bits(16) << 16;
+  code_ |= take_bits(16);
 }
 
+// The decoder's twin of the batched renormalisation above.
 inline unsigned ArithmeticDecoder::decode_with(std::uint32_t p0) noexcept {
   const std::uint32_t split = arithmetic_detail::split_point(low_, high_, p0);
   const unsigned bit = code_ > split ? 1u : 0u;
-  if (bit) low_ = split + 1;
-  else high_ = split;
-  for (;;) {
-    if (high_ < arithmetic_detail::kHalf) {
-      pending_ = 0;
-    } else if (low_ >= arithmetic_detail::kHalf) {
-      low_ -= arithmetic_detail::kHalf;
-      high_ -= arithmetic_detail::kHalf;
-      code_ -= arithmetic_detail::kHalf;
-      pending_ = 0;
-    } else if (low_ >= arithmetic_detail::kQuarter && high_ < arithmetic_detail::kThreeQuarters) {
-      low_ -= arithmetic_detail::kQuarter;
-      high_ -= arithmetic_detail::kQuarter;
-      code_ -= arithmetic_detail::kQuarter;
-      ++pending_;
-    } else {
-      break;
-    }
-    low_ <<= 1;
-    high_ = (high_ << 1) | 1u;
-    code_ = (code_ << 1) | in_.get_bit_or_zero();
-    ++shifts_;
-  }
+  low_ = bit ? split + 1 : low_;
+  high_ = bit ? high_ : split;
+  const unsigned n = static_cast<unsigned>(std::countl_zero(low_ ^ high_));
+  low_ <<= n;
+  high_ = (high_ << n) | ((1u << n) - 1u);
+  code_ = (code_ << n) | take_bits(n);
+  pending_ = n ? 0 : pending_;
+  const unsigned m = static_cast<unsigned>(std::countl_zero(~(low_ << 1) | (high_ << 1)));
+  low_ = (low_ << m) & 0x7FFFFFFFu;
+  high_ = (high_ << m) | ((1u << m) - 1u) | 0x80000000u;
+  code_ = ((code_ << m) ^ (m ? 0x80000000u : 0u)) | take_bits(m);
+  shifts_ += n + m;
+  pending_ += m;
   return bit;
 }
 

@@ -1,0 +1,48 @@
+#pragma once
+// The part of every tool's command line that is the same: --help, --version, --log-level,
+// and turning CLI11's exceptions into values. Each tool adds its own options to the app.
+
+#include <string>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+
+#include "mbasic/common/result.hpp"
+#include "mbasic/common/version.hpp"
+
+namespace mbasic {
+
+// What main() should do after parsing: run, or print text and exit 0.
+struct CommandLineExit {
+  bool exit_now = false;  // --help or --version
+  std::string text;       // what to print when exit_now
+};
+
+// Adds --version and --log-level (into log_level) to app.
+inline void add_common_options(CLI::App& app, const std::string& program, std::string& log_level) {
+  app.set_version_flag("--version", program + " " + kVersion);
+  app.add_option("--log-level", log_level, "trace|debug|info|warn|error")
+      ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
+}
+
+// Parses args (without argv[0]). Unknown flags and bad values: ErrorCode::parse_error with a
+// message that starts with the program's name.
+inline Result<CommandLineExit> parse_command_line(CLI::App& app, const std::string& program,
+                                                  const std::vector<std::string>& args) {
+  std::vector<std::string> reversed(args.rbegin(), args.rend());  // CLI11 takes them reversed
+  CommandLineExit out;
+  try {
+    app.parse(reversed);
+  } catch (const CLI::CallForHelp&) {
+    out.exit_now = true;
+    out.text = app.help();
+  } catch (const CLI::CallForVersion&) {
+    out.exit_now = true;
+    out.text = app.version() + "\n";
+  } catch (const CLI::ParseError& e) {
+    return make_error(ErrorCode::parse_error, program + ": " + e.what());
+  }
+  return out;
+}
+
+}  // namespace mbasic
