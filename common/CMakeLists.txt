@@ -4,7 +4,11 @@ configure_file(include/mbasic/common/version.hpp.in
 
 add_library(mbasic_common
   src/camera.cpp
+  src/face_model.cpp
   src/feature_points.cpp
+  src/head_annotation.cpp
+  src/head_model.cpp
+  src/mesh_io.cpp
   src/geometry.cpp
   src/params.cpp
   src/result.cpp)
@@ -18,3 +22,23 @@ target_link_libraries(mbasic_common
   PRIVATE mbasic_warnings)
 # GLM: radians everywhere, and glm::dmat3 etc. without the experimental extensions.
 target_compile_definitions(mbasic_common PUBLIC GLM_FORCE_RADIANS GLM_FORCE_SILENT_WARNINGS)
+
+# The default head mesh: CGAL's head.off, extracted from Debian's libcgal-demo at build
+# time (not committed). The annotation that goes with it is committed in data/.
+set(MBASIC_CGAL_DATA "/usr/share/doc/libcgal-demo/data.tar.gz" CACHE FILEPATH "CGAL demo data archive")
+if(NOT EXISTS "${MBASIC_CGAL_DATA}")
+  message(FATAL_ERROR "${MBASIC_CGAL_DATA} is missing: install the Debian package libcgal-demo (./mbasic.sh does)")
+endif()
+set(MBASIC_HEAD_MESH "${CMAKE_BINARY_DIR}/data/head.off")
+add_custom_command(
+  OUTPUT "${MBASIC_HEAD_MESH}"
+  COMMAND ${CMAKE_COMMAND} -E make_directory "${CMAKE_BINARY_DIR}/data/cgal"
+  COMMAND tar -xzf "${MBASIC_CGAL_DATA}" -C "${CMAKE_BINARY_DIR}/data/cgal" data/meshes/head.off
+  COMMAND ${CMAKE_COMMAND} -E copy "${CMAKE_BINARY_DIR}/data/cgal/data/meshes/head.off" "${MBASIC_HEAD_MESH}"
+  DEPENDS "${MBASIC_CGAL_DATA}"
+  COMMENT "Extracting CGAL's head.off")
+add_custom_target(mbasic_head_mesh ALL DEPENDS "${MBASIC_HEAD_MESH}")
+add_dependencies(mbasic_common mbasic_head_mesh)
+target_compile_definitions(mbasic_common PRIVATE
+  MBASIC_DEFAULT_HEAD_MESH="${MBASIC_HEAD_MESH}"
+  MBASIC_DEFAULT_HEAD_ANNOTATION="${CMAKE_CURRENT_SOURCE_DIR}/data/cgal_head.annotation.json")

@@ -12,6 +12,7 @@ mbasic_add_test(common_test unit
   common/camera_test.cpp
   common/feature_points_test.cpp
   common/geometry_test.cpp
+  common/head_model_test.cpp
   common/params_test.cpp)
 target_link_libraries(common_test PRIVATE mbasic::common)
 

@@ -33,6 +33,33 @@ void BM_EncodeDecodeFrame(benchmark::State& state) {
 }
 BENCHMARK(BM_EncodeDecodeFrame);
 
+void BM_EncodeFrame(benchmark::State& state) {
+  const auto& t = track();
+  auto enc = protocol::FrameEncoder::create({}).value();
+  std::size_t i = 0;
+  for (auto _ : state) {
+    const auto& f = t[i++ % t.size()];
+    auto e = enc.encode(protocol::Frame{f.points, f.timestamp_90k});
+    benchmark::DoNotOptimize(e);
+  }
+}
+BENCHMARK(BM_EncodeFrame);
+
+void BM_DecodeFrame(benchmark::State& state) {
+  // The stream encoded once; decoding restarts at the first key frame when it wraps.
+  const auto& t = track();
+  auto enc = protocol::FrameEncoder::create({}).value();
+  std::vector<std::vector<std::uint8_t>> packets;
+  for (const auto& f : t) packets.push_back(enc.encode(protocol::Frame{f.points, f.timestamp_90k})->bytes);
+  protocol::FrameDecoder dec;
+  std::size_t i = 0;
+  for (auto _ : state) {
+    auto d = dec.decode(packets[i++ % packets.size()]);
+    benchmark::DoNotOptimize(d);
+  }
+}
+BENCHMARK(BM_DecodeFrame);
+
 void BM_SealOpen(benchmark::State& state) {
   protocol::Key key{};
   protocol::PacketSealer sealer(key, 1, 0);

@@ -1,0 +1,149 @@
+#pragma once
+// The 3D head: the data set the analyzer's synthetic camera and the synthesizer share.
+// A generic mesh (OFF or OBJ) plus an annotation (JSON, docs/head-model.md) become a
+// HeadModel in the head frame of docs/conventions.md: millimetres, X to the subject's left,
+// Y up, Z out of the face. The import adds what the mesh lacks: the mouth cut open along
+// the lip line, a mouth cavity, two eyeballs, and vertex normals.
+
+#include <array>
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <glm/vec3.hpp>
+#include <nlohmann/json_fwd.hpp>
+
+#include "mbasic/common/feature_points.hpp"
+#include "mbasic/common/geometry.hpp"
+#include "mbasic/common/params.hpp"
+#include "mbasic/common/result.hpp"
+
+namespace mbasic {
+
+// A triangle mesh as read from a file, before import.
+struct RawMesh {
+  std::vector<Vec3> positions;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+};
+
+// Limits that protect the loaders from hostile files.
+struct MeshLimits {
+  std::size_t max_vertices = 1'000'000;
+  std::size_t max_triangles = 2'000'000;
+};
+
+// OFF ("OFF" header, counts, vertices, faces; polygons are fanned into triangles) and
+// Wavefront OBJ (v and f lines; texture and normal indices ignored; negative indices
+// allowed). Errors name the line.
+Result<RawMesh> parse_off(std::string_view text, const MeshLimits& limits = {});
+Result<RawMesh> parse_obj(std::string_view text, const MeshLimits& limits = {});
+// By extension: .off or .obj.
+Result<RawMesh> load_mesh(const std::string& path, const MeshLimits& limits = {});
+
+// ---- The annotation ------------------------------------------------------------------
+
+struct LinearMuscle {
+  Param id;
+  Vec3 attachment;  // V1, on the bone (mm)
+  Vec3 insertion;   // V2, in the skin
+  double zone_rad;  // Omega: half-angle of the zone of influence around V1 -> V2
+  double rs_mm, rf_mm;  // radial fall-off starts at Rs and ends at Rf (from V1), Rs < Rf
+  double k, ca, cr;     // strength and the paper's angular and radial exponents, in [0.25, 4]
+};
+
+// Waters' sphincter: squeezes the skin inside an ellipse (in the X-Y plane of the head)
+// toward its centre.
+struct SphincterMuscle {
+  Param id;
+  Vec3 centre;
+  double semi_axis_x_mm, semi_axis_y_mm;
+  double k, ca, cr;  // k in [0.25, 4]: at full contraction and weight 1 the skin moves k / 2
+                     // of the way to the centre (at most all of it)
+  double squeeze_x = 1, squeeze_y = 1;  // per-axis share: the eyelids close vertically
+};
+
+struct JawSpec {
+  Vec3 pivot;               // on the axis through both jaw joints
+  Vec3 axis;                // unit; positive rotation opens the mouth
+  double max_angle_rad;     // the opening at jaw = 1
+  // The region the jaw moves: full weight below top_y - blend down to bottom_y + neck_blend,
+  // fading to zero over the blends, and in front of front_z (fading over back_blend).
+  double top_y, blend, bottom_y, neck_blend, front_z, back_blend;
+};
+
+struct EyeSpec {
+  Vec3 centre;
+  double radius_mm, iris_radius_mm, pupil_radius_mm;
+};
+
+// Regions a renderer paints on the skin (for the synthetic camera).
+enum class SkinRegion : std::uint8_t { skin = 0, brow, lip, nostril };
+struct RegionSpec {
+  std::string name;
+  SkinRegion region;
+  std::vector<Vec3> polyline;  // a polyline region: within half_width of it (X-Y distance)
+  double half_width_mm = 0;
+  bool disc = false;           // a disc region: within half_width of polyline[0]
+};
+
+struct HeadAnnotation {
+  // Mesh units to the head frame: head = scale * axes(mesh - origin_mesh).
+  double scale_mm_per_unit = 1.0;
+  std::array<int, 3> axis_source{0, 1, 2};  // head axis i comes from mesh axis axis_source[i]
+  std::array<int, 3> axis_sign{1, 1, 1};
+  Vec3 origin_mesh{0.0};
+  std::array<Vec3, kFeaturePointCount> feature_points{};
+  std::vector<LinearMuscle> linear_muscles;      // the 16, in Param order
+  std::vector<SphincterMuscle> sphincters;       // the 3, in Param order
+  double full_contraction_mm = 7.0;              // a linear muscle's pull at weight 1, k = 1
+  double lip_line_y_mm = 0, mouth_corner_x_mm = 0, cavity_depth_mm = 30;
+  JawSpec jaw{};
+  std::array<EyeSpec, 2> eyes{};  // right, left
+  std::vector<RegionSpec> regions;
+};
+
+// Validates everything: all 23 points, all 19 muscles once each with K, Ca, Cr in
+// [0.25, 4], 0 < Rs < Rf, zone in (0, 90] degrees, a unit jaw axis, finite numbers.
+Result<HeadAnnotation> parse_head_annotation(const nlohmann::json& j);
+Result<HeadAnnotation> load_head_annotation(const std::string& path);
+
+// ---- The imported model --------------------------------------------------------------
+
+enum class MeshPart : std::uint8_t { skin = 0, mouth_cavity, eyeball_r, eyeball_l };
+
+// A point fixed on the skin: a triangle and barycentric weights, so it moves with the mesh.
+struct SurfacePoint {
+  std::uint32_t triangle = 0;
+  std::array<double, 3> weights{};
+};
+
+struct HeadModel {
+  std::vector<glm::vec3> positions;  // neutral, head frame, mm
+  std::vector<glm::vec3> normals;
+  std::vector<std::array<std::uint32_t, 3>> triangles;
+  std::vector<MeshPart> part;          // per vertex
+  std::vector<SkinRegion> region;      // per vertex, for painting
+  std::size_t skin_vertices = 0;       // vertices [0, skin_vertices) are skin
+  std::size_t lip_cut_vertices = 0;    // how many vertices the mouth cut duplicated
+  std::vector<float> jaw_weight;       // per vertex: the share of the jaw rotation it follows
+  std::array<SurfacePoint, kFeaturePointCount> feature_points{};
+  HeadAnnotation annotation;
+
+  // The 23 feature points on a (deformed) copy of positions.
+  std::array<Vec3, kFeaturePointCount> feature_positions(const std::vector<glm::vec3>& at) const;
+};
+
+Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& annotation);
+Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path);
+// The default head: CGAL's head.off extracted at build time, and the committed annotation.
+Result<HeadModel> load_default_head_model();
+std::string default_head_mesh_path();
+std::string default_head_annotation_path();
+
+// Area-weighted vertex normals.
+void compute_vertex_normals(const std::vector<glm::vec3>& positions,
+                            const std::vector<std::array<std::uint32_t, 3>>& triangles,
+                            std::vector<glm::vec3>& normals);
+
+}  // namespace mbasic

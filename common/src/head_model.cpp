@@ -1,0 +1,334 @@
+// Importing a head: mesh + annotation -> HeadModel (docs/head-model.md).
+#include "mbasic/common/head_model.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <queue>
+#include <string>
+#include <unordered_map>
+
+#include <glm/geometric.hpp>
+
+namespace mbasic {
+namespace {
+
+// Closest point on triangle (a, b, c) to p, as barycentric weights (Ericson, Real-Time
+// Collision Detection, 5.1.5).
+std::array<double, 3> closest_on_triangle(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 ab = b - a, ac = c - a, ap = p - a;
+  const double d1 = glm::dot(ab, ap), d2 = glm::dot(ac, ap);
+  if (d1 <= 0 && d2 <= 0) return {1, 0, 0};
+  const Vec3 bp = p - b;
+  const double d3 = glm::dot(ab, bp), d4 = glm::dot(ac, bp);
+  if (d3 >= 0 && d4 <= d3) return {0, 1, 0};
+  const double vc = d1 * d4 - d3 * d2;
+  if (vc <= 0 && d1 >= 0 && d3 <= 0) {
+    const double v = d1 / (d1 - d3);
+    return {1 - v, v, 0};
+  }
+  const Vec3 cp = p - c;
+  const double d5 = glm::dot(ab, cp), d6 = glm::dot(ac, cp);
+  if (d6 >= 0 && d5 <= d6) return {0, 0, 1};
+  const double vb = d5 * d2 - d1 * d6;
+  if (vb <= 0 && d2 >= 0 && d6 <= 0) {
+    const double w = d2 / (d2 - d6);
+    return {1 - w, 0, w};
+  }
+  const double va = d3 * d6 - d5 * d4;
+  if (va <= 0 && (d4 - d3) >= 0 && (d5 - d6) >= 0) {
+    const double w = (d4 - d3) / ((d4 - d3) + (d5 - d6));
+    return {0, 1 - w, w};
+  }
+  const double denom = 1.0 / (va + vb + vc);
+  const double v = vb * denom, w = vc * denom;
+  return {1 - v - w, v, w};
+}
+
+Vec3 to_vec3(const glm::vec3& v) { return Vec3(v.x, v.y, v.z); }
+
+// The mouth cut: the shortest edge path between the two mouth corner vertices that stays
+// near the lip line becomes a seam; its inner vertices are duplicated and every triangle
+// below the seam takes the duplicates, so the jaw can open the mouth.
+struct MouthCut {
+  std::vector<Vec3> seam;  // right corner to left corner
+  std::size_t duplicated = 0;
+  double front_z = 0;
+  // The seam's height at x (flat beyond the corners).
+  double seam_y_at(double x) const {
+    if (x <= seam.front().x) return seam.front().y;
+    if (x >= seam.back().x) return seam.back().y;
+    for (std::size_t i = 0; i + 1 < seam.size(); ++i) {
+      const Vec3& p = seam[i];
+      const Vec3& q = seam[i + 1];
+      const double lo = std::min(p.x, q.x), hi = std::max(p.x, q.x);
+      if (x >= lo && x <= hi && hi > lo) return p.y + (q.y - p.y) * (x - p.x) / (q.x - p.x);
+    }
+    return seam.back().y;
+  }
+};
+
+Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint32_t, 3>>& tris,
+                           const HeadAnnotation& a) {
+  const Vec3 corner_r = a.feature_points[index(FeaturePointId::mouth_r)];
+  const Vec3 corner_l = a.feature_points[index(FeaturePointId::mouth_l)];
+  auto nearest = [&](const Vec3& p) {
+    std::size_t best = 0;
+    double best_d = std::numeric_limits<double>::max();
+    for (std::size_t i = 0; i < pos.size(); ++i) {
+      const double d = glm::length(to_vec3(pos[i]) - p);
+      if (d < best_d) { best_d = d; best = i; }
+    }
+    return std::pair{best, best_d};
+  };
+  const auto [start, d_start] = nearest(corner_r);
+  const auto [goal, d_goal] = nearest(corner_l);
+  if (d_start > 6.0 || d_goal > 6.0)
+    return make_error(ErrorCode::invalid_argument, "head model: no mesh vertex within 6 mm of a mouth corner");
+
+  // Adjacency, then Dijkstra with a cost that keeps the path on the lip line.
+  std::vector<std::vector<std::uint32_t>> adj(pos.size());
+  for (const auto& t : tris)
+    for (int e = 0; e < 3; ++e) {
+      adj[t[e]].push_back(t[(e + 1) % 3]);
+      adj[t[(e + 1) % 3]].push_back(t[e]);
+    }
+  const double front_z = std::min(corner_r.z, corner_l.z) - 8.0;
+  auto allowed = [&](std::size_t v) {
+    const auto& p = pos[v];
+    return p.z > front_z && std::abs(p.x) <= a.mouth_corner_x_mm + 4.0 && std::abs(p.y - a.lip_line_y_mm) < 8.0;
+  };
+  std::vector<double> dist(pos.size(), std::numeric_limits<double>::max());
+  std::vector<std::uint32_t> prev(pos.size(), UINT32_MAX);
+  using Item = std::pair<double, std::uint32_t>;
+  std::priority_queue<Item, std::vector<Item>, std::greater<>> queue;
+  dist[start] = 0;
+  queue.push({0.0, static_cast<std::uint32_t>(start)});
+  while (!queue.empty()) {
+    const auto [d, v] = queue.top();
+    queue.pop();
+    if (d > dist[v]) continue;
+    if (v == goal) break;
+    for (std::uint32_t w : adj[v]) {
+      if (!allowed(w) && w != goal) continue;
+      const double off_line = std::abs(0.5 * (pos[v].y + pos[w].y) - a.lip_line_y_mm);
+      const double cost = glm::length(pos[w] - pos[v]) * (1.0 + off_line * off_line);
+      if (dist[v] + cost < dist[w]) {
+        dist[w] = dist[v] + cost;
+        prev[w] = v;
+        queue.push({dist[w], w});
+      }
+    }
+  }
+  if (prev[goal] == UINT32_MAX) return make_error(ErrorCode::invalid_argument, "head model: no edge path along the lip line");
+  std::vector<std::uint32_t> seam;
+  for (std::uint32_t v = static_cast<std::uint32_t>(goal); v != UINT32_MAX; v = prev[v]) seam.push_back(v);
+  std::reverse(seam.begin(), seam.end());  // right corner to left corner
+
+  MouthCut cut;
+  cut.front_z = front_z;
+  for (auto v : seam) cut.seam.push_back(to_vec3(pos[v]));
+  std::unordered_map<std::uint32_t, std::uint32_t> duplicate;
+  for (std::size_t i = 1; i + 1 < seam.size(); ++i) {
+    duplicate[seam[i]] = static_cast<std::uint32_t>(pos.size());
+    pos.push_back(pos[seam[i]]);
+  }
+  for (auto& t : tris) {
+    bool touches = false;
+    for (auto v : t) touches |= duplicate.count(v) > 0;
+    if (!touches) continue;
+    const glm::vec3 c = (pos[t[0]] + pos[t[1]] + pos[t[2]]) / 3.0f;
+    if (c.z < front_z || c.y >= cut.seam_y_at(c.x)) continue;  // above the seam: keeps the originals
+    for (auto& v : t)
+      if (auto it = duplicate.find(v); it != duplicate.end()) v = it->second;
+  }
+  cut.duplicated = duplicate.size();
+  return cut;
+}
+
+double smoothstep01(double t) {
+  t = std::clamp(t, 0.0, 1.0);
+  return t * t * (3 - 2 * t);
+}
+
+// The share of the jaw rotation each skin vertex follows: everything below the seam between
+// the corners, blending out over the cheeks, toward the neck and toward the back.
+void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_duplicate) {
+  const auto& a = m.annotation;
+  const auto& jaw = a.jaw;
+  m.jaw_weight.assign(m.positions.size(), 0.0f);
+  for (std::size_t v = 0; v < m.skin_vertices; ++v) {
+    const Vec3 p = to_vec3(m.positions[v]);
+    const double seam_y = cut.seam_y_at(p.x);
+    // Inside the mouth the seam splits lips sharply; outside, the cheeks stretch over blend.
+    const double outside = std::clamp((std::abs(p.x) - (a.mouth_corner_x_mm - 4.0)) / 8.0, 0.0, 1.0);
+    const double blend = 0.75 + outside * (jaw.blend - 0.75);
+    double vertical = smoothstep01((seam_y - p.y) / blend + (v >= first_duplicate ? 1.0 : 0.0));
+    if (p.y > seam_y + 0.01 && v < first_duplicate) vertical = 0.0;
+    const double neck = smoothstep01((p.y - jaw.bottom_y) / jaw.neck_blend);
+    const double front = smoothstep01((p.z - jaw.front_z) / jaw.back_blend);
+    m.jaw_weight[v] = static_cast<float>(vertical * neck * front);
+  }
+}
+
+// Appends an ellipsoid (semi-axes r) at centre: the whole surface, or only its back half
+// seen from inside (the mouth cavity). Returns nothing; fills part.
+void add_ellipsoid(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint32_t, 3>>& tris,
+                   std::vector<MeshPart>& part, MeshPart which, const Vec3& centre, const Vec3& r,
+                   bool back_half_inside) {
+  constexpr int kRings = 12, kSegments = 20;
+  const auto base = static_cast<std::uint32_t>(pos.size());
+  const int rings = back_half_inside ? kRings / 2 : kRings;
+  for (int i = 0; i <= rings; ++i) {
+    // theta from the +Z pole (front) to the -Z pole; the back half starts at the equator.
+    const double theta = back_half_inside ? kPi / 2 + kPi / 2 * i / rings : kPi * i / rings;
+    for (int j = 0; j < kSegments; ++j) {
+      const double phi = 2 * kPi * j / kSegments;
+      const Vec3 d(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta));
+      const Vec3 p = centre + d * r;
+      pos.emplace_back(p.x, p.y, p.z);
+      part.push_back(which);
+    }
+  }
+  for (int i = 0; i < rings; ++i)
+    for (int j = 0; j < kSegments; ++j) {
+      const std::uint32_t a = base + i * kSegments + j, b = base + i * kSegments + (j + 1) % kSegments;
+      const std::uint32_t c = a + kSegments, d = b + kSegments;
+      // Outward winding for eyeballs; inward (seen from the front, inside) for the cavity.
+      if (back_half_inside) {
+        tris.push_back({a, b, c});
+        tris.push_back({b, d, c});
+      } else {
+        tris.push_back({a, c, b});
+        tris.push_back({b, c, d});
+      }
+    }
+}
+
+double distance_to_polyline_xy(const Vec3& p, const std::vector<Vec3>& line) {
+  double best = std::numeric_limits<double>::max();
+  const Vec2 q(p.x, p.y);
+  if (line.size() == 1) return glm::length(q - Vec2(line[0].x, line[0].y));
+  for (std::size_t i = 0; i + 1 < line.size(); ++i) {
+    const Vec2 a(line[i].x, line[i].y), b(line[i + 1].x, line[i + 1].y);
+    const Vec2 ab = b - a;
+    const double t = std::clamp(glm::dot(q - a, ab) / std::max(1e-12, glm::dot(ab, ab)), 0.0, 1.0);
+    best = std::min(best, glm::length(q - (a + t * ab)));
+  }
+  return best;
+}
+
+}  // namespace
+
+void compute_vertex_normals(const std::vector<glm::vec3>& positions,
+                            const std::vector<std::array<std::uint32_t, 3>>& triangles,
+                            std::vector<glm::vec3>& normals) {
+  normals.assign(positions.size(), glm::vec3(0.0f));
+  for (const auto& t : triangles) {
+    // The cross product's length is twice the area: area weighting for free.
+    const glm::vec3 n = glm::cross(positions[t[1]] - positions[t[0]], positions[t[2]] - positions[t[0]]);
+    for (auto v : t) normals[v] += n;
+  }
+  for (auto& n : normals) {
+    const float len = glm::length(n);
+    n = len > 0 ? n / len : glm::vec3(0, 0, 1);
+  }
+}
+
+std::array<Vec3, kFeaturePointCount> HeadModel::feature_positions(const std::vector<glm::vec3>& at) const {
+  std::array<Vec3, kFeaturePointCount> out{};
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+    const auto& sp = feature_points[i];
+    const auto& t = triangles[sp.triangle];
+    out[i] = sp.weights[0] * to_vec3(at[t[0]]) + sp.weights[1] * to_vec3(at[t[1]]) + sp.weights[2] * to_vec3(at[t[2]]);
+  }
+  return out;
+}
+
+Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a) {
+  if (mesh.positions.size() < 3 || mesh.triangles.empty())
+    return make_error(ErrorCode::invalid_argument, "head model: the mesh is empty");
+  for (const auto& t : mesh.triangles)
+    for (auto v : t)
+      if (v >= mesh.positions.size()) return make_error(ErrorCode::invalid_argument, "head model: triangle index out of range");
+  HeadModel m;
+  m.annotation = a;
+  m.positions.reserve(mesh.positions.size() + 600);
+  for (const auto& p : mesh.positions) {
+    Vec3 h;
+    for (int i = 0; i < 3; ++i) h[i] = a.scale_mm_per_unit * a.axis_sign[i] * (p[a.axis_source[i]] - a.origin_mesh[a.axis_source[i]]);
+    m.positions.emplace_back(h.x, h.y, h.z);
+  }
+  m.triangles = mesh.triangles;
+
+  const std::size_t first_duplicate = m.positions.size();
+  auto cut = cut_mouth(m.positions, m.triangles, a);
+  if (!cut) return cut.error();
+  m.lip_cut_vertices = cut->duplicated;
+  m.skin_vertices = m.positions.size();
+  m.part.assign(m.skin_vertices, MeshPart::skin);
+  compute_jaw_weights(m, *cut, first_duplicate);
+
+  // Bind the feature points to the skin (before the extra parts are added).
+  const std::size_t skin_triangles = m.triangles.size();
+  for (const auto& row : feature_point_table()) {
+    const Vec3 target = a.feature_points[index(row.id)];
+    double best = std::numeric_limits<double>::max();
+    for (std::size_t t = 0; t < skin_triangles; ++t) {
+      const auto& tri = m.triangles[t];
+      const Vec3 p0 = to_vec3(m.positions[tri[0]]), p1 = to_vec3(m.positions[tri[1]]), p2 = to_vec3(m.positions[tri[2]]);
+      const auto w = closest_on_triangle(target, p0, p1, p2);
+      const double d = glm::length(w[0] * p0 + w[1] * p1 + w[2] * p2 - target);
+      if (d < best) {
+        best = d;
+        m.feature_points[index(row.id)] = SurfacePoint{static_cast<std::uint32_t>(t), w};
+      }
+    }
+    if (best > 4.0)
+      return make_error(ErrorCode::invalid_argument, "head model: feature point " + std::string(row.name) + " is " +
+                                                         std::to_string(best) + " mm off the mesh (annotation and mesh disagree)");
+  }
+
+  // The mouth cavity: the back half of an ellipsoid behind the lips, seen from inside.
+  const double lips_z = a.feature_points[index(FeaturePointId::lip_upper_r)].z;
+  const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, lips_z - a.cavity_depth_mm * 0.35);
+  add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
+                Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
+  for (int e = 0; e < 2; ++e) {
+    const auto& eye = a.eyes[e];
+    add_ellipsoid(m.positions, m.triangles, m.part, e == 0 ? MeshPart::eyeball_r : MeshPart::eyeball_l, eye.centre,
+                  Vec3(eye.radius_mm), false);
+  }
+
+  m.jaw_weight.resize(m.positions.size(), 0.0f);  // cavity and eyeballs stay
+  m.region.assign(m.positions.size(), SkinRegion::skin);
+  for (std::size_t v = 0; v < m.skin_vertices; ++v) {
+    const Vec3 p = to_vec3(m.positions[v]);
+    for (const auto& r : a.regions) {
+      // Only the front of the face: a region's points are all in front of z_min - 15 mm.
+      double z_min = std::numeric_limits<double>::max();
+      for (const auto& q : r.polyline) z_min = std::min(z_min, q.z);
+      if (p.z < z_min - 15.0) continue;
+      if (distance_to_polyline_xy(p, r.polyline) <= r.half_width_mm) m.region[v] = r.region;
+    }
+  }
+  compute_vertex_normals(m.positions, m.triangles, m.normals);
+  return m;
+}
+
+Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path) {
+  auto mesh = load_mesh(mesh_path);
+  if (!mesh) return mesh.error();
+  auto ann = load_head_annotation(annotation_path);
+  if (!ann) return ann.error();
+  return build_head_model(*mesh, *ann);
+}
+
+std::string default_head_mesh_path() { return MBASIC_DEFAULT_HEAD_MESH; }
+std::string default_head_annotation_path() { return MBASIC_DEFAULT_HEAD_ANNOTATION; }
+
+Result<HeadModel> load_default_head_model() {
+  return load_head_model(default_head_mesh_path(), default_head_annotation_path());
+}
+
+}  // namespace mbasic

@@ -1,0 +1,258 @@
+#include <cmath>
+#include <fstream>
+#include <random>
+
+#include <glm/geometric.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/common/head_model.hpp"
+
+namespace mbasic {
+namespace {
+
+const HeadModel& default_head() {
+  static const HeadModel head = [] {
+    auto h = load_default_head_model();
+    if (!h) {
+      ADD_FAILURE() << h.error().message;
+      std::abort();
+    }
+    return std::move(*h);
+  }();
+  return head;
+}
+
+TEST(MeshIo, OffAndObjAgreeOnASquare) {
+  const auto off = parse_off("OFF\n# a square\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n");
+  ASSERT_TRUE(off.ok()) << off.error().message;
+  EXPECT_EQ(off->triangles.size(), 2u);
+  const auto obj = parse_obj("v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nvt 0 0\nf 1/1 2/1 3/1 4/1\nf -4 -3 -2\n");
+  ASSERT_TRUE(obj.ok()) << obj.error().message;
+  EXPECT_EQ(obj->triangles.size(), 3u);
+  EXPECT_EQ(obj->triangles[2][0], 0u);
+}
+
+struct BadMesh {
+  const char* text;
+  bool obj;
+  const char* message_part;
+};
+
+class MeshRejects : public testing::TestWithParam<BadMesh> {};
+
+TEST_P(MeshRejects, WithTheLineAndTheReason) {
+  const auto& c = GetParam();
+  const auto r = c.obj ? parse_obj(c.text) : parse_off(c.text);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::parse_error);
+  EXPECT_NE(r.error().message.find(c.message_part), std::string::npos) << r.error().message;
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    BadInput, MeshRejects,
+    testing::Values(BadMesh{"PLY\n", false, "does not start"}, BadMesh{"OFF\n3\n", false, "counts"},
+                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n", false, "ends inside the vertex list"},
+                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 nan\n0 1 0\n3 0 1 2\n", false, "finite"},
+                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", false, "out of range"},
+                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", false, "vertex count >= 3"},
+                    BadMesh{"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", false, "ends inside the face list"},
+                    BadMesh{"v 0 0 0\nv 1 0 0\nf 1 2 3\n", true, "out of range"},
+                    BadMesh{"v 0 0\n", true, "three finite numbers"}, BadMesh{"v 0 0 0\nf 1 x 1\n", true, "bad face index"},
+                    BadMesh{"# nothing\n", true, "no vertices"}));
+
+TEST(MeshIo, MissingFilesAndUnknownExtensions) {
+  auto r = load_mesh("/nonexistent/head.off");
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::io_error);
+  r = load_mesh(default_head_annotation_path());  // a .json, not a mesh
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::unsupported);
+}
+
+TEST(HeadModel, DefaultHeadImportsInMillimetresWithItsAdditions) {
+  const HeadModel& h = default_head();
+  EXPECT_EQ(h.skin_vertices, 1487u + h.lip_cut_vertices);
+  EXPECT_GT(h.lip_cut_vertices, 8u);  // the seam along the lips has many vertices
+  EXPECT_GT(h.positions.size(), h.skin_vertices);  // the cavity and the eyeballs
+  std::size_t cavity = 0, eyes = 0;
+  for (auto p : h.part) {
+    cavity += p == MeshPart::mouth_cavity;
+    eyes += p == MeshPart::eyeball_r || p == MeshPart::eyeball_l;
+  }
+  EXPECT_GT(cavity, 50u);
+  EXPECT_GT(eyes, 200u);
+  // A real head's size: outer eye corners 80-100 mm apart, chin 100-140 mm below the eyes.
+  const auto fp = h.feature_positions(h.positions);
+  const double eye_span = glm::length(fp[index(FeaturePointId::eye_l_outer)] - fp[index(FeaturePointId::eye_r_outer)]);
+  EXPECT_GT(eye_span, 80.0);
+  EXPECT_LT(eye_span, 100.0);
+  const double chin_drop = -fp[index(FeaturePointId::chin)].y;
+  EXPECT_GT(chin_drop, 80.0);
+  EXPECT_LT(chin_drop, 140.0);
+  // The frame: left is +X, up is +Y, the nose points to +Z.
+  EXPECT_GT(fp[index(FeaturePointId::eye_l_outer)].x, 0.0);
+  EXPECT_GT(fp[index(FeaturePointId::brow_l_mid)].y, fp[index(FeaturePointId::eye_l_outer)].y);
+  EXPECT_GT(fp[index(FeaturePointId::nostril_l)].z, fp[index(FeaturePointId::eye_l_outer)].z + 20.0);
+  // Origin between the outer eye corners, within a millimetre.
+  const Vec3 mid = 0.5 * (fp[index(FeaturePointId::eye_l_outer)] + fp[index(FeaturePointId::eye_r_outer)]);
+  EXPECT_LT(glm::length(mid), 1.0);
+  // Bound points sit where the annotation put them.
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+    EXPECT_LT(glm::length(fp[i] - h.annotation.feature_points[i]), 4.0) << feature_point_table()[i].name;
+  // Unit normals, painted regions.
+  for (const auto& n : h.normals) ASSERT_NEAR(glm::length(n), 1.0f, 1e-4f);
+  std::size_t brow = 0, lip = 0, nostril = 0;
+  for (auto r : h.region) {
+    brow += r == SkinRegion::brow;
+    lip += r == SkinRegion::lip;
+    nostril += r == SkinRegion::nostril;
+  }
+  EXPECT_GT(brow, 10u);
+  EXPECT_GT(lip, 30u);
+  EXPECT_GT(nostril, 0u);
+}
+
+nlohmann::json default_annotation_json() {
+  std::ifstream in(default_head_annotation_path());
+  return nlohmann::json::parse(in);
+}
+
+TEST(HeadAnnotation, RejectsEachBrokenField) {
+  ASSERT_TRUE(parse_head_annotation(default_annotation_json()).ok());
+  struct Case {
+    std::function<void(nlohmann::json&)> breakit;
+    const char* message_part;
+  };
+  const std::vector<Case> cases = {
+      {[](auto& j) { j["format"] = "something"; }, "format"},
+      {[](auto& j) { j["version"] = 2; }, "version"},
+      {[](auto& j) { j["feature_points"].erase("chin"); }, "chin"},
+      {[](auto& j) { j["feature_points"]["nose_tip"] = {0, 0, 0}; }, "unknown point"},
+      {[](auto& j) { j["feature_points"]["mouth_l"] = {0, "a", 0}; }, "mouth_l"},
+      {[](auto& j) { j["muscles"].erase(0); }, "all 19"},
+      {[](auto& j) { j["muscles"][1] = j["muscles"][0]; }, "twice"},
+      {[](auto& j) { j["muscles"][0]["k"] = 5.0; }, "[0.25, 4]"},
+      {[](auto& j) { j["muscles"][0]["ca"] = 0.1; }, "[0.25, 4]"},
+      {[](auto& j) { j["muscles"][0]["rf_mm"] = 1.0; }, "rs_mm < rf_mm"},
+      {[](auto& j) { j["muscles"][0]["zone_deg"] = 120; }, "zone_deg"},
+      {[](auto& j) { j["muscles"][0]["name"] = "risorius_r"; }, "not one of the 19"},
+      {[](auto& j) { j["muscles"][16]["semi_axes_mm"] = {-1, 2}; }, "semi axes"},
+      {[](auto& j) { j["jaw"]["axis"] = {1, 1, 0}; }, "unit"},
+      {[](auto& j) { j["jaw"]["max_angle_deg"] = 90; }, "max_angle_deg"},
+      {[](auto& j) { j["eyes"][0]["iris_radius_mm"] = 1.0; }, "radius > iris > pupil"},
+      {[](auto& j) { j["mesh_to_head"]["axes"] = {"x", "x", "z"}; }, "once each"},
+      {[](auto& j) { j["mesh_to_head"]["axes"] = {"-x", "y", "z"}; }, "mirror"},
+      {[](auto& j) { j["regions"]["cheek"] = {{"kind", "disc"}, {"centre", {0, 0, 0}}, {"radius_mm", 3}}; }, "brow, lip or nostril"},
+  };
+  for (const auto& c : cases) {
+    auto j = default_annotation_json();
+    c.breakit(j);
+    const auto r = parse_head_annotation(j);
+    ASSERT_FALSE(r.ok()) << c.message_part;
+    EXPECT_NE(r.error().message.find(c.message_part), std::string::npos) << r.error().message;
+  }
+}
+
+TEST(HeadModel, AnAnnotationThatDoesNotFitTheMeshIsRefused) {
+  auto j = default_annotation_json();
+  j["feature_points"]["chin"] = {0, -300, 40};  // 20 cm below the chin
+  auto ann = parse_head_annotation(j);
+  ASSERT_TRUE(ann.ok());
+  auto mesh = load_mesh(default_head_mesh_path());
+  ASSERT_TRUE(mesh.ok());
+  auto h = build_head_model(*mesh, *ann);
+  ASSERT_FALSE(h.ok());
+  EXPECT_NE(h.error().message.find("chin"), std::string::npos);
+  EXPECT_FALSE(load_head_model("/nonexistent.off", default_head_annotation_path()).ok());
+  EXPECT_FALSE(load_head_model(default_head_mesh_path(), "/nonexistent.json").ok());
+}
+
+TEST(FaceModel, FastPathMatchesTheReferenceOverRandomParameters) {
+  const HeadModel& h = default_head();
+  const FaceModel fm(h);
+  const unsigned seed = 77;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<glm::vec3> fast, ref;
+  for (int trial = 0; trial < 20; ++trial) {
+    SynthesisParams p;
+    for (auto& v : p.value) v = u(rng);
+    fm.deform(p, fast);
+    deform_reference(h, p, ref);
+    ASSERT_EQ(fast.size(), ref.size());
+    for (std::size_t v = 0; v < fast.size(); ++v)
+      ASSERT_LT(glm::length(fast[v] - ref[v]), 1e-3f) << "seed " << seed << " trial " << trial << " vertex " << v;
+    // The feature points the fast evaluator gives are the mesh's.
+    const auto fp = fm.feature_points(p);
+    const auto fp_mesh = h.feature_positions(ref);
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+      ASSERT_LT(glm::length(fp[i] - fp_mesh[i]), 1e-3) << feature_point_table()[i].name;
+  }
+}
+
+TEST(FaceModel, JacobianMatchesFiniteDifferences) {
+  const FaceModel fm(default_head());
+  SynthesisParams p;
+  for (std::size_t i = 0; i < kParamCount; ++i) p.value[i] = 0.2 + 0.03 * i;
+  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> jac;
+  const auto base = fm.feature_points(p, jac);
+  for (std::size_t k = 0; k < kParamCount; ++k) {
+    SynthesisParams q = p;
+    q.value[k] += 1e-5;
+    const auto moved = fm.feature_points(q);
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      const Vec3 fd = (moved[i] - base[i]) / 1e-5;
+      EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd)) << info(static_cast<Param>(k)).name << " on "
+                                                                                 << feature_point_table()[i].name;
+    }
+  }
+}
+
+TEST(FaceModel, MusclesMoveTheirFeaturePointsTheRightWay) {
+  const FaceModel fm(default_head());
+  const auto n = fm.neutral_feature_points();
+  auto moved_by = [&](Param param, double v) {
+    SynthesisParams p;
+    p[param] = v;
+    return fm.feature_points(p);
+  };
+  using P = FeaturePointId;
+  auto d = [&](const std::array<Vec3, kFeaturePointCount>& m, P id) { return m[index(id)] - n[index(id)]; };
+  EXPECT_GT(d(moved_by(Param::frontalis_l, 1), P::brow_l_mid).y, 2.0);           // brow up
+  const auto frown = moved_by(Param::corrugator_r, 1);
+  EXPECT_GT(d(frown, P::brow_r_inner).x, 1.0);  // the right inner brow moves in (+X, the midline)
+  EXPECT_LT(d(frown, P::brow_r_inner).y, 0.0);  // and down
+  const auto smile = moved_by(Param::zygomaticus_major_l, 1);
+  EXPECT_GT(d(smile, P::mouth_l).y, 2.0);  // corner up
+  EXPECT_GT(d(smile, P::mouth_l).x, 1.0);  // and out
+  EXPECT_LT(d(moved_by(Param::depressor_anguli_oris_r, 1), P::mouth_r).y, -1.5);  // corner down
+  const auto jaw = moved_by(Param::jaw, 1);
+  EXPECT_LT(d(jaw, P::chin).y, -15.0);          // the chin drops
+  EXPECT_LT(d(jaw, P::lip_lower_l).y, -8.0);    // the mouth opens
+  EXPECT_LT(std::abs(d(jaw, P::lip_upper_l).y), 0.5);  // the upper lip stays
+  EXPECT_LT(glm::length(d(jaw, P::eye_l_outer)), 1e-6);  // rigid points do not move
+  const auto blink = moved_by(Param::orbicularis_oculi_l, 1);
+  EXPECT_LT(d(blink, P::lid_l_upper).y, -3.0);  // the upper lid closes
+  EXPECT_LT(glm::length(d(blink, P::eye_l_outer)), 2.0);
+  // Each muscle moves only its own side.
+  EXPECT_LT(glm::length(d(smile, P::mouth_r)), 0.2);
+}
+
+TEST(Expressions, NamesAndValidParameters) {
+  for (auto e : kExpressions) {
+    auto back = expression_from_name(to_string(e));
+    ASSERT_TRUE(back.ok());
+    EXPECT_EQ(*back, e);
+    EXPECT_TRUE(validate(expression_params(e)).ok());
+  }
+  auto bad = expression_from_name("grimace");
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().code, ErrorCode::not_found);
+  EXPECT_NE(bad.error().message.find("smile"), std::string::npos);  // lists the known ones
+  EXPECT_EQ(rmse(expression_params(Expression::neutral), SynthesisParams{}), 0.0);
+}
+
+}  // namespace
+}  // namespace mbasic
