@@ -84,3 +84,7 @@ add_executable(codec_microbench bench/codec_microbench.cpp)
 target_link_libraries(codec_microbench PRIVATE mbasic::protocol mbasic_test_support benchmark::benchmark mbasic_warnings)
 add_test(NAME codec_microbench COMMAND codec_microbench --benchmark_min_time=0.05)
 set_tests_properties(codec_microbench PROPERTIES LABELS bench)
+
+mbasic_add_test(decoder_test unit
+  decoder/pose_test.cpp)
+target_link_libraries(decoder_test PRIVATE mbasic::decoder)

@@ -1,0 +1,169 @@
+#include "mbasic/decoder/pose.hpp"
+
+#include <cmath>
+#include <random>
+
+#include <glm/geometric.hpp>
+#include <gtest/gtest.h>
+
+#include "mbasic/common/face_model.hpp"
+
+namespace mbasic::decoder {
+namespace {
+
+const FaceModel& face() {
+  static const HeadModel head = load_default_head_model().value();
+  static const FaceModel model(head);
+  return model;
+}
+
+PinholeCamera camera() { return PinholeCamera::create(800.0, 640, 480).value(); }
+
+FeaturePointSet project_all(const PinholeCamera& cam, const HeadPose& pose, const ModelPoints& pts, double noise,
+                            std::mt19937& rng) {
+  std::normal_distribution<double> n(0.0, noise > 0 ? noise : 1.0);
+  FeaturePointSet s;
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+    const auto p = cam.project(pose.head_to_camera.apply(pts[i]));
+    if (!p) continue;
+    s.set(static_cast<FeaturePointId>(i), *p + (noise > 0 ? Vec2(n(rng), n(rng)) : Vec2(0.0)));
+  }
+  return s;
+}
+
+HeadPose random_pose(std::mt19937& rng) {
+  std::uniform_real_distribution<double> yaw(-30, 30), pitch(-20, 20), roll(-15, 15), z(400, 900), xy(-0.1, 0.1);
+  const double depth = z(rng);
+  return HeadPose::from_euler_deg(yaw(rng), pitch(rng), roll(rng), Vec3(xy(rng) * depth, xy(rng) * depth, depth));
+}
+
+TEST(P3P, EveryKnownPoseIsAmongTheSolutions) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-60, 60);
+  int total_solutions = 0, multi = 0;
+  for (int trial = 0; trial < 500; ++trial) {
+    const std::array<Vec3, 3> world = {Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng))};
+    const HeadPose pose = random_pose(rng);
+    std::array<Vec3, 3> bearings;
+    for (int k = 0; k < 3; ++k) bearings[k] = glm::normalize(pose.head_to_camera.apply(world[k]));
+    const auto sols = solve_p3p(world, bearings);
+    ASSERT_FALSE(sols.empty()) << "trial " << trial;
+    total_solutions += static_cast<int>(sols.size());
+    multi += sols.size() > 1;
+    double best = 1e9;
+    for (const auto& s : sols) {
+      best = std::min(best, rotation_angle_between(s.rotation, pose.head_to_camera.rotation) +
+                                glm::length(s.translation - pose.head_to_camera.translation) * 1e-3);
+      // Every solution reproduces the three bearings (it is a solution, not noise).
+      for (int k = 0; k < 3; ++k)
+        EXPECT_GT(glm::dot(glm::normalize(s.apply(world[k])), bearings[k]), 1 - 1e-9) << "trial " << trial;
+    }
+    EXPECT_LT(best, 1e-6) << "trial " << trial;
+  }
+  // The ambiguous branches are exercised: many configurations have two or more solutions.
+  EXPECT_GT(multi, 50);
+  EXPECT_LE(total_solutions, 4 * 500);
+}
+
+TEST(P3P, DegenerateTrianglesGiveNoSolution) {
+  const std::array<Vec3, 3> collinear = {Vec3(0, 0, 0), Vec3(10, 0, 0), Vec3(20, 0, 0)};
+  const std::array<Vec3, 3> b = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0.1, 0, 1)), glm::normalize(Vec3(0.2, 0, 1))};
+  EXPECT_TRUE(solve_p3p(collinear, b).empty());
+  const std::array<Vec3, 3> coincident = {Vec3(1, 2, 3), Vec3(1, 2, 3), Vec3(4, 5, 6)};
+  EXPECT_TRUE(solve_p3p(coincident, b).empty());
+}
+
+TEST(Kabsch, RecoversARigidTransformAndRefusesCollinearPoints) {
+  const RigidTransform t{rotation_x(0.3) * rotation_y(-0.5), Vec3(1, 2, 600)};
+  std::vector<Vec3> a = {Vec3(0, 0, 0), Vec3(50, 0, 0), Vec3(0, 40, 10), Vec3(5, 5, 30)}, b;
+  for (const auto& p : a) b.push_back(t.apply(p));
+  const auto fit = fit_rigid_transform(a, b);
+  ASSERT_TRUE(fit.has_value());
+  EXPECT_LT(rotation_angle_between(fit->rotation, t.rotation), 1e-9);
+  EXPECT_LT(glm::length(fit->translation - t.translation), 1e-6);
+  EXPECT_FALSE(fit_rigid_transform({Vec3(0), Vec3(1, 0, 0), Vec3(2, 0, 0)}, {Vec3(0), Vec3(1, 0, 0), Vec3(2, 0, 0)}).has_value());
+}
+
+TEST(Pose, BothSolversRecoverExactPosesOfTheNeutralHead) {
+  const auto cam = camera();
+  const auto& model = face().neutral_feature_points();
+  std::mt19937 rng(11);
+  for (int trial = 0; trial < 200; ++trial) {
+    const HeadPose truth = random_pose(rng);
+    const auto image = project_all(cam, truth, model, 0.0, rng);
+    const auto refined = solve_pose_refined(cam, image, model);
+    ASSERT_TRUE(refined.ok()) << refined.error().message;
+    EXPECT_LT(rad_to_deg(rotation_angle_between(refined->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 1e-4)
+        << "trial " << trial;
+    EXPECT_LT(glm::length(refined->pose.head_to_camera.translation - truth.head_to_camera.translation), 1e-3);
+    EXPECT_LT(refined->rms_reprojection_px, 1e-6);
+    // The paper's method is biased by its 2D midpoint M, but it lands near the truth.
+    const auto paper = solve_pose_paper(cam, image, model);
+    ASSERT_TRUE(paper.ok()) << paper.error().message;
+    EXPECT_LT(rad_to_deg(rotation_angle_between(paper->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 8.0)
+        << "trial " << trial;
+  }
+}
+
+TEST(Pose, PropertyOverManySeedsWithNoise) {
+  const auto cam = camera();
+  const auto& model = face().neutral_feature_points();
+  for (unsigned seed = 1; seed <= 300; ++seed) {
+    std::mt19937 rng(seed);
+    const HeadPose truth = random_pose(rng);
+    const auto image = project_all(cam, truth, model, 0.5, rng);
+    const auto r = solve_pose_refined(cam, image, model);
+    ASSERT_TRUE(r.ok()) << "seed " << seed << ": " << r.error().message;
+    EXPECT_LT(rad_to_deg(rotation_angle_between(r->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 6.0)
+        << "seed " << seed;
+    EXPECT_TRUE(validate(r->pose).ok()) << "seed " << seed;
+  }
+}
+
+TEST(Pose, PreviousPoseKeepsContinuity) {
+  const auto cam = camera();
+  const auto& model = face().neutral_feature_points();
+  std::mt19937 rng(3);
+  const HeadPose truth = HeadPose::from_euler_deg(12, -5, 3, Vec3(10, -5, 650));
+  const auto image = project_all(cam, truth, model, 0.5, rng);
+  RefineOptions opt;
+  opt.previous_weight = 1.0;
+  const auto r = solve_pose_refined(cam, image, model, truth, opt);
+  ASSERT_TRUE(r.ok());
+  EXPECT_LT(rad_to_deg(rotation_angle_between(r->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 2.0);
+}
+
+TEST(Pose, DegenerateInputIsAStatusNeverANaNPose) {
+  const auto cam = camera();
+  const auto& model = face().neutral_feature_points();
+  std::mt19937 rng(1);
+  const auto good = project_all(cam, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), model, 0.0, rng);
+  auto expect_refused = [&](FeaturePointSet s, const char* why) {
+    for (int method = 0; method < 2; ++method) {
+      auto r = method == 0 ? solve_pose_refined(cam, s, model) : solve_pose_paper(cam, s, model);
+      ASSERT_FALSE(r.ok()) << why << " (method " << method << ")";
+      EXPECT_TRUE(r.error().code == ErrorCode::degenerate || r.error().code == ErrorCode::invalid_argument) << why;
+    }
+  };
+  FeaturePointSet nan = good;
+  nan.set(FeaturePointId::nostril_l, Vec2(std::nan(""), 3));
+  expect_refused(nan, "NaN");
+  FeaturePointSet far = good;
+  far.set(FeaturePointId::eye_l_outer, Vec2(1e6, 100));
+  expect_refused(far, "far outside");
+  FeaturePointSet coincident = good;
+  for (auto id : kRigidPoints) coincident.set(id, Vec2(300, 200));
+  for (auto id : {FeaturePointId::brow_r_outer, FeaturePointId::brow_l_outer}) coincident.set(id, Vec2(300, 200));
+  expect_refused(coincident, "coincident");
+  FeaturePointSet collinear = good;
+  int k = 0;
+  for (auto id : kRigidPoints) collinear.set(id, Vec2(100 + 40 * k++, 240));
+  for (auto id : {FeaturePointId::brow_r_outer, FeaturePointId::brow_l_outer}) collinear.set(id, Vec2(100 + 40 * k++, 240));
+  expect_refused(collinear, "collinear");
+  FeaturePointSet missing = good;
+  for (auto id : kRigidPoints) missing.clear(id);
+  expect_refused(missing, "missing points");
+}
+
+}  // namespace
+}  // namespace mbasic::decoder
