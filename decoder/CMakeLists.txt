@@ -2,6 +2,7 @@
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 add_library(mbasic_decoder
   src/command_line.cpp
+  src/muscles.cpp
   src/pose.cpp)
 add_library(mbasic::decoder ALIAS mbasic_decoder)
 target_include_directories(mbasic_decoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

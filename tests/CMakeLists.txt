@@ -38,8 +38,13 @@ target_include_directories(mbasic_test_support PUBLIC support)
 target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_warnings)
 
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
-add_executable(mbasic-bench bench/main.cpp bench/protocol_bench.cpp)
-target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic_test_support mbasic_warnings)
+find_package(OpenCV REQUIRED COMPONENTS core calib3d)
+add_executable(mbasic-bench bench/main.cpp bench/protocol_bench.cpp bench/synth_bench.cpp)
+target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic_test_support
+                      opencv_core opencv_calib3d mbasic_warnings)
+target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
+add_test(NAME bench_synth_smoke COMMAND mbasic-bench synth --json --quick)
+set_tests_properties(bench_synth_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "deform_us")
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench
                      PASS_REGULAR_EXPRESSION "\"encoder_decoder_states_agree\": true")
@@ -86,5 +91,6 @@ add_test(NAME codec_microbench COMMAND codec_microbench --benchmark_min_time=0.0
 set_tests_properties(codec_microbench PROPERTIES LABELS bench)
 
 mbasic_add_test(decoder_test unit
+  decoder/muscles_test.cpp
   decoder/pose_test.cpp)
 target_link_libraries(decoder_test PRIVATE mbasic::decoder)

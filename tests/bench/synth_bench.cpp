@@ -1,0 +1,207 @@
+// mbasic-bench synth: the synthesizer's mathematics against ground truth made by the
+// forward model, and against OpenCV's PnP solvers on the same points in the same run.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <random>
+
+#include <glm/geometric.hpp>
+#include <opencv2/calib3d.hpp>
+
+#include "bench.hpp"
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/decoder/muscles.hpp"
+#include "mbasic/decoder/pose.hpp"
+
+namespace mbasic::bench {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+using decoder::kRigidPoints;
+
+struct Sample {
+  HeadPose pose;
+  SynthesisParams params;
+  FeaturePointSet clean, noisy;
+};
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
+}
+
+struct Stats {
+  std::vector<double> rot, trans, us;
+  int failures = 0;
+  nlohmann::json json() const {
+    return {{"rot_err_deg_median", percentile(rot, 0.5)}, {"rot_err_deg_p95", percentile(rot, 0.95)},
+            {"trans_err_mm_median", percentile(trans, 0.5)}, {"trans_err_mm_p95", percentile(trans, 0.95)},
+            {"us_per_call", percentile(us, 0.5)}, {"failures", failures}};
+  }
+  void add(const HeadPose& truth, const RigidTransform& est, double us_call) {
+    rot.push_back(rad_to_deg(rotation_angle_between(est.rotation, truth.head_to_camera.rotation)));
+    trans.push_back(glm::length(est.translation - truth.head_to_camera.translation));
+    us.push_back(us_call);
+  }
+};
+
+template <typename F>
+double time_us(F&& f, int reps) {
+  const auto t0 = Clock::now();
+  for (int i = 0; i < reps; ++i) f();
+  return std::chrono::duration<double, std::micro>(Clock::now() - t0).count() / reps;
+}
+
+RigidTransform from_cv(const cv::Mat& rvec, const cv::Mat& tvec) {
+  cv::Mat rm;
+  cv::Rodrigues(rvec, rm);
+  RigidTransform t;
+  for (int c = 0; c < 3; ++c)
+    for (int r = 0; r < 3; ++r) t.rotation[c][r] = rm.at<double>(r, c);
+  t.translation = Vec3(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2));
+  return t;
+}
+
+}  // namespace
+
+Result<nlohmann::json> run_synth_bench(const Options& opt) {
+  auto head = load_default_head_model();
+  if (!head) return head.error();
+  const FaceModel face(*head);
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  const auto& model = face.neutral_feature_points();
+  const int n = opt.quick ? 60 : 400;
+  const int reps = opt.quick ? 3 : 20;
+
+  std::mt19937 rng(opt.seed);
+  std::uniform_real_distribution<double> yaw(-30, 30), pitch(-20, 20), roll(-15, 15), depth(400, 900), off(-0.08, 0.08);
+  // Expressions as faces make them: each muscle active with probability 0.35, then at a
+  // contraction uniform in [0, 1]; the jaw anywhere in [0, 0.8].
+  std::uniform_real_distribution<double> contraction(0.0, 1.0), jaw(0.0, 0.8), coin(0.0, 1.0);
+  std::normal_distribution<double> noise(0.0, 0.5);
+  std::vector<Sample> samples;
+  while (static_cast<int>(samples.size()) < n) {
+    Sample s;
+    const double z = depth(rng);
+    s.pose = HeadPose::from_euler_deg(yaw(rng), pitch(rng), roll(rng), Vec3(off(rng) * z, off(rng) * z, z));
+    for (std::size_t m = 0; m < kMuscleCount; ++m) s.params.value[m] = coin(rng) < 0.35 ? contraction(rng) : 0.0;
+    s.params[Param::jaw] = jaw(rng);
+    const auto pts = face.feature_points(s.params);
+    bool inside = true;
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      const auto p = cam.project(s.pose.head_to_camera.apply(pts[i]));
+      if (!p || !cam.in_image(*p)) { inside = false; break; }
+      s.clean.set(static_cast<FeaturePointId>(i), *p);
+      s.noisy.set(static_cast<FeaturePointId>(i), *p + Vec2(noise(rng), noise(rng)));
+    }
+    if (inside) samples.push_back(s);
+  }
+
+  // ---- Pose, sigma 0.5 px, on the rigid points ----
+  Stats refined, paper, sqpnp, epnp;
+  const cv::Matx33d k(cam.fx(), 0, cam.cx(), 0, cam.fy(), cam.cy(), 0, 0, 1);
+  std::vector<cv::Point3d> object;
+  for (auto id : kRigidPoints) object.emplace_back(model[index(id)].x, model[index(id)].y, model[index(id)].z);
+  for (const auto& s : samples) {
+    decoder::PoseResult pr;
+    bool ok = true;
+    const double us_ref = time_us([&] {
+      auto r = decoder::solve_pose_refined(cam, s.noisy, model);
+      ok = r.ok();
+      if (ok) pr = *r;
+    }, reps);
+    if (ok) refined.add(s.pose, pr.pose.head_to_camera, us_ref);
+    else ++refined.failures;
+    const double us_pap = time_us([&] {
+      auto r = decoder::solve_pose_paper(cam, s.noisy, model);
+      ok = r.ok();
+      if (ok) pr = *r;
+    }, reps);
+    if (ok) paper.add(s.pose, pr.pose.head_to_camera, us_pap);
+    else ++paper.failures;
+    std::vector<cv::Point2d> image;
+    for (auto id : kRigidPoints) image.emplace_back(s.noisy.at(id).x, s.noisy.at(id).y);
+    for (auto [method, stats] : {std::pair{cv::SOLVEPNP_SQPNP, &sqpnp}, std::pair{cv::SOLVEPNP_EPNP, &epnp}}) {
+      cv::Mat rvec, tvec;
+      bool cv_ok = false;
+      const double us = time_us([&] { cv_ok = cv::solvePnP(object, image, k, cv::noArray(), rvec, tvec, false, method); }, reps);
+      if (cv_ok) stats->add(s.pose, from_cv(rvec, tvec), us);
+      else ++stats->failures;
+    }
+  }
+  nlohmann::json out;
+  out["samples"] = samples.size();
+  out["seed"] = opt.seed;
+  out["pose"] = {{"refined", refined.json()}, {"paper", paper.json()}, {"opencv_sqpnp", sqpnp.json()}, {"opencv_epnp", epnp.json()}};
+  const double sq_rot = percentile(sqpnp.rot, 0.5), sq_us = percentile(sqpnp.us, 0.5);
+  out["pose"]["refined_vs_sqpnp"] = {{"rot_err_ratio", percentile(refined.rot, 0.5) / sq_rot},
+                                     {"time_ratio", percentile(refined.us, 0.5) / sq_us}};
+  out["pose"]["paper_vs_sqpnp"] = {{"rot_err_ratio", percentile(paper.rot, 0.5) / sq_rot},
+                                   {"time_ratio", percentile(paper.us, 0.5) / sq_us}};
+
+  // ---- Inversion ----
+  auto rmse_of = [&](auto&& solve) {
+    std::vector<double> errs;
+    int failures = 0;
+    double us_total = 0;
+    for (const auto& s : samples) {
+      SynthesisParams est;
+      bool ok = false;
+      us_total += time_us([&] { ok = solve(s, est); }, 1);
+      if (ok) errs.push_back(rmse(est, s.params));
+      else ++failures;
+    }
+    double mean_sq = 0;
+    for (double e : errs) mean_sq += e * e;
+    return nlohmann::json{{"rmse", errs.empty() ? 1.0 : std::sqrt(mean_sq / errs.size())},
+                          {"rmse_median", percentile(errs, 0.5)},
+                          {"us_per_call", us_total / samples.size()},
+                          {"failures", failures}};
+  };
+  Stats joint_pose;
+  auto joint = [&](const Sample& s, bool exact, SynthesisParams& est) {
+    HeadPose pose = s.pose;
+    decoder::JointOptions jo;
+    jo.refine_pose = !exact;  // exact: the true pose is given and kept
+    const auto t0 = Clock::now();
+    if (!exact) {
+      auto p = decoder::solve_pose_refined(cam, s.noisy, model);
+      if (!p) return false;
+      pose = p->pose;
+    }
+    auto r = decoder::invert_joint(face, cam, pose, exact ? s.clean : s.noisy, {}, jo);
+    if (!r) return false;
+    if (!exact) joint_pose.add(s.pose, r->pose.head_to_camera, std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    est = r->params;
+    return true;
+  };
+  auto paper_inv = [&](const Sample& s, bool exact, SynthesisParams& est) {
+    auto r = decoder::invert_paper(face, exact ? s.clean : s.noisy);
+    if (!r) return false;
+    est = *r;
+    return true;
+  };
+  const auto j0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, true, e); });
+  const auto j5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, false, e); });
+  const auto p0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, true, e); });
+  const auto p5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, false, e); });
+  out["pose"]["joint_with_expression"] = joint_pose.json();
+  out["inversion"] = {{"joint", {{"rmse_exact_sigma0", j0["rmse"]}, {"rmse_estimated_sigma05", j5["rmse"]},
+                                 {"exact_sigma0", j0}, {"estimated_sigma05", j5}}},
+                      {"paper", {{"rmse_exact_sigma0", p0["rmse"]}, {"rmse_estimated_sigma05", p5["rmse"]},
+                                 {"exact_sigma0", p0}, {"estimated_sigma05", p5}}}};
+
+  // ---- Forward deformation of the whole head, all 20 parameters ----
+  SynthesisParams all;
+  for (auto& v : all.value) v = 0.5;
+  std::vector<glm::vec3> buffer;
+  face.deform(all, buffer);
+  double best = 1e30;
+  for (int rep = 0; rep < 5; ++rep) best = std::min(best, time_us([&] { face.deform(all, buffer); }, opt.quick ? 200 : 2000));
+  out["deform_us"] = best;
+  out["deform_influences"] = face.influence_count();
+  return out;
+}
+
+}  // namespace mbasic::bench
