@@ -344,8 +344,15 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
     result.candidates += static_cast<int>(s.size());
     starts.insert(starts.end(), s.begin(), s.end());
   };
+  auto best_start_rms = [&] {
+    double best = std::numeric_limits<double>::infinity();
+    for (const auto& s : starts) best = std::min(best, reprojection_rms(cam, s, world, pixels));
+    return best;
+  };
   add_triple(P::eye_r_outer, P::eye_l_outer, P::nostril_r);
-  add_triple(P::eye_l_outer, P::eye_r_outer, P::nostril_l);
+  // A second triple only when the first left no good start (P3P's branches can all be off
+  // when a point of the triple is noisy).
+  if (best_start_rms() > 4.0) add_triple(P::eye_l_outer, P::eye_r_outer, P::nostril_l);
   if (starts.empty()) {
     add_triple(P::eye_r_inner, P::eye_l_inner, P::nostril_r);
     add_triple(P::brow_r_inner, P::eye_l_outer, P::nostril_l);
