@@ -92,5 +92,6 @@ set_tests_properties(codec_microbench PROPERTIES LABELS bench)
 
 mbasic_add_test(decoder_test unit
   decoder/muscles_test.cpp
-  decoder/pose_test.cpp)
+  decoder/pose_test.cpp
+  decoder/speaker_test.cpp)
 target_link_libraries(decoder_test PRIVATE mbasic::decoder)

@@ -260,6 +260,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     m.positions.emplace_back(h.x, h.y, h.z);
   }
   m.triangles = mesh.triangles;
+  m.source_in_head_frame.triangles = mesh.triangles;
+  for (const auto& p : m.positions) m.source_in_head_frame.positions.push_back(to_vec3(p));
 
   const std::size_t first_duplicate = m.positions.size();
   auto cut = cut_mouth(m.positions, m.triangles, a);

@@ -129,6 +129,9 @@ struct HeadModel {
   std::vector<float> jaw_weight;       // per vertex: the share of the jaw rotation it follows
   std::array<SurfacePoint, kFeaturePointCount> feature_points{};
   HeadAnnotation annotation;
+  // The mesh as it came in, in the head frame, before the cut: the input of a re-import
+  // (speaker adaptation warps it and builds again).
+  RawMesh source_in_head_frame;
 
   // The 23 feature points on a (deformed) copy of positions.
   std::array<Vec3, kFeaturePointCount> feature_positions(const std::vector<glm::vec3>& at) const;
