@@ -20,10 +20,11 @@ struct BitContext {
   std::uint16_t p0 = 2048;
   void update(unsigned bit) noexcept {
     // Shift 4: fast adaptation, since a chain of frames codes only a few hundred symbols.
-    if (bit) p0 = static_cast<std::uint16_t>(p0 - (p0 >> 4));
-    else p0 = static_cast<std::uint16_t>(p0 + ((4096 - p0) >> 4));
-    if (p0 < 32) p0 = 32;
-    if (p0 > 4064) p0 = 4064;
+    // Both updates round toward p0, so it stays within [15, 4081] by itself and neither
+    // symbol's interval can vanish; the select compiles to a conditional move.
+    const auto down = static_cast<std::uint16_t>(p0 - (p0 >> 4));
+    const auto up = static_cast<std::uint16_t>(p0 + ((4096 - p0) >> 4));
+    p0 = bit ? down : up;
   }
 };
 
