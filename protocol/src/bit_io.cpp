@@ -10,10 +10,15 @@ std::uint32_t BitReader::get(unsigned bits) noexcept {
     error_ = true;
     return 0;
   }
-  std::uint32_t v = 0;
-  for (unsigned i = 0; i < bits; ++i, ++pos_)
-    v = (v << 1) | ((data_[pos_ >> 3] >> (7 - (pos_ & 7))) & 1u);
-  return v;
+  // Whole bytes into a 64-bit window: offset (<= 7) + bits (<= 32) fit in 5 bytes.
+  const std::size_t first = pos_ >> 3;
+  const std::size_t last = (pos_ + bits + 7) >> 3;  // one past the last byte needed
+  std::uint64_t window = 0;
+  for (std::size_t i = first; i < first + 5; ++i) window = (window << 8) | (i < last ? data_[i] : 0u);
+  const unsigned offset = pos_ & 7;
+  pos_ += bits;
+  if (bits == 0) return 0;
+  return static_cast<std::uint32_t>((window >> (40 - offset - bits)) & ((std::uint64_t{1} << bits) - 1));
 }
 
 void BitReader::align() noexcept {
