@@ -15,6 +15,7 @@ mbasic_add_test(common_test unit
   common/head_model_test.cpp
   common/params_test.cpp)
 target_link_libraries(common_test PRIVATE mbasic::common)
+target_include_directories(common_test PRIVATE support)
 
 
 mbasic_add_test(daemon_cli_test unit
@@ -95,3 +96,4 @@ mbasic_add_test(decoder_test unit
   decoder/pose_test.cpp
   decoder/speaker_test.cpp)
 target_link_libraries(decoder_test PRIVATE mbasic::decoder)
+target_include_directories(decoder_test PRIVATE support)

@@ -6,23 +6,15 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "default_head.hpp"
+
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/head_model.hpp"
 
 namespace mbasic {
 namespace {
 
-const HeadModel& default_head() {
-  static const HeadModel head = [] {
-    auto h = load_default_head_model();
-    if (!h) {
-      ADD_FAILURE() << h.error().message;
-      std::abort();
-    }
-    return std::move(*h);
-  }();
-  return head;
-}
+using testing::default_head;
 
 TEST(MeshIo, OffAndObjAgreeOnASquare) {
   const auto off = parse_off("OFF\n# a square\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n");
@@ -40,7 +32,7 @@ struct BadMesh {
   const char* message_part;
 };
 
-class MeshRejects : public testing::TestWithParam<BadMesh> {};
+class MeshRejects : public ::testing::TestWithParam<BadMesh> {};
 
 TEST_P(MeshRejects, WithTheLineAndTheReason) {
   const auto& c = GetParam();
@@ -52,7 +44,7 @@ TEST_P(MeshRejects, WithTheLineAndTheReason) {
 
 INSTANTIATE_TEST_SUITE_P(
     BadInput, MeshRejects,
-    testing::Values(BadMesh{"PLY\n", false, "does not start"}, BadMesh{"OFF\n3\n", false, "counts"},
+    ::testing::Values(BadMesh{"PLY\n", false, "does not start"}, BadMesh{"OFF\n3\n", false, "counts"},
                     BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n", false, "ends inside the vertex list"},
                     BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 nan\n0 1 0\n3 0 1 2\n", false, "finite"},
                     BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", false, "out of range"},

@@ -5,16 +5,14 @@
 
 #include <gtest/gtest.h>
 
+#include "default_head.hpp"
+
 #include "mbasic/decoder/pose.hpp"
 
 namespace mbasic::decoder {
 namespace {
 
-const FaceModel& face() {
-  static const HeadModel head = load_default_head_model().value();
-  static const FaceModel model(head);
-  return model;
-}
+const FaceModel& face() { return testing::default_face(); }
 
 FeaturePointSet image_of(const FaceModel& f, const PinholeCamera& cam, const HeadPose& pose, const SynthesisParams& p) {
   FeaturePointSet s;

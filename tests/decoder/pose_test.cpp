@@ -6,16 +6,14 @@
 #include <glm/geometric.hpp>
 #include <gtest/gtest.h>
 
+#include "default_head.hpp"
+
 #include "mbasic/common/face_model.hpp"
 
 namespace mbasic::decoder {
 namespace {
 
-const FaceModel& face() {
-  static const HeadModel head = load_default_head_model().value();
-  static const FaceModel model(head);
-  return model;
-}
+const FaceModel& face() { return testing::default_face(); }
 
 PinholeCamera camera() { return PinholeCamera::create(800.0, 640, 480).value(); }
 

@@ -5,15 +5,14 @@
 #include <glm/geometric.hpp>
 #include <gtest/gtest.h>
 
+#include "default_head.hpp"
+
 #include "mbasic/decoder/pose.hpp"
 
 namespace mbasic::decoder {
 namespace {
 
-const HeadModel& generic_head() {
-  static const HeadModel head = load_default_head_model().value();
-  return head;
-}
+const HeadModel& generic_head() { return testing::default_head(); }
 
 TEST(Speaker, RecoversTheShapeOfAWarpedHead) {
   const FaceModel generic(generic_head());
