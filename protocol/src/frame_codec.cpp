@@ -4,6 +4,7 @@
 #include <bit>
 #include <cmath>
 #include <string>
+#include <type_traits>
 
 namespace mbasic::protocol {
 namespace {
@@ -81,18 +82,25 @@ struct DecodeSide {
 // Exp-Golomb escape on bypass bits. Returns false on a prefix longer than kMaxEscapePrefix (32).
 template <typename Side>
 bool code_signed(Side& side, SignedContexts& ctx, std::int64_t& v) {
+  constexpr bool encoding = std::is_same_v<Side, EncodeSide>;
   const unsigned nonzero = side.bit(v != 0, ctx.zero);
   if (!nonzero) { v = 0; return true; }
   const unsigned negative = side.bit(v < 0, ctx.sign);
-  const std::uint64_t mag_minus_1 = (v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v)) - 1;
+  // What the encoder codes; the decoder's v is a placeholder it never reads.
+  std::uint64_t mag_minus_1 = 0;
+  if constexpr (encoding) mag_minus_1 = (v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v)) - 1;
   std::uint64_t m = 0;
   bool done = false;
   for (unsigned i = 0; i < ctx.magnitude.size(); ++i) {
     if (!side.bit(mag_minus_1 > i, ctx.magnitude[i])) { m = i; done = true; break; }
   }
   if (!done) {
-    const std::uint64_t rest_plus_1 = mag_minus_1 - ctx.magnitude.size() + 1;  // encoder only
-    const unsigned n_enc = rest_plus_1 ? static_cast<unsigned>(std::bit_width(rest_plus_1)) - 1 : 0;
+    std::uint64_t rest_plus_1 = 0;
+    unsigned n_enc = 0;
+    if constexpr (encoding) {
+      rest_plus_1 = mag_minus_1 - ctx.magnitude.size() + 1;
+      n_enc = static_cast<unsigned>(std::bit_width(rest_plus_1)) - 1;
+    }
     unsigned n = 0;
     while (side.bypass(n < n_enc)) {
       if (++n > kMaxEscapePrefix) return false;
