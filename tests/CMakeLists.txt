@@ -97,3 +97,22 @@ mbasic_add_test(decoder_test unit
   decoder/speaker_test.cpp)
 target_link_libraries(decoder_test PRIVATE mbasic::decoder)
 target_include_directories(decoder_test PRIVATE support)
+
+mbasic_add_test(renderer_GLTest gl
+  decoder/renderer_gl_test.cpp)
+target_link_libraries(renderer_GLTest PRIVATE mbasic::decoder opencv_core)
+target_include_directories(renderer_GLTest PRIVATE support)
+
+# The decoder's still renderer as a process: a PNG on success, exit 2 on a bad expression,
+# pose or mode.
+add_test(NAME mbasic-decoder_render_still COMMAND mbasic-decoder --render-expression smile --pose yaw=20
+         --mode flat --muscles --points --out ${CMAKE_CURRENT_BINARY_DIR}/still_smile.png)
+set_tests_properties(mbasic-decoder_render_still PROPERTIES LABELS gl PASS_REGULAR_EXPRESSION "wrote .*still_smile.png")
+foreach(bad "--render-expression;grimace" "--render-expression;smile;--pose;yaw=abc" "--render-expression;smile;--mode;cartoon"
+            "--render-expression;smile;--pose;z=-5" "--pose;yaw=3")
+  string(REPLACE ";" "_" name "${bad}")
+  string(REGEX REPLACE "[^A-Za-z0-9_]" "" name "${name}")
+  add_test(NAME mbasic-decoder_bad_${name} COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=${bad}"
+           -DEXPECT_EXIT=2 -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+  set_tests_properties(mbasic-decoder_bad_${name} PROPERTIES LABELS integration)
+endforeach()

@@ -260,7 +260,21 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     m.positions.emplace_back(h.x, h.y, h.z);
   }
   m.triangles = mesh.triangles;
-  m.source_in_head_frame.triangles = mesh.triangles;
+  // Outward winding: if the triangles' normals point inward on average, flip them all, so
+  // normals and back-face culling mean the same thing for every mesh.
+  {
+    Vec3 centroid(0.0);
+    for (const auto& p : m.positions) centroid += to_vec3(p);
+    centroid /= double(m.positions.size());
+    double outward = 0;
+    for (const auto& t : m.triangles) {
+      const Vec3 p0 = to_vec3(m.positions[t[0]]), p1 = to_vec3(m.positions[t[1]]), p2 = to_vec3(m.positions[t[2]]);
+      outward += glm::dot(glm::cross(p1 - p0, p2 - p0), (p0 + p1 + p2) / 3.0 - centroid);
+    }
+    if (outward < 0)
+      for (auto& t : m.triangles) std::swap(t[1], t[2]);
+  }
+  m.source_in_head_frame.triangles = m.triangles;
   for (const auto& p : m.positions) m.source_in_head_frame.positions.push_back(to_vec3(p));
 
   const std::size_t first_duplicate = m.positions.size();

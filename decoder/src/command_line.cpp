@@ -1,18 +1,63 @@
 #include "mbasic/decoder/command_line.hpp"
 
+#include <charconv>
+#include <cmath>
+#include <map>
+
 #include "mbasic/common/command_line.hpp"
 
 namespace mbasic::decoder {
 
+Result<HeadPose> parse_pose_text(const std::string& text) {
+  std::map<std::string, double> v = {{"yaw", 0}, {"pitch", 0}, {"roll", 0}, {"x", 0}, {"y", 0}, {"z", 600}};
+  std::size_t start = 0;
+  while (start < text.size()) {
+    const std::size_t end = std::min(text.find(',', start), text.size());
+    const std::string item = text.substr(start, end - start);
+    const auto eq = item.find('=');
+    if (eq == std::string::npos) return make_error(ErrorCode::parse_error, "--pose: \"" + item + "\" is not key=value");
+    const std::string key = item.substr(0, eq), value = item.substr(eq + 1);
+    auto it = v.find(key);
+    if (it == v.end()) return make_error(ErrorCode::parse_error, "--pose: unknown key \"" + key + "\" (yaw, pitch, roll, x, y, z)");
+    double d = 0;
+    const auto [p, ec] = std::from_chars(value.data(), value.data() + value.size(), d);
+    if (ec != std::errc{} || p != value.data() + value.size() || !std::isfinite(d))
+      return make_error(ErrorCode::parse_error, "--pose: \"" + value + "\" is not a number");
+    it->second = d;
+    start = end + 1;
+  }
+  if (std::abs(v["yaw"]) > 90 || std::abs(v["pitch"]) > 90 || std::abs(v["roll"]) > 180)
+    return make_error(ErrorCode::parse_error, "--pose: yaw and pitch within 90 degrees, roll within 180");
+  if (!(v["z"] >= 100 && v["z"] <= 10000)) return make_error(ErrorCode::parse_error, "--pose: z must be 100..10000 mm");
+  return HeadPose::from_euler_deg(v["yaw"], v["pitch"], v["roll"], Vec3(v["x"], v["y"], v["z"]));
+}
+
 Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& args) {
   CommandLineOutcome out;
+  auto& o = out.options;
   CLI::App app{"mbasic-decoder: feature points in, a synthesized face out", "mbasic-decoder"};
-  add_common_options(app, "mbasic-decoder", out.options.log_level);
-  app.add_option("--listen", out.options.listen, "UDP address:port to receive the stream on");
+  add_common_options(app, "mbasic-decoder", o.log_level);
+  app.add_option("--listen", o.listen, "UDP address:port to receive the stream on");
+  app.add_option("--head-model", o.head_mesh, "head mesh (OFF or OBJ) instead of the default head");
+  app.add_option("--head-annotation", o.head_annotation, "annotation of --head-model (JSON, docs/head-model.md)");
+  StillOptions still;
+  auto* expr = app.add_option("--render-expression", still.expression,
+                              "render one still of an expression (neutral, smile, laugh, fear, sad, anger, disgust, surprise) and exit");
+  app.add_option("--pose", still.pose_text, "yaw=DEG,pitch=DEG,roll=DEG,x=MM,y=MM,z=MM (default z=600)")->needs(expr);
+  app.add_option("--mode", still.mode, "wireframe | flat | gouraud")->needs(expr);
+  app.add_flag("--muscles", still.muscles, "draw the muscles")->needs(expr);
+  app.add_flag("--points", still.points, "draw the feature points")->needs(expr);
+  app.add_option("--width", still.width, "image width")->check(CLI::Range(16, 4096))->needs(expr);
+  app.add_option("--height", still.height, "image height")->check(CLI::Range(16, 4096))->needs(expr);
+  app.add_option("--focal", still.focal_px, "focal length in pixels")->check(CLI::Range(10.0, 100000.0))->needs(expr);
+  app.add_option("--out", still.out, "PNG (or any image file OpenCV writes)")->needs(expr);
   auto parsed = mbasic::parse_command_line(app, "mbasic-decoder", args);
   if (!parsed) return parsed.error();
   out.exit_now = parsed->exit_now;
   out.text = parsed->text;
+  if (!still.expression.empty()) o.still = still;
+  if (o.head_mesh.empty() != o.head_annotation.empty())
+    return make_error(ErrorCode::parse_error, "mbasic-decoder: --head-model and --head-annotation go together");
   return out;
 }
 

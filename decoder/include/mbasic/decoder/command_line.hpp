@@ -2,16 +2,35 @@
 // The decoder daemon's command line. Parsing is pure (argv in, options or a message out) so
 // that tests can check every bad flag without starting a process.
 
+#include <optional>
 #include <string>
 #include <vector>
 
+#include "mbasic/common/params.hpp"
 #include "mbasic/common/result.hpp"
 
 namespace mbasic::decoder {
 
+// --pose "yaw=20,pitch=-5,roll=0,x=0,y=0,z=600": degrees and millimetres; missing keys keep
+// the defaults (facing the camera at 600 mm).
+Result<HeadPose> parse_pose_text(const std::string& text);
+
+struct StillOptions {  // --render-expression: one image, no network
+  std::string expression;
+  std::string pose_text = "z=600";
+  std::string mode = "gouraud";
+  bool muscles = false;
+  bool points = false;
+  int width = 640, height = 480;
+  double focal_px = 800;
+  std::string out = "face.png";
+};
+
 struct DecoderOptions {
   std::string listen = "127.0.0.1:5004";  // UDP address:port to receive on
   std::string log_level = "info";
+  std::string head_mesh, head_annotation;   // --head-model, --head-annotation (default head if empty)
+  std::optional<StillOptions> still;
 };
 
 // What main() should do after parsing: run with options, or print text and exit.

@@ -1,0 +1,52 @@
+#pragma once
+// Renders the (deformed) head as the camera of a PinholeCamera would see it, into an
+// offscreen framebuffer, in the paper's modes: wireframe, flat, Gouraud; with the muscles
+// as thin lines (the paper's Fig. 7c) and the feature points on top when asked.
+// Needs a current GlContext (gl_context.hpp).
+
+#include <memory>
+#include <vector>
+
+#include <glm/vec3.hpp>
+#include <opencv2/core/mat.hpp>
+
+#include "mbasic/common/camera.hpp"
+#include "mbasic/common/head_model.hpp"
+#include "mbasic/common/params.hpp"
+#include "mbasic/common/result.hpp"
+
+namespace mbasic::decoder {
+
+enum class RenderMode { wireframe, flat, gouraud };
+Result<RenderMode> render_mode_from_name(std::string_view name);
+std::string_view to_string(RenderMode mode) noexcept;
+
+struct RenderOptions {
+  RenderMode mode = RenderMode::gouraud;
+  bool muscles = false;         // the 19 muscles as lines
+  bool feature_points = false;  // the 23 points as dots
+  glm::vec3 background{0.12f, 0.13f, 0.15f};
+};
+
+class HeadRenderer {
+ public:
+  // Uploads the model's topology and colours. The camera fixes the image size.
+  static Result<std::unique_ptr<HeadRenderer>> create(const HeadModel& head, const PinholeCamera& camera);
+  ~HeadRenderer();
+  HeadRenderer(const HeadRenderer&) = delete;
+  HeadRenderer& operator=(const HeadRenderer&) = delete;
+
+  // Draws positions (as many as the model has vertices, e.g. from FaceModel::deform) seen
+  // through the camera at pose; returns the image as 8-bit BGR, top row first.
+  Result<cv::Mat> render(const std::vector<glm::vec3>& positions, const HeadPose& pose, const RenderOptions& options);
+
+ private:
+  HeadRenderer(const HeadModel& head, const PinholeCamera& camera);
+  struct Gl;
+  const HeadModel& head_;
+  PinholeCamera camera_;
+  std::unique_ptr<Gl> gl_;
+  std::vector<glm::vec3> normals_;
+};
+
+}  // namespace mbasic::decoder

@@ -1,0 +1,309 @@
+#include "mbasic/decoder/renderer.hpp"
+
+#include <epoxy/gl.h>
+
+#include <cmath>
+#include <string>
+
+#include <glm/geometric.hpp>
+#include <glm/mat4x4.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+namespace mbasic::decoder {
+namespace {
+
+constexpr const char* kVertexShader = R"(#version 330 core
+layout(location = 0) in vec3 a_position;   // head frame, mm
+layout(location = 1) in vec3 a_normal;
+layout(location = 2) in vec3 a_colour;
+layout(location = 3) in float a_part;      // 0 skin, 1 mouth cavity, 2 right eye, 3 left eye
+uniform mat4 u_model_view;                  // head frame -> GL eye space
+uniform mat4 u_projection;
+uniform int u_mode;                         // 0 wireframe, 1 flat, 2 Gouraud
+out vec3 v_eye_pos;
+out vec3 v_colour;
+out vec3 v_head_pos;
+flat out int v_part;
+const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
+const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
+vec3 lit(vec3 colour, vec3 n) {
+  float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
+  return colour * (0.28 + d);
+}
+void main() {
+  vec4 eye = u_model_view * vec4(a_position, 1.0);
+  v_eye_pos = eye.xyz;
+  v_head_pos = a_position;
+  v_part = int(a_part + 0.5);
+  vec3 n = normalize(mat3(u_model_view) * a_normal);
+  // Gouraud: light at the vertices, interpolate the colour.
+  v_colour = u_mode == 2 ? lit(a_colour, n) : a_colour;
+  gl_Position = u_projection * eye;
+}
+)";
+
+constexpr const char* kFragmentShader = R"(#version 330 core
+in vec3 v_eye_pos;
+in vec3 v_colour;
+in vec3 v_head_pos;
+flat in int v_part;
+uniform int u_mode;
+uniform vec3 u_eye_centre[2];
+uniform vec2 u_iris_pupil;   // radii, mm
+uniform vec3 u_flat_colour;  // wireframe and overlays
+uniform int u_overlay;
+out vec4 o_colour;
+const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
+const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
+void main() {
+  if (u_overlay == 1 || u_mode == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
+  vec3 colour = v_colour;
+  if (v_part >= 2) {
+    // The eye: white sclera, a dark iris and a black pupil around the forward axis.
+    vec3 d = v_head_pos - u_eye_centre[v_part - 2];
+    float r = length(d.xy);
+    vec3 eye = vec3(0.92, 0.92, 0.9);
+    if (d.z > 0.0 && r < u_iris_pupil.x) eye = vec3(0.22, 0.14, 0.08);
+    if (d.z > 0.0 && r < u_iris_pupil.y) eye = vec3(0.02);
+    colour = u_mode == 2 ? eye * 0.9 : eye;
+  }
+  if (u_mode == 1) {
+    // Flat: one normal per triangle, from the screen-space derivatives of the position.
+    vec3 n = normalize(cross(dFdx(v_eye_pos), dFdy(v_eye_pos)));
+    float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
+    colour = (v_part >= 2 ? colour : v_colour) * (0.28 + d);
+  }
+  o_colour = vec4(colour, 1.0);
+}
+)";
+
+Result<GLuint> compile(GLenum type, const char* source) {
+  const GLuint s = glCreateShader(type);
+  glShaderSource(s, 1, &source, nullptr);
+  glCompileShader(s);
+  GLint ok = 0;
+  glGetShaderiv(s, GL_COMPILE_STATUS, &ok);
+  if (!ok) {
+    char log[2048];
+    glGetShaderInfoLog(s, sizeof log, nullptr, log);
+    glDeleteShader(s);
+    return make_error(ErrorCode::unavailable, std::string("renderer: shader does not compile: ") + log);
+  }
+  return s;
+}
+
+glm::vec3 skin_colour(SkinRegion r) {
+  switch (r) {
+    case SkinRegion::brow: return {0.20f, 0.14f, 0.10f};
+    case SkinRegion::lip: return {0.72f, 0.28f, 0.28f};
+    case SkinRegion::nostril: return {0.30f, 0.17f, 0.14f};
+    case SkinRegion::skin: break;
+  }
+  return {0.87f, 0.68f, 0.56f};
+}
+
+}  // namespace
+
+struct HeadRenderer::Gl {
+  GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, ebo = 0;
+  GLuint line_vao = 0, line_vbo = 0;
+  GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
+  GLsizei index_count = 0;
+  ~Gl() {
+    glDeleteProgram(program);
+    GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, ebo, line_vbo};
+    glDeleteBuffers(6, buffers);
+    GLuint arrays[] = {vao, line_vao};
+    glDeleteVertexArrays(2, arrays);
+    GLuint rbs[] = {colour_rb, depth_rb};
+    glDeleteRenderbuffers(2, rbs);
+    glDeleteFramebuffers(1, &fbo);
+  }
+};
+
+Result<RenderMode> render_mode_from_name(std::string_view name) {
+  for (auto m : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud})
+    if (to_string(m) == name) return m;
+  return make_error(ErrorCode::not_found, "unknown render mode \"" + std::string(name) + "\" (wireframe, flat, gouraud)");
+}
+
+std::string_view to_string(RenderMode mode) noexcept {
+  switch (mode) {
+    case RenderMode::wireframe: return "wireframe";
+    case RenderMode::flat: return "flat";
+    case RenderMode::gouraud: return "gouraud";
+  }
+  return "unknown";
+}
+
+HeadRenderer::HeadRenderer(const HeadModel& head, const PinholeCamera& camera) : head_(head), camera_(camera) {}
+HeadRenderer::~HeadRenderer() = default;
+
+Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head, const PinholeCamera& camera) {
+  std::unique_ptr<HeadRenderer> r(new HeadRenderer(head, camera));
+  r->gl_ = std::make_unique<Gl>();
+  Gl& g = *r->gl_;
+  auto vs = compile(GL_VERTEX_SHADER, kVertexShader);
+  if (!vs) return vs.error();
+  auto fs = compile(GL_FRAGMENT_SHADER, kFragmentShader);
+  if (!fs) return fs.error();
+  g.program = glCreateProgram();
+  glAttachShader(g.program, *vs);
+  glAttachShader(g.program, *fs);
+  glLinkProgram(g.program);
+  glDeleteShader(*vs);
+  glDeleteShader(*fs);
+  GLint linked = 0;
+  glGetProgramiv(g.program, GL_LINK_STATUS, &linked);
+  if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
+
+  std::vector<glm::vec3> colours(head.positions.size());
+  std::vector<float> parts(head.positions.size());
+  for (std::size_t v = 0; v < head.positions.size(); ++v) {
+    parts[v] = static_cast<float>(head.part[v]);
+    colours[v] = head.part[v] == MeshPart::mouth_cavity ? glm::vec3(0.16f, 0.04f, 0.05f) : skin_colour(head.region[v]);
+  }
+  glGenVertexArrays(1, &g.vao);
+  glBindVertexArray(g.vao);
+  auto buffer = [](GLuint& id, GLuint location, int components, const void* data, std::size_t bytes, GLenum usage) {
+    glGenBuffers(1, &id);
+    glBindBuffer(GL_ARRAY_BUFFER, id);
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(bytes), data, usage);
+    glEnableVertexAttribArray(location);
+    glVertexAttribPointer(location, components, GL_FLOAT, GL_FALSE, 0, nullptr);
+  };
+  buffer(g.position_vbo, 0, 3, head.positions.data(), head.positions.size() * sizeof(glm::vec3), GL_DYNAMIC_DRAW);
+  buffer(g.normal_vbo, 1, 3, head.normals.data(), head.normals.size() * sizeof(glm::vec3), GL_DYNAMIC_DRAW);
+  buffer(g.colour_vbo, 2, 3, colours.data(), colours.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
+  buffer(g.part_vbo, 3, 1, parts.data(), parts.size() * sizeof(float), GL_STATIC_DRAW);
+  glGenBuffers(1, &g.ebo);
+  glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
+  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(head.triangles.size() * sizeof(head.triangles[0])),
+               head.triangles.data(), GL_STATIC_DRAW);
+  g.index_count = static_cast<GLsizei>(head.triangles.size() * 3);
+  glGenVertexArrays(1, &g.line_vao);
+  glBindVertexArray(g.line_vao);
+  glGenBuffers(1, &g.line_vbo);
+  glBindBuffer(GL_ARRAY_BUFFER, g.line_vbo);
+  glEnableVertexAttribArray(0);
+  glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 0, nullptr);
+  glBindVertexArray(0);
+
+  glGenFramebuffers(1, &g.fbo);
+  glBindFramebuffer(GL_FRAMEBUFFER, g.fbo);
+  glGenRenderbuffers(1, &g.colour_rb);
+  glBindRenderbuffer(GL_RENDERBUFFER, g.colour_rb);
+  glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, camera.width(), camera.height());
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, g.colour_rb);
+  glGenRenderbuffers(1, &g.depth_rb);
+  glBindRenderbuffer(GL_RENDERBUFFER, g.depth_rb);
+  glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, camera.width(), camera.height());
+  glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, g.depth_rb);
+  if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+    return make_error(ErrorCode::unavailable, "renderer: the offscreen framebuffer is incomplete");
+  return r;
+}
+
+Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, const HeadPose& pose,
+                                     const RenderOptions& options) {
+  if (positions.size() != head_.positions.size())
+    return make_error(ErrorCode::invalid_argument, "renderer: vertex count does not match the head model");
+  if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "renderer: " + v.error().message);
+  Gl& g = *gl_;
+  const int w = camera_.width(), h = camera_.height();
+  compute_vertex_normals(positions, head_.triangles, normals_);
+
+  // Head frame -> OpenCV camera (pose) -> GL eye space (y and z flipped).
+  glm::mat4 model_view(1.0f);
+  const Mat3& rot = pose.head_to_camera.rotation;
+  const Vec3& t = pose.head_to_camera.translation;
+  for (int c = 0; c < 3; ++c)
+    for (int row = 0; row < 3; ++row) model_view[c][row] = static_cast<float>((row == 0 ? 1 : -1) * rot[c][row]);
+  for (int row = 0; row < 3; ++row) model_view[3][row] = static_cast<float>((row == 0 ? 1 : -1) * t[row]);
+  // The pinhole projection in clip space (pixel centres at integers, as in OpenCV).
+  const float n = 50.0f, f = 5000.0f;
+  glm::mat4 proj(0.0f);
+  proj[0][0] = static_cast<float>(2 * camera_.fx() / w);
+  proj[2][0] = static_cast<float>(1 - 2 * (camera_.cx() + 0.5) / w);
+  proj[1][1] = static_cast<float>(2 * camera_.fy() / h);
+  proj[2][1] = static_cast<float>(2 * (camera_.cy() + 0.5) / h - 1);
+  proj[2][2] = -(f + n) / (f - n);
+  proj[3][2] = -2 * f * n / (f - n);
+  proj[2][3] = -1.0f;
+
+  glBindFramebuffer(GL_FRAMEBUFFER, g.fbo);
+  glViewport(0, 0, w, h);
+  glEnable(GL_DEPTH_TEST);
+  glClearColor(options.background.r, options.background.g, options.background.b, 1.0f);
+  glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
+  glUseProgram(g.program);
+  glUniformMatrix4fv(glGetUniformLocation(g.program, "u_model_view"), 1, GL_FALSE, &model_view[0][0]);
+  glUniformMatrix4fv(glGetUniformLocation(g.program, "u_projection"), 1, GL_FALSE, &proj[0][0]);
+  glUniform1i(glGetUniformLocation(g.program, "u_mode"), static_cast<int>(options.mode));
+  glUniform1i(glGetUniformLocation(g.program, "u_overlay"), 0);
+  const auto& eyes = head_.annotation.eyes;
+  const float eye_centres[6] = {static_cast<float>(eyes[0].centre.x), static_cast<float>(eyes[0].centre.y),
+                                static_cast<float>(eyes[0].centre.z), static_cast<float>(eyes[1].centre.x),
+                                static_cast<float>(eyes[1].centre.y), static_cast<float>(eyes[1].centre.z)};
+  glUniform3fv(glGetUniformLocation(g.program, "u_eye_centre"), 2, eye_centres);
+  glUniform2f(glGetUniformLocation(g.program, "u_iris_pupil"), static_cast<float>(eyes[0].iris_radius_mm),
+              static_cast<float>(eyes[0].pupil_radius_mm));
+  glUniform3f(glGetUniformLocation(g.program, "u_flat_colour"), 0.75f, 0.85f, 0.75f);
+
+  glBindVertexArray(g.vao);
+  glBindBuffer(GL_ARRAY_BUFFER, g.position_vbo);
+  glBufferSubData(GL_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(positions.size() * sizeof(glm::vec3)), positions.data());
+  glBindBuffer(GL_ARRAY_BUFFER, g.normal_vbo);
+  glBufferSubData(GL_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(normals_.size() * sizeof(glm::vec3)), normals_.data());
+  glPolygonMode(GL_FRONT_AND_BACK, options.mode == RenderMode::wireframe ? GL_LINE : GL_FILL);
+  glDrawElements(GL_TRIANGLES, g.index_count, GL_UNSIGNED_INT, nullptr);
+  glPolygonMode(GL_FRONT_AND_BACK, GL_FILL);
+
+  // Overlays, on top of everything.
+  auto draw_lines = [&](const std::vector<glm::vec3>& pts, GLenum prim, glm::vec3 colour) {
+    if (pts.empty()) return;
+    glDisable(GL_DEPTH_TEST);
+    glUniform1i(glGetUniformLocation(g.program, "u_overlay"), 1);
+    glUniform3f(glGetUniformLocation(g.program, "u_flat_colour"), colour.r, colour.g, colour.b);
+    glBindVertexArray(g.line_vao);
+    glBindBuffer(GL_ARRAY_BUFFER, g.line_vbo);
+    glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(pts.size() * sizeof(glm::vec3)), pts.data(), GL_STREAM_DRAW);
+    glVertexAttrib3f(1, 0, 0, 1);
+    glVertexAttrib3f(2, 1, 1, 1);
+    glVertexAttrib1f(3, 0);
+    glDrawArrays(prim, 0, static_cast<GLsizei>(pts.size()));
+    glEnable(GL_DEPTH_TEST);
+  };
+  if (options.muscles) {
+    std::vector<glm::vec3> lines;
+    for (const auto& m : head_.annotation.linear_muscles) {
+      lines.emplace_back(m.attachment.x, m.attachment.y, m.attachment.z);
+      lines.emplace_back(m.insertion.x, m.insertion.y, m.insertion.z);
+    }
+    for (const auto& s : head_.annotation.sphincters)
+      for (int k = 0; k < 24; ++k)
+        for (int e = 0; e < 2; ++e) {
+          const double a = 2 * kPi * (k + e) / 24;
+          lines.emplace_back(s.centre.x + s.semi_axis_x_mm * std::cos(a), s.centre.y + s.semi_axis_y_mm * std::sin(a), s.centre.z + 2);
+        }
+    draw_lines(lines, GL_LINES, {0.9f, 0.25f, 0.2f});
+  }
+  if (options.feature_points) {
+    std::vector<glm::vec3> dots;
+    for (const auto& p : head_.feature_positions(positions)) dots.emplace_back(p.x, p.y, p.z);
+    glPointSize(5.0f);
+    draw_lines(dots, GL_POINTS, {0.2f, 1.0f, 0.3f});
+  }
+
+  cv::Mat rgba(h, w, CV_8UC4);
+  glPixelStorei(GL_PACK_ALIGNMENT, 1);
+  glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, rgba.data);
+  if (glGetError() != GL_NO_ERROR) return make_error(ErrorCode::unavailable, "renderer: OpenGL reported an error");
+  cv::Mat bgr;
+  cv::cvtColor(rgba, bgr, cv::COLOR_RGBA2BGR);
+  cv::flip(bgr, bgr, 0);  // GL's first row is the bottom one
+  return bgr;
+}
+
+}  // namespace mbasic::decoder

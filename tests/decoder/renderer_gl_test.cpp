@@ -1,0 +1,112 @@
+// Needs an OpenGL context: headless EGL on Mesa (label gl).
+#include "mbasic/decoder/renderer.hpp"
+
+#include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+
+#include "default_head.hpp"
+#include "mbasic/decoder/gl_context.hpp"
+
+namespace mbasic::decoder {
+namespace {
+
+class RendererGLTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    auto c = create_headless_context();
+    ASSERT_TRUE(c.ok()) << c.error().message;
+    context_ = std::move(*c);
+    auto r = HeadRenderer::create(testing::default_head(), camera());
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    renderer_ = std::move(*r);
+  }
+  static void TearDownTestSuite() {
+    renderer_.reset();
+    context_.reset();
+  }
+  static PinholeCamera camera() { return PinholeCamera::create(800.0, 320, 240).value(); }
+  static cv::Vec3b pixel(const cv::Mat& img, const Vec3& head_point, const HeadPose& pose) {
+    const auto p = *camera().project(pose.head_to_camera.apply(head_point));
+    return img.at<cv::Vec3b>(static_cast<int>(std::lround(p.y)), static_cast<int>(std::lround(p.x)));
+  }
+  static inline std::unique_ptr<GlContext> context_;
+  static inline std::unique_ptr<HeadRenderer> renderer_;
+};
+
+TEST_F(RendererGLTest, EveryModeDrawsAFaceNotABlankImage) {
+  const HeadPose pose = HeadPose::from_euler_deg(10, 0, 0, Vec3(0, 20, 700));
+  std::vector<glm::vec3> positions;
+  testing::default_face().deform({}, positions);
+  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud}) {
+    RenderOptions opt;
+    opt.mode = mode;
+    auto img = renderer_->render(positions, pose, opt);
+    ASSERT_TRUE(img.ok()) << img.error().message;
+    ASSERT_EQ(img->cols, 320);
+    ASSERT_EQ(img->rows, 240);
+    cv::Mat grey;
+    cv::Mat diff;
+    cv::absdiff(*img, cv::Scalar(38, 33, 31), diff);  // the background, BGR
+    cv::Mat channels[3];
+    cv::split(diff, channels);
+    const double covered = cv::countNonZero(channels[0] + channels[1] + channels[2]) / double(320 * 240);
+    EXPECT_GT(covered, mode == RenderMode::wireframe ? 0.05 : 0.15) << to_string(mode);
+    EXPECT_LT(covered, 0.9) << to_string(mode);
+  }
+}
+
+TEST_F(RendererGLTest, PaintedFeaturesAreWhereThePointsSay) {
+  const HeadPose pose = HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 20, 600));
+  const auto& face = testing::default_face();
+  std::vector<glm::vec3> positions;
+  face.deform({}, positions);
+  auto img = renderer_->render(positions, pose, {});
+  ASSERT_TRUE(img.ok());
+  const auto& eyes = testing::default_head().annotation.eyes;
+  for (const auto& eye : eyes) {
+    // The pupil: the front of the eyeball, dark.
+    const cv::Vec3b pupil = pixel(*img, eye.centre + Vec3(0, 0, eye.radius_mm), pose);
+    EXPECT_LT(pupil[0] + pupil[1] + pupil[2], 150) << "pupil " << int(pupil[0]) << "," << int(pupil[1]) << "," << int(pupil[2]);
+  }
+  // Skin on the forehead is warm and bright; lips redder than the cheek.
+  const auto fp = face.neutral_feature_points();
+  const cv::Vec3b forehead = pixel(*img, Vec3(0, 40, 20), pose);
+  EXPECT_GT(forehead[2], forehead[0]);  // red above blue
+  EXPECT_GT(forehead[2], 120);
+  // The mouth: closed, the lip line is lip coloured; open (jaw 1), it shows the dark cavity.
+  const Vec3 mouth_mid = 0.5 * (fp[index(FeaturePointId::lip_upper_r)] + fp[index(FeaturePointId::lip_lower_l)]);
+  SynthesisParams open;
+  open[Param::jaw] = 1.0;
+  std::vector<glm::vec3> open_positions;
+  face.deform(open, open_positions);
+  auto open_img = renderer_->render(open_positions, pose, {});
+  ASSERT_TRUE(open_img.ok());
+  const Vec3 open_mid = 0.5 * (fp[index(FeaturePointId::lip_upper_r)] + face.feature_points(open)[index(FeaturePointId::lip_lower_l)]);
+  const cv::Vec3b closed_px = pixel(*img, mouth_mid, pose);
+  const cv::Vec3b open_px = pixel(*open_img, open_mid, pose);
+  EXPECT_LT(open_px[0] + open_px[1] + open_px[2], 150) << "open mouth should be dark";
+  EXPECT_GT(closed_px[0] + closed_px[1] + closed_px[2], open_px[0] + open_px[1] + open_px[2] + 80);
+}
+
+TEST_F(RendererGLTest, RendersAreDeterministic) {
+  const HeadPose pose = HeadPose::from_euler_deg(-20, 5, 3, Vec3(0, 10, 650));
+  std::vector<glm::vec3> positions;
+  testing::default_face().deform(expression_params(Expression::smile), positions);
+  auto a = renderer_->render(positions, pose, {});
+  auto b = renderer_->render(positions, pose, {});
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(cv::norm(*a, *b, cv::NORM_INF), 0.0);
+}
+
+TEST_F(RendererGLTest, BadInputIsRefused) {
+  std::vector<glm::vec3> too_few(10);
+  EXPECT_EQ(renderer_->render(too_few, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), {}).error().code,
+            ErrorCode::invalid_argument);
+  std::vector<glm::vec3> positions;
+  testing::default_face().deform({}, positions);
+  EXPECT_FALSE(renderer_->render(positions, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, -600)), {}).ok());
+  EXPECT_FALSE(render_mode_from_name("cartoon").ok());
+}
+
+}  // namespace
+}  // namespace mbasic::decoder
