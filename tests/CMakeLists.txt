@@ -116,3 +116,11 @@ foreach(bad "--render-expression;grimace" "--render-expression;smile;--pose;yaw=
            -DEXPECT_EXIT=2 -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties(mbasic-decoder_bad_${name} PROPERTIES LABELS integration)
 endforeach()
+
+# Mesa's dlopened driver leaks a few bytes that LeakSanitizer cannot even symbolize (the
+# module is unloaded by exit); the tests that load it run with leak checking off, every
+# other ASan and UBSan check on. Leaks in our own code are caught by all the other tests.
+if(MBASIC_SANITIZE)
+  set_tests_properties(renderer_GLTest mbasic-decoder_render_still PROPERTIES
+                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

@@ -24,10 +24,12 @@ class RendererGLTest : public ::testing::Test {
     renderer_.reset();
     context_.reset();
   }
-  static PinholeCamera camera() { return PinholeCamera::create(800.0, 320, 240).value(); }
+  static PinholeCamera camera() { return PinholeCamera::create(400.0, 320, 240).value(); }
   static cv::Vec3b pixel(const cv::Mat& img, const Vec3& head_point, const HeadPose& pose) {
-    const auto p = *camera().project(pose.head_to_camera.apply(head_point));
-    return img.at<cv::Vec3b>(static_cast<int>(std::lround(p.y)), static_cast<int>(std::lround(p.x)));
+    const auto p = camera().project(pose.head_to_camera.apply(head_point));
+    EXPECT_TRUE(p && camera().in_image(*p)) << "the test looks outside the image";
+    if (!p || !camera().in_image(*p)) return cv::Vec3b(0, 0, 0);
+    return img.at<cv::Vec3b>(static_cast<int>(std::lround(p->y)), static_cast<int>(std::lround(p->x)));
   }
   static inline std::unique_ptr<GlContext> context_;
   static inline std::unique_ptr<HeadRenderer> renderer_;
@@ -50,7 +52,7 @@ TEST_F(RendererGLTest, EveryModeDrawsAFaceNotABlankImage) {
     cv::Mat channels[3];
     cv::split(diff, channels);
     const double covered = cv::countNonZero(channels[0] + channels[1] + channels[2]) / double(320 * 240);
-    EXPECT_GT(covered, mode == RenderMode::wireframe ? 0.05 : 0.15) << to_string(mode);
+    EXPECT_GT(covered, mode == RenderMode::wireframe ? 0.03 : 0.08) << to_string(mode);
     EXPECT_LT(covered, 0.9) << to_string(mode);
   }
 }
