@@ -105,6 +105,12 @@ run_demo() {
   sed -n '/"default"/,/}/p' out/demo/protocol.json | grep -E '"(payload_kbps|wire_kbps|max_err_px)"' \
     | tr -d ' ,' | sed 's/^/[mbasic] demo: 0.25 px, 1 s key interval: /' >&2
   grep -E '"codec_us_per_frame"' out/demo/protocol.json | tr -d ' ,' | sed 's/^/[mbasic] demo: /' >&2
+  # The synthesizer alone: the paper's expressions, rendered headless.
+  for e in neutral smile laugh fear sad anger disgust surprise; do
+    build/bin/mbasic-decoder --render-expression "$e" --pose yaw=15,pitch=-3 --out "out/demo/$e.png"
+  done
+  build/bin/mbasic-decoder --render-expression smile --mode wireframe --muscles --points --out out/demo/smile_wireframe.png
+  build/bin/mbasic-decoder --render-expression smile --mode flat --out out/demo/smile_flat.png
 }
 
 cmd=${1:-}

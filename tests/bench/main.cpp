@@ -7,7 +7,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth [--json] [--seed N] [--quick]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render [--json] [--seed N] [--quick]\n", stderr);
   return 2;
 }
 }  // namespace
@@ -35,6 +35,7 @@ int main(int argc, char** argv) {
   mbasic::Result<nlohmann::json> r = mbasic::make_error(mbasic::ErrorCode::not_found, "");
   if (suite == "protocol") r = mbasic::bench::run_protocol_bench(opt);
   else if (suite == "synth") r = mbasic::bench::run_synth_bench(opt);
+  else if (suite == "render") r = mbasic::bench::run_render_bench(opt);
   else {
     std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
     return usage();
