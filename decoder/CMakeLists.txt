@@ -3,9 +3,11 @@ find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
+find_package(glfw3 3.3 REQUIRED)
 add_library(mbasic_decoder
   src/command_line.cpp
   src/gl_context_egl.cpp
+  src/gl_context_glfw.cpp
   src/renderer.cpp
   src/muscles.cpp
   src/pose.cpp
@@ -13,7 +15,7 @@ add_library(mbasic_decoder
 add_library(mbasic::decoder ALIAS mbasic_decoder)
 target_include_directories(mbasic_decoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mbasic_decoder PUBLIC mbasic::common mbasic::protocol
-                      PRIVATE Eigen3::Eigen PkgConfig::EPOXY mbasic_warnings)
+                      PRIVATE Eigen3::Eigen PkgConfig::EPOXY glfw mbasic_warnings)
 target_link_libraries(mbasic_decoder PUBLIC opencv_core PRIVATE opencv_imgproc opencv_imgcodecs)
 target_include_directories(mbasic_decoder SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 

@@ -1,4 +1,5 @@
 // mbasic-decoder: the display machine's daemon. Thin glue: parse, build, run.
+#include <chrono>
 #include <cstdio>
 #include <string>
 #include <vector>
@@ -15,6 +16,83 @@ int fail(const mbasic::Error& e, int code) {
   return code;
 }
 
+int write_image(const cv::Mat& image, const std::string& path) {
+  bool written = false;
+  try {
+    written = cv::imwrite(path, image);
+  } catch (const cv::Exception&) {
+    written = false;
+  }
+  if (!written) return fail(mbasic::make_error(mbasic::ErrorCode::io_error, "cannot write " + path), 6);
+  return 0;
+}
+
+// --window: the same renderer, shown; keys switch what is drawn.
+int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& head, mbasic::decoder::RenderMode mode,
+               mbasic::Expression expression, const mbasic::HeadPose& start_pose, const mbasic::PinholeCamera& camera) {
+  using namespace mbasic;
+  auto window = decoder::create_window_context(s.width, s.height, "mbasic-decoder");
+  if (!window) return fail(window.error(), 5);
+  auto renderer = decoder::HeadRenderer::create(head, camera);
+  if (!renderer) return fail(renderer.error(), 5);
+  const FaceModel face(head);
+  decoder::RenderOptions options{mode, s.muscles, s.points};
+  double yaw = 0, pitch = 0, roll = 0;
+  start_pose.to_euler_deg(yaw, pitch, roll);
+  const double yaw0 = yaw, pitch0 = pitch;
+  std::size_t expression_index = 0;
+  for (std::size_t i = 0; i < kExpressions.size(); ++i)
+    if (kExpressions[i] == expression) expression_index = i;
+  (*window)->on_key = [&](int key) {
+    switch (key) {
+      case '1': options.mode = decoder::RenderMode::wireframe; break;
+      case '2': options.mode = decoder::RenderMode::flat; break;
+      case '3': options.mode = decoder::RenderMode::gouraud; break;
+      case 'M': options.muscles = !options.muscles; break;
+      case 'P': options.feature_points = !options.feature_points; break;
+      case 'E': expression_index = (expression_index + 1) % kExpressions.size(); break;
+      case 'R': yaw = yaw0; pitch = pitch0; break;
+      case 262: yaw += 5; break;    // right arrow
+      case 263: yaw -= 5; break;    // left arrow
+      case 264: pitch += 5; break;  // down arrow
+      case 265: pitch -= 5; break;  // up arrow
+      case 'Q':
+      case 256: (*window)->request_close(); break;  // Esc
+      default: break;
+    }
+  };
+  std::vector<glm::vec3> positions;
+  cv::Mat last;
+  auto t0 = std::chrono::steady_clock::now();
+  int frames = 0, frames_since = 0;
+  while (!(*window)->should_close()) {
+    face.deform(expression_params(kExpressions[expression_index]), positions);
+    const HeadPose pose = HeadPose::from_euler_deg(yaw, pitch, roll, start_pose.head_to_camera.translation);
+    auto image = (*renderer)->render(positions, pose, options);
+    if (!image) return fail(image.error(), 5);
+    last = *image;
+    int w = 0, h = 0;
+    (*window)->framebuffer_size(w, h);
+    (*renderer)->blit_to_window(w, h);
+    (*window)->swap_and_poll();
+    ++frames;
+    ++frames_since;
+    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (elapsed > 0.5) {
+      char title[160];
+      std::snprintf(title, sizeof title, "mbasic-decoder - %s, %s - %.0f fps", std::string(to_string(kExpressions[expression_index])).c_str(),
+                    std::string(decoder::to_string(options.mode)).c_str(), frames_since / elapsed);
+      (*window)->set_title(title);
+      t0 = std::chrono::steady_clock::now();
+      frames_since = 0;
+    }
+    if (s.frames > 0 && frames >= s.frames) (*window)->request_close();
+  }
+  std::fprintf(stderr, "mbasic-decoder: window closed after %d frames\n", frames);
+  if (s.out_given && !last.empty()) return write_image(last, s.out);
+  return 0;
+}
+
 // --render-expression: the synthesizer makes an expression by itself (the paper's claim).
 int render_still(const mbasic::decoder::DecoderOptions& o) {
   using namespace mbasic;
@@ -29,6 +107,7 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   if (!camera) return fail(camera.error(), 2);
   auto head = o.head_mesh.empty() ? load_default_head_model() : load_head_model(o.head_mesh, o.head_annotation);
   if (!head) return fail(head.error(), 4);
+  if (s.window) return run_window(s, *head, *mode, *expression, *pose, *camera);
   auto gl = decoder::create_headless_context();
   if (!gl) return fail(gl.error(), 5);
   auto renderer = decoder::HeadRenderer::create(*head, *camera);
@@ -38,13 +117,7 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   face.deform(expression_params(*expression), positions);
   auto image = (*renderer)->render(positions, *pose, {*mode, s.muscles, s.points});
   if (!image) return fail(image.error(), 5);
-  bool written = false;
-  try {
-    written = cv::imwrite(s.out, *image);
-  } catch (const cv::Exception&) {
-    written = false;
-  }
-  if (!written) return fail(make_error(ErrorCode::io_error, "cannot write " + s.out), 6);
+  if (int rc = write_image(*image, s.out); rc != 0) return rc;
   std::fprintf(stderr, "mbasic-decoder: wrote %s (%s, %s, %dx%d)\n", s.out.c_str(), std::string(to_string(*expression)).c_str(),
                std::string(decoder::to_string(*mode)).c_str(), s.width, s.height);
   return 0;

@@ -126,3 +126,17 @@ if(MBASIC_SANITIZE)
   set_tests_properties(renderer_GLTest mbasic-decoder_render_still PROPERTIES
                        ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The window path, under a virtual X server: the same renderer in a GLFW window, closed
+# after 30 frames; and a clear error, exit 5, where there is no display at all.
+find_program(XVFB_RUN xvfb-run REQUIRED)
+add_test(NAME mbasic-decoder_window_xvfb COMMAND ${XVFB_RUN} -a $<TARGET_FILE:mbasic-decoder> --render-expression laugh
+         --window --frames 30 --out ${CMAKE_CURRENT_BINARY_DIR}/window_laugh.png)
+set_tests_properties(mbasic-decoder_window_xvfb PROPERTIES LABELS gl PASS_REGULAR_EXPRESSION "window closed after 30 frames")
+add_test(NAME mbasic-decoder_window_no_display COMMAND ${CMAKE_COMMAND} -E env --unset=DISPLAY --unset=WAYLAND_DISPLAY
+         ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=--render-expression;smile;--window;--frames;3"
+         -DEXPECT_EXIT=5 -DEXPECT_STDERR=display -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-decoder_window_no_display PROPERTIES LABELS gl)
+if(MBASIC_SANITIZE)
+  set_tests_properties(mbasic-decoder_window_xvfb PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

@@ -50,11 +50,16 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--width", still.width, "image width")->check(CLI::Range(16, 4096))->needs(expr);
   app.add_option("--height", still.height, "image height")->check(CLI::Range(16, 4096))->needs(expr);
   app.add_option("--focal", still.focal_px, "focal length in pixels")->check(CLI::Range(10.0, 100000.0))->needs(expr);
-  app.add_option("--out", still.out, "PNG (or any image file OpenCV writes)")->needs(expr);
+  auto* out_opt = app.add_option("--out", still.out, "PNG (or any image file OpenCV writes)")->needs(expr);
+  app.add_flag("--window", still.window,
+               "show an interactive window: 1/2/3 wireframe/flat/Gouraud, m muscles, p points, e next expression, "
+               "arrows turn, r reset, q or Esc quit")->needs(expr);
+  app.add_option("--frames", still.frames, "with --window: close after N frames")->check(CLI::Range(0, 1000000))->needs(expr);
   auto parsed = mbasic::parse_command_line(app, "mbasic-decoder", args);
   if (!parsed) return parsed.error();
   out.exit_now = parsed->exit_now;
   out.text = parsed->text;
+  still.out_given = out_opt->count() > 0;
   if (!still.expression.empty()) o.still = still;
   if (o.head_mesh.empty() != o.head_annotation.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --head-model and --head-annotation go together");

@@ -2,6 +2,7 @@
 
 #include <epoxy/gl.h>
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 
@@ -121,6 +122,20 @@ struct HeadRenderer::Gl {
     glDeleteFramebuffers(1, &fbo);
   }
 };
+
+void HeadRenderer::blit_to_window(int ww, int wh) const {
+  const int w = camera_.width(), h = camera_.height();
+  const double scale = std::min(double(ww) / w, double(wh) / h);
+  const int dw = static_cast<int>(w * scale), dh = static_cast<int>(h * scale);
+  const int x0 = (ww - dw) / 2, y0 = (wh - dh) / 2;
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, gl_->fbo);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+  glViewport(0, 0, ww, wh);
+  glClearColor(0, 0, 0, 1);
+  glClear(GL_COLOR_BUFFER_BIT);
+  glBlitFramebuffer(0, 0, w, h, x0, y0, x0 + dw, y0 + dh, GL_COLOR_BUFFER_BIT, GL_LINEAR);
+  glBindFramebuffer(GL_FRAMEBUFFER, gl_->fbo);
+}
 
 Result<RenderMode> render_mode_from_name(std::string_view name) {
   for (auto m : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud})

@@ -24,6 +24,10 @@ struct StillOptions {  // --render-expression: one image, no network
   int width = 640, height = 480;
   double focal_px = 800;
   std::string out = "face.png";
+  bool window = false;  // --window: an interactive window instead of a file (--out still
+                        // writes the last frame when given)
+  int frames = 0;       // --frames: close the window after this many frames (0: never)
+  bool out_given = false;
 };
 
 struct DecoderOptions {

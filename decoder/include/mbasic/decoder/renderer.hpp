@@ -39,6 +39,9 @@ class HeadRenderer {
   // Draws positions (as many as the model has vertices, e.g. from FaceModel::deform) seen
   // through the camera at pose; returns the image as 8-bit BGR, top row first.
   Result<cv::Mat> render(const std::vector<glm::vec3>& positions, const HeadPose& pose, const RenderOptions& options);
+  // Copies the last render to the current default framebuffer (a window) of the given
+  // size, scaled to fit and centred.
+  void blit_to_window(int window_width, int window_height) const;
 
  private:
   HeadRenderer(const HeadModel& head, const PinholeCamera& camera);
