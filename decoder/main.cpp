@@ -4,6 +4,9 @@
 #include <string>
 #include <vector>
 
+#include <fstream>
+
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
 #include "mbasic/common/face_model.hpp"
@@ -14,6 +17,32 @@ namespace {
 int fail(const mbasic::Error& e, int code) {
   std::fprintf(stderr, "mbasic-decoder: %s\n", e.message.c_str());
   return code;
+}
+
+// --texture FRAME --texture-points JSON: the pose in the frame from its feature points, then
+// the frame mapped onto the head.
+mbasic::Result<void> load_texture(const mbasic::decoder::StillOptions& s, const mbasic::FaceModel& face,
+                                  const mbasic::PinholeCamera& camera, mbasic::decoder::HeadRenderer& renderer) {
+  using namespace mbasic;
+  cv::Mat frame;
+  try {
+    frame = cv::imread(s.texture, cv::IMREAD_COLOR);
+  } catch (const cv::Exception&) {
+  }
+  if (frame.empty()) return make_error(ErrorCode::io_error, "--texture: cannot read an image from " + s.texture);
+  std::ifstream in(s.texture_points);
+  if (!in) return make_error(ErrorCode::io_error, "--texture-points: cannot read " + s.texture_points);
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::parse_error& e) {
+    return make_error(ErrorCode::parse_error, "--texture-points: " + std::string(e.what()));
+  }
+  auto points = feature_points_from_json(j);
+  if (!points) return make_error(points.error().code, "--texture-points: " + points.error().message);
+  auto pose = decoder::solve_pose_refined(camera, *points, face.neutral_feature_points());
+  if (!pose) return make_error(pose.error().code, "--texture-points: " + pose.error().message);
+  return renderer.set_texture(frame, camera, pose->pose);
 }
 
 int write_image(const cv::Mat& image, const std::string& path) {
@@ -36,6 +65,8 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
   auto renderer = decoder::HeadRenderer::create(head, camera);
   if (!renderer) return fail(renderer.error(), 5);
   const FaceModel face(head);
+  if (!s.texture.empty())
+    if (auto t = load_texture(s, face, camera, **renderer); !t) return fail(t.error(), 4);
   decoder::RenderOptions options{mode, s.muscles, s.points};
   double yaw = 0, pitch = 0, roll = 0;
   start_pose.to_euler_deg(yaw, pitch, roll);
@@ -48,6 +79,9 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
       case '1': options.mode = decoder::RenderMode::wireframe; break;
       case '2': options.mode = decoder::RenderMode::flat; break;
       case '3': options.mode = decoder::RenderMode::gouraud; break;
+      case '4':
+        if ((*renderer)->has_texture()) options.mode = decoder::RenderMode::textured;
+        break;
       case 'M': options.muscles = !options.muscles; break;
       case 'P': options.feature_points = !options.feature_points; break;
       case 'E': expression_index = (expression_index + 1) % kExpressions.size(); break;
@@ -113,6 +147,8 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   auto renderer = decoder::HeadRenderer::create(*head, *camera);
   if (!renderer) return fail(renderer.error(), 5);
   const FaceModel face(*head);
+  if (!s.texture.empty())
+    if (auto t = load_texture(s, face, *camera, **renderer); !t) return fail(t.error(), 4);
   std::vector<glm::vec3> positions;
   face.deform(expression_params(*expression), positions);
   auto image = (*renderer)->render(positions, *pose, {*mode, s.muscles, s.points});

@@ -54,12 +54,19 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_flag("--window", still.window,
                "show an interactive window: 1/2/3 wireframe/flat/Gouraud, m muscles, p points, e next expression, "
                "arrows turn, r reset, q or Esc quit")->needs(expr);
+  app.add_option("--texture", still.texture, "the speaker's neutral frame (an image of --width x --height)")->needs(expr);
+  app.add_option("--texture-points", still.texture_points, "its feature points, one JSON object (../shared/FEATURE-POINTS.md)")
+      ->needs(expr);
   app.add_option("--frames", still.frames, "with --window: close after N frames")->check(CLI::Range(0, 1000000))->needs(expr);
   auto parsed = mbasic::parse_command_line(app, "mbasic-decoder", args);
   if (!parsed) return parsed.error();
   out.exit_now = parsed->exit_now;
   out.text = parsed->text;
   still.out_given = out_opt->count() > 0;
+  if (still.texture.empty() != still.texture_points.empty())
+    return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
+  if (still.mode == "textured" && still.texture.empty())
+    return make_error(ErrorCode::parse_error, "mbasic-decoder: --mode textured needs --texture and --texture-points");
   if (!still.expression.empty()) o.still = still;
   if (o.head_mesh.empty() != o.head_annotation.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --head-model and --head-annotation go together");

@@ -19,10 +19,13 @@ layout(location = 0) in vec3 a_position;   // head frame, mm
 layout(location = 1) in vec3 a_normal;
 layout(location = 2) in vec3 a_colour;
 layout(location = 3) in float a_part;      // 0 skin, 1 mouth cavity, 2 right eye, 3 left eye
+layout(location = 4) in vec3 a_uv_seen;    // texture coordinates, and 1 where the frame saw it
 uniform mat4 u_model_view;                  // head frame -> GL eye space
 uniform mat4 u_projection;
-uniform int u_mode;                         // 0 wireframe, 1 flat, 2 Gouraud
+uniform int u_mode;                         // 0 wireframe, 1 flat, 2 Gouraud, 3 textured
 out vec3 v_eye_pos;
+out vec3 v_uv_seen;
+out float v_light;
 out vec3 v_colour;
 out vec3 v_head_pos;
 flat out int v_part;
@@ -40,6 +43,8 @@ void main() {
   vec3 n = normalize(mat3(u_model_view) * a_normal);
   // Gouraud: light at the vertices, interpolate the colour.
   v_colour = u_mode == 2 ? lit(a_colour, n) : a_colour;
+  v_uv_seen = a_uv_seen;
+  v_light = 0.55 + 0.45 * (max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25) / 0.95;
   gl_Position = u_projection * eye;
 }
 )";
@@ -49,7 +54,10 @@ in vec3 v_eye_pos;
 in vec3 v_colour;
 in vec3 v_head_pos;
 flat in int v_part;
+in vec3 v_uv_seen;
+in float v_light;
 uniform int u_mode;
+uniform sampler2D u_texture;
 uniform vec3 u_eye_centre[2];
 uniform vec2 u_iris_pupil;   // radii, mm
 uniform vec3 u_flat_colour;  // wireframe and overlays
@@ -68,6 +76,18 @@ void main() {
     if (d.z > 0.0 && r < u_iris_pupil.x) eye = vec3(0.22, 0.14, 0.08);
     if (d.z > 0.0 && r < u_iris_pupil.y) eye = vec3(0.02);
     colour = u_mode == 2 ? eye * 0.9 : eye;
+  }
+  if (u_mode == 3) {
+    // Textured: the speaker's frame where it saw the skin (it carries its own lighting, so
+    // only a soft shading on top), the skin tone lit elsewhere; eyes and mouth as painted.
+    // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
+    // third component averages the coordinates over the seen corners only, and that
+    // component is how much of the corner weight was seen, for a soft seam to the skin tone.
+    if (v_part <= 1) colour = v_colour * v_light;
+    if (v_part == 0 && v_uv_seen.z > 0.01) {
+      vec3 photo = texture(u_texture, v_uv_seen.xy / v_uv_seen.z).rgb * (0.6 + 0.4 * v_light);
+      colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
+    }
   }
   if (u_mode == 1) {
     // Flat: one normal per triangle, from the screen-space derivatives of the position.
@@ -107,14 +127,16 @@ glm::vec3 skin_colour(SkinRegion r) {
 }  // namespace
 
 struct HeadRenderer::Gl {
-  GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, ebo = 0;
+  GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, ebo = 0;
+  GLuint texture = 0;
   GLuint line_vao = 0, line_vbo = 0;
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
   GLsizei index_count = 0;
   ~Gl() {
     glDeleteProgram(program);
-    GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, ebo, line_vbo};
-    glDeleteBuffers(6, buffers);
+    GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, uv_vbo, ebo, line_vbo};
+    glDeleteBuffers(7, buffers);
+    glDeleteTextures(1, &texture);
     GLuint arrays[] = {vao, line_vao};
     glDeleteVertexArrays(2, arrays);
     GLuint rbs[] = {colour_rb, depth_rb};
@@ -137,10 +159,49 @@ void HeadRenderer::blit_to_window(int ww, int wh) const {
   glBindFramebuffer(GL_FRAMEBUFFER, gl_->fbo);
 }
 
+Result<void> HeadRenderer::set_texture(const cv::Mat& frame, const PinholeCamera& cam, const HeadPose& pose) {
+  if (frame.empty() || frame.type() != CV_8UC3)
+    return make_error(ErrorCode::invalid_argument, "texture: the frame must be a non-empty 8-bit BGR image");
+  if (frame.cols != cam.width() || frame.rows != cam.height())
+    return make_error(ErrorCode::invalid_argument, "texture: the frame's size is not the camera's");
+  if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "texture: " + v.error().message);
+  // Texture coordinates from the neutral head seen in the frame.
+  std::vector<glm::vec3> uv_seen(head_.positions.size(), glm::vec3(0.0f));
+  std::size_t seen = 0;
+  for (std::size_t v = 0; v < head_.skin_vertices; ++v) {
+    const Vec3 p(head_.positions[v].x, head_.positions[v].y, head_.positions[v].z);
+    const Vec3 pc = pose.head_to_camera.apply(p);
+    const Vec3 n = pose.head_to_camera.rotation * Vec3(head_.normals[v].x, head_.normals[v].y, head_.normals[v].z);
+    const auto px = cam.project(pc);
+    // Seen: in the image, and facing the camera (the normal points back along the ray).
+    if (!px || !cam.in_image(*px) || glm::dot(n, glm::normalize(pc)) > -0.3) continue;
+    uv_seen[v] = glm::vec3((px->x + 0.5) / cam.width(), (px->y + 0.5) / cam.height(), 1.0f);
+    ++seen;
+  }
+  if (seen < head_.skin_vertices / 10)
+    return make_error(ErrorCode::degenerate, "texture: the frame sees almost none of the head (wrong pose?)");
+  Gl& g = *gl_;
+  glBindBuffer(GL_ARRAY_BUFFER, g.uv_vbo);
+  glBufferSubData(GL_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(uv_seen.size() * sizeof(glm::vec3)), uv_seen.data());
+  cv::Mat rgb;
+  cv::cvtColor(frame, rgb, cv::COLOR_BGR2RGB);  // rows top first: v = 0 is the top, as the coordinates
+  if (!g.texture) glGenTextures(1, &g.texture);
+  glBindTexture(GL_TEXTURE_2D, g.texture);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+  glTexImage2D(GL_TEXTURE_2D, 0, GL_RGB8, rgb.cols, rgb.rows, 0, GL_RGB, GL_UNSIGNED_BYTE, rgb.data);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_LINEAR);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  has_texture_ = true;
+  return {};
+}
+
 Result<RenderMode> render_mode_from_name(std::string_view name) {
-  for (auto m : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud})
+  for (auto m : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured})
     if (to_string(m) == name) return m;
-  return make_error(ErrorCode::not_found, "unknown render mode \"" + std::string(name) + "\" (wireframe, flat, gouraud)");
+  return make_error(ErrorCode::not_found,
+                    "unknown render mode \"" + std::string(name) + "\" (wireframe, flat, gouraud, textured)");
 }
 
 std::string_view to_string(RenderMode mode) noexcept {
@@ -148,6 +209,7 @@ std::string_view to_string(RenderMode mode) noexcept {
     case RenderMode::wireframe: return "wireframe";
     case RenderMode::flat: return "flat";
     case RenderMode::gouraud: return "gouraud";
+    case RenderMode::textured: return "textured";
   }
   return "unknown";
 }
@@ -192,6 +254,8 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   buffer(g.normal_vbo, 1, 3, head.normals.data(), head.normals.size() * sizeof(glm::vec3), GL_DYNAMIC_DRAW);
   buffer(g.colour_vbo, 2, 3, colours.data(), colours.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
   buffer(g.part_vbo, 3, 1, parts.data(), parts.size() * sizeof(float), GL_STATIC_DRAW);
+  const std::vector<glm::vec3> unseen(head.positions.size(), glm::vec3(0.0f));
+  buffer(g.uv_vbo, 4, 3, unseen.data(), unseen.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
   glGenBuffers(1, &g.ebo);
   glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
   glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(head.triangles.size() * sizeof(head.triangles[0])),
@@ -225,6 +289,8 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   if (positions.size() != head_.positions.size())
     return make_error(ErrorCode::invalid_argument, "renderer: vertex count does not match the head model");
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "renderer: " + v.error().message);
+  if (options.mode == RenderMode::textured && !has_texture_)
+    return make_error(ErrorCode::invalid_argument, "renderer: textured mode needs set_texture() first");
   Gl& g = *gl_;
   const int w = camera_.width(), h = camera_.height();
   compute_vertex_normals(positions, head_.triangles, normals_);
@@ -265,6 +331,9 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   glUniform2f(glGetUniformLocation(g.program, "u_iris_pupil"), static_cast<float>(eyes[0].iris_radius_mm),
               static_cast<float>(eyes[0].pupil_radius_mm));
   glUniform3f(glGetUniformLocation(g.program, "u_flat_colour"), 0.75f, 0.85f, 0.75f);
+  glUniform1i(glGetUniformLocation(g.program, "u_texture"), 0);
+  glActiveTexture(GL_TEXTURE0);
+  glBindTexture(GL_TEXTURE_2D, g.texture);
 
   glBindVertexArray(g.vao);
   glBindBuffer(GL_ARRAY_BUFFER, g.position_vbo);
@@ -287,6 +356,7 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
     glVertexAttrib3f(1, 0, 0, 1);
     glVertexAttrib3f(2, 1, 1, 1);
     glVertexAttrib1f(3, 0);
+    glVertexAttrib3f(4, 0, 0, 0);
     glDrawArrays(prim, 0, static_cast<GLsizei>(pts.size()));
     glEnable(GL_DEPTH_TEST);
   };

@@ -22,7 +22,16 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
   nlohmann::json out;
   out["gl"] = (*gl)->description();
   out["frames"] = frames;
-  for (auto mode : {decoder::RenderMode::wireframe, decoder::RenderMode::flat, decoder::RenderMode::gouraud}) {
+  // The texture: a Gouraud frame of the neutral head stands in for the speaker's frame.
+  {
+    const HeadPose frame_pose = HeadPose::from_euler_deg(5, 0, 0, Vec3(0, 20, 600));
+    face.deform({}, positions);
+    auto frame = (*renderer)->render(positions, frame_pose, {});
+    if (!frame) return frame.error();
+    if (auto t = (*renderer)->set_texture(frame->clone(), cam, frame_pose); !t) return t.error();
+  }
+  for (auto mode : {decoder::RenderMode::wireframe, decoder::RenderMode::flat, decoder::RenderMode::gouraud,
+                    decoder::RenderMode::textured}) {
     double best_fps = 0;
     for (int rep = 0; rep < 3; ++rep) {
       const auto t0 = std::chrono::steady_clock::now();

@@ -100,6 +100,40 @@ TEST_F(RendererGLTest, RendersAreDeterministic) {
   EXPECT_EQ(cv::norm(*a, *b, cv::NORM_INF), 0.0);
 }
 
+TEST_F(RendererGLTest, TexturedFromAFrameReproducesThatFrameAndFollowsExpressions) {
+  const auto& face = testing::default_face();
+  // The "speaker's frame": a Gouraud render of the neutral head at a known pose.
+  const HeadPose frame_pose = HeadPose::from_euler_deg(8, -4, 2, Vec3(0, 20, 600));
+  std::vector<glm::vec3> neutral;
+  face.deform({}, neutral);
+  auto frame = renderer_->render(neutral, frame_pose, {});
+  ASSERT_TRUE(frame.ok());
+  const cv::Mat photo = frame->clone();
+  ASSERT_TRUE(renderer_->set_texture(photo, camera(), frame_pose).ok());
+  RenderOptions textured;
+  textured.mode = RenderMode::textured;
+  auto again = renderer_->render(neutral, frame_pose, textured);
+  ASSERT_TRUE(again.ok()) << again.error().message;
+  // The face region matches the frame it came from (the soft shading on top aside).
+  const auto fp = face.neutral_feature_points();
+  const auto a = *camera().project(frame_pose.head_to_camera.apply(fp[index(FeaturePointId::brow_r_outer)]));
+  const auto b = *camera().project(frame_pose.head_to_camera.apply(fp[index(FeaturePointId::chin)]));
+  const cv::Rect box(cv::Point(static_cast<int>(a.x), static_cast<int>(a.y)), cv::Point(static_cast<int>(b.x + (b.x - a.x)), static_cast<int>(b.y)));
+  cv::Mat diff;
+  cv::absdiff((*again)(box), photo(box), diff);
+  const cv::Scalar mean = cv::mean(diff);
+  EXPECT_LT((mean[0] + mean[1] + mean[2]) / 3, 25.0) << "mean difference in the face box";
+  // Another expression and pose: still a face, and different from the frame.
+  std::vector<glm::vec3> laugh;
+  face.deform(expression_params(Expression::laugh), laugh);
+  auto other = renderer_->render(laugh, HeadPose::from_euler_deg(-15, 0, 0, Vec3(0, 20, 600)), textured);
+  ASSERT_TRUE(other.ok());
+  EXPECT_GT(cv::norm(*other, photo, cv::NORM_L1), 1e5);
+  // A frame of the wrong size, or one that sees nothing, is refused.
+  EXPECT_FALSE(renderer_->set_texture(cv::Mat(10, 10, CV_8UC3), camera(), frame_pose).ok());
+  EXPECT_FALSE(renderer_->set_texture(photo, camera(), HeadPose::from_euler_deg(0, 0, 0, Vec3(5000, 0, 600))).ok());
+}
+
 TEST_F(RendererGLTest, BadInputIsRefused) {
   std::vector<glm::vec3> too_few(10);
   EXPECT_EQ(renderer_->render(too_few, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), {}).error().code,

@@ -17,7 +17,7 @@
 
 namespace mbasic::decoder {
 
-enum class RenderMode { wireframe, flat, gouraud };
+enum class RenderMode { wireframe, flat, gouraud, textured };
 Result<RenderMode> render_mode_from_name(std::string_view name);
 std::string_view to_string(RenderMode mode) noexcept;
 
@@ -39,6 +39,14 @@ class HeadRenderer {
   // Draws positions (as many as the model has vertices, e.g. from FaceModel::deform) seen
   // through the camera at pose; returns the image as 8-bit BGR, top row first.
   Result<cv::Mat> render(const std::vector<glm::vec3>& positions, const HeadPose& pose, const RenderOptions& options);
+  // Texture mapping from the speaker: one neutral camera frame (BGR), the camera that took
+  // it and the head pose in it (solved from its feature points). Each skin vertex takes the
+  // frame's pixel where its neutral position projects; vertices the frame cannot see
+  // (turned away, outside the image) keep the skin tone. Then RenderMode::textured shows
+  // the speaker's face with any expression and pose.
+  Result<void> set_texture(const cv::Mat& frame_bgr, const PinholeCamera& frame_camera, const HeadPose& frame_pose);
+  bool has_texture() const noexcept { return has_texture_; }
+
   // Copies the last render to the current default framebuffer (a window) of the given
   // size, scaled to fit and centred.
   void blit_to_window(int window_width, int window_height) const;
@@ -50,6 +58,7 @@ class HeadRenderer {
   PinholeCamera camera_;
   std::unique_ptr<Gl> gl_;
   std::vector<glm::vec3> normals_;
+  bool has_texture_ = false;
 };
 
 }  // namespace mbasic::decoder
