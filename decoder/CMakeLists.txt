@@ -1,6 +1,6 @@
 # decoder: pose and muscle solvers, the head model, the renderer, and the mbasic-decoder daemon.
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
 find_package(glfw3 3.3 REQUIRED)
@@ -20,4 +20,4 @@ target_link_libraries(mbasic_decoder PUBLIC opencv_core PRIVATE opencv_imgproc o
 target_include_directories(mbasic_decoder SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
 add_executable(mbasic-decoder main.cpp)
-target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder opencv_imgcodecs mbasic_warnings)
+target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder opencv_imgcodecs opencv_videoio mbasic_warnings)

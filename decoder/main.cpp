@@ -8,6 +8,7 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/decoder.hpp"
@@ -150,6 +151,30 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   if (!s.texture.empty())
     if (auto t = load_texture(s, face, *camera, **renderer); !t) return fail(t.error(), 4);
   std::vector<glm::vec3> positions;
+  if (!s.video.empty()) {
+    // neutral -> expression -> neutral, the head turning through the given yaw and back.
+    const int frames = s.frames > 0 ? s.frames : 60;
+    const bool avi = s.video.size() > 4 && s.video.substr(s.video.size() - 4) == ".avi";
+    cv::VideoWriter writer(s.video, avi ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G') : cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
+                           30.0, cv::Size(s.width, s.height));
+    if (!writer.isOpened()) return fail(make_error(ErrorCode::io_error, "cannot open the video file " + s.video), 6);
+    double yaw = 0, pitch = 0, roll = 0;
+    pose->to_euler_deg(yaw, pitch, roll);
+    const SynthesisParams target = expression_params(*expression);
+    for (int i = 0; i < frames; ++i) {
+      const double phase = std::sin(kPi * i / std::max(1, frames - 1));  // 0 -> 1 -> 0
+      SynthesisParams p;
+      for (std::size_t k = 0; k < kParamCount; ++k) p.value[k] = target.value[k] * phase;
+      face.deform(p, positions);
+      const HeadPose at = HeadPose::from_euler_deg(yaw * std::sin(2 * kPi * i / frames), pitch, roll,
+                                                   pose->head_to_camera.translation);
+      auto image = (*renderer)->render(positions, at, {*mode, s.muscles, s.points});
+      if (!image) return fail(image.error(), 5);
+      writer.write(*image);
+    }
+    std::fprintf(stderr, "mbasic-decoder: wrote %s (%d frames)\n", s.video.c_str(), frames);
+    return 0;
+  }
   face.deform(expression_params(*expression), positions);
   auto image = (*renderer)->render(positions, *pose, {*mode, s.muscles, s.points});
   if (!image) return fail(image.error(), 5);

@@ -140,3 +140,15 @@ set_tests_properties(mbasic-decoder_window_no_display PROPERTIES LABELS gl)
 if(MBASIC_SANITIZE)
   set_tests_properties(mbasic-decoder_window_xvfb PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# An animation through OpenCV's VideoWriter; the file must exist and not be empty.
+add_test(NAME mbasic-decoder_video COMMAND mbasic-decoder --render-expression surprise --pose yaw=15
+         --video ${CMAKE_CURRENT_BINARY_DIR}/surprise.avi --frames 12)
+set_tests_properties(mbasic-decoder_video PROPERTIES LABELS gl PASS_REGULAR_EXPRESSION "surprise.avi \\(12 frames\\)"
+                     FIXTURES_SETUP video_file)
+add_test(NAME mbasic-decoder_video_file COMMAND ${CMAKE_COMMAND} -DFILE=${CMAKE_CURRENT_BINARY_DIR}/surprise.avi
+         -DMIN_BYTES=20000 -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_file.cmake)
+set_tests_properties(mbasic-decoder_video_file PROPERTIES LABELS gl FIXTURES_REQUIRED video_file)
+if(MBASIC_SANITIZE)
+  set_tests_properties(mbasic-decoder_video PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

@@ -54,6 +54,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_flag("--window", still.window,
                "show an interactive window: 1/2/3 wireframe/flat/Gouraud, m muscles, p points, e next expression, "
                "arrows turn, r reset, q or Esc quit")->needs(expr);
+  app.add_option("--video", still.video,
+                 "write an animation (neutral to the expression and back, the head turning) as a video file "
+                 "(.avi: MJPG, .mp4: mp4v) of --frames frames (default 60) at 30 fps")
+      ->needs(expr);
   app.add_option("--texture", still.texture, "the speaker's neutral frame (an image of --width x --height)")->needs(expr);
   app.add_option("--texture-points", still.texture_points, "its feature points, one JSON object (../shared/FEATURE-POINTS.md)")
       ->needs(expr);
@@ -65,6 +69,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   still.out_given = out_opt->count() > 0;
   if (still.texture.empty() != still.texture_points.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
+  if (!still.video.empty() && still.window)
+    return make_error(ErrorCode::parse_error, "mbasic-decoder: --video and --window are two different outputs");
   if (still.mode == "textured" && still.texture.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --mode textured needs --texture and --texture-points");
   if (!still.expression.empty()) o.still = still;

@@ -28,6 +28,7 @@ struct StillOptions {  // --render-expression: one image, no network
                         // writes the last frame when given)
   int frames = 0;       // --frames: close the window after this many frames (0: never)
   bool out_given = false;
+  std::string video;           // --video FILE: an animation (neutral -> expression -> neutral) of --frames frames
   std::string texture;         // --texture FRAME: the speaker's neutral frame
   std::string texture_points;  // --texture-points JSON: its feature points (FEATURE-POINTS.md form)
 };
