@@ -56,6 +56,16 @@ std::vector<std::string> split(const std::string& s, char sep) {
   return out;
 }
 
+// Wireshark's expert severities (epan/proto.h): chat 0x00200000, note 0x00400000,
+// warning 0x00600000, error 0x00800000; a field lists several with commas.
+constexpr long kExpertWarning = 0x00600000;
+long max_severity(const std::string& field) {
+  long worst = 0;
+  for (const auto& item : split(field, ','))
+    if (!item.empty()) worst = std::max(worst, std::stol(item));
+  return worst;
+}
+
 TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()));
   fs::create_directories(dir);
@@ -129,12 +139,15 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
     ASSERT_EQ(col.size(), 7u) << line;
     const int seq = std::stoi(col[0]);
     if (seq == 2000) {
-      EXPECT_FALSE(col[6].empty()) << "the bad payload was not flagged: " << line;
+      EXPECT_GE(max_severity(col[6]), kExpertWarning) << "the bad payload was not flagged: " << line;
       continue;
     }
     const auto& [type, frame] = sent.at(seq - 1000);
     EXPECT_EQ(col[1], type) << line;
-    EXPECT_TRUE(col[5].empty() && col[6].empty()) << "malformed or expert error: " << line;
+    // Malformed, or an expert item of warning or error severity (chat and note items, such
+    // as the RTP dissector's stream notes, are information).
+    EXPECT_TRUE(col[5].empty()) << "malformed: " << line;
+    EXPECT_LT(max_severity(col[6]), kExpertWarning) << "expert warning or error: " << line;
     if (type != "0") continue;
     ++keys;
     EXPECT_EQ(std::stoul(col[3], nullptr, 16), frame.points.valid_mask);
