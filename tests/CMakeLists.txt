@@ -152,3 +152,10 @@ set_tests_properties(mbasic-decoder_video_file PROPERTIES LABELS gl FIXTURES_REQ
 if(MBASIC_SANITIZE)
   set_tests_properties(mbasic-decoder_video PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+mbasic_add_test(synthetic_camera_GLTest gl
+  encoder/synthetic_camera_gl_test.cpp)
+target_link_libraries(synthetic_camera_GLTest PRIVATE mbasic::encoder opencv_core)
+if(MBASIC_SANITIZE)
+  set_tests_properties(synthetic_camera_GLTest PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
