@@ -111,6 +111,9 @@ run_demo() {
   done
   build/bin/mbasic-decoder --render-expression smile --mode wireframe --muscles --points --out out/demo/smile_wireframe.png
   build/bin/mbasic-decoder --render-expression smile --mode flat --out out/demo/smile_flat.png
+  build/bin/mbasic-decoder --render-expression laugh --pose yaw=25 --video out/demo/laugh.avi --frames 60
+  # The encoder's synthetic camera: frames as a person would be seen, with their truth.
+  build/bin/mbasic-encoder --source synthetic:talk --cluttered --noise 3 --frames 8 --dump out/demo/camera
 }
 
 cmd=${1:-}

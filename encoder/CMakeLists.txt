@@ -10,4 +10,5 @@ target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbas
 target_compile_definitions(mbasic_encoder PRIVATE MBASIC_SCRIPT_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/scripts")
 
 add_executable(mbasic-encoder main.cpp)
-target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder mbasic_warnings)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder opencv_imgproc opencv_imgcodecs mbasic_warnings)

@@ -159,3 +159,15 @@ target_link_libraries(synthetic_camera_GLTest PRIVATE mbasic::encoder opencv_cor
 if(MBASIC_SANITIZE)
   set_tests_properties(synthetic_camera_GLTest PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The encoder's synthetic camera as a process: frames and ground truth to a folder.
+add_test(NAME mbasic-encoder_dump COMMAND mbasic-encoder --source synthetic:expressions --frames 4 --cluttered --noise 2
+         --dump ${CMAKE_CURRENT_BINARY_DIR}/dump)
+set_tests_properties(mbasic-encoder_dump PROPERTIES LABELS gl PASS_REGULAR_EXPRESSION "wrote 4 frames")
+add_test(NAME mbasic-encoder_bad_source COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--source;synthetic:dance;--dump;${CMAKE_CURRENT_BINARY_DIR}/dump_bad" -DEXPECT_EXIT=2
+         -DEXPECT_STDERR=unknown -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_bad_source PROPERTIES LABELS gl)
+if(MBASIC_SANITIZE)
+  set_tests_properties(mbasic-encoder_dump mbasic-encoder_bad_source PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

@@ -2,6 +2,7 @@
 // The encoder daemon's command line. Parsing is pure (argv in, options or a message out) so
 // that tests can check every bad flag without starting a process.
 
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -10,8 +11,16 @@
 namespace mbasic::encoder {
 
 struct EncoderOptions {
-  std::string source = "synthetic";  // synthetic | v4l2:DEVICE | file:PATH | images:DIR
+  // synthetic[:SCRIPT] (talk, expressions, head-turn, mixed, or a script file) |
+  // v4l2:DEVICE | file:PATH | images:DIR (only synthetic is built yet)
+  std::string source = "synthetic";
   std::string log_level = "info";
+  // --dump DIR: write N frames of the source with their ground truth and exit (no network).
+  std::string dump_dir;
+  int frames = 30;
+  std::uint32_t seed = 1;
+  bool cluttered = false;
+  double noise = 0;
 };
 
 // What main() should do after parsing: run with options, or print text and exit.
