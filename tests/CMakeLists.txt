@@ -102,7 +102,8 @@ target_include_directories(decoder_test PRIVATE support)
 
 mbasic_add_test(renderer_GLTest gl
   decoder/renderer_gl_test.cpp)
-target_link_libraries(renderer_GLTest PRIVATE mbasic::decoder opencv_core)
+target_link_libraries(renderer_GLTest PRIVATE mbasic::decoder opencv_core opencv_imgproc opencv_imgcodecs)
+target_compile_definitions(renderer_GLTest PRIVATE MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 target_include_directories(renderer_GLTest PRIVATE support)
 
 # The decoder's still renderer as a process: a PNG on success, exit 2 on a bad expression,

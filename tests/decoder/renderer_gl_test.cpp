@@ -1,8 +1,12 @@
 // Needs an OpenGL context: headless EGL on Mesa (label gl).
 #include "mbasic/decoder/renderer.hpp"
 
+#include <cstdlib>
+
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "default_head.hpp"
 #include "mbasic/decoder/gl_context.hpp"
@@ -132,6 +136,49 @@ TEST_F(RendererGLTest, TexturedFromAFrameReproducesThatFrameAndFollowsExpression
   // A frame of the wrong size, or one that sees nothing, is refused.
   EXPECT_FALSE(renderer_->set_texture(cv::Mat(10, 10, CV_8UC3), camera(), frame_pose).ok());
   EXPECT_FALSE(renderer_->set_texture(photo, camera(), HeadPose::from_euler_deg(0, 0, 0, Vec3(5000, 0, 600))).ok());
+}
+
+// Reference renders committed in tests/data/reference/, compared within a tolerance (llvmpipe
+// renders are byte-identical from run to run; the tolerance absorbs other Mesa versions).
+// MBASIC_UPDATE_REFERENCES=1 rewrites them; look at them before committing.
+TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
+  auto context = create_headless_context();
+  ASSERT_TRUE(context.ok()) << context.error().message;
+  const auto cam = PinholeCamera::create(250.0, 200, 150).value();
+  auto renderer = HeadRenderer::create(testing::default_head(), cam);
+  ASSERT_TRUE(renderer.ok());
+  const HeadPose pose = HeadPose::from_euler_deg(15, -5, 0, Vec3(0, 25, 600));
+  struct Case { const char* name; RenderMode mode; Expression e; bool muscles; };
+  const Case cases[] = {{"wireframe_neutral", RenderMode::wireframe, Expression::neutral, false},
+                        {"flat_smile", RenderMode::flat, Expression::smile, false},
+                        {"gouraud_laugh", RenderMode::gouraud, Expression::laugh, false},
+                        {"gouraud_sad_muscles", RenderMode::gouraud, Expression::sad, true},
+                        {"gouraud_surprise", RenderMode::gouraud, Expression::surprise, false}};
+  const bool update = std::getenv("MBASIC_UPDATE_REFERENCES") != nullptr;
+  for (const auto& c : cases) {
+    std::vector<glm::vec3> positions;
+    testing::default_face().deform(expression_params(c.e), positions);
+    RenderOptions opt;
+    opt.mode = c.mode;
+    opt.muscles = c.muscles;
+    auto img = (*renderer)->render(positions, pose, opt);
+    ASSERT_TRUE(img.ok());
+    const std::string path = std::string(MBASIC_TEST_DATA) + "/reference/" + c.name + ".png";
+    if (update) {
+      ASSERT_TRUE(cv::imwrite(path, *img)) << path;
+      continue;
+    }
+    const cv::Mat ref = cv::imread(path, cv::IMREAD_COLOR);
+    ASSERT_FALSE(ref.empty()) << "missing reference " << path;
+    ASSERT_EQ(ref.size(), img->size());
+    cv::Mat diff, grey;
+    cv::absdiff(ref, *img, diff);
+    cv::cvtColor(diff, grey, cv::COLOR_BGR2GRAY);
+    const double mean = cv::mean(grey)[0];
+    const double far_off = cv::countNonZero(grey > 40) / double(grey.total());
+    EXPECT_LT(mean, 2.0) << c.name;
+    EXPECT_LT(far_off, 0.01) << c.name;
+  }
 }
 
 TEST_F(RendererGLTest, BadInputIsRefused) {
