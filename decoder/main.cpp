@@ -20,6 +20,35 @@ int fail(const mbasic::Error& e, int code) {
   return code;
 }
 
+// The speaker's neutral points, one JSON object in the form of ../shared/FEATURE-POINTS.md.
+mbasic::Result<mbasic::FeaturePointSet> read_points(const std::string& path) {
+  using namespace mbasic;
+  std::ifstream in(path);
+  if (!in) return make_error(ErrorCode::io_error, "--texture-points: cannot read " + path);
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::parse_error& e) {
+    return make_error(ErrorCode::parse_error, "--texture-points: " + std::string(e.what()));
+  }
+  auto points = feature_points_from_json(j);
+  if (!points) return make_error(points.error().code, "--texture-points: " + points.error().message);
+  return points;
+}
+
+// The generic head adapted to the speaker of the texture frame (eye spacing, brows, nose,
+// mouth), so the frame's features land on the head's.
+mbasic::Result<mbasic::HeadModel> adapt_to_speaker(const std::string& points_path, const mbasic::HeadModel& generic,
+                                                   const mbasic::PinholeCamera& camera) {
+  using namespace mbasic;
+  auto points = read_points(points_path);
+  if (!points) return points.error();
+  const FaceModel face(generic);
+  auto shape = decoder::fit_speaker_shape(face, camera, *points);
+  if (!shape) return make_error(shape.error().code, "--texture-points: " + shape.error().message);
+  return decoder::adapt_head_model(generic, *shape);
+}
+
 // --texture FRAME --texture-points JSON: the pose in the frame from its feature points, then
 // the frame mapped onto the head.
 mbasic::Result<void> load_texture(const mbasic::decoder::StillOptions& s, const mbasic::FaceModel& face,
@@ -31,16 +60,8 @@ mbasic::Result<void> load_texture(const mbasic::decoder::StillOptions& s, const 
   } catch (const cv::Exception&) {
   }
   if (frame.empty()) return make_error(ErrorCode::io_error, "--texture: cannot read an image from " + s.texture);
-  std::ifstream in(s.texture_points);
-  if (!in) return make_error(ErrorCode::io_error, "--texture-points: cannot read " + s.texture_points);
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::parse_error& e) {
-    return make_error(ErrorCode::parse_error, "--texture-points: " + std::string(e.what()));
-  }
-  auto points = feature_points_from_json(j);
-  if (!points) return make_error(points.error().code, "--texture-points: " + points.error().message);
+  auto points = read_points(s.texture_points);
+  if (!points) return points.error();
   auto pose = decoder::solve_pose_refined(camera, *points, face.neutral_feature_points());
   if (!pose) return make_error(pose.error().code, "--texture-points: " + pose.error().message);
   return renderer.set_texture(frame, camera, pose->pose);
@@ -142,6 +163,11 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   if (!camera) return fail(camera.error(), 2);
   auto head = o.head_mesh.empty() ? load_default_head_model() : load_head_model(o.head_mesh, o.head_annotation);
   if (!head) return fail(head.error(), 4);
+  if (!s.texture.empty()) {
+    auto adapted = adapt_to_speaker(s.texture_points, *head, *camera);
+    if (!adapted) return fail(adapted.error(), 4);
+    head = std::move(*adapted);
+  }
   if (s.window) return run_window(s, *head, *mode, *expression, *pose, *camera);
   auto gl = decoder::create_headless_context();
   if (!gl) return fail(gl.error(), 5);

@@ -172,3 +172,18 @@ set_tests_properties(mbasic-encoder_bad_source PROPERTIES LABELS gl)
 if(MBASIC_SANITIZE)
   set_tests_properties(mbasic-encoder_dump mbasic-encoder_bad_source PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# Texture mapping end to end: a synthetic camera frame and its true points become the
+# texture of the decoder's head (adapted to that "speaker" first), rendered laughing.
+add_test(NAME texture_frame COMMAND mbasic-encoder --source synthetic:head-turn --frames 1
+         --dump ${CMAKE_CURRENT_BINARY_DIR}/texture_frame)
+set_tests_properties(texture_frame PROPERTIES LABELS gl FIXTURES_SETUP texture_frame PASS_REGULAR_EXPRESSION "wrote 1 frames")
+add_test(NAME mbasic-decoder_textured COMMAND mbasic-decoder --render-expression laugh --pose yaw=-15 --mode textured
+         --texture ${CMAKE_CURRENT_BINARY_DIR}/texture_frame/frame_00000.png
+         --texture-points ${CMAKE_CURRENT_BINARY_DIR}/texture_frame/truth.jsonl
+         --out ${CMAKE_CURRENT_BINARY_DIR}/textured_laugh.png)
+set_tests_properties(mbasic-decoder_textured PROPERTIES LABELS gl FIXTURES_REQUIRED texture_frame
+                     PASS_REGULAR_EXPRESSION "wrote .*textured_laugh.png")
+if(MBASIC_SANITIZE)
+  set_tests_properties(texture_frame mbasic-decoder_textured PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
