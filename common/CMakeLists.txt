@@ -8,6 +8,7 @@ add_library(mbasic_common
   src/feature_points.cpp
   src/head_annotation.cpp
   src/head_model.cpp
+  src/json_file.cpp
   src/mesh_io.cpp
   src/geometry.cpp
   src/params.cpp

@@ -11,6 +11,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/common/json_file.hpp"
 #include "mbasic/decoder.hpp"
 
 namespace {
@@ -23,15 +24,9 @@ int fail(const mbasic::Error& e, int code) {
 // The speaker's neutral points, one JSON object in the form of ../shared/FEATURE-POINTS.md.
 mbasic::Result<mbasic::FeaturePointSet> read_points(const std::string& path) {
   using namespace mbasic;
-  std::ifstream in(path);
-  if (!in) return make_error(ErrorCode::io_error, "--texture-points: cannot read " + path);
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::parse_error& e) {
-    return make_error(ErrorCode::parse_error, "--texture-points: " + std::string(e.what()));
-  }
-  auto points = feature_points_from_json(j);
+  auto j = read_json_file(path, "--texture-points");
+  if (!j) return j.error();
+  auto points = feature_points_from_json(*j);
   if (!points) return make_error(points.error().code, "--texture-points: " + points.error().message);
   return points;
 }

@@ -1,7 +1,6 @@
 // The head annotation file: parsing and validation (format in docs/head-model.md).
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <set>
 #include <string>
 
@@ -10,6 +9,7 @@
 #include <nlohmann/json.hpp>
 
 #include "mbasic/common/head_model.hpp"
+#include "mbasic/common/json_file.hpp"
 
 namespace mbasic {
 namespace {
@@ -237,15 +237,9 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
 }
 
 Result<HeadAnnotation> load_head_annotation(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return make_error(ErrorCode::io_error, "head annotation " + path + ": cannot be read");
-  json j;
-  try {
-    in >> j;
-  } catch (const json::parse_error& e) {
-    return make_error(ErrorCode::parse_error, "head annotation " + path + ": " + e.what());
-  }
-  auto a = parse_head_annotation(j);
+  auto j = read_json_file(path, "head annotation");
+  if (!j) return j.error();
+  auto a = parse_head_annotation(*j);
   if (!a) return make_error(a.error().code, path + ": " + a.error().message);
   return a;
 }

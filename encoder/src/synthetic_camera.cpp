@@ -2,13 +2,13 @@
 
 #include <algorithm>
 #include <cmath>
-#include <fstream>
 #include <random>
 
 #include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "mbasic/common/json_file.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 #include "mbasic/decoder/renderer.hpp"
 
@@ -90,15 +90,9 @@ Result<Script> parse_script(const nlohmann::json& j) {
 }
 
 Result<Script> load_script(const std::string& path) {
-  std::ifstream in(path);
-  if (!in) return make_error(ErrorCode::io_error, "script " + path + ": cannot be read");
-  nlohmann::json j;
-  try {
-    in >> j;
-  } catch (const nlohmann::json::parse_error& e) {
-    return make_error(ErrorCode::parse_error, "script " + path + ": " + e.what());
-  }
-  auto s = parse_script(j);
+  auto j = read_json_file(path, "script");
+  if (!j) return j.error();
+  auto s = parse_script(*j);
   if (!s) return make_error(s.error().code, path + ": " + s.error().message);
   return s;
 }
