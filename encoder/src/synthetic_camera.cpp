@@ -135,7 +135,7 @@ struct SyntheticCamera::Impl {
   cv::Mat clutter;
   cv::RNG noise_rng;  // per camera: the same seed gives the same frames
   std::uint64_t index = 0;
-  std::vector<glm::vec3> positions, normals;
+  std::vector<glm::vec3> positions;
 };
 
 SyntheticCamera::SyntheticCamera(PinholeCamera cam) : camera_(cam) {}
@@ -213,14 +213,14 @@ Result<SyntheticFrame> SyntheticCamera::next() {
     wide.convertTo(f.bgr, CV_8UC3);
   }
   // The truth: each point where it projects, valid only where the skin there faces the camera.
-  compute_vertex_normals(m.positions, m.head.triangles, m.normals);
+  const auto& normals = m.renderer->last_normals();
   const auto points = m.head.feature_positions(m.positions);
   for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
     const Vec3 pc = f.truth.pose.head_to_camera.apply(points[i]);
     const auto px = camera_.project(pc);
     if (!px || !camera_.in_image(*px)) continue;
     const auto& tri = m.head.triangles[m.head.feature_points[i].triangle];
-    const glm::vec3 nf = glm::normalize(m.normals[tri[0]] + m.normals[tri[1]] + m.normals[tri[2]]);
+    const glm::vec3 nf = glm::normalize(normals[tri[0]] + normals[tri[1]] + normals[tri[2]]);
     const Vec3 n = f.truth.pose.head_to_camera.rotation * Vec3(nf.x, nf.y, nf.z);
     if (glm::dot(n, glm::normalize(pc)) > 0.2) continue;  // turned away from the camera
     f.truth.points.set(static_cast<FeaturePointId>(i), *px, 1.0f);

@@ -46,6 +46,8 @@ class HeadRenderer {
   // the speaker's face with any expression and pose.
   Result<void> set_texture(const cv::Mat& frame_bgr, const PinholeCamera& frame_camera, const HeadPose& frame_pose);
   bool has_texture() const noexcept { return has_texture_; }
+  // The vertex normals of the last render (the synthetic camera's visibility test reuses them).
+  const std::vector<glm::vec3>& last_normals() const noexcept { return normals_; }
 
   // Copies the last render to the current default framebuffer (a window) of the given
   // size, scaled to fit and centred.
