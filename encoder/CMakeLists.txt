@@ -1,14 +1,27 @@
 # encoder: frame sources, the feature point analyzer, and the mbasic-encoder daemon.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+# dlib (Debian's libdlib-dev): its pkg-config file lists libraries as link flags, which land
+# before the objects; name them as libraries instead. Its shape predictor calls LAPACK.
+find_library(DLIB_LIBRARY dlib REQUIRED)
+find_library(LAPACK_LIBRARY lapack REQUIRED)
+find_library(BLAS_LIBRARY blas REQUIRED)
+find_package(Threads REQUIRED)
 add_library(mbasic_encoder
+  src/analyzer.cpp
   src/command_line.cpp
-  src/synthetic_camera.cpp)
+  src/dlib_extractor.cpp
+  src/frame_source.cpp
+  src/one_euro.cpp
+  src/pfpe.cpp
+  src/synthetic_camera.cpp
+  src/v4l2_source.cpp)
 add_library(mbasic::encoder ALIAS mbasic_encoder)
 target_include_directories(mbasic_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # The synthetic camera draws with the decoder's renderer: one renderer for both sides.
 target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbasic::decoder
-                      PRIVATE mbasic_warnings)
+                      opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio
+                      PRIVATE ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
 target_compile_definitions(mbasic_encoder PRIVATE MBASIC_SCRIPT_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/scripts")
 
 add_executable(mbasic-encoder main.cpp)
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder opencv_imgproc opencv_imgcodecs mbasic_warnings)

@@ -10,6 +10,10 @@
 #include <opencv2/imgproc.hpp>
 
 #include "mbasic/encoder.hpp"
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/frame_source.hpp"
+#include "mbasic/encoder/one_euro.hpp"
+#include "mbasic/encoder/v4l2_source.hpp"
 
 namespace {
 
@@ -62,6 +66,88 @@ int dump(const mbasic::encoder::EncoderOptions& o) {
   return 0;
 }
 
+// --list-formats DEVICE: what a V4L2 camera offers.
+int list_formats(const std::string& device) {
+  auto formats = mbasic::encoder::V4l2Source::list_formats(device);
+  if (!formats) return fail(formats.error(), formats.error().code == mbasic::ErrorCode::not_found ? 7 : 8);
+  for (const auto& f : *formats) {
+    std::printf("%s  %s", f.fourcc.c_str(), f.description.c_str());
+    for (const auto& [w, h] : f.sizes) std::printf("  %dx%d", w, h);
+    std::printf("\n");
+  }
+  return 0;
+}
+
+// --analyze: the source's frames through the analyzer, one JSON line each (--json), drawn
+// copies (--draw DIR); no network. Exit 0 when every frame was read (faces or not), 6 when
+// a drawing cannot be written, 7 when the source cannot be opened.
+int analyze(const mbasic::encoder::EncoderOptions& o) {
+  using namespace mbasic;
+  encoder::SourceOptions so;
+  so.width = o.width;
+  so.height = o.height;
+  so.fps = o.fps;
+  so.pixel_format = o.pixel_format;
+  so.seed = o.seed;
+  so.cluttered = o.cluttered;
+  so.noise = o.noise;
+  auto source = encoder::open_source(o.source, so);
+  if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
+  auto extractor = encoder::make_extractor(o.extractor, !o.no_tracking);
+  if (!extractor) return fail(extractor.error(), 7);
+  if (!o.draw_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(o.draw_dir, ec);
+    if (ec) return fail(make_error(ErrorCode::io_error, "cannot create " + o.draw_dir), 6);
+  }
+  encoder::PointSetFilter smoother;
+  const bool endless = o.source.rfind("synthetic", 0) == 0 || o.source.rfind("v4l2", 0) == 0 || o.source.rfind("gst", 0) == 0;
+  const long limit = o.frames_given || endless ? o.frames : -1;
+  long done = 0, faces = 0, bad = 0;
+  for (; limit < 0 || done < limit; ++done) {
+    auto frame = (*source)->next();
+    if (!frame && frame.error().code == ErrorCode::end_of_stream) break;
+    char fallback[32];
+    std::snprintf(fallback, sizeof fallback, "frame_%05ld.png", done);
+    nlohmann::json line;
+    if (!frame) {
+      // A frame that cannot be read: say so for this frame and go on with the next.
+      ++bad;
+      line = {{"image", fallback}, {"ok", false}, {"error", frame.error().message}};
+      if (o.json) std::printf("%s\n", line.dump().c_str());
+      else std::fprintf(stderr, "mbasic-encoder: %s\n", frame.error().message.c_str());
+      continue;
+    }
+    const std::string name = frame->name.empty() ? fallback : frame->name;
+    auto a = (*extractor)->analyze(frame->bgr);
+    FeaturePointSet points;
+    if (a) {
+      ++faces;
+      points = o.smooth ? smoother.filter(a->points, frame->timestamp_us * 1e-6) : a->points;
+      line = to_json(points, name);
+      const auto& r = a->assumptions;
+      line["tracked"] = a->tracked;
+      line["assumptions"] = {{"a_face_centred", r.face_centred}, {"b_face_large_enough", r.face_large_enough},
+                             {"c_features_visible", r.features_visible}, {"d_no_dark_glasses", r.no_dark_glasses},
+                             {"e_axis_upright", r.axis_upright}, {"face_area_fraction", r.face_area_fraction},
+                             {"roll_deg", r.axis_angle_deg}};
+    } else {
+      if (o.smooth) smoother.reset();
+      line = {{"image", name}, {"ok", false}, {"error", a.error().message}};
+    }
+    if (o.json) std::printf("%s\n", line.dump().c_str());
+    if (!o.draw_dir.empty()) {
+      const cv::Mat drawn = encoder::draw_points(frame->bgr, points);
+      const std::string out = o.draw_dir + "/" + std::filesystem::path(name).replace_extension(".png").filename().string();
+      if (!cv::imwrite(out, drawn)) return fail(make_error(ErrorCode::io_error, "cannot write " + out), 6);
+    }
+  }
+  std::fflush(stdout);
+  std::fprintf(stderr, "mbasic-encoder: analyzed %ld frames with %s: %ld with a face, %ld unreadable\n", done,
+               std::string((*extractor)->name()).c_str(), faces, bad);
+  return 0;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -75,7 +161,9 @@ int main(int argc, char** argv) {
     std::fputs(parsed->text.c_str(), stdout);
     return 0;
   }
+  if (!parsed->options.list_formats.empty()) return list_formats(parsed->options.list_formats);
   if (!parsed->options.dump_dir.empty()) return dump(parsed->options);
+  if (parsed->options.analyze) return analyze(parsed->options);
   // The capture pipeline (source -> analyzer -> codec -> UDP) is not built yet: say so.
   std::fprintf(stderr, "mbasic-encoder: the capture pipeline is not implemented in this build\n");
   return 3;

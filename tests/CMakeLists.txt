@@ -39,15 +39,18 @@ target_include_directories(mbasic_test_support PUBLIC support)
 target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_warnings)
 
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
-find_package(OpenCV REQUIRED COMPONENTS core calib3d)
-add_executable(mbasic-bench bench/main.cpp bench/protocol_bench.cpp bench/render_bench.cpp bench/synth_bench.cpp)
-target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic_test_support
-                      opencv_core opencv_calib3d mbasic_warnings)
+find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
+add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
+               bench/synth_bench.cpp)
+target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support
+                      opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 add_test(NAME bench_synth_smoke COMMAND mbasic-bench synth --json --quick)
 set_tests_properties(bench_synth_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "deform_us")
 add_test(NAME bench_render_smoke COMMAND mbasic-bench render --json --quick)
 set_tests_properties(bench_render_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "gouraud_640x480_fps")
+add_test(NAME bench_analyzer_smoke COMMAND mbasic-bench analyzer --json --quick)
+set_tests_properties(bench_analyzer_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "pfpe_tracking_fps")
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench
                      PASS_REGULAR_EXPRESSION "\"encoder_decoder_states_agree\": true")

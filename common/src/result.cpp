@@ -16,6 +16,7 @@ const char* to_string(ErrorCode code) noexcept {
     case ErrorCode::unavailable: return "unavailable";
     case ErrorCode::missing_reference: return "missing_reference";
     case ErrorCode::replayed: return "replayed";
+    case ErrorCode::end_of_stream: return "end_of_stream";
   }
   return "unknown";
 }

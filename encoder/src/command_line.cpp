@@ -9,14 +9,30 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   CLI::App app{"mbasic-encoder: camera frames in, 22 facial feature points out", "mbasic-encoder"};
   add_common_options(app, "mbasic-encoder", out.options.log_level);
   app.add_option("--source", out.options.source,
-                 "frame source: synthetic[:talk|expressions|head-turn|mixed|SCRIPT.json] (v4l2:, file:, images: not built yet)");
+                 "frame source: synthetic[:talk|expressions|head-turn|mixed|SCRIPT.json], images:DIR|'GLOB', file:VIDEO, "
+                 "gst:PIPELINE, v4l2:/dev/videoN");
+  app.add_option("--width", out.options.width, "capture width (v4l2, synthetic)")->check(CLI::Range(64, 8192));
+  app.add_option("--height", out.options.height, "capture height (v4l2, synthetic)")->check(CLI::Range(48, 8192));
+  app.add_option("--fps", out.options.fps, "capture frame rate (v4l2, synthetic)")->check(CLI::Range(1.0, 240.0));
+  app.add_option("--pixel-format", out.options.pixel_format, "v4l2 pixel format")->check(CLI::IsMember({"YUYV", "MJPG"}, CLI::ignore_case));
+  app.add_option("--list-formats", out.options.list_formats, "print the formats of a V4L2 DEVICE and exit");
+  app.add_option("--extractor", out.options.extractor, "feature point extractor: pfpe (the paper's) or dlib")
+      ->check(CLI::IsMember({"pfpe", "dlib"}));
+  app.add_flag("--no-tracking", out.options.no_tracking, "a full detection on every frame (no search around the last one)");
+  app.add_flag("--analyze", out.options.analyze, "analyze the source's frames and exit (no network)");
+  app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");
+  app.add_option("--draw", out.options.draw_dir, "with --analyze: write each frame with its points drawn to DIR");
+  app.add_flag("--smooth", out.options.smooth, "with --analyze: One Euro filter on the points (video)");
   app.add_option("--dump", out.options.dump_dir, "write --frames frames with their ground truth to DIR and exit");
-  app.add_option("--frames", out.options.frames, "how many frames --dump writes")->check(CLI::Range(1, 100000));
+  auto* frames = app.add_option("--frames", out.options.frames, "frames to --dump, or at most to --analyze")->check(CLI::Range(1, 10000000));
   app.add_option("--seed", out.options.seed, "seed of the synthetic camera");
   app.add_flag("--cluttered", out.options.cluttered, "synthetic camera: a cluttered background");
   app.add_option("--noise", out.options.noise, "synthetic camera: sensor noise sigma (8-bit levels)")->check(CLI::Range(0.0, 64.0));
   auto parsed = mbasic::parse_command_line(app, "mbasic-encoder", args);
   if (!parsed) return parsed.error();
+  out.options.frames_given = frames->count() > 0;
+  if ((out.options.json || !out.options.draw_dir.empty() || out.options.smooth) && !out.options.analyze)
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --json, --draw and --smooth go with --analyze");
   out.exit_now = parsed->exit_now;
   out.text = parsed->text;
   return out;

@@ -16,5 +16,6 @@ struct Options {
 Result<nlohmann::json> run_protocol_bench(const Options& options);
 Result<nlohmann::json> run_synth_bench(const Options& options);
 Result<nlohmann::json> run_render_bench(const Options& options);
+Result<nlohmann::json> run_analyzer_bench(const Options& options);
 
 }  // namespace mbasic::bench

@@ -7,7 +7,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render [--json] [--seed N] [--quick]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer [--json] [--seed N] [--quick]\n", stderr);
   return 2;
 }
 }  // namespace
@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   if (suite == "protocol") r = mbasic::bench::run_protocol_bench(opt);
   else if (suite == "synth") r = mbasic::bench::run_synth_bench(opt);
   else if (suite == "render") r = mbasic::bench::run_render_bench(opt);
+  else if (suite == "analyzer") r = mbasic::bench::run_analyzer_bench(opt);
   else {
     std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
     return usage();

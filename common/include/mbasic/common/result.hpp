@@ -26,6 +26,7 @@ enum class ErrorCode {
   unavailable,        // a resource (GL context, camera, port) cannot be had
   missing_reference,  // a predicted frame whose reference this decoder does not hold
   replayed,           // a packet seen before (replay window)
+  end_of_stream,      // a finite source (file, image list, capture) has no more frames
 };
 
 const char* to_string(ErrorCode code) noexcept;

@@ -12,12 +12,26 @@ namespace mbasic::encoder {
 
 struct EncoderOptions {
   // synthetic[:SCRIPT] (talk, expressions, head-turn, mixed, or a script file) |
-  // v4l2:DEVICE | file:PATH | images:DIR (only synthetic is built yet)
+  // images:DIR|GLOB | file:PATH | gst:PIPELINE | v4l2:DEVICE (frame_source.hpp)
   std::string source = "synthetic";
+  int width = 640, height = 480;
+  double fps = 30;
+  std::string pixel_format = "YUYV";  // v4l2
+  std::string extractor = "pfpe";     // pfpe | dlib
+  bool no_tracking = false;           // a full detection on every frame
+  // --analyze: run the analyzer over the source and exit (no network); --json prints one
+  // line per frame (../shared/FEATURE-POINTS.md form); --draw DIR writes the frames with
+  // their points.
+  bool analyze = false;
+  bool json = false;
+  std::string draw_dir;
+  bool smooth = false;  // One Euro filter on the points (video sources)
+  std::string list_formats;  // --list-formats DEVICE: print the V4L2 formats and exit
   std::string log_level = "info";
   // --dump DIR: write N frames of the source with their ground truth and exit (no network).
   std::string dump_dir;
-  int frames = 30;
+  int frames = 30;  // --dump; for --analyze of an endless source, a frame limit (0: all)
+  bool frames_given = false;
   std::uint32_t seed = 1;
   bool cluttered = false;
   double noise = 0;

@@ -1,0 +1,134 @@
+#pragma once
+// The analyzer: one BGR frame in, the 22 feature points (and the chin when found) out, each
+// with a confidence. Two backends behind one interface:
+//  - PfpeExtractor: the paper's feature point extractor (section 3.1, ../shared/paper/NOTES.md):
+//    face colour from the centre 1/16, chrominance threshold, largest region, holes filled,
+//    dark "special objects", eyebrows, eyes, nostrils and mouth by facial proportions; with a
+//    tracking mode that searches windows around the previous frame's features.
+//  - DlibExtractor: dlib's 68-point shape predictor (Debian's libdlib-data) mapped onto the 22.
+// A frame without a face is an answer (ErrorCode::no_face with the reason), never invented
+// points; a frame that is not an 8-bit colour image is an error (invalid_argument).
+
+#include <array>
+#include <memory>
+#include <string>
+#include <string_view>
+
+#include <opencv2/core/mat.hpp>
+
+#include "mbasic/common/feature_points.hpp"
+#include "mbasic/common/result.hpp"
+
+namespace mbasic::encoder {
+
+// The paper's assumptions (a)-(e), checked on every detection and reported.
+struct AssumptionReport {
+  bool face_centred = false;        // (a) the face region covers the image centre
+  bool face_large_enough = false;   // (b) the face covers at least 1/16 of the image
+  bool features_visible = false;    // (c) eyebrows, eyes and mouth were found
+  bool no_dark_glasses = false;     // (d) the eyes are not hidden by one dark region
+  bool axis_upright = false;        // (e) the face's axis is within 90 degrees of vertical
+  double face_area_fraction = 0;    // face region / image area
+  double axis_angle_deg = 0;        // the face axis from vertical (roll), degrees
+  bool all() const noexcept {
+    return face_centred && face_large_enough && features_visible && no_dark_glasses && axis_upright;
+  }
+};
+
+struct FaceAnalysis {
+  FeaturePointSet points;      // image pixels; confidence per point in points.confidence
+  AssumptionReport assumptions;
+  bool tracked = false;        // found by the tracking search rather than a full detection
+  cv::Rect face_box;           // the face region's bounding box
+};
+
+class FeatureExtractor {
+ public:
+  virtual ~FeatureExtractor() = default;
+  // One frame (CV_8UC3, BGR). Errors: invalid_argument (empty, grey, wrong depth, too
+  // small), no_face (with the reason: which assumption or which feature failed).
+  virtual Result<FaceAnalysis> analyze(const cv::Mat& bgr) = 0;
+  // Forget the previous frame: the next frame is a full detection.
+  virtual void reset() = 0;
+  virtual std::string_view name() const noexcept = 0;
+};
+
+// Tunables of the paper's extractor; the defaults were set on the synthetic camera and the
+// real photographs of mbasic-bench analyzer (docs/benchmarks.md).
+struct PfpeSettings {
+  int chroma_tolerance = 14;        // |Cr - Cr0|, |Cb - Cb0| within this: face colour (8-bit)
+  double dark_fraction = 0.30;      // special objects: luma below this fraction of the face's
+  double dark_contrast = 0.40;     // or this fraction of the face's luma darker than its surroundings
+  int lip_cr_offset = 22;           // lips: Cr above the face's by at least this much
+  double lip_point_offset = 0.10;   // lip outline points: this fraction of the mouth width from its centre
+  bool tracking = true;             // search around the previous features instead of detecting
+  int redetect_interval = 60;       // a full detection at least every N frames (0: never forced)
+  double track_margin = 0.18;       // search window margin, as a fraction of the eye distance
+};
+
+class PfpeExtractor final : public FeatureExtractor {
+ public:
+  explicit PfpeExtractor(PfpeSettings settings = {});
+  ~PfpeExtractor() override;
+  PfpeExtractor(const PfpeExtractor&) = delete;
+  PfpeExtractor& operator=(const PfpeExtractor&) = delete;
+
+  Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
+  void reset() override;
+  std::string_view name() const noexcept override { return "pfpe"; }
+  const PfpeSettings& settings() const noexcept { return settings_; }
+
+ private:
+  struct State;
+  PfpeSettings settings_;
+  std::unique_ptr<State> state_;
+};
+
+// Where Debian's libdlib-data puts the 68-point model.
+inline constexpr const char* kDefaultDlibModel = "/usr/share/dlib/shape_predictor_68_face_landmarks.dat";
+
+struct DlibSettings {
+  std::string model_path = kDefaultDlibModel;
+  int upsample = 0;           // HOG detector pyramid upsampling (1 finds faces down to ~40 px)
+  bool tracking = true;       // reuse the previous face box instead of running the detector
+  int redetect_interval = 30;
+};
+
+class DlibExtractor final : public FeatureExtractor {
+ public:
+  // Loads the model (about a second); not_found / parse_error when it cannot.
+  static Result<std::unique_ptr<DlibExtractor>> create(DlibSettings settings = {});
+  ~DlibExtractor() override;
+  DlibExtractor(const DlibExtractor&) = delete;
+  DlibExtractor& operator=(const DlibExtractor&) = delete;
+
+  Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
+  void reset() override;
+  std::string_view name() const noexcept override { return "dlib"; }
+
+  // The raw 68 landmarks of every face the detector finds (evaluation reference).
+  struct Face {
+    cv::Rect box;
+    std::array<Vec2, 68> landmarks;
+  };
+  Result<std::vector<Face>> detect_all(const cv::Mat& bgr);
+
+ private:
+  struct Impl;
+  explicit DlibExtractor(std::unique_ptr<Impl> impl);
+  std::unique_ptr<Impl> impl_;
+};
+
+// The 68 iBUG landmarks mapped onto the feature point table (../shared/FEATURE-POINTS.md).
+FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
+
+// "pfpe" or "dlib", with their default settings (tracking on unless told otherwise).
+Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true);
+
+// The frame checks every backend makes first (empty, channels, depth, minimum size).
+Result<void> check_frame(const cv::Mat& bgr);
+
+// Draws the points (and their names' letters) on a copy of the frame.
+cv::Mat draw_points(const cv::Mat& bgr, const FeaturePointSet& points);
+
+}  // namespace mbasic::encoder

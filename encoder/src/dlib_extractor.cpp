@@ -1,0 +1,138 @@
+// The second backend: dlib's HOG face detector and its 68-point shape predictor (the model
+// Debian's libdlib-data ships), mapped onto the 22 points. Slower than the paper's extractor
+// but indifferent to skin colour and lighting.
+#include <algorithm>
+#include <filesystem>
+
+#include <dlib/image_processing.h>
+#include <dlib/image_processing/frontal_face_detector.h>
+#include <opencv2/imgproc.hpp>
+
+#include "mbasic/encoder/analyzer.hpp"
+
+namespace mbasic::encoder {
+
+struct DlibExtractor::Impl {
+  DlibSettings settings;
+  dlib::frontal_face_detector detector = dlib::get_frontal_face_detector();
+  dlib::shape_predictor predictor;
+  std::optional<dlib::rectangle> last_box;
+  int frames_since_detection = 0;
+  dlib::array2d<unsigned char> grey;
+};
+
+namespace {
+
+void to_grey(const cv::Mat& bgr, dlib::array2d<unsigned char>& out) {
+  cv::Mat g;
+  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
+  out.set_size(g.rows, g.cols);
+  for (int y = 0; y < g.rows; ++y) std::copy_n(g.ptr<unsigned char>(y), g.cols, &out[y][0]);
+}
+
+std::array<Vec2, 68> landmarks_of(const dlib::full_object_detection& d) {
+  std::array<Vec2, 68> out{};
+  for (unsigned i = 0; i < 68 && i < d.num_parts(); ++i) out[i] = Vec2(d.part(i).x(), d.part(i).y());
+  return out;
+}
+
+cv::Rect to_cv(const dlib::rectangle& r) {
+  return cv::Rect(static_cast<int>(r.left()), static_cast<int>(r.top()), static_cast<int>(r.width()), static_cast<int>(r.height()));
+}
+
+}  // namespace
+
+DlibExtractor::DlibExtractor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
+DlibExtractor::~DlibExtractor() = default;
+void DlibExtractor::reset() { impl_->last_box.reset(); }
+
+Result<std::unique_ptr<DlibExtractor>> DlibExtractor::create(DlibSettings settings) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(settings.model_path, ec))
+    return make_error(ErrorCode::not_found, "dlib model " + settings.model_path + " not found (Debian package libdlib-data)");
+  if (settings.upsample < 0 || settings.upsample > 3) return make_error(ErrorCode::invalid_argument, "dlib upsample outside 0..3");
+  auto impl = std::make_unique<Impl>();
+  impl->settings = settings;
+  try {
+    dlib::deserialize(settings.model_path) >> impl->predictor;
+  } catch (const std::exception& e) {
+    return make_error(ErrorCode::parse_error, "dlib model " + settings.model_path + ": " + e.what());
+  }
+  if (impl->predictor.num_parts() != 68)
+    return make_error(ErrorCode::unsupported, "dlib model " + settings.model_path + " is not a 68-point model");
+  return std::unique_ptr<DlibExtractor>(new DlibExtractor(std::move(impl)));
+}
+
+Result<std::vector<DlibExtractor::Face>> DlibExtractor::detect_all(const cv::Mat& bgr) {
+  if (auto ok = check_frame(bgr); !ok) return ok.error();
+  to_grey(bgr, impl_->grey);
+  std::vector<dlib::rectangle> boxes;
+  if (impl_->settings.upsample > 0) {
+    dlib::array2d<unsigned char> up;
+    const double f = std::pow(2.0, impl_->settings.upsample);
+    up.set_size(static_cast<long>(impl_->grey.nr() * f), static_cast<long>(impl_->grey.nc() * f));
+    dlib::resize_image(impl_->grey, up);
+    boxes = impl_->detector(up);
+    for (auto& b : boxes)
+      b = dlib::rectangle(static_cast<long>(b.left() / f), static_cast<long>(b.top() / f), static_cast<long>(b.right() / f),
+                          static_cast<long>(b.bottom() / f));
+  } else {
+    boxes = impl_->detector(impl_->grey);
+  }
+  std::vector<Face> faces;
+  for (const auto& b : boxes) faces.push_back({to_cv(b), landmarks_of(impl_->predictor(impl_->grey, b))});
+  return faces;
+}
+
+Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
+  if (auto ok = check_frame(bgr); !ok) return ok.error();
+  Impl& m = *impl_;
+  const bool track = m.settings.tracking && m.last_box &&
+                     (m.settings.redetect_interval <= 0 || m.frames_since_detection < m.settings.redetect_interval);
+  dlib::rectangle box;
+  FaceAnalysis a;
+  if (track) {
+    to_grey(bgr, m.grey);
+    box = *m.last_box;
+    a.tracked = true;
+    ++m.frames_since_detection;
+  } else {
+    auto faces = detect_all(bgr);  // fills m.grey
+    if (!faces) return faces.error();
+    if (faces->empty()) {
+      m.last_box.reset();
+      return make_error(ErrorCode::no_face, "no face: the HOG detector found none");
+    }
+    // Several faces: the one nearest the image centre (the speaker, assumption (a)).
+    const cv::Point2d c(bgr.cols / 2.0, bgr.rows / 2.0);
+    const auto& f = *std::min_element(faces->begin(), faces->end(), [&](const Face& x, const Face& y) {
+      const auto dx = (x.box.tl() + x.box.br()) / 2, dy = (y.box.tl() + y.box.br()) / 2;
+      return cv::norm(cv::Point2d(dx) - c) < cv::norm(cv::Point2d(dy) - c);
+    });
+    box = dlib::rectangle(f.box.x, f.box.y, f.box.x + f.box.width - 1, f.box.y + f.box.height - 1);
+    m.frames_since_detection = 0;
+  }
+  const auto shape = m.predictor(m.grey, box);
+  const auto lm = landmarks_of(shape);
+  a.points = points_from_ibug68(lm);
+  // The next frame's box: the landmarks' extent, scaled like the detector's boxes.
+  double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
+  for (const auto& p : lm) x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
+  const double w = x1 - x0, h = y1 - y0;
+  if (w < 8 || h < 8 || x1 < 0 || y1 < 0 || x0 >= bgr.cols || y0 >= bgr.rows) {
+    m.last_box.reset();
+    return make_error(ErrorCode::no_face, "no face: the tracked face left the image");
+  }
+  m.last_box = dlib::rectangle(static_cast<long>(x0 - 0.02 * w), static_cast<long>(y0 - 0.12 * h), static_cast<long>(x1 + 0.02 * w),
+                               static_cast<long>(y1 + 0.02 * h));
+  a.face_box = to_cv(box);
+  a.assumptions.face_centred = true;
+  a.assumptions.face_large_enough = box.area() * 16.0 >= static_cast<double>(bgr.total());
+  a.assumptions.features_visible = true;
+  a.assumptions.no_dark_glasses = true;
+  a.assumptions.axis_upright = true;
+  a.assumptions.face_area_fraction = box.area() / static_cast<double>(bgr.total());
+  return a;
+}
+
+}  // namespace mbasic::encoder

@@ -1,0 +1,696 @@
+// The paper's feature point extractor (PFPE, section 3.1; ../shared/paper/NOTES.md).
+// Detection: face colour from the centre 1/16 -> chrominance threshold -> the largest region
+// at the centre -> holes and contour hollows filled -> dark or non-face-coloured "special
+// objects" -> the highest pair is the eyebrows -> the eyes below them -> nostrils and mouth
+// where facial proportions put them. Tracking: the same per-feature search, only inside
+// windows around the previous frame's features.
+#include <algorithm>
+#include <cmath>
+#include <optional>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+
+#include "mbasic/encoder/analyzer.hpp"
+
+namespace mbasic::encoder {
+namespace {
+
+using P = FeaturePointId;
+
+struct FaceColour {
+  double y = 0, cr = 0, cb = 0;
+};
+
+// A face-aligned frame: x toward the subject's left (image right when upright), y down the face.
+struct FaceFrame {
+  cv::Point2d origin{0, 0}, x{1, 0}, y{0, 1};
+  cv::Point2d to_face(cv::Point2d p) const {
+    const cv::Point2d d = p - origin;
+    return {d.dot(x), d.dot(y)};
+  }
+  cv::Point2d to_image(cv::Point2d f) const { return origin + x * f.x + y * f.y; }
+};
+
+// One connected special object: its pixels (image coordinates) and summary.
+struct Blob {
+  std::vector<cv::Point> pixels;
+  cv::Rect box;
+  cv::Point2d centroid;
+  double mean_luma = 0;
+  int area() const { return static_cast<int>(pixels.size()); }
+};
+
+
+// Median of one channel of an 8-bit image region (a 256-bin histogram: exact and cheap).
+double channel_median(const cv::Mat& ycrcb, const cv::Rect& r, int channel) {
+  std::array<int, 256> hist{};
+  for (int yy = r.y; yy < r.y + r.height; ++yy) {
+    const auto* row = ycrcb.ptr<cv::Vec3b>(yy);
+    for (int xx = r.x; xx < r.x + r.width; ++xx) ++hist[row[xx][channel]];
+  }
+  const int half = r.area() / 2;
+  int acc = 0;
+  for (int v = 0; v < 256; ++v) {
+    acc += hist[v];
+    if (acc > half) return v;
+  }
+  return 255;
+}
+
+FaceColour median_colour(const cv::Mat& ycrcb, const cv::Rect& r) {
+  return {channel_median(ycrcb, r, 0), channel_median(ycrcb, r, 1), channel_median(ycrcb, r, 2)};
+}
+
+// Skin chrominance per Chai and Ngan (1999), widened: the centre colour must be in it, or the
+// centre is not a face (assumption (a)).
+bool plausible_skin(const FaceColour& c) { return c.cr >= 128 && c.cr <= 185 && c.cb >= 70 && c.cb <= 135 && c.y >= 30; }
+
+// The masks one search needs, over a region of the frame.
+struct Masks {
+  cv::Rect rect;
+  cv::Mat skin;  // face colour
+  cv::Mat dark;  // luma below dark_fraction of the face's
+  cv::Mat lip;   // redder than the face
+};
+
+Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s) {
+  Masks m;
+  m.rect = rect;
+  const cv::Mat roi = ycrcb(rect);
+  const int t = s.chroma_tolerance;
+  cv::inRange(roi, cv::Scalar(16, c.cr - t, c.cb - t), cv::Scalar(255, c.cr + t, c.cb + t), m.skin);
+  cv::inRange(roi, cv::Scalar(0, 0, 0), cv::Scalar(s.dark_fraction * c.y, 255, 255), m.dark);
+  cv::inRange(roi, cv::Scalar(16, c.cr + s.lip_cr_offset, 0), cv::Scalar(255, 255, 255), m.lip);
+  return m;
+}
+
+// Connected components of a binary mask (in rect's coordinates) as blobs in image coordinates.
+std::vector<Blob> blobs_of(const cv::Mat& mask, const cv::Point& offset, const cv::Mat& luma, int min_area) {
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+  std::vector<Blob> out;
+  std::vector<int> slot(static_cast<std::size_t>(n), -1);
+  for (int k = 1; k < n; ++k) {
+    if (stats.at<int>(k, cv::CC_STAT_AREA) < min_area) continue;
+    slot[static_cast<std::size_t>(k)] = static_cast<int>(out.size());
+    Blob b;
+    b.box = cv::Rect(stats.at<int>(k, cv::CC_STAT_LEFT) + offset.x, stats.at<int>(k, cv::CC_STAT_TOP) + offset.y,
+                     stats.at<int>(k, cv::CC_STAT_WIDTH), stats.at<int>(k, cv::CC_STAT_HEIGHT));
+    b.pixels.reserve(static_cast<std::size_t>(stats.at<int>(k, cv::CC_STAT_AREA)));
+    out.push_back(std::move(b));
+  }
+  for (int yy = 0; yy < labels.rows; ++yy) {
+    const int* row = labels.ptr<int>(yy);
+    for (int xx = 0; xx < labels.cols; ++xx) {
+      const int s = row[xx] > 0 ? slot[static_cast<std::size_t>(row[xx])] : -1;
+      if (s >= 0) out[static_cast<std::size_t>(s)].pixels.emplace_back(xx + offset.x, yy + offset.y);
+    }
+  }
+  for (auto& b : out) {
+    double sx = 0, sy = 0, sl = 0;
+    for (const auto& p : b.pixels) {
+      sx += p.x;
+      sy += p.y;
+      sl += luma.at<std::uint8_t>(p);
+    }
+    const double n_px = static_cast<double>(b.pixels.size());
+    b.centroid = {sx / n_px, sy / n_px};
+    b.mean_luma = sl / n_px;
+  }
+  return out;
+}
+
+// Fills the holes of a binary mask (everything not reachable from the border).
+void fill_holes(cv::Mat& mask) {
+  cv::Mat padded;
+  cv::copyMakeBorder(mask, padded, 1, 1, 1, 1, cv::BORDER_CONSTANT, 0);
+  cv::Mat outside = padded.clone();
+  cv::floodFill(outside, cv::Point(0, 0), 255);
+  // Holes: neither the region nor reachable from outside.
+  cv::Mat holes = ~outside;
+  mask |= holes(cv::Rect(1, 1, mask.cols, mask.rows));
+}
+
+// Extent of a blob in face coordinates.
+struct Extent {
+  double s_min = 1e18, s_max = -1e18, t_min = 1e18, t_max = -1e18;
+  double width() const { return s_max - s_min + 1; }
+  double height() const { return t_max - t_min + 1; }
+};
+
+Extent extent_of(const Blob& b, const FaceFrame& f) {
+  Extent e;
+  for (const auto& p : b.pixels) {
+    const auto q = f.to_face(cv::Point2d(p));
+    e.s_min = std::min(e.s_min, q.x);
+    e.s_max = std::max(e.s_max, q.x);
+    e.t_min = std::min(e.t_min, q.y);
+    e.t_max = std::max(e.t_max, q.y);
+  }
+  return e;
+}
+
+// Pixels in face coordinates.
+std::vector<cv::Point2d> face_coords(const Blob& b, const FaceFrame& f) {
+  std::vector<cv::Point2d> q;
+  q.reserve(b.pixels.size());
+  for (const auto& p : b.pixels) q.push_back(f.to_face(cv::Point2d(p)));
+  return q;
+}
+
+// The two ends of a blob along s: the mean t of the pixels within `band` of each extreme,
+// and the extreme s pushed out half a pixel (the region's edge, not its last pixel centre).
+struct Ends {
+  cv::Point2d low, high;  // s_min end, s_max end (face coordinates)
+};
+Ends ends_of(const std::vector<cv::Point2d>& q, double band) {
+  double s_min = 1e18, s_max = -1e18;
+  for (const auto& p : q) {
+    s_min = std::min(s_min, p.x);
+    s_max = std::max(s_max, p.x);
+  }
+  double tl = 0, th = 0;
+  int nl = 0, nh = 0;
+  for (const auto& p : q) {
+    if (p.x <= s_min + band) tl += p.y, ++nl;
+    if (p.x >= s_max - band) th += p.y, ++nh;
+  }
+  return {{s_min - 0.5, tl / std::max(1, nl)}, {s_max + 0.5, th / std::max(1, nh)}};
+}
+
+// Top and bottom edges of a blob in the column s = s0 (face coordinates).
+std::optional<std::pair<double, double>> column_edges(const std::vector<cv::Point2d>& q, double s0, double half_width) {
+  double t_min = 1e18, t_max = -1e18;
+  for (const auto& p : q)
+    if (std::abs(p.x - s0) <= half_width) {
+      t_min = std::min(t_min, p.y);
+      t_max = std::max(t_max, p.y);
+    }
+  if (t_min > t_max) return std::nullopt;
+  return std::make_pair(t_min - 0.5, t_max + 0.5);
+}
+
+// Eyebrow: outer end, middle (top of the arch), inner end, on the brow's centre line.
+struct BrowPoints {
+  cv::Point2d outer, mid, inner;
+};
+BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
+  const auto q = face_coords(b, f);
+  const Extent e = extent_of(b, f);
+  // Centre line: per 1-px column of s, the middle of the brow's extent in t.
+  const int n = std::max(1, static_cast<int>(std::ceil(e.width())));
+  std::vector<double> lo(static_cast<std::size_t>(n), 1e18), hi(static_cast<std::size_t>(n), -1e18);
+  for (const auto& p : q) {
+    const auto i = static_cast<std::size_t>(std::clamp(static_cast<int>(p.x - e.s_min), 0, n - 1));
+    lo[i] = std::min(lo[i], p.y);
+    hi[i] = std::max(hi[i], p.y);
+  }
+  std::vector<double> thick;
+  for (int i = 0; i < n; ++i)
+    if (lo[static_cast<std::size_t>(i)] <= hi[static_cast<std::size_t>(i)]) thick.push_back(hi[static_cast<std::size_t>(i)] - lo[static_cast<std::size_t>(i)] + 1);
+  std::nth_element(thick.begin(), thick.begin() + static_cast<std::ptrdiff_t>(thick.size() / 2), thick.end());
+  const double h = thick.empty() ? 1.0 : thick[thick.size() / 2];
+  // The ends: the tips, at the centre line's height there.
+  const Ends tips = ends_of(q, std::max(1.0, 0.5 * h));
+  const cv::Point2d low = tips.low, high = tips.high;
+  // The arch's top: the highest centre-line column in the middle 70%, averaged over the
+  // columns within half a pixel of it (the top of an arch is flat).
+  const int a = static_cast<int>(0.15 * n), z = std::max(a + 1, static_cast<int>(0.85 * n));
+  double best = 1e18;
+  std::vector<double> centre(static_cast<std::size_t>(n), 1e18);
+  for (int i = a; i < z; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    if (lo[k] > hi[k]) continue;
+    centre[k] = 0.5 * (lo[k] + hi[k]);
+    best = std::min(best, centre[k]);
+  }
+  double ss = 0, st = 0;
+  int cnt = 0;
+  for (int i = a; i < z; ++i) {
+    const auto k = static_cast<std::size_t>(i);
+    if (centre[k] <= best + 0.5) ss += e.s_min + i + 0.5, st += centre[k], ++cnt;
+  }
+  const cv::Point2d mid = cnt > 0 ? cv::Point2d(ss / cnt, st / cnt) : 0.5 * (low + high);
+  BrowPoints out;
+  // The subject's right brow is on the low-s side: its outer end is the low end.
+  out.outer = f.to_image(right ? low : high);
+  out.inner = f.to_image(right ? high : low);
+  out.mid = f.to_image(mid);
+  return out;
+}
+
+struct EyePoints {
+  cv::Point2d outer, inner, upper, lower;
+};
+std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right) {
+  const auto q = face_coords(b, f);
+  const Ends e = ends_of(q, 1.0);
+  const double s_mid = 0.5 * (e.low.x + e.high.x);
+  const auto lids = column_edges(q, s_mid, 1.0);
+  if (!lids) return std::nullopt;
+  EyePoints out;
+  out.outer = f.to_image(right ? e.low : e.high);
+  out.inner = f.to_image(right ? e.high : e.low);
+  out.upper = f.to_image({s_mid, lids->first});
+  out.lower = f.to_image({s_mid, lids->second});
+  return out;
+}
+
+struct MouthPoints {
+  cv::Point2d right, left, upper_r, upper_l, lower_r, lower_l;
+};
+std::optional<MouthPoints> mouth_points(const Blob& b, const FaceFrame& f, double offset) {
+  const auto q = face_coords(b, f);
+  const Ends e = ends_of(q, 1.0);
+  const double w = e.high.x - e.low.x, c = 0.5 * (e.low.x + e.high.x);
+  const auto r = column_edges(q, c - offset * w, 1.0);
+  const auto l = column_edges(q, c + offset * w, 1.0);
+  if (!r || !l) return std::nullopt;
+  MouthPoints m;
+  m.right = f.to_image(e.low);
+  m.left = f.to_image(e.high);
+  m.upper_r = f.to_image({c - offset * w, r->first});
+  m.lower_r = f.to_image({c - offset * w, r->second});
+  m.upper_l = f.to_image({c + offset * w, l->first});
+  m.lower_l = f.to_image({c + offset * w, l->second});
+  return m;
+}
+
+// Darkness-weighted centroid: sub-pixel, and the darkest part counts most.
+cv::Point2d dark_centroid(const Blob& b, const cv::Mat& luma, double face_luma) {
+  double sx = 0, sy = 0, sw = 0;
+  for (const auto& p : b.pixels) {
+    const double w = std::max(1.0, face_luma - luma.at<std::uint8_t>(p));
+    sx += w * p.x;
+    sy += w * p.y;
+    sw += w;
+  }
+  return {sx / sw, sy / sw};
+}
+
+Vec2 vec(const cv::Point2d& p) { return {p.x, p.y}; }
+
+cv::Rect grow(const cv::Rect& r, int m, const cv::Size& bounds) {
+  return cv::Rect(r.x - m, r.y - m, r.width + 2 * m, r.height + 2 * m) & cv::Rect(cv::Point(0, 0), bounds);
+}
+
+// The window of face coordinates [s0, s1] x [t0, t1] as an image rectangle.
+cv::Rect window_rect(const FaceFrame& f, double s0, double s1, double t0, double t1, const cv::Size& bounds) {
+  std::vector<cv::Point2f> c;
+  for (double s : {s0, s1})
+    for (double t : {t0, t1}) {
+      const auto p = f.to_image({s, t});
+      c.emplace_back(static_cast<float>(p.x), static_cast<float>(p.y));
+    }
+  return cv::boundingRect(c) & cv::Rect(cv::Point(0, 0), bounds);
+}
+
+bool inside(const cv::Point2d& q, double s0, double s1, double t0, double t1) {
+  return q.x >= s0 && q.x <= s1 && q.y >= t0 && q.y <= t1;
+}
+
+Error no_face(const std::string& why) { return make_error(ErrorCode::no_face, "no face: " + why); }
+
+}  // namespace
+
+Result<void> check_frame(const cv::Mat& bgr) {
+  if (bgr.empty()) return make_error(ErrorCode::invalid_argument, "empty frame");
+  if (bgr.depth() != CV_8U) return make_error(ErrorCode::invalid_argument, "frame is not 8-bit");
+  if (bgr.channels() != 3)
+    return make_error(ErrorCode::invalid_argument,
+                      bgr.channels() == 1 ? "grey-scale frame: the analyzer needs colour (BGR)" : "frame is not 3-channel BGR");
+  if (bgr.cols < 64 || bgr.rows < 48) return make_error(ErrorCode::invalid_argument, "frame smaller than 64x48");
+  return {};
+}
+
+// What one frame's features were, kept for the next frame's tracking search.
+struct TrackedFeatures {
+  FaceColour colour;
+  FaceFrame frame;  // origin at the eyes' midpoint, x along the eye line
+  double eye_distance = 0;
+  std::array<Blob, 6> blobs;  // brow_r, brow_l, eye_r, eye_l, nostrils (both), mouth
+  cv::Rect face_box;
+  AssumptionReport assumptions;
+};
+
+struct PfpeExtractor::State {
+  std::optional<TrackedFeatures> last;
+  int frames_since_detection = 0;
+};
+
+PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(settings), state_(std::make_unique<State>()) {}
+PfpeExtractor::~PfpeExtractor() = default;
+void PfpeExtractor::reset() { state_->last.reset(); }
+
+namespace {
+
+enum BlobSlot { brow_r = 0, brow_l, eye_r, eye_l, nostrils, mouth };
+
+// The nostrils and the mouth, below the eyes, where facial proportions put them. Works on
+// full-frame masks or on a window; `objects_luma` is the frame's luma.
+struct LowerFace {
+  Blob nostril_r, nostril_l, nostrils_union, mouth;
+};
+
+std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& luma, const FaceFrame& f, double d,
+                                         const FaceColour& c, const PfpeSettings& s, std::string& why) {
+  const cv::Size bounds = ycrcb.size();
+  const int min_area = std::max(3, static_cast<int>(d * d * 0.0008));
+  // Nostrils: the darkest objects 0.3..1.0 eye distances below the eye line, near the axis.
+  const double ns0 = -0.45 * d, ns1 = 0.45 * d, nt0 = 0.3 * d, nt1 = 1.0 * d;
+  const cv::Rect nr = window_rect(f, ns0, ns1, nt0, nt1, bounds);
+  if (nr.area() == 0) return why = "nose outside the image", std::nullopt;
+  cv::Mat ndark;
+  cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(0.5 * c.y, 255, 255), ndark);
+  auto cands = blobs_of(ndark, nr.tl(), luma, min_area);
+  std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
+  // The best pair: side by side (small dt), apart by 0.1..0.7 d, as high as possible.
+  std::optional<std::pair<std::size_t, std::size_t>> pair;
+  double best = 1e18;
+  for (std::size_t i = 0; i < cands.size(); ++i)
+    for (std::size_t j = 0; j < cands.size(); ++j) {
+      if (i == j) continue;
+      const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
+      const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
+      if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
+      const double ratio = std::max(cands[i].area(), cands[j].area()) / static_cast<double>(std::min(cands[i].area(), cands[j].area()));
+      if (ratio > 4) continue;
+      const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
+      if (score < best) best = score, pair = std::make_pair(i, j);
+    }
+  if (!pair) return why = "no nostrils below the eyes", std::nullopt;
+  LowerFace out;
+  out.nostril_r = cands[pair->first];
+  out.nostril_l = cands[pair->second];
+  out.nostrils_union = out.nostril_r;
+  out.nostrils_union.pixels.insert(out.nostrils_union.pixels.end(), out.nostril_l.pixels.begin(), out.nostril_l.pixels.end());
+  out.nostrils_union.box |= out.nostril_l.box;
+  const double t_nose = 0.5 * (f.to_face(out.nostril_r.centroid).y + f.to_face(out.nostril_l.centroid).y);
+
+  // Mouth: the largest lip-red (or dark, for an open mouth) object below the nostrils.
+  const double ms0 = -0.85 * d, ms1 = 0.85 * d, mt0 = t_nose + 0.12 * d, mt1 = t_nose + 1.0 * d;
+  const cv::Rect mr = window_rect(f, ms0, ms1, mt0, mt1, bounds);
+  if (mr.area() == 0) return why = "mouth outside the image", std::nullopt;
+  const Masks m = compute_masks(ycrcb, mr, c, s);
+  cv::Mat lips = m.lip | (m.dark & ~m.skin);
+  cv::morphologyEx(lips, lips, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
+  auto mouths = blobs_of(lips, mr.tl(), luma, min_area * 4);
+  std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
+  if (mouths.empty()) return why = "no mouth below the nose", std::nullopt;
+  out.mouth = *std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
+  const Extent me = extent_of(out.mouth, f);
+  if (me.width() < 0.35 * d || me.width() > 1.6 * d) return why = "the mouth's width is not a mouth's", std::nullopt;
+  return out;
+}
+
+// Everything from the found blobs: the points, their confidence, the assumptions.
+FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const cv::Mat& luma, const PfpeSettings& s,
+                         std::string& why, bool& ok) {
+  FaceAnalysis a;
+  a.assumptions = tf.assumptions;
+  a.face_box = tf.face_box;
+  ok = false;
+  const FaceFrame& f = tf.frame;
+  auto& pts = a.points;
+  const auto br = brow_points(tf.blobs[brow_r], f, true);
+  const auto bl = brow_points(tf.blobs[brow_l], f, false);
+  const auto er = eye_points(tf.blobs[eye_r], f, true);
+  const auto el = eye_points(tf.blobs[eye_l], f, false);
+  const auto mo = mouth_points(low.mouth, f, s.lip_point_offset);
+  if (!er || !el || !mo) return why = "eye or mouth outline not measurable", a;
+  // Confidence: how alike the paired features are (area ratio), per group.
+  auto pair_conf = [](const Blob& x, const Blob& y) {
+    const double r = std::max(x.area(), y.area()) / static_cast<double>(std::max(1, std::min(x.area(), y.area())));
+    return static_cast<float>(std::clamp(1.5 - 0.5 * r, 0.2, 1.0));
+  };
+  const float cb = pair_conf(tf.blobs[brow_r], tf.blobs[brow_l]);
+  const float ce = pair_conf(tf.blobs[eye_r], tf.blobs[eye_l]);
+  const float cn = pair_conf(low.nostril_r, low.nostril_l);
+  const double mouth_centre = f.to_face(0.5 * (mo->right + mo->left)).x;
+  const float cm = static_cast<float>(std::clamp(1.0 - std::abs(mouth_centre) / (0.5 * tf.eye_distance), 0.2, 1.0));
+  pts.set(P::brow_r_outer, vec(br.outer), cb);
+  pts.set(P::brow_r_mid, vec(br.mid), cb);
+  pts.set(P::brow_r_inner, vec(br.inner), cb);
+  pts.set(P::brow_l_outer, vec(bl.outer), cb);
+  pts.set(P::brow_l_mid, vec(bl.mid), cb);
+  pts.set(P::brow_l_inner, vec(bl.inner), cb);
+  pts.set(P::eye_r_outer, vec(er->outer), ce);
+  pts.set(P::eye_r_inner, vec(er->inner), ce);
+  pts.set(P::eye_l_outer, vec(el->outer), ce);
+  pts.set(P::eye_l_inner, vec(el->inner), ce);
+  pts.set(P::lid_r_upper, vec(er->upper), ce);
+  pts.set(P::lid_r_lower, vec(er->lower), ce);
+  pts.set(P::lid_l_upper, vec(el->upper), ce);
+  pts.set(P::lid_l_lower, vec(el->lower), ce);
+  pts.set(P::nostril_r, vec(dark_centroid(low.nostril_r, luma, tf.colour.y)), cn);
+  pts.set(P::nostril_l, vec(dark_centroid(low.nostril_l, luma, tf.colour.y)), cn);
+  pts.set(P::mouth_r, vec(mo->right), cm);
+  pts.set(P::mouth_l, vec(mo->left), cm);
+  pts.set(P::lip_upper_r, vec(mo->upper_r), cm);
+  pts.set(P::lip_upper_l, vec(mo->upper_l), cm);
+  pts.set(P::lip_lower_r, vec(mo->lower_r), cm);
+  pts.set(P::lip_lower_l, vec(mo->lower_l), cm);
+  ok = true;
+  return a;
+}
+
+// The face frame from the eyes: origin between them, x along the line from right to left eye.
+FaceFrame frame_from_eyes(const Blob& eye_r_blob, const Blob& eye_l_blob) {
+  FaceFrame f;
+  const cv::Point2d d = eye_l_blob.centroid - eye_r_blob.centroid;
+  const double n = std::hypot(d.x, d.y);
+  f.origin = 0.5 * (eye_r_blob.centroid + eye_l_blob.centroid);
+  f.x = d / n;
+  f.y = cv::Point2d(-f.x.y, f.x.x);
+  return f;
+}
+
+}  // namespace
+
+Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
+  if (auto ok = check_frame(bgr); !ok) return ok.error();
+  const PfpeSettings& s = settings_;
+  const cv::Size size = bgr.size();
+  State& st = *state_;
+
+  // --- Tracking: the same searches, only in windows around the last features. ---
+  if (s.tracking && st.last && (s.redetect_interval <= 0 || st.frames_since_detection < s.redetect_interval)) {
+    const TrackedFeatures& prev = *st.last;
+    const int margin = static_cast<int>(std::lround(s.track_margin * prev.eye_distance)) + 2;
+    cv::Rect all = grow(prev.face_box, 0, size);
+    // Only the face's box is converted: the rest of the frame is never looked at.
+    // Only the face is converted: every window of this frame's searches lies in `work`.
+    const double d0 = prev.eye_distance;
+    const cv::Rect work = grow(window_rect(prev.frame, -1.3 * d0, 1.3 * d0, -0.9 * d0, 2.4 * d0, size), margin, size);
+    // Outside `work` the frame reads as white: neither dark, face- nor lip-coloured.
+    cv::Mat ycrcb(size, CV_8UC3, cv::Scalar(255, 128, 128)), luma;
+    {
+      cv::Mat roi = ycrcb(work);
+      cv::cvtColor(bgr(work), roi, cv::COLOR_BGR2YCrCb);
+    }
+    cv::extractChannel(ycrcb, luma, 0);
+    TrackedFeatures tf = prev;
+    // The face colour follows the lighting: the skin between the eyes and the nose.
+    const cv::Rect bridge = window_rect(prev.frame, -0.12 * prev.eye_distance, 0.12 * prev.eye_distance, 0.12 * prev.eye_distance,
+                                        0.3 * prev.eye_distance, size) & work;
+    bool lost = bridge.area() < 4;
+    if (!lost) {
+      const FaceColour now = median_colour(ycrcb, bridge);
+      if (std::abs(now.cr - prev.colour.cr) < s.chroma_tolerance && std::abs(now.cb - prev.colour.cb) < s.chroma_tolerance)
+        tf.colour.y = now.y;
+      else
+        lost = true;
+    }
+    const int min_area = std::max(3, static_cast<int>(prev.eye_distance * prev.eye_distance * 0.0008));
+    for (int k = brow_r; k <= eye_l && !lost; ++k) {
+      const Blob& old = prev.blobs[static_cast<std::size_t>(k)];
+      const cv::Rect win = grow(old.box, margin, size) & work;
+      if (win.area() == 0) {
+        lost = true;
+        break;
+      }
+      const Masks m = compute_masks(ycrcb, win, tf.colour, s);
+      const cv::Mat objects = ~m.skin | m.dark;
+      auto cands = blobs_of(objects, win.tl(), luma, min_area);
+      // The candidate nearest the old centroid with a similar size, not cut by the window.
+      const Blob* best = nullptr;
+      double best_d = 1e18;
+      for (const auto& b : cands) {
+        const double r = b.area() / static_cast<double>(old.area());
+        if (r < 0.5 || r > 2.0) continue;
+        const cv::Point2d dd = b.centroid - old.centroid;
+        const double dist = std::hypot(dd.x, dd.y);
+        if (dist < best_d) best_d = dist, best = &b;
+      }
+      if (!best || best_d > margin || (best->box & win) != best->box ||
+          best->box.x == win.x || best->box.y == win.y || best->box.br().x == win.br().x || best->box.br().y == win.br().y) {
+        lost = true;
+        break;
+      }
+      tf.blobs[static_cast<std::size_t>(k)] = *best;
+    }
+    if (!lost) {
+      tf.frame = frame_from_eyes(tf.blobs[eye_r], tf.blobs[eye_l]);
+      const cv::Point2d de = tf.blobs[eye_l].centroid - tf.blobs[eye_r].centroid;
+      tf.eye_distance = std::hypot(de.x, de.y);
+      std::string why;
+      cv::Mat luma_full = luma;
+      const auto low = std::abs(tf.eye_distance / prev.eye_distance - 1) < 0.2
+                           ? find_lower_face(ycrcb, luma_full, tf.frame, tf.eye_distance, tf.colour, s, why)
+                           : std::nullopt;
+      if (low) {
+        tf.blobs[nostrils] = low->nostrils_union;
+        tf.blobs[mouth] = low->mouth;
+        const cv::Point2d shift = tf.frame.origin - prev.frame.origin;
+        tf.face_box = cv::Rect(all.x + static_cast<int>(shift.x), all.y + static_cast<int>(shift.y), all.width, all.height) &
+                      cv::Rect(cv::Point(0, 0), size);
+        bool ok = false;
+        FaceAnalysis a = points_from(tf, *low, luma_full, s, why, ok);
+        if (ok) {
+          a.tracked = true;
+          st.last = tf;
+          ++st.frames_since_detection;
+          return a;
+        }
+      }
+    }
+    // Lost: fall through to a full detection.
+  }
+  st.last.reset();
+  st.frames_since_detection = 0;
+
+  // --- Full detection, the paper's steps. ---
+  cv::Mat ycrcb, luma;
+  cv::cvtColor(bgr, ycrcb, cv::COLOR_BGR2YCrCb);
+  cv::extractChannel(ycrcb, luma, 0);
+  AssumptionReport rep;
+  // 1. The face's colour: the centre 1/16 of the image (median: robust to the eyes in it).
+  const cv::Rect centre(size.width * 3 / 8, size.height * 3 / 8, size.width / 4, size.height / 4);
+  const FaceColour colour = median_colour(ycrcb, centre);
+  if (!plausible_skin(colour)) return no_face("(a) the image centre is not face-coloured");
+  // 2. Chrominance threshold, then the largest face-coloured region at the centre.
+  cv::Mat skin;
+  {
+    const int t = s.chroma_tolerance;
+    cv::inRange(ycrcb, cv::Scalar(16, colour.cr - t, colour.cb - t), cv::Scalar(255, colour.cr + t, colour.cb + t), skin);
+  }
+  cv::morphologyEx(skin, skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(skin, labels, stats, centroids, 8, CV_32S);
+  int face_label = -1, face_area = 0;
+  for (int k = 1; k < n; ++k) {
+    const cv::Rect box(stats.at<int>(k, cv::CC_STAT_LEFT), stats.at<int>(k, cv::CC_STAT_TOP), stats.at<int>(k, cv::CC_STAT_WIDTH),
+                       stats.at<int>(k, cv::CC_STAT_HEIGHT));
+    const int area = stats.at<int>(k, cv::CC_STAT_AREA);
+    if ((box & centre).area() > 0 && area > face_area) face_area = area, face_label = k;
+  }
+  if (face_label < 0) return no_face("(a) no face-coloured region at the image centre");
+  const cv::Rect face_box(stats.at<int>(face_label, cv::CC_STAT_LEFT), stats.at<int>(face_label, cv::CC_STAT_TOP),
+                          stats.at<int>(face_label, cv::CC_STAT_WIDTH), stats.at<int>(face_label, cv::CC_STAT_HEIGHT));
+  rep.face_centred = true;
+  // Holes and the hollows of the contour filled, the outline smoothed (inside the box only).
+  cv::Mat region = (labels(face_box) == face_label);
+  cv::Mat filled = region.clone();
+  fill_holes(filled);
+  const int k = std::max(3, (std::min(face_box.width, face_box.height) / 10) | 1);
+  cv::morphologyEx(filled, filled, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
+  fill_holes(filled);
+  rep.face_area_fraction = cv::countNonZero(filled) / static_cast<double>(size.area());
+  rep.face_large_enough = rep.face_area_fraction >= 1.0 / 16.0;
+  if (!rep.face_large_enough) return no_face("(b) the face covers less than 1/16 of the image");
+  // The face's axis from the region's second moments (the neck, when seen, lies on it too).
+  const cv::Moments mom = cv::moments(filled, true);
+  const double theta = 0.5 * std::atan2(2 * mom.mu11, mom.mu20 - mom.mu02);  // major axis from +x
+  cv::Point2d up(std::cos(theta), std::sin(theta));
+  if (up.y > 0) up = -up;  // (e): the axis points up, within 90 degrees of vertical
+  FaceFrame axis;
+  axis.origin = cv::Point2d(face_box.x + mom.m10 / mom.m00, face_box.y + mom.m01 / mom.m00);
+  axis.y = -up;
+  axis.x = cv::Point2d(-axis.y.y, axis.y.x);
+  if (axis.x.x < 0) axis.x = -axis.x;  // keep x toward the image's right
+  // 3. Special objects: inside the face, not face-coloured or darker than the face.
+  cv::Mat inner;
+  cv::erode(filled, inner, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
+  // Darker than the face around it: the black-hat (closing minus image) of the luma, so
+  // that shading across the face does not decide what is dark.
+  cv::Mat closed, blackhat;
+  const int kb = std::max(5, (std::min(face_box.width, face_box.height) / 9) | 1);
+  cv::morphologyEx(luma(face_box), closed, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {kb, kb}));
+  cv::subtract(closed, luma(face_box), blackhat);
+  const cv::Mat dark = (luma(face_box) < s.dark_fraction * colour.y) | (blackhat > s.dark_contrast * colour.y);
+  const cv::Mat objects = inner & (~region | dark);
+  const int min_area = std::max(4, static_cast<int>(face_area * 0.0004));
+  auto blobs = blobs_of(objects, face_box.tl(), luma, min_area);
+  std::erase_if(blobs, [&](const Blob& b) { return b.area() > face_area / 8; });
+  // 4. Eyebrows: the highest pair of long special objects, side by side, with an eye below
+  // each (wrinkles and shadows above the brows have none).
+  std::sort(blobs.begin(), blobs.end(), [&](const Blob& a, const Blob& b) { return axis.to_face(a.centroid).y < axis.to_face(b.centroid).y; });
+  std::vector<Extent> ext;
+  for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
+  // The eye below a brow: the largest object not farther below than the brow's width.
+  auto eye_below = [&](std::size_t brow, std::size_t other) -> std::optional<std::size_t> {
+    const auto c = axis.to_face(blobs[brow].centroid);
+    const double w = ext[brow].width();
+    std::optional<std::size_t> best;
+    for (std::size_t j = 0; j < blobs.size(); ++j) {
+      if (j == brow || j == other) continue;
+      const auto q = axis.to_face(blobs[j].centroid);
+      if (q.y <= c.y + 0.1 * w || q.y > c.y + 1.0 * w || std::abs(q.x - c.x) > 0.5 * w) continue;
+      if (ext[j].width() < 0.4 * w || ext[j].width() > 1.6 * w) continue;
+      if (!best || blobs[j].area() > blobs[*best].area()) best = j;
+    }
+    return best;
+  };
+  std::size_t ibr = 0, ibl = 0, ier = 0, iel = 0;
+  bool found = false;
+  for (std::size_t i = 0; i < blobs.size() && !found; ++i) {
+    if (ext[i].width() < 1.5 * ext[i].height()) continue;  // a brow is long and thin
+    for (std::size_t j = i + 1; j < blobs.size() && !found; ++j) {
+      if (ext[j].width() < 1.3 * ext[j].height()) continue;
+      const auto a = axis.to_face(blobs[i].centroid), b = axis.to_face(blobs[j].centroid);
+      const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = std::max(ext[i].width(), ext[j].width());
+      const double ratio = std::max(blobs[i].area(), blobs[j].area()) / static_cast<double>(std::min(blobs[i].area(), blobs[j].area()));
+      if (ds < 1.1 * w || ds > 4.0 * w || dt > 0.35 * ds || ratio > 3.5) continue;
+      std::size_t r = i, l = j;
+      if (a.x > b.x) std::swap(r, l);  // the subject's right is on the image's left
+      const auto er = eye_below(r, l), el = eye_below(l, r);
+      if (!er || !el || *er == *el) continue;
+      ibr = r, ibl = l, ier = *er, iel = *el;
+      found = true;
+    }
+  }
+  if (!found) return no_face("(c) no eyebrows with eyes below them");
+  rep.features_visible = true;
+  // (d): an eye region as dark as a brow is a lens, not an eye (no bright sclera in it).
+  rep.no_dark_glasses = blobs[ier].mean_luma > 0.4 * colour.y && blobs[iel].mean_luma > 0.4 * colour.y;
+  if (!rep.no_dark_glasses) return no_face("(d) the eyes are hidden (dark glasses?)");
+
+  TrackedFeatures tf;
+  tf.colour = colour;
+  tf.blobs[brow_r] = blobs[ibr];
+  tf.blobs[brow_l] = blobs[ibl];
+  tf.blobs[eye_r] = blobs[ier];
+  tf.blobs[eye_l] = blobs[iel];
+  tf.frame = frame_from_eyes(tf.blobs[eye_r], tf.blobs[eye_l]);
+  const cv::Point2d de = tf.blobs[eye_l].centroid - tf.blobs[eye_r].centroid;
+  tf.eye_distance = std::hypot(de.x, de.y);
+  rep.axis_angle_deg = std::atan2(tf.frame.x.y, tf.frame.x.x) * 180.0 / M_PI;
+  rep.axis_upright = std::abs(rep.axis_angle_deg) < 90.0;
+  if (!rep.axis_upright) return no_face("(e) the face is upside down");
+  // 5. Nostrils and mouth by facial proportions.
+  std::string why;
+  const auto low = find_lower_face(ycrcb, luma, tf.frame, tf.eye_distance, colour, s, why);
+  if (!low) return no_face(why);
+  tf.blobs[nostrils] = low->nostrils_union;
+  tf.blobs[mouth] = low->mouth;
+  tf.face_box = face_box;
+  tf.assumptions = rep;
+  bool ok = false;
+  FaceAnalysis a = points_from(tf, *low, luma, s, why, ok);
+  if (!ok) return no_face(why);
+  st.last = tf;
+  return a;
+}
+
+}  // namespace mbasic::encoder

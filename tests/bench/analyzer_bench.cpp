@@ -1,0 +1,355 @@
+// mbasic-bench analyzer: the feature point extractors against the synthetic camera's truth,
+// on real photographs against dlib's landmarks (NME), and their speed on one core next to
+// OpenCV's Haar face detector and the dlib backend, on the same frames.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <random>
+
+#include <opencv2/core/utility.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/objdetect.hpp>
+
+#include "bench.hpp"
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/synthetic_camera.hpp"
+
+namespace mbasic::bench {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+namespace fs = std::filesystem;
+using encoder::DlibExtractor;
+using encoder::FeatureExtractor;
+using encoder::PfpeExtractor;
+using encoder::PfpeSettings;
+
+// Where the real photographs come from: dlib's example faces (Debian's libdlib19.1 docs;
+// PASCAL VOC images and one press photo, shipped by dlib for its face examples).
+constexpr const char* kRealPhotoDir = "/usr/share/doc/libdlib19.1/examples/faces";
+constexpr const char* kHaarCascade = "/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml";
+
+struct GroupErrors {
+  std::array<double, 6> sum{};
+  std::array<int, 6> count{};
+  std::array<double, kFeaturePointCount> point_sum{};
+  std::array<int, kFeaturePointCount> point_count{};
+  void add(FeaturePointId id, double err) {
+    const auto g = static_cast<std::size_t>(info(id).group);
+    sum[g] += err;
+    ++count[g];
+    point_sum[index(id)] += err;
+    ++point_count[index(id)];
+  }
+  nlohmann::json groups_json() const {
+    nlohmann::json j;
+    for (std::size_t g = 0; g < 6; ++g)
+      j[std::string(to_string(static_cast<PointGroup>(g)))] = count[g] ? nlohmann::json(sum[g] / count[g]) : nlohmann::json(nullptr);
+    return j;
+  }
+  nlohmann::json points_json() const {
+    nlohmann::json j;
+    for (const auto& row : feature_point_table())
+      if (point_count[index(row.id)]) j[std::string(row.name)] = point_sum[index(row.id)] / point_count[index(row.id)];
+    return j;
+  }
+  double mean() const {
+    double s = 0;
+    int n = 0;
+    for (std::size_t g = 0; g < 6; ++g) s += sum[g], n += count[g];
+    return n ? s / n : 0;
+  }
+};
+
+struct SyntheticSequence {
+  std::string script;
+  std::vector<cv::Mat> frames;
+  std::vector<FeaturePointSet> truth;
+};
+
+Result<SyntheticSequence> render_sequence(const std::string& script, int frames, std::uint32_t seed, double exposure) {
+  encoder::SyntheticCameraOptions so;
+  so.script = script;
+  so.seed = seed;
+  so.cluttered_background = true;
+  so.noise_sigma = 3;
+  so.exposure_variation = exposure;
+  auto cam = encoder::SyntheticCamera::create(so);
+  if (!cam) return cam.error();
+  SyntheticSequence s;
+  s.script = script;
+  for (int i = 0; i < frames; ++i) {
+    auto f = (*cam)->next();
+    if (!f) return f.error();
+    s.frames.push_back(f->bgr);
+    s.truth.push_back(f->truth.points);
+  }
+  return s;
+}
+
+// Frames with no face in them: the cluttered background with the head out of view, a
+// face-coloured wall, and seeded random clutter.
+Result<std::vector<cv::Mat>> faceless_frames(int n, std::uint32_t seed) {
+  std::vector<cv::Mat> out;
+  const fs::path script = fs::temp_directory_path() / ("mbasic-bench-away-" + std::to_string(::getpid()) + ".json");
+  {
+    std::ofstream f(script);
+    f << R"({"format": "mbasic-script", "version": 1, "name": "away", "keys": [)"
+      << R"({"t": 0, "pose": {"yaw": 0, "x": 1500, "z": 600}}, {"t": 10, "pose": {"yaw": 30, "x": -1500, "z": 600}}]})";
+  }
+  auto seq = render_sequence(script.string(), n / 3, seed, 0.0);
+  fs::remove(script);
+  if (!seq) return seq.error();
+  out = seq->frames;
+  std::mt19937 rng(seed);
+  cv::RNG cvrng(seed);
+  for (int i = 0; i < n / 3; ++i) {
+    cv::Mat wall(480, 640, CV_8UC3, cv::Scalar(120 + i % 40, 150 + i % 30, 200));  // BGR: a skin tone
+    cv::Mat noise(480, 640, CV_8UC3);
+    cvrng.fill(noise, cv::RNG::NORMAL, 0, 3);
+    wall += noise;
+    out.push_back(wall);
+  }
+  for (int i = 0; i < n - 2 * (n / 3); ++i) {
+    cv::Mat img(480, 640, CV_8UC3, cv::Scalar(170, 180, 190));
+    for (int k = 0; k < 25; ++k) {
+      const cv::Scalar c(rng() % 256, rng() % 256, rng() % 256);
+      const cv::Point a(static_cast<int>(rng() % 640), static_cast<int>(rng() % 480));
+      if (k % 2) cv::circle(img, a, static_cast<int>(10 + rng() % 80), c, cv::FILLED);
+      else cv::rectangle(img, a, a + cv::Point(static_cast<int>(20 + rng() % 200), static_cast<int>(20 + rng() % 200)), c, cv::FILLED);
+    }
+    out.push_back(img);
+  }
+  return out;
+}
+
+// One extractor over the sequences, as a stream (tracking where it tracks).
+struct SyntheticScore {
+  GroupErrors err;
+  int frames = 0, answered = 0, tracked = 0, false_faces = 0, faceless = 0;
+  double max_err = 0;
+};
+
+void score_sequences(FeatureExtractor& ex, const std::vector<SyntheticSequence>& seqs, const std::vector<cv::Mat>& faceless,
+                     SyntheticScore& s) {
+  for (const auto& seq : seqs) {
+    ex.reset();
+    for (std::size_t i = 0; i < seq.frames.size(); ++i) {
+      ++s.frames;
+      auto a = ex.analyze(seq.frames[i]);
+      if (!a) continue;
+      ++s.answered;
+      s.tracked += a->tracked ? 1 : 0;
+      for (const auto& row : feature_point_table()) {
+        if (!a->points.valid(row.id) || !seq.truth[i].valid(row.id)) continue;
+        const double e = glm::length(a->points.at(row.id) - seq.truth[i].at(row.id));
+        s.err.add(row.id, e);
+        s.max_err = std::max(s.max_err, e);
+      }
+    }
+  }
+  ex.reset();
+  for (const auto& f : faceless) {
+    ++s.faceless;
+    if (ex.analyze(f)) ++s.false_faces;
+  }
+}
+
+nlohmann::json synthetic_json(const SyntheticScore& s) {
+  return {{"frames", s.frames},
+          {"answered", s.answered},
+          {"tracked", s.tracked},
+          {"mean_err_px", s.err.mean()},
+          {"max_err_px", s.max_err},
+          {"mean_err_px_by_group", s.err.groups_json()},
+          {"mean_err_px_by_point", s.err.points_json()},
+          {"faceless_frames", s.faceless},
+          {"false_faces", s.false_faces}};
+}
+
+// Real photographs: every face dlib finds, cropped so the face sits at the centre and
+// covers about a sixth of the crop (the paper's assumptions (a) and (b)), scaled to 400 px.
+struct RealFace {
+  std::string image;
+  cv::Mat crop;
+  FeaturePointSet reference;  // dlib's landmarks mapped onto the 22, in crop pixels
+};
+
+Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
+  std::error_code ec;
+  if (!fs::is_directory(kRealPhotoDir, ec))
+    return make_error(ErrorCode::not_found, std::string("real photographs: ") + kRealPhotoDir + " not found (package libdlib19.1)");
+  std::vector<std::string> files;
+  for (const auto& e : fs::directory_iterator(kRealPhotoDir, ec))
+    if (e.path().extension() == ".jpg") files.push_back(e.path().string());
+  std::sort(files.begin(), files.end());
+  std::vector<RealFace> out;
+  for (const auto& file : files) {
+    const cv::Mat img = cv::imread(file, cv::IMREAD_COLOR);
+    if (img.empty()) return make_error(ErrorCode::io_error, "cannot read " + file);
+    auto faces = dlib_ex.detect_all(img);
+    if (!faces) return faces.error();
+    for (const auto& f : *faces) {
+      const double side = 2.5 * f.box.width;
+      const Vec2 c = 0.5 * (f.landmarks[36] + f.landmarks[45]) * 0.5 + 0.5 * f.landmarks[33];
+      const double scale = 400.0 / side;
+      // Affine crop: the face centre to the crop centre (borders replicated where the crop
+      // leaves the photo).
+      cv::Mat m = (cv::Mat_<double>(2, 3) << scale, 0, 200 - scale * c.x, 0, scale, 200 - scale * c.y);
+      RealFace rf;
+      rf.image = fs::path(file).filename().string();
+      cv::warpAffine(img, rf.crop, m, cv::Size(400, 400), cv::INTER_CUBIC, cv::BORDER_REPLICATE);
+      std::array<Vec2, 68> lm;
+      for (std::size_t k = 0; k < 68; ++k) lm[k] = Vec2(scale * f.landmarks[k].x + (200 - scale * c.x), scale * f.landmarks[k].y + (200 - scale * c.y));
+      rf.reference = encoder::points_from_ibug68(lm);
+      out.push_back(std::move(rf));
+    }
+  }
+  if (out.empty()) return make_error(ErrorCode::not_found, "real photographs: dlib found no faces");
+  return out;
+}
+
+nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& faces) {
+  std::vector<double> nmes;
+  int failed = 0, no_answer = 0;
+  GroupErrors groups;
+  nlohmann::json per_face = nlohmann::json::array();
+  for (const auto& f : faces) {
+    ex.reset();
+    auto a = ex.analyze(f.crop);
+    const double iod = glm::length(f.reference.at(FeaturePointId::eye_r_outer) - f.reference.at(FeaturePointId::eye_l_outer));
+    if (!a || !a->points.core_complete()) {
+      ++failed;
+      ++no_answer;
+      per_face.push_back({{"image", f.image}, {"nme", nullptr}, {"error", a ? "incomplete" : a.error().message}});
+      continue;
+    }
+    double sum = 0;
+    for (std::size_t k = 0; k < kCorePointCount; ++k) {
+      const auto id = static_cast<FeaturePointId>(k);
+      const double e = glm::length(a->points.at(id) - f.reference.at(id)) / iod;
+      sum += e;
+      groups.add(id, e);
+    }
+    const double nme = sum / kCorePointCount;
+    nmes.push_back(nme);
+    if (nme > 0.10) ++failed;
+    per_face.push_back({{"image", f.image}, {"nme", nme}});
+  }
+  double mean = 0;
+  for (double v : nmes) mean += v;
+  mean = nmes.empty() ? 0 : mean / nmes.size();
+  std::vector<double> sorted = nmes;
+  std::sort(sorted.begin(), sorted.end());
+  return {{"faces", faces.size()},
+          {"answered", nmes.size()},
+          {"no_answer", no_answer},
+          {"mean_nme", nmes.empty() ? nlohmann::json(nullptr) : nlohmann::json(mean)},
+          {"median_nme", sorted.empty() ? nlohmann::json(nullptr) : nlohmann::json(sorted[sorted.size() / 2])},
+          {"failure_rate", faces.empty() ? 0.0 : failed / static_cast<double>(faces.size())},
+          {"nme_by_group", groups.groups_json()},
+          {"per_face", per_face}};
+}
+
+// Frames per second of f over the frames (best of three passes: the machine is noisy).
+template <typename F>
+double fps_of(const std::vector<cv::Mat>& frames, F&& f) {
+  double best = 0;
+  for (int rep = 0; rep < 3; ++rep) {
+    const auto t0 = Clock::now();
+    for (const auto& fr : frames) f(fr);
+    const double s = std::chrono::duration<double>(Clock::now() - t0).count();
+    best = std::max(best, frames.size() / s);
+  }
+  return best;
+}
+
+}  // namespace
+
+Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
+  cv::setNumThreads(1);  // single core, as the targets say
+  const int n = opt.quick ? 20 : 150;
+  nlohmann::json out;
+  out["frame_size"] = "640x480";
+  out["single_thread"] = true;
+
+  std::vector<SyntheticSequence> seqs;
+  for (const auto& [script, exposure] : {std::pair<const char*, double>{"talk", 0.0}, {"expressions", 0.0}, {"head-turn", 0.0}, {"mixed", 0.15}}) {
+    auto s = render_sequence(script, n, opt.seed, exposure);
+    if (!s) return s.error();
+    seqs.push_back(std::move(*s));
+  }
+  auto faceless = faceless_frames(opt.quick ? 9 : 60, opt.seed);
+  if (!faceless) return faceless.error();
+
+  PfpeExtractor pfpe;
+  SyntheticScore ps;
+  score_sequences(pfpe, seqs, *faceless, ps);
+  out["synthetic"] = synthetic_json(ps);
+  out["synthetic"]["sequences"] = {"talk", "expressions", "head-turn", "mixed (exposure +-15%)"};
+  out["synthetic"]["conditions"] = "cluttered background, noise sigma 3";
+
+  auto dlib_ex = DlibExtractor::create();
+  if (!dlib_ex) return dlib_ex.error();
+  SyntheticScore ds;
+  score_sequences(**dlib_ex, seqs, *faceless, ds);
+  out["synthetic_dlib"] = synthetic_json(ds);
+
+  // Real photographs.
+  {
+    encoder::DlibSettings ref_settings;
+    ref_settings.upsample = 1;  // the photographs' faces are small
+    auto ref = DlibExtractor::create(ref_settings);
+    if (!ref) return ref.error();
+    auto faces = real_faces(**ref);
+    if (!faces) return faces.error();
+    PfpeExtractor detect_only(PfpeSettings{});
+    out["real"] = score_real(detect_only, *faces);
+    out["real"]["source"] = std::string(kRealPhotoDir) + "/*.jpg, every face dlib finds, cropped to 400x400";
+    out["real"]["reference"] = "dlib shape_predictor_68_face_landmarks on the full photograph";
+    // dlib on its own crops: how far a re-run of the reference moves (not an accuracy figure).
+    out["real_dlib_on_crops"] = score_real(**dlib_ex, *faces);
+  }
+
+  // Speed on the same frames: the talk sequence.
+  const auto& frames = seqs[0].frames;
+  PfpeExtractor tracking_pfpe;
+  PfpeSettings no_tracking;
+  no_tracking.tracking = false;
+  PfpeExtractor detect_pfpe(no_tracking);
+  cv::CascadeClassifier haar;
+  if (!haar.load(kHaarCascade)) return make_error(ErrorCode::not_found, std::string("Haar cascade ") + kHaarCascade + " (package opencv-data)");
+  int sink = 0;
+  nlohmann::json speed;
+  speed["pfpe_tracking_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += tracking_pfpe.analyze(f) ? 1 : 0; });
+  speed["pfpe_detect_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += detect_pfpe.analyze(f) ? 1 : 0; });
+  speed["haar_fps"] = fps_of(frames, [&](const cv::Mat& f) {
+    cv::Mat grey;
+    cv::cvtColor(f, grey, cv::COLOR_BGR2GRAY);
+    std::vector<cv::Rect> faces;
+    haar.detectMultiScale(grey, faces, 1.1, 3, 0, cv::Size(80, 80));
+    sink += static_cast<int>(faces.size());
+  });
+  {
+    encoder::DlibSettings dt;
+    dt.tracking = false;
+    auto dlib_detect = DlibExtractor::create(dt);
+    if (!dlib_detect) return dlib_detect.error();
+    speed["dlib_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += (*dlib_detect)->analyze(f) ? 1 : 0; });
+    (*dlib_ex)->reset();
+    speed["dlib_tracking_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += (*dlib_ex)->analyze(f) ? 1 : 0; });
+  }
+  speed["pfpe_tracking_vs_haar"] = speed["pfpe_tracking_fps"].get<double>() / speed["haar_fps"].get<double>();
+  speed["pfpe_detect_vs_haar"] = speed["pfpe_detect_fps"].get<double>() / speed["haar_fps"].get<double>();
+  speed["pfpe_tracking_vs_dlib"] = speed["pfpe_tracking_fps"].get<double>() / speed["dlib_fps"].get<double>();
+  speed["pfpe_detect_vs_dlib"] = speed["pfpe_detect_fps"].get<double>() / speed["dlib_fps"].get<double>();
+  speed["frames"] = frames.size();
+  speed["answered"] = sink;  // keeps the work from being optimised away
+  out["speed"] = speed;
+  return out;
+}
+
+}  // namespace mbasic::bench
