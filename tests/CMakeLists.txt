@@ -190,3 +190,53 @@ set_tests_properties(mbasic-decoder_textured PROPERTIES LABELS gl FIXTURES_REQUI
 if(MBASIC_SANITIZE)
   set_tests_properties(texture_frame mbasic-decoder_textured PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The analyzer: pure logic and file sources (unit), and the V4L2 path through the shim.
+mbasic_add_test(analyzer_test unit
+  encoder/analyzer_test.cpp)
+target_link_libraries(analyzer_test PRIVATE mbasic::encoder opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+target_compile_definitions(analyzer_test PRIVATE MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+
+add_library(v4l2_shim MODULE support/v4l2_shim.cpp)
+target_link_libraries(v4l2_shim PRIVATE opencv_core opencv_imgproc opencv_imgcodecs ${CMAKE_DL_LIBS})
+# The shim is loaded into sanitized processes but is not itself instrumented.
+target_compile_options(v4l2_shim PRIVATE -fno-sanitize=all)
+target_link_options(v4l2_shim PRIVATE -fno-sanitize=all)
+mbasic_add_test(v4l2_test integration
+  encoder/v4l2_test.cpp)
+target_link_libraries(v4l2_test PRIVATE mbasic::encoder opencv_core opencv_imgcodecs)
+target_compile_definitions(v4l2_test PRIVATE MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+add_dependencies(v4l2_test v4l2_shim)
+# ASan wants to be first in the library list; the shim must come before libc. Both are fine
+# together once ASan is told not to insist.
+set(_shim_env "LD_PRELOAD=$<TARGET_FILE:v4l2_shim>;ASAN_OPTIONS=verify_asan_link_order=0:detect_leaks=1:abort_on_error=1")
+set_tests_properties(v4l2_test PROPERTIES ENVIRONMENT "${_shim_env}")
+
+# The encoder as a process: still images analyzed to JSON lines and drawings; a camera
+# through the shim; a source that does not exist.
+add_test(NAME mbasic-encoder_analyze_images COMMAND mbasic-encoder --source images:${CMAKE_CURRENT_SOURCE_DIR}/data/camera
+         --analyze --json --draw ${CMAKE_CURRENT_BINARY_DIR}/drawn)
+set_tests_properties(mbasic-encoder_analyze_images PROPERTIES LABELS integration
+                     PASS_REGULAR_EXPRESSION "\"image\":\"synthetic_talk_0.png\",\"ok\":true")
+add_test(NAME mbasic-encoder_analyze_v4l2 COMMAND mbasic-encoder --source v4l2:/dev/video0 --pixel-format MJPG --frames 3
+         --analyze --json)
+set_tests_properties(mbasic-encoder_analyze_v4l2 PROPERTIES LABELS integration PASS_REGULAR_EXPRESSION "\"ok\":true"
+                     ENVIRONMENT "${_shim_env};MBASIC_SHIM_IMAGE=${CMAKE_CURRENT_SOURCE_DIR}/data/camera/synthetic_talk_0.png")
+add_test(NAME mbasic-encoder_list_formats COMMAND mbasic-encoder --list-formats /dev/video0)
+set_tests_properties(mbasic-encoder_list_formats PROPERTIES LABELS integration PASS_REGULAR_EXPRESSION "MJPG  Motion-JPEG  640x480"
+                     ENVIRONMENT "${_shim_env}")
+add_test(NAME mbasic-encoder_analyze_missing COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--source;images:/nonexistent/dir;--analyze" -DEXPECT_EXIT=7 -DEXPECT_STDERR=nonexistent
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_analyze_missing PROPERTIES LABELS integration)
+add_test(NAME mbasic-encoder_no_camera COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--source;v4l2:/dev/video7;--analyze" -DEXPECT_EXIT=7 -DEXPECT_STDERR=no.such.device
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_no_camera PROPERTIES LABELS integration)
+
+mbasic_add_test(analyzer_GLTest gl
+  encoder/analyzer_gl_test.cpp)
+target_link_libraries(analyzer_GLTest PRIVATE mbasic::encoder opencv_core)
+if(MBASIC_SANITIZE)
+  set_tests_properties(analyzer_GLTest PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

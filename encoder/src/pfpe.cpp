@@ -62,9 +62,9 @@ FaceColour median_colour(const cv::Mat& ycrcb, const cv::Rect& r) {
   return {channel_median(ycrcb, r, 0), channel_median(ycrcb, r, 1), channel_median(ycrcb, r, 2)};
 }
 
-// Skin chrominance per Chai and Ngan (1999), widened: the centre colour must be in it, or the
+// Skin chrominance per Chai and Ngan (1999: Cr 133..173, Cb 77..127), a little widened: the centre colour must be in it, or the
 // centre is not a face (assumption (a)).
-bool plausible_skin(const FaceColour& c) { return c.cr >= 128 && c.cr <= 185 && c.cb >= 70 && c.cb <= 135 && c.y >= 30; }
+bool plausible_skin(const FaceColour& c) { return c.cr >= 133 && c.cr <= 185 && c.cb >= 70 && c.cb <= 130 && c.y >= 30; }
 
 // The masks one search needs, over a region of the frame.
 struct Masks {
@@ -83,6 +83,20 @@ Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour
   cv::inRange(roi, cv::Scalar(0, 0, 0), cv::Scalar(s.dark_fraction * c.y, 255, 255), m.dark);
   cv::inRange(roi, cv::Scalar(16, c.cr + s.lip_cr_offset, 0), cv::Scalar(255, 255, 255), m.lip);
   return m;
+}
+
+// Special objects over a region: not face-coloured (skin mask opened, so speckle is not a
+// hole), darker than dark_fraction of the face, or darker than its surroundings by
+// dark_contrast (black-hat of the luma with a kernel of about a ninth of the face).
+cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s,
+                    int kernel) {
+  const Masks m = compute_masks(ycrcb, rect, c, s);
+  cv::Mat skin;
+  cv::morphologyEx(m.skin, skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+  cv::Mat closed, blackhat;
+  cv::morphologyEx(luma(rect), closed, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {kernel, kernel}));
+  cv::subtract(closed, luma(rect), blackhat);
+  return ~skin | m.dark | (blackhat > s.dark_contrast * c.y);
 }
 
 // Connected components of a binary mask (in rect's coordinates) as blobs in image coordinates.
@@ -331,12 +345,15 @@ struct TrackedFeatures {
   double eye_distance = 0;
   std::array<Blob, 6> blobs;  // brow_r, brow_l, eye_r, eye_l, nostrils (both), mouth
   cv::Rect face_box;
+  int blackhat_kernel = 5;
   AssumptionReport assumptions;
 };
 
 struct PfpeExtractor::State {
   std::optional<TrackedFeatures> last;
   int frames_since_detection = 0;
+  cv::Mat ycrcb, luma;  // tracking's frame buffers, converted only where it searches
+  cv::Rect last_work;
 };
 
 PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(settings), state_(std::make_unique<State>()) {}
@@ -483,13 +500,23 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
     // Only the face is converted: every window of this frame's searches lies in `work`.
     const double d0 = prev.eye_distance;
     const cv::Rect work = grow(window_rect(prev.frame, -1.3 * d0, 1.3 * d0, -0.9 * d0, 2.4 * d0, size), margin, size);
-    // Outside `work` the frame reads as white: neither dark, face- nor lip-coloured.
-    cv::Mat ycrcb(size, CV_8UC3, cv::Scalar(255, 128, 128)), luma;
-    {
-      cv::Mat roi = ycrcb(work);
-      cv::cvtColor(bgr(work), roi, cv::COLOR_BGR2YCrCb);
+    // Outside `work` the frame reads as white: neither dark, face- nor lip-coloured. The
+    // buffers persist between frames; only the last frame's work area is whitened again.
+    if (st.ycrcb.size() != size) {
+      st.ycrcb = cv::Mat(size, CV_8UC3, cv::Scalar(255, 128, 128));
+      st.luma = cv::Mat(size, CV_8UC1, cv::Scalar(255));
+    } else {
+      st.ycrcb(st.last_work).setTo(cv::Scalar(255, 128, 128));
+      st.luma(st.last_work).setTo(cv::Scalar(255));
     }
-    cv::extractChannel(ycrcb, luma, 0);
+    st.last_work = work;
+    cv::Mat& ycrcb = st.ycrcb;
+    cv::Mat& luma = st.luma;
+    {
+      cv::Mat roi = ycrcb(work), lroi = luma(work);
+      cv::cvtColor(bgr(work), roi, cv::COLOR_BGR2YCrCb);
+      cv::extractChannel(roi, lroi, 0);
+    }
     TrackedFeatures tf = prev;
     // The face colour follows the lighting: the skin between the eyes and the nose.
     const cv::Rect bridge = window_rect(prev.frame, -0.12 * prev.eye_distance, 0.12 * prev.eye_distance, 0.12 * prev.eye_distance,
@@ -510,8 +537,10 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
         lost = true;
         break;
       }
-      const Masks m = compute_masks(ycrcb, win, tf.colour, s);
-      const cv::Mat objects = ~m.skin | m.dark;
+      // The mask over the window and half a black-hat kernel around it, so that the window's
+      // border does not change what counts as dark inside it.
+      const cv::Rect padded = grow(win, prev.blackhat_kernel / 2 + 1, size) & work;
+      const cv::Mat objects = object_mask(ycrcb, luma, padded, tf.colour, s, prev.blackhat_kernel)(win - padded.tl());
       auto cands = blobs_of(objects, win.tl(), luma, min_area);
       // The candidate nearest the old centroid with a similar size, not cut by the window.
       const Blob* best = nullptr;
@@ -612,14 +641,8 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   // 3. Special objects: inside the face, not face-coloured or darker than the face.
   cv::Mat inner;
   cv::erode(filled, inner, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
-  // Darker than the face around it: the black-hat (closing minus image) of the luma, so
-  // that shading across the face does not decide what is dark.
-  cv::Mat closed, blackhat;
   const int kb = std::max(5, (std::min(face_box.width, face_box.height) / 9) | 1);
-  cv::morphologyEx(luma(face_box), closed, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {kb, kb}));
-  cv::subtract(closed, luma(face_box), blackhat);
-  const cv::Mat dark = (luma(face_box) < s.dark_fraction * colour.y) | (blackhat > s.dark_contrast * colour.y);
-  const cv::Mat objects = inner & (~region | dark);
+  const cv::Mat objects = inner & object_mask(ycrcb, luma, face_box, colour, s, kb);
   const int min_area = std::max(4, static_cast<int>(face_area * 0.0004));
   auto blobs = blobs_of(objects, face_box.tl(), luma, min_area);
   std::erase_if(blobs, [&](const Blob& b) { return b.area() > face_area / 8; });
@@ -685,6 +708,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   tf.blobs[nostrils] = low->nostrils_union;
   tf.blobs[mouth] = low->mouth;
   tf.face_box = face_box;
+  tf.blackhat_kernel = kb;
   tf.assumptions = rep;
   bool ok = false;
   FaceAnalysis a = points_from(tf, *low, luma, s, why, ok);

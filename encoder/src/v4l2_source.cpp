@@ -50,15 +50,15 @@ Result<PixelFormat> parse_pixel_format(std::string_view name) {
   return make_error(ErrorCode::invalid_argument, "pixel format \"" + std::string(name) + "\": YUYV or MJPG");
 }
 
-Result<std::vector<V4l2Format>> V4l2Source::list_formats(const std::string& device) {
-  auto fd = open_device(device);
-  if (!fd) return fd.error();
+namespace {
+
+std::vector<V4l2Format> enumerate_formats(int fd) {
   std::vector<V4l2Format> out;
   for (std::uint32_t i = 0;; ++i) {
     v4l2_fmtdesc d{};
     d.index = i;
     d.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
-    if (xioctl(*fd, VIDIOC_ENUM_FMT, &d) != 0) break;
+    if (xioctl(fd, VIDIOC_ENUM_FMT, &d) != 0) break;
     V4l2Format f;
     f.fourcc = fourcc_name(d.pixelformat);
     f.description = reinterpret_cast<const char*>(d.description);
@@ -66,11 +66,20 @@ Result<std::vector<V4l2Format>> V4l2Source::list_formats(const std::string& devi
       v4l2_frmsizeenum s{};
       s.index = k;
       s.pixel_format = d.pixelformat;
-      if (xioctl(*fd, VIDIOC_ENUM_FRAMESIZES, &s) != 0 || s.type != V4L2_FRMSIZE_TYPE_DISCRETE) break;
+      if (xioctl(fd, VIDIOC_ENUM_FRAMESIZES, &s) != 0 || s.type != V4L2_FRMSIZE_TYPE_DISCRETE) break;
       f.sizes.emplace_back(static_cast<int>(s.discrete.width), static_cast<int>(s.discrete.height));
     }
     out.push_back(std::move(f));
   }
+  return out;
+}
+
+}  // namespace
+
+Result<std::vector<V4l2Format>> V4l2Source::list_formats(const std::string& device) {
+  auto fd = open_device(device);
+  if (!fd) return fd.error();
+  auto out = enumerate_formats(*fd);
   ::close(*fd);
   return out;
 }
@@ -111,8 +120,7 @@ Result<void> V4l2Source::start() {
     return fail(sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unsupported, dev, "cannot set the format"));
   if (fmt.fmt.pix.pixelformat != want) {
     std::string offered;
-    if (auto list = list_formats(dev))
-      for (const auto& f : *list) offered += (offered.empty() ? "" : ", ") + f.fourcc;
+    for (const auto& f : enumerate_formats(fd_)) offered += (offered.empty() ? "" : ", ") + f.fourcc;
     return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": does not offer " + fourcc_name(want) + " (it offers: " + offered + ")"));
   }
   width_ = static_cast<int>(fmt.fmt.pix.width);

@@ -1,0 +1,87 @@
+// The analyzers against the synthetic camera's ground truth (a real GL context renders the
+// frames). The accuracy targets are mbasic-bench analyzer's; these bounds guard against
+// regressions of what the extractors do today (docs/benchmarks.md has the figures).
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/synthetic_camera.hpp"
+
+namespace mbasic::encoder {
+namespace {
+
+struct Score {
+  int frames = 0, answered = 0, points = 0;
+  double sum = 0, max = 0;
+};
+
+Score run(FeatureExtractor& ex, const SyntheticCameraOptions& so, int frames) {
+  auto cam = SyntheticCamera::create(so);
+  EXPECT_TRUE(cam) << cam.error().message;
+  Score s;
+  if (!cam) return s;
+  for (int i = 0; i < frames; ++i) {
+    auto f = (*cam)->next();
+    EXPECT_TRUE(f);
+    if (!f) return s;
+    ++s.frames;
+    auto a = ex.analyze(f->bgr);
+    if (!a) {
+      EXPECT_EQ(a.error().code, ErrorCode::no_face);
+      continue;
+    }
+    ++s.answered;
+    for (std::size_t k = 0; k < kCorePointCount; ++k) {
+      const auto id = static_cast<FeaturePointId>(k);
+      if (!a->points.valid(id) || !f->truth.points.valid(id)) continue;
+      const double e = glm::length(a->points.at(id) - f->truth.points.at(id));
+      s.sum += e;
+      s.max = std::max(s.max, e);
+      ++s.points;
+    }
+  }
+  return s;
+}
+
+TEST(AnalyzerGL, PfpeFollowsTheTalkingHead) {
+  SyntheticCameraOptions so;
+  so.script = "talk";
+  PfpeExtractor pfpe;
+  const Score s = run(pfpe, so, 30);
+  EXPECT_GE(s.answered, 24);
+  ASSERT_GT(s.points, 0);
+  EXPECT_LT(s.sum / s.points, 5.0);
+  EXPECT_LT(s.max, 30.0);
+}
+
+TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
+  auto dlib_ex = DlibExtractor::create();
+  ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;
+  SyntheticCameraOptions so;
+  so.script = "talk";
+  const Score s = run(**dlib_ex, so, 5);
+  EXPECT_EQ(s.answered, 5);
+  ASSERT_GT(s.points, 0);
+  EXPECT_LT(s.sum / s.points, 15.0);
+}
+
+TEST(AnalyzerGL, NoFaceWhenTheHeadIsOutOfView) {
+  const auto script = std::filesystem::temp_directory_path() / ("mbasic-away-" + std::to_string(::getpid()) + ".json");
+  std::ofstream(script) << R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "pose": {"x": 1400, "z": 600}}]})";
+  SyntheticCameraOptions so;
+  so.script = script.string();
+  so.cluttered_background = true;
+  so.noise_sigma = 3;
+  PfpeExtractor pfpe;
+  EXPECT_EQ(run(pfpe, so, 5).answered, 0);
+  auto dlib_ex = DlibExtractor::create();
+  ASSERT_TRUE(dlib_ex);
+  EXPECT_EQ(run(**dlib_ex, so, 3).answered, 0);
+  std::filesystem::remove(script);
+}
+
+}  // namespace
+}  // namespace mbasic::encoder

@@ -1,0 +1,257 @@
+// The analyzer's logic without a GL context: frame checks, no-face answers, the iBUG-68
+// mapping, the One Euro filter and the file-backed frame sources.
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/frame_source.hpp"
+#include "mbasic/encoder/one_euro.hpp"
+
+namespace mbasic::encoder {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kFrame = std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png";
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("mbasic-analyzer-test-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+TEST(CheckFrame, RejectsWhatIsNotAColourFrame) {
+  EXPECT_EQ(check_frame(cv::Mat()).error().code, ErrorCode::invalid_argument);
+  const auto grey = check_frame(cv::Mat(480, 640, CV_8UC1, cv::Scalar(100)));
+  ASSERT_FALSE(grey);
+  EXPECT_NE(grey.error().message.find("grey"), std::string::npos);
+  EXPECT_FALSE(check_frame(cv::Mat(480, 640, CV_16UC3, cv::Scalar(1, 2, 3))));
+  EXPECT_FALSE(check_frame(cv::Mat(480, 640, CV_8UC4, cv::Scalar(1, 2, 3, 4))));
+  EXPECT_FALSE(check_frame(cv::Mat(20, 20, CV_8UC3, cv::Scalar(1, 2, 3))));
+  EXPECT_TRUE(check_frame(cv::Mat(480, 640, CV_8UC3, cv::Scalar(1, 2, 3))));
+}
+
+TEST(Pfpe, BadFramesAreErrorsNotFaces) {
+  PfpeExtractor pfpe;
+  EXPECT_EQ(pfpe.analyze(cv::Mat()).error().code, ErrorCode::invalid_argument);
+  EXPECT_EQ(pfpe.analyze(cv::Mat(480, 640, CV_8UC1, cv::Scalar(100))).error().code, ErrorCode::invalid_argument);
+}
+
+TEST(Pfpe, NoFaceInFramesWithoutOne) {
+  PfpeExtractor pfpe;
+  // A grey wall: the centre is not face-coloured (a).
+  auto a = pfpe.analyze(cv::Mat(480, 640, CV_8UC3, cv::Scalar(128, 128, 128)));
+  ASSERT_FALSE(a);
+  EXPECT_EQ(a.error().code, ErrorCode::no_face);
+  EXPECT_NE(a.error().message.find("(a)"), std::string::npos);
+  // A face-coloured wall with noise: colour, but no brows or eyes (c).
+  cv::Mat wall(480, 640, CV_8UC3, cv::Scalar(130, 160, 210)), noise(480, 640, CV_8UC3);
+  cv::randn(noise, 0, 3);
+  wall += noise;
+  a = pfpe.analyze(wall);
+  ASSERT_FALSE(a);
+  EXPECT_EQ(a.error().code, ErrorCode::no_face);
+  // A face-coloured patch over most of the centre 1/16 but smaller than it: too small (b).
+  cv::Mat small(480, 640, CV_8UC3, cv::Scalar(40, 90, 40));
+  cv::rectangle(small, cv::Rect(245, 185, 150, 110), cv::Scalar(130, 160, 210), cv::FILLED);
+  a = pfpe.analyze(small);
+  ASSERT_FALSE(a);
+  EXPECT_NE(a.error().message.find("(b)"), std::string::npos);
+}
+
+TEST(Pfpe, FindsTheSyntheticFaceInTheCommittedFrame) {
+  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
+  ASSERT_FALSE(frame.empty());
+  PfpeExtractor pfpe;
+  auto a = pfpe.analyze(frame);
+  ASSERT_TRUE(a) << a.error().message;
+  EXPECT_TRUE(a->points.core_complete());
+  EXPECT_TRUE(a->assumptions.all());
+  EXPECT_FALSE(a->tracked);
+  // Anatomy: brows above eyes above nostrils above the mouth; right features on the left.
+  const auto y = [&](FeaturePointId id) { return a->points.at(id).y; };
+  const auto x = [&](FeaturePointId id) { return a->points.at(id).x; };
+  EXPECT_LT(y(FeaturePointId::brow_r_mid), y(FeaturePointId::lid_r_upper));
+  EXPECT_LT(y(FeaturePointId::lid_r_lower), y(FeaturePointId::nostril_r));
+  EXPECT_LT(y(FeaturePointId::nostril_l), y(FeaturePointId::lip_upper_l));
+  EXPECT_LT(y(FeaturePointId::lip_upper_l), y(FeaturePointId::lip_lower_l));
+  EXPECT_LT(x(FeaturePointId::eye_r_outer), x(FeaturePointId::eye_r_inner));
+  EXPECT_LT(x(FeaturePointId::eye_r_inner), x(FeaturePointId::eye_l_inner));
+  EXPECT_LT(x(FeaturePointId::mouth_r), x(FeaturePointId::mouth_l));
+  for (std::size_t i = 0; i < kCorePointCount; ++i) {
+    EXPECT_GT(a->points.confidence[i], 0.0f);
+    EXPECT_LE(a->points.confidence[i], 1.0f);
+  }
+  // The same frame again: found by the tracking search, at nearly the same places (the
+  // search windows' borders shift the black-hat a little).
+  auto b = pfpe.analyze(frame);
+  ASSERT_TRUE(b);
+  EXPECT_TRUE(b->tracked);
+  for (std::size_t i = 0; i < kCorePointCount; ++i) EXPECT_NEAR(glm::length(a->points.position[i] - b->points.position[i]), 0.0, 1.5);
+  // Two speakers side by side: neither is at the centre, so no face (a), not a made-up one.
+  cv::Mat two;
+  cv::Mat half;
+  cv::resize(frame, half, {320, 240});
+  cv::hconcat(half, half, two);
+  cv::copyMakeBorder(two, two, 120, 120, 0, 0, cv::BORDER_REPLICATE);
+  pfpe.reset();
+  EXPECT_FALSE(pfpe.analyze(two));
+  // The face pushed to the border: the centre is background.
+  cv::Mat shifted(frame.size(), frame.type(), frame.at<cv::Vec3b>(0, 0));
+  frame(cv::Rect(0, 0, 300, 480)).copyTo(shifted(cv::Rect(340, 0, 300, 480)));
+  pfpe.reset();
+  EXPECT_FALSE(pfpe.analyze(shifted));
+}
+
+TEST(Ibug68, MapsOntoTheTable) {
+  std::array<Vec2, 68> lm;
+  for (std::size_t i = 0; i < 68; ++i) lm[i] = Vec2(static_cast<double>(i), 2.0 * static_cast<double>(i));
+  const auto p = points_from_ibug68(lm);
+  EXPECT_EQ(p.valid_count(), kFeaturePointCount);
+  EXPECT_EQ(p.at(FeaturePointId::brow_r_outer), Vec2(17, 34));
+  EXPECT_EQ(p.at(FeaturePointId::eye_l_outer), Vec2(45, 90));
+  EXPECT_EQ(p.at(FeaturePointId::lid_r_upper), Vec2(37.5, 75));  // mean of 37 and 38
+  EXPECT_EQ(p.at(FeaturePointId::chin), Vec2(8, 16));
+}
+
+TEST(Extractors, FactoryKnowsTheTwoNames) {
+  EXPECT_TRUE(make_extractor("pfpe"));
+  EXPECT_EQ(make_extractor("opencv").error().code, ErrorCode::not_found);
+}
+
+TEST(Dlib, MissingOrBrokenModelIsAClearError) {
+  DlibSettings s;
+  s.model_path = "/nonexistent/model.dat";
+  EXPECT_EQ(DlibExtractor::create(s).error().code, ErrorCode::not_found);
+  const fs::path dir = temp_dir("dlib");
+  s.model_path = (dir / "broken.dat").string();
+  std::ofstream(s.model_path) << "not a model";
+  EXPECT_EQ(DlibExtractor::create(s).error().code, ErrorCode::parse_error);
+  fs::remove_all(dir);
+}
+
+TEST(OneEuro, StillSignalPassesAndJitterIsDamped) {
+  OneEuroFilter f;
+  for (int i = 0; i < 30; ++i) EXPECT_DOUBLE_EQ(f.filter(5.0, i / 30.0), 5.0);
+  // Alternating jitter of +-1 around 5: the output moves much less.
+  OneEuroFilter g;
+  double max_dev = 0;
+  for (int i = 0; i < 120; ++i) {
+    const double y = g.filter(5.0 + (i % 2 ? 1.0 : -1.0), i / 30.0);
+    if (i > 30) max_dev = std::max(max_dev, std::abs(y - 5.0));
+  }
+  EXPECT_LT(max_dev, 0.5);
+}
+
+TEST(OneEuro, FastMotionLagsLessWithBeta) {
+  OneEuroSettings slow{1.0, 0.0, 1.0}, adaptive{1.0, 0.05, 1.0};
+  OneEuroFilter a(slow), b(adaptive);
+  double lag_a = 0, lag_b = 0;
+  for (int i = 0; i < 30; ++i) {
+    const double x = 20.0 * i;  // 600 px/s
+    lag_a = x - a.filter(x, i / 30.0);
+    lag_b = x - b.filter(x, i / 30.0);
+  }
+  EXPECT_GT(lag_a, 0);
+  EXPECT_LT(lag_b, 0.25 * lag_a);
+}
+
+TEST(OneEuro, PointSetRestartsAMissingPoint) {
+  PointSetFilter f;
+  FeaturePointSet p;
+  p.set(FeaturePointId::nostril_r, {100, 100});
+  f.filter(p, 0.0);
+  p.clear(FeaturePointId::nostril_r);
+  EXPECT_FALSE(f.filter(p, 1 / 30.0).valid(FeaturePointId::nostril_r));
+  p.set(FeaturePointId::nostril_r, {300, 300});
+  // Back after a gap: no smoothing toward the old position.
+  EXPECT_EQ(f.filter(p, 2 / 30.0).at(FeaturePointId::nostril_r), Vec2(300, 300));
+}
+
+TEST(Sources, ImageSpecsExpandSortedAndFailClearly) {
+  const fs::path dir = temp_dir("images");
+  const cv::Mat img(48, 64, CV_8UC3, cv::Scalar(10, 20, 30));
+  cv::imwrite((dir / "b.png").string(), img);
+  cv::imwrite((dir / "a.png").string(), img);
+  std::ofstream(dir / "notes.txt") << "not an image";
+  auto files = expand_image_spec(dir.string());
+  ASSERT_TRUE(files);
+  ASSERT_EQ(files->size(), 2u);
+  EXPECT_EQ(fs::path((*files)[0]).filename(), "a.png");
+  auto glob = expand_image_spec((dir / "b*.png").string());
+  ASSERT_TRUE(glob);
+  EXPECT_EQ(glob->size(), 1u);
+  EXPECT_EQ(expand_image_spec((dir / "z*.png").string()).error().code, ErrorCode::not_found);
+  EXPECT_EQ(expand_image_spec((dir / "*" / "x.png").string()).error().code, ErrorCode::invalid_argument);
+  EXPECT_EQ(expand_image_spec("/nonexistent/dir").error().code, ErrorCode::not_found);
+  EXPECT_EQ(expand_image_spec("").error().code, ErrorCode::invalid_argument);
+  fs::remove_all(dir);
+}
+
+TEST(Sources, CorruptImageIsAnErrorForThatFrameOnly) {
+  const fs::path dir = temp_dir("corrupt");
+  cv::imwrite((dir / "1.png").string(), cv::Mat(48, 64, CV_8UC3, cv::Scalar(1, 2, 3)));
+  std::ofstream(dir / "2.png") << "\x89PNG broken";
+  cv::imwrite((dir / "3.png").string(), cv::Mat(48, 64, CV_8UC1, cv::Scalar(9)));  // grey file: read as colour
+  auto src = open_source("images:" + dir.string(), {});
+  ASSERT_TRUE(src);
+  auto f1 = (*src)->next();
+  ASSERT_TRUE(f1);
+  EXPECT_EQ(f1->name, "1.png");
+  auto f2 = (*src)->next();
+  ASSERT_FALSE(f2);
+  EXPECT_EQ(f2.error().code, ErrorCode::io_error);
+  auto f3 = (*src)->next();
+  ASSERT_TRUE(f3);
+  EXPECT_EQ(f3->bgr.channels(), 3);
+  EXPECT_EQ((*src)->next().error().code, ErrorCode::end_of_stream);
+  fs::remove_all(dir);
+}
+
+TEST(Sources, VideoFileToItsEnd) {
+  const fs::path dir = temp_dir("video");
+  const std::string path = (dir / "clip.avi").string();
+  {
+    cv::VideoWriter w(path, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), 25, {160, 120});
+    ASSERT_TRUE(w.isOpened());
+    for (int i = 0; i < 7; ++i) w.write(cv::Mat(120, 160, CV_8UC3, cv::Scalar(i * 30, 100, 200)));
+  }
+  auto src = open_source("file:" + path, {});
+  ASSERT_TRUE(src) << src.error().message;
+  int n = 0;
+  std::int64_t last = -1;
+  for (;;) {
+    auto f = (*src)->next();
+    if (!f) {
+      EXPECT_EQ(f.error().code, ErrorCode::end_of_stream);
+      break;
+    }
+    EXPECT_EQ(f->bgr.size(), cv::Size(160, 120));
+    EXPECT_GT(f->timestamp_us, last);
+    last = f->timestamp_us;
+    ++n;
+  }
+  EXPECT_EQ(n, 7);
+  // A file that is not a video.
+  std::ofstream(dir / "junk.avi") << "junk";
+  EXPECT_FALSE(open_source("file:" + (dir / "junk.avi").string(), {}));
+  EXPECT_EQ(open_source("file:/nonexistent.avi", {}).error().code, ErrorCode::not_found);
+  fs::remove_all(dir);
+}
+
+TEST(Sources, UnknownKindsAndMissingDevices) {
+  EXPECT_EQ(open_source("webcam:0", {}).error().code, ErrorCode::parse_error);
+  EXPECT_EQ(open_source("v4l2:/dev/video-none", {}).error().code, ErrorCode::not_found);
+  SourceOptions bad;
+  bad.pixel_format = "H264";
+  EXPECT_EQ(open_source("v4l2:/dev/video-none", bad).error().code, ErrorCode::invalid_argument);
+}
+
+}  // namespace
+}  // namespace mbasic::encoder
