@@ -95,8 +95,8 @@ run_fuzzers() {
 run_demo() {
   configure_and_build build
   mkdir -p out/demo
-  log "demo: the end-to-end demo (daemons, synthetic camera, video) is not built yet;"
-  log "demo: running what exists: the parameter codec on the reference talking-head stream"
+  log "demo: the end-to-end demo (the two daemons over loopback, side-by-side video) is not built yet;"
+  log "demo: running what exists: the codec, the synthesizer, the synthetic camera and the analyzer"
   build/bin/mbasic-encoder --version
   build/bin/mbasic-decoder --version
   build/bin/mbasic-bench protocol --json > out/demo/protocol.json
@@ -114,6 +114,10 @@ run_demo() {
   build/bin/mbasic-decoder --render-expression laugh --pose yaw=25 --video out/demo/laugh.avi --frames 60
   # The encoder's synthetic camera: frames as a person would be seen, with their truth.
   build/bin/mbasic-encoder --source synthetic:talk --cluttered --noise 3 --frames 8 --dump out/demo/camera
+  # The analyzer on that camera: one JSON line of 22 points a frame, and the frames drawn.
+  build/bin/mbasic-encoder --source synthetic:talk --cluttered --noise 3 --frames 30 --analyze --json \
+    --draw out/demo/analyzed > out/demo/analyzed.jsonl
+  log "demo: wrote out/demo/analyzed.jsonl and out/demo/analyzed/ (points found by the analyzer)"
 }
 
 cmd=${1:-}
