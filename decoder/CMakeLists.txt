@@ -11,6 +11,7 @@ add_library(mbasic_decoder
   src/renderer.cpp
   src/muscles.cpp
   src/pose.cpp
+  src/reconstruction.cpp
   src/speaker.cpp)
 add_library(mbasic::decoder ALIAS mbasic_decoder)
 target_include_directories(mbasic_decoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
@@ -19,5 +20,5 @@ target_link_libraries(mbasic_decoder PUBLIC mbasic::common mbasic::protocol
 target_link_libraries(mbasic_decoder PUBLIC opencv_core PRIVATE opencv_imgproc opencv_imgcodecs)
 target_include_directories(mbasic_decoder SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
-add_executable(mbasic-decoder main.cpp)
-target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder opencv_imgcodecs opencv_videoio mbasic_warnings)
+add_executable(mbasic-decoder main.cpp daemon.cpp)
+target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder mbasic::transport opencv_imgcodecs opencv_videoio mbasic_warnings)

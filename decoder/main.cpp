@@ -13,6 +13,7 @@
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/json_file.hpp"
 #include "mbasic/decoder.hpp"
+#include "daemon.hpp"
 
 namespace {
 
@@ -219,7 +220,7 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (parsed->options.still) return render_still(parsed->options);
-  // The display pipeline (UDP -> codec -> pose -> muscles -> render) is not built yet: say so.
-  std::fprintf(stderr, "mbasic-decoder: the display pipeline is not implemented in this build\n");
-  return 3;
+  if (!parsed->options.daemon.connect.empty()) return mbasic::decoder::run_display_pipeline(parsed->options);
+  std::fprintf(stderr, "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder) or --render-expression NAME\n");
+  return 2;
 }

@@ -23,5 +23,5 @@ target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbas
                       PRIVATE ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
 target_compile_definitions(mbasic_encoder PRIVATE MBASIC_SCRIPT_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/scripts")
 
-add_executable(mbasic-encoder main.cpp)
-target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder opencv_imgproc opencv_imgcodecs mbasic_warnings)
+add_executable(mbasic-encoder main.cpp daemon.cpp)
+target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder mbasic::transport opencv_imgproc opencv_imgcodecs mbasic_warnings)

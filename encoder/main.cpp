@@ -10,6 +10,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "mbasic/encoder.hpp"
+#include "daemon.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
 #include "mbasic/encoder/one_euro.hpp"
@@ -164,7 +165,5 @@ int main(int argc, char** argv) {
   if (!parsed->options.list_formats.empty()) return list_formats(parsed->options.list_formats);
   if (!parsed->options.dump_dir.empty()) return dump(parsed->options);
   if (parsed->options.analyze) return analyze(parsed->options);
-  // The capture pipeline (source -> analyzer -> codec -> UDP) is not built yet: say so.
-  std::fprintf(stderr, "mbasic-encoder: the capture pipeline is not implemented in this build\n");
-  return 3;
+  return mbasic::encoder::run_capture_pipeline(parsed->options);
 }

@@ -240,3 +240,9 @@ target_link_libraries(analyzer_GLTest PRIVATE mbasic::encoder opencv_core)
 if(MBASIC_SANITIZE)
   set_tests_properties(analyzer_GLTest PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# mbasic-loopback: the two daemons as processes on 127.0.0.1 through an impairment proxy.
+find_package(Boost 1.74 REQUIRED)
+add_executable(mbasic-loopback loopback/loopback.cpp)
+target_link_libraries(mbasic-loopback PRIVATE mbasic::common Boost::headers Threads::Threads mbasic_warnings)
+add_dependencies(mbasic-loopback mbasic-encoder mbasic-decoder)

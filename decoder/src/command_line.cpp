@@ -37,7 +37,22 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   auto& o = out.options;
   CLI::App app{"mbasic-decoder: feature points in, a synthesized face out", "mbasic-decoder"};
   add_common_options(app, "mbasic-decoder", o.log_level);
-  app.add_option("--listen", o.listen, "UDP address:port to receive the stream on");
+  app.add_option("--listen", o.listen, "UDP address:port to receive the stream on (port 0: any free port)");
+  auto& d = o.daemon;
+  app.add_option("--connect", d.connect, "the encoder's control channel HOST:PORT (starts the display pipeline)");
+  app.add_option("--advertise-media-port", d.advertise_media_port, "tell the encoder to send to this port (a relay in between)")
+      ->check(CLI::Range(1, 65535));
+  app.add_option("--key", d.key_file, "pre-shared key file (without one, only loopback encoders)");
+  app.add_flag("--insecure", d.insecure, "allow an unauthenticated session with a non-loopback encoder");
+  app.add_option("--render", d.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
+  app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud")->check(CLI::IsMember({"wireframe", "flat", "gouraud"}));
+  app.add_option("--fps", d.fps, "render ticks per second")->check(CLI::Range(1.0, 240.0));
+  app.add_option("--record-video", d.video, "write the rendered frames to this video file (.avi: MJPEG)");
+  app.add_option("--frames-dir", d.frames_dir, "write rendered frames as PNG into this folder");
+  app.add_option("--save-every", d.save_every, "with --frames-dir: every N-th rendered frame")->check(CLI::Range(1, 100000));
+  app.add_option("--stop-after", d.frames, "stop after N decoded frames")->check(CLI::Range(0L, 100000000L));
+  app.add_option("--params-out", d.params_out, "JSON lines: every decoded frame's pose and parameters, every rendered tick");
+  app.add_option("--stats-interval", d.stats_interval_s, "seconds between stats lines (0: none)")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--head-model", o.head_mesh, "head mesh (OFF or OBJ) instead of the default head");
   app.add_option("--head-annotation", o.head_annotation, "annotation of --head-model (JSON, docs/head-model.md)");
   StillOptions still;

@@ -23,6 +23,18 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");
   app.add_option("--draw", out.options.draw_dir, "with --analyze: write each frame with its points drawn to DIR");
   app.add_flag("--smooth", out.options.smooth, "with --analyze: One Euro filter on the points (video)");
+  auto& o = out.options;
+  app.add_option("--control", o.control, "TCP address:port decoders connect to (port 0: any)");
+  app.add_option("--key", o.key_file, "pre-shared key file (without one, only loopback decoders)");
+  app.add_flag("--insecure", o.insecure, "allow unauthenticated sessions with non-loopback decoders");
+  app.add_option("--quant", o.quant_step, "quantization step, pixels")->check(CLI::Range(1.0 / 64, 4.0));
+  app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
+  app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected")->check(CLI::Range(0, 64));
+  app.add_flag("--no-pace", o.no_pace, "do not pace file and synthetic sources to their frame rate");
+  app.add_option("--calibration-frames", o.calibration_frames, "frames whose median points are the neutral face")
+      ->check(CLI::Range(1, 300));
+  app.add_option("--truth-out", o.truth_out, "JSON lines: each frame's capture time, analysis and (synthetic) truth");
+  app.add_option("--stats-interval", o.stats_interval_s, "seconds between stats lines (0: none)")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--dump", out.options.dump_dir, "write --frames frames with their ground truth to DIR and exit");
   auto* frames = app.add_option("--frames", out.options.frames, "frames to --dump, or at most to --analyze")->check(CLI::Range(1, 10000000));
   app.add_option("--seed", out.options.seed, "seed of the synthetic camera");

@@ -33,11 +33,29 @@ struct StillOptions {  // --render-expression: one image, no network
   std::string texture_points;  // --texture-points JSON: its feature points (FEATURE-POINTS.md form)
 };
 
+// The display pipeline: control connection to an encoder, media over UDP, render.
+struct DaemonOptions {
+  std::string connect;                 // the encoder's control address HOST:PORT (required)
+  int advertise_media_port = 0;        // tell the encoder this port instead of --listen's (a relay or proxy in between)
+  std::string key_file;                // the pre-shared key (docs/protocol.md); none: loopback only
+  bool insecure = false;               // allow a keyless session with a non-loopback encoder
+  std::string render = "offscreen";    // none | offscreen
+  std::string mode = "gouraud";        // wireframe | flat | gouraud
+  double fps = 30;                     // render ticks per second (the latest parameters each tick)
+  std::string video;                   // write the rendered frames to a video file
+  std::string frames_dir;              // write every --save-every'th rendered frame as PNG here
+  int save_every = 1;
+  long frames = 0;                     // stop after this many decoded frames (0: until the encoder ends)
+  std::string params_out;              // JSON lines: every decoded frame's pose and parameters
+  double stats_interval_s = 5;         // a stats line on stderr this often (0: never)
+};
+
 struct DecoderOptions {
-  std::string listen = "127.0.0.1:5004";  // UDP address:port to receive on
+  std::string listen = "127.0.0.1:0";  // UDP address:port to receive on (port 0: any)
   std::string log_level = "info";
   std::string head_mesh, head_annotation;   // --head-model, --head-annotation (default head if empty)
   std::optional<StillOptions> still;
+  DaemonOptions daemon;
 };
 
 // What main() should do after parsing: run with options, or print text and exit.

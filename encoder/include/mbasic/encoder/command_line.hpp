@@ -27,6 +27,17 @@ struct EncoderOptions {
   std::string draw_dir;
   bool smooth = false;  // One Euro filter on the points (video sources)
   std::string list_formats;  // --list-formats DEVICE: print the V4L2 formats and exit
+  // The capture pipeline (the default when neither --analyze nor --dump is given).
+  std::string control = "127.0.0.1:5005";  // TCP address decoders connect to
+  std::string key_file;                    // pre-shared key; none: loopback decoders only
+  bool insecure = false;                   // allow keyless sessions beyond loopback
+  double quant_step = 0.25;                // px
+  double key_interval_s = 1.0;
+  int wait_decoders = 0;                   // start capturing once this many decoders are connected
+  bool no_pace = false;                    // do not pace a file or synthetic source to its frame rate
+  int calibration_frames = 5;              // frames whose median points are the speaker's neutral
+  std::string truth_out;                   // JSON lines per captured frame (capture time, analysis, ground truth)
+  double stats_interval_s = 5;
   std::string log_level = "info";
   // --dump DIR: write N frames of the source with their ground truth and exit (no network).
   std::string dump_dir;

@@ -1,0 +1,36 @@
+#pragma once
+// One received frame of feature points to what the renderer needs: the head pose (P3P + LM
+// on the rigid points, pulled toward the previous pose) and the 20 parameters (the joint
+// bounded least squares, with the previous frame's as the prior). Pure: no sockets, no GL.
+
+#include <optional>
+
+#include "mbasic/common/camera.hpp"
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/common/feature_points.hpp"
+#include "mbasic/common/params.hpp"
+#include "mbasic/common/result.hpp"
+
+namespace mbasic::decoder {
+
+struct Reconstruction {
+  HeadPose pose;
+  SynthesisParams params;
+  double rms_reprojection_px = 0;
+};
+
+class ReconstructionPipeline {
+ public:
+  ReconstructionPipeline(const FaceModel& model, PinholeCamera camera) : model_(model), camera_(camera) {}
+  // Errors (degenerate or missing rigid points) leave the last reconstruction unchanged.
+  Result<Reconstruction> update(const FeaturePointSet& points);
+  const std::optional<Reconstruction>& last() const noexcept { return last_; }
+  void reset() noexcept { last_.reset(); }
+
+ private:
+  const FaceModel& model_;
+  PinholeCamera camera_;
+  std::optional<Reconstruction> last_;
+};
+
+}  // namespace mbasic::decoder

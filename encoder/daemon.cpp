@@ -1,0 +1,263 @@
+// mbasic-encoder's capture pipeline: source -> analyzer -> codec -> seal -> UDP to every
+// connected decoder, with the TCP control server they connect to. Thin glue over encoder/,
+// protocol/ and protocol/transport/; one thread, one io_context polled between frames.
+#include "daemon.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <thread>
+
+#include <boost/asio/signal_set.hpp>
+#include <nlohmann/json.hpp>
+
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/frame_source.hpp"
+#include "mbasic/protocol.hpp"
+#include "mbasic/transport/address.hpp"
+#include "mbasic/transport/control_channel.hpp"
+#include "mbasic/transport/media_socket.hpp"
+
+namespace mbasic::encoder {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+namespace asio = boost::asio;
+
+std::int64_t now_us() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch()).count();
+}
+
+int fail(const Error& e, int code) {
+  std::fprintf(stderr, "mbasic-encoder: %s\n", e.message.c_str());
+  return code;
+}
+
+// The speaker's neutral face: per point, the median over the calibration frames where it was
+// found in most of them.
+FeaturePointSet median_points(const std::vector<FeaturePointSet>& sets) {
+  FeaturePointSet out;
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    std::vector<double> xs, ys;
+    for (const auto& s : sets)
+      if (s.valid(static_cast<FeaturePointId>(k))) xs.push_back(s.position[k].x), ys.push_back(s.position[k].y);
+    if (xs.size() * 2 <= sets.size() || xs.empty()) continue;
+    std::nth_element(xs.begin(), xs.begin() + static_cast<std::ptrdiff_t>(xs.size() / 2), xs.end());
+    std::nth_element(ys.begin(), ys.begin() + static_cast<std::ptrdiff_t>(ys.size() / 2), ys.end());
+    out.set(static_cast<FeaturePointId>(k), Vec2(xs[xs.size() / 2], ys[ys.size() / 2]));
+  }
+  return out;
+}
+
+}  // namespace
+
+int run_capture_pipeline(const EncoderOptions& o) {
+  auto listen = transport::parse_endpoint(o.control, true);
+  if (!listen) return fail(listen.error(), 2);
+  std::optional<protocol::Key> psk;
+  if (!o.key_file.empty()) {
+    auto k = protocol::load_key_file(o.key_file);
+    if (!k) return fail(k.error(), 10);
+    psk = *k;
+  }
+  // Listening on a non-loopback address without a key exposes the stream: refused unless
+  // --insecure (docs/protocol.md).
+  if (auto ok = transport::check_security_policy(*listen, psk.has_value(), o.insecure); !ok) return fail(ok.error(), 10);
+  protocol::CodecSettings codec;
+  codec.quant_step_px = o.quant_step;
+  codec.key_interval_s = o.key_interval_s;
+  auto encoder = protocol::FrameEncoder::create(codec);
+  if (!encoder) return fail(encoder.error(), 2);
+
+  SourceOptions so;
+  so.width = o.width;
+  so.height = o.height;
+  so.fps = o.fps;
+  so.pixel_format = o.pixel_format;
+  so.seed = o.seed;
+  so.cluttered = o.cluttered;
+  so.noise = o.noise;
+  auto source = open_source(o.source, so);
+  if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
+  auto extractor = make_extractor(o.extractor, !o.no_tracking);
+  if (!extractor) return fail(extractor.error(), 7);
+  std::ofstream truth_out;
+  if (!o.truth_out.empty()) {
+    truth_out.open(o.truth_out);
+    if (!truth_out) return fail(make_error(ErrorCode::io_error, "cannot write " + o.truth_out), 6);
+  }
+  const double fps = (*source)->fps() > 0 ? (*source)->fps() : o.fps;
+  const bool pace = !o.no_pace && (o.source.rfind("synthetic", 0) == 0 || o.source.rfind("file:", 0) == 0 ||
+                                   o.source.rfind("images:", 0) == 0);
+
+  // Calibration: the first frames' median points are the speaker's neutral face.
+  std::vector<CapturedFrame> held;
+  std::vector<FeaturePointSet> neutral_sets;
+  for (int i = 0; i < o.calibration_frames * 4 && static_cast<int>(neutral_sets.size()) < o.calibration_frames; ++i) {
+    auto f = (*source)->next();
+    if (!f) {
+      if (f.error().code == ErrorCode::end_of_stream) break;
+      continue;
+    }
+    if (auto a = (*extractor)->analyze(f->bgr)) neutral_sets.push_back(a->points);
+    held.push_back(std::move(*f));
+  }
+  if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
+  (*extractor)->reset();
+  protocol::Calibration calibration;
+  const cv::Size size = held.front().bgr.size();
+  const PinholeCamera cam = (*source)->camera().value_or(PinholeCamera::create(size.width, size.width, size.height).value());
+  calibration.fx = cam.fx();
+  calibration.fy = cam.fy();
+  calibration.cx = cam.cx();
+  calibration.cy = cam.cy();
+  calibration.width = static_cast<std::uint16_t>(size.width);
+  calibration.height = static_cast<std::uint16_t>(size.height);
+  calibration.neutral = median_points(neutral_sets);
+
+  asio::io_context io;
+  transport::ControlServer::Config cfg;
+  cfg.listen = *listen;
+  cfg.psk = psk;
+  cfg.nonce = protocol::random_session_nonce();
+  const std::uint32_t ssrc = protocol::random_u32();
+  cfg.params.ssrc = ssrc;
+  cfg.params.quant_step_64 = static_cast<std::uint16_t>(std::lround(o.quant_step * 64));
+  cfg.params.key_interval_ms = static_cast<std::uint32_t>(std::lround(o.key_interval_s * 1000));
+  cfg.params.secure = psk.has_value();
+  cfg.calibration = calibration;
+  auto sender = transport::MediaSender::open(io, *listen);
+  if (!sender) return fail(sender.error(), 9);
+  int established = 0;
+  std::uint64_t key_requests = 0, reports = 0;
+  protocol::ReceiverReport last_report{};
+  transport::ControlServer::Callbacks cb;
+  cb.on_established = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to) {
+    ++established;
+    if (media_to) sender->add_destination(*media_to);
+    encoder->request_key_frame();  // the newcomer starts exact at once
+    std::fprintf(stderr, "mbasic-encoder: decoder %s connected, media to %s\n", peer.to_string().c_str(),
+                 media_to ? media_to->to_string().c_str() : "(none)");
+  };
+  cb.on_closed = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
+    if (media_to) {
+      sender->remove_destination(*media_to);
+      --established;
+    }
+    std::fprintf(stderr, "mbasic-encoder: decoder %s left: %s\n", peer.to_string().c_str(), why.message.c_str());
+  };
+  cb.on_key_frame_request = [&](const transport::Endpoint&) {
+    ++key_requests;
+    encoder->request_key_frame();
+  };
+  cb.on_report = [&](const transport::Endpoint&, const protocol::ReceiverReport& r) {
+    ++reports;
+    last_report = r;
+  };
+  auto server = transport::ControlServer::start(io, cfg, cb);
+  if (!server) return fail(server.error(), 9);
+  std::fprintf(stderr, "mbasic-encoder: %s, control on %s, ssrc %08x, %s\n", (*source)->description().c_str(),
+               (*server)->local_endpoint().to_string().c_str(), ssrc, psk ? "authenticated" : "unauthenticated (loopback)");
+  protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*psk, cfg.nonce, ssrc))
+                                                  : std::nullopt,
+                                ssrc, static_cast<std::uint16_t>(protocol::random_u32()));
+
+  bool stopping = false;
+  asio::signal_set signals(io, SIGINT, SIGTERM);
+  signals.async_wait([&](const boost::system::error_code& ec, int) {
+    if (!ec) stopping = true;
+  });
+  while (!stopping && established < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
+
+  const long limit = o.frames_given ? o.frames : -1;
+  std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0;
+  const auto start = Clock::now();
+  auto last_stats = start;
+  std::uint64_t bytes_at_stats = 0, frames_at_stats = 0;
+  int exit_code = 0;
+  std::size_t held_at = 0;
+  for (long i = 0; !stopping && (limit < 0 || i < limit); ++i) {
+    Result<CapturedFrame> f = held_at < held.size() ? Result<CapturedFrame>(std::move(held[held_at++])) : (*source)->next();
+    const std::int64_t capture_us = now_us();
+    if (!f) {
+      if (f.error().code == ErrorCode::end_of_stream) break;
+      ++unreadable;
+      std::fprintf(stderr, "mbasic-encoder: %s\n", f.error().message.c_str());
+      io.poll();
+      continue;
+    }
+    ++captured;
+    // The RTP timestamp is the capture time on the 90 kHz clock (monotonic, so a harness on
+    // the same machine can measure latency).
+    const auto ts90k = static_cast<std::uint32_t>((capture_us * 9 / 100) & 0xffffffffu);
+    auto a = (*extractor)->analyze(f->bgr);
+    nlohmann::json line = {{"ts90k", ts90k}, {"capture_us", capture_us}, {"index", f->index}};
+    if (a) {
+      ++analyzed;
+      const protocol::Frame frame{a->points, ts90k};
+      auto e = encoder->encode(frame);
+      if (!e) {
+        std::fprintf(stderr, "mbasic-encoder: %s\n", e.error().message.c_str());
+      } else if (sender->destination_count() > 0) {
+        auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
+        if (datagram && sender->send(*datagram)) {
+          ++sent;
+          payload_bytes += e->bytes.size();
+          wire_bytes += datagram->size();
+          line["sent"] = true;
+          line["key"] = e->type == protocol::FrameType::key;
+          line["state_hash"] = encoder->state_hash();
+        }
+      }
+      line["points"] = to_json(a->points, "")["points"];
+    } else {
+      line["error"] = a.error().message;
+    }
+    if (truth_out) {
+      if (f->truth) {
+        double yaw, pitch, roll;
+        f->truth->pose.to_euler_deg(yaw, pitch, roll);
+        const auto& t = f->truth->pose.head_to_camera.translation;
+        line["truth"]["pose"] = {{"yaw", yaw}, {"pitch", pitch}, {"roll", roll}, {"x", t.x}, {"y", t.y}, {"z", t.z}};
+        for (const auto& row : param_table()) line["truth"]["params"][std::string(row.name)] = f->truth->params[row.id];
+        line["truth"]["points"] = to_json(f->truth->points, "")["points"];
+      }
+      truth_out << line.dump() << "\n";
+    }
+    io.poll();
+    const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
+    if (o.stats_interval_s > 0 && dt >= o.stats_interval_s) {
+      std::fprintf(stderr, "mbasic-encoder: %.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d\n",
+                   (captured - frames_at_stats) / dt, (payload_bytes - bytes_at_stats) * 8 / dt / 1000, established,
+                   last_report.cumulative_lost);
+      last_stats = Clock::now();
+      bytes_at_stats = payload_bytes;
+      frames_at_stats = captured;
+    }
+    if (pace) {
+      std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>((i + 1) * 1e6 / fps)));
+    }
+  }
+  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  // Tell the decoders the session is over, and give the goodbyes a moment to leave.
+  (*server)->stop();
+  io.run_for(std::chrono::milliseconds(100));
+  const nlohmann::json summary = {{"kind", "summary"},
+                                  {"captured", captured},
+                                  {"analyzed", analyzed},
+                                  {"sent", sent},
+                                  {"unreadable", unreadable},
+                                  {"payload_bytes", payload_bytes},
+                                  {"wire_bytes", wire_bytes},
+                                  {"seconds", seconds},
+                                  {"key_requests", key_requests},
+                                  {"reports", reports},
+                                  {"fps", fps}};
+  if (truth_out) truth_out << summary.dump() << "\n";
+  std::fprintf(stderr, "mbasic-encoder: %s\n", summary.dump().c_str());
+  return exit_code;
+}
+
+}  // namespace mbasic::encoder

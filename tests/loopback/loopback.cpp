@@ -1,0 +1,369 @@
+// mbasic-loopback: runs mbasic-encoder and mbasic-decoder as separate processes on
+// 127.0.0.1, with an authenticated session (a fresh key file) and a seeded impairment proxy
+// between them, then prints one JSON object measured against the synthetic camera's truth.
+//   encoder --media--> proxy (loss, bursts, reordering, duplicates, jitter, outage) --> decoder
+#include <fcntl.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <deque>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <optional>
+#include <random>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <CLI/CLI.hpp>
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <glm/geometric.hpp>
+#include <nlohmann/json.hpp>
+
+#include "mbasic/common/params.hpp"
+#include "mbasic/common/version.hpp"
+
+extern char** environ;
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace asio = boost::asio;
+using asio::ip::udp;
+using Clock = std::chrono::steady_clock;
+
+std::int64_t now_us() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch()).count();
+}
+
+struct Options {
+  long frames = 150;
+  std::string source = "synthetic:talk";
+  double loss = 0, reorder = 0, duplicate = 0;
+  double burst_ms = 0, jitter_ms = 0;
+  double outage_at_s = -1, outage_ms = 0;
+  std::uint32_t seed = 1;
+  std::string render = "offscreen";
+  bool json = false;
+  bool cluttered = false;
+  double noise = 0;
+  std::string keep_dir;  // keep the run's files here
+  std::string video;     // the decoder's rendered frames as a video
+};
+
+// A port that was free a moment ago (bound and released); good enough on loopback.
+std::uint16_t free_udp_port(asio::io_context& io) {
+  udp::socket s(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), 0));
+  return s.local_endpoint().port();
+}
+
+pid_t spawn(const std::vector<std::string>& args, const std::string& log) {
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 2, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  std::vector<char*> argv;
+  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  if (posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ) != 0) pid = -1;
+  posix_spawn_file_actions_destroy(&fa);
+  return pid;
+}
+
+// The impairment proxy: one datagram in, zero, one or two out, possibly later or swapped.
+class Proxy {
+ public:
+  Proxy(asio::io_context& io, std::uint16_t listen_port, std::uint16_t to_port, const Options& o, std::int64_t outage_start_us)
+      : io_(io), socket_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), listen_port)),
+        to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o), rng_(o.seed), outage_start_us_(outage_start_us) {
+    // Gilbert-Elliott: a bad state that drops everything, entered and left so that the
+    // stationary loss is --loss and the mean burst lasts --burst-ms (at 30 packets/s).
+    if (o.burst_ms > 0 && o.loss > 0) {
+      const double burst_packets = std::max(1.0, o.burst_ms / (1000.0 / 30.0));
+      p_bad_to_good_ = 1.0 / burst_packets;
+      p_good_to_bad_ = o.loss * p_bad_to_good_ / std::max(1e-9, 1.0 - o.loss);
+    }
+    receive();
+  }
+  std::uint64_t in = 0, dropped = 0, duplicated = 0, reordered = 0, outage_dropped = 0;
+  std::int64_t outage_end_us() const { return outage_start_us_ + static_cast<std::int64_t>(o_.outage_ms * 1000); }
+
+ private:
+  void receive() {
+    socket_.async_receive_from(asio::buffer(buf_), from_, [this](const boost::system::error_code& ec, std::size_t n) {
+      if (ec) return;
+      ++in;
+      handle(std::vector<std::uint8_t>(buf_.begin(), buf_.begin() + static_cast<std::ptrdiff_t>(n)));
+      receive();
+    });
+  }
+  bool lose() {
+    std::uniform_real_distribution<double> u(0, 1);
+    if (p_bad_to_good_ > 0) {
+      bad_ = bad_ ? u(rng_) >= p_bad_to_good_ : u(rng_) < p_good_to_bad_;
+      return bad_;
+    }
+    return u(rng_) < o_.loss;
+  }
+  void handle(std::vector<std::uint8_t> d) {
+    std::uniform_real_distribution<double> u(0, 1);
+    const std::int64_t t = now_us();
+    if (outage_start_us_ > 0 && t >= outage_start_us_ && t < outage_end_us()) {
+      ++outage_dropped;
+      return;
+    }
+    if (lose()) {
+      ++dropped;
+      return;
+    }
+    const int copies = u(rng_) < o_.duplicate ? 2 : 1;
+    duplicated += copies - 1;
+    if (u(rng_) < o_.reorder && !held_) {
+      held_ = std::move(d);  // sent after the next one
+      ++reordered;
+      return;
+    }
+    for (int c = 0; c < copies; ++c) send_later(d);
+    if (held_) {
+      send_later(*held_);
+      held_.reset();
+    }
+  }
+  void send_later(const std::vector<std::uint8_t>& d) {
+    std::uniform_real_distribution<double> u(0, o_.jitter_ms);
+    const double delay_ms = o_.jitter_ms > 0 ? u(rng_) : 0;
+    if (delay_ms <= 0) {
+      socket_.send_to(asio::buffer(d), to_);
+      return;
+    }
+    auto timer = std::make_shared<asio::steady_timer>(io_, std::chrono::microseconds(static_cast<std::int64_t>(delay_ms * 1000)));
+    auto data = std::make_shared<std::vector<std::uint8_t>>(d);
+    timer->async_wait([this, timer, data](const boost::system::error_code& ec) {
+      if (!ec) socket_.send_to(asio::buffer(*data), to_);
+    });
+  }
+  asio::io_context& io_;
+  udp::socket socket_;
+  udp::endpoint to_, from_;
+  std::array<std::uint8_t, 2048> buf_{};
+  Options o_;
+  std::mt19937 rng_;
+  std::int64_t outage_start_us_;
+  double p_good_to_bad_ = 0, p_bad_to_good_ = 0;
+  bool bad_ = false;
+  std::optional<std::vector<std::uint8_t>> held_;
+};
+
+std::vector<nlohmann::json> read_lines(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    if (!j.is_discarded()) out.push_back(std::move(j));
+  }
+  return out;
+}
+
+double percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<std::size_t>(q * (v.size() - 1) + 0.5))];
+}
+
+mbasic::HeadPose pose_of(const nlohmann::json& j) {
+  return mbasic::HeadPose::from_euler_deg(j.at("yaw").get<double>(), j.at("pitch").get<double>(), j.at("roll").get<double>(),
+                                          mbasic::Vec3(j.at("x").get<double>(), j.at("y").get<double>(), j.at("z").get<double>()));
+}
+
+double rotation_error_deg(const mbasic::HeadPose& a, const mbasic::HeadPose& b) {
+  const glm::dmat3 r = glm::transpose(a.head_to_camera.rotation) * b.head_to_camera.rotation;
+  const double c = std::clamp((r[0][0] + r[1][1] + r[2][2] - 1) / 2, -1.0, 1.0);
+  return std::acos(c) * 180.0 / M_PI;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  CLI::App app{"mbasic-loopback: the encoder and decoder on 127.0.0.1 through an impairment proxy, measured", "mbasic-loopback"};
+  app.set_version_flag("--version", std::string("mbasic-loopback ") + mbasic::kVersion);
+  app.add_option("--frames", o.frames, "frames to capture")->check(CLI::Range(10L, 1000000L));
+  app.add_option("--source", o.source, "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
+  app.add_flag("--cluttered", o.cluttered, "synthetic camera: a cluttered background");
+  app.add_option("--noise", o.noise, "synthetic camera: sensor noise sigma")->check(CLI::Range(0.0, 64.0));
+  app.add_option("--loss", o.loss, "packet loss probability")->check(CLI::Range(0.0, 0.95));
+  app.add_option("--burst-ms", o.burst_ms, "mean loss burst (Gilbert-Elliott), ms")->check(CLI::Range(0.0, 10000.0));
+  app.add_option("--reorder", o.reorder, "probability a packet is held back behind the next")->check(CLI::Range(0.0, 1.0));
+  app.add_option("--duplicate", o.duplicate, "probability a packet is sent twice")->check(CLI::Range(0.0, 1.0));
+  app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
+  app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds into the run")->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
+  app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
+  app.add_option("--render", o.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
+  app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
+  app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
+  app.add_option("--video", o.video, "the decoder's rendered frames as a video file");
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    return app.exit(e) == 0 ? 0 : 2;
+  }
+  const fs::path self = fs::canonical("/proc/self/exe").parent_path();
+  const std::string encoder_bin = (self / "mbasic-encoder").string(), decoder_bin = (self / "mbasic-decoder").string();
+  const fs::path dir = o.keep_dir.empty() ? fs::temp_directory_path() / ("mbasic-loopback-" + std::to_string(::getpid())) : fs::path(o.keep_dir);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) {
+    std::fprintf(stderr, "mbasic-loopback: cannot create %s\n", dir.c_str());
+    return 6;
+  }
+  // A fresh pre-shared key: the session is authenticated and sealed as on a LAN.
+  {
+    std::mt19937_64 rng(std::random_device{}());
+    std::ofstream key(dir / "psk.key");
+    for (int i = 0; i < 4; ++i) {
+      char hex[17];
+      std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(rng()));
+      key << hex;
+    }
+    key << "\n";
+  }
+
+  asio::io_context io;
+  const std::uint16_t control_port = free_udp_port(io), proxy_port = free_udp_port(io), decoder_port = free_udp_port(io);
+  const std::string key = (dir / "psk.key").string();
+  std::vector<std::string> enc = {encoder_bin, "--source", o.source, "--frames", std::to_string(o.frames), "--control",
+                                  "127.0.0.1:" + std::to_string(control_port), "--key", key, "--wait-decoders", "1",
+                                  "--truth-out", (dir / "truth.jsonl").string(), "--seed", std::to_string(o.seed),
+                                  "--stats-interval", "0"};
+  if (o.cluttered) enc.push_back("--cluttered");
+  if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
+  std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
+                                  "--listen", "127.0.0.1:" + std::to_string(decoder_port), "--advertise-media-port",
+                                  std::to_string(proxy_port), "--render", o.render, "--params-out",
+                                  (dir / "params.jsonl").string(), "--stats-interval", "0"};
+  if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
+
+  const std::int64_t t0 = now_us();
+  const std::int64_t outage_start = o.outage_at_s >= 0 && o.outage_ms > 0 ? t0 + static_cast<std::int64_t>(o.outage_at_s * 1e6) : 0;
+  Proxy proxy(io, proxy_port, decoder_port, o, outage_start);
+  const pid_t enc_pid = spawn(enc, (dir / "encoder.log").string());
+  if (enc_pid < 0) {
+    std::fprintf(stderr, "mbasic-loopback: cannot start %s\n", encoder_bin.c_str());
+    return 7;
+  }
+  // The decoder once the encoder listens (it calibrates on its first frames first).
+  std::this_thread::sleep_for(std::chrono::milliseconds(800));
+  const pid_t dec_pid = spawn(dec, (dir / "decoder.log").string());
+  int enc_status = -1, dec_status = -1;
+  const auto deadline = Clock::now() + std::chrono::seconds(static_cast<long>(o.frames / 30 * 3 + 60));
+  while ((enc_status < 0 || dec_status < 0) && Clock::now() < deadline) {
+    io.run_for(std::chrono::milliseconds(10));
+    int st;
+    if (enc_status < 0 && waitpid(enc_pid, &st, WNOHANG) == enc_pid) enc_status = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+    if (dec_status < 0 && dec_pid > 0 && waitpid(dec_pid, &st, WNOHANG) == dec_pid) dec_status = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+  }
+  if (enc_status < 0) kill(enc_pid, SIGTERM), waitpid(enc_pid, nullptr, 0);
+  if (dec_status < 0 && dec_pid > 0) kill(dec_pid, SIGTERM), waitpid(dec_pid, nullptr, 0);
+  if (enc_status != 0 || dec_status != 0) {
+    std::fprintf(stderr, "mbasic-loopback: encoder exit %d, decoder exit %d (logs in %s)\n", enc_status, dec_status, dir.c_str());
+    return 1;
+  }
+
+  // --- Measure against the truth. ---
+  const auto truth = read_lines((dir / "truth.jsonl").string());
+  const auto decoded = read_lines((dir / "params.jsonl").string());
+  std::map<std::uint32_t, const nlohmann::json*> by_ts;
+  nlohmann::json enc_summary, dec_summary;
+  for (const auto& t : truth)
+    if (t.value("kind", "") == "summary") enc_summary = t;
+    else by_ts[t.at("ts90k").get<std::uint32_t>()] = &t;
+  std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render;
+  std::uint64_t key_frames = 0, key_frames_agree = 0;
+  std::int64_t recovered_us = -1;
+  for (const auto& d : decoded) {
+    const std::string kind = d.value("kind", "");
+    if (kind == "summary") {
+      dec_summary = d;
+      continue;
+    }
+    auto it = by_ts.find(d.at("ts90k").get<std::uint32_t>());
+    if (it == by_ts.end()) continue;
+    const nlohmann::json& t = *it->second;
+    if (kind == "render") {
+      lat_render.push_back((d.at("rendered_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
+      continue;
+    }
+    lat_params.push_back((d.at("ready_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
+    const bool exact = t.contains("state_hash") && t.at("state_hash") == d.at("state_hash");
+    if (d.value("key", false)) {
+      ++key_frames;
+      key_frames_agree += exact ? 1 : 0;
+    }
+    if (outage_start > 0 && recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy.outage_end_us())
+      recovered_us = d.at("ready_us").get<std::int64_t>() - proxy.outage_end_us();
+    if (!t.contains("truth")) continue;
+    const auto& tp = t.at("truth").at("points");
+    for (auto p = d.at("points").begin(); p != d.at("points").end(); ++p)
+      if (tp.contains(p.key()))
+        fp_err.push_back(std::hypot(p.value()[0].get<double>() - tp[p.key()][0].get<double>(),
+                                    p.value()[1].get<double>() - tp[p.key()][1].get<double>()));
+    rot_err.push_back(rotation_error_deg(pose_of(d.at("pose")), pose_of(t.at("truth").at("pose"))));
+    for (const auto& row : mbasic::param_table()) {
+      const std::string n(row.name);
+      const double e = d.at("params").at(n).get<double>() - t.at("truth").at("params").at(n).get<double>();
+      param_sq.push_back(e * e);
+    }
+  }
+  double fp_mean = 0, sq = 0;
+  for (double v : fp_err) fp_mean += v;
+  for (double v : param_sq) sq += v;
+  const double seconds = enc_summary.value("seconds", 1.0);
+  nlohmann::json out = {
+      {"frames",
+       {{"captured", enc_summary.value("captured", 0)},
+        {"analyzed", enc_summary.value("analyzed", 0)},
+        {"sent", enc_summary.value("sent", 0)},
+        {"decoded", dec_summary.value("decoded", 0)},
+        {"rendered", dec_summary.value("rendered", 0)}}},
+      {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / seconds / 1000},
+      {"wire_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / seconds / 1000},
+      {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
+      {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
+      {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
+      {"latency_ms",
+       {{"params_p50", percentile(lat_params, 0.5)},
+        {"params_p99", percentile(lat_params, 0.99)},
+        {"render_p50", percentile(lat_render, 0.5)},
+        {"render_p99", percentile(lat_render, 0.99)}}},
+      {"packets",
+       {{"proxy_in", proxy.in},
+        {"proxy_dropped", proxy.dropped + proxy.outage_dropped},
+        {"proxy_duplicated", proxy.duplicated},
+        {"proxy_reordered", proxy.reordered},
+        {"lost", dec_summary.value("lost", 0)},
+        {"late", dec_summary.value("late", 0)},
+        {"duplicate", dec_summary.value("duplicate", 0)},
+        {"rejected", dec_summary.value("rejected", 0)}}},
+      {"key_frames_decoded", key_frames},
+      {"key_frames_state_equal", key_frames_agree},
+      {"recovery_ms", recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(recovered_us / 1000.0)},
+      {"seconds", seconds},
+      {"impairment",
+       {{"loss", o.loss}, {"burst_ms", o.burst_ms}, {"reorder", o.reorder}, {"duplicate", o.duplicate}, {"jitter_ms", o.jitter_ms},
+        {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"seed", o.seed}}},
+      {"authenticated", true},
+      {"source", o.source}};
+  std::printf("%s\n", out.dump(o.json ? -1 : 2).c_str());
+  if (o.keep_dir.empty()) fs::remove_all(dir, ec);
+  return 0;
+}
