@@ -51,7 +51,7 @@ nlohmann::json params_json(const SynthesisParams& p) {
 }
 
 struct Counters {
-  std::uint64_t datagrams = 0, rejected = 0, decoded = 0, rendered = 0, undecodable = 0, key_requests = 0;
+  std::uint64_t datagrams = 0, rejected = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, key_requests = 0;
   std::uint64_t payload_bytes = 0, wire_bytes = 0;
 };
 
@@ -115,6 +115,8 @@ int run_display_pipeline(const DecoderOptions& o) {
   std::vector<glm::vec3> positions;
 
   std::shared_ptr<transport::ControlClient> client;
+  std::function<void()> render_now;
+  const auto period = std::chrono::microseconds(static_cast<std::int64_t>(1e6 / d.fps));
   auto stop = [&](int code) {
     if (stopping) return;
     stopping = true;
@@ -183,12 +185,15 @@ int run_display_pipeline(const DecoderOptions& o) {
     auto frame = frame_decoder.decode(packet->payload);
     if (!frame) {
       ++n.undecodable;
-      // A predicted frame whose reference we lack: ask for a key frame, at most 5 times a second.
-      if (frame.error().code == ErrorCode::missing_reference && Clock::now() - last_key_request > std::chrono::milliseconds(200)) {
+      // A predicted frame whose reference we lack: ask for a key frame (again after two frame
+      // periods if none came), and show the held face for this frame meanwhile.
+      if (frame.error().code == ErrorCode::missing_reference && Clock::now() - last_key_request > period * 2) {
         last_key_request = Clock::now();
         ++n.key_requests;
         client->request_key_frame();
       }
+      ++n.concealed;
+      render_now();
       return;
     }
     auto rec = pipeline->update(frame->points);
@@ -210,37 +215,40 @@ int run_display_pipeline(const DecoderOptions& o) {
                           {"points", to_json(frame->points, "")["points"]}};
       params_out << j.dump() << "\n";
     }
+    render_now();
     if (d.frames > 0 && static_cast<long>(n.decoded) >= d.frames) stop(0);
   });
 
-  // Render ticks: the latest parameters each tick, so a lost packet holds the face still
-  // instead of freezing the output.
+  // Rendering: at once when new parameters arrive (latency), and on a tick when none came
+  // for 1.5 frame periods (concealment: the face holds still instead of the output freezing).
   asio::steady_timer tick(io);
-  const auto period = std::chrono::microseconds(static_cast<std::int64_t>(1e6 / d.fps));
-  tick.expires_after(period);
+  Clock::time_point last_render{};
+  render_now = [&] {
+    if (!renderer || !latest) return;
+    face.deform(latest->params, positions);
+    auto image = renderer->render(positions, latest->pose, {*mode, false, false});
+    if (!image) return;
+    last_render = Clock::now();
+    ++n.rendered;
+    if (video.isOpened()) video.write(*image);
+    if (!d.frames_dir.empty() && (n.rendered - 1) % static_cast<std::uint64_t>(d.save_every) == 0) {
+      char name[64];
+      std::snprintf(name, sizeof name, "/frame_%06llu.png", static_cast<unsigned long long>(n.rendered - 1));
+      cv::imwrite(d.frames_dir + name, *image);
+    }
+    if (params_out)
+      params_out << nlohmann::json{{"kind", "render"}, {"ts90k", latest_ts}, {"params_ready_us", latest_capture_ready_us},
+                                   {"rendered_us", now_us()}}
+                        .dump()
+                 << "\n";
+  };
   std::function<void()> on_tick = [&] {
-    // Deadlines on a fixed grid: the render time does not stretch the period.
-    tick.expires_at(tick.expiry() + period);
-    if (tick.expiry() < Clock::now()) tick.expires_after(std::chrono::microseconds(0));
+    tick.expires_after(period / 2);
     tick.async_wait([&](const boost::system::error_code& ec) {
       if (ec || stopping) return;
-      if (renderer && latest) {
-        face.deform(latest->params, positions);
-        auto image = renderer->render(positions, latest->pose, {*mode, false, false});
-        if (image) {
-          ++n.rendered;
-          if (video.isOpened()) video.write(*image);
-          if (!d.frames_dir.empty() && (n.rendered - 1) % static_cast<std::uint64_t>(d.save_every) == 0) {
-            char name[64];
-            std::snprintf(name, sizeof name, "/frame_%06llu.png", static_cast<unsigned long long>(n.rendered - 1));
-            cv::imwrite(d.frames_dir + name, *image);
-          }
-          if (params_out)
-            params_out << nlohmann::json{{"kind", "render"}, {"ts90k", latest_ts}, {"params_ready_us", latest_capture_ready_us},
-                                         {"rendered_us", now_us()}}
-                              .dump()
-                       << "\n";
-        }
+      if (latest && Clock::now() - last_render > period * 3 / 2) {
+        ++n.concealed;
+        render_now();
       }
       on_tick();
     });
@@ -289,6 +297,7 @@ int run_display_pipeline(const DecoderOptions& o) {
                             {"datagrams", n.datagrams},
                             {"decoded", n.decoded},
                             {"rendered", n.rendered},
+                            {"concealed", n.concealed},
                             {"rejected", n.rejected + (opener ? 0 : 0)},
                             {"undecodable", n.undecodable},
                             {"key_requests", n.key_requests},

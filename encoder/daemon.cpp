@@ -81,8 +81,19 @@ int run_capture_pipeline(const EncoderOptions& o) {
   so.noise = o.noise;
   auto source = open_source(o.source, so);
   if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
-  auto extractor = make_extractor(o.extractor, !o.no_tracking);
+  // --extractor truth: the synthetic camera's own points stand in for the analyzer.
+  const bool use_truth = o.extractor == "truth";
+  auto extractor = make_extractor(use_truth ? "pfpe" : o.extractor, !o.no_tracking);
   if (!extractor) return fail(extractor.error(), 7);
+  auto analyze = [&](const CapturedFrame& f) -> Result<FeaturePointSet> {
+    if (use_truth) {
+      if (!f.truth) return make_error(ErrorCode::invalid_argument, "--extractor truth: the source has no truth");
+      return f.truth->points;
+    }
+    auto a = (*extractor)->analyze(f.bgr);
+    if (!a) return a.error();
+    return a->points;
+  };
   std::ofstream truth_out;
   if (!o.truth_out.empty()) {
     truth_out.open(o.truth_out);
@@ -101,7 +112,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
       if (f.error().code == ErrorCode::end_of_stream) break;
       continue;
     }
-    if (auto a = (*extractor)->analyze(f->bgr)) neutral_sets.push_back(a->points);
+    if (auto a = analyze(*f)) neutral_sets.push_back(*a);
     held.push_back(std::move(*f));
   }
   if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
@@ -192,11 +203,11 @@ int run_capture_pipeline(const EncoderOptions& o) {
     // The RTP timestamp is the capture time on the 90 kHz clock (monotonic, so a harness on
     // the same machine can measure latency).
     const auto ts90k = static_cast<std::uint32_t>((capture_us * 9 / 100) & 0xffffffffu);
-    auto a = (*extractor)->analyze(f->bgr);
+    auto a = analyze(*f);
     nlohmann::json line = {{"ts90k", ts90k}, {"capture_us", capture_us}, {"index", f->index}};
     if (a) {
       ++analyzed;
-      const protocol::Frame frame{a->points, ts90k};
+      const protocol::Frame frame{*a, ts90k};
       auto e = encoder->encode(frame);
       if (!e) {
         std::fprintf(stderr, "mbasic-encoder: %s\n", e.error().message.c_str());
@@ -211,7 +222,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
           line["state_hash"] = encoder->state_hash();
         }
       }
-      line["points"] = to_json(a->points, "")["points"];
+      line["points"] = to_json(*a, "")["points"];
     } else {
       line["error"] = a.error().message;
     }

@@ -16,8 +16,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--fps", out.options.fps, "capture frame rate (v4l2, synthetic)")->check(CLI::Range(1.0, 240.0));
   app.add_option("--pixel-format", out.options.pixel_format, "v4l2 pixel format")->check(CLI::IsMember({"YUYV", "MJPG"}, CLI::ignore_case));
   app.add_option("--list-formats", out.options.list_formats, "print the formats of a V4L2 DEVICE and exit");
-  app.add_option("--extractor", out.options.extractor, "feature point extractor: pfpe (the paper's) or dlib")
-      ->check(CLI::IsMember({"pfpe", "dlib"}));
+  app.add_option("--extractor", out.options.extractor,
+                 "feature point extractor: pfpe (the paper's) or dlib; truth (capture pipeline, synthetic source only) "
+                 "sends the camera's true points, to measure everything after the analyzer")
+      ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
   app.add_flag("--no-tracking", out.options.no_tracking, "a full detection on every frame (no search around the last one)");
   app.add_flag("--analyze", out.options.analyze, "analyze the source's frames and exit (no network)");
   app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");
@@ -43,6 +45,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   auto parsed = mbasic::parse_command_line(app, "mbasic-encoder", args);
   if (!parsed) return parsed.error();
   out.options.frames_given = frames->count() > 0;
+  if (out.options.extractor == "truth" && (out.options.analyze || out.options.source.rfind("synthetic", 0) != 0))
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --extractor truth needs the capture pipeline and a synthetic source");
   if ((out.options.json || !out.options.draw_dir.empty() || out.options.smooth) && !out.options.analyze)
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --json, --draw and --smooth go with --analyze");
   out.exit_now = parsed->exit_now;

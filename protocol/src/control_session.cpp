@@ -158,7 +158,10 @@ void ControlSession::on_tick(SessionClock::time_point now) {
     (void)fail(ByeReason::timeout, ErrorCode::unavailable, "handshake did not finish in time");
     return;
   }
-  if (state_ == SessionState::established && now - last_received_ > timeouts_.idle) {
+  // Only the encoder watches for silence: a live decoder reports every report interval, but
+  // an encoder has nothing to say once the session runs (the media stream is its voice), so
+  // a decoder learns of a dead encoder from the connection closing, not from a timer.
+  if (role_ == Role::encoder && state_ == SessionState::established && now - last_received_ > timeouts_.idle) {
     (void)fail(ByeReason::timeout, ErrorCode::unavailable, "peer silent for too long");
     return;
   }

@@ -57,6 +57,7 @@ struct Options {
   double noise = 0;
   std::string keep_dir;  // keep the run's files here
   std::string video;     // the decoder's rendered frames as a video
+  std::string extractor = "pfpe";
 };
 
 // A port that was free a moment ago (bound and released); good enough on loopback.
@@ -207,6 +208,8 @@ int main(int argc, char** argv) {
   app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
   app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds into the run")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
+  app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, dlib, or truth (the camera's true points)")
+      ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
   app.add_option("--render", o.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
@@ -244,7 +247,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> enc = {encoder_bin, "--source", o.source, "--frames", std::to_string(o.frames), "--control",
                                   "127.0.0.1:" + std::to_string(control_port), "--key", key, "--wait-decoders", "1",
                                   "--truth-out", (dir / "truth.jsonl").string(), "--seed", std::to_string(o.seed),
-                                  "--stats-interval", "0"};
+                                  "--stats-interval", "0", "--extractor", o.extractor};
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
@@ -362,7 +365,8 @@ int main(int argc, char** argv) {
        {{"loss", o.loss}, {"burst_ms", o.burst_ms}, {"reorder", o.reorder}, {"duplicate", o.duplicate}, {"jitter_ms", o.jitter_ms},
         {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"seed", o.seed}}},
       {"authenticated", true},
-      {"source", o.source}};
+      {"source", o.source},
+      {"extractor", o.extractor}};
   std::printf("%s\n", out.dump(o.json ? -1 : 2).c_str());
   if (o.keep_dir.empty()) fs::remove_all(dir, ec);
   return 0;

@@ -228,6 +228,13 @@ TEST(ControlSession, TimeoutsOnTheSimulatedClock) {
   EXPECT_EQ(p.enc.state(), SessionState::established);
   p.enc.on_tick(p.now + std::chrono::seconds(11));
   EXPECT_EQ(p.enc.state(), SessionState::closed);
+  // The decoder does not time out a quiet encoder: the encoder sends nothing once the
+  // session runs.
+  Pair q(std::nullopt, std::nullopt);
+  q.pump();
+  ASSERT_EQ(q.dec.state(), SessionState::established);
+  q.dec.on_tick(q.now + std::chrono::seconds(60));
+  EXPECT_EQ(q.dec.state(), SessionState::established);
 }
 
 }  // namespace
