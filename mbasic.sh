@@ -95,29 +95,22 @@ run_fuzzers() {
 run_demo() {
   configure_and_build build
   mkdir -p out/demo
-  log "demo: the end-to-end demo (the two daemons over loopback, side-by-side video) is not built yet;"
-  log "demo: running what exists: the codec, the synthesizer, the synthetic camera and the analyzer"
-  build/bin/mbasic-encoder --version
-  build/bin/mbasic-decoder --version
-  build/bin/mbasic-bench protocol --json > out/demo/protocol.json
-  log "demo: wrote out/demo/protocol.json"
-  # A one-line summary without extra tools: the default row's figures.
-  sed -n '/"default"/,/}/p' out/demo/protocol.json | grep -E '"(payload_kbps|wire_kbps|max_err_px)"' \
-    | tr -d ' ,' | sed 's/^/[mbasic] demo: 0.25 px, 1 s key interval: /' >&2
-  grep -E '"codec_us_per_frame"' out/demo/protocol.json | tr -d ' ,' | sed 's/^/[mbasic] demo: /' >&2
+  # The main job: the encoder and the decoder as two processes on 127.0.0.1, an
+  # authenticated session, the synthetic camera (cluttered scene, sensor noise) analysed by
+  # the paper's extractor, and the side-by-side video of what the decoder made of it.
+  log "demo: mbasic-loopback: encoder + decoder on 127.0.0.1, 300 frames of the synthetic camera"
+  build/bin/mbasic-loopback --frames 300 --cluttered --noise 3 --demo out/demo --json > out/demo/loopback.json
+  sed -e 's/,"/\n"/g' out/demo/loopback.json | grep -E '^"(payload_kbps|wire_kbps|fp_err_px_mean|rot_err_deg_median|param_rmse|params_p50|params_p99|render_p99)"' \
+    | tr -d '{}' | sed 's/^/[mbasic] demo: /' >&2
+  log "demo: wrote out/demo/demo.avi (camera + points | wireframe + muscles | Gouraud | textured), stills, summary.json"
   # The synthesizer alone: the paper's expressions, rendered headless.
   for e in neutral smile laugh fear sad anger disgust surprise; do
     build/bin/mbasic-decoder --render-expression "$e" --pose yaw=15,pitch=-3 --out "out/demo/$e.png"
   done
-  build/bin/mbasic-decoder --render-expression smile --mode wireframe --muscles --points --out out/demo/smile_wireframe.png
-  build/bin/mbasic-decoder --render-expression smile --mode flat --out out/demo/smile_flat.png
-  build/bin/mbasic-decoder --render-expression laugh --pose yaw=25 --video out/demo/laugh.avi --frames 60
-  # The encoder's synthetic camera: frames as a person would be seen, with their truth.
-  build/bin/mbasic-encoder --source synthetic:talk --cluttered --noise 3 --frames 8 --dump out/demo/camera
-  # The analyzer on that camera: one JSON line of 22 points a frame, and the frames drawn.
+  # The analyzer on its own: one JSON line of 22 points a frame, and the frames drawn.
   build/bin/mbasic-encoder --source synthetic:talk --cluttered --noise 3 --frames 30 --analyze --json \
     --draw out/demo/analyzed > out/demo/analyzed.jsonl
-  log "demo: wrote out/demo/analyzed.jsonl and out/demo/analyzed/ (points found by the analyzer)"
+  log "demo: wrote the expressions (out/demo/*.png) and the analyzer's drawn frames (out/demo/analyzed/)"
 }
 
 cmd=${1:-}

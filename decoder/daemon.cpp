@@ -51,7 +51,7 @@ nlohmann::json params_json(const SynthesisParams& p) {
 }
 
 struct Counters {
-  std::uint64_t datagrams = 0, rejected = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, key_requests = 0;
+  std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, key_requests = 0;
   std::uint64_t payload_bytes = 0, wire_bytes = 0;
 };
 
@@ -175,7 +175,10 @@ int run_display_pipeline(const DecoderOptions& o) {
     if (!opener) return;  // before the session: nothing can be checked
     auto packet = opener->open(datagram);
     if (!packet) {
-      ++n.rejected;
+      // A replay of a packet already accepted is the network duplicating it (or someone
+      // replaying it): refused either way, counted apart from forged or malformed ones.
+      if (packet.error().code == ErrorCode::replayed) ++n.replayed;
+      else ++n.rejected;
       return;
     }
     using V = protocol::SequenceTracker::Verdict;
@@ -298,12 +301,12 @@ int run_display_pipeline(const DecoderOptions& o) {
                             {"decoded", n.decoded},
                             {"rendered", n.rendered},
                             {"concealed", n.concealed},
-                            {"rejected", n.rejected + (opener ? 0 : 0)},
+                            {"rejected", n.rejected},
                             {"undecodable", n.undecodable},
                             {"key_requests", n.key_requests},
                             {"lost", std::max<std::int64_t>(0, seq.lost())},
                             {"late", seq.late()},
-                            {"duplicate", seq.duplicates()},
+                            {"duplicate", seq.duplicates() + n.replayed},
                             {"auth_failures", opener ? opener->auth_failures() : 0},
                             {"replays", opener ? opener->replays() : 0},
                             {"payload_bytes", n.payload_bytes},

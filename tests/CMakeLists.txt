@@ -243,6 +243,16 @@ endif()
 
 # mbasic-loopback: the two daemons as processes on 127.0.0.1 through an impairment proxy.
 find_package(Boost 1.74 REQUIRED)
-add_executable(mbasic-loopback loopback/loopback.cpp)
-target_link_libraries(mbasic-loopback PRIVATE mbasic::common Boost::headers Threads::Threads mbasic_warnings)
+add_executable(mbasic-loopback loopback/loopback.cpp loopback/demo.cpp)
+target_link_libraries(mbasic-loopback PRIVATE mbasic::common mbasic::encoder mbasic::decoder Boost::headers Threads::Threads
+                      opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio mbasic_warnings)
 add_dependencies(mbasic-loopback mbasic-encoder mbasic-decoder)
+mbasic_add_test(daemons_integration_test integration
+  integration/daemons_test.cpp)
+target_link_libraries(daemons_integration_test PRIVATE Boost::headers Threads::Threads)
+target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+add_dependencies(daemons_integration_test mbasic-loopback mbasic-encoder mbasic-decoder)
+set_tests_properties(daemons_integration_test PROPERTIES LABELS "integration;gl" RUN_SERIAL TRUE)
+if(MBASIC_SANITIZE)
+  set_tests_properties(daemons_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

@@ -30,6 +30,7 @@
 
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/version.hpp"
+#include "demo.hpp"
 
 extern char** environ;
 
@@ -58,6 +59,7 @@ struct Options {
   std::string keep_dir;  // keep the run's files here
   std::string video;     // the decoder's rendered frames as a video
   std::string extractor = "pfpe";
+  std::string demo_dir;  // --demo DIR: the side-by-side video and stills of the run
 };
 
 // A port that was free a moment ago (bound and released); good enough on loopback.
@@ -214,6 +216,7 @@ int main(int argc, char** argv) {
   app.add_option("--render", o.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
+  app.add_option("--demo", o.demo_dir, "write DIR/demo.avi (camera + points | wireframe + muscles | Gouraud | textured) and stills");
   app.add_option("--video", o.video, "the decoder's rendered frames as a video file");
   try {
     app.parse(argc, argv);
@@ -367,6 +370,26 @@ int main(int argc, char** argv) {
       {"authenticated", true},
       {"source", o.source},
       {"extractor", o.extractor}};
+  if (!o.demo_dir.empty()) {
+    mbasic::loopback::DemoInput di;
+    di.out_dir = o.demo_dir;
+    const auto colon = o.source.find(':');
+    di.camera.script = colon == std::string::npos ? "talk" : o.source.substr(colon + 1);
+    di.camera.seed = o.seed;
+    di.camera.cluttered_background = o.cluttered;
+    di.camera.noise_sigma = o.noise;
+    di.truth = truth;
+    di.decoded = decoded;
+    auto demo = o.source.rfind("synthetic", 0) == 0 ? mbasic::loopback::compose_demo(di)
+                                                    : mbasic::Result<nlohmann::json>(mbasic::make_error(
+                                                          mbasic::ErrorCode::unsupported, "--demo needs a synthetic source"));
+    if (!demo) {
+      std::fprintf(stderr, "mbasic-loopback: demo: %s\n", demo.error().message.c_str());
+      return 6;
+    }
+    out["demo"] = *demo;
+    std::ofstream(o.demo_dir + "/summary.json") << out.dump(2) << "\n";
+  }
   std::printf("%s\n", out.dump(o.json ? -1 : 2).c_str());
   if (o.keep_dir.empty()) fs::remove_all(dir, ec);
   return 0;

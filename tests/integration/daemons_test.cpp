@@ -1,0 +1,166 @@
+// The two daemons as processes: mbasic-loopback's runs (clean, lossy, an outage, duplicates
+// and reordering), and each daemon's clear refusals (wrong key, port in use, no key for a
+// non-loopback address, a missing key file). Figures against targets live in
+// docs/benchmarks.md; these tests assert what must hold on any machine.
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <array>
+#include <chrono>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+extern char** environ;
+
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Outcome {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+// Runs a binary of build/bin with arguments; stdout and stderr captured.
+Outcome run(const std::string& bin, const std::vector<std::string>& args) {
+  const fs::path dir = fs::temp_directory_path() / ("mbasic-daemons-test-" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  static int counter = 0;
+  const std::string out = (dir / ("out" + std::to_string(counter))).string(), err = (dir / ("err" + std::to_string(counter++))).string();
+  posix_spawn_file_actions_t fa;
+  posix_spawn_file_actions_init(&fa);
+  posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  std::vector<std::string> all = {std::string(MBASIC_BIN_DIR) + "/" + bin};
+  all.insert(all.end(), args.begin(), args.end());
+  std::vector<char*> argv;
+  for (auto& a : all) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid;
+  Outcome r;
+  if (posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ) == 0) {
+    int st = 0;
+    waitpid(pid, &st, 0);
+    r.exit_code = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+  }
+  posix_spawn_file_actions_destroy(&fa);
+  std::ifstream o(out), e(err);
+  r.out.assign(std::istreambuf_iterator<char>(o), {});
+  r.err.assign(std::istreambuf_iterator<char>(e), {});
+  return r;
+}
+
+nlohmann::json loopback(std::vector<std::string> args) {
+  args.push_back("--json");
+  const Outcome r = run("mbasic-loopback", args);
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  auto j = nlohmann::json::parse(r.out, nullptr, false);
+  EXPECT_FALSE(j.is_discarded()) << r.out;
+  return j;
+}
+
+TEST(Daemons, CleanLinkCarriesEveryFrameExactly) {
+  const auto j = loopback({"--frames", "90", "--extractor", "truth"});
+  ASSERT_TRUE(j.is_object());
+  EXPECT_EQ(j["frames"]["captured"], 90);
+  EXPECT_EQ(j["frames"]["sent"], 90);
+  EXPECT_EQ(j["frames"]["decoded"], 90);
+  EXPECT_GE(j["frames"]["rendered"].get<int>(), 85);
+  EXPECT_EQ(j["packets"]["lost"], 0);
+  EXPECT_EQ(j["packets"]["rejected"], 0);
+  EXPECT_GT(j["key_frames_decoded"].get<int>(), 0);
+  EXPECT_EQ(j["key_frames_state_equal"], j["key_frames_decoded"]);
+  // With the true points, the synthesizer's pose and parameters follow the camera.
+  EXPECT_LT(j["fp_err_px_mean"].get<double>(), 0.5);
+  EXPECT_LT(j["rot_err_deg_median"].get<double>(), 1.5);
+  EXPECT_LT(j["param_rmse"].get<double>(), 0.1);
+  EXPECT_LT(j["payload_kbps"].get<double>(), 10.0);
+}
+
+TEST(Daemons, BurstLossConcealsAndResyncsAtKeyFrames) {
+  const auto j = loopback({"--frames", "150", "--extractor", "truth", "--loss", "0.2", "--burst-ms", "30", "--seed", "7"});
+  ASSERT_TRUE(j.is_object());
+  EXPECT_GT(j["packets"]["lost"].get<int>(), 10);
+  EXPECT_GT(j["key_frames_decoded"].get<int>(), 1);
+  EXPECT_EQ(j["key_frames_state_equal"], j["key_frames_decoded"]);
+  // A frame at (nearly) every tick: the held face while frames are missing.
+  EXPECT_GE(j["frames"]["rendered"].get<int>(), 135);
+}
+
+TEST(Daemons, OutageRecoversWithinAKeyInterval) {
+  const auto j = loopback({"--frames", "150", "--extractor", "truth", "--outage-at", "2", "--outage-ms", "1000"});
+  ASSERT_TRUE(j.is_object());
+  ASSERT_FALSE(j["recovery_ms"].is_null());
+  EXPECT_LE(j["recovery_ms"].get<double>(), 1000.0);
+  EXPECT_GT(j["packets"]["proxy_dropped"].get<int>(), 20);
+}
+
+TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {
+  const auto j = loopback({"--frames", "120", "--extractor", "truth", "--duplicate", "0.2", "--reorder", "0.1", "--jitter-ms", "5"});
+  ASSERT_TRUE(j.is_object());
+  EXPECT_GT(j["packets"]["duplicate"].get<int>(), 5);
+  EXPECT_LE(j["frames"]["decoded"].get<int>(), 120);
+  EXPECT_EQ(j["key_frames_state_equal"], j["key_frames_decoded"]);
+}
+
+std::string write_key(const std::string& name, char digit) {
+  const fs::path p = fs::temp_directory_path() / (name + std::to_string(::getpid()) + ".key");
+  std::ofstream(p) << std::string(64, digit) << "\n";
+  return p.string();
+}
+
+std::uint16_t free_tcp_port() {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor a(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  return a.local_endpoint().port();
+}
+
+TEST(Daemons, WrongKeyIsRefusedWithExit10) {
+  const std::string ka = write_key("a", '1'), kb = write_key("b", '2');
+  const std::string port = std::to_string(free_tcp_port());
+  Outcome enc;
+  std::thread t([&] {
+    enc = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port, "--key", ka,
+                                 "--wait-decoders", "1", "--stats-interval", "0"});
+  });
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  const Outcome dec = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--key", kb, "--render", "none"});
+  EXPECT_EQ(dec.exit_code, 10) << dec.err;
+  EXPECT_NE(dec.err.find("auth"), std::string::npos) << dec.err;
+  // The encoder goes on waiting for a decoder with the right key: stop it with one.
+  const Outcome ok = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--key", ka, "--render", "none"});
+  t.join();
+  EXPECT_EQ(ok.exit_code, 0) << ok.err;
+  EXPECT_EQ(enc.exit_code, 0) << enc.err;
+}
+
+TEST(Daemons, PortInUseIsExit9) {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor busy(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  const std::string port = std::to_string(busy.local_endpoint().port());
+  const Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "127.0.0.1:" + port});
+  EXPECT_EQ(r.exit_code, 9) << r.err;
+}
+
+TEST(Daemons, KeylessNonLoopbackIsRefusedAndMissingKeyFileIsExit10) {
+  Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "0.0.0.0:0"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  r = run("mbasic-decoder", {"--connect", "192.0.2.1:5005", "--render", "none"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  r = run("mbasic-decoder", {"--connect", "127.0.0.1:5005", "--key", "/nonexistent.key"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  r = run("mbasic-decoder", {"--connect", "not-an-address"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+}
+
+}  // namespace

@@ -1,0 +1,132 @@
+// The demo video of mbasic-loopback --demo: like the paper's Fig. 7, side by side, the camera
+// frame with the 22 points the analyzer found, the wireframe head with its muscles, the
+// Gouraud head and the head textured with the speaker's first frame, all driven by what the
+// decoder decoded. The camera frames are rendered again from the same seeded script (the
+// synthetic camera is deterministic), so the encoder did not have to store them.
+#include "demo.hpp"
+
+#include <filesystem>
+#include <map>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/decoder/gl_context.hpp"
+#include "mbasic/decoder/pose.hpp"
+#include "mbasic/decoder/renderer.hpp"
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/synthetic_camera.hpp"
+
+namespace mbasic::loopback {
+namespace {
+
+HeadPose pose_of(const nlohmann::json& j) {
+  return HeadPose::from_euler_deg(j.at("yaw").get<double>(), j.at("pitch").get<double>(), j.at("roll").get<double>(),
+                                  Vec3(j.at("x").get<double>(), j.at("y").get<double>(), j.at("z").get<double>()));
+}
+
+SynthesisParams params_of(const nlohmann::json& j) {
+  SynthesisParams p;
+  for (const auto& row : param_table()) p[row.id] = j.at(std::string(row.name)).get<double>();
+  return p;
+}
+
+void label(cv::Mat& img, const std::string& text) {
+  cv::putText(img, text, {12, 28}, cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(0, 0, 0), 3, cv::LINE_AA);
+  cv::putText(img, text, {12, 28}, cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
+}
+
+}  // namespace
+
+Result<nlohmann::json> compose_demo(const DemoInput& in) {
+  std::error_code ec;
+  std::filesystem::create_directories(in.out_dir, ec);
+  if (ec) return make_error(ErrorCode::io_error, "cannot create " + in.out_dir);
+  // What the encoder saw and sent, by RTP timestamp; what the decoder made of it, in order.
+  std::map<std::uint32_t, const nlohmann::json*> sent;
+  for (const auto& t : in.truth)
+    if (t.contains("ts90k") && t.contains("index")) sent[t.at("ts90k").get<std::uint32_t>()] = &t;
+  std::vector<const nlohmann::json*> decoded;
+  for (const auto& d : in.decoded)
+    if (d.value("kind", "") == "params") decoded.push_back(&d);
+  if (decoded.empty()) return make_error(ErrorCode::not_found, "demo: the decoder decoded nothing");
+
+  encoder::SyntheticCameraOptions so = in.camera;
+  auto cam = encoder::SyntheticCamera::create(so);
+  if (!cam) return cam.error();
+  auto gl = decoder::create_headless_context();
+  if (!gl) return gl.error();
+  auto head = load_default_head_model();
+  if (!head) return head.error();
+  const FaceModel face(*head);
+  const PinholeCamera camera = (*cam)->camera();
+  auto renderer = decoder::HeadRenderer::create(*head, camera);
+  if (!renderer) return renderer.error();
+
+  cv::VideoWriter video(in.out_dir + "/demo.avi", cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), so.fps,
+                        cv::Size(2 * so.width, 2 * so.height));
+  if (!video.isOpened()) return make_error(ErrorCode::io_error, "cannot write " + in.out_dir + "/demo.avi");
+
+  std::uint64_t camera_index = 0;
+  encoder::SyntheticFrame frame;
+  bool textured = false;
+  std::vector<glm::vec3> positions;
+  int written = 0, stills = 0;
+  for (const auto* d : decoded) {
+    auto it = sent.find(d->at("ts90k").get<std::uint32_t>());
+    if (it == sent.end()) continue;
+    const auto want = it->second->at("index").get<std::uint64_t>();
+    // The camera frame of this index: the camera runs forward to it.
+    while (camera_index <= want) {
+      auto f = (*cam)->next();
+      if (!f) return f.error();
+      frame = std::move(*f);
+      ++camera_index;
+    }
+    FeaturePointSet analyzed;
+    if (it->second->contains("points")) {
+      auto p = feature_points_from_json({{"ok", true}, {"points", it->second->at("points")}});
+      if (p) analyzed = *p;
+    }
+    // The texture: the first frame, posed from its own analyzed points.
+    if (!textured && analyzed.core_complete()) {
+      auto pose = decoder::solve_pose_refined(camera, analyzed, face.neutral_feature_points());
+      if (pose && (*renderer)->set_texture(frame.bgr.clone(), camera, pose->pose)) textured = true;
+    }
+    const HeadPose pose = pose_of(d->at("pose"));
+    face.deform(params_of(d->at("params")), positions);
+    auto wire = (*renderer)->render(positions, pose, {decoder::RenderMode::wireframe, true, false});
+    auto gouraud = (*renderer)->render(positions, pose, {decoder::RenderMode::gouraud, false, false});
+    if (!wire || !gouraud) return make_error(ErrorCode::unavailable, "demo: rendering failed");
+    cv::Mat wire_img = wire->clone(), gouraud_img = gouraud->clone(), tex_img;
+    if (textured) {
+      auto t = (*renderer)->render(positions, pose, {decoder::RenderMode::textured, false, false});
+      if (!t) return t.error();
+      tex_img = t->clone();
+    } else {
+      tex_img = cv::Mat(gouraud_img.size(), gouraud_img.type(), cv::Scalar(40, 40, 40));
+    }
+    cv::Mat camera_img = encoder::draw_points(frame.bgr, analyzed);
+    label(camera_img, "camera + 22 points (encoder)");
+    label(wire_img, "wireframe + muscles (decoder)");
+    label(gouraud_img, "Gouraud (decoder)");
+    label(tex_img, textured ? "textured (decoder)" : "textured: waiting for a face");
+    cv::Mat top, bottom, grid;
+    cv::hconcat(camera_img, wire_img, top);
+    cv::hconcat(gouraud_img, tex_img, bottom);
+    cv::vconcat(top, bottom, grid);
+    video.write(grid);
+    if (written % 45 == 0 && stills < 6) {
+      char name[64];
+      std::snprintf(name, sizeof name, "/still_%03d.png", written);
+      cv::imwrite(in.out_dir + name, grid);
+      ++stills;
+    }
+    ++written;
+  }
+  return nlohmann::json{{"video", in.out_dir + "/demo.avi"}, {"frames", written}, {"stills", stills}, {"textured", textured}};
+}
+
+}  // namespace mbasic::loopback

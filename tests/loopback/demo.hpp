@@ -1,0 +1,24 @@
+#pragma once
+// mbasic-loopback --demo: the side-by-side video of a finished loopback run (demo.cpp).
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "mbasic/common/result.hpp"
+#include "mbasic/encoder/synthetic_camera.hpp"
+
+namespace mbasic::loopback {
+
+struct DemoInput {
+  std::string out_dir;
+  encoder::SyntheticCameraOptions camera;  // the encoder's camera, to render its frames again
+  std::vector<nlohmann::json> truth;       // the encoder's --truth-out lines
+  std::vector<nlohmann::json> decoded;     // the decoder's --params-out lines
+};
+
+// Writes OUT/demo.avi (2x2: camera + points, wireframe + muscles, Gouraud, textured) and a
+// few OUT/still_NNN.png; returns what it wrote.
+Result<nlohmann::json> compose_demo(const DemoInput& input);
+
+}  // namespace mbasic::loopback
