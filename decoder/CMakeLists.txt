@@ -20,5 +20,5 @@ target_link_libraries(mbasic_decoder PUBLIC mbasic::common mbasic::protocol
 target_link_libraries(mbasic_decoder PUBLIC opencv_core PRIVATE opencv_imgproc opencv_imgcodecs)
 target_include_directories(mbasic_decoder SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
-add_executable(mbasic-decoder main.cpp daemon.cpp)
+add_executable(mbasic-decoder main.cpp daemon.cpp playout.cpp replay.cpp)
 target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder mbasic::transport opencv_imgcodecs opencv_videoio mbasic_warnings)

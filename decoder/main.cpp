@@ -220,7 +220,8 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (parsed->options.still) return render_still(parsed->options);
+  if (!parsed->options.daemon.replay.empty()) return mbasic::decoder::run_replay(parsed->options);
   if (!parsed->options.daemon.connect.empty()) return mbasic::decoder::run_display_pipeline(parsed->options);
-  std::fprintf(stderr, "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder) or --render-expression NAME\n");
+  std::fprintf(stderr, "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder), --replay CAPTURE or --render-expression NAME\n");
   return 2;
 }

@@ -19,6 +19,7 @@
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
 #include "mbasic/transport/media_socket.hpp"
+#include "mbasic/transport/capture.hpp"
 
 namespace mbasic::encoder {
 namespace {
@@ -175,6 +176,19 @@ int run_capture_pipeline(const EncoderOptions& o) {
                                                   : std::nullopt,
                                 ssrc, static_cast<std::uint16_t>(protocol::random_u32()));
 
+  std::unique_ptr<transport::PcapngWriter> recorder;
+  if (!o.record.empty()) {
+    transport::SessionDescription sd;
+    sd.ssrc = ssrc;
+    sd.payload_type = cfg.params.payload_type;
+    sd.secure = cfg.params.secure;
+    sd.encoder_nonce = cfg.nonce;
+    sd.camera = calibration;
+    auto w = transport::PcapngWriter::create(o.record, transport::describe_session(sd));
+    if (!w) return fail(w.error(), 6);
+    recorder = std::move(*w);
+  }
+
   bool stopping = false;
   asio::signal_set signals(io, SIGINT, SIGTERM);
   signals.async_wait([&](const boost::system::error_code& ec, int) {
@@ -214,6 +228,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
       } else if (sender->destination_count() > 0) {
         auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
         if (datagram && sender->send(*datagram)) {
+          if (recorder) {
+            const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
+            for (const auto& to : sender->destinations()) (void)recorder->write_udp(wall.count(), sender->local_endpoint(), to, *datagram);
+          }
           ++sent;
           payload_bytes += e->bytes.size();
           wire_bytes += datagram->size();

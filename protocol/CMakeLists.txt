@@ -22,14 +22,16 @@ endif()
 # A separate target, so that the codec itself stays free of sockets.
 find_package(Boost 1.74 REQUIRED)
 find_package(Threads REQUIRED)
+find_library(PCAP_LIBRARY pcap REQUIRED)
 add_library(mbasic_transport
   transport/src/address.cpp
+  transport/src/capture.cpp
   transport/src/control_channel.cpp
   transport/src/media_socket.cpp)
 add_library(mbasic::transport ALIAS mbasic_transport)
 target_include_directories(mbasic_transport PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/include)
 target_link_libraries(mbasic_transport PUBLIC mbasic::protocol Boost::headers Threads::Threads
-                      PRIVATE mbasic_warnings)
+                      PRIVATE ${PCAP_LIBRARY} mbasic_warnings)
 target_compile_definitions(mbasic_transport PUBLIC BOOST_ASIO_NO_DEPRECATED)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(transport/src/control_channel.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)

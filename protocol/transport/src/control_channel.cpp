@@ -284,6 +284,11 @@ void ControlClient::close() {
   connection_->kick();
 }
 
+std::optional<protocol::SessionNonce> ControlClient::encoder_nonce() const {
+  if (!connection_ || connection_->session().state() != protocol::SessionState::established) return std::nullopt;
+  return connection_->session().encoder_nonce();
+}
+
 protocol::SessionState ControlClient::state() const {
   return connection_ ? connection_->session().state() : protocol::SessionState::handshaking;
 }

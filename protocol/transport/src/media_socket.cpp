@@ -41,6 +41,19 @@ void MediaSender::remove_destination(const Endpoint& to) {
   destinations_.erase(std::remove(destinations_.begin(), destinations_.end(), e), destinations_.end());
 }
 
+std::vector<Endpoint> MediaSender::destinations() const {
+  std::vector<Endpoint> out;
+  for (const auto& d : destinations_) out.push_back({d.address(), d.port()});
+  return out;
+}
+
+Endpoint MediaSender::local_endpoint() const {
+  boost::system::error_code ec;
+  const auto e = socket_.local_endpoint(ec);
+  if (ec) return {};
+  return {e.address(), e.port()};
+}
+
 Result<void> MediaSender::send(std::span<const std::uint8_t> datagram) {
   bool any_error = false;
   std::string last;

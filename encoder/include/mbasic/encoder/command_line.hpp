@@ -38,6 +38,7 @@ struct EncoderOptions {
   int calibration_frames = 5;              // frames whose median points are the speaker's neutral
   std::string truth_out;                   // JSON lines per captured frame (capture time, analysis, ground truth)
   double stats_interval_s = 5;
+  std::string record;                      // --record FILE.pcapng: every sent datagram
   std::string log_level = "info";
   // --dump DIR: write N frames of the source with their ground truth and exit (no network).
   std::string dump_dir;

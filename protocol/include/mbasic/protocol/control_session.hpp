@@ -74,6 +74,8 @@ class ControlSession {
   const std::optional<ReceiverReport>& last_report() const noexcept { return peer_report_; }
   std::uint64_t reports_received() const noexcept { return reports_received_; }
   const SessionNonce& own_nonce() const noexcept { return nonce_; }
+  // The encoder's nonce (own or the peer's): with the key and the SSRC, the media key's input.
+  const SessionNonce& encoder_nonce() const noexcept { return encoder_nonce_; }
   // Encoder: the decoder's unicast media port, from its Hello (0: none, multicast).
   std::uint16_t peer_media_port() const noexcept { return peer_media_port_; }
 

@@ -75,6 +75,8 @@ class ControlClient {
   void set_report(const protocol::ReceiverReport& report);
   void close();
   protocol::SessionState state() const;
+  // The encoder's session nonce, once established (public: it crossed the wire in Hello).
+  std::optional<protocol::SessionNonce> encoder_nonce() const;
 
  private:
   ControlClient() = default;

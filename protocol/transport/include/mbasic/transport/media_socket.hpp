@@ -33,6 +33,9 @@ class MediaSender {
   void add_destination(const Endpoint& to);
   void remove_destination(const Endpoint& to);
   std::size_t destination_count() const noexcept { return destinations_.size(); }
+  std::vector<Endpoint> destinations() const;
+  // The address the datagrams leave from (its port is the kernel's choice after a send).
+  Endpoint local_endpoint() const;
   // Sends one datagram to every destination; counts what the kernel refused.
   Result<void> send(std::span<const std::uint8_t> datagram);
   std::uint64_t send_errors() const noexcept { return send_errors_; }

@@ -1,0 +1,174 @@
+#include "playout.hpp"
+
+#include <cstdio>
+#include <filesystem>
+
+#include <opencv2/imgcodecs.hpp>
+
+namespace mbasic::decoder {
+namespace {
+
+nlohmann::json pose_json(const HeadPose& pose) {
+  double yaw, pitch, roll;
+  pose.to_euler_deg(yaw, pitch, roll);
+  const auto& t = pose.head_to_camera.translation;
+  return {{"yaw", yaw}, {"pitch", pitch}, {"roll", roll}, {"x", t.x}, {"y", t.y}, {"z", t.z}};
+}
+
+nlohmann::json params_json(const SynthesisParams& p) {
+  nlohmann::json j;
+  for (const auto& row : param_table()) j[std::string(row.name)] = p[row.id];
+  return j;
+}
+
+}  // namespace
+
+std::int64_t steady_now_us() {
+  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& exit_code) {
+  const DaemonOptions& d = o.daemon;
+  auto head = o.head_mesh.empty() ? load_default_head_model() : load_head_model(o.head_mesh, o.head_annotation);
+  if (!head) return exit_code = 4, head.error();
+  auto p = std::unique_ptr<Playout>(new Playout(o, std::move(*head)));
+  auto mode = render_mode_from_name(d.mode);
+  if (!mode) return exit_code = 2, mode.error();
+  p->mode_ = *mode;
+  if (d.render == "offscreen") {
+    auto g = create_headless_context();
+    if (!g) return exit_code = 5, g.error();
+    p->gl_ = std::move(*g);
+  }
+  if (!d.params_out.empty()) {
+    p->params_out_.open(d.params_out);
+    if (!p->params_out_) return exit_code = 6, make_error(ErrorCode::io_error, "cannot write " + d.params_out);
+  }
+  if (!d.frames_dir.empty()) {
+    std::error_code ec;
+    std::filesystem::create_directories(d.frames_dir, ec);
+    if (ec) return exit_code = 6, make_error(ErrorCode::io_error, "cannot create " + d.frames_dir);
+  }
+  return p;
+}
+
+Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_type, const protocol::Calibration& c,
+                                    std::optional<protocol::Key> media_key, int& exit_code) {
+  auto cam = PinholeCamera::create(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
+  if (!cam) return exit_code = 11, make_error(cam.error().code, "the encoder's calibration is unusable: " + cam.error().message);
+  camera_ = *cam;
+  opener_.emplace(media_key, ssrc, payload_type);
+  ssrc_ = ssrc;
+  frame_decoder_ = protocol::FrameDecoder{};
+  pipeline_.emplace(face_, *camera_);
+  latest_.reset();
+  if (gl_) {
+    auto r = HeadRenderer::create(head_, *camera_);
+    if (!r) return exit_code = 5, r.error();
+    renderer_ = std::move(*r);
+    const DaemonOptions& d = o_.daemon;
+    if (!d.video.empty() && !video_.isOpened()) {
+      const bool avi = d.video.size() > 4 && d.video.substr(d.video.size() - 4) == ".avi";
+      video_.open(d.video, avi ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G') : cv::VideoWriter::fourcc('m', 'p', '4', 'v'), d.fps,
+                  cv::Size(c.width, c.height));
+      if (!video_.isOpened()) return exit_code = 6, make_error(ErrorCode::io_error, "cannot open the video file " + d.video);
+    }
+  }
+  return {};
+}
+
+Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, std::int64_t recv_us) {
+  ++n_.datagrams;
+  if (!opener_) return Outcome::dropped;  // before the session: nothing can be checked
+  auto packet = opener_->open(datagram);
+  if (!packet) {
+    // A replay of a packet already accepted is the network duplicating it (or someone
+    // replaying it): refused either way, counted apart from forged or malformed ones.
+    if (packet.error().code == ErrorCode::replayed) ++n_.replayed;
+    else ++n_.rejected;
+    return packet.error().code == ErrorCode::replayed ? Outcome::dropped : Outcome::rejected;
+  }
+  using V = protocol::SequenceTracker::Verdict;
+  if (packet->verdict == V::duplicate || packet->verdict == V::too_old) return Outcome::dropped;
+  n_.wire_bytes += datagram.size();
+  n_.payload_bytes += packet->payload.size();
+  auto frame = frame_decoder_.decode(packet->payload);
+  if (!frame) {
+    ++n_.undecodable;
+    ++n_.concealed;
+    render_now();  // the held face for this frame
+    return frame.error().code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected;
+  }
+  auto rec = pipeline_->update(frame->points);
+  if (!rec) return Outcome::concealed;  // too few points this frame: the last reconstruction stays
+  ++n_.decoded;
+  latest_ = *rec;
+  latest_ts_ = frame->timestamp;
+  latest_ready_us_ = steady_now_us();
+  if (params_out_) {
+    const nlohmann::json j = {{"kind", "params"},
+                              {"ts90k", frame->timestamp},
+                              {"recv_us", recv_us},
+                              {"ready_us", latest_ready_us_},
+                              {"state_hash", frame_decoder_.state_hash()},
+                              {"key", packet->header.marker},
+                              {"pose", pose_json(rec->pose)},
+                              {"params", params_json(rec->params)},
+                              {"points", to_json(frame->points, "")["points"]}};
+    params_out_ << j.dump() << "\n";
+  }
+  render_now();
+  return Outcome::decoded;
+}
+
+void Playout::render_held() {
+  if (!latest_ || !renderer_) return;
+  ++n_.concealed;
+  render_now();
+}
+
+void Playout::render_now() {
+  if (!renderer_ || !latest_) return;
+  face_.deform(latest_->params, positions_);
+  auto image = renderer_->render(positions_, latest_->pose, {mode_, false, false});
+  if (!image) return;
+  last_render_ = std::chrono::steady_clock::now();
+  ++n_.rendered;
+  const DaemonOptions& d = o_.daemon;
+  if (video_.isOpened()) video_.write(*image);
+  if (!d.frames_dir.empty() && (n_.rendered - 1) % static_cast<std::uint64_t>(d.save_every) == 0) {
+    char name[64];
+    std::snprintf(name, sizeof name, "/frame_%06llu.png", static_cast<unsigned long long>(n_.rendered - 1));
+    cv::imwrite(d.frames_dir + name, *image);
+  }
+  if (params_out_)
+    params_out_ << nlohmann::json{{"kind", "render"}, {"ts90k", latest_ts_}, {"params_ready_us", latest_ready_us_},
+                                  {"rendered_us", steady_now_us()}}
+                       .dump()
+                << "\n";
+}
+
+nlohmann::json Playout::summary() const {
+  const protocol::SequenceTracker none;
+  const auto& seq = opener_ ? opener_->sequence() : none;
+  return {{"kind", "summary"},
+          {"datagrams", n_.datagrams},
+          {"decoded", n_.decoded},
+          {"rendered", n_.rendered},
+          {"concealed", n_.concealed},
+          {"rejected", n_.rejected},
+          {"undecodable", n_.undecodable},
+          {"lost", std::max<std::int64_t>(0, seq.lost())},
+          {"late", seq.late()},
+          {"duplicate", seq.duplicates() + n_.replayed},
+          {"auth_failures", opener_ ? opener_->auth_failures() : 0},
+          {"payload_bytes", n_.payload_bytes},
+          {"wire_bytes", n_.wire_bytes}};
+}
+
+void Playout::write_summary() {
+  if (params_out_) params_out_ << summary().dump() << "\n";
+  params_out_.flush();
+}
+
+}  // namespace mbasic::decoder

@@ -1,0 +1,78 @@
+#pragma once
+// What mbasic-decoder does with each datagram of a session, live (daemon.cpp) or from a
+// capture (replay.cpp): open (AEAD, sequence), decode, pose + parameters, render, write.
+#include <chrono>
+#include <cstdint>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/decoder/command_line.hpp"
+#include "mbasic/decoder/gl_context.hpp"
+#include "mbasic/decoder/reconstruction.hpp"
+#include "mbasic/decoder/renderer.hpp"
+#include "mbasic/protocol.hpp"
+
+namespace mbasic::decoder {
+
+struct PlayoutCounters {
+  std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0;
+  std::uint64_t payload_bytes = 0, wire_bytes = 0;
+};
+
+class Playout {
+ public:
+  // Loads the head, makes the GL context (--render offscreen) and opens the outputs. On
+  // error, exit_code says which (daemon.hpp's table).
+  static Result<std::unique_ptr<Playout>> create(const DecoderOptions& options, int& exit_code);
+  // A session: its SSRC and payload type, the camera, the media key (none: unauthenticated).
+  Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, const protocol::Calibration& calibration,
+                             std::optional<protocol::Key> media_key, int& exit_code);
+  bool in_session() const noexcept { return opener_.has_value(); }
+
+  enum class Outcome { decoded, concealed, dropped, rejected, need_key_frame };
+  // now_us: the arrival time (steady clock, microseconds).
+  Outcome on_datagram(std::span<const std::uint8_t> datagram, std::int64_t now_us);
+  // Concealment: the held face again, when nothing came for a while.
+  void render_held();
+  std::chrono::steady_clock::time_point last_render() const noexcept { return last_render_; }
+  std::uint32_t ssrc() const noexcept { return ssrc_; }
+
+  const PlayoutCounters& counters() const noexcept { return n_; }
+  const protocol::SequenceTracker* sequence() const noexcept { return opener_ ? &opener_->sequence() : nullptr; }
+  nlohmann::json summary() const;
+  void write_summary();
+
+ private:
+  Playout(const DecoderOptions& o, HeadModel head) : o_(o), head_(std::move(head)), face_(head_) {}
+  void render_now();
+
+  const DecoderOptions& o_;
+  HeadModel head_;
+  FaceModel face_;
+  RenderMode mode_ = RenderMode::gouraud;
+  std::unique_ptr<GlContext> gl_;
+  std::unique_ptr<HeadRenderer> renderer_;
+  cv::VideoWriter video_;
+  std::ofstream params_out_;
+  std::optional<protocol::PacketOpener> opener_;
+  protocol::FrameDecoder frame_decoder_;
+  std::optional<ReconstructionPipeline> pipeline_;
+  std::optional<PinholeCamera> camera_;
+  std::optional<Reconstruction> latest_;
+  std::uint32_t latest_ts_ = 0, ssrc_ = 0;
+  std::int64_t latest_ready_us_ = 0;
+  std::chrono::steady_clock::time_point last_render_{};
+  std::vector<glm::vec3> positions_;
+  PlayoutCounters n_;
+};
+
+std::int64_t steady_now_us();
+
+}  // namespace mbasic::decoder
