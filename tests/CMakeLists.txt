@@ -65,7 +65,7 @@ target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic_test_support
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
 # plain main that replays the committed corpus, and ctest runs that.
-set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer)
+set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer)
 foreach(target ${MBASIC_FUZZ_TARGETS})
   if(MBASIC_FUZZ)
     add_executable(${target} fuzz/${target}.cpp)
@@ -79,6 +79,7 @@ foreach(target ${MBASIC_FUZZ_TARGETS})
   target_include_directories(${target} PRIVATE fuzz)
   target_link_libraries(${target} PRIVATE mbasic::protocol mbasic_warnings)
 endforeach()
+target_link_libraries(capture_fuzzer PRIVATE mbasic::transport)
 add_executable(make_fuzz_corpus fuzz/make_corpus.cpp)
 target_link_libraries(make_fuzz_corpus PRIVATE mbasic::protocol mbasic_test_support mbasic_warnings)
 
@@ -250,9 +251,20 @@ add_dependencies(mbasic-loopback mbasic-encoder mbasic-decoder)
 mbasic_add_test(daemons_integration_test integration
   integration/daemons_test.cpp)
 target_link_libraries(daemons_integration_test PRIVATE Boost::headers Threads::Threads)
+target_include_directories(daemons_integration_test PRIVATE support)
 target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
 add_dependencies(daemons_integration_test mbasic-loopback mbasic-encoder mbasic-decoder)
 set_tests_properties(daemons_integration_test PROPERTIES LABELS "integration;gl" RUN_SERIAL TRUE)
 if(MBASIC_SANITIZE)
   set_tests_properties(daemons_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
+mbasic_add_test(replay_integration_test integration
+  integration/replay_test.cpp)
+target_link_libraries(replay_integration_test PRIVATE Boost::headers Threads::Threads)
+target_include_directories(replay_integration_test PRIVATE support)
+target_compile_definitions(replay_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+add_dependencies(replay_integration_test mbasic-encoder mbasic-decoder)
+set_tests_properties(replay_integration_test PROPERTIES RUN_SERIAL TRUE)
+if(MBASIC_SANITIZE)
+  set_tests_properties(replay_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()

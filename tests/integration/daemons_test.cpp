@@ -2,10 +2,6 @@
 // and reordering), and each daemon's clear refusals (wrong key, port in use, no key for a
 // non-loopback address, a missing key file). Figures against targets live in
 // docs/benchmarks.md; these tests assert what must hold on any machine.
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
 #include <array>
 #include <chrono>
 #include <cstdio>
@@ -20,44 +16,16 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-extern char** environ;
+#include "process.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 
-struct Outcome {
-  int exit_code = -1;
-  std::string out, err;
-};
+using Outcome = mbasic::testing::ProcessOutcome;
 
-// Runs a binary of build/bin with arguments; stdout and stderr captured.
 Outcome run(const std::string& bin, const std::vector<std::string>& args) {
-  const fs::path dir = fs::temp_directory_path() / ("mbasic-daemons-test-" + std::to_string(::getpid()));
-  fs::create_directories(dir);
-  static int counter = 0;
-  const std::string out = (dir / ("out" + std::to_string(counter))).string(), err = (dir / ("err" + std::to_string(counter++))).string();
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 1, out.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_addopen(&fa, 2, err.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  std::vector<std::string> all = {std::string(MBASIC_BIN_DIR) + "/" + bin};
-  all.insert(all.end(), args.begin(), args.end());
-  std::vector<char*> argv;
-  for (auto& a : all) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid;
-  Outcome r;
-  if (posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ) == 0) {
-    int st = 0;
-    waitpid(pid, &st, 0);
-    r.exit_code = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
-  }
-  posix_spawn_file_actions_destroy(&fa);
-  std::ifstream o(out), e(err);
-  r.out.assign(std::istreambuf_iterator<char>(o), {});
-  r.err.assign(std::istreambuf_iterator<char>(e), {});
-  return r;
+  return mbasic::testing::run_process(std::string(MBASIC_BIN_DIR) + "/" + bin, args);
 }
 
 nlohmann::json loopback(std::vector<std::string> args) {

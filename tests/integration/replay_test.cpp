@@ -1,0 +1,154 @@
+// Record and replay: an authenticated session between the two daemons, captured three ways
+// at once (tshark on lo: Ethernet; tshark on any: Linux cooked v2; each daemon's --record),
+// and every capture replayed with --replay: the same decoded parameters, frame by frame, as
+// the live decoder. Then the damaged and the wrong captures. Needs tshark and capture rights
+// (root, as in CI).
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <random>
+#include <thread>
+
+#include <boost/asio/io_context.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/ip/udp.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "process.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using namespace std::chrono_literals;
+using mbasic::testing::Process;
+using mbasic::testing::run_process;
+
+std::string bin(const std::string& name) { return std::string(MBASIC_BIN_DIR) + "/" + name; }
+
+// Decoded frames by RTP timestamp: the state hash and the parameters.
+std::map<std::uint32_t, nlohmann::json> decoded(const fs::path& params) {
+  std::map<std::uint32_t, nlohmann::json> out;
+  std::ifstream in(params);
+  std::string line;
+  while (std::getline(in, line)) {
+    auto j = nlohmann::json::parse(line, nullptr, false);
+    if (!j.is_discarded() && j.value("kind", "") == "params") out[j["ts90k"].get<std::uint32_t>()] = {j["state_hash"], j["params"]};
+  }
+  return out;
+}
+
+std::uint16_t free_port() {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor a(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  return a.local_endpoint().port();
+}
+
+class Replay : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    dir_ = fs::temp_directory_path() / ("mbasic_replay_" + std::to_string(::getpid()));
+    fs::create_directories(dir_);
+    {
+      std::mt19937_64 rng(7);
+      std::ofstream key(dir_ / "psk.key");
+      for (int i = 0; i < 4; ++i) {
+        char hex[17];
+        std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(rng()));
+        key << hex;
+      }
+    }
+    const std::string control = std::to_string(free_port()), media = std::to_string(free_port());
+    const std::string filter = "tcp port " + control + " or udp port " + media;
+    Process lo("tshark", {"-i", "lo", "-f", filter, "-w", (dir_ / "lo.pcapng").string()});
+    Process any("tshark", {"-i", "any", "-f", filter, "-w", (dir_ / "any.pcapng").string()});
+    for (int i = 0; i < 200; ++i) {
+      if (lo.err_so_far().find("Capturing on") != std::string::npos && any.err_so_far().find("Capturing on") != std::string::npos) break;
+      std::this_thread::sleep_for(50ms);
+    }
+    std::this_thread::sleep_for(1000ms);  // dumpcap announces a moment before its filter is live
+    const std::string key = (dir_ / "psk.key").string();
+    Process enc(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key",
+                                        key, "--wait-decoders", "1", "--stats-interval", "0", "--record",
+                                        (dir_ / "encoder.pcapng").string()});
+    std::this_thread::sleep_for(1200ms);
+    const auto dec = run_process(bin("mbasic-decoder"), {"--connect", "127.0.0.1:" + control, "--key", key, "--listen",
+                                                         "127.0.0.1:" + media, "--render", "none", "--params-out",
+                                                         (dir_ / "live.jsonl").string(), "--record",
+                                                         (dir_ / "decoder.pcapng").string(), "--stats-interval", "0"});
+    live_exit_ = dec.exit_code;
+    live_err_ = dec.err;
+    enc.wait();
+    std::this_thread::sleep_for(700ms);
+    lo.signal(SIGINT);
+    any.signal(SIGINT);
+    lo.wait();
+    any.wait();
+  }
+  static void TearDownTestSuite() { fs::remove_all(dir_); }
+
+  static void expect_same_as_live(const std::string& capture) {
+    ASSERT_EQ(live_exit_, 0) << live_err_;
+    const auto live = decoded(dir_ / "live.jsonl");
+    ASSERT_GE(live.size(), 70u);
+    const fs::path out = dir_ / (capture + ".jsonl");
+    const auto r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / capture).string(), "--key", (dir_ / "psk.key").string(),
+                                                       "--replay-fast", "--render", "none", "--params-out", out.string()});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    const auto replayed = decoded(out);
+    EXPECT_EQ(replayed.size(), live.size()) << capture;
+    std::size_t equal = 0;
+    for (const auto& [ts, v] : live) {
+      auto it = replayed.find(ts);
+      if (it != replayed.end() && it->second == v) ++equal;
+    }
+    EXPECT_EQ(equal, live.size()) << capture;
+  }
+
+  static inline fs::path dir_;
+  static inline int live_exit_ = -1;
+  static inline std::string live_err_;
+};
+
+TEST_F(Replay, TsharkOnLoopbackGivesTheLiveParameters) { expect_same_as_live("lo.pcapng"); }
+TEST_F(Replay, TsharkOnAnyLinuxCookedGivesTheLiveParameters) { expect_same_as_live("any.pcapng"); }
+TEST_F(Replay, DecoderRecordingGivesTheLiveParameters) { expect_same_as_live("decoder.pcapng"); }
+TEST_F(Replay, EncoderRecordingGivesTheLiveParameters) { expect_same_as_live("encoder.pcapng"); }
+
+TEST_F(Replay, TruncatedCaptureDecodesWhatIsThereThenFails) {
+  const fs::path cut = dir_ / "cut.pcapng";
+  {
+    std::ifstream in(dir_ / "lo.pcapng", std::ios::binary);
+    std::string all((std::istreambuf_iterator<char>(in)), {});
+    ASSERT_GT(all.size(), 4000u);
+    std::ofstream(cut, std::ios::binary) << all.substr(0, all.size() / 2 + 3);
+  }
+  const auto r = run_process(bin("mbasic-decoder"), {"--replay", cut.string(), "--key", (dir_ / "psk.key").string(), "--replay-fast",
+                                                     "--render", "none", "--params-out", (dir_ / "cut.jsonl").string()});
+  EXPECT_EQ(r.exit_code, 12) << r.err;
+  EXPECT_NE(r.err.find("damaged"), std::string::npos) << r.err;
+  const auto part = decoded(dir_ / "cut.jsonl");
+  EXPECT_GT(part.size(), 10u);
+  EXPECT_LT(part.size(), decoded(dir_ / "live.jsonl").size());
+}
+
+TEST_F(Replay, SealedWithoutKeyWrongKeyJunkAndMissing) {
+  auto r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "encoder.pcapng").string(), "--replay-fast", "--render", "none"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  EXPECT_NE(r.err.find("--key"), std::string::npos) << r.err;
+  // The wrong key: every datagram fails its tag, nothing is decoded.
+  const fs::path wrong = dir_ / "wrong.key";
+  std::ofstream(wrong) << std::string(64, 'a');
+  r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "encoder.pcapng").string(), "--key", wrong.string(), "--replay-fast",
+                                          "--render", "none", "--params-out", (dir_ / "wrong.jsonl").string()});
+  EXPECT_EQ(decoded(dir_ / "wrong.jsonl").size(), 0u);
+  EXPECT_NE(r.err.find("\"rejected\":75"), std::string::npos) << r.err;
+  std::ofstream(dir_ / "junk.pcap") << "not a capture at all";
+  r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "junk.pcap").string(), "--render", "none"});
+  EXPECT_EQ(r.exit_code, 12) << r.err;
+  r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "none.pcapng").string(), "--render", "none"});
+  EXPECT_EQ(r.exit_code, 12) << r.err;
+}
+
+}  // namespace

@@ -1,0 +1,88 @@
+#pragma once
+// Test support: run a binary of build/bin as a child process, its stdout and stderr kept.
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iterator>
+#include <string>
+#include <vector>
+
+extern char** environ;
+
+namespace mbasic::testing {
+
+struct ProcessOutcome {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+class Process {
+ public:
+  // Starts program (a path, or a name looked up in build/bin when bin_dir is given).
+  Process(const std::string& program, const std::vector<std::string>& args) {
+    static int counter = 0;
+    const auto dir = std::filesystem::temp_directory_path() / ("mbasic-process-" + std::to_string(::getpid()));
+    std::filesystem::create_directories(dir);
+    out_ = (dir / ("out" + std::to_string(counter))).string();
+    err_ = (dir / ("err" + std::to_string(counter++))).string();
+    posix_spawn_file_actions_t fa;
+    posix_spawn_file_actions_init(&fa);
+    posix_spawn_file_actions_addopen(&fa, 1, out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    posix_spawn_file_actions_addopen(&fa, 2, err_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+    std::vector<std::string> all = {program};
+    all.insert(all.end(), args.begin(), args.end());
+    std::vector<char*> argv;
+    for (auto& a : all) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    if (posix_spawnp(&pid_, argv[0], &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    posix_spawn_file_actions_destroy(&fa);
+  }
+  Process(const Process&) = delete;
+  Process& operator=(const Process&) = delete;
+  ~Process() {
+    if (pid_ > 0 && !done_) {
+      ::kill(pid_, SIGKILL);
+      ::waitpid(pid_, nullptr, 0);
+    }
+  }
+  void signal(int sig) const {
+    if (pid_ > 0) ::kill(pid_, sig);
+  }
+  std::string err_so_far() const { return slurp(err_); }
+  ProcessOutcome wait() {
+    ProcessOutcome r;
+    if (pid_ > 0 && !done_) {
+      int st = 0;
+      ::waitpid(pid_, &st, 0);
+      done_ = true;
+      code_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+    }
+    r.exit_code = code_;
+    r.out = slurp(out_);
+    r.err = slurp(err_);
+    return r;
+  }
+
+ private:
+  static std::string slurp(const std::string& path) {
+    std::ifstream in(path);
+    return {std::istreambuf_iterator<char>(in), {}};
+  }
+  pid_t pid_ = -1;
+  bool done_ = false;
+  int code_ = -1;
+  std::string out_, err_;
+};
+
+// Runs to the end.
+inline ProcessOutcome run_process(const std::string& program, const std::vector<std::string>& args) {
+  Process p(program, args);
+  return p.wait();
+}
+
+}  // namespace mbasic::testing
