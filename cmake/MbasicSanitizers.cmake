@@ -5,3 +5,10 @@ if(MBASIC_SANITIZE)
   add_compile_options(${_mbasic_san})
   add_link_options(${_mbasic_san})
 endif()
+
+# MBASIC_FUZZ: every library built with libFuzzer's coverage instrumentation (the fuzz
+# targets link -fsanitize=fuzzer), so the fuzzers see the edges of the code they drive, not
+# only of their own entry points.
+if(MBASIC_FUZZ)
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()

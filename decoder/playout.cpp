@@ -96,7 +96,7 @@ Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, st
   if (!frame) {
     ++n_.undecodable;
     ++n_.concealed;
-    render_now();  // the held face for this frame
+    render_now(false);  // the held face for this frame
     return frame.error().code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected;
   }
   auto rec = pipeline_->update(frame->points);
@@ -117,17 +117,17 @@ Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, st
                               {"points", to_json(frame->points, "")["points"]}};
     params_out_ << j.dump() << "\n";
   }
-  render_now();
+  render_now(true);
   return Outcome::decoded;
 }
 
 void Playout::render_held() {
   if (!latest_ || !renderer_) return;
   ++n_.concealed;
-  render_now();
+  render_now(false);
 }
 
-void Playout::render_now() {
+void Playout::render_now(bool fresh) {
   if (!renderer_ || !latest_) return;
   face_.deform(latest_->params, positions_);
   auto image = renderer_->render(positions_, latest_->pose, {mode_, false, false});
@@ -143,7 +143,7 @@ void Playout::render_now() {
   }
   if (params_out_)
     params_out_ << nlohmann::json{{"kind", "render"}, {"ts90k", latest_ts_}, {"params_ready_us", latest_ready_us_},
-                                  {"rendered_us", steady_now_us()}}
+                                  {"rendered_us", steady_now_us()}, {"fresh", fresh}}
                        .dump()
                 << "\n";
 }

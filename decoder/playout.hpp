@@ -51,7 +51,7 @@ class Playout {
 
  private:
   Playout(const DecoderOptions& o, HeadModel head) : o_(o), head_(std::move(head)), face_(head_) {}
-  void render_now();
+  void render_now(bool fresh);  // fresh: the parameters just decoded (not a held face)
 
   const DecoderOptions& o_;
   HeadModel head_;

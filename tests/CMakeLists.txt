@@ -268,3 +268,17 @@ set_tests_properties(replay_integration_test PROPERTIES RUN_SERIAL TRUE)
 if(MBASIC_SANITIZE)
   set_tests_properties(replay_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The example config files parse (each run then stops at the first thing this machine
+# lacks: the configured key file, a source), and an unknown key is a flag error.
+add_test(NAME mbasic-encoder_example_config COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--config;${CMAKE_SOURCE_DIR}/docs/encoder.example.toml;--source;images:/nonexistent;--analyze" -DEXPECT_EXIT=7
+         -DEXPECT_STDERR=nonexistent -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+add_test(NAME mbasic-decoder_example_config COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder>
+         "-DARGS=--config;${CMAKE_SOURCE_DIR}/docs/decoder.example.toml" -DEXPECT_EXIT=10 -DEXPECT_STDERR=/etc/mbasic/psk.key
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/bad_config.toml "sourc = \"synthetic\"\n")
+add_test(NAME mbasic-encoder_bad_config COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--config;${CMAKE_CURRENT_BINARY_DIR}/bad_config.toml" -DEXPECT_EXIT=2 -DEXPECT_STDERR=sourc
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_example_config mbasic-decoder_example_config mbasic-encoder_bad_config PROPERTIES LABELS integration)

@@ -306,6 +306,8 @@ int main(int argc, char** argv) {
     if (it == by_ts.end()) continue;
     const nlohmann::json& t = *it->second;
     if (kind == "render") {
+      // Latency is for frames showing new parameters; a held face repeats an old capture.
+      if (!d.value("fresh", true)) continue;
       lat_render.push_back((d.at("rendered_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
       continue;
     }

@@ -18,9 +18,13 @@ struct CommandLineExit {
   std::string text;       // what to print when exit_now
 };
 
-// Adds --version and --log-level (into log_level) to app.
+// Adds --version, --config and --log-level (into log_level) to app. --config FILE reads the
+// same options from a TOML file (key = value, keys are the long flag names without "--");
+// flags on the command line win; an unknown key is an error.
 inline void add_common_options(CLI::App& app, const std::string& program, std::string& log_level) {
   app.set_version_flag("--version", program + " " + kVersion);
+  app.set_config("--config", "", "read options from a TOML file (docs/running.md)")->check(CLI::ExistingFile);
+  app.allow_config_extras(false);
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
 }
