@@ -133,13 +133,19 @@ int run_display_pipeline(const DecoderOptions& o) {
     if (d.frames > 0 && static_cast<long>(play.counters().decoded) >= d.frames) stop(0);
   });
 
-  // Concealment ticks: when nothing rendered for 1.5 frame periods, the held face again, so
-  // a lost packet holds the face still instead of freezing the output.
+  // Ticks every 5 ms: the jitter buffer's waits, and concealment: when nothing rendered for
+  // 1.5 frame periods, the held face again, so a loss holds the face still instead of
+  // freezing the output.
   asio::steady_timer tick(io);
   std::function<void()> on_tick = [&] {
-    tick.expires_after(period / 2);
+    tick.expires_after(std::chrono::milliseconds(5));
     tick.async_wait([&](const boost::system::error_code& ec) {
       if (ec || stopping) return;
+      // The jitter buffer's timeouts, then concealment.
+      if (play.on_tick(now_us()) == Playout::Outcome::need_key_frame && Clock::now() - last_key_request > period * 2) {
+        last_key_request = Clock::now();
+        client->request_key_frame();
+      }
       if (play.in_session() && Clock::now() - play.last_render() > period * 3 / 2) play.render_held();
       on_tick();
     });

@@ -59,6 +59,9 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   camera_ = *cam;
   opener_.emplace(media_key, ssrc, payload_type);
   ssrc_ = ssrc;
+  jitter_.clear();
+  next_ext_.reset();
+  playout_delay_us_ = static_cast<std::int64_t>(o_.daemon.playout_delay_ms * 1000);
   frame_decoder_ = protocol::FrameDecoder{};
   pipeline_.emplace(face_, *camera_);
   latest_.reset();
@@ -77,6 +80,16 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   return {};
 }
 
+namespace {
+// The worse of two outcomes of one call, for the caller's key-frame request.
+Playout::Outcome worse(Playout::Outcome a, Playout::Outcome b) {
+  using O = Playout::Outcome;
+  for (O o : {O::need_key_frame, O::rejected, O::concealed, O::decoded, O::buffered, O::dropped})
+    if (a == o || b == o) return o;
+  return a;
+}
+}  // namespace
+
 Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, std::int64_t recv_us) {
   ++n_.datagrams;
   if (!opener_) return Outcome::dropped;  // before the session: nothing can be checked
@@ -90,9 +103,39 @@ Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, st
   }
   using V = protocol::SequenceTracker::Verdict;
   if (packet->verdict == V::duplicate || packet->verdict == V::too_old) return Outcome::dropped;
-  n_.wire_bytes += datagram.size();
-  n_.payload_bytes += packet->payload.size();
-  auto frame = frame_decoder_.decode(packet->payload);
+  const std::uint64_t ext = packet->extended_sequence;
+  if (!next_ext_) next_ext_ = ext;
+  if (ext < *next_ext_) {
+    ++n_.too_late;  // its turn passed: the frames after it were decoded without it
+    return Outcome::dropped;
+  }
+  jitter_[ext] = Waiting{std::move(*packet), datagram.size(), recv_us};
+  return drain(recv_us, false);
+}
+
+Playout::Outcome Playout::on_tick(std::int64_t now_us) { return drain(now_us, false); }
+Playout::Outcome Playout::flush() { return drain(0, true); }
+
+Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
+  Outcome out = Outcome::buffered;
+  while (!jitter_.empty()) {
+    auto it = jitter_.begin();
+    // In order: at once. After a gap: once the oldest waiter waited the playout delay (or the
+    // buffer holds a second's worth), go on without the missing packets.
+    const bool in_order = it->first == *next_ext_;
+    if (!in_order && !all && now_us - it->second.arrival_us < playout_delay_us_ && jitter_.size() < 64) break;
+    Waiting w = std::move(it->second);
+    jitter_.erase(it);
+    next_ext_ = w.packet.extended_sequence + 1;
+    out = worse(out, process(w.packet, w.bytes, w.arrival_us));
+  }
+  return out;
+}
+
+Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us) {
+  n_.wire_bytes += datagram_bytes;
+  n_.payload_bytes += packet.payload.size();
+  auto frame = frame_decoder_.decode(packet.payload);
   if (!frame) {
     ++n_.undecodable;
     ++n_.concealed;
@@ -111,7 +154,7 @@ Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, st
                               {"recv_us", recv_us},
                               {"ready_us", latest_ready_us_},
                               {"state_hash", frame_decoder_.state_hash()},
-                              {"key", packet->header.marker},
+                              {"key", packet.header.marker},
                               {"pose", pose_json(rec->pose)},
                               {"params", params_json(rec->params)},
                               {"points", to_json(frame->points, "")["points"]}};
@@ -158,6 +201,7 @@ nlohmann::json Playout::summary() const {
           {"concealed", n_.concealed},
           {"rejected", n_.rejected},
           {"undecodable", n_.undecodable},
+          {"too_late", n_.too_late},
           {"lost", std::max<std::int64_t>(0, seq.lost())},
           {"late", seq.late()},
           {"duplicate", seq.duplicates() + n_.replayed},

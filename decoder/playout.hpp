@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdint>
 #include <fstream>
+#include <map>
 #include <memory>
 #include <optional>
 #include <span>
@@ -22,7 +23,7 @@
 namespace mbasic::decoder {
 
 struct PlayoutCounters {
-  std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0;
+  std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, too_late = 0;
   std::uint64_t payload_bytes = 0, wire_bytes = 0;
 };
 
@@ -36,9 +37,15 @@ class Playout {
                              std::optional<protocol::Key> media_key, int& exit_code);
   bool in_session() const noexcept { return opener_.has_value(); }
 
-  enum class Outcome { decoded, concealed, dropped, rejected, need_key_frame };
-  // now_us: the arrival time (steady clock, microseconds).
+  enum class Outcome { decoded, concealed, dropped, rejected, need_key_frame, buffered };
+  // now_us: the arrival time (microseconds; the steady clock live, the capture's clock in a
+  // replay). The jitter buffer passes packets that arrive in order straight through; after a
+  // gap it holds the later ones up to the playout delay for the missing one, then goes on
+  // without it. The outcome is the worst of what the call released (need_key_frame first).
   Outcome on_datagram(std::span<const std::uint8_t> datagram, std::int64_t now_us);
+  // Releases what waited long enough (call it on a timer); flush() releases everything.
+  Outcome on_tick(std::int64_t now_us);
+  Outcome flush();
   // Concealment: the held face again, when nothing came for a while.
   void render_held();
   std::chrono::steady_clock::time_point last_render() const noexcept { return last_render_; }
@@ -52,6 +59,16 @@ class Playout {
  private:
   Playout(const DecoderOptions& o, HeadModel head) : o_(o), head_(std::move(head)), face_(head_) {}
   void render_now(bool fresh);  // fresh: the parameters just decoded (not a held face)
+  Outcome process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us);
+  Outcome drain(std::int64_t now_us, bool all);
+  struct Waiting {
+    protocol::OpenedPacket packet;
+    std::size_t bytes = 0;
+    std::int64_t arrival_us = 0;
+  };
+  std::map<std::uint64_t, Waiting> jitter_;  // by extended sequence number
+  std::optional<std::uint64_t> next_ext_;
+  std::int64_t playout_delay_us_ = 33333;
 
   const DecoderOptions& o_;
   HeadModel head_;

@@ -152,9 +152,11 @@ int run_replay(const DecoderOptions& o) {
       if (!t0) t0 = frame.time_us;
       std::this_thread::sleep_until(wall0 + std::chrono::microseconds(frame.time_us - *t0));
     }
-    (void)play.on_datagram(p.payload, steady_now_us());
+    // The capture's clock drives the jitter buffer, so a replay waits as the live decoder did.
+    (void)play.on_datagram(p.payload, frame.time_us);
     if (d.frames > 0 && static_cast<long>(play.counters().decoded) >= d.frames) break;
   }
+  (void)play.flush();
   play.write_summary();
   nlohmann::json summary = play.summary();
   summary["capture_frames"] = (*reader)->frames_read();

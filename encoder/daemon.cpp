@@ -72,15 +72,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   auto encoder = protocol::FrameEncoder::create(codec);
   if (!encoder) return fail(encoder.error(), 2);
 
-  SourceOptions so;
-  so.width = o.width;
-  so.height = o.height;
-  so.fps = o.fps;
-  so.pixel_format = o.pixel_format;
-  so.seed = o.seed;
-  so.cluttered = o.cluttered;
-  so.noise = o.noise;
-  auto source = open_source(o.source, so);
+  auto source = open_source(o.source, source_options(o));
   if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
   // --extractor truth: the synthetic camera's own points stand in for the analyzer.
   const bool use_truth = o.extractor == "truth";

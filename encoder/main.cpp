@@ -84,15 +84,7 @@ int list_formats(const std::string& device) {
 // a drawing cannot be written, 7 when the source cannot be opened.
 int analyze(const mbasic::encoder::EncoderOptions& o) {
   using namespace mbasic;
-  encoder::SourceOptions so;
-  so.width = o.width;
-  so.height = o.height;
-  so.fps = o.fps;
-  so.pixel_format = o.pixel_format;
-  so.seed = o.seed;
-  so.cluttered = o.cluttered;
-  so.noise = o.noise;
-  auto source = encoder::open_source(o.source, so);
+  auto source = encoder::open_source(o.source, encoder::source_options(o));
   if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
   auto extractor = encoder::make_extractor(o.extractor, !o.no_tracking);
   if (!extractor) return fail(extractor.error(), 7);

@@ -47,6 +47,9 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--render", d.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
   app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud")->check(CLI::IsMember({"wireframe", "flat", "gouraud"}));
   app.add_option("--fps", d.fps, "render ticks per second")->check(CLI::Range(1.0, 240.0));
+  app.add_option("--playout-delay", d.playout_delay_ms,
+                 "jitter buffer: ms a packet after a gap waits for the missing one (in-order packets never wait)")
+      ->check(CLI::Range(0.0, 2000.0));
   app.add_option("--record-video", d.video, "write the rendered frames to this video file (.avi: MJPEG)");
   app.add_option("--frames-dir", d.frames_dir, "write rendered frames as PNG into this folder");
   app.add_option("--save-every", d.save_every, "with --frames-dir: every N-th rendered frame")->check(CLI::Range(1, 100000));

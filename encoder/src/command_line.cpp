@@ -4,6 +4,18 @@
 
 namespace mbasic::encoder {
 
+SourceOptions source_options(const EncoderOptions& o) {
+  SourceOptions so;
+  so.width = o.width;
+  so.height = o.height;
+  so.fps = o.fps;
+  so.pixel_format = o.pixel_format;
+  so.seed = o.seed;
+  so.cluttered = o.cluttered;
+  so.noise = o.noise;
+  return so;
+}
+
 Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& args) {
   CommandLineOutcome out;
   CLI::App app{"mbasic-encoder: camera frames in, 22 facial feature points out", "mbasic-encoder"};

@@ -77,7 +77,10 @@ TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {
   const auto j = loopback({"--frames", "120", "--extractor", "truth", "--duplicate", "0.2", "--reorder", "0.1", "--jitter-ms", "5"});
   ASSERT_TRUE(j.is_object());
   EXPECT_GT(j["packets"]["duplicate"].get<int>(), 5);
+  EXPECT_GT(j["packets"]["proxy_reordered"].get<int>(), 3);
+  // The jitter buffer puts reordered packets back in order: (nearly) every frame decodes.
   EXPECT_LE(j["frames"]["decoded"].get<int>(), 120);
+  EXPECT_GE(j["frames"]["decoded"].get<int>(), 114);
   EXPECT_EQ(j["key_frames_state_equal"], j["key_frames_decoded"]);
 }
 

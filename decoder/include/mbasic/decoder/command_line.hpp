@@ -42,6 +42,7 @@ struct DaemonOptions {
   std::string render = "offscreen";    // none | offscreen
   std::string mode = "gouraud";        // wireframe | flat | gouraud
   double fps = 30;                     // render ticks per second (the latest parameters each tick)
+  double playout_delay_ms = 33.3;      // how long a packet after a gap waits for the missing one
   std::string video;                   // write the rendered frames to a video file
   std::string frames_dir;              // write every --save-every'th rendered frame as PNG here
   int save_every = 1;

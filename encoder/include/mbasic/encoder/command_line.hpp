@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "mbasic/common/result.hpp"
+#include "mbasic/encoder/frame_source.hpp"
 
 namespace mbasic::encoder {
 
@@ -55,6 +56,9 @@ struct CommandLineOutcome {
   bool exit_now = false;  // --help or --version
   std::string text;       // what to print when exit_now
 };
+
+// The frame source's part of the options.
+SourceOptions source_options(const EncoderOptions& options);
 
 // args excludes argv[0]. Unknown flags and bad values give ErrorCode::parse_error.
 Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& args);
