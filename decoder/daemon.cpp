@@ -17,6 +17,7 @@
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/decoder.hpp"
 #include "mbasic/decoder/reconstruction.hpp"
+#include "mbasic/common/log.hpp"
 #include "mbasic/protocol.hpp"
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
@@ -45,6 +46,7 @@ int fail(const Error& e, int code) {
 }  // namespace
 
 int run_display_pipeline(const DecoderOptions& o) {
+  const Logger logger("mbasic-decoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
   const DaemonOptions& d = o.daemon;
   auto server = transport::parse_endpoint(d.connect);
   if (!server) return fail(server.error(), 2);
@@ -87,7 +89,7 @@ int run_display_pipeline(const DecoderOptions& o) {
   cb.on_established = [&](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
     int code = 0;
     if (auto ok = play.start_session(p.ssrc, p.payload_type, c, key, code); !ok) {
-      std::fprintf(stderr, "mbasic-decoder: %s\n", ok.error().message.c_str());
+      logger.log(LogLevel::error, "%s", ok.error().message.c_str());
       stop(code);
       return;
     }
@@ -100,19 +102,19 @@ int run_display_pipeline(const DecoderOptions& o) {
       sd.camera = c;
       auto w = transport::PcapngWriter::create(d.record, transport::describe_session(sd));
       if (!w) {
-        std::fprintf(stderr, "mbasic-decoder: %s\n", w.error().message.c_str());
+        logger.log(LogLevel::error, "%s", w.error().message.c_str());
         stop(6);
         return;
       }
       recorder = std::move(*w);
     }
-    std::fprintf(stderr, "mbasic-decoder: session with %s established (ssrc %08x, %s, %ux%u)\n", d.connect.c_str(), p.ssrc,
+    logger.log(LogLevel::info, "session with %s established (ssrc %08x, %s, %ux%u)", d.connect.c_str(), p.ssrc,
                  key ? "authenticated" : "unauthenticated", c.width, c.height);
   };
   cb.on_closed = [&](const Error& why) {
     const bool normal = why.code == ErrorCode::end_of_stream || why.message.find("normal") != std::string::npos ||
                         why.message.find("shutting") != std::string::npos;
-    std::fprintf(stderr, "mbasic-decoder: control channel closed: %s\n", why.message.c_str());
+    logger.log(LogLevel::info, "control channel closed: %s", why.message.c_str());
     stop(normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9)));
   };
   client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb);
@@ -173,7 +175,7 @@ int run_display_pipeline(const DecoderOptions& o) {
       }
       const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
       if (d.stats_interval_s > 0 && dt >= d.stats_interval_s) {
-        std::fprintf(stderr, "mbasic-decoder: %.1f decoded/s, %.1f rendered/s, %.2f kbit/s wire, %llu rejected, %lld lost\n",
+        logger.log(LogLevel::info, "%.1f decoded/s, %.1f rendered/s, %.2f kbit/s wire, %llu rejected, %lld lost",
                      (n.decoded - at_last_stats.decoded) / dt, (n.rendered - at_last_stats.rendered) / dt,
                      (n.wire_bytes - at_last_stats.wire_bytes) * 8 / dt / 1000, static_cast<unsigned long long>(n.rejected),
                      static_cast<long long>(play.sequence() ? std::max<std::int64_t>(0, play.sequence()->lost()) : 0));
@@ -191,7 +193,7 @@ int run_display_pipeline(const DecoderOptions& o) {
   });
   io.run();
   play.write_summary();
-  std::fprintf(stderr, "mbasic-decoder: %s\n", play.summary().dump().c_str());
+  logger.log(LogLevel::info, "%s", play.summary().dump().c_str());
   return exit_code;
 }
 

@@ -10,6 +10,7 @@
 #include <map>
 #include <thread>
 
+#include "mbasic/common/log.hpp"
 #include "mbasic/protocol.hpp"
 #include "mbasic/transport/capture.hpp"
 #include "playout.hpp"
@@ -40,6 +41,7 @@ struct SessionSeen {
 }  // namespace
 
 int run_replay(const DecoderOptions& o) {
+  const Logger logger("mbasic-decoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
   const DaemonOptions& d = o.daemon;
   std::optional<protocol::Key> psk;
   if (!d.key_file.empty()) {
@@ -70,7 +72,7 @@ int run_replay(const DecoderOptions& o) {
     std::optional<protocol::Key> media_key;
     if (secure) {
       if (!psk) {
-        std::fprintf(stderr, "mbasic-decoder: the captured stream is sealed: replay it with --key\n");
+        logger.log(LogLevel::error, "the captured stream is sealed: replay it with --key");
         exit_code = 10;
         return false;
       }
@@ -78,13 +80,13 @@ int run_replay(const DecoderOptions& o) {
     }
     int code = 0;
     if (auto ok = play.start_session(ssrc, pt, cam, media_key, code); !ok) {
-      std::fprintf(stderr, "mbasic-decoder: %s\n", ok.error().message.c_str());
+      logger.log(LogLevel::error, "%s", ok.error().message.c_str());
       exit_code = code;
       return false;
     }
     started = true;
     started_ssrc = ssrc;
-    std::fprintf(stderr, "mbasic-decoder: replaying session ssrc %08x (%s)\n", ssrc, secure ? "authenticated" : "unauthenticated");
+    logger.log(LogLevel::info, "replaying session ssrc %08x (%s)", ssrc, secure ? "authenticated" : "unauthenticated");
     return true;
   };
 
@@ -161,7 +163,7 @@ int run_replay(const DecoderOptions& o) {
   nlohmann::json summary = play.summary();
   summary["capture_frames"] = (*reader)->frames_read();
   summary["malformed_frames"] = malformed_frames;
-  std::fprintf(stderr, "mbasic-decoder: %s\n", summary.dump().c_str());
+  logger.log(LogLevel::info, "%s", summary.dump().c_str());
   if (exit_code) return exit_code;
   if (damaged) return fail(make_error(damage.code, d.replay + ": " + damage.message + " (everything before it was decoded)"), 12);
   if (!started)

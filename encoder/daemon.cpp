@@ -15,6 +15,7 @@
 
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
+#include "mbasic/common/log.hpp"
 #include "mbasic/protocol.hpp"
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
@@ -55,6 +56,7 @@ FeaturePointSet median_points(const std::vector<FeaturePointSet>& sets) {
 }  // namespace
 
 int run_capture_pipeline(const EncoderOptions& o) {
+  const Logger logger("mbasic-encoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
   auto listen = transport::parse_endpoint(o.control, true);
   if (!listen) return fail(listen.error(), 2);
   std::optional<protocol::Key> psk;
@@ -142,7 +144,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
     ++established;
     if (media_to) sender->add_destination(*media_to);
     encoder->request_key_frame();  // the newcomer starts exact at once
-    std::fprintf(stderr, "mbasic-encoder: decoder %s connected, media to %s\n", peer.to_string().c_str(),
+    logger.log(LogLevel::info, "decoder %s connected, media to %s", peer.to_string().c_str(),
                  media_to ? media_to->to_string().c_str() : "(none)");
   };
   cb.on_closed = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
@@ -150,7 +152,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
       sender->remove_destination(*media_to);
       --established;
     }
-    std::fprintf(stderr, "mbasic-encoder: decoder %s left: %s\n", peer.to_string().c_str(), why.message.c_str());
+    logger.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
   };
   cb.on_key_frame_request = [&](const transport::Endpoint&) {
     ++key_requests;
@@ -162,7 +164,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   };
   auto server = transport::ControlServer::start(io, cfg, cb);
   if (!server) return fail(server.error(), 9);
-  std::fprintf(stderr, "mbasic-encoder: %s, control on %s, ssrc %08x, %s\n", (*source)->description().c_str(),
+  logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s", (*source)->description().c_str(),
                (*server)->local_endpoint().to_string().c_str(), ssrc, psk ? "authenticated" : "unauthenticated (loopback)");
   protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*psk, cfg.nonce, ssrc))
                                                   : std::nullopt,
@@ -201,7 +203,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
       ++unreadable;
-      std::fprintf(stderr, "mbasic-encoder: %s\n", f.error().message.c_str());
+      logger.log(LogLevel::warn, "%s", f.error().message.c_str());
       io.poll();
       continue;
     }
@@ -216,7 +218,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
       const protocol::Frame frame{*a, ts90k};
       auto e = encoder->encode(frame);
       if (!e) {
-        std::fprintf(stderr, "mbasic-encoder: %s\n", e.error().message.c_str());
+        logger.log(LogLevel::error, "%s", e.error().message.c_str());
       } else if (sender->destination_count() > 0) {
         auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
         if (datagram && sender->send(*datagram)) {
@@ -250,7 +252,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
     io.poll();
     const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
     if (o.stats_interval_s > 0 && dt >= o.stats_interval_s) {
-      std::fprintf(stderr, "mbasic-encoder: %.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d\n",
+      logger.log(LogLevel::info, "%.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d",
                    (captured - frames_at_stats) / dt, (payload_bytes - bytes_at_stats) * 8 / dt / 1000, established,
                    last_report.cumulative_lost);
       last_stats = Clock::now();
@@ -277,7 +279,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
                                   {"reports", reports},
                                   {"fps", fps}};
   if (truth_out) truth_out << summary.dump() << "\n";
-  std::fprintf(stderr, "mbasic-encoder: %s\n", summary.dump().c_str());
+  logger.log(LogLevel::info, "%s", summary.dump().c_str());
   return exit_code;
 }
 
