@@ -115,6 +115,23 @@ TEST(Daemons, WrongKeyIsRefusedWithExit10) {
   EXPECT_EQ(enc.exit_code, 0) << enc.err;
 }
 
+TEST(Daemons, TwoDecodersGetTheWholeStream) {
+  const std::string port = std::to_string(free_tcp_port());
+  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+                               {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--wait-decoders", "2",
+                                "--stats-interval", "0"});
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  const std::vector<std::string> args = {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"};
+  mbasic::testing::Process a(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", args);
+  mbasic::testing::Process b(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", args);
+  const auto ra = a.wait(), rb = b.wait(), re = enc.wait();
+  EXPECT_EQ(re.exit_code, 0) << re.err;
+  for (const auto* r : {&ra, &rb}) {
+    EXPECT_EQ(r->exit_code, 0) << r->err;
+    EXPECT_NE(r->err.find("\"decoded\":60"), std::string::npos) << r->err;
+  }
+}
+
 TEST(Daemons, PortInUseIsExit9) {
   boost::asio::io_context io;
   boost::asio::ip::tcp::acceptor busy(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
