@@ -100,8 +100,8 @@ run_demo() {
   # the paper's extractor, and the side-by-side video of what the decoder made of it.
   log "demo: mbasic-loopback: encoder + decoder on 127.0.0.1, 300 frames of the synthetic camera"
   build/bin/mbasic-loopback --frames 300 --cluttered --noise 3 --demo out/demo --json > out/demo/loopback.json
-  sed -e 's/,"/\n"/g' out/demo/loopback.json | grep -E '^"(payload_kbps|wire_kbps|fp_err_px_mean|rot_err_deg_median|param_rmse|params_p50|params_p99|render_p99)"' \
-    | tr -d '{}' | sed 's/^/[mbasic] demo: /' >&2
+  grep -oE '"(payload_kbps|wire_kbps|fp_err_px_mean|rot_err_deg_median|param_rmse|params_p50|params_p99|render_p99)":[-0-9.e]+' \
+    out/demo/loopback.json | tr -d '"' | sed 's/^/[mbasic] demo: /' >&2
   log "demo: wrote out/demo/demo.avi (camera + points | wireframe + muscles | Gouraud | textured), stills, summary.json"
   # The synthesizer alone: the paper's expressions, rendered headless.
   for e in neutral smile laugh fear sad anger disgust surprise; do
