@@ -5,6 +5,8 @@
 
 #include <opencv2/imgcodecs.hpp>
 
+#include "mbasic/decoder/pose.hpp"
+
 namespace mbasic::decoder {
 namespace {
 
@@ -69,6 +71,14 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
     auto r = HeadRenderer::create(head_, *camera_);
     if (!r) return exit_code = 5, r.error();
     renderer_ = std::move(*r);
+    // The speaker's own face: the encoder's neutral frame, posed from its neutral points.
+    textured_ = false;
+    if (!c.jpeg.empty() && c.neutral.core_complete()) {
+      const cv::Mat frame = cv::imdecode(c.jpeg, cv::IMREAD_COLOR);
+      auto pose = frame.empty() ? Result<PoseResult>(make_error(ErrorCode::io_error, "the neutral frame does not decode"))
+                                : solve_pose_refined(*camera_, c.neutral, face_.neutral_feature_points());
+      if (pose && renderer_->set_texture(frame, *camera_, pose->pose)) textured_ = true;
+    }
     const DaemonOptions& d = o_.daemon;
     if (!d.video.empty() && !video_.isOpened()) {
       const bool avi = d.video.size() > 4 && d.video.substr(d.video.size() - 4) == ".avi";
@@ -173,7 +183,9 @@ void Playout::render_held() {
 void Playout::render_now(bool fresh) {
   if (!renderer_ || !latest_) return;
   face_.deform(latest_->params, positions_);
-  auto image = renderer_->render(positions_, latest_->pose, {mode_, false, false});
+  // Textured needs the speaker's frame; without one, Gouraud.
+  const RenderMode mode = mode_ == RenderMode::textured && !textured_ ? RenderMode::gouraud : mode_;
+  auto image = renderer_->render(positions_, latest_->pose, {mode, false, false});
   if (!image) return;
   last_render_ = std::chrono::steady_clock::now();
   ++n_.rendered;

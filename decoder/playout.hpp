@@ -74,6 +74,7 @@ class Playout {
   HeadModel head_;
   FaceModel face_;
   RenderMode mode_ = RenderMode::gouraud;
+  bool textured_ = false;  // the renderer holds the speaker's neutral frame
   std::unique_ptr<GlContext> gl_;
   std::unique_ptr<HeadRenderer> renderer_;
   cv::VideoWriter video_;

@@ -12,6 +12,7 @@
 
 #include <boost/asio/signal_set.hpp>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
@@ -101,13 +102,17 @@ int run_capture_pipeline(const EncoderOptions& o) {
   // Calibration: the first frames' median points are the speaker's neutral face.
   std::vector<CapturedFrame> held;
   std::vector<FeaturePointSet> neutral_sets;
+  cv::Mat neutral_frame;  // the first frame with a face: the decoders' texture
   for (int i = 0; i < o.calibration_frames * 4 && static_cast<int>(neutral_sets.size()) < o.calibration_frames; ++i) {
     auto f = (*source)->next();
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
       continue;
     }
-    if (auto a = analyze(*f)) neutral_sets.push_back(*a);
+    if (auto a = analyze(*f)) {
+      neutral_sets.push_back(*a);
+      if (neutral_frame.empty()) neutral_frame = f->bgr.clone();
+    }
     held.push_back(std::move(*f));
   }
   if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
@@ -122,6 +127,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
   calibration.width = static_cast<std::uint16_t>(size.width);
   calibration.height = static_cast<std::uint16_t>(size.height);
   calibration.neutral = median_points(neutral_sets);
+  if (o.send_neutral_frame && !neutral_frame.empty()) {
+    std::vector<std::uint8_t> jpeg;
+    if (cv::imencode(".jpg", neutral_frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90}) && jpeg.size() < 400 * 1024) calibration.jpeg = jpeg;
+  }
 
   asio::io_context io;
   transport::ControlServer::Config cfg;

@@ -45,7 +45,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--key", d.key_file, "pre-shared key file (without one, only loopback encoders)");
   app.add_flag("--insecure", d.insecure, "allow an unauthenticated session with a non-loopback encoder");
   app.add_option("--render", d.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
-  app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud")->check(CLI::IsMember({"wireframe", "flat", "gouraud"}));
+  app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud | textured (with the encoder's neutral frame)")
+      ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "textured"}));
   app.add_option("--fps", d.fps, "render ticks per second")->check(CLI::Range(1.0, 240.0));
   app.add_option("--playout-delay", d.playout_delay_ms,
                  "jitter buffer: ms a packet after a gap waits for the missing one (in-order packets never wait)")

@@ -40,6 +40,7 @@ struct EncoderOptions {
   std::string truth_out;                   // JSON lines per captured frame (capture time, analysis, ground truth)
   double stats_interval_s = 5;
   std::string record;                      // --record FILE.pcapng: every sent datagram
+  bool send_neutral_frame = true;          // the first frame with a face, as JPEG, for texture mapping
   std::string log_level = "info";
   // --dump DIR: write N frames of the source with their ground truth and exit (no network).
   std::string dump_dir;
