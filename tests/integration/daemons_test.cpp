@@ -13,9 +13,11 @@
 
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/write.hpp>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "mbasic/protocol/control.hpp"
 #include "process.hpp"
 
 namespace {
@@ -130,6 +132,46 @@ TEST(Daemons, TwoDecodersGetTheWholeStream) {
     EXPECT_EQ(r->exit_code, 0) << r->err;
     EXPECT_NE(r->err.find("\"decoded\":60"), std::string::npos) << r->err;
   }
+}
+
+TEST(Daemons, SigtermEndsBothCleanly) {
+  const std::string port = std::to_string(free_tcp_port());
+  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+                               {"--source", "synthetic:talk", "--control", "127.0.0.1:" + port, "--stats-interval", "0"});
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  mbasic::testing::Process dec(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder",
+                               {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  dec.signal(SIGTERM);
+  const auto rd = dec.wait();
+  EXPECT_EQ(rd.exit_code, 0) << rd.err;
+  EXPECT_NE(rd.err.find("\"decoded\":"), std::string::npos) << rd.err;  // its summary
+  enc.signal(SIGINT);
+  const auto re = enc.wait();
+  EXPECT_EQ(re.exit_code, 0) << re.err;
+  EXPECT_NE(re.err.find("\"captured\":"), std::string::npos) << re.err;
+}
+
+// A peer that speaks another control protocol version: the decoder says so and exits 11.
+TEST(Daemons, AnotherProtocolVersionIsExit11) {
+  boost::asio::io_context io;
+  boost::asio::ip::tcp::acceptor acceptor(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
+  const std::string port = std::to_string(acceptor.local_endpoint().port());
+  std::thread peer([&] {
+    boost::asio::ip::tcp::socket s(io);
+    acceptor.accept(s);
+    mbasic::protocol::Hello hello;
+    hello.version = 99;
+    const auto bytes = mbasic::protocol::serialize(mbasic::protocol::ControlMessage{hello});
+    boost::system::error_code ec;
+    boost::asio::write(s, boost::asio::buffer(bytes), ec);
+    std::array<char, 512> sink{};
+    while (!ec) s.read_some(boost::asio::buffer(sink), ec);  // until the decoder hangs up
+  });
+  const Outcome r = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--render", "none"});
+  peer.join();
+  EXPECT_EQ(r.exit_code, 11) << r.err;
+  EXPECT_NE(r.err.find("version"), std::string::npos) << r.err;
 }
 
 TEST(Daemons, PortInUseIsExit9) {
