@@ -121,8 +121,10 @@ TEST_F(Replay, TruncatedCaptureDecodesWhatIsThereThenFails) {
   {
     std::ifstream in(dir_ / "lo.pcapng", std::ios::binary);
     std::string all((std::istreambuf_iterator<char>(in)), {});
-    ASSERT_GT(all.size(), 4000u);
-    std::ofstream(cut, std::ios::binary) << all.substr(0, all.size() / 2 + 3);
+    // Cut inside the media: the control channel (with the calibration's JPEG) comes first,
+    // the last twenty-odd datagrams (about 120 bytes each with their headers) go.
+    ASSERT_GT(all.size(), 8000u);
+    std::ofstream(cut, std::ios::binary) << all.substr(0, all.size() - 2501);
   }
   const auto r = run_process(bin("mbasic-decoder"), {"--replay", cut.string(), "--key", (dir_ / "psk.key").string(), "--replay-fast",
                                                      "--render", "none", "--params-out", (dir_ / "cut.jsonl").string()});
