@@ -149,6 +149,10 @@ int run_display_pipeline(const DecoderOptions& o) {
         client->request_key_frame();
       }
       if (play.in_session() && Clock::now() - play.last_render() > period * 3 / 2) play.render_held();
+      if (play.poll_window()) {
+        stop(0);  // the user closed the window
+        return;
+      }
       on_tick();
     });
   };

@@ -41,6 +41,14 @@ Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& e
     auto g = create_headless_context();
     if (!g) return exit_code = 5, g.error();
     p->gl_ = std::move(*g);
+  } else if (d.render == "window") {
+    auto w = create_window_context(640, 480, "mbasic-decoder: waiting for the encoder");
+    if (!w) return exit_code = 5, w.error();
+    p->window_ = w->get();
+    p->gl_ = std::move(*w);
+    p->window_->on_key = [win = p->window_](int key) {
+      if (key == 'Q' || key == 256) win->request_close();  // q or Esc
+    };
   }
   if (!d.params_out.empty()) {
     p->params_out_.open(d.params_out);
@@ -191,6 +199,12 @@ void Playout::render_now(bool fresh) {
   ++n_.rendered;
   const DaemonOptions& d = o_.daemon;
   if (video_.isOpened()) video_.write(*image);
+  if (window_) {
+    int w = 0, h = 0;
+    window_->framebuffer_size(w, h);
+    renderer_->blit_to_window(w, h);
+    window_->swap_and_poll();
+  }
   if (!d.frames_dir.empty() && (n_.rendered - 1) % static_cast<std::uint64_t>(d.save_every) == 0) {
     char name[64];
     std::snprintf(name, sizeof name, "/frame_%06llu.png", static_cast<unsigned long long>(n_.rendered - 1));
@@ -201,6 +215,18 @@ void Playout::render_now(bool fresh) {
                                   {"rendered_us", steady_now_us()}, {"fresh", fresh}}
                        .dump()
                 << "\n";
+}
+
+bool Playout::poll_window() {
+  if (!window_) return false;
+  if (!renderer_) window_->swap_and_poll();  // events before the session's first frame
+  else if (std::chrono::steady_clock::now() - last_render_ > std::chrono::milliseconds(100)) {
+    int w = 0, h = 0;
+    window_->framebuffer_size(w, h);
+    renderer_->blit_to_window(w, h);  // keep the window drawn while the stream is quiet
+    window_->swap_and_poll();
+  }
+  return window_->should_close();
 }
 
 nlohmann::json Playout::summary() const {

@@ -50,6 +50,8 @@ class Playout {
   void render_held();
   std::chrono::steady_clock::time_point last_render() const noexcept { return last_render_; }
   std::uint32_t ssrc() const noexcept { return ssrc_; }
+  // --render window: processes the window's events; true once the user closed it.
+  bool poll_window();
 
   const PlayoutCounters& counters() const noexcept { return n_; }
   const protocol::SequenceTracker* sequence() const noexcept { return opener_ ? &opener_->sequence() : nullptr; }
@@ -76,6 +78,7 @@ class Playout {
   RenderMode mode_ = RenderMode::gouraud;
   bool textured_ = false;  // the renderer holds the speaker's neutral frame
   std::unique_ptr<GlContext> gl_;
+  WindowContext* window_ = nullptr;  // gl_ when it is a window
   std::unique_ptr<HeadRenderer> renderer_;
   cv::VideoWriter video_;
   std::ofstream params_out_;

@@ -282,3 +282,17 @@ add_test(NAME mbasic-encoder_bad_config COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_
          "-DARGS=--config;${CMAKE_CURRENT_BINARY_DIR}/bad_config.toml" -DEXPECT_EXIT=2 -DEXPECT_STDERR=sourc
          -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 set_tests_properties(mbasic-encoder_example_config mbasic-decoder_example_config mbasic-encoder_bad_config PROPERTIES LABELS integration)
+
+# The decoder daemon's window output, under a virtual X server, through the whole pair; and
+# its clear error (exit 5) where there is no display.
+add_test(NAME mbasic-loopback_window_xvfb COMMAND ${XVFB_RUN} -a $<TARGET_FILE:mbasic-loopback> --frames 45 --render window
+         --extractor truth --json)
+set_tests_properties(mbasic-loopback_window_xvfb PROPERTIES LABELS "gl;integration" RUN_SERIAL TRUE
+                     PASS_REGULAR_EXPRESSION "\"decoded\":45")
+add_test(NAME mbasic-decoder_window_daemon_no_display COMMAND ${CMAKE_COMMAND} -E env --unset=DISPLAY --unset=WAYLAND_DISPLAY
+         ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=--connect;127.0.0.1:5999;--render;window" -DEXPECT_EXIT=5
+         -DEXPECT_STDERR=display -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-decoder_window_daemon_no_display PROPERTIES LABELS gl)
+if(MBASIC_SANITIZE)
+  set_tests_properties(mbasic-loopback_window_xvfb PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

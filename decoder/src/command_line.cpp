@@ -44,7 +44,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
       ->check(CLI::Range(1, 65535));
   app.add_option("--key", d.key_file, "pre-shared key file (without one, only loopback encoders)");
   app.add_flag("--insecure", d.insecure, "allow an unauthenticated session with a non-loopback encoder");
-  app.add_option("--render", d.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
+  app.add_option("--render", d.render, "none | offscreen | window (needs a display; q or Esc closes it)")
+      ->check(CLI::IsMember({"none", "offscreen", "window"}));
   app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud | textured (with the encoder's neutral frame)")
       ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "textured"}));
   app.add_option("--fps", d.fps, "render ticks per second")->check(CLI::Range(1.0, 240.0));

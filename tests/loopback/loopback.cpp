@@ -213,7 +213,7 @@ int main(int argc, char** argv) {
   app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, dlib, or truth (the camera's true points)")
       ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
-  app.add_option("--render", o.render, "none | offscreen")->check(CLI::IsMember({"none", "offscreen"}));
+  app.add_option("--render", o.render, "none | offscreen | window")->check(CLI::IsMember({"none", "offscreen", "window"}));
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
   app.add_option("--demo", o.demo_dir, "write DIR/demo.avi (camera + points | wireframe + muscles | Gouraud | textured) and stills");
