@@ -86,6 +86,8 @@ int run_display_pipeline(const DecoderOptions& o) {
   };
 
   transport::ControlClient::Callbacks cb;
+  asio::steady_timer reconnect_timer(io);
+  std::function<void()> connect_now;
   cb.on_established = [&](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
     int code = 0;
     if (auto ok = play.start_session(p.ssrc, p.payload_type, c, key, code); !ok) {
@@ -115,9 +117,20 @@ int run_display_pipeline(const DecoderOptions& o) {
     const bool normal = why.code == ErrorCode::end_of_stream || why.message.find("normal") != std::string::npos ||
                         why.message.find("shutting") != std::string::npos;
     logger.log(LogLevel::info, "control channel closed: %s", why.message.c_str());
+    // --reconnect: an encoder that went away (or is not up yet) is tried again every half
+    // second; its next session (a new SSRC) is followed at once. A wrong key or another
+    // protocol version is final.
+    if (d.reconnect && !stopping && why.code != ErrorCode::auth_failed && why.code != ErrorCode::unsupported) {
+      reconnect_timer.expires_after(std::chrono::milliseconds(500));
+      reconnect_timer.async_wait([&](const boost::system::error_code& ec) {
+        if (!ec && !stopping) connect_now();
+      });
+      return;
+    }
     stop(normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9)));
   };
-  client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb);
+  connect_now = [&] { client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb); };
+  connect_now();
 
   (*receiver)->start([&](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
     const std::int64_t recv_us = now_us();

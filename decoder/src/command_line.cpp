@@ -57,6 +57,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--save-every", d.save_every, "with --frames-dir: every N-th rendered frame")->check(CLI::Range(1, 100000));
   app.add_option("--stop-after", d.frames, "stop after N decoded frames")->check(CLI::Range(0L, 100000000L));
   app.add_option("--params-out", d.params_out, "JSON lines: every decoded frame's pose and parameters, every rendered tick");
+  app.add_flag("--reconnect", d.reconnect, "when the encoder goes away (or is not up yet), try again and follow its next session");
   app.add_option("--record", d.record, "write every received datagram to FILE.pcapng (replay it with --replay)");
   app.add_option("--replay", d.replay, "decode a pcap or pcapng capture instead of the network (with --key for a sealed stream)");
   app.add_flag("--replay-fast", d.replay_fast, "with --replay: as fast as possible, not at the capture's pace");

@@ -134,6 +134,28 @@ TEST(Daemons, TwoDecodersGetTheWholeStream) {
   }
 }
 
+// An encoder restart is a new session (new SSRC, new nonce): a decoder with --reconnect,
+// started before any encoder, follows the first and then the second.
+TEST(Daemons, ReconnectFollowsARestartedEncoder) {
+  const std::string port = std::to_string(free_tcp_port());
+  const std::string bin_dir = MBASIC_BIN_DIR;
+  mbasic::testing::Process dec(bin_dir + "/mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--render", "none", "--reconnect",
+                                                             "--stop-after", "50", "--stats-interval", "0"});
+  const std::vector<std::string> enc_args = {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port,
+                                             "--wait-decoders", "1", "--stats-interval", "0"};
+  const auto first = run("mbasic-encoder", enc_args);
+  EXPECT_EQ(first.exit_code, 0) << first.err;
+  const auto second = run("mbasic-encoder", enc_args);
+  EXPECT_EQ(second.exit_code, 0) << second.err;
+  const auto rd = dec.wait();
+  EXPECT_EQ(rd.exit_code, 0) << rd.err;
+  EXPECT_NE(rd.err.find("\"decoded\":50"), std::string::npos) << rd.err;
+  // Two sessions, two SSRCs.
+  std::size_t sessions = 0;
+  for (std::size_t at = rd.err.find("established"); at != std::string::npos; at = rd.err.find("established", at + 1)) ++sessions;
+  EXPECT_EQ(sessions, 2u) << rd.err;
+}
+
 TEST(Daemons, SigtermEndsBothCleanly) {
   const std::string port = std::to_string(free_tcp_port());
   mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",

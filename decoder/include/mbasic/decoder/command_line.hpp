@@ -50,6 +50,7 @@ struct DaemonOptions {
   std::string params_out;              // JSON lines: every decoded frame's pose and parameters
   double stats_interval_s = 5;         // a stats line on stderr this often (0: never)
   std::string record;                  // --record FILE.pcapng: every received datagram
+  bool reconnect = false;              // follow the encoder's next session instead of exiting
   std::string replay;                  // --replay CAPTURE: decode a pcap/pcapng file instead of the network
   bool replay_fast = false;            // as fast as possible instead of the capture's pace
   int replay_port = 0;                 // only UDP datagrams to this port (0: the first RTP stream's)
