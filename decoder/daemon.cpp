@@ -127,7 +127,15 @@ int run_display_pipeline(const DecoderOptions& o) {
       });
       return;
     }
-    stop(normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9)));
+    const int code = normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9));
+    // The Bye can overtake the last datagrams (TCP and UDP are separate queues): give those a
+    // moment to arrive, let the jitter buffer go, then stop.
+    reconnect_timer.expires_after(std::chrono::milliseconds(normal ? 300 : 0));
+    reconnect_timer.async_wait([&, code](const boost::system::error_code& ec) {
+      if (ec || stopping) return;
+      (void)play.flush();
+      stop(code);
+    });
   };
   connect_now = [&] { client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb); };
   connect_now();

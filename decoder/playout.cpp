@@ -193,7 +193,10 @@ void Playout::render_now(bool fresh) {
   face_.deform(latest_->params, positions_);
   // Textured needs the speaker's frame; without one, Gouraud.
   const RenderMode mode = mode_ == RenderMode::textured && !textured_ ? RenderMode::gouraud : mode_;
-  auto image = renderer_->render(positions_, latest_->pose, {mode, false, false});
+  // The pixels come back only when something stores them; a window blits the FBO itself.
+  RenderOptions ro{mode, false, false};
+  ro.read_back = video_.isOpened() || !o_.daemon.frames_dir.empty();
+  auto image = renderer_->render(positions_, latest_->pose, ro);
   if (!image) return;
   last_render_ = std::chrono::steady_clock::now();
   ++n_.rendered;

@@ -381,6 +381,11 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
     draw_lines(dots, GL_POINTS, {0.2f, 1.0f, 0.3f});
   }
 
+  if (!options.read_back) {
+    glFinish();
+    if (glGetError() != GL_NO_ERROR) return make_error(ErrorCode::unavailable, "renderer: OpenGL reported an error");
+    return cv::Mat();
+  }
   cv::Mat rgba(h, w, CV_8UC4);
   glPixelStorei(GL_PACK_ALIGNMENT, 1);
   glReadPixels(0, 0, w, h, GL_RGBA, GL_UNSIGNED_BYTE, rgba.data);

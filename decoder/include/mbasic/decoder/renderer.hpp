@@ -26,6 +26,9 @@ struct RenderOptions {
   bool muscles = false;         // the 19 muscles as lines
   bool feature_points = false;  // the 23 points as dots
   glm::vec3 background{0.12f, 0.13f, 0.15f};
+  // false: draw and wait for the GPU (glFinish) but do not read the pixels back; render()
+  // then returns an empty image (for a window blit, or when only the time counts).
+  bool read_back = true;
 };
 
 class HeadRenderer {
