@@ -5,14 +5,9 @@
 
 #include <chrono>
 #include <cstdio>
-#include <filesystem>
-#include <fstream>
 
 #include <boost/asio/signal_set.hpp>
 #include <boost/asio/steady_timer.hpp>
-#include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
-#include <opencv2/videoio.hpp>
 
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/decoder.hpp"
@@ -31,19 +26,17 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace asio = boost::asio;
 
-std::int64_t now_us() {
-  return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch()).count();
-}
-
-int fail(const Error& e, int code) {
-  std::fprintf(stderr, "mbasic-decoder: %s\n", e.message.c_str());
-  return code;
-}
+int fail(const Error& e, int code) { return report_failure(e, code); }
 
 
 
 
 }  // namespace
+
+int report_failure(const Error& e, int code) {
+  std::fprintf(stderr, "mbasic-decoder: %s\n", e.message.c_str());
+  return code;
+}
 
 int run_display_pipeline(const DecoderOptions& o) {
   const Logger logger("mbasic-decoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
@@ -141,7 +134,7 @@ int run_display_pipeline(const DecoderOptions& o) {
   connect_now();
 
   (*receiver)->start([&](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
-    const std::int64_t recv_us = now_us();
+    const std::int64_t recv_us = steady_now_us();
     if (recorder) {
       const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
       (void)recorder->write_udp(wall.count(), from, local, datagram);
@@ -165,7 +158,7 @@ int run_display_pipeline(const DecoderOptions& o) {
     tick.async_wait([&](const boost::system::error_code& ec) {
       if (ec || stopping) return;
       // The jitter buffer's timeouts, then concealment.
-      if (play.on_tick(now_us()) == Playout::Outcome::need_key_frame && Clock::now() - last_key_request > period * 2) {
+      if (play.on_tick(steady_now_us()) == Playout::Outcome::need_key_frame && Clock::now() - last_key_request > period * 2) {
         last_key_request = Clock::now();
         client->request_key_frame();
       }

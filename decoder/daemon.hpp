@@ -9,4 +9,6 @@
 namespace mbasic::decoder {
 int run_display_pipeline(const DecoderOptions& options);
 int run_replay(const DecoderOptions& options);
+// "mbasic-decoder: MESSAGE" on stderr; returns code.
+int report_failure(const Error& e, int code);
 }

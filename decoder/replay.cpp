@@ -18,10 +18,7 @@
 namespace mbasic::decoder {
 namespace {
 
-int fail(const Error& e, int code) {
-  std::fprintf(stderr, "mbasic-decoder: %s\n", e.message.c_str());
-  return code;
-}
+int fail(const Error& e, int code) { return report_failure(e, code); }
 
 // One direction of a TCP connection, reassembled in order (a capture on one host has no
 // loss; a gap ends what can be read of that direction).
