@@ -204,6 +204,16 @@ TEST(Daemons, PortInUseIsExit9) {
   EXPECT_EQ(r.exit_code, 9) << r.err;
 }
 
+// An address this machine does not have (TEST-NET-1): exit 9 with the reason, both sides.
+TEST(Daemons, AddressThatDoesNotExistIsExit9) {
+  const std::string key = write_key("net", '3');
+  Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "192.0.2.1:5005", "--key", key});
+  EXPECT_EQ(r.exit_code, 9) << r.err;
+  EXPECT_NE(r.err.find("192.0.2.1"), std::string::npos) << r.err;
+  r = run("mbasic-decoder", {"--connect", "127.0.0.1:5005", "--listen", "192.0.2.1:0", "--render", "none"});
+  EXPECT_EQ(r.exit_code, 9) << r.err;
+}
+
 TEST(Daemons, KeylessNonLoopbackIsRefusedAndMissingKeyFileIsExit10) {
   Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "0.0.0.0:0"});
   EXPECT_EQ(r.exit_code, 10) << r.err;
