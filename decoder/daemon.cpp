@@ -57,11 +57,18 @@ int run_display_pipeline(const DecoderOptions& o) {
   if (!playout) return fail(playout.error(), setup_code);
   Playout& play = **playout;
 
+  auto group_interface = transport::find_multicast_interface(d.multicast_interface);
+  if (!group_interface) return fail(group_interface.error(), 9);
+
   asio::io_context io;
-  auto receiver = transport::MediaReceiver::open(io, *listen);
-  if (!receiver) return fail(receiver.error(), 9);
-  const transport::Endpoint local = (*receiver)->local_endpoint();
+  auto opened = transport::MediaReceiver::open(io, *listen, *group_interface);
+  if (!opened) return fail(opened.error(), 9);
+  // The unicast socket, replaced by one joined to the group when the encoder multicasts.
+  std::unique_ptr<transport::MediaReceiver> receiver = std::move(*opened);
+  std::vector<std::unique_ptr<transport::MediaReceiver>> retired;  // stopped; kept until their handlers are done
+  transport::Endpoint local = receiver->local_endpoint();
   const std::uint16_t media_port = d.advertise_media_port ? static_cast<std::uint16_t>(d.advertise_media_port) : local.port;
+  transport::MediaReceiver::Handler on_datagram;
 
   int exit_code = 0;
   bool stopping = false;
@@ -73,7 +80,7 @@ int run_display_pipeline(const DecoderOptions& o) {
     if (stopping) return;
     stopping = true;
     exit_code = code;
-    (*receiver)->stop();
+    receiver->stop();
     if (client) client->close();
     io.stop();
   };
@@ -83,6 +90,31 @@ int run_display_pipeline(const DecoderOptions& o) {
   std::function<void()> connect_now;
   cb.on_established = [&](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
     int code = 0;
+    // A multicast session: join the group the encoder names (once; a reconnect to the same
+    // group keeps the socket).
+    if (!p.multicast_group.empty()) {
+      boost::system::error_code ec;
+      const transport::Endpoint group{asio::ip::make_address(p.multicast_group, ec), p.media_port};
+      if (ec || !group.address.is_multicast()) {
+        logger.log(LogLevel::error, "the encoder's multicast group '%s' is not a multicast address", p.multicast_group.c_str());
+        stop(11);
+        return;
+      }
+      if (local.address != group.address || local.port != group.port) {
+        auto joined = transport::MediaReceiver::open(io, group, *group_interface);
+        if (!joined) {
+          logger.log(LogLevel::error, "%s", joined.error().message.c_str());
+          stop(9);
+          return;
+        }
+        receiver->stop();
+        retired.push_back(std::move(receiver));
+        receiver = std::move(*joined);
+        local = group;
+        receiver->start(on_datagram);
+        logger.log(LogLevel::info, "joined multicast group %s", group.to_string().c_str());
+      }
+    }
     if (auto ok = play.start_session(p.ssrc, p.payload_type, c, key, code); !ok) {
       logger.log(LogLevel::error, "%s", ok.error().message.c_str());
       stop(code);
@@ -133,7 +165,7 @@ int run_display_pipeline(const DecoderOptions& o) {
   connect_now = [&] { client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb); };
   connect_now();
 
-  (*receiver)->start([&](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
+  on_datagram = [&](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
     const std::int64_t recv_us = steady_now_us();
     if (recorder) {
       const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
@@ -147,7 +179,8 @@ int run_display_pipeline(const DecoderOptions& o) {
       client->request_key_frame();
     }
     if (d.frames > 0 && static_cast<long>(play.counters().decoded) >= d.frames) stop(0);
-  });
+  };
+  receiver->start(on_datagram);
 
   // Ticks every 5 ms: the jitter buffer's waits, and concealment: when nothing rendered for
   // 1.5 frame periods, the held face again, so a loss holds the face still instead of

@@ -69,6 +69,20 @@ int run_capture_pipeline(const EncoderOptions& o) {
   // Listening on a non-loopback address without a key exposes the stream: refused unless
   // --insecure (docs/protocol.md).
   if (auto ok = transport::check_security_policy(*listen, psk.has_value(), o.insecure); !ok) return fail(ok.error(), 10);
+  std::optional<transport::Endpoint> group;
+  transport::MulticastInterface group_interface;
+  if (!o.multicast.empty()) {
+    auto g = transport::parse_multicast_group(o.multicast);
+    if (!g) return fail(g.error(), 2);
+    // A group reaches everyone on the LAN who joins it: the same rule as a LAN address.
+    if (auto ok = transport::check_security_policy(*g, psk.has_value(), o.insecure); !ok) return fail(ok.error(), 10);
+    auto i = transport::find_multicast_interface(o.multicast_interface);
+    if (!i) return fail(i.error(), 9);
+    group = *g;
+    group_interface = *i;
+  } else if (!o.multicast_interface.empty()) {
+    return fail(make_error(ErrorCode::invalid_argument, "--multicast-interface needs --multicast"), 2);
+  }
   protocol::CodecSettings codec;
   codec.quant_step_px = o.quant_step;
   codec.key_interval_s = o.key_interval_s;
@@ -143,22 +157,28 @@ int run_capture_pipeline(const EncoderOptions& o) {
   cfg.params.key_interval_ms = static_cast<std::uint32_t>(std::lround(o.key_interval_s * 1000));
   cfg.params.secure = psk.has_value();
   cfg.calibration = calibration;
-  auto sender = transport::MediaSender::open(io, *listen);
+  if (group) {
+    cfg.params.multicast_group = group->address.to_string();
+    cfg.params.media_port = group->port;
+  }
+  auto sender = transport::MediaSender::open(io, group.value_or(*listen), o.multicast_ttl, group_interface);
   if (!sender) return fail(sender.error(), 9);
+  if (group) sender->add_destination(*group);
   int established = 0;
-  std::uint64_t key_requests = 0, reports = 0;
+  std::uint64_t key_requests = 0, reports = 0, send_failures = 0, send_errors = 0;
   protocol::ReceiverReport last_report{};
   transport::ControlServer::Callbacks cb;
   cb.on_established = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to) {
     ++established;
-    if (media_to) sender->add_destination(*media_to);
+    // Multicast: the decoder joins the group (SessionParams name it); no unicast copy.
+    if (media_to && !group) sender->add_destination(*media_to);
     encoder->request_key_frame();  // the newcomer starts exact at once
     logger.log(LogLevel::info, "decoder %s connected, media to %s", peer.to_string().c_str(),
-                 media_to ? media_to->to_string().c_str() : "(none)");
+               group ? group->to_string().c_str() : (media_to ? media_to->to_string().c_str() : "(none)"));
   };
   cb.on_closed = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
     if (media_to) {
-      sender->remove_destination(*media_to);
+      if (!group) sender->remove_destination(*media_to);
       --established;
     }
     logger.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
@@ -173,8 +193,9 @@ int run_capture_pipeline(const EncoderOptions& o) {
   };
   auto server = transport::ControlServer::start(io, cfg, cb);
   if (!server) return fail(server.error(), 9);
-  logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s", (*source)->description().c_str(),
-               (*server)->local_endpoint().to_string().c_str(), ssrc, psk ? "authenticated" : "unauthenticated (loopback)");
+  logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s, media %s", (*source)->description().c_str(),
+               (*server)->local_endpoint().to_string().c_str(), ssrc, psk ? "authenticated" : "unauthenticated",
+               group ? ("to multicast group " + group->to_string()).c_str() : "unicast to each decoder");
   protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*psk, cfg.nonce, ssrc))
                                                   : std::nullopt,
                                 ssrc, static_cast<std::uint16_t>(protocol::random_u32()));
@@ -230,7 +251,13 @@ int run_capture_pipeline(const EncoderOptions& o) {
         logger.log(LogLevel::error, "%s", e.error().message.c_str());
       } else if (sender->destination_count() > 0) {
         auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
-        if (datagram && sender->send(*datagram)) {
+        auto sent_ok = datagram ? sender->send(*datagram) : Result<void>(datagram.error());
+        // The first failure of a run of them is worth a line (an unreachable group, a
+        // decoder gone); the summary counts them all.
+        if (!sent_ok) ++send_errors;
+        if (!sent_ok && send_failures++ == 0) logger.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
+        if (sent_ok) send_failures = 0;
+        if (sent_ok) {
           if (recorder) {
             const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
             for (const auto& to : sender->destinations()) (void)recorder->write_udp(wall.count(), sender->local_endpoint(), to, *datagram);
@@ -280,6 +307,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
                                   {"captured", captured},
                                   {"analyzed", analyzed},
                                   {"sent", sent},
+                                  {"send_errors", send_errors},
                                   {"unreadable", unreadable},
                                   {"payload_bytes", payload_bytes},
                                   {"wire_bytes", wire_bytes},

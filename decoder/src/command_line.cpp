@@ -44,6 +44,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
       ->check(CLI::Range(1, 65535));
   app.add_option("--key", d.key_file, "pre-shared key file (without one, only loopback encoders)");
   app.add_flag("--insecure", d.insecure, "allow an unauthenticated session with a non-loopback encoder");
+  app.add_option("--multicast-interface", d.multicast_interface,
+                 "interface name or IPv4 address to join the encoder's multicast group on (default: the kernel's choice)");
   app.add_option("--render", d.render, "none | offscreen | window (needs a display; q or Esc closes it)")
       ->check(CLI::IsMember({"none", "offscreen", "window"}));
   app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud | textured (with the encoder's neutral frame)")

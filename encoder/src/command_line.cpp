@@ -41,6 +41,9 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--control", o.control, "TCP address:port decoders connect to (port 0: any)");
   app.add_option("--key", o.key_file, "pre-shared key file (without one, only loopback decoders)");
   app.add_flag("--insecure", o.insecure, "allow unauthenticated sessions with non-loopback decoders");
+  app.add_option("--multicast", o.multicast, "send the stream to this multicast GROUP:PORT (decoders join it) instead of unicast");
+  app.add_option("--multicast-ttl", o.multicast_ttl, "multicast hops (1: this LAN only)")->check(CLI::Range(1, 255));
+  app.add_option("--multicast-interface", o.multicast_interface, "interface name or IPv4 address multicast leaves from");
   app.add_option("--quant", o.quant_step, "quantization step, pixels")->check(CLI::Range(1.0 / 64, 4.0));
   app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
   app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected")->check(CLI::Range(0, 64));

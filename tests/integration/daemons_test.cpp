@@ -117,16 +117,22 @@ TEST(Daemons, WrongKeyIsRefusedWithExit10) {
   EXPECT_EQ(enc.exit_code, 0) << enc.err;
 }
 
+// An encoder waiting for two decoders, and the two decoders: their outcomes, encoder last.
+std::array<Outcome, 3> encoder_and_two_decoders(const std::vector<std::string>& enc_args, const std::vector<std::string>& dec_args) {
+  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder", enc_args);
+  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  mbasic::testing::Process a(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", dec_args);
+  mbasic::testing::Process b(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", dec_args);
+  auto ra = a.wait();
+  auto rb = b.wait();
+  return {ra, rb, enc.wait()};
+}
+
 TEST(Daemons, TwoDecodersGetTheWholeStream) {
   const std::string port = std::to_string(free_tcp_port());
-  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
-                               {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--wait-decoders", "2",
-                                "--stats-interval", "0"});
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
-  const std::vector<std::string> args = {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"};
-  mbasic::testing::Process a(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", args);
-  mbasic::testing::Process b(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", args);
-  const auto ra = a.wait(), rb = b.wait(), re = enc.wait();
+  const auto [ra, rb, re] = encoder_and_two_decoders(
+      {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--wait-decoders", "2", "--stats-interval", "0"},
+      {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
   EXPECT_EQ(re.exit_code, 0) << re.err;
   for (const auto* r : {&ra, &rb}) {
     EXPECT_EQ(r->exit_code, 0) << r->err;
@@ -223,6 +229,82 @@ TEST(Daemons, KeylessNonLoopbackIsRefusedAndMissingKeyFileIsExit10) {
   EXPECT_EQ(r.exit_code, 10) << r.err;
   r = run("mbasic-decoder", {"--connect", "not-an-address"});
   EXPECT_EQ(r.exit_code, 2) << r.err;
+}
+
+// One multicast stream (IPv4, on lo) to two decoders, which learn the group from the
+// session parameters and join it.
+TEST(Daemons, MulticastStreamReachesTwoDecoders) {
+  const std::string key = write_key("mc4", '4');
+  const std::string port = std::to_string(free_tcp_port());
+  const std::string group = "239.255.71.3:" + std::to_string(free_tcp_port());
+  const auto [ra, rb, re] = encoder_and_two_decoders(
+      {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--key", key, "--multicast", group,
+       "--multicast-interface", "127.0.0.1", "--wait-decoders", "2", "--stats-interval", "0"},
+      {"--connect", "127.0.0.1:" + port, "--key", key, "--multicast-interface", "lo", "--render", "none", "--stats-interval", "0"});
+  EXPECT_EQ(re.exit_code, 0) << re.err;
+  EXPECT_NE(re.err.find("media to multicast group 239.255.71.3"), std::string::npos) << re.err;
+  for (const auto* r : {&ra, &rb}) {
+    EXPECT_EQ(r->exit_code, 0) << r->err;
+    EXPECT_NE(r->err.find("joined multicast group 239.255.71.3"), std::string::npos) << r->err;
+    EXPECT_NE(r->err.find("\"decoded\":60"), std::string::npos) << r->err;
+    EXPECT_NE(r->err.find("\"rejected\":0"), std::string::npos) << r->err;
+  }
+}
+
+TEST(Daemons, BadMulticastFlagsAreRefused) {
+  const std::string key = write_key("mcbad", '5');
+  const std::vector<std::string> base = {"--source", "synthetic:talk", "--frames", "5", "--control", "127.0.0.1:0"};
+  auto encoder = [&](std::vector<std::string> extra) {
+    std::vector<std::string> args = base;
+    args.insert(args.end(), extra.begin(), extra.end());
+    return run("mbasic-encoder", args);
+  };
+  Outcome r = encoder({"--multicast", "10.1.2.3:5004", "--key", key});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  EXPECT_NE(r.err.find("not a multicast address"), std::string::npos) << r.err;
+  r = encoder({"--multicast", "239.1.2.3:5004"});  // a group reaches the LAN: a key or --insecure
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  r = encoder({"--multicast", "239.1.2.3:5004", "--key", key, "--multicast-interface", "nosuchif0"});
+  EXPECT_EQ(r.exit_code, 9) << r.err;
+  EXPECT_NE(r.err.find("nosuchif0"), std::string::npos) << r.err;
+  r = encoder({"--multicast-interface", "lo"});
+  EXPECT_EQ(r.exit_code, 2) << r.err;
+  r = run("mbasic-decoder", {"--connect", "127.0.0.1:5005", "--multicast-interface", "192.0.2.55", "--render", "none"});
+  EXPECT_EQ(r.exit_code, 9) << r.err;
+  EXPECT_NE(r.err.find("no interface has the address 192.0.2.55"), std::string::npos) << r.err;
+}
+
+// IPv6 multicast needs a multicast-capable link (lo is not one for IPv6): a veth pair in a
+// private network namespace is a two-port LAN. The outer test builds it with unshare and ip,
+// then runs the inner test (disabled otherwise) inside it.
+TEST(DaemonsNetns, DISABLED_Ipv6MulticastAcrossAVethPair) {
+  const std::string key = write_key("mc6", '6');
+  const std::string port = std::to_string(free_tcp_port());
+  const auto [ra, rb, re] = encoder_and_two_decoders(
+      {"--source", "synthetic:talk", "--frames", "60", "--control", "[fd00:77::1]:" + port, "--key", key, "--multicast",
+       "[ff15::77]:5004", "--multicast-interface", "mbv0", "--wait-decoders", "2", "--stats-interval", "0"},
+      {"--connect", "[fd00:77::1]:" + port, "--key", key, "--listen", "[::]:0", "--multicast-interface", "mbv1", "--render", "none",
+       "--stats-interval", "0"});
+  EXPECT_EQ(re.exit_code, 0) << re.err;
+  for (const auto* r : {&ra, &rb}) {
+    EXPECT_EQ(r->exit_code, 0) << r->err;
+    EXPECT_NE(r->err.find("joined multicast group [ff15::77]:5004"), std::string::npos) << r->err;
+    EXPECT_NE(r->err.find("\"decoded\":60"), std::string::npos) << r->err;
+    EXPECT_NE(r->err.find("\"lost\":0"), std::string::npos) << r->err;
+  }
+}
+
+TEST(Daemons, Ipv6MulticastInAPrivateNetworkNamespace) {
+  const std::string self = fs::read_symlink("/proc/self/exe").string();
+  const std::string setup =
+      "set -e; ip link set lo up; ip link add mbv0 type veth peer name mbv1; "
+      "sysctl -qw net.ipv6.conf.mbv0.accept_dad=0 net.ipv6.conf.mbv1.accept_dad=0; "
+      "ip link set mbv0 up; ip link set mbv1 up; "
+      "ip -6 addr add fd00:77::1/64 dev mbv0 nodad; ip -6 addr add fd00:77::2/64 dev mbv1 nodad; "
+      "exec \"$0\" --gtest_also_run_disabled_tests --gtest_filter=DaemonsNetns.DISABLED_Ipv6MulticastAcrossAVethPair";
+  const Outcome r = mbasic::testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self});
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("[  PASSED  ] 1 test"), std::string::npos) << r.out << r.err;
 }
 
 }  // namespace

@@ -234,6 +234,23 @@ TEST(TransportIntegration, OneMulticastStreamReachesSeveralDecoders) {
   ASSERT_TRUE(run_until(io, [&] { return got[0] == 10 && got[1] == 10 && got[2] == 10; }));
 }
 
+TEST(TransportAddresses, MulticastGroupsAndInterfaces) {
+  EXPECT_TRUE(parse_multicast_group("239.255.0.1:5004").ok());
+  EXPECT_TRUE(parse_multicast_group("[ff15::1]:5004").ok());
+  for (const char* bad : {"10.0.0.1:5004", "[fd00::1]:5004", "239.255.0.1", "239.255.0.1:0"})
+    EXPECT_EQ(parse_multicast_group(bad).error().code, ErrorCode::parse_error) << bad;
+  // lo by name and by address: the same interface, both families filled in.
+  const auto by_name = find_multicast_interface("lo"), by_address = find_multicast_interface("127.0.0.1");
+  ASSERT_TRUE(by_name.ok()) << by_name.error().message;
+  ASSERT_TRUE(by_address.ok()) << by_address.error().message;
+  EXPECT_EQ(by_name->v4_address.to_string(), "127.0.0.1");
+  EXPECT_GT(by_name->v6_index, 0u);
+  EXPECT_EQ(by_address->v6_index, by_name->v6_index);
+  EXPECT_TRUE(find_multicast_interface("")->v4_address.is_unspecified());
+  EXPECT_EQ(find_multicast_interface("nosuchif0").error().code, ErrorCode::not_found);
+  EXPECT_EQ(find_multicast_interface("192.0.2.99").error().code, ErrorCode::not_found);
+}
+
 TEST(TransportAddresses, ParseAndPolicy) {
   EXPECT_TRUE(parse_endpoint("127.0.0.1:5004").ok());
   EXPECT_TRUE(parse_endpoint("[::1]:5004").ok());

@@ -1,6 +1,11 @@
 #include "mbasic/transport/media_socket.hpp"
 
 #include <algorithm>
+#include <memory>
+
+#include <ifaddrs.h>
+#include <net/if.h>
+#include <netinet/in.h>
 
 #include <boost/asio/ip/multicast.hpp>
 
@@ -13,6 +18,49 @@ namespace {
 udp::endpoint to_asio(const Endpoint& e) { return udp::endpoint(e.address, e.port); }
 Endpoint from_asio(const udp::endpoint& e) { return Endpoint{e.address(), e.port()}; }
 }  // namespace
+
+Result<MulticastInterface> find_multicast_interface(const std::string& name_or_address) {
+  MulticastInterface out;
+  if (name_or_address.empty()) return out;
+  boost::system::error_code ec;
+  const auto as_v4 = asio::ip::make_address_v4(name_or_address, ec);
+  const bool by_address = !ec;
+  ifaddrs* list = nullptr;
+  if (getifaddrs(&list) != 0) return make_error(ErrorCode::io_error, "cannot list the network interfaces");
+  const std::unique_ptr<ifaddrs, decltype(&freeifaddrs)> owner(list, &freeifaddrs);
+  std::string name;
+  if (by_address) {
+    for (const ifaddrs* a = list; a; a = a->ifa_next)
+      if (a->ifa_addr && a->ifa_addr->sa_family == AF_INET &&
+          ntohl(reinterpret_cast<const sockaddr_in*>(a->ifa_addr)->sin_addr.s_addr) == as_v4.to_uint()) {
+        name = a->ifa_name;
+        break;
+      }
+    if (name.empty())
+      return make_error(ErrorCode::not_found, "multicast interface: no interface has the address " + name_or_address);
+    out.v4_address = as_v4;
+  } else {
+    name = name_or_address;
+    bool v4_found = false;
+    for (const ifaddrs* a = list; a && !v4_found; a = a->ifa_next)
+      if (a->ifa_addr && a->ifa_addr->sa_family == AF_INET && name == a->ifa_name) {
+        out.v4_address = asio::ip::address_v4(ntohl(reinterpret_cast<const sockaddr_in*>(a->ifa_addr)->sin_addr.s_addr));
+        v4_found = true;
+      }
+  }
+  out.v6_index = if_nametoindex(name.c_str());
+  if (out.v6_index == 0) return make_error(ErrorCode::not_found, "multicast interface: no interface named '" + name + "'");
+  return out;
+}
+
+Result<Endpoint> parse_multicast_group(const std::string& text) {
+  auto e = parse_endpoint(text);
+  if (!e) return e.error();
+  if (!e->address.is_multicast())
+    return make_error(ErrorCode::parse_error,
+                      "multicast group '" + text + "': not a multicast address (IPv4 224.0.0.0/4, IPv6 ff00::/8)");
+  return e;
+}
 
 Result<MediaSender> MediaSender::open(asio::io_context& io, const Endpoint& family_of, int hops,
                                       MulticastInterface interface) {
@@ -79,8 +127,9 @@ Result<std::unique_ptr<MediaReceiver>> MediaReceiver::open(asio::io_context& io,
   if (ec) return make_error(ErrorCode::unavailable, "UDP socket: " + ec.message());
   udp::endpoint bind_to = to_asio(at);
   if (at.address.is_multicast()) {
+    // Several decoders on one machine share the group's port; bound to the group address
+    // (Linux), the socket gets only that group's datagrams, not every group joined on the port.
     s.set_option(asio::socket_base::reuse_address(true), ec);
-    bind_to = udp::endpoint(v6 ? udp::v6() : udp::v4(), at.port);
   }
   s.bind(bind_to, ec);
   if (ec)

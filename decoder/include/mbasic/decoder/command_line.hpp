@@ -39,6 +39,7 @@ struct DaemonOptions {
   int advertise_media_port = 0;        // tell the encoder this port instead of --listen's (a relay or proxy in between)
   std::string key_file;                // the pre-shared key (docs/protocol.md); none: loopback only
   bool insecure = false;               // allow a keyless session with a non-loopback encoder
+  std::string multicast_interface;     // the interface (name or IPv4 address) a multicast group is joined on
   std::string render = "offscreen";    // none | offscreen
   std::string mode = "gouraud";        // wireframe | flat | gouraud
   double fps = 30;                     // render ticks per second (the latest parameters each tick)

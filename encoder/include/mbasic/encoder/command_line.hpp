@@ -32,6 +32,11 @@ struct EncoderOptions {
   std::string control = "127.0.0.1:5005";  // TCP address decoders connect to
   std::string key_file;                    // pre-shared key; none: loopback decoders only
   bool insecure = false;                   // allow keyless sessions beyond loopback
+  // --multicast GROUP:PORT: one stream to a group that every decoder joins (instead of a
+  // unicast copy to each); --multicast-ttl hops; --multicast-interface NAME|IPV4 goes out of.
+  std::string multicast;
+  int multicast_ttl = 1;
+  std::string multicast_interface;
   double quant_step = 0.25;                // px
   double key_interval_s = 1.0;
   int wait_decoders = 0;                   // start capturing once this many decoders are connected

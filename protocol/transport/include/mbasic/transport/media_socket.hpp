@@ -25,6 +25,15 @@ struct MulticastInterface {
   unsigned v6_index = 0;
 };
 
+// The interface of --multicast-interface: an interface name ("eth0", "lo") or one of its
+// IPv4 addresses; both families' fields are filled from the machine's interface list.
+// Empty text: the kernel's choice. An unknown name or an address no interface has is an
+// ErrorCode::not_found error.
+Result<MulticastInterface> find_multicast_interface(const std::string& name_or_address);
+
+// A multicast group and port for --multicast: "239.255.0.1:5004", "[ff15::1]:5004".
+Result<Endpoint> parse_multicast_group(const std::string& text);
+
 class MediaSender {
  public:
   // Opens a socket for the address family of `family_of`; multicast_hops applies to groups.
@@ -51,7 +60,8 @@ class MediaReceiver {
  public:
   using Handler = std::function<void(std::span<const std::uint8_t> datagram, const Endpoint& from)>;
   // Binds to `at`: a unicast address (or 0.0.0.0 / ::) and port, or a multicast group and
-  // port (then joins the group on the default interface). A port in use is a clear error.
+  // port (bound to the group address, so only that group's datagrams arrive, and joined on
+  // `interface`). A port in use is a clear error.
   static Result<std::unique_ptr<MediaReceiver>> open(boost::asio::io_context& io, const Endpoint& at,
                                                      MulticastInterface interface = {});
   // Delivers datagrams to handler until stop(). A datagram over the 1200-byte limit is
