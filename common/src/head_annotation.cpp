@@ -211,24 +211,34 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
                                                  : SkinRegion::skin;
       if (spec.region == SkinRegion::skin) return fail("name must start with brow, lip or nostril");
       const std::string kind = r->value("kind", "");
-      if (kind == "polyline") {
+      auto read_points = [&](std::size_t at_least) {
         auto pts = r->find("points");
-        if (pts == r->end() || !pts->is_array() || pts->size() < 2) return fail("polyline needs two or more points");
+        if (pts == r->end() || !pts->is_array() || pts->size() < at_least) return false;
         for (const auto& p : *pts) {
           Vec3 v;
-          if (!read_vec3(p, v)) return fail("points must be [x, y, z]");
+          if (!read_vec3(p, v)) return false;
           spec.polyline.push_back(v);
         }
+        return true;
+      };
+      if (kind == "polyline") {
+        if (!read_points(2)) return fail("polyline needs two or more points [x, y, z]");
         if (!read_number(*r, "half_width_mm", spec.half_width_mm) || spec.half_width_mm <= 0)
           return fail("half_width_mm must be positive");
+        const std::string ends = r->value("ends", "round");
+        if (ends != "round" && ends != "flat") return fail("ends must be \"round\" or \"flat\"");
+        spec.shape = ends == "flat" ? RegionShape::flat_band : RegionShape::band;
+      } else if (kind == "polygon") {
+        if (!read_points(3)) return fail("polygon needs three or more points [x, y, z]");
+        spec.shape = RegionShape::polygon;
       } else if (kind == "disc") {
         Vec3 c;
         if (!read_vec3(*r, "centre", c) || !read_number(*r, "radius_mm", spec.half_width_mm) || spec.half_width_mm <= 0)
           return fail("disc needs centre and radius_mm > 0");
         spec.polyline = {c};
-        spec.disc = true;
+        spec.shape = RegionShape::disc;
       } else {
-        return fail("kind must be \"polyline\" or \"disc\"");
+        return fail("kind must be \"polyline\", \"polygon\" or \"disc\"");
       }
       a.regions.push_back(spec);
     }

@@ -205,20 +205,47 @@ void add_ellipsoid(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint
     }
 }
 
-double distance_to_polyline_xy(const Vec3& p, const std::vector<Vec3>& line) {
+// X-Y distance from p to the polyline; with flat ends, points beyond either end (along the
+// end segment) are at infinity.
+double distance_to_polyline_xy(const Vec3& p, const std::vector<Vec3>& line, bool flat_ends) {
   double best = std::numeric_limits<double>::max();
   const Vec2 q(p.x, p.y);
   if (line.size() == 1) return glm::length(q - Vec2(line[0].x, line[0].y));
   for (std::size_t i = 0; i + 1 < line.size(); ++i) {
     const Vec2 a(line[i].x, line[i].y), b(line[i + 1].x, line[i + 1].y);
     const Vec2 ab = b - a;
-    const double t = std::clamp(glm::dot(q - a, ab) / std::max(1e-12, glm::dot(ab, ab)), 0.0, 1.0);
+    const double t_raw = glm::dot(q - a, ab) / std::max(1e-12, glm::dot(ab, ab));
+    if (flat_ends && ((i == 0 && t_raw < 0) || (i + 2 == line.size() && t_raw > 1))) continue;
+    const double t = std::clamp(t_raw, 0.0, 1.0);
     best = std::min(best, glm::length(q - (a + t * ab)));
   }
   return best;
 }
 
 }  // namespace
+
+bool region_contains(const RegionSpec& r, const Vec3& p) {
+  // Only the front of the face: in front of the shape's lowest point less 15 mm.
+  double z_min = std::numeric_limits<double>::max();
+  for (const auto& q : r.polyline) z_min = std::min(z_min, q.z);
+  if (p.z < z_min - 15.0) return false;
+  switch (r.shape) {
+    case RegionShape::band: return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
+    case RegionShape::flat_band: return distance_to_polyline_xy(p, r.polyline, true) <= r.half_width_mm;
+    case RegionShape::disc: return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
+    case RegionShape::polygon: {
+      // Even-odd crossings of a ray toward +x.
+      bool in = false;
+      for (std::size_t i = 0, j = r.polyline.size() - 1; i < r.polyline.size(); j = i++) {
+        const Vec3& a = r.polyline[i];
+        const Vec3& b = r.polyline[j];
+        if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) in = !in;
+      }
+      return in;
+    }
+  }
+  return false;
+}
 
 void compute_vertex_normals(const std::vector<glm::vec3>& positions,
                             const std::vector<std::array<std::uint32_t, 3>>& triangles,
@@ -306,8 +333,10 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   }
 
   // The mouth cavity: the back half of an ellipsoid behind the lips, seen from inside.
+  // Its rim stays behind the mouth corners' skin, or it shows through the cheeks beside them.
   const double lips_z = a.feature_points[index(FeaturePointId::lip_upper_r)].z;
-  const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, lips_z - a.cavity_depth_mm * 0.35);
+  const double corner_z = std::min(a.feature_points[index(FeaturePointId::mouth_r)].z, a.feature_points[index(FeaturePointId::mouth_l)].z);
+  const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, std::min(lips_z - a.cavity_depth_mm * 0.35, corner_z - 2.0));
   add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
                 Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
   for (int e = 0; e < 2; ++e) {
@@ -320,13 +349,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   m.region.assign(m.positions.size(), SkinRegion::skin);
   for (std::size_t v = 0; v < m.skin_vertices; ++v) {
     const Vec3 p = to_vec3(m.positions[v]);
-    for (const auto& r : a.regions) {
-      // Only the front of the face: a region's points are all in front of z_min - 15 mm.
-      double z_min = std::numeric_limits<double>::max();
-      for (const auto& q : r.polyline) z_min = std::min(z_min, q.z);
-      if (p.z < z_min - 15.0) continue;
-      if (distance_to_polyline_xy(p, r.polyline) <= r.half_width_mm) m.region[v] = r.region;
-    }
+    for (const auto& r : a.regions)
+      if (region_contains(r, p)) m.region[v] = r.region;
   }
   compute_vertex_normals(m.positions, m.triangles, m.normals);
   return m;

@@ -20,6 +20,7 @@ layout(location = 1) in vec3 a_normal;
 layout(location = 2) in vec3 a_colour;
 layout(location = 3) in float a_part;      // 0 skin, 1 mouth cavity, 2 right eye, 3 left eye
 layout(location = 4) in vec3 a_uv_seen;    // texture coordinates, and 1 where the frame saw it
+layout(location = 5) in vec3 a_neutral;    // the neutral position: where the skin paint is defined
 uniform mat4 u_model_view;                  // head frame -> GL eye space
 uniform mat4 u_projection;
 uniform int u_mode;                         // 0 wireframe, 1 flat, 2 Gouraud, 3 textured
@@ -28,6 +29,8 @@ out vec3 v_uv_seen;
 out float v_light;
 out vec3 v_colour;
 out vec3 v_head_pos;
+out vec3 v_neutral;
+out float v_shade;
 flat out int v_part;
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
@@ -39,8 +42,10 @@ void main() {
   vec4 eye = u_model_view * vec4(a_position, 1.0);
   v_eye_pos = eye.xyz;
   v_head_pos = a_position;
+  v_neutral = a_neutral;
   v_part = int(a_part + 0.5);
   vec3 n = normalize(mat3(u_model_view) * a_normal);
+  v_shade = 0.28 + max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
   // Gouraud: light at the vertices, interpolate the colour.
   v_colour = u_mode == 2 ? lit(a_colour, n) : a_colour;
   v_uv_seen = a_uv_seen;
@@ -53,6 +58,8 @@ constexpr const char* kFragmentShader = R"(#version 330 core
 in vec3 v_eye_pos;
 in vec3 v_colour;
 in vec3 v_head_pos;
+in vec3 v_neutral;
+in float v_shade;
 flat in int v_part;
 in vec3 v_uv_seen;
 in float v_light;
@@ -62,12 +69,52 @@ uniform vec3 u_eye_centre[2];
 uniform vec2 u_iris_pupil;   // radii, mm
 uniform vec3 u_flat_colour;  // wireframe and overlays
 uniform int u_overlay;
+// The paint regions (common/head_model.hpp, region_contains: this is its mirror).
+const int kMaxRegions = 8, kMaxRegionPoints = 32;
+uniform int u_region_count;
+uniform int u_region_shape[kMaxRegions];   // 0 band, 1 flat band, 2 polygon, 3 disc
+uniform int u_region_first[kMaxRegions];
+uniform int u_region_size[kMaxRegions];
+uniform float u_region_width[kMaxRegions];
+uniform float u_region_zmin[kMaxRegions];
+uniform vec3 u_region_colour[kMaxRegions];
+uniform vec2 u_region_points[kMaxRegionPoints];
 out vec4 o_colour;
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
+bool in_region(int r, vec3 p) {
+  if (p.z < u_region_zmin[r]) return false;
+  int first = u_region_first[r], size = u_region_size[r], shape = u_region_shape[r];
+  if (shape == 2) {
+    bool inside = false;
+    for (int i = 0, j = size - 1; i < size; j = i++) {
+      vec2 a = u_region_points[first + i], b = u_region_points[first + j];
+      if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) inside = !inside;
+    }
+    return inside;
+  }
+  if (shape == 3) return length(p.xy - u_region_points[first]) <= u_region_width[r];
+  float best = 1e30;
+  for (int i = 0; i + 1 < size; ++i) {
+    vec2 a = u_region_points[first + i], b = u_region_points[first + i + 1], ab = b - a;
+    float t = dot(p.xy - a, ab) / max(1e-12, dot(ab, ab));
+    if (shape == 1 && ((i == 0 && t < 0.0) || (i + 2 == size && t > 1.0))) continue;
+    best = min(best, length(p.xy - (a + clamp(t, 0.0, 1.0) * ab)));
+  }
+  return best <= u_region_width[r];
+}
 void main() {
   if (u_overlay == 1 || u_mode == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
   vec3 colour = v_colour;
+  vec3 base = v_colour;  // the unlit vertex colour (Gouraud: the lit one)
+  if (v_part == 0) {
+    // The skin's paint, per fragment: its edges are where the regions say.
+    for (int r = 0; r < u_region_count; ++r)
+      if (in_region(r, v_neutral)) {
+        base = u_region_colour[r];
+        colour = u_mode == 2 ? base * v_shade : base;
+      }
+  }
   if (v_part >= 2) {
     // The eye: white sclera, a dark iris and a black pupil around the forward axis.
     vec3 d = v_head_pos - u_eye_centre[v_part - 2];
@@ -83,7 +130,7 @@ void main() {
     // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
     // third component averages the coordinates over the seen corners only, and that
     // component is how much of the corner weight was seen, for a soft seam to the skin tone.
-    if (v_part <= 1) colour = v_colour * v_light;
+    if (v_part <= 1) colour = (v_part == 0 ? base : v_colour) * v_light;
     if (v_part == 0 && v_uv_seen.z > 0.01) {
       vec3 photo = texture(u_texture, v_uv_seen.xy / v_uv_seen.z).rgb * (0.6 + 0.4 * v_light);
       colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
@@ -93,7 +140,7 @@ void main() {
     // Flat: one normal per triangle, from the screen-space derivatives of the position.
     vec3 n = normalize(cross(dFdx(v_eye_pos), dFdy(v_eye_pos)));
     float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
-    colour = (v_part >= 2 ? colour : v_colour) * (0.28 + d);
+    colour = (v_part >= 2 ? colour : base) * (0.28 + d);
   }
   o_colour = vec4(colour, 1.0);
 }
@@ -127,15 +174,15 @@ glm::vec3 skin_colour(SkinRegion r) {
 }  // namespace
 
 struct HeadRenderer::Gl {
-  GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, ebo = 0;
+  GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, neutral_vbo = 0, ebo = 0;
   GLuint texture = 0;
   GLuint line_vao = 0, line_vbo = 0;
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
   GLsizei index_count = 0;
   ~Gl() {
     glDeleteProgram(program);
-    GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, uv_vbo, ebo, line_vbo};
-    glDeleteBuffers(7, buffers);
+    GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, uv_vbo, neutral_vbo, ebo, line_vbo};
+    glDeleteBuffers(8, buffers);
     glDeleteTextures(1, &texture);
     GLuint arrays[] = {vao, line_vao};
     glDeleteVertexArrays(2, arrays);
@@ -234,12 +281,49 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   GLint linked = 0;
   glGetProgramiv(g.program, GL_LINK_STATUS, &linked);
   if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
+  // The paint regions, once: they are the neutral head's.
+  {
+    const auto& regions = head.annotation.regions;
+    constexpr std::size_t kMaxRegions = 8, kMaxRegionPoints = 32;
+    std::vector<GLint> shape, first, size;
+    std::vector<GLfloat> width, zmin, colour, points;
+    for (const auto& reg : regions) {
+      shape.push_back(static_cast<GLint>(reg.shape));
+      first.push_back(static_cast<GLint>(points.size() / 2));
+      size.push_back(static_cast<GLint>(reg.polyline.size()));
+      width.push_back(static_cast<GLfloat>(reg.half_width_mm));
+      double z_min = 1e30;
+      for (const auto& q : reg.polyline) {
+        points.push_back(static_cast<GLfloat>(q.x));
+        points.push_back(static_cast<GLfloat>(q.y));
+        z_min = std::min(z_min, q.z);
+      }
+      zmin.push_back(static_cast<GLfloat>(z_min - 15.0));
+      const glm::vec3 c = skin_colour(reg.region);
+      colour.insert(colour.end(), {c.r, c.g, c.b});
+    }
+    if (regions.size() > kMaxRegions || points.size() / 2 > kMaxRegionPoints)
+      return make_error(ErrorCode::invalid_argument, "renderer: the head annotation has more than 8 paint regions or 32 region points");
+    glUseProgram(g.program);
+    const auto n = static_cast<GLsizei>(regions.size());
+    glUniform1i(glGetUniformLocation(g.program, "u_region_count"), n);
+    if (n > 0) {
+      glUniform1iv(glGetUniformLocation(g.program, "u_region_shape"), n, shape.data());
+      glUniform1iv(glGetUniformLocation(g.program, "u_region_first"), n, first.data());
+      glUniform1iv(glGetUniformLocation(g.program, "u_region_size"), n, size.data());
+      glUniform1fv(glGetUniformLocation(g.program, "u_region_width"), n, width.data());
+      glUniform1fv(glGetUniformLocation(g.program, "u_region_zmin"), n, zmin.data());
+      glUniform3fv(glGetUniformLocation(g.program, "u_region_colour"), n, colour.data());
+      glUniform2fv(glGetUniformLocation(g.program, "u_region_points"), static_cast<GLsizei>(points.size() / 2), points.data());
+    }
+  }
 
   std::vector<glm::vec3> colours(head.positions.size());
   std::vector<float> parts(head.positions.size());
   for (std::size_t v = 0; v < head.positions.size(); ++v) {
     parts[v] = static_cast<float>(head.part[v]);
-    colours[v] = head.part[v] == MeshPart::mouth_cavity ? glm::vec3(0.16f, 0.04f, 0.05f) : skin_colour(head.region[v]);
+    // The skin's regions are painted per fragment (the shader); vertices carry the skin tone.
+    colours[v] = head.part[v] == MeshPart::mouth_cavity ? glm::vec3(0.16f, 0.04f, 0.05f) : skin_colour(SkinRegion::skin);
   }
   glGenVertexArrays(1, &g.vao);
   glBindVertexArray(g.vao);
@@ -256,6 +340,7 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   buffer(g.part_vbo, 3, 1, parts.data(), parts.size() * sizeof(float), GL_STATIC_DRAW);
   const std::vector<glm::vec3> unseen(head.positions.size(), glm::vec3(0.0f));
   buffer(g.uv_vbo, 4, 3, unseen.data(), unseen.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
+  buffer(g.neutral_vbo, 5, 3, head.positions.data(), head.positions.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
   glGenBuffers(1, &g.ebo);
   glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
   glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(head.triangles.size() * sizeof(head.triangles[0])),

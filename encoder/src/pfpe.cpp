@@ -38,6 +38,7 @@ struct Blob {
   cv::Rect box;
   cv::Point2d centroid;
   double mean_luma = 0;
+  int id = -1, parent_id = -1;  // detection: a brow-and-eye object's halves name it as parent
   int area() const { return static_cast<int>(pixels.size()); }
 };
 
@@ -99,6 +100,19 @@ cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& r
   return ~skin | m.dark | (blackhat > s.dark_contrast * c.y);
 }
 
+// A blob's centroid and mean luma from its pixels (the box is the caller's).
+void summarise(Blob& b, const cv::Mat& luma) {
+  double sx = 0, sy = 0, sl = 0;
+  for (const auto& p : b.pixels) {
+    sx += p.x;
+    sy += p.y;
+    sl += luma.at<std::uint8_t>(p);
+  }
+  const double n_px = static_cast<double>(b.pixels.size());
+  b.centroid = {sx / n_px, sy / n_px};
+  b.mean_luma = sl / n_px;
+}
+
 // Connected components of a binary mask (in rect's coordinates) as blobs in image coordinates.
 std::vector<Blob> blobs_of(const cv::Mat& mask, const cv::Point& offset, const cv::Mat& luma, int min_area) {
   cv::Mat labels, stats, centroids;
@@ -121,17 +135,7 @@ std::vector<Blob> blobs_of(const cv::Mat& mask, const cv::Point& offset, const c
       if (s >= 0) out[static_cast<std::size_t>(s)].pixels.emplace_back(xx + offset.x, yy + offset.y);
     }
   }
-  for (auto& b : out) {
-    double sx = 0, sy = 0, sl = 0;
-    for (const auto& p : b.pixels) {
-      sx += p.x;
-      sy += p.y;
-      sl += luma.at<std::uint8_t>(p);
-    }
-    const double n_px = static_cast<double>(b.pixels.size());
-    b.centroid = {sx / n_px, sy / n_px};
-    b.mean_luma = sl / n_px;
-  }
+  for (auto& b : out) summarise(b, luma);
   return out;
 }
 
@@ -171,6 +175,57 @@ std::vector<cv::Point2d> face_coords(const Blob& b, const FaceFrame& f) {
   q.reserve(b.pixels.size());
   for (const auto& p : b.pixels) q.push_back(f.to_face(cv::Point2d(p)));
   return q;
+}
+
+// On real faces a brow and the eye below it often touch (lashes, the brow ridge's shadow)
+// and make one special object. In most of its columns across the face axis such an object
+// is two runs, the brow above the eye, with a gap between them: the gaps' middles, fitted
+// with a parabola along s (brow and lid are arches), split it into the brow and the eye.
+std::optional<std::pair<Blob, Blob>> split_brow_and_eye(const Blob& b, const FaceFrame& f, const cv::Mat& luma) {
+  const Extent e = extent_of(b, f);
+  const int cols = static_cast<int>(std::ceil(e.width()));
+  if (e.height() < 6 || e.width() < 1.0 * e.height() || cols < 8) return std::nullopt;
+  std::vector<std::vector<double>> column(static_cast<std::size_t>(cols));
+  const auto q = face_coords(b, f);
+  for (const auto& p : q) column[static_cast<std::size_t>(std::clamp(static_cast<int>(p.x - e.s_min), 0, cols - 1))].push_back(p.y);
+  // Per column: the widest gap between the 1-px rows the object covers, and its middle.
+  std::vector<double> gs, gt;
+  for (int c = 0; c < cols; ++c) {
+    auto& ts = column[static_cast<std::size_t>(c)];
+    if (ts.size() < 2) continue;
+    std::sort(ts.begin(), ts.end());
+    double widest = 0, middle = 0;
+    for (std::size_t i = 1; i < ts.size(); ++i)
+      if (ts[i] - ts[i - 1] > widest) widest = ts[i] - ts[i - 1], middle = 0.5 * (ts[i] + ts[i - 1]);
+    if (widest >= 2.0) gs.push_back(e.s_min + c + 0.5), gt.push_back(middle);
+  }
+  // Two runs in at least two fifths of the columns, or it is one object.
+  if (gs.size() < 4 || gs.size() * 5 < static_cast<std::size_t>(cols) * 2) return std::nullopt;
+  // Least-squares parabola t = c0 + c1 u + c2 u^2 over the gaps (u centred, scaled).
+  const double s0 = 0.5 * (e.s_min + e.s_max), scale = std::max(1.0, 0.5 * e.width());
+  cv::Mat A(static_cast<int>(gs.size()), 3, CV_64F), y(static_cast<int>(gs.size()), 1, CV_64F);
+  for (std::size_t i = 0; i < gs.size(); ++i) {
+    const double u = (gs[i] - s0) / scale;
+    A.at<double>(static_cast<int>(i), 0) = 1;
+    A.at<double>(static_cast<int>(i), 1) = u;
+    A.at<double>(static_cast<int>(i), 2) = u * u;
+    y.at<double>(static_cast<int>(i), 0) = gt[i];
+  }
+  cv::Mat coef;
+  if (!cv::solve(A, y, coef, cv::DECOMP_SVD)) return std::nullopt;
+  const auto split_t = [&](double s_) {
+    const double u = (s_ - s0) / scale;
+    return coef.at<double>(0) + coef.at<double>(1) * u + coef.at<double>(2) * u * u;
+  };
+  Blob brow, eye;
+  for (std::size_t i = 0; i < q.size(); ++i) (q[i].y < split_t(q[i].x) ? brow : eye).pixels.push_back(b.pixels[i]);
+  const std::size_t min_part = b.pixels.size() / 8;
+  if (brow.pixels.size() < min_part || eye.pixels.size() < min_part) return std::nullopt;
+  for (Blob* part : {&brow, &eye}) {
+    part->box = cv::boundingRect(part->pixels);
+    summarise(*part, luma);
+  }
+  return std::make_pair(std::move(brow), std::move(eye));
 }
 
 // The two ends of a blob along s: the mean t of the pixels within `band` of each extreme,
@@ -324,6 +379,47 @@ bool inside(const cv::Point2d& q, double s0, double s1, double t0, double t1) {
   return q.x >= s0 && q.x <= s1 && q.y >= t0 && q.y <= t1;
 }
 
+// A brow as the darkest band of skin above an eye (eye-aligned frame f, eye distance d):
+// the pixels in the window above the eye darker than its 20th percentile, of which the
+// largest long component, when it is darker than the window's median by a visible step.
+std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Blob& eye, double d, const cv::Size& bounds) {
+  const Extent e = extent_of(eye, f);
+  const double ct = f.to_face(eye.centroid).y;
+  const double s0 = e.s_min - 0.12 * d, s1 = e.s_max + 0.12 * d, t0 = ct - 0.75 * d, t1 = std::min(e.t_min - 0.04 * d, ct - 0.15 * d);
+  const cv::Rect r = window_rect(f, s0, s1, t0, t1, bounds);
+  if (r.area() < 16 || t1 <= t0) return std::nullopt;
+  cv::Mat in_window(r.size(), CV_8U, cv::Scalar(0));
+  std::vector<int> values;
+  for (int y = 0; y < r.height; ++y)
+    for (int x = 0; x < r.width; ++x) {
+      const cv::Point p(r.x + x, r.y + y);
+      const auto q = f.to_face(cv::Point2d(p));
+      if (!inside(q, s0, s1, t0, t1)) continue;
+      in_window.at<std::uint8_t>(y, x) = 255;
+      values.push_back(luma.at<std::uint8_t>(p));
+    }
+  if (values.size() < 16) return std::nullopt;
+  std::vector<int> sorted = values;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 5), sorted.end());
+  const int p20 = sorted[sorted.size() / 5];
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
+  const int median = sorted[sorted.size() / 2];
+  if (median - p20 < 8) return std::nullopt;  // no band darker than the skin around it
+  cv::Mat dark;
+  cv::inRange(luma(r), cv::Scalar(0), cv::Scalar(p20), dark);
+  dark &= in_window;
+  cv::morphologyEx(dark, dark, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
+  auto bands = blobs_of(dark, r.tl(), luma, std::max(4, static_cast<int>(0.002 * d * d)));
+  std::optional<Blob> best;
+  for (auto& b : bands) {
+    const Extent be = extent_of(b, f);
+    if (be.width() < 2.0 * be.height() || be.width() < 0.6 * e.width()) continue;
+    if (!best || b.area() > best->area()) best = std::move(b);
+  }
+  return best;
+}
+
+
 Error no_face(const std::string& why) { return make_error(ErrorCode::no_face, "no face: " + why); }
 
 }  // namespace
@@ -378,24 +474,31 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
   const double ns0 = -0.45 * d, ns1 = 0.45 * d, nt0 = 0.3 * d, nt1 = 1.0 * d;
   const cv::Rect nr = window_rect(f, ns0, ns1, nt0, nt1, bounds);
   if (nr.area() == 0) return why = "nose outside the image", std::nullopt;
-  cv::Mat ndark;
-  cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(0.5 * c.y, 255, 255), ndark);
-  auto cands = blobs_of(ndark, nr.tl(), luma, min_area);
-  std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
-  // The best pair: side by side (small dt), apart by 0.1..0.7 d, as high as possible.
+  // The best pair: side by side (small dt), apart by 0.1..0.7 d, as high as possible. From
+  // the darkest threshold up: a shaded nose underside joins the two nostrils into one object
+  // at the paper's "dark" (half the face's luma), and a nose lit from the front shows them
+  // only as a milder shade.
+  std::vector<Blob> cands;
   std::optional<std::pair<std::size_t, std::size_t>> pair;
-  double best = 1e18;
-  for (std::size_t i = 0; i < cands.size(); ++i)
-    for (std::size_t j = 0; j < cands.size(); ++j) {
-      if (i == j) continue;
-      const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
-      const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
-      if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
-      const double ratio = std::max(cands[i].area(), cands[j].area()) / static_cast<double>(std::min(cands[i].area(), cands[j].area()));
-      if (ratio > 4) continue;
-      const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
-      if (score < best) best = score, pair = std::make_pair(i, j);
-    }
+  for (const double fraction : {0.35, 0.5, 0.62, 0.75}) {
+    cv::Mat ndark;
+    cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(fraction * c.y, 255, 255), ndark);
+    cands = blobs_of(ndark, nr.tl(), luma, min_area);
+    std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
+    double best = 1e18;
+    for (std::size_t i = 0; i < cands.size(); ++i)
+      for (std::size_t j = 0; j < cands.size(); ++j) {
+        if (i == j) continue;
+        const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
+        const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
+        if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
+        const double ratio = std::max(cands[i].area(), cands[j].area()) / static_cast<double>(std::min(cands[i].area(), cands[j].area()));
+        if (ratio > 4) continue;
+        const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
+        if (score < best) best = score, pair = std::make_pair(i, j);
+      }
+    if (pair) break;
+  }
   if (!pair) return why = "no nostrils below the eyes", std::nullopt;
   LowerFace out;
   out.nostril_r = cands[pair->first];
@@ -410,12 +513,31 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
   const cv::Rect mr = window_rect(f, ms0, ms1, mt0, mt1, bounds);
   if (mr.area() == 0) return why = "mouth outside the image", std::nullopt;
   const Masks m = compute_masks(ycrcb, mr, c, s);
-  cv::Mat lips = m.lip | (m.dark & ~m.skin);
+  // Lip-red, or not face-coloured at all (an open mouth, teeth, lips close to the face's
+  // own colour on a darker skin), speckle removed.
+  cv::Mat not_skin;
+  cv::morphologyEx(~m.skin, not_skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+  cv::Mat lips = m.lip | not_skin;
   cv::morphologyEx(lips, lips, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
   auto mouths = blobs_of(lips, mr.tl(), luma, min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
   if (mouths.empty()) return why = "no mouth below the nose", std::nullopt;
-  out.mouth = *std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
+  const auto largest = std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
+  out.mouth = *largest;
+  // A smile shows teeth between the lips: the other lip objects over the largest one's span,
+  // close above or below it, are the same mouth.
+  {
+    const Extent le = extent_of(*largest, f);
+    const cv::Point2d lc = f.to_face(largest->centroid);
+    for (auto it = mouths.begin(); it != mouths.end(); ++it) {
+      if (it == largest) continue;
+      const cv::Point2d q = f.to_face(it->centroid);
+      if (q.x < le.s_min - 0.1 * d || q.x > le.s_max + 0.1 * d || std::abs(q.y - lc.y) > 0.4 * d) continue;
+      out.mouth.pixels.insert(out.mouth.pixels.end(), it->pixels.begin(), it->pixels.end());
+      out.mouth.box |= it->box;
+    }
+    summarise(out.mouth, luma);
+  }
   const Extent me = extent_of(out.mouth, f);
   if (me.width() < 0.35 * d || me.width() > 1.6 * d) return why = "the mouth's width is not a mouth's", std::nullopt;
   return out;
@@ -642,45 +764,112 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   cv::Mat inner;
   cv::erode(filled, inner, cv::getStructuringElement(cv::MORPH_ELLIPSE, {5, 5}));
   const int kb = std::max(5, (std::min(face_box.width, face_box.height) / 9) | 1);
-  const cv::Mat objects = inner & object_mask(ycrcb, luma, face_box, colour, s, kb);
   const int min_area = std::max(4, static_cast<int>(face_area * 0.0004));
-  auto blobs = blobs_of(objects, face_box.tl(), luma, min_area);
-  std::erase_if(blobs, [&](const Blob& b) { return b.area() > face_area / 8; });
-  // 4. Eyebrows: the highest pair of long special objects, side by side, with an eye below
-  // each (wrinkles and shadows above the brows have none).
-  std::sort(blobs.begin(), blobs.end(), [&](const Blob& a, const Blob& b) { return axis.to_face(a.centroid).y < axis.to_face(b.centroid).y; });
-  std::vector<Extent> ext;
-  for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
-  // The eye below a brow: the largest object not farther below than the brow's width.
-  auto eye_below = [&](std::size_t brow, std::size_t other) -> std::optional<std::size_t> {
-    const auto c = axis.to_face(blobs[brow].centroid);
-    const double w = ext[brow].width();
-    std::optional<std::size_t> best;
-    for (std::size_t j = 0; j < blobs.size(); ++j) {
-      if (j == brow || j == other) continue;
-      const auto q = axis.to_face(blobs[j].centroid);
-      if (q.y <= c.y + 0.1 * w || q.y > c.y + 1.0 * w || std::abs(q.x - c.x) > 0.5 * w) continue;
-      if (ext[j].width() < 0.4 * w || ext[j].width() > 1.6 * w) continue;
-      if (!best || blobs[j].area() > blobs[*best].area()) best = j;
-    }
-    return best;
-  };
+  std::vector<Blob> blobs;
   std::size_t ibr = 0, ibl = 0, ier = 0, iel = 0;
+  // 4. Eyebrows: the highest pair of long special objects, side by side, with an eye below
+  // each (wrinkles and shadows above the brows have none). Returns whether it found them.
+  auto collect_candidates = [&](const cv::Mat& objects) {
+    blobs = blobs_of(objects, face_box.tl(), luma, min_area);
+    std::erase_if(blobs, [&](const Blob& b) { return b.area() > face_area / 8; });
+    // Brows fused with their eyes: both halves join the candidates (the whole stays too).
+    for (std::size_t i = 0; i < blobs.size(); ++i) blobs[i].id = static_cast<int>(i);
+    for (std::size_t i = 0, n_before = blobs.size(); i < n_before; ++i)
+      if (auto parts = split_brow_and_eye(blobs[i], axis, luma)) {
+        parts->first.parent_id = parts->second.parent_id = blobs[i].id;
+        parts->first.id = static_cast<int>(blobs.size());
+        parts->second.id = static_cast<int>(blobs.size() + 1);
+        blobs.push_back(std::move(parts->first));
+        blobs.push_back(std::move(parts->second));
+      }
+    std::sort(blobs.begin(), blobs.end(), [&](const Blob& x, const Blob& y) { return axis.to_face(x.centroid).y < axis.to_face(y.centroid).y; });
+  };
+  auto find_brows_and_eyes = [&](const cv::Mat& objects) {
+    collect_candidates(objects);
+    std::vector<Extent> ext;
+    for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
+    // The eye below a brow: the largest object not farther below than the brow's width (not
+    // the brow's own whole or part).
+    auto eye_below = [&](std::size_t brow, std::size_t other) -> std::optional<std::size_t> {
+      const auto c = axis.to_face(blobs[brow].centroid);
+      const double w = ext[brow].width();
+      std::optional<std::size_t> best;
+      for (std::size_t j = 0; j < blobs.size(); ++j) {
+        if (j == brow || j == other || blobs[j].id == blobs[brow].parent_id || blobs[j].parent_id == blobs[brow].id) continue;
+        const auto q = axis.to_face(blobs[j].centroid);
+        if (q.y <= c.y + 0.1 * w || q.y > c.y + 1.0 * w || std::abs(q.x - c.x) > 0.5 * w) continue;
+        if (ext[j].width() < 0.4 * w || ext[j].width() > 1.6 * w) continue;
+        if (!best || blobs[j].area() > blobs[*best].area()) best = j;
+      }
+      return best;
+    };
+    for (std::size_t i = 0; i < blobs.size(); ++i) {
+      if (ext[i].width() < 1.5 * ext[i].height()) continue;  // a brow is long and thin
+      for (std::size_t j = i + 1; j < blobs.size(); ++j) {
+        if (ext[j].width() < 1.3 * ext[j].height()) continue;
+        const auto a = axis.to_face(blobs[i].centroid), b = axis.to_face(blobs[j].centroid);
+        const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = std::max(ext[i].width(), ext[j].width());
+        const double ratio = std::max(blobs[i].area(), blobs[j].area()) / static_cast<double>(std::min(blobs[i].area(), blobs[j].area()));
+        if (ds < 1.1 * w || ds > 4.0 * w || dt > 0.35 * ds || ratio > 3.5) continue;
+        std::size_t r = i, l = j;
+        if (a.x > b.x) std::swap(r, l);  // the subject's right is on the image's left
+        const auto er = eye_below(r, l), el = eye_below(l, r);
+        if (!er || !el || *er == *el) continue;
+        ibr = r, ibl = l, ier = *er, iel = *el;
+        return true;
+      }
+    }
+    return false;
+  };
+  // The paper's one threshold first; then, for faces where brows, eyes and the shadows
+  // between them merge into one object, stricter contrast (the junctions are fainter than
+  // the features), and last the luma contrast alone (a tinted face makes chroma unreliable).
   bool found = false;
-  for (std::size_t i = 0; i < blobs.size() && !found; ++i) {
-    if (ext[i].width() < 1.5 * ext[i].height()) continue;  // a brow is long and thin
-    for (std::size_t j = i + 1; j < blobs.size() && !found; ++j) {
-      if (ext[j].width() < 1.3 * ext[j].height()) continue;
-      const auto a = axis.to_face(blobs[i].centroid), b = axis.to_face(blobs[j].centroid);
-      const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = std::max(ext[i].width(), ext[j].width());
-      const double ratio = std::max(blobs[i].area(), blobs[j].area()) / static_cast<double>(std::min(blobs[i].area(), blobs[j].area()));
-      if (ds < 1.1 * w || ds > 4.0 * w || dt > 0.35 * ds || ratio > 3.5) continue;
-      std::size_t r = i, l = j;
-      if (a.x > b.x) std::swap(r, l);  // the subject's right is on the image's left
-      const auto er = eye_below(r, l), el = eye_below(l, r);
-      if (!er || !el || *er == *el) continue;
-      ibr = r, ibl = l, ier = *er, iel = *el;
-      found = true;
+  for (const double contrast_scale : {1.0, 0.7, 0.5, 1.5, 2.2}) {
+    PfpeSettings rung = s;
+    rung.dark_contrast = s.dark_contrast * contrast_scale;
+    found = find_brows_and_eyes(inner & object_mask(ycrcb, luma, face_box, colour, rung, kb));
+    if (found) break;
+  }
+  // Faint brows (light, thin or sparse hair) make no special object, or one too weak to pair:
+  // then the eyes first, as the paper's brow test would have them (a similar pair side by
+  // side), and each brow as the darkest band of skin above its eye.
+  if (!found) {
+    collect_candidates(inner & object_mask(ycrcb, luma, face_box, colour, s, kb));
+    std::vector<Extent> ext;
+    for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
+    double best_score = 1e18;
+    std::optional<std::array<std::size_t, 2>> eyes;
+    for (std::size_t i = 0; i < blobs.size(); ++i) {
+      if (ext[i].width() < 1.2 * ext[i].height()) continue;
+      for (std::size_t j = i + 1; j < blobs.size(); ++j) {
+        if (ext[j].width() < 1.2 * ext[j].height()) continue;
+        const auto a = axis.to_face(blobs[i].centroid), b = axis.to_face(blobs[j].centroid);
+        const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = 0.5 * (ext[i].width() + ext[j].width());
+        const double area_ratio =
+            std::max(blobs[i].area(), blobs[j].area()) / static_cast<double>(std::min(blobs[i].area(), blobs[j].area()));
+        const double width_ratio = std::max(ext[i].width(), ext[j].width()) / std::min(ext[i].width(), ext[j].width());
+        // Eye centres are about 2.5 eye widths apart, and a face box holds about 3.5 of them.
+        if (ds < 1.6 * w || ds > 4.0 * w || dt > 0.3 * ds || area_ratio > 3.0 || width_ratio > 1.8) continue;
+        if (ds < 0.2 * face_box.width || ds > 0.7 * face_box.width) continue;
+        const double score = std::abs(ds / w - 2.5) + 0.5 * (area_ratio - 1) + 2.0 * dt / ds;
+        if (score < best_score) best_score = score, eyes = std::array<std::size_t, 2>{i, j};
+      }
+    }
+    if (eyes) {
+      std::size_t r = (*eyes)[0], l = (*eyes)[1];
+      if (axis.to_face(blobs[r].centroid).x > axis.to_face(blobs[l].centroid).x) std::swap(r, l);
+      const FaceFrame ef = frame_from_eyes(blobs[r], blobs[l]);
+      const double d = std::hypot(blobs[l].centroid.x - blobs[r].centroid.x, blobs[l].centroid.y - blobs[r].centroid.y);
+      auto br = brow_above(luma, ef, blobs[r], d, size), bl = brow_above(luma, ef, blobs[l], d, size);
+      if (br && bl) {
+        ier = r, iel = l;
+        blobs.push_back(std::move(*br));
+        ibr = blobs.size() - 1;
+        blobs.push_back(std::move(*bl));
+        ibl = blobs.size() - 1;
+        found = true;
+      }
     }
   }
   if (!found) return no_face("(c) no eyebrows with eyes below them");

@@ -212,7 +212,9 @@ Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
   return out;
 }
 
-nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& faces) {
+// dump_dir: each crop written there with the extractor's points (draw_points) and the
+// reference's (white rings), to look at.
+nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& faces, const std::string& dump_dir = "") {
   std::vector<double> nmes;
   int failed = 0, no_answer = 0;
   GroupErrors groups;
@@ -220,6 +222,18 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
   for (const auto& f : faces) {
     ex.reset();
     auto a = ex.analyze(f.crop);
+    if (!dump_dir.empty()) {
+      cv::Mat shown = a ? encoder::draw_points(f.crop, a->points) : f.crop.clone();
+      for (std::size_t k = 0; k < kCorePointCount; ++k) {
+        const Vec2 r = f.reference.at(static_cast<FeaturePointId>(k));
+        cv::circle(shown, cv::Point(static_cast<int>(r.x), static_cast<int>(r.y)), 4, cv::Scalar(255, 255, 255), 1);
+      }
+      char name[64];
+      std::snprintf(name, sizeof name, "/%02zu_", static_cast<std::size_t>(per_face.size()));
+      cv::imwrite(dump_dir + name + fs::path(f.image).stem().string() + ".png", shown);
+      fs::create_directories(dump_dir + "/crops");
+      cv::imwrite(dump_dir + "/crops" + name + fs::path(f.image).stem().string() + ".png", f.crop);
+    }
     const double iod = glm::length(f.reference.at(FeaturePointId::eye_r_outer) - f.reference.at(FeaturePointId::eye_l_outer));
     if (!a || !a->points.core_complete()) {
       ++failed;
@@ -307,7 +321,8 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
     auto faces = real_faces(**ref);
     if (!faces) return faces.error();
     PfpeExtractor detect_only(PfpeSettings{});
-    out["real"] = score_real(detect_only, *faces);
+    if (!opt.dump_dir.empty()) fs::create_directories(opt.dump_dir);
+    out["real"] = score_real(detect_only, *faces, opt.dump_dir);
     out["real"]["source"] = std::string(kRealPhotoDir) + "/*.jpg, every face dlib finds, cropped to 400x400";
     out["real"]["reference"] = "dlib shape_predictor_68_face_landmarks on the full photograph";
     // dlib on its own crops: how far a re-run of the reference moves (not an accuracy figure).

@@ -1,6 +1,7 @@
 #pragma once
 // mbasic-bench: evaluation commands, one JSON object on stdout each.
 #include <cstdint>
+#include <string>
 
 #include <nlohmann/json.hpp>
 
@@ -11,6 +12,7 @@ namespace mbasic::bench {
 struct Options {
   std::uint32_t seed = 1;
   bool quick = false;  // a shorter run, for the ctest smoke test
+  std::string dump_dir;  // analyzer: write each real-photo crop with both point sets drawn here
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);

@@ -7,7 +7,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer [--json] [--seed N] [--quick]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer [--json] [--seed N] [--quick] [--dump DIR (analyzer: the real crops, drawn)]\n", stderr);
   return 2;
 }
 }  // namespace
@@ -20,6 +20,7 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--json") continue;  // JSON is the only output format
     if (a == "--quick") { opt.quick = true; continue; }
+    if (a == "--dump" && i + 1 < argc) { opt.dump_dir = argv[++i]; continue; }
     if (a == "--seed" && i + 1 < argc) {
       try {
         opt.seed = static_cast<std::uint32_t>(std::stoul(argv[++i]));

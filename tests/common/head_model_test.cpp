@@ -137,6 +137,9 @@ TEST(HeadAnnotation, RejectsEachBrokenField) {
       {[](auto& j) { j["mesh_to_head"]["axes"] = {"x", "x", "z"}; }, "once each"},
       {[](auto& j) { j["mesh_to_head"]["axes"] = {"-x", "y", "z"}; }, "mirror"},
       {[](auto& j) { j["regions"]["cheek"] = {{"kind", "disc"}, {"centre", {0, 0, 0}}, {"radius_mm", 3}}; }, "brow, lip or nostril"},
+      {[](auto& j) { j["regions"]["brow_r"]["ends"] = "square"; }, "ends must be"},
+      {[](auto& j) { j["regions"]["lips"]["points"] = {{0, 0, 0}, {1, 0, 0}}; }, "three or more"},
+      {[](auto& j) { j["regions"]["lips"]["kind"] = "blob"; }, "kind must be"},
   };
   for (const auto& c : cases) {
     auto j = default_annotation_json();
@@ -145,6 +148,28 @@ TEST(HeadAnnotation, RejectsEachBrokenField) {
     ASSERT_FALSE(r.ok()) << c.message_part;
     EXPECT_NE(r.error().message.find(c.message_part), std::string::npos) << r.error().message;
   }
+}
+
+TEST(HeadModel, RegionShapesContainWhatTheySay) {
+  RegionSpec band{"brow_x", SkinRegion::brow, RegionShape::band, {Vec3(0, 0, 0), Vec3(10, 0, 0)}, 2.0};
+  EXPECT_TRUE(region_contains(band, Vec3(5, 1.9, 0)));
+  EXPECT_FALSE(region_contains(band, Vec3(5, 2.1, 0)));
+  EXPECT_TRUE(region_contains(band, Vec3(11, 0, 0)));  // round end
+  RegionSpec flat = band;
+  flat.shape = RegionShape::flat_band;
+  EXPECT_FALSE(region_contains(flat, Vec3(11, 0, 0)));  // cut square at the end point
+  EXPECT_FALSE(region_contains(flat, Vec3(-0.5, 0, 0)));
+  EXPECT_TRUE(region_contains(flat, Vec3(9.5, 1, 0)));
+  RegionSpec hexagon{"lips", SkinRegion::lip, RegionShape::polygon,
+                     {Vec3(-10, 0, 0), Vec3(-3, 5, 0), Vec3(3, 5, 0), Vec3(10, 0, 0), Vec3(3, -5, 0), Vec3(-3, -5, 0)}, 0.0};
+  EXPECT_TRUE(region_contains(hexagon, Vec3(0, 0, 0)));
+  EXPECT_TRUE(region_contains(hexagon, Vec3(-9, 0, 0)));
+  EXPECT_FALSE(region_contains(hexagon, Vec3(-10.5, 0, 0)));
+  EXPECT_FALSE(region_contains(hexagon, Vec3(0, 5.5, 0)));
+  EXPECT_FALSE(region_contains(hexagon, Vec3(0, 0, -20)));  // behind the face: never painted
+  RegionSpec disc{"nostril_x", SkinRegion::nostril, RegionShape::disc, {Vec3(1, 1, 0)}, 1.0};
+  EXPECT_TRUE(region_contains(disc, Vec3(1.5, 1.5, 0)));
+  EXPECT_FALSE(region_contains(disc, Vec3(2.1, 1, 0)));
 }
 
 TEST(HeadModel, AnAnnotationThatDoesNotFitTheMeshIsRefused) {

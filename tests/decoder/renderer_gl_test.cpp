@@ -94,6 +94,38 @@ TEST_F(RendererGLTest, PaintedFeaturesAreWhereThePointsSay) {
   EXPECT_GT(closed_px[0] + closed_px[1] + closed_px[2], open_px[0] + open_px[1] + open_px[2] + 80);
 }
 
+// The paint's edges are at the feature points (per-fragment paint, not smeared per vertex):
+// 1.5 mm inside a mouth corner or a brow end is painted, 1.5 mm beyond it is skin.
+TEST_F(RendererGLTest, PaintedEdgesAreAtTheFeaturePoints) {
+  const HeadPose pose = HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 20, 450));
+  const auto& face = testing::default_face();
+  std::vector<glm::vec3> positions;
+  face.deform({}, positions);
+  RenderOptions opt;
+  opt.mode = RenderMode::flat;
+  auto img = renderer_->render(positions, pose, opt);
+  ASSERT_TRUE(img.ok());
+  const auto fp = face.neutral_feature_points();
+  auto redness = [](cv::Vec3b c) { return int(c[2]) - int(c[1]); };  // lips: red well above green
+  auto darkness = [](cv::Vec3b c) { return 765 - (c[0] + c[1] + c[2]); };
+  auto at = [&](FeaturePointId id, Vec3 step) {
+    const Vec3 p = fp[index(id)];
+    return std::make_pair(pixel(*img, p - step, pose), pixel(*img, p + step, pose));  // inside, outside
+  };
+  for (auto [corner, outward] : {std::pair{FeaturePointId::mouth_r, -1.0}, std::pair{FeaturePointId::mouth_l, 1.0}}) {
+    const auto [inside, outside] = at(corner, Vec3(1.5 * outward, 0, 0));
+    EXPECT_GT(redness(inside), redness(outside) + 40) << feature_point_table()[index(corner)].name;
+  }
+  for (auto [end, outward] : {std::pair{FeaturePointId::brow_r_outer, -1.0}, std::pair{FeaturePointId::brow_l_outer, 1.0},
+                              std::pair{FeaturePointId::brow_r_inner, 1.0}, std::pair{FeaturePointId::brow_l_inner, -1.0}}) {
+    const auto [inside, outside] = at(end, Vec3(1.5 * outward, 0, 0));
+    EXPECT_GT(darkness(inside), darkness(outside) + 150) << feature_point_table()[index(end)].name;
+  }
+  // The upper lip's outline: just below lip_upper_r is lip, just above is skin.
+  const auto [below, above] = at(FeaturePointId::lip_upper_r, Vec3(0, 1.5, 0));
+  EXPECT_GT(redness(below), redness(above) + 40);
+}
+
 TEST_F(RendererGLTest, RendersAreDeterministic) {
   const HeadPose pose = HeadPose::from_euler_deg(-20, 5, 3, Vec3(0, 10, 650));
   std::vector<glm::vec3> positions;

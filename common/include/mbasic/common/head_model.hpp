@@ -79,13 +79,27 @@ struct EyeSpec {
 
 // Regions a renderer paints on the skin (for the synthetic camera).
 enum class SkinRegion : std::uint8_t { skin = 0, brow, lip, nostril };
+// The shapes are tested in the X-Y plane of the neutral head, in front of the lowest point
+// of the shape less 15 mm (so the back of the head is never painted). The renderer paints
+// them per fragment from the neutral position (decoder/src/renderer.cpp mirrors
+// region_contains in GLSL), so a painted edge is where the shape says, and it moves with
+// the skin.
+enum class RegionShape : std::uint8_t {
+  band,       // within half_width of the polyline; round ends (as a brush would paint it)
+  flat_band,  // the same, cut square at both ends (a brow's tips are its end points)
+  polygon,    // inside the closed polygon (lips: the outline through their feature points)
+  disc,       // within half_width of polyline[0]
+};
 struct RegionSpec {
   std::string name;
   SkinRegion region;
-  std::vector<Vec3> polyline;  // a polyline region: within half_width of it (X-Y distance)
-  double half_width_mm = 0;
-  bool disc = false;           // a disc region: within half_width of polyline[0]
+  RegionShape shape = RegionShape::band;
+  std::vector<Vec3> polyline;  // the points of the band, polygon or disc centre
+  double half_width_mm = 0;    // band half width, disc radius
 };
+
+// Whether the neutral skin point p is inside the region (see RegionShape).
+bool region_contains(const RegionSpec& region, const Vec3& p);
 
 struct HeadAnnotation {
   // Mesh units to the head frame: head = scale * axes(mesh - origin_mesh).
