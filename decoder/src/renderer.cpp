@@ -3,6 +3,7 @@
 #include <epoxy/gl.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <string>
 
@@ -69,51 +70,24 @@ uniform vec3 u_eye_centre[2];
 uniform vec2 u_iris_pupil;   // radii, mm
 uniform vec3 u_flat_colour;  // wireframe and overlays
 uniform int u_overlay;
-// The paint regions (common/head_model.hpp, region_contains: this is its mirror).
-const int kMaxRegions = 8, kMaxRegionPoints = 32;
-uniform int u_region_count;
-uniform int u_region_shape[kMaxRegions];   // 0 band, 1 flat band, 2 polygon, 3 disc
-uniform int u_region_first[kMaxRegions];
-uniform int u_region_size[kMaxRegions];
-uniform float u_region_width[kMaxRegions];
-uniform float u_region_zmin[kMaxRegions];
-uniform vec3 u_region_colour[kMaxRegions];
-uniform vec2 u_region_points[kMaxRegionPoints];
+// The skin's paint (common/head_model.hpp, region_contains) rasterised once over the
+// neutral head's x-y: rgb the colour, alpha the region's z limit (0: no paint).
+uniform sampler2D u_paint;
+uniform vec4 u_paint_frame;  // x-y origin (mm), then texture units per mm: uv = (xy - origin) * scale
 out vec4 o_colour;
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
-bool in_region(int r, vec3 p) {
-  if (p.z < u_region_zmin[r]) return false;
-  int first = u_region_first[r], size = u_region_size[r], shape = u_region_shape[r];
-  if (shape == 2) {
-    bool inside = false;
-    for (int i = 0, j = size - 1; i < size; j = i++) {
-      vec2 a = u_region_points[first + i], b = u_region_points[first + j];
-      if ((a.y > p.y) != (b.y > p.y) && p.x < (b.x - a.x) * (p.y - a.y) / (b.y - a.y) + a.x) inside = !inside;
-    }
-    return inside;
-  }
-  if (shape == 3) return length(p.xy - u_region_points[first]) <= u_region_width[r];
-  float best = 1e30;
-  for (int i = 0; i + 1 < size; ++i) {
-    vec2 a = u_region_points[first + i], b = u_region_points[first + i + 1], ab = b - a;
-    float t = dot(p.xy - a, ab) / max(1e-12, dot(ab, ab));
-    if (shape == 1 && ((i == 0 && t < 0.0) || (i + 2 == size && t > 1.0))) continue;
-    best = min(best, length(p.xy - (a + clamp(t, 0.0, 1.0) * ab)));
-  }
-  return best <= u_region_width[r];
-}
 void main() {
   if (u_overlay == 1 || u_mode == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
   vec3 colour = v_colour;
   vec3 base = v_colour;  // the unlit vertex colour (Gouraud: the lit one)
   if (v_part == 0) {
-    // The skin's paint, per fragment: its edges are where the regions say.
-    for (int r = 0; r < u_region_count; ++r)
-      if (in_region(r, v_neutral)) {
-        base = u_region_colour[r];
-        colour = u_mode == 2 ? base * v_shade : base;
-      }
+    // Per fragment, from the neutral position: painted edges are where the regions say.
+    vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
+    if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
+      base = paint.rgb;
+      colour = u_mode == 2 ? base * v_shade : base;
+    }
   }
   if (v_part >= 2) {
     // The eye: white sclera, a dark iris and a black pupil around the forward axis.
@@ -175,6 +149,8 @@ glm::vec3 skin_colour(SkinRegion r) {
 
 struct HeadRenderer::Gl {
   GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, neutral_vbo = 0, ebo = 0;
+  GLuint paint_texture = 0;
+  glm::vec4 paint_frame{0.0f, 0.0f, 0.0f, 0.0f};  // x-y origin (mm), texture units per mm
   GLuint texture = 0;
   GLuint line_vao = 0, line_vbo = 0;
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
@@ -184,6 +160,7 @@ struct HeadRenderer::Gl {
     GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, uv_vbo, neutral_vbo, ebo, line_vbo};
     glDeleteBuffers(8, buffers);
     glDeleteTextures(1, &texture);
+    glDeleteTextures(1, &paint_texture);
     GLuint arrays[] = {vao, line_vao};
     glDeleteVertexArrays(2, arrays);
     GLuint rbs[] = {colour_rb, depth_rb};
@@ -281,42 +258,6 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   GLint linked = 0;
   glGetProgramiv(g.program, GL_LINK_STATUS, &linked);
   if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
-  // The paint regions, once: they are the neutral head's.
-  {
-    const auto& regions = head.annotation.regions;
-    constexpr std::size_t kMaxRegions = 8, kMaxRegionPoints = 32;
-    std::vector<GLint> shape, first, size;
-    std::vector<GLfloat> width, zmin, colour, points;
-    for (const auto& reg : regions) {
-      shape.push_back(static_cast<GLint>(reg.shape));
-      first.push_back(static_cast<GLint>(points.size() / 2));
-      size.push_back(static_cast<GLint>(reg.polyline.size()));
-      width.push_back(static_cast<GLfloat>(reg.half_width_mm));
-      double z_min = 1e30;
-      for (const auto& q : reg.polyline) {
-        points.push_back(static_cast<GLfloat>(q.x));
-        points.push_back(static_cast<GLfloat>(q.y));
-        z_min = std::min(z_min, q.z);
-      }
-      zmin.push_back(static_cast<GLfloat>(z_min - 15.0));
-      const glm::vec3 c = skin_colour(reg.region);
-      colour.insert(colour.end(), {c.r, c.g, c.b});
-    }
-    if (regions.size() > kMaxRegions || points.size() / 2 > kMaxRegionPoints)
-      return make_error(ErrorCode::invalid_argument, "renderer: the head annotation has more than 8 paint regions or 32 region points");
-    glUseProgram(g.program);
-    const auto n = static_cast<GLsizei>(regions.size());
-    glUniform1i(glGetUniformLocation(g.program, "u_region_count"), n);
-    if (n > 0) {
-      glUniform1iv(glGetUniformLocation(g.program, "u_region_shape"), n, shape.data());
-      glUniform1iv(glGetUniformLocation(g.program, "u_region_first"), n, first.data());
-      glUniform1iv(glGetUniformLocation(g.program, "u_region_size"), n, size.data());
-      glUniform1fv(glGetUniformLocation(g.program, "u_region_width"), n, width.data());
-      glUniform1fv(glGetUniformLocation(g.program, "u_region_zmin"), n, zmin.data());
-      glUniform3fv(glGetUniformLocation(g.program, "u_region_colour"), n, colour.data());
-      glUniform2fv(glGetUniformLocation(g.program, "u_region_points"), static_cast<GLsizei>(points.size() / 2), points.data());
-    }
-  }
 
   std::vector<glm::vec3> colours(head.positions.size());
   std::vector<float> parts(head.positions.size());
@@ -341,6 +282,48 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   const std::vector<glm::vec3> unseen(head.positions.size(), glm::vec3(0.0f));
   buffer(g.uv_vbo, 4, 3, unseen.data(), unseen.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
   buffer(g.neutral_vbo, 5, 3, head.positions.data(), head.positions.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
+  // The paint texture: every texel of the regions' x-y bounds tested once on the CPU.
+  {
+    float x0 = 1e30f, y0 = 1e30f, x1 = -1e30f, y1 = -1e30f;
+    for (const auto& reg : head.annotation.regions)
+      for (const auto& q : reg.polyline) {
+        const auto m = static_cast<float>(reg.half_width_mm);
+        x0 = std::min(x0, static_cast<float>(q.x) - m), y0 = std::min(y0, static_cast<float>(q.y) - m);
+        x1 = std::max(x1, static_cast<float>(q.x) + m), y1 = std::max(y1, static_cast<float>(q.y) + m);
+      }
+    constexpr int kPaintTexels = 512;  // about 0.2 mm a texel over a face
+    std::vector<std::uint8_t> texels(std::size_t{4} * kPaintTexels * kPaintTexels, 0);
+    if (x1 > x0 && y1 > y0) {
+      const float sx = kPaintTexels / (x1 - x0), sy = kPaintTexels / (y1 - y0);
+      for (int ty = 0; ty < kPaintTexels; ++ty)
+        for (int tx = 0; tx < kPaintTexels; ++tx) {
+          const Vec2 xy(x0 + (tx + 0.5) / sx, y0 + (ty + 0.5) / sy);
+          for (const auto& reg : head.annotation.regions) {
+            double z_min = 1e30;
+            for (const auto& q : reg.polyline) z_min = std::min(z_min, q.z);
+            // The z limit is the texel's; region_contains gets a point in front of it.
+            if (!region_contains(reg, Vec3(xy.x, xy.y, z_min))) continue;
+            const glm::vec3 c = skin_colour(reg.region);
+            std::uint8_t* t = &texels[4 * (static_cast<std::size_t>(ty) * kPaintTexels + tx)];
+            t[0] = static_cast<std::uint8_t>(std::lround(c.r * 255)), t[1] = static_cast<std::uint8_t>(std::lround(c.g * 255));
+            t[2] = static_cast<std::uint8_t>(std::lround(c.b * 255));
+            t[3] = static_cast<std::uint8_t>(std::clamp(std::lround(z_min - 15.0 + 128.0), 1L, 255L));
+          }
+        }
+      g.paint_frame = {x0, y0, sx / kPaintTexels, sy / kPaintTexels};
+    }
+    glGenTextures(1, &g.paint_texture);
+    glBindTexture(GL_TEXTURE_2D, g.paint_texture);
+    glPixelStorei(GL_UNPACK_ALIGNMENT, 1);
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, kPaintTexels, kPaintTexels, 0, GL_RGBA, GL_UNSIGNED_BYTE, texels.data());
+    // Nearest: a painted edge stays an edge (a texel is a fifth of a millimetre).
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_BORDER);
+    glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_BORDER);
+    const float no_paint[4] = {0, 0, 0, 0};
+    glTexParameterfv(GL_TEXTURE_2D, GL_TEXTURE_BORDER_COLOR, no_paint);
+  }
   glGenBuffers(1, &g.ebo);
   glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
   glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(head.triangles.size() * sizeof(head.triangles[0])),
@@ -417,6 +400,10 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
               static_cast<float>(eyes[0].pupil_radius_mm));
   glUniform3f(glGetUniformLocation(g.program, "u_flat_colour"), 0.75f, 0.85f, 0.75f);
   glUniform1i(glGetUniformLocation(g.program, "u_texture"), 0);
+  glUniform1i(glGetUniformLocation(g.program, "u_paint"), 1);
+  glUniform4fv(glGetUniformLocation(g.program, "u_paint_frame"), 1, &g.paint_frame[0]);
+  glActiveTexture(GL_TEXTURE1);
+  glBindTexture(GL_TEXTURE_2D, g.paint_texture);
   glActiveTexture(GL_TEXTURE0);
   glBindTexture(GL_TEXTURE_2D, g.texture);
 
