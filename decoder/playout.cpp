@@ -74,6 +74,8 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   playout_delay_us_ = static_cast<std::int64_t>(o_.daemon.playout_delay_ms * 1000);
   frame_decoder_ = protocol::FrameDecoder{};
   pipeline_.emplace(face_, *camera_);
+  // The analyzer's neutral face: its constant differences from the model are not expression.
+  if (c.neutral.core_complete()) (void)pipeline_->calibrate(c.neutral);
   latest_.reset();
   if (gl_) {
     auto r = HeadRenderer::create(head_, *camera_);

@@ -4,6 +4,7 @@
 #include "daemon.hpp"
 
 #include <algorithm>
+#include <optional>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
@@ -52,6 +53,23 @@ FeaturePointSet median_points(const std::vector<FeaturePointSet>& sets) {
     out.set(static_cast<FeaturePointId>(k), Vec2(xs[xs.size() / 2], ys[ys.size() / 2]));
   }
   return out;
+}
+
+// How far the points move over sets[first, first + n): the largest range of any coordinate
+// of any point valid in all of them.
+double points_spread(const std::vector<FeaturePointSet>& sets, std::size_t first, std::size_t n) {
+  double spread = 0;
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    double x0 = 1e30, x1 = -1e30, y0 = 1e30, y1 = -1e30;
+    bool all = true;
+    for (std::size_t i = first; i < first + n; ++i) {
+      if (!sets[i].valid(static_cast<FeaturePointId>(k))) { all = false; break; }
+      const Vec2 p = sets[i].position[k];
+      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
+    }
+    if (all) spread = std::max({spread, x1 - x0, y1 - y0});
+  }
+  return spread;
 }
 
 }  // namespace
@@ -113,21 +131,42 @@ int run_capture_pipeline(const EncoderOptions& o) {
   const bool pace = !o.no_pace && (o.source.rfind("synthetic", 0) == 0 || o.source.rfind("file:", 0) == 0 ||
                                    o.source.rfind("images:", 0) == 0);
 
-  // Calibration: the first frames' median points are the speaker's neutral face.
+  // Calibration: the median points of the first steady frames are the speaker's neutral
+  // face (a run of --calibration-frames frames in which no point moves more than 2 px; if
+  // none comes within four times as many frames, the steadiest run).
   std::vector<CapturedFrame> held;
-  std::vector<FeaturePointSet> neutral_sets;
-  cv::Mat neutral_frame;  // the first frame with a face: the decoders' texture
-  for (int i = 0; i < o.calibration_frames * 4 && static_cast<int>(neutral_sets.size()) < o.calibration_frames; ++i) {
+  std::vector<FeaturePointSet> face_sets;
+  std::vector<std::size_t> face_at;  // index into held of each face frame
+  std::optional<std::size_t> steady_start;
+  const auto n_cal = static_cast<std::size_t>(o.calibration_frames);
+  for (int i = 0; i < o.calibration_frames * 4 && !steady_start; ++i) {
     auto f = (*source)->next();
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
       continue;
     }
     if (auto a = analyze(*f)) {
-      neutral_sets.push_back(*a);
-      if (neutral_frame.empty()) neutral_frame = f->bgr.clone();
+      face_sets.push_back(*a);
+      face_at.push_back(held.size());
+      if (face_sets.size() >= n_cal && points_spread(face_sets, face_sets.size() - n_cal, n_cal) <= 2.0)
+        steady_start = face_sets.size() - n_cal;
     }
     held.push_back(std::move(*f));
+  }
+  if (!steady_start && face_sets.size() >= n_cal) {
+    double best = 1e30;
+    for (std::size_t w = 0; w + n_cal <= face_sets.size(); ++w)
+      if (const double spread = points_spread(face_sets, w, n_cal); spread < best) best = spread, steady_start = w;
+  }
+  std::vector<FeaturePointSet> neutral_sets;
+  cv::Mat neutral_frame;  // the calibration's first frame: the decoders' texture
+  if (steady_start) {
+    neutral_sets.assign(face_sets.begin() + static_cast<std::ptrdiff_t>(*steady_start),
+                        face_sets.begin() + static_cast<std::ptrdiff_t>(*steady_start + n_cal));
+    neutral_frame = held[face_at[*steady_start]].bgr.clone();
+  } else if (!face_sets.empty()) {
+    neutral_sets = face_sets;
+    neutral_frame = held[face_at.front()].bgr.clone();
   }
   if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
   (*extractor)->reset();

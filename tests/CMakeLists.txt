@@ -60,8 +60,9 @@ mbasic_add_test(protocol_test unit
   protocol/bit_io_test.cpp
   protocol/control_test.cpp
   protocol/frame_codec_test.cpp
-  protocol/transport_test.cpp)
-target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic_test_support)
+  protocol/transport_test.cpp
+  protocol/capture_test.cpp)
+target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic::transport mbasic_test_support)
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
 # plain main that replays the committed corpus, and ctest runs that.
@@ -100,6 +101,7 @@ set_tests_properties(codec_microbench PROPERTIES LABELS bench)
 mbasic_add_test(decoder_test unit
   decoder/muscles_test.cpp
   decoder/pose_test.cpp
+  decoder/reconstruction_test.cpp
   decoder/speaker_test.cpp)
 target_link_libraries(decoder_test PRIVATE mbasic::decoder)
 target_include_directories(decoder_test PRIVATE support)

@@ -5,14 +5,57 @@
 
 namespace mbasic::decoder {
 
+Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
+  if (!neutral.core_complete())
+    return make_error(ErrorCode::invalid_argument, "calibration: the neutral face lacks some of the 22 points");
+  const auto& model = model_.neutral_feature_points();
+  auto pose = solve_pose_refined(camera_, neutral, model);
+  if (!pose) return pose.error();
+  // The neutral face is neutral: the residual of the posed neutral model, taken back into the
+  // head frame in the plane facing the camera, at each point's depth. (From one image a
+  // habit's rigid part cannot be told from the pose; it stays in the pose, as it would.)
+  const HeadPose& p0 = pose->pose;
+  std::array<Vec3, kFeaturePointCount> offset{};
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    const auto id = static_cast<FeaturePointId>(k);
+    if (!neutral.valid(id)) continue;
+    const Vec3 x = p0.head_to_camera.apply(model[k]);
+    const auto seen = camera_.project(x);
+    if (!seen || x.z <= 0) return make_error(ErrorCode::degenerate, "calibration: a neutral point projects behind the camera");
+    const Vec2 r = neutral.at(id) - *seen;
+    const Vec3 d_camera(r.x * x.z / camera_.fx(), r.y * x.z / camera_.fy(), 0.0);
+    offset[k] = glm::transpose(p0.head_to_camera.rotation) * d_camera;
+  }
+  offset_ = offset;
+  calibrated_ = true;
+  last_.reset();
+  return {};
+}
+
 Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& points) {
   std::optional<HeadPose> previous;
   if (last_) previous = last_->pose;
   RefineOptions ro;
   ro.previous_weight = previous ? 0.02 : 0.0;  // continuity, not inertia
-  auto pose = solve_pose_refined(camera_, points, model_.neutral_feature_points(), previous, ro);
+  // The pose from the model's points where this analyzer finds them on this face.
+  ModelPoints model = model_.neutral_feature_points();
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) model[k] += offset_[k];
+  auto pose = solve_pose_refined(camera_, points, model, previous, ro);
   if (!pose) return pose.error();
-  auto joint = invert_joint(model_, camera_, pose->pose, points, last_ ? last_->params : SynthesisParams{});
+  // The parameters from the points moved back by the offsets (as seen from this pose), so
+  // the forward model explains only what changed since the neutral face.
+  FeaturePointSet observed = points;
+  if (calibrated_) {
+    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+      const auto id = static_cast<FeaturePointId>(k);
+      if (!points.valid(id)) continue;
+      const auto with = camera_.project(pose->pose.head_to_camera.apply(model[k]));
+      const auto without = camera_.project(pose->pose.head_to_camera.apply(model_.neutral_feature_points()[k]));
+      if (!with || !without) continue;
+      observed.position[k] = points.position[k] - (*with - *without);
+    }
+  }
+  auto joint = invert_joint(model_, camera_, pose->pose, observed, last_ ? last_->params : SynthesisParams{});
   if (!joint) return joint.error();
   last_ = Reconstruction{joint->pose, joint->params, joint->rms_reprojection_px};
   return *last_;

@@ -4,6 +4,8 @@
 
 #include <array>
 #include <cstdio>
+#include <cmath>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
 
@@ -358,7 +360,21 @@ std::string describe_session(const SessionDescription& s) {
   std::snprintf(buf, sizeof buf, "mbasic-session v1 ssrc=%08x pt=%u secure=%d nonce=%s camera=%.6f,%.6f,%.6f,%.6f,%u,%u", s.ssrc,
                 s.payload_type, s.secure ? 1 : 0, nonce.c_str(), s.camera.fx, s.camera.fy, s.camera.cx, s.camera.cy, s.camera.width,
                 s.camera.height);
-  return buf;
+  std::string out = buf;
+  // The speaker's neutral points as they crossed the wire (float32; 9 digits give them back
+  // exactly), so a replay calibrates as the live decoder did.
+  const FeaturePointSet& n = s.camera.neutral;
+  if (n.valid_mask) {
+    std::snprintf(buf, sizeof buf, " neutral=%06x", n.valid_mask);
+    out += buf;
+    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+      if (!((n.valid_mask >> k) & 1u)) continue;
+      std::snprintf(buf, sizeof buf, ":%.9g,%.9g", static_cast<double>(static_cast<float>(n.position[k].x)),
+                    static_cast<double>(static_cast<float>(n.position[k].y)));
+      out += buf;
+    }
+  }
+  return out;
 }
 
 Result<SessionDescription> parse_session_description(const std::string& text) {
@@ -380,6 +396,26 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
   }
   s.camera.width = static_cast<std::uint16_t>(w);
   s.camera.height = static_cast<std::uint16_t>(h);
+  // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 23-bit mask).
+  if (const auto at = text.find(" neutral="); at != std::string::npos) {
+    const char* c = text.c_str() + at + 9;
+    char* end = nullptr;
+    const unsigned long mask = std::strtoul(c, &end, 16);
+    if (end == c || mask >= (1ul << kFeaturePointCount))
+      return make_error(ErrorCode::parse_error, "capture comment: the neutral points' mask is not a 23-bit hex number");
+    c = end;
+    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+      if (!((mask >> k) & 1u)) continue;
+      float x = 0, y = 0;
+      int used = 0;
+      if (std::sscanf(c, ":%g,%g%n", &x, &y, &used) != 2 || !std::isfinite(x) || !std::isfinite(y) || std::abs(x) > 1e5f ||
+          std::abs(y) > 1e5f)
+        return make_error(ErrorCode::parse_error, "capture comment: a neutral point is not two finite numbers");
+      s.camera.neutral.set(static_cast<FeaturePointId>(k), Vec2(x, y), 1.0f);
+      c += used;
+    }
+    if (*c != '\0' && *c != ' ') return make_error(ErrorCode::parse_error, "capture comment: more neutral points than the mask says");
+  }
   return s;
 }
 

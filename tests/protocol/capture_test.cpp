@@ -1,0 +1,62 @@
+// The pure parts of protocol/transport/capture.hpp: the session description a --record
+// file carries in its section comment, and captured frames of each link type.
+#include "mbasic/transport/capture.hpp"
+
+#include <gtest/gtest.h>
+
+namespace mbasic::transport {
+namespace {
+
+SessionDescription example() {
+  SessionDescription s;
+  s.ssrc = 0xdeadbeef;
+  s.payload_type = 101;
+  s.secure = true;
+  for (std::size_t i = 0; i < s.encoder_nonce.size(); ++i) s.encoder_nonce[i] = static_cast<std::uint8_t>(i * 7);
+  s.camera.fx = s.camera.fy = 640;
+  s.camera.cx = 319.5;
+  s.camera.cy = 239.5;
+  s.camera.width = 640;
+  s.camera.height = 480;
+  return s;
+}
+
+TEST(SessionDescription, RoundTripsWithTheNeutralPointsExactly) {
+  SessionDescription s = example();
+  // Values as float32 carries them (the Calibration message's width), awkward ones included.
+  s.camera.neutral.set(FeaturePointId::eye_r_outer, Vec2(static_cast<float>(271.123456789), static_cast<float>(233.3)), 1.0f);
+  s.camera.neutral.set(FeaturePointId::nostril_l, Vec2(static_cast<float>(1.0 / 3.0), static_cast<float>(-0.0001)), 1.0f);
+  s.camera.neutral.set(FeaturePointId::chin, Vec2(320.0f, 401.75f), 1.0f);
+  const std::string text = describe_session(s);
+  auto back = parse_session_description(text);
+  ASSERT_TRUE(back.ok()) << back.error().message << "\n" << text;
+  EXPECT_EQ(back->ssrc, s.ssrc);
+  EXPECT_EQ(back->payload_type, 101);
+  EXPECT_TRUE(back->secure);
+  EXPECT_EQ(back->encoder_nonce, s.encoder_nonce);
+  EXPECT_EQ(back->camera.width, 640);
+  EXPECT_DOUBLE_EQ(back->camera.cx, 319.5);
+  EXPECT_EQ(back->camera.neutral.valid_mask, s.camera.neutral.valid_mask);
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    if (!((s.camera.neutral.valid_mask >> k) & 1u)) continue;
+    EXPECT_EQ(back->camera.neutral.position[k].x, s.camera.neutral.position[k].x) << k;
+    EXPECT_EQ(back->camera.neutral.position[k].y, s.camera.neutral.position[k].y) << k;
+  }
+}
+
+TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
+  auto plain = parse_session_description(describe_session(example()));
+  ASSERT_TRUE(plain.ok());
+  EXPECT_EQ(plain->camera.neutral.valid_mask, 0u);
+  const std::string base = describe_session(example());
+  for (const std::string& bad : {std::string("Wireshark capture"), base.substr(0, base.size() - 4), base + " neutral=zz",
+                                base + " neutral=1000000:1,2", base + " neutral=3:1,2", base + " neutral=1:1,nan",
+                                base + " neutral=1:1,2:3,4"}) {
+    auto r = parse_session_description(bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.error().code, ErrorCode::parse_error) << bad;
+  }
+}
+
+}  // namespace
+}  // namespace mbasic::transport
