@@ -339,10 +339,15 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, std::min(lips_z - a.cavity_depth_mm * 0.35, corner_z - 2.0));
   add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
                 Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
+  // The eyeballs reach sideways to the eye corners (an ellipsoid where a sphere would
+  // leave the opening's tips empty), so the sclera shows to where the corner points are.
   for (int e = 0; e < 2; ++e) {
     const auto& eye = a.eyes[e];
+    const Vec3 outer = a.feature_points[index(e == 0 ? FeaturePointId::eye_r_outer : FeaturePointId::eye_l_outer)];
+    const Vec3 inner = a.feature_points[index(e == 0 ? FeaturePointId::eye_r_inner : FeaturePointId::eye_l_inner)];
+    const double half_span = std::max(std::abs(outer.x - eye.centre.x), std::abs(inner.x - eye.centre.x));
     add_ellipsoid(m.positions, m.triangles, m.part, e == 0 ? MeshPart::eyeball_r : MeshPart::eyeball_l, eye.centre,
-                  Vec3(eye.radius_mm), false);
+                  Vec3(std::max(eye.radius_mm, half_span + 1.0), eye.radius_mm, eye.radius_mm), false);
   }
 
   m.jaw_weight.resize(m.positions.size(), 0.0f);  // cavity and eyeballs stay

@@ -312,12 +312,38 @@ BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
 struct EyePoints {
   cv::Point2d outer, inner, upper, lower;
 };
-std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right) {
+// The eye opening's tips are thinner than a pixel: there the sclera blends into the skin
+// and the object mask stops short (most at the inner corner, which has no dark lash line).
+// From the object's end, along the eye axis, the corner goes on while the pixels still
+// differ from the skin by half the chroma tolerance or are clearly lighter or darker.
+cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, const FaceFrame& f, const cv::Mat& ycrcb,
+                          const FaceColour& c, const PfpeSettings& s) {
+  const cv::Rect bounds(cv::Point(0, 0), ycrcb.size());
+  cv::Point2d last = end;
+  for (double step = 0.5; step <= max_px; step += 0.5) {
+    const cv::Point2d q(end.x + direction * step, end.y);
+    const cv::Point2d p = f.to_image(q);
+    const cv::Point px(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
+    if (!bounds.contains(px)) break;
+    const cv::Vec3b v = ycrcb.at<cv::Vec3b>(px);
+    const bool differs = std::max(std::abs(v[1] - c.cr), std::abs(v[2] - c.cb)) > 0.5 * s.chroma_tolerance ||
+                         v[0] > 1.15 * c.y || v[0] < 0.7 * c.y;
+    if (!differs) break;
+    last = q;
+  }
+  return last;
+}
+
+std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right, const cv::Mat& ycrcb, const FaceColour& c,
+                                    const PfpeSettings& s) {
   const auto q = face_coords(b, f);
-  const Ends e = ends_of(q, 1.0);
+  Ends e = ends_of(q, 1.0);
   const double s_mid = 0.5 * (e.low.x + e.high.x);
   const auto lids = column_edges(q, s_mid, 1.0);
   if (!lids) return std::nullopt;
+  const double reach = 0.2 * (e.high.x - e.low.x);
+  e.low = extend_corner(e.low, -1.0, reach, f, ycrcb, c, s);
+  e.high = extend_corner(e.high, 1.0, reach, f, ycrcb, c, s);
   EyePoints out;
   out.outer = f.to_image(right ? e.low : e.high);
   out.inner = f.to_image(right ? e.high : e.low);
@@ -544,7 +570,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
 }
 
 // Everything from the found blobs: the points, their confidence, the assumptions.
-FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const cv::Mat& luma, const PfpeSettings& s,
+FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const cv::Mat& ycrcb, const cv::Mat& luma, const PfpeSettings& s,
                          std::string& why, bool& ok) {
   FaceAnalysis a;
   a.assumptions = tf.assumptions;
@@ -554,8 +580,8 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   auto& pts = a.points;
   const auto br = brow_points(tf.blobs[brow_r], f, true);
   const auto bl = brow_points(tf.blobs[brow_l], f, false);
-  const auto er = eye_points(tf.blobs[eye_r], f, true);
-  const auto el = eye_points(tf.blobs[eye_l], f, false);
+  const auto er = eye_points(tf.blobs[eye_r], f, true, ycrcb, tf.colour, s);
+  const auto el = eye_points(tf.blobs[eye_l], f, false, ycrcb, tf.colour, s);
   const auto mo = mouth_points(low.mouth, f, s.lip_point_offset);
   if (!er || !el || !mo) return why = "eye or mouth outline not measurable", a;
   // Confidence: how alike the paired features are (area ratio), per group.
@@ -697,7 +723,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
         tf.face_box = cv::Rect(all.x + static_cast<int>(shift.x), all.y + static_cast<int>(shift.y), all.width, all.height) &
                       cv::Rect(cv::Point(0, 0), size);
         bool ok = false;
-        FaceAnalysis a = points_from(tf, *low, luma_full, s, why, ok);
+        FaceAnalysis a = points_from(tf, *low, ycrcb, luma_full, s, why, ok);
         if (ok) {
           a.tracked = true;
           st.last = tf;
@@ -900,7 +926,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   tf.blackhat_kernel = kb;
   tf.assumptions = rep;
   bool ok = false;
-  FaceAnalysis a = points_from(tf, *low, luma, s, why, ok);
+  FaceAnalysis a = points_from(tf, *low, ycrcb, luma, s, why, ok);
   if (!ok) return no_face(why);
   st.last = tf;
   return a;
