@@ -734,9 +734,44 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
     }
     // Lost: fall through to a full detection.
   }
+  // A periodic re-detection (the track still holds) looks only around the face it tracks:
+  // the same steps on a crop with that face at its centre, a fraction of the work. When that
+  // finds nothing, the whole frame.
+  std::optional<cv::Rect> around;
+  if (s.tracking && st.last && s.redetect_interval > 0 && st.frames_since_detection >= s.redetect_interval) {
+    const cv::Rect fb = st.last->face_box;
+    around = grow(fb, std::max(fb.width, fb.height) / 2, size);
+  }
   st.last.reset();
   st.frames_since_detection = 0;
+  if (around && around->width >= 64 && around->height >= 48 && around->area() * 5 < size.area() * 4) {
+    auto a = detect(bgr(*around));
+    if (a) {
+      const cv::Point off = around->tl();
+      const cv::Point2d offd(off.x, off.y);
+      for (std::size_t k = 0; k < kFeaturePointCount; ++k)
+        if (a->points.valid(static_cast<FeaturePointId>(k))) a->points.position[k] += Vec2(off.x, off.y);
+      a->face_box += off;
+      a->assumptions.face_area_fraction *= around->area() / static_cast<double>(size.area());
+      TrackedFeatures& tf = *st.last;
+      tf.frame.origin += offd;
+      tf.face_box += off;
+      for (auto& b : tf.blobs) {
+        for (auto& p : b.pixels) p += off;
+        b.box += off;
+        b.centroid += offd;
+      }
+      return a;
+    }
+    st.last.reset();
+  }
+  return detect(bgr);
+}
 
+Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
+  const PfpeSettings& s = settings_;
+  const cv::Size size = bgr.size();
+  State& st = *state_;
   // --- Full detection, the paper's steps. ---
   cv::Mat ycrcb, luma;
   cv::cvtColor(bgr, ycrcb, cv::COLOR_BGR2YCrCb);

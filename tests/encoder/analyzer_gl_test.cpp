@@ -57,6 +57,21 @@ TEST(AnalyzerGL, PfpeFollowsTheTalkingHead) {
   EXPECT_LT(s.max, 30.0);
 }
 
+// The periodic re-detection looks only at a crop around the tracked face: its points must
+// come back in frame coordinates (an offset crop would put them tens of pixels off).
+TEST(AnalyzerGL, PeriodicRedetectionInACropKeepsFrameCoordinates) {
+  SyntheticCameraOptions so;
+  so.script = "talk";
+  PfpeSettings ps;
+  ps.redetect_interval = 10;
+  PfpeExtractor pfpe(ps);
+  const Score s = run(pfpe, so, 45);  // four re-detections
+  EXPECT_EQ(s.answered, 45);
+  ASSERT_GT(s.points, 0);
+  EXPECT_LT(s.sum / s.points, 2.0);
+  EXPECT_LT(s.max, 8.0);
+}
+
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   auto dlib_ex = DlibExtractor::create();
   ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;

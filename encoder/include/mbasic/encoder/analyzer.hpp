@@ -80,6 +80,9 @@ class PfpeExtractor final : public FeatureExtractor {
 
  private:
   struct State;
+  // The paper's full detection on one image (the frame, or a crop of it); on success the
+  // state holds its features for tracking, in the image's coordinates.
+  Result<FaceAnalysis> detect(const cv::Mat& bgr);
   PfpeSettings settings_;
   std::unique_ptr<State> state_;
 };
