@@ -584,6 +584,22 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   const auto el = eye_points(tf.blobs[eye_l], f, false, ycrcb, tf.colour, s);
   const auto mo = mouth_points(low.mouth, f, s.lip_point_offset);
   if (!er || !el || !mo) return why = "eye or mouth outline not measurable", a;
+  // Each brow above its own eye (a brow lies about a quarter of the eye distance above it;
+  // raised or lowered, between an eighth and nine tenths): otherwise the features are not a
+  // face's, or a search took one for another, and an answer would be invented points.
+  for (const auto& [brow, eye] : {std::pair{brow_r, eye_r}, std::pair{brow_l, eye_l}}) {
+    const double above = f.to_face(tf.blobs[eye].centroid).y - f.to_face(tf.blobs[brow].centroid).y;
+    if (above < 0.12 * tf.eye_distance || above > 0.9 * tf.eye_distance) return why = "(c) a brow is not above its eye", a;
+  }
+  // The eyes alike: a turned head narrows the far one, but an eye much wider than the other
+  // has taken in something beside it (hair, the face's edge, the background).
+  const double wr = std::hypot(er->outer.x - er->inner.x, er->outer.y - er->inner.y);
+  const double wl = std::hypot(el->outer.x - el->inner.x, el->outer.y - el->inner.y);
+  if (wr > 1.8 * wl || wl > 1.8 * wr || wr + wl > 1.4 * tf.eye_distance) return why = "(c) the eyes are not alike", a;
+  // The outer eye corners lie under the brows' outer parts, not beyond them.
+  const double reach = 0.25 * tf.eye_distance;
+  if (f.to_face(er->outer).x < f.to_face(br.outer).x - reach || f.to_face(el->outer).x > f.to_face(bl.outer).x + reach)
+    return why = "(c) an eye reaches past its brow", a;
   // Confidence: how alike the paired features are (area ratio), per group.
   auto pair_conf = [](const Blob& x, const Blob& y) {
     const double r = std::max(x.area(), y.area()) / static_cast<double>(std::max(1, std::min(x.area(), y.area())));

@@ -109,6 +109,28 @@ TEST(Pfpe, FindsTheSyntheticFaceInTheCommittedFrame) {
   EXPECT_FALSE(pfpe.analyze(shifted));
 }
 
+// Something dark touching the outer corner of an eye (hair, the face's edge on a turned
+// head) makes that eye too wide for its brow: no face, not a corner far off in the background.
+TEST(Pfpe, AnEyeGrownPastItsBrowIsNoFace) {
+  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
+  ASSERT_FALSE(frame.empty());
+  PfpeExtractor clean_pfpe;
+  auto clean = clean_pfpe.analyze(frame);
+  ASSERT_TRUE(clean) << clean.error().message;
+  const Vec2 corner = clean->points.at(FeaturePointId::eye_l_outer);
+  const double d = glm::length(clean->points.at(FeaturePointId::eye_l_outer) - clean->points.at(FeaturePointId::eye_r_outer));
+  cv::Mat spoilt = frame.clone();
+  cv::rectangle(spoilt, cv::Rect(static_cast<int>(corner.x) - 2, static_cast<int>(corner.y) - 2, static_cast<int>(0.5 * d), 4),
+                cv::Scalar(20, 15, 15), cv::FILLED);
+  PfpeSettings no_tracking;
+  no_tracking.tracking = false;
+  PfpeExtractor pfpe(no_tracking);
+  auto a = pfpe.analyze(spoilt);
+  ASSERT_FALSE(a) << "eye_l_outer at " << a->points.at(FeaturePointId::eye_l_outer).x << " (clean " << corner.x << ")";
+  EXPECT_EQ(a.error().code, ErrorCode::no_face);
+  EXPECT_NE(a.error().message.find("(c)"), std::string::npos) << a.error().message;
+}
+
 TEST(Ibug68, MapsOntoTheTable) {
   std::array<Vec2, 68> lm;
   for (std::size_t i = 0; i < 68; ++i) lm[i] = Vec2(static_cast<double>(i), 2.0 * static_cast<double>(i));
