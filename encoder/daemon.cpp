@@ -15,6 +15,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "mbasic/encoder/one_euro.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
 #include "mbasic/common/log.hpp"
@@ -266,6 +267,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   std::uint64_t bytes_at_stats = 0, frames_at_stats = 0;
   int exit_code = 0;
   std::size_t held_at = 0;
+  PointSetFilter smoother;
   for (long i = 0; !stopping && (limit < 0 || i < limit); ++i) {
     Result<CapturedFrame> f = held_at < held.size() ? Result<CapturedFrame>(std::move(held[held_at++])) : (*source)->next();
     const std::int64_t capture_us = now_us();
@@ -281,6 +283,12 @@ int run_capture_pipeline(const EncoderOptions& o) {
     // the same machine can measure latency).
     const auto ts90k = static_cast<std::uint32_t>((capture_us * 9 / 100) & 0xffffffffu);
     auto a = analyze(*f);
+    // --smooth: the One Euro filter on the points, by the frame's own capture time; a frame
+    // without a face restarts it.
+    if (o.smooth) {
+      if (a) *a = smoother.filter(*a, f->timestamp_us * 1e-6);
+      else smoother.reset();
+    }
     nlohmann::json line = {{"ts90k", ts90k}, {"capture_us", capture_us}, {"index", f->index}};
     if (a) {
       ++analyzed;

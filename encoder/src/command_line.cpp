@@ -36,7 +36,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_flag("--analyze", out.options.analyze, "analyze the source's frames and exit (no network)");
   app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");
   app.add_option("--draw", out.options.draw_dir, "with --analyze: write each frame with its points drawn to DIR");
-  app.add_flag("--smooth", out.options.smooth, "with --analyze: One Euro filter on the points (video)");
+  app.add_flag("--smooth", out.options.smooth, "One Euro filter on the points (video and camera sources; --analyze or the capture pipeline)");
   auto& o = out.options;
   app.add_option("--control", o.control, "TCP address:port decoders connect to (port 0: any)");
   app.add_option("--key", o.key_file, "pre-shared key file (without one, only loopback decoders)");
@@ -64,8 +64,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   out.options.frames_given = frames->count() > 0;
   if (out.options.extractor == "truth" && (out.options.analyze || out.options.source.rfind("synthetic", 0) != 0))
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --extractor truth needs the capture pipeline and a synthetic source");
-  if ((out.options.json || !out.options.draw_dir.empty() || out.options.smooth) && !out.options.analyze)
-    return make_error(ErrorCode::parse_error, "mbasic-encoder: --json, --draw and --smooth go with --analyze");
+  if ((out.options.json || !out.options.draw_dir.empty()) && !out.options.analyze)
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --json and --draw go with --analyze");
+  if (out.options.smooth && out.options.extractor == "truth")
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --smooth smooths the analyzer's points, not the camera's truth");
   out.exit_now = parsed->exit_now;
   out.text = parsed->text;
   return out;

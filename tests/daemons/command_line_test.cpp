@@ -16,6 +16,12 @@ TEST(EncoderCommandLine, DefaultsAndFlags) {
   EXPECT_EQ(r->options.source, "v4l2:/dev/video0");
   EXPECT_EQ(r->options.log_level, "debug");
   EXPECT_FALSE(r->exit_now);
+  // --smooth serves the capture pipeline too; --multicast with its companions.
+  r = encoder::parse_command_line({"--smooth", "--multicast", "239.255.0.1:5004", "--multicast-ttl", "2"});
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_TRUE(r->options.smooth);
+  EXPECT_EQ(r->options.multicast, "239.255.0.1:5004");
+  EXPECT_EQ(r->options.multicast_ttl, 2);
 }
 
 TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
@@ -30,7 +36,8 @@ TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
 
 TEST(EncoderCommandLine, BadFlagsAreParseErrors) {
   for (const auto& args : std::vector<std::vector<std::string>>{
-           {"--no-such-flag"}, {"--log-level", "loud"}, {"--source"}}) {
+           {"--no-such-flag"}, {"--log-level", "loud"}, {"--source"}, {"--json"}, {"--multicast-ttl", "0"},
+           {"--smooth", "--extractor", "truth"}}) {
     const auto r = encoder::parse_command_line(args);
     ASSERT_FALSE(r.ok()) << args[0];
     EXPECT_EQ(r.error().code, ErrorCode::parse_error);

@@ -59,6 +59,7 @@ struct Options {
   std::string keep_dir;  // keep the run's files here
   std::string video;     // the decoder's rendered frames as a video
   std::string extractor = "pfpe";
+  bool smooth = false;  // the encoder's One Euro filter on the points
   std::string demo_dir;  // --demo DIR: the side-by-side video and stills of the run
 };
 
@@ -210,6 +211,7 @@ int main(int argc, char** argv) {
   app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
   app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds into the run")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
+  app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
   app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, dlib, or truth (the camera's true points)")
       ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
@@ -252,6 +254,7 @@ int main(int argc, char** argv) {
                                   "--truth-out", (dir / "truth.jsonl").string(), "--seed", std::to_string(o.seed),
                                   "--stats-interval", "0", "--extractor", o.extractor};
   if (o.cluttered) enc.push_back("--cluttered");
+  if (o.smooth) enc.push_back("--smooth");
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
                                   "--listen", "127.0.0.1:" + std::to_string(decoder_port), "--advertise-media-port",

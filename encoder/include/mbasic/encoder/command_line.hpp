@@ -26,7 +26,7 @@ struct EncoderOptions {
   bool analyze = false;
   bool json = false;
   std::string draw_dir;
-  bool smooth = false;  // One Euro filter on the points (video sources)
+  bool smooth = false;  // One Euro filter on the points (--analyze of a video, and the capture pipeline)
   std::string list_formats;  // --list-formats DEVICE: print the V4L2 formats and exit
   // The capture pipeline (the default when neither --analyze nor --dump is given).
   std::string control = "127.0.0.1:5005";  // TCP address decoders connect to
