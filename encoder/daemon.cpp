@@ -205,7 +205,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   if (!sender) return fail(sender.error(), 9);
   if (group) sender->add_destination(*group);
   int established = 0;
-  std::uint64_t key_requests = 0, reports = 0, send_failures = 0, send_errors = 0;
+  std::uint64_t key_requests = 0, reports = 0;
+  bool sending_fails = false;  // the last send failed
   protocol::ReceiverReport last_report{};
   transport::ControlServer::Callbacks cb;
   cb.on_established = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to) {
@@ -301,9 +302,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
         auto sent_ok = datagram ? sender->send(*datagram) : Result<void>(datagram.error());
         // The first failure of a run of them is worth a line (an unreachable group, a
         // decoder gone); the summary counts them all.
-        if (!sent_ok) ++send_errors;
-        if (!sent_ok && send_failures++ == 0) logger.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
-        if (sent_ok) send_failures = 0;
+        if (!sent_ok && !sending_fails) logger.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
+        sending_fails = !sent_ok;
         if (sent_ok) {
           if (recorder) {
             const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
@@ -354,7 +354,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
                                   {"captured", captured},
                                   {"analyzed", analyzed},
                                   {"sent", sent},
-                                  {"send_errors", send_errors},
+                                  {"send_errors", sender->send_errors()},
                                   {"unreadable", unreadable},
                                   {"payload_bytes", payload_bytes},
                                   {"wire_bytes", wire_bytes},

@@ -224,11 +224,14 @@ double distance_to_polyline_xy(const Vec3& p, const std::vector<Vec3>& line, boo
 
 }  // namespace
 
-bool region_contains(const RegionSpec& r, const Vec3& p) {
-  // Only the front of the face: in front of the shape's lowest point less 15 mm.
+double region_z_limit(const RegionSpec& r) {
   double z_min = std::numeric_limits<double>::max();
   for (const auto& q : r.polyline) z_min = std::min(z_min, q.z);
-  if (p.z < z_min - 15.0) return false;
+  return z_min - 15.0;
+}
+
+bool region_contains(const RegionSpec& r, const Vec3& p) {
+  if (p.z < region_z_limit(r)) return false;  // only the front of the face
   switch (r.shape) {
     case RegionShape::band: return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
     case RegionShape::flat_band: return distance_to_polyline_xy(p, r.polyline, true) <= r.half_width_mm;

@@ -35,10 +35,6 @@ out float v_shade;
 flat out int v_part;
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
-vec3 lit(vec3 colour, vec3 n) {
-  float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
-  return colour * (0.28 + d);
-}
 void main() {
   vec4 eye = u_model_view * vec4(a_position, 1.0);
   v_eye_pos = eye.xyz;
@@ -46,11 +42,12 @@ void main() {
   v_neutral = a_neutral;
   v_part = int(a_part + 0.5);
   vec3 n = normalize(mat3(u_model_view) * a_normal);
-  v_shade = 0.28 + max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
+  float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;  // key and fill light
+  v_shade = 0.28 + d;
   // Gouraud: light at the vertices, interpolate the colour.
-  v_colour = u_mode == 2 ? lit(a_colour, n) : a_colour;
+  v_colour = u_mode == 2 ? a_colour * v_shade : a_colour;
   v_uv_seen = a_uv_seen;
-  v_light = 0.55 + 0.45 * (max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25) / 0.95;
+  v_light = 0.55 + 0.45 * d / 0.95;
   gl_Position = u_projection * eye;
 }
 )";
@@ -299,15 +296,14 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
         for (int tx = 0; tx < kPaintTexels; ++tx) {
           const Vec2 xy(x0 + (tx + 0.5) / sx, y0 + (ty + 0.5) / sy);
           for (const auto& reg : head.annotation.regions) {
-            double z_min = 1e30;
-            for (const auto& q : reg.polyline) z_min = std::min(z_min, q.z);
-            // The z limit is the texel's; region_contains gets a point in front of it.
-            if (!region_contains(reg, Vec3(xy.x, xy.y, z_min))) continue;
+            // The z limit is the texel's alpha; region_contains tests x-y at the limit itself.
+            const double z_limit = region_z_limit(reg);
+            if (!region_contains(reg, Vec3(xy.x, xy.y, z_limit))) continue;
             const glm::vec3 c = skin_colour(reg.region);
             std::uint8_t* t = &texels[4 * (static_cast<std::size_t>(ty) * kPaintTexels + tx)];
             t[0] = static_cast<std::uint8_t>(std::lround(c.r * 255)), t[1] = static_cast<std::uint8_t>(std::lround(c.g * 255));
             t[2] = static_cast<std::uint8_t>(std::lround(c.b * 255));
-            t[3] = static_cast<std::uint8_t>(std::clamp(std::lround(z_min - 15.0 + 128.0), 1L, 255L));
+            t[3] = static_cast<std::uint8_t>(std::clamp(std::lround(z_limit + 128.0), 1L, 255L));
           }
         }
       g.paint_frame = {x0, y0, sx / kPaintTexels, sy / kPaintTexels};

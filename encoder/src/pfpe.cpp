@@ -100,6 +100,11 @@ cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& r
   return ~skin | m.dark | (blackhat > s.dark_contrast * c.y);
 }
 
+// How unlike two objects are in size: the larger area over the smaller (>= 1).
+double area_ratio(const Blob& a, const Blob& b) {
+  return std::max(a.area(), b.area()) / static_cast<double>(std::max(1, std::min(a.area(), b.area())));
+}
+
 // A blob's centroid and mean luma from its pixels (the box is the caller's).
 void summarise(Blob& b, const cv::Mat& luma) {
   double sx = 0, sy = 0, sl = 0;
@@ -518,8 +523,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
         const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
         const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
         if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
-        const double ratio = std::max(cands[i].area(), cands[j].area()) / static_cast<double>(std::min(cands[i].area(), cands[j].area()));
-        if (ratio > 4) continue;
+        if (area_ratio(cands[i], cands[j]) > 4) continue;
         const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
         if (score < best) best = score, pair = std::make_pair(i, j);
       }
@@ -601,10 +605,7 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   if (f.to_face(er->outer).x < f.to_face(br.outer).x - reach || f.to_face(el->outer).x > f.to_face(bl.outer).x + reach)
     return why = "(c) an eye reaches past its brow", a;
   // Confidence: how alike the paired features are (area ratio), per group.
-  auto pair_conf = [](const Blob& x, const Blob& y) {
-    const double r = std::max(x.area(), y.area()) / static_cast<double>(std::max(1, std::min(x.area(), y.area())));
-    return static_cast<float>(std::clamp(1.5 - 0.5 * r, 0.2, 1.0));
-  };
+  auto pair_conf = [](const Blob& x, const Blob& y) { return static_cast<float>(std::clamp(1.5 - 0.5 * area_ratio(x, y), 0.2, 1.0)); };
   const float cb = pair_conf(tf.blobs[brow_r], tf.blobs[brow_l]);
   const float ce = pair_conf(tf.blobs[eye_r], tf.blobs[eye_l]);
   const float cn = pair_conf(low.nostril_r, low.nostril_l);
@@ -886,8 +887,7 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
         if (ext[j].width() < 1.3 * ext[j].height()) continue;
         const auto a = axis.to_face(blobs[i].centroid), b = axis.to_face(blobs[j].centroid);
         const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = std::max(ext[i].width(), ext[j].width());
-        const double ratio = std::max(blobs[i].area(), blobs[j].area()) / static_cast<double>(std::min(blobs[i].area(), blobs[j].area()));
-        if (ds < 1.1 * w || ds > 4.0 * w || dt > 0.35 * ds || ratio > 3.5) continue;
+        if (ds < 1.1 * w || ds > 4.0 * w || dt > 0.35 * ds || area_ratio(blobs[i], blobs[j]) > 3.5) continue;
         std::size_t r = i, l = j;
         if (a.x > b.x) std::swap(r, l);  // the subject's right is on the image's left
         const auto er = eye_below(r, l), el = eye_below(l, r);
@@ -898,21 +898,22 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
     }
     return false;
   };
-  // The paper's one threshold first; then, for faces where brows, eyes and the shadows
-  // between them merge into one object, stricter contrast (the junctions are fainter than
-  // the features), and last the luma contrast alone (a tinted face makes chroma unreliable).
+  // The paper's one threshold first; then milder contrast (faint brows), then stricter
+  // (brows, eyes and the shadows between them merged into one object: the junctions are
+  // fainter than the features).
   bool found = false;
+  const cv::Mat paper_objects = inner & object_mask(ycrcb, luma, face_box, colour, s, kb);
   for (const double contrast_scale : {1.0, 0.7, 0.5, 1.5, 2.2}) {
     PfpeSettings rung = s;
     rung.dark_contrast = s.dark_contrast * contrast_scale;
-    found = find_brows_and_eyes(inner & object_mask(ycrcb, luma, face_box, colour, rung, kb));
+    found = find_brows_and_eyes(contrast_scale == 1.0 ? paper_objects : inner & object_mask(ycrcb, luma, face_box, colour, rung, kb));
     if (found) break;
   }
   // Faint brows (light, thin or sparse hair) make no special object, or one too weak to pair:
   // then the eyes first, as the paper's brow test would have them (a similar pair side by
   // side), and each brow as the darkest band of skin above its eye.
   if (!found) {
-    collect_candidates(inner & object_mask(ycrcb, luma, face_box, colour, s, kb));
+    collect_candidates(paper_objects);
     std::vector<Extent> ext;
     for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
     double best_score = 1e18;
@@ -923,13 +924,12 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
         if (ext[j].width() < 1.2 * ext[j].height()) continue;
         const auto a = axis.to_face(blobs[i].centroid), b = axis.to_face(blobs[j].centroid);
         const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = 0.5 * (ext[i].width() + ext[j].width());
-        const double area_ratio =
-            std::max(blobs[i].area(), blobs[j].area()) / static_cast<double>(std::min(blobs[i].area(), blobs[j].area()));
+        const double sizes = area_ratio(blobs[i], blobs[j]);
         const double width_ratio = std::max(ext[i].width(), ext[j].width()) / std::min(ext[i].width(), ext[j].width());
         // Eye centres are about 2.5 eye widths apart, and a face box holds about 3.5 of them.
-        if (ds < 1.6 * w || ds > 4.0 * w || dt > 0.3 * ds || area_ratio > 3.0 || width_ratio > 1.8) continue;
+        if (ds < 1.6 * w || ds > 4.0 * w || dt > 0.3 * ds || sizes > 3.0 || width_ratio > 1.8) continue;
         if (ds < 0.2 * face_box.width || ds > 0.7 * face_box.width) continue;
-        const double score = std::abs(ds / w - 2.5) + 0.5 * (area_ratio - 1) + 2.0 * dt / ds;
+        const double score = std::abs(ds / w - 2.5) + 0.5 * (sizes - 1) + 2.0 * dt / ds;
         if (score < best_score) best_score = score, eyes = std::array<std::size_t, 2>{i, j};
       }
     }

@@ -98,6 +98,8 @@ struct RegionSpec {
   double half_width_mm = 0;    // band half width, disc radius
 };
 
+// The depth behind which the region paints nothing: its lowest point's z less 15 mm.
+double region_z_limit(const RegionSpec& region);
 // Whether the neutral skin point p is inside the region (see RegionShape).
 bool region_contains(const RegionSpec& region, const Vec3& p);
 
