@@ -3,6 +3,8 @@
 // non-loopback address, a missing key file). Figures against targets live in
 // docs/benchmarks.md; these tests assert what must hold on any machine.
 #include <array>
+#include <atomic>
+#include <csignal>
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
@@ -18,6 +20,8 @@
 #include <nlohmann/json.hpp>
 
 #include "mbasic/protocol/control.hpp"
+#include "mbasic/transport/address.hpp"
+#include "mbasic/transport/control_channel.hpp"
 #include "process.hpp"
 
 namespace {
@@ -200,6 +204,40 @@ TEST(Daemons, AnotherProtocolVersionIsExit11) {
   peer.join();
   EXPECT_EQ(r.exit_code, 11) << r.err;
   EXPECT_NE(r.err.find("version"), std::string::npos) << r.err;
+}
+
+// An encoder whose session names a "multicast group" that is not one: the decoder says so
+// and exits 11 (the peer's data is unusable), instead of joining nothing and waiting.
+TEST(Daemons, AnEncodersGroupThatIsNoMulticastAddressIsExit11) {
+  boost::asio::io_context io;
+  mbasic::transport::ControlServer::Config cfg;
+  cfg.listen = mbasic::transport::parse_endpoint("127.0.0.1:0", true).value();
+  cfg.params.ssrc = 0x1234;
+  cfg.params.secure = false;
+  cfg.params.multicast_group = "10.1.2.3";
+  cfg.calibration.fx = cfg.calibration.fy = 640;
+  cfg.calibration.cx = 319.5;
+  cfg.calibration.cy = 239.5;
+  cfg.calibration.width = 640;
+  cfg.calibration.height = 480;
+  auto server = mbasic::transport::ControlServer::start(io, cfg, {});
+  ASSERT_TRUE(server.ok()) << server.error().message;
+  const std::string port = std::to_string((*server)->local_endpoint().port);
+  mbasic::testing::Process dec(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder",
+                               {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
+  Outcome r;
+  std::atomic<bool> done{false};
+  std::thread waiter([&] {
+    r = dec.wait();
+    done = true;
+  });
+  // Serve the handshake until the decoder leaves; one that waits on is stopped (and fails).
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while (!done && std::chrono::steady_clock::now() < deadline) io.run_for(std::chrono::milliseconds(50));
+  if (!done) dec.signal(SIGTERM);
+  waiter.join();
+  EXPECT_EQ(r.exit_code, 11) << r.err;
+  EXPECT_NE(r.err.find("not a multicast address"), std::string::npos) << r.err;
 }
 
 TEST(Daemons, PortInUseIsExit9) {
