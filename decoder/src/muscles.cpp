@@ -208,4 +208,13 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   return out;
 }
 
+PointMotion expression_motion(const FaceModel& model, double rms) {
+  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> jacobian;
+  model.feature_points(SynthesisParams::neutral(), jacobian);
+  PointMotion out;
+  for (std::size_t p = 0; p < kFeaturePointCount; ++p)
+    for (std::size_t m = 0; m < kParamCount; ++m) out.mm[p][m] = rms * jacobian[p][m];
+  return out;
+}
+
 }  // namespace mbasic::decoder

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <span>
 #include <string>
 
 #include <Eigen/Dense>
@@ -57,20 +58,121 @@ double reprojection_rms(const PinholeCamera& cam, const RigidTransform& t, const
   return std::sqrt(sum / world.size());
 }
 
-// Gauss-Newton / Levenberg-Marquardt on the reprojection error over 6 DoF: the rotation as
-// a small rotation vector applied on the left, and the translation.
+// Fixed-capacity matrices: at most every feature point, no heap in the solver's loop.
+constexpr int kMaxRows = 2 * static_cast<int>(kFeaturePointCount);
+constexpr int kParams = static_cast<int>(kParamCount);
+using ResidualVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRows, 1>;
+using PoseJacobian = Eigen::Matrix<double, Eigen::Dynamic, 6, 0, kMaxRows, 6>;
+using MotionMatrix = Eigen::Matrix<double, Eigen::Dynamic, kParams, 0, kMaxRows, kParams>;
+
+Eigen::Matrix<double, 2, 3> projection_jacobian(const PinholeCamera& cam, const Vec3& pc) {
+  const double iz = 1.0 / pc.z;
+  Eigen::Matrix<double, 2, 3> dp;
+  dp << cam.fx() * iz, 0, -cam.fx() * pc.x * iz * iz, 0, cam.fy() * iz, -cam.fy() * pc.y * iz * iz;
+  return dp;
+}
+
+// Image residuals (2 per point) and their Jacobian over the 6 DoF: the rotation as a small
+// rotation vector applied on the left, and the translation. False when a point is behind the
+// camera.
+bool residuals(const PinholeCamera& cam, const RigidTransform& t, const std::vector<Vec3>& world,
+               const std::vector<Vec2>& image, ResidualVector& r, PoseJacobian* jac) {
+  const auto n = static_cast<Eigen::Index>(world.size());
+  r.resize(2 * n);
+  if (jac) jac->resize(2 * n, 6);
+  for (Eigen::Index i = 0; i < n; ++i) {
+    const Vec3 pc = t.apply(world[i]);
+    if (pc.z <= 1e-6) return false;
+    r(2 * i) = cam.fx() * pc.x / pc.z + cam.cx() - image[i].x;
+    r(2 * i + 1) = cam.fy() * pc.y / pc.z + cam.cy() - image[i].y;
+    if (!jac) continue;
+    const auto dp = projection_jacobian(cam, pc);
+    // d(pc)/d(omega) for pc = exp([omega]) R X + t is -[R X]x; d(pc)/d(t) = I.
+    const Vec3 rx = pc - t.translation;
+    Eigen::Matrix3d skew;
+    skew << 0, rx.z, -rx.y, -rx.z, 0, rx.x, rx.y, -rx.x, 0;
+    jac->block<2, 3>(2 * i, 0) = dp * skew;
+    jac->block<2, 3>(2 * i, 3) = dp;
+  }
+  return true;
+}
+
+// Residuals whose covariance is sigma^2 I + U U' : pixel noise plus how expressions move the
+// points (U: image px per unit of each parameter, seen from a fixed pose). By Woodbury's
+// identity sigma^2 S^-1 = I - U (sigma^2 I + U'U)^-1 U', so the generalised least-squares
+// terms need a 20x20 system, not a (2n)x(2n) one; in px^2.
+struct ExpressionWeighting {
+  MotionMatrix u;
+  // Each point moves with a few parameters only (a brow with three, a nostril with four):
+  // the products with U visit those.
+  std::vector<std::pair<int, int>> nonzero;  // (row pair 2i, parameter)
+  Eigen::LLT<Eigen::Matrix<double, kParams, kParams>> inner;  // sigma^2 I + U'U
+
+  static std::optional<ExpressionWeighting> at(const PinholeCamera& cam, const RigidTransform& t,
+                                               const std::vector<Vec3>& world, std::span<const FeaturePointId> ids,
+                                               const PointMotion& motion, double pixel_sigma) {
+    ExpressionWeighting w;
+    w.u.setZero(2 * static_cast<Eigen::Index>(world.size()), kParams);
+    for (std::size_t i = 0; i < world.size(); ++i) {
+      const Vec3 pc = t.apply(world[i]);
+      if (pc.z <= 1e-6) return std::nullopt;
+      const auto dp = projection_jacobian(cam, pc);
+      for (int m = 0; m < kParams; ++m) {
+        const Vec3 d0 = motion.mm[index(ids[i])][static_cast<std::size_t>(m)];
+        if (glm::dot(d0, d0) < 1e-12) continue;
+        const Vec3 d = t.rotation * d0;
+        w.u.block<2, 1>(2 * static_cast<Eigen::Index>(i), m) = dp * Eigen::Vector3d(d.x, d.y, d.z);
+        w.nonzero.emplace_back(2 * static_cast<int>(i), m);
+      }
+    }
+    // U'U point by point: the entries of one point are contiguous in nonzero.
+    Eigen::Matrix<double, kParams, kParams> inner = Eigen::Matrix<double, kParams, kParams>::Zero();
+    for (std::size_t begin = 0, end = 0; begin < w.nonzero.size(); begin = end) {
+      const int row = w.nonzero[begin].first;
+      while (end < w.nonzero.size() && w.nonzero[end].first == row) ++end;
+      for (std::size_t a = begin; a < end; ++a)
+        for (std::size_t b = begin; b < end; ++b) {
+          const int m = w.nonzero[a].second, n = w.nonzero[b].second;
+          inner(m, n) += w.u(row, m) * w.u(row, n) + w.u(row + 1, m) * w.u(row + 1, n);
+        }
+    }
+    inner.diagonal().array() += pixel_sigma * pixel_sigma;
+    w.inner.compute(inner);
+    if (w.inner.info() != Eigen::Success) return std::nullopt;
+    return w;
+  }
+  // U' x for x with as many rows as U (a vector or the Jacobian).
+  template <int Cols>
+  Eigen::Matrix<double, kParams, Cols> ut_times(const Eigen::Matrix<double, Eigen::Dynamic, Cols, 0, kMaxRows, Cols>& x) const {
+    Eigen::Matrix<double, kParams, Cols> out = Eigen::Matrix<double, kParams, Cols>::Zero();
+    for (auto [row, m] : nonzero) out.row(m) += u(row, m) * x.row(row) + u(row + 1, m) * x.row(row + 1);
+    return out;
+  }
+  double cost(const ResidualVector& r) const {
+    const Eigen::Matrix<double, kParams, 1> b = ut_times<1>(r);
+    return r.squaredNorm() - b.dot(inner.solve(b));
+  }
+  void normal_equations(const ResidualVector& r, const PoseJacobian& j, Eigen::Matrix<double, 6, 6>& jtj,
+                        Eigen::Matrix<double, 6, 1>& jtr) const {
+    const Eigen::Matrix<double, kParams, 6> a = ut_times<6>(j);
+    const Eigen::Matrix<double, kParams, 1> b = ut_times<1>(r);
+    const Eigen::Matrix<double, kParams, 6> ma = inner.solve(a);
+    jtj = j.transpose().lazyProduct(j) - a.transpose().lazyProduct(ma);
+    jtr = j.transpose().lazyProduct(r) - ma.transpose().lazyProduct(b);
+  }
+};
+
+// Levenberg-Marquardt on the (optionally expression-weighted) reprojection error over 6 DoF,
+// with an optional pull toward a prior pose.
 RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::vector<Vec3>& world,
                          const std::vector<Vec2>& image, int iterations, const std::optional<RigidTransform>& prior,
-                         double prior_weight) {
+                         double prior_weight, const ExpressionWeighting* weighting) {
   double lambda = 1e-3;
+  ResidualVector r;
+  PoseJacobian jac;
   auto cost_of = [&](const RigidTransform& x) {
-    double c = 0;
-    for (std::size_t i = 0; i < world.size(); ++i) {
-      const Vec3 pc = x.apply(world[i]);
-      if (pc.z <= 1e-6) return std::numeric_limits<double>::infinity();
-      const Vec2 d = *cam.project(pc) - image[i];
-      c += glm::dot(d, d);
-    }
+    if (!residuals(cam, x, world, image, r, nullptr)) return std::numeric_limits<double>::infinity();
+    double c = weighting ? weighting->cost(r) : r.squaredNorm();
     if (prior) {
       const Vec3 dr = rotation_to_vector(x.rotation * glm::transpose(prior->rotation));
       const Vec3 dt = x.translation - prior->translation;
@@ -80,25 +182,14 @@ RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::
   };
   double cost = cost_of(t);
   for (int it = 0; it < iterations; ++it) {
-    Eigen::Matrix<double, 6, 6> jtj = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> jtr = Eigen::Matrix<double, 6, 1>::Zero();
-    for (std::size_t i = 0; i < world.size(); ++i) {
-      const Vec3 pc = t.apply(world[i]);
-      const double iz = 1.0 / pc.z;
-      const Vec2 proj(cam.fx() * pc.x * iz + cam.cx(), cam.fy() * pc.y * iz + cam.cy());
-      const Vec2 r = proj - image[i];
-      // d(proj)/d(pc)
-      Eigen::Matrix<double, 2, 3> dp;
-      dp << cam.fx() * iz, 0, -cam.fx() * pc.x * iz * iz, 0, cam.fy() * iz, -cam.fy() * pc.y * iz * iz;
-      // d(pc)/d(omega) for pc = exp([omega]) R X + t: -[R X]x ; d(pc)/d(t) = I
-      const Vec3 rx = pc - t.translation;
-      Eigen::Matrix3d skew;
-      skew << 0, rx.z, -rx.y, -rx.z, 0, rx.x, rx.y, -rx.x, 0;
-      Eigen::Matrix<double, 2, 6> j;
-      j.leftCols<3>() = dp * skew;
-      j.rightCols<3>() = dp;
-      jtj += j.transpose() * j;
-      jtr += j.transpose() * Eigen::Vector2d(r.x, r.y);
+    residuals(cam, t, world, image, r, &jac);
+    Eigen::Matrix<double, 6, 6> jtj;
+    Eigen::Matrix<double, 6, 1> jtr;
+    if (weighting) {
+      weighting->normal_equations(r, jac, jtj, jtr);
+    } else {
+      jtj = jac.transpose().lazyProduct(jac);
+      jtr = jac.transpose().lazyProduct(r);
     }
     if (prior) {
       const Vec3 dr = rotation_to_vector(t.rotation * glm::transpose(prior->rotation));
@@ -116,6 +207,12 @@ RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::
       for (int k = 0; k < 6; ++k) a(k, k) *= 1.0 + lambda;
       const Eigen::Matrix<double, 6, 1> step = a.ldlt().solve(-jtr);
       if (!step.allFinite()) break;
+      // At the minimum rounding decides whether a step "improves": stop on a step far below
+      // the noise (1e-7 rad, 1e-5 mm) rather than damp it eight times.
+      if (step.head<3>().squaredNorm() < 1e-14 && step.tail<3>().squaredNorm() < 1e-10) {
+        t.rotation = orthonormalize(t.rotation);
+        return t;
+      }
       RigidTransform next;
       next.rotation = rotation_from_vector(Vec3(step(0), step(1), step(2))) * t.rotation;
       next.translation = t.translation + Vec3(step(3), step(4), step(5));
@@ -140,6 +237,80 @@ RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::
 Vec3 bearing(const PinholeCamera& cam, const Vec2& px) { return glm::normalize(cam.ray(px)); }
 
 Error degenerate(const std::string& what) { return make_error(ErrorCode::degenerate, "pose: " + what); }
+
+}  // namespace
+
+namespace {
+
+// The three law-of-cosines equations of P3P on the depths s along unit bearings, in
+// Haralick's naming: a2 = |X1 - X2|^2 (the side opposite point 0) with ca the cosine between
+// bearings 1 and 2; b2 and cb opposite point 1; c2 and cg opposite point 2.
+struct LawOfCosines {
+  double a2, b2, c2, ca, cb, cg;
+  static LawOfCosines of(const std::array<Vec3, 3>& world, const std::array<Vec3, 3>& j) {
+    return {glm::dot(world[1] - world[2], world[1] - world[2]), glm::dot(world[0] - world[2], world[0] - world[2]),
+            glm::dot(world[0] - world[1], world[0] - world[1]), glm::dot(j[1], j[2]), glm::dot(j[0], j[2]),
+            glm::dot(j[0], j[1])};
+  }
+  Eigen::Vector3d residual(const std::array<double, 3>& s) const {
+    return {s[1] * s[1] + s[2] * s[2] - 2 * s[1] * s[2] * ca - a2, s[0] * s[0] + s[2] * s[2] - 2 * s[0] * s[2] * cb - b2,
+            s[0] * s[0] + s[1] * s[1] - 2 * s[0] * s[1] * cg - c2};
+  }
+};
+
+// A few Gauss-Newton steps on the three equations (a closed form's roots carry rounding),
+// then the acceptance test: positive depths that satisfy the equations.
+bool polish_depths(const LawOfCosines& law, std::array<double, 3>& s) {
+  for (int it = 0; it < 3; ++it) {
+    const Eigen::Vector3d f = law.residual(s);
+    Eigen::Matrix3d jac;
+    jac << 0, 2 * s[1] - 2 * s[2] * law.ca, 2 * s[2] - 2 * s[1] * law.ca, 2 * s[0] - 2 * s[2] * law.cb, 0,
+        2 * s[2] - 2 * s[0] * law.cb, 2 * s[0] - 2 * s[1] * law.cg, 2 * s[1] - 2 * s[0] * law.cg, 0;
+    const Eigen::Vector3d step = jac.fullPivLu().solve(-f);
+    if (!step.allFinite()) break;
+    for (int k = 0; k < 3; ++k) s[k] += step(k);
+  }
+  const double tolerance = 1e-6 * (law.a2 + law.b2 + law.c2);
+  return law.residual(s).cwiseAbs().sum() <= tolerance && s[0] > 0 && s[1] > 0 && s[2] > 0;
+}
+
+// Double roots give the same pose twice.
+void add_unique(std::vector<RigidTransform>& out, const RigidTransform& t) {
+  for (const auto& o : out)
+    if (rotation_angle_between(o.rotation, t.rotation) < 1e-9 && glm::length(o.translation - t.translation) < 1e-6) return;
+  out.push_back(t);
+}
+
+// Real roots of c3 x^3 + c2 x^2 + c1 x + c0 (c3 != 0): Cardano / the trigonometric form,
+// polished by Newton.
+std::vector<double> cubic_real_roots(double c3, double c2, double c1, double c0) {
+  const double a = c2 / c3, b = c1 / c3, c = c0 / c3;
+  const double q = (a * a - 3 * b) / 9, r = (2 * a * a * a - 9 * a * b + 27 * c) / 54;
+  std::vector<double> roots;
+  if (r * r < q * q * q) {
+    const double theta = std::acos(std::clamp(r / std::sqrt(q * q * q), -1.0, 1.0));
+    const double m = -2 * std::sqrt(q);
+    for (int k = 0; k < 3; ++k) roots.push_back(m * std::cos((theta + 2 * k * kPi) / 3) - a / 3);
+  } else {
+    const double big = -std::copysign(std::cbrt(std::abs(r) + std::sqrt(r * r - q * q * q)), r);
+    const double small = big != 0 ? q / big : 0;
+    roots.push_back(big + small - a / 3);
+  }
+  for (double& x : roots)
+    for (int k = 0; k < 2; ++k) {
+      const double f = ((x + a) * x + b) * x + c, df = (3 * x + 2 * a) * x + b;
+      if (std::abs(df) > 1e-300) x -= f / df;
+    }
+  return roots;
+}
+
+// det(A + g B) = k0 + k1 g + k2 g^2 + k3 g^3, by columns (multilinearity of the determinant).
+std::array<double, 4> pencil_determinant(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
+  auto det3 = [](const Eigen::Vector3d& x, const Eigen::Vector3d& y, const Eigen::Vector3d& z) { return x.dot(y.cross(z)); };
+  const auto a0 = a.col(0), a1 = a.col(1), a2 = a.col(2), b0 = b.col(0), b1 = b.col(1), b2 = b.col(2);
+  return {a.determinant(), det3(b0, a1, a2) + det3(a0, b1, a2) + det3(a0, a1, b2),
+          det3(a0, b1, b2) + det3(b0, a1, b2) + det3(b0, b1, a2), b.determinant()};
+}
 
 }  // namespace
 
@@ -169,10 +340,8 @@ std::optional<RigidTransform> fit_rigid_transform(const std::vector<Vec3>& from,
 std::vector<RigidTransform> solve_p3p(const std::array<Vec3, 3>& world, const std::array<Vec3, 3>& j) {
   std::vector<RigidTransform> out;
   if (!usable_triangle(world[0], world[1], world[2])) return out;
-  const double a2 = glm::dot(world[1] - world[2], world[1] - world[2]);
-  const double b2 = glm::dot(world[0] - world[2], world[0] - world[2]);
-  const double c2 = glm::dot(world[0] - world[1], world[0] - world[1]);
-  const double ca = glm::dot(j[1], j[2]), cb = glm::dot(j[0], j[2]), cg = glm::dot(j[0], j[1]);
+  const LawOfCosines law = LawOfCosines::of(world, j);
+  const auto [a2, b2, c2, ca, cb, cg] = law;
   // Grunert's quartic in v = s3 / s1 (Haralick et al. 1994, section 2.1).
   const double amc = (a2 - c2) / b2, apc = (a2 + c2) / b2;
   std::array<double, 5> coef;
@@ -190,30 +359,121 @@ std::vector<RigidTransform> solve_p3p(const std::array<Vec3, 3>& world, const st
     if (!(u > 0)) continue;
     const double s1sq = c2 / (1 + u * u - 2 * u * cg);
     if (!(s1sq > 0)) continue;
-    double s[3] = {std::sqrt(s1sq), u * std::sqrt(s1sq), v * std::sqrt(s1sq)};
-    // Polish the distances on the three law-of-cosines equations (Gauss-Newton).
-    for (int it = 0; it < 3; ++it) {
-      Eigen::Vector3d f(s[1] * s[1] + s[2] * s[2] - 2 * s[1] * s[2] * ca - a2, s[0] * s[0] + s[2] * s[2] - 2 * s[0] * s[2] * cb - b2,
-                        s[0] * s[0] + s[1] * s[1] - 2 * s[0] * s[1] * cg - c2);
-      Eigen::Matrix3d jac;
-      jac << 0, 2 * s[1] - 2 * s[2] * ca, 2 * s[2] - 2 * s[1] * ca, 2 * s[0] - 2 * s[2] * cb, 0, 2 * s[2] - 2 * s[0] * cb,
-          2 * s[0] - 2 * s[1] * cg, 2 * s[1] - 2 * s[0] * cg, 0;
-      const Eigen::Vector3d step = jac.fullPivLu().solve(-f);
-      if (!step.allFinite()) break;
-      for (int k = 0; k < 3; ++k) s[k] += step(k);
-    }
-    const double tolerance = 1e-6 * (a2 + b2 + c2);
-    const double e1 = s[1] * s[1] + s[2] * s[2] - 2 * s[1] * s[2] * ca - a2;
-    const double e2 = s[0] * s[0] + s[2] * s[2] - 2 * s[0] * s[2] * cb - b2;
-    const double e3 = s[0] * s[0] + s[1] * s[1] - 2 * s[0] * s[1] * cg - c2;
-    if (std::abs(e1) + std::abs(e2) + std::abs(e3) > tolerance || s[0] <= 0 || s[1] <= 0 || s[2] <= 0) continue;
+    std::array<double, 3> s = {std::sqrt(s1sq), u * std::sqrt(s1sq), v * std::sqrt(s1sq)};
+    if (!polish_depths(law, s)) continue;
     const std::vector<Vec3> cam_pts = {j[0] * s[0], j[1] * s[1], j[2] * s[2]};
     auto t = fit_rigid_transform({world[0], world[1], world[2]}, cam_pts);
-    if (!t) continue;
-    // Skip duplicates (double roots).
-    bool dup = false;
-    for (const auto& o : out) dup |= rotation_angle_between(o.rotation, t->rotation) < 1e-9 && glm::length(o.translation - t->translation) < 1e-6;
-    if (!dup) out.push_back(*t);
+    if (t) add_unique(out, *t);
+  }
+  return out;
+}
+
+std::vector<RigidTransform> solve_p3p_lambda_twist(const std::array<Vec3, 3>& world, const std::array<Vec3, 3>& y) {
+  std::vector<RigidTransform> out;
+  if (!usable_triangle(world[0], world[1], world[2])) return out;
+  const LawOfCosines law = LawOfCosines::of(world, y);
+  // In Lambda Twist's naming: aij = |Xi - Xj|^2, cij = yi . yj.
+  const double a12 = law.c2, a13 = law.b2, a23 = law.a2, c12 = law.cg, c13 = law.cb, c23 = law.ca;
+  // The depths L = (l1, l2, l3) satisfy L' Mij L = aij, three quadrics. Two homogeneous
+  // combinations, L' D1 L = 0 and L' D2 L = 0, are conics through every solution.
+  Eigen::Matrix3d m12, m13, m23;
+  m12 << 1, -c12, 0, -c12, 1, 0, 0, 0, 0;
+  m13 << 1, 0, -c13, 0, 0, 0, -c13, 0, 1;
+  m23 << 0, 0, 0, 0, 1, -c23, 0, -c23, 1;
+  const Eigen::Matrix3d d1 = a23 * m12 - a12 * m23, d2 = a23 * m13 - a13 * m23;
+  // A degenerate member D0 = D1 + g D2 of their pencil is a pair of planes through the
+  // origin; a real pair (eigenvalues of opposite sign) holds every real solution, so one
+  // plane pair and one more quadric give them all: the cubic replaces Grunert's quartic.
+  const auto k = pencil_determinant(d1, d2);
+  std::vector<Eigen::Matrix3d> members;
+  const double scale = std::abs(k[0]) + std::abs(k[1]) + std::abs(k[2]) + std::abs(k[3]);
+  if (!(scale > 0)) return out;
+  if (std::abs(k[3]) > 1e-12 * scale) {
+    for (double g : cubic_real_roots(k[3], k[2], k[1], k[0])) members.push_back(d1 + g * d2);
+  } else {
+    members.push_back(d2);  // the root at infinity: D2 itself is degenerate
+    if (std::abs(k[2]) > 1e-12 * scale) {
+      const double disc = k[1] * k[1] - 4 * k[2] * k[0];
+      if (disc >= 0)
+        for (double sign : {-1.0, 1.0}) members.push_back(d1 + (-k[1] + sign * std::sqrt(disc)) / (2 * k[2]) * d2);
+    } else if (std::abs(k[1]) > 1e-12 * scale) {
+      members.push_back(d1 - k[0] / k[1] * d2);
+    }
+  }
+  // The best-conditioned real plane pair: the largest smaller eigenvalue against the null one.
+  Eigen::Matrix3d e;
+  double sigma_p = 0, sigma_n = 0, quality = 0;
+  for (const auto& d0 : members) {
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig;
+    eig.computeDirect(d0);
+    const Eigen::Vector3d ev = eig.eigenvalues();  // ascending
+    // The null eigenvalue is the one nearest zero; the other two must straddle it.
+    int null = 0;
+    for (int i = 1; i < 3; ++i)
+      if (std::abs(ev(i)) < std::abs(ev(null))) null = i;
+    const int lo = null == 0 ? 1 : 0, hi = null == 2 ? 1 : 2;
+    if (!(ev(lo) < 0 && ev(hi) > 0)) continue;
+    const double q = std::min(-ev(lo), ev(hi)) / (std::abs(ev(null)) + 1e-300);
+    if (q > quality) {
+      quality = q;
+      e.col(0) = eig.eigenvectors().col(hi);
+      e.col(1) = eig.eigenvectors().col(lo);
+      sigma_p = ev(hi);
+      sigma_n = -ev(lo);
+    }
+  }
+  if (quality < 10) return out;
+  // The world triangle's frame, for the pose in closed form: R X = Y.
+  Eigen::Matrix3d x;
+  const Eigen::Vector3d w0(world[0].x, world[0].y, world[0].z), w1(world[1].x, world[1].y, world[1].z),
+      w2(world[2].x, world[2].y, world[2].z);
+  x.col(0) = w0 - w1;
+  x.col(1) = w0 - w2;
+  x.col(2) = x.col(0).cross(x.col(1));
+  const Eigen::Matrix3d x_inv = x.inverse();
+  const Eigen::Vector3d y0(y[0].x, y[0].y, y[0].z), y1(y[1].x, y[1].y, y[1].z), y2(y[2].x, y[2].y, y[2].z);
+  for (double sign : {-1.0, 1.0}) {
+    // sigma_p (e0.L)^2 = sigma_n (e1.L)^2: the plane (e0 - sign ratio e1) . L = 0.
+    const Eigen::Vector3d normal = (e.col(0) * std::sqrt(sigma_p) - sign * std::sqrt(sigma_n) * e.col(1)).normalized();
+    Eigen::Index axis;
+    normal.cwiseAbs().minCoeff(&axis);
+    const Eigen::Vector3d u = normal.cross(Eigen::Vector3d::Unit(axis)).normalized(), v = normal.cross(u);
+    // L = alpha u + beta v on the plane; the quadric D2 (or D1, whichever is not flat on
+    // the plane) fixes the direction, M23 the scale.
+    auto restricted = [&](const Eigen::Matrix3d& m) {
+      return Eigen::Vector3d(u.dot(m * u), 2 * u.dot(m * v), v.dot(m * v));
+    };
+    Eigen::Vector3d abc = restricted(d2);
+    if (const Eigen::Vector3d alt = restricted(d1); alt.cwiseAbs().sum() > abc.cwiseAbs().sum()) abc = alt;
+    const double disc = abc(1) * abc(1) - 4 * abc(0) * abc(2);
+    if (disc < 0) continue;
+    std::array<Eigen::Vector3d, 2> dirs;
+    const double root = std::sqrt(disc);
+    if (std::abs(abc(0)) >= std::abs(abc(2))) {
+      if (abc(0) == 0) continue;
+      for (int r = 0; r < 2; ++r) dirs[r] = (-abc(1) + (r ? root : -root)) / (2 * abc(0)) * u + v;
+    } else {
+      for (int r = 0; r < 2; ++r) dirs[r] = u + (-abc(1) + (r ? root : -root)) / (2 * abc(2)) * v;
+    }
+    for (const auto& dir : dirs) {
+      const double norm = dir.dot(m23 * dir);
+      if (!(norm > 0)) continue;
+      Eigen::Vector3d l = dir * std::sqrt(a23 / norm);
+      if (l.sum() < 0) l = -l;
+      std::array<double, 3> s = {l(0), l(1), l(2)};
+      if (!polish_depths(law, s)) continue;
+      Eigen::Matrix3d cam;
+      cam.col(0) = s[0] * y0 - s[1] * y1;
+      cam.col(1) = s[0] * y0 - s[2] * y2;
+      cam.col(2) = cam.col(0).cross(cam.col(1));
+      const Eigen::Matrix3d r = cam * x_inv;
+      RigidTransform t;
+      for (int c = 0; c < 3; ++c)
+        for (int row = 0; row < 3; ++row) t.rotation[c][row] = r(row, c);
+      t.rotation = orthonormalize(t.rotation);
+      t.translation = Vec3(y[0] * s[0]) - t.rotation * world[0];
+      if (is_finite(t.translation)) add_unique(out, t);
+    }
   }
   return out;
 }
@@ -339,8 +599,8 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
   std::vector<RigidTransform> starts;
   auto add_triple = [&](FeaturePointId a, FeaturePointId b, FeaturePointId c) {
     if (!image.valid(a) || !image.valid(b) || !image.valid(c)) return;
-    const auto s = solve_p3p({model[index(a)], model[index(b)], model[index(c)]},
-                             {bearing(cam, image.at(a)), bearing(cam, image.at(b)), bearing(cam, image.at(c))});
+    const auto s = solve_p3p_lambda_twist({model[index(a)], model[index(b)], model[index(c)]},
+                                          {bearing(cam, image.at(a)), bearing(cam, image.at(b)), bearing(cam, image.at(c))});
     result.candidates += static_cast<int>(s.size());
     starts.insert(starts.end(), s.begin(), s.end());
   };
@@ -372,7 +632,22 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
   if (!best || !std::isfinite(best_rms)) return degenerate("every start puts the head behind the camera");
   std::optional<RigidTransform> prior;
   if (previous && options.previous_weight > 0) prior = previous->head_to_camera;
-  const RigidTransform refined = refine_lm(cam, *best, world, pixels, options.max_iterations, prior, options.previous_weight);
+  RigidTransform refined = refine_lm(cam, *best, world, pixels, options.max_iterations, prior, options.previous_weight, nullptr);
+  if (options.expression) {
+    // Weighted by how expressions move each point, seen from the pose just found; the
+    // unweighted fit stays when the weighting cannot be formed.
+    if (options.all_points) {
+      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+        const auto id = static_cast<FeaturePointId>(i);
+        if (!image.valid(id) || std::find(used.begin(), used.end(), id) != used.end()) continue;
+        used.push_back(id);
+        world.push_back(model[i]);
+        pixels.push_back(image.at(id));
+      }
+    }
+    if (const auto w = ExpressionWeighting::at(cam, refined, world, used, *options.expression, options.pixel_sigma))
+      refined = refine_lm(cam, refined, world, pixels, options.max_iterations, prior, options.previous_weight, &*w);
+  }
   result.pose.head_to_camera = refined;
   result.rms_reprojection_px = reprojection_rms(cam, refined, world, pixels);
   if (auto v = validate(result.pose); !v || !std::isfinite(result.rms_reprojection_px))

@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <random>
+#include <tuple>
 
 #include <glm/geometric.hpp>
 #include <opencv2/calib3d.hpp>
@@ -98,34 +99,46 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     if (inside) samples.push_back(s);
   }
 
-  // ---- Pose, sigma 0.5 px, on the rigid points ----
-  Stats refined, paper, sqpnp, epnp;
+  // ---- Pose, sigma 0.5 px ----
+  // refined: Lambda Twist + LM on the rigid points, then the fit over every point weighted
+  // by how expressions move each (RefineOptions::expression with all_points).
+  // refined_rigid: the unweighted fit on the 8 rigid points alone (what SQPnP and EPnP get;
+  // what the decoder's pipeline runs before its joint pose-and-expression solve).
+  // OpenCV's SQPnP also runs on all 22 points of the neutral model: the same points.
+  Stats refined, refined_rigid, paper, sqpnp, epnp, sqpnp_all;
+  const auto motion = decoder::expression_motion(face);
+  decoder::RefineOptions weighted;
+  weighted.expression = &motion;
+  weighted.all_points = true;
   const cv::Matx33d k(cam.fx(), 0, cam.cx(), 0, cam.fy(), cam.cy(), 0, 0, 1);
-  std::vector<cv::Point3d> object;
+  std::vector<cv::Point3d> object, object_all;
   for (auto id : kRigidPoints) object.emplace_back(model[index(id)].x, model[index(id)].y, model[index(id)].z);
+  for (std::size_t i = 0; i < kCorePointCount; ++i) object_all.emplace_back(model[i].x, model[i].y, model[i].z);
   for (const auto& s : samples) {
-    decoder::PoseResult pr;
-    bool ok = true;
-    const double us_ref = time_us([&] {
-      auto r = decoder::solve_pose_refined(cam, s.noisy, model);
-      ok = r.ok();
-      if (ok) pr = *r;
-    }, reps);
-    if (ok) refined.add(s.pose, pr.pose.head_to_camera, us_ref);
-    else ++refined.failures;
-    const double us_pap = time_us([&] {
-      auto r = decoder::solve_pose_paper(cam, s.noisy, model);
-      ok = r.ok();
-      if (ok) pr = *r;
-    }, reps);
-    if (ok) paper.add(s.pose, pr.pose.head_to_camera, us_pap);
-    else ++paper.failures;
-    std::vector<cv::Point2d> image;
+    auto run = [&](Stats& stats, auto&& solve) {
+      decoder::PoseResult pr;
+      bool ok = true;
+      const double us = time_us([&] {
+        auto r = solve();
+        ok = r.ok();
+        if (ok) pr = *r;
+      }, reps);
+      if (ok) stats.add(s.pose, pr.pose.head_to_camera, us);
+      else ++stats.failures;
+    };
+    run(refined, [&] { return decoder::solve_pose_refined(cam, s.noisy, model, std::nullopt, weighted); });
+    run(refined_rigid, [&] { return decoder::solve_pose_refined(cam, s.noisy, model); });
+    run(paper, [&] { return decoder::solve_pose_paper(cam, s.noisy, model); });
+    std::vector<cv::Point2d> image, image_all;
     for (auto id : kRigidPoints) image.emplace_back(s.noisy.at(id).x, s.noisy.at(id).y);
-    for (auto [method, stats] : {std::pair{cv::SOLVEPNP_SQPNP, &sqpnp}, std::pair{cv::SOLVEPNP_EPNP, &epnp}}) {
+    for (std::size_t i = 0; i < kCorePointCount; ++i) image_all.emplace_back(s.noisy.position[i].x, s.noisy.position[i].y);
+    for (auto [method, stats, all] : {std::tuple{cv::SOLVEPNP_SQPNP, &sqpnp, false}, std::tuple{cv::SOLVEPNP_EPNP, &epnp, false},
+                                      std::tuple{cv::SOLVEPNP_SQPNP, &sqpnp_all, true}}) {
       cv::Mat rvec, tvec;
       bool cv_ok = false;
-      const double us = time_us([&] { cv_ok = cv::solvePnP(object, image, k, cv::noArray(), rvec, tvec, false, method); }, reps);
+      const double us = time_us([&] {
+        cv_ok = cv::solvePnP(all ? object_all : object, all ? image_all : image, k, cv::noArray(), rvec, tvec, false, method);
+      }, reps);
       if (cv_ok) stats->add(s.pose, from_cv(rvec, tvec), us);
       else ++stats->failures;
     }
@@ -133,12 +146,81 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   nlohmann::json out;
   out["samples"] = samples.size();
   out["seed"] = opt.seed;
-  out["pose"] = {{"refined", refined.json()}, {"paper", paper.json()}, {"opencv_sqpnp", sqpnp.json()}, {"opencv_epnp", epnp.json()}};
+  out["pose"] = {{"refined", refined.json()}, {"refined_rigid", refined_rigid.json()}, {"paper", paper.json()},
+                 {"opencv_sqpnp", sqpnp.json()}, {"opencv_epnp", epnp.json()}, {"opencv_sqpnp_all_points", sqpnp_all.json()}};
   const double sq_rot = percentile(sqpnp.rot, 0.5), sq_us = percentile(sqpnp.us, 0.5);
   out["pose"]["refined_vs_sqpnp"] = {{"rot_err_ratio", percentile(refined.rot, 0.5) / sq_rot},
                                      {"time_ratio", percentile(refined.us, 0.5) / sq_us}};
+  out["pose"]["refined_vs_sqpnp_all_points"] = {{"rot_err_ratio", percentile(refined.rot, 0.5) / percentile(sqpnp_all.rot, 0.5)},
+                                                {"time_ratio", percentile(refined.us, 0.5) / percentile(sqpnp_all.us, 0.5)}};
   out["pose"]["paper_vs_sqpnp"] = {{"rot_err_ratio", percentile(paper.rot, 0.5) / sq_rot},
                                    {"time_ratio", percentile(paper.us, 0.5) / sq_us}};
+
+  // ---- P3P alone: exact bearings of a face triple (outer eye corners, right nostril) ----
+  // Our reference (Grunert's quartic) and fast path (Lambda Twist) against OpenCV's P3P
+  // (Gao et al.) and AP3P (Ke and Roumeliotis) on the same triples: time per call, and how
+  // often the true pose is among the solutions (1e-6 rad and 1e-3 mm).
+  {
+    const std::array<FeaturePointId, 3> triple = {FeaturePointId::eye_r_outer, FeaturePointId::eye_l_outer,
+                                                  FeaturePointId::nostril_r};
+    struct P3PStats {
+      std::vector<double> us, best_err;  // best_err: the solution nearest the truth, rad + mm/1000
+      int found = 0, solutions = 0;
+      nlohmann::json json(std::size_t n) const {
+        return {{"us_per_call", percentile(us, 0.5)}, {"true_pose_found", double(found) / n},
+                {"solutions_mean", double(solutions) / n}, {"best_err_median", percentile(best_err, 0.5)},
+                {"best_err_max", percentile(best_err, 1.0)}};
+      }
+    } grunert, lambda, cv_p3p, cv_ap3p;
+    std::array<Vec3, 3> world;
+    std::vector<cv::Point3d> cv_world;
+    for (int i = 0; i < 3; ++i) {
+      world[i] = model[index(triple[i])];
+      cv_world.emplace_back(world[i].x, world[i].y, world[i].z);
+    }
+    auto count = [](P3PStats& st, const std::vector<RigidTransform>& sols, const HeadPose& truth, double us) {
+      st.us.push_back(us);
+      st.solutions += static_cast<int>(sols.size());
+      double best = 1e9;
+      bool found = false;
+      for (const auto& t : sols) {
+        const double rot = rotation_angle_between(t.rotation, truth.head_to_camera.rotation);
+        const double mm = glm::length(t.translation - truth.head_to_camera.translation);
+        best = std::min(best, rot + 1e-3 * mm);
+        found |= rot < 1e-6 && mm < 1e-3;
+      }
+      st.found += found;
+      st.best_err.push_back(best);
+    };
+    const int p3p_reps = reps * 20;
+    for (const auto& s : samples) {
+      std::array<Vec3, 3> bearings;
+      std::vector<cv::Point2d> cv_image;
+      for (int i = 0; i < 3; ++i) {
+        const Vec3 pc = s.pose.head_to_camera.apply(world[i]);
+        bearings[i] = glm::normalize(pc);
+        const Vec2 px = *cam.project(pc);
+        cv_image.emplace_back(px.x, px.y);
+      }
+      std::vector<RigidTransform> sols;
+      double us = time_us([&] { sols = decoder::solve_p3p(world, bearings); }, p3p_reps);
+      count(grunert, sols, s.pose, us);
+      us = time_us([&] { sols = decoder::solve_p3p_lambda_twist(world, bearings); }, p3p_reps);
+      count(lambda, sols, s.pose, us);
+      for (auto [method, stats] : {std::pair{cv::SOLVEPNP_P3P, &cv_p3p}, std::pair{cv::SOLVEPNP_AP3P, &cv_ap3p}}) {
+        std::vector<cv::Mat> rvecs, tvecs;
+        us = time_us([&] { cv::solveP3P(cv_world, cv_image, k, cv::noArray(), rvecs, tvecs, method); }, p3p_reps);
+        sols.clear();
+        for (std::size_t i = 0; i < rvecs.size(); ++i) sols.push_back(from_cv(rvecs[i], tvecs[i]));
+        count(*stats, sols, s.pose, us);
+      }
+    }
+    const auto n_s = samples.size();
+    out["p3p"] = {{"grunert", grunert.json(n_s)}, {"lambda_twist", lambda.json(n_s)},
+                  {"opencv_p3p", cv_p3p.json(n_s)}, {"opencv_ap3p", cv_ap3p.json(n_s)},
+                  {"lambda_twist_vs_grunert_time_ratio", percentile(lambda.us, 0.5) / percentile(grunert.us, 0.5)},
+                  {"lambda_twist_vs_opencv_ap3p_time_ratio", percentile(lambda.us, 0.5) / percentile(cv_ap3p.us, 0.5)}};
+  }
 
   // ---- Inversion ----
   auto rmse_of = [&](auto&& solve) {
@@ -166,7 +248,7 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     jo.refine_pose = !exact;  // exact: the true pose is given and kept
     const auto t0 = Clock::now();
     if (!exact) {
-      auto p = decoder::solve_pose_refined(cam, s.noisy, model);
+      auto p = decoder::solve_pose_refined(cam, s.noisy, model, std::nullopt, weighted);
       if (!p) return false;
       pose = p->pose;
     }

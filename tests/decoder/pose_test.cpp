@@ -1,5 +1,6 @@
 #include "mbasic/decoder/pose.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -9,6 +10,7 @@
 #include "default_head.hpp"
 
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/decoder/muscles.hpp"
 
 namespace mbasic::decoder {
 namespace {
@@ -35,7 +37,11 @@ HeadPose random_pose(std::mt19937& rng) {
   return HeadPose::from_euler_deg(yaw(rng), pitch(rng), roll(rng), Vec3(xy(rng) * depth, xy(rng) * depth, depth));
 }
 
-TEST(P3P, EveryKnownPoseIsAmongTheSolutions) {
+using P3PSolver = std::vector<RigidTransform> (*)(const std::array<Vec3, 3>&, const std::array<Vec3, 3>&);
+
+class P3PSolvers : public ::testing::TestWithParam<P3PSolver> {};
+
+TEST_P(P3PSolvers, EveryKnownPoseIsAmongTheSolutions) {
   std::mt19937 rng(5);
   std::uniform_real_distribution<double> u(-60, 60);
   int total_solutions = 0, multi = 0;
@@ -44,12 +50,13 @@ TEST(P3P, EveryKnownPoseIsAmongTheSolutions) {
     const HeadPose pose = random_pose(rng);
     std::array<Vec3, 3> bearings;
     for (int k = 0; k < 3; ++k) bearings[k] = glm::normalize(pose.head_to_camera.apply(world[k]));
-    const auto sols = solve_p3p(world, bearings);
+    const auto sols = GetParam()(world, bearings);
     ASSERT_FALSE(sols.empty()) << "trial " << trial;
     total_solutions += static_cast<int>(sols.size());
     multi += sols.size() > 1;
     double best = 1e9;
     for (const auto& s : sols) {
+      EXPECT_TRUE(is_rotation(s.rotation, 1e-9)) << "trial " << trial;
       best = std::min(best, rotation_angle_between(s.rotation, pose.head_to_camera.rotation) +
                                 glm::length(s.translation - pose.head_to_camera.translation) * 1e-3);
       // Every solution reproduces the three bearings (it is a solution, not noise).
@@ -63,12 +70,65 @@ TEST(P3P, EveryKnownPoseIsAmongTheSolutions) {
   EXPECT_LE(total_solutions, 4 * 500);
 }
 
-TEST(P3P, DegenerateTrianglesGiveNoSolution) {
+TEST_P(P3PSolvers, DegenerateTrianglesGiveNoSolution) {
   const std::array<Vec3, 3> collinear = {Vec3(0, 0, 0), Vec3(10, 0, 0), Vec3(20, 0, 0)};
   const std::array<Vec3, 3> b = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0.1, 0, 1)), glm::normalize(Vec3(0.2, 0, 1))};
-  EXPECT_TRUE(solve_p3p(collinear, b).empty());
+  EXPECT_TRUE(GetParam()(collinear, b).empty());
   const std::array<Vec3, 3> coincident = {Vec3(1, 2, 3), Vec3(1, 2, 3), Vec3(4, 5, 6)};
-  EXPECT_TRUE(solve_p3p(coincident, b).empty());
+  EXPECT_TRUE(GetParam()(coincident, b).empty());
+  // Bearings that no triangle can produce (two the same, the third elsewhere) give none
+  // either, rather than a NaN pose.
+  const std::array<Vec3, 3> triangle = {Vec3(0, 0, 0), Vec3(30, 0, 0), Vec3(0, 40, 0)};
+  const std::array<Vec3, 3> same = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0.1, 0.1, 1))};
+  for (const auto& s : GetParam()(triangle, same)) EXPECT_TRUE(is_finite(s.translation));
+}
+
+INSTANTIATE_TEST_SUITE_P(Grunert, P3PSolvers, ::testing::Values(&solve_p3p));
+INSTANTIATE_TEST_SUITE_P(LambdaTwist, P3PSolvers, ::testing::Values(&solve_p3p_lambda_twist));
+
+// The fast path against the reference: the same solution set, pose for pose, over random
+// triangles and poses, and on the face's own triples (flat-ish, which is where P3P has its
+// two-fold ambiguities). The seed is printed on failure.
+TEST(P3P, LambdaTwistFindsWhatGrunertFinds) {
+  const auto& model = face().neutral_feature_points();
+  int compared = 0, with_four = 0;
+  for (unsigned seed = 1; seed <= 40; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(-60, 60);
+    for (int trial = 0; trial < 50; ++trial) {
+      std::array<Vec3, 3> world;
+      if (trial % 2 == 0) {
+        world = {Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng))};
+      } else {
+        std::uniform_int_distribution<std::size_t> pick(0, kFeaturePointCount - 1);
+        world = {model[pick(rng)], model[pick(rng)], model[pick(rng)]};
+      }
+      const HeadPose pose = random_pose(rng);
+      std::array<Vec3, 3> bearings;
+      for (int k = 0; k < 3; ++k) bearings[k] = glm::normalize(pose.head_to_camera.apply(world[k]));
+      const auto reference = solve_p3p(world, bearings);
+      const auto fast = solve_p3p_lambda_twist(world, bearings);
+      if (reference.empty()) continue;  // degenerate triple (a point picked twice)
+      ++compared;
+      with_four += reference.size() == 4;
+      // Near a double root the two may split or merge a pair; otherwise the counts agree.
+      EXPECT_NEAR(double(fast.size()), double(reference.size()), 1.0) << "seed " << seed << " trial " << trial;
+      for (const auto& r : reference) {
+        double best = 1e9;
+        for (const auto& f : fast)
+          best = std::min(best, rotation_angle_between(f.rotation, r.rotation) + 1e-3 * glm::length(f.translation - r.translation));
+        // Every reference solution the fast path has (a double root may be merged).
+        if (best > 1e-5) {
+          bool near_double = false;
+          for (const auto& other : reference)
+            near_double |= &other != &r && rotation_angle_between(other.rotation, r.rotation) < 1e-2;
+          EXPECT_TRUE(near_double) << "seed " << seed << " trial " << trial << ": a solution is missing (" << best << ")";
+        }
+      }
+    }
+  }
+  EXPECT_GT(compared, 1500);
+  EXPECT_GT(with_four, 0);  // the four-solution branch is exercised
 }
 
 TEST(Kabsch, RecoversARigidTransformAndRefusesCollinearPoints) {
@@ -116,6 +176,46 @@ TEST(Pose, PropertyOverManySeedsWithNoise) {
         << "seed " << seed;
     EXPECT_TRUE(validate(r->pose).ok()) << "seed " << seed;
   }
+}
+
+// The expression-weighted fit: exact on a neutral face, and on faces with expressions
+// (the points moved by the forward model, the model's neutral points given) closer to the
+// truth than the unweighted fit on the rigid points, over many seeds.
+TEST(Pose, ExpressionWeightingIsExactOnNeutralFacesAndHelpsOnExpressions) {
+  const auto cam = camera();
+  const auto& model = face().neutral_feature_points();
+  const PointMotion motion = expression_motion(face());
+  RefineOptions weighted;
+  weighted.expression = &motion;
+  weighted.all_points = true;
+  std::vector<double> plain_err, weighted_err;
+  for (unsigned seed = 1; seed <= 200; ++seed) {
+    std::mt19937 rng(seed);
+    const HeadPose truth = random_pose(rng);
+    if (seed <= 20) {  // neutral, no noise: exact
+      const auto image = project_all(cam, truth, model, 0.0, rng);
+      const auto r = solve_pose_refined(cam, image, model, std::nullopt, weighted);
+      ASSERT_TRUE(r.ok()) << "seed " << seed;
+      EXPECT_LT(rad_to_deg(rotation_angle_between(r->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 1e-4)
+          << "seed " << seed;
+      continue;
+    }
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    SynthesisParams expression;
+    for (std::size_t m = 0; m < kMuscleCount; ++m) expression.value[m] = u(rng) < 0.35 ? u(rng) : 0.0;
+    const auto image = project_all(cam, truth, face().feature_points(expression), 0.5, rng);
+    const auto plain = solve_pose_refined(cam, image, model);
+    const auto w = solve_pose_refined(cam, image, model, std::nullopt, weighted);
+    ASSERT_TRUE(plain.ok() && w.ok()) << "seed " << seed;
+    plain_err.push_back(rotation_angle_between(plain->pose.head_to_camera.rotation, truth.head_to_camera.rotation));
+    weighted_err.push_back(rotation_angle_between(w->pose.head_to_camera.rotation, truth.head_to_camera.rotation));
+  }
+  auto median = [](std::vector<double> v) {
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  };
+  EXPECT_LT(median(weighted_err), 0.85 * median(plain_err))
+      << "weighted " << rad_to_deg(median(weighted_err)) << " deg, plain " << rad_to_deg(median(plain_err)) << " deg";
 }
 
 TEST(Pose, PreviousPoseKeepsContinuity) {

@@ -3,7 +3,7 @@
 #include "mbasic/decoder/command_line.hpp"  // parse_command_line: the daemon's flags
 #include "mbasic/decoder/gl_context.hpp"    // GlContext: headless EGL
 #include "mbasic/decoder/muscles.hpp"       // invert_paper, invert_joint: parameters from points
-#include "mbasic/decoder/pose.hpp"          // solve_p3p, solve_pose_paper, solve_pose_refined
+#include "mbasic/decoder/pose.hpp"          // solve_p3p(_lambda_twist), solve_pose_paper, solve_pose_refined
 #include "mbasic/decoder/reconstruction.hpp"  // ReconstructionPipeline: received points to pose + parameters
 #include "mbasic/decoder/renderer.hpp"      // HeadRenderer: wireframe, flat, Gouraud
 #include "mbasic/decoder/speaker.hpp"       // SpeakerShape: adapt the head to a speaker

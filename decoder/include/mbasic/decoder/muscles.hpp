@@ -19,6 +19,7 @@
 #include "mbasic/common/feature_points.hpp"
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/result.hpp"
+#include "mbasic/decoder/pose.hpp"
 
 namespace mbasic::decoder {
 
@@ -42,5 +43,9 @@ struct JointResult {
 Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& camera, const HeadPose& pose,
                                  const FeaturePointSet& image, const SynthesisParams& prior = {},
                                  const JointOptions& options = {});
+
+// How expressions move the feature points, for RefineOptions::expression: the forward
+// model's Jacobian at neutral times a typical (root mean square) parameter value.
+PointMotion expression_motion(const FaceModel& model, double rms = 0.35);
 
 }  // namespace mbasic::decoder
