@@ -62,8 +62,7 @@ double reprojection_rms(const PinholeCamera& cam, const RigidTransform& t, const
 constexpr int kMaxRows = 2 * static_cast<int>(kFeaturePointCount);
 constexpr int kParams = static_cast<int>(kParamCount);
 using ResidualVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kMaxRows, 1>;
-using PoseJacobian = Eigen::Matrix<double, Eigen::Dynamic, 6, 0, kMaxRows, 6>;
-using MotionMatrix = Eigen::Matrix<double, Eigen::Dynamic, kParams, 0, kMaxRows, kParams>;
+using PoseJacobian = Eigen::Matrix<double, Eigen::Dynamic, 6, Eigen::RowMajor, kMaxRows, 6>;
 
 Eigen::Matrix<double, 2, 3> projection_jacobian(const PinholeCamera& cam, const Vec3& pc) {
   const double iz = 1.0 / pc.z;
@@ -101,106 +100,159 @@ bool residuals(const PinholeCamera& cam, const RigidTransform& t, const std::vec
 // points (U: image px per unit of each parameter, seen from a fixed pose). By Woodbury's
 // identity sigma^2 S^-1 = I - U (sigma^2 I + U'U)^-1 U', so the generalised least-squares
 // terms need a 20x20 system, not a (2n)x(2n) one; in px^2.
-struct ExpressionWeighting {
-  MotionMatrix u;
-  // Each point moves with a few parameters only (a brow with three, a nostril with four):
-  // the products with U visit those.
-  std::vector<std::pair<int, int>> nonzero;  // (row pair 2i, parameter)
-  Eigen::LLT<Eigen::Matrix<double, kParams, kParams>> inner;  // sigma^2 I + U'U
+class ExpressionWeighting {
+ public:
+  using Whitened = std::array<std::array<double, 6>, kParams>;  // L^-1 U' J
+  using WhitenedVector = std::array<double, kParams>;           // L^-1 U' r
 
-  static std::optional<ExpressionWeighting> at(const PinholeCamera& cam, const RigidTransform& t,
-                                               const std::vector<Vec3>& world, std::span<const FeaturePointId> ids,
-                                               const PointMotion& motion, double pixel_sigma) {
-    ExpressionWeighting w;
-    w.u.setZero(2 * static_cast<Eigen::Index>(world.size()), kParams);
+  // False when a point is behind the camera or the system is not positive definite.
+  bool build(const PinholeCamera& cam, const RigidTransform& t, const std::vector<Vec3>& world,
+             std::span<const FeaturePointId> ids, const PointMotion& motion, double pixel_sigma) {
+    count_ = 0;
+    Eigen::Matrix<double, kParams, kParams> inner = Eigen::Matrix<double, kParams, kParams>::Zero();
     for (std::size_t i = 0; i < world.size(); ++i) {
       const Vec3 pc = t.apply(world[i]);
-      if (pc.z <= 1e-6) return std::nullopt;
+      if (pc.z <= 1e-6) return false;
       const auto dp = projection_jacobian(cam, pc);
+      const std::size_t first = count_;
       for (int m = 0; m < kParams; ++m) {
         const Vec3 d0 = motion.mm[index(ids[i])][static_cast<std::size_t>(m)];
         if (glm::dot(d0, d0) < 1e-12) continue;
         const Vec3 d = t.rotation * d0;
-        w.u.block<2, 1>(2 * static_cast<Eigen::Index>(i), m) = dp * Eigen::Vector3d(d.x, d.y, d.z);
-        w.nonzero.emplace_back(2 * static_cast<int>(i), m);
+        const Eigen::Vector2d seen = dp * Eigen::Vector3d(d.x, d.y, d.z);
+        entries_[count_++] = {2 * static_cast<int>(i), m, seen.x(), seen.y()};
       }
-    }
-    // U'U point by point: the entries of one point are contiguous in nonzero.
-    Eigen::Matrix<double, kParams, kParams> inner = Eigen::Matrix<double, kParams, kParams>::Zero();
-    for (std::size_t begin = 0, end = 0; begin < w.nonzero.size(); begin = end) {
-      const int row = w.nonzero[begin].first;
-      while (end < w.nonzero.size() && w.nonzero[end].first == row) ++end;
-      for (std::size_t a = begin; a < end; ++a)
-        for (std::size_t b = begin; b < end; ++b) {
-          const int m = w.nonzero[a].second, n = w.nonzero[b].second;
-          inner(m, n) += w.u(row, m) * w.u(row, n) + w.u(row + 1, m) * w.u(row + 1, n);
-        }
+      // U'U, point by point: a point's entries only meet each other.
+      for (std::size_t e = first; e < count_; ++e)
+        for (std::size_t f = first; f < count_; ++f)
+          inner(entries_[e].param, entries_[f].param) += entries_[e].u0 * entries_[f].u0 + entries_[e].u1 * entries_[f].u1;
     }
     inner.diagonal().array() += pixel_sigma * pixel_sigma;
-    w.inner.compute(inner);
-    if (w.inner.info() != Eigen::Success) return std::nullopt;
-    return w;
+    const Eigen::LLT<Eigen::Matrix<double, kParams, kParams>> llt(inner);
+    if (llt.info() != Eigen::Success) return false;
+    const Eigen::Matrix<double, kParams, kParams> l = llt.matrixL();
+    for (int i = 0; i < kParams; ++i) {
+      for (int k = 0; k < i; ++k) l_[i][k] = l(i, k);
+      inv_diag_[i] = 1.0 / l(i, i);
+    }
+    return true;
   }
-  // U' x for x with as many rows as U (a vector or the Jacobian).
-  template <int Cols>
-  Eigen::Matrix<double, kParams, Cols> ut_times(const Eigen::Matrix<double, Eigen::Dynamic, Cols, 0, kMaxRows, Cols>& x) const {
-    Eigen::Matrix<double, kParams, Cols> out = Eigen::Matrix<double, kParams, Cols>::Zero();
-    for (auto [row, m] : nonzero) out.row(m) += u(row, m) * x.row(row) + u(row + 1, m) * x.row(row + 1);
-    return out;
+
+  // L^-1 U' J, and L^-1 U' r: the few entries of U, then the triangle.
+  Whitened whiten_jacobian(const PoseJacobian& j) const {
+    Whitened ut{};
+    for (std::size_t e = 0; e < count_; ++e) {
+      const Entry& en = entries_[e];
+      for (int c = 0; c < 6; ++c) ut[en.param][c] += en.u0 * j(en.row, c) + en.u1 * j(en.row + 1, c);
+    }
+    // Forward substitution: L out = ut.
+    for (int i = 0; i < kParams; ++i) {
+      for (int k = 0; k < i; ++k)
+        for (int c = 0; c < 6; ++c) ut[i][c] -= l_[i][k] * ut[k][c];
+      for (int c = 0; c < 6; ++c) ut[i][c] *= inv_diag_[i];
+    }
+    return ut;
   }
-  double cost(const ResidualVector& r) const {
-    const Eigen::Matrix<double, kParams, 1> b = ut_times<1>(r);
-    return r.squaredNorm() - b.dot(inner.solve(b));
+  WhitenedVector whiten_residual(const ResidualVector& r) const {
+    WhitenedVector ut{};
+    for (std::size_t e = 0; e < count_; ++e) ut[entries_[e].param] += entries_[e].u0 * r(entries_[e].row) + entries_[e].u1 * r(entries_[e].row + 1);
+    for (int i = 0; i < kParams; ++i) {
+      for (int k = 0; k < i; ++k) ut[i] -= l_[i][k] * ut[k];
+      ut[i] *= inv_diag_[i];
+    }
+    return ut;
   }
-  void normal_equations(const ResidualVector& r, const PoseJacobian& j, Eigen::Matrix<double, 6, 6>& jtj,
-                        Eigen::Matrix<double, 6, 1>& jtr) const {
-    const Eigen::Matrix<double, kParams, 6> a = ut_times<6>(j);
-    const Eigen::Matrix<double, kParams, 1> b = ut_times<1>(r);
-    const Eigen::Matrix<double, kParams, 6> ma = inner.solve(a);
-    jtj = j.transpose().lazyProduct(j) - a.transpose().lazyProduct(ma);
-    jtr = j.transpose().lazyProduct(r) - ma.transpose().lazyProduct(b);
+  // J' S^-1 J sigma^2 with a = whiten_jacobian(J).
+  static Eigen::Matrix<double, 6, 6> normal_matrix(const PoseJacobian& j, const Whitened& a) {
+    Eigen::Matrix<double, 6, 6> h = j.transpose().lazyProduct(j);
+    for (int r = 0; r < 6; ++r)
+      for (int c = r; c < 6; ++c) {
+        double sum = 0;
+        for (int i = 0; i < kParams; ++i) sum += a[i][r] * a[i][c];
+        h(r, c) -= sum;
+        if (c != r) h(c, r) -= sum;
+      }
+    return h;
+  }
+  // r' S^-1 r sigma^2 = |r|^2 - |L^-1 U' r|^2, with b = whiten_residual(r).
+  static double cost(const ResidualVector& r, const WhitenedVector& b) {
+    double c = r.squaredNorm();
+    for (double v : b) c -= v * v;
+    return c;
+  }
+  // J' S^-1 r sigma^2, with a = whiten_jacobian(J) and b = whiten_residual(r).
+  static Eigen::Matrix<double, 6, 1> gradient(const ResidualVector& r, const PoseJacobian& j, const Whitened& a,
+                                              const WhitenedVector& b) {
+    Eigen::Matrix<double, 6, 1> g = j.transpose().lazyProduct(r);
+    for (int i = 0; i < kParams; ++i)
+      for (int c = 0; c < 6; ++c) g(c) -= a[i][c] * b[i];
+    return g;
+  }
+
+ private:
+  struct Entry {
+    int row;       // the point's first residual row (x; y is row + 1)
+    int param;
+    double u0, u1;  // U(row, param), U(row + 1, param)
+  };
+  // Each point moves with a few parameters only (a brow with two, a nostril with five): 72
+  // of the 440 entries of U for the 22 points of the default head.
+  std::array<Entry, kFeaturePointCount * kParamCount> entries_;
+  std::size_t count_ = 0;
+  // L L' = sigma^2 I + U'U: the strict lower triangle, and 1 / the diagonal.
+  std::array<std::array<double, kParams>, kParams> l_;
+  std::array<double, kParams> inv_diag_;
+};
+
+// The pull toward a previous pose: prior_weight * (1e4 |rotation difference (rad)|^2 +
+// |translation difference (mm)|^2), in px^2 like the reprojection cost; none without a pose.
+struct PosePrior {
+  const std::optional<RigidTransform>& pose;
+  double weight;
+  double cost(const RigidTransform& x) const {
+    if (!pose) return 0.0;
+    const Vec3 dr = rotation_to_vector(x.rotation * glm::transpose(pose->rotation));
+    const Vec3 dt = x.translation - pose->translation;
+    return weight * (glm::dot(dr, dr) * 1e4 + glm::dot(dt, dt));
+  }
+  void add_gradient(const RigidTransform& x, Eigen::Matrix<double, 6, 1>& g) const {
+    if (!pose) return;
+    const Vec3 dr = rotation_to_vector(x.rotation * glm::transpose(pose->rotation));
+    const Vec3 dt = x.translation - pose->translation;
+    for (int k = 0; k < 3; ++k) {
+      g(k) += weight * 1e4 * dr[k];
+      g(3 + k) += weight * dt[k];
+    }
+  }
+  void add_hessian(Eigen::Matrix<double, 6, 6>& h) const {
+    if (!pose) return;
+    for (int k = 0; k < 3; ++k) {
+      h(k, k) += weight * 1e4;
+      h(3 + k, 3 + k) += weight;
+    }
   }
 };
 
-// Levenberg-Marquardt on the (optionally expression-weighted) reprojection error over 6 DoF,
+// Levenberg-Marquardt on the reprojection error over 6 DoF,
 // with an optional pull toward a prior pose.
 RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::vector<Vec3>& world,
                          const std::vector<Vec2>& image, int iterations, const std::optional<RigidTransform>& prior,
-                         double prior_weight, const ExpressionWeighting* weighting) {
+                         double prior_weight) {
   double lambda = 1e-3;
   ResidualVector r;
   PoseJacobian jac;
+  const PosePrior pull{prior, prior_weight};
   auto cost_of = [&](const RigidTransform& x) {
     if (!residuals(cam, x, world, image, r, nullptr)) return std::numeric_limits<double>::infinity();
-    double c = weighting ? weighting->cost(r) : r.squaredNorm();
-    if (prior) {
-      const Vec3 dr = rotation_to_vector(x.rotation * glm::transpose(prior->rotation));
-      const Vec3 dt = x.translation - prior->translation;
-      c += prior_weight * (glm::dot(dr, dr) * 1e4 + glm::dot(dt, dt));
-    }
-    return c;
+    return r.squaredNorm() + pull.cost(x);
   };
   double cost = cost_of(t);
   for (int it = 0; it < iterations; ++it) {
     residuals(cam, t, world, image, r, &jac);
-    Eigen::Matrix<double, 6, 6> jtj;
-    Eigen::Matrix<double, 6, 1> jtr;
-    if (weighting) {
-      weighting->normal_equations(r, jac, jtj, jtr);
-    } else {
-      jtj = jac.transpose().lazyProduct(jac);
-      jtr = jac.transpose().lazyProduct(r);
-    }
-    if (prior) {
-      const Vec3 dr = rotation_to_vector(t.rotation * glm::transpose(prior->rotation));
-      const Vec3 dt = t.translation - prior->translation;
-      for (int k = 0; k < 3; ++k) {
-        jtj(k, k) += prior_weight * 1e4;
-        jtr(k) += prior_weight * 1e4 * dr[k];
-        jtj(3 + k, 3 + k) += prior_weight;
-        jtr(3 + k) += prior_weight * dt[k];
-      }
-    }
+    Eigen::Matrix<double, 6, 6> jtj = jac.transpose().lazyProduct(jac);
+    Eigen::Matrix<double, 6, 1> jtr = jac.transpose().lazyProduct(r);
+    pull.add_hessian(jtj);
+    pull.add_gradient(t, jtr);
     bool improved = false;
     for (int tries = 0; tries < 8 && !improved; ++tries) {
       Eigen::Matrix<double, 6, 6> a = jtj;
@@ -219,7 +271,8 @@ RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::
       const double next_cost = cost_of(next);
       if (next_cost < cost) {
         t = next;
-        const bool converged = cost - next_cost < 1e-12 * (1 + cost);
+        // A relative decrease of 1e-9 is a pose change far below what the noise allows.
+        const bool converged = cost - next_cost < 1e-9 * (1 + cost);
         cost = next_cost;
         lambda = std::max(lambda * 0.3, 1e-9);
         improved = true;
@@ -229,6 +282,56 @@ RigidTransform refine_lm(const PinholeCamera& cam, RigidTransform t, const std::
       }
     }
     if (!improved) break;
+  }
+  t.rotation = orthonormalize(t.rotation);
+  return t;
+}
+
+// The expression-weighted fit from a start near the minimum (the rigid fit): Gauss-Newton
+// whose Jacobian and normal matrix are kept for several steps (the chord method) and formed
+// again only when a step stops paying, since near the minimum they barely change while
+// forming them is most of the cost.
+RigidTransform refine_weighted(const PinholeCamera& cam, RigidTransform t, const std::vector<Vec3>& world,
+                               const std::vector<Vec2>& image, const ExpressionWeighting& weighting, int refreshes,
+                               const std::optional<RigidTransform>& prior, double prior_weight) {
+  ResidualVector r, r_next;
+  PoseJacobian jac;
+  const PosePrior pull{prior, prior_weight};
+  if (!residuals(cam, t, world, image, r, &jac)) return t;
+  ExpressionWeighting::WhitenedVector b = weighting.whiten_residual(r), b_next;
+  double cost = ExpressionWeighting::cost(r, b) + pull.cost(t);
+  for (int refresh = 0; refresh < refreshes; ++refresh) {
+    if (refresh > 0) residuals(cam, t, world, image, r, &jac);
+    const auto a = weighting.whiten_jacobian(jac);
+    Eigen::Matrix<double, 6, 6> h = ExpressionWeighting::normal_matrix(jac, a);
+    pull.add_hessian(h);
+    const Eigen::LDLT<Eigen::Matrix<double, 6, 6>> solver(h);
+    if (solver.info() != Eigen::Success) break;
+    bool progressed = false;
+    for (int step_count = 0; step_count < 10; ++step_count) {
+      Eigen::Matrix<double, 6, 1> g = ExpressionWeighting::gradient(r, jac, a, b);
+      pull.add_gradient(t, g);
+      const Eigen::Matrix<double, 6, 1> step = solver.solve(-g);
+      if (!step.allFinite()) break;
+      RigidTransform next;
+      next.rotation = rotation_from_vector(Vec3(step(0), step(1), step(2))) * t.rotation;
+      next.translation = t.translation + Vec3(step(3), step(4), step(5));
+      if (!residuals(cam, next, world, image, r_next, nullptr)) break;
+      b_next = weighting.whiten_residual(r_next);
+      const double next_cost = ExpressionWeighting::cost(r_next, b_next) + pull.cost(next);
+      if (!(next_cost < cost)) break;
+      // Done when the cost stops falling or the step is far below what the noise allows
+      // (1e-5 rad and 1e-3 mm against errors of 1e-2 rad and millimetres).
+      const bool converged = cost - next_cost < 1e-7 * (1 + cost) ||
+                             (step.head<3>().squaredNorm() < 1e-10 && step.tail<3>().squaredNorm() < 1e-6);
+      t = next;
+      r = r_next;
+      b = b_next;
+      cost = next_cost;
+      progressed = true;
+      if (converged) return t;
+    }
+    if (!progressed) break;
   }
   t.rotation = orthonormalize(t.rotation);
   return t;
@@ -590,6 +693,9 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
   if (auto ok = check_pose_input(cam, image, used); !ok) return ok.error();
   std::vector<Vec3> world;
   std::vector<Vec2> pixels;
+  used.reserve(kFeaturePointCount);
+  world.reserve(kFeaturePointCount);
+  pixels.reserve(kFeaturePointCount);
   for (auto id : used) {
     world.push_back(model[index(id)]);
     pixels.push_back(image.at(id));
@@ -632,10 +738,12 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
   if (!best || !std::isfinite(best_rms)) return degenerate("every start puts the head behind the camera");
   std::optional<RigidTransform> prior;
   if (previous && options.previous_weight > 0) prior = previous->head_to_camera;
-  RigidTransform refined = refine_lm(cam, *best, world, pixels, options.max_iterations, prior, options.previous_weight, nullptr);
+  // With the expression motion: every point (when asked), weighted by how expressions move
+  // it, seen from the best start (a few degrees off at worst; the weights barely change with
+  // that). Otherwise, or when the weighting cannot be formed: the plain fit.
+  std::optional<RigidTransform> weighted;
+  const std::size_t rigid_count = used.size();
   if (options.expression) {
-    // Weighted by how expressions move each point, seen from the pose just found; the
-    // unweighted fit stays when the weighting cannot be formed.
     if (options.all_points) {
       for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
         const auto id = static_cast<FeaturePointId>(i);
@@ -645,9 +753,17 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
         pixels.push_back(image.at(id));
       }
     }
-    if (const auto w = ExpressionWeighting::at(cam, refined, world, used, *options.expression, options.pixel_sigma))
-      refined = refine_lm(cam, refined, world, pixels, options.max_iterations, prior, options.previous_weight, &*w);
+    ExpressionWeighting weighting;
+    if (weighting.build(cam, *best, world, used, *options.expression, options.pixel_sigma))
+      weighted = refine_weighted(cam, *best, world, pixels, weighting, options.max_iterations, prior, options.previous_weight);
   }
+  if (!weighted) {
+    used.resize(rigid_count);
+    world.resize(rigid_count);
+    pixels.resize(rigid_count);
+  }
+  const RigidTransform refined =
+      weighted ? *weighted : refine_lm(cam, *best, world, pixels, options.max_iterations, prior, options.previous_weight);
   result.pose.head_to_camera = refined;
   result.rms_reprojection_px = reprojection_rms(cam, refined, world, pixels);
   if (auto v = validate(result.pose); !v || !std::isfinite(result.rms_reprojection_px))

@@ -218,6 +218,30 @@ TEST(Pose, ExpressionWeightingIsExactOnNeutralFacesAndHelpsOnExpressions) {
       << "weighted " << rad_to_deg(median(weighted_err)) << " deg, plain " << rad_to_deg(median(plain_err)) << " deg";
 }
 
+// The weighted fit with what a live decoder gives it: a previous pose to stay near, and
+// frames where only the rigid points are valid (the rest of the face lost).
+TEST(Pose, ExpressionWeightingWithAPreviousPoseAndOnlyRigidPoints) {
+  const auto cam = camera();
+  const auto& model = face().neutral_feature_points();
+  const PointMotion motion = expression_motion(face());
+  RefineOptions weighted;
+  weighted.expression = &motion;
+  weighted.all_points = true;
+  weighted.previous_weight = 1.0;
+  std::mt19937 rng(7);
+  const HeadPose truth = HeadPose::from_euler_deg(-14, 6, -4, Vec3(-20, 10, 700));
+  FeaturePointSet image = project_all(cam, truth, model, 0.5, rng);
+  const auto r = solve_pose_refined(cam, image, model, truth, weighted);
+  ASSERT_TRUE(r.ok());
+  EXPECT_LT(rad_to_deg(rotation_angle_between(r->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 1.0);
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+    if (!info(static_cast<FeaturePointId>(i)).rigid) image.clear(static_cast<FeaturePointId>(i));
+  const auto rigid_only = solve_pose_refined(cam, image, model, std::nullopt, weighted);
+  ASSERT_TRUE(rigid_only.ok()) << rigid_only.error().message;
+  EXPECT_LT(rad_to_deg(rotation_angle_between(rigid_only->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 3.0);
+  EXPECT_TRUE(validate(rigid_only->pose).ok());
+}
+
 TEST(Pose, PreviousPoseKeepsContinuity) {
   const auto cam = camera();
   const auto& model = face().neutral_feature_points();

@@ -8,7 +8,7 @@
 //  - solve_pose_refined(): Lambda Twist P3P starts on several triples of rigid points, the best by
 //    reprojection error (and the previous pose, when given, as one more start), then
 //    Levenberg-Marquardt on the reprojection error of all rigid points (eye corners, inner
-//    brows, nostrils).
+//    brows, nostrils); or, given how expressions move the points, a fit weighted by it.
 // Both refuse degenerate input with a status, never a NaN pose.
 
 #include <array>
@@ -68,11 +68,11 @@ struct PointMotion {
 struct RefineOptions {
   int max_iterations = 15;
   double previous_weight = 0.0;  // > 0: a pull toward the previous pose (temporal continuity)
-  // When given (not owned), a second fit weights the residuals by pixel noise plus the
-  // expression motion seen from the first fit's pose (generalised least squares): the pose
-  // is taken mostly from the directions expressions do not move.
+  // When given (not owned), the fit weights the residuals by pixel noise plus the
+  // expression motion seen from the best start (generalised least squares): the pose is
+  // taken mostly from the directions expressions do not move.
   const PointMotion* expression = nullptr;
-  bool all_points = false;  // with expression: the second fit uses every valid point
+  bool all_points = false;  // with expression: the fit uses every valid point, not only the rigid ones
   double pixel_sigma = 0.5;  // the analyzer's point noise, px
 };
 
