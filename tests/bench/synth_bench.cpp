@@ -266,11 +266,20 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   };
   const auto j0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, true, e); });
   const auto j5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, false, e); });
+  // The true pose kept, the noisy points: what the points carry at sigma 0.5 px, pose aside.
+  const auto jt5 = rmse_of([&](const Sample& s, SynthesisParams& e) {
+    decoder::JointOptions jo;
+    jo.refine_pose = false;
+    auto r = decoder::invert_joint(face, cam, s.pose, s.noisy, {}, jo);
+    if (r) e = r->params;
+    return r.ok();
+  });
   const auto p0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, true, e); });
   const auto p5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, false, e); });
   out["pose"]["joint_with_expression"] = joint_pose.json();
   out["inversion"] = {{"joint", {{"rmse_exact_sigma0", j0["rmse"]}, {"rmse_estimated_sigma05", j5["rmse"]},
-                                 {"exact_sigma0", j0}, {"estimated_sigma05", j5}}},
+                                 {"rmse_true_pose_sigma05", jt5["rmse"]}, {"exact_sigma0", j0},
+                                 {"estimated_sigma05", j5}, {"true_pose_sigma05", jt5}}},
                       {"paper", {{"rmse_exact_sigma0", p0["rmse"]}, {"rmse_estimated_sigma05", p5["rmse"]},
                                  {"exact_sigma0", p0}, {"estimated_sigma05", p5}}}};
 
