@@ -83,6 +83,17 @@ Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour
   cv::inRange(roi, cv::Scalar(16, c.cr - t, c.cb - t), cv::Scalar(255, c.cr + t, c.cb + t), m.skin);
   cv::inRange(roi, cv::Scalar(0, 0, 0), cv::Scalar(s.dark_fraction * c.y, 255, 255), m.dark);
   cv::inRange(roi, cv::Scalar(16, c.cr + s.lip_cr_offset, 0), cv::Scalar(255, 255, 255), m.lip);
+  // In shade the same red has less chroma (Cr - 128 scales with the light, as Y does), so
+  // redness is also judged relative to luma: (Cr - 128) / Y above the face's by the same
+  // margin at the face's luma. Not in deep shadow, where noise dominates the ratio.
+  const double face_ratio = (c.cr - 128.0) / std::max(1.0, c.y), margin = s.lip_cr_offset / std::max(1.0, c.y);
+  const int min_luma = static_cast<int>(0.4 * c.y);
+  for (int y = 0; y < roi.rows; ++y) {
+    const auto* px = roi.ptr<cv::Vec3b>(y);
+    auto* out = m.lip.ptr<std::uint8_t>(y);
+    for (int x = 0; x < roi.cols; ++x)
+      if (!out[x] && px[x][0] >= min_luma && (px[x][1] - 128.0) > (face_ratio + margin) * px[x][0]) out[x] = 255;
+  }
   return m;
 }
 
@@ -360,20 +371,26 @@ std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool righ
 struct MouthPoints {
   cv::Point2d right, left, upper_r, upper_l, lower_r, lower_l;
 };
-std::optional<MouthPoints> mouth_points(const Blob& b, const FaceFrame& f, double offset) {
+// The lip outline points stand offset * width either side of the lip's middle. The middle is
+// the face's midline where the mouth crosses it (below the nostrils' midpoint, which lies on
+// the midline too), not the midpoint of the corners: on a turned head the near half of the
+// mouth looks wider than the far half, so each half keeps its own share.
+std::optional<MouthPoints> mouth_points(const Blob& b, const FaceFrame& f, double offset, double midline_s) {
   const auto q = face_coords(b, f);
   const Ends e = ends_of(q, 1.0);
-  const double w = e.high.x - e.low.x, c = 0.5 * (e.low.x + e.high.x);
-  const auto r = column_edges(q, c - offset * w, 1.0);
-  const auto l = column_edges(q, c + offset * w, 1.0);
+  const double w = e.high.x - e.low.x;
+  const double c = std::clamp(midline_s, e.low.x + 0.25 * w, e.high.x - 0.25 * w);
+  const double sr = c - 2.0 * offset * (c - e.low.x), sl = c + 2.0 * offset * (e.high.x - c);
+  const auto r = column_edges(q, sr, 1.0);
+  const auto l = column_edges(q, sl, 1.0);
   if (!r || !l) return std::nullopt;
   MouthPoints m;
   m.right = f.to_image(e.low);
   m.left = f.to_image(e.high);
-  m.upper_r = f.to_image({c - offset * w, r->first});
-  m.lower_r = f.to_image({c - offset * w, r->second});
-  m.upper_l = f.to_image({c + offset * w, l->first});
-  m.lower_l = f.to_image({c + offset * w, l->second});
+  m.upper_r = f.to_image({sr, r->first});
+  m.lower_r = f.to_image({sr, r->second});
+  m.upper_l = f.to_image({sl, l->first});
+  m.lower_l = f.to_image({sl, l->second});
   return m;
 }
 
@@ -586,7 +603,8 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   const auto bl = brow_points(tf.blobs[brow_l], f, false);
   const auto er = eye_points(tf.blobs[eye_r], f, true, ycrcb, tf.colour, s);
   const auto el = eye_points(tf.blobs[eye_l], f, false, ycrcb, tf.colour, s);
-  const auto mo = mouth_points(low.mouth, f, s.lip_point_offset);
+  const auto mo = mouth_points(low.mouth, f, s.lip_point_offset,
+                               f.to_face(0.5 * (low.nostril_r.centroid + low.nostril_l.centroid)).x);
   if (!er || !el || !mo) return why = "eye or mouth outline not measurable", a;
   // Each brow above its own eye (a brow lies about a quarter of the eye distance above it;
   // raised or lowered, between an eighth and nine tenths): otherwise the features are not a
