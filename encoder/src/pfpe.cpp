@@ -619,7 +619,7 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   const double wl = std::hypot(el->outer.x - el->inner.x, el->outer.y - el->inner.y);
   if (wr > 1.8 * wl || wl > 1.8 * wr || wr + wl > 1.4 * tf.eye_distance) return why = "(c) the eyes are not alike", a;
   // The outer eye corners lie under the brows' outer parts, not beyond them.
-  const double reach = 0.25 * tf.eye_distance;
+  const double reach = 0.18 * tf.eye_distance;
   if (f.to_face(er->outer).x < f.to_face(br.outer).x - reach || f.to_face(el->outer).x > f.to_face(bl.outer).x + reach)
     return why = "(c) an eye reaches past its brow", a;
   // Confidence: how alike the paired features are (area ratio), per group.
