@@ -87,7 +87,7 @@ Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour
   // redness is also judged relative to luma: (Cr - 128) / Y above the face's by the same
   // margin at the face's luma. Not in deep shadow, where noise dominates the ratio.
   const double face_ratio = (c.cr - 128.0) / std::max(1.0, c.y), margin = s.lip_cr_offset / std::max(1.0, c.y);
-  const int min_luma = static_cast<int>(0.4 * c.y);
+  const int min_luma = static_cast<int>(0.25 * c.y);
   for (int y = 0; y < roi.rows; ++y) {
     const auto* px = roi.ptr<cv::Vec3b>(y);
     auto* out = m.lip.ptr<std::uint8_t>(y);

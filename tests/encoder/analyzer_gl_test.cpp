@@ -2,6 +2,7 @@
 // frames). The accuracy targets are mbasic-bench analyzer's; these bounds guard against
 // regressions of what the extractors do today (docs/benchmarks.md has the figures).
 #include <cmath>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 
@@ -70,6 +71,44 @@ TEST(AnalyzerGL, PeriodicRedetectionInACropKeepsFrameCoordinates) {
   ASSERT_GT(s.points, 0);
   EXPECT_LT(s.sum / s.points, 2.0);
   EXPECT_LT(s.max, 8.0);
+}
+
+// A turned head (12 to 22 degrees of yaw): the near half of the mouth looks wider than the far
+// half, and the far half is in shade. The mouth's points must still stand where the truth has
+// them (with redness judged by chroma alone and the outline points placed from the corners'
+// midpoint, the far corner was 15 px short and the outline points 3-6 px off). Beyond about
+// 23 degrees the far nostril is lost, and with it the midline (docs/benchmarks.md).
+TEST(AnalyzerGL, MouthPointsOfATurnedHeadStayOnTheLips) {
+  SyntheticCameraOptions so;
+  so.script = "head-turn";
+  auto cam = SyntheticCamera::create(so);
+  ASSERT_TRUE(cam) << cam.error().message;
+  PfpeExtractor pfpe;
+  int answered = 0, turned = 0;
+  double sum = 0;
+  int n = 0;
+  for (int i = 0; i < 80; ++i) {
+    auto f = (*cam)->next();
+    ASSERT_TRUE(f);
+    double yaw = 0, pitch = 0, roll = 0;
+    f->truth.pose.to_euler_deg(yaw, pitch, roll);
+    if (std::abs(yaw) < 12.0 || std::abs(yaw) > 22.0) continue;
+    ++turned;
+    auto a = pfpe.analyze(f->bgr);
+    if (!a) continue;
+    ++answered;
+    for (auto id : {FeaturePointId::mouth_r, FeaturePointId::mouth_l, FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l,
+                    FeaturePointId::lip_lower_r, FeaturePointId::lip_lower_l}) {
+      if (!a->points.valid(id)) continue;
+      sum += glm::length(a->points.at(id) - f->truth.points.at(id));
+      ++n;
+    }
+  }
+  ASSERT_GT(turned, 12);
+  EXPECT_GE(answered, turned / 2);
+  ASSERT_GT(n, 0);
+  std::printf("mouth points of a turned head: %.2f px mean over %d frames answered of %d\n", sum / n, answered, turned);
+  EXPECT_LT(sum / n, 2.0);
 }
 
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
