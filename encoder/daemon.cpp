@@ -310,6 +310,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
             for (const auto& to : sender->destinations()) (void)recorder->write_udp(wall.count(), sender->local_endpoint(), to, *datagram);
           }
           ++sent;
+          line["sent_us"] = now_us();  // the datagram handed to the kernel: the encoder's share of the latency
           payload_bytes += e->bytes.size();
           wire_bytes += datagram->size();
           line["sent"] = true;

@@ -59,6 +59,14 @@ TEST(Daemons, CleanLinkCarriesEveryFrameExactly) {
   EXPECT_LT(j["rot_err_deg_median"].get<double>(), 1.5);
   EXPECT_LT(j["param_rmse"].get<double>(), 0.1);
   EXPECT_LT(j["payload_kbps"].get<double>(), 10.0);
+  // The latency's two shares (encoder: capture to sent; the rest: sent to parameters ready)
+  // are each within the whole, frame by frame, so their percentiles are too (no timing target).
+  const auto& lat = j["latency_ms"];
+  EXPECT_GE(lat["capture_to_sent_p50"].get<double>(), 0.0);
+  EXPECT_GE(lat["sent_to_params_p50"].get<double>(), 0.0);
+  EXPECT_LE(lat["capture_to_sent_p50"].get<double>(), lat["params_p50"].get<double>());
+  EXPECT_LE(lat["sent_to_params_p50"].get<double>(), lat["params_p50"].get<double>());
+  EXPECT_LE(lat["capture_to_sent_p99"].get<double>(), lat["params_p99"].get<double>());
 }
 
 TEST(Daemons, BurstLossConcealsAndResyncsAtKeyFrames) {

@@ -296,7 +296,7 @@ int main(int argc, char** argv) {
   for (const auto& t : truth)
     if (t.value("kind", "") == "summary") enc_summary = t;
     else by_ts[t.at("ts90k").get<std::uint32_t>()] = &t;
-  std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render;
+  std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render, lat_encoder, lat_decoder;
   std::uint64_t key_frames = 0, key_frames_agree = 0;
   std::int64_t recovered_us = -1;
   for (const auto& d : decoded) {
@@ -315,6 +315,12 @@ int main(int argc, char** argv) {
       continue;
     }
     lat_params.push_back((d.at("ready_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
+    // Where the time goes: capture to the datagram sent (analysis, coding, sealing), and from
+    // there to parameters ready (transport, jitter buffer, pose and inversion).
+    if (t.contains("sent_us")) {
+      lat_encoder.push_back((t.at("sent_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
+      lat_decoder.push_back((d.at("ready_us").get<std::int64_t>() - t.at("sent_us").get<std::int64_t>()) / 1000.0);
+    }
     const bool exact = t.contains("state_hash") && t.at("state_hash") == d.at("state_hash");
     if (d.value("key", false)) {
       ++key_frames;
@@ -355,7 +361,11 @@ int main(int argc, char** argv) {
        {{"params_p50", percentile(lat_params, 0.5)},
         {"params_p99", percentile(lat_params, 0.99)},
         {"render_p50", percentile(lat_render, 0.5)},
-        {"render_p99", percentile(lat_render, 0.99)}}},
+        {"render_p99", percentile(lat_render, 0.99)},
+        {"capture_to_sent_p50", percentile(lat_encoder, 0.5)},
+        {"capture_to_sent_p99", percentile(lat_encoder, 0.99)},
+        {"sent_to_params_p50", percentile(lat_decoder, 0.5)},
+        {"sent_to_params_p99", percentile(lat_decoder, 0.99)}}},
       {"packets",
        {{"proxy_in", proxy.in},
         {"proxy_dropped", proxy.dropped + proxy.outage_dropped},
