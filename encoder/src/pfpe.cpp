@@ -770,12 +770,13 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
     // Lost: fall through to a full detection.
   }
   // A periodic re-detection (the track still holds) looks only around the face it tracks:
-  // the same steps on a crop with that face at its centre, a fraction of the work. When that
-  // finds nothing, the whole frame.
+  // the same steps on a crop with that face at its centre (a margin of a quarter of its size:
+  // a face moves little in 60 frames of a track that held), a fraction of the work. When
+  // that finds nothing, the whole frame.
   std::optional<cv::Rect> around;
   if (s.tracking && st.last && s.redetect_interval > 0 && st.frames_since_detection >= s.redetect_interval) {
     const cv::Rect fb = st.last->face_box;
-    around = grow(fb, std::max(fb.width, fb.height) / 2, size);
+    around = grow(fb, std::max(fb.width, fb.height) / 4, size);
   }
   st.last.reset();
   st.frames_since_detection = 0;
