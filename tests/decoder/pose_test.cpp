@@ -178,16 +178,22 @@ TEST(Pose, PropertyOverManySeedsWithNoise) {
   }
 }
 
+// The fit weighted by the default head's expression motion, on every valid point.
+RefineOptions expression_weighted() {
+  static const PointMotion motion = expression_motion(face());
+  RefineOptions o;
+  o.expression = &motion;
+  o.all_points = true;
+  return o;
+}
+
 // The expression-weighted fit: exact on a neutral face, and on faces with expressions
 // (the points moved by the forward model, the model's neutral points given) closer to the
 // truth than the unweighted fit on the rigid points, over many seeds.
 TEST(Pose, ExpressionWeightingIsExactOnNeutralFacesAndHelpsOnExpressions) {
   const auto cam = camera();
   const auto& model = face().neutral_feature_points();
-  const PointMotion motion = expression_motion(face());
-  RefineOptions weighted;
-  weighted.expression = &motion;
-  weighted.all_points = true;
+  const RefineOptions weighted = expression_weighted();
   std::vector<double> plain_err, weighted_err;
   for (unsigned seed = 1; seed <= 200; ++seed) {
     std::mt19937 rng(seed);
@@ -223,10 +229,7 @@ TEST(Pose, ExpressionWeightingIsExactOnNeutralFacesAndHelpsOnExpressions) {
 TEST(Pose, ExpressionWeightingWithAPreviousPoseAndOnlyRigidPoints) {
   const auto cam = camera();
   const auto& model = face().neutral_feature_points();
-  const PointMotion motion = expression_motion(face());
-  RefineOptions weighted;
-  weighted.expression = &motion;
-  weighted.all_points = true;
+  RefineOptions weighted = expression_weighted();
   weighted.previous_weight = 1.0;
   std::mt19937 rng(7);
   const HeadPose truth = HeadPose::from_euler_deg(-14, 6, -4, Vec3(-20, 10, 700));

@@ -1,7 +1,11 @@
 // The analyzers against the synthetic camera's ground truth (a real GL context renders the
 // frames). The accuracy targets are mbasic-bench analyzer's; these bounds guard against
 // regressions of what the extractors do today (docs/benchmarks.md has the figures).
+#include <array>
 #include <cmath>
+#include <functional>
+#include <span>
+#include <vector>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -19,15 +23,21 @@ struct Score {
   double sum = 0, max = 0;
 };
 
-Score run(FeatureExtractor& ex, const SyntheticCameraOptions& so, int frames) {
+// Scores the frames `keep` accepts (all by default) on the given points (the 22 by default).
+Score run(FeatureExtractor& ex, const SyntheticCameraOptions& so, int frames,
+          const std::function<bool(const GroundTruth&)>& keep = {}, std::span<const FeaturePointId> ids = {}) {
   auto cam = SyntheticCamera::create(so);
   EXPECT_TRUE(cam) << cam.error().message;
   Score s;
   if (!cam) return s;
+  std::vector<FeaturePointId> scored(ids.begin(), ids.end());
+  if (scored.empty())
+    for (std::size_t k = 0; k < kCorePointCount; ++k) scored.push_back(static_cast<FeaturePointId>(k));
   for (int i = 0; i < frames; ++i) {
     auto f = (*cam)->next();
     EXPECT_TRUE(f);
     if (!f) return s;
+    if (keep && !keep(f->truth)) continue;
     ++s.frames;
     auto a = ex.analyze(f->bgr);
     if (!a) {
@@ -35,8 +45,7 @@ Score run(FeatureExtractor& ex, const SyntheticCameraOptions& so, int frames) {
       continue;
     }
     ++s.answered;
-    for (std::size_t k = 0; k < kCorePointCount; ++k) {
-      const auto id = static_cast<FeaturePointId>(k);
+    for (const auto id : scored) {
       if (!a->points.valid(id) || !f->truth.points.valid(id)) continue;
       const double e = glm::length(a->points.at(id) - f->truth.points.at(id));
       s.sum += e;
@@ -81,34 +90,21 @@ TEST(AnalyzerGL, PeriodicRedetectionInACropKeepsFrameCoordinates) {
 TEST(AnalyzerGL, MouthPointsOfATurnedHeadStayOnTheLips) {
   SyntheticCameraOptions so;
   so.script = "head-turn";
-  auto cam = SyntheticCamera::create(so);
-  ASSERT_TRUE(cam) << cam.error().message;
   PfpeExtractor pfpe;
-  int answered = 0, turned = 0;
-  double sum = 0;
-  int n = 0;
-  for (int i = 0; i < 80; ++i) {
-    auto f = (*cam)->next();
-    ASSERT_TRUE(f);
+  auto turned = [](const GroundTruth& t) {
     double yaw = 0, pitch = 0, roll = 0;
-    f->truth.pose.to_euler_deg(yaw, pitch, roll);
-    if (std::abs(yaw) < 12.0 || std::abs(yaw) > 22.0) continue;
-    ++turned;
-    auto a = pfpe.analyze(f->bgr);
-    if (!a) continue;
-    ++answered;
-    for (auto id : {FeaturePointId::mouth_r, FeaturePointId::mouth_l, FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l,
-                    FeaturePointId::lip_lower_r, FeaturePointId::lip_lower_l}) {
-      if (!a->points.valid(id)) continue;
-      sum += glm::length(a->points.at(id) - f->truth.points.at(id));
-      ++n;
-    }
-  }
-  ASSERT_GT(turned, 12);
-  EXPECT_GE(answered, turned / 2);
-  ASSERT_GT(n, 0);
-  std::printf("mouth points of a turned head: %.2f px mean over %d frames answered of %d\n", sum / n, answered, turned);
-  EXPECT_LT(sum / n, 2.0);
+    t.pose.to_euler_deg(yaw, pitch, roll);
+    return std::abs(yaw) >= 12.0 && std::abs(yaw) <= 22.0;
+  };
+  constexpr std::array mouth = {FeaturePointId::mouth_r,     FeaturePointId::mouth_l,     FeaturePointId::lip_upper_r,
+                                FeaturePointId::lip_upper_l, FeaturePointId::lip_lower_r, FeaturePointId::lip_lower_l};
+  const Score s = run(pfpe, so, 80, turned, mouth);
+  ASSERT_GT(s.frames, 12);
+  EXPECT_GE(s.answered, s.frames / 2);
+  ASSERT_GT(s.points, 0);
+  std::printf("mouth points of a turned head: %.2f px mean over %d frames answered of %d\n", s.sum / s.points, s.answered,
+              s.frames);
+  EXPECT_LT(s.sum / s.points, 2.0);
 }
 
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
