@@ -72,7 +72,6 @@ struct Masks {
   cv::Rect rect;
   cv::Mat skin;  // face colour
   cv::Mat dark;  // luma below dark_fraction of the face's
-  cv::Mat lip;   // redder than the face
 };
 
 Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s) {
@@ -82,7 +81,14 @@ Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour
   const int t = s.chroma_tolerance;
   cv::inRange(roi, cv::Scalar(16, c.cr - t, c.cb - t), cv::Scalar(255, c.cr + t, c.cb + t), m.skin);
   cv::inRange(roi, cv::Scalar(0, 0, 0), cv::Scalar(s.dark_fraction * c.y, 255, 255), m.dark);
-  cv::inRange(roi, cv::Scalar(16, c.cr + s.lip_cr_offset, 0), cv::Scalar(255, 255, 255), m.lip);
+  return m;
+}
+
+// Redder than the face, over a region (only the mouth search needs it).
+cv::Mat lip_mask(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s) {
+  const cv::Mat roi = ycrcb(rect);
+  cv::Mat lip;
+  cv::inRange(roi, cv::Scalar(16, c.cr + s.lip_cr_offset, 0), cv::Scalar(255, 255, 255), lip);
   // In shade the same red has less chroma (Cr - 128 scales with the light, as Y does), so
   // redness is also judged relative to luma: (Cr - 128) / Y above the face's by the same
   // margin at the face's luma. Not in deep shadow, where noise dominates the ratio.
@@ -90,11 +96,11 @@ Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour
   const int min_luma = static_cast<int>(0.25 * c.y);
   for (int y = 0; y < roi.rows; ++y) {
     const auto* px = roi.ptr<cv::Vec3b>(y);
-    auto* out = m.lip.ptr<std::uint8_t>(y);
+    auto* out = lip.ptr<std::uint8_t>(y);
     for (int x = 0; x < roi.cols; ++x)
       if (!out[x] && px[x][0] >= min_luma && (px[x][1] - 128.0) > (face_ratio + margin) * px[x][0]) out[x] = 255;
   }
-  return m;
+  return lip;
 }
 
 // Special objects over a region: not face-coloured (skin mask opened, so speckle is not a
@@ -564,7 +570,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
   // own colour on a darker skin), speckle removed.
   cv::Mat not_skin;
   cv::morphologyEx(~m.skin, not_skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
-  cv::Mat lips = m.lip | not_skin;
+  cv::Mat lips = lip_mask(ycrcb, mr, c, s) | not_skin;
   cv::morphologyEx(lips, lips, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
   auto mouths = blobs_of(lips, mr.tl(), luma, min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
