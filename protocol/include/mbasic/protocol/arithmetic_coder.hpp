@@ -80,7 +80,8 @@ class ArithmeticDecoder {
   unsigned available_ = 0;
   std::size_t next_byte_ = 0;
   std::size_t start_bit_;
-  std::uint32_t low_ = 0, high_ = 0xFFFFFFFFu, code_ = 0;
+  std::uint32_t low_ = 0, high_ = 0xFFFFFFFFu;
+  std::uint32_t offset_ = 0;  // code value - low
   std::size_t shifts_ = 0;
   std::size_t pending_ = 0;  // mirrors the encoder's count of undecided bits
 };
@@ -152,25 +153,33 @@ inline ArithmeticDecoder::ArithmeticDecoder(BitReader& in) noexcept
   for (; pos & 7; ++pos, ++available_) window_ |= std::uint64_t{in_.bit_at(pos)} << (63 - available_);
   next_byte_ = pos >> 3;
   refill();
-  code_ = take_bits(16) << 16;
-  code_ |= take_bits(16);
+  offset_ = take_bits(16) << 16;  // low is 0: the offset is the code value
+  offset_ |= take_bits(16);
 }
 
-// The decoder's twin of the batched renormalisation above.
+// The decoder's twin of the batched renormalisation above. It keeps the offset of the code
+// value from low instead of the code value itself: every renormalisation step maps low,
+// high and the code value by the same x -> 2x - c, so the offset only doubles and takes the
+// next input bit, and the decision compares it with the zero interval's size without
+// waiting for low. low and high are still tracked, only to count the shifts exactly as the
+// encoder does.
 inline unsigned ArithmeticDecoder::decode_with(std::uint32_t p0) noexcept {
-  const std::uint32_t split = arithmetic_detail::split_point(low_, high_, p0);
-  const unsigned bit = code_ > split ? 1u : 0u;
-  low_ = bit ? split + 1 : low_;
-  high_ = bit ? high_ : split;
+  const std::uint64_t range = std::uint64_t{high_} - low_ + 1;
+  const auto zero_size = static_cast<std::uint32_t>((range * p0) >> 12);
+  const unsigned bit = offset_ >= zero_size ? 1u : 0u;
+  offset_ = bit ? offset_ - zero_size : offset_;
+  high_ = bit ? high_ : low_ + zero_size - 1;
+  low_ = bit ? low_ + zero_size : low_;
   const unsigned n = static_cast<unsigned>(std::countl_zero(low_ ^ high_));
   low_ <<= n;
   high_ = (high_ << n) | ((1u << n) - 1u);
-  code_ = (code_ << n) | take_bits(n);
   pending_ = n ? 0 : pending_;
   const unsigned m = static_cast<unsigned>(std::countl_zero(~(low_ << 1) | (high_ << 1)));
   low_ = (low_ << m) & 0x7FFFFFFFu;
   high_ = (high_ << m) | ((1u << m) - 1u) | 0x80000000u;
-  code_ = ((code_ << m) ^ (m ? 0x80000000u : 0u)) | take_bits(m);
+  // n + m <= 10 (the interval never falls below 2^22 before renormalising), and the offset
+  // stays below the interval's size, so it never overflows.
+  offset_ = (offset_ << (n + m)) | take_bits(n + m);
   shifts_ += n + m;
   pending_ += m;
   return bit;
