@@ -282,6 +282,45 @@ std::optional<std::pair<double, double>> column_edges(const std::vector<cv::Poin
   return std::make_pair(t_min - 0.5, t_max + 0.5);
 }
 
+// One end of a brow (side -1: the low-s end, +1: the high-s end). An arch slopes at its
+// ends, so the end cut is slanted in face coordinates: the extreme in s is a corner of it,
+// and the mean t near that extreme lies off the centre line. Instead: the centre line's
+// direction over the last `reach` columns (columns lo/hi from s0, a least-squares line
+// through their middles), then the extreme of the pixels along that direction, pushed out
+// half a pixel, at the mean of their offsets across it within `band` of the extreme.
+cv::Point2d brow_end(const std::vector<cv::Point2d>& q, const std::vector<double>& lo, const std::vector<double>& hi, double s0,
+                     int side, double skip, double reach, double band) {
+  const int n = static_cast<int>(lo.size());
+  // The slope from the columns just inside the end: the end's own columns are cut short
+  // by the slanted end, so their middles lie off the centre line.
+  const int first = std::min(n / 3, static_cast<int>(std::ceil(skip)));
+  const int columns = std::min(n, first + static_cast<int>(std::ceil(reach)));
+  double sw = 0, ss = 0, st = 0, sss = 0, sst = 0;
+  for (int j = first; j < columns; ++j) {
+    const auto k = static_cast<std::size_t>(side < 0 ? j : n - 1 - j);
+    if (lo[k] > hi[k]) continue;
+    const double sc = s0 + static_cast<double>(k) + 0.5, tc = 0.5 * (lo[k] + hi[k]);
+    sw += 1, ss += sc, st += tc, sss += sc * sc, sst += sc * tc;
+  }
+  const double var = sss - ss * ss / std::max(1.0, sw);
+  const double slope = sw >= 2 && var > 1e-9 ? std::clamp((sst - ss * st / sw) / var, -1.0, 1.0) : 0.0;
+  const double norm = std::hypot(1.0, slope);
+  const cv::Point2d u(side / norm, side * slope / norm), across(-u.y, u.x);
+  const double s_end = side < 0 ? s0 + reach : s0 + n - reach;  // pixels beyond this are the end region
+  double extreme = -1e18;
+  for (const auto& p : q)
+    if (side * (p.x - s_end) >= 0) extreme = std::max(extreme, p.dot(u));
+  double sum = 0;
+  int count = 0;
+  for (const auto& p : q)
+    if (side * (p.x - s_end) >= 0 && p.dot(u) >= extreme - band) sum += p.dot(across), ++count;
+  if (count == 0) {  // no pixel in the end region (cannot happen for a non-empty blob)
+    const Ends e = ends_of(q, band);
+    return side < 0 ? e.low : e.high;
+  }
+  return (extreme + 0.5) * u + (sum / count) * across;
+}
+
 // Eyebrow: outer end, middle (top of the arch), inner end, on the brow's centre line.
 struct BrowPoints {
   cv::Point2d outer, mid, inner;
@@ -302,9 +341,10 @@ BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
     if (lo[static_cast<std::size_t>(i)] <= hi[static_cast<std::size_t>(i)]) thick.push_back(hi[static_cast<std::size_t>(i)] - lo[static_cast<std::size_t>(i)] + 1);
   std::nth_element(thick.begin(), thick.begin() + static_cast<std::ptrdiff_t>(thick.size() / 2), thick.end());
   const double h = thick.empty() ? 1.0 : thick[thick.size() / 2];
-  // The ends: the tips, at the centre line's height there.
-  const Ends tips = ends_of(q, std::max(1.0, 0.5 * h));
-  const cv::Point2d low = tips.low, high = tips.high;
+  // The ends: the tips, each along the brow's own direction there (brow_end).
+  const double band = std::max(1.0, 0.5 * h), reach = std::max(3.0, h);
+  const cv::Point2d low = brow_end(q, lo, hi, e.s_min, -1, 0.6 * h, reach, band);
+  const cv::Point2d high = brow_end(q, lo, hi, e.s_min, +1, 0.6 * h, reach, band);
   // The arch's top: the highest centre-line column in the middle 70%, averaged over the
   // columns within half a pixel of it (the top of an arch is flat).
   const int a = static_cast<int>(0.15 * n), z = std::max(a + 1, static_cast<int>(0.85 * n));

@@ -107,6 +107,23 @@ TEST(AnalyzerGL, MouthPointsOfATurnedHeadStayOnTheLips) {
   EXPECT_LT(s.sum / s.points, 2.0);
 }
 
+// A brow's ends on its centre line: the brow is an arch, cut square at its ends, so in face
+// coordinates its ends are slanted. Taking the extreme along the face axis and the mean height
+// near it put every end about 1 px beyond and 1 px above the truth (1.5 px on the expressions);
+// along the brow's own direction just inside the end it is 0.6 px.
+TEST(AnalyzerGL, BrowEndsStayOnTheBrowsCentreLine) {
+  SyntheticCameraOptions so;
+  so.script = "expressions";
+  PfpeExtractor pfpe;
+  constexpr std::array ends = {FeaturePointId::brow_r_outer, FeaturePointId::brow_l_outer, FeaturePointId::brow_r_inner,
+                               FeaturePointId::brow_l_inner};
+  const Score s = run(pfpe, so, 60, {}, ends);
+  EXPECT_GE(s.answered, 50);
+  ASSERT_GT(s.points, 0);
+  std::printf("brow ends: %.2f px mean, %.2f max over %d frames answered\n", s.sum / s.points, s.max, s.answered);
+  EXPECT_LT(s.sum / s.points, 1.0);
+}
+
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   auto dlib_ex = DlibExtractor::create();
   ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;
