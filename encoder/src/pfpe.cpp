@@ -850,23 +850,24 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   return detect(bgr);
 }
 
-Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
-  const PfpeSettings& s = settings_;
-  const cv::Size size = bgr.size();
-  State& st = *state_;
-  // --- Full detection, the paper's steps. ---
-  cv::Mat ycrcb, luma;
-  cv::cvtColor(bgr, ycrcb, cv::COLOR_BGR2YCrCb);
-  cv::extractChannel(ycrcb, luma, 0);
-  AssumptionReport rep;
-  // 1. The face's colour: the centre 1/16 of the image (median: robust to the eyes in it).
+namespace {
+
+struct DetectedFace {
+  FaceAnalysis analysis;
+  TrackedFeatures features;
+};
+
+// The paper's steps 2-5 on one frame (converted to YCrCb, and its luma) whose centre has the
+// face colour `colour`, with face-coloured meaning within `region_tolerance` of it.
+Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const FaceColour& colour, const PfpeSettings& s,
+                                 int region_tolerance) {
+  const cv::Size size = ycrcb.size();
   const cv::Rect centre(size.width * 3 / 8, size.height * 3 / 8, size.width / 4, size.height / 4);
-  const FaceColour colour = median_colour(ycrcb, centre);
-  if (!plausible_skin(colour)) return no_face("(a) the image centre is not face-coloured");
+  AssumptionReport rep;
   // 2. Chrominance threshold, then the largest face-coloured region at the centre.
   cv::Mat skin;
   {
-    const int t = s.chroma_tolerance;
+    const int t = region_tolerance;
     cv::inRange(ycrcb, cv::Scalar(16, colour.cr - t, colour.cb - t), cv::Scalar(255, colour.cr + t, colour.cb + t), skin);
   }
   cv::morphologyEx(skin, skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
@@ -1044,8 +1045,38 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
   bool ok = false;
   FaceAnalysis a = points_from(tf, *low, ycrcb, luma, s, why, ok);
   if (!ok) return no_face(why);
-  st.last = tf;
-  return a;
+  return DetectedFace{std::move(a), std::move(tf)};
+}
+
+}  // namespace
+
+Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
+  const PfpeSettings& s = settings_;
+  const cv::Size size = bgr.size();
+  // --- Full detection, the paper's steps. ---
+  cv::Mat ycrcb, luma;
+  cv::cvtColor(bgr, ycrcb, cv::COLOR_BGR2YCrCb);
+  cv::extractChannel(ycrcb, luma, 0);
+  // 1. The face's colour: the centre 1/16 of the image (median: robust to the eyes in it).
+  const cv::Rect centre(size.width * 3 / 8, size.height * 3 / 8, size.width / 4, size.height / 4);
+  const FaceColour colour = median_colour(ycrcb, centre);
+  if (!plausible_skin(colour)) return no_face("(a) the image centre is not face-coloured");
+  // A background, neck or neighbour of nearly the face's colour that touches the face joins
+  // its region, and the region's box and axis are then not the face's: when the paper's
+  // tolerance finds no face, stricter ones may cut the face free. The answer reported is the
+  // paper's tolerance's (the first).
+  std::optional<Error> first_failure;
+  for (const double scale : {1.0, 0.6, 0.4}) {
+    const int tolerance = std::max(3, static_cast<int>(std::lround(scale * s.chroma_tolerance)));
+    auto found = detect_face(ycrcb, luma, colour, s, tolerance);
+    if (found) {
+      state_->last = std::move(found->features);
+      return std::move(found->analysis);
+    }
+    if (found.error().code != ErrorCode::no_face) return found.error();
+    if (!first_failure) first_failure = found.error();
+  }
+  return *first_failure;
 }
 
 }  // namespace mbasic::encoder

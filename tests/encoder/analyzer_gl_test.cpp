@@ -124,6 +124,28 @@ TEST(AnalyzerGL, BrowEndsStayOnTheBrowsCentreLine) {
   EXPECT_LT(s.sum / s.points, 1.0);
 }
 
+// Seeds 2 and 4 of the cluttered background put a pale pink rectangle against the top of the
+// head, within the paper's chroma tolerance of the skin: the face's region took it in and the
+// paper's threshold found no brows on any frame (the pair could not even calibrate). A
+// stricter tolerance, tried after the paper's fails, cuts the face free.
+TEST(AnalyzerGL, FaceAgainstAFaceColouredBackground) {
+  for (const std::uint32_t seed : {2u, 4u}) {
+    SyntheticCameraOptions so;
+    so.script = "talk";
+    so.seed = seed;
+    so.cluttered_background = true;
+    so.noise_sigma = 3;
+    PfpeSettings ps;
+    ps.tracking = false;  // every frame a full detection
+    PfpeExtractor pfpe(ps);
+    const Score s = run(pfpe, so, 6);
+    EXPECT_EQ(s.answered, 6) << "seed " << seed;
+    ASSERT_GT(s.points, 0) << "seed " << seed;
+    EXPECT_LT(s.sum / s.points, 1.5) << "seed " << seed;
+    EXPECT_LT(s.max, 5.0) << "seed " << seed;
+  }
+}
+
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   auto dlib_ex = DlibExtractor::create();
   ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;
