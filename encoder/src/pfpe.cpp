@@ -544,11 +544,15 @@ struct PfpeExtractor::State {
   int frames_since_detection = 0;
   cv::Mat ycrcb, luma;  // tracking's frame buffers, converted only where it searches
   cv::Rect last_work;
+  int region_tolerance = 0;  // the face region's chroma tolerance that last found a face (0: none)
 };
 
 PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(settings), state_(std::make_unique<State>()) {}
 PfpeExtractor::~PfpeExtractor() = default;
-void PfpeExtractor::reset() { state_->last.reset(); }
+void PfpeExtractor::reset() {
+  state_->last.reset();
+  state_->region_tolerance = 0;
+}
 
 namespace {
 
@@ -1064,19 +1068,28 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
   // A background, neck or neighbour of nearly the face's colour that touches the face joins
   // its region, and the region's box and axis are then not the face's: when the paper's
   // tolerance finds no face, stricter ones may cut the face free. The answer reported is the
-  // paper's tolerance's (the first).
-  std::optional<Error> first_failure;
+  // paper's tolerance's.
+  // The tolerance that found the face last time goes first (the periodic re-detections of a
+  // face against such a background would otherwise pay for every try each time).
+  std::vector<int> tolerances;
+  if (state_->region_tolerance > 0) tolerances.push_back(state_->region_tolerance);
   for (const double scale : {1.0, 0.6, 0.4}) {
-    const int tolerance = std::max(3, static_cast<int>(std::lround(scale * s.chroma_tolerance)));
+    const int t = std::max(3, static_cast<int>(std::lround(scale * s.chroma_tolerance)));
+    if (std::find(tolerances.begin(), tolerances.end(), t) == tolerances.end()) tolerances.push_back(t);
+  }
+  std::optional<Error> paper_failure;
+  for (const int tolerance : tolerances) {
     auto found = detect_face(ycrcb, luma, colour, s, tolerance);
     if (found) {
       state_->last = std::move(found->features);
+      state_->region_tolerance = tolerance;
       return std::move(found->analysis);
     }
     if (found.error().code != ErrorCode::no_face) return found.error();
-    if (!first_failure) first_failure = found.error();
+    if (tolerance == s.chroma_tolerance || !paper_failure) paper_failure = found.error();
   }
-  return *first_failure;
+  state_->region_tolerance = 0;
+  return *paper_failure;
 }
 
 }  // namespace mbasic::encoder

@@ -177,6 +177,14 @@ std::vector<nlohmann::json> read_lines(const std::string& path) {
   return out;
 }
 
+bool file_contains(const std::string& path, const std::string& needle) {
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line))
+    if (line.find(needle) != std::string::npos) return true;
+  return false;
+}
+
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -270,10 +278,20 @@ int main(int argc, char** argv) {
     std::fprintf(stderr, "mbasic-loopback: cannot start %s\n", encoder_bin.c_str());
     return 7;
   }
-  // The decoder once the encoder listens (it calibrates on its first frames first).
-  std::this_thread::sleep_for(std::chrono::milliseconds(800));
-  const pid_t dec_pid = spawn(dec, (dir / "decoder.log").string());
+  // The decoder once the encoder listens: it calibrates on its first frames before it opens
+  // its control port (seconds when it finds no face at once), and its log says when.
   int enc_status = -1, dec_status = -1;
+  const auto listen_deadline = Clock::now() + std::chrono::seconds(60);
+  while (!file_contains((dir / "encoder.log").string(), "control on ") && Clock::now() < listen_deadline) {
+    int st;
+    if (waitpid(enc_pid, &st, WNOHANG) == enc_pid) {
+      enc_status = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+      std::fprintf(stderr, "mbasic-loopback: the encoder exited (%d) before it listened (log in %s)\n", enc_status, dir.c_str());
+      return 1;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  const pid_t dec_pid = spawn(dec, (dir / "decoder.log").string());
   const auto deadline = Clock::now() + std::chrono::seconds(static_cast<long>(o.frames / 30 * 3 + 60));
   while ((enc_status < 0 || dec_status < 0) && Clock::now() < deadline) {
     io.run_for(std::chrono::milliseconds(10));
