@@ -69,47 +69,52 @@ std::int64_t round_q8(std::int64_t v_q8) { return (v_q8 + 128) >> 8; }  // arith
 // receives it. Each side supplies bit(value_for_encoder, ctx) and bypass(value).
 struct EncodeSide {
   ArithmeticEncoder& coder;
-  unsigned bit(unsigned b, BitContext& ctx) { coder.encode(b, ctx); return b; }
+  unsigned symbol(unsigned s, SymbolContext& ctx) { coder.encode_symbol(s, ctx); return s; }
   unsigned bypass(unsigned b) { coder.encode_bypass(b); return b; }
 };
 struct DecodeSide {
   ArithmeticDecoder& coder;
-  unsigned bit(unsigned, BitContext& ctx) { return coder.decode(ctx); }
+  unsigned symbol(unsigned, SymbolContext& ctx) { return coder.decode_symbol(ctx); }
   unsigned bypass(unsigned) { return coder.decode_bypass(); }
 };
 
-// Signed integer: zero flag, sign, unary magnitude on 8 adaptive contexts, then an order-0
-// Exp-Golomb escape on bypass bits. Returns false on a prefix longer than kMaxEscapePrefix (32).
+// Signed integer: one symbol of 16 on an adaptive distribution, ordered 0, +1, -1, ..., +7,
+// -7, then the escape: a sign and an order-0 Exp-Golomb code of |v| - 8 on bypass bits.
+// Returns false on an escape prefix longer than kMaxEscapePrefix (32).
+constexpr unsigned kEscapeSymbol = SymbolContext::kSymbols - 1;
+constexpr std::int64_t kEscapeBase = kEscapeSymbol / 2 + 1;  // 8: the smallest escaped magnitude
+
 template <typename Side>
 bool code_signed(Side& side, SignedContexts& ctx, std::int64_t& v) {
   constexpr bool encoding = std::is_same_v<Side, EncodeSide>;
-  const unsigned nonzero = side.bit(v != 0, ctx.zero);
-  if (!nonzero) { v = 0; return true; }
-  const unsigned negative = side.bit(v < 0, ctx.sign);
   // What the encoder codes; the decoder's v is a placeholder it never reads.
-  std::uint64_t mag_minus_1 = 0;
-  if constexpr (encoding) mag_minus_1 = (v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v)) - 1;
-  std::uint64_t m = 0;
-  bool done = false;
-  for (unsigned i = 0; i < ctx.magnitude.size(); ++i) {
-    if (!side.bit(mag_minus_1 > i, ctx.magnitude[i])) { m = i; done = true; break; }
+  unsigned symbol_enc = 0;
+  std::uint64_t magnitude_enc = 0;
+  if constexpr (encoding) {
+    magnitude_enc = v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v);
+    symbol_enc = magnitude_enc >= static_cast<std::uint64_t>(kEscapeBase) ? kEscapeSymbol
+                 : v > 0 ? static_cast<unsigned>(2 * v - 1) : static_cast<unsigned>(-2 * v);
   }
-  if (!done) {
-    std::uint64_t rest_plus_1 = 0;
-    unsigned n_enc = 0;
-    if constexpr (encoding) {
-      rest_plus_1 = mag_minus_1 - ctx.magnitude.size() + 1;
-      n_enc = static_cast<unsigned>(std::bit_width(rest_plus_1)) - 1;
-    }
-    unsigned n = 0;
-    while (side.bypass(n < n_enc)) {
-      if (++n > kMaxEscapePrefix) return false;
-    }
-    std::uint64_t r = 1;
-    for (unsigned i = n; i-- > 0;) r = (r << 1) | side.bypass((rest_plus_1 >> i) & 1u);
-    m = r - 1 + ctx.magnitude.size();
+  const unsigned symbol = side.symbol(symbol_enc, ctx.symbol);
+  if (symbol != kEscapeSymbol) {
+    const auto half = static_cast<std::int64_t>((symbol + 1) / 2);
+    v = symbol & 1u ? half : -half;
+    return true;
   }
-  const auto mag = static_cast<std::int64_t>(m + 1);
+  const unsigned negative = side.bypass(v < 0);
+  std::uint64_t rest_plus_1 = 0;
+  unsigned n_enc = 0;
+  if constexpr (encoding) {
+    rest_plus_1 = magnitude_enc - static_cast<std::uint64_t>(kEscapeBase) + 1;
+    n_enc = static_cast<unsigned>(std::bit_width(rest_plus_1)) - 1;
+  }
+  unsigned n = 0;
+  while (side.bypass(n < n_enc)) {
+    if (++n > kMaxEscapePrefix) return false;
+  }
+  std::uint64_t r = 1;
+  for (unsigned i = n; i-- > 0;) r = (r << 1) | side.bypass((rest_plus_1 >> i) & 1u);
+  const auto mag = static_cast<std::int64_t>(r - 1) + kEscapeBase;
   v = negative ? -mag : mag;
   return true;
 }
@@ -226,9 +231,8 @@ std::uint64_t detail::CodecState::hash() const noexcept {
     mix(p.seen, 1);
   }
   auto mix_ctx = [&](const SignedContexts& c) {
-    mix(c.zero.p0, 2);
-    mix(c.sign.p0, 2);
-    for (const auto& m : c.magnitude) mix(m.p0, 2);
+    for (auto f : c.symbol.cdf) mix(static_cast<std::uint32_t>(f), 2);
+    mix(c.symbol.count, 1);
   };
   for (const auto& c : residual_ctx) mix_ctx(c);
   mix_ctx(fresh_ctx);

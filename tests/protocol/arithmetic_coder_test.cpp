@@ -61,6 +61,17 @@ class ReferenceEncoder {
     const std::uint32_t split = low_ + static_cast<std::uint32_t>((range * p0) >> 12) - 1;
     if (bit) low_ = split + 1;
     else high_ = split;
+    renormalise();
+  }
+  // A symbol's interval from its cumulative bounds in 1/32768, as the spec writes it.
+  void encode_symbol(std::uint32_t bound_lo, std::uint32_t bound_hi) {
+    const std::uint64_t range = std::uint64_t{high_} - low_ + 1;
+    const std::uint64_t base = low_;
+    low_ = static_cast<std::uint32_t>(base + ((range * bound_lo) >> 15));
+    high_ = static_cast<std::uint32_t>(base + ((range * bound_hi) >> 15) - 1);
+    renormalise();
+  }
+  void renormalise() {
     for (;;) {
       if (high_ < 0x80000000u) {
         emit(0);
@@ -117,6 +128,83 @@ TEST(ArithmeticCoder, FastPathWritesExactlyTheReferenceBits) {
     for (std::size_t i = 0; i < reference_bits.size(); ++i)
       ASSERT_EQ(r.get(1), reference_bits[i]) << "seed " << seed << " bit " << i;
   }
+}
+
+// Symbols interleaved with binary and bypass decisions, as a frame codes them: the batched
+// renormalisation writes what the textbook loop writes, and the decoder reads every symbol
+// back and knows the exact length.
+TEST(ArithmeticCoder, SymbolsMatchTheReferenceAndRoundTrip) {
+  for (unsigned seed = 1; seed <= 200; ++seed) {
+    std::mt19937 rng(seed);
+    BitWriter w;
+    w.put(0x3, 2);
+    ArithmeticEncoder fast(w);
+    std::vector<unsigned> reference_bits{1, 1};
+    ReferenceEncoder reference(reference_bits);
+    SymbolContext ctx;
+    BitContext bit_ctx;
+    const int n = 1 + static_cast<int>(rng() % 600);
+    // Narrow (mostly symbol 0), wide (uniform) and extreme (only the escape, the rarest at first).
+    const unsigned kind = rng() % 3;
+    std::vector<unsigned> coded;
+    for (int i = 0; i < n; ++i) {
+      if (i % 5 == 4) {
+        const unsigned bit = rng() & 1;
+        const std::uint32_t p0 = bit_ctx.p0;
+        fast.encode(bit, bit_ctx);
+        reference.encode(bit, p0);
+        coded.push_back(100 + bit);
+        continue;
+      }
+      const unsigned sym = kind == 0 ? (rng() % 8 == 0 ? rng() % 16 : 0u) : kind == 1 ? rng() % 16 : 15u;
+      reference.encode_symbol(ctx.bound(sym), ctx.bound(sym + 1));
+      fast.encode_symbol(sym, ctx);
+      coded.push_back(sym);
+    }
+    fast.finish();
+    reference.finish();
+    const std::size_t written = w.bit_count();
+    ASSERT_EQ(written, reference_bits.size()) << "seed " << seed;
+    BitReader check(w.bytes());
+    for (std::size_t i = 0; i < reference_bits.size(); ++i)
+      ASSERT_EQ(check.get(1), reference_bits[i]) << "seed " << seed << " bit " << i;
+
+    BitReader r(w.bytes());
+    r.get(2);
+    ArithmeticDecoder dec(r);
+    SymbolContext dctx;
+    BitContext dbit;
+    for (std::size_t i = 0; i < coded.size(); ++i) {
+      const unsigned got = coded[i] >= 100 ? 100 + dec.decode(dbit) : dec.decode_symbol(dctx);
+      ASSERT_EQ(got, coded[i]) << "seed " << seed << " symbol " << i;
+    }
+    EXPECT_EQ(dec.end_bit_position(), written) << "seed " << seed;
+    EXPECT_TRUE(dec.termination_matches()) << "seed " << seed;
+  }
+}
+
+// However long one symbol repeats, every other symbol keeps its floor, so none can become
+// uncodable; and the repeated one comes to cost far less than its 4 bits.
+TEST(ArithmeticCoder, SymbolModelKeepsEverySymbolCodable) {
+  SymbolContext ctx;
+  BitWriter w;
+  ArithmeticEncoder enc(w);
+  for (int i = 0; i < 5000; ++i) enc.encode_symbol(3, ctx);
+  for (unsigned i = 0; i < SymbolContext::kSymbols; ++i) {
+    EXPECT_GE(ctx.bound(i + 1) - ctx.bound(i), SymbolContext::kMinFrequency) << "symbol " << i;
+    EXPECT_LE(ctx.bound(i), ctx.bound(i + 1));
+  }
+  EXPECT_EQ(ctx.bound(SymbolContext::kSymbols), 32768u);
+  EXPECT_EQ(ctx.bound(0), 0u);
+  enc.encode_symbol(15, ctx);  // the rarest now: still codes and decodes
+  enc.finish();
+  EXPECT_LT(w.bit_count(), 5000u / 4);
+  BitReader r(w.bytes());
+  ArithmeticDecoder dec(r);
+  SymbolContext dctx;
+  for (int i = 0; i < 5000; ++i) ASSERT_EQ(dec.decode_symbol(dctx), 3u);
+  EXPECT_EQ(dec.decode_symbol(dctx), 15u);
+  EXPECT_EQ(dec.end_bit_position(), w.bit_count());
 }
 
 }  // namespace

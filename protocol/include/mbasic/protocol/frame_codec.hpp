@@ -2,7 +2,7 @@
 // The feature point frame codec: one frame of 22 points + optional chin, their validity and
 // the capture timestamp, as key frames (absolute quantized coordinates, raw bit fields) and
 // predicted frames (residuals against an alpha-beta predictor run on what the decoder
-// holds, coded with the adaptive binary arithmetic coder). Bit-exact layout and the rules
+// holds, coded with the adaptive arithmetic coder). Bit-exact layout and the rules
 // for malformed input: docs/protocol.md.
 //
 // Pure: bytes in, structs out. No sockets, no clock, no logging.
@@ -70,8 +70,7 @@ struct PointPredictor {
   bool seen = false;             // valid at least once since the key frame
 };
 struct SignedContexts {
-  BitContext zero, sign;
-  std::array<BitContext, 8> magnitude;
+  SymbolContext symbol;  // 0, +1, -1, ..., +7, -7, escape
 };
 inline constexpr std::size_t kContextClasses = 5;  // rigid, brows, lids, mouth, chin
 struct CodecState {
