@@ -299,6 +299,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
         logger.log(LogLevel::error, "%s", e.error().message.c_str());
       } else if (sender->destination_count() > 0) {
         auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
+        // The encoder's share of the latency ends as the datagram goes to the kernel: stamped
+        // before the call, since the decoder's process may run (and finish the frame) before
+        // this one is scheduled again after it.
+        const std::int64_t sending_us = now_us();
         auto sent_ok = datagram ? sender->send(*datagram) : Result<void>(datagram.error());
         // The first failure of a run of them is worth a line (an unreachable group, a
         // decoder gone); the summary counts them all.
@@ -310,7 +314,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
             for (const auto& to : sender->destinations()) (void)recorder->write_udp(wall.count(), sender->local_endpoint(), to, *datagram);
           }
           ++sent;
-          line["sent_us"] = now_us();  // the datagram handed to the kernel: the encoder's share of the latency
+          line["sent_us"] = sending_us;
           payload_bytes += e->bytes.size();
           wire_bytes += datagram->size();
           line["sent"] = true;
