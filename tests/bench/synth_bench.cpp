@@ -274,11 +274,81 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     if (r) e = r->params;
     return r.ok();
   });
+  // What the points can carry at all: the Cramer-Rao bound on the 20 parameters of an
+  // unbiased estimator, from the Fisher information A'A / sigma^2 of the 44 image coordinates
+  // (A: their derivatives, by central differences of the forward model and the projection),
+  // with the pose known (A over the 20 parameters) and unknown (20 + 6 pose unknowns: small
+  // rotations about the camera axes and the translation). An estimator can only beat it with
+  // knowledge from outside the points (bounds, priors): 65% of the parameters here are 0.
+  // Per sample, sqrt(trace / 20) of the bound's parameter block.
+  auto crb_rmse = [&](bool pose_known) {
+    std::vector<double> per_sample;
+    const double sigma = 0.5;
+    std::array<std::vector<double>, kParamCount> per_param;
+    for (const auto& s : samples) {
+      const int unknowns = static_cast<int>(kParamCount) + (pose_known ? 0 : 6);
+      auto project_all = [&](const SynthesisParams& p, const RigidTransform& t, std::array<double, 2 * kFeaturePointCount>& coords) {
+        const auto pts = face.feature_points(p);
+        for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+          const auto px = cam.project(t.apply(pts[i]));
+          coords[2 * i] = px ? px->x : 0.0;
+          coords[2 * i + 1] = px ? px->y : 0.0;
+        }
+      };
+      cv::Mat a(2 * static_cast<int>(kFeaturePointCount), unknowns, CV_64F);
+      for (int u = 0; u < unknowns; ++u) {
+        std::array<double, 2 * kFeaturePointCount> plus{}, minus{};
+        const double h = u < static_cast<int>(kParamCount) ? 1e-4 : 1e-5;
+        for (const double sign : {1.0, -1.0}) {
+          SynthesisParams p = s.params;
+          RigidTransform t = s.pose.head_to_camera;
+          if (u < static_cast<int>(kParamCount)) {
+            p.value[static_cast<std::size_t>(u)] += sign * h;
+          } else if (u < static_cast<int>(kParamCount) + 3) {
+            Vec3 r(0.0);
+            r[u - static_cast<int>(kParamCount)] = sign * h;
+            t.rotation = rotation_from_vector(r) * t.rotation;
+          } else {
+            t.translation[u - static_cast<int>(kParamCount) - 3] += sign * h * 1e3;  // mm
+          }
+          project_all(p, t, sign > 0 ? plus : minus);
+        }
+        const double step = u < static_cast<int>(kParamCount) + 3 ? 2 * h : 2 * h * 1e3;
+        for (int row = 0; row < a.rows; ++row)
+          a.at<double>(row, u) = (plus[static_cast<std::size_t>(row)] - minus[static_cast<std::size_t>(row)]) / step;
+      }
+      cv::Mat fisher = a.t() * a / (sigma * sigma), cov;
+      if (cv::invert(fisher, cov, cv::DECOMP_CHOLESKY) == 0) continue;  // not identifiable here
+      double trace = 0;
+      for (int m = 0; m < static_cast<int>(kParamCount); ++m) {
+        trace += cov.at<double>(m, m);
+        per_param[static_cast<std::size_t>(m)].push_back(std::sqrt(cov.at<double>(m, m)));
+      }
+      per_sample.push_back(std::sqrt(trace / kParamCount));
+    }
+    nlohmann::json by_param;
+    for (const auto& row : param_table()) by_param[std::string(row.name)] = percentile(per_param[static_cast<std::size_t>(row.id)], 0.5);
+    // The median: a few samples (a muscle's points hidden in a fold, two muscles pulling alike)
+    // are nearly singular and would swamp a mean.
+    return nlohmann::json{{"rmse_median", percentile(per_sample, 0.5)},
+                          {"samples", per_sample.size()},
+                          {"sd_median_by_param", by_param}};
+  };
+  const auto crb_known = crb_rmse(true), crb_unknown = crb_rmse(false);
+  // The yardstick below which the prior, not the points, is doing the work: the neutral face
+  // guessed for every sample.
+  const auto neutral_guess = rmse_of([&](const Sample&, SynthesisParams& e) {
+    e = SynthesisParams::neutral();
+    return true;
+  });
   const auto p0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, true, e); });
   const auto p5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, false, e); });
   out["pose"]["joint_with_expression"] = joint_pose.json();
   out["inversion"] = {{"joint", {{"rmse_exact_sigma0", j0["rmse"]}, {"rmse_estimated_sigma05", j5["rmse"]},
-                                 {"rmse_true_pose_sigma05", jt5["rmse"]}, {"exact_sigma0", j0},
+                                 {"rmse_true_pose_sigma05", jt5["rmse"]},
+                                 {"cramer_rao_rmse_sigma05", {{"pose_known", crb_known}, {"pose_unknown", crb_unknown}}},
+                                 {"rmse_neutral_guess", neutral_guess["rmse"]},
+                                 {"exact_sigma0", j0},
                                  {"estimated_sigma05", j5}, {"true_pose_sigma05", jt5}}},
                       {"paper", {{"rmse_exact_sigma0", p0["rmse"]}, {"rmse_estimated_sigma05", p5["rmse"]},
                                  {"exact_sigma0", p0}, {"estimated_sigma05", p5}}}};
