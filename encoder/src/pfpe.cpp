@@ -74,12 +74,34 @@ struct Masks {
   cv::Mat dark;  // luma below dark_fraction of the face's
 };
 
+// Face-coloured: chroma within `tolerance` of the face's. In shade the same skin has less
+// chroma (Cr - 128 and Cb - 128 scale with the light, as Y does: the far side of a turned
+// head, a face lit from one side), so a pixel darker than the face is also judged by its
+// chroma scaled up to the face's luma, down to a third of it (below, noise dominates).
+bool shaded_skin(const cv::Vec3b& v, const FaceColour& c, double tolerance) {
+  if (v[0] < std::max(16.0, c.y / 3) || v[0] >= c.y) return false;
+  const double k = c.y / v[0];
+  return std::abs((v[1] - 128.0) * k - (c.cr - 128.0)) <= tolerance && std::abs((v[2] - 128.0) * k - (c.cb - 128.0)) <= tolerance;
+}
+
+cv::Mat skin_mask(const cv::Mat& ycrcb_roi, const FaceColour& c, int tolerance) {
+  cv::Mat skin;
+  const int t = tolerance;
+  cv::inRange(ycrcb_roi, cv::Scalar(16, c.cr - t, c.cb - t), cv::Scalar(255, c.cr + t, c.cb + t), skin);
+  for (int y = 0; y < ycrcb_roi.rows; ++y) {
+    const auto* px = ycrcb_roi.ptr<cv::Vec3b>(y);
+    auto* out = skin.ptr<std::uint8_t>(y);
+    for (int x = 0; x < ycrcb_roi.cols; ++x)
+      if (!out[x] && shaded_skin(px[x], c, t)) out[x] = 255;
+  }
+  return skin;
+}
+
 Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s) {
   Masks m;
   m.rect = rect;
   const cv::Mat roi = ycrcb(rect);
-  const int t = s.chroma_tolerance;
-  cv::inRange(roi, cv::Scalar(16, c.cr - t, c.cb - t), cv::Scalar(255, c.cr + t, c.cb + t), m.skin);
+  m.skin = skin_mask(roi, c, s.chroma_tolerance);
   cv::inRange(roi, cv::Scalar(0, 0, 0), cv::Scalar(s.dark_fraction * c.y, 255, 255), m.dark);
   return m;
 }
@@ -388,8 +410,10 @@ cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, cons
     const cv::Point px(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
     if (!bounds.contains(px)) break;
     const cv::Vec3b v = ycrcb.at<cv::Vec3b>(px);
-    const bool differs = std::max(std::abs(v[1] - c.cr), std::abs(v[2] - c.cb)) > 0.5 * s.chroma_tolerance ||
-                         v[0] > 1.15 * c.y || v[0] < 0.7 * c.y;
+    // Skin in shade (the far side of a turned head) is darker but not an eye.
+    const bool differs = !shaded_skin(v, c, 0.5 * s.chroma_tolerance) &&
+                         (std::max(std::abs(v[1] - c.cr), std::abs(v[2] - c.cb)) > 0.5 * s.chroma_tolerance ||
+                          v[0] > 1.15 * c.y || v[0] < 0.7 * c.y);
     if (!differs) break;
     last = q;
   }
@@ -869,11 +893,7 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   const cv::Rect centre(size.width * 3 / 8, size.height * 3 / 8, size.width / 4, size.height / 4);
   AssumptionReport rep;
   // 2. Chrominance threshold, then the largest face-coloured region at the centre.
-  cv::Mat skin;
-  {
-    const int t = region_tolerance;
-    cv::inRange(ycrcb, cv::Scalar(16, colour.cr - t, colour.cb - t), cv::Scalar(255, colour.cr + t, colour.cb + t), skin);
-  }
+  cv::Mat skin = skin_mask(ycrcb, colour, region_tolerance);
   cv::morphologyEx(skin, skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(skin, labels, stats, centroids, 8, CV_32S);

@@ -146,6 +146,31 @@ TEST(AnalyzerGL, FaceAgainstAFaceColouredBackground) {
   }
 }
 
+// A head turned 24-30 degrees shows its far side in shade, where the skin's chroma is lower
+// (it scales with the light): judged by absolute chroma the far half was not face-coloured,
+// the face's region stopped at the nose, and no frame had a face. Judged by chroma scaled to
+// the face's luma, the far eye and brow are inside the face: 17 of the 25 frames answered at
+// 2.7 px (the far eye, nostril and lip midline are the hard part), where it was 4 of 25.
+TEST(AnalyzerGL, FarSideOfATurnedHeadInShade) {
+  SyntheticCameraOptions so;
+  so.script = "head-turn";
+  so.cluttered_background = true;
+  so.noise_sigma = 3;
+  PfpeExtractor pfpe;
+  auto far_turn = [](const GroundTruth& t) {
+    double yaw = 0, pitch = 0, roll = 0;
+    t.pose.to_euler_deg(yaw, pitch, roll);
+    return yaw >= 24.0;
+  };
+  const Score s = run(pfpe, so, 60, far_turn);
+  ASSERT_GT(s.frames, 10);
+  std::printf("far side in shade: %d of %d frames answered, %.2f px mean\n", s.answered, s.frames,
+              s.points ? s.sum / s.points : 0.0);
+  EXPECT_GE(s.answered, s.frames * 3 / 5);
+  ASSERT_GT(s.points, 0);
+  EXPECT_LT(s.sum / s.points, 3.0);
+}
+
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   auto dlib_ex = DlibExtractor::create();
   ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;
