@@ -307,14 +307,15 @@ std::optional<std::pair<double, double>> column_edges(const std::vector<cv::Poin
 // One end of a brow (side -1: the low-s end, +1: the high-s end). An arch slopes at its
 // ends, so the end cut is slanted in face coordinates: the extreme in s is a corner of it,
 // and the mean t near that extreme lies off the centre line. Instead: the centre line's
-// direction over the last `reach` columns (columns lo/hi from s0, a least-squares line
-// through their middles), then the extreme of the pixels along that direction, pushed out
-// half a pixel, at the mean of their offsets across it within `band` of the extreme.
+// direction just inside the end (a least-squares line through the middles of `reach`
+// columns of lo/hi, which start at s0, after the `skip` outermost ones), then the extreme of
+// the end's pixels (those within `reach` of it in s) along that direction, pushed out half a
+// pixel, at the mean of their offsets across it within `band` of the extreme.
 cv::Point2d brow_end(const std::vector<cv::Point2d>& q, const std::vector<double>& lo, const std::vector<double>& hi, double s0,
                      int side, double skip, double reach, double band) {
   const int n = static_cast<int>(lo.size());
-  // The slope from the columns just inside the end: the end's own columns are cut short
-  // by the slanted end, so their middles lie off the centre line.
+  // The end's own columns are cut short by the slanted end: their middles lie off the
+  // centre line, so the slope skips them.
   const int first = std::min(n / 3, static_cast<int>(std::ceil(skip)));
   const int columns = std::min(n, first + static_cast<int>(std::ceil(reach)));
   double sw = 0, ss = 0, st = 0, sss = 0, sst = 0;
