@@ -56,7 +56,9 @@ class FeatureExtractor {
 // Tunables of the paper's extractor; the defaults were set on the synthetic camera and the
 // real photographs of mbasic-bench analyzer (docs/benchmarks.md).
 struct PfpeSettings {
-  int chroma_tolerance = 14;        // |Cr - Cr0|, |Cb - Cb0| within this: face colour (8-bit)
+  // |Cr - Cr0|, |Cb - Cb0| within this: face colour (8-bit). A pixel darker than the face
+  // (down to a third of its luma) is also judged by its chroma scaled up to the face's luma.
+  int chroma_tolerance = 14;
   double dark_fraction = 0.30;      // special objects: luma below this fraction of the face's
   double dark_contrast = 0.40;     // or this fraction of the face's luma darker than its surroundings
   int lip_cr_offset = 22;           // lips: Cr above the face's by at least this much
