@@ -132,7 +132,7 @@ TEST(Daemons, WrongKeyIsRefusedWithExit10) {
 // An encoder waiting for two decoders, and the two decoders: their outcomes, encoder last.
 std::array<Outcome, 3> encoder_and_two_decoders(const std::vector<std::string>& enc_args, const std::vector<std::string>& dec_args) {
   mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder", enc_args);
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  EXPECT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   mbasic::testing::Process a(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", dec_args);
   mbasic::testing::Process b(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", dec_args);
   auto ra = a.wait();
@@ -178,7 +178,7 @@ TEST(Daemons, SigtermEndsBothCleanly) {
   const std::string port = std::to_string(free_tcp_port());
   mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
                                {"--source", "synthetic:talk", "--control", "127.0.0.1:" + port, "--stats-interval", "0"});
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   mbasic::testing::Process dec(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder",
                                {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));

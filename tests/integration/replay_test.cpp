@@ -72,7 +72,7 @@ class Replay : public ::testing::Test {
     Process enc(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key",
                                         key, "--wait-decoders", "1", "--stats-interval", "0", "--record",
                                         (dir_ / "encoder.pcapng").string()});
-    std::this_thread::sleep_for(1200ms);
+    EXPECT_TRUE(enc.wait_for_err("control on ", 60s)) << enc.err_so_far();
     const auto dec = run_process(bin("mbasic-decoder"), {"--connect", "127.0.0.1:" + control, "--key", key, "--listen",
                                                          "127.0.0.1:" + media, "--render", "none", "--params-out",
                                                          (dir_ / "live.jsonl").string(), "--record",

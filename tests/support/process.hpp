@@ -6,10 +6,12 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <string>
+#include <thread>
 #include <vector>
 
 extern char** environ;
@@ -54,6 +56,23 @@ class Process {
     if (pid_ > 0) ::kill(pid_, sig);
   }
   std::string err_so_far() const { return slurp(err_); }
+  // Waits until the process has written `needle` to stderr (true), or exited or run out of
+  // time without it (false): a daemon says when it listens, which beats a fixed sleep.
+  bool wait_for_err(const std::string& needle, std::chrono::milliseconds timeout) {
+    const auto deadline = std::chrono::steady_clock::now() + timeout;
+    while (std::chrono::steady_clock::now() < deadline) {
+      if (slurp(err_).find(needle) != std::string::npos) return true;
+      int st = 0;
+      if (pid_ <= 0 || done_) return false;
+      if (::waitpid(pid_, &st, WNOHANG) == pid_) {
+        done_ = true;
+        code_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+        return slurp(err_).find(needle) != std::string::npos;
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    return false;
+  }
   ProcessOutcome wait() {
     ProcessOutcome r;
     if (pid_ > 0 && !done_) {
