@@ -337,10 +337,7 @@ cv::Point2d brow_end(const std::vector<cv::Point2d>& q, const std::vector<double
   int count = 0;
   for (const auto& p : q)
     if (side * (p.x - s_end) >= 0 && p.dot(u) >= extreme - band) sum += p.dot(across), ++count;
-  if (count == 0) {  // no pixel in the end region (cannot happen for a non-empty blob)
-    const Ends e = ends_of(q, band);
-    return side < 0 ? e.low : e.high;
-  }
+  // The end region holds the blob's extreme pixel in s, so count >= 1.
   return (extreme + 0.5) * u + (sum / count) * across;
 }
 
@@ -886,12 +883,11 @@ struct DetectedFace {
   TrackedFeatures features;
 };
 
-// The paper's steps 2-5 on one frame (converted to YCrCb, and its luma) whose centre has the
-// face colour `colour`, with face-coloured meaning within `region_tolerance` of it.
-Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const FaceColour& colour, const PfpeSettings& s,
-                                 int region_tolerance) {
+// The paper's steps 2-5 on one frame (converted to YCrCb, and its luma) whose `centre` has
+// the face colour `colour`, with face-coloured meaning within `region_tolerance` of it.
+Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& centre, const FaceColour& colour,
+                                 const PfpeSettings& s, int region_tolerance) {
   const cv::Size size = ycrcb.size();
-  const cv::Rect centre(size.width * 3 / 8, size.height * 3 / 8, size.width / 4, size.height / 4);
   AssumptionReport rep;
   // 2. Chrominance threshold, then the largest face-coloured region at the centre.
   cv::Mat skin = skin_mask(ycrcb, colour, region_tolerance);
@@ -1100,7 +1096,7 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
   }
   std::optional<Error> paper_failure;
   for (const int tolerance : tolerances) {
-    auto found = detect_face(ycrcb, luma, colour, s, tolerance);
+    auto found = detect_face(ycrcb, luma, centre, colour, s, tolerance);
     if (found) {
       state_->last = std::move(found->features);
       state_->region_tolerance = tolerance;

@@ -66,7 +66,7 @@ std::int32_t quantize(double x_over_q) {
 std::int64_t round_q8(std::int64_t v_q8) { return (v_q8 + 128) >> 8; }  // arithmetic shift
 
 // Encoder and decoder share one binarization: the encoder passes the value, the decoder
-// receives it. Each side supplies bit(value_for_encoder, ctx) and bypass(value).
+// receives it. Each side supplies symbol(value_for_encoder, ctx) and bypass(value).
 struct EncodeSide {
   ArithmeticEncoder& coder;
   unsigned symbol(unsigned s, SymbolContext& ctx) { coder.encode_symbol(s, ctx); return s; }

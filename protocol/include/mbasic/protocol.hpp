@@ -1,7 +1,7 @@
 #pragma once
 // protocol/: the parameter protocol as a pure codec (bytes in, structs out; no sockets, no
 // clock). docs/protocol.md is its specification. The Asio glue is protocol/transport/.
-#include "mbasic/protocol/arithmetic_coder.hpp"  // BinaryArithmeticEncoder/Decoder, BitContext
+#include "mbasic/protocol/arithmetic_coder.hpp"  // ArithmeticEncoder/Decoder, SymbolContext, BitContext
 #include "mbasic/protocol/bit_io.hpp"            // BitWriter / BitReader with a sticky error
 #include "mbasic/protocol/control.hpp"           // control messages and their framer
 #include "mbasic/protocol/control_session.hpp"   // ControlSession: the control channel's state machine
