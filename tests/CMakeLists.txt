@@ -38,11 +38,17 @@ add_library(mbasic_test_support STATIC support/face_tracks.cpp)
 target_include_directories(mbasic_test_support PUBLIC support)
 target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_warnings)
 
+# Real photographs, cropped, with dlib's landmarks as the reference (the bench and the
+# analyzer's tests).
+add_library(mbasic_real_faces STATIC support/real_faces.cpp)
+target_include_directories(mbasic_real_faces PUBLIC support)
+target_link_libraries(mbasic_real_faces PUBLIC mbasic::encoder PRIVATE opencv_imgproc opencv_imgcodecs mbasic_warnings)
+
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
                bench/synth_bench.cpp)
-target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support
+target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 add_test(NAME bench_synth_smoke COMMAND mbasic-bench synth --json --quick)
@@ -197,7 +203,7 @@ endif()
 # The analyzer: pure logic and file sources (unit), and the V4L2 path through the shim.
 mbasic_add_test(analyzer_test unit
   encoder/analyzer_test.cpp)
-target_link_libraries(analyzer_test PRIVATE mbasic::encoder opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
+target_link_libraries(analyzer_test PRIVATE mbasic::encoder mbasic_real_faces opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
 target_compile_definitions(analyzer_test PRIVATE MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
 
 add_library(v4l2_shim MODULE support/v4l2_shim.cpp)

@@ -37,7 +37,6 @@ struct Blob {
   std::vector<cv::Point> pixels;
   cv::Rect box;
   cv::Point2d centroid;
-  double mean_luma = 0;
   int id = -1, parent_id = -1;  // detection: a brow-and-eye object's halves name it as parent
   int area() const { return static_cast<int>(pixels.size()); }
 };
@@ -144,21 +143,19 @@ double area_ratio(const Blob& a, const Blob& b) {
   return std::max(a.area(), b.area()) / static_cast<double>(std::max(1, std::min(a.area(), b.area())));
 }
 
-// A blob's centroid and mean luma from its pixels (the box is the caller's).
-void summarise(Blob& b, const cv::Mat& luma) {
-  double sx = 0, sy = 0, sl = 0;
+// A blob's centroid from its pixels (the box is the caller's).
+void summarise(Blob& b) {
+  double sx = 0, sy = 0;
   for (const auto& p : b.pixels) {
     sx += p.x;
     sy += p.y;
-    sl += luma.at<std::uint8_t>(p);
   }
   const double n_px = static_cast<double>(b.pixels.size());
   b.centroid = {sx / n_px, sy / n_px};
-  b.mean_luma = sl / n_px;
 }
 
 // Connected components of a binary mask (in rect's coordinates) as blobs in image coordinates.
-std::vector<Blob> blobs_of(const cv::Mat& mask, const cv::Point& offset, const cv::Mat& luma, int min_area) {
+std::vector<Blob> blobs_of(const cv::Mat& mask, const cv::Point& offset, int min_area) {
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
   std::vector<Blob> out;
@@ -179,7 +176,7 @@ std::vector<Blob> blobs_of(const cv::Mat& mask, const cv::Point& offset, const c
       if (s >= 0) out[static_cast<std::size_t>(s)].pixels.emplace_back(xx + offset.x, yy + offset.y);
     }
   }
-  for (auto& b : out) summarise(b, luma);
+  for (auto& b : out) summarise(b);
   return out;
 }
 
@@ -225,7 +222,7 @@ std::vector<cv::Point2d> face_coords(const Blob& b, const FaceFrame& f) {
 // and make one special object. In most of its columns across the face axis such an object
 // is two runs, the brow above the eye, with a gap between them: the gaps' middles, fitted
 // with a parabola along s (brow and lid are arches), split it into the brow and the eye.
-std::optional<std::pair<Blob, Blob>> split_brow_and_eye(const Blob& b, const FaceFrame& f, const cv::Mat& luma) {
+std::optional<std::pair<Blob, Blob>> split_brow_and_eye(const Blob& b, const FaceFrame& f) {
   const Extent e = extent_of(b, f);
   const int cols = static_cast<int>(std::ceil(e.width()));
   if (e.height() < 6 || e.width() < 1.0 * e.height() || cols < 8) return std::nullopt;
@@ -267,7 +264,7 @@ std::optional<std::pair<Blob, Blob>> split_brow_and_eye(const Blob& b, const Fac
   if (brow.pixels.size() < min_part || eye.pixels.size() < min_part) return std::nullopt;
   for (Blob* part : {&brow, &eye}) {
     part->box = cv::boundingRect(part->pixels);
-    summarise(*part, luma);
+    summarise(*part);
   }
   return std::make_pair(std::move(brow), std::move(eye));
 }
@@ -495,37 +492,67 @@ bool inside(const cv::Point2d& q, double s0, double s1, double t0, double t1) {
   return q.x >= s0 && q.x <= s1 && q.y >= t0 && q.y <= t1;
 }
 
-// A brow as the darkest band of skin above an eye (eye-aligned frame f, eye distance d):
-// the pixels in the window above the eye darker than its 20th percentile, of which the
-// largest long component, when it is darker than the window's median by a visible step.
+// A brow as the darkest band of skin above an eye (eye-aligned frame f, eye distance d).
+// Row by row up from the eye, over the eye's columns, the luma falls into the brow and
+// rises onto the forehead; below the brow the lid is lighter again before the eye (a
+// lowered brow lies only a sixth of d above the eye's centre, the socket's shade beside
+// it). The brow's rows: the deepest dip of that row profile with lighter rows on both sides;
+// the brow: the pixels of those rows darker than halfway up the dip, their largest long
+// component.
 std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Blob& eye, double d, const cv::Size& bounds) {
   const Extent e = extent_of(eye, f);
   const double ct = f.to_face(eye.centroid).y;
-  const double s0 = e.s_min - 0.12 * d, s1 = e.s_max + 0.12 * d, t0 = ct - 0.75 * d, t1 = std::min(e.t_min - 0.04 * d, ct - 0.15 * d);
-  const cv::Rect r = window_rect(f, s0, s1, t0, t1, bounds);
-  if (r.area() < 16 || t1 <= t0) return std::nullopt;
-  cv::Mat in_window(r.size(), CV_8U, cv::Scalar(0));
-  std::vector<int> values;
+  const double t0 = ct - 0.75 * d, t1 = e.t_min - 1.0;
+  const int rows = static_cast<int>(std::floor(t1 - t0));
+  if (rows < 5) return std::nullopt;
+  // The profile: per row, the median luma over the eye's own columns (the window's margins
+  // beside them hold the brow's tips, but also the temple and the nose's side).
+  std::vector<double> profile(static_cast<std::size_t>(rows), -1);
+  std::vector<int> row;
+  const cv::Rect image(cv::Point(0, 0), bounds);
+  for (int j = 0; j < rows; ++j) {
+    row.clear();
+    for (double sc = e.s_min; sc <= e.s_max; sc += 1.0) {
+      const cv::Point2d p = f.to_image({sc, t0 + j + 0.5});
+      const cv::Point px(static_cast<int>(std::lround(p.x)), static_cast<int>(std::lround(p.y)));
+      if (image.contains(px)) row.push_back(luma.at<std::uint8_t>(px));
+    }
+    if (row.size() < 3) return std::nullopt;
+    std::nth_element(row.begin(), row.begin() + static_cast<std::ptrdiff_t>(row.size() / 2), row.end());
+    profile[static_cast<std::size_t>(j)] = row[row.size() / 2];
+  }
+  std::vector<double> smooth = profile;
+  for (int j = 1; j + 1 < rows; ++j) {
+    const auto k = static_cast<std::size_t>(j);
+    smooth[k] = 0.25 * profile[k - 1] + 0.5 * profile[k] + 0.25 * profile[k + 1];
+  }
+  // The deepest dip: its depth below the brightest row on each side, the dimmer of the two.
+  int dip = -1;
+  double depth = 0;
+  for (int j = 1; j + 1 < rows; ++j) {
+    const auto k = static_cast<std::size_t>(j);
+    if (smooth[k] > smooth[k - 1] || smooth[k] > smooth[k + 1]) continue;
+    const double above = *std::max_element(smooth.begin(), smooth.begin() + j);
+    const double below = *std::max_element(smooth.begin() + j + 1, smooth.end());
+    const double dj = std::min(above, below) - smooth[k];
+    if (dj > depth) depth = dj, dip = j;
+  }
+  if (dip < 0 || depth < 6) return std::nullopt;  // no band darker than the skin around it
+  const double level = smooth[static_cast<std::size_t>(dip)] + 0.5 * depth;
+  int ja = dip, jb = dip;
+  while (ja > 0 && smooth[static_cast<std::size_t>(ja - 1)] < level) --ja;
+  while (jb + 1 < rows && smooth[static_cast<std::size_t>(jb + 1)] < level) ++jb;
+  const double s0 = e.s_min - 0.12 * d, s1 = e.s_max + 0.12 * d, ta = t0 + ja - 1, tb = t0 + jb + 2;
+  const cv::Rect r = window_rect(f, s0, s1, ta, tb, bounds);
+  if (r.area() < 16) return std::nullopt;
+  cv::Mat dark(r.size(), CV_8U, cv::Scalar(0));
   for (int y = 0; y < r.height; ++y)
     for (int x = 0; x < r.width; ++x) {
       const cv::Point p(r.x + x, r.y + y);
-      const auto q = f.to_face(cv::Point2d(p));
-      if (!inside(q, s0, s1, t0, t1)) continue;
-      in_window.at<std::uint8_t>(y, x) = 255;
-      values.push_back(luma.at<std::uint8_t>(p));
+      if (inside(f.to_face(cv::Point2d(p)), s0, s1, ta, tb) && luma.at<std::uint8_t>(p) < level) dark.at<std::uint8_t>(y, x) = 255;
     }
-  if (values.size() < 16) return std::nullopt;
-  std::vector<int> sorted = values;
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 5), sorted.end());
-  const int p20 = sorted[sorted.size() / 5];
-  std::nth_element(sorted.begin(), sorted.begin() + static_cast<std::ptrdiff_t>(sorted.size() / 2), sorted.end());
-  const int median = sorted[sorted.size() / 2];
-  if (median - p20 < 8) return std::nullopt;  // no band darker than the skin around it
-  cv::Mat dark;
-  cv::inRange(luma(r), cv::Scalar(0), cv::Scalar(p20), dark);
-  dark &= in_window;
   cv::morphologyEx(dark, dark, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
-  auto bands = blobs_of(dark, r.tl(), luma, std::max(4, static_cast<int>(0.002 * d * d)));
+  auto bands = blobs_of(dark, r.tl(), std::max(4, static_cast<int>(0.002 * d * d)));
   std::optional<Blob> best;
   for (auto& b : bands) {
     const Extent be = extent_of(b, f);
@@ -581,12 +608,12 @@ namespace {
 enum BlobSlot { brow_r = 0, brow_l, eye_r, eye_l, nostrils, mouth };
 
 // The nostrils and the mouth, below the eyes, where facial proportions put them. Works on
-// full-frame masks or on a window; `objects_luma` is the frame's luma.
+// full-frame masks or on a window.
 struct LowerFace {
   Blob nostril_r, nostril_l, nostrils_union, mouth;
 };
 
-std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& luma, const FaceFrame& f, double d,
+std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& f, double d,
                                          const FaceColour& c, const PfpeSettings& s, std::string& why) {
   const cv::Size bounds = ycrcb.size();
   const int min_area = std::max(3, static_cast<int>(d * d * 0.0008));
@@ -603,7 +630,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
   for (const double fraction : {0.35, 0.5, 0.62, 0.75}) {
     cv::Mat ndark;
     cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(fraction * c.y, 255, 255), ndark);
-    cands = blobs_of(ndark, nr.tl(), luma, min_area);
+    cands = blobs_of(ndark, nr.tl(), min_area);
     std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
     double best = 1e18;
     for (std::size_t i = 0; i < cands.size(); ++i)
@@ -638,7 +665,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
   cv::morphologyEx(~m.skin, not_skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
   cv::Mat lips = lip_mask(ycrcb, mr, c, s) | not_skin;
   cv::morphologyEx(lips, lips, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
-  auto mouths = blobs_of(lips, mr.tl(), luma, min_area * 4);
+  auto mouths = blobs_of(lips, mr.tl(), min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
   if (mouths.empty()) return why = "no mouth below the nose", std::nullopt;
   const auto largest = std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
@@ -655,7 +682,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const cv::Mat& lu
       out.mouth.pixels.insert(out.mouth.pixels.end(), it->pixels.begin(), it->pixels.end());
       out.mouth.box |= it->box;
     }
-    summarise(out.mouth, luma);
+    summarise(out.mouth);
   }
   const Extent me = extent_of(out.mouth, f);
   if (me.width() < 0.35 * d || me.width() > 1.6 * d) return why = "the mouth's width is not a mouth's", std::nullopt;
@@ -694,6 +721,14 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   const double reach = 0.18 * tf.eye_distance;
   if (f.to_face(er->outer).x < f.to_face(br.outer).x - reach || f.to_face(el->outer).x > f.to_face(bl.outer).x + reach)
     return why = "(c) an eye reaches past its brow", a;
+  // The mouth level across the face and under the nose: a beard, a collar or the chin's
+  // shadow taken for the mouth is askew or off to one side.
+  {
+    const cv::Point2d mr = f.to_face(mo->right), ml = f.to_face(mo->left);
+    const double nose_s = f.to_face(0.5 * (low.nostril_r.centroid + low.nostril_l.centroid)).x;
+    if (std::abs(ml.y - mr.y) > 0.35 * (ml.x - mr.x) || std::abs(0.5 * (ml.x + mr.x) - nose_s) > 0.3 * tf.eye_distance)
+      return why = "the mouth is not level under the nose", a;
+  }
   // Confidence: how alike the paired features are (area ratio), per group.
   auto pair_conf = [](const Blob& x, const Blob& y) { return static_cast<float>(std::clamp(1.5 - 0.5 * area_ratio(x, y), 0.2, 1.0)); };
   const float cb = pair_conf(tf.blobs[brow_r], tf.blobs[brow_l]);
@@ -796,7 +831,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
       // border does not change what counts as dark inside it.
       const cv::Rect padded = grow(win, prev.blackhat_kernel / 2 + 1, size) & work;
       const cv::Mat objects = object_mask(ycrcb, luma, padded, tf.colour, s, prev.blackhat_kernel)(win - padded.tl());
-      auto cands = blobs_of(objects, win.tl(), luma, min_area);
+      auto cands = blobs_of(objects, win.tl(), min_area);
       // The candidate nearest the old centroid with a similar size, not cut by the window.
       const Blob* best = nullptr;
       double best_d = 1e18;
@@ -819,9 +854,8 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
       const cv::Point2d de = tf.blobs[eye_l].centroid - tf.blobs[eye_r].centroid;
       tf.eye_distance = std::hypot(de.x, de.y);
       std::string why;
-      cv::Mat luma_full = luma;
       const auto low = std::abs(tf.eye_distance / prev.eye_distance - 1) < 0.2
-                           ? find_lower_face(ycrcb, luma_full, tf.frame, tf.eye_distance, tf.colour, s, why)
+                           ? find_lower_face(ycrcb, tf.frame, tf.eye_distance, tf.colour, s, why)
                            : std::nullopt;
       if (low) {
         tf.blobs[nostrils] = low->nostrils_union;
@@ -830,7 +864,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
         tf.face_box = cv::Rect(all.x + static_cast<int>(shift.x), all.y + static_cast<int>(shift.y), all.width, all.height) &
                       cv::Rect(cv::Point(0, 0), size);
         bool ok = false;
-        FaceAnalysis a = points_from(tf, *low, ycrcb, luma_full, s, why, ok);
+        FaceAnalysis a = points_from(tf, *low, ycrcb, luma, s, why, ok);
         if (ok) {
           a.tracked = true;
           st.last = tf;
@@ -935,12 +969,12 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   // 4. Eyebrows: the highest pair of long special objects, side by side, with an eye below
   // each (wrinkles and shadows above the brows have none). Returns whether it found them.
   auto collect_candidates = [&](const cv::Mat& objects) {
-    blobs = blobs_of(objects, face_box.tl(), luma, min_area);
+    blobs = blobs_of(objects, face_box.tl(), min_area);
     std::erase_if(blobs, [&](const Blob& b) { return b.area() > face_area / 8; });
     // Brows fused with their eyes: both halves join the candidates (the whole stays too).
     for (std::size_t i = 0; i < blobs.size(); ++i) blobs[i].id = static_cast<int>(i);
     for (std::size_t i = 0, n_before = blobs.size(); i < n_before; ++i)
-      if (auto parts = split_brow_and_eye(blobs[i], axis, luma)) {
+      if (auto parts = split_brow_and_eye(blobs[i], axis)) {
         parts->first.parent_id = parts->second.parent_id = blobs[i].id;
         parts->first.id = static_cast<int>(blobs.size());
         parts->second.id = static_cast<int>(blobs.size() + 1);
@@ -999,8 +1033,8 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   // Faint brows (light, thin or sparse hair) make no special object, or one too weak to pair:
   // then the eyes first, as the paper's brow test would have them (a similar pair side by
   // side), and each brow as the darkest band of skin above its eye.
-  if (!found) {
-    collect_candidates(paper_objects);
+  auto eyes_first = [&](const cv::Mat& objects) {
+    collect_candidates(objects);
     std::vector<Extent> ext;
     for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
     double best_score = 1e18;
@@ -1032,14 +1066,18 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
         ibr = blobs.size() - 1;
         blobs.push_back(std::move(*bl));
         ibl = blobs.size() - 1;
-        found = true;
+        return true;
       }
     }
-  }
+    return false;
+  };
+  if (!found) found = eyes_first(paper_objects);
   if (!found) return no_face("(c) no eyebrows with eyes below them");
   rep.features_visible = true;
-  // (d): an eye region as dark as a brow is a lens, not an eye (no bright sclera in it).
-  rep.no_dark_glasses = blobs[ier].mean_luma > 0.4 * colour.y && blobs[iel].mean_luma > 0.4 * colour.y;
+  // (d): an eye's box as dark as a brow is a lens, not an eye. The box, not the object: a
+  // narrowed eye's object is its iris and lashes, dark, with the sclera and lid beside them.
+  const auto box_luma = [&](const Blob& b) { return cv::mean(luma(b.box & cv::Rect(cv::Point(0, 0), size)))[0]; };
+  rep.no_dark_glasses = box_luma(blobs[ier]) > 0.4 * colour.y && box_luma(blobs[iel]) > 0.4 * colour.y;
   if (!rep.no_dark_glasses) return no_face("(d) the eyes are hidden (dark glasses?)");
 
   TrackedFeatures tf;
@@ -1056,7 +1094,7 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   if (!rep.axis_upright) return no_face("(e) the face is upside down");
   // 5. Nostrils and mouth by facial proportions.
   std::string why;
-  const auto low = find_lower_face(ycrcb, luma, tf.frame, tf.eye_distance, colour, s, why);
+  const auto low = find_lower_face(ycrcb, tf.frame, tf.eye_distance, colour, s, why);
   if (!low) return no_face(why);
   tf.blobs[nostrils] = low->nostrils_union;
   tf.blobs[mouth] = low->mouth;

@@ -16,6 +16,7 @@
 #include "bench.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/synthetic_camera.hpp"
+#include "real_faces.hpp"
 
 namespace mbasic::bench {
 namespace {
@@ -170,14 +171,9 @@ nlohmann::json synthetic_json(const SyntheticScore& s) {
           {"false_faces", s.false_faces}};
 }
 
-// Real photographs: every face dlib finds, cropped so the face sits at the centre and
-// covers about a sixth of the crop (the paper's assumptions (a) and (b)), scaled to 400 px.
-struct RealFace {
-  std::string image;
-  cv::Mat crop;
-  FeaturePointSet reference;  // dlib's landmarks mapped onto the 22, in crop pixels
-};
+using test::RealFace;
 
+// Every face dlib finds in the real photographs (real_faces.hpp).
 Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
   std::error_code ec;
   if (!fs::is_directory(kRealPhotoDir, ec))
@@ -188,25 +184,9 @@ Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
   std::sort(files.begin(), files.end());
   std::vector<RealFace> out;
   for (const auto& file : files) {
-    const cv::Mat img = cv::imread(file, cv::IMREAD_COLOR);
-    if (img.empty()) return make_error(ErrorCode::io_error, "cannot read " + file);
-    auto faces = dlib_ex.detect_all(img);
+    auto faces = test::real_faces_in(dlib_ex, file);
     if (!faces) return faces.error();
-    for (const auto& f : *faces) {
-      const double side = 2.5 * f.box.width;
-      const Vec2 c = 0.5 * (f.landmarks[36] + f.landmarks[45]) * 0.5 + 0.5 * f.landmarks[33];
-      const double scale = 400.0 / side;
-      // Affine crop: the face centre to the crop centre (borders replicated where the crop
-      // leaves the photo).
-      cv::Mat m = (cv::Mat_<double>(2, 3) << scale, 0, 200 - scale * c.x, 0, scale, 200 - scale * c.y);
-      RealFace rf;
-      rf.image = fs::path(file).filename().string();
-      cv::warpAffine(img, rf.crop, m, cv::Size(400, 400), cv::INTER_CUBIC, cv::BORDER_REPLICATE);
-      std::array<Vec2, 68> lm;
-      for (std::size_t k = 0; k < 68; ++k) lm[k] = Vec2(scale * f.landmarks[k].x + (200 - scale * c.x), scale * f.landmarks[k].y + (200 - scale * c.y));
-      rf.reference = encoder::points_from_ibug68(lm);
-      out.push_back(std::move(rf));
-    }
+    for (auto& f : *faces) out.push_back(std::move(f));
   }
   if (out.empty()) return make_error(ErrorCode::not_found, "real photographs: dlib found no faces");
   return out;
@@ -241,14 +221,11 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
       per_face.push_back({{"image", f.image}, {"nme", nullptr}, {"error", a ? "incomplete" : a.error().message}});
       continue;
     }
-    double sum = 0;
     for (std::size_t k = 0; k < kCorePointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);
-      const double e = glm::length(a->points.at(id) - f.reference.at(id)) / iod;
-      sum += e;
-      groups.add(id, e);
+      groups.add(id, glm::length(a->points.at(id) - f.reference.at(id)) / iod);
     }
-    const double nme = sum / kCorePointCount;
+    const double nme = test::normalised_mean_error(a->points, f.reference);
     nmes.push_back(nme);
     if (nme > 0.10) ++failed;
     per_face.push_back({{"image", f.image}, {"nme", nme}});

@@ -11,6 +11,7 @@
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
 #include "mbasic/encoder/one_euro.hpp"
+#include "real_faces.hpp"
 
 namespace mbasic::encoder {
 namespace {
@@ -129,6 +130,66 @@ TEST(Pfpe, AnEyeGrownPastItsBrowIsNoFace) {
   ASSERT_FALSE(a) << "eye_l_outer at " << a->points.at(FeaturePointId::eye_l_outer).x << " (clean " << corner.x << ")";
   EXPECT_EQ(a.error().code, ErrorCode::no_face);
   EXPECT_NE(a.error().message.find("(c)"), std::string::npos) << a.error().message;
+}
+
+// Dark glasses hide the eyes (assumption (d)): no face, not eye points on the lenses. A
+// real eye's object is only its dark iris and lashes; its box holds the sclera and the lid.
+TEST(Pfpe, DarkGlassesAreNoFace) {
+  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
+  ASSERT_FALSE(frame.empty());
+  PfpeSettings no_tracking;
+  no_tracking.tracking = false;
+  PfpeExtractor pfpe(no_tracking);
+  auto clean = pfpe.analyze(frame);
+  ASSERT_TRUE(clean) << clean.error().message;
+  EXPECT_TRUE(clean->assumptions.no_dark_glasses);
+  cv::Mat glasses = frame.clone();
+  for (const auto& [outer, inner] : {std::pair{FeaturePointId::eye_r_outer, FeaturePointId::eye_r_inner},
+                                     std::pair{FeaturePointId::eye_l_outer, FeaturePointId::eye_l_inner}}) {
+    const Vec2 o = clean->points.at(outer), i = clean->points.at(inner);
+    const Vec2 c = 0.5 * (o + i);
+    const double w = glm::length(o - i);
+    cv::ellipse(glasses, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)), cv::Size(static_cast<int>(0.6 * w), static_cast<int>(0.3 * w)),
+                0, 0, 360, cv::Scalar(25, 22, 20), cv::FILLED);
+  }
+  auto a = pfpe.analyze(glasses);
+  ASSERT_FALSE(a) << "eye_r_outer at " << a->points.at(FeaturePointId::eye_r_outer).x;
+  EXPECT_EQ(a.error().code, ErrorCode::no_face);
+  EXPECT_NE(a.error().message.find("(d)"), std::string::npos) << a.error().message;
+}
+
+// Real faces: the 24 of dlib's example photograph of bald actors (Debian's libdlib19.1),
+// each cropped as mbasic-bench analyzer crops them, against dlib's landmarks. Every answer
+// within the failure line (NME 0.10), and at least 8 answers: faint, lowered brows close
+// above narrowed eyes (two faces), eyes whose objects are only the dark iris and lashes
+// (not dark glasses: one) were no faces before.
+TEST(Pfpe, RealFacesOfBaldActors) {
+  const std::string photo = "/usr/share/doc/libdlib19.1/examples/faces/bald_guys.jpg";
+  ASSERT_TRUE(fs::exists(photo)) << photo << " (package libdlib19.1, pulled by libdlib-dev)";
+  DlibSettings reference_settings;
+  reference_settings.upsample = 1;
+  auto dlib = DlibExtractor::create(reference_settings);
+  ASSERT_TRUE(dlib) << dlib.error().message;
+  auto faces = test::real_faces_in(**dlib, photo);
+  ASSERT_TRUE(faces) << faces.error().message;
+  ASSERT_EQ(faces->size(), 24u);
+  PfpeSettings no_tracking;
+  no_tracking.tracking = false;
+  PfpeExtractor pfpe(no_tracking);
+  int right = 0;
+  for (std::size_t i = 0; i < faces->size(); ++i) {
+    pfpe.reset();
+    auto a = pfpe.analyze((*faces)[i].crop);
+    if (!a) {
+      EXPECT_EQ(a.error().code, ErrorCode::no_face) << a.error().message;
+      continue;
+    }
+    ASSERT_TRUE(a->points.core_complete());
+    const double nme = test::normalised_mean_error(a->points, (*faces)[i].reference);
+    EXPECT_LE(nme, 0.10) << "face " << i;
+    right += nme <= 0.10;
+  }
+  EXPECT_GE(right, 8);
 }
 
 TEST(Ibug68, MapsOntoTheTable) {
