@@ -5,6 +5,7 @@
 // where facial proportions put them. Tracking: the same per-feature search, only inside
 // windows around the previous frame's features.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <optional>
 #include <vector>
@@ -1022,14 +1023,18 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   // The paper's one threshold first; then milder contrast (faint brows), then stricter
   // (brows, eyes and the shadows between them merged into one object: the junctions are
   // fainter than the features).
-  bool found = false;
-  const cv::Mat paper_objects = inner & object_mask(ycrcb, luma, face_box, colour, s, kb);
-  for (const double contrast_scale : {1.0, 0.7, 0.5, 1.5, 2.2}) {
-    PfpeSettings rung = s;
-    rung.dark_contrast = s.dark_contrast * contrast_scale;
-    found = find_brows_and_eyes(contrast_scale == 1.0 ? paper_objects : inner & object_mask(ycrcb, luma, face_box, colour, rung, kb));
-    if (found) break;
-  }
+  constexpr std::array<double, 5> kContrastScales{1.0, 0.7, 0.5, 1.5, 2.2};
+  std::array<cv::Mat, kContrastScales.size()> rungs;  // computed when first needed
+  rungs[0] = inner & object_mask(ycrcb, luma, face_box, colour, s, kb);
+  const cv::Mat& paper_objects = rungs[0];
+  const auto rung_objects = [&](std::size_t r) -> const cv::Mat& {
+    if (rungs[r].empty()) {
+      PfpeSettings rung = s;
+      rung.dark_contrast = s.dark_contrast * kContrastScales[r];
+      rungs[r] = inner & object_mask(ycrcb, luma, face_box, colour, rung, kb);
+    }
+    return rungs[r];
+  };
   // Faint brows (light, thin or sparse hair) make no special object, or one too weak to pair:
   // then the eyes first, as the paper's brow test would have them (a similar pair side by
   // side), and each brow as the darkest band of skin above its eye.
@@ -1071,13 +1076,40 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
     }
     return false;
   };
-  if (!found) found = eyes_first(paper_objects);
+  // The region's axis first. A region that took in hair, a neck or background beside the
+  // face has its major axis anywhere (across the face when the region is wider than tall):
+  // then the image's vertical, as a speaker sits in front of a camera.
+  std::vector<FaceFrame> axes{axis};
+  if (std::abs(axis.y.x) > std::sin(10.0 * M_PI / 180.0)) {
+    FaceFrame upright = axis;
+    upright.x = {1, 0};
+    upright.y = {0, 1};
+    axes.push_back(upright);
+  }
+  bool found = false;
+  for (const FaceFrame& candidate : axes) {
+    axis = candidate;
+    for (std::size_t r = 0; r < kContrastScales.size() && !found; ++r) found = find_brows_and_eyes(rung_objects(r));
+    if (!found) found = eyes_first(paper_objects);
+    if (found) break;
+  }
   if (!found) return no_face("(c) no eyebrows with eyes below them");
   rep.features_visible = true;
   // (d): an eye's box as dark as a brow is a lens, not an eye. The box, not the object: a
   // narrowed eye's object is its iris and lashes, dark, with the sclera and lid beside them.
-  const auto box_luma = [&](const Blob& b) { return cv::mean(luma(b.box & cv::Rect(cv::Point(0, 0), size)))[0]; };
-  rep.no_dark_glasses = box_luma(blobs[ier]) > 0.4 * colour.y && box_luma(blobs[iel]) > 0.4 * colour.y;
+  // Its upper quartile, not its mean: a deep-set eye in the socket's shade is dark on the
+  // whole, but its sclera and lid are not (a lens: the quartile at 0.14 of the face's luma,
+  // eyes from 0.45).
+  const auto box_upper_quartile = [&](const Blob& b) {
+    const cv::Mat box = luma(b.box & cv::Rect(cv::Point(0, 0), size));
+    std::array<int, 256> hist{};
+    for (int y = 0; y < box.rows; ++y)
+      for (int x = 0; x < box.cols; ++x) ++hist[box.at<std::uint8_t>(y, x)];
+    int v = 0;
+    for (int acc = 0; v < 255 && (acc += hist[static_cast<std::size_t>(v)]) < 3 * box.rows * box.cols / 4;) ++v;
+    return v;
+  };
+  rep.no_dark_glasses = box_upper_quartile(blobs[ier]) > 0.3 * colour.y && box_upper_quartile(blobs[iel]) > 0.3 * colour.y;
   if (!rep.no_dark_glasses) return no_face("(d) the eyes are hidden (dark glasses?)");
 
   TrackedFeatures tf;

@@ -132,6 +132,32 @@ TEST(Pfpe, AnEyeGrownPastItsBrowIsNoFace) {
   EXPECT_NE(a.error().message.find("(c)"), std::string::npos) << a.error().message;
 }
 
+// A face-coloured background joined to the face (a wall, bare shoulders) makes the face's
+// region wider than tall: its major axis lies across the face. The search then takes the
+// image's vertical, as a speaker sits in front of a camera.
+TEST(Pfpe, RegionWiderThanTallStillHasAnUprightFace) {
+  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
+  ASSERT_FALSE(frame.empty());
+  PfpeSettings no_tracking;
+  no_tracking.tracking = false;
+  PfpeExtractor pfpe(no_tracking);
+  auto clean = pfpe.analyze(frame);
+  ASSERT_TRUE(clean) << clean.error().message;
+  // A band of the face's own colour (its centre's) across the frame at the mouth's height.
+  const cv::Vec3b skin = frame.at<cv::Vec3b>(frame.rows / 2, frame.cols / 2);
+  const int band_top = static_cast<int>(clean->points.at(FeaturePointId::lip_lower_l).y) + 12;
+  cv::Mat wide = frame.clone();
+  for (int y = band_top; y < band_top + 90; ++y)
+    for (int x = 0; x < wide.cols; ++x)
+      if (std::abs(x - frame.cols / 2) > 60) wide.at<cv::Vec3b>(y, x) = skin;
+  auto a = pfpe.analyze(wide);
+  ASSERT_TRUE(a) << a.error().message;
+  // Near the clean frame's points: the region's larger box widens the special objects'
+  // black-hat kernel, which moves the brows' and eyes' outer ends a little (up to 3.5 px).
+  for (std::size_t i = 0; i < kCorePointCount; ++i)
+    EXPECT_LT(glm::length(a->points.position[i] - clean->points.position[i]), 4.0) << feature_point_table()[i].name;
+}
+
 // Dark glasses hide the eyes (assumption (d)): no face, not eye points on the lenses. A
 // real eye's object is only its dark iris and lashes; its box holds the sclera and the lid.
 TEST(Pfpe, DarkGlassesAreNoFace) {
