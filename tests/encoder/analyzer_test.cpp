@@ -110,22 +110,35 @@ TEST(Pfpe, FindsTheSyntheticFaceInTheCommittedFrame) {
   EXPECT_FALSE(pfpe.analyze(shifted));
 }
 
+// The committed synthetic frame, its clean analysis (no tracking: each call detects), and an
+// extractor for the spoilt copies of it.
+class PfpeOnCommittedFrame : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    frame = cv::imread(kFrame, cv::IMREAD_COLOR);
+    ASSERT_FALSE(frame.empty());
+    auto a = pfpe.analyze(frame);
+    ASSERT_TRUE(a) << a.error().message;
+    clean = *a;
+  }
+  static PfpeSettings no_tracking() {
+    PfpeSettings s;
+    s.tracking = false;
+    return s;
+  }
+  cv::Mat frame;
+  PfpeExtractor pfpe{no_tracking()};
+  FaceAnalysis clean;
+};
+
 // Something dark touching the outer corner of an eye (hair, the face's edge on a turned
 // head) makes that eye too wide for its brow: no face, not a corner far off in the background.
-TEST(Pfpe, AnEyeGrownPastItsBrowIsNoFace) {
-  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
-  ASSERT_FALSE(frame.empty());
-  PfpeExtractor clean_pfpe;
-  auto clean = clean_pfpe.analyze(frame);
-  ASSERT_TRUE(clean) << clean.error().message;
-  const Vec2 corner = clean->points.at(FeaturePointId::eye_l_outer);
-  const double d = glm::length(clean->points.at(FeaturePointId::eye_l_outer) - clean->points.at(FeaturePointId::eye_r_outer));
+TEST_F(PfpeOnCommittedFrame, AnEyeGrownPastItsBrowIsNoFace) {
+  const Vec2 corner = clean.points.at(FeaturePointId::eye_l_outer);
+  const double d = glm::length(clean.points.at(FeaturePointId::eye_l_outer) - clean.points.at(FeaturePointId::eye_r_outer));
   cv::Mat spoilt = frame.clone();
   cv::rectangle(spoilt, cv::Rect(static_cast<int>(corner.x) - 2, static_cast<int>(corner.y) - 2, static_cast<int>(0.5 * d), 4),
                 cv::Scalar(20, 15, 15), cv::FILLED);
-  PfpeSettings no_tracking;
-  no_tracking.tracking = false;
-  PfpeExtractor pfpe(no_tracking);
   auto a = pfpe.analyze(spoilt);
   ASSERT_FALSE(a) << "eye_l_outer at " << a->points.at(FeaturePointId::eye_l_outer).x << " (clean " << corner.x << ")";
   EXPECT_EQ(a.error().code, ErrorCode::no_face);
@@ -135,17 +148,10 @@ TEST(Pfpe, AnEyeGrownPastItsBrowIsNoFace) {
 // A face-coloured background joined to the face (a wall, bare shoulders) makes the face's
 // region wider than tall: its major axis lies across the face. The search then takes the
 // image's vertical, as a speaker sits in front of a camera.
-TEST(Pfpe, RegionWiderThanTallStillHasAnUprightFace) {
-  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
-  ASSERT_FALSE(frame.empty());
-  PfpeSettings no_tracking;
-  no_tracking.tracking = false;
-  PfpeExtractor pfpe(no_tracking);
-  auto clean = pfpe.analyze(frame);
-  ASSERT_TRUE(clean) << clean.error().message;
+TEST_F(PfpeOnCommittedFrame, RegionWiderThanTallStillHasAnUprightFace) {
   // A band of the face's own colour (its centre's) across the frame at the mouth's height.
   const cv::Vec3b skin = frame.at<cv::Vec3b>(frame.rows / 2, frame.cols / 2);
-  const int band_top = static_cast<int>(clean->points.at(FeaturePointId::lip_lower_l).y) + 12;
+  const int band_top = static_cast<int>(clean.points.at(FeaturePointId::lip_lower_l).y) + 12;
   cv::Mat wide = frame.clone();
   for (int y = band_top; y < band_top + 90; ++y)
     for (int x = 0; x < wide.cols; ++x)
@@ -155,24 +161,17 @@ TEST(Pfpe, RegionWiderThanTallStillHasAnUprightFace) {
   // Near the clean frame's points: the region's larger box widens the special objects'
   // black-hat kernel, which moves the brows' and eyes' outer ends a little (up to 3.5 px).
   for (std::size_t i = 0; i < kCorePointCount; ++i)
-    EXPECT_LT(glm::length(a->points.position[i] - clean->points.position[i]), 4.0) << feature_point_table()[i].name;
+    EXPECT_LT(glm::length(a->points.position[i] - clean.points.position[i]), 4.0) << feature_point_table()[i].name;
 }
 
 // Dark glasses hide the eyes (assumption (d)): no face, not eye points on the lenses. A
 // real eye's object is only its dark iris and lashes; its box holds the sclera and the lid.
-TEST(Pfpe, DarkGlassesAreNoFace) {
-  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
-  ASSERT_FALSE(frame.empty());
-  PfpeSettings no_tracking;
-  no_tracking.tracking = false;
-  PfpeExtractor pfpe(no_tracking);
-  auto clean = pfpe.analyze(frame);
-  ASSERT_TRUE(clean) << clean.error().message;
-  EXPECT_TRUE(clean->assumptions.no_dark_glasses);
+TEST_F(PfpeOnCommittedFrame, DarkGlassesAreNoFace) {
+  EXPECT_TRUE(clean.assumptions.no_dark_glasses);
   cv::Mat glasses = frame.clone();
   for (const auto& [outer, inner] : {std::pair{FeaturePointId::eye_r_outer, FeaturePointId::eye_r_inner},
                                      std::pair{FeaturePointId::eye_l_outer, FeaturePointId::eye_l_inner}}) {
-    const Vec2 o = clean->points.at(outer), i = clean->points.at(inner);
+    const Vec2 o = clean.points.at(outer), i = clean.points.at(inner);
     const Vec2 c = 0.5 * (o + i);
     const double w = glm::length(o - i);
     cv::ellipse(glasses, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)), cv::Size(static_cast<int>(0.6 * w), static_cast<int>(0.3 * w)),
