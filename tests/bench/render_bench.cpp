@@ -1,5 +1,9 @@
 // mbasic-bench render: headless 640x480 frames of the default head, rendered and read back.
+#include <algorithm>
 #include <chrono>
+#include <ctime>
+#include <thread>
+#include <vector>
 
 #include "bench.hpp"
 #include "mbasic/common/face_model.hpp"
@@ -49,6 +53,39 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
     }
     out[std::string(decoder::to_string(mode)) + "_640x480_fps"] = best_fps;
   }
+  // One Gouraud frame at a time as the decoder renders them, every 33 ms (30 fps), against
+  // back to back: per frame, wall time and the process's CPU time (all of llvmpipe's
+  // threads). After the idle gap a frame costs more CPU, not more waiting: caches gone cold.
+  const auto process_cpu_ms = [] {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return t.tv_sec * 1e3 + t.tv_nsec / 1e6;
+  };
+  const auto median = [](std::vector<double> v) {
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  };
+  const int paced = opt.quick ? 10 : 90;
+  for (const int gap_ms : {0, 33}) {
+    std::vector<double> wall, cpu;
+    for (int i = 0; i < paced; ++i) {
+      if (gap_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(gap_ms));
+      const double c0 = process_cpu_ms();
+      const auto t0 = std::chrono::steady_clock::now();
+      SynthesisParams p = expression_params(Expression::smile);
+      p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
+      face.deform(p, positions);
+      const HeadPose pose = HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600));
+      auto img = (*renderer)->render(positions, pose, {decoder::RenderMode::gouraud, false, false});
+      if (!img) return img.error();
+      wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+      cpu.push_back(process_cpu_ms() - c0);
+    }
+    const std::string key = gap_ms > 0 ? "gouraud_every_33ms" : "gouraud_back_to_back";
+    out[key] = {{"frame_ms_p50", median(wall)}, {"cpu_ms_p50", median(cpu)}, {"frames", paced}};
+  }
+  out["gouraud_every_33ms_vs_back_to_back"] =
+      out["gouraud_every_33ms"]["frame_ms_p50"].get<double>() / out["gouraud_back_to_back"]["frame_ms_p50"].get<double>();
   return out;
 }
 
