@@ -113,20 +113,18 @@ std::uint16_t free_tcp_port() {
 TEST(Daemons, WrongKeyIsRefusedWithExit10) {
   const std::string ka = write_key("a", '1'), kb = write_key("b", '2');
   const std::string port = std::to_string(free_tcp_port());
-  Outcome enc;
-  std::thread t([&] {
-    enc = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port, "--key", ka,
-                                 "--wait-decoders", "1", "--stats-interval", "0"});
-  });
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+                               {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port, "--key", ka,
+                                "--wait-decoders", "1", "--stats-interval", "0"});
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   const Outcome dec = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--key", kb, "--render", "none"});
   EXPECT_EQ(dec.exit_code, 10) << dec.err;
   EXPECT_NE(dec.err.find("auth"), std::string::npos) << dec.err;
   // The encoder goes on waiting for a decoder with the right key: stop it with one.
   const Outcome ok = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--key", ka, "--render", "none"});
-  t.join();
+  const auto re = enc.wait();
   EXPECT_EQ(ok.exit_code, 0) << ok.err;
-  EXPECT_EQ(enc.exit_code, 0) << enc.err;
+  EXPECT_EQ(re.exit_code, 0) << re.err;
 }
 
 // An encoder waiting for two decoders, and the two decoders: their outcomes, encoder last.
@@ -181,7 +179,9 @@ TEST(Daemons, SigtermEndsBothCleanly) {
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   mbasic::testing::Process dec(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder",
                                {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
-  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  // Once the session is up, a few frames' worth of decoding, then the signal.
+  ASSERT_TRUE(dec.wait_for_err("established", std::chrono::seconds(60))) << dec.err_so_far();
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
   dec.signal(SIGTERM);
   const auto rd = dec.wait();
   EXPECT_EQ(rd.exit_code, 0) << rd.err;
