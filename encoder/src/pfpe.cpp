@@ -614,8 +614,11 @@ struct LowerFace {
   Blob nostril_r, nostril_l, nostrils_union, mouth;
 };
 
-std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& f, double d,
-                                         const FaceColour& c, const PfpeSettings& s, std::string& why) {
+// `face_region` (detection: the face's filled region over the whole frame; empty when
+// tracking) bounds the mouth's objects: beside or below a small face's chin the window takes
+// in background, a neck in shade or a collar, none of them face-coloured.
+std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c,
+                                         const PfpeSettings& s, std::string& why, const cv::Mat& face_region = {}) {
   const cv::Size bounds = ycrcb.size();
   const int min_area = std::max(3, static_cast<int>(d * d * 0.0008));
   // Nostrils: the darkest objects 0.3..1.0 eye distances below the eye line, near the axis.
@@ -666,6 +669,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   cv::morphologyEx(~m.skin, not_skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
   cv::Mat lips = lip_mask(ycrcb, mr, c, s) | not_skin;
   cv::morphologyEx(lips, lips, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
+  if (!face_region.empty()) lips &= face_region(mr);
   auto mouths = blobs_of(lips, mr.tl(), min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
   if (mouths.empty()) return why = "no mouth below the nose", std::nullopt;
@@ -1126,7 +1130,12 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   if (!rep.axis_upright) return no_face("(e) the face is upside down");
   // 5. Nostrils and mouth by facial proportions.
   std::string why;
-  const auto low = find_lower_face(ycrcb, tf.frame, tf.eye_distance, colour, s, why);
+  // The region a little grown: on a turned head the far mouth corner lies at its edge.
+  cv::Mat face_region(size, CV_8U, cv::Scalar(0));
+  filled.copyTo(face_region(face_box));
+  const int grow_px = std::max(3, static_cast<int>(0.15 * tf.eye_distance) | 1);
+  cv::dilate(face_region, face_region, cv::getStructuringElement(cv::MORPH_ELLIPSE, {grow_px, grow_px}));
+  const auto low = find_lower_face(ycrcb, tf.frame, tf.eye_distance, colour, s, why, face_region);
   if (!low) return no_face(why);
   tf.blobs[nostrils] = low->nostrils_union;
   tf.blobs[mouth] = low->mouth;
