@@ -1,6 +1,7 @@
 // mbasic-encoder's capture pipeline: source -> analyzer -> codec -> seal -> UDP to every
 // connected decoder, with the TCP control server they connect to. Thin glue over encoder/,
-// protocol/ and protocol/transport/; one thread, one io_context polled between frames.
+// protocol/ and protocol/transport/; one thread, one io_context polled between frames (the
+// analyzer's periodic re-detection runs on a worker of its own, as idle work).
 #include "daemon.hpp"
 
 #include <algorithm>
@@ -112,7 +113,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
   // --extractor truth: the synthetic camera's own points stand in for the analyzer.
   const bool use_truth = o.extractor == "truth";
-  auto extractor = make_extractor(use_truth ? "pfpe" : o.extractor, !o.no_tracking);
+  // The daemon re-detects beside the tracking: a frame's latency is the tracking search's.
+  auto extractor = make_extractor(use_truth ? "pfpe" : o.extractor, !o.no_tracking, true);
   if (!extractor) return fail(extractor.error(), 7);
   auto analyze = [&](const CapturedFrame& f) -> Result<FeaturePointSet> {
     if (use_truth) {

@@ -15,10 +15,11 @@ FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks) {
   return out;
 }
 
-Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking) {
+Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking, bool background_redetection) {
   if (name == "pfpe") {
     PfpeSettings s;
     s.tracking = tracking;
+    s.background_redetection = background_redetection;
     return std::unique_ptr<FeatureExtractor>(std::make_unique<PfpeExtractor>(s));
   }
   if (name == "dlib") {

@@ -7,10 +7,12 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <future>
 #include <optional>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
+#include <sched.h>
 
 #include "mbasic/encoder/analyzer.hpp"
 
@@ -595,11 +597,20 @@ struct PfpeExtractor::State {
   cv::Mat ycrcb, luma;  // tracking's frame buffers, converted only where it searches
   cv::Rect last_work;
   int region_tolerance = 0;  // the face region's chroma tolerance that last found a face (0: none)
+  // Background re-detection: the extractor that runs it (its own state, touched by the
+  // worker only while `pending` runs) and its outcome, the features in frame coordinates
+  // (none: no face in the crop). Declared in this order so `pending` is waited for first.
+  std::unique_ptr<PfpeExtractor> background;
+  std::future<std::optional<TrackedFeatures>> pending;
+  std::uint64_t background_adopted = 0;
 };
 
 PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(settings), state_(std::make_unique<State>()) {}
 PfpeExtractor::~PfpeExtractor() = default;
+std::uint64_t PfpeExtractor::background_redetections() const noexcept { return state_->background_adopted; }
 void PfpeExtractor::reset() {
+  if (state_->pending.valid()) state_->pending.wait();
+  state_->pending = {};
   state_->last.reset();
   state_->region_tolerance = 0;
 }
@@ -780,11 +791,65 @@ FaceFrame frame_from_eyes(const Blob& eye_r_blob, const Blob& eye_l_blob) {
 
 }  // namespace
 
+namespace {
+// Features found in a crop, moved to the frame's coordinates (the crop's corner at `off`).
+void offset_features(TrackedFeatures& tf, cv::Point off) {
+  const cv::Point2d offd(off.x, off.y);
+  tf.frame.origin += offd;
+  tf.face_box += off;
+  for (auto& b : tf.blobs) {
+    for (auto& p : b.pixels) p += off;
+    b.box += off;
+    b.centroid += offd;
+  }
+}
+}  // namespace
+
 Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   if (auto ok = check_frame(bgr); !ok) return ok.error();
   const PfpeSettings& s = settings_;
   const cv::Size size = bgr.size();
   State& st = *state_;
+
+  // A background re-detection that is done: a face found replaces the track's features (it
+  // saw a frame or two ago: the tracking search's windows allow for that motion); none found
+  // makes this frame a full detection.
+  if (st.pending.valid() && st.pending.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
+    auto found = st.pending.get();
+    if (found && st.last) st.last = std::move(*found), ++st.background_adopted;
+    else if (!found) st.frames_since_detection = s.redetect_interval;
+    if (found) st.region_tolerance = st.background->state_->region_tolerance;
+  }
+  // Time for the periodic re-detection, beside the tracking: on a crop around the tracked
+  // face (as below), on the worker, while this frame is tracked.
+  if (s.background_redetection && s.tracking && st.last && s.redetect_interval > 0 && !st.pending.valid() &&
+      st.frames_since_detection >= s.redetect_interval) {
+    const cv::Rect fb = st.last->face_box;
+    const cv::Rect around = grow(fb, std::max(fb.width, fb.height) / 4, size);
+    if (around.width >= 64 && around.height >= 48) {
+      if (!st.background) {
+        PfpeSettings detect_only = s;
+        detect_only.tracking = false;
+        detect_only.background_redetection = false;
+        st.background = std::make_unique<PfpeExtractor>(detect_only);
+      }
+      st.background->state_->region_tolerance = st.region_tolerance;
+      st.frames_since_detection = 0;
+      st.pending = std::async(std::launch::async, [crop = bgr(around).clone(), off = around.tl(), bg = st.background.get()]() {
+        // Scheduled as idle work (SCHED_IDLE: it runs only when nothing else wants the CPU):
+        // the tracking of the next frames, and on a shared machine the decoder's work, go
+        // first; the detection takes the idle time between frames.
+        const sched_param idle{};
+        (void)::sched_setscheduler(0, SCHED_IDLE, &idle);
+        std::optional<TrackedFeatures> out;
+        if (bg->analyze(crop) && bg->state_->last) {
+          out = *bg->state_->last;
+          offset_features(*out, off);
+        }
+        return out;
+      });
+    }
+  }
 
   // --- Tracking: the same searches, only in windows around the last features. ---
   if (s.tracking && st.last && (s.redetect_interval <= 0 || st.frames_since_detection < s.redetect_interval)) {
@@ -895,19 +960,11 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
     auto a = detect(bgr(*around));
     if (a) {
       const cv::Point off = around->tl();
-      const cv::Point2d offd(off.x, off.y);
       for (std::size_t k = 0; k < kFeaturePointCount; ++k)
         if (a->points.valid(static_cast<FeaturePointId>(k))) a->points.position[k] += Vec2(off.x, off.y);
       a->face_box += off;
       a->assumptions.face_area_fraction *= around->area() / static_cast<double>(size.area());
-      TrackedFeatures& tf = *st.last;
-      tf.frame.origin += offd;
-      tf.face_box += off;
-      for (auto& b : tf.blobs) {
-        for (auto& p : b.pixels) p += off;
-        b.box += off;
-        b.centroid += offd;
-      }
+      offset_features(*st.last, off);
       return a;
     }
     st.last.reset();

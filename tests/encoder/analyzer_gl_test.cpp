@@ -82,6 +82,37 @@ TEST(AnalyzerGL, PeriodicRedetectionInACropKeepsFrameCoordinates) {
   EXPECT_LT(s.max, 8.0);
 }
 
+// The same re-detections beside the tracking (the daemon's way): every frame is answered by
+// the tracking search, as accurately, and the detections' features replace the track's.
+TEST(AnalyzerGL, BackgroundRedetectionKeepsEveryFrameTracked) {
+  SyntheticCameraOptions so;
+  so.script = "talk";
+  auto cam = SyntheticCamera::create(so);
+  ASSERT_TRUE(cam) << cam.error().message;
+  PfpeSettings ps;
+  ps.redetect_interval = 10;
+  ps.background_redetection = true;
+  PfpeExtractor pfpe(ps);
+  double sum = 0, max = 0;
+  int points = 0;
+  for (int i = 0; i < 45; ++i) {
+    auto f = (*cam)->next();
+    ASSERT_TRUE(f);
+    auto a = pfpe.analyze(f->bgr);
+    ASSERT_TRUE(a) << "frame " << i << ": " << a.error().message;
+    EXPECT_EQ(a->tracked, i > 0) << "frame " << i;  // the re-detections are not this frame's answer
+    for (std::size_t k = 0; k < kCorePointCount; ++k) {
+      const double e = glm::length(a->points.position[k] - f->truth.points.position[k]);
+      sum += e, max = std::max(max, e), ++points;
+    }
+  }
+  EXPECT_LT(sum / points, 2.0);
+  EXPECT_LT(max, 8.0);
+  // Four were due (every tenth frame); each is adopted at the first frame after it is
+  // done, so the last may still be running.
+  EXPECT_GE(pfpe.background_redetections(), 3u);
+}
+
 // A turned head (12 to 22 degrees of yaw): the near half of the mouth looks wider than the far
 // half, and the far half is in shade. The mouth's points must still stand where the truth has
 // them (with redness judged by chroma alone and the outline points placed from the corners'

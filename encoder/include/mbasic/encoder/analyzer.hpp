@@ -65,6 +65,11 @@ struct PfpeSettings {
   double lip_point_offset = 0.10;   // lip outline points: this fraction of the mouth width from its centre
   bool tracking = true;             // search around the previous features instead of detecting
   int redetect_interval = 60;       // a full detection at least every N frames (0: never forced)
+  // The periodic re-detection on a second thread, beside the tracking: every frame is
+  // answered by the tracking search, and the detection's features replace the track's at the
+  // first frame after it is done (the daemon's choice: the re-detection is off the frame's
+  // latency; the bench's figures are one core's, with this off).
+  bool background_redetection = false;
   double track_margin = 0.18;       // search window margin, as a fraction of the eye distance
 };
 
@@ -79,6 +84,8 @@ class PfpeExtractor final : public FeatureExtractor {
   void reset() override;
   std::string_view name() const noexcept override { return "pfpe"; }
   const PfpeSettings& settings() const noexcept { return settings_; }
+  // How many background re-detections found the face and replaced the track's features.
+  std::uint64_t background_redetections() const noexcept;
 
  private:
   struct State;
@@ -128,7 +135,9 @@ class DlibExtractor final : public FeatureExtractor {
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 
 // "pfpe" or "dlib", with their default settings (tracking on unless told otherwise).
-Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true);
+// background_redetection: PfpeSettings::background_redetection (pfpe only).
+Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true,
+                                                        bool background_redetection = false);
 
 // The frame checks every backend makes first (empty, channels, depth, minimum size).
 Result<void> check_frame(const cv::Mat& bgr);
