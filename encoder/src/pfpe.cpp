@@ -602,6 +602,7 @@ struct PfpeExtractor::State {
   // (none: no face in the crop). Declared in this order so `pending` is waited for first.
   std::unique_ptr<PfpeExtractor> background;
   std::future<std::optional<TrackedFeatures>> pending;
+  bool pending_stale = false;  // a detection in this thread since it started: its answer is older
   std::uint64_t background_adopted = 0;
 };
 
@@ -816,9 +817,11 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   // makes this frame a full detection.
   if (st.pending.valid() && st.pending.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
     auto found = st.pending.get();
-    if (found && st.last) st.last = std::move(*found), ++st.background_adopted;
-    else if (!found) st.frames_since_detection = s.redetect_interval;
-    if (found) st.region_tolerance = st.background->state_->region_tolerance;
+    if (!st.pending_stale) {
+      if (found && st.last) st.last = std::move(*found), ++st.background_adopted;
+      else if (!found) st.frames_since_detection = s.redetect_interval;
+      if (found) st.region_tolerance = st.background->state_->region_tolerance;
+    }
   }
   // Time for the periodic re-detection, beside the tracking: on a crop around the tracked
   // face (as below), on the worker, while this frame is tracked.
@@ -835,6 +838,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
       }
       st.background->state_->region_tolerance = st.region_tolerance;
       st.frames_since_detection = 0;
+      st.pending_stale = false;
       st.pending = std::async(std::launch::async, [crop = bgr(around).clone(), off = around.tl(), bg = st.background.get()]() {
         // Scheduled as idle work (SCHED_IDLE: it runs only when nothing else wants the CPU):
         // the tracking of the next frames, and on a shared machine the decoder's work, go
@@ -956,6 +960,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   }
   st.last.reset();
   st.frames_since_detection = 0;
+  st.pending_stale = st.pending.valid();  // this detection is newer than a background one
   if (around && around->width >= 64 && around->height >= 48 && around->area() * 5 < size.area() * 4) {
     auto a = detect(bgr(*around));
     if (a) {
