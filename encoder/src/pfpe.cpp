@@ -609,6 +609,18 @@ struct PfpeExtractor::State {
 PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(settings), state_(std::make_unique<State>()) {}
 PfpeExtractor::~PfpeExtractor() = default;
 std::uint64_t PfpeExtractor::background_redetections() const noexcept { return state_->background_adopted; }
+void PfpeExtractor::wait_for_background_redetection() { take_background_answer(true); }
+
+void PfpeExtractor::take_background_answer(bool wait) {
+  State& st = *state_;
+  if (!st.pending.valid()) return;
+  if (!wait && st.pending.wait_for(std::chrono::seconds(0)) != std::future_status::ready) return;
+  auto found = st.pending.get();
+  if (st.pending_stale) return;
+  if (found && st.last) st.last = std::move(*found), ++st.background_adopted;
+  else if (!found) st.frames_since_detection = settings_.redetect_interval;
+  if (found) st.region_tolerance = st.background->state_->region_tolerance;
+}
 void PfpeExtractor::reset() {
   if (state_->pending.valid()) state_->pending.wait();
   state_->pending = {};
@@ -815,14 +827,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   // A background re-detection that is done: a face found replaces the track's features (it
   // saw a frame or two ago: the tracking search's windows allow for that motion); none found
   // makes this frame a full detection.
-  if (st.pending.valid() && st.pending.wait_for(std::chrono::seconds(0)) == std::future_status::ready) {
-    auto found = st.pending.get();
-    if (!st.pending_stale) {
-      if (found && st.last) st.last = std::move(*found), ++st.background_adopted;
-      else if (!found) st.frames_since_detection = s.redetect_interval;
-      if (found) st.region_tolerance = st.background->state_->region_tolerance;
-    }
-  }
+  take_background_answer(false);
   // Time for the periodic re-detection, beside the tracking: on a crop around the tracked
   // face (as below), on the worker, while this frame is tracked.
   if (s.background_redetection && s.tracking && st.last && s.redetect_interval > 0 && !st.pending.valid() &&
@@ -856,7 +861,10 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   }
 
   // --- Tracking: the same searches, only in windows around the last features. ---
-  if (s.tracking && st.last && (s.redetect_interval <= 0 || st.frames_since_detection < s.redetect_interval)) {
+  // (A re-detection still running beside the tracking when the next one is due: tracked on,
+  // the one running will answer.)
+  if (s.tracking && st.last &&
+      (s.redetect_interval <= 0 || st.frames_since_detection < s.redetect_interval || st.pending.valid())) {
     const TrackedFeatures& prev = *st.last;
     const int margin = static_cast<int>(std::lround(s.track_margin * prev.eye_distance)) + 2;
     cv::Rect all = grow(prev.face_box, 0, size);

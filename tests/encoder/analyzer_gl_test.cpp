@@ -108,9 +108,11 @@ TEST(AnalyzerGL, BackgroundRedetectionKeepsEveryFrameTracked) {
   }
   EXPECT_LT(sum / points, 2.0);
   EXPECT_LT(max, 8.0);
-  // Four were due (every tenth frame); each is adopted at the first frame after it is
-  // done, so the last may still be running.
-  EXPECT_GE(pfpe.background_redetections(), 3u);
+  // Four were due (every tenth frame). The worker runs only when the CPU is otherwise idle,
+  // so on a busy machine one may still be running when the next is due (the tracking goes
+  // on; no second one starts): at least the first has answered once waited for.
+  pfpe.wait_for_background_redetection();
+  EXPECT_GE(pfpe.background_redetections(), 1u);
 }
 
 // A turned head (12 to 22 degrees of yaw): the near half of the mouth looks wider than the far

@@ -86,12 +86,17 @@ class PfpeExtractor final : public FeatureExtractor {
   const PfpeSettings& settings() const noexcept { return settings_; }
   // How many background re-detections found the face and replaced the track's features.
   std::uint64_t background_redetections() const noexcept;
+  // Blocks until a background re-detection in progress is done, and takes its answer now
+  // rather than at the next frame (tests; a caller that needs the track settled).
+  void wait_for_background_redetection();
 
  private:
   struct State;
   // The paper's full detection on one image (the frame, or a crop of it); on success the
   // state holds its features for tracking, in the image's coordinates.
   Result<FaceAnalysis> detect(const cv::Mat& bgr);
+  // A background re-detection's answer into the track (`wait`: even if it is still running).
+  void take_background_answer(bool wait);
   PfpeSettings settings_;
   std::unique_ptr<State> state_;
 };
