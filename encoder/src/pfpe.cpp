@@ -805,6 +805,12 @@ FaceFrame frame_from_eyes(const Blob& eye_r_blob, const Blob& eye_l_blob) {
 }  // namespace
 
 namespace {
+// Where a periodic re-detection looks: the tracked face with a margin of a quarter of its
+// size (a face moves little in the frames of a track that held).
+cv::Rect redetection_crop(const cv::Rect& face_box, const cv::Size& size) {
+  return grow(face_box, std::max(face_box.width, face_box.height) / 4, size);
+}
+
 // Features found in a crop, moved to the frame's coordinates (the crop's corner at `off`).
 void offset_features(TrackedFeatures& tf, cv::Point off) {
   const cv::Point2d offd(off.x, off.y);
@@ -832,8 +838,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   // face (as below), on the worker, while this frame is tracked.
   if (s.background_redetection && s.tracking && st.last && s.redetect_interval > 0 && !st.pending.valid() &&
       st.frames_since_detection >= s.redetect_interval) {
-    const cv::Rect fb = st.last->face_box;
-    const cv::Rect around = grow(fb, std::max(fb.width, fb.height) / 4, size);
+    const cv::Rect around = redetection_crop(st.last->face_box, size);
     if (around.width >= 64 && around.height >= 48) {
       if (!st.background) {
         PfpeSettings detect_only = s;
@@ -963,8 +968,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
   // that finds nothing, the whole frame.
   std::optional<cv::Rect> around;
   if (s.tracking && st.last && s.redetect_interval > 0 && st.frames_since_detection >= s.redetect_interval) {
-    const cv::Rect fb = st.last->face_box;
-    around = grow(fb, std::max(fb.width, fb.height) / 4, size);
+    around = redetection_crop(st.last->face_box, size);
   }
   st.last.reset();
   st.frames_since_detection = 0;
