@@ -15,7 +15,10 @@
 namespace mbasic::decoder {
 namespace {
 
-constexpr const char* kVertexShader = R"(#version 330 core
+// The shaders are compiled once per mode (MODE defined as the RenderMode's value): llvmpipe
+// runs a shader's branches on masks, so one program for every mode would pay for every
+// mode's work (the paint and photo lookups, the flat normal) on every fragment.
+constexpr const char* kVertexShader = R"(
 layout(location = 0) in vec3 a_position;   // head frame, mm
 layout(location = 1) in vec3 a_normal;
 layout(location = 2) in vec3 a_colour;
@@ -24,7 +27,6 @@ layout(location = 4) in vec3 a_uv_seen;    // texture coordinates, and 1 where t
 layout(location = 5) in vec3 a_neutral;    // the neutral position: where the skin paint is defined
 uniform mat4 u_model_view;                  // head frame -> GL eye space
 uniform mat4 u_projection;
-uniform int u_mode;                         // 0 wireframe, 1 flat, 2 Gouraud, 3 textured
 out vec3 v_eye_pos;
 out vec3 v_uv_seen;
 out float v_light;
@@ -45,14 +47,14 @@ void main() {
   float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;  // key and fill light
   v_shade = 0.28 + d;
   // Gouraud: light at the vertices, interpolate the colour.
-  v_colour = u_mode == 2 ? a_colour * v_shade : a_colour;
+  v_colour = MODE == 2 ? a_colour * v_shade : a_colour;
   v_uv_seen = a_uv_seen;
   v_light = 0.55 + 0.45 * d / 0.95;
   gl_Position = u_projection * eye;
 }
 )";
 
-constexpr const char* kFragmentShader = R"(#version 330 core
+constexpr const char* kFragmentShader = R"(
 in vec3 v_eye_pos;
 in vec3 v_colour;
 in vec3 v_head_pos;
@@ -61,12 +63,10 @@ in float v_shade;
 flat in int v_part;
 in vec3 v_uv_seen;
 in float v_light;
-uniform int u_mode;
 uniform sampler2D u_texture;
 uniform vec3 u_eye_centre[2];
 uniform vec2 u_iris_pupil;   // radii, mm
-uniform vec3 u_flat_colour;  // wireframe and overlays
-uniform int u_overlay;
+uniform vec3 u_flat_colour;  // wireframe and overlays (drawn with the wireframe program)
 // The skin's paint (common/head_model.hpp, region_contains) rasterised once over the
 // neutral head's x-y: rgb the colour, alpha the region's z limit (0: no paint).
 uniform sampler2D u_paint;
@@ -75,7 +75,7 @@ out vec4 o_colour;
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
 void main() {
-  if (u_overlay == 1 || u_mode == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
+  if (MODE == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
   vec3 colour = v_colour;
   vec3 base = v_colour;  // the unlit vertex colour (Gouraud: the lit one)
   if (v_part == 0) {
@@ -83,7 +83,7 @@ void main() {
     vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
     if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
       base = paint.rgb;
-      colour = u_mode == 2 ? base * v_shade : base;
+      colour = MODE == 2 ? base * v_shade : base;
     }
   }
   if (v_part >= 2) {
@@ -93,9 +93,9 @@ void main() {
     vec3 eye = vec3(0.92, 0.92, 0.9);
     if (d.z > 0.0 && r < u_iris_pupil.x) eye = vec3(0.22, 0.14, 0.08);
     if (d.z > 0.0 && r < u_iris_pupil.y) eye = vec3(0.02);
-    colour = u_mode == 2 ? eye * 0.9 : eye;
+    colour = MODE == 2 ? eye * 0.9 : eye;
   }
-  if (u_mode == 3) {
+  if (MODE == 3) {
     // Textured: the speaker's frame where it saw the skin (it carries its own lighting, so
     // only a soft shading on top), the skin tone lit elsewhere; eyes and mouth as painted.
     // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
@@ -107,7 +107,7 @@ void main() {
       colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
     }
   }
-  if (u_mode == 1) {
+  if (MODE == 1) {
     // Flat: one normal per triangle, from the screen-space derivatives of the position.
     vec3 n = normalize(cross(dFdx(v_eye_pos), dFdy(v_eye_pos)));
     float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
@@ -117,9 +117,11 @@ void main() {
 }
 )";
 
-Result<GLuint> compile(GLenum type, const char* source) {
+Result<GLuint> compile(GLenum type, const char* source, RenderMode mode) {
+  const std::string header = "#version 330 core\n#define MODE " + std::to_string(static_cast<int>(mode)) + "\n";
+  const char* parts[] = {header.c_str(), source};
   const GLuint s = glCreateShader(type);
-  glShaderSource(s, 1, &source, nullptr);
+  glShaderSource(s, 2, parts, nullptr);
   glCompileShader(s);
   GLint ok = 0;
   glGetShaderiv(s, GL_COMPILE_STATUS, &ok);
@@ -145,7 +147,8 @@ glm::vec3 skin_colour(SkinRegion r) {
 }  // namespace
 
 struct HeadRenderer::Gl {
-  GLuint program = 0, vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, neutral_vbo = 0, ebo = 0;
+  std::array<GLuint, 4> programs{};  // by RenderMode; overlays use the wireframe one (flat colour)
+  GLuint vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, neutral_vbo = 0, ebo = 0;
   GLuint paint_texture = 0;
   glm::vec4 paint_frame{0.0f, 0.0f, 0.0f, 0.0f};  // x-y origin (mm), texture units per mm
   GLuint texture = 0;
@@ -153,7 +156,7 @@ struct HeadRenderer::Gl {
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
   GLsizei index_count = 0;
   ~Gl() {
-    glDeleteProgram(program);
+    for (GLuint p : programs) glDeleteProgram(p);
     GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, uv_vbo, neutral_vbo, ebo, line_vbo};
     glDeleteBuffers(8, buffers);
     glDeleteTextures(1, &texture);
@@ -242,19 +245,25 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   std::unique_ptr<HeadRenderer> r(new HeadRenderer(head, camera));
   r->gl_ = std::make_unique<Gl>();
   Gl& g = *r->gl_;
-  auto vs = compile(GL_VERTEX_SHADER, kVertexShader);
-  if (!vs) return vs.error();
-  auto fs = compile(GL_FRAGMENT_SHADER, kFragmentShader);
-  if (!fs) return fs.error();
-  g.program = glCreateProgram();
-  glAttachShader(g.program, *vs);
-  glAttachShader(g.program, *fs);
-  glLinkProgram(g.program);
-  glDeleteShader(*vs);
-  glDeleteShader(*fs);
-  GLint linked = 0;
-  glGetProgramiv(g.program, GL_LINK_STATUS, &linked);
-  if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
+  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured}) {
+    auto vs = compile(GL_VERTEX_SHADER, kVertexShader, mode);
+    if (!vs) return vs.error();
+    auto fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, mode);
+    if (!fs) {
+      glDeleteShader(*vs);
+      return fs.error();
+    }
+    GLuint& program = g.programs[static_cast<std::size_t>(mode)];
+    program = glCreateProgram();
+    glAttachShader(program, *vs);
+    glAttachShader(program, *fs);
+    glLinkProgram(program);
+    glDeleteShader(*vs);
+    glDeleteShader(*fs);
+    GLint linked = 0;
+    glGetProgramiv(program, GL_LINK_STATUS, &linked);
+    if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
+  }
 
   std::vector<glm::vec3> colours(head.positions.size());
   std::vector<float> parts(head.positions.size());
@@ -382,22 +391,27 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   glEnable(GL_DEPTH_TEST);
   glClearColor(options.background.r, options.background.g, options.background.b, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
-  glUseProgram(g.program);
-  glUniformMatrix4fv(glGetUniformLocation(g.program, "u_model_view"), 1, GL_FALSE, &model_view[0][0]);
-  glUniformMatrix4fv(glGetUniformLocation(g.program, "u_projection"), 1, GL_FALSE, &proj[0][0]);
-  glUniform1i(glGetUniformLocation(g.program, "u_mode"), static_cast<int>(options.mode));
-  glUniform1i(glGetUniformLocation(g.program, "u_overlay"), 0);
-  const auto& eyes = head_.annotation.eyes;
-  const float eye_centres[6] = {static_cast<float>(eyes[0].centre.x), static_cast<float>(eyes[0].centre.y),
-                                static_cast<float>(eyes[0].centre.z), static_cast<float>(eyes[1].centre.x),
-                                static_cast<float>(eyes[1].centre.y), static_cast<float>(eyes[1].centre.z)};
-  glUniform3fv(glGetUniformLocation(g.program, "u_eye_centre"), 2, eye_centres);
-  glUniform2f(glGetUniformLocation(g.program, "u_iris_pupil"), static_cast<float>(eyes[0].iris_radius_mm),
-              static_cast<float>(eyes[0].pupil_radius_mm));
-  glUniform3f(glGetUniformLocation(g.program, "u_flat_colour"), 0.75f, 0.85f, 0.75f);
-  glUniform1i(glGetUniformLocation(g.program, "u_texture"), 0);
-  glUniform1i(glGetUniformLocation(g.program, "u_paint"), 1);
-  glUniform4fv(glGetUniformLocation(g.program, "u_paint_frame"), 1, &g.paint_frame[0]);
+  // The mode's program, or the wireframe one for overlays: every uniform the mode reads.
+  auto use_program = [&](RenderMode mode) {
+    const GLuint program = g.programs[static_cast<std::size_t>(mode)];
+    glUseProgram(program);
+    glUniformMatrix4fv(glGetUniformLocation(program, "u_model_view"), 1, GL_FALSE, &model_view[0][0]);
+    glUniformMatrix4fv(glGetUniformLocation(program, "u_projection"), 1, GL_FALSE, &proj[0][0]);
+    glUniform3f(glGetUniformLocation(program, "u_flat_colour"), 0.75f, 0.85f, 0.75f);
+    if (mode == RenderMode::wireframe) return program;
+    const auto& eyes = head_.annotation.eyes;
+    const float eye_centres[6] = {static_cast<float>(eyes[0].centre.x), static_cast<float>(eyes[0].centre.y),
+                                  static_cast<float>(eyes[0].centre.z), static_cast<float>(eyes[1].centre.x),
+                                  static_cast<float>(eyes[1].centre.y), static_cast<float>(eyes[1].centre.z)};
+    glUniform3fv(glGetUniformLocation(program, "u_eye_centre"), 2, eye_centres);
+    glUniform2f(glGetUniformLocation(program, "u_iris_pupil"), static_cast<float>(eyes[0].iris_radius_mm),
+                static_cast<float>(eyes[0].pupil_radius_mm));
+    glUniform1i(glGetUniformLocation(program, "u_texture"), 0);
+    glUniform1i(glGetUniformLocation(program, "u_paint"), 1);
+    glUniform4fv(glGetUniformLocation(program, "u_paint_frame"), 1, &g.paint_frame[0]);
+    return program;
+  };
+  use_program(options.mode);
   glActiveTexture(GL_TEXTURE1);
   glBindTexture(GL_TEXTURE_2D, g.paint_texture);
   glActiveTexture(GL_TEXTURE0);
@@ -416,8 +430,8 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   auto draw_lines = [&](const std::vector<glm::vec3>& pts, GLenum prim, glm::vec3 colour) {
     if (pts.empty()) return;
     glDisable(GL_DEPTH_TEST);
-    glUniform1i(glGetUniformLocation(g.program, "u_overlay"), 1);
-    glUniform3f(glGetUniformLocation(g.program, "u_flat_colour"), colour.r, colour.g, colour.b);
+    const GLuint program = use_program(RenderMode::wireframe);
+    glUniform3f(glGetUniformLocation(program, "u_flat_colour"), colour.r, colour.g, colour.b);
     glBindVertexArray(g.line_vao);
     glBindBuffer(GL_ARRAY_BUFFER, g.line_vbo);
     glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(pts.size() * sizeof(glm::vec3)), pts.data(), GL_STREAM_DRAW);

@@ -76,7 +76,9 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
       p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
       face.deform(p, positions);
       const HeadPose pose = HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600));
-      auto img = (*renderer)->render(positions, pose, {decoder::RenderMode::gouraud, false, false});
+      decoder::RenderOptions no_read_back{decoder::RenderMode::gouraud, false, false};
+      no_read_back.read_back = false;  // as the decoder draws them (a window or only the time)
+      auto img = (*renderer)->render(positions, pose, no_read_back);
       if (!img) return img.error();
       wall.push_back(std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
       cpu.push_back(process_cpu_ms() - c0);
