@@ -442,13 +442,16 @@ struct MouthPoints {
 // The lip outline points stand offset * width either side of the lip's middle. The middle is
 // the face's midline where the mouth crosses it (below the nostrils' midpoint, which lies on
 // the midline too), not the midpoint of the corners: on a turned head the near half of the
-// mouth looks wider than the far half, so each half keeps its own share.
+// mouth looks wider than the far half. The two points stay symmetric about the midline, as
+// the lip's bow is: they lie near its centre, where the lip curves round little, while the
+// near corner's extra width is the lip's sides turning toward the camera (the synthetic
+// head turned 22-30 degrees: 1 px off this way, 4-5 px with each half's own share).
 std::optional<MouthPoints> mouth_points(const Blob& b, const FaceFrame& f, double offset, double midline_s) {
   const auto q = face_coords(b, f);
   const Ends e = ends_of(q, 1.0);
   const double w = e.high.x - e.low.x;
   const double c = std::clamp(midline_s, e.low.x + 0.25 * w, e.high.x - 0.25 * w);
-  const double sr = c - 2.0 * offset * (c - e.low.x), sl = c + 2.0 * offset * (e.high.x - c);
+  const double sr = c - offset * w, sl = c + offset * w;
   const auto r = column_edges(q, sr, 1.0);
   const auto l = column_edges(q, sl, 1.0);
   if (!r || !l) return std::nullopt;

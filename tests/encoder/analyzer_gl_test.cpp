@@ -204,6 +204,30 @@ TEST(AnalyzerGL, FarSideOfATurnedHeadInShade) {
   EXPECT_LT(s.sum / s.points, 3.0);
 }
 
+// The lip outline points (O, P, Q, R) of a head turned 18-30 degrees lie symmetric about the
+// face's midline, not each half's share of the mouth's width from it (4.9 px mean that way,
+// 3.2 now; the rest is mostly a far nostril taken from the shade below the nose, which moves
+// the midline).
+TEST(AnalyzerGL, LipOutlineOfATurnedHeadAboutTheMidline) {
+  SyntheticCameraOptions so;
+  so.script = "head-turn";
+  so.cluttered_background = true;
+  so.noise_sigma = 3;
+  PfpeExtractor pfpe;
+  auto turned = [](const GroundTruth& t) {
+    double yaw = 0, pitch = 0, roll = 0;
+    t.pose.to_euler_deg(yaw, pitch, roll);
+    return std::abs(yaw) >= 18.0;
+  };
+  const FeaturePointId lips[] = {FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l, FeaturePointId::lip_lower_r,
+                                 FeaturePointId::lip_lower_l};
+  const Score s = run(pfpe, so, 150, turned, lips);
+  std::printf("lip outline of a turned head: %d of %d frames answered, %.2f px mean\n", s.answered, s.frames,
+              s.points ? s.sum / s.points : 0.0);
+  ASSERT_GT(s.answered, 10);
+  EXPECT_LT(s.sum / s.points, 4.0);
+}
+
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   auto dlib_ex = DlibExtractor::create();
   ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;
