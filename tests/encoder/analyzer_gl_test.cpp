@@ -184,18 +184,25 @@ TEST(AnalyzerGL, FaceAgainstAFaceColouredBackground) {
 // the face's region stopped at the nose, and no frame had a face. Judged by chroma scaled to
 // the face's luma, the far eye and brow are inside the face: 17 of the 25 frames answered at
 // 2.7 px (the far eye, nostril and lip midline are the hard part), where it was 4 of 25.
-TEST(AnalyzerGL, FarSideOfATurnedHeadInShade) {
+// The head-turn script on the cluttered, noisy camera, and its frames turned at least so far.
+SyntheticCameraOptions head_turn_camera() {
   SyntheticCameraOptions so;
   so.script = "head-turn";
   so.cluttered_background = true;
   so.noise_sigma = 3;
-  PfpeExtractor pfpe;
-  auto far_turn = [](const GroundTruth& t) {
+  return so;
+}
+std::function<bool(const GroundTruth&)> yaw_beyond(double deg, bool either_way) {
+  return [=](const GroundTruth& t) {
     double yaw = 0, pitch = 0, roll = 0;
     t.pose.to_euler_deg(yaw, pitch, roll);
-    return yaw >= 24.0;
+    return (either_way ? std::abs(yaw) : yaw) >= deg;
   };
-  const Score s = run(pfpe, so, 60, far_turn);
+}
+
+TEST(AnalyzerGL, FarSideOfATurnedHeadInShade) {
+  PfpeExtractor pfpe;
+  const Score s = run(pfpe, head_turn_camera(), 60, yaw_beyond(24.0, false));
   ASSERT_GT(s.frames, 10);
   std::printf("far side in shade: %d of %d frames answered, %.2f px mean\n", s.answered, s.frames,
               s.points ? s.sum / s.points : 0.0);
@@ -209,19 +216,10 @@ TEST(AnalyzerGL, FarSideOfATurnedHeadInShade) {
 // 3.2 now; the rest is mostly a far nostril taken from the shade below the nose, which moves
 // the midline).
 TEST(AnalyzerGL, LipOutlineOfATurnedHeadAboutTheMidline) {
-  SyntheticCameraOptions so;
-  so.script = "head-turn";
-  so.cluttered_background = true;
-  so.noise_sigma = 3;
   PfpeExtractor pfpe;
-  auto turned = [](const GroundTruth& t) {
-    double yaw = 0, pitch = 0, roll = 0;
-    t.pose.to_euler_deg(yaw, pitch, roll);
-    return std::abs(yaw) >= 18.0;
-  };
   const FeaturePointId lips[] = {FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l, FeaturePointId::lip_lower_r,
                                  FeaturePointId::lip_lower_l};
-  const Score s = run(pfpe, so, 150, turned, lips);
+  const Score s = run(pfpe, head_turn_camera(), 150, yaw_beyond(18.0, true), lips);
   std::printf("lip outline of a turned head: %d of %d frames answered, %.2f px mean\n", s.answered, s.frames,
               s.points ? s.sum / s.points : 0.0);
   ASSERT_GT(s.answered, 10);
