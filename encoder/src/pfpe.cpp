@@ -649,37 +649,58 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   const cv::Size bounds = ycrcb.size();
   const int min_area = std::max(3, static_cast<int>(d * d * 0.0008));
   // Nostrils: the darkest objects 0.3..1.0 eye distances below the eye line, near the axis.
-  const double ns0 = -0.45 * d, ns1 = 0.45 * d, nt0 = 0.3 * d, nt1 = 1.0 * d;
-  const cv::Rect nr = window_rect(f, ns0, ns1, nt0, nt1, bounds);
-  if (nr.area() == 0) return why = "nose outside the image", std::nullopt;
   // The best pair: side by side (small dt), apart by 0.1..0.7 d, as high as possible. From
   // the darkest threshold up: a shaded nose underside joins the two nostrils into one object
   // at the paper's "dark" (half the face's luma), and a nose lit from the front shows them
   // only as a milder shade.
-  std::vector<Blob> cands;
-  std::optional<std::pair<std::size_t, std::size_t>> pair;
-  for (const double fraction : {0.35, 0.5, 0.62, 0.75}) {
-    cv::Mat ndark;
-    cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(fraction * c.y, 255, 255), ndark);
-    cands = blobs_of(ndark, nr.tl(), min_area);
-    std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
-    double best = 1e18;
-    for (std::size_t i = 0; i < cands.size(); ++i)
-      for (std::size_t j = 0; j < cands.size(); ++j) {
-        if (i == j) continue;
-        const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
-        const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
-        if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
-        if (area_ratio(cands[i], cands[j]) > 4) continue;
-        const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
-        if (score < best) best = score, pair = std::make_pair(i, j);
-      }
-    if (pair) break;
-  }
-  if (!pair) return why = "no nostrils below the eyes", std::nullopt;
+  struct NostrilPair {
+    Blob r, l;
+    int rung = 0;  // the threshold it was found at: 0 the darkest
+  };
+  const double nt0 = 0.3 * d, nt1 = 1.0 * d;
+  const auto nostril_pair = [&](double half_width, double max_area_ratio) -> std::optional<NostrilPair> {
+    const double ns0 = -half_width, ns1 = half_width;
+    const cv::Rect nr = window_rect(f, ns0, ns1, nt0, nt1, bounds);
+    if (nr.area() == 0) return std::nullopt;
+    constexpr std::array kFractions = {0.35, 0.5, 0.62, 0.75};
+    for (std::size_t rung = 0; rung < kFractions.size(); ++rung) {
+      cv::Mat ndark;
+      cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(kFractions[rung] * c.y, 255, 255), ndark);
+      auto cands = blobs_of(ndark, nr.tl(), min_area);
+      std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
+      double best = 1e18;
+      std::optional<std::pair<std::size_t, std::size_t>> pair;
+      for (std::size_t i = 0; i < cands.size(); ++i)
+        for (std::size_t j = 0; j < cands.size(); ++j) {
+          if (i == j) continue;
+          const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
+          const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
+          if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
+          if (area_ratio(cands[i], cands[j]) > max_area_ratio) continue;
+          const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
+          if (score < best) best = score, pair = std::make_pair(i, j);
+        }
+      if (pair) return NostrilPair{cands[pair->first], cands[pair->second], static_cast<int>(rung)};
+    }
+    return std::nullopt;
+  };
+  if (window_rect(f, -0.45 * d, 0.45 * d, nt0, nt1, bounds).area() == 0) return why = "nose outside the image", std::nullopt;
+  auto nostrils = nostril_pair(0.45 * d, 4);
+  // A head turned beyond about 25 degrees: its far nostril is a thin crescent (a fifth of the
+  // near one's area) beyond 0.45 d of the eyes' midpoint, and the window above pairs the near
+  // nostril with a milder shade below the nose. A pair in a wider window wins when it is
+  // darker (found at a darker threshold) and keeps one of the nostrils (not a moustache's
+  // two ends below them).
+  if (nostrils && nostrils->rung > 0)
+    if (auto wide = nostril_pair(0.6 * d, 8); wide && wide->rung < nostrils->rung) {
+      const auto within = [](const Blob& a, const Blob& b) { return b.box.contains(cv::Point(a.centroid)); };
+      if (within(wide->r, nostrils->r) || within(wide->r, nostrils->l) || within(wide->l, nostrils->r) || within(wide->l, nostrils->l))
+        nostrils = std::move(wide);
+    }
+  if (!nostrils) return why = "no nostrils below the eyes", std::nullopt;
   LowerFace out;
-  out.nostril_r = cands[pair->first];
-  out.nostril_l = cands[pair->second];
+  out.nostril_r = std::move(nostrils->r);
+  out.nostril_l = std::move(nostrils->l);
   out.nostrils_union = out.nostril_r;
   out.nostrils_union.pixels.insert(out.nostrils_union.pixels.end(), out.nostril_l.pixels.begin(), out.nostril_l.pixels.end());
   out.nostrils_union.box |= out.nostril_l.box;

@@ -212,9 +212,9 @@ TEST(AnalyzerGL, FarSideOfATurnedHeadInShade) {
 }
 
 // The lip outline points (O, P, Q, R) of a head turned 18-30 degrees lie symmetric about the
-// face's midline, not each half's share of the mouth's width from it (4.9 px mean that way,
-// 3.2 now; the rest is mostly a far nostril taken from the shade below the nose, which moves
-// the midline).
+// face's midline, not each half's share of the mouth's width from it (4.9 px mean that way
+// and with the far nostril of FarNostrilOfAHeadTurnedFar taken from a shade, which moves the
+// midline; 3.2 px with the symmetric points alone, 1.6 with both).
 TEST(AnalyzerGL, LipOutlineOfATurnedHeadAboutTheMidline) {
   PfpeExtractor pfpe;
   const FeaturePointId lips[] = {FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l, FeaturePointId::lip_lower_r,
@@ -223,7 +223,20 @@ TEST(AnalyzerGL, LipOutlineOfATurnedHeadAboutTheMidline) {
   std::printf("lip outline of a turned head: %d of %d frames answered, %.2f px mean\n", s.answered, s.frames,
               s.points ? s.sum / s.points : 0.0);
   ASSERT_GT(s.answered, 10);
-  EXPECT_LT(s.sum / s.points, 4.0);
+  EXPECT_LT(s.sum / s.points, 2.5);
+}
+
+// Turned 24-30 degrees, the far nostril is a thin dark crescent beside the nose wing, beyond
+// the nostril search's usual window; a milder shade below the nose inside it is no nostril.
+TEST(AnalyzerGL, FarNostrilOfAHeadTurnedFar) {
+  PfpeExtractor pfpe;
+  const FeaturePointId nostrils[] = {FeaturePointId::nostril_r, FeaturePointId::nostril_l};
+  const Score s = run(pfpe, head_turn_camera(), 150, yaw_beyond(24.0, true), nostrils);
+  std::printf("nostrils of a head turned far: %d of %d frames answered, %.2f px mean, %.1f px max\n", s.answered,
+              s.frames, s.points ? s.sum / s.points : 0.0, s.max);
+  ASSERT_GT(s.answered, 10);
+  EXPECT_LT(s.sum / s.points, 2.0);
+  EXPECT_LT(s.max, 6.0);
 }
 
 TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
