@@ -67,10 +67,20 @@ TEST(Daemons, CleanLinkCarriesEveryFrameExactly) {
   EXPECT_LE(lat["capture_to_sent_p50"].get<double>(), lat["params_p50"].get<double>());
   EXPECT_LE(lat["sent_to_params_p50"].get<double>(), lat["params_p50"].get<double>());
   EXPECT_LE(lat["capture_to_sent_p99"].get<double>(), lat["params_p99"].get<double>());
+  // ... and the decoder's share split at the datagram's arrival, and the draw within the render.
+  EXPECT_GE(lat["sent_to_received_p50"].get<double>(), 0.0);
+  EXPECT_LE(lat["sent_to_received_p50"].get<double>(), lat["sent_to_params_p50"].get<double>());
+  EXPECT_LE(lat["received_to_params_p50"].get<double>(), lat["sent_to_params_p50"].get<double>());
+  EXPECT_GE(lat["params_to_rendered_p50"].get<double>(), 0.0);
+  EXPECT_LE(lat["params_to_rendered_p50"].get<double>(), lat["render_p50"].get<double>());
+  // No impairment asked for: encoder to decoder directly, no proxy between them.
+  EXPECT_EQ(j["packets"]["via_proxy"], false);
+  EXPECT_EQ(j["packets"]["proxy_in"], 0);
 }
 
 TEST(Daemons, BurstLossConcealsAndResyncsAtKeyFrames) {
   const auto j = loopback({"--frames", "150", "--extractor", "truth", "--loss", "0.2", "--burst-ms", "30", "--seed", "7"});
+  EXPECT_EQ(j["packets"]["via_proxy"], true);
   ASSERT_TRUE(j.is_object());
   EXPECT_GT(j["packets"]["lost"].get<int>(), 10);
   EXPECT_GT(j["key_frames_decoded"].get<int>(), 1);

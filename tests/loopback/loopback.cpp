@@ -1,7 +1,8 @@
 // mbasic-loopback: runs mbasic-encoder and mbasic-decoder as separate processes on
-// 127.0.0.1, with an authenticated session (a fresh key file) and a seeded impairment proxy
-// between them, then prints one JSON object measured against the synthetic camera's truth.
-//   encoder --media--> proxy (loss, bursts, reordering, duplicates, jitter, outage) --> decoder
+// 127.0.0.1, with an authenticated session (a fresh key file) and, when an impairment is
+// asked for (or --via-proxy), a seeded impairment proxy between them, then prints one JSON
+// object measured against the synthetic camera's truth.
+//   encoder --media--> [proxy (loss, bursts, reordering, duplicates, jitter, outage)] --> decoder
 #include <fcntl.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -61,6 +62,13 @@ struct Options {
   std::string extractor = "pfpe";
   bool smooth = false;  // the encoder's One Euro filter on the points
   std::string demo_dir;  // --demo DIR: the side-by-side video and stills of the run
+  bool via_proxy = false;  // the proxy even when no impairment is asked for
+  // The media go through the proxy when it has something to do (or when asked to): on a
+  // clean link it would only add a third process's hop (0.2 ms at the median, milliseconds
+  // at the tail on two busy cores).
+  bool proxied() const {
+    return via_proxy || loss > 0 || reorder > 0 || duplicate > 0 || jitter_ms > 0 || (outage_at_s >= 0 && outage_ms > 0);
+  }
 };
 
 // A port that was free a moment ago (bound and released); good enough on loopback.
@@ -206,7 +214,7 @@ double rotation_error_deg(const mbasic::HeadPose& a, const mbasic::HeadPose& b) 
 
 int main(int argc, char** argv) {
   Options o;
-  CLI::App app{"mbasic-loopback: the encoder and decoder on 127.0.0.1 through an impairment proxy, measured", "mbasic-loopback"};
+  CLI::App app{"mbasic-loopback: the encoder and decoder on 127.0.0.1 (through an impairment proxy when asked), measured", "mbasic-loopback"};
   app.set_version_flag("--version", std::string("mbasic-loopback ") + mbasic::kVersion);
   app.add_option("--frames", o.frames, "frames to capture")->check(CLI::Range(10L, 1000000L));
   app.add_option("--source", o.source, "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
@@ -224,6 +232,7 @@ int main(int argc, char** argv) {
       ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
   app.add_option("--render", o.render, "none | offscreen | window")->check(CLI::IsMember({"none", "offscreen", "window"}));
+  app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
   app.add_option("--demo", o.demo_dir, "write DIR/demo.avi (camera + points | wireframe + muscles | Gouraud | textured) and stills");
@@ -266,13 +275,14 @@ int main(int argc, char** argv) {
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
                                   "--listen", "127.0.0.1:" + std::to_string(decoder_port), "--advertise-media-port",
-                                  std::to_string(proxy_port), "--render", o.render, "--params-out",
+                                  std::to_string(o.proxied() ? proxy_port : decoder_port), "--render", o.render, "--params-out",
                                   (dir / "params.jsonl").string(), "--stats-interval", "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
 
   const std::int64_t t0 = now_us();
   const std::int64_t outage_start = o.outage_at_s >= 0 && o.outage_ms > 0 ? t0 + static_cast<std::int64_t>(o.outage_at_s * 1e6) : 0;
-  Proxy proxy(io, proxy_port, decoder_port, o, outage_start);
+  std::optional<Proxy> proxy;
+  if (o.proxied()) proxy.emplace(io, proxy_port, decoder_port, o, outage_start);
   const pid_t enc_pid = spawn(enc, (dir / "encoder.log").string());
   if (enc_pid < 0) {
     std::fprintf(stderr, "mbasic-loopback: cannot start %s\n", encoder_bin.c_str());
@@ -314,7 +324,8 @@ int main(int argc, char** argv) {
   for (const auto& t : truth)
     if (t.value("kind", "") == "summary") enc_summary = t;
     else by_ts[t.at("ts90k").get<std::uint32_t>()] = &t;
-  std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render, lat_encoder, lat_decoder;
+  std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render, lat_encoder, lat_decoder, lat_transport, lat_reconstruct,
+      lat_draw;
   std::uint64_t key_frames = 0, key_frames_agree = 0;
   std::int64_t recovered_us = -1;
   for (const auto& d : decoded) {
@@ -330,6 +341,7 @@ int main(int argc, char** argv) {
       // Latency is for frames showing new parameters; a held face repeats an old capture.
       if (!d.value("fresh", true)) continue;
       lat_render.push_back((d.at("rendered_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
+      lat_draw.push_back((d.at("rendered_us").get<std::int64_t>() - d.at("params_ready_us").get<std::int64_t>()) / 1000.0);
       continue;
     }
     lat_params.push_back((d.at("ready_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
@@ -338,14 +350,18 @@ int main(int argc, char** argv) {
     if (t.contains("sent_us")) {
       lat_encoder.push_back((t.at("sent_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
       lat_decoder.push_back((d.at("ready_us").get<std::int64_t>() - t.at("sent_us").get<std::int64_t>()) / 1000.0);
+      // ... split at the datagram's arrival: the network; then the jitter buffer (a wait only
+      // after a gap), opening, decoding, pose and inversion.
+      lat_transport.push_back((d.at("recv_us").get<std::int64_t>() - t.at("sent_us").get<std::int64_t>()) / 1000.0);
+      lat_reconstruct.push_back((d.at("ready_us").get<std::int64_t>() - d.at("recv_us").get<std::int64_t>()) / 1000.0);
     }
     const bool exact = t.contains("state_hash") && t.at("state_hash") == d.at("state_hash");
     if (d.value("key", false)) {
       ++key_frames;
       key_frames_agree += exact ? 1 : 0;
     }
-    if (outage_start > 0 && recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy.outage_end_us())
-      recovered_us = d.at("ready_us").get<std::int64_t>() - proxy.outage_end_us();
+    if (proxy && outage_start > 0 && recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
+      recovered_us = d.at("ready_us").get<std::int64_t>() - proxy->outage_end_us();
     if (!t.contains("truth")) continue;
     const auto& tp = t.at("truth").at("points");
     for (auto p = d.at("points").begin(); p != d.at("points").end(); ++p)
@@ -383,12 +399,19 @@ int main(int argc, char** argv) {
         {"capture_to_sent_p50", percentile(lat_encoder, 0.5)},
         {"capture_to_sent_p99", percentile(lat_encoder, 0.99)},
         {"sent_to_params_p50", percentile(lat_decoder, 0.5)},
-        {"sent_to_params_p99", percentile(lat_decoder, 0.99)}}},
+        {"sent_to_params_p99", percentile(lat_decoder, 0.99)},
+        {"sent_to_received_p50", percentile(lat_transport, 0.5)},
+        {"sent_to_received_p99", percentile(lat_transport, 0.99)},
+        {"received_to_params_p50", percentile(lat_reconstruct, 0.5)},
+        {"received_to_params_p99", percentile(lat_reconstruct, 0.99)},
+        {"params_to_rendered_p50", percentile(lat_draw, 0.5)},
+        {"params_to_rendered_p99", percentile(lat_draw, 0.99)}}},
       {"packets",
-       {{"proxy_in", proxy.in},
-        {"proxy_dropped", proxy.dropped + proxy.outage_dropped},
-        {"proxy_duplicated", proxy.duplicated},
-        {"proxy_reordered", proxy.reordered},
+       {{"via_proxy", proxy.has_value()},
+        {"proxy_in", proxy ? proxy->in : 0},
+        {"proxy_dropped", proxy ? proxy->dropped + proxy->outage_dropped : 0},
+        {"proxy_duplicated", proxy ? proxy->duplicated : 0},
+        {"proxy_reordered", proxy ? proxy->reordered : 0},
         {"lost", dec_summary.value("lost", 0)},
         {"late", dec_summary.value("late", 0)},
         {"duplicate", dec_summary.value("duplicate", 0)},
