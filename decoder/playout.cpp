@@ -23,6 +23,22 @@ nlohmann::json params_json(const SynthesisParams& p) {
   return j;
 }
 
+// A renderer for the camera, warmed up in the modes the playout draws: its own, and
+// Gouraud (textured falls back to it without the speaker's frame; textured is warmed on a
+// grey stand-in frame, which is never shown: the session's own frame replaces it).
+Result<std::unique_ptr<HeadRenderer>> make_session_renderer(const HeadModel& head, const PinholeCamera& camera, RenderMode mode) {
+  auto r = HeadRenderer::create(head, camera);
+  if (!r) return r.error();
+  if (auto w = (*r)->warm_up(RenderMode::gouraud); !w) return w.error();
+  if (mode == RenderMode::textured) {
+    const cv::Mat grey(camera.height(), camera.width(), CV_8UC3, cv::Scalar(128, 128, 128));
+    if (auto t = (*r)->set_texture(grey, camera, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600))); !t) return t.error();
+  }
+  if (mode != RenderMode::gouraud)
+    if (auto w = (*r)->warm_up(mode); !w) return w.error();
+  return r;
+}
+
 }  // namespace
 
 std::int64_t steady_now_us() {
@@ -49,6 +65,15 @@ Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& e
     p->window_->on_key = [win = p->window_](int key) {
       if (key == 'Q' || key == 256) win->request_close();  // q or Esc
     };
+  }
+  if (p->gl_) {
+    // The renderer before any session, for the usual 640x480 (a session of that size keeps
+    // it, with its own intrinsics): its creation (about 20 ms: shaders, the paint texture) and
+    // each mode's first draw (15-20 ms: llvmpipe compiles its shader variants) would otherwise
+    // delay the session's first frames, which are already on the wire.
+    auto r = make_session_renderer(p->head_, PinholeCamera::create(800.0, 640, 480).value(), p->mode_);
+    if (!r) return exit_code = 5, r.error();
+    p->renderer_ = std::move(*r);
   }
   if (!d.params_out.empty()) {
     p->params_out_.open(d.params_out);
@@ -78,9 +103,11 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   if (c.neutral.core_complete()) (void)pipeline_->calibrate(c.neutral);
   latest_.reset();
   if (gl_) {
-    auto r = HeadRenderer::create(head_, *camera_);
-    if (!r) return exit_code = 5, r.error();
-    renderer_ = std::move(*r);
+    if (!renderer_ || !renderer_->set_camera(*camera_)) {
+      auto r = make_session_renderer(head_, *camera_, mode_);
+      if (!r) return exit_code = 5, r.error();
+      renderer_ = std::move(*r);
+    }
     // The speaker's own face: the encoder's neutral frame, posed from its neutral points.
     textured_ = false;
     if (!c.jpeg.empty() && c.neutral.core_complete()) {
@@ -224,7 +251,7 @@ void Playout::render_now(bool fresh) {
 
 bool Playout::poll_window() {
   if (!window_) return false;
-  if (!renderer_) window_->swap_and_poll();  // events before the session's first frame
+  if (!renderer_ || n_.rendered == 0) window_->swap_and_poll();  // events before the session's first frame
   else if (std::chrono::steady_clock::now() - last_render_ > std::chrono::milliseconds(100)) {
     int w = 0, h = 0;
     window_->framebuffer_size(w, h);

@@ -221,6 +221,21 @@ Result<void> HeadRenderer::set_texture(const cv::Mat& frame, const PinholeCamera
   return {};
 }
 
+Result<void> HeadRenderer::set_camera(const PinholeCamera& camera) {
+  if (camera.width() != camera_.width() || camera.height() != camera_.height())
+    return make_error(ErrorCode::invalid_argument, "renderer: the camera's image size is not the framebuffer's");
+  camera_ = camera;
+  return {};
+}
+
+Result<void> HeadRenderer::warm_up(RenderMode mode) {
+  RenderOptions o{mode, false, false};
+  o.read_back = false;
+  auto r = render(head_.positions, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), o);
+  if (!r) return r.error();
+  return {};
+}
+
 Result<RenderMode> render_mode_from_name(std::string_view name) {
   for (auto m : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured})
     if (to_string(m) == name) return m;

@@ -213,6 +213,36 @@ TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
   }
 }
 
+// A session's renderer is made before its camera is known (the decoder's warm-up): a camera
+// of the same size takes its intrinsics (a principal point 20 px to the right moves the head
+// 20 px right), another size is refused; textured mode cannot warm up without a texture.
+TEST(RendererCameraGLTest, SameSizeCameraTakesItsIntrinsicsOtherSizesAreRefused) {
+  auto context = create_headless_context();
+  ASSERT_TRUE(context.ok()) << context.error().message;
+  auto renderer = HeadRenderer::create(testing::default_head(), PinholeCamera::create(400.0, 320, 240).value());
+  ASSERT_TRUE(renderer.ok());
+  EXPECT_EQ((*renderer)->warm_up(RenderMode::textured).error().code, ErrorCode::invalid_argument);
+  EXPECT_TRUE((*renderer)->warm_up(RenderMode::gouraud).ok());
+  std::vector<glm::vec3> positions;
+  testing::default_face().deform({}, positions);
+  const HeadPose pose = HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 20, 600));
+  auto head_centre_x = [&] {
+    auto img = (*renderer)->render(positions, pose, {});
+    EXPECT_TRUE(img.ok());
+    if (!img) return 0.0;
+    cv::Mat diff, mask;
+    cv::absdiff(*img, cv::Scalar(31, 33, 38), diff);  // the default background
+    cv::cvtColor(diff, mask, cv::COLOR_BGR2GRAY);
+    const cv::Moments m = cv::moments(mask > 20, true);
+    EXPECT_GT(m.m00, 1000.0);
+    return m.m00 > 0 ? m.m10 / m.m00 : 0.0;
+  };
+  const double before = head_centre_x();
+  ASSERT_TRUE((*renderer)->set_camera(PinholeCamera::create(400.0, 400.0, 180.0, 120.0, 320, 240).value()).ok());
+  EXPECT_NEAR(head_centre_x() - before, 20.0, 1.0);
+  EXPECT_EQ((*renderer)->set_camera(PinholeCamera::create(400.0, 640, 480).value()).error().code, ErrorCode::invalid_argument);
+}
+
 TEST_F(RendererGLTest, BadInputIsRefused) {
   std::vector<glm::vec3> too_few(10);
   EXPECT_EQ(renderer_->render(too_few, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), {}).error().code,

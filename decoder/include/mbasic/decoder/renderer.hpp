@@ -49,6 +49,13 @@ class HeadRenderer {
   // the speaker's face with any expression and pose.
   Result<void> set_texture(const cv::Mat& frame_bgr, const PinholeCamera& frame_camera, const HeadPose& frame_pose);
   bool has_texture() const noexcept { return has_texture_; }
+  // Another camera of the same image size (the framebuffer's): new intrinsics, the rest kept,
+  // so a session's renderer can be made before the session's camera is known.
+  Result<void> set_camera(const PinholeCamera& camera);
+  // Draws the neutral head once, unseen: llvmpipe builds a mode's shader variants at its first
+  // draw (15-20 ms), which would otherwise fall on the first frame that counts. Textured mode
+  // needs set_texture() first.
+  Result<void> warm_up(RenderMode mode);
   // The vertex normals of the last render (the synthetic camera's visibility test reuses them).
   const std::vector<glm::vec3>& last_normals() const noexcept { return normals_; }
 
