@@ -641,6 +641,48 @@ struct LowerFace {
   Blob nostril_r, nostril_l, nostrils_union, mouth;
 };
 
+// Real lips are often barely redder than the skin (Cr 8-17 above it; the lip test wants
+// more), and the lip mask is then empty or in pieces. What a closed or open mouth always
+// shows is the dark line between the lips: the deepest valley of the luma's row profile over
+// the midline below the nose, with lighter rows above (the upper lip, the philtrum) and below.
+// The mouth's object: the pixels of the mouth's window darker than halfway from the valley
+// to the face's luma, the component on the valley at the midline.
+std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, double mid_s,
+                                         double t0, double t1, const cv::Rect& window, int min_area) {
+  const cv::Size bounds = ycrcb.size();
+  std::vector<double> profile;
+  for (double t = t0; t <= t1; t += 1.0) {
+    std::vector<int> row;
+    for (double s_ = mid_s - 0.25 * d; s_ <= mid_s + 0.25 * d; s_ += 1.0) {
+      const cv::Point p(f.to_image({s_, t}));
+      if (p.x >= 0 && p.y >= 0 && p.x < bounds.width && p.y < bounds.height) row.push_back(ycrcb.at<cv::Vec3b>(p)[0]);
+    }
+    if (row.size() < 4) return std::nullopt;
+    std::nth_element(row.begin(), row.begin() + static_cast<std::ptrdiff_t>(row.size() / 2), row.end());
+    profile.push_back(row[row.size() / 2]);
+  }
+  if (profile.size() < 5) return std::nullopt;
+  const auto valley = static_cast<std::size_t>(std::min_element(profile.begin() + 1, profile.end() - 1) - profile.begin());
+  const double v = profile[valley];
+  const double above = *std::max_element(profile.begin(), profile.begin() + static_cast<std::ptrdiff_t>(valley));
+  const double below = *std::max_element(profile.begin() + static_cast<std::ptrdiff_t>(valley) + 1, profile.end());
+  if (above - v < 12 || below - v < 12 || c.y - v < 20) return std::nullopt;
+  const double level = v + 0.5 * (std::min(above, c.y) - v);
+  cv::Mat dark;
+  cv::inRange(ycrcb(window), cv::Scalar(0, 0, 0), cv::Scalar(level, 255, 255), dark);
+  const cv::Point2d at = f.to_image({mid_s, t0 + static_cast<double>(valley)});
+  const Blob* best = nullptr;
+  double best_dist = 0.06 * d;
+  const auto blobs = blobs_of(dark, window.tl(), min_area);
+  for (const auto& b : blobs)
+    for (const auto& px : b.pixels) {
+      const double dist = std::hypot(px.x - at.x, px.y - at.y);
+      if (dist < best_dist) best_dist = dist, best = &b;
+    }
+  if (!best) return std::nullopt;
+  return *best;
+}
+
 // `face_region` (detection: the face's filled region over the whole frame; empty when
 // tracking) bounds the mouth's objects: beside or below a small face's chin the window takes
 // in background, a neck in shade or a collar, none of them face-coloured.
@@ -720,15 +762,22 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   if (!face_region.empty()) lips &= face_region(mr);
   auto mouths = blobs_of(lips, mr.tl(), min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
-  if (mouths.empty()) return why = "no mouth below the nose", std::nullopt;
+  const double mid_s = 0.5 * (f.to_face(out.nostril_r.centroid).x + f.to_face(out.nostril_l.centroid).x);
+  const auto by_dark_line = [&]() -> std::optional<Blob> {
+    return mouth_from_dark_line(ycrcb, f, d, c, mid_s, t_nose + 0.15 * d, t_nose + 0.9 * d, mr, min_area * 4);
+  };
+  std::optional<Blob> line_mouth;
+  if (mouths.empty() && !(line_mouth = by_dark_line())) return why = "no mouth below the nose", std::nullopt;
   const auto largest = std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
-  out.mouth = *largest;
+  out.mouth = line_mouth ? *line_mouth : *largest;
+  if (!line_mouth && extent_of(*largest, f).width() < 0.35 * d)
+    if ((line_mouth = by_dark_line())) out.mouth = *line_mouth;
   // A smile shows teeth between the lips: the other lip objects over the largest one's span,
   // close above or below it, are the same mouth.
   {
-    const Extent le = extent_of(*largest, f);
-    const cv::Point2d lc = f.to_face(largest->centroid);
-    for (auto it = mouths.begin(); it != mouths.end(); ++it) {
+    const Extent le = extent_of(out.mouth, f);
+    const cv::Point2d lc = f.to_face(out.mouth.centroid);
+    for (auto it = mouths.begin(); it != mouths.end() && !line_mouth; ++it) {
       if (it == largest) continue;
       const cv::Point2d q = f.to_face(it->centroid);
       if (q.x < le.s_min - 0.1 * d || q.x > le.s_max + 0.1 * d || std::abs(q.y - lc.y) > 0.4 * d) continue;

@@ -185,10 +185,11 @@ TEST_F(PfpeOnCommittedFrame, DarkGlassesAreNoFace) {
 
 // Real faces: the 24 of dlib's example photograph of bald actors (Debian's libdlib19.1),
 // each cropped as mbasic-bench analyzer crops them, against dlib's landmarks. Every answer
-// within the failure line (NME 0.10), and at least 9 answers: faint, lowered brows close
+// within the failure line (NME 0.10), and at least 10 answers: faint, lowered brows close
 // above narrowed eyes (two faces), eyes whose objects are only the dark iris and lashes
-// (not dark glasses: one), a bearded chin against a dark collar taken for the mouth (one)
-// were no faces before.
+// (not dark glasses: one), a bearded chin against a dark collar taken for the mouth (one),
+// lips barely redder than the skin, found by the dark line between them (one) were no faces
+// before.
 TEST(Pfpe, RealFacesOfBaldActors) {
   const std::string photo = "/usr/share/doc/libdlib19.1/examples/faces/bald_guys.jpg";
   ASSERT_TRUE(fs::exists(photo)) << photo << " (package libdlib19.1, pulled by libdlib-dev)";
@@ -215,7 +216,7 @@ TEST(Pfpe, RealFacesOfBaldActors) {
     EXPECT_LE(nme, 0.10) << "face " << i;
     right += nme <= 0.10;
   }
-  EXPECT_GE(right, 9);
+  EXPECT_GE(right, 10);
 }
 
 TEST(Ibug68, MapsOntoTheTable) {
