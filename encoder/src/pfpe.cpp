@@ -762,16 +762,15 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   if (!face_region.empty()) lips &= face_region(mr);
   auto mouths = blobs_of(lips, mr.tl(), min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
-  const double mid_s = 0.5 * (f.to_face(out.nostril_r.centroid).x + f.to_face(out.nostril_l.centroid).x);
-  const auto by_dark_line = [&]() -> std::optional<Blob> {
-    return mouth_from_dark_line(ycrcb, f, d, c, mid_s, t_nose + 0.15 * d, t_nose + 0.9 * d, mr, min_area * 4);
-  };
-  std::optional<Blob> line_mouth;
-  if (mouths.empty() && !(line_mouth = by_dark_line())) return why = "no mouth below the nose", std::nullopt;
   const auto largest = std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
+  // No lip object, or one too narrow for a mouth: the dark line between the lips.
+  std::optional<Blob> line_mouth;
+  if (largest == mouths.end() || extent_of(*largest, f).width() < 0.35 * d) {
+    const double mid_s = 0.5 * (f.to_face(out.nostril_r.centroid).x + f.to_face(out.nostril_l.centroid).x);
+    line_mouth = mouth_from_dark_line(ycrcb, f, d, c, mid_s, t_nose + 0.15 * d, t_nose + 0.9 * d, mr, min_area * 4);
+  }
+  if (!line_mouth && largest == mouths.end()) return why = "no mouth below the nose", std::nullopt;
   out.mouth = line_mouth ? *line_mouth : *largest;
-  if (!line_mouth && extent_of(*largest, f).width() < 0.35 * d)
-    if ((line_mouth = by_dark_line())) out.mouth = *line_mouth;
   // A smile shows teeth between the lips: the other lip objects over the largest one's span,
   // close above or below it, are the same mouth.
   {
