@@ -23,6 +23,7 @@
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <boost/asio/executor_work_guard.hpp>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/udp.hpp>
 #include <boost/asio/steady_timer.hpp>
@@ -302,6 +303,9 @@ int main(int argc, char** argv) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   const pid_t dec_pid = spawn(dec, (dir / "decoder.log").string());
+  // run_for returns at once when the io_context has no work (no proxy on a clean link): the
+  // guard makes it wait its 10 ms, so the harness does not spin a core the pair needs.
+  auto keep_waiting = asio::make_work_guard(io);
   const auto deadline = Clock::now() + std::chrono::seconds(static_cast<long>(o.frames / 30 * 3 + 60));
   while ((enc_status < 0 || dec_status < 0) && Clock::now() < deadline) {
     io.run_for(std::chrono::milliseconds(10));
