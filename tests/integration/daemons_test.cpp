@@ -109,7 +109,7 @@ TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {
 }
 
 std::string write_key(const std::string& name, char digit) {
-  const fs::path p = fs::temp_directory_path() / (name + std::to_string(::getpid()) + ".key");
+  const fs::path p = mbasic::testing::scratch_dir() / (name + ".key");
   std::ofstream(p) << std::string(64, digit) << "\n";
   return p.string();
 }

@@ -23,13 +23,27 @@ struct ProcessOutcome {
   std::string out, err;
 };
 
+// This test process's scratch directory (the daemons' output, key files), removed with what
+// it holds when the process exits, so tests leave nothing behind in the temp directory.
+inline const std::filesystem::path& scratch_dir() {
+  struct Dir {
+    std::filesystem::path path = std::filesystem::temp_directory_path() / ("mbasic-test-" + std::to_string(::getpid()));
+    Dir() { std::filesystem::create_directories(path); }
+    ~Dir() {
+      std::error_code ec;
+      std::filesystem::remove_all(path, ec);
+    }
+  };
+  static const Dir dir;
+  return dir.path;
+}
+
 class Process {
  public:
   // Starts program (a path, or a name looked up in build/bin when bin_dir is given).
   Process(const std::string& program, const std::vector<std::string>& args) {
     static int counter = 0;
-    const auto dir = std::filesystem::temp_directory_path() / ("mbasic-process-" + std::to_string(::getpid()));
-    std::filesystem::create_directories(dir);
+    const auto& dir = scratch_dir();
     out_ = (dir / ("out" + std::to_string(counter))).string();
     err_ = (dir / ("err" + std::to_string(counter++))).string();
     posix_spawn_file_actions_t fa;
