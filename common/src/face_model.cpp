@@ -11,11 +11,14 @@ namespace {
 
 Vec3 to_vec3(const glm::vec3& v) { return Vec3(v.x, v.y, v.z); }
 
-// Rotation of v about a unit axis by angle (Rodrigues), double precision.
-Vec3 rotate(const Vec3& v, const Vec3& axis, double angle) {
-  const double c = std::cos(angle), s = std::sin(angle);
-  return v * c + glm::cross(axis, v) * s + axis * glm::dot(axis, v) * (1 - c);
-}
+// Rotation about a unit axis by an angle (Rodrigues), double precision. The cosine and sine
+// once: a feature point's vertex turns its position and 19 displacements by the same angle.
+struct AxisRotation {
+  AxisRotation(const Vec3& unit_axis, double angle) : axis(unit_axis), c(std::cos(angle)), s(std::sin(angle)) {}
+  Vec3 operator()(const Vec3& v) const { return v * c + glm::cross(axis, v) * s + axis * glm::dot(axis, v) * (1 - c); }
+  Vec3 axis;
+  double c, s;
+};
 
 // Full-contraction displacement of a skin point p for muscle index m (0..18).
 Vec3 muscle_displacement(const HeadAnnotation& a, std::size_t m, const Vec3& p) {
@@ -68,7 +71,7 @@ void deform_reference(const HeadModel& head, const SynthesisParams& params, std:
     Vec3 moved = neutral;
     for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * muscle_displacement(a, m, neutral);
     const double angle = p[Param::jaw] * a.jaw.max_angle_rad * head.jaw_weight[v];
-    if (angle != 0.0) moved = a.jaw.pivot + rotate(moved - a.jaw.pivot, a.jaw.axis, angle);
+    if (angle != 0.0) moved = a.jaw.pivot + AxisRotation(a.jaw.axis, angle)(moved - a.jaw.pivot);
     out[v] = glm::vec3(moved.x, moved.y, moved.z);
   }
 }
@@ -125,29 +128,34 @@ void FaceModel::deform(const SynthesisParams& params, std::vector<glm::vec3>& ou
 }
 
 std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisParams& params) const {
-  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> unused;
-  return feature_points(params, unused);
+  return points_and_jacobian(params, nullptr);
 }
 
 std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(
     const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>& jacobian) const {
+  return points_and_jacobian(params, &jacobian);
+}
+
+std::array<Vec3, kFeaturePointCount> FaceModel::points_and_jacobian(
+    const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>* jacobian) const {
   const SynthesisParams p = params.clamped();
   const auto& jaw = head_.annotation.jaw;
   std::array<Vec3, kFeaturePointCount> out{};
   for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
     out[i] = Vec3(0.0);
-    for (auto& col : jacobian[i]) col = Vec3(0.0);
+    if (jacobian)
+      for (auto& col : (*jacobian)[i]) col = Vec3(0.0);
     for (const PointVertex& pv : point_vertices_[i]) {
       Vec3 moved = pv.neutral;
       for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * pv.displacement[m];
       // Rotation by angle = jaw * max * w: d/d(jaw) of R(angle) r is (max * w) axis x R r.
-      const double angle = p[Param::jaw] * jaw.max_angle_rad * pv.jaw;
-      const Vec3 r = moved - jaw.pivot;
-      const Vec3 rotated = rotate(r, jaw.axis, angle);
+      const AxisRotation turn(jaw.axis, p[Param::jaw] * jaw.max_angle_rad * pv.jaw);
+      const Vec3 rotated = turn(moved - jaw.pivot);
       out[i] += pv.weight * (jaw.pivot + rotated);
-      for (std::size_t m = 0; m < kMuscleCount; ++m)
-        jacobian[i][m] += pv.weight * rotate(pv.displacement[m], jaw.axis, angle);
-      jacobian[i][index(Param::jaw)] += pv.weight * jaw.max_angle_rad * pv.jaw * glm::cross(jaw.axis, rotated);
+      if (!jacobian) continue;
+      auto& row = (*jacobian)[i];
+      for (std::size_t m = 0; m < kMuscleCount; ++m) row[m] += pv.weight * turn(pv.displacement[m]);
+      row[index(Param::jaw)] += pv.weight * jaw.max_angle_rad * pv.jaw * glm::cross(jaw.axis, rotated);
     }
   }
   return out;

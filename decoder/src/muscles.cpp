@@ -118,7 +118,7 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   Eigen::MatrixXd j = Eigen::MatrixXd::Zero(2 * n + kP, unknowns);
   const double sw = std::sqrt(opt.prior_weight);
   auto evaluate = [&](const State& s, bool with_jacobian, double& cost) -> bool {
-    const auto pts = model.feature_points(s.params, jac);
+    const auto pts = with_jacobian ? model.feature_points(s.params, jac) : model.feature_points(s.params);
     const Mat3& r = s.pose.rotation;
     for (std::size_t k = 0; k < n; ++k) {
       const std::size_t i = used[k];

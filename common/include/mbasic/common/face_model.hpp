@@ -45,6 +45,9 @@ class FaceModel {
   std::size_t influence_count() const noexcept;
 
  private:
+  // Both feature_points(): the Jacobian too when one is given.
+  std::array<Vec3, kFeaturePointCount> points_and_jacobian(
+      const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>* jacobian) const;
   struct Influence {
     std::uint32_t vertex;
     glm::vec3 displacement;  // at full contraction
