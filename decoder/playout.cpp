@@ -195,6 +195,8 @@ Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::siz
   latest_ = *rec;
   latest_ts_ = frame->timestamp;
   latest_ready_us_ = steady_now_us();
+  // The face first, the log after it: the line is not on the way to the screen.
+  render_now(true);
   if (params_out_) {
     const nlohmann::json j = {{"kind", "params"},
                               {"ts90k", frame->timestamp},
@@ -207,7 +209,6 @@ Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::siz
                               {"points", to_json(frame->points, "")["points"]}};
     params_out_ << j.dump() << "\n";
   }
-  render_now(true);
   return Outcome::decoded;
 }
 
