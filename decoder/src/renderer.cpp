@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstdint>
 #include <string>
 
 #include <glm/geometric.hpp>
@@ -15,9 +16,10 @@
 namespace mbasic::decoder {
 namespace {
 
-// The shaders are compiled once per mode (MODE defined as the RenderMode's value): llvmpipe
-// runs a shader's branches on masks, so one program for every mode would pay for every
-// mode's work (the paint and photo lookups, the flat normal) on every fragment.
+// The shaders are compiled once per mode and kind of surface (MODE the RenderMode's value,
+// PART a ShadedPart's): llvmpipe runs a shader's branches on masks, so one program for
+// every mode and part would pay for all their work (the paint and photo lookups, the eye's
+// iris, the flat normal) on every fragment. The triangles are drawn in one range per part.
 constexpr const char* kVertexShader = R"(
 layout(location = 0) in vec3 a_position;   // head frame, mm
 layout(location = 1) in vec3 a_normal;
@@ -78,47 +80,65 @@ void main() {
   if (MODE == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
   vec3 colour = v_colour;
   vec3 base = v_colour;  // the unlit vertex colour (Gouraud: the lit one)
-  if (v_part == 0) {
-    // Per fragment, from the neutral position: painted edges are where the regions say.
-    vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
-    if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
-      base = paint.rgb;
-      colour = MODE == 2 ? base * v_shade : base;
-    }
+#if PART == 0
+  // Per fragment, from the neutral position: painted edges are where the regions say.
+  vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
+  if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
+    base = paint.rgb;
+    colour = MODE == 2 ? base * v_shade : base;
   }
-  if (v_part >= 2) {
-    // The eye: white sclera, a dark iris and a black pupil around the forward axis.
-    vec3 d = v_head_pos - u_eye_centre[v_part - 2];
-    float r = length(d.xy);
-    vec3 eye = vec3(0.92, 0.92, 0.9);
-    if (d.z > 0.0 && r < u_iris_pupil.x) eye = vec3(0.22, 0.14, 0.08);
-    if (d.z > 0.0 && r < u_iris_pupil.y) eye = vec3(0.02);
-    colour = MODE == 2 ? eye * 0.9 : eye;
-  }
+#elif PART == 2
+  // The eye: white sclera, a dark iris and a black pupil around the forward axis.
+  vec3 d = v_head_pos - u_eye_centre[v_part - 2];
+  float r = length(d.xy);
+  vec3 eye = vec3(0.92, 0.92, 0.9);
+  if (d.z > 0.0 && r < u_iris_pupil.x) eye = vec3(0.22, 0.14, 0.08);
+  if (d.z > 0.0 && r < u_iris_pupil.y) eye = vec3(0.02);
+  colour = MODE == 2 ? eye * 0.9 : eye;
+#endif
   if (MODE == 3) {
     // Textured: the speaker's frame where it saw the skin (it carries its own lighting, so
     // only a soft shading on top), the skin tone lit elsewhere; eyes and mouth as painted.
     // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
     // third component averages the coordinates over the seen corners only, and that
     // component is how much of the corner weight was seen, for a soft seam to the skin tone.
-    if (v_part <= 1) colour = (v_part == 0 ? base : v_colour) * v_light;
-    if (v_part == 0 && v_uv_seen.z > 0.01) {
+#if PART <= 1
+    colour = base * v_light;  // (the cavity's base is its vertex colour)
+#endif
+#if PART == 0
+    if (v_uv_seen.z > 0.01) {
       vec3 photo = texture(u_texture, v_uv_seen.xy / v_uv_seen.z).rgb * (0.6 + 0.4 * v_light);
       colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
     }
+#endif
   }
   if (MODE == 1) {
     // Flat: one normal per triangle, from the screen-space derivatives of the position.
     vec3 n = normalize(cross(dFdx(v_eye_pos), dFdy(v_eye_pos)));
     float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
-    colour = (v_part >= 2 ? colour : base) * (0.28 + d);
+    colour = (PART == 2 ? colour : base) * (0.28 + d);
   }
   o_colour = vec4(colour, 1.0);
 }
 )";
 
-Result<GLuint> compile(GLenum type, const char* source, RenderMode mode) {
-  const std::string header = "#version 330 core\n#define MODE " + std::to_string(static_cast<int>(mode)) + "\n";
+// What a fragment shader does by the mesh part under it.
+enum class ShadedPart : int { skin = 0, mouth_cavity = 1, eyeball = 2 };
+constexpr std::array<ShadedPart, 3> kShadedParts = {ShadedPart::skin, ShadedPart::mouth_cavity, ShadedPart::eyeball};
+
+ShadedPart shaded_part(MeshPart p) {
+  switch (p) {
+    case MeshPart::skin: return ShadedPart::skin;
+    case MeshPart::mouth_cavity: return ShadedPart::mouth_cavity;
+    case MeshPart::eyeball_r:
+    case MeshPart::eyeball_l: break;
+  }
+  return ShadedPart::eyeball;
+}
+
+Result<GLuint> compile(GLenum type, const char* source, RenderMode mode, ShadedPart part) {
+  const std::string header = "#version 330 core\n#define MODE " + std::to_string(static_cast<int>(mode)) + "\n#define PART " +
+                             std::to_string(static_cast<int>(part)) + "\n";
   const char* parts[] = {header.c_str(), source};
   const GLuint s = glCreateShader(type);
   glShaderSource(s, 2, parts, nullptr);
@@ -147,7 +167,11 @@ glm::vec3 skin_colour(SkinRegion r) {
 }  // namespace
 
 struct HeadRenderer::Gl {
-  std::array<GLuint, 4> programs{};  // by RenderMode; overlays use the wireframe one (flat colour)
+  // By RenderMode and ShadedPart; overlays use a wireframe one (flat colour).
+  std::array<std::array<GLuint, 3>, 4> programs{};
+  // The triangles sorted by ShadedPart (of the provoking, last, vertex: v_part is flat):
+  // part k's are indices [part_first[k], part_first[k + 1]).
+  std::array<GLsizei, 4> part_first{};
   GLuint vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, neutral_vbo = 0, ebo = 0;
   GLuint paint_texture = 0;
   glm::vec4 paint_frame{0.0f, 0.0f, 0.0f, 0.0f};  // x-y origin (mm), texture units per mm
@@ -156,7 +180,8 @@ struct HeadRenderer::Gl {
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
   GLsizei index_count = 0;
   ~Gl() {
-    for (GLuint p : programs) glDeleteProgram(p);
+    for (const auto& by_part : programs)
+      for (GLuint p : by_part) glDeleteProgram(p);
     GLuint buffers[] = {position_vbo, normal_vbo, colour_vbo, part_vbo, uv_vbo, neutral_vbo, ebo, line_vbo};
     glDeleteBuffers(8, buffers);
     glDeleteTextures(1, &texture);
@@ -260,25 +285,27 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   std::unique_ptr<HeadRenderer> r(new HeadRenderer(head, camera));
   r->gl_ = std::make_unique<Gl>();
   Gl& g = *r->gl_;
-  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured}) {
-    auto vs = compile(GL_VERTEX_SHADER, kVertexShader, mode);
-    if (!vs) return vs.error();
-    auto fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, mode);
-    if (!fs) {
+  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured})
+    for (auto part : kShadedParts) {
+      if (mode == RenderMode::wireframe && part != ShadedPart::skin) continue;  // one colour, one draw
+      auto vs = compile(GL_VERTEX_SHADER, kVertexShader, mode, part);
+      if (!vs) return vs.error();
+      auto fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, mode, part);
+      if (!fs) {
+        glDeleteShader(*vs);
+        return fs.error();
+      }
+      GLuint& program = g.programs[static_cast<std::size_t>(mode)][static_cast<std::size_t>(part)];
+      program = glCreateProgram();
+      glAttachShader(program, *vs);
+      glAttachShader(program, *fs);
+      glLinkProgram(program);
       glDeleteShader(*vs);
-      return fs.error();
+      glDeleteShader(*fs);
+      GLint linked = 0;
+      glGetProgramiv(program, GL_LINK_STATUS, &linked);
+      if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
     }
-    GLuint& program = g.programs[static_cast<std::size_t>(mode)];
-    program = glCreateProgram();
-    glAttachShader(program, *vs);
-    glAttachShader(program, *fs);
-    glLinkProgram(program);
-    glDeleteShader(*vs);
-    glDeleteShader(*fs);
-    GLint linked = 0;
-    glGetProgramiv(program, GL_LINK_STATUS, &linked);
-    if (!linked) return make_error(ErrorCode::unavailable, "renderer: shaders do not link");
-  }
 
   std::vector<glm::vec3> colours(head.positions.size());
   std::vector<float> parts(head.positions.size());
@@ -344,11 +371,18 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
     const float no_paint[4] = {0, 0, 0, 0};
     glTexParameterfv(GL_TEXTURE_2D, GL_TEXTURE_BORDER_COLOR, no_paint);
   }
+  std::vector<std::array<std::uint32_t, 3>> sorted;
+  sorted.reserve(head.triangles.size());
+  for (auto part : kShadedParts) {
+    g.part_first[static_cast<std::size_t>(part)] = static_cast<GLsizei>(sorted.size() * 3);
+    for (const auto& t : head.triangles)
+      if (shaded_part(head.part[t[2]]) == part) sorted.push_back(t);
+  }
+  g.part_first[3] = static_cast<GLsizei>(sorted.size() * 3);
   glGenBuffers(1, &g.ebo);
   glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
-  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(head.triangles.size() * sizeof(head.triangles[0])),
-               head.triangles.data(), GL_STATIC_DRAW);
-  g.index_count = static_cast<GLsizei>(head.triangles.size() * 3);
+  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(sorted.size() * sizeof(sorted[0])), sorted.data(), GL_STATIC_DRAW);
+  g.index_count = static_cast<GLsizei>(sorted.size() * 3);
   glGenVertexArrays(1, &g.line_vao);
   glBindVertexArray(g.line_vao);
   glGenBuffers(1, &g.line_vbo);
@@ -406,9 +440,9 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   glEnable(GL_DEPTH_TEST);
   glClearColor(options.background.r, options.background.g, options.background.b, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
-  // The mode's program, or the wireframe one for overlays: every uniform the mode reads.
-  auto use_program = [&](RenderMode mode) {
-    const GLuint program = g.programs[static_cast<std::size_t>(mode)];
+  // The mode's program for a part, or a wireframe one for overlays: every uniform it reads.
+  auto use_program = [&](RenderMode mode, ShadedPart part) {
+    const GLuint program = g.programs[static_cast<std::size_t>(mode)][static_cast<std::size_t>(part)];
     glUseProgram(program);
     glUniformMatrix4fv(glGetUniformLocation(program, "u_model_view"), 1, GL_FALSE, &model_view[0][0]);
     glUniformMatrix4fv(glGetUniformLocation(program, "u_projection"), 1, GL_FALSE, &proj[0][0]);
@@ -426,7 +460,6 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
     glUniform4fv(glGetUniformLocation(program, "u_paint_frame"), 1, &g.paint_frame[0]);
     return program;
   };
-  use_program(options.mode);
   glActiveTexture(GL_TEXTURE1);
   glBindTexture(GL_TEXTURE_2D, g.paint_texture);
   glActiveTexture(GL_TEXTURE0);
@@ -438,14 +471,26 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   glBindBuffer(GL_ARRAY_BUFFER, g.normal_vbo);
   glBufferSubData(GL_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(normals_.size() * sizeof(glm::vec3)), normals_.data());
   glPolygonMode(GL_FRONT_AND_BACK, options.mode == RenderMode::wireframe ? GL_LINE : GL_FILL);
-  glDrawElements(GL_TRIANGLES, g.index_count, GL_UNSIGNED_INT, nullptr);
+  if (options.mode == RenderMode::wireframe) {
+    use_program(options.mode, ShadedPart::skin);  // one colour for every part: one draw
+    glDrawElements(GL_TRIANGLES, g.index_count, GL_UNSIGNED_INT, nullptr);
+  } else {
+    for (auto part : kShadedParts) {
+      const auto k = static_cast<std::size_t>(part);
+      const GLsizei count = g.part_first[k + 1] - g.part_first[k];
+      if (count == 0) continue;
+      use_program(options.mode, part);
+      glDrawElements(GL_TRIANGLES, count, GL_UNSIGNED_INT,
+                     reinterpret_cast<const void*>(static_cast<std::uintptr_t>(g.part_first[k]) * sizeof(std::uint32_t)));
+    }
+  }
   glPolygonMode(GL_FRONT_AND_BACK, GL_FILL);
 
   // Overlays, on top of everything.
   auto draw_lines = [&](const std::vector<glm::vec3>& pts, GLenum prim, glm::vec3 colour) {
     if (pts.empty()) return;
     glDisable(GL_DEPTH_TEST);
-    const GLuint program = use_program(RenderMode::wireframe);
+    const GLuint program = use_program(RenderMode::wireframe, ShadedPart::skin);
     glUniform3f(glGetUniformLocation(program, "u_flat_colour"), colour.r, colour.g, colour.b);
     glBindVertexArray(g.line_vao);
     glBindBuffer(GL_ARRAY_BUFFER, g.line_vbo);
