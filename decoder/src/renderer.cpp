@@ -17,9 +17,10 @@ namespace mbasic::decoder {
 namespace {
 
 // The shaders are compiled once per mode and kind of surface (MODE the RenderMode's value,
-// PART a ShadedPart's): llvmpipe runs a shader's branches on masks, so one program for
-// every mode and part would pay for all their work (the paint and photo lookups, the eye's
-// iris, the flat normal) on every fragment. The triangles are drawn in one range per part.
+// PART 0 skin, 1 mouth cavity, 2 eye; PAINT 1 for skin that may lie under the paint):
+// llvmpipe runs a shader's branches on masks, so one program for every mode and part would
+// pay for all their work (the paint and photo lookups, the eye's iris, the flat normal) on
+// every fragment. The triangles are drawn in one range per ShadedPart.
 constexpr const char* kVertexShader = R"(
 layout(location = 0) in vec3 a_position;   // head frame, mm
 layout(location = 1) in vec3 a_normal;
@@ -80,7 +81,7 @@ void main() {
   if (MODE == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
   vec3 colour = v_colour;
   vec3 base = v_colour;  // the unlit vertex colour (Gouraud: the lit one)
-#if PART == 0
+#if PART == 0 && PAINT
   // Per fragment, from the neutral position: painted edges are where the regions say.
   vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
   if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
@@ -122,13 +123,16 @@ void main() {
 }
 )";
 
-// What a fragment shader does by the mesh part under it.
-enum class ShadedPart : int { skin = 0, mouth_cavity = 1, eyeball = 2 };
-constexpr std::array<ShadedPart, 3> kShadedParts = {ShadedPart::skin, ShadedPart::mouth_cavity, ShadedPart::eyeball};
+// What a fragment shader does by the mesh part under it. Most of the skin (the head's back
+// and sides, the cheeks, the forehead) lies under no paint and skips the lookup.
+enum class ShadedPart : int { painted_skin = 0, plain_skin, mouth_cavity, eyeball };
+constexpr std::array<ShadedPart, 4> kShadedParts = {ShadedPart::painted_skin, ShadedPart::plain_skin, ShadedPart::mouth_cavity,
+                                                    ShadedPart::eyeball};
 
-ShadedPart shaded_part(MeshPart p) {
+// The triangle's part, by its provoking (last) vertex as v_part is flat.
+ShadedPart shaded_part(MeshPart p, bool under_paint) {
   switch (p) {
-    case MeshPart::skin: return ShadedPart::skin;
+    case MeshPart::skin: return under_paint ? ShadedPart::painted_skin : ShadedPart::plain_skin;
     case MeshPart::mouth_cavity: return ShadedPart::mouth_cavity;
     case MeshPart::eyeball_r:
     case MeshPart::eyeball_l: break;
@@ -137,8 +141,9 @@ ShadedPart shaded_part(MeshPart p) {
 }
 
 Result<GLuint> compile(GLenum type, const char* source, RenderMode mode, ShadedPart part) {
+  const int code = part == ShadedPart::mouth_cavity ? 1 : part == ShadedPart::eyeball ? 2 : 0;
   const std::string header = "#version 330 core\n#define MODE " + std::to_string(static_cast<int>(mode)) + "\n#define PART " +
-                             std::to_string(static_cast<int>(part)) + "\n";
+                             std::to_string(code) + "\n#define PAINT " + (part == ShadedPart::painted_skin ? "1" : "0") + "\n";
   const char* parts[] = {header.c_str(), source};
   const GLuint s = glCreateShader(type);
   glShaderSource(s, 2, parts, nullptr);
@@ -168,10 +173,10 @@ glm::vec3 skin_colour(SkinRegion r) {
 
 struct HeadRenderer::Gl {
   // By RenderMode and ShadedPart; overlays use a wireframe one (flat colour).
-  std::array<std::array<GLuint, 3>, 4> programs{};
+  std::array<std::array<GLuint, 4>, 4> programs{};
   // The triangles sorted by ShadedPart (of the provoking, last, vertex: v_part is flat):
   // part k's are indices [part_first[k], part_first[k + 1]).
-  std::array<GLsizei, 4> part_first{};
+  std::array<GLsizei, 5> part_first{};
   GLuint vao = 0, position_vbo = 0, normal_vbo = 0, colour_vbo = 0, part_vbo = 0, uv_vbo = 0, neutral_vbo = 0, ebo = 0;
   GLuint paint_texture = 0;
   glm::vec4 paint_frame{0.0f, 0.0f, 0.0f, 0.0f};  // x-y origin (mm), texture units per mm
@@ -287,7 +292,7 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   Gl& g = *r->gl_;
   for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured})
     for (auto part : kShadedParts) {
-      if (mode == RenderMode::wireframe && part != ShadedPart::skin) continue;  // one colour, one draw
+      if (mode == RenderMode::wireframe && part != ShadedPart::painted_skin) continue;  // one colour, one draw
       auto vs = compile(GL_VERTEX_SHADER, kVertexShader, mode, part);
       if (!vs) return vs.error();
       auto fs = compile(GL_FRAGMENT_SHADER, kFragmentShader, mode, part);
@@ -330,7 +335,11 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   const std::vector<glm::vec3> unseen(head.positions.size(), glm::vec3(0.0f));
   buffer(g.uv_vbo, 4, 3, unseen.data(), unseen.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
   buffer(g.neutral_vbo, 5, 3, head.positions.data(), head.positions.size() * sizeof(glm::vec3), GL_STATIC_DRAW);
-  // The paint texture: every texel of the regions' x-y bounds tested once on the CPU.
+  // The paint texture: every texel of the regions' x-y bounds tested once on the CPU. A
+  // triangle is under the paint when a painted texel lies within its x-y bounds (a texel's
+  // margin for rounding) and its nearest vertex reaches that texel's z limit: its fragments
+  // interpolate inside those bounds, so the others never take paint.
+  std::vector<bool> under_paint(head.triangles.size(), false);
   {
     float x0 = 1e30f, y0 = 1e30f, x1 = -1e30f, y1 = -1e30f;
     for (const auto& reg : head.annotation.regions)
@@ -358,6 +367,27 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
           }
         }
       g.paint_frame = {x0, y0, sx / kPaintTexels, sy / kPaintTexels};
+      for (std::size_t k = 0; k < head.triangles.size(); ++k) {
+        const auto& t = head.triangles[k];
+        float lx = 1e30f, ly = 1e30f, hx = -1e30f, hy = -1e30f, hz = -1e30f;
+        for (auto v : t) {
+          const glm::vec3& p = head.positions[v];
+          lx = std::min(lx, p.x), ly = std::min(ly, p.y), hx = std::max(hx, p.x), hy = std::max(hy, p.y), hz = std::max(hz, p.z);
+        }
+        const auto texel = [&](float v, float origin, float scale) {
+          return std::clamp(static_cast<int>(std::floor((v - origin) * scale)), -1, kPaintTexels);
+        };
+        const int tx0 = std::max(texel(lx, x0, sx) - 1, 0), tx1 = std::min(texel(hx, x0, sx) + 1, kPaintTexels - 1);
+        const int ty0 = std::max(texel(ly, y0, sy) - 1, 0), ty1 = std::min(texel(hy, y0, sy) + 1, kPaintTexels - 1);
+        for (int ty = ty0; ty <= ty1 && !under_paint[k]; ++ty)
+          for (int tx = tx0; tx <= tx1; ++tx) {
+            const std::uint8_t a = texels[4 * (static_cast<std::size_t>(ty) * kPaintTexels + tx) + 3];
+            if (a > 0 && hz >= a - 128.0f - 1.0f) {
+              under_paint[k] = true;
+              break;
+            }
+          }
+      }
     }
     glGenTextures(1, &g.paint_texture);
     glBindTexture(GL_TEXTURE_2D, g.paint_texture);
@@ -375,10 +405,10 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   sorted.reserve(head.triangles.size());
   for (auto part : kShadedParts) {
     g.part_first[static_cast<std::size_t>(part)] = static_cast<GLsizei>(sorted.size() * 3);
-    for (const auto& t : head.triangles)
-      if (shaded_part(head.part[t[2]]) == part) sorted.push_back(t);
+    for (std::size_t k = 0; k < head.triangles.size(); ++k)
+      if (shaded_part(head.part[head.triangles[k][2]], under_paint[k]) == part) sorted.push_back(head.triangles[k]);
   }
-  g.part_first[3] = static_cast<GLsizei>(sorted.size() * 3);
+  g.part_first.back() = static_cast<GLsizei>(sorted.size() * 3);
   glGenBuffers(1, &g.ebo);
   glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
   glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(sorted.size() * sizeof(sorted[0])), sorted.data(), GL_STATIC_DRAW);
@@ -472,7 +502,7 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   glBufferSubData(GL_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(normals_.size() * sizeof(glm::vec3)), normals_.data());
   glPolygonMode(GL_FRONT_AND_BACK, options.mode == RenderMode::wireframe ? GL_LINE : GL_FILL);
   if (options.mode == RenderMode::wireframe) {
-    use_program(options.mode, ShadedPart::skin);  // one colour for every part: one draw
+    use_program(options.mode, ShadedPart::painted_skin);  // one colour for every part: one draw
     glDrawElements(GL_TRIANGLES, g.index_count, GL_UNSIGNED_INT, nullptr);
   } else {
     for (auto part : kShadedParts) {
@@ -490,7 +520,7 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   auto draw_lines = [&](const std::vector<glm::vec3>& pts, GLenum prim, glm::vec3 colour) {
     if (pts.empty()) return;
     glDisable(GL_DEPTH_TEST);
-    const GLuint program = use_program(RenderMode::wireframe, ShadedPart::skin);
+    const GLuint program = use_program(RenderMode::wireframe, ShadedPart::painted_skin);
     glUniform3f(glGetUniformLocation(program, "u_flat_colour"), colour.r, colour.g, colour.b);
     glBindVertexArray(g.line_vao);
     glBindBuffer(GL_ARRAY_BUFFER, g.line_vbo);
