@@ -173,6 +173,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
   }
   if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
   (*extractor)->reset();
+  // A file or the synthetic camera streams its calibration frames too (they are the start of
+  // its content); a camera's are stale by the time decoders are there: it streams live.
+  logger.log(LogLevel::info, "calibrated on %zu frames%s", held.size(),
+             (*source)->live() ? "; a camera: streaming from its next frame" : "; they are streamed first");
   protocol::Calibration calibration;
   const cv::Size size = held.front().bgr.size();
   const PinholeCamera cam = (*source)->camera().value_or(PinholeCamera::create(size.width, size.width, size.height).value());
@@ -269,7 +273,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   auto last_stats = start;
   std::uint64_t bytes_at_stats = 0, frames_at_stats = 0;
   int exit_code = 0;
-  std::size_t held_at = 0;
+  std::size_t held_at = (*source)->live() ? held.size() : 0;
   PointSetFilter smoother;
   for (long i = 0; !stopping && (limit < 0 || i < limit); ++i) {
     Result<CapturedFrame> f = held_at < held.size() ? Result<CapturedFrame>(std::move(held[held_at++])) : (*source)->next();

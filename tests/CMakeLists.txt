@@ -260,8 +260,9 @@ mbasic_add_test(daemons_integration_test integration
   integration/daemons_test.cpp)
 target_link_libraries(daemons_integration_test PRIVATE mbasic::protocol mbasic::transport Boost::headers Threads::Threads)
 target_include_directories(daemons_integration_test PRIVATE support)
-target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
-add_dependencies(daemons_integration_test mbasic-loopback mbasic-encoder mbasic-decoder)
+target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                           MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data" MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>")
+add_dependencies(daemons_integration_test mbasic-loopback mbasic-encoder mbasic-decoder v4l2_shim)
 set_tests_properties(daemons_integration_test PROPERTIES LABELS "integration;gl" RUN_SERIAL TRUE)
 if(MBASIC_SANITIZE)
   set_tests_properties(daemons_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")

@@ -120,6 +120,38 @@ std::uint16_t free_tcp_port() {
   return a.local_endpoint().port();
 }
 
+// A camera's calibration frames are stale by the time a decoder is there: the encoder streams
+// from the camera's next frame (a file or the synthetic camera streams them first). The
+// camera is /dev/video0 emulated by the V4L2 shim.
+TEST(Daemons, CameraStreamsFromItsNextFrameNotItsCalibrationFrames) {
+  const std::string port = std::to_string(free_tcp_port());
+  const fs::path truth = mbasic::testing::scratch_dir() / "camera_truth.jsonl";
+  const char* asan = std::getenv("ASAN_OPTIONS");
+  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+                               {"--source", "v4l2:/dev/video0", "--pixel-format", "MJPG", "--calibration-frames", "5", "--frames",
+                                "20", "--control", "127.0.0.1:" + port, "--wait-decoders", "1", "--stats-interval", "0",
+                                "--truth-out", truth.string()},
+                               {std::string("LD_PRELOAD=") + MBASIC_V4L2_SHIM,
+                                "ASAN_OPTIONS=" + std::string(asan ? std::string(asan) + ":" : "") + "verify_asan_link_order=0",
+                                std::string("MBASIC_SHIM_IMAGE=") + MBASIC_TEST_DATA + "/camera/synthetic_talk_0.png"});
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
+  EXPECT_NE(enc.err_so_far().find("a camera: streaming from its next frame"), std::string::npos) << enc.err_so_far();
+  const Outcome dec = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
+  const Outcome e = enc.wait();
+  EXPECT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_EQ(dec.exit_code, 0) << dec.err;
+  std::vector<std::uint64_t> sent;
+  std::ifstream in(truth);
+  for (std::string line; std::getline(in, line);) {
+    const auto j = nlohmann::json::parse(line);
+    if (j.contains("index") && j.value("sent", false)) sent.push_back(j.at("index").get<std::uint64_t>());
+  }
+  ASSERT_EQ(sent.size(), 20u) << e.err;
+  EXPECT_GE(sent.front(), 5u);  // past the five calibration frames
+  for (std::size_t k = 1; k < sent.size(); ++k) EXPECT_EQ(sent[k], sent[k - 1] + 1);
+  EXPECT_NE(dec.err.find("\"decoded\":20"), std::string::npos) << dec.err;
+}
+
 TEST(Daemons, WrongKeyIsRefusedWithExit10) {
   const std::string ka = write_key("a", '1'), kb = write_key("b", '2');
   const std::string port = std::to_string(free_tcp_port());

@@ -1,5 +1,6 @@
 #pragma once
 // Test support: run a binary of build/bin as a child process, its stdout and stderr kept.
+#include <algorithm>
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
@@ -40,8 +41,9 @@ inline const std::filesystem::path& scratch_dir() {
 
 class Process {
  public:
-  // Starts program (a path, or a name looked up in build/bin when bin_dir is given).
-  Process(const std::string& program, const std::vector<std::string>& args) {
+  // Starts program (a path, or a name looked up in build/bin when bin_dir is given), with
+  // this process's environment and `env` ("NAME=value", replacing a variable of that name).
+  Process(const std::string& program, const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
     static int counter = 0;
     const auto& dir = scratch_dir();
     out_ = (dir / ("out" + std::to_string(counter))).string();
@@ -55,7 +57,16 @@ class Process {
     std::vector<char*> argv;
     for (auto& a : all) argv.push_back(a.data());
     argv.push_back(nullptr);
-    if (posix_spawnp(&pid_, argv[0], &fa, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    std::vector<std::string> vars = env;
+    for (char** e = environ; *e; ++e) {
+      const std::string v(*e);
+      const std::string name = v.substr(0, v.find('=') + 1);
+      if (std::none_of(env.begin(), env.end(), [&](const std::string& x) { return x.rfind(name, 0) == 0; })) vars.push_back(v);
+    }
+    std::vector<char*> envp;
+    for (auto& v : vars) envp.push_back(v.data());
+    envp.push_back(nullptr);
+    if (posix_spawnp(&pid_, argv[0], &fa, nullptr, argv.data(), envp.data()) != 0) pid_ = -1;
     posix_spawn_file_actions_destroy(&fa);
   }
   Process(const Process&) = delete;

@@ -39,6 +39,9 @@ class FrameSource {
   virtual std::optional<PinholeCamera> camera() const { return std::nullopt; }
   // Nominal frame rate (0: unknown).
   virtual double fps() const { return 0; }
+  // A camera: frames come in real time whether they are read or not, so a frame held back
+  // goes stale (the encoder does not stream its calibration frames from such a source).
+  virtual bool live() const { return false; }
 };
 
 struct SourceOptions {

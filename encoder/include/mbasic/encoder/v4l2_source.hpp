@@ -47,6 +47,7 @@ class V4l2Source final : public FrameSource {
   Result<CapturedFrame> next() override;
   std::string description() const override;
   double fps() const override { return options_.fps; }
+  bool live() const override { return true; }
   int width() const noexcept { return width_; }
   int height() const noexcept { return height_; }
   std::uint64_t reopen_count() const noexcept { return reopens_; }
