@@ -1,6 +1,7 @@
 // mbasic-bench analyzer: the feature point extractors against the synthetic camera's truth,
 // on real photographs against dlib's landmarks (NME), and their speed on one core next to
 // OpenCV's Haar face detector and the dlib backend, on the same frames.
+#include <array>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -198,6 +199,10 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
   std::vector<double> nmes;
   int failed = 0, no_answer = 0;
   GroupErrors groups;
+  // Per point, the mean signed error of the answered faces in the reference's eye frame, in
+  // outer-eye distances: across (toward the image's right along the eye line) and down. A
+  // bias is a habit (a corner placed beyond the canthus on every face), not noise.
+  std::array<Vec2, kCorePointCount> bias_sum{};
   nlohmann::json per_face = nlohmann::json::array();
   for (const auto& f : faces) {
     ex.reset();
@@ -221,9 +226,13 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
       per_face.push_back({{"image", f.image}, {"nme", nullptr}, {"error", a ? "incomplete" : a.error().message}});
       continue;
     }
+    const Vec2 across = (f.reference.at(FeaturePointId::eye_l_outer) - f.reference.at(FeaturePointId::eye_r_outer)) / iod;
+    const Vec2 down(-across.y, across.x);
     for (std::size_t k = 0; k < kCorePointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);
-      groups.add(id, glm::length(a->points.at(id) - f.reference.at(id)) / iod);
+      const Vec2 e = a->points.at(id) - f.reference.at(id);
+      groups.add(id, glm::length(e) / iod);
+      bias_sum[k] += Vec2(glm::dot(e, across), glm::dot(e, down)) / iod;
     }
     const double nme = test::normalised_mean_error(a->points, f.reference);
     nmes.push_back(nme);
@@ -235,6 +244,9 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
   mean = nmes.empty() ? 0 : mean / nmes.size();
   std::vector<double> sorted = nmes;
   std::sort(sorted.begin(), sorted.end());
+  nlohmann::json bias = nlohmann::json::object();
+  for (std::size_t k = 0; k < kCorePointCount && !nmes.empty(); ++k)
+    bias[std::string(feature_point_table()[k].name)] = {{"across", bias_sum[k].x / nmes.size()}, {"down", bias_sum[k].y / nmes.size()}};
   return {{"faces", faces.size()},
           {"answered", nmes.size()},
           {"no_answer", no_answer},
@@ -242,6 +254,7 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
           {"median_nme", sorted.empty() ? nlohmann::json(nullptr) : nlohmann::json(sorted[sorted.size() / 2])},
           {"failure_rate", faces.empty() ? 0.0 : failed / static_cast<double>(faces.size())},
           {"nme_by_group", groups.groups_json()},
+          {"bias_by_point", bias},
           {"per_face", per_face}};
 }
 
