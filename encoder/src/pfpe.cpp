@@ -394,10 +394,10 @@ BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
 struct EyePoints {
   cv::Point2d outer, inner, upper, lower;
 };
-// The eye opening's tips are thinner than a pixel: there the sclera blends into the skin
-// and the object mask stops short (most at the inner corner, which has no dark lash line).
-// From the object's end, along the eye axis, the corner goes on while the pixels still
-// differ from the skin by half the chroma tolerance or are clearly lighter or darker.
+// The eye opening's outer tip is thinner than a pixel: there the sclera blends into the skin
+// and the object mask stops short. From the object's end, along the eye axis, the corner
+// goes on while the pixels still differ from the skin by half the chroma tolerance or are
+// clearly lighter or darker. (Not at the inner corner: the object reaches it.)
 cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, const FaceFrame& f, const cv::Mat& ycrcb,
                           const FaceColour& c, const PfpeSettings& s) {
   const cv::Rect bounds(cv::Point(0, 0), ycrcb.size());
@@ -426,8 +426,10 @@ std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool righ
   const auto lids = column_edges(q, s_mid, 1.0);
   if (!lids) return std::nullopt;
   const double reach = 0.2 * (e.high.x - e.low.x);
-  e.low = extend_corner(e.low, -1.0, reach, f, ycrcb, c, s);
-  e.high = extend_corner(e.high, 1.0, reach, f, ycrcb, c, s);
+  // Only the outer corner: the eyeball fills the opening up to the inner one, and an
+  // extension there goes on into the skin beside the nose when the head turns.
+  if (right) e.low = extend_corner(e.low, -1.0, reach, f, ycrcb, c, s);
+  else e.high = extend_corner(e.high, 1.0, reach, f, ycrcb, c, s);
   EyePoints out;
   out.outer = f.to_image(right ? e.low : e.high);
   out.inner = f.to_image(right ? e.high : e.low);

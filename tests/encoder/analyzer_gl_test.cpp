@@ -226,6 +226,19 @@ TEST(AnalyzerGL, LipOutlineOfATurnedHeadAboutTheMidline) {
   EXPECT_LT(s.sum / s.points, 2.5);
 }
 
+// The eyes' inner corners of a head turning +-30 degrees: the eye's object reaches them (the
+// eyeball fills the opening), and an extension beyond it went on into the skin beside the
+// nose of the turned head (1.04 px before, 0.65 after).
+TEST(AnalyzerGL, InnerEyeCornersOfATurningHead) {
+  PfpeExtractor pfpe;
+  const FeaturePointId inner[] = {FeaturePointId::eye_r_inner, FeaturePointId::eye_l_inner};
+  const Score s = run(pfpe, head_turn_camera(), 150, {}, inner);
+  std::printf("inner eye corners of a turning head: %d of %d frames answered, %.2f px mean\n", s.answered, s.frames,
+              s.points ? s.sum / s.points : 0.0);
+  ASSERT_GT(s.answered, 100);
+  EXPECT_LT(s.sum / s.points, 0.85);
+}
+
 // Turned 24-30 degrees, the far nostril is a thin dark crescent beside the nose wing, beyond
 // the nostril search's usual window; a milder shade below the nose inside it is no nostril.
 TEST(AnalyzerGL, FarNostrilOfAHeadTurnedFar) {
