@@ -19,7 +19,7 @@ add_library(mbasic::encoder ALIAS mbasic_encoder)
 target_include_directories(mbasic_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 # The synthetic camera draws with the decoder's renderer: one renderer for both sides.
 target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbasic::decoder
-                      opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio
+                      opencv_core opencv_imgproc opencv_objdetect opencv_imgcodecs opencv_videoio
                       PRIVATE ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
 target_compile_definitions(mbasic_encoder PRIVATE MBASIC_SCRIPT_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/scripts")
 

@@ -20,7 +20,11 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     PfpeSettings s;
     s.tracking = tracking;
     s.background_redetection = background_redetection;
-    return std::unique_ptr<FeatureExtractor>(std::make_unique<PfpeExtractor>(s));
+    auto pfpe = std::make_unique<PfpeExtractor>(s);
+    if (!pfpe->eye_detector_loaded())
+      return make_error(ErrorCode::not_found, std::string("pfpe: OpenCV's eye cascade ") + s.eye_cascade_path +
+                                                  " cannot be loaded (Debian's opencv-data installs it)");
+    return std::unique_ptr<FeatureExtractor>(std::move(pfpe));
   }
   if (name == "dlib") {
     DlibSettings s;

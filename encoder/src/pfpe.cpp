@@ -2,7 +2,8 @@
 // Detection: face colour from the centre 1/16 -> chrominance threshold -> the largest region
 // at the centre -> holes and contour hollows filled -> dark or non-face-coloured "special
 // objects" -> the highest pair is the eyebrows -> the eyes below them -> nostrils and mouth
-// where facial proportions put them. Tracking: the same per-feature search, only inside
+// where facial proportions put them (when the special objects give no eyes: OpenCV's eye
+// detector in the face's upper part, then the same steps). Tracking: the same per-feature search, only inside
 // windows around the previous frame's features.
 #include <algorithm>
 #include <array>
@@ -12,6 +13,7 @@
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
+#include <opencv2/objdetect.hpp>
 #include <sched.h>
 
 #include "mbasic/encoder/analyzer.hpp"
@@ -130,15 +132,27 @@ cv::Mat lip_mask(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour& c
 // Special objects over a region: not face-coloured (skin mask opened, so speckle is not a
 // hole), darker than dark_fraction of the face, or darker than its surroundings by
 // dark_contrast (black-hat of the luma with a kernel of about a ninth of the face).
-cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s,
-                    int kernel) {
+// The two parts of it: what does not depend on dark_contrast (not face-coloured, or dark)
+// and the black-hat, so the detection's contrast rungs threshold one black-hat.
+struct ObjectEvidence {
+  cv::Mat not_skin_or_dark, blackhat;
+  cv::Mat objects(double contrast, const FaceColour& c) const { return not_skin_or_dark | (blackhat > contrast * c.y); }
+};
+ObjectEvidence object_evidence(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c,
+                               const PfpeSettings& s, int kernel) {
   const Masks m = compute_masks(ycrcb, rect, c, s);
   cv::Mat skin;
   cv::morphologyEx(m.skin, skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
-  cv::Mat closed, blackhat;
+  ObjectEvidence e;
+  cv::Mat closed;
   cv::morphologyEx(luma(rect), closed, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {kernel, kernel}));
-  cv::subtract(closed, luma(rect), blackhat);
-  return ~skin | m.dark | (blackhat > s.dark_contrast * c.y);
+  cv::subtract(closed, luma(rect), e.blackhat);
+  e.not_skin_or_dark = ~skin | m.dark;
+  return e;
+}
+cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s,
+                    int kernel) {
+  return object_evidence(ycrcb, luma, rect, c, s, kernel).objects(s.dark_contrast, c);
 }
 
 // How unlike two objects are in size: the larger area over the smaller (>= 1).
@@ -609,9 +623,20 @@ struct PfpeExtractor::State {
   std::future<std::optional<TrackedFeatures>> pending;
   bool pending_stale = false;  // a detection in this thread since it started: its answer is older
   std::uint64_t background_adopted = 0;
+  cv::CascadeClassifier eye_cascade;  // empty: the eye detector fallback is off
 };
 
-PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(settings), state_(std::make_unique<State>()) {}
+PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(std::move(settings)), state_(std::make_unique<State>()) {
+  // A cascade that does not load leaves the fallback off; make_extractor reports it.
+  if (!settings_.eye_cascade_path.empty()) {
+    try {
+      state_->eye_cascade.load(settings_.eye_cascade_path);
+    } catch (const cv::Exception&) {
+      state_->eye_cascade = cv::CascadeClassifier();
+    }
+  }
+}
+bool PfpeExtractor::eye_detector_loaded() const noexcept { return !state_->eye_cascade.empty(); }
 PfpeExtractor::~PfpeExtractor() = default;
 std::uint64_t PfpeExtractor::background_redetections() const noexcept { return state_->background_adopted; }
 void PfpeExtractor::wait_for_background_redetection() { take_background_answer(true); }
@@ -685,6 +710,54 @@ std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& 
   return *best;
 }
 
+// The nostrils as the luma's black-hat (kernel 0.2 d) above `kSoftNostrilContrast` of the
+// face's luma, 0.4..0.85 d below the eye line: a pair 0.15..0.5 d apart, level within 0.1 d,
+// its midpoint within 0.075 d of the eyes' midline, neither more than 3 times the other.
+constexpr double kSoftNostrilContrast = 0.08;
+struct NostrilPair {
+  Blob r, l;
+  int rung = 0;  // the threshold it was found at: 0 the darkest of the four, 4 the black-hat
+};
+
+// The best nostril pair among candidates (right, left): side by side within the limits, as
+// high and as near the eyes' midline as possible, level.
+struct NostrilLimits {
+  double min_apart, max_apart, max_dt, max_off_midline, max_area_ratio;
+};
+std::optional<std::pair<std::size_t, std::size_t>> best_nostril_pair(const std::vector<Blob>& cands, const FaceFrame& f,
+                                                                     const NostrilLimits& lim) {
+  double best = 1e18;
+  std::optional<std::pair<std::size_t, std::size_t>> pair;
+  for (std::size_t i = 0; i < cands.size(); ++i)
+    for (std::size_t j = 0; j < cands.size(); ++j) {
+      if (i == j) continue;
+      const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
+      const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
+      if (ds < lim.min_apart || ds > lim.max_apart || dt > lim.max_dt || std::abs(a.x + b.x) > lim.max_off_midline) continue;
+      if (area_ratio(cands[i], cands[j]) > lim.max_area_ratio) continue;
+      const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
+      if (score < best) best = score, pair = std::make_pair(i, j);
+    }
+  return pair;
+}
+std::optional<NostrilPair> soft_nostril_pair(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, int min_area) {
+  const cv::Size bounds = ycrcb.size();
+  const double s0 = -0.4 * d, s1 = 0.4 * d, t0 = 0.4 * d, t1 = 0.85 * d;
+  const cv::Rect nr = window_rect(f, s0, s1, t0, t1, bounds);
+  if (nr.area() == 0) return std::nullopt;
+  const int k = std::max(3, static_cast<int>(0.2 * d) | 1);
+  const cv::Rect around = grow(nr, k, bounds);
+  cv::Mat luma, hat;
+  cv::extractChannel(ycrcb(around), luma, 0);
+  cv::morphologyEx(luma, hat, cv::MORPH_BLACKHAT, cv::getStructuringElement(cv::MORPH_ELLIPSE, {k, k}));
+  const cv::Mat dark = hat(cv::Rect(nr.tl() - around.tl(), nr.size())) > kSoftNostrilContrast * c.y;
+  auto cands = blobs_of(dark, nr.tl(), min_area);
+  std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), s0, s1, t0, t1); });
+  const auto pair = best_nostril_pair(cands, f, {0.15 * d, 0.5 * d, 0.1 * d, 0.15 * d, 3});
+  if (!pair) return std::nullopt;
+  return NostrilPair{cands[pair->first], cands[pair->second], 4};
+}
+
 // `face_region` (detection: the face's filled region over the whole frame; empty when
 // tracking) bounds the mouth's objects: beside or below a small face's chin the window takes
 // in background, a neck in shade or a collar, none of them face-coloured.
@@ -697,10 +770,6 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   // the darkest threshold up: a shaded nose underside joins the two nostrils into one object
   // at the paper's "dark" (half the face's luma), and a nose lit from the front shows them
   // only as a milder shade.
-  struct NostrilPair {
-    Blob r, l;
-    int rung = 0;  // the threshold it was found at: 0 the darkest
-  };
   const double nt0 = 0.3 * d, nt1 = 1.0 * d;
   const auto nostril_pair = [&](double half_width, double max_area_ratio) -> std::optional<NostrilPair> {
     const double ns0 = -half_width, ns1 = half_width;
@@ -712,18 +781,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
       cv::inRange(ycrcb(nr), cv::Scalar(0, 0, 0), cv::Scalar(kFractions[rung] * c.y, 255, 255), ndark);
       auto cands = blobs_of(ndark, nr.tl(), min_area);
       std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), ns0, ns1, nt0, nt1); });
-      double best = 1e18;
-      std::optional<std::pair<std::size_t, std::size_t>> pair;
-      for (std::size_t i = 0; i < cands.size(); ++i)
-        for (std::size_t j = 0; j < cands.size(); ++j) {
-          if (i == j) continue;
-          const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
-          const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
-          if (ds < 0.1 * d || ds > 0.7 * d || dt > 0.2 * d) continue;
-          if (area_ratio(cands[i], cands[j]) > max_area_ratio) continue;
-          const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
-          if (score < best) best = score, pair = std::make_pair(i, j);
-        }
+      const auto pair = best_nostril_pair(cands, f, {0.1 * d, 0.7 * d, 0.2 * d, 1e18, max_area_ratio});
       if (pair) return NostrilPair{cands[pair->first], cands[pair->second], static_cast<int>(rung)};
     }
     return std::nullopt;
@@ -741,6 +799,11 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
       if (within(wide->r, nostrils->r) || within(wide->r, nostrils->l) || within(wide->l, nostrils->r) || within(wide->l, nostrils->l))
         nostrils = std::move(wide);
     }
+  // A small, softly lit face's nostrils are soft shades no darker than three quarters of the
+  // face's luma, but darker than the skin around them: the luma's black-hat at about a
+  // nostril pair's size. Only a frontal pair, symmetric about the eyes' midline (a turned
+  // head's shaded nose side and cheek make pairs there too).
+  if (!nostrils) nostrils = soft_nostril_pair(ycrcb, f, d, c, min_area);
   if (!nostrils) return why = "no nostrils below the eyes", std::nullopt;
   LowerFace out;
   out.nostril_r = std::move(nostrils->r);
@@ -1070,10 +1133,80 @@ struct DetectedFace {
   TrackedFeatures features;
 };
 
+// The eye detector's boxes in a face region's upper part. One run a frame when it can: the
+// stricter region tolerances' regions lie inside the paper's, and take the boxes inside theirs.
+struct EyeDetector {
+  cv::CascadeClassifier* cascade = nullptr;  // null: off
+  struct Search {
+    cv::Rect region;
+    std::vector<cv::Rect> boxes;
+  };
+  std::vector<Search> searches;  // this frame's runs
+  std::vector<cv::Rect> boxes(const cv::Mat& luma, const cv::Rect& face_box) {
+    // The eyes lie in the upper 60% of a face region (one that took in the neck too); an
+    // eye's box is an eighth to a third of the region's width.
+    const cv::Rect upper = cv::Rect(face_box.x, face_box.y, face_box.width, face_box.height * 6 / 10) & cv::Rect(cv::Point(0, 0), luma.size());
+    const int min_side = std::max(12, face_box.width / 8), max_side = std::max(min_side + 1, face_box.width / 3);
+    std::vector<cv::Rect> found;
+    for (const Search& earlier : searches)
+      if ((earlier.region & upper) == upper) {
+        for (const cv::Rect& b : earlier.boxes)
+          if ((b & upper) == b && b.width >= min_side && b.width <= max_side) found.push_back(b);
+        return found;
+      }
+    if (upper.area() > 0) cascade->detectMultiScale(luma(upper), found, 1.2, 3, 0, {min_side, min_side}, {max_side, max_side});
+    for (auto& b : found) b += upper.tl();
+    searches.push_back({upper, found});
+    return found;
+  }
+};
+
+// An eye's object inside the detector's box: the pixels of the box's middle (its top holds
+// the brow, its sides skin) darker than halfway from the darkest of them to the face's luma,
+// the component nearest the box's centre for its size.
+std::optional<Blob> eye_in_box(const cv::Mat& luma, const cv::Rect& box, double face_luma) {
+  const cv::Rect middle = cv::Rect(box.x + box.width * 15 / 100, box.y + box.height * 25 / 100, box.width * 70 / 100, box.height * 55 / 100) &
+                          cv::Rect(cv::Point(0, 0), luma.size());
+  if (middle.area() < 16) return std::nullopt;
+  double darkest = 0;
+  cv::minMaxLoc(luma(middle), &darkest);
+  if (darkest >= face_luma) return std::nullopt;
+  const cv::Mat dark = luma(middle) < darkest + 0.5 * (face_luma - darkest);
+  auto parts = blobs_of(dark, middle.tl(), 4);
+  const cv::Point2d c(box.x + 0.5 * box.width, box.y + 0.5 * box.height);
+  std::optional<Blob> best;
+  double best_score = 1e18;
+  for (auto& b : parts) {
+    const double score = std::hypot(b.centroid.x - c.x, b.centroid.y - c.y) / std::sqrt(static_cast<double>(b.area()));
+    if (score < best_score) best_score = score, best = std::move(b);
+  }
+  return best;
+}
+
+// The eye pair among the detector's boxes (axis: the face's frame): side by side, alike in
+// size, 1..3.5 box widths apart (an eye's box is about 1.5 eye widths; eye centres are 2.5
+// eye widths apart) and 0.2..0.7 of the face region's width.
+std::optional<std::array<cv::Rect, 2>> eye_box_pair(const std::vector<cv::Rect>& boxes, const FaceFrame& axis, const cv::Rect& face_box) {
+  const auto centre = [&](const cv::Rect& r) { return axis.to_face(cv::Point2d(r.x + 0.5 * r.width, r.y + 0.5 * r.height)); };
+  double best_score = 1e18;
+  std::optional<std::array<cv::Rect, 2>> best;
+  for (std::size_t i = 0; i < boxes.size(); ++i)
+    for (std::size_t j = i + 1; j < boxes.size(); ++j) {
+      const auto a = centre(boxes[i]), b = centre(boxes[j]);
+      const double w = 0.5 * (boxes[i].width + boxes[j].width), ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y);
+      const double ratio = std::max(boxes[i].width, boxes[j].width) / static_cast<double>(std::min(boxes[i].width, boxes[j].width));
+      if (ds < 1.0 * w || ds > 3.5 * w || dt > 0.3 * ds || ratio > 1.6) continue;
+      if (ds < 0.2 * face_box.width || ds > 0.7 * face_box.width) continue;
+      const double score = std::abs(ds / w - 1.8) + 2.0 * dt / ds + 0.5 * (ratio - 1);
+      if (score < best_score) best_score = score, best = a.x < b.x ? std::array{boxes[i], boxes[j]} : std::array{boxes[j], boxes[i]};
+    }
+  return best;
+}
+
 // The paper's steps 2-5 on one frame (converted to YCrCb, and its luma) whose `centre` has
 // the face colour `colour`, with face-coloured meaning within `region_tolerance` of it.
 Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& centre, const FaceColour& colour,
-                                 const PfpeSettings& s, int region_tolerance) {
+                                 const PfpeSettings& s, int region_tolerance, EyeDetector& eye_detector) {
   const cv::Size size = ycrcb.size();
   AssumptionReport rep;
   // 2. Chrominance threshold, then the largest face-coloured region at the centre.
@@ -1121,9 +1254,8 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   std::size_t ibr = 0, ibl = 0, ier = 0, iel = 0;
   // 4. Eyebrows: the highest pair of long special objects, side by side, with an eye below
   // each (wrinkles and shadows above the brows have none). Returns whether it found them.
-  auto collect_candidates = [&](const cv::Mat& objects) {
-    blobs = blobs_of(objects, face_box.tl(), min_area);
-    std::erase_if(blobs, [&](const Blob& b) { return b.area() > face_area / 8; });
+  auto collect_candidates = [&](const std::vector<Blob>& objects) {
+    blobs = objects;
     // Brows fused with their eyes: both halves join the candidates (the whole stays too).
     for (std::size_t i = 0; i < blobs.size(); ++i) blobs[i].id = static_cast<int>(i);
     for (std::size_t i = 0, n_before = blobs.size(); i < n_before; ++i)
@@ -1136,7 +1268,7 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
       }
     std::sort(blobs.begin(), blobs.end(), [&](const Blob& x, const Blob& y) { return axis.to_face(x.centroid).y < axis.to_face(y.centroid).y; });
   };
-  auto find_brows_and_eyes = [&](const cv::Mat& objects) {
+  auto find_brows_and_eyes = [&](const std::vector<Blob>& objects) {
     collect_candidates(objects);
     std::vector<Extent> ext;
     for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
@@ -1176,21 +1308,22 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   // (brows, eyes and the shadows between them merged into one object: the junctions are
   // fainter than the features).
   constexpr std::array<double, 5> kContrastScales{1.0, 0.7, 0.5, 1.5, 2.2};
-  std::array<cv::Mat, kContrastScales.size()> rungs;  // computed when first needed
-  rungs[0] = inner & object_mask(ycrcb, luma, face_box, colour, s, kb);
-  const cv::Mat& paper_objects = rungs[0];
-  const auto rung_objects = [&](std::size_t r) -> const cv::Mat& {
-    if (rungs[r].empty()) {
-      PfpeSettings rung = s;
-      rung.dark_contrast = s.dark_contrast * kContrastScales[r];
-      rungs[r] = inner & object_mask(ycrcb, luma, face_box, colour, rung, kb);
+  // Each rung's objects (not larger than an eighth of the face), found when first needed and
+  // kept for the second axis.
+  std::array<std::optional<std::vector<Blob>>, kContrastScales.size()> rungs;
+  const ObjectEvidence evidence = object_evidence(ycrcb, luma, face_box, colour, s, kb);
+  const auto rung_objects = [&](std::size_t r) -> const std::vector<Blob>& {
+    if (!rungs[r]) {
+      rungs[r] = blobs_of(inner & evidence.objects(s.dark_contrast * kContrastScales[r], colour), face_box.tl(), min_area);
+      std::erase_if(*rungs[r], [&](const Blob& b) { return b.area() > face_area / 8; });
     }
-    return rungs[r];
+    return *rungs[r];
   };
+  const std::vector<Blob>& paper_objects = rung_objects(0);
   // Faint brows (light, thin or sparse hair) make no special object, or one too weak to pair:
   // then the eyes first, as the paper's brow test would have them (a similar pair side by
   // side), and each brow as the darkest band of skin above its eye.
-  auto eyes_first = [&](const cv::Mat& objects) {
+  auto eyes_first = [&](const std::vector<Blob>& objects) {
     collect_candidates(objects);
     std::vector<Extent> ext;
     for (const auto& b : blobs) ext.push_back(extent_of(b, axis));
@@ -1228,6 +1361,23 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
     }
     return false;
   };
+  // No eyes among the special objects: the eye detector's pair, then each brow as in the
+  // eyes-first search.
+  bool eyes_by_detector = false;
+  auto eyes_from_detector = [&]() {
+    if (!eye_detector.cascade) return false;
+    const auto pair = eye_box_pair(eye_detector.boxes(luma, face_box), axis, face_box);
+    if (!pair) return false;
+    auto er = eye_in_box(luma, (*pair)[0], colour.y), el = eye_in_box(luma, (*pair)[1], colour.y);
+    if (!er || !el) return false;
+    const FaceFrame ef = frame_from_eyes(*er, *el);
+    const double d = std::hypot(el->centroid.x - er->centroid.x, el->centroid.y - er->centroid.y);
+    auto br = brow_above(luma, ef, *er, d, size), bl = brow_above(luma, ef, *el, d, size);
+    if (!br || !bl) return false;
+    for (auto* b : {&*er, &*el, &*br, &*bl}) blobs.push_back(std::move(*b));
+    ier = blobs.size() - 4, iel = blobs.size() - 3, ibr = blobs.size() - 2, ibl = blobs.size() - 1;
+    return eyes_by_detector = true;
+  };
   // The region's axis first. A region that took in hair, a neck or background beside the
   // face has its major axis anywhere (across the face when the region is wider than tall):
   // then the image's vertical, as a speaker sits in front of a camera.
@@ -1243,6 +1393,7 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
     axis = candidate;
     for (std::size_t r = 0; r < kContrastScales.size() && !found; ++r) found = find_brows_and_eyes(rung_objects(r));
     if (!found) found = eyes_first(paper_objects);
+    if (!found) found = eyes_from_detector();
     if (found) break;
   }
   if (!found) return no_face("(c) no eyebrows with eyes below them");
@@ -1293,6 +1444,7 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
   bool ok = false;
   FaceAnalysis a = points_from(tf, *low, ycrcb, luma, s, why, ok);
   if (!ok) return no_face(why);
+  a.eyes_from_eye_detector = eyes_by_detector;
   return DetectedFace{std::move(a), std::move(tf)};
 }
 
@@ -1322,8 +1474,10 @@ Result<FaceAnalysis> PfpeExtractor::detect(const cv::Mat& bgr) {
     if (std::find(tolerances.begin(), tolerances.end(), t) == tolerances.end()) tolerances.push_back(t);
   }
   std::optional<Error> paper_failure;
+  EyeDetector eye_detector;
+  if (!state_->eye_cascade.empty()) eye_detector.cascade = &state_->eye_cascade;
   for (const int tolerance : tolerances) {
-    auto found = detect_face(ycrcb, luma, centre, colour, s, tolerance);
+    auto found = detect_face(ycrcb, luma, centre, colour, s, tolerance, eye_detector);
     if (found) {
       state_->last = std::move(found->features);
       state_->region_tolerance = tolerance;

@@ -197,7 +197,8 @@ Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
 // reference's (white rings), to look at.
 nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& faces, const std::string& dump_dir = "") {
   std::vector<double> nmes;
-  int failed = 0, no_answer = 0;
+  int failed = 0, no_answer = 0, by_eye_detector = 0;
+  double total_ms = 0;  // the extractor's time over the faces, answered or not
   GroupErrors groups;
   // Per point, the mean signed error of the answered faces in the reference's eye frame, in
   // outer-eye distances: across (toward the image's right along the eye line) and down. A
@@ -206,7 +207,9 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
   nlohmann::json per_face = nlohmann::json::array();
   for (const auto& f : faces) {
     ex.reset();
+    const auto t0 = Clock::now();
     auto a = ex.analyze(f.crop);
+    total_ms += std::chrono::duration<double, std::milli>(Clock::now() - t0).count();
     if (!dump_dir.empty()) {
       cv::Mat shown = a ? encoder::draw_points(f.crop, a->points) : f.crop.clone();
       for (std::size_t k = 0; k < kCorePointCount; ++k) {
@@ -237,7 +240,9 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
     const double nme = test::normalised_mean_error(a->points, f.reference);
     nmes.push_back(nme);
     if (nme > 0.10) ++failed;
-    per_face.push_back({{"image", f.image}, {"nme", nme}});
+    nlohmann::json row = {{"image", f.image}, {"nme", nme}};
+    if (a->eyes_from_eye_detector) row["eyes_from_eye_detector"] = true, ++by_eye_detector;
+    per_face.push_back(std::move(row));
   }
   double mean = 0;
   for (double v : nmes) mean += v;
@@ -250,6 +255,8 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
   return {{"faces", faces.size()},
           {"answered", nmes.size()},
           {"no_answer", no_answer},
+          {"answered_by_eye_detector", by_eye_detector},
+          {"mean_ms_per_face", faces.empty() ? 0.0 : total_ms / faces.size()},
           {"mean_nme", nmes.empty() ? nlohmann::json(nullptr) : nlohmann::json(mean)},
           {"median_nme", sorted.empty() ? nlohmann::json(nullptr) : nlohmann::json(sorted[sorted.size() / 2])},
           {"failure_rate", faces.empty() ? 0.0 : failed / static_cast<double>(faces.size())},
@@ -311,10 +318,18 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
     auto faces = real_faces(**ref);
     if (!faces) return faces.error();
     PfpeExtractor detect_only(PfpeSettings{});
+    if (!detect_only.eye_detector_loaded()) return make_error(ErrorCode::not_found, std::string("eye cascade ") + encoder::kDefaultEyeCascade + " (opencv-data)");
     if (!opt.dump_dir.empty()) fs::create_directories(opt.dump_dir);
     out["real"] = score_real(detect_only, *faces, opt.dump_dir);
     out["real"]["source"] = std::string(kRealPhotoDir) + "/*.jpg, every face dlib finds, cropped to 400x400";
     out["real"]["reference"] = "dlib shape_predictor_68_face_landmarks on the full photograph";
+    // The paper's steps alone: the eye detector fallback off.
+    PfpeSettings paper_only;
+    paper_only.eye_cascade_path.clear();
+    PfpeExtractor paper_pfpe(paper_only);
+    const auto without = score_real(paper_pfpe, *faces);
+    out["real_without_eye_detector"] = {{"answered", without["answered"]}, {"mean_nme", without["mean_nme"]},
+                                        {"failure_rate", without["failure_rate"]}, {"mean_ms_per_face", without["mean_ms_per_face"]}};
     // dlib on its own crops: how far a re-run of the reference moves (not an accuracy figure).
     out["real_dlib_on_crops"] = score_real(**dlib_ex, *faces);
   }

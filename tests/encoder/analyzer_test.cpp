@@ -219,6 +219,77 @@ TEST(Pfpe, RealFacesOfBaldActors) {
   EXPECT_GE(right, 10);
 }
 
+// The crops of one of dlib's example photographs, as the bench makes them, with the reference.
+std::vector<test::RealFace> crops_of(const std::string& name) {
+  const std::string photo = "/usr/share/doc/libdlib19.1/examples/faces/" + name;
+  EXPECT_TRUE(fs::exists(photo)) << photo << " (package libdlib19.1, pulled by libdlib-dev)";
+  DlibSettings reference_settings;
+  reference_settings.upsample = 1;
+  auto dlib = DlibExtractor::create(reference_settings);
+  EXPECT_TRUE(dlib) << dlib.error().message;
+  if (!dlib) return {};
+  auto faces = test::real_faces_in(**dlib, photo);
+  EXPECT_TRUE(faces) << faces.error().message;
+  return faces ? std::move(*faces) : std::vector<test::RealFace>{};
+}
+
+// A narrowed, smiling eye under a dark brow make one dark object at every contrast: the
+// paper's steps find no brows with eyes below them; the eye detector's pair does, and the
+// rest is the paper's.
+TEST(Pfpe, EyeDetectorFindsTheEyesTheSpecialObjectsMiss) {
+  const auto faces = crops_of("2008_007676.jpg");
+  ASSERT_GE(faces.size(), 3u);
+  const test::RealFace& face = faces[2];
+  PfpeSettings paper_only;
+  paper_only.tracking = false;
+  paper_only.eye_cascade_path.clear();
+  PfpeExtractor paper(paper_only);
+  EXPECT_FALSE(paper.eye_detector_loaded());
+  const auto without = paper.analyze(face.crop);
+  ASSERT_FALSE(without);
+  EXPECT_EQ(without.error().code, ErrorCode::no_face);
+  EXPECT_NE(without.error().message.find("(c)"), std::string::npos) << without.error().message;
+  PfpeSettings with_detector = paper_only;
+  with_detector.eye_cascade_path = kDefaultEyeCascade;
+  PfpeExtractor pfpe(with_detector);
+  ASSERT_TRUE(pfpe.eye_detector_loaded()) << kDefaultEyeCascade << " (package opencv-data)";
+  const auto a = pfpe.analyze(face.crop);
+  ASSERT_TRUE(a) << a.error().message;
+  EXPECT_TRUE(a->eyes_from_eye_detector);
+  ASSERT_TRUE(a->points.core_complete());
+  EXPECT_LE(test::normalised_mean_error(a->points, face.reference), 0.10);
+}
+
+// Small, softly lit faces whose nostrils are no darker than three quarters of the face's luma:
+// found as darker than the skin around them (no nostrils before).
+TEST(Pfpe, SoftNostrilsOfSmallFaces) {
+  const auto faces = crops_of("2008_002470.jpg");
+  ASSERT_GE(faces.size(), 5u);
+  PfpeSettings s;
+  s.tracking = false;
+  PfpeExtractor pfpe(s);
+  for (const std::size_t i : {std::size_t{0}, std::size_t{4}}) {
+    pfpe.reset();
+    const auto a = pfpe.analyze(faces[i].crop);
+    ASSERT_TRUE(a) << "face " << i << ": " << a.error().message;
+    EXPECT_FALSE(a->eyes_from_eye_detector);
+    ASSERT_TRUE(a->points.core_complete());
+    EXPECT_LE(test::normalised_mean_error(a->points, faces[i].reference), 0.10) << "face " << i;
+  }
+}
+
+TEST(Pfpe, MissingOrBrokenEyeCascadeLeavesTheFallbackOff) {
+  PfpeSettings s;
+  s.eye_cascade_path = "/nonexistent/eyes.xml";
+  EXPECT_FALSE(PfpeExtractor(s).eye_detector_loaded());
+  const fs::path dir = temp_dir("cascade");
+  s.eye_cascade_path = (dir / "broken.xml").string();
+  std::ofstream(s.eye_cascade_path) << "<?xml version=\"1.0\"?><opencv_storage><cascade>not a cascade";
+  EXPECT_FALSE(PfpeExtractor(s).eye_detector_loaded());
+  fs::remove_all(dir);
+  EXPECT_TRUE(PfpeExtractor(PfpeSettings{}).eye_detector_loaded()) << kDefaultEyeCascade << " (package opencv-data)";
+}
+
 TEST(Ibug68, MapsOntoTheTable) {
   std::array<Vec2, 68> lm;
   for (std::size_t i = 0; i < 68; ++i) lm[i] = Vec2(static_cast<double>(i), 2.0 * static_cast<double>(i));

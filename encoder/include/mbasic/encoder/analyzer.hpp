@@ -40,6 +40,7 @@ struct FaceAnalysis {
   AssumptionReport assumptions;
   bool tracked = false;        // found by the tracking search rather than a full detection
   cv::Rect face_box;           // the face region's bounding box
+  bool eyes_from_eye_detector = false;  // pfpe: the eyes were found by the eye detector fallback
 };
 
 class FeatureExtractor {
@@ -52,6 +53,9 @@ class FeatureExtractor {
   virtual void reset() = 0;
   virtual std::string_view name() const noexcept = 0;
 };
+
+// Where Debian's opencv-data puts OpenCV's Haar eye cascade.
+inline constexpr const char* kDefaultEyeCascade = "/usr/share/opencv4/haarcascades/haarcascade_eye.xml";
 
 // Tunables of the paper's extractor; the defaults were set on the synthetic camera and the
 // real photographs of mbasic-bench analyzer (docs/benchmarks.md).
@@ -71,6 +75,13 @@ struct PfpeSettings {
   // latency; the bench's figures are one core's, with this off).
   bool background_redetection = false;
   double track_margin = 0.18;       // search window margin, as a fraction of the eye distance
+  // A learned eye detector for faces the special objects fail on (brow, socket shade and eye
+  // one dark object, frowns joining the brows: common on small, soft real faces): OpenCV's
+  // Haar eye cascade (opencv-data), run in the face region's upper part only when the
+  // paper's brow-and-eye search and the eyes-first search found nothing. Each eye's object
+  // is then the dark part of its box and everything after it is the paper's. Empty: off
+  // (the paper's steps alone). FaceAnalysis::eyes_from_eye_detector says when it answered.
+  std::string eye_cascade_path = kDefaultEyeCascade;
 };
 
 class PfpeExtractor final : public FeatureExtractor {
@@ -84,6 +95,8 @@ class PfpeExtractor final : public FeatureExtractor {
   void reset() override;
   std::string_view name() const noexcept override { return "pfpe"; }
   const PfpeSettings& settings() const noexcept { return settings_; }
+  // Whether the eye detector fallback is on: a path was given and its cascade loaded.
+  bool eye_detector_loaded() const noexcept;
   // How many background re-detections found the face and replaced the track's features.
   std::uint64_t background_redetections() const noexcept;
   // Blocks until a background re-detection in progress is done, and takes its answer now
