@@ -227,6 +227,10 @@ add_test(NAME mbasic-encoder_analyze_images COMMAND mbasic-encoder --source imag
          --analyze --json --draw ${CMAKE_CURRENT_BINARY_DIR}/drawn)
 set_tests_properties(mbasic-encoder_analyze_images PROPERTIES LABELS integration
                      PASS_REGULAR_EXPRESSION "\"image\":\"synthetic_talk_0.png\",\"ok\":true")
+add_test(NAME mbasic-encoder_analyze_paper_only COMMAND mbasic-encoder --source images:${CMAKE_CURRENT_SOURCE_DIR}/data/camera
+         --analyze --json --extractor pfpe-paper)
+set_tests_properties(mbasic-encoder_analyze_paper_only PROPERTIES LABELS integration
+                     PASS_REGULAR_EXPRESSION "\"eyes_from_eye_detector\":false,.*\"ok\":true")
 add_test(NAME mbasic-encoder_analyze_v4l2 COMMAND mbasic-encoder --source v4l2:/dev/video0 --pixel-format MJPG --frames 3
          --analyze --json)
 set_tests_properties(mbasic-encoder_analyze_v4l2 PROPERTIES LABELS integration PASS_REGULAR_EXPRESSION "\"ok\":true"

@@ -16,12 +16,13 @@ FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks) {
 }
 
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking, bool background_redetection) {
-  if (name == "pfpe") {
+  if (name == "pfpe" || name == "pfpe-paper") {
     PfpeSettings s;
     s.tracking = tracking;
     s.background_redetection = background_redetection;
+    if (name == "pfpe-paper") s.eye_cascade_path.clear();  // the paper's steps alone
     auto pfpe = std::make_unique<PfpeExtractor>(s);
-    if (!pfpe->eye_detector_loaded())
+    if (!s.eye_cascade_path.empty() && !pfpe->eye_detector_loaded())
       return make_error(ErrorCode::not_found, std::string("pfpe: OpenCV's eye cascade ") + s.eye_cascade_path +
                                                   " cannot be loaded (Debian's opencv-data installs it)");
     return std::unique_ptr<FeatureExtractor>(std::move(pfpe));
@@ -33,7 +34,7 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     if (!d) return d.error();
     return std::unique_ptr<FeatureExtractor>(std::move(*d));
   }
-  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are pfpe and dlib");
+  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are pfpe, pfpe-paper and dlib");
 }
 
 cv::Mat draw_points(const cv::Mat& bgr, const FeaturePointSet& points) {

@@ -29,9 +29,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--pixel-format", out.options.pixel_format, "v4l2 pixel format")->check(CLI::IsMember({"YUYV", "MJPG"}, CLI::ignore_case));
   app.add_option("--list-formats", out.options.list_formats, "print the formats of a V4L2 DEVICE and exit");
   app.add_option("--extractor", out.options.extractor,
-                 "feature point extractor: pfpe (the paper's) or dlib; truth (capture pipeline, synthetic source only) "
+                 "feature point extractor: pfpe (the paper's, with an eye detector where its dark objects give no eyes), "
+                 "pfpe-paper (the paper's steps alone) or dlib; truth (capture pipeline, synthetic source only) "
                  "sends the camera's true points, to measure everything after the analyzer")
-      ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
+      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "truth"}));
   app.add_flag("--no-tracking", out.options.no_tracking, "a full detection on every frame (no search around the last one)");
   app.add_flag("--analyze", out.options.analyze, "analyze the source's frames and exit (no network)");
   app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");

@@ -301,8 +301,14 @@ TEST(Ibug68, MapsOntoTheTable) {
   EXPECT_EQ(p.at(FeaturePointId::chin), Vec2(8, 16));
 }
 
-TEST(Extractors, FactoryKnowsTheTwoNames) {
-  EXPECT_TRUE(make_extractor("pfpe"));
+TEST(Extractors, FactoryKnowsTheNames) {
+  auto pfpe = make_extractor("pfpe");
+  ASSERT_TRUE(pfpe) << pfpe.error().message;
+  EXPECT_EQ((*pfpe)->name(), "pfpe");
+  auto paper = make_extractor("pfpe-paper");
+  ASSERT_TRUE(paper) << paper.error().message;
+  EXPECT_EQ((*paper)->name(), "pfpe-paper");
+  EXPECT_FALSE(dynamic_cast<PfpeExtractor&>(**paper).eye_detector_loaded());
   EXPECT_EQ(make_extractor("opencv").error().code, ErrorCode::not_found);
 }
 

@@ -93,7 +93,7 @@ class PfpeExtractor final : public FeatureExtractor {
 
   Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
   void reset() override;
-  std::string_view name() const noexcept override { return "pfpe"; }
+  std::string_view name() const noexcept override { return settings_.eye_cascade_path.empty() ? "pfpe-paper" : "pfpe"; }
   const PfpeSettings& settings() const noexcept { return settings_; }
   // Whether the eye detector fallback is on: a path was given and its cascade loaded.
   bool eye_detector_loaded() const noexcept;
@@ -152,7 +152,8 @@ class DlibExtractor final : public FeatureExtractor {
 // The 68 iBUG landmarks mapped onto the feature point table (../shared/FEATURE-POINTS.md).
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 
-// "pfpe" or "dlib", with their default settings (tracking on unless told otherwise).
+// "pfpe", "pfpe-paper" (pfpe without the eye detector fallback: the paper's steps alone) or
+// "dlib", with their default settings (tracking on unless told otherwise).
 // background_redetection: PfpeSettings::background_redetection (pfpe only).
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true,
                                                         bool background_redetection = false);
