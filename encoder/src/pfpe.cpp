@@ -666,6 +666,7 @@ enum BlobSlot { brow_r = 0, brow_l, eye_r, eye_l, nostrils, mouth };
 // full-frame masks or on a window.
 struct LowerFace {
   Blob nostril_r, nostril_l, nostrils_union, mouth;
+  bool nostrils_on_nose_base = false;  // no nostril objects: the darkest spots of the nose's base
 };
 
 // Real lips are often barely redder than the skin (Cr 8-17 above it; the lip test wants
@@ -716,7 +717,7 @@ std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& 
 constexpr double kSoftNostrilContrast = 0.08;
 struct NostrilPair {
   Blob r, l;
-  int rung = 0;  // the threshold it was found at: 0 the darkest of the four, 4 the black-hat
+  int rung = 0;  // the threshold it was found at: 0 the darkest of the four, 4 the black-hat, 5 the nose's base
 };
 
 // The best nostril pair among candidates (right, left): side by side within the limits, as
@@ -756,6 +757,65 @@ std::optional<NostrilPair> soft_nostril_pair(const cv::Mat& ycrcb, const FaceFra
   const auto pair = best_nostril_pair(cands, f, {0.15 * d, 0.5 * d, 0.1 * d, 0.15 * d, 3});
   if (!pair) return std::nullopt;
   return NostrilPair{cands[pair->first], cands[pair->second], 4};
+}
+
+// A nose lit from above, or tilted down, shows no nostrils at all, only its base: the deepest
+// valley (lighter rows above and below, by `kNoseBaseDepth` at least) of the row profile over
+// the nose's width (0.12 d either side of the eyes' midline), 0.4..0.85 d below the eye line.
+// The nostrils: the darkest spot of that row (5 rows' mean) on each side, 0.06..0.25 d from
+// the midline, both darker than the columella between them. Points with a low confidence.
+constexpr double kNoseBaseDepth = 6;
+std::optional<NostrilPair> nostrils_on_nose_base(const cv::Mat& ycrcb, const FaceFrame& f, double d) {
+  const cv::Rect image(cv::Point(0, 0), ycrcb.size());
+  const auto luma_at = [&](double s, double t) -> int {
+    const cv::Point p(f.to_image({s, t}));
+    return image.contains(p) ? ycrcb.at<cv::Vec3b>(p)[0] : -1;
+  };
+  const double t0 = 0.4 * d, t1 = 0.85 * d;
+  std::vector<double> profile;
+  std::vector<int> row;
+  for (double t = t0; t <= t1; t += 1.0) {
+    row.clear();
+    for (double s = -0.12 * d; s <= 0.12 * d; s += 1.0)
+      if (const int v = luma_at(s, t); v >= 0) row.push_back(v);
+    if (row.size() < 3) return std::nullopt;
+    std::nth_element(row.begin(), row.begin() + static_cast<std::ptrdiff_t>(row.size() / 2), row.end());
+    profile.push_back(row[row.size() / 2]);
+  }
+  std::optional<std::size_t> valley;
+  double depth = 0;
+  for (std::size_t j = 1; j + 1 < profile.size(); ++j) {
+    if (profile[j] > profile[j - 1] || profile[j] > profile[j + 1]) continue;
+    const auto at = profile.begin() + static_cast<std::ptrdiff_t>(j);
+    const double dj = std::min(*std::max_element(profile.begin(), at), *std::max_element(at + 1, profile.end())) - profile[j];
+    if (dj > depth) depth = dj, valley = j;
+  }
+  if (!valley || depth < kNoseBaseDepth) return std::nullopt;
+  const double t_base = t0 + static_cast<double>(*valley);
+  const auto column = [&](double s) {
+    double sum = 0;
+    int n = 0;
+    for (double t = t_base - 2; t <= t_base + 2; t += 1.0)
+      if (const int v = luma_at(s, t); v >= 0) sum += v, ++n;
+    return n > 0 ? sum / n : 1e9;
+  };
+  const double columella = column(0);
+  NostrilPair pair;
+  pair.rung = 5;
+  for (const int side : {-1, 1}) {
+    double darkest = 1e9, at = 0;
+    for (double u = 0.06 * d; u <= 0.25 * d; u += 0.5)
+      if (const double v = column(side * u); v < darkest) darkest = v, at = side * u;
+    if (darkest >= columella - 2) return std::nullopt;
+    const cv::Point2d c = f.to_image({at, t_base});
+    Blob spot;
+    spot.box = cv::Rect(static_cast<int>(std::lround(c.x)) - 1, static_cast<int>(std::lround(c.y)) - 1, 3, 3);
+    for (int y = spot.box.y; y < spot.box.y + 3; ++y)
+      for (int x = spot.box.x; x < spot.box.x + 3; ++x) spot.pixels.emplace_back(x, y);
+    summarise(spot);
+    (side < 0 ? pair.r : pair.l) = std::move(spot);
+  }
+  return pair;
 }
 
 // `face_region` (detection: the face's filled region over the whole frame; empty when
@@ -804,8 +864,10 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   // nostril pair's size. Only a frontal pair, symmetric about the eyes' midline (a turned
   // head's shaded nose side and cheek make pairs there too).
   if (!nostrils) nostrils = soft_nostril_pair(ycrcb, f, d, c, min_area);
+  if (!nostrils) nostrils = nostrils_on_nose_base(ycrcb, f, d);
   if (!nostrils) return why = "no nostrils below the eyes", std::nullopt;
   LowerFace out;
+  out.nostrils_on_nose_base = nostrils->rung == 5;
   out.nostril_r = std::move(nostrils->r);
   out.nostril_l = std::move(nostrils->l);
   out.nostrils_union = out.nostril_r;
@@ -899,7 +961,7 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   auto pair_conf = [](const Blob& x, const Blob& y) { return static_cast<float>(std::clamp(1.5 - 0.5 * area_ratio(x, y), 0.2, 1.0)); };
   const float cb = pair_conf(tf.blobs[brow_r], tf.blobs[brow_l]);
   const float ce = pair_conf(tf.blobs[eye_r], tf.blobs[eye_l]);
-  const float cn = pair_conf(low.nostril_r, low.nostril_l);
+  const float cn = low.nostrils_on_nose_base ? 0.3f : pair_conf(low.nostril_r, low.nostril_l);
   const double mouth_centre = f.to_face(0.5 * (mo->right + mo->left)).x;
   const float cm = static_cast<float>(std::clamp(1.0 - std::abs(mouth_centre) / (0.5 * tf.eye_distance), 0.2, 1.0));
   pts.set(P::brow_r_outer, vec(br.outer), cb);

@@ -278,6 +278,31 @@ TEST(Pfpe, SoftNostrilsOfSmallFaces) {
   }
 }
 
+// Noses that show no nostrils (lit from above, tilted down): the darkest spots either side
+// of the nose's base, with a low confidence (no nostrils before).
+TEST(Pfpe, NostrilsOnTheNoseBaseWhenNoneShow) {
+  const auto small = crops_of("2008_002470.jpg");
+  const auto bald = crops_of("bald_guys.jpg");
+  ASSERT_GE(small.size(), 2u);
+  ASSERT_GE(bald.size(), 7u);
+  PfpeSettings s;
+  s.tracking = false;
+  PfpeExtractor pfpe(s);
+  for (const test::RealFace* face : {&small[1], &bald[6]}) {
+    pfpe.reset();
+    const auto a = pfpe.analyze(face->crop);
+    ASSERT_TRUE(a) << face->image << ": " << a.error().message;
+    ASSERT_TRUE(a->points.core_complete());
+    EXPECT_LE(test::normalised_mean_error(a->points, face->reference), 0.10) << face->image;
+    EXPECT_LE(a->points.confidence[index(FeaturePointId::nostril_r)], 0.3f);
+    EXPECT_LE(a->points.confidence[index(FeaturePointId::nostril_l)], 0.3f);
+    // The nostrils where the reference has them, within a sixth of the eye distance.
+    const double iod = glm::length(face->reference.at(FeaturePointId::eye_r_outer) - face->reference.at(FeaturePointId::eye_l_outer));
+    for (const auto id : {FeaturePointId::nostril_r, FeaturePointId::nostril_l})
+      EXPECT_LT(glm::length(a->points.at(id) - face->reference.at(id)), iod / 6) << face->image;
+  }
+}
+
 TEST(Pfpe, MissingOrBrokenEyeCascadeLeavesTheFallbackOff) {
   PfpeSettings s;
   s.eye_cascade_path = "/nonexistent/eyes.xml";
