@@ -405,6 +405,34 @@ BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
   return out;
 }
 
+// A brow's tail thins and fades into the skin, and the special object stops where it is no
+// longer dark enough. From the object's outer end, along the chord from the arch's top to it,
+// the tail goes on while the luma stays below 30% of the way from the brow's median luma to
+// the face's (the synthetic brows' outer ends 0.79-0.82 -> 0.67-0.79 px; real photographs: the
+// outer ends 0.09 eye distances short of the reference's before, 0.02-0.03 after).
+cv::Point2d extend_brow_tail(const BrowPoints& brow, const Blob& b, const cv::Mat& luma, double face_luma, double max_px) {
+  std::vector<std::uint8_t> values;
+  values.reserve(b.pixels.size());
+  for (const auto& p : b.pixels) values.push_back(luma.at<std::uint8_t>(p));
+  if (values.empty()) return brow.outer;
+  std::nth_element(values.begin(), values.begin() + static_cast<std::ptrdiff_t>(values.size() / 2), values.end());
+  const double median = values[values.size() / 2];
+  const double level = median + 0.3 * (face_luma - median);
+  cv::Point2d u = brow.outer - brow.mid;
+  const double length = std::hypot(u.x, u.y);
+  if (length < 1) return brow.outer;
+  u /= length;
+  const cv::Rect image(cv::Point(0, 0), luma.size());
+  cv::Point2d last = brow.outer;
+  for (double step = 0.5; step <= max_px; step += 0.5) {
+    const cv::Point2d q = brow.outer + step * u;
+    const cv::Point px(static_cast<int>(std::lround(q.x)), static_cast<int>(std::lround(q.y)));
+    if (!image.contains(px) || luma.at<std::uint8_t>(px) >= level) break;
+    last = q;
+  }
+  return last;
+}
+
 struct EyePoints {
   cv::Point2d outer, inner, upper, lower;
 };
@@ -926,8 +954,9 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   ok = false;
   const FaceFrame& f = tf.frame;
   auto& pts = a.points;
-  const auto br = brow_points(tf.blobs[brow_r], f, true);
-  const auto bl = brow_points(tf.blobs[brow_l], f, false);
+  auto br = brow_points(tf.blobs[brow_r], f, true);
+  auto bl = brow_points(tf.blobs[brow_l], f, false);
+
   const auto er = eye_points(tf.blobs[eye_r], f, true, ycrcb, tf.colour, s);
   const auto el = eye_points(tf.blobs[eye_l], f, false, ycrcb, tf.colour, s);
   const auto mo = mouth_points(low.mouth, f, s.lip_point_offset,
@@ -964,6 +993,9 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   const float cn = low.nostrils_on_nose_base ? 0.3f : pair_conf(low.nostril_r, low.nostril_l);
   const double mouth_centre = f.to_face(0.5 * (mo->right + mo->left)).x;
   const float cm = static_cast<float>(std::clamp(1.0 - std::abs(mouth_centre) / (0.5 * tf.eye_distance), 0.2, 1.0));
+  // The reported tails go on where the brow fades; the checks above used the objects' ends.
+  br.outer = extend_brow_tail(br, tf.blobs[brow_r], luma, tf.colour.y, 0.15 * tf.eye_distance);
+  bl.outer = extend_brow_tail(bl, tf.blobs[brow_l], luma, tf.colour.y, 0.15 * tf.eye_distance);
   pts.set(P::brow_r_outer, vec(br.outer), cb);
   pts.set(P::brow_r_mid, vec(br.mid), cb);
   pts.set(P::brow_r_inner, vec(br.inner), cb);

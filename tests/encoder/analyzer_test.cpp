@@ -303,6 +303,31 @@ TEST(Pfpe, NostrilsOnTheNoseBaseWhenNoneShow) {
   }
 }
 
+// A brow's tail fades into the skin: the outer ends reach it, not the dark object's end
+// (on these faces 0.054 eye distances short of the reference's on average before, 0.026 after).
+TEST(Pfpe, BrowTailsReachTheirEnds) {
+  const auto faces = crops_of("bald_guys.jpg");
+  ASSERT_EQ(faces.size(), 24u);
+  PfpeSettings s;
+  s.tracking = false;
+  PfpeExtractor pfpe(s);
+  double outward = 0;
+  int ends = 0;
+  for (const auto& face : faces) {
+    pfpe.reset();
+    const auto a = pfpe.analyze(face.crop);
+    if (!a) continue;
+    const Vec2 r_eye = face.reference.at(FeaturePointId::eye_r_outer), l_eye = face.reference.at(FeaturePointId::eye_l_outer);
+    const double iod = glm::length(l_eye - r_eye);
+    const Vec2 across = (l_eye - r_eye) / iod;  // toward the subject's left
+    outward += glm::dot(face.reference.at(FeaturePointId::brow_r_outer) - a->points.at(FeaturePointId::brow_r_outer), across) / iod;
+    outward += glm::dot(a->points.at(FeaturePointId::brow_l_outer) - face.reference.at(FeaturePointId::brow_l_outer), across) / iod;
+    ends += 2;
+  }
+  ASSERT_GE(ends, 20);
+  EXPECT_GT(outward / ends, -0.04) << "the outer brow ends fall short of the reference's";
+}
+
 TEST(Pfpe, MissingOrBrokenEyeCascadeLeavesTheFallbackOff) {
   PfpeSettings s;
   s.eye_cascade_path = "/nonexistent/eyes.xml";
