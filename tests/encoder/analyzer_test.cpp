@@ -219,6 +219,13 @@ TEST(Pfpe, RealFacesOfBaldActors) {
   EXPECT_GE(right, 10);
 }
 
+// Stills: a full detection on every image, none tracked from the one before.
+PfpeSettings detection_only() {
+  PfpeSettings s;
+  s.tracking = false;
+  return s;
+}
+
 // The crops of one of dlib's example photographs, as the bench makes them, with the reference.
 std::vector<test::RealFace> crops_of(const std::string& name) {
   const std::string photo = "/usr/share/doc/libdlib19.1/examples/faces/" + name;
@@ -265,9 +272,7 @@ TEST(Pfpe, EyeDetectorFindsTheEyesTheSpecialObjectsMiss) {
 TEST(Pfpe, SoftNostrilsOfSmallFaces) {
   const auto faces = crops_of("2008_002470.jpg");
   ASSERT_GE(faces.size(), 5u);
-  PfpeSettings s;
-  s.tracking = false;
-  PfpeExtractor pfpe(s);
+  PfpeExtractor pfpe(detection_only());
   for (const std::size_t i : {std::size_t{0}, std::size_t{4}}) {
     pfpe.reset();
     const auto a = pfpe.analyze(faces[i].crop);
@@ -285,9 +290,7 @@ TEST(Pfpe, NostrilsOnTheNoseBaseWhenNoneShow) {
   const auto bald = crops_of("bald_guys.jpg");
   ASSERT_GE(small.size(), 2u);
   ASSERT_GE(bald.size(), 7u);
-  PfpeSettings s;
-  s.tracking = false;
-  PfpeExtractor pfpe(s);
+  PfpeExtractor pfpe(detection_only());
   for (const test::RealFace* face : {&small[1], &bald[6]}) {
     pfpe.reset();
     const auto a = pfpe.analyze(face->crop);
@@ -308,9 +311,7 @@ TEST(Pfpe, NostrilsOnTheNoseBaseWhenNoneShow) {
 TEST(Pfpe, BrowTailsReachTheirEnds) {
   const auto faces = crops_of("bald_guys.jpg");
   ASSERT_EQ(faces.size(), 24u);
-  PfpeSettings s;
-  s.tracking = false;
-  PfpeExtractor pfpe(s);
+  PfpeExtractor pfpe(detection_only());
   double outward = 0;
   int ends = 0;
   for (const auto& face : faces) {
