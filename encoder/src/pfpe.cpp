@@ -439,7 +439,9 @@ struct EyePoints {
 // The eye opening's outer tip is thinner than a pixel: there the sclera blends into the skin
 // and the object mask stops short. From the object's end, along the eye axis, the corner
 // goes on while the pixels still differ from the skin by half the chroma tolerance or are
-// clearly lighter or darker. (Not at the inner corner: the object reaches it.)
+// clearly lighter. Not while they are darker: beyond a real eye's canthus that is the lash
+// line's tail or the socket's shade (real outer corners 0.065 -> 0.06 eye distances beyond
+// the reference's; the synthetic head unchanged). Not at the inner corner: the object reaches it.
 cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, const FaceFrame& f, const cv::Mat& ycrcb,
                           const FaceColour& c, const PfpeSettings& s) {
   const cv::Rect bounds(cv::Point(0, 0), ycrcb.size());
@@ -453,7 +455,7 @@ cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, cons
     // Skin in shade (the far side of a turned head) is darker but not an eye.
     const bool differs = !shaded_skin(v, c, 0.5 * s.chroma_tolerance) &&
                          (std::max(std::abs(v[1] - c.cr), std::abs(v[2] - c.cb)) > 0.5 * s.chroma_tolerance ||
-                          v[0] > 1.15 * c.y || v[0] < 0.7 * c.y);
+                          v[0] > 1.15 * c.y);
     if (!differs) break;
     last = q;
   }
