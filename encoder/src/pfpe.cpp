@@ -958,7 +958,6 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   auto& pts = a.points;
   auto br = brow_points(tf.blobs[brow_r], f, true);
   auto bl = brow_points(tf.blobs[brow_l], f, false);
-
   const auto er = eye_points(tf.blobs[eye_r], f, true, ycrcb, tf.colour, s);
   const auto el = eye_points(tf.blobs[eye_l], f, false, ycrcb, tf.colour, s);
   const auto mo = mouth_points(low.mouth, f, s.lip_point_offset,
