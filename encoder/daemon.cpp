@@ -268,7 +268,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   while (!stopping && established < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
   // A decoder counts as established once the session parameters go out, but it joins a
   // multicast group only when they arrive: without a moment for the awaited decoders to join,
-  // the first (key) frame can reach none of them on a loaded machine (a key frame request
+  // the first (key) frame can miss some of them on a loaded machine (a key frame request
   // recovers, frames late). The protocol has no "joined" message to wait for instead.
   if (group && o.wait_decoders > 0 && !stopping) io.run_for(std::chrono::milliseconds(250));
 
