@@ -656,6 +656,16 @@ struct PfpeExtractor::State {
   cv::CascadeClassifier eye_cascade;  // empty: the eye detector fallback is off
 };
 
+namespace {
+// The extractor a background re-detection runs: full detections, none of its own beside them.
+std::unique_ptr<PfpeExtractor> make_background_extractor(const PfpeSettings& s) {
+  PfpeSettings detect_only = s;
+  detect_only.tracking = false;
+  detect_only.background_redetection = false;
+  return std::make_unique<PfpeExtractor>(detect_only);
+}
+}  // namespace
+
 PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(std::move(settings)), state_(std::make_unique<State>()) {
   // A cascade that does not load leaves the fallback off; make_extractor reports it.
   if (!settings_.eye_cascade_path.empty()) {
@@ -665,6 +675,9 @@ PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(std::move(settin
       state_->eye_cascade = cv::CascadeClassifier();
     }
   }
+  // The background re-detection's extractor now, not at the first re-detection: loading its
+  // eye cascade (a 340 kB XML file) takes milliseconds, which would land on that frame.
+  if (settings_.background_redetection && settings_.tracking) state_->background = make_background_extractor(settings_);
 }
 bool PfpeExtractor::eye_detector_loaded() const noexcept { return !state_->eye_cascade.empty(); }
 PfpeExtractor::~PfpeExtractor() = default;
@@ -1072,12 +1085,7 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
       st.frames_since_detection >= s.redetect_interval) {
     const cv::Rect around = redetection_crop(st.last->face_box, size);
     if (around.width >= 64 && around.height >= 48) {
-      if (!st.background) {
-        PfpeSettings detect_only = s;
-        detect_only.tracking = false;
-        detect_only.background_redetection = false;
-        st.background = std::make_unique<PfpeExtractor>(detect_only);
-      }
+      if (!st.background) st.background = make_background_extractor(s);
       st.background->state_->region_tolerance = st.region_tolerance;
       st.frames_since_detection = 0;
       st.pending_stale = false;
