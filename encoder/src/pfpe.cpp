@@ -3,8 +3,8 @@
 // at the centre -> holes and contour hollows filled -> dark or non-face-coloured "special
 // objects" -> the highest pair is the eyebrows -> the eyes below them -> nostrils and mouth
 // where facial proportions put them (when the special objects give no eyes: OpenCV's eye
-// detector in the face's upper part, then the same steps). Tracking: the same per-feature search, only inside
-// windows around the previous frame's features.
+// detector in the face's upper part, then the same steps). Tracking: the same per-feature
+// search, only inside windows around the previous frame's features.
 #include <algorithm>
 #include <array>
 #include <cmath>
@@ -544,6 +544,23 @@ bool inside(const cv::Point2d& q, double s0, double s1, double t0, double t1) {
   return q.x >= s0 && q.x <= s1 && q.y >= t0 && q.y <= t1;
 }
 
+// The deepest dip of a profile: the interior local minimum lying deepest below the brightest
+// value on each side (the dimmer of the two), and that depth (0 and no index: none).
+struct Dip {
+  std::optional<std::size_t> at;
+  double depth = 0;
+};
+Dip deepest_dip(const std::vector<double>& profile) {
+  Dip dip;
+  for (std::size_t j = 1; j + 1 < profile.size(); ++j) {
+    if (profile[j] > profile[j - 1] || profile[j] > profile[j + 1]) continue;
+    const auto at = profile.begin() + static_cast<std::ptrdiff_t>(j);
+    const double dj = std::min(*std::max_element(profile.begin(), at), *std::max_element(at + 1, profile.end())) - profile[j];
+    if (dj > dip.depth) dip.depth = dj, dip.at = j;
+  }
+  return dip;
+}
+
 // A brow as the darkest band of skin above an eye (eye-aligned frame f, eye distance d).
 // Row by row up from the eye, over the eye's columns, the luma falls into the brow and
 // rises onto the forehead; below the brow the lid is lighter again before the eye (a
@@ -578,18 +595,10 @@ std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Bl
     const auto k = static_cast<std::size_t>(j);
     smooth[k] = 0.25 * profile[k - 1] + 0.5 * profile[k] + 0.25 * profile[k + 1];
   }
-  // The deepest dip: its depth below the brightest row on each side, the dimmer of the two.
-  int dip = -1;
-  double depth = 0;
-  for (int j = 1; j + 1 < rows; ++j) {
-    const auto k = static_cast<std::size_t>(j);
-    if (smooth[k] > smooth[k - 1] || smooth[k] > smooth[k + 1]) continue;
-    const double above = *std::max_element(smooth.begin(), smooth.begin() + j);
-    const double below = *std::max_element(smooth.begin() + j + 1, smooth.end());
-    const double dj = std::min(above, below) - smooth[k];
-    if (dj > depth) depth = dj, dip = j;
-  }
-  if (dip < 0 || depth < 6) return std::nullopt;  // no band darker than the skin around it
+  const Dip found = deepest_dip(smooth);
+  if (!found.at || found.depth < 6) return std::nullopt;  // no band darker than the skin around it
+  const int dip = static_cast<int>(*found.at);
+  const double depth = found.depth;
   const double level = smooth[static_cast<std::size_t>(dip)] + 0.5 * depth;
   int ja = dip, jb = dip;
   while (ja > 0 && smooth[static_cast<std::size_t>(ja - 1)] < level) --ja;
@@ -712,6 +721,24 @@ struct LowerFace {
   bool nostrils_on_nose_base = false;  // no nostril objects: the darkest spots of the nose's base
 };
 
+// Per row t0, t0 + 1, .. t1 of face coordinates, the median luma over s0 .. s1 (1-px steps,
+// pixels outside the image left out); none when a row has fewer than `min_samples`.
+std::optional<std::vector<double>> median_row_profile(const cv::Mat& ycrcb, const FaceFrame& f, double s0, double s1, double t0,
+                                                      double t1, std::size_t min_samples) {
+  const cv::Rect image(cv::Point(0, 0), ycrcb.size());
+  std::vector<double> profile;
+  std::vector<int> row;
+  for (double t = t0; t <= t1; t += 1.0) {
+    row.clear();
+    for (double s = s0; s <= s1; s += 1.0)
+      if (const cv::Point p(f.to_image({s, t})); image.contains(p)) row.push_back(ycrcb.at<cv::Vec3b>(p)[0]);
+    if (row.size() < min_samples) return std::nullopt;
+    std::nth_element(row.begin(), row.begin() + static_cast<std::ptrdiff_t>(row.size() / 2), row.end());
+    profile.push_back(row[row.size() / 2]);
+  }
+  return profile;
+}
+
 // Real lips are often barely redder than the skin (Cr 8-17 above it; the lip test wants
 // more), and the lip mask is then empty or in pieces. What a closed or open mouth always
 // shows is the dark line between the lips: the deepest valley of the luma's row profile over
@@ -720,19 +747,9 @@ struct LowerFace {
 // to the face's luma, the component on the valley at the midline.
 std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, double mid_s,
                                          double t0, double t1, const cv::Rect& window, int min_area) {
-  const cv::Size bounds = ycrcb.size();
-  std::vector<double> profile;
-  for (double t = t0; t <= t1; t += 1.0) {
-    std::vector<int> row;
-    for (double s_ = mid_s - 0.25 * d; s_ <= mid_s + 0.25 * d; s_ += 1.0) {
-      const cv::Point p(f.to_image({s_, t}));
-      if (p.x >= 0 && p.y >= 0 && p.x < bounds.width && p.y < bounds.height) row.push_back(ycrcb.at<cv::Vec3b>(p)[0]);
-    }
-    if (row.size() < 4) return std::nullopt;
-    std::nth_element(row.begin(), row.begin() + static_cast<std::ptrdiff_t>(row.size() / 2), row.end());
-    profile.push_back(row[row.size() / 2]);
-  }
-  if (profile.size() < 5) return std::nullopt;
+  const auto rows = median_row_profile(ycrcb, f, mid_s - 0.25 * d, mid_s + 0.25 * d, t0, t1, 4);
+  if (!rows || rows->size() < 5) return std::nullopt;
+  const std::vector<double>& profile = *rows;
   const auto valley = static_cast<std::size_t>(std::min_element(profile.begin() + 1, profile.end() - 1) - profile.begin());
   const double v = profile[valley];
   const double above = *std::max_element(profile.begin(), profile.begin() + static_cast<std::ptrdiff_t>(valley));
@@ -760,8 +777,9 @@ std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& 
 constexpr double kSoftNostrilContrast = 0.08;
 struct NostrilPair {
   Blob r, l;
-  int rung = 0;  // the threshold it was found at: 0 the darkest of the four, 4 the black-hat, 5 the nose's base
+  int rung = 0;  // the threshold it was found at: 0 the darkest of the four, then these two
 };
+constexpr int kSoftNostrilRung = 4, kNoseBaseRung = 5;
 
 // The best nostril pair among candidates (right, left): side by side within the limits, as
 // high and as near the eyes' midline as possible, level.
@@ -799,7 +817,7 @@ std::optional<NostrilPair> soft_nostril_pair(const cv::Mat& ycrcb, const FaceFra
   std::erase_if(cands, [&](const Blob& b) { return !inside(f.to_face(b.centroid), s0, s1, t0, t1); });
   const auto pair = best_nostril_pair(cands, f, {0.15 * d, 0.5 * d, 0.1 * d, 0.15 * d, 3});
   if (!pair) return std::nullopt;
-  return NostrilPair{cands[pair->first], cands[pair->second], 4};
+  return NostrilPair{cands[pair->first], cands[pair->second], kSoftNostrilRung};
 }
 
 // A nose lit from above, or tilted down, shows no nostrils at all, only its base: the deepest
@@ -815,26 +833,11 @@ std::optional<NostrilPair> nostrils_on_nose_base(const cv::Mat& ycrcb, const Fac
     return image.contains(p) ? ycrcb.at<cv::Vec3b>(p)[0] : -1;
   };
   const double t0 = 0.4 * d, t1 = 0.85 * d;
-  std::vector<double> profile;
-  std::vector<int> row;
-  for (double t = t0; t <= t1; t += 1.0) {
-    row.clear();
-    for (double s = -0.12 * d; s <= 0.12 * d; s += 1.0)
-      if (const int v = luma_at(s, t); v >= 0) row.push_back(v);
-    if (row.size() < 3) return std::nullopt;
-    std::nth_element(row.begin(), row.begin() + static_cast<std::ptrdiff_t>(row.size() / 2), row.end());
-    profile.push_back(row[row.size() / 2]);
-  }
-  std::optional<std::size_t> valley;
-  double depth = 0;
-  for (std::size_t j = 1; j + 1 < profile.size(); ++j) {
-    if (profile[j] > profile[j - 1] || profile[j] > profile[j + 1]) continue;
-    const auto at = profile.begin() + static_cast<std::ptrdiff_t>(j);
-    const double dj = std::min(*std::max_element(profile.begin(), at), *std::max_element(at + 1, profile.end())) - profile[j];
-    if (dj > depth) depth = dj, valley = j;
-  }
-  if (!valley || depth < kNoseBaseDepth) return std::nullopt;
-  const double t_base = t0 + static_cast<double>(*valley);
+  const auto profile = median_row_profile(ycrcb, f, -0.12 * d, 0.12 * d, t0, t1, 3);
+  if (!profile) return std::nullopt;
+  const Dip valley = deepest_dip(*profile);
+  if (!valley.at || valley.depth < kNoseBaseDepth) return std::nullopt;
+  const double t_base = t0 + static_cast<double>(*valley.at);
   const auto column = [&](double s) {
     double sum = 0;
     int n = 0;
@@ -844,7 +847,7 @@ std::optional<NostrilPair> nostrils_on_nose_base(const cv::Mat& ycrcb, const Fac
   };
   const double columella = column(0);
   NostrilPair pair;
-  pair.rung = 5;
+  pair.rung = kNoseBaseRung;
   for (const int side : {-1, 1}) {
     double darkest = 1e9, at = 0;
     for (double u = 0.06 * d; u <= 0.25 * d; u += 0.5)
@@ -910,7 +913,7 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   if (!nostrils) nostrils = nostrils_on_nose_base(ycrcb, f, d);
   if (!nostrils) return why = "no nostrils below the eyes", std::nullopt;
   LowerFace out;
-  out.nostrils_on_nose_base = nostrils->rung == 5;
+  out.nostrils_on_nose_base = nostrils->rung == kNoseBaseRung;
   out.nostril_r = std::move(nostrils->r);
   out.nostril_l = std::move(nostrils->l);
   out.nostrils_union = out.nostril_r;
@@ -1236,6 +1239,18 @@ struct DetectedFace {
   TrackedFeatures features;
 };
 
+// The brows (right, left) over a pair of eyes found first, each as the darkest band of skin
+// above its eye (brow_above), in the eyes' own frame.
+std::optional<std::pair<Blob, Blob>> brows_above_eyes(const cv::Mat& luma, const Blob& eye_r_blob, const Blob& eye_l_blob,
+                                                      const cv::Size& size) {
+  const FaceFrame ef = frame_from_eyes(eye_r_blob, eye_l_blob);
+  const cv::Point2d between = eye_l_blob.centroid - eye_r_blob.centroid;
+  const double d = std::hypot(between.x, between.y);
+  auto br = brow_above(luma, ef, eye_r_blob, d, size), bl = brow_above(luma, ef, eye_l_blob, d, size);
+  if (!br || !bl) return std::nullopt;
+  return std::pair{std::move(*br), std::move(*bl)};
+}
+
 // The eye detector's boxes in a face region's upper part. One run a frame when it can: the
 // stricter region tolerances' regions lie inside the paper's, and take the boxes inside theirs.
 struct EyeDetector {
@@ -1450,14 +1465,11 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
     if (eyes) {
       std::size_t r = (*eyes)[0], l = (*eyes)[1];
       if (axis.to_face(blobs[r].centroid).x > axis.to_face(blobs[l].centroid).x) std::swap(r, l);
-      const FaceFrame ef = frame_from_eyes(blobs[r], blobs[l]);
-      const double d = std::hypot(blobs[l].centroid.x - blobs[r].centroid.x, blobs[l].centroid.y - blobs[r].centroid.y);
-      auto br = brow_above(luma, ef, blobs[r], d, size), bl = brow_above(luma, ef, blobs[l], d, size);
-      if (br && bl) {
+      if (auto brows = brows_above_eyes(luma, blobs[r], blobs[l], size)) {
         ier = r, iel = l;
-        blobs.push_back(std::move(*br));
+        blobs.push_back(std::move(brows->first));
         ibr = blobs.size() - 1;
-        blobs.push_back(std::move(*bl));
+        blobs.push_back(std::move(brows->second));
         ibl = blobs.size() - 1;
         return true;
       }
@@ -1473,11 +1485,9 @@ Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, cons
     if (!pair) return false;
     auto er = eye_in_box(luma, (*pair)[0], colour.y), el = eye_in_box(luma, (*pair)[1], colour.y);
     if (!er || !el) return false;
-    const FaceFrame ef = frame_from_eyes(*er, *el);
-    const double d = std::hypot(el->centroid.x - er->centroid.x, el->centroid.y - er->centroid.y);
-    auto br = brow_above(luma, ef, *er, d, size), bl = brow_above(luma, ef, *el, d, size);
-    if (!br || !bl) return false;
-    for (auto* b : {&*er, &*el, &*br, &*bl}) blobs.push_back(std::move(*b));
+    auto brows = brows_above_eyes(luma, *er, *el, size);
+    if (!brows) return false;
+    for (auto* b : {&*er, &*el, &brows->first, &brows->second}) blobs.push_back(std::move(*b));
     ier = blobs.size() - 4, iel = blobs.size() - 3, ibr = blobs.size() - 2, ibl = blobs.size() - 1;
     return eyes_by_detector = true;
   };
