@@ -32,6 +32,26 @@ using encoder::PfpeSettings;
 // Where the real photographs come from: dlib's example faces (Debian's libdlib19.1 docs;
 // PASCAL VOC images and one press photo, shipped by dlib for its face examples).
 constexpr const char* kRealPhotoDir = "/usr/share/doc/libdlib19.1/examples/faces";
+// A second set, nearer the use case (one person facing a camera, the face large and sharp):
+// the colour photographs of a single real face that Debian ships in OpenCV's documentation
+// (opencv-doc) and matplotlib's sample data (python-matplotlib-data). Some are figures of
+// several panels: only the faces whose centre lies in [x_from, x_to) of the width count
+// (the other panels are the same face filtered, annotated or processed).
+struct PortraitPhoto {
+  const char* path;
+  double x_from, x_to;
+};
+constexpr const char* kOpenCvDocHtml = "/usr/share/doc/opencv-doc/opencv4/html/";
+constexpr std::array<PortraitPhoto, 7> kPortraits{{
+    {"05.jpg", 0.0, 1.0 / 3},           // a film still (source panel of a figure)
+    {"12.jpg", 0.0, 1.0 / 3},           // a film still looking down (source panel)
+    {"227943776_1.jpg", 0.0, 1.0},      // a smiling man, turned
+    {"230501201_1.jpg", 0.0, 1.0},      // a man with a goatee, frontal
+    {"example.jpg", 0.0, 1.0 / 3},      // a webcam frame, glasses (first panel)
+    {"/usr/share/doc/opencv-doc/examples/data/messi5.jpg", 0.0, 1.0},
+    {"/usr/share/matplotlib/mpl-data/sample_data/grace_hopper.jpg", 0.0, 1.0},  // glasses
+}};
+
 constexpr const char* kHaarCascade = "/usr/share/opencv4/haarcascades/haarcascade_frontalface_default.xml";
 
 struct GroupErrors {
@@ -193,6 +213,22 @@ Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
   return out;
 }
 
+Result<std::vector<RealFace>> portrait_faces(DlibExtractor& dlib_ex) {
+  std::vector<RealFace> out;
+  for (const auto& p : kPortraits) {
+    const std::string file = p.path[0] == '/' ? std::string(p.path) : std::string(kOpenCvDocHtml) + p.path;
+    std::error_code ec;
+    if (!fs::exists(file, ec)) return make_error(ErrorCode::not_found, "portrait photographs: " + file + " not found (packages opencv-doc, python-matplotlib-data)");
+    auto faces = test::real_faces_in(dlib_ex, file);
+    if (!faces) return faces.error();
+    for (auto& f : *faces)
+      if (f.centre_x_fraction >= p.x_from && f.centre_x_fraction < p.x_to) out.push_back(std::move(f));
+  }
+  if (out.size() != kPortraits.size())
+    return make_error(ErrorCode::not_found, "portrait photographs: dlib found " + std::to_string(out.size()) + " faces, one a photograph expected");
+  return out;
+}
+
 // dump_dir: each crop written there with the extractor's points (draw_points) and the
 // reference's (white rings), to look at.
 nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& faces, const std::string& dump_dir = "") {
@@ -332,6 +368,15 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
                                         {"failure_rate", without["failure_rate"]}, {"mean_ms_per_face", without["mean_ms_per_face"]}};
     // dlib on its own crops: how far a re-run of the reference moves (not an accuracy figure).
     out["real_dlib_on_crops"] = score_real(**dlib_ex, *faces);
+
+    auto portraits = portrait_faces(**ref);
+    if (!portraits) return portraits.error();
+    if (!opt.dump_dir.empty()) fs::create_directories(opt.dump_dir + "/portraits");
+    out["real_portraits"] = score_real(detect_only, *portraits, opt.dump_dir.empty() ? "" : opt.dump_dir + "/portraits");
+    out["real_portraits"]["source"] = "single-face colour photographs of opencv-doc and python-matplotlib-data, cropped to 400x400";
+    const auto portraits_without = score_real(paper_pfpe, *portraits);
+    out["real_portraits_without_eye_detector"] = {{"answered", portraits_without["answered"]}, {"mean_nme", portraits_without["mean_nme"]},
+                                                  {"failure_rate", portraits_without["failure_rate"]}};
   }
 
   // Speed on the same frames: the talk sequence.

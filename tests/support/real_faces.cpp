@@ -25,6 +25,7 @@ Result<std::vector<RealFace>> real_faces_in(encoder::DlibExtractor& dlib, const 
     const cv::Mat m = (cv::Mat_<double>(2, 3) << scale, 0, half - scale * c.x, 0, scale, half - scale * c.y);
     RealFace rf;
     rf.image = std::filesystem::path(file).filename().string();
+    rf.centre_x_fraction = c.x / img.cols;
     cv::warpAffine(img, rf.crop, m, cv::Size(kRealCropSize, kRealCropSize), cv::INTER_CUBIC, cv::BORDER_REPLICATE);
     std::array<Vec2, 68> lm;
     for (std::size_t k = 0; k < 68; ++k) lm[k] = Vec2(scale * f.landmarks[k].x + (half - scale * c.x), scale * f.landmarks[k].y + (half - scale * c.y));
