@@ -121,6 +121,7 @@ int analyze(const mbasic::encoder::EncoderOptions& o) {
       const auto& r = a->assumptions;
       line["tracked"] = a->tracked;
       line["eyes_from_eye_detector"] = a->eyes_from_eye_detector;
+      line["from_fallback"] = a->from_fallback;
       line["assumptions"] = {{"a_face_centred", r.face_centred}, {"b_face_large_enough", r.face_large_enough},
                              {"c_features_visible", r.features_visible}, {"d_no_dark_glasses", r.no_dark_glasses},
                              {"e_axis_upright", r.axis_upright}, {"face_area_fraction", r.face_area_fraction},

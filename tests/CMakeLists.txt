@@ -231,6 +231,11 @@ add_test(NAME mbasic-encoder_analyze_paper_only COMMAND mbasic-encoder --source 
          --analyze --json --extractor pfpe-paper)
 set_tests_properties(mbasic-encoder_analyze_paper_only PROPERTIES LABELS integration
                      PASS_REGULAR_EXPRESSION "\"eyes_from_eye_detector\":false,.*\"ok\":true")
+# A photograph whose face the paper's steps miss: pfpe+dlib answers it through dlib.
+add_test(NAME mbasic-encoder_analyze_with_fallback COMMAND mbasic-encoder
+         --source images:/usr/share/doc/libdlib19.1/examples/faces/Tom_Cruise_avp_2014_4.jpg --analyze --json --extractor pfpe+dlib)
+set_tests_properties(mbasic-encoder_analyze_with_fallback PROPERTIES LABELS integration
+                     PASS_REGULAR_EXPRESSION "\"from_fallback\":true,.*\"ok\":true")
 add_test(NAME mbasic-encoder_analyze_v4l2 COMMAND mbasic-encoder --source v4l2:/dev/video0 --pixel-format MJPG --frames 3
          --analyze --json)
 set_tests_properties(mbasic-encoder_analyze_v4l2 PROPERTIES LABELS integration PASS_REGULAR_EXPRESSION "\"ok\":true"

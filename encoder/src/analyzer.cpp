@@ -1,5 +1,7 @@
 #include "mbasic/encoder/analyzer.hpp"
 
+#include <algorithm>
+
 #include <opencv2/imgproc.hpp>
 
 namespace mbasic::encoder {
@@ -14,6 +16,12 @@ FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks) {
   }
   return out;
 }
+
+// pfpe+dlib: while dlib holds the face, pfpe tries again every 5th frame. Each try that fails
+// costs pfpe's full detection (17-24 ms on a face it cannot find); on the bench's synthetic
+// sequences dlib answered 68 / 85 / 100 / 144 of 600 frames at 2 / 5 / 10 / 30 (mean error
+// 2.5 / 3.5 / 3.9 / 4.5 px: dlib's own is 9.4 there).
+constexpr int kFallbackRetryInterval = 5;
 
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking, bool background_redetection) {
   if (name == "pfpe" || name == "pfpe-paper") {
@@ -34,7 +42,60 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     if (!d) return d.error();
     return std::unique_ptr<FeatureExtractor>(std::move(*d));
   }
-  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are pfpe, pfpe-paper and dlib");
+  if (name == "pfpe+dlib") {
+    auto primary = make_extractor("pfpe", tracking, background_redetection);
+    if (!primary) return primary.error();
+    auto fallback = make_extractor("dlib", tracking, false);
+    if (!fallback) return fallback.error();
+    // Without tracking every frame stands alone: the primary first on each.
+    return std::unique_ptr<FeatureExtractor>(std::make_unique<FallbackExtractor>(std::move(*primary), std::move(*fallback), tracking ? kFallbackRetryInterval : 1));
+  }
+  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are pfpe, pfpe-paper, dlib and pfpe+dlib");
+}
+
+FallbackExtractor::FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback,
+                                     int retry_interval)
+    : primary_(std::move(primary)), fallback_(std::move(fallback)), retry_interval_(std::max(1, retry_interval)) {
+  name_ = std::string(primary_->name()) + "+" + std::string(fallback_->name());
+}
+
+void FallbackExtractor::reset() {
+  primary_->reset();
+  fallback_->reset();
+  on_fallback_ = false;
+  frames_on_fallback_ = 0;
+}
+
+Result<FaceAnalysis> FallbackExtractor::analyze(const cv::Mat& bgr) {
+  if (auto ok = check_frame(bgr); !ok) return ok.error();
+  // The fallback holds the face: it answers until the primary's next try.
+  if (on_fallback_ && ++frames_on_fallback_ < retry_interval_) {
+    auto b = fallback_->analyze(bgr);
+    if (b) {
+      b->from_fallback = true;
+      return b;
+    }
+    if (b.error().code != ErrorCode::no_face) return b.error();
+    on_fallback_ = false;  // lost there too: the primary, then a fresh fallback detection
+    fallback_->reset();
+  }
+  frames_on_fallback_ = 0;
+  auto a = primary_->analyze(bgr);
+  if (a) {
+    if (on_fallback_) fallback_->reset(), on_fallback_ = false;
+    return a;
+  }
+  if (a.error().code != ErrorCode::no_face) return a.error();
+  auto b = fallback_->analyze(bgr);
+  if (b) {
+    on_fallback_ = true;
+    b->from_fallback = true;
+    return b;
+  }
+  on_fallback_ = false;
+  if (b.error().code != ErrorCode::no_face) return b.error();
+  return make_error(ErrorCode::no_face, std::string(primary_->name()) + ": " + a.error().message + "; " + std::string(fallback_->name()) +
+                                            ": " + b.error().message);
 }
 
 cv::Mat draw_points(const cv::Mat& bgr, const FeaturePointSet& points) {

@@ -32,7 +32,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                  "feature point extractor: pfpe (the paper's, with an eye detector where its dark objects give no eyes), "
                  "pfpe-paper (the paper's steps alone) or dlib; truth (capture pipeline, synthetic source only) "
                  "sends the camera's true points, to measure everything after the analyzer")
-      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "truth"}));
+      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
   app.add_flag("--no-tracking", out.options.no_tracking, "a full detection on every frame (no search around the last one)");
   app.add_flag("--analyze", out.options.analyze, "analyze the source's frames and exit (no network)");
   app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");

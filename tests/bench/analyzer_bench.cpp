@@ -151,7 +151,7 @@ Result<std::vector<cv::Mat>> faceless_frames(int n, std::uint32_t seed) {
 // One extractor over the sequences, as a stream (tracking where it tracks).
 struct SyntheticScore {
   GroupErrors err;
-  int frames = 0, answered = 0, tracked = 0, false_faces = 0, faceless = 0;
+  int frames = 0, answered = 0, tracked = 0, from_fallback = 0, false_faces = 0, faceless = 0;
   double max_err = 0;
 };
 
@@ -165,6 +165,7 @@ void score_sequences(FeatureExtractor& ex, const std::vector<SyntheticSequence>&
       if (!a) continue;
       ++s.answered;
       s.tracked += a->tracked ? 1 : 0;
+      s.from_fallback += a->from_fallback ? 1 : 0;
       for (const auto& row : feature_point_table()) {
         if (!a->points.valid(row.id) || !seq.truth[i].valid(row.id)) continue;
         const double e = glm::length(a->points.at(row.id) - seq.truth[i].at(row.id));
@@ -184,6 +185,7 @@ nlohmann::json synthetic_json(const SyntheticScore& s) {
   return {{"frames", s.frames},
           {"answered", s.answered},
           {"tracked", s.tracked},
+          {"answered_by_fallback", s.from_fallback},
           {"mean_err_px", s.err.mean()},
           {"max_err_px", s.max_err},
           {"mean_err_px_by_group", s.err.groups_json()},
@@ -233,7 +235,7 @@ Result<std::vector<RealFace>> portrait_faces(DlibExtractor& dlib_ex) {
 // reference's (white rings), to look at.
 nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& faces, const std::string& dump_dir = "") {
   std::vector<double> nmes;
-  int failed = 0, no_answer = 0, by_eye_detector = 0;
+  int failed = 0, no_answer = 0, by_eye_detector = 0, by_fallback = 0;
   double total_ms = 0;  // the extractor's time over the faces, answered or not
   GroupErrors groups;
   // Per point, the mean signed error of the answered faces in the reference's eye frame, in
@@ -278,6 +280,7 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
     if (nme > 0.10) ++failed;
     nlohmann::json row = {{"image", f.image}, {"nme", nme}};
     if (a->eyes_from_eye_detector) row["eyes_from_eye_detector"] = true, ++by_eye_detector;
+    if (a->from_fallback) row["from_fallback"] = true, ++by_fallback;
     per_face.push_back(std::move(row));
   }
   double mean = 0;
@@ -292,6 +295,7 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
           {"answered", nmes.size()},
           {"no_answer", no_answer},
           {"answered_by_eye_detector", by_eye_detector},
+          {"answered_by_fallback", by_fallback},
           {"mean_ms_per_face", faces.empty() ? 0.0 : total_ms / faces.size()},
           {"mean_nme", nmes.empty() ? nlohmann::json(nullptr) : nlohmann::json(mean)},
           {"median_nme", sorted.empty() ? nlohmann::json(nullptr) : nlohmann::json(sorted[sorted.size() / 2])},
@@ -345,6 +349,13 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   score_sequences(**dlib_ex, seqs, *faceless, ds);
   out["synthetic_dlib"] = synthetic_json(ds);
 
+  // The two as one (pfpe+dlib): dlib on the frames PFPE finds no face in.
+  auto pfpe_dlib = encoder::make_extractor("pfpe+dlib");
+  if (!pfpe_dlib) return pfpe_dlib.error();
+  SyntheticScore fs_score;
+  score_sequences(**pfpe_dlib, seqs, *faceless, fs_score);
+  out["synthetic_pfpe_dlib"] = synthetic_json(fs_score);
+
   // Real photographs.
   {
     encoder::DlibSettings ref_settings;
@@ -375,6 +386,13 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
     out["real_portraits"] = score_real(detect_only, *portraits, opt.dump_dir.empty() ? "" : opt.dump_dir + "/portraits");
     out["real_portraits"]["source"] = "single-face colour photographs of opencv-doc and python-matplotlib-data, cropped to 400x400";
     const auto portraits_without = score_real(paper_pfpe, *portraits);
+    // pfpe+dlib on the real faces: how many it answers and at what cost. No NME: the
+    // fallback's answers are the reference's own backend on its own crops.
+    auto each_alone = encoder::make_extractor("pfpe+dlib", false);
+    if (!each_alone) return each_alone.error();
+    const auto both = score_real(**each_alone, *faces);
+    out["real_pfpe_dlib"] = {{"faces", both["faces"]}, {"answered", both["answered"]}, {"answered_by_fallback", both["answered_by_fallback"]},
+                             {"mean_ms_per_face", both["mean_ms_per_face"]}};
     out["real_portraits_without_eye_detector"] = {{"answered", portraits_without["answered"]}, {"mean_nme", portraits_without["mean_nme"]},
                                                   {"failure_rate", portraits_without["failure_rate"]}};
   }

@@ -1,6 +1,7 @@
 // The analyzer's logic without a GL context: frame checks, no-face answers, the iBUG-68
 // mapping, the One Euro filter and the file-backed frame sources.
 #include <filesystem>
+#include <functional>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -361,6 +362,109 @@ TEST(Extractors, FactoryKnowsTheNames) {
   EXPECT_EQ((*paper)->name(), "pfpe-paper");
   EXPECT_FALSE(dynamic_cast<PfpeExtractor&>(**paper).eye_detector_loaded());
   EXPECT_EQ(make_extractor("opencv").error().code, ErrorCode::not_found);
+  auto both = make_extractor("pfpe+dlib");
+  ASSERT_TRUE(both) << both.error().message;
+  EXPECT_EQ((*both)->name(), "pfpe+dlib");
+}
+
+// A backend whose answers a test scripts: a face (its points at x = the frame number) or
+// no_face, and the calls it saw.
+class ScriptedExtractor final : public FeatureExtractor {
+ public:
+  ScriptedExtractor(std::string name, std::function<bool(int)> answers) : name_(std::move(name)), answers_(std::move(answers)) {}
+  Result<FaceAnalysis> analyze(const cv::Mat& bgr) override {
+    if (auto ok = check_frame(bgr); !ok) return ok.error();
+    const int frame = bgr.at<cv::Vec3b>(0, 0)[0];
+    calls.push_back(frame);
+    if (!answers_(frame)) return make_error(ErrorCode::no_face, "no face: " + name_ + " found none");
+    FaceAnalysis a;
+    a.points.set(FeaturePointId::eye_r_outer, Vec2(frame, 0), 1.0f);
+    return a;
+  }
+  void reset() override { ++resets; }
+  std::string_view name() const noexcept override { return name_; }
+  std::vector<int> calls;
+  int resets = 0;
+
+ private:
+  std::string name_;
+  std::function<bool(int)> answers_;
+};
+
+cv::Mat numbered_frame(int n) { return cv::Mat(48, 64, CV_8UC3, cv::Scalar(n, 0, 0)); }
+
+TEST(Fallback, ThePrimaryWhileItAnswersTheFallbackWhereItFindsNone) {
+  // The primary finds the face on frames 0-2 and from 9 on; the fallback always.
+  auto primary = std::make_unique<ScriptedExtractor>("fast", [](int f) { return f < 3 || f >= 9; });
+  auto fallback = std::make_unique<ScriptedExtractor>("robust", [](int) { return true; });
+  ScriptedExtractor* p = primary.get();
+  ScriptedExtractor* b = fallback.get();
+  FallbackExtractor ex(std::move(primary), std::move(fallback), 4);
+  EXPECT_EQ(ex.name(), "fast+robust");
+  std::vector<bool> from_fallback;
+  for (int f = 0; f < 14; ++f) {
+    auto a = ex.analyze(numbered_frame(f));
+    ASSERT_TRUE(a) << "frame " << f << ": " << a.error().message;
+    EXPECT_EQ(a->points.at(FeaturePointId::eye_r_outer).x, f);
+    from_fallback.push_back(a->from_fallback);
+  }
+  // 0-2 primary; 3 the primary fails, the fallback answers and holds until the primary's
+  // next try at 7 (every 4 frames) fails again, then 11 takes the face back.
+  EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true, false, false, false}));
+  EXPECT_EQ(p->calls, (std::vector<int>{0, 1, 2, 3, 7, 11, 12, 13}));
+  EXPECT_EQ(b->calls, (std::vector<int>{3, 4, 5, 6, 7, 8, 9, 10}));
+  EXPECT_GE(b->resets, 1);  // handed back: the fallback forgets its track
+}
+
+TEST(Fallback, NoFaceInEitherGivesBothReasonsAndBadFramesReachNeither) {
+  auto primary = std::make_unique<ScriptedExtractor>("fast", [](int) { return false; });
+  auto fallback = std::make_unique<ScriptedExtractor>("robust", [](int f) { return f == 1; });
+  ScriptedExtractor* p = primary.get();
+  ScriptedExtractor* b = fallback.get();
+  FallbackExtractor ex(std::move(primary), std::move(fallback), 30);
+  auto none = ex.analyze(numbered_frame(0));
+  ASSERT_FALSE(none);
+  EXPECT_EQ(none.error().code, ErrorCode::no_face);
+  EXPECT_NE(none.error().message.find("fast: no face: fast found none"), std::string::npos) << none.error().message;
+  EXPECT_NE(none.error().message.find("robust: no face: robust found none"), std::string::npos) << none.error().message;
+  EXPECT_FALSE(ex.on_fallback());
+  // The fallback's face lost on the next frame: the primary is asked again at once.
+  ASSERT_TRUE(ex.analyze(numbered_frame(1)));
+  EXPECT_TRUE(ex.on_fallback());
+  EXPECT_FALSE(ex.analyze(numbered_frame(2)));
+  EXPECT_EQ(p->calls, (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(b->calls, (std::vector<int>{0, 1, 2, 2}));
+  // Frames that are not colour images: an error, and neither backend sees them.
+  for (const cv::Mat& bad : {cv::Mat(), cv::Mat(48, 64, CV_8UC1, cv::Scalar(0))}) {
+    auto e = ex.analyze(bad);
+    ASSERT_FALSE(e);
+    EXPECT_EQ(e.error().code, ErrorCode::invalid_argument);
+  }
+  EXPECT_EQ(p->calls.size(), 3u);
+  EXPECT_EQ(b->calls.size(), 4u);
+}
+
+// The real pair: a photograph's face the paper's steps cannot find (brow, socket and eye one
+// dark object) is answered by dlib; the synthetic camera's frame by PFPE.
+TEST(Fallback, PfpeAndDlibOnARealAndASyntheticFace) {
+  auto ex = make_extractor("pfpe+dlib", false);
+  ASSERT_TRUE(ex) << ex.error().message;
+  EXPECT_EQ((*ex)->name(), "pfpe+dlib");
+  const auto faces = crops_of("2007_007763.jpg");
+  ASSERT_FALSE(faces.empty());
+  PfpeExtractor pfpe(detection_only());
+  ASSERT_FALSE(pfpe.analyze(faces[0].crop));
+  const auto a = (*ex)->analyze(faces[0].crop);
+  ASSERT_TRUE(a) << a.error().message;
+  EXPECT_TRUE(a->from_fallback);
+  ASSERT_TRUE(a->points.core_complete());
+  EXPECT_LE(test::normalised_mean_error(a->points, faces[0].reference), 0.05);  // dlib on its own crop
+  const cv::Mat synthetic = cv::imread(std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png", cv::IMREAD_COLOR);
+  ASSERT_FALSE(synthetic.empty());
+  const auto b = (*ex)->analyze(synthetic);
+  ASSERT_TRUE(b) << b.error().message;
+  EXPECT_FALSE(b->from_fallback);
+  EXPECT_TRUE(b->points.core_complete());
 }
 
 TEST(Dlib, MissingOrBrokenModelIsAClearError) {

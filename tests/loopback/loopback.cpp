@@ -229,8 +229,8 @@ int main(int argc, char** argv) {
   app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds into the run")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
-  app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, dlib, or truth (the camera's true points)")
-      ->check(CLI::IsMember({"pfpe", "dlib", "truth"}));
+  app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, dlib, pfpe+dlib, or truth (the camera's true points)")
+      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
   app.add_option("--render", o.render, "none | offscreen | window")->check(CLI::IsMember({"none", "offscreen", "window"}));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");

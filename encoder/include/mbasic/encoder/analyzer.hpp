@@ -41,6 +41,7 @@ struct FaceAnalysis {
   bool tracked = false;        // found by the tracking search rather than a full detection
   cv::Rect face_box;           // the face region's bounding box
   bool eyes_from_eye_detector = false;  // pfpe: the eyes were found by the eye detector fallback
+  bool from_fallback = false;  // FallbackExtractor: the fallback backend answered, not the primary
 };
 
 class FeatureExtractor {
@@ -149,11 +150,35 @@ class DlibExtractor final : public FeatureExtractor {
   std::unique_ptr<Impl> impl_;
 };
 
+// Two backends as one: the primary (the paper's extractor: fast while it holds) on every
+// frame it answers, the fallback (dlib: slower, robust) where the primary finds no face. While
+// the fallback holds the face, the primary is tried again every `retry_interval` frames (a
+// full detection), and its answer takes the face back. FaceAnalysis::from_fallback says which
+// answered. A frame neither finds a face in is no_face with both reasons.
+class FallbackExtractor final : public FeatureExtractor {
+ public:
+  FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback, int retry_interval = 30);
+  Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
+  void reset() override;
+  std::string_view name() const noexcept override { return name_; }
+  // Whether the fallback held the face at the last frame.
+  bool on_fallback() const noexcept { return on_fallback_; }
+
+ private:
+  std::unique_ptr<FeatureExtractor> primary_, fallback_;
+  int retry_interval_;
+  std::string name_;
+  bool on_fallback_ = false;
+  int frames_on_fallback_ = 0;  // since the primary was last tried
+};
+
 // The 68 iBUG landmarks mapped onto the feature point table (../shared/FEATURE-POINTS.md).
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 
-// "pfpe", "pfpe-paper" (pfpe without the eye detector fallback: the paper's steps alone) or
-// "dlib", with their default settings (tracking on unless told otherwise).
+// "pfpe", "pfpe-paper" (pfpe without the eye detector fallback: the paper's steps alone),
+// "dlib" or "pfpe+dlib" (FallbackExtractor: pfpe, dlib where it finds no face; pfpe retried
+// every 5th frame while dlib holds the face, every frame without tracking), with their
+// default settings (tracking on unless told otherwise).
 // background_redetection: PfpeSettings::background_redetection (pfpe only).
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true,
                                                         bool background_redetection = false);
