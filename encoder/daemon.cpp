@@ -273,7 +273,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   if (group && o.wait_decoders > 0 && !stopping) io.run_for(std::chrono::milliseconds(250));
 
   const long limit = o.frames_given ? o.frames : -1;
-  std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0;
+  std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0, not_searched = 0;
+  FaceSearchPacer pacer(o.no_face_skip);
   const auto start = Clock::now();
   auto last_stats = start;
   std::uint64_t bytes_at_stats = 0, frames_at_stats = 0;
@@ -294,7 +295,13 @@ int run_capture_pipeline(const EncoderOptions& o) {
     // The RTP timestamp is the capture time on the 90 kHz clock (monotonic, so a harness on
     // the same machine can measure latency).
     const auto ts90k = static_cast<std::uint32_t>((capture_us * 9 / 100) & 0xffffffffu);
-    auto a = analyze(*f);
+    Result<FeaturePointSet> a = make_error(ErrorCode::no_face, "no face: not searched (--no-face-skip)");
+    if (pacer.search_this_frame()) {
+      a = analyze(*f);
+      pacer.searched(a.ok());
+    } else {
+      ++not_searched;
+    }
     // --smooth: the One Euro filter on the points, by the frame's own capture time; a frame
     // without a face restarts it.
     if (o.smooth) {
@@ -369,6 +376,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   const nlohmann::json summary = {{"kind", "summary"},
                                   {"captured", captured},
                                   {"analyzed", analyzed},
+                                  {"not_searched", not_searched},
                                   {"sent", sent},
                                   {"send_errors", sender->send_errors()},
                                   {"unreadable", unreadable},

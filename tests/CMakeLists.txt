@@ -267,7 +267,8 @@ target_link_libraries(mbasic-loopback PRIVATE mbasic::common mbasic::encoder mba
 add_dependencies(mbasic-loopback mbasic-encoder mbasic-decoder)
 mbasic_add_test(daemons_integration_test integration
   integration/daemons_test.cpp)
-target_link_libraries(daemons_integration_test PRIVATE mbasic::protocol mbasic::transport Boost::headers Threads::Threads)
+target_link_libraries(daemons_integration_test PRIVATE mbasic::protocol mbasic::transport Boost::headers Threads::Threads opencv_core
+                      opencv_imgcodecs)
 target_include_directories(daemons_integration_test PRIVATE support)
 target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
                            MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data" MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>")

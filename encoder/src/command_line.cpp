@@ -34,6 +34,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                  "sends the camera's true points, to measure everything after the analyzer")
       ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
   app.add_flag("--no-tracking", out.options.no_tracking, "a full detection on every frame (no search around the last one)");
+  app.add_option("--no-face-skip", out.options.no_face_skip,
+                 "capture pipeline: after frames without a face, up to N frames pass unsearched before the next search "
+                 "(a search that finds nothing costs a full detection; 0: search every frame)")
+      ->check(CLI::Range(0, 300));
   app.add_flag("--analyze", out.options.analyze, "analyze the source's frames and exit (no network)");
   app.add_flag("--json", out.options.json, "with --analyze: one JSON line per frame on stdout");
   app.add_option("--draw", out.options.draw_dir, "with --analyze: write each frame with its points drawn to DIR");

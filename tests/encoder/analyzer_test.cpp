@@ -467,6 +467,28 @@ TEST(Fallback, PfpeAndDlibOnARealAndASyntheticFace) {
   EXPECT_TRUE(b->points.core_complete());
 }
 
+TEST(FaceSearchPacer, SearchesLessOftenWhileNoFaceIsThereAndEveryFrameOnceOneIs) {
+  FaceSearchPacer pacer(4);
+  std::string pattern;  // s: searched (no face), f: searched (face), .: passed over
+  for (int frame = 0; frame < 30; ++frame) {
+    if (!pacer.search_this_frame()) {
+      pattern += '.';
+      continue;
+    }
+    const bool face = frame >= 22;
+    pattern += face ? 'f' : 's';
+    pacer.searched(face);
+  }
+  // Gaps of 1, 2, 3, then 4 frames at most; the face (from frame 22) found at the first
+  // search after it appeared, then every frame.
+  EXPECT_EQ(pattern, "s.s..s...s....s....s....ffffff");
+  FaceSearchPacer every(0);
+  for (int frame = 0; frame < 10; ++frame) {
+    ASSERT_TRUE(every.search_this_frame());
+    every.searched(false);
+  }
+}
+
 TEST(Dlib, MissingOrBrokenModelIsAClearError) {
   DlibSettings s;
   s.model_path = "/nonexistent/model.dat";

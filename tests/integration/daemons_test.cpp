@@ -2,6 +2,7 @@
 // and reordering), and each daemon's clear refusals (wrong key, port in use, no key for a
 // non-loopback address, a missing key file). Figures against targets live in
 // docs/benchmarks.md; these tests assert what must hold on any machine.
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <csignal>
@@ -18,6 +19,7 @@
 #include <boost/asio/write.hpp>
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "mbasic/protocol/control.hpp"
 #include "mbasic/transport/address.hpp"
@@ -150,6 +152,51 @@ TEST(Daemons, CameraStreamsFromItsNextFrameNotItsCalibrationFrames) {
   EXPECT_GE(sent.front(), 5u);  // past the five calibration frames
   for (std::size_t k = 1; k < sent.size(); ++k) EXPECT_EQ(sent[k], sent[k - 1] + 1);
   EXPECT_NE(dec.err.find("\"decoded\":20"), std::string::npos) << dec.err;
+}
+
+// Frames without a face: after a few searches that find none, the encoder searches one frame
+// in five (--no-face-skip 4), and a face that appears is found within five frames and then
+// on every frame. With --no-face-skip 0 every frame is searched.
+TEST(Daemons, FramesWithoutAFaceAreSearchedLessOften) {
+  const fs::path dir = mbasic::testing::scratch_dir() / "faceless_then_face";
+  fs::create_directories(dir);
+  const cv::Mat face = cv::imread(std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png", cv::IMREAD_COLOR);
+  ASSERT_FALSE(face.empty());
+  const cv::Mat wall(face.size(), CV_8UC3, cv::Scalar(150, 150, 150));
+  char name[32];
+  for (int k = 0; k < 40; ++k) {
+    std::snprintf(name, sizeof name, "%s_%02d.png", k < 30 ? "a" : "b", k);
+    ASSERT_TRUE(cv::imwrite((dir / name).string(), k < 30 ? wall : face));
+  }
+  for (const std::string skip : {"4", "0"}) {
+    const fs::path truth = mbasic::testing::scratch_dir() / ("faceless_truth_" + skip + ".jsonl");
+    const Outcome e = run("mbasic-encoder", {"--source", "images:" + dir.string(), "--calibration-frames", "3", "--control",
+                                             "127.0.0.1:" + std::to_string(free_tcp_port()), "--stats-interval", "0",
+                                             "--no-face-skip", skip, "--truth-out", truth.string()});
+    ASSERT_EQ(e.exit_code, 0) << e.err;
+    std::vector<bool> searched, face_found;
+    std::ifstream in(truth);
+    for (std::string line; std::getline(in, line);) {
+      const auto j = nlohmann::json::parse(line);
+      if (!j.contains("index")) continue;
+      searched.push_back(!(j.contains("error") && j["error"].get<std::string>().find("not searched") != std::string::npos));
+      face_found.push_back(j.contains("points"));
+    }
+    ASSERT_EQ(searched.size(), 40u) << e.err;  // every image streamed, in order
+    const auto searched_faceless = std::count(searched.begin(), searched.begin() + 30, true);
+    const auto first_face = std::find(face_found.begin(), face_found.end(), true) - face_found.begin();
+    if (skip == "4") {
+      EXPECT_LE(searched_faceless, 10) << "of 30";
+      EXPECT_GE(searched_faceless, 6);
+      EXPECT_LE(first_face, 34);
+    } else {
+      EXPECT_EQ(searched_faceless, 30);
+      EXPECT_EQ(first_face, 30);
+    }
+    EXPECT_GE(first_face, 30);
+    for (auto k = static_cast<std::size_t>(first_face); k < 40; ++k) EXPECT_TRUE(face_found[k]) << "frame " << k;
+    EXPECT_NE(e.err.find("\"not_searched\":" + std::to_string(30 - searched_faceless + (first_face - 30))), std::string::npos) << e.err;
+  }
 }
 
 TEST(Daemons, WrongKeyIsRefusedWithExit10) {

@@ -172,6 +172,34 @@ class FallbackExtractor final : public FeatureExtractor {
   int frames_on_fallback_ = 0;  // since the primary was last tried
 };
 
+// How often to look for a face that is not there. A search that finds nothing costs the
+// extractor its whole detection (pfpe: 17-24 ms on a face it cannot find; pfpe+dlib adds
+// dlib's, about 30 ms at 640x480), so a camera on an empty room, or on a face no backend
+// finds, would take a core and fall behind its frames. After k searches in a row without a
+// face, min(k, max_skip) frames pass unsearched; a face found resets it (max_skip 4: one
+// frame in five searched once the face is gone for a while, found again within a sixth of a
+// second at 30 frames/s). max_skip 0: every frame searched.
+class FaceSearchPacer {
+ public:
+  explicit FaceSearchPacer(int max_skip) noexcept : max_skip_(max_skip > 0 ? max_skip : 0) {}
+  // Once a frame: whether to search this one.
+  bool search_this_frame() noexcept {
+    if (to_skip_ == 0) return true;
+    --to_skip_;
+    return false;
+  }
+  // What the search of this frame found.
+  void searched(bool face_found) noexcept {
+    misses_ = face_found ? 0 : misses_ + 1;
+    to_skip_ = misses_ < max_skip_ ? misses_ : max_skip_;
+  }
+
+ private:
+  int max_skip_;
+  int misses_ = 0;
+  int to_skip_ = 0;
+};
+
 // The 68 iBUG landmarks mapped onto the feature point table (../shared/FEATURE-POINTS.md).
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 

@@ -20,6 +20,7 @@ struct EncoderOptions {
   std::string pixel_format = "YUYV";  // v4l2
   std::string extractor = "pfpe";     // pfpe | dlib
   bool no_tracking = false;           // a full detection on every frame
+  int no_face_skip = 4;               // the capture pipeline: FaceSearchPacer's max_skip (0: search every frame)
   // --analyze: run the analyzer over the source and exit (no network); --json prints one
   // line per frame (../shared/FEATURE-POINTS.md form); --draw DIR writes the frames with
   // their points.
