@@ -20,5 +20,9 @@ target_link_libraries(mbasic_decoder PUBLIC mbasic::common mbasic::protocol
 target_link_libraries(mbasic_decoder PUBLIC opencv_core PRIVATE opencv_imgproc opencv_imgcodecs)
 target_include_directories(mbasic_decoder SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
-add_executable(mbasic-decoder main.cpp daemon.cpp playout.cpp replay.cpp)
-target_link_libraries(mbasic-decoder PRIVATE mbasic::decoder mbasic::transport opencv_imgcodecs opencv_videoio mbasic_warnings)
+# The daemon's playout (jitter buffer, decoding, rendering) as a library of its own, for its tests.
+add_library(mbasic_decoder_playout STATIC playout.cpp)
+target_include_directories(mbasic_decoder_playout PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(mbasic_decoder_playout PUBLIC mbasic::decoder PRIVATE opencv_imgcodecs opencv_videoio mbasic_warnings)
+add_executable(mbasic-decoder main.cpp daemon.cpp replay.cpp)
+target_link_libraries(mbasic-decoder PRIVATE mbasic_decoder_playout mbasic::decoder mbasic::transport opencv_imgcodecs opencv_videoio mbasic_warnings)

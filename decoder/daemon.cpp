@@ -120,6 +120,11 @@ int run_display_pipeline(const DecoderOptions& o) {
       stop(code);
       return;
     }
+    // Datagrams that came before the parameters (the first key frame can overtake them).
+    if (play.release_early() == Playout::Outcome::need_key_frame) {
+      last_key_request = Clock::now();
+      client->request_key_frame();
+    }
     if (!d.record.empty() && !recorder) {
       transport::SessionDescription sd;
       sd.ssrc = p.ssrc;

@@ -139,7 +139,27 @@ Playout::Outcome worse(Playout::Outcome a, Playout::Outcome b) {
 
 Playout::Outcome Playout::on_datagram(std::span<const std::uint8_t> datagram, std::int64_t recv_us) {
   ++n_.datagrams;
-  if (!opener_) return Outcome::dropped;  // before the session: nothing can be checked
+  if (!opener_) {  // before the session: nothing can be checked yet
+    constexpr std::size_t kEarlyHeld = 64;
+    if (early_.size() < kEarlyHeld) {
+      early_.push_back({std::vector<std::uint8_t>(datagram.begin(), datagram.end()), recv_us});
+      return Outcome::buffered;
+    }
+    return Outcome::dropped;
+  }
+  return accept(datagram, recv_us);
+}
+
+Playout::Outcome Playout::release_early() {
+  Outcome out = Outcome::buffered;
+  std::vector<Early> held = std::move(early_);
+  early_.clear();
+  if (!opener_) return Outcome::dropped;
+  for (const Early& e : held) out = worse(out, accept(e.bytes, e.arrival_us));
+  return out;
+}
+
+Playout::Outcome Playout::accept(std::span<const std::uint8_t> datagram, std::int64_t recv_us) {
   auto packet = opener_->open(datagram);
   if (!packet) {
     // A replay of a packet already accepted is the network duplicating it (or someone

@@ -9,6 +9,7 @@
 #include <optional>
 #include <span>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 #include <opencv2/videoio.hpp>
@@ -42,7 +43,13 @@ class Playout {
   // replay). The jitter buffer passes packets that arrive in order straight through; after a
   // gap it holds the later ones up to the playout delay for the missing one, then goes on
   // without it. The outcome is the worst of what the call released (need_key_frame first).
+  // Before the first session a datagram cannot be checked: the first 64 are held (the
+  // encoder's first key frame can overtake the session's parameters: UDP and TCP are separate
+  // queues) and go through release_early() once the session is there.
   Outcome on_datagram(std::span<const std::uint8_t> datagram, std::int64_t now_us);
+  // The datagrams held from before the session, checked and played now (call it after
+  // start_session; the outcome as on_datagram's).
+  Outcome release_early();
   // Releases what waited long enough (call it on a timer); flush() releases everything.
   Outcome on_tick(std::int64_t now_us);
   Outcome flush();
@@ -68,7 +75,13 @@ class Playout {
     std::size_t bytes = 0;
     std::int64_t arrival_us = 0;
   };
+  Outcome accept(std::span<const std::uint8_t> datagram, std::int64_t now_us);
   std::map<std::uint64_t, Waiting> jitter_;  // by extended sequence number
+  struct Early {
+    std::vector<std::uint8_t> bytes;
+    std::int64_t arrival_us = 0;
+  };
+  std::vector<Early> early_;  // before the first session, in arrival order
   std::optional<std::uint64_t> next_ext_;
   std::int64_t playout_delay_us_ = 33333;
 

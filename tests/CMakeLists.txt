@@ -105,11 +105,12 @@ add_test(NAME codec_microbench COMMAND codec_microbench --benchmark_min_time=0.0
 set_tests_properties(codec_microbench PROPERTIES LABELS bench)
 
 mbasic_add_test(decoder_test unit
+  decoder/playout_test.cpp
   decoder/muscles_test.cpp
   decoder/pose_test.cpp
   decoder/reconstruction_test.cpp
   decoder/speaker_test.cpp)
-target_link_libraries(decoder_test PRIVATE mbasic::decoder)
+target_link_libraries(decoder_test PRIVATE mbasic::decoder mbasic_decoder_playout)
 target_include_directories(decoder_test PRIVATE support)
 
 mbasic_add_test(renderer_GLTest gl
