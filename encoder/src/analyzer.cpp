@@ -62,6 +62,7 @@ FallbackExtractor::FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, 
 void FallbackExtractor::reset() {
   primary_->reset();
   fallback_->reset();
+  primary_box_.reset();
   on_fallback_ = false;
   frames_on_fallback_ = 0;
 }
@@ -83,9 +84,14 @@ Result<FaceAnalysis> FallbackExtractor::analyze(const cv::Mat& bgr) {
   auto a = primary_->analyze(bgr);
   if (a) {
     if (on_fallback_) fallback_->reset(), on_fallback_ = false;
+    primary_box_ = a->face_box;
     return a;
   }
   if (a.error().code != ErrorCode::no_face) return a.error();
+  // The primary lost a face it had at the last frame: the fallback looks there first (a
+  // full frame's detection is dlib's slowest step).
+  if (!on_fallback_ && primary_box_ && primary_box_->area() > 0) fallback_->expect_face_near(*primary_box_);
+  primary_box_.reset();
   auto b = fallback_->analyze(bgr);
   if (b) {
     on_fallback_ = true;

@@ -2,6 +2,7 @@
 // Debian's libdlib-data ships), mapped onto the 22 points. Slower than the paper's extractor
 // but indifferent to skin colour and lighting.
 #include <algorithm>
+#include <cmath>
 #include <filesystem>
 
 #include <dlib/image_processing.h>
@@ -17,17 +18,36 @@ struct DlibExtractor::Impl {
   dlib::frontal_face_detector detector = dlib::get_frontal_face_detector();
   dlib::shape_predictor predictor;
   std::optional<dlib::rectangle> last_box;
+  std::optional<cv::Rect> hint;  // expect_face_near: where the next detection looks first
   int frames_since_detection = 0;
   dlib::array2d<unsigned char> grey;
+  cv::Mat grey_cv;  // the same frame, for crops
 };
 
 namespace {
 
-void to_grey(const cv::Mat& bgr, dlib::array2d<unsigned char>& out) {
-  cv::Mat g;
-  cv::cvtColor(bgr, g, cv::COLOR_BGR2GRAY);
-  out.set_size(g.rows, g.cols);
-  for (int y = 0; y < g.rows; ++y) std::copy_n(g.ptr<unsigned char>(y), g.cols, &out[y][0]);
+void to_dlib(const cv::Mat& grey, dlib::array2d<unsigned char>& out) {
+  out.set_size(grey.rows, grey.cols);
+  for (int y = 0; y < grey.rows; ++y) std::copy_n(grey.ptr<unsigned char>(y), grey.cols, &out[y][0]);
+}
+
+void to_grey(const cv::Mat& bgr, cv::Mat& grey_cv, dlib::array2d<unsigned char>& out) {
+  cv::cvtColor(bgr, grey_cv, cv::COLOR_BGR2GRAY);
+  to_dlib(grey_cv, out);
+}
+
+// The HOG detector's boxes, the image upsampled `upsample` times first (smaller faces).
+std::vector<dlib::rectangle> detect_boxes(dlib::frontal_face_detector& detector, const dlib::array2d<unsigned char>& grey, int upsample) {
+  if (upsample <= 0) return detector(grey);
+  dlib::array2d<unsigned char> up;
+  const double f = std::pow(2.0, upsample);
+  up.set_size(static_cast<long>(grey.nr() * f), static_cast<long>(grey.nc() * f));
+  dlib::resize_image(grey, up);
+  std::vector<dlib::rectangle> boxes = detector(up);
+  for (auto& b : boxes)
+    b = dlib::rectangle(static_cast<long>(b.left() / f), static_cast<long>(b.top() / f), static_cast<long>(b.right() / f),
+                        static_cast<long>(b.bottom() / f));
+  return boxes;
 }
 
 std::array<Vec2, 68> landmarks_of(const dlib::full_object_detection& d) {
@@ -40,11 +60,32 @@ cv::Rect to_cv(const dlib::rectangle& r) {
   return cv::Rect(static_cast<int>(r.left()), static_cast<int>(r.top()), static_cast<int>(r.width()), static_cast<int>(r.height()));
 }
 
+// The face nearest `last` among the detector's boxes in a crop around it (half its size
+// beyond each side), in frame coordinates; none when the detector finds none there.
+std::optional<dlib::rectangle> face_near(dlib::frontal_face_detector& detector, const cv::Mat& grey, const cv::Rect& last, int upsample) {
+  const cv::Rect around =
+      cv::Rect(last.x - last.width / 2, last.y - last.height / 2, 2 * last.width, 2 * last.height) & cv::Rect(0, 0, grey.cols, grey.rows);
+  if (around.width < 40 || around.height < 40) return std::nullopt;
+  dlib::array2d<unsigned char> crop;
+  to_dlib(grey(around), crop);
+  const std::vector<dlib::rectangle> found = detect_boxes(detector, crop, upsample);
+  if (found.empty()) return std::nullopt;
+  const dlib::point c(last.x + last.width / 2 - around.x, last.y + last.height / 2 - around.y);
+  const auto f = *std::min_element(found.begin(), found.end(), [&](const dlib::rectangle& x, const dlib::rectangle& y) {
+    return dlib::length_squared(dlib::center(x) - c) < dlib::length_squared(dlib::center(y) - c);
+  });
+  return dlib::rectangle(f.left() + around.x, f.top() + around.y, f.right() + around.x, f.bottom() + around.y);
+}
+
 }  // namespace
 
 DlibExtractor::DlibExtractor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
 DlibExtractor::~DlibExtractor() = default;
-void DlibExtractor::reset() { impl_->last_box.reset(); }
+void DlibExtractor::reset() {
+  impl_->last_box.reset();
+  impl_->hint.reset();
+}
+void DlibExtractor::expect_face_near(const cv::Rect& box) { impl_->hint = box; }
 
 Result<std::unique_ptr<DlibExtractor>> DlibExtractor::create(DlibSettings settings) {
   std::error_code ec;
@@ -65,20 +106,8 @@ Result<std::unique_ptr<DlibExtractor>> DlibExtractor::create(DlibSettings settin
 
 Result<std::vector<DlibExtractor::Face>> DlibExtractor::detect_all(const cv::Mat& bgr) {
   if (auto ok = check_frame(bgr); !ok) return ok.error();
-  to_grey(bgr, impl_->grey);
-  std::vector<dlib::rectangle> boxes;
-  if (impl_->settings.upsample > 0) {
-    dlib::array2d<unsigned char> up;
-    const double f = std::pow(2.0, impl_->settings.upsample);
-    up.set_size(static_cast<long>(impl_->grey.nr() * f), static_cast<long>(impl_->grey.nc() * f));
-    dlib::resize_image(impl_->grey, up);
-    boxes = impl_->detector(up);
-    for (auto& b : boxes)
-      b = dlib::rectangle(static_cast<long>(b.left() / f), static_cast<long>(b.top() / f), static_cast<long>(b.right() / f),
-                          static_cast<long>(b.bottom() / f));
-  } else {
-    boxes = impl_->detector(impl_->grey);
-  }
+  to_grey(bgr, impl_->grey_cv, impl_->grey);
+  const std::vector<dlib::rectangle> boxes = detect_boxes(impl_->detector, impl_->grey, impl_->settings.upsample);
   std::vector<Face> faces;
   for (const auto& b : boxes) faces.push_back({to_cv(b), landmarks_of(impl_->predictor(impl_->grey, b))});
   return faces;
@@ -87,15 +116,35 @@ Result<std::vector<DlibExtractor::Face>> DlibExtractor::detect_all(const cv::Mat
 Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
   if (auto ok = check_frame(bgr); !ok) return ok.error();
   Impl& m = *impl_;
-  const bool track = m.settings.tracking && m.last_box &&
-                     (m.settings.redetect_interval <= 0 || m.frames_since_detection < m.settings.redetect_interval);
+  bool track = m.settings.tracking && m.last_box &&
+               (m.settings.redetect_interval <= 0 || m.frames_since_detection < m.settings.redetect_interval);
   dlib::rectangle box;
   FaceAnalysis a;
   if (track) {
-    to_grey(bgr, m.grey);
+    to_grey(bgr, m.grey_cv, m.grey);
     box = *m.last_box;
+    // The shape predictor finds a face's shape in any box, face or not: every few frames the
+    // detector looks in a crop around the box (half the box's size beyond each side), and a
+    // face it does not find there is looked for in the whole frame.
+    if (m.settings.verify_interval > 0 && (m.frames_since_detection + 1) % m.settings.verify_interval == 0) {
+      const auto near = face_near(m.detector, m.grey_cv, to_cv(box), m.settings.upsample);
+      if (near) box = *near;
+      else track = false;
+    }
+  }
+  // Another backend's hint: a crop around where the face was, before the whole frame.
+  std::optional<dlib::rectangle> hinted;
+  if (!track && m.hint) {
+    to_grey(bgr, m.grey_cv, m.grey);
+    hinted = face_near(m.detector, m.grey_cv, *m.hint, m.settings.upsample);
+  }
+  m.hint.reset();
+  if (track) {
     a.tracked = true;
     ++m.frames_since_detection;
+  } else if (hinted) {
+    box = *hinted;
+    m.frames_since_detection = 0;
   } else {
     auto faces = detect_all(bgr);  // fills m.grey
     if (!faces) return faces.error();

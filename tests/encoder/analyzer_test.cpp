@@ -379,9 +379,12 @@ class ScriptedExtractor final : public FeatureExtractor {
     if (!answers_(frame)) return make_error(ErrorCode::no_face, "no face: " + name_ + " found none");
     FaceAnalysis a;
     a.points.set(FeaturePointId::eye_r_outer, Vec2(frame, 0), 1.0f);
+    a.face_box = cv::Rect(frame, 10, 20, 20);
     return a;
   }
   void reset() override { ++resets; }
+  void expect_face_near(const cv::Rect& box) override { hints.push_back(box); }
+  std::vector<cv::Rect> hints;
   std::string_view name() const noexcept override { return name_; }
   std::vector<int> calls;
   int resets = 0;
@@ -414,6 +417,8 @@ TEST(Fallback, ThePrimaryWhileItAnswersTheFallbackWhereItFindsNone) {
   EXPECT_EQ(p->calls, (std::vector<int>{0, 1, 2, 3, 7, 11, 12, 13}));
   EXPECT_EQ(b->calls, (std::vector<int>{3, 4, 5, 6, 7, 8, 9, 10}));
   EXPECT_GE(b->resets, 1);  // handed back: the fallback forgets its track
+  // Where the primary last saw the face (frame 2), told to the fallback once, as it lost it.
+  EXPECT_EQ(b->hints, (std::vector<cv::Rect>{cv::Rect(2, 10, 20, 20)}));
 }
 
 TEST(Fallback, NoFaceInEitherGivesBothReasonsAndBadFramesReachNeither) {
@@ -486,6 +491,48 @@ TEST(FaceSearchPacer, SearchesLessOftenWhileNoFaceIsThereAndEveryFrameOnceOneIs)
   for (int frame = 0; frame < 10; ++frame) {
     ASSERT_TRUE(every.search_this_frame());
     every.searched(false);
+  }
+}
+
+// The shape predictor answers in any box: tracking alone would give a face that left the
+// frame invented points until the next full detection (30 frames). The check every 5th
+// frame answers no face within 5 frames, and keeps a face that stays.
+TEST(Dlib, TrackingNoticesAFaceThatLeft) {
+  const cv::Mat face = cv::imread(std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png", cv::IMREAD_COLOR);
+  ASSERT_FALSE(face.empty());
+  const cv::Mat wall(face.size(), CV_8UC3, cv::Scalar(150, 150, 150));
+  for (const int verify : {5, 0}) {
+    DlibSettings s;
+    s.verify_interval = verify;
+    auto dlib = DlibExtractor::create(s);
+    ASSERT_TRUE(dlib) << dlib.error().message;
+    for (int k = 0; k < 12; ++k) {
+      auto a = (*dlib)->analyze(face);
+      ASSERT_TRUE(a) << "frame " << k << ": " << a.error().message;
+      EXPECT_EQ(a->tracked, k > 0);
+    }
+    int answered = 0;
+    for (int k = 0; k < 10; ++k) answered += (*dlib)->analyze(wall) ? 1 : 0;
+    if (verify == 5) EXPECT_LE(answered, 4) << "of 10 faceless frames";
+    else EXPECT_EQ(answered, 10);  // what the check is for
+  }
+}
+
+// A hint where the face is not (another backend's stale box) costs a look, never the face.
+TEST(Dlib, AHintElsewhereStillFindsTheFace) {
+  const cv::Mat face = cv::imread(std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png", cv::IMREAD_COLOR);
+  ASSERT_FALSE(face.empty());
+  auto dlib = DlibExtractor::create();
+  ASSERT_TRUE(dlib) << dlib.error().message;
+  const auto plain = (*dlib)->analyze(face);
+  ASSERT_TRUE(plain);
+  for (const cv::Rect& hint : {cv::Rect(0, 0, 120, 120), plain->face_box}) {
+    (*dlib)->reset();
+    (*dlib)->expect_face_near(hint);
+    const auto a = (*dlib)->analyze(face);
+    ASSERT_TRUE(a) << a.error().message;
+    EXPECT_FALSE(a->tracked);
+    EXPECT_LT(glm::length(a->points.at(FeaturePointId::nostril_l) - plain->points.at(FeaturePointId::nostril_l)), 3.0);
   }
 }
 

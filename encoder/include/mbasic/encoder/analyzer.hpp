@@ -11,6 +11,7 @@
 
 #include <array>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -52,6 +53,9 @@ class FeatureExtractor {
   virtual Result<FaceAnalysis> analyze(const cv::Mat& bgr) = 0;
   // Forget the previous frame: the next frame is a full detection.
   virtual void reset() = 0;
+  // Another backend saw the face at `box` in the last frame: the next detection may look
+  // there first (the whole frame still when it finds nothing there). Default: ignored.
+  virtual void expect_face_near(const cv::Rect& box) { (void)box; }
   virtual std::string_view name() const noexcept = 0;
 };
 
@@ -123,6 +127,10 @@ struct DlibSettings {
   int upsample = 0;           // HOG detector pyramid upsampling (1 finds faces down to ~40 px)
   bool tracking = true;       // reuse the previous face box instead of running the detector
   int redetect_interval = 30;
+  // While tracking, every Nth frame the detector checks a crop around the box (0: never):
+  // the shape predictor answers in any box, so a face that left would get invented points
+  // until the next full detection.
+  int verify_interval = 5;
 };
 
 class DlibExtractor final : public FeatureExtractor {
@@ -135,6 +143,7 @@ class DlibExtractor final : public FeatureExtractor {
 
   Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
   void reset() override;
+  void expect_face_near(const cv::Rect& box) override;
   std::string_view name() const noexcept override { return "dlib"; }
 
   // The raw 68 landmarks of every face the detector finds (evaluation reference).
@@ -170,6 +179,7 @@ class FallbackExtractor final : public FeatureExtractor {
   std::string name_;
   bool on_fallback_ = false;
   int frames_on_fallback_ = 0;  // since the primary was last tried
+  std::optional<cv::Rect> primary_box_;  // the primary's face at its last answer
 };
 
 // How often to look for a face that is not there. A search that finds nothing costs the
