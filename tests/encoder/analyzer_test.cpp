@@ -484,9 +484,9 @@ TEST(FaceSearchPacer, SearchesLessOftenWhileNoFaceIsThereAndEveryFrameOnceOneIs)
     pattern += face ? 'f' : 's';
     pacer.searched(face);
   }
-  // Gaps of 1, 2, 3, then 4 frames at most; the face (from frame 22) found at the first
-  // search after it appeared, then every frame.
-  EXPECT_EQ(pattern, "s.s..s...s....s....s....ffffff");
+  // Three searches every frame, then gaps of 1, 2, 3, and 4 frames at most; the face (from
+  // frame 22) found at the first search after it appeared, then every frame.
+  EXPECT_EQ(pattern, "ssss.s..s...s....s....ffffffff");
   FaceSearchPacer every(0);
   for (int frame = 0; frame < 10; ++frame) {
     ASSERT_TRUE(every.search_this_frame());

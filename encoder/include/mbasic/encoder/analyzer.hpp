@@ -185,13 +185,14 @@ class FallbackExtractor final : public FeatureExtractor {
 // How often to look for a face that is not there. A search that finds nothing costs the
 // extractor its whole detection (pfpe: 17-24 ms on a face it cannot find; pfpe+dlib adds
 // dlib's, about 30 ms at 640x480), so a camera on an empty room, or on a face no backend
-// finds, would take a core and fall behind its frames. After k searches in a row without a
-// face, min(k, max_skip) frames pass unsearched; a face found resets it (max_skip 4: one
-// frame in five searched once the face is gone for a while, found again within a sixth of a
-// second at 30 frames/s). max_skip 0: every frame searched.
+// finds, would take a core and fall behind its frames. The first `grace` searches in a row
+// without a face are every frame's (a turned head lost for a few frames is searched for at
+// once); after k > grace of them, min(k - grace, max_skip) frames pass unsearched; a face
+// found resets it (max_skip 4: one frame in five searched once the face is gone for a while,
+// found again within a sixth of a second at 30 frames/s). max_skip 0: every frame searched.
 class FaceSearchPacer {
  public:
-  explicit FaceSearchPacer(int max_skip) noexcept : max_skip_(max_skip > 0 ? max_skip : 0) {}
+  explicit FaceSearchPacer(int max_skip, int grace = 3) noexcept : max_skip_(max_skip > 0 ? max_skip : 0), grace_(grace > 0 ? grace : 0) {}
   // Once a frame: whether to search this one.
   bool search_this_frame() noexcept {
     if (to_skip_ == 0) return true;
@@ -201,11 +202,12 @@ class FaceSearchPacer {
   // What the search of this frame found.
   void searched(bool face_found) noexcept {
     misses_ = face_found ? 0 : misses_ + 1;
-    to_skip_ = misses_ < max_skip_ ? misses_ : max_skip_;
+    const int over = misses_ > grace_ ? misses_ - grace_ : 0;
+    to_skip_ = over < max_skip_ ? over : max_skip_;
   }
 
  private:
-  int max_skip_;
+  int max_skip_, grace_;
   int misses_ = 0;
   int to_skip_ = 0;
 };
