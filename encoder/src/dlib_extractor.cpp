@@ -120,8 +120,8 @@ Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
                (m.settings.redetect_interval <= 0 || m.frames_since_detection < m.settings.redetect_interval);
   dlib::rectangle box;
   FaceAnalysis a;
+  to_grey(bgr, m.grey_cv, m.grey);  // once: every path below reads it
   if (track) {
-    to_grey(bgr, m.grey_cv, m.grey);
     box = *m.last_box;
     // The shape predictor finds a face's shape in any box, face or not: every few frames the
     // detector looks in a crop around the box (half the box's size beyond each side), and a
@@ -134,10 +134,7 @@ Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
   }
   // Another backend's hint: a crop around where the face was, before the whole frame.
   std::optional<dlib::rectangle> hinted;
-  if (!track && m.hint) {
-    to_grey(bgr, m.grey_cv, m.grey);
-    hinted = face_near(m.detector, m.grey_cv, *m.hint, m.settings.upsample);
-  }
+  if (!track && m.hint) hinted = face_near(m.detector, m.grey_cv, *m.hint, m.settings.upsample);
   m.hint.reset();
   if (track) {
     a.tracked = true;
@@ -146,19 +143,18 @@ Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
     box = *hinted;
     m.frames_since_detection = 0;
   } else {
-    auto faces = detect_all(bgr);  // fills m.grey
-    if (!faces) return faces.error();
-    if (faces->empty()) {
+    // The detector's boxes only: the shape predictor runs once, below, on the one chosen.
+    const std::vector<dlib::rectangle> boxes = detect_boxes(m.detector, m.grey, m.settings.upsample);
+    if (boxes.empty()) {
       m.last_box.reset();
       return make_error(ErrorCode::no_face, "no face: the HOG detector found none");
     }
     // Several faces: the one nearest the image centre (the speaker, assumption (a)).
     const cv::Point2d c(bgr.cols / 2.0, bgr.rows / 2.0);
-    const auto& f = *std::min_element(faces->begin(), faces->end(), [&](const Face& x, const Face& y) {
-      const auto dx = (x.box.tl() + x.box.br()) / 2, dy = (y.box.tl() + y.box.br()) / 2;
-      return cv::norm(cv::Point2d(dx) - c) < cv::norm(cv::Point2d(dy) - c);
+    const auto middle = [](const dlib::rectangle& r) { const cv::Rect b = to_cv(r); return cv::Point2d((b.tl() + b.br()) / 2); };
+    box = *std::min_element(boxes.begin(), boxes.end(), [&](const dlib::rectangle& x, const dlib::rectangle& y) {
+      return cv::norm(middle(x) - c) < cv::norm(middle(y) - c);
     });
-    box = dlib::rectangle(f.box.x, f.box.y, f.box.x + f.box.width - 1, f.box.y + f.box.height - 1);
     m.frames_since_detection = 0;
   }
   const auto shape = m.predictor(m.grey, box);
