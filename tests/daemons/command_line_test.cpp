@@ -22,6 +22,11 @@ TEST(EncoderCommandLine, DefaultsAndFlags) {
   EXPECT_TRUE(r->options.smooth);
   EXPECT_EQ(r->options.multicast, "239.255.0.1:5004");
   EXPECT_EQ(r->options.multicast_ttl, 2);
+  EXPECT_EQ(r->options.no_face_skip, 4);
+  r = encoder::parse_command_line({"--extractor", "pfpe+dlib", "--no-face-skip", "0"});
+  ASSERT_TRUE(r.ok()) << r.error().message;
+  EXPECT_EQ(r->options.extractor, "pfpe+dlib");
+  EXPECT_EQ(r->options.no_face_skip, 0);
 }
 
 TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
@@ -37,7 +42,8 @@ TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
 TEST(EncoderCommandLine, BadFlagsAreParseErrors) {
   for (const auto& args : std::vector<std::vector<std::string>>{
            {"--no-such-flag"}, {"--log-level", "loud"}, {"--source"}, {"--json"}, {"--multicast-ttl", "0"},
-           {"--smooth", "--extractor", "truth"}}) {
+           {"--smooth", "--extractor", "truth"}, {"--no-face-skip", "-1"}, {"--no-face-skip", "many"},
+           {"--extractor", "dlib+pfpe"}}) {
     const auto r = encoder::parse_command_line(args);
     ASSERT_FALSE(r.ok()) << args[0];
     EXPECT_EQ(r.error().code, ErrorCode::parse_error);
