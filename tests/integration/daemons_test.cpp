@@ -96,7 +96,12 @@ TEST(Daemons, OutageRecoversWithinAKeyInterval) {
   ASSERT_TRUE(j.is_object());
   ASSERT_FALSE(j["recovery_ms"].is_null());
   EXPECT_LE(j["recovery_ms"].get<double>(), 1000.0);
-  EXPECT_GT(j["packets"]["proxy_dropped"].get<int>(), 20);
+  // The outage is timed from the stream's first datagram: a second of a 30 frames/s stream,
+  // whatever the daemons' start-up took (it is seconds under ASan on a loaded machine), and
+  // the decoder counts every datagram it took as lost.
+  const int outage_dropped = j["packets"]["proxy_outage_dropped"].get<int>();
+  EXPECT_GT(outage_dropped, 20);
+  EXPECT_GE(j["packets"]["lost"].get<int>(), outage_dropped);
 }
 
 TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {

@@ -94,9 +94,9 @@ pid_t spawn(const std::vector<std::string>& args, const std::string& log) {
 // The impairment proxy: one datagram in, zero, one or two out, possibly later or swapped.
 class Proxy {
  public:
-  Proxy(asio::io_context& io, std::uint16_t listen_port, std::uint16_t to_port, const Options& o, std::int64_t outage_start_us)
+  Proxy(asio::io_context& io, std::uint16_t listen_port, std::uint16_t to_port, const Options& o)
       : io_(io), socket_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), listen_port)),
-        to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o), rng_(o.seed), outage_start_us_(outage_start_us) {
+        to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o), rng_(o.seed) {
     // Gilbert-Elliott: a bad state that drops everything, entered and left so that the
     // stationary loss is --loss and the mean burst lasts --burst-ms (at 30 packets/s).
     if (o.burst_ms > 0 && o.loss > 0) {
@@ -107,6 +107,10 @@ class Proxy {
     receive();
   }
   std::uint64_t in = 0, dropped = 0, duplicated = 0, reordered = 0, outage_dropped = 0;
+  // The outage counts from the stream's first datagram, not from the daemons' start: their
+  // start-up (calibration, connection) takes seconds on a loaded machine or under ASan, and an
+  // outage timed from the spawn fell partly before the stream.
+  bool outage_started() const { return outage_start_us_ > 0; }
   std::int64_t outage_end_us() const { return outage_start_us_ + static_cast<std::int64_t>(o_.outage_ms * 1000); }
 
  private:
@@ -129,6 +133,7 @@ class Proxy {
   void handle(std::vector<std::uint8_t> d) {
     std::uniform_real_distribution<double> u(0, 1);
     const std::int64_t t = now_us();
+    if (in == 1 && o_.outage_at_s >= 0 && o_.outage_ms > 0) outage_start_us_ = t + static_cast<std::int64_t>(o_.outage_at_s * 1e6);
     if (outage_start_us_ > 0 && t >= outage_start_us_ && t < outage_end_us()) {
       ++outage_dropped;
       return;
@@ -169,7 +174,7 @@ class Proxy {
   std::array<std::uint8_t, 2048> buf_{};
   Options o_;
   std::mt19937 rng_;
-  std::int64_t outage_start_us_;
+  std::int64_t outage_start_us_ = 0;
   double p_good_to_bad_ = 0, p_bad_to_good_ = 0;
   bool bad_ = false;
   std::optional<std::vector<std::uint8_t>> held_;
@@ -226,7 +231,7 @@ int main(int argc, char** argv) {
   app.add_option("--reorder", o.reorder, "probability a packet is held back behind the next")->check(CLI::Range(0.0, 1.0));
   app.add_option("--duplicate", o.duplicate, "probability a packet is sent twice")->check(CLI::Range(0.0, 1.0));
   app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
-  app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds into the run")->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds after the stream's first datagram")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
   app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, dlib, pfpe+dlib, or truth (the camera's true points)")
@@ -280,10 +285,8 @@ int main(int argc, char** argv) {
                                   (dir / "params.jsonl").string(), "--stats-interval", "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
 
-  const std::int64_t t0 = now_us();
-  const std::int64_t outage_start = o.outage_at_s >= 0 && o.outage_ms > 0 ? t0 + static_cast<std::int64_t>(o.outage_at_s * 1e6) : 0;
   std::optional<Proxy> proxy;
-  if (o.proxied()) proxy.emplace(io, proxy_port, decoder_port, o, outage_start);
+  if (o.proxied()) proxy.emplace(io, proxy_port, decoder_port, o);
   const pid_t enc_pid = spawn(enc, (dir / "encoder.log").string());
   if (enc_pid < 0) {
     std::fprintf(stderr, "mbasic-loopback: cannot start %s\n", encoder_bin.c_str());
@@ -364,7 +367,7 @@ int main(int argc, char** argv) {
       ++key_frames;
       key_frames_agree += exact ? 1 : 0;
     }
-    if (proxy && outage_start > 0 && recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
+    if (proxy && proxy->outage_started() && recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
       recovered_us = d.at("ready_us").get<std::int64_t>() - proxy->outage_end_us();
     if (!t.contains("truth")) continue;
     const auto& tp = t.at("truth").at("points");
@@ -414,6 +417,7 @@ int main(int argc, char** argv) {
        {{"via_proxy", proxy.has_value()},
         {"proxy_in", proxy ? proxy->in : 0},
         {"proxy_dropped", proxy ? proxy->dropped + proxy->outage_dropped : 0},
+        {"proxy_outage_dropped", proxy ? proxy->outage_dropped : 0},
         {"proxy_duplicated", proxy ? proxy->duplicated : 0},
         {"proxy_reordered", proxy ? proxy->reordered : 0},
         {"lost", dec_summary.value("lost", 0)},
