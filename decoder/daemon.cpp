@@ -142,6 +142,8 @@ int run_display_pipeline(const DecoderOptions& o) {
     }
     logger.log(LogLevel::info, "session with %s established (ssrc %08x, %s, %ux%u)", d.connect.c_str(), p.ssrc,
                  key ? "authenticated" : "unauthenticated", c.width, c.height);
+    // The socket is open and the group joined: the first report tells the encoder so.
+    client->report_now();
   };
   cb.on_closed = [&](const Error& why) {
     const bool normal = why.code == ErrorCode::end_of_stream || why.message.find("normal") != std::string::npos ||

@@ -210,29 +210,38 @@ int run_capture_pipeline(const EncoderOptions& o) {
   auto sender = transport::MediaSender::open(io, group.value_or(*listen), o.multicast_ttl, group_interface);
   if (!sender) return fail(sender.error(), 9);
   if (group) sender->add_destination(*group);
-  int established = 0;
+  // Decoders through the handshake, and those of them whose first report said they can
+  // receive the stream (--wait-decoders counts these).
+  std::vector<transport::Endpoint> established, ready;
+  const auto forget_peer = [](std::vector<transport::Endpoint>& peers, const transport::Endpoint& peer) {
+    peers.erase(std::remove(peers.begin(), peers.end(), peer), peers.end());
+  };
   std::uint64_t key_requests = 0, reports = 0;
   bool sending_fails = false;  // the last send failed
   protocol::ReceiverReport last_report{};
   transport::ControlServer::Callbacks cb;
   cb.on_established = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to) {
-    ++established;
-    // Multicast: the decoder joins the group (SessionParams name it); no unicast copy.
+    established.push_back(peer);
+    // Multicast: the decoder joins the group (SessionParams name it); no unicast copy, and
+    // its key frame once it says it has joined (on_ready).
     if (media_to && !group) sender->add_destination(*media_to);
-    encoder->request_key_frame();  // the newcomer starts exact at once
+    if (!group) encoder->request_key_frame();  // the newcomer starts exact at once
     logger.log(LogLevel::info, "decoder %s connected, media to %s", peer.to_string().c_str(),
                group ? group->to_string().c_str() : (media_to ? media_to->to_string().c_str() : "(none)"));
   };
   cb.on_closed = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
-    if (media_to) {
-      if (!group) sender->remove_destination(*media_to);
-      --established;
-    }
+    if (media_to && !group) sender->remove_destination(*media_to);
+    forget_peer(established, peer);
+    forget_peer(ready, peer);
     logger.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
   };
   cb.on_key_frame_request = [&](const transport::Endpoint&) {
     ++key_requests;
     encoder->request_key_frame();
+  };
+  cb.on_ready = [&](const transport::Endpoint& peer) {
+    ready.push_back(peer);
+    if (group) encoder->request_key_frame();
   };
   cb.on_report = [&](const transport::Endpoint&, const protocol::ReceiverReport& r) {
     ++reports;
@@ -265,12 +274,9 @@ int run_capture_pipeline(const EncoderOptions& o) {
   signals.async_wait([&](const boost::system::error_code& ec, int) {
     if (!ec) stopping = true;
   });
-  while (!stopping && established < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
-  // A decoder counts as established once the session parameters go out, but it joins a
-  // multicast group only when they arrive: without a moment for the awaited decoders to join,
-  // the first (key) frame can miss some of them on a loaded machine (a key frame request
-  // recovers, frames late). The protocol has no "joined" message to wait for instead.
-  if (group && o.wait_decoders > 0 && !stopping) io.run_for(std::chrono::milliseconds(250));
+  // Not the handshake's end: a decoder joins a multicast group only when the session
+  // parameters arrive, and the first (key) frame could miss it.
+  while (!stopping && static_cast<int>(ready.size()) < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
 
   const long limit = o.frames_given ? o.frames : -1;
   std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0, not_searched = 0;
@@ -359,7 +365,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
     const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
     if (o.stats_interval_s > 0 && dt >= o.stats_interval_s) {
       logger.log(LogLevel::info, "%.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d",
-                   (captured - frames_at_stats) / dt, (payload_bytes - bytes_at_stats) * 8 / dt / 1000, established,
+                   (captured - frames_at_stats) / dt, (payload_bytes - bytes_at_stats) * 8 / dt / 1000, static_cast<int>(established.size()),
                    last_report.cumulative_lost);
       last_stats = Clock::now();
       bytes_at_stats = payload_bytes;

@@ -51,7 +51,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--multicast-interface", o.multicast_interface, "interface name or IPv4 address multicast leaves from");
   app.add_option("--quant", o.quant_step, "quantization step, pixels")->check(CLI::Range(1.0 / 64, 4.0));
   app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
-  app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected")->check(CLI::Range(0, 64));
+  app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected and ready to receive")->check(CLI::Range(0, 64));
   app.add_flag("--no-pace", o.no_pace, "do not pace file and synthetic sources to their frame rate");
   app.add_option("--calibration-frames", o.calibration_frames, "frames whose median points are the neutral face")
       ->check(CLI::Range(1, 300));

@@ -172,6 +172,12 @@ void ControlSession::on_tick(SessionClock::time_point now) {
   }
 }
 
+void ControlSession::send_report_now(SessionClock::time_point now) {
+  if (role_ != Role::decoder || state_ != SessionState::established) return;
+  outgoing_.push_back(report_);
+  last_report_sent_ = now;
+}
+
 void ControlSession::request_key_frame() {
   if (role_ == Role::decoder && state_ == SessionState::established) outgoing_.push_back(KeyFrameRequest{});
 }

@@ -24,6 +24,7 @@
 #include "mbasic/protocol/control.hpp"
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
+#include "mbasic/transport/media_socket.hpp"
 #include "process.hpp"
 
 namespace {
@@ -230,6 +231,44 @@ std::array<Outcome, 3> encoder_and_two_decoders(const std::vector<std::string>& 
   auto ra = a.wait();
   auto rb = b.wait();
   return {ra, rb, enc.wait()};
+}
+
+// --wait-decoders waits for each decoder's first report (it can receive the stream), not for
+// the handshake's end: a decoder that finished the handshake but has not reported gets no
+// frame; once it reports, the stream comes, from a key frame. The decoder here is the test,
+// with a report period of a minute, so only report_now can make it ready.
+TEST(Daemons, TheEncoderWaitsForTheDecodersFirstReport) {
+  const std::string port = std::to_string(free_tcp_port());
+  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+                               {"--source", "synthetic:talk", "--frames", "10", "--control", "127.0.0.1:" + port,
+                                "--wait-decoders", "1", "--stats-interval", "0"});
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
+  boost::asio::io_context io;
+  auto media = mbasic::transport::MediaReceiver::open(io, mbasic::transport::parse_endpoint("127.0.0.1:0", true).value());
+  ASSERT_TRUE(media.ok()) << media.error().message;
+  int datagrams = 0;
+  (*media)->start([&](std::span<const std::uint8_t>, const mbasic::transport::Endpoint&) { ++datagrams; });
+  bool established = false;
+  mbasic::transport::ControlClient::Callbacks cb;
+  cb.on_established = [&](const mbasic::protocol::SessionParams&, const mbasic::protocol::Calibration&,
+                          std::optional<mbasic::protocol::Key>) { established = true; };
+  mbasic::protocol::ControlTimeouts timeouts;
+  timeouts.report_interval = std::chrono::seconds(60);
+  auto client = mbasic::transport::ControlClient::connect(io, mbasic::transport::parse_endpoint("127.0.0.1:" + port).value(),
+                                                          std::nullopt, (*media)->local_endpoint().port, timeouts, cb);
+  const auto run_for = [&](std::chrono::milliseconds limit, auto done) {
+    const auto end = std::chrono::steady_clock::now() + limit;
+    while (!done() && std::chrono::steady_clock::now() < end) io.run_for(std::chrono::milliseconds(10));
+    return done();
+  };
+  ASSERT_TRUE(run_for(std::chrono::milliseconds(10000), [&] { return established; }));
+  run_for(std::chrono::milliseconds(1000), [] { return false; });
+  EXPECT_EQ(datagrams, 0) << "frames sent to a decoder that had not said it was ready";
+  client->report_now();
+  EXPECT_TRUE(run_for(std::chrono::milliseconds(30000), [&] { return datagrams >= 10; })) << datagrams;
+  const Outcome e = enc.wait();
+  EXPECT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_NE(e.err.find("\"sent\":10"), std::string::npos) << e.err;
 }
 
 TEST(Daemons, TwoDecodersGetTheWholeStream) {

@@ -49,7 +49,8 @@ struct Fixture {
   asio::io_context io;
   std::unique_ptr<ControlServer> server;
   std::vector<Endpoint> media_destinations;
-  int key_requests = 0, reports = 0, closed = 0;
+  int key_requests = 0, reports = 0, closed = 0, ready = 0;
+  int reports_when_ready = -1;  // reports seen when on_ready came
   std::optional<Error> server_close_reason;
   protocol::SessionNonce nonce = protocol::random_session_nonce();
   std::uint32_t ssrc = protocol::random_u32();
@@ -72,6 +73,10 @@ struct Fixture {
     };
     cb.on_key_frame_request = [this](const Endpoint&) { ++key_requests; };
     cb.on_report = [this](const Endpoint&, const protocol::ReceiverReport&) { ++reports; };
+    cb.on_ready = [this](const Endpoint&) {
+      ++ready;
+      reports_when_ready = reports;
+    };
     auto s = ControlServer::start(io, cfg, cb);
     EXPECT_TRUE(s.ok()) << s.error().message;
     server = std::move(*s);
@@ -150,6 +155,32 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
   client->set_report(protocol::ReceiverReport{f.ssrc, 0, 0, 60, 0, 0, 0, 0});
   client->request_key_frame();
   ASSERT_TRUE(run_until(f.io, [&] { return f.key_requests == 1 && f.reports >= 1; }, 3000ms));
+  client->close();
+  ASSERT_TRUE(run_until(f.io, [&] { return f.closed == 1; }));
+}
+
+// A decoder is ready when its first report comes, which report_now sends at once (the
+// period here is a minute, so no other report comes): on_ready fires once, before that
+// report's on_report, and not again for the next.
+TEST(TransportIntegration, TheFirstReportSaysTheDecoderIsReady) {
+  Fixture f(key_of(0x12));
+  bool established = false;
+  ControlClient::Callbacks cb;
+  cb.on_established = [&](const protocol::SessionParams&, const protocol::Calibration&, std::optional<protocol::Key>) {
+    established = true;
+  };
+  protocol::ControlTimeouts timeouts;
+  timeouts.report_interval = 60s;
+  auto client = ControlClient::connect(f.io, f.server->local_endpoint(), key_of(0x12), 5004, timeouts, cb);
+  ASSERT_TRUE(run_until(f.io, [&] { return established; }));
+  run_until(f.io, [] { return false; }, 200ms);
+  EXPECT_EQ(f.ready, 0);  // through the handshake, not yet ready
+  client->report_now();
+  ASSERT_TRUE(run_until(f.io, [&] { return f.ready == 1 && f.reports == 1; }));
+  EXPECT_EQ(f.reports_when_ready, 0);
+  client->report_now();
+  ASSERT_TRUE(run_until(f.io, [&] { return f.reports == 2; }));
+  EXPECT_EQ(f.ready, 1);
   client->close();
   ASSERT_TRUE(run_until(f.io, [&] { return f.closed == 1; }));
 }

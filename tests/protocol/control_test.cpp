@@ -159,6 +159,32 @@ TEST(ControlSession, KeyedHandshakeEstablishesAndBothDeriveTheSameMediaKey) {
   EXPECT_EQ(p.enc.last_report()->cumulative_lost, 5);
 }
 
+// The decoder's first report goes out when it can receive the stream, not a report period
+// after the handshake: an encoder waiting for decoders waits for it. Before the session is
+// established there is nothing to report; the period then counts from the report sent.
+TEST(ControlSession, ReportNowGoesOutAtOnceAndRestartsThePeriod) {
+  Pair p(key_of(2), key_of(2));
+  p.dec.send_report_now(p.now);  // not established yet: nothing to send
+  p.pump();
+  ASSERT_EQ(p.dec.state(), SessionState::established);
+  EXPECT_EQ(p.enc.reports_received(), 0u);
+  p.now += std::chrono::milliseconds(300);
+  p.dec.send_report_now(p.now);
+  p.pump();
+  EXPECT_EQ(p.enc.reports_received(), 1u);
+  p.now += std::chrono::milliseconds(900);  // 1200 ms after the handshake, 900 after the report
+  p.dec.on_tick(p.now);
+  p.pump();
+  EXPECT_EQ(p.enc.reports_received(), 1u);
+  p.now += std::chrono::milliseconds(100);
+  p.dec.on_tick(p.now);
+  p.pump();
+  EXPECT_EQ(p.enc.reports_received(), 2u);
+  // The encoder has no report to send.
+  p.enc.send_report_now(p.now);
+  EXPECT_TRUE(p.enc.take_outgoing().empty());
+}
+
 TEST(ControlSession, WrongKeyIsRefusedOnBothSides) {
   Pair p(key_of(1), key_of(2));
   p.pump();

@@ -187,6 +187,7 @@ void ControlServer::accept_next() {
             }
             if (s.take_key_frame_request() && callbacks_.on_key_frame_request) callbacks_.on_key_frame_request(c.peer());
             if (s.reports_received() != *reports_seen) {
+              if (*reports_seen == 0 && *established && callbacks_.on_ready) callbacks_.on_ready(c.peer());
               *reports_seen = s.reports_received();
               if (callbacks_.on_report) callbacks_.on_report(c.peer(), *s.last_report());
             }
@@ -276,6 +277,12 @@ void ControlClient::request_key_frame() {
 
 void ControlClient::set_report(const protocol::ReceiverReport& report) {
   if (connection_) connection_->session().set_report(report);
+}
+
+void ControlClient::report_now() {
+  if (!connection_) return;
+  connection_->session().send_report_now(SessionClock::now());
+  connection_->kick();
 }
 
 void ControlClient::close() {

@@ -9,7 +9,8 @@
 //   keyed: each side sends Auth = MAC(psk, role, peer nonce, own nonce) and checks the
 //   peer's; a bad MAC, or one side keyed and the other not, ends the session (Bye);
 //   then the encoder sends SessionParams and Calibration: the session is established.
-// Established: the decoder sends ReceiverReports (also a keep-alive) and KeyFrameRequests.
+// Established: the decoder sends ReceiverReports (also a keep-alive; the first as soon as it
+// can receive the stream) and KeyFrameRequests.
 // Timeouts: the handshake must finish within handshake_timeout; an established session
 // with nothing received for idle_timeout ends.
 
@@ -58,6 +59,11 @@ class ControlSession {
   void request_key_frame();
   // Decoder: the numbers the next receiver report carries.
   void set_report(const ReceiverReport& report) { report_ = report; }
+  // Decoder: queue the report at once (ignored unless established), and count the period
+  // from now. The first one tells the encoder that this decoder can receive the stream (its
+  // media socket open, its multicast group joined): an encoder waiting for decoders waits
+  // for it, not for the handshake's end.
+  void send_report_now(SessionClock::time_point now);
   // Encoder: a key frame request arrived since the last call.
   bool take_key_frame_request() noexcept;
   // Shutting down on purpose: queue a Bye and close.

@@ -15,6 +15,7 @@ struct Endpoint {
   boost::asio::ip::address address;
   std::uint16_t port = 0;
   std::string to_string() const;
+  bool operator==(const Endpoint&) const = default;
 };
 
 // Numeric IPv4 or IPv6 address and a port in 1..65535 (0 too with allow_any_port: "any free

@@ -35,6 +35,9 @@ class ControlServer {
     std::function<void(const Endpoint& peer, std::optional<Endpoint> media_to, const Error& why)> on_closed;
     std::function<void(const Endpoint& peer)> on_key_frame_request;
     std::function<void(const Endpoint& peer, const protocol::ReceiverReport&)> on_report;
+    // An established decoder's first report (before on_report): it can receive the stream
+    // (its socket open, its multicast group joined).
+    std::function<void(const Endpoint& peer)> on_ready;
   };
 
   // Listens at once; a port in use is a clear error.
@@ -73,6 +76,9 @@ class ControlClient {
   ~ControlClient();
   void request_key_frame();
   void set_report(const protocol::ReceiverReport& report);
+  // Sends the report at once; call it once the stream can be received (the encoder's
+  // on_ready, which an encoder waiting for decoders waits for).
+  void report_now();
   void close();
   protocol::SessionState state() const;
   // The encoder's session nonce, once established (public: it crossed the wire in Hello).
