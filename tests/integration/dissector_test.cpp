@@ -2,8 +2,6 @@
 // this test sends it over UDP, then tshark decodes the capture with protocol/wireshark/
 // mbasic.lua. Every packet must decode, none may be malformed, and every key frame's
 // coordinates must equal what the decoder reconstructs. Needs tshark and capture rights.
-#include <signal.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -18,6 +16,7 @@
 #include <gtest/gtest.h>
 
 #include "face_tracks.hpp"
+#include "live_capture.hpp"
 #include "mbasic/protocol/frame_codec.hpp"
 #include "mbasic/protocol/secure.hpp"
 #include "mbasic/transport/media_socket.hpp"
@@ -69,7 +68,7 @@ long max_severity(const std::string& field) {
 TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()));
   fs::create_directories(dir);
-  const fs::path capture = dir / "stream.pcapng", tshark_log = dir / "tshark.log";
+  const fs::path capture = dir / "stream.pcapng";
 
   // A free UDP port for the stream.
   boost::asio::io_context io;
@@ -77,23 +76,8 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   ASSERT_TRUE(probe.ok());
   const std::uint16_t port = (*probe)->local_endpoint().port;
 
-  const pid_t tshark = fork();
-  ASSERT_GE(tshark, 0);
-  if (tshark == 0) {
-    FILE* log = std::freopen(tshark_log.c_str(), "w", stderr);
-    (void)log;
-    const std::string filter = "udp port " + std::to_string(port);
-    execlp("tshark", "tshark", "-i", "lo", "-f", filter.c_str(), "-w", capture.c_str(), "-q", nullptr);
-    std::_Exit(127);
-  }
-  bool capturing = false;
-  for (int i = 0; i < 200 && !capturing; ++i) {
-    std::this_thread::sleep_for(50ms);
-    capturing = read_file(tshark_log).find("Capturing on") != std::string::npos;
-  }
-  ASSERT_TRUE(capturing) << "tshark did not start capturing: " << read_file(tshark_log);
-  // dumpcap announces the capture a moment before its filter is live.
-  std::this_thread::sleep_for(1000ms);
+  testing::LiveCapture tshark("lo", "udp port " + std::to_string(port), capture.string());
+  ASSERT_TRUE(tshark.wait_until_live()) << "tshark did not start capturing: " << tshark.log();
 
   // Send 3 s of the stream in clear (the dissector reads payloads, not ciphertext).
   auto sender = transport::MediaSender::open(io, (*probe)->local_endpoint()).value();
@@ -116,15 +100,13 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   const std::uint8_t bad_payload[] = {0xC2, 0x00, 0x00};
   protocol::PacketSealer bad_sealer(std::nullopt, 0x5EED, 2000);
   ASSERT_TRUE(sender.send(bad_sealer.seal(bad_payload, 0, false).value()).ok());
-  std::this_thread::sleep_for(700ms);
-  kill(tshark, SIGINT);
-  int status = 0;
-  waitpid(tshark, &status, 0);
-  ASSERT_TRUE(fs::exists(capture)) << read_file(tshark_log);
+  ASSERT_TRUE(tshark.sync()) << tshark.log();
+  tshark.stop();
+  ASSERT_TRUE(fs::exists(capture)) << tshark.log();
 
   const std::string lua = std::string(MBASIC_SOURCE_DIR) + "/protocol/wireshark/mbasic.lua";
   const std::string fields = run("tshark -r " + capture.string() + " -X lua_script:" + lua + " -d udp.port==" +
-                                 std::to_string(port) + ",rtp -T fields -E separator='|' -e rtp.seq" +
+                                 std::to_string(port) + ",rtp -Y udp.dstport==" + std::to_string(port) + " -T fields -E separator='|' -e rtp.seq" +
                                  " -e mbasic.frame_type -e mbasic.frame_number -e mbasic.valid_mask -e mbasic.coords" +
                                  " -e _ws.malformed -e _ws.expert.severity 2>" + (dir / "decode.log").string());
   const std::string decode_log = read_file(dir / "decode.log");

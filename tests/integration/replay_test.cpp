@@ -16,6 +16,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "live_capture.hpp"
 #include "process.hpp"
 
 namespace {
@@ -61,13 +62,10 @@ class Replay : public ::testing::Test {
     }
     const std::string control = std::to_string(free_port()), media = std::to_string(free_port());
     const std::string filter = "tcp port " + control + " or udp port " + media;
-    Process lo("tshark", {"-i", "lo", "-f", filter, "-w", (dir_ / "lo.pcapng").string()});
-    Process any("tshark", {"-i", "any", "-f", filter, "-w", (dir_ / "any.pcapng").string()});
-    for (int i = 0; i < 200; ++i) {
-      if (lo.err_so_far().find("Capturing on") != std::string::npos && any.err_so_far().find("Capturing on") != std::string::npos) break;
-      std::this_thread::sleep_for(50ms);
-    }
-    std::this_thread::sleep_for(1000ms);  // dumpcap announces a moment before its filter is live
+    mbasic::testing::LiveCapture lo("lo", filter, (dir_ / "lo.pcapng").string());
+    mbasic::testing::LiveCapture any("any", filter, (dir_ / "any.pcapng").string());
+    ASSERT_TRUE(lo.wait_until_live()) << lo.log();
+    ASSERT_TRUE(any.wait_until_live()) << any.log();
     const std::string key = (dir_ / "psk.key").string();
     Process enc(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key",
                                         key, "--wait-decoders", "1", "--stats-interval", "0", "--record",
@@ -80,11 +78,10 @@ class Replay : public ::testing::Test {
     live_exit_ = dec.exit_code;
     live_err_ = dec.err;
     enc.wait();
-    std::this_thread::sleep_for(700ms);
-    lo.signal(SIGINT);
-    any.signal(SIGINT);
-    lo.wait();
-    any.wait();
+    EXPECT_TRUE(lo.sync()) << lo.log();
+    EXPECT_TRUE(any.sync()) << any.log();
+    lo.stop();
+    any.stop();
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
 

@@ -81,6 +81,7 @@ class Process {
     if (pid_ > 0) ::kill(pid_, sig);
   }
   std::string err_so_far() const { return slurp(err_); }
+  std::string out_so_far() const { return slurp(out_); }
   // Waits until the process has written `needle` to stderr (true), or exited or run out of
   // time without it (false): a daemon says when it listens, which beats a fixed sleep.
   bool wait_for_err(const std::string& needle, std::chrono::milliseconds timeout) {

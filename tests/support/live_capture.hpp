@@ -1,0 +1,89 @@
+#pragma once
+// Test support: a tshark capture known to be taking packets before the test sends any.
+// dumpcap says "Capturing on" a moment before its filter takes packets (a fixed wait after
+// that line was a guess, and a guess a loaded machine can beat), so the capture also takes a
+// probe port, and the test sends probe datagrams there until tshark prints one. A probe is
+// one zero byte: not RTP, which a dissector or a replay skips as another protocol on the wire.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "process.hpp"
+
+namespace mbasic::testing {
+
+class LiveCapture {
+ public:
+  // tshark on `interface` writing `file`, taking what `filter` (a capture filter) takes and
+  // the probe port; -P -l prints a line per packet, the sign that it takes them.
+  LiveCapture(const std::string& interface, const std::string& filter, const std::string& file)
+      : probe_port_(free_udp_port()),
+        tshark_(std::make_unique<Process>(
+            "tshark", std::vector<std::string>{"-i", interface, "-f", "(" + filter + ") or udp port " + std::to_string(probe_port_),
+                                               "-w", file, "-P", "-l"})) {}
+
+  // Sends probes until tshark shows it took one (true), or `timeout` passed (false).
+  bool wait_until_live(std::chrono::milliseconds timeout = std::chrono::seconds(20)) { return probe_taken(timeout); }
+  // The same after the test's packets: a probe taken after them means dumpcap has them
+  // all (the kernel hands a capture its packets in order), so stop() loses none.
+  bool sync(std::chrono::milliseconds timeout = std::chrono::seconds(20)) { return probe_taken(timeout); }
+  // Ends the capture (SIGINT: dumpcap writes what it holds and closes the file).
+  ProcessOutcome stop() {
+    tshark_->signal(SIGINT);
+    return tshark_->wait();
+  }
+  std::string log() const { return tshark_->err_so_far(); }
+  std::uint16_t probe_port() const noexcept { return probe_port_; }
+
+ private:
+  // A probe taken since the call: one more summary line ending "<probe port> Len=1" than
+  // before it.
+  bool probe_taken(std::chrono::milliseconds timeout) {
+    const std::size_t before = probes_printed();
+    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    if (fd < 0) return false;
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(probe_port_);
+    to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    const std::uint8_t probe = 0;
+    bool taken = false;
+    for (const auto end = std::chrono::steady_clock::now() + timeout; !taken && std::chrono::steady_clock::now() < end;) {
+      (void)::sendto(fd, &probe, 1, 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+      std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      taken = probes_printed() > before;
+    }
+    ::close(fd);
+    return taken;
+  }
+  std::size_t probes_printed() const {
+    const std::string out = tshark_->out_so_far(), mark = std::to_string(probe_port_) + " Len=1";
+    std::size_t n = 0;
+    for (auto at = out.find(mark); at != std::string::npos; at = out.find(mark, at + 1)) ++n;
+    return n;
+  }
+  static std::uint16_t free_udp_port() {
+    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    socklen_t n = sizeof a;
+    std::uint16_t port = 0;
+    if (fd >= 0 && ::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a) == 0 &&
+        ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n) == 0)
+      port = ntohs(a.sin_port);
+    if (fd >= 0) ::close(fd);
+    return port;
+  }
+  std::uint16_t probe_port_;
+  std::unique_ptr<Process> tshark_;
+};
+
+}  // namespace mbasic::testing
