@@ -1,6 +1,7 @@
 #include "mbasic/encoder/analyzer.hpp"
 
 #include <algorithm>
+#include <future>
 
 #include <opencv2/imgproc.hpp>
 
@@ -23,17 +24,25 @@ FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks) {
 // 2.5 / 3.5 / 3.9 / 4.5 px: dlib's own is 9.4 there).
 constexpr int kFallbackRetryInterval = 5;
 
+namespace {
+Result<std::unique_ptr<PfpeExtractor>> make_pfpe(const PfpeSettings& s) {
+  auto pfpe = std::make_unique<PfpeExtractor>(s);
+  if (!s.eye_cascade_path.empty() && !pfpe->eye_detector_loaded())
+    return make_error(ErrorCode::not_found, std::string("pfpe: OpenCV's eye cascade ") + s.eye_cascade_path +
+                                                " cannot be loaded (Debian's opencv-data installs it)");
+  return pfpe;
+}
+}  // namespace
+
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking, bool background_redetection) {
+  PfpeSettings pfpe;
+  pfpe.tracking = tracking;
+  pfpe.background_redetection = background_redetection;
   if (name == "pfpe" || name == "pfpe-paper") {
-    PfpeSettings s;
-    s.tracking = tracking;
-    s.background_redetection = background_redetection;
-    if (name == "pfpe-paper") s.eye_cascade_path.clear();  // the paper's steps alone
-    auto pfpe = std::make_unique<PfpeExtractor>(s);
-    if (!s.eye_cascade_path.empty() && !pfpe->eye_detector_loaded())
-      return make_error(ErrorCode::not_found, std::string("pfpe: OpenCV's eye cascade ") + s.eye_cascade_path +
-                                                  " cannot be loaded (Debian's opencv-data installs it)");
-    return std::unique_ptr<FeatureExtractor>(std::move(pfpe));
+    if (name == "pfpe-paper") pfpe.eye_cascade_path.clear();  // the paper's steps alone
+    auto p = make_pfpe(pfpe);
+    if (!p) return p.error();
+    return std::unique_ptr<FeatureExtractor>(std::move(*p));
   }
   if (name == "dlib") {
     DlibSettings s;
@@ -43,19 +52,25 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     return std::unique_ptr<FeatureExtractor>(std::move(*d));
   }
   if (name == "pfpe+dlib") {
-    auto primary = make_extractor("pfpe", tracking, background_redetection);
+    // The daemon's (a second thread allowed, tracking): pfpe's detections after a lost track
+    // and its retries run beside dlib's answer for the frame, not before it.
+    const bool concurrent = background_redetection && tracking;
+    pfpe.detect_when_track_lost = !concurrent;
+    auto primary = make_pfpe(pfpe);
     if (!primary) return primary.error();
     auto fallback = make_extractor("dlib", tracking, false);
     if (!fallback) return fallback.error();
     // Without tracking every frame stands alone: the primary first on each.
-    return std::unique_ptr<FeatureExtractor>(std::make_unique<FallbackExtractor>(std::move(*primary), std::move(*fallback), tracking ? kFallbackRetryInterval : 1));
+    return std::unique_ptr<FeatureExtractor>(std::make_unique<FallbackExtractor>(
+        std::move(*primary), std::move(*fallback), tracking ? kFallbackRetryInterval : 1, concurrent));
   }
   return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are pfpe, pfpe-paper, dlib and pfpe+dlib");
 }
 
 FallbackExtractor::FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback,
-                                     int retry_interval)
-    : primary_(std::move(primary)), fallback_(std::move(fallback)), retry_interval_(std::max(1, retry_interval)) {
+                                     int retry_interval, bool concurrent)
+    : primary_(std::move(primary)), fallback_(std::move(fallback)), retry_interval_(std::max(1, retry_interval)),
+      concurrent_(concurrent) {
   name_ = std::string(primary_->name()) + "+" + std::string(fallback_->name());
 }
 
@@ -81,6 +96,7 @@ Result<FaceAnalysis> FallbackExtractor::analyze(const cv::Mat& bgr) {
     fallback_->reset();
   }
   frames_on_fallback_ = 0;
+  if (concurrent_ && on_fallback_) return detect_beside_fallback(bgr);  // the retry
   auto a = primary_->analyze(bgr);
   if (a) {
     if (on_fallback_) fallback_->reset(), on_fallback_ = false;
@@ -90,9 +106,29 @@ Result<FaceAnalysis> FallbackExtractor::analyze(const cv::Mat& bgr) {
   if (a.error().code != ErrorCode::no_face) return a.error();
   // The primary lost a face it had at the last frame: the fallback looks there first (a
   // full frame's detection is dlib's slowest step).
-  if (!on_fallback_ && primary_box_ && primary_box_->area() > 0) fallback_->expect_face_near(*primary_box_);
+  const bool lost_track = !on_fallback_ && primary_box_.has_value();
+  if (lost_track && primary_box_->area() > 0) fallback_->expect_face_near(*primary_box_);
   primary_box_.reset();
+  if (concurrent_ && lost_track) return detect_beside_fallback(bgr);  // its detection, now
+  return take_fallback(fallback_->analyze(bgr), a.error());
+}
+
+Result<FaceAnalysis> FallbackExtractor::detect_beside_fallback(const cv::Mat& bgr) {
+  // Two backends, two threads, one frame read by both.
+  auto detection = std::async(std::launch::async, [this, &bgr] { return primary_->analyze(bgr); });
   auto b = fallback_->analyze(bgr);
+  auto a = detection.get();
+  if (a) {
+    fallback_->reset();  // its answer is not taken: it forgets this frame
+    on_fallback_ = false;
+    primary_box_ = a->face_box;
+    return a;
+  }
+  if (a.error().code != ErrorCode::no_face) return a.error();
+  return take_fallback(std::move(b), a.error());
+}
+
+Result<FaceAnalysis> FallbackExtractor::take_fallback(Result<FaceAnalysis> b, const Error& why) {
   if (b) {
     on_fallback_ = true;
     b->from_fallback = true;
@@ -100,8 +136,8 @@ Result<FaceAnalysis> FallbackExtractor::analyze(const cv::Mat& bgr) {
   }
   on_fallback_ = false;
   if (b.error().code != ErrorCode::no_face) return b.error();
-  return make_error(ErrorCode::no_face, std::string(primary_->name()) + ": " + a.error().message + "; " + std::string(fallback_->name()) +
-                                            ": " + b.error().message);
+  return make_error(ErrorCode::no_face,
+                    std::string(primary_->name()) + ": " + why.message + "; " + std::string(fallback_->name()) + ": " + b.error().message);
 }
 
 cv::Mat draw_points(const cv::Mat& bgr, const FeaturePointSet& points) {

@@ -84,6 +84,7 @@ DlibExtractor::~DlibExtractor() = default;
 void DlibExtractor::reset() {
   impl_->last_box.reset();
   impl_->hint.reset();
+  impl_->frames_since_detection = 0;
 }
 void DlibExtractor::expect_face_near(const cv::Rect& box) { impl_->hint = box; }
 

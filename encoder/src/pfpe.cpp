@@ -1203,7 +1203,13 @@ Result<FaceAnalysis> PfpeExtractor::analyze(const cv::Mat& bgr) {
         }
       }
     }
-    // Lost: fall through to a full detection.
+    // Lost: a full detection, below, unless the caller has a faster answer for this frame.
+    if (!s.detect_when_track_lost) {
+      st.last.reset();
+      st.frames_since_detection = 0;
+      st.pending_stale = st.pending.valid();
+      return no_face("pfpe lost its track");
+    }
   }
   // A periodic re-detection (the track still holds) looks only around the face it tracks:
   // the same steps on a crop with that face at its centre (a margin of a quarter of its size:

@@ -4,6 +4,7 @@
 #include <array>
 #include <cmath>
 #include <functional>
+#include <memory>
 #include <span>
 #include <vector>
 #include <cstdio>
@@ -261,6 +262,45 @@ TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   EXPECT_EQ(s.answered, 5);
   ASSERT_GT(s.points, 0);
   EXPECT_LT(s.sum / s.points, 15.0);
+}
+
+// pfpe+dlib as the daemon runs it (pfpe's detections beside dlib's answer, on a second
+// thread) answers every frame of a turning head as the one-thread pair does, to the bit:
+// the daemon's figures are the bench's.
+TEST(AnalyzerGL, ConcurrentPfpeDlibAnswersAsTheSequentialPair) {
+  const auto pair = [](bool concurrent) {
+    PfpeSettings ps;
+    ps.detect_when_track_lost = !concurrent;
+    auto dlib_ex = DlibExtractor::create();
+    EXPECT_TRUE(dlib_ex) << dlib_ex.error().message;
+    return std::make_unique<FallbackExtractor>(std::make_unique<PfpeExtractor>(ps), std::move(*dlib_ex), 5, concurrent);
+  };
+  auto sequential = pair(false), concurrent = pair(true);
+  SyntheticCameraOptions so;
+  so.script = "head-turn";
+  so.cluttered_background = true;
+  so.noise_sigma = 3;
+  auto cam = SyntheticCamera::create(so);
+  ASSERT_TRUE(cam) << cam.error().message;
+  int by_dlib = 0, by_pfpe = 0;
+  for (int i = 0; i < 150; ++i) {
+    auto f = (*cam)->next();
+    ASSERT_TRUE(f);
+    const auto a = sequential->analyze(f->bgr), b = concurrent->analyze(f->bgr);
+    ASSERT_EQ(a.ok(), b.ok()) << "frame " << i;
+    if (!a) continue;
+    EXPECT_EQ(a->from_fallback, b->from_fallback) << "frame " << i;
+    (a->from_fallback ? by_dlib : by_pfpe) += 1;
+    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+      const auto id = static_cast<FeaturePointId>(k);
+      ASSERT_EQ(a->points.valid(id), b->points.valid(id)) << "frame " << i;
+      if (a->points.valid(id)) {
+        EXPECT_EQ(a->points.at(id), b->points.at(id)) << "frame " << i << " point " << k;
+      }
+    }
+  }
+  EXPECT_GT(by_dlib, 0);  // the turn takes the face from pfpe: the concurrent path ran
+  EXPECT_GT(by_pfpe, by_dlib);
 }
 
 TEST(AnalyzerGL, NoFaceWhenTheHeadIsOutOfView) {

@@ -2,6 +2,7 @@
 // mapping, the One Euro filter and the file-backed frame sources.
 #include <filesystem>
 #include <functional>
+#include <future>
 #include <fstream>
 
 #include <gtest/gtest.h>
@@ -191,6 +192,32 @@ TEST_F(PfpeOnCommittedFrame, DarkGlassesAreNoFace) {
 // (not dark glasses: one), a bearded chin against a dark collar taken for the mouth (one),
 // lips barely redder than the skin, found by the dark line between them (one) were no faces
 // before.
+// detect_when_track_lost false: a frame whose tracking loses the face is no_face at once
+// (not the detection's reason: no detection ran); the next frame is a full detection again.
+TEST(Pfpe, ALostTrackCanBeNoFaceAtOnce) {
+  const cv::Mat frame = cv::imread(kFrame, cv::IMREAD_COLOR);
+  ASSERT_FALSE(frame.empty());
+  const cv::Mat wall(frame.size(), CV_8UC3, cv::Scalar(40, 90, 40));
+  for (const bool detect : {true, false}) {
+    PfpeSettings s;
+    s.detect_when_track_lost = detect;
+    PfpeExtractor pfpe(s);
+    ASSERT_TRUE(pfpe.analyze(frame));
+    const auto lost = pfpe.analyze(wall);
+    ASSERT_FALSE(lost);
+    EXPECT_EQ(lost.error().code, ErrorCode::no_face);
+    EXPECT_EQ(lost.error().message.find("lost its track") != std::string::npos, !detect) << lost.error().message;
+    const auto again = pfpe.analyze(frame);
+    ASSERT_TRUE(again) << again.error().message;
+    EXPECT_FALSE(again->tracked);
+    // Lost twice in a row: the second is a detection's answer (there is no track to lose).
+    ASSERT_FALSE(pfpe.analyze(wall));
+    const auto none = pfpe.analyze(wall);
+    ASSERT_FALSE(none);
+    EXPECT_EQ(none.error().message.find("lost its track"), std::string::npos) << none.error().message;
+  }
+}
+
 TEST(Pfpe, RealFacesOfBaldActors) {
   const std::string photo = "/usr/share/doc/libdlib19.1/examples/faces/bald_guys.jpg";
   ASSERT_TRUE(fs::exists(photo)) << photo << " (package libdlib19.1, pulled by libdlib-dev)";
@@ -396,6 +423,19 @@ class ScriptedExtractor final : public FeatureExtractor {
 
 cv::Mat numbered_frame(int n) { return cv::Mat(48, 64, CV_8UC3, cv::Scalar(n, 0, 0)); }
 
+// Frames 0..n-1 through the pair, each answered with its own points: which were the fallback's.
+std::vector<bool> from_fallback_of_frames(FallbackExtractor& ex, int n) {
+  std::vector<bool> from_fallback;
+  for (int f = 0; f < n; ++f) {
+    auto a = ex.analyze(numbered_frame(f));
+    EXPECT_TRUE(a) << "frame " << f << ": " << a.error().message;
+    if (!a) return from_fallback;
+    EXPECT_EQ(a->points.at(FeaturePointId::eye_r_outer).x, f);
+    from_fallback.push_back(a->from_fallback);
+  }
+  return from_fallback;
+}
+
 TEST(Fallback, ThePrimaryWhileItAnswersTheFallbackWhereItFindsNone) {
   // The primary finds the face on frames 0-2 and from 9 on; the fallback always.
   auto primary = std::make_unique<ScriptedExtractor>("fast", [](int f) { return f < 3 || f >= 9; });
@@ -404,13 +444,7 @@ TEST(Fallback, ThePrimaryWhileItAnswersTheFallbackWhereItFindsNone) {
   ScriptedExtractor* b = fallback.get();
   FallbackExtractor ex(std::move(primary), std::move(fallback), 4);
   EXPECT_EQ(ex.name(), "fast+robust");
-  std::vector<bool> from_fallback;
-  for (int f = 0; f < 14; ++f) {
-    auto a = ex.analyze(numbered_frame(f));
-    ASSERT_TRUE(a) << "frame " << f << ": " << a.error().message;
-    EXPECT_EQ(a->points.at(FeaturePointId::eye_r_outer).x, f);
-    from_fallback.push_back(a->from_fallback);
-  }
+  const std::vector<bool> from_fallback = from_fallback_of_frames(ex, 14);
   // 0-2 primary; 3 the primary fails, the fallback answers and holds until the primary's
   // next try at 7 (every 4 frames) fails again, then 11 takes the face back.
   EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true, false, false, false}));
@@ -419,6 +453,53 @@ TEST(Fallback, ThePrimaryWhileItAnswersTheFallbackWhereItFindsNone) {
   EXPECT_GE(b->resets, 1);  // handed back: the fallback forgets its track
   // Where the primary last saw the face (frame 2), told to the fallback once, as it lost it.
   EXPECT_EQ(b->hints, (std::vector<cv::Rect>{cv::Rect(2, 10, 20, 20)}));
+}
+
+// The daemon's way: the primary's full detections (after it lost its track, and its retries)
+// run beside the fallback's answer for the frame. The answers are those of the test above;
+// the primary is asked twice on the frame it loses the face on (its tracking, then its
+// detection), and the fallback also on the retries, whose answer the primary's replaces (11).
+TEST(Fallback, ConcurrentDetectionsGiveTheSameAnswers) {
+  auto primary = std::make_unique<ScriptedExtractor>("fast", [](int f) { return f < 3 || f >= 9; });
+  auto fallback = std::make_unique<ScriptedExtractor>("robust", [](int) { return true; });
+  ScriptedExtractor* p = primary.get();
+  ScriptedExtractor* b = fallback.get();
+  FallbackExtractor ex(std::move(primary), std::move(fallback), 4, true);
+  const std::vector<bool> from_fallback = from_fallback_of_frames(ex, 14);
+  EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true, false, false, false}));
+  EXPECT_EQ(p->calls, (std::vector<int>{0, 1, 2, 3, 3, 7, 11, 12, 13}));
+  EXPECT_EQ(b->calls, (std::vector<int>{3, 4, 5, 6, 7, 8, 9, 10, 11}));
+  EXPECT_EQ(b->hints, (std::vector<cv::Rect>{cv::Rect(2, 10, 20, 20)}));
+  EXPECT_GE(b->resets, 1);  // handed back at 11: the fallback forgets its track and frame 11
+}
+
+// Beside, not after: the primary's detection waits for the fallback to have started on the
+// same frame (it would wait in vain, and fail the test, if the two ran one after the other).
+TEST(Fallback, TheDetectionAndTheFallbackRunAtTheSameTime) {
+  std::promise<void> fallback_started;
+  std::shared_future<void> started = fallback_started.get_future().share();
+  int calls_of_frame_1 = 0;
+  bool overlapped = false;
+  auto primary = std::make_unique<ScriptedExtractor>("fast", [&](int f) {
+    if (f == 0) return true;
+    if (++calls_of_frame_1 == 1) return false;  // frame 1: the tracking loses it
+    overlapped = started.wait_for(std::chrono::seconds(20)) == std::future_status::ready;
+    return false;
+  });
+  bool told = false;
+  auto fallback = std::make_unique<ScriptedExtractor>("robust", [&](int) {
+    if (!told) {
+      fallback_started.set_value();
+      told = true;
+    }
+    return true;
+  });
+  FallbackExtractor ex(std::move(primary), std::move(fallback), 5, true);
+  ASSERT_TRUE(ex.analyze(numbered_frame(0)));
+  const auto a = ex.analyze(numbered_frame(1));
+  ASSERT_TRUE(a) << a.error().message;
+  EXPECT_TRUE(a->from_fallback);
+  EXPECT_TRUE(overlapped);
 }
 
 TEST(Fallback, NoFaceInEitherGivesBothReasonsAndBadFramesReachNeither) {

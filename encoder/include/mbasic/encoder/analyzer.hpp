@@ -80,6 +80,10 @@ struct PfpeSettings {
   // latency; the bench's figures are one core's, with this off).
   bool background_redetection = false;
   double track_margin = 0.18;       // search window margin, as a fraction of the eye distance
+  // A frame whose tracking search loses the face gets a full detection at once (true), or
+  // is no_face at once, "lost its track", and the next call detects (false: the pfpe+dlib
+  // daemon's primary, whose detection then runs beside dlib: FallbackExtractor concurrent).
+  bool detect_when_track_lost = true;
   // A learned eye detector for faces the special objects fail on (brow, socket shade and eye
   // one dark object, frowns joining the brows: common on small, soft real faces): OpenCV's
   // Haar eye cascade (opencv-data), run in the face region's upper part only when the
@@ -164,9 +168,16 @@ class DlibExtractor final : public FeatureExtractor {
 // the fallback holds the face, the primary is tried again every `retry_interval` frames (a
 // full detection), and its answer takes the face back. FaceAnalysis::from_fallback says which
 // answered. A frame neither finds a face in is no_face with both reasons.
+// concurrent (the daemon's choice): when the primary has to run its full detection (it lost
+// the face it tracked, or it is retried while the fallback holds the face), the fallback's
+// answer for that frame is computed at the same time, on a second thread, so the frame costs
+// the slower of the two, not their sum; the primary's answer is taken if it has one. The
+// answers are those without it. A primary given here must say at once when it loses its
+// track, not detect first (PfpeSettings::detect_when_track_lost false): the loss is the cue.
 class FallbackExtractor final : public FeatureExtractor {
  public:
-  FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback, int retry_interval = 30);
+  FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback, int retry_interval = 30,
+                    bool concurrent = false);
   Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
   void reset() override;
   std::string_view name() const noexcept override { return name_; }
@@ -174,8 +185,13 @@ class FallbackExtractor final : public FeatureExtractor {
   bool on_fallback() const noexcept { return on_fallback_; }
 
  private:
+  // The fallback's answer for a frame the primary has none for (why: the primary's reason).
+  Result<FaceAnalysis> take_fallback(Result<FaceAnalysis> fallback_answer, const Error& why);
+  // The primary's full detection and the fallback beside it (concurrent).
+  Result<FaceAnalysis> detect_beside_fallback(const cv::Mat& bgr);
   std::unique_ptr<FeatureExtractor> primary_, fallback_;
   int retry_interval_;
+  bool concurrent_;
   std::string name_;
   bool on_fallback_ = false;
   int frames_on_fallback_ = 0;  // since the primary was last tried
