@@ -242,6 +242,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   cb.on_ready = [&](const transport::Endpoint& peer) {
     ready.push_back(peer);
     if (group) encoder->request_key_frame();
+    logger.log(LogLevel::info, "decoder %s ready", peer.to_string().c_str());
   };
   cb.on_report = [&](const transport::Endpoint&, const protocol::ReceiverReport& r) {
     ++reports;

@@ -269,6 +269,7 @@ TEST(Daemons, TheEncoderWaitsForTheDecodersFirstReport) {
   const Outcome e = enc.wait();
   EXPECT_EQ(e.exit_code, 0) << e.err;
   EXPECT_NE(e.err.find("\"sent\":10"), std::string::npos) << e.err;
+  EXPECT_NE(e.err.find(" ready\n"), std::string::npos) << e.err;  // its log says when
 }
 
 TEST(Daemons, TwoDecodersGetTheWholeStream) {
