@@ -1,5 +1,6 @@
 // Fuzz target: the control channel's framer and message parser, fed in uneven chunks (the
-// first byte of the input picks the chunk size), then every message through a session.
+// first byte of the input picks the chunk size), then every message through a session of
+// each role (the decoder's also told to report at once after each, as when it is ready).
 #include <cstdint>
 #include <cstdlib>
 #include <span>
@@ -14,6 +15,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   ControlFramer framer({4096});
   Key key{};
   auto session = ControlSession::decoder(key, SessionNonce{}, SessionClock::time_point{});
+  auto encoder = ControlSession::encoder(key, SessionNonce{}, SessionParams{}, Calibration{}, SessionClock::time_point{});
   for (std::size_t pos = 1; pos < size; pos += chunk) {
     framer.feed(std::span(data + pos, std::min(chunk, size - pos)));
     for (;;) {
@@ -27,6 +29,10 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       const auto bytes = serialize(**r);
       if (!parse_control_message(bytes, {4096}).ok()) std::abort();
       (void)session.on_message(**r, SessionClock::time_point{});
+      session.send_report_now(SessionClock::time_point{});
+      (void)encoder.on_message(**r, SessionClock::time_point{});
+      (void)session.take_outgoing();
+      (void)encoder.take_outgoing();
     }
   }
   return 0;
