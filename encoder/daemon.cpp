@@ -116,13 +116,16 @@ int run_capture_pipeline(const EncoderOptions& o) {
   // The daemon re-detects beside the tracking: a frame's latency is the tracking search's.
   auto extractor = make_extractor(use_truth ? "pfpe" : o.extractor, !o.no_tracking, true);
   if (!extractor) return fail(extractor.error(), 7);
+  bool from_fallback = false;  // pfpe+dlib: dlib answered the last analysis
   auto analyze = [&](const CapturedFrame& f) -> Result<FeaturePointSet> {
+    from_fallback = false;
     if (use_truth) {
       if (!f.truth) return make_error(ErrorCode::invalid_argument, "--extractor truth: the source has no truth");
       return f.truth->points;
     }
     auto a = (*extractor)->analyze(f.bgr);
     if (!a) return a.error();
+    from_fallback = a->from_fallback;
     return a->points;
   };
   std::ofstream truth_out;
@@ -280,7 +283,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   while (!stopping && static_cast<int>(ready.size()) < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
 
   const long limit = o.frames_given ? o.frames : -1;
-  std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0, not_searched = 0;
+  std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0, not_searched = 0,
+                by_fallback = 0;
   FaceSearchPacer pacer(o.no_face_skip);
   const auto start = Clock::now();
   auto last_stats = start;
@@ -318,6 +322,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
     nlohmann::json line = {{"ts90k", ts90k}, {"capture_us", capture_us}, {"index", f->index}};
     if (a) {
       ++analyzed;
+      if (from_fallback) {
+        ++by_fallback;
+        line["from_fallback"] = true;
+      }
       const protocol::Frame frame{*a, ts90k};
       auto e = encoder->encode(frame);
       if (!e) {
@@ -384,6 +392,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
                                   {"captured", captured},
                                   {"analyzed", analyzed},
                                   {"not_searched", not_searched},
+                                  {"by_fallback", by_fallback},
                                   {"sent", sent},
                                   {"send_errors", sender->send_errors()},
                                   {"unreadable", unreadable},

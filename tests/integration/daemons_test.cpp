@@ -205,6 +205,32 @@ TEST(Daemons, FramesWithoutAFaceAreSearchedLessOften) {
   }
 }
 
+// pfpe+dlib in the daemon on a photograph the paper's steps find no face in: dlib answers
+// every frame, and the summary and each frame's line say so.
+TEST(Daemons, FramesTheFallbackAnsweredAreCounted) {
+  const fs::path dir = mbasic::testing::scratch_dir() / "fallback_faces";
+  fs::create_directories(dir);
+  const cv::Mat photo = cv::imread("/usr/share/doc/libdlib19.1/examples/faces/Tom_Cruise_avp_2014_4.jpg", cv::IMREAD_COLOR);
+  ASSERT_FALSE(photo.empty()) << "libdlib-data's example photographs";
+  for (int k = 0; k < 6; ++k) ASSERT_TRUE(cv::imwrite((dir / ("f_" + std::to_string(k) + ".png")).string(), photo));
+  const fs::path truth = mbasic::testing::scratch_dir() / "fallback_truth.jsonl";
+  const Outcome e = run("mbasic-encoder", {"--source", "images:" + dir.string(), "--calibration-frames", "3", "--extractor",
+                                           "pfpe+dlib", "--control", "127.0.0.1:" + std::to_string(free_tcp_port()),
+                                           "--stats-interval", "0", "--truth-out", truth.string()});
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  EXPECT_NE(e.err.find("\"by_fallback\":6"), std::string::npos) << e.err;
+  int lines = 0, by_fallback = 0;
+  std::ifstream in(truth);
+  for (std::string line; std::getline(in, line);) {
+    const auto j = nlohmann::json::parse(line);
+    if (!j.contains("index")) continue;
+    ++lines;
+    by_fallback += j.value("from_fallback", false) ? 1 : 0;
+  }
+  EXPECT_EQ(lines, 6);
+  EXPECT_EQ(by_fallback, 6);
+}
+
 TEST(Daemons, WrongKeyIsRefusedWithExit10) {
   const std::string ka = write_key("a", '1'), kb = write_key("b", '2');
   const std::string port = std::to_string(free_tcp_port());

@@ -390,6 +390,7 @@ int main(int argc, char** argv) {
       {"frames",
        {{"captured", enc_summary.value("captured", 0)},
         {"analyzed", enc_summary.value("analyzed", 0)},
+        {"by_fallback", enc_summary.value("by_fallback", 0)},
         {"sent", enc_summary.value("sent", 0)},
         {"decoded", dec_summary.value("decoded", 0)},
         {"rendered", dec_summary.value("rendered", 0)}}},
