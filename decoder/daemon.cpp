@@ -120,6 +120,7 @@ int run_display_pipeline(const DecoderOptions& o) {
       stop(code);
       return;
     }
+    if (const auto position = client->stream_position()) play.set_stream_position(*position);
     // Datagrams that came before the parameters (the first key frame can overtake them).
     if (play.release_early() == Playout::Outcome::need_key_frame) {
       last_key_request = Clock::now();
@@ -169,6 +170,7 @@ int run_display_pipeline(const DecoderOptions& o) {
       stop(code);
     });
   };
+  cb.on_stream_position = [&](std::uint64_t next_extended) { play.set_stream_position(next_extended); };
   connect_now = [&] { client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb); };
   connect_now();
 
@@ -216,6 +218,8 @@ int run_display_pipeline(const DecoderOptions& o) {
   asio::steady_timer report_timer(io);
   auto last_stats = Clock::now();
   PlayoutCounters at_last_stats;
+  std::uint64_t resyncs_logged = 0;
+  std::int64_t lost_at_resync = 0;
   std::function<void()> on_report = [&] {
     report_timer.expires_after(std::chrono::milliseconds(500));
     report_timer.async_wait([&](const boost::system::error_code& ec) {
@@ -230,6 +234,14 @@ int run_display_pipeline(const DecoderOptions& o) {
         r.duplicates = static_cast<std::uint32_t>(seq->duplicates() + n.replayed);
         r.rejected = static_cast<std::uint32_t>(n.rejected);
         client->set_report(r);
+        // A jump beyond the dropout that a datagram's tag (or the stream position) proved.
+        if (seq->resyncs() < resyncs_logged) resyncs_logged = 0, lost_at_resync = 0;  // a new session
+        if (seq->resyncs() > resyncs_logged) {
+          logger.log(LogLevel::info, "stream resumed after a gap: %lld datagrams lost since the last resume",
+                     static_cast<long long>(seq->lost() - lost_at_resync));
+          resyncs_logged = seq->resyncs();
+          lost_at_resync = seq->lost();
+        }
       }
       const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
       if (d.stats_interval_s > 0 && dt >= d.stats_interval_s) {

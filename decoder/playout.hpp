@@ -37,6 +37,11 @@ class Playout {
   Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, const protocol::Calibration& calibration,
                              std::optional<protocol::Key> media_key, int& exit_code);
   bool in_session() const noexcept { return opener_.has_value(); }
+  // The encoder's stream position (StreamPosition, its next extended sequence number): where
+  // a datagram lies after an outage of more than a sequence cycle.
+  void set_stream_position(std::uint64_t next_extended) {
+    if (opener_) opener_->set_stream_position(next_extended);
+  }
 
   enum class Outcome { decoded, concealed, dropped, rejected, need_key_frame, buffered };
   // now_us: the arrival time (microseconds; the steady clock live, the capture's clock in a

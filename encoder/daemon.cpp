@@ -114,8 +114,13 @@ int run_capture_pipeline(const EncoderOptions& o) {
   // --extractor truth: the synthetic camera's own points stand in for the analyzer.
   const bool use_truth = o.extractor == "truth";
   // The daemon re-detects beside the tracking: a frame's latency is the tracking search's.
-  auto extractor = make_extractor(use_truth ? "pfpe" : o.extractor, !o.no_tracking, true);
-  if (!extractor) return fail(extractor.error(), 7);
+  // None at all for the truth.
+  std::unique_ptr<FeatureExtractor> extractor;
+  if (!use_truth) {
+    auto made = make_extractor(o.extractor, !o.no_tracking, true);
+    if (!made) return fail(made.error(), 7);
+    extractor = std::move(*made);
+  }
   bool from_fallback = false;  // pfpe+dlib: dlib answered the last analysis
   auto analyze = [&](const CapturedFrame& f) -> Result<FeaturePointSet> {
     from_fallback = false;
@@ -123,7 +128,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
       if (!f.truth) return make_error(ErrorCode::invalid_argument, "--extractor truth: the source has no truth");
       return f.truth->points;
     }
-    auto a = (*extractor)->analyze(f.bgr);
+    auto a = extractor->analyze(f.bgr);
     if (!a) return a.error();
     from_fallback = a->from_fallback;
     return a->points;
@@ -175,7 +180,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
     neutral_frame = held[face_at.front()].bgr.clone();
   }
   if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
-  (*extractor)->reset();
+  if (extractor) extractor->reset();
   // A file or the synthetic camera streams its calibration frames too (they are the start of
   // its content); a camera's are stale by the time decoders are there: it streams live.
   logger.log(LogLevel::info, "calibrated on %zu frames%s", held.size(),
@@ -258,7 +263,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
                group ? ("to multicast group " + group->to_string()).c_str() : "unicast to each decoder");
   protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*psk, cfg.nonce, ssrc))
                                                   : std::nullopt,
-                                ssrc, static_cast<std::uint16_t>(protocol::random_u32()));
+                                ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu));
+  // Decoders learn where the stream is from the control channel (StreamPosition): after an
+  // outage longer than a sequence cycle, or joining a stream past its first.
+  (*server)->set_stream_position(sealer.next_extended_sequence());
 
   std::unique_ptr<transport::PcapngWriter> recorder;
   if (!o.record.empty()) {
@@ -332,6 +340,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
         logger.log(LogLevel::error, "%s", e.error().message.c_str());
       } else if (sender->destination_count() > 0) {
         auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
+        (*server)->set_stream_position(sealer.next_extended_sequence());
         // The encoder's share of the latency ends as the datagram goes to the kernel: stamped
         // before the call, since the decoder's process may run (and finish the frame) before
         // this one is scheduled again after it.

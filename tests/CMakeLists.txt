@@ -58,8 +58,8 @@ set_tests_properties(bench_render_smoke PROPERTIES LABELS "bench;gl" PASS_REGULA
 add_test(NAME bench_analyzer_smoke COMMAND mbasic-bench analyzer --json --quick)
 set_tests_properties(bench_analyzer_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "pfpe_tracking_fps")
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
-set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench
-                     PASS_REGULAR_EXPRESSION "\"encoder_decoder_states_agree\": true")
+# Its exit status decides: mbasic-bench fails when one of the suite's checks does.
+set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench)
 
 mbasic_add_test(protocol_test unit
   protocol/arithmetic_coder_test.cpp
@@ -67,6 +67,7 @@ mbasic_add_test(protocol_test unit
   protocol/control_test.cpp
   protocol/frame_codec_test.cpp
   protocol/transport_test.cpp
+  protocol/outage_test.cpp
   protocol/capture_test.cpp)
 target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic::transport mbasic_test_support)
 
@@ -280,7 +281,7 @@ if(MBASIC_SANITIZE)
 endif()
 mbasic_add_test(replay_integration_test integration
   integration/replay_test.cpp)
-target_link_libraries(replay_integration_test PRIVATE Boost::headers Threads::Threads)
+target_link_libraries(replay_integration_test PRIVATE mbasic::transport Boost::headers Threads::Threads)
 target_include_directories(replay_integration_test PRIVATE support)
 target_compile_definitions(replay_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
 add_dependencies(replay_integration_test mbasic-encoder mbasic-decoder)

@@ -58,6 +58,9 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--truth-out", o.truth_out, "JSON lines: each frame's capture time, analysis and (synthetic) truth");
   app.add_flag("!--no-neutral-frame", o.send_neutral_frame, "do not send decoders the first frame (JPEG) for texture mapping");
   app.add_option("--record", o.record, "write every sent datagram to FILE.pcapng (mbasic-decoder --replay reads it)");
+  app.add_option("--first-sequence", o.first_sequence,
+                 "the stream's first extended sequence number (to test the 16-bit rollover; default: random, first cycle)")
+      ->check(CLI::Range(std::uint64_t{0}, std::uint64_t{1} << 40));
   app.add_option("--stats-interval", o.stats_interval_s, "seconds between stats lines (0: none)")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--dump", out.options.dump_dir, "write --frames frames with their ground truth to DIR and exit");
   auto* frames = app.add_option("--frames", out.options.frames, "frames to --dump, or at most to --analyze")->check(CLI::Range(1, 10000000));

@@ -101,6 +101,11 @@ struct BodyWriter {
     w.u32(m.highest_sequence); w.u32(m.jitter); w.u32(m.late); w.u32(m.duplicates); w.u32(m.rejected);
   }
   void operator()(const Bye& m) { w.u8(static_cast<std::uint32_t>(m.reason)); w.str(m.text); }
+  void operator()(const StreamPosition& m) {
+    w.u32(m.ssrc);
+    w.u16(static_cast<std::uint32_t>(m.next_extended_sequence >> 32) & 0xFFFFu);
+    w.u32(static_cast<std::uint32_t>(m.next_extended_sequence));
+  }
 };
 
 constexpr ControlType type_of(const ControlMessage& m) {
@@ -206,6 +211,14 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
       out = std::move(m);
       break;
     }
+    case ControlType::stream_position: {
+      StreamPosition m;
+      m.ssrc = r.u32();
+      const std::uint64_t high = r.u16();
+      m.next_extended_sequence = high << 32 | r.u32();
+      out = m;
+      break;
+    }
     default:
       return rule_error(30, "unknown control message type " + std::to_string(static_cast<int>(type)));
   }
@@ -214,7 +227,7 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
   return out;
 }
 
-bool known_type(std::uint8_t t) { return t >= 1 && t <= 7; }
+bool known_type(std::uint8_t t) { return t >= 1 && t <= static_cast<std::uint8_t>(ControlType::stream_position); }
 
 }  // namespace
 

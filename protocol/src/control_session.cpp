@@ -98,7 +98,9 @@ Result<void> ControlSession::on_auth(const Auth& m) {
 void ControlSession::maybe_establish() {
   if (state_ != SessionState::handshaking || !peer_authenticated_) return;
   if (role_ == Role::encoder) {
+    // The position before the calibration: a decoder is established with both in hand.
     outgoing_.push_back(*params_);
+    outgoing_.push_back(StreamPosition{params_->ssrc, position_});
     outgoing_.push_back(*calibration_);
     state_ = SessionState::established;
   } else if (params_ && calibration_) {
@@ -138,6 +140,14 @@ Result<void> ControlSession::on_message(const ControlMessage& message, SessionCl
       maybe_establish();
       return {};
     }
+    if (const auto* sp = std::get_if<StreamPosition>(&message)) {
+      if (!params_ || sp->ssrc != params_->ssrc)
+        return fail(ByeReason::protocol_error, ErrorCode::malformed_packet,
+                    "stream position for ssrc " + std::to_string(sp->ssrc) + ", not this session's");
+      peer_position_ = sp->next_extended_sequence;
+      ++positions_received_;
+      return {};
+    }
     return fail(ByeReason::protocol_error, ErrorCode::malformed_packet, "decoder got a message only a decoder sends");
   }
   if (std::holds_alternative<KeyFrameRequest>(message)) {
@@ -147,6 +157,7 @@ Result<void> ControlSession::on_message(const ControlMessage& message, SessionCl
   if (const auto* rr = std::get_if<ReceiverReport>(&message)) {
     peer_report_ = *rr;
     ++reports_received_;
+    if (state_ == SessionState::established) outgoing_.push_back(StreamPosition{params_->ssrc, position_});
     return {};
   }
   return fail(ByeReason::protocol_error, ErrorCode::malformed_packet, "encoder got a message only an encoder sends");

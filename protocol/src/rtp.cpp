@@ -37,9 +37,39 @@ Result<RtpHeader> parse_rtp_header(std::span<const std::uint8_t> d) {
 void SequenceTracker::init(std::uint16_t seq) noexcept {
   max_seq_ = seq;
   bad_seq_ = 0x10001;
-  // Keep the cycle count across a resync so extended numbers never go backwards.
+  // base_ext_: where the loss count starts (the first packet, or a resync backwards).
   base_ext_ = cycles_ + seq;
   history_ = 1;
+}
+
+std::uint64_t nearest_extended(std::uint64_t reference, std::uint16_t seq) noexcept {
+  const auto offset = static_cast<std::int16_t>(static_cast<std::uint16_t>(seq - static_cast<std::uint16_t>(reference)));
+  if (offset < 0 && reference < static_cast<std::uint64_t>(-offset)) return seq;  // before the stream's first cycle
+  return reference + static_cast<std::uint64_t>(static_cast<std::int64_t>(offset));
+}
+
+std::uint64_t SequenceTracker::forward_extended(std::uint16_t seq) const noexcept {
+  if (!started_) return seq;
+  return cycles_ + max_seq_ + static_cast<std::uint16_t>(seq - max_seq_);
+}
+
+void SequenceTracker::resync(std::uint64_t ext) noexcept {
+  const auto seq = static_cast<std::uint16_t>(ext & 0xFFFFu);
+  if (started_ && probation_ == 0 && ext > highest_extended()) {
+    seen_and_mark(ext);
+    cycles_ = ext - seq;
+    max_seq_ = seq;
+    bad_seq_ = 0x10001;
+    ++received_;
+    ++resyncs_;
+    return;
+  }
+  if (started_) ++resyncs_;
+  started_ = true;
+  probation_ = 0;
+  cycles_ = ext - seq;
+  init(seq);
+  received_ = 1;
 }
 
 std::uint64_t SequenceTracker::estimate_extended(std::uint16_t seq) const noexcept {
@@ -102,25 +132,16 @@ SequenceTracker::Verdict SequenceTracker::update(std::uint16_t seq, std::uint64_
     ++duplicates_;
     return Verdict::duplicate;
   }
-  if (udelta < kMaxDropout) {
-    // In order, with a permissible gap. The history shifts before the cycle count moves.
-    const std::uint64_t ext = cycles_ + max_seq_ + udelta;
-    seen_and_mark(ext);
-    if (seq < max_seq_) cycles_ += 65536;
-    max_seq_ = seq;
-    ++received_;
-    if (extended) *extended = ext;
-    return Verdict::accepted;
-  }
+  if (udelta < kMaxDropout) return accept_forward(seq, udelta, extended);
   if (udelta <= 65536u - kMaxMisorder) {
-    // A very large jump: resync only when the next packet confirms it.
+    // A very large jump: resync only when the next packet confirms it, read as a jump
+    // forward (RFC 3550 starts a fresh count here; the extended number must go on from the
+    // sender's, which names the AEAD nonce). A gap of more than a cycle is beyond any
+    // receiver's guess: the sender's stream position (PacketOpener) says where it is.
     if (seq == bad_seq_) {
       ++resyncs_;
-      cycles_ += 65536;  // a fresh cycle: extended numbers stay increasing
-      init(seq);
-      received_ = 1;
-      if (extended) *extended = highest_extended();
-      return Verdict::accepted;
+      bad_seq_ = 0x10001;
+      return accept_forward(seq, udelta, extended);
     }
     bad_seq_ = (seq + 1u) & 0xFFFFu;
     return Verdict::probation;
@@ -140,6 +161,18 @@ SequenceTracker::Verdict SequenceTracker::update(std::uint16_t seq, std::uint64_
   if (ext < base_ext_) base_ext_ = ext;  // reordered ahead of the first one received
   if (extended) *extended = ext;
   return Verdict::late;
+}
+
+SequenceTracker::Verdict SequenceTracker::accept_forward(std::uint16_t seq, std::uint16_t udelta,
+                                                         std::uint64_t* extended) noexcept {
+  // In order, with a gap. The history shifts before the cycle count moves.
+  const std::uint64_t ext = cycles_ + max_seq_ + udelta;
+  seen_and_mark(ext);
+  if (seq < max_seq_) cycles_ += 65536;
+  max_seq_ = seq;
+  ++received_;
+  if (extended) *extended = ext;
+  return Verdict::accepted;
 }
 
 std::int64_t SequenceTracker::lost() const noexcept {

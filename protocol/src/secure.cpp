@@ -83,9 +83,9 @@ std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t ext) 
   return n;
 }
 
-PacketSealer::PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint16_t first_sequence,
+PacketSealer::PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint64_t first_extended,
                            std::uint8_t payload_type)
-    : key_(key), ssrc_(ssrc), next_ext_(first_sequence), payload_type_(payload_type) {
+    : key_(key), ssrc_(ssrc), next_ext_(first_extended), payload_type_(payload_type) {
   ensure_sodium();
 }
 
@@ -94,6 +94,9 @@ Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_
   const std::size_t size = kRtpHeaderBytes + payload.size() + (key_ ? kTagBytes : 0);
   if (size > kMaxDatagramBytes)
     return make_error(ErrorCode::invalid_argument, "seal: datagram would exceed 1200 bytes");
+  // 2^48 datagrams (300 years at 30 fps): the nonce would repeat; a new session is needed.
+  if (next_ext_ > kMaxExtendedSequence)
+    return make_error(ErrorCode::invalid_argument, "seal: the stream's 48-bit sequence space is used up");
   RtpHeader h{marker, payload_type_, static_cast<std::uint16_t>(next_ext_), timestamp, ssrc_};
   const auto header = serialize(h);
   std::vector<std::uint8_t> out(size);
@@ -136,38 +139,73 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
   }
   // Replay check first, on a copy: the real state moves only after the tag verifies.
   SequenceTracker trial = tracker_;
-  std::uint64_t ext = 0;
-  const auto verdict = trial.update(header->sequence, &ext);
-  if (verdict == SequenceTracker::Verdict::duplicate || verdict == SequenceTracker::Verdict::too_old) {
+  std::uint64_t tracked = 0;
+  const auto verdict = trial.update(header->sequence, &tracked);
+  // The sender's stream position places the packet too, but only ahead of all received (a
+  // place behind is the replay window's to judge). A packet the tracker reads as old that
+  // the position places ahead is a cycle or more later (an outage of 65,436..65,535
+  // datagrams, modulo a cycle): the tag decides, not the window.
+  std::optional<std::uint64_t> told;
+  if (position_) {
+    const std::uint64_t at = nearest_extended(*position_, header->sequence);
+    if (!tracker_.started() || at > tracker_.highest_extended()) told = at;
+  }
+  if ((verdict == SequenceTracker::Verdict::duplicate || verdict == SequenceTracker::Verdict::too_old) && !told) {
     ++rejected_;
     ++replays_;
     return rule_error(ErrorCode::replayed, 26, "sequence number " + std::to_string(header->sequence) +
                                                    " already received or older than the replay window");
   }
-  if (verdict == SequenceTracker::Verdict::probation) {
-    ++rejected_;
-    return rule_error(ErrorCode::malformed_packet, 28, "sequence number jump not yet confirmed by a following packet");
-  }
+  const bool tracker_placed = verdict == SequenceTracker::Verdict::accepted || verdict == SequenceTracker::Verdict::late;
+  // The places this packet may have, most likely first: the tracker's reading; the one the
+  // sender's stream position gives; after a large jump, a jump forward of less than a cycle.
+  std::array<std::uint64_t, 3> places{};
+  std::size_t n_places = 0;
+  auto add_place = [&](std::uint64_t ext) {
+    for (std::size_t i = 0; i < n_places; ++i)
+      if (places[i] == ext) return;
+    places[n_places++] = ext;
+  };
+  if (tracker_placed) add_place(tracked);
+  if (told) add_place(*told);
+  if (verdict == SequenceTracker::Verdict::probation) add_place(tracker_.forward_extended(header->sequence));
+
   OpenedPacket out;
   out.header = *header;
-  out.extended_sequence = ext;
-  out.verdict = verdict;
+  out.verdict = tracker_placed ? verdict : SequenceTracker::Verdict::accepted;
   const auto body = d.subspan(kRtpHeaderBytes);
-  if (key_) {
-    out.payload.resize(body.size() - kTagBytes);
-    const auto nonce = media_nonce(ssrc_, ext);
+  auto take_place = [&](std::uint64_t ext) {
+    out.extended_sequence = ext;
+    if (tracker_placed && ext == tracked) tracker_ = trial;
+    else tracker_.resync(ext);
+  };
+  if (!key_) {
+    // No tag to tell the places apart: the tracker's reading unless the sender's position
+    // is more than a dropout away from it; a jump without a position waits for the next
+    // packet to confirm it (the pending jump is kept: nothing here is authenticated).
+    const auto far = [](std::uint64_t a, std::uint64_t b) { return (a > b ? a - b : b - a) >= SequenceTracker::kMaxDropout; };
+    if (!tracker_placed && !told) {
+      tracker_ = trial;
+      ++rejected_;
+      return rule_error(ErrorCode::malformed_packet, 28, "sequence number jump not yet confirmed by a following packet");
+    }
+    take_place(told && (!tracker_placed || far(*told, tracked)) ? *told : tracked);
+    out.payload.assign(body.begin(), body.end());
+    return out;
+  }
+  out.payload.resize(body.size() - kTagBytes);
+  for (std::size_t i = 0; i < n_places; ++i) {
+    const auto nonce = media_nonce(ssrc_, places[i]);
     unsigned long long plen = 0;
     if (crypto_aead_chacha20poly1305_ietf_decrypt(out.payload.data(), &plen, nullptr, body.data(), body.size(),
-                                                  d.data(), kRtpHeaderBytes, nonce.data(), key_->data()) != 0) {
-      ++rejected_;
-      ++auth_failures_;
-      return rule_error(ErrorCode::auth_failed, 27, "authentication tag does not verify");
+                                                  d.data(), kRtpHeaderBytes, nonce.data(), key_->data()) == 0) {
+      take_place(places[i]);
+      return out;
     }
-  } else {
-    out.payload.assign(body.begin(), body.end());
   }
-  tracker_ = trial;
-  return out;
+  ++rejected_;
+  ++auth_failures_;
+  return rule_error(ErrorCode::auth_failed, 27, "authentication tag does not verify");
 }
 
 }  // namespace mbasic::protocol

@@ -105,6 +105,38 @@ TEST(Daemons, OutageRecoversWithinAKeyInterval) {
   EXPECT_GE(j["packets"]["lost"].get<int>(), outage_dropped);
 }
 
+// A stream numbered from its third sequence cycle, with an outage across the next 16-bit
+// wrap: the decoder places datagrams by the stream position the encoder tells over TCP (its
+// first datagram cannot be opened otherwise: the AEAD nonce is the extended number), and
+// recovers within a key interval after the outage.
+TEST(Daemons, AStreamPastItsFirstCycleRecoversFromAnOutageAcrossAWrap) {
+  const std::uint64_t first = 3 * 65536 - 45;  // the wrap falls inside the outage (datagrams ~30..60)
+  const auto j = loopback({"--frames", "150", "--extractor", "truth", "--render", "none", "--outage-at", "1",
+                           "--outage-ms", "1000", "--first-sequence", std::to_string(first)});
+  ASSERT_TRUE(j.is_object());
+  ASSERT_FALSE(j["recovery_ms"].is_null());
+  EXPECT_LE(j["recovery_ms"].get<double>(), 1000.0);
+  const int outage_dropped = j["packets"]["proxy_outage_dropped"].get<int>();
+  EXPECT_GT(outage_dropped, 20);
+  EXPECT_EQ(j["packets"]["rejected"].get<int>(), 0);
+  EXPECT_GE(j["frames"]["decoded"].get<int>(), 150 - outage_dropped - 35);
+  EXPECT_EQ(j["key_frames_state_equal"], j["key_frames_decoded"]);
+}
+
+// An outage longer than RFC 3550's dropout (3000 datagrams: 100 s at 30 frames/s, here
+// compressed by a frame rate of 240): the decoder resumes within a key interval, its tag
+// proving the jump (it rejected every datagram for good before).
+TEST(Daemons, AnOutageLongerThanTheDropoutRecoversWithinAKeyInterval) {
+  const auto j = loopback({"--frames", "4300", "--fps", "240", "--extractor", "truth", "--render", "none", "--outage-at", "1",
+                           "--outage-datagrams", "3500"});
+  ASSERT_TRUE(j.is_object());
+  EXPECT_EQ(j["packets"]["proxy_outage_dropped"].get<int>(), 3500);
+  ASSERT_FALSE(j["recovery_ms"].is_null());
+  EXPECT_LE(j["recovery_ms"].get<double>(), 1000.0);
+  EXPECT_EQ(j["packets"]["rejected"].get<int>(), 0);
+  EXPECT_GE(j["frames"]["decoded"].get<int>(), 4300 - 3500 - 240);
+}
+
 TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {
   const auto j = loopback({"--frames", "120", "--extractor", "truth", "--duplicate", "0.2", "--reorder", "0.1", "--jitter-ms", "5"});
   ASSERT_TRUE(j.is_object());

@@ -16,6 +16,7 @@
 #include <filesystem>
 #include <fstream>
 #include <map>
+#include <limits>
 #include <optional>
 #include <random>
 #include <string>
@@ -49,10 +50,13 @@ std::int64_t now_us() {
 
 struct Options {
   long frames = 150;
+  double fps = 30;                              // the encoder's frame rate (its synthetic camera)
+  std::optional<std::uint64_t> first_sequence;  // the stream's first extended sequence number
   std::string source = "synthetic:talk";
   double loss = 0, reorder = 0, duplicate = 0;
   double burst_ms = 0, jitter_ms = 0;
   double outage_at_s = -1, outage_ms = 0;
+  long outage_datagrams = 0;  // an outage of this many datagrams instead of --outage-ms
   std::uint32_t seed = 1;
   std::string render = "offscreen";
   bool json = false;
@@ -68,8 +72,9 @@ struct Options {
   // clean link it would only add a third process's hop (0.2 ms at the median, milliseconds
   // at the tail on two busy cores).
   bool proxied() const {
-    return via_proxy || loss > 0 || reorder > 0 || duplicate > 0 || jitter_ms > 0 || (outage_at_s >= 0 && outage_ms > 0);
+    return via_proxy || loss > 0 || reorder > 0 || duplicate > 0 || jitter_ms > 0 || outage();
   }
+  bool outage() const { return outage_at_s >= 0 && (outage_ms > 0 || outage_datagrams > 0); }
 };
 
 // A port that was free a moment ago (bound and released); good enough on loopback.
@@ -98,9 +103,9 @@ class Proxy {
       : io_(io), socket_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), listen_port)),
         to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o), rng_(o.seed) {
     // Gilbert-Elliott: a bad state that drops everything, entered and left so that the
-    // stationary loss is --loss and the mean burst lasts --burst-ms (at 30 packets/s).
+    // stationary loss is --loss and the mean burst lasts --burst-ms (at --fps packets/s).
     if (o.burst_ms > 0 && o.loss > 0) {
-      const double burst_packets = std::max(1.0, o.burst_ms / (1000.0 / 30.0));
+      const double burst_packets = std::max(1.0, o.burst_ms / (1000.0 / o.fps));
       p_bad_to_good_ = 1.0 / burst_packets;
       p_good_to_bad_ = o.loss * p_bad_to_good_ / std::max(1e-9, 1.0 - o.loss);
     }
@@ -110,8 +115,13 @@ class Proxy {
   // The outage counts from the stream's first datagram, not from the daemons' start: their
   // start-up (calibration, connection) takes seconds on a loaded machine or under ASan, and an
   // outage timed from the spawn fell partly before the stream.
+  // An outage of --outage-datagrams ends at the first datagram it lets through (the rate a
+  // loaded machine reaches does not change how many datagrams it drops).
   bool outage_started() const { return outage_start_us_ > 0; }
-  std::int64_t outage_end_us() const { return outage_start_us_ + static_cast<std::int64_t>(o_.outage_ms * 1000); }
+  std::int64_t outage_end_us() const {
+    if (o_.outage_datagrams > 0) return outage_end_us_ > 0 ? outage_end_us_ : std::numeric_limits<std::int64_t>::max();
+    return outage_start_us_ + static_cast<std::int64_t>(o_.outage_ms * 1000);
+  }
 
  private:
   void receive() {
@@ -133,10 +143,13 @@ class Proxy {
   void handle(std::vector<std::uint8_t> d) {
     std::uniform_real_distribution<double> u(0, 1);
     const std::int64_t t = now_us();
-    if (in == 1 && o_.outage_at_s >= 0 && o_.outage_ms > 0) outage_start_us_ = t + static_cast<std::int64_t>(o_.outage_at_s * 1e6);
+    if (in == 1 && o_.outage()) outage_start_us_ = t + static_cast<std::int64_t>(o_.outage_at_s * 1e6);
     if (outage_start_us_ > 0 && t >= outage_start_us_ && t < outage_end_us()) {
-      ++outage_dropped;
-      return;
+      if (o_.outage_datagrams <= 0 || static_cast<long>(outage_dropped) < o_.outage_datagrams) {
+        ++outage_dropped;
+        return;
+      }
+      outage_end_us_ = t;
     }
     if (lose()) {
       ++dropped;
@@ -174,7 +187,7 @@ class Proxy {
   std::array<std::uint8_t, 2048> buf_{};
   Options o_;
   std::mt19937 rng_;
-  std::int64_t outage_start_us_ = 0;
+  std::int64_t outage_start_us_ = 0, outage_end_us_ = 0;
   double p_good_to_bad_ = 0, p_bad_to_good_ = 0;
   bool bad_ = false;
   std::optional<std::vector<std::uint8_t>> held_;
@@ -223,6 +236,9 @@ int main(int argc, char** argv) {
   CLI::App app{"mbasic-loopback: the encoder and decoder on 127.0.0.1 (through an impairment proxy when asked), measured", "mbasic-loopback"};
   app.set_version_flag("--version", std::string("mbasic-loopback ") + mbasic::kVersion);
   app.add_option("--frames", o.frames, "frames to capture")->check(CLI::Range(10L, 1000000L));
+  app.add_option("--fps", o.fps, "the encoder's frame rate (a higher one compresses a long outage in datagrams)")
+      ->check(CLI::Range(1.0, 240.0));
+  app.add_option("--first-sequence", o.first_sequence, "the stream's first extended sequence number (to cross the 16-bit rollover)");
   app.add_option("--source", o.source, "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
   app.add_flag("--cluttered", o.cluttered, "synthetic camera: a cluttered background");
   app.add_option("--noise", o.noise, "synthetic camera: sensor noise sigma")->check(CLI::Range(0.0, 64.0));
@@ -233,6 +249,8 @@ int main(int argc, char** argv) {
   app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
   app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds after the stream's first datagram")->check(CLI::Range(0.0, 3600.0));
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
+  app.add_option("--outage-datagrams", o.outage_datagrams, "the outage's length in datagrams (instead of --outage-ms)")
+      ->check(CLI::Range(1L, 100000000L));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
   app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, dlib, pfpe+dlib, or truth (the camera's true points)")
       ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
@@ -276,6 +294,8 @@ int main(int argc, char** argv) {
                                   "127.0.0.1:" + std::to_string(control_port), "--key", key, "--wait-decoders", "1",
                                   "--truth-out", (dir / "truth.jsonl").string(), "--seed", std::to_string(o.seed),
                                   "--stats-interval", "0", "--extractor", o.extractor};
+  if (o.fps != 30) enc.insert(enc.end(), {"--fps", std::to_string(o.fps)});
+  if (o.first_sequence) enc.insert(enc.end(), {"--first-sequence", std::to_string(*o.first_sequence)});
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.smooth) enc.push_back("--smooth");
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
@@ -284,6 +304,7 @@ int main(int argc, char** argv) {
                                   std::to_string(o.proxied() ? proxy_port : decoder_port), "--render", o.render, "--params-out",
                                   (dir / "params.jsonl").string(), "--stats-interval", "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
+  if (o.fps != 30) dec.insert(dec.end(), {"--fps", std::to_string(o.fps)});
 
   std::optional<Proxy> proxy;
   if (o.proxied()) proxy.emplace(io, proxy_port, decoder_port, o);
@@ -309,7 +330,7 @@ int main(int argc, char** argv) {
   // run_for returns at once when the io_context has no work (no proxy on a clean link): the
   // guard makes it wait its 10 ms, so the harness does not spin a core the pair needs.
   auto keep_waiting = asio::make_work_guard(io);
-  const auto deadline = Clock::now() + std::chrono::seconds(static_cast<long>(o.frames / 30 * 3 + 60));
+  const auto deadline = Clock::now() + std::chrono::seconds(static_cast<long>(o.frames / o.fps * 3 + 60));
   while ((enc_status < 0 || dec_status < 0) && Clock::now() < deadline) {
     io.run_for(std::chrono::milliseconds(10));
     int st;
@@ -431,7 +452,7 @@ int main(int argc, char** argv) {
       {"seconds", seconds},
       {"impairment",
        {{"loss", o.loss}, {"burst_ms", o.burst_ms}, {"reorder", o.reorder}, {"duplicate", o.duplicate}, {"jitter_ms", o.jitter_ms},
-        {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"seed", o.seed}}},
+        {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"outage_datagrams", o.outage_datagrams}, {"seed", o.seed}}},
       {"authenticated", true},
       {"source", o.source},
       {"extractor", o.extractor}};

@@ -1,3 +1,5 @@
+#include <algorithm>
+
 #include <gtest/gtest.h>
 
 #include "mbasic/protocol/control.hpp"
@@ -29,7 +31,8 @@ TEST(ControlMessages, EveryTypeRoundTrips) {
   sp.multicast_group = "239.1.2.3";
   ReceiverReport rr{7, 25, -3, 70000, 120, 4, 2, 1};
   const std::vector<ControlMessage> all = {h, Auth{{1, 2, 3}}, sp, sample_calibration(), KeyFrameRequest{}, rr,
-                                           Bye{ByeReason::shutting_down, "bye now"}};
+                                           Bye{ByeReason::shutting_down, "bye now"},
+                                           StreamPosition{0xDEADBEEF, kMaxExtendedSequence}};
   for (const auto& m : all) {
     const auto bytes = serialize(m);
     auto back = parse_control_message(bytes);
@@ -55,6 +58,7 @@ TEST(ControlMessages, MalformedFramesNameTheirRule) {
   cases.push_back({{5, 0, 0, 0, 1, 0}, 32});             // key frame request with a body
   cases.push_back({{2, 0, 0, 0, 3, 1, 2, 3}, 32});       // auth too short
   cases.push_back({{5, 0, 0}, 32});                      // header cut
+  cases.push_back({{8, 0, 0, 0, 9, 0, 0, 0, 1, 0, 0, 0, 0, 1}, 32});  // stream position one byte short
   auto sp = serialize(SessionParams{});
   sp[kControlHeaderBytes + 4] = 12;                      // payload type 12
   cases.push_back({sp, 33});
@@ -185,6 +189,40 @@ TEST(ControlSession, ReportNowGoesOutAtOnceAndRestartsThePeriod) {
   EXPECT_TRUE(p.enc.take_outgoing().empty());
 }
 
+// The encoder says where its stream is with the session's parameters (before the
+// calibration, so a decoder is established knowing it) and in answer to every report: the
+// decoder's only way to place datagrams after an outage of more than a sequence cycle.
+TEST(ControlSession, TheEncoderTellsItsStreamPositionAtTheStartAndAfterEachReport) {
+  Pair p(key_of(3), key_of(3));
+  p.enc.set_stream_position(5 * 65536 + 17);
+  std::vector<ControlMessage> to_dec;
+  for (int round = 0; round < 10; ++round) {  // the pump, recording what the decoder got
+    auto a = p.enc.take_outgoing();
+    auto b = p.dec.take_outgoing();
+    if (a.empty() && b.empty()) break;
+    for (auto& m : a) to_dec.push_back(m), (void)p.dec.on_message(m, p.now);
+    for (auto& m : b) (void)p.enc.on_message(m, p.now);
+  }
+  ASSERT_EQ(p.dec.state(), SessionState::established);
+  std::vector<std::size_t> kinds;
+  for (const auto& m : to_dec) kinds.push_back(m.index());
+  const auto at = [&](std::size_t kind) { return std::find(kinds.begin(), kinds.end(), kind) - kinds.begin(); };
+  EXPECT_LT(at(2), at(7));  // SessionParams, then StreamPosition, then Calibration
+  EXPECT_LT(at(7), at(3));
+  ASSERT_TRUE(p.dec.stream_position().has_value());
+  EXPECT_EQ(*p.dec.stream_position(), 5u * 65536 + 17);
+  EXPECT_EQ(p.dec.positions_received(), 1u);
+  // Each report is answered with the position as it is then.
+  p.enc.set_stream_position(9 * 65536);
+  p.dec.send_report_now(p.now);
+  p.pump();
+  EXPECT_EQ(*p.dec.stream_position(), 9u * 65536);
+  EXPECT_EQ(p.dec.positions_received(), 2u);
+  // A position for another stream is a protocol error.
+  ASSERT_FALSE(p.dec.on_message(StreamPosition{0x4321, 1}, p.now).ok());
+  EXPECT_EQ(p.dec.state(), SessionState::closed);
+}
+
 TEST(ControlSession, WrongKeyIsRefusedOnBothSides) {
   Pair p(key_of(1), key_of(2));
   p.pump();
@@ -214,11 +252,11 @@ TEST(ControlSession, InsecureHandshakeWithoutKeys) {
 TEST(ControlSession, AnotherVersionIsRefusedWithAClearReason) {
   auto enc = ControlSession::encoder(std::nullopt, random_session_nonce(), SessionParams{}, sample_calibration(), {});
   Hello future;
-  future.version = 2;
+  future.version = kControlVersion + 1;
   auto r = enc.on_message(future, {});
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::unsupported);
-  EXPECT_NE(r.error().message.find("version 2"), std::string::npos);
+  EXPECT_NE(r.error().message.find("version " + std::to_string(kControlVersion + 1)), std::string::npos);
   auto out = enc.take_outgoing();
   ASSERT_FALSE(out.empty());
   EXPECT_EQ(std::get<Bye>(out.back()).reason, ByeReason::unsupported_version);

@@ -63,7 +63,12 @@ TEST(SequenceTracker, BigJumpNeedsConfirmation) {
   std::uint64_t ext = 0;
   EXPECT_EQ(t.update(40001, &ext), V::accepted);  // confirmed: resync
   EXPECT_EQ(t.resyncs(), 1u);
-  EXPECT_GT(ext, 102u);  // extended numbers never go back
+  // Read as a jump forward within the cycle: the sender's own extended number (its AEAD
+  // nonce), not RFC 3550's fresh count; the datagrams between count as lost.
+  EXPECT_EQ(ext, 40001u);
+  EXPECT_EQ(t.lost(), 40001 - 100 + 1 - 4);
+  EXPECT_EQ(t.update(40002, &ext), V::accepted);
+  EXPECT_EQ(ext, 40002u);
 }
 
 TEST(SequenceTracker, UnconfirmedSourceWaitsForTwoInOrder) {

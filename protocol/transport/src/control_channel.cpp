@@ -173,6 +173,7 @@ void ControlServer::accept_next() {
     if (!ec) {
       auto session = ControlSession::encoder(config_.psk, config_.nonce, config_.params, config_.calibration,
                                              SessionClock::now(), config_.timeouts);
+      session.set_stream_position(stream_position_);
       // State of this decoder as the callbacks saw it, so each event fires once.
       auto established = std::make_shared<bool>(false);
       auto reports_seen = std::make_shared<std::uint64_t>(0);
@@ -212,6 +213,11 @@ void ControlServer::forget(ControlConnection* c) {
                      connections_.end());
 }
 
+void ControlServer::set_stream_position(std::uint64_t next_extended) {
+  stream_position_ = next_extended;
+  for (auto& c : connections_) c->session().set_stream_position(next_extended);
+}
+
 void ControlServer::stop() {
   boost::system::error_code ec;
   acceptor_.close(ec);
@@ -243,14 +249,20 @@ std::shared_ptr<ControlClient> ControlClient::connect(asio::io_context& io, cons
     auto session = ControlSession::decoder(psk, protocol::random_session_nonce(), SessionClock::now(), timeouts, media_port);
     auto established = std::make_shared<bool>(false);
     auto closed = std::make_shared<bool>(false);
+    auto positions_seen = std::make_shared<std::uint64_t>(0);
     self->connection_ = std::make_shared<ControlConnection>(
-        std::move(*socket), std::move(session), [weak, established, closed](ControlConnection& c) {
+        std::move(*socket), std::move(session), [weak, established, closed, positions_seen](ControlConnection& c) {
           auto me = weak.lock();
           if (!me) return;
           auto& s = c.session();
           if (!*established && s.state() == protocol::SessionState::established) {
             *established = true;
+            *positions_seen = s.positions_received();
             if (me->callbacks_.on_established) me->callbacks_.on_established(*s.params(), *s.calibration(), s.media_key());
+          }
+          if (*established && s.positions_received() != *positions_seen) {
+            *positions_seen = s.positions_received();
+            if (me->callbacks_.on_stream_position) me->callbacks_.on_stream_position(*s.stream_position());
           }
           if (c.finished() && !*closed) {
             *closed = true;
@@ -294,6 +306,11 @@ void ControlClient::close() {
 std::optional<protocol::SessionNonce> ControlClient::encoder_nonce() const {
   if (!connection_ || connection_->session().state() != protocol::SessionState::established) return std::nullopt;
   return connection_->session().encoder_nonce();
+}
+
+std::optional<std::uint64_t> ControlClient::stream_position() const {
+  if (!connection_) return std::nullopt;
+  return connection_->session().stream_position();
 }
 
 protocol::SessionState ControlClient::state() const {

@@ -3,6 +3,7 @@
 // that tests can check every bad flag without starting a process.
 
 #include <cstdint>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -46,6 +47,9 @@ struct EncoderOptions {
   std::string truth_out;                   // JSON lines per captured frame (capture time, analysis, ground truth)
   double stats_interval_s = 5;
   std::string record;                      // --record FILE.pcapng: every sent datagram
+  // --first-sequence N: the stream's first extended sequence number (tests of the rollover;
+  // default: a random one in the first cycle).
+  std::optional<std::uint64_t> first_sequence;
   bool send_neutral_frame = true;          // the first frame with a face, as JPEG, for texture mapping
   std::string log_level = "info";
   // --dump DIR: write N frames of the source with their ground truth and exit (no network).

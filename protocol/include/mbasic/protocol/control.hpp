@@ -18,7 +18,8 @@
 
 namespace mbasic::protocol {
 
-inline constexpr std::uint16_t kControlVersion = 1;
+// 2: StreamPosition (a stream's place survives outages of more than a sequence cycle).
+inline constexpr std::uint16_t kControlVersion = 2;
 inline constexpr std::size_t kControlHeaderBytes = 5;
 
 enum class ControlType : std::uint8_t {
@@ -29,6 +30,7 @@ enum class ControlType : std::uint8_t {
   key_frame_request = 5,
   receiver_report = 6,
   bye = 7,
+  stream_position = 8,
 };
 
 // Capability bits announced in Hello.
@@ -92,8 +94,18 @@ struct Bye {
   std::string text;
 };
 
-using ControlMessage =
-    std::variant<Hello, Auth, SessionParams, Calibration, KeyFrameRequest, ReceiverReport, Bye>;
+// The encoder's place in its stream: the extended sequence number (48 bits, the AEAD
+// nonce's input) of its next datagram. Sent between SessionParams and Calibration, and in
+// answer to every ReceiverReport: the 16-bit RTP sequence number cannot say how many cycles
+// a decoder missed in an outage, nor where a stream that ran for more than one is.
+struct StreamPosition {
+  std::uint32_t ssrc = 0;
+  std::uint64_t next_extended_sequence = 0;  // < 2^48
+};
+
+// The variant's order is the wire's type numbering (index + 1).
+using ControlMessage = std::variant<Hello, Auth, SessionParams, Calibration, KeyFrameRequest, ReceiverReport,
+                                    Bye, StreamPosition>;
 
 struct ControlLimits {
   std::size_t max_message_bytes = 512 * 1024;  // body cap; a calibration JPEG fits

@@ -8,9 +8,11 @@
 //   on the peer's Hello: a different version or profile ends the session (Bye);
 //   keyed: each side sends Auth = MAC(psk, role, peer nonce, own nonce) and checks the
 //   peer's; a bad MAC, or one side keyed and the other not, ends the session (Bye);
-//   then the encoder sends SessionParams and Calibration: the session is established.
+//   then the encoder sends SessionParams, StreamPosition and Calibration: the session is
+//   established.
 // Established: the decoder sends ReceiverReports (also a keep-alive; the first as soon as it
-// can receive the stream) and KeyFrameRequests.
+// can receive the stream) and KeyFrameRequests; the encoder answers each report with its
+// StreamPosition.
 // Timeouts: the handshake must finish within handshake_timeout; an established session
 // with nothing received for idle_timeout ends.
 
@@ -66,6 +68,9 @@ class ControlSession {
   void send_report_now(SessionClock::time_point now);
   // Encoder: a key frame request arrived since the last call.
   bool take_key_frame_request() noexcept;
+  // Encoder: the extended sequence number of the stream's next datagram (the glue keeps it
+  // current); sent at the handshake's end and with every answer to a report.
+  void set_stream_position(std::uint64_t next_extended) noexcept { position_ = next_extended; }
   // Shutting down on purpose: queue a Bye and close.
   void close(ByeReason reason, std::string text);
 
@@ -78,6 +83,10 @@ class ControlSession {
   const std::optional<Calibration>& calibration() const noexcept { return calibration_; }
   std::optional<Key> media_key() const;
   const std::optional<ReceiverReport>& last_report() const noexcept { return peer_report_; }
+  // Decoder: the encoder's last StreamPosition (its next extended sequence number), and how
+  // many came.
+  const std::optional<std::uint64_t>& stream_position() const noexcept { return peer_position_; }
+  std::uint64_t positions_received() const noexcept { return positions_received_; }
   std::uint64_t reports_received() const noexcept { return reports_received_; }
   const SessionNonce& own_nonce() const noexcept { return nonce_; }
   // The encoder's nonce (own or the peer's): with the key and the SSRC, the media key's input.
@@ -111,6 +120,9 @@ class ControlSession {
   SessionNonce encoder_nonce_{};  // the encoder's nonce (own or peer's), for the media key
   std::uint16_t peer_media_port_ = 0;
   std::uint64_t reports_received_ = 0;
+  std::uint64_t position_ = 0;  // encoder: its stream's next extended sequence number
+  std::optional<std::uint64_t> peer_position_;
+  std::uint64_t positions_received_ = 0;
 };
 
 }  // namespace mbasic::protocol

@@ -13,6 +13,8 @@ namespace mbasic::protocol {
 inline constexpr std::size_t kRtpHeaderBytes = 12;
 inline constexpr std::uint8_t kDefaultPayloadType = 96;  // first dynamic payload type
 inline constexpr std::size_t kMaxDatagramBytes = 1200;   // never send more
+// Extended sequence numbers (rollover count << 16 | sequence) have 48 bits: the AEAD nonce's.
+inline constexpr std::uint64_t kMaxExtendedSequence = (std::uint64_t{1} << 48) - 1;
 
 struct RtpHeader {
   bool marker = false;  // set on key frames
@@ -30,6 +32,10 @@ Result<RtpHeader> parse_rtp_header(std::span<const std::uint8_t> datagram);
 // RFC 3550 A.1 sequence tracking, with a 64-packet history to tell duplicates from late
 // packets. Counters follow the RFC's definitions (lost = expected - received, may be < 0
 // with duplicates, so duplicates are counted apart and not received).
+// The extended number nearest to reference (within half a cycle) whose low 16 bits are seq:
+// where a packet lies when the sender said, moments ago, that it was at reference.
+std::uint64_t nearest_extended(std::uint64_t reference, std::uint16_t seq) noexcept;
+
 class SequenceTracker {
  public:
   enum class Verdict {
@@ -53,6 +59,14 @@ class SequenceTracker {
   // Peeks at the extended sequence a packet would have, without changing anything (the
   // authentication step needs it before the packet is trusted).
   std::uint64_t estimate_extended(std::uint16_t seq) const noexcept;
+  // The extended number of seq read as a jump forward of less than one cycle from the
+  // highest received (seq itself before the first packet).
+  std::uint64_t forward_extended(std::uint16_t seq) const noexcept;
+  // Places the stream at extended number ext, proven by the caller (the packet's tag, or the
+  // sender's stream position): after a long outage, or at a first packet the sender numbered
+  // past a rollover. Forward of the highest, the numbers between count as lost; backward, the
+  // statistics start again there.
+  void resync(std::uint64_t ext) noexcept;
 
   std::uint64_t highest_extended() const noexcept { return cycles_ + max_seq_; }
   std::int64_t lost() const noexcept;
@@ -64,6 +78,7 @@ class SequenceTracker {
 
  private:
   void init(std::uint16_t seq) noexcept;
+  Verdict accept_forward(std::uint16_t seq, std::uint16_t udelta, std::uint64_t* extended) noexcept;
   bool seen_and_mark(std::uint64_t ext) noexcept;  // true if already seen
   bool confirmed_ = false;
   bool started_ = false;

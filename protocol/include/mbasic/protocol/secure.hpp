@@ -24,8 +24,7 @@ using Key = std::array<std::uint8_t, kKeyBytes>;
 using SessionNonce = std::array<std::uint8_t, kSessionNonceBytes>;
 
 // A key file holds 64 hexadecimal digits (32 bytes) and optional surrounding whitespace.
-// `mbasic-encoder --generate-key FILE` (later) writes one; `head -c32 /dev/urandom | xxd -p -c64`
-// does too.
+// docs/protocol.md gives a recipe that writes one readable by its owner only.
 Result<Key> parse_key_file_text(std::string_view text);
 Result<Key> load_key_file(const std::string& path);
 
@@ -47,7 +46,9 @@ class PacketSealer {
  public:
   // key empty: insecure mode (payload in clear, no tag); the daemons allow it only on
   // loopback or with an explicit flag.
-  PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint16_t first_sequence,
+  // first_extended: the first datagram's extended sequence number (a random 16-bit start in
+  // the daemon; a later cycle only in tests of the rollover).
+  PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint64_t first_extended,
                std::uint8_t payload_type = kDefaultPayloadType);
   Result<std::vector<std::uint8_t>> seal(std::span<const std::uint8_t> payload,
                                          std::uint32_t timestamp, bool marker);
@@ -68,7 +69,16 @@ struct OpenedPacket {
   std::vector<std::uint8_t> payload;
 };
 
-// The receiver side of one session (one SSRC). Every rejection leaves the state unchanged.
+// The receiver side of one session (one SSRC). Every rejection leaves the state unchanged,
+// except that without a key a large jump's first packet is remembered (RFC 3550's
+// probation: the next packet in order confirms it; without a key anyone can send anything).
+//
+// Where a packet lies in the stream (its extended sequence number, the AEAD nonce's input):
+// the sequence tracker's reading (in order, late, or a jump forward of less than a cycle),
+// or, when that is not the packet's place, the sender's stream position from the control
+// channel (set_stream_position): after an outage of more than a cycle (65,536 datagrams)
+// and for a decoder that joins a stream past its first cycle. With a key, a place is taken
+// only when the packet's tag verifies there, so a forged jump moves nothing.
 class PacketOpener {
  public:
   PacketOpener(std::optional<Key> key, std::uint32_t ssrc,
@@ -76,6 +86,8 @@ class PacketOpener {
   // Order: RTP header rules, SSRC and payload type, replay window, tag; only then the
   // replay window and the sequence statistics move.
   Result<OpenedPacket> open(std::span<const std::uint8_t> datagram);
+  // The sender's next extended sequence number, as it last said (StreamPosition).
+  void set_stream_position(std::uint64_t next_extended) noexcept { position_ = next_extended; }
 
   const SequenceTracker& sequence() const noexcept { return tracker_; }
   std::uint64_t rejected() const noexcept { return rejected_; }
@@ -87,6 +99,7 @@ class PacketOpener {
   std::uint32_t ssrc_;
   std::uint8_t payload_type_;
   SequenceTracker tracker_;
+  std::optional<std::uint64_t> position_;
   std::uint64_t rejected_ = 0, auth_failures_ = 0, replays_ = 0;
 };
 

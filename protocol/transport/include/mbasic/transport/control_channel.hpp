@@ -45,7 +45,9 @@ class ControlServer {
                                                       Callbacks callbacks);
   ~ControlServer();
   Endpoint local_endpoint() const;
-  std::size_t connection_count() const noexcept { return connections_.size(); }
+  // The extended sequence number of the stream's next datagram, told to every decoder at its
+  // handshake and in answer to its reports (call it after each datagram sent).
+  void set_stream_position(std::uint64_t next_extended);
   // Says bye to every decoder and stops accepting.
   void stop();
 
@@ -59,6 +61,7 @@ class ControlServer {
   Config config_;
   Callbacks callbacks_;
   std::vector<std::shared_ptr<ControlConnection>> connections_;
+  std::uint64_t stream_position_ = 0;
 };
 
 class ControlClient {
@@ -68,6 +71,8 @@ class ControlClient {
                         std::optional<protocol::Key> media_key)>
         on_established;
     std::function<void(const Error& why)> on_closed;
+    // A StreamPosition after the handshake (the one that came with it: stream_position()).
+    std::function<void(std::uint64_t next_extended)> on_stream_position;
   };
   // Connects and handshakes in the background; the outcome arrives through callbacks.
   static std::shared_ptr<ControlClient> connect(boost::asio::io_context& io, const Endpoint& server,
@@ -83,6 +88,8 @@ class ControlClient {
   protocol::SessionState state() const;
   // The encoder's session nonce, once established (public: it crossed the wire in Hello).
   std::optional<protocol::SessionNonce> encoder_nonce() const;
+  // The encoder's last stream position (its next extended sequence number), once told.
+  std::optional<std::uint64_t> stream_position() const;
 
  private:
   ControlClient() = default;
