@@ -122,9 +122,12 @@ int analyze(const mbasic::encoder::EncoderOptions& o) {
       line["tracked"] = a->tracked;
       line["eyes_from_eye_detector"] = a->eyes_from_eye_detector;
       line["from_fallback"] = a->from_fallback;
-      line["assumptions"] = {{"a_face_centred", r.face_centred}, {"b_face_large_enough", r.face_large_enough},
-                             {"c_features_visible", r.features_visible}, {"d_no_dark_glasses", r.no_dark_glasses},
-                             {"e_axis_upright", r.axis_upright}, {"face_area_fraction", r.face_area_fraction},
+      // null: the backend cannot check that assumption (not "met").
+      const auto seen = [&](std::uint8_t bit, bool met) { return (r.checked & bit) ? nlohmann::json(met) : nlohmann::json(nullptr); };
+      using AR = encoder::AssumptionReport;
+      line["assumptions"] = {{"a_face_centred", seen(AR::kA, r.face_centred)}, {"b_face_large_enough", seen(AR::kB, r.face_large_enough)},
+                             {"c_features_visible", seen(AR::kC, r.features_visible)}, {"d_no_dark_glasses", seen(AR::kD, r.no_dark_glasses)},
+                             {"e_axis_upright", seen(AR::kE, r.axis_upright)}, {"face_area_fraction", r.face_area_fraction},
                              {"roll_deg", r.axis_angle_deg}};
     } else {
       if (o.smooth) smoother.reset();

@@ -172,12 +172,16 @@ Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
   m.last_box = dlib::rectangle(static_cast<long>(x0 - 0.02 * w), static_cast<long>(y0 - 0.12 * h), static_cast<long>(x1 + 0.02 * w),
                                static_cast<long>(y1 + 0.02 * h));
   a.face_box = to_cv(box);
-  a.assumptions.face_centred = true;
-  a.assumptions.face_large_enough = box.area() * 16.0 >= static_cast<double>(bgr.total());
-  a.assumptions.features_visible = true;
-  a.assumptions.no_dark_glasses = true;
-  a.assumptions.axis_upright = true;
-  a.assumptions.face_area_fraction = box.area() / static_cast<double>(bgr.total());
+  // (a), (b) and (e) from the box and the points; (c) and (d) cannot be told from a shape
+  // predictor's answer, which places every point whether it saw it or not.
+  auto& r = a.assumptions;
+  r.checked = AssumptionReport::kA | AssumptionReport::kB | AssumptionReport::kE;
+  r.face_centred = box.contains(dlib::point(bgr.cols / 2, bgr.rows / 2));
+  r.face_large_enough = box.area() * 16.0 >= static_cast<double>(bgr.total());
+  const Vec2 across = a.points.at(FeaturePointId::eye_l_outer) - a.points.at(FeaturePointId::eye_r_outer);
+  r.axis_angle_deg = std::atan2(across.y, across.x) * 180.0 / kPi;  // the eye line's tilt is the face axis's roll
+  r.axis_upright = std::abs(r.axis_angle_deg) < 90.0;
+  r.face_area_fraction = box.area() / static_cast<double>(bgr.total());
   return a;
 }
 

@@ -427,8 +427,9 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   }
   speed["pfpe_tracking_vs_haar"] = speed["pfpe_tracking_fps"].get<double>() / speed["haar_fps"].get<double>();
   speed["pfpe_detect_vs_haar"] = speed["pfpe_detect_fps"].get<double>() / speed["haar_fps"].get<double>();
-  speed["pfpe_tracking_vs_dlib"] = speed["pfpe_tracking_fps"].get<double>() / speed["dlib_fps"].get<double>();
-  speed["pfpe_detect_vs_dlib"] = speed["pfpe_detect_fps"].get<double>() / speed["dlib_fps"].get<double>();
+  // Like with like: tracking against dlib's tracking, full detection against its detection.
+  speed["pfpe_tracking_vs_dlib_tracking"] = speed["pfpe_tracking_fps"].get<double>() / speed["dlib_tracking_fps"].get<double>();
+  speed["pfpe_detect_vs_dlib_detect"] = speed["pfpe_detect_fps"].get<double>() / speed["dlib_fps"].get<double>();
   speed["frames"] = frames.size();
   speed["answered"] = sink;  // keeps the work from being optimised away
   out["speed"] = speed;

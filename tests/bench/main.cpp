@@ -47,5 +47,14 @@ int main(int argc, char** argv) {
     return 1;
   }
   std::printf("%s\n", r->dump(2).c_str());
-  return 0;
+  // A suite's "checks" are consistency conditions inside it (the decoder's state equal to
+  // the encoder's, say): any false one fails the run, whatever the figures.
+  int failed = 0;
+  if (r->contains("checks"))
+    for (const auto& [name, ok] : r->at("checks").items())
+      if (!ok.is_boolean() || !ok.get<bool>()) {
+        std::fprintf(stderr, "mbasic-bench %s: check %s failed\n", suite.c_str(), name.c_str());
+        ++failed;
+      }
+  return failed ? 3 : 0;
 }

@@ -89,6 +89,8 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
   }
   out["table"] = table;
   out["encoder_decoder_states_agree"] = all_agree;
+  // Consistency, not a figure: mbasic-bench exits non-zero when a check fails.
+  out["checks"]["encoder_decoder_states_agree_in_every_row"] = all_agree;
 
   // The floor set by the jitter alone: a Gaussian of sigma s coded to within q/2 needs
   // log2(s / q * sqrt(2 pi e)) bits per coordinate (Shannon lower bound), whatever the coder.

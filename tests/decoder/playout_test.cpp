@@ -53,6 +53,7 @@ TEST(Playout, DatagramsBeforeTheSessionAreHeldAndPlayedOnceItStarts) {
   EXPECT_NE((*play)->on_datagram(datagrams[2], 2000), Playout::Outcome::need_key_frame);
   const auto& n = (*play)->counters();
   EXPECT_EQ(n.datagrams, 3u);
+  EXPECT_EQ(n.decoded, 3u);  // the held key frame, the held predicted one, and the live one
   EXPECT_EQ(n.undecodable, 0u);
   EXPECT_EQ(n.rejected, 0u);
   ASSERT_NE((*play)->sequence(), nullptr);

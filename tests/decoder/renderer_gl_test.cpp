@@ -172,7 +172,8 @@ TEST_F(RendererGLTest, TexturedFromAFrameReproducesThatFrameAndFollowsExpression
 
 // Reference renders committed in tests/data/reference/, compared within a tolerance (llvmpipe
 // renders are byte-identical from run to run; the tolerance absorbs other Mesa versions).
-// MBASIC_UPDATE_REFERENCES=1 rewrites them; look at them before committing.
+// MBASIC_UPDATE_REFERENCES=1 rewrites them and fails the run (a rewrite is not a pass); look
+// at them before committing.
 TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
   auto context = create_headless_context();
   ASSERT_TRUE(context.ok()) << context.error().message;
@@ -198,6 +199,7 @@ TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
     const std::string path = std::string(MBASIC_TEST_DATA) + "/reference/" + c.name + ".png";
     if (update) {
       ASSERT_TRUE(cv::imwrite(path, *img)) << path;
+      ADD_FAILURE() << "rewrote " << path << " (MBASIC_UPDATE_REFERENCES): compared nothing";
       continue;
     }
     const cv::Mat ref = cv::imread(path, cv::IMREAD_COLOR);

@@ -264,6 +264,34 @@ TEST(AnalyzerGL, DlibFindsTheSyntheticFace) {
   EXPECT_LT(s.sum / s.points, 15.0);
 }
 
+// dlib checks the paper's assumptions it can tell from its answer, (a), (b) and (e), and
+// says it did not check (c) and (d): its shape predictor places every point, seen or not.
+TEST(AnalyzerGL, DlibReportsOnlyTheAssumptionsItChecks) {
+  auto dlib_ex = DlibExtractor::create();
+  ASSERT_TRUE(dlib_ex) << dlib_ex.error().message;
+  SyntheticCameraOptions so;
+  so.script = "talk";
+  auto cam = SyntheticCamera::create(so);
+  ASSERT_TRUE(cam);
+  auto f = (*cam)->next();
+  ASSERT_TRUE(f);
+  auto a = (*dlib_ex)->analyze(f->bgr);
+  ASSERT_TRUE(a) << a.error().message;
+  using AR = AssumptionReport;
+  EXPECT_EQ(a->assumptions.checked, AR::kA | AR::kB | AR::kE);
+  EXPECT_TRUE(a->assumptions.face_centred);
+  EXPECT_TRUE(a->assumptions.axis_upright);
+  EXPECT_LT(std::abs(a->assumptions.axis_angle_deg), 15.0);
+  EXPECT_TRUE(a->assumptions.all());
+  // A face moved off the centre is no longer centred (the image shifted by half its width).
+  cv::Mat shifted = cv::Mat::zeros(f->bgr.size(), f->bgr.type());
+  f->bgr(cv::Rect(0, 0, f->bgr.cols * 5 / 8, f->bgr.rows)).copyTo(shifted(cv::Rect(f->bgr.cols * 3 / 8, 0, f->bgr.cols * 5 / 8, f->bgr.rows)));
+  (*dlib_ex)->reset();
+  auto off = (*dlib_ex)->analyze(shifted);
+  ASSERT_TRUE(off) << off.error().message;
+  EXPECT_FALSE(off->assumptions.face_centred);
+}
+
 // pfpe+dlib as the daemon runs it (pfpe's detections beside dlib's answer, on a second
 // thread) answers every frame of a turning head as the one-thread pair does, to the bit:
 // the daemon's figures are the bench's.

@@ -1,5 +1,5 @@
-// Record and replay: an authenticated session between the two daemons, captured three ways
-// at once (tshark on lo: Ethernet; tshark on any: Linux cooked v2; each daemon's --record),
+// Record and replay: an authenticated session between the two daemons, captured four ways
+// at once (tshark on lo: Ethernet; tshark on any: Linux cooked v2 and v1; each daemon's --record),
 // and every capture replayed with --replay: the same decoded parameters, frame by frame, as
 // the live decoder. Then the damaged and the wrong captures. Needs tshark and capture rights
 // (root, as in CI).
@@ -17,6 +17,7 @@
 #include <nlohmann/json.hpp>
 
 #include "live_capture.hpp"
+#include "mbasic/transport/capture.hpp"
 #include "process.hpp"
 
 namespace {
@@ -63,9 +64,11 @@ class Replay : public ::testing::Test {
     const std::string control = std::to_string(free_port()), media = std::to_string(free_port());
     const std::string filter = "tcp port " + control + " or udp port " + media;
     mbasic::testing::LiveCapture lo("lo", filter, (dir_ / "lo.pcapng").string());
-    mbasic::testing::LiveCapture any("any", filter, (dir_ / "any.pcapng").string());
+    mbasic::testing::LiveCapture any("any", filter, (dir_ / "any.pcapng").string(), "LINUX_SLL2");
+    mbasic::testing::LiveCapture any_v1("any", filter, (dir_ / "any_v1.pcapng").string(), "LINUX_SLL");
     ASSERT_TRUE(lo.wait_until_live()) << lo.log();
     ASSERT_TRUE(any.wait_until_live()) << any.log();
+    ASSERT_TRUE(any_v1.wait_until_live()) << any_v1.log();
     const std::string key = (dir_ / "psk.key").string();
     Process enc(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key",
                                         key, "--wait-decoders", "1", "--stats-interval", "0", "--record",
@@ -80,8 +83,10 @@ class Replay : public ::testing::Test {
     enc.wait();
     EXPECT_TRUE(lo.sync()) << lo.log();
     EXPECT_TRUE(any.sync()) << any.log();
+    EXPECT_TRUE(any_v1.sync()) << any_v1.log();
     lo.stop();
     any.stop();
+    any_v1.stop();
   }
   static void TearDownTestSuite() { fs::remove_all(dir_); }
 
@@ -108,8 +113,26 @@ class Replay : public ::testing::Test {
   static inline std::string live_err_;
 };
 
-TEST_F(Replay, TsharkOnLoopbackGivesTheLiveParameters) { expect_same_as_live("lo.pcapng"); }
-TEST_F(Replay, TsharkOnAnyLinuxCookedGivesTheLiveParameters) { expect_same_as_live("any.pcapng"); }
+// The captures are what their names say: Ethernet on lo (link type 1), Linux cooked v2 (276)
+// and v1 (113) on any, so each replay test exercises its own link layer.
+int link_type_of(const fs::path& capture) {
+  auto reader = mbasic::transport::CaptureReader::open(capture.string());
+  EXPECT_TRUE(reader.ok()) << capture;
+  return reader.ok() ? (*reader)->link_type() : -1;
+}
+
+TEST_F(Replay, TsharkOnLoopbackGivesTheLiveParameters) {
+  EXPECT_EQ(link_type_of(dir_ / "lo.pcapng"), 1);
+  expect_same_as_live("lo.pcapng");
+}
+TEST_F(Replay, TsharkOnAnyLinuxCookedGivesTheLiveParameters) {
+  EXPECT_EQ(link_type_of(dir_ / "any.pcapng"), 276);
+  expect_same_as_live("any.pcapng");
+}
+TEST_F(Replay, TsharkOnAnyLinuxCookedV1GivesTheLiveParameters) {
+  EXPECT_EQ(link_type_of(dir_ / "any_v1.pcapng"), 113);
+  expect_same_as_live("any_v1.pcapng");
+}
 TEST_F(Replay, DecoderRecordingGivesTheLiveParameters) { expect_same_as_live("decoder.pcapng"); }
 TEST_F(Replay, EncoderRecordingGivesTheLiveParameters) { expect_same_as_live("encoder.pcapng"); }
 

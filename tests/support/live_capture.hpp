@@ -22,12 +22,11 @@ namespace mbasic::testing {
 class LiveCapture {
  public:
   // tshark on `interface` writing `file`, taking what `filter` (a capture filter) takes and
-  // the probe port; -P -l prints a line per packet, the sign that it takes them.
-  LiveCapture(const std::string& interface, const std::string& filter, const std::string& file)
-      : probe_port_(free_udp_port()),
-        tshark_(std::make_unique<Process>(
-            "tshark", std::vector<std::string>{"-i", interface, "-f", "(" + filter + ") or udp port " + std::to_string(probe_port_),
-                                               "-w", file, "-P", "-l"})) {}
+  // the probe port; -P -l prints a line per packet, the sign that it takes them. link_type:
+  // tshark's -y (LINUX_SLL2 on "any", whose default is v1 here); empty: the interface's.
+  LiveCapture(const std::string& interface, const std::string& filter, const std::string& file,
+              const std::string& link_type = {})
+      : probe_port_(free_udp_port()), tshark_(std::make_unique<Process>("tshark", arguments(interface, filter, file, link_type))) {}
 
   // Sends probes until tshark shows it took one (true), or `timeout` passed (false).
   bool wait_until_live(std::chrono::milliseconds timeout = std::chrono::seconds(20)) { return probe_taken(timeout); }
@@ -43,6 +42,13 @@ class LiveCapture {
   std::uint16_t probe_port() const noexcept { return probe_port_; }
 
  private:
+  std::vector<std::string> arguments(const std::string& interface, const std::string& filter, const std::string& file,
+                                     const std::string& link_type) const {
+    std::vector<std::string> a = {"-i", interface, "-f", "(" + filter + ") or udp port " + std::to_string(probe_port_),
+                                  "-w", file, "-P", "-l"};
+    if (!link_type.empty()) a.insert(a.end(), {"-y", link_type});
+    return a;
+  }
   // A probe taken since the call: one more summary line ending "<probe port> Len=1" than
   // before it.
   bool probe_taken(std::chrono::milliseconds timeout) {

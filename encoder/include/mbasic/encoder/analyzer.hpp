@@ -22,8 +22,12 @@
 
 namespace mbasic::encoder {
 
-// The paper's assumptions (a)-(e), checked on every detection and reported.
+// The paper's assumptions (a)-(e), checked on every detection and reported. A backend that
+// cannot check one (dlib's shape predictor places every point, seen or not: (c), (d)) leaves
+// its bit out of `checked`, and reports say "not checked" rather than "met".
 struct AssumptionReport {
+  static constexpr std::uint8_t kA = 1, kB = 2, kC = 4, kD = 8, kE = 16, kAll = 31;
+  std::uint8_t checked = kAll;
   bool face_centred = false;        // (a) the face region covers the image centre
   bool face_large_enough = false;   // (b) the face covers at least 1/16 of the image
   bool features_visible = false;    // (c) eyebrows, eyes and mouth were found
@@ -31,8 +35,11 @@ struct AssumptionReport {
   bool axis_upright = false;        // (e) the face's axis is within 90 degrees of vertical
   double face_area_fraction = 0;    // face region / image area
   double axis_angle_deg = 0;        // the face axis from vertical (roll), degrees
+  // Every assumption the backend checked holds.
   bool all() const noexcept {
-    return face_centred && face_large_enough && features_visible && no_dark_glasses && axis_upright;
+    const auto holds = [&](std::uint8_t bit, bool met) { return !(checked & bit) || met; };
+    return holds(kA, face_centred) && holds(kB, face_large_enough) && holds(kC, features_visible) &&
+           holds(kD, no_dark_glasses) && holds(kE, axis_upright);
   }
 };
 

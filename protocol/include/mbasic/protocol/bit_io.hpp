@@ -82,13 +82,6 @@ class BitReader {
   // Reads `bits` bits (0..32). Past the end: returns 0 and sets the sticky error.
   std::uint32_t get(unsigned bits) noexcept;
   bool get_bit() noexcept { return get(1) != 0; }
-  // One bit, or 0 past the end without an error: the arithmetic decoder's look-ahead reads
-  // up to 31 bits beyond what the encoder wrote, and the length is checked exactly after.
-  unsigned get_bit_or_zero() noexcept {
-    const unsigned b = pos_ < data_.size() * 8 ? (data_[pos_ >> 3] >> (7 - (pos_ & 7))) & 1u : 0u;
-    ++pos_;
-    return b;
-  }
   void align() noexcept;
   // The bit at an absolute position (0 past the end); does not move the reader.
   unsigned bit_at(std::size_t pos) const noexcept {
