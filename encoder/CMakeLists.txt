@@ -12,7 +12,13 @@ add_library(mbasic_encoder
   src/dlib_extractor.cpp
   src/frame_source.cpp
   src/one_euro.cpp
-  src/pfpe.cpp
+  src/pfpe/blobs.cpp
+  src/pfpe/brows_eyes.cpp
+  src/pfpe/colour.cpp
+  src/pfpe/detect.cpp
+  src/pfpe/extractor.cpp
+  src/pfpe/nose_mouth.cpp
+  src/pfpe/points.cpp
   src/synthetic_camera.cpp
   src/v4l2_source.cpp)
 add_library(mbasic::encoder ALIAS mbasic_encoder)

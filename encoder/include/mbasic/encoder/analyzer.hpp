@@ -126,6 +126,12 @@ class PfpeExtractor final : public FeatureExtractor {
   Result<FaceAnalysis> detect(const cv::Mat& bgr);
   // A background re-detection's answer into the track (`wait`: even if it is still running).
   void take_background_answer(bool wait);
+  // analyze's steps (pfpe/extractor.cpp): the periodic re-detection started beside the
+  // tracking when it is due; the tracking search (nothing: the track is lost); a full
+  // detection, around the tracked face first when it is a periodic one.
+  void start_background_redetection(const cv::Mat& bgr);
+  std::optional<FaceAnalysis> track(const cv::Mat& bgr);
+  Result<FaceAnalysis> detect_anew(const cv::Mat& bgr);
   PfpeSettings settings_;
   std::unique_ptr<State> state_;
 };
