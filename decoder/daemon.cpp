@@ -1,6 +1,9 @@
-// mbasic-decoder's display pipeline: control connection -> UDP -> open (AEAD, sequence) ->
-// codec -> pose + parameters -> render ticks. Thin glue over protocol/, protocol/transport/
-// and decoder/; one thread, one io_context.
+// mbasic-decoder's display pipeline, as its stages: the control (the connection to the
+// encoder, its session, reconnecting); the receive (the UDP socket, a multicast group joined
+// when the session names one, --record); the playout (open, decode, pose and parameters,
+// render: Playout, playout.hpp) with its key-frame requests; the ticks (the jitter buffer's
+// waits, concealment, the window); the reports (receiver reports, the stats line). Thin glue
+// over protocol/, protocol/transport/ and decoder/; one thread, one io_context.
 #include "daemon.hpp"
 
 #include <chrono>
@@ -28,8 +31,278 @@ namespace asio = boost::asio;
 
 int fail(const Error& e, int code) { return report_failure(e, code); }
 
+constexpr auto kTickPeriod = std::chrono::milliseconds(5);        // the jitter buffer's and concealment's clock
+constexpr auto kReportPeriod = std::chrono::milliseconds(500);    // receiver report numbers and the stats line
+constexpr auto kReconnectDelay = std::chrono::milliseconds(500);  // --reconnect: the next try
+// The Bye can overtake the last datagrams (TCP and UDP are separate queues): a normal end
+// waits this long for them before the jitter buffer goes.
+constexpr auto kByeGrace = std::chrono::milliseconds(300);
 
+// What the daemon needs before it starts: where the encoder is, where to listen, the key.
+struct DecoderNetwork {
+  transport::Endpoint server, listen;
+  std::optional<protocol::Key> psk;
+  transport::MulticastInterface group_interface;
+};
 
+Result<DecoderNetwork> network_setup(const DecoderOptions& o, int& code) {
+  const DaemonOptions& d = o.daemon;
+  DecoderNetwork n;
+  auto server = transport::parse_endpoint(d.connect);
+  if (!server) return code = 2, server.error();
+  n.server = *server;
+  auto listen = transport::parse_endpoint(o.listen, true);
+  if (!listen) return code = 2, listen.error();
+  n.listen = *listen;
+  if (!d.key_file.empty()) {
+    auto k = protocol::load_key_file(d.key_file);
+    if (!k) return code = 10, k.error();
+    n.psk = *k;
+  }
+  if (auto ok = transport::check_security_policy(n.server, n.psk.has_value(), d.insecure); !ok) return code = 10, ok.error();
+  auto group_interface = transport::find_multicast_interface(d.multicast_interface);
+  if (!group_interface) return code = 9, group_interface.error();
+  n.group_interface = *group_interface;
+  return n;
+}
+
+class DisplayDaemon {
+ public:
+  DisplayDaemon(asio::io_context& io, const DecoderOptions& o, const DecoderNetwork& net, Playout& play,
+                std::unique_ptr<transport::MediaReceiver> receiver)
+      : io_(io), d_(o.daemon), net_(net), play_(play), logger_("mbasic-decoder", log_level(o)), receiver_(std::move(receiver)),
+        local_(receiver_->local_endpoint()),
+        media_port_(d_.advertise_media_port ? static_cast<std::uint16_t>(d_.advertise_media_port) : local_.port),
+        period_(std::chrono::microseconds(static_cast<std::int64_t>(1e6 / d_.fps))) {}
+
+  // Runs until the session ends, a signal comes or the window closes; the exit code.
+  int run() {
+    connect();
+    receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
+    schedule_tick();
+    schedule_report();
+    asio::signal_set signals(io_, SIGINT, SIGTERM);
+    signals.async_wait([this](const boost::system::error_code& ec, int) {
+      if (!ec) stop(0);
+    });
+    io_.run();
+    play_.write_summary();
+    logger_.log(LogLevel::info, "%s", play_.summary().dump().c_str());
+    return exit_code_;
+  }
+
+ private:
+  static LogLevel log_level(const DecoderOptions& o) {
+    const auto l = parse_log_level(o.log_level);
+    return l.ok() ? *l : LogLevel::info;
+  }
+
+  void stop(int code) {
+    if (stopping_) return;
+    stopping_ = true;
+    exit_code_ = code;
+    receiver_->stop();
+    if (client_) client_->close();
+    io_.stop();
+  }
+
+  // --- The control: the connection, its session, reconnecting. ---
+  void connect() {
+    transport::ControlClient::Callbacks cb;
+    cb.on_established = [this](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
+      on_established(p, c, key);
+    };
+    cb.on_closed = [this](const Error& why) { on_closed(why); };
+    cb.on_stream_position = [this](std::uint64_t next_extended) { play_.set_stream_position(next_extended); };
+    client_ = transport::ControlClient::connect(io_, net_.server, net_.psk, media_port_, {}, cb);
+  }
+
+  void on_established(const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
+    if (!p.multicast_group.empty() && !join_group(p)) return;
+    int code = 0;
+    if (auto ok = play_.start_session(p.ssrc, p.payload_type, c, key, code); !ok) {
+      logger_.log(LogLevel::error, "%s", ok.error().message.c_str());
+      stop(code);
+      return;
+    }
+    if (const auto position = client_->stream_position()) play_.set_stream_position(*position);
+    // Datagrams that came before the parameters (the first key frame can overtake them); a
+    // key frame asked for at once if they need one.
+    after_playout(play_.release_early(), true);
+    if (!d_.record.empty() && !recorder_ && !open_recording(p, c, key)) return;
+    logger_.log(LogLevel::info, "session with %s established (ssrc %08x, %s, %ux%u)", d_.connect.c_str(), p.ssrc,
+                key ? "authenticated" : "unauthenticated", c.width, c.height);
+    // The socket is open and the group joined: the first report tells the encoder so.
+    client_->report_now();
+  }
+
+  void on_closed(const Error& why) {
+    const bool normal = why.code == ErrorCode::end_of_stream || why.message.find("normal") != std::string::npos ||
+                        why.message.find("shutting") != std::string::npos;
+    logger_.log(LogLevel::info, "control channel closed: %s", why.message.c_str());
+    // --reconnect: an encoder that went away (or is not up yet) is tried again every half
+    // second; its next session (a new SSRC) is followed at once. A wrong key or another
+    // protocol version is final.
+    if (d_.reconnect && !stopping_ && why.code != ErrorCode::auth_failed && why.code != ErrorCode::unsupported) {
+      reconnect_timer_.expires_after(kReconnectDelay);
+      reconnect_timer_.async_wait([this](const boost::system::error_code& ec) {
+        if (!ec && !stopping_) connect();
+      });
+      return;
+    }
+    const int code = normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9));
+    reconnect_timer_.expires_after(normal ? kByeGrace : std::chrono::milliseconds(0));
+    reconnect_timer_.async_wait([this, code](const boost::system::error_code& ec) {
+      if (ec || stopping_) return;
+      (void)play_.flush();
+      stop(code);
+    });
+  }
+
+  // --- The receive: the socket, a group joined, the recording. ---
+  // A multicast session: join the group the encoder names (once; a reconnect to the same
+  // group keeps the socket).
+  bool join_group(const protocol::SessionParams& p) {
+    boost::system::error_code ec;
+    const transport::Endpoint group{asio::ip::make_address(p.multicast_group, ec), p.media_port};
+    if (ec || !group.address.is_multicast()) {
+      logger_.log(LogLevel::error, "the encoder's multicast group '%s' is not a multicast address", p.multicast_group.c_str());
+      stop(11);
+      return false;
+    }
+    if (local_.address == group.address && local_.port == group.port) return true;
+    auto joined = transport::MediaReceiver::open(io_, group, net_.group_interface);
+    if (!joined) {
+      logger_.log(LogLevel::error, "%s", joined.error().message.c_str());
+      stop(9);
+      return false;
+    }
+    receiver_->stop();
+    retired_.push_back(std::move(receiver_));  // stopped; kept until its handlers are done
+    receiver_ = std::move(*joined);
+    local_ = group;
+    receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
+    logger_.log(LogLevel::info, "joined multicast group %s", group.to_string().c_str());
+    return true;
+  }
+
+  bool open_recording(const protocol::SessionParams& p, const protocol::Calibration& c, const std::optional<protocol::Key>& key) {
+    transport::SessionDescription sd;
+    sd.ssrc = p.ssrc;
+    sd.payload_type = p.payload_type;
+    sd.secure = key.has_value();
+    sd.encoder_nonce = client_->encoder_nonce().value_or(protocol::SessionNonce{});
+    sd.camera = c;
+    auto w = transport::PcapngWriter::create(d_.record, transport::describe_session(sd));
+    if (!w) {
+      logger_.log(LogLevel::error, "%s", w.error().message.c_str());
+      stop(6);
+      return false;
+    }
+    recorder_ = std::move(*w);
+    return true;
+  }
+
+  void on_datagram(std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
+    const std::int64_t recv_us = steady_now_us();
+    if (recorder_) {
+      const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
+      (void)recorder_->write_udp(wall.count(), from, local_, datagram);
+    }
+    after_playout(play_.on_datagram(datagram, recv_us));
+    if (d_.frames > 0 && static_cast<long>(play_.counters().decoded) >= d_.frames) stop(0);
+  }
+
+  // --- The playout's key-frame requests: a predicted frame whose reference we lack asks
+  // for a key frame (again after two frame periods if none came). ---
+  void after_playout(Playout::Outcome outcome, bool at_once = false) {
+    if (outcome == Playout::Outcome::need_key_frame && (at_once || Clock::now() - last_key_request_ > period_ * 2)) {
+      last_key_request_ = Clock::now();
+      client_->request_key_frame();
+    }
+  }
+
+  // --- The ticks: the jitter buffer's timeouts, then concealment (when nothing rendered for
+  // 1.5 frame periods, the held face again, so a loss holds the face still instead of
+  // freezing the output), and the window's events. ---
+  void schedule_tick() {
+    tick_timer_.expires_after(kTickPeriod);
+    tick_timer_.async_wait([this](const boost::system::error_code& ec) {
+      if (ec || stopping_) return;
+      after_playout(play_.on_tick(steady_now_us()));
+      if (play_.in_session() && Clock::now() - play_.last_render() > period_ * 3 / 2) play_.render_held();
+      if (play_.poll_window()) {
+        stop(0);  // the user closed the window
+        return;
+      }
+      schedule_tick();
+    });
+  }
+
+  // --- The reports: the receiver report's numbers, a resume after a gap, the stats line. ---
+  void schedule_report() {
+    report_timer_.expires_after(kReportPeriod);
+    report_timer_.async_wait([this](const boost::system::error_code& ec) {
+      if (ec || stopping_) return;
+      if (const auto* seq = play_.sequence()) report(*seq);
+      log_stats();
+      schedule_report();
+    });
+  }
+
+  void report(const protocol::SequenceTracker& seq) {
+    const auto& n = play_.counters();
+    protocol::ReceiverReport r;
+    r.ssrc = play_.ssrc();
+    r.highest_sequence = static_cast<std::uint32_t>(seq.highest_extended());
+    r.cumulative_lost = static_cast<std::int32_t>(std::max<std::int64_t>(0, seq.lost()));
+    r.late = static_cast<std::uint32_t>(seq.late());
+    r.duplicates = static_cast<std::uint32_t>(seq.duplicates() + n.replayed);
+    r.rejected = static_cast<std::uint32_t>(n.rejected);
+    client_->set_report(r);
+    // A jump beyond the dropout that a datagram's tag (or the stream position) proved.
+    if (seq.resyncs() < resyncs_logged_) resyncs_logged_ = 0, lost_at_resync_ = 0;  // a new session
+    if (seq.resyncs() > resyncs_logged_) {
+      logger_.log(LogLevel::info, "stream resumed after a gap: %lld datagrams lost since the last resume",
+                  static_cast<long long>(seq.lost() - lost_at_resync_));
+      resyncs_logged_ = seq.resyncs();
+      lost_at_resync_ = seq.lost();
+    }
+  }
+
+  void log_stats() {
+    const auto& n = play_.counters();
+    const double dt = std::chrono::duration<double>(Clock::now() - last_stats_).count();
+    if (d_.stats_interval_s <= 0 || dt < d_.stats_interval_s) return;
+    logger_.log(LogLevel::info, "%.1f decoded/s, %.1f rendered/s, %.2f kbit/s wire, %llu rejected, %lld lost",
+                (n.decoded - at_last_stats_.decoded) / dt, (n.rendered - at_last_stats_.rendered) / dt,
+                (n.wire_bytes - at_last_stats_.wire_bytes) * 8 / dt / 1000, static_cast<unsigned long long>(n.rejected),
+                static_cast<long long>(play_.sequence() ? std::max<std::int64_t>(0, play_.sequence()->lost()) : 0));
+    last_stats_ = Clock::now();
+    at_last_stats_ = n;
+  }
+
+  asio::io_context& io_;
+  const DaemonOptions& d_;
+  const DecoderNetwork& net_;
+  Playout& play_;
+  const Logger logger_;
+  std::unique_ptr<transport::MediaReceiver> receiver_;  // the unicast socket, or one joined to the group
+  std::vector<std::unique_ptr<transport::MediaReceiver>> retired_;
+  transport::Endpoint local_;
+  const std::uint16_t media_port_;
+  const std::chrono::microseconds period_;  // a frame period at --fps
+  std::shared_ptr<transport::ControlClient> client_;
+  std::unique_ptr<transport::PcapngWriter> recorder_;
+  int exit_code_ = 0;
+  bool stopping_ = false;
+  Clock::time_point last_key_request_{};
+  Clock::time_point last_stats_ = Clock::now();
+  PlayoutCounters at_last_stats_;
+  std::uint64_t resyncs_logged_ = 0;
+  std::int64_t lost_at_resync_ = 0;
+  asio::steady_timer reconnect_timer_{io_}, tick_timer_{io_}, report_timer_{io_};
+};
 
 }  // namespace
 
@@ -39,232 +312,16 @@ int report_failure(const Error& e, int code) {
 }
 
 int run_display_pipeline(const DecoderOptions& o) {
-  const Logger logger("mbasic-decoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
-  const DaemonOptions& d = o.daemon;
-  auto server = transport::parse_endpoint(d.connect);
-  if (!server) return fail(server.error(), 2);
-  auto listen = transport::parse_endpoint(o.listen, true);
-  if (!listen) return fail(listen.error(), 2);
-  std::optional<protocol::Key> psk;
-  if (!d.key_file.empty()) {
-    auto k = protocol::load_key_file(d.key_file);
-    if (!k) return fail(k.error(), 10);
-    psk = *k;
-  }
-  if (auto ok = transport::check_security_policy(*server, psk.has_value(), d.insecure); !ok) return fail(ok.error(), 10);
-  int setup_code = 0;
-  auto playout = Playout::create(o, setup_code);
-  if (!playout) return fail(playout.error(), setup_code);
-  Playout& play = **playout;
-
-  auto group_interface = transport::find_multicast_interface(d.multicast_interface);
-  if (!group_interface) return fail(group_interface.error(), 9);
-
+  int code = 0;
+  auto net = network_setup(o, code);
+  if (!net) return fail(net.error(), code);
+  auto playout = Playout::create(o, code);
+  if (!playout) return fail(playout.error(), code);
   asio::io_context io;
-  auto opened = transport::MediaReceiver::open(io, *listen, *group_interface);
+  auto opened = transport::MediaReceiver::open(io, net->listen, net->group_interface);
   if (!opened) return fail(opened.error(), 9);
-  // The unicast socket, replaced by one joined to the group when the encoder multicasts.
-  std::unique_ptr<transport::MediaReceiver> receiver = std::move(*opened);
-  std::vector<std::unique_ptr<transport::MediaReceiver>> retired;  // stopped; kept until their handlers are done
-  transport::Endpoint local = receiver->local_endpoint();
-  const std::uint16_t media_port = d.advertise_media_port ? static_cast<std::uint16_t>(d.advertise_media_port) : local.port;
-  transport::MediaReceiver::Handler on_datagram;
-
-  int exit_code = 0;
-  bool stopping = false;
-  Clock::time_point last_key_request{};
-  const auto period = std::chrono::microseconds(static_cast<std::int64_t>(1e6 / d.fps));
-  std::shared_ptr<transport::ControlClient> client;
-  std::unique_ptr<transport::PcapngWriter> recorder;
-  auto stop = [&](int code) {
-    if (stopping) return;
-    stopping = true;
-    exit_code = code;
-    receiver->stop();
-    if (client) client->close();
-    io.stop();
-  };
-
-  transport::ControlClient::Callbacks cb;
-  asio::steady_timer reconnect_timer(io);
-  std::function<void()> connect_now;
-  cb.on_established = [&](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
-    int code = 0;
-    // A multicast session: join the group the encoder names (once; a reconnect to the same
-    // group keeps the socket).
-    if (!p.multicast_group.empty()) {
-      boost::system::error_code ec;
-      const transport::Endpoint group{asio::ip::make_address(p.multicast_group, ec), p.media_port};
-      if (ec || !group.address.is_multicast()) {
-        logger.log(LogLevel::error, "the encoder's multicast group '%s' is not a multicast address", p.multicast_group.c_str());
-        stop(11);
-        return;
-      }
-      if (local.address != group.address || local.port != group.port) {
-        auto joined = transport::MediaReceiver::open(io, group, *group_interface);
-        if (!joined) {
-          logger.log(LogLevel::error, "%s", joined.error().message.c_str());
-          stop(9);
-          return;
-        }
-        receiver->stop();
-        retired.push_back(std::move(receiver));
-        receiver = std::move(*joined);
-        local = group;
-        receiver->start(on_datagram);
-        logger.log(LogLevel::info, "joined multicast group %s", group.to_string().c_str());
-      }
-    }
-    if (auto ok = play.start_session(p.ssrc, p.payload_type, c, key, code); !ok) {
-      logger.log(LogLevel::error, "%s", ok.error().message.c_str());
-      stop(code);
-      return;
-    }
-    if (const auto position = client->stream_position()) play.set_stream_position(*position);
-    // Datagrams that came before the parameters (the first key frame can overtake them).
-    if (play.release_early() == Playout::Outcome::need_key_frame) {
-      last_key_request = Clock::now();
-      client->request_key_frame();
-    }
-    if (!d.record.empty() && !recorder) {
-      transport::SessionDescription sd;
-      sd.ssrc = p.ssrc;
-      sd.payload_type = p.payload_type;
-      sd.secure = key.has_value();
-      sd.encoder_nonce = client->encoder_nonce().value_or(protocol::SessionNonce{});
-      sd.camera = c;
-      auto w = transport::PcapngWriter::create(d.record, transport::describe_session(sd));
-      if (!w) {
-        logger.log(LogLevel::error, "%s", w.error().message.c_str());
-        stop(6);
-        return;
-      }
-      recorder = std::move(*w);
-    }
-    logger.log(LogLevel::info, "session with %s established (ssrc %08x, %s, %ux%u)", d.connect.c_str(), p.ssrc,
-                 key ? "authenticated" : "unauthenticated", c.width, c.height);
-    // The socket is open and the group joined: the first report tells the encoder so.
-    client->report_now();
-  };
-  cb.on_closed = [&](const Error& why) {
-    const bool normal = why.code == ErrorCode::end_of_stream || why.message.find("normal") != std::string::npos ||
-                        why.message.find("shutting") != std::string::npos;
-    logger.log(LogLevel::info, "control channel closed: %s", why.message.c_str());
-    // --reconnect: an encoder that went away (or is not up yet) is tried again every half
-    // second; its next session (a new SSRC) is followed at once. A wrong key or another
-    // protocol version is final.
-    if (d.reconnect && !stopping && why.code != ErrorCode::auth_failed && why.code != ErrorCode::unsupported) {
-      reconnect_timer.expires_after(std::chrono::milliseconds(500));
-      reconnect_timer.async_wait([&](const boost::system::error_code& ec) {
-        if (!ec && !stopping) connect_now();
-      });
-      return;
-    }
-    const int code = normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9));
-    // The Bye can overtake the last datagrams (TCP and UDP are separate queues): give those a
-    // moment to arrive, let the jitter buffer go, then stop.
-    reconnect_timer.expires_after(std::chrono::milliseconds(normal ? 300 : 0));
-    reconnect_timer.async_wait([&, code](const boost::system::error_code& ec) {
-      if (ec || stopping) return;
-      (void)play.flush();
-      stop(code);
-    });
-  };
-  cb.on_stream_position = [&](std::uint64_t next_extended) { play.set_stream_position(next_extended); };
-  connect_now = [&] { client = transport::ControlClient::connect(io, *server, psk, media_port, {}, cb); };
-  connect_now();
-
-  on_datagram = [&](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
-    const std::int64_t recv_us = steady_now_us();
-    if (recorder) {
-      const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
-      (void)recorder->write_udp(wall.count(), from, local, datagram);
-    }
-    const auto outcome = play.on_datagram(datagram, recv_us);
-    // A predicted frame whose reference we lack: ask for a key frame (again after two frame
-    // periods if none came).
-    if (outcome == Playout::Outcome::need_key_frame && Clock::now() - last_key_request > period * 2) {
-      last_key_request = Clock::now();
-      client->request_key_frame();
-    }
-    if (d.frames > 0 && static_cast<long>(play.counters().decoded) >= d.frames) stop(0);
-  };
-  receiver->start(on_datagram);
-
-  // Ticks every 5 ms: the jitter buffer's waits, and concealment: when nothing rendered for
-  // 1.5 frame periods, the held face again, so a loss holds the face still instead of
-  // freezing the output.
-  asio::steady_timer tick(io);
-  std::function<void()> on_tick = [&] {
-    tick.expires_after(std::chrono::milliseconds(5));
-    tick.async_wait([&](const boost::system::error_code& ec) {
-      if (ec || stopping) return;
-      // The jitter buffer's timeouts, then concealment.
-      if (play.on_tick(steady_now_us()) == Playout::Outcome::need_key_frame && Clock::now() - last_key_request > period * 2) {
-        last_key_request = Clock::now();
-        client->request_key_frame();
-      }
-      if (play.in_session() && Clock::now() - play.last_render() > period * 3 / 2) play.render_held();
-      if (play.poll_window()) {
-        stop(0);  // the user closed the window
-        return;
-      }
-      on_tick();
-    });
-  };
-  on_tick();
-
-  // Receiver reports and the stats line.
-  asio::steady_timer report_timer(io);
-  auto last_stats = Clock::now();
-  PlayoutCounters at_last_stats;
-  std::uint64_t resyncs_logged = 0;
-  std::int64_t lost_at_resync = 0;
-  std::function<void()> on_report = [&] {
-    report_timer.expires_after(std::chrono::milliseconds(500));
-    report_timer.async_wait([&](const boost::system::error_code& ec) {
-      if (ec || stopping) return;
-      const auto& n = play.counters();
-      if (const auto* seq = play.sequence()) {
-        protocol::ReceiverReport r;
-        r.ssrc = play.ssrc();
-        r.highest_sequence = static_cast<std::uint32_t>(seq->highest_extended());
-        r.cumulative_lost = static_cast<std::int32_t>(std::max<std::int64_t>(0, seq->lost()));
-        r.late = static_cast<std::uint32_t>(seq->late());
-        r.duplicates = static_cast<std::uint32_t>(seq->duplicates() + n.replayed);
-        r.rejected = static_cast<std::uint32_t>(n.rejected);
-        client->set_report(r);
-        // A jump beyond the dropout that a datagram's tag (or the stream position) proved.
-        if (seq->resyncs() < resyncs_logged) resyncs_logged = 0, lost_at_resync = 0;  // a new session
-        if (seq->resyncs() > resyncs_logged) {
-          logger.log(LogLevel::info, "stream resumed after a gap: %lld datagrams lost since the last resume",
-                     static_cast<long long>(seq->lost() - lost_at_resync));
-          resyncs_logged = seq->resyncs();
-          lost_at_resync = seq->lost();
-        }
-      }
-      const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
-      if (d.stats_interval_s > 0 && dt >= d.stats_interval_s) {
-        logger.log(LogLevel::info, "%.1f decoded/s, %.1f rendered/s, %.2f kbit/s wire, %llu rejected, %lld lost",
-                     (n.decoded - at_last_stats.decoded) / dt, (n.rendered - at_last_stats.rendered) / dt,
-                     (n.wire_bytes - at_last_stats.wire_bytes) * 8 / dt / 1000, static_cast<unsigned long long>(n.rejected),
-                     static_cast<long long>(play.sequence() ? std::max<std::int64_t>(0, play.sequence()->lost()) : 0));
-        last_stats = Clock::now();
-        at_last_stats = n;
-      }
-      on_report();
-    });
-  };
-  on_report();
-
-  asio::signal_set signals(io, SIGINT, SIGTERM);
-  signals.async_wait([&](const boost::system::error_code& ec, int) {
-    if (!ec) stop(0);
-  });
-  io.run();
-  play.write_summary();
-  logger.log(LogLevel::info, "%s", play.summary().dump().c_str());
-  return exit_code;
+  DisplayDaemon daemon(io, o, *net, **playout, std::move(*opened));
+  return daemon.run();
 }
 
 }  // namespace mbasic::decoder

@@ -1,7 +1,11 @@
-// mbasic-encoder's capture pipeline: source -> analyzer -> codec -> seal -> UDP to every
-// connected decoder, with the TCP control server they connect to. Thin glue over encoder/,
-// protocol/ and protocol/transport/; one thread, one io_context polled between frames (the
-// analyzer's periodic re-detection runs on a worker of its own, as idle work).
+// mbasic-encoder's capture pipeline, as its stages: the network set-up (addresses, key,
+// group); the source and its calibration (the speaker's neutral face); the analysis (the
+// extractor, or the synthetic camera's truth); the control (decoders connecting, ready,
+// asking for key frames); the coding and sending (codec, seal, UDP to every decoder, the
+// recording, the stream position told over TCP); then the loop over frames that drives them,
+// and the summary. Thin glue over encoder/, protocol/ and protocol/transport/; one thread,
+// one io_context polled between frames (the analyzer's periodic re-detection runs on a
+// worker of its own, as idle work).
 #include "daemon.hpp"
 
 #include <algorithm>
@@ -74,92 +78,112 @@ double points_spread(const std::vector<FeaturePointSet>& sets, std::size_t first
   return spread;
 }
 
-}  // namespace
 
-int run_capture_pipeline(const EncoderOptions& o) {
-  const Logger logger("mbasic-encoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
-  auto listen = transport::parse_endpoint(o.control, true);
-  if (!listen) return fail(listen.error(), 2);
+// --- The network set-up: where decoders connect, the key, the multicast group. ---
+struct NetworkSetup {
+  transport::Endpoint listen;
   std::optional<protocol::Key> psk;
+  std::optional<transport::Endpoint> group;
+  transport::MulticastInterface group_interface;
+};
+
+// Errors carry the exit code (daemon.hpp's table) in `code`.
+Result<NetworkSetup> network_setup(const EncoderOptions& o, int& code) {
+  NetworkSetup n;
+  auto listen = transport::parse_endpoint(o.control, true);
+  if (!listen) return code = 2, listen.error();
+  n.listen = *listen;
   if (!o.key_file.empty()) {
     auto k = protocol::load_key_file(o.key_file);
-    if (!k) return fail(k.error(), 10);
-    psk = *k;
+    if (!k) return code = 10, k.error();
+    n.psk = *k;
   }
   // Listening on a non-loopback address without a key exposes the stream: refused unless
   // --insecure (docs/protocol.md).
-  if (auto ok = transport::check_security_policy(*listen, psk.has_value(), o.insecure); !ok) return fail(ok.error(), 10);
-  std::optional<transport::Endpoint> group;
-  transport::MulticastInterface group_interface;
+  if (auto ok = transport::check_security_policy(n.listen, n.psk.has_value(), o.insecure); !ok) return code = 10, ok.error();
   if (!o.multicast.empty()) {
     auto g = transport::parse_multicast_group(o.multicast);
-    if (!g) return fail(g.error(), 2);
+    if (!g) return code = 2, g.error();
     // A group reaches everyone on the LAN who joins it: the same rule as a LAN address.
-    if (auto ok = transport::check_security_policy(*g, psk.has_value(), o.insecure); !ok) return fail(ok.error(), 10);
+    if (auto ok = transport::check_security_policy(*g, n.psk.has_value(), o.insecure); !ok) return code = 10, ok.error();
     auto i = transport::find_multicast_interface(o.multicast_interface);
-    if (!i) return fail(i.error(), 9);
-    group = *g;
-    group_interface = *i;
+    if (!i) return code = 9, i.error();
+    n.group = *g;
+    n.group_interface = *i;
   } else if (!o.multicast_interface.empty()) {
-    return fail(make_error(ErrorCode::invalid_argument, "--multicast-interface needs --multicast"), 2);
+    return code = 2, make_error(ErrorCode::invalid_argument, "--multicast-interface needs --multicast");
   }
-  protocol::CodecSettings codec;
-  codec.quant_step_px = o.quant_step;
-  codec.key_interval_s = o.key_interval_s;
-  auto encoder = protocol::FrameEncoder::create(codec);
-  if (!encoder) return fail(encoder.error(), 2);
+  return n;
+}
 
-  auto source = open_source(o.source, source_options(o));
-  if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
-  // --extractor truth: the synthetic camera's own points stand in for the analyzer.
-  const bool use_truth = o.extractor == "truth";
-  // The daemon re-detects beside the tracking: a frame's latency is the tracking search's.
-  // None at all for the truth.
-  std::unique_ptr<FeatureExtractor> extractor;
-  if (!use_truth) {
-    auto made = make_extractor(o.extractor, !o.no_tracking, true);
-    if (!made) return fail(made.error(), 7);
-    extractor = std::move(*made);
+// --- The analysis: the extractor's points, or the synthetic camera's own (--extractor truth). ---
+class AnalysisStage {
+ public:
+  static Result<AnalysisStage> create(const EncoderOptions& o) {
+    AnalysisStage a;
+    a.use_truth_ = o.extractor == "truth";
+    // The daemon re-detects beside the tracking: a frame's latency is the tracking search's.
+    // None at all for the truth.
+    if (!a.use_truth_) {
+      auto made = make_extractor(o.extractor, !o.no_tracking, true);
+      if (!made) return made.error();
+      a.extractor_ = std::move(*made);
+    }
+    return a;
   }
-  bool from_fallback = false;  // pfpe+dlib: dlib answered the last analysis
-  auto analyze = [&](const CapturedFrame& f) -> Result<FeaturePointSet> {
-    from_fallback = false;
-    if (use_truth) {
+  Result<FeaturePointSet> analyze(const CapturedFrame& f) {
+    from_fallback_ = false;
+    if (use_truth_) {
       if (!f.truth) return make_error(ErrorCode::invalid_argument, "--extractor truth: the source has no truth");
       return f.truth->points;
     }
-    auto a = extractor->analyze(f.bgr);
+    auto a = extractor_->analyze(f.bgr);
     if (!a) return a.error();
-    from_fallback = a->from_fallback;
+    from_fallback_ = a->from_fallback;
     return a->points;
-  };
-  std::ofstream truth_out;
-  if (!o.truth_out.empty()) {
-    truth_out.open(o.truth_out);
-    if (!truth_out) return fail(make_error(ErrorCode::io_error, "cannot write " + o.truth_out), 6);
   }
-  const double fps = (*source)->fps() > 0 ? (*source)->fps() : o.fps;
-  const bool pace = !o.no_pace && (o.source.rfind("synthetic", 0) == 0 || o.source.rfind("file:", 0) == 0 ||
-                                   o.source.rfind("images:", 0) == 0);
+  // The calibration's frames are not the stream's: the track starts again.
+  void reset() {
+    if (extractor_) extractor_->reset();
+  }
+  bool from_fallback() const { return from_fallback_; }  // pfpe+dlib: dlib answered the last analysis
 
-  // Calibration: the median points of the first steady frames are the speaker's neutral
-  // face (a run of --calibration-frames frames in which no point moves more than 2 px; if
-  // none comes within four times as many frames, the steadiest run).
-  std::vector<CapturedFrame> held;
+ private:
+  bool use_truth_ = false;
+  std::unique_ptr<FeatureExtractor> extractor_;
+  bool from_fallback_ = false;
+};
+
+// --- The source's calibration: the speaker's neutral face. ---
+struct CalibrationOutcome {
+  std::vector<CapturedFrame> held;  // the frames it read (a file's or the synthetic camera's are streamed)
+  protocol::Calibration calibration;
+};
+
+// The median points of the first steady frames are the speaker's neutral face (a run of
+// --calibration-frames frames in which no point moves more than kSteadyPx; if none comes
+// within four times as many frames, the steadiest run). With them the camera's intrinsics
+// and, unless --no-neutral-frame, the run's first frame as JPEG for texturing.
+constexpr double kSteadyPx = 2.0;
+constexpr int kNeutralJpegQuality = 90;
+constexpr std::size_t kMaxNeutralJpegBytes = 400 * 1024;  // under the control channel's cap
+Result<CalibrationOutcome> calibrate(FrameSource& source, AnalysisStage& analysis, const EncoderOptions& o) {
+  CalibrationOutcome out;
+  std::vector<CapturedFrame>& held = out.held;
   std::vector<FeaturePointSet> face_sets;
   std::vector<std::size_t> face_at;  // index into held of each face frame
   std::optional<std::size_t> steady_start;
   const auto n_cal = static_cast<std::size_t>(o.calibration_frames);
   for (int i = 0; i < o.calibration_frames * 4 && !steady_start; ++i) {
-    auto f = (*source)->next();
+    auto f = source.next();
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
       continue;
     }
-    if (auto a = analyze(*f)) {
+    if (auto a = analysis.analyze(*f)) {
       face_sets.push_back(*a);
       face_at.push_back(held.size());
-      if (face_sets.size() >= n_cal && points_spread(face_sets, face_sets.size() - n_cal, n_cal) <= 2.0)
+      if (face_sets.size() >= n_cal && points_spread(face_sets, face_sets.size() - n_cal, n_cal) <= kSteadyPx)
         steady_start = face_sets.size() - n_cal;
     }
     held.push_back(std::move(*f));
@@ -179,15 +203,10 @@ int run_capture_pipeline(const EncoderOptions& o) {
     neutral_sets = face_sets;
     neutral_frame = held[face_at.front()].bgr.clone();
   }
-  if (held.empty()) return fail(make_error(ErrorCode::unavailable, "the source gave no frames"), 8);
-  if (extractor) extractor->reset();
-  // A file or the synthetic camera streams its calibration frames too (they are the start of
-  // its content); a camera's are stale by the time decoders are there: it streams live.
-  logger.log(LogLevel::info, "calibrated on %zu frames%s", held.size(),
-             (*source)->live() ? "; a camera: streaming from its next frame" : "; they are streamed first");
-  protocol::Calibration calibration;
+  if (held.empty()) return make_error(ErrorCode::unavailable, "the source gave no frames");
+  protocol::Calibration& calibration = out.calibration;
   const cv::Size size = held.front().bgr.size();
-  const PinholeCamera cam = (*source)->camera().value_or(PinholeCamera::create(size.width, size.width, size.height).value());
+  const PinholeCamera cam = source.camera().value_or(PinholeCamera::create(size.width, size.width, size.height).value());
   calibration.fx = cam.fx();
   calibration.fy = cam.fy();
   calibration.cx = cam.cx();
@@ -197,129 +216,221 @@ int run_capture_pipeline(const EncoderOptions& o) {
   calibration.neutral = median_points(neutral_sets);
   if (o.send_neutral_frame && !neutral_frame.empty()) {
     std::vector<std::uint8_t> jpeg;
-    if (cv::imencode(".jpg", neutral_frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, 90}) && jpeg.size() < 400 * 1024) calibration.jpeg = jpeg;
+    if (cv::imencode(".jpg", neutral_frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, kNeutralJpegQuality}) && jpeg.size() < kMaxNeutralJpegBytes)
+      calibration.jpeg = jpeg;
   }
+  return out;
+}
 
-  asio::io_context io;
+// --- The control: decoders through the handshake, those ready, their requests. ---
+class DecoderRoster {
+ public:
+  DecoderRoster(const Logger& logger, const std::optional<transport::Endpoint>& group, transport::MediaSender& sender,
+                protocol::FrameEncoder& encoder)
+      : logger_(logger), group_(group), sender_(sender), encoder_(encoder) {}
+
+  transport::ControlServer::Callbacks callbacks() {
+    transport::ControlServer::Callbacks cb;
+    cb.on_established = [this](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to) {
+      established_.push_back(peer);
+      // Multicast: the decoder joins the group (SessionParams name it); no unicast copy, and
+      // its key frame once it says it has joined (on_ready).
+      if (media_to && !group_) sender_.add_destination(*media_to);
+      if (!group_) encoder_.request_key_frame();  // the newcomer starts exact at once
+      logger_.log(LogLevel::info, "decoder %s connected, media to %s", peer.to_string().c_str(),
+                  group_ ? group_->to_string().c_str() : (media_to ? media_to->to_string().c_str() : "(none)"));
+    };
+    cb.on_closed = [this](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
+      if (media_to && !group_) sender_.remove_destination(*media_to);
+      forget(established_, peer);
+      forget(ready_, peer);
+      logger_.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
+    };
+    cb.on_key_frame_request = [this](const transport::Endpoint&) {
+      ++key_requests_;
+      encoder_.request_key_frame();
+    };
+    cb.on_ready = [this](const transport::Endpoint& peer) {
+      ready_.push_back(peer);
+      if (group_) encoder_.request_key_frame();
+      logger_.log(LogLevel::info, "decoder %s ready", peer.to_string().c_str());
+    };
+    cb.on_report = [this](const transport::Endpoint&, const protocol::ReceiverReport& r) {
+      ++reports_;
+      last_report_ = r;
+    };
+    return cb;
+  }
+  std::size_t connected() const { return established_.size(); }
+  // Decoders whose first report said they can receive the stream (--wait-decoders counts these).
+  std::size_t ready() const { return ready_.size(); }
+  std::uint64_t key_requests() const { return key_requests_; }
+  std::uint64_t reports() const { return reports_; }
+  const protocol::ReceiverReport& last_report() const { return last_report_; }
+
+ private:
+  static void forget(std::vector<transport::Endpoint>& peers, const transport::Endpoint& peer) {
+    peers.erase(std::remove(peers.begin(), peers.end(), peer), peers.end());
+  }
+  const Logger& logger_;
+  const std::optional<transport::Endpoint>& group_;
+  transport::MediaSender& sender_;
+  protocol::FrameEncoder& encoder_;
+  std::vector<transport::Endpoint> established_, ready_;
+  std::uint64_t key_requests_ = 0, reports_ = 0;
+  protocol::ReceiverReport last_report_{};
+};
+
+// --- The coding and sending: codec, seal, UDP to every decoder, the recording. ---
+class StreamSender {
+ public:
+  StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer, transport::MediaSender& sender,
+               transport::ControlServer& server, transport::PcapngWriter* recorder)
+      : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder) {}
+
+  // Codes and sends one frame's points (nothing goes out while no decoder is there); the
+  // frame's JSON line gets what happened.
+  void send(const FeaturePointSet& points, std::uint32_t ts90k, nlohmann::json& line) {
+    const protocol::Frame frame{points, ts90k};
+    auto e = encoder_.encode(frame);
+    if (!e) {
+      logger_.log(LogLevel::error, "%s", e.error().message.c_str());
+      return;
+    }
+    if (sender_.destination_count() == 0) return;
+    auto datagram = sealer_.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
+    server_.set_stream_position(sealer_.next_extended_sequence());
+    // The encoder's share of the latency ends as the datagram goes to the kernel: stamped
+    // before the call, since the decoder's process may run (and finish the frame) before
+    // this one is scheduled again after it.
+    const std::int64_t sending_us = now_us();
+    auto sent_ok = datagram ? sender_.send(*datagram) : Result<void>(datagram.error());
+    // The first failure of a run of them is worth a line (an unreachable group, a decoder
+    // gone); the summary counts them all.
+    if (!sent_ok && !sending_fails_) logger_.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
+    sending_fails_ = !sent_ok;
+    if (!sent_ok) return;
+    if (recorder_) {
+      const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
+      for (const auto& to : sender_.destinations()) (void)recorder_->write_udp(wall.count(), sender_.local_endpoint(), to, *datagram);
+    }
+    ++sent_;
+    payload_bytes_ += e->bytes.size();
+    wire_bytes_ += datagram->size();
+    line["sent_us"] = sending_us;
+    line["sent"] = true;
+    line["key"] = e->type == protocol::FrameType::key;
+    line["state_hash"] = encoder_.state_hash();
+  }
+  std::uint64_t sent() const { return sent_; }
+  std::uint64_t payload_bytes() const { return payload_bytes_; }
+  std::uint64_t wire_bytes() const { return wire_bytes_; }
+
+ private:
+  const Logger& logger_;
+  protocol::FrameEncoder& encoder_;
+  protocol::PacketSealer& sealer_;
+  transport::MediaSender& sender_;
+  transport::ControlServer& server_;
+  transport::PcapngWriter* recorder_;
+  bool sending_fails_ = false;  // the last send failed
+  std::uint64_t sent_ = 0, payload_bytes_ = 0, wire_bytes_ = 0;
+};
+
+// The synthetic camera's truth for a frame's JSON line (--truth-out).
+void add_truth(const CapturedFrame& f, nlohmann::json& line) {
+  if (!f.truth) return;
+  double yaw, pitch, roll;
+  f.truth->pose.to_euler_deg(yaw, pitch, roll);
+  const auto& t = f.truth->pose.head_to_camera.translation;
+  line["truth"]["pose"] = {{"yaw", yaw}, {"pitch", pitch}, {"roll", roll}, {"x", t.x}, {"y", t.y}, {"z", t.z}};
+  for (const auto& row : param_table()) line["truth"]["params"][std::string(row.name)] = f.truth->params[row.id];
+  line["truth"]["points"] = to_json(f.truth->points, "")["points"];
+}
+
+// The session every decoder is told of: a fresh SSRC and nonce, the codec's settings, the
+// multicast group if any, the calibration.
+transport::ControlServer::Config session_config(const EncoderOptions& o, const NetworkSetup& net, const protocol::Calibration& calibration) {
   transport::ControlServer::Config cfg;
-  cfg.listen = *listen;
-  cfg.psk = psk;
+  cfg.listen = net.listen;
+  cfg.psk = net.psk;
   cfg.nonce = protocol::random_session_nonce();
-  const std::uint32_t ssrc = protocol::random_u32();
-  cfg.params.ssrc = ssrc;
+  cfg.params.ssrc = protocol::random_u32();
   cfg.params.quant_step_64 = static_cast<std::uint16_t>(std::lround(o.quant_step * 64));
   cfg.params.key_interval_ms = static_cast<std::uint32_t>(std::lround(o.key_interval_s * 1000));
-  cfg.params.secure = psk.has_value();
+  cfg.params.secure = net.psk.has_value();
   cfg.calibration = calibration;
-  if (group) {
-    cfg.params.multicast_group = group->address.to_string();
-    cfg.params.media_port = group->port;
+  if (net.group) {
+    cfg.params.multicast_group = net.group->address.to_string();
+    cfg.params.media_port = net.group->port;
   }
-  auto sender = transport::MediaSender::open(io, group.value_or(*listen), o.multicast_ttl, group_interface);
-  if (!sender) return fail(sender.error(), 9);
-  if (group) sender->add_destination(*group);
-  // Decoders through the handshake, and those of them whose first report said they can
-  // receive the stream (--wait-decoders counts these).
-  std::vector<transport::Endpoint> established, ready;
-  const auto forget_peer = [](std::vector<transport::Endpoint>& peers, const transport::Endpoint& peer) {
-    peers.erase(std::remove(peers.begin(), peers.end(), peer), peers.end());
-  };
-  std::uint64_t key_requests = 0, reports = 0;
-  bool sending_fails = false;  // the last send failed
-  protocol::ReceiverReport last_report{};
-  transport::ControlServer::Callbacks cb;
-  cb.on_established = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to) {
-    established.push_back(peer);
-    // Multicast: the decoder joins the group (SessionParams name it); no unicast copy, and
-    // its key frame once it says it has joined (on_ready).
-    if (media_to && !group) sender->add_destination(*media_to);
-    if (!group) encoder->request_key_frame();  // the newcomer starts exact at once
-    logger.log(LogLevel::info, "decoder %s connected, media to %s", peer.to_string().c_str(),
-               group ? group->to_string().c_str() : (media_to ? media_to->to_string().c_str() : "(none)"));
-  };
-  cb.on_closed = [&](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
-    if (media_to && !group) sender->remove_destination(*media_to);
-    forget_peer(established, peer);
-    forget_peer(ready, peer);
-    logger.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
-  };
-  cb.on_key_frame_request = [&](const transport::Endpoint&) {
-    ++key_requests;
-    encoder->request_key_frame();
-  };
-  cb.on_ready = [&](const transport::Endpoint& peer) {
-    ready.push_back(peer);
-    if (group) encoder->request_key_frame();
-    logger.log(LogLevel::info, "decoder %s ready", peer.to_string().c_str());
-  };
-  cb.on_report = [&](const transport::Endpoint&, const protocol::ReceiverReport& r) {
-    ++reports;
-    last_report = r;
-  };
-  auto server = transport::ControlServer::start(io, cfg, cb);
-  if (!server) return fail(server.error(), 9);
-  logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s, media %s", (*source)->description().c_str(),
-               (*server)->local_endpoint().to_string().c_str(), ssrc, psk ? "authenticated" : "unauthenticated",
-               group ? ("to multicast group " + group->to_string()).c_str() : "unicast to each decoder");
-  protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*psk, cfg.nonce, ssrc))
-                                                  : std::nullopt,
-                                ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu));
-  // Decoders learn where the stream is from the control channel (StreamPosition): after an
-  // outage longer than a sequence cycle, or joining a stream past its first.
-  (*server)->set_stream_position(sealer.next_extended_sequence());
+  return cfg;
+}
 
-  std::unique_ptr<transport::PcapngWriter> recorder;
-  if (!o.record.empty()) {
-    transport::SessionDescription sd;
-    sd.ssrc = ssrc;
-    sd.payload_type = cfg.params.payload_type;
-    sd.secure = cfg.params.secure;
-    sd.encoder_nonce = cfg.nonce;
-    sd.camera = calibration;
-    auto w = transport::PcapngWriter::create(o.record, transport::describe_session(sd));
-    if (!w) return fail(w.error(), 6);
-    recorder = std::move(*w);
-  }
+// --record FILE: a pcapng of every datagram sent, the session described in its header.
+Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::string& path, const transport::ControlServer::Config& cfg) {
+  transport::SessionDescription sd;
+  sd.ssrc = cfg.params.ssrc;
+  sd.payload_type = cfg.params.payload_type;
+  sd.secure = cfg.params.secure;
+  sd.encoder_nonce = cfg.nonce;
+  sd.camera = cfg.calibration;
+  return transport::PcapngWriter::create(path, transport::describe_session(sd));
+}
 
-  bool stopping = false;
-  asio::signal_set signals(io, SIGINT, SIGTERM);
-  signals.async_wait([&](const boost::system::error_code& ec, int) {
-    if (!ec) stopping = true;
-  });
-  // Not the handshake's end: a decoder joins a multicast group only when the session
-  // parameters arrive, and the first (key) frame could miss it.
-  while (!stopping && static_cast<int>(ready.size()) < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
+// --- The loop: capture, analysis, coding and sending, each frame, until the source ends,
+// the frame limit or a signal (`stopping`). ---
+struct LoopCounters {
+  std::uint64_t captured = 0, analyzed = 0, unreadable = 0, not_searched = 0, by_fallback = 0;
+  double seconds = 0;
+};
 
+struct LoopContext {
+  const EncoderOptions& o;
+  const Logger& logger;
+  FrameSource& source;
+  std::vector<CapturedFrame>& held;  // the calibration's frames, streamed first unless live
+  AnalysisStage& analysis;
+  StreamSender& stream;
+  const DecoderRoster& roster;
+  asio::io_context& io;
+  std::ofstream& truth_out;
+  double fps;
+  bool pace;
+  const bool& stopping;
+};
+
+LoopCounters run_frames(const LoopContext& c) {
+  const EncoderOptions& o = c.o;
+  const Logger& logger = c.logger;
+  LoopCounters n;
   const long limit = o.frames_given ? o.frames : -1;
-  std::uint64_t captured = 0, analyzed = 0, sent = 0, payload_bytes = 0, wire_bytes = 0, unreadable = 0, not_searched = 0,
-                by_fallback = 0;
   FaceSearchPacer pacer(o.no_face_skip);
   const auto start = Clock::now();
   auto last_stats = start;
   std::uint64_t bytes_at_stats = 0, frames_at_stats = 0;
-  int exit_code = 0;
-  std::size_t held_at = (*source)->live() ? held.size() : 0;
+  std::size_t held_at = c.source.live() ? c.held.size() : 0;
   PointSetFilter smoother;
-  for (long i = 0; !stopping && (limit < 0 || i < limit); ++i) {
-    Result<CapturedFrame> f = held_at < held.size() ? Result<CapturedFrame>(std::move(held[held_at++])) : (*source)->next();
+  for (long i = 0; !c.stopping && (limit < 0 || i < limit); ++i) {
+    Result<CapturedFrame> f = held_at < c.held.size() ? Result<CapturedFrame>(std::move(c.held[held_at++])) : c.source.next();
     const std::int64_t capture_us = now_us();
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
-      ++unreadable;
+      ++n.unreadable;
       logger.log(LogLevel::warn, "%s", f.error().message.c_str());
-      io.poll();
+      c.io.poll();
       continue;
     }
-    ++captured;
+    ++n.captured;
     // The RTP timestamp is the capture time on the 90 kHz clock (monotonic, so a harness on
     // the same machine can measure latency).
     const auto ts90k = static_cast<std::uint32_t>((capture_us * 9 / 100) & 0xffffffffu);
     Result<FeaturePointSet> a = make_error(ErrorCode::no_face, "no face: not searched (--no-face-skip)");
     if (pacer.search_this_frame()) {
-      a = analyze(*f);
+      a = c.analysis.analyze(*f);
       pacer.searched(a.ok());
     } else {
-      ++not_searched;
+      ++n.not_searched;
     }
     // --smooth: the One Euro filter on the points, by the frame's own capture time; a frame
     // without a face restarts it.
@@ -329,91 +440,134 @@ int run_capture_pipeline(const EncoderOptions& o) {
     }
     nlohmann::json line = {{"ts90k", ts90k}, {"capture_us", capture_us}, {"index", f->index}};
     if (a) {
-      ++analyzed;
-      if (from_fallback) {
-        ++by_fallback;
+      ++n.analyzed;
+      if (c.analysis.from_fallback()) {
+        ++n.by_fallback;
         line["from_fallback"] = true;
       }
-      const protocol::Frame frame{*a, ts90k};
-      auto e = encoder->encode(frame);
-      if (!e) {
-        logger.log(LogLevel::error, "%s", e.error().message.c_str());
-      } else if (sender->destination_count() > 0) {
-        auto datagram = sealer.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
-        (*server)->set_stream_position(sealer.next_extended_sequence());
-        // The encoder's share of the latency ends as the datagram goes to the kernel: stamped
-        // before the call, since the decoder's process may run (and finish the frame) before
-        // this one is scheduled again after it.
-        const std::int64_t sending_us = now_us();
-        auto sent_ok = datagram ? sender->send(*datagram) : Result<void>(datagram.error());
-        // The first failure of a run of them is worth a line (an unreachable group, a
-        // decoder gone); the summary counts them all.
-        if (!sent_ok && !sending_fails) logger.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
-        sending_fails = !sent_ok;
-        if (sent_ok) {
-          if (recorder) {
-            const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
-            for (const auto& to : sender->destinations()) (void)recorder->write_udp(wall.count(), sender->local_endpoint(), to, *datagram);
-          }
-          ++sent;
-          line["sent_us"] = sending_us;
-          payload_bytes += e->bytes.size();
-          wire_bytes += datagram->size();
-          line["sent"] = true;
-          line["key"] = e->type == protocol::FrameType::key;
-          line["state_hash"] = encoder->state_hash();
-        }
-      }
+      c.stream.send(*a, ts90k, line);
       line["points"] = to_json(*a, "")["points"];
     } else {
       line["error"] = a.error().message;
     }
-    if (truth_out) {
-      if (f->truth) {
-        double yaw, pitch, roll;
-        f->truth->pose.to_euler_deg(yaw, pitch, roll);
-        const auto& t = f->truth->pose.head_to_camera.translation;
-        line["truth"]["pose"] = {{"yaw", yaw}, {"pitch", pitch}, {"roll", roll}, {"x", t.x}, {"y", t.y}, {"z", t.z}};
-        for (const auto& row : param_table()) line["truth"]["params"][std::string(row.name)] = f->truth->params[row.id];
-        line["truth"]["points"] = to_json(f->truth->points, "")["points"];
-      }
-      truth_out << line.dump() << "\n";
+    if (c.truth_out) {
+      add_truth(*f, line);
+      c.truth_out << line.dump() << "\n";
     }
-    io.poll();
+    c.io.poll();
     const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
     if (o.stats_interval_s > 0 && dt >= o.stats_interval_s) {
-      logger.log(LogLevel::info, "%.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d",
-                   (captured - frames_at_stats) / dt, (payload_bytes - bytes_at_stats) * 8 / dt / 1000, static_cast<int>(established.size()),
-                   last_report.cumulative_lost);
+      logger.log(LogLevel::info, "%.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d", (n.captured - frames_at_stats) / dt,
+                 (c.stream.payload_bytes() - bytes_at_stats) * 8 / dt / 1000, static_cast<int>(c.roster.connected()),
+                 c.roster.last_report().cumulative_lost);
       last_stats = Clock::now();
-      bytes_at_stats = payload_bytes;
-      frames_at_stats = captured;
+      bytes_at_stats = c.stream.payload_bytes();
+      frames_at_stats = n.captured;
     }
-    if (pace) {
-      std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>((i + 1) * 1e6 / fps)));
-    }
+    if (c.pace) std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>((i + 1) * 1e6 / c.fps)));
   }
-  const double seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  n.seconds = std::chrono::duration<double>(Clock::now() - start).count();
+  return n;
+}
+
+// The run's summary line (the log's last, and --truth-out's).
+nlohmann::json summary_of(const LoopCounters& n, const StreamSender& stream, const transport::MediaSender& sender,
+                          const DecoderRoster& roster, double fps) {
+  return {{"kind", "summary"},
+          {"captured", n.captured},
+          {"analyzed", n.analyzed},
+          {"not_searched", n.not_searched},
+          {"by_fallback", n.by_fallback},
+          {"sent", stream.sent()},
+          {"send_errors", sender.send_errors()},
+          {"unreadable", n.unreadable},
+          {"payload_bytes", stream.payload_bytes()},
+          {"wire_bytes", stream.wire_bytes()},
+          {"seconds", n.seconds},
+          {"key_requests", roster.key_requests()},
+          {"reports", roster.reports()},
+          {"fps", fps}};
+}
+
+}  // namespace
+
+int run_capture_pipeline(const EncoderOptions& o) {
+  const Logger logger("mbasic-encoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
+  int code = 0;
+  auto net = network_setup(o, code);
+  if (!net) return fail(net.error(), code);
+  protocol::CodecSettings codec;
+  codec.quant_step_px = o.quant_step;
+  codec.key_interval_s = o.key_interval_s;
+  auto encoder = protocol::FrameEncoder::create(codec);
+  if (!encoder) return fail(encoder.error(), 2);
+
+  auto source = open_source(o.source, source_options(o));
+  if (!source) return fail(source.error(), source.error().code == ErrorCode::unavailable ? 8 : 7);
+  auto analysis = AnalysisStage::create(o);
+  if (!analysis) return fail(analysis.error(), 7);
+  std::ofstream truth_out;
+  if (!o.truth_out.empty()) {
+    truth_out.open(o.truth_out);
+    if (!truth_out) return fail(make_error(ErrorCode::io_error, "cannot write " + o.truth_out), 6);
+  }
+  const double fps = (*source)->fps() > 0 ? (*source)->fps() : o.fps;
+  const bool pace = !o.no_pace && (o.source.rfind("synthetic", 0) == 0 || o.source.rfind("file:", 0) == 0 ||
+                                   o.source.rfind("images:", 0) == 0);
+  auto calibrated = calibrate(**source, *analysis, o);
+  if (!calibrated) return fail(calibrated.error(), 8);
+  std::vector<CapturedFrame>& held = calibrated->held;
+  analysis->reset();
+  // A file or the synthetic camera streams its calibration frames too (they are the start of
+  // its content); a camera's are stale by the time decoders are there: it streams live.
+  logger.log(LogLevel::info, "calibrated on %zu frames%s", held.size(),
+             (*source)->live() ? "; a camera: streaming from its next frame" : "; they are streamed first");
+
+  asio::io_context io;
+  const transport::ControlServer::Config cfg = session_config(o, *net, calibrated->calibration);
+  const std::uint32_t ssrc = cfg.params.ssrc;
+  const auto& group = net->group;
+  auto sender = transport::MediaSender::open(io, group.value_or(net->listen), o.multicast_ttl, net->group_interface);
+  if (!sender) return fail(sender.error(), 9);
+  if (group) sender->add_destination(*group);
+  DecoderRoster roster(logger, group, *sender, *encoder);
+  auto server = transport::ControlServer::start(io, cfg, roster.callbacks());
+  if (!server) return fail(server.error(), 9);
+  logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s, media %s", (*source)->description().c_str(),
+             (*server)->local_endpoint().to_string().c_str(), ssrc, net->psk ? "authenticated" : "unauthenticated",
+             group ? ("to multicast group " + group->to_string()).c_str() : "unicast to each decoder");
+  protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*net->psk, cfg.nonce, ssrc))
+                                                  : std::nullopt,
+                                ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu));
+  // Decoders learn where the stream is from the control channel (StreamPosition): after an
+  // outage longer than a sequence cycle, or joining a stream past its first.
+  (*server)->set_stream_position(sealer.next_extended_sequence());
+
+  std::unique_ptr<transport::PcapngWriter> recorder;
+  if (!o.record.empty()) {
+    auto w = open_recording(o.record, cfg);
+    if (!w) return fail(w.error(), 6);
+    recorder = std::move(*w);
+  }
+  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get());
+
+  bool stopping = false;
+  asio::signal_set signals(io, SIGINT, SIGTERM);
+  signals.async_wait([&](const boost::system::error_code& ec, int) {
+    if (!ec) stopping = true;
+  });
+  // Not the handshake's end: a decoder joins a multicast group only when the session
+  // parameters arrive, and the first (key) frame could miss it.
+  while (!stopping && static_cast<int>(roster.ready()) < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
+
+  const LoopCounters n = run_frames({o, logger, **source, held, *analysis, stream, roster, io, truth_out, fps, pace, stopping});
   // Tell the decoders the session is over, and give the goodbyes a moment to leave.
   (*server)->stop();
   io.run_for(std::chrono::milliseconds(100));
-  const nlohmann::json summary = {{"kind", "summary"},
-                                  {"captured", captured},
-                                  {"analyzed", analyzed},
-                                  {"not_searched", not_searched},
-                                  {"by_fallback", by_fallback},
-                                  {"sent", sent},
-                                  {"send_errors", sender->send_errors()},
-                                  {"unreadable", unreadable},
-                                  {"payload_bytes", payload_bytes},
-                                  {"wire_bytes", wire_bytes},
-                                  {"seconds", seconds},
-                                  {"key_requests", key_requests},
-                                  {"reports", reports},
-                                  {"fps", fps}};
+  const nlohmann::json summary = summary_of(n, stream, *sender, roster, fps);
   if (truth_out) truth_out << summary.dump() << "\n";
   logger.log(LogLevel::info, "%s", summary.dump().c_str());
-  return exit_code;
+  return 0;
 }
 
 }  // namespace mbasic::encoder
