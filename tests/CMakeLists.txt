@@ -266,6 +266,7 @@ find_package(Boost 1.74 REQUIRED)
 add_executable(mbasic-loopback loopback/loopback.cpp loopback/demo.cpp)
 target_link_libraries(mbasic-loopback PRIVATE mbasic::common mbasic::encoder mbasic::decoder Boost::headers Threads::Threads
                       opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio mbasic_warnings)
+target_include_directories(mbasic-loopback PRIVATE support)
 add_dependencies(mbasic-loopback mbasic-encoder mbasic-decoder)
 mbasic_add_test(daemons_integration_test integration
   integration/daemons_test.cpp)

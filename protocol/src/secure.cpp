@@ -20,6 +20,18 @@ Error rule_error(ErrorCode code, int rule, const std::string& what) {
   return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
 }
 
+// The payload of a sealed datagram whose extended sequence number is ext, if its tag verifies
+// there.
+bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span<const std::uint8_t> d,
+                std::vector<std::uint8_t>& payload) {
+  const auto body = d.subspan(kRtpHeaderBytes);
+  payload.resize(body.size() - kTagBytes);
+  const auto nonce = media_nonce(ssrc, ext);
+  unsigned long long plen = 0;
+  return crypto_aead_chacha20poly1305_ietf_decrypt(payload.data(), &plen, nullptr, body.data(), body.size(), d.data(),
+                                                   kRtpHeaderBytes, nonce.data(), key.data()) == 0;
+}
+
 }  // namespace
 
 Result<Key> parse_key_file_text(std::string_view text) {
@@ -119,23 +131,30 @@ PacketOpener::PacketOpener(std::optional<Key> key, std::uint32_t ssrc, std::uint
   ensure_sodium();
 }
 
-Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
+std::optional<std::uint64_t> PacketOpener::place_by_position(std::uint16_t seq) const noexcept {
+  if (!position_) return std::nullopt;
+  const std::uint64_t at = nearest_extended(*position_, seq);
+  if (tracker_.started() && at <= tracker_.highest_extended()) return std::nullopt;
+  return at;
+}
+
+Result<RtpHeader> PacketOpener::header_of(std::span<const std::uint8_t> d) const {
   auto header = parse_rtp_header(d);
+  if (!header) return header.error();
+  if (header->ssrc != ssrc_)
+    return rule_error(ErrorCode::malformed_packet, 23, "datagram from foreign SSRC " + std::to_string(header->ssrc));
+  if (header->payload_type != payload_type_)
+    return rule_error(ErrorCode::malformed_packet, 24, "unexpected RTP payload type " + std::to_string(header->payload_type));
+  if (key_ && d.size() < kRtpHeaderBytes + kTagBytes)
+    return rule_error(ErrorCode::malformed_packet, 25, "datagram too short for its authentication tag");
+  return header;
+}
+
+Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
+  auto header = header_of(d);
   if (!header) {
     ++rejected_;
     return header.error();
-  }
-  if (header->ssrc != ssrc_) {
-    ++rejected_;
-    return rule_error(ErrorCode::malformed_packet, 23, "datagram from foreign SSRC " + std::to_string(header->ssrc));
-  }
-  if (header->payload_type != payload_type_) {
-    ++rejected_;
-    return rule_error(ErrorCode::malformed_packet, 24, "unexpected RTP payload type " + std::to_string(header->payload_type));
-  }
-  if (key_ && d.size() < kRtpHeaderBytes + kTagBytes) {
-    ++rejected_;
-    return rule_error(ErrorCode::malformed_packet, 25, "datagram too short for its authentication tag");
   }
   // Replay check first, on a copy: the real state moves only after the tag verifies.
   SequenceTracker trial = tracker_;
@@ -145,11 +164,7 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
   // place behind is the replay window's to judge). A packet the tracker reads as old that
   // the position places ahead is a cycle or more later (an outage of 65,436..65,535
   // datagrams, modulo a cycle): the tag decides, not the window.
-  std::optional<std::uint64_t> told;
-  if (position_) {
-    const std::uint64_t at = nearest_extended(*position_, header->sequence);
-    if (!tracker_.started() || at > tracker_.highest_extended()) told = at;
-  }
+  const std::optional<std::uint64_t> told = place_by_position(header->sequence);
   if ((verdict == SequenceTracker::Verdict::duplicate || verdict == SequenceTracker::Verdict::too_old) && !told) {
     ++rejected_;
     ++replays_;
@@ -173,7 +188,6 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
   OpenedPacket out;
   out.header = *header;
   out.verdict = tracker_placed ? verdict : SequenceTracker::Verdict::accepted;
-  const auto body = d.subspan(kRtpHeaderBytes);
   auto take_place = [&](std::uint64_t ext) {
     out.extended_sequence = ext;
     if (tracker_placed && ext == tracked) tracker_ = trial;
@@ -190,19 +204,15 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
       return rule_error(ErrorCode::malformed_packet, 28, "sequence number jump not yet confirmed by a following packet");
     }
     take_place(told && (!tracker_placed || far(*told, tracked)) ? *told : tracked);
+    const auto body = d.subspan(kRtpHeaderBytes);
     out.payload.assign(body.begin(), body.end());
     return out;
   }
-  out.payload.resize(body.size() - kTagBytes);
-  for (std::size_t i = 0; i < n_places; ++i) {
-    const auto nonce = media_nonce(ssrc_, places[i]);
-    unsigned long long plen = 0;
-    if (crypto_aead_chacha20poly1305_ietf_decrypt(out.payload.data(), &plen, nullptr, body.data(), body.size(),
-                                                  d.data(), kRtpHeaderBytes, nonce.data(), key_->data()) == 0) {
+  for (std::size_t i = 0; i < n_places; ++i)
+    if (decrypt_at(*key_, ssrc_, places[i], d, out.payload)) {
       take_place(places[i]);
       return out;
     }
-  }
   ++rejected_;
   ++auth_failures_;
   return rule_error(ErrorCode::auth_failed, 27, "authentication tag does not verify");

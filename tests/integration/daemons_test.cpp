@@ -25,6 +25,7 @@
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
 #include "mbasic/transport/media_socket.hpp"
+#include "free_port.hpp"
 #include "process.hpp"
 
 namespace {
@@ -154,11 +155,7 @@ std::string write_key(const std::string& name, char digit) {
   return p.string();
 }
 
-std::uint16_t free_tcp_port() {
-  boost::asio::io_context io;
-  boost::asio::ip::tcp::acceptor a(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
-  return a.local_endpoint().port();
-}
+using mbasic::testing::free_tcp_port;
 
 // A camera's calibration frames are stale by the time a decoder is there: the encoder streams
 // from the camera's next frame (a file or the synthetic camera streams them first). The

@@ -41,11 +41,7 @@ std::map<std::uint32_t, nlohmann::json> decoded(const fs::path& params) {
   return out;
 }
 
-std::uint16_t free_port() {
-  boost::asio::io_context io;
-  boost::asio::ip::tcp::acceptor a(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
-  return a.local_endpoint().port();
-}
+std::uint16_t free_port() { return mbasic::testing::free_tcp_port(); }
 
 class Replay : public ::testing::Test {
  protected:

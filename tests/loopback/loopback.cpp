@@ -4,7 +4,6 @@
 // object measured against the synthetic camera's truth.
 //   encoder --media--> [proxy (loss, bursts, reordering, duplicates, jitter, outage)] --> decoder
 #include <fcntl.h>
-#include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -34,8 +33,9 @@
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/version.hpp"
 #include "demo.hpp"
+#include "free_port.hpp"
+#include "process.hpp"
 
-extern char** environ;
 
 namespace {
 
@@ -76,25 +76,6 @@ struct Options {
   }
   bool outage() const { return outage_at_s >= 0 && (outage_ms > 0 || outage_datagrams > 0); }
 };
-
-// A port that was free a moment ago (bound and released); good enough on loopback.
-std::uint16_t free_udp_port(asio::io_context& io) {
-  udp::socket s(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), 0));
-  return s.local_endpoint().port();
-}
-
-pid_t spawn(const std::vector<std::string>& args, const std::string& log) {
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 2, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  std::vector<char*> argv;
-  for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  pid_t pid = -1;
-  if (posix_spawn(&pid, argv[0], &fa, nullptr, argv.data(), environ) != 0) pid = -1;
-  posix_spawn_file_actions_destroy(&fa);
-  return pid;
-}
 
 // The impairment proxy: one datagram in, zero, one or two out, possibly later or swapped.
 class Proxy {
@@ -204,13 +185,6 @@ std::vector<nlohmann::json> read_lines(const std::string& path) {
   return out;
 }
 
-bool file_contains(const std::string& path, const std::string& needle) {
-  std::ifstream in(path);
-  std::string line;
-  while (std::getline(in, line))
-    if (line.find(needle) != std::string::npos) return true;
-  return false;
-}
 
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
@@ -229,10 +203,8 @@ double rotation_error_deg(const mbasic::HeadPose& a, const mbasic::HeadPose& b) 
   return std::acos(c) * 180.0 / M_PI;
 }
 
-}  // namespace
-
-int main(int argc, char** argv) {
-  Options o;
+// The command line; an exit code when the run ends here (--help, --version, a bad flag).
+std::optional<int> parse_options(int argc, char** argv, Options& o) {
   CLI::App app{"mbasic-loopback: the encoder and decoder on 127.0.0.1 (through an impairment proxy when asked), measured", "mbasic-loopback"};
   app.set_version_flag("--version", std::string("mbasic-loopback ") + mbasic::kVersion);
   app.add_option("--frames", o.frames, "frames to capture")->check(CLI::Range(10L, 1000000L));
@@ -266,29 +238,30 @@ int main(int argc, char** argv) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
   }
+  return std::nullopt;
+}
+
+// A fresh pre-shared key: the session is authenticated and sealed as on a LAN.
+void write_key(const fs::path& path) {
+  std::mt19937_64 rng(std::random_device{}());
+  std::ofstream key(path);
+  for (int i = 0; i < 4; ++i) {
+    char hex[17];
+    std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(rng()));
+    key << hex;
+  }
+  key << "\n";
+}
+
+// The two daemons' command lines: the encoder's truth and the decoder's parameters go to
+// the run's folder, the media through the proxy when it has something to do.
+struct PairPorts {
+  std::uint16_t control = 0, proxy = 0, decoder = 0;
+};
+std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(const Options& o, const fs::path& dir, const PairPorts& ports) {
   const fs::path self = fs::canonical("/proc/self/exe").parent_path();
   const std::string encoder_bin = (self / "mbasic-encoder").string(), decoder_bin = (self / "mbasic-decoder").string();
-  const fs::path dir = o.keep_dir.empty() ? fs::temp_directory_path() / ("mbasic-loopback-" + std::to_string(::getpid())) : fs::path(o.keep_dir);
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) {
-    std::fprintf(stderr, "mbasic-loopback: cannot create %s\n", dir.c_str());
-    return 6;
-  }
-  // A fresh pre-shared key: the session is authenticated and sealed as on a LAN.
-  {
-    std::mt19937_64 rng(std::random_device{}());
-    std::ofstream key(dir / "psk.key");
-    for (int i = 0; i < 4; ++i) {
-      char hex[17];
-      std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(rng()));
-      key << hex;
-    }
-    key << "\n";
-  }
-
-  asio::io_context io;
-  const std::uint16_t control_port = free_udp_port(io), proxy_port = free_udp_port(io), decoder_port = free_udp_port(io);
+  const std::uint16_t control_port = ports.control, proxy_port = ports.proxy, decoder_port = ports.decoder;
   const std::string key = (dir / "psk.key").string();
   std::vector<std::string> enc = {encoder_bin, "--source", o.source, "--frames", std::to_string(o.frames), "--control",
                                   "127.0.0.1:" + std::to_string(control_port), "--key", key, "--wait-decoders", "1",
@@ -305,57 +278,71 @@ int main(int argc, char** argv) {
                                   (dir / "params.jsonl").string(), "--stats-interval", "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
   if (o.fps != 30) dec.insert(dec.end(), {"--fps", std::to_string(o.fps)});
+  return {enc, dec};
+}
 
-  std::optional<Proxy> proxy;
-  if (o.proxied()) proxy.emplace(io, proxy_port, decoder_port, o);
-  const pid_t enc_pid = spawn(enc, (dir / "encoder.log").string());
-  if (enc_pid < 0) {
+// Runs the pair to its end (or a deadline): the encoder first, the decoder once the encoder
+// listens, the proxy's io_context turning meanwhile. 0, or the exit code of the harness.
+int run_pair(const Options& o, const fs::path& dir, const std::vector<std::string>& enc, const std::vector<std::string>& dec,
+             asio::io_context& io) {
+  const std::string& encoder_bin = enc.front();
+  mbasic::testing::Process encoder_process(enc.front(), std::vector<std::string>(enc.begin() + 1, enc.end()), {},
+                                           (dir / "encoder.log").string());
+  if (!encoder_process.started()) {
     std::fprintf(stderr, "mbasic-loopback: cannot start %s\n", encoder_bin.c_str());
     return 7;
   }
   // The decoder once the encoder listens: it calibrates on its first frames before it opens
   // its control port (seconds when it finds no face at once), and its log says when.
-  int enc_status = -1, dec_status = -1;
-  const auto listen_deadline = Clock::now() + std::chrono::seconds(60);
-  while (!file_contains((dir / "encoder.log").string(), "control on ") && Clock::now() < listen_deadline) {
-    int st;
-    if (waitpid(enc_pid, &st, WNOHANG) == enc_pid) {
-      enc_status = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
-      std::fprintf(stderr, "mbasic-loopback: the encoder exited (%d) before it listened (log in %s)\n", enc_status, dir.c_str());
+  if (!encoder_process.wait_for_err("control on ", std::chrono::seconds(60))) {
+    if (const auto code = encoder_process.poll()) {
+      std::fprintf(stderr, "mbasic-loopback: the encoder exited (%d) before it listened (log in %s)\n", *code, dir.c_str());
       return 1;
     }
-    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
-  const pid_t dec_pid = spawn(dec, (dir / "decoder.log").string());
+  mbasic::testing::Process decoder_process(dec.front(), std::vector<std::string>(dec.begin() + 1, dec.end()), {},
+                                           (dir / "decoder.log").string());
   // run_for returns at once when the io_context has no work (no proxy on a clean link): the
   // guard makes it wait its 10 ms, so the harness does not spin a core the pair needs.
   auto keep_waiting = asio::make_work_guard(io);
   const auto deadline = Clock::now() + std::chrono::seconds(static_cast<long>(o.frames / o.fps * 3 + 60));
-  while ((enc_status < 0 || dec_status < 0) && Clock::now() < deadline) {
+  std::optional<int> enc_status, dec_status;
+  while ((!enc_status || !dec_status) && Clock::now() < deadline) {
     io.run_for(std::chrono::milliseconds(10));
-    int st;
-    if (enc_status < 0 && waitpid(enc_pid, &st, WNOHANG) == enc_pid) enc_status = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
-    if (dec_status < 0 && dec_pid > 0 && waitpid(dec_pid, &st, WNOHANG) == dec_pid) dec_status = WIFEXITED(st) ? WEXITSTATUS(st) : 128;
+    if (!enc_status) enc_status = encoder_process.poll();
+    if (!dec_status) dec_status = decoder_process.poll();
   }
-  if (enc_status < 0) kill(enc_pid, SIGTERM), waitpid(enc_pid, nullptr, 0);
-  if (dec_status < 0 && dec_pid > 0) kill(dec_pid, SIGTERM), waitpid(dec_pid, nullptr, 0);
-  if (enc_status != 0 || dec_status != 0) {
-    std::fprintf(stderr, "mbasic-loopback: encoder exit %d, decoder exit %d (logs in %s)\n", enc_status, dec_status, dir.c_str());
+  for (auto* p : {&encoder_process, &decoder_process})
+    if (!p->poll()) p->signal(SIGTERM);
+  enc_status = encoder_process.wait().exit_code;
+  dec_status = decoder_process.wait().exit_code;
+  if (*enc_status != 0 || *dec_status != 0) {
+    std::fprintf(stderr, "mbasic-loopback: encoder exit %d, decoder exit %d (logs in %s)\n", *enc_status, *dec_status, dir.c_str());
     return 1;
   }
+  return 0;
+}
 
-  // --- Measure against the truth. ---
-  const auto truth = read_lines((dir / "truth.jsonl").string());
-  const auto decoded = read_lines((dir / "params.jsonl").string());
-  std::map<std::uint32_t, const nlohmann::json*> by_ts;
+// Per frame, against the truth and the encoder's line: the samples the measures summarise.
+struct Samples {
   nlohmann::json enc_summary, dec_summary;
-  for (const auto& t : truth)
-    if (t.value("kind", "") == "summary") enc_summary = t;
-    else by_ts[t.at("ts90k").get<std::uint32_t>()] = &t;
   std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render, lat_encoder, lat_decoder, lat_transport, lat_reconstruct,
       lat_draw;
   std::uint64_t key_frames = 0, key_frames_agree = 0;
-  std::int64_t recovered_us = -1;
+  std::int64_t recovered_us = -1;  // outage end to the first frame decoded exactly
+};
+
+Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vector<nlohmann::json>& decoded,
+                        const std::optional<Proxy>& proxy) {
+  std::map<std::uint32_t, const nlohmann::json*> by_ts;
+  Samples x;
+  nlohmann::json &enc_summary = x.enc_summary, &dec_summary = x.dec_summary;
+  for (const auto& t : truth)
+    if (t.value("kind", "") == "summary") enc_summary = t;
+    else by_ts[t.at("ts90k").get<std::uint32_t>()] = &t;
+  auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params, &lat_render = x.lat_render,
+       &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder, &lat_transport = x.lat_transport,
+       &lat_reconstruct = x.lat_reconstruct, &lat_draw = x.lat_draw;
   for (const auto& d : decoded) {
     const std::string kind = d.value("kind", "");
     if (kind == "summary") {
@@ -385,11 +372,11 @@ int main(int argc, char** argv) {
     }
     const bool exact = t.contains("state_hash") && t.at("state_hash") == d.at("state_hash");
     if (d.value("key", false)) {
-      ++key_frames;
-      key_frames_agree += exact ? 1 : 0;
+      ++x.key_frames;
+      x.key_frames_agree += exact ? 1 : 0;
     }
-    if (proxy && proxy->outage_started() && recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
-      recovered_us = d.at("ready_us").get<std::int64_t>() - proxy->outage_end_us();
+    if (proxy && proxy->outage_started() && x.recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
+      x.recovered_us = d.at("ready_us").get<std::int64_t>() - proxy->outage_end_us();
     if (!t.contains("truth")) continue;
     const auto& tp = t.at("truth").at("points");
     for (auto p = d.at("points").begin(); p != d.at("points").end(); ++p)
@@ -403,11 +390,22 @@ int main(int argc, char** argv) {
       param_sq.push_back(e * e);
     }
   }
+  return x;
+}
+
+// The run's measures against the truth, and what the proxy did: the JSON it prints.
+nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& truth, const std::vector<nlohmann::json>& decoded,
+                       const std::optional<Proxy>& proxy) {
+  const Samples x = collect_samples(truth, decoded, proxy);
+  const nlohmann::json &enc_summary = x.enc_summary, &dec_summary = x.dec_summary;
+  const auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params, &lat_render = x.lat_render,
+             &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder, &lat_transport = x.lat_transport,
+             &lat_reconstruct = x.lat_reconstruct, &lat_draw = x.lat_draw;
   double fp_mean = 0, sq = 0;
   for (double v : fp_err) fp_mean += v;
   for (double v : param_sq) sq += v;
   const double seconds = enc_summary.value("seconds", 1.0);
-  nlohmann::json out = {
+  return {
       {"frames",
        {{"captured", enc_summary.value("captured", 0)},
         {"analyzed", enc_summary.value("analyzed", 0)},
@@ -446,9 +444,9 @@ int main(int argc, char** argv) {
         {"late", dec_summary.value("late", 0)},
         {"duplicate", dec_summary.value("duplicate", 0)},
         {"rejected", dec_summary.value("rejected", 0)}}},
-      {"key_frames_decoded", key_frames},
-      {"key_frames_state_equal", key_frames_agree},
-      {"recovery_ms", recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(recovered_us / 1000.0)},
+      {"key_frames_decoded", x.key_frames},
+      {"key_frames_state_equal", x.key_frames_agree},
+      {"recovery_ms", x.recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(x.recovered_us / 1000.0)},
       {"seconds", seconds},
       {"impairment",
        {{"loss", o.loss}, {"burst_ms", o.burst_ms}, {"reorder", o.reorder}, {"duplicate", o.duplicate}, {"jitter_ms", o.jitter_ms},
@@ -456,6 +454,30 @@ int main(int argc, char** argv) {
       {"authenticated", true},
       {"source", o.source},
       {"extractor", o.extractor}};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  Options o;
+  if (const auto done = parse_options(argc, argv, o)) return *done;
+  const fs::path dir = o.keep_dir.empty() ? fs::temp_directory_path() / ("mbasic-loopback-" + std::to_string(::getpid())) : fs::path(o.keep_dir);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) {
+    std::fprintf(stderr, "mbasic-loopback: cannot create %s\n", dir.c_str());
+    return 6;
+  }
+  write_key(dir / "psk.key");
+  asio::io_context io;
+  const PairPorts ports{mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port()};
+  const auto [enc, dec] = daemon_arguments(o, dir, ports);
+  std::optional<Proxy> proxy;
+  if (o.proxied()) proxy.emplace(io, ports.proxy, ports.decoder, o);
+  if (const int failed = run_pair(o, dir, enc, dec, io)) return failed;
+  const auto truth = read_lines((dir / "truth.jsonl").string());
+  const auto decoded = read_lines((dir / "params.jsonl").string());
+  nlohmann::json out = measure(o, truth, decoded, proxy);
   if (!o.demo_dir.empty()) {
     mbasic::loopback::DemoInput di;
     di.out_dir = o.demo_dir;

@@ -15,6 +15,7 @@
 #include <string>
 #include <thread>
 
+#include "free_port.hpp"
 #include "process.hpp"
 
 namespace mbasic::testing {
@@ -74,19 +75,6 @@ class LiveCapture {
     std::size_t n = 0;
     for (auto at = out.find(mark); at != std::string::npos; at = out.find(mark, at + 1)) ++n;
     return n;
-  }
-  static std::uint16_t free_udp_port() {
-    const int fd = ::socket(AF_INET, SOCK_DGRAM, 0);
-    sockaddr_in a{};
-    a.sin_family = AF_INET;
-    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-    socklen_t n = sizeof a;
-    std::uint16_t port = 0;
-    if (fd >= 0 && ::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a) == 0 &&
-        ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n) == 0)
-      port = ntohs(a.sin_port);
-    if (fd >= 0) ::close(fd);
-    return port;
   }
   std::uint16_t probe_port_;
   std::unique_ptr<Process> tshark_;

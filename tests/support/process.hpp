@@ -1,5 +1,6 @@
 #pragma once
-// Test support: run a binary of build/bin as a child process, its stdout and stderr kept.
+// Test support (and mbasic-loopback): run a binary of build/bin as a child process, its
+// stdout and stderr kept.
 #include <algorithm>
 #include <fcntl.h>
 #include <signal.h>
@@ -11,6 +12,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -41,13 +43,16 @@ inline const std::filesystem::path& scratch_dir() {
 
 class Process {
  public:
-  // Starts program (a path, or a name looked up in build/bin when bin_dir is given), with
-  // this process's environment and `env` ("NAME=value", replacing a variable of that name).
-  Process(const std::string& program, const std::vector<std::string>& args, const std::vector<std::string>& env = {}) {
+  // Starts program (a path, or a name looked up on PATH), with this process's environment
+  // and `env` ("NAME=value", replacing a variable of that name). Its stderr goes to err_path
+  // (a log the caller keeps), or beside its stdout in the scratch directory.
+  Process(const std::string& program, const std::vector<std::string>& args, const std::vector<std::string>& env = {},
+          const std::string& err_path = {}) {
     static int counter = 0;
     const auto& dir = scratch_dir();
     out_ = (dir / ("out" + std::to_string(counter))).string();
-    err_ = (dir / ("err" + std::to_string(counter++))).string();
+    err_ = err_path.empty() ? (dir / ("err" + std::to_string(counter))).string() : err_path;
+    ++counter;
     posix_spawn_file_actions_t fa;
     posix_spawn_file_actions_init(&fa);
     posix_spawn_file_actions_addopen(&fa, 1, out_.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
@@ -79,6 +84,19 @@ class Process {
   }
   void signal(int sig) const {
     if (pid_ > 0) ::kill(pid_, sig);
+  }
+  bool started() const { return pid_ > 0; }
+  // The exit code once the process has exited (128 + the signal if one ended it); nothing
+  // while it runs. Does not block.
+  std::optional<int> poll() {
+    if (pid_ <= 0) return -1;
+    if (!done_) {
+      int st = 0;
+      if (::waitpid(pid_, &st, WNOHANG) != pid_) return std::nullopt;
+      done_ = true;
+      code_ = WIFEXITED(st) ? WEXITSTATUS(st) : 128 + WTERMSIG(st);
+    }
+    return code_;
   }
   std::string err_so_far() const { return slurp(err_); }
   std::string out_so_far() const { return slurp(out_); }

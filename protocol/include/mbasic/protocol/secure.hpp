@@ -99,6 +99,11 @@ class PacketOpener {
   std::uint32_t ssrc_;
   std::uint8_t payload_type_;
   SequenceTracker tracker_;
+  // The RTP header rules, this session's SSRC and payload type, room for a tag.
+  Result<RtpHeader> header_of(std::span<const std::uint8_t> datagram) const;
+  // Where the last stream position places sequence number seq, if that is ahead of all
+  // received (a place behind is the replay window's to judge).
+  std::optional<std::uint64_t> place_by_position(std::uint16_t seq) const noexcept;
   std::optional<std::uint64_t> position_;
   std::uint64_t rejected_ = 0, auth_failures_ = 0, replays_ = 0;
 };
