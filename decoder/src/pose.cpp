@@ -1,3 +1,8 @@
+// The pose solvers (pose.hpp): the paper's P3P on three points, Grunert's and Lambda Twist's
+// P3P, the rigid fit and the refined, expression-weighted Gauss-Newton fit. Over 600 lines
+// on purpose: they share this file's numerical helpers (the quartic and cubic roots, the law
+// of cosines, the projection's Jacobian) and are read side by side against
+// docs/head-model.md; the reference and the fast path of each step sit together.
 #include "mbasic/decoder/pose.hpp"
 
 #include <algorithm>

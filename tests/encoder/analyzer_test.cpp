@@ -1,5 +1,7 @@
 // The analyzer's logic without a GL context: frame checks, no-face answers, the iBUG-68
-// mapping, the One Euro filter and the file-backed frame sources.
+// mapping, the One Euro filter and the file-backed frame sources. Over 600 lines: one suite
+// per backend and source, sharing this file's fixtures (the real photographs, the drawn
+// faces); analyzer_gl_test.cpp holds the tests that render.
 #include <filesystem>
 #include <functional>
 #include <future>
