@@ -1,6 +1,9 @@
 #include "mbasic/protocol/secure.hpp"
 
+#include <sys/stat.h>
+
 #include <cctype>
+#include <cstdio>
 #include <fstream>
 #include <sstream>
 
@@ -52,6 +55,14 @@ Result<Key> parse_key_file_text(std::string_view text) {
 }
 
 Result<Key> load_key_file(const std::string& path) {
+  // A key others can read is a key others have: refused, as ssh refuses an open private key.
+  struct stat st {};
+  if (::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode) && (st.st_mode & (S_IRWXG | S_IRWXO))) {
+    char mode[8];
+    std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
+    return make_error(ErrorCode::invalid_argument, "key file " + path + " is open to others (mode " + mode +
+                                                       "): it must be readable by its owner only (chmod 600 " + path + ")");
+  }
   std::ifstream in(path);
   if (!in) return make_error(ErrorCode::io_error, "key file " + path + ": cannot be read");
   std::stringstream ss;

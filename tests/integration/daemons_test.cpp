@@ -152,6 +152,7 @@ TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {
 std::string write_key(const std::string& name, char digit) {
   const fs::path p = mbasic::testing::scratch_dir() / (name + ".key");
   std::ofstream(p) << std::string(64, digit) << "\n";
+  fs::permissions(p, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
   return p.string();
 }
 
@@ -464,6 +465,27 @@ TEST(Daemons, KeylessNonLoopbackIsRefusedAndMissingKeyFileIsExit10) {
   EXPECT_EQ(r.exit_code, 10) << r.err;
   r = run("mbasic-decoder", {"--connect", "not-an-address"});
   EXPECT_EQ(r.exit_code, 2) << r.err;
+}
+
+// A key file its group or others can read is refused by both daemons, with the fix in the
+// message; the wrong length too. Mode 600 and 400 are taken.
+TEST(Daemons, AKeyFileOpenToOthersOrOfTheWrongLengthIsExit10) {
+  const std::string key = write_key("open", '7');
+  fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read,
+                  fs::perm_options::replace);
+  Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--key", key, "--stats-interval", "0"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  EXPECT_NE(r.err.find("chmod 600"), std::string::npos) << r.err;
+  fs::permissions(key, fs::perms::owner_read | fs::perms::group_read, fs::perm_options::replace);
+  r = run("mbasic-decoder", {"--connect", "127.0.0.1:5005", "--key", key, "--render", "none"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  EXPECT_NE(r.err.find("mode 0440"), std::string::npos) << r.err;
+  const fs::path short_key = mbasic::testing::scratch_dir() / "short.key";
+  std::ofstream(short_key) << std::string(62, 'a') << "\n";
+  fs::permissions(short_key, fs::perms::owner_read, fs::perm_options::replace);
+  r = run("mbasic-decoder", {"--connect", "127.0.0.1:5005", "--key", short_key.string(), "--render", "none"});
+  EXPECT_EQ(r.exit_code, 10) << r.err;
+  EXPECT_NE(r.err.find("64 hexadecimal digits"), std::string::npos) << r.err;
 }
 
 // One multicast stream (IPv4, on lo) to two decoders, which learn the group from the

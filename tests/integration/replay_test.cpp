@@ -57,6 +57,7 @@ class Replay : public ::testing::Test {
         key << hex;
       }
     }
+    fs::permissions(dir_ / "psk.key", fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
     const std::string control = std::to_string(free_port()), media = std::to_string(free_port());
     const std::string filter = "tcp port " + control + " or udp port " + media;
     mbasic::testing::LiveCapture lo("lo", filter, (dir_ / "lo.pcapng").string());
@@ -158,6 +159,7 @@ TEST_F(Replay, SealedWithoutKeyWrongKeyJunkAndMissing) {
   // The wrong key: every datagram fails its tag, nothing is decoded.
   const fs::path wrong = dir_ / "wrong.key";
   std::ofstream(wrong) << std::string(64, 'a');
+  fs::permissions(wrong, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
   r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "encoder.pcapng").string(), "--key", wrong.string(), "--replay-fast",
                                           "--render", "none", "--params-out", (dir_ / "wrong.jsonl").string()});
   EXPECT_EQ(decoded(dir_ / "wrong.jsonl").size(), 0u);

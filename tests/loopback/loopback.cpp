@@ -251,6 +251,8 @@ void write_key(const fs::path& path) {
     key << hex;
   }
   key << "\n";
+  key.close();
+  fs::permissions(path, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
 }
 
 // The two daemons' command lines: the encoder's truth and the decoder's parameters go to

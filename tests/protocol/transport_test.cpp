@@ -1,4 +1,9 @@
+#include <filesystem>
+#include <fstream>
 #include <random>
+#include <string>
+
+#include <unistd.h>
 
 #include <gtest/gtest.h>
 
@@ -95,6 +100,26 @@ TEST(Secure, KeyFileParsing) {
   auto missing = load_key_file("/nonexistent/mbasic.key");
   ASSERT_FALSE(missing.ok());
   EXPECT_EQ(missing.error().code, ErrorCode::io_error);
+}
+
+// As ssh refuses an open private key: a key file its group or others may read is refused.
+TEST(Secure, KeyFilesOpenToOthersAreRefused) {
+  namespace fs = std::filesystem;
+  const fs::path p = fs::temp_directory_path() / ("mbasic-key-test-" + std::to_string(::getpid()));
+  std::ofstream(p) << std::string(64, 'b') << "\n";
+  for (const auto mode : {fs::perms::owner_read | fs::perms::others_read, fs::perms::owner_read | fs::perms::group_read,
+                          fs::perms::owner_all | fs::perms::group_write}) {
+    fs::permissions(p, mode, fs::perm_options::replace);
+    auto k = load_key_file(p.string());
+    ASSERT_FALSE(k.ok());
+    EXPECT_EQ(k.error().code, ErrorCode::invalid_argument);
+    EXPECT_NE(k.error().message.find("chmod 600"), std::string::npos) << k.error().message;
+  }
+  for (const auto mode : {fs::perms::owner_read | fs::perms::owner_write, fs::perms::owner_read}) {
+    fs::permissions(p, mode, fs::perm_options::replace);
+    EXPECT_TRUE(load_key_file(p.string()).ok());
+  }
+  fs::remove(p);
 }
 
 TEST(Secure, DerivedKeysDependOnEveryInput) {

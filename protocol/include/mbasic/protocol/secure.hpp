@@ -23,8 +23,9 @@ inline constexpr std::size_t kSessionNonceBytes = 16;
 using Key = std::array<std::uint8_t, kKeyBytes>;
 using SessionNonce = std::array<std::uint8_t, kSessionNonceBytes>;
 
-// A key file holds 64 hexadecimal digits (32 bytes) and optional surrounding whitespace.
-// docs/protocol.md gives a recipe that writes one readable by its owner only.
+// A key file holds 64 hexadecimal digits (32 bytes) and optional surrounding whitespace, and
+// is readable by its owner only (mode 600 or 400: a file open to its group or others is
+// refused); docs/protocol.md gives a recipe that writes one.
 Result<Key> parse_key_file_text(std::string_view text);
 Result<Key> load_key_file(const std::string& path);
 
