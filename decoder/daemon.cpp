@@ -34,8 +34,7 @@ int fail(const Error& e, int code) { return report_failure(e, code); }
 constexpr auto kTickPeriod = std::chrono::milliseconds(5);        // the jitter buffer's and concealment's clock
 constexpr auto kReportPeriod = std::chrono::milliseconds(500);    // receiver report numbers and the stats line
 constexpr auto kReconnectDelay = std::chrono::milliseconds(500);  // --reconnect: the next try
-// The Bye can overtake the last datagrams (TCP and UDP are separate queues): a normal end
-// waits this long for them before the jitter buffer goes.
+// After a normal Bye, the stream quiet this long means its last datagrams are in.
 constexpr auto kByeGrace = std::chrono::milliseconds(300);
 
 // What the daemon needs before it starts: where the encoder is, where to listen, the key.
@@ -151,9 +150,20 @@ class DisplayDaemon {
       return;
     }
     const int code = normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9));
-    reconnect_timer_.expires_after(normal ? kByeGrace : std::chrono::milliseconds(0));
-    reconnect_timer_.async_wait([this, code](const boost::system::error_code& ec) {
+    finish_after_quiet(code, normal ? kByeGrace : std::chrono::milliseconds(0));
+  }
+
+  // The Bye can overtake the last datagrams (TCP and UDP are separate queues), and a decoder
+  // that fell behind still has some in its socket: it stops once the stream has been quiet
+  // for `quiet` (each datagram handled starts the wait again), then lets the jitter buffer go.
+  void finish_after_quiet(int code, std::chrono::milliseconds quiet) {
+    reconnect_timer_.expires_after(quiet);
+    reconnect_timer_.async_wait([this, code, quiet](const boost::system::error_code& ec) {
       if (ec || stopping_) return;
+      if (quiet.count() > 0 && Clock::now() - last_datagram_ < quiet) {
+        finish_after_quiet(code, quiet);
+        return;
+      }
       (void)play_.flush();
       stop(code);
     });
@@ -205,6 +215,7 @@ class DisplayDaemon {
 
   void on_datagram(std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
     const std::int64_t recv_us = steady_now_us();
+    last_datagram_ = Clock::now();
     if (recorder_) {
       const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
       (void)recorder_->write_udp(wall.count(), from, local_, datagram);
@@ -297,6 +308,7 @@ class DisplayDaemon {
   int exit_code_ = 0;
   bool stopping_ = false;
   Clock::time_point last_key_request_{};
+  Clock::time_point last_datagram_{};
   Clock::time_point last_stats_ = Clock::now();
   PlayoutCounters at_last_stats_;
   std::uint64_t resyncs_logged_ = 0;

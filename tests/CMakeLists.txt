@@ -47,7 +47,7 @@ target_link_libraries(mbasic_real_faces PUBLIC mbasic::encoder PRIVATE opencv_im
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
-               bench/synth_bench.cpp)
+               bench/reliability_bench.cpp bench/synth_bench.cpp)
 target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
@@ -60,6 +60,10 @@ set_tests_properties(bench_analyzer_smoke PROPERTIES LABELS "bench;gl" PASS_REGU
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
 # Its exit status decides: mbasic-bench fails when one of the suite's checks does.
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench)
+# The fault scenarios' short versions on the real daemons (about two minutes; --long is a
+# documented command). Alone: its pairs measure recovery times.
+add_test(NAME bench_reliability_smoke COMMAND mbasic-bench reliability --json)
+set_tests_properties(bench_reliability_smoke PROPERTIES LABELS bench RUN_SERIAL TRUE)
 
 mbasic_add_test(protocol_test unit
   protocol/arithmetic_coder_test.cpp
@@ -303,7 +307,13 @@ file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/bad_config.toml "sourc = \"synthetic\"\n"
 add_test(NAME mbasic-encoder_bad_config COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
          "-DARGS=--config;${CMAKE_CURRENT_BINARY_DIR}/bad_config.toml" -DEXPECT_EXIT=2 -DEXPECT_STDERR=sourc
          -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
-set_tests_properties(mbasic-encoder_example_config mbasic-decoder_example_config mbasic-encoder_bad_config PROPERTIES LABELS integration)
+# A file that is not TOML at all: the line and column, not a value taken from a broken line.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/broken_config.toml "listen = [unterminated\n")
+add_test(NAME mbasic-decoder_broken_config COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder>
+         "-DARGS=--config;${CMAKE_CURRENT_BINARY_DIR}/broken_config.toml" -DEXPECT_EXIT=2 "-DEXPECT_STDERR=line 1, column"
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_example_config mbasic-decoder_example_config mbasic-encoder_bad_config mbasic-decoder_broken_config
+                     PROPERTIES LABELS integration)
 
 # The decoder daemon's window output, under a virtual X server, through the whole pair; and
 # its clear error (exit 5) where there is no display.

@@ -12,6 +12,7 @@ namespace mbasic::bench {
 struct Options {
   std::uint32_t seed = 1;
   bool quick = false;  // a shorter run, for the ctest smoke test
+  bool long_run = false;  // reliability --long: the scenarios at their full lengths
   std::string dump_dir;  // analyzer: write each real-photo crop with both point sets drawn here
 };
 
@@ -19,5 +20,6 @@ Result<nlohmann::json> run_protocol_bench(const Options& options);
 Result<nlohmann::json> run_synth_bench(const Options& options);
 Result<nlohmann::json> run_render_bench(const Options& options);
 Result<nlohmann::json> run_analyzer_bench(const Options& options);
+Result<nlohmann::json> run_reliability_bench(const Options& options);
 
 }  // namespace mbasic::bench

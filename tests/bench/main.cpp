@@ -1,4 +1,5 @@
-// mbasic-bench SUITE [--json] [--seed N] [--quick]: runs one evaluation, prints one JSON object.
+// mbasic-bench SUITE [--json] [--seed N] [--quick] [--long]: runs one evaluation, prints one JSON
+// object; exits 3 when one of its checks fails.
 #include <cstdio>
 #include <cstring>
 #include <string>
@@ -7,7 +8,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer [--json] [--seed N] [--quick] [--dump DIR (analyzer: the real crops, drawn)]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability [--json] [--seed N] [--quick] [--long (reliability)] [--dump DIR (analyzer: the real crops, drawn)]\n", stderr);
   return 2;
 }
 }  // namespace
@@ -20,6 +21,7 @@ int main(int argc, char** argv) {
     const std::string a = argv[i];
     if (a == "--json") continue;  // JSON is the only output format
     if (a == "--quick") { opt.quick = true; continue; }
+    if (a == "--long") { opt.long_run = true; continue; }
     if (a == "--dump" && i + 1 < argc) { opt.dump_dir = argv[++i]; continue; }
     if (a == "--seed" && i + 1 < argc) {
       try {
@@ -38,6 +40,7 @@ int main(int argc, char** argv) {
   else if (suite == "synth") r = mbasic::bench::run_synth_bench(opt);
   else if (suite == "render") r = mbasic::bench::run_render_bench(opt);
   else if (suite == "analyzer") r = mbasic::bench::run_analyzer_bench(opt);
+  else if (suite == "reliability") r = mbasic::bench::run_reliability_bench(opt);
   else {
     std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
     return usage();

@@ -57,6 +57,7 @@ struct Options {
   double burst_ms = 0, jitter_ms = 0;
   double outage_at_s = -1, outage_ms = 0;
   long outage_datagrams = 0;  // an outage of this many datagrams instead of --outage-ms
+  int forge = 0;              // forged datagrams sent after each genuine one (an attacker on the path)
   std::uint32_t seed = 1;
   std::string render = "offscreen";
   bool json = false;
@@ -72,7 +73,7 @@ struct Options {
   // clean link it would only add a third process's hop (0.2 ms at the median, milliseconds
   // at the tail on two busy cores).
   bool proxied() const {
-    return via_proxy || loss > 0 || reorder > 0 || duplicate > 0 || jitter_ms > 0 || outage();
+    return via_proxy || loss > 0 || reorder > 0 || duplicate > 0 || jitter_ms > 0 || outage() || forge > 0;
   }
   bool outage() const { return outage_at_s >= 0 && (outage_ms > 0 || outage_datagrams > 0); }
 };
@@ -92,7 +93,7 @@ class Proxy {
     }
     receive();
   }
-  std::uint64_t in = 0, dropped = 0, duplicated = 0, reordered = 0, outage_dropped = 0;
+  std::uint64_t in = 0, dropped = 0, duplicated = 0, reordered = 0, outage_dropped = 0, forged = 0;
   // The outage counts from the stream's first datagram, not from the daemons' start: their
   // start-up (calibration, connection) takes seconds on a loaded machine or under ASan, and an
   // outage timed from the spawn fell partly before the stream.
@@ -121,9 +122,43 @@ class Proxy {
     }
     return u(rng_) < o_.loss;
   }
+  // An attacker on the path, after each genuine datagram (--forge N, cycling through the
+  // kinds): the next datagram's number with a flipped tag bit; the next number with another
+  // key's bytes (random where the payload and tag were); a large jump forward (30,000 on);
+  // a replay of the datagram 10 before. None may be accepted, and none may move the decoder:
+  // the genuine next datagram, which comes after them, must still open.
+  void forge_after(const std::vector<std::uint8_t>& d) {
+    if (d.size() < 12 + 16) return;
+    history_.push_back(d);
+    if (history_.size() > 10) history_.pop_front();
+    std::uniform_int_distribution<int> byte(0, 255);
+    const auto renumber = [](std::vector<std::uint8_t>& f, int by) {
+      const auto seq = static_cast<std::uint16_t>(((f[2] << 8) | f[3]) + by);
+      f[2] = static_cast<std::uint8_t>(seq >> 8), f[3] = static_cast<std::uint8_t>(seq);
+    };
+    for (int k = 0; k < o_.forge; ++k) {
+      std::vector<std::uint8_t> f = d;
+      switch (forge_kind_++ % 4) {
+        case 0: renumber(f, 1), f.back() ^= 0x01; break;
+        case 1:
+          renumber(f, 1);
+          for (std::size_t i = 12; i < f.size(); ++i) f[i] = static_cast<std::uint8_t>(byte(rng_));
+          break;
+        case 2: renumber(f, 30000); break;
+        default: f = history_.front();
+      }
+      socket_.send_to(asio::buffer(f), to_);
+      ++forged;
+    }
+  }
   void handle(std::vector<std::uint8_t> d) {
     std::uniform_real_distribution<double> u(0, 1);
     const std::int64_t t = now_us();
+    if (o_.forge > 0) {
+      send_later(d);
+      forge_after(d);
+      return;
+    }
     if (in == 1 && o_.outage()) outage_start_us_ = t + static_cast<std::int64_t>(o_.outage_at_s * 1e6);
     if (outage_start_us_ > 0 && t >= outage_start_us_ && t < outage_end_us()) {
       if (o_.outage_datagrams <= 0 || static_cast<long>(outage_dropped) < o_.outage_datagrams) {
@@ -172,6 +207,8 @@ class Proxy {
   double p_good_to_bad_ = 0, p_bad_to_good_ = 0;
   bool bad_ = false;
   std::optional<std::vector<std::uint8_t>> held_;
+  std::deque<std::vector<std::uint8_t>> history_;  // --forge: the last genuine datagrams
+  unsigned forge_kind_ = 0;
 };
 
 std::vector<nlohmann::json> read_lines(const std::string& path) {
@@ -223,6 +260,8 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
   app.add_option("--outage-datagrams", o.outage_datagrams, "the outage's length in datagrams (instead of --outage-ms)")
       ->check(CLI::Range(1L, 100000000L));
+  app.add_option("--forge", o.forge, "forged datagrams after each genuine one (bad tag, large jump, replay, another key)")
+      ->check(CLI::Range(0, 100));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
   app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, dlib, pfpe+dlib, or truth (the camera's true points)")
       ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
@@ -442,6 +481,7 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
         {"proxy_outage_dropped", proxy ? proxy->outage_dropped : 0},
         {"proxy_duplicated", proxy ? proxy->duplicated : 0},
         {"proxy_reordered", proxy ? proxy->reordered : 0},
+        {"proxy_forged", proxy ? proxy->forged : 0},
         {"lost", dec_summary.value("lost", 0)},
         {"late", dec_summary.value("late", 0)},
         {"duplicate", dec_summary.value("duplicate", 0)},

@@ -2,10 +2,12 @@
 // The part of every tool's command line that is the same: --help, --version, --log-level,
 // and turning CLI11's exceptions into values. Each tool adds its own options to the app.
 
+#include <filesystem>
 #include <string>
 #include <vector>
 
 #include <CLI/CLI.hpp>
+#include <toml++/toml.h>
 
 #include "mbasic/common/result.hpp"
 #include "mbasic/common/version.hpp"
@@ -33,6 +35,21 @@ inline void add_common_options(CLI::App& app, const std::string& program, std::s
 // message that starts with the program's name.
 inline Result<CommandLineExit> parse_command_line(CLI::App& app, const std::string& program,
                                                   const std::vector<std::string>& args) {
+  // CLI11's own config reader takes a line it cannot parse as a value: the file must be
+  // TOML first (toml++ says where it is not).
+  for (std::size_t i = 0; i < args.size(); ++i) {
+    std::string path;
+    if (args[i] == "--config" && i + 1 < args.size()) path = args[i + 1];
+    else if (args[i].rfind("--config=", 0) == 0) path = args[i].substr(9);
+    if (path.empty() || !std::filesystem::is_regular_file(path)) continue;
+    try {
+      (void)toml::parse_file(path);
+    } catch (const toml::parse_error& e) {
+      return make_error(ErrorCode::parse_error, program + ": --config " + path + ": line " + std::to_string(e.source().begin.line) +
+                                                    ", column " + std::to_string(e.source().begin.column) + ": " +
+                                                    std::string(e.description()));
+    }
+  }
   std::vector<std::string> reversed(args.rbegin(), args.rend());  // CLI11 takes them reversed
   CommandLineExit out;
   try {
