@@ -37,6 +37,8 @@ struct SessionSeen {
 
 }  // namespace
 
+// Long: the capture's set-up, its loop and the summary; not yet split into stages as daemon.cpp
+// is (it shares Playout with it).
 int run_replay(const DecoderOptions& o) {
   const Logger logger("mbasic-decoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
   const DaemonOptions& d = o.daemon;

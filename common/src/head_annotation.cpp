@@ -49,6 +49,8 @@ bool in_paper_range(double v) { return v >= 0.25 && v <= 4.0; }
 
 }  // namespace
 
+// Long on purpose: one check per field of the format, in docs/head-model.md's order; split, the
+// rules would scatter.
 Result<HeadAnnotation> parse_head_annotation(const json& j) {
   HeadAnnotation a;
   if (!j.is_object()) return Fail{"top level"}("not a JSON object");

@@ -275,6 +275,8 @@ std::array<Vec3, kFeaturePointCount> HeadModel::feature_positions(const std::vec
   return out;
 }
 
+// Long on purpose: the model's parts built in dependency order (vertices, regions, muscles, jaw,
+// eyes), each refusing bad data where it is read.
 Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a) {
   if (mesh.positions.size() < 3 || mesh.triangles.empty())
     return make_error(ErrorCode::invalid_argument, "head model: the mesh is empty");

@@ -95,6 +95,8 @@ Result<SynthesisParams> invert_paper(const FaceModel& model, const FeaturePointS
   return out.clamped();
 }
 
+// Long on purpose: one bounded Gauss-Newton solve whose state (step, damping, active set) the
+// iterations share.
 Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& cam, const HeadPose& pose,
                                  const FeaturePointSet& image, const SynthesisParams& prior, const JointOptions& opt) {
   if (auto v = validate(image); !v) return make_error(ErrorCode::invalid_argument, "muscles: " + v.error().message);

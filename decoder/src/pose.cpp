@@ -476,6 +476,8 @@ std::vector<RigidTransform> solve_p3p(const std::array<Vec3, 3>& world, const st
   return out;
 }
 
+// Long on purpose: Persson and Nordberg's algorithm step by step, as their paper numbers it; the
+// reference (solve_p3p) checks it.
 std::vector<RigidTransform> solve_p3p_lambda_twist(const std::array<Vec3, 3>& world, const std::array<Vec3, 3>& y) {
   std::vector<RigidTransform> out;
   if (!usable_triangle(world[0], world[1], world[2])) return out;
@@ -689,6 +691,8 @@ Result<PoseResult> solve_pose_paper(const PinholeCamera& cam, const FeaturePoint
 
 // ---- The refined method -----------------------------------------------------------------
 
+// Long on purpose: the start, the weights and the Gauss-Newton loop share the normal equations'
+// state.
 Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePointSet& image, const ModelPoints& model,
                                       const std::optional<HeadPose>& previous, const RefineOptions& options) {
   std::vector<FeaturePointId> used;

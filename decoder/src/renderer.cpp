@@ -286,6 +286,8 @@ std::string_view to_string(RenderMode mode) noexcept {
 HeadRenderer::HeadRenderer(const HeadModel& head, const PinholeCamera& camera) : head_(head), camera_(camera) {}
 HeadRenderer::~HeadRenderer() = default;
 
+// Long on purpose: the GL objects made in the order they depend on one another (programs per mode
+// and part, buffers, textures), each failure released by RAII.
 Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head, const PinholeCamera& camera) {
   std::unique_ptr<HeadRenderer> r(new HeadRenderer(head, camera));
   r->gl_ = std::make_unique<Gl>();
@@ -436,6 +438,7 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   return r;
 }
 
+// Long on purpose: one frame's GL state and draws by part, in the order the pipeline needs them.
 Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, const HeadPose& pose,
                                      const RenderOptions& options) {
   if (positions.size() != head_.positions.size())

@@ -112,6 +112,7 @@ constexpr ControlType type_of(const ControlMessage& m) {
   return static_cast<ControlType>(m.index() + 1);
 }
 
+// Long on purpose: one case per message type, each its layout of docs/protocol.md section 5.
 Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t> body) {
   Reader r(body);
   ControlMessage out;

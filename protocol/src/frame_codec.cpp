@@ -287,6 +287,8 @@ Result<FrameEncoder> FrameEncoder::create(const CodecSettings& settings) {
   return e;
 }
 
+// Long on purpose: the bitstream in the order docs/protocol.md section 4 writes it;
+// FrameDecoder::decode mirrors it line for line.
 Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   if (auto v = validate(frame.points); !v) return v.error();
   const double q = state_.quant_step_64 / 64.0;
@@ -385,6 +387,8 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
 
 // ---------------------------------------------------------------------------------------
 
+// Long on purpose: the bitstream in the order docs/protocol.md section 4 reads it, mirroring
+// FrameEncoder::encode.
 Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
   if (payload.size() > limits_.max_payload_bytes)
     return rule_error(ErrorCode::malformed_packet, 12,

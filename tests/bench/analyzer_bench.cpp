@@ -320,6 +320,8 @@ double fps_of(const std::vector<cv::Mat>& frames, F&& f) {
 
 }  // namespace
 
+// Long: the bench's parts one after the other (synthetic, real, portraits, speed), each a few
+// calls.
 Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   cv::setNumThreads(1);  // single core, as the targets say
   const int n = opt.quick ? 20 : 150;

@@ -66,6 +66,8 @@ RigidTransform from_cv(const cv::Mat& rvec, const cv::Mat& tvec) {
 
 }  // namespace
 
+// Long: the bench's measurements one after the other over shared samples (pose solvers, P3P,
+// inversion, deformation); each block is one table of docs/benchmarks.md.
 Result<nlohmann::json> run_synth_bench(const Options& opt) {
   auto head = load_default_head_model();
   if (!head) return head.error();

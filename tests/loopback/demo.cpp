@@ -40,6 +40,7 @@ void label(cv::Mat& img, const std::string& text) {
 
 }  // namespace
 
+// Long on purpose: the demo video's layout, panel by panel.
 Result<nlohmann::json> compose_demo(const DemoInput& in) {
   std::error_code ec;
   std::filesystem::create_directories(in.out_dir, ec);

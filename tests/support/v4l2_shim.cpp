@@ -116,6 +116,7 @@ bool supported(std::uint32_t f) {
   return false;
 }
 
+// Long on purpose: one case per V4L2 ioctl the emulated device answers.
 int device_ioctl(unsigned long req, void* arg) {
   if (g_dev.unplugged) return fail(ENODEV);
   switch (req) {
