@@ -1,8 +1,9 @@
 #pragma once
 // Smooth, realistic feature point tracks for protocol tests and benchmarks: a talking,
 // blinking, smiling head that turns, projected by a 640x480 camera with f = 800 px, with
-// Gaussian measurement jitter. It stands in for the synthesizer's forward model, which is
-// not in the tree yet; it is deterministic for a given seed.
+// Gaussian measurement jitter; deterministic for a given seed. The protocol bench's stand-in
+// stream (older than the forward model, FaceModel, and kept so its figures stay comparable);
+// the synthetic camera gives streams from the forward model itself.
 
 #include <cstdint>
 #include <vector>
