@@ -241,11 +241,14 @@ class DecoderRoster {
                   group_ ? group_->to_string().c_str() : (media_to ? media_to->to_string().c_str() : "(none)"));
     };
     cb.on_closed = [this](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
+      const bool was_decoder = std::find(established_.begin(), established_.end(), peer) != established_.end();
       if (media_to && !group_) sender_.remove_destination(*media_to);
       forget(established_, peer);
       forget(ready_, peer);
-      logger_.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
+      if (was_decoder) logger_.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
+      else refused(peer, why);
     };
+    cb.on_refused = [this](const transport::Endpoint& peer, const Error& why) { refused(peer, why); };
     cb.on_key_frame_request = [this](const transport::Endpoint&) {
       ++key_requests_;
       encoder_.request_key_frame();
@@ -267,8 +270,29 @@ class DecoderRoster {
   std::uint64_t key_requests() const { return key_requests_; }
   std::uint64_t reports() const { return reports_; }
   const protocol::ReceiverReport& last_report() const { return last_report_; }
+  // Control connections that never became a decoder (a failed handshake, a cap, garbage).
+  std::uint64_t refused_connections() const { return refused_; }
 
  private:
+  // A connection that never became a session gets a warning, at most one line a second with
+  // the count of the others: a flood or a port scan must not flood the log.
+  void refused(const transport::Endpoint& peer, const Error& why) {
+    ++refused_;
+    const auto now = std::chrono::steady_clock::now();
+    if (now - refused_logged_at_ < kRefusedLogInterval) {
+      ++refused_unlogged_;
+      return;
+    }
+    if (refused_unlogged_ > 0)
+      logger_.log(LogLevel::warn, "control connection from %s refused: %s (and %llu more since the last such line)", peer.to_string().c_str(),
+                  why.message.c_str(), static_cast<unsigned long long>(refused_unlogged_));
+    else
+      logger_.log(LogLevel::warn, "control connection from %s refused: %s", peer.to_string().c_str(), why.message.c_str());
+    refused_logged_at_ = now;
+    refused_unlogged_ = 0;
+  }
+  static constexpr auto kRefusedLogInterval = std::chrono::seconds(1);
+
   static void forget(std::vector<transport::Endpoint>& peers, const transport::Endpoint& peer) {
     peers.erase(std::remove(peers.begin(), peers.end(), peer), peers.end());
   }
@@ -277,7 +301,8 @@ class DecoderRoster {
   transport::MediaSender& sender_;
   protocol::FrameEncoder& encoder_;
   std::vector<transport::Endpoint> established_, ready_;
-  std::uint64_t key_requests_ = 0, reports_ = 0;
+  std::uint64_t key_requests_ = 0, reports_ = 0, refused_ = 0, refused_unlogged_ = 0;
+  std::chrono::steady_clock::time_point refused_logged_at_{};
   protocol::ReceiverReport last_report_{};
 };
 
@@ -486,6 +511,7 @@ nlohmann::json summary_of(const LoopCounters& n, const StreamSender& stream, con
           {"seconds", n.seconds},
           {"key_requests", roster.key_requests()},
           {"reports", roster.reports()},
+          {"control_refused", roster.refused_connections()},
           {"fps", fps}};
 }
 

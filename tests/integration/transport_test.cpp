@@ -55,8 +55,11 @@ struct Fixture {
   protocol::SessionNonce nonce = protocol::random_session_nonce();
   std::uint32_t ssrc = protocol::random_u32();
 
-  explicit Fixture(std::optional<protocol::Key> key, const std::string& listen = "127.0.0.1:0") {
+  int refused = 0;
+
+  explicit Fixture(std::optional<protocol::Key> key, const std::string& listen = "127.0.0.1:0", std::size_t per_address_cap = 8) {
     ControlServer::Config cfg;
+    cfg.max_handshaking_per_address = per_address_cap;
     cfg.listen = parse_endpoint(listen, true).value();
     cfg.psk = key;
     cfg.nonce = nonce;
@@ -72,6 +75,7 @@ struct Fixture {
       server_close_reason = why;
     };
     cb.on_key_frame_request = [this](const Endpoint&) { ++key_requests; };
+    cb.on_refused = [this](const Endpoint&, const Error&) { ++refused; };
     cb.on_report = [this](const Endpoint&, const protocol::ReceiverReport&) { ++reports; };
     cb.on_ready = [this](const Endpoint&) {
       ++ready;
@@ -197,6 +201,36 @@ TEST(TransportIntegration, WrongKeyIsRefusedAndNothingIsEstablished) {
   EXPECT_FALSE(established);
   EXPECT_EQ(why->code, ErrorCode::auth_failed) << why->message;
   EXPECT_TRUE(f.media_destinations.empty());
+}
+
+// Connections still in their handshake are capped per address: past the cap the server
+// closes a connection as it accepts it (and says so), while a decoder that finishes its
+// handshake is no longer counted and the next one gets in.
+TEST(TransportIntegration, HandshakesFromOneAddressAreCapped) {
+  Fixture f(key_of(0x11), "127.0.0.1:0", 2);
+  std::vector<asio::ip::tcp::socket> silent;
+  const asio::ip::tcp::endpoint at(f.server->local_endpoint().address, f.server->local_endpoint().port);
+  for (int k = 0; k < 3; ++k) {
+    silent.emplace_back(f.io);
+    silent.back().connect(at);
+  }
+  ASSERT_TRUE(run_until(f.io, [&] { return f.refused == 1; }));
+  // The third one is closed: a read ends at once.
+  boost::system::error_code ec;
+  std::array<char, 64> sink{};
+  silent[2].non_blocking(false);
+  while (!ec) silent[2].read_some(asio::buffer(sink), ec);
+  EXPECT_EQ(ec, asio::error::eof);
+  // Once the pending two are closed, a decoder with the key gets in.
+  silent[0].close();
+  silent[1].close();
+  bool established = false;
+  ControlClient::Callbacks cb;
+  cb.on_established = [&](auto&&...) { established = true; };
+  ASSERT_TRUE(run_until(f.io, [&] { return f.closed >= 2; }));
+  auto client = ControlClient::connect(f.io, f.server->local_endpoint(), key_of(0x11), 5004, {}, cb);
+  ASSERT_TRUE(run_until(f.io, [&] { return established; }));
+  EXPECT_EQ(f.refused, 1);
 }
 
 TEST(TransportIntegration, InsecureSessionOverIPv6Loopback) {

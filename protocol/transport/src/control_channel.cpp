@@ -17,6 +17,11 @@ using protocol::SessionClock;
 
 namespace {
 constexpr auto kTick = std::chrono::milliseconds(100);
+// accept() failing (EMFILE, ENFILE, ENOBUFS) fails again at once: wait this long first.
+constexpr auto kAcceptPause = std::chrono::milliseconds(100);
+// A peer that sends but does not read its answers: its connection closes past this much
+// queued output (a session's messages are small; a calibration is at most 512 KiB).
+constexpr std::size_t kMaxQueuedBytes = 1024 * 1024;
 Endpoint from_asio(const tcp::endpoint& e) { return Endpoint{e.address(), e.port()}; }
 }  // namespace
 
@@ -96,7 +101,15 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
   }
 
   void flush() {
-    for (auto& m : session_.take_outgoing()) queue_.push_back(protocol::serialize(m));
+    for (auto& m : session_.take_outgoing()) {
+      queue_.push_back(protocol::serialize(m));
+      queued_bytes_ += queue_.back().size();
+    }
+    if (queued_bytes_ > kMaxQueuedBytes) {
+      transport_error_ = make_error(ErrorCode::unavailable, "control connection to " + peer_.to_string() + " closed: it does not read");
+      finish();
+      return;
+    }
     if (writing_) return;
     if (queue_.empty()) {
       if (session_.state() == protocol::SessionState::closed) finish();
@@ -112,6 +125,7 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
         finish();
         return;
       }
+      queued_bytes_ -= queue_.front().size();
       queue_.pop_front();
       flush();
     });
@@ -134,6 +148,7 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
   protocol::ControlFramer framer_;
   std::array<std::uint8_t, 4096> buffer_{};
   std::deque<std::vector<std::uint8_t>> queue_;
+  std::size_t queued_bytes_ = 0;
   bool writing_ = false;
   bool finished_ = false;
   Endpoint peer_;
@@ -143,7 +158,7 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
 // ---------------------------------------------------------------------------------------
 
 ControlServer::ControlServer(asio::io_context& io, Config config, Callbacks callbacks)
-    : io_(io), acceptor_(io), config_(std::move(config)), callbacks_(std::move(callbacks)) {}
+    : io_(io), acceptor_(io), accept_pause_(io), config_(std::move(config)), callbacks_(std::move(callbacks)) {}
 
 ControlServer::~ControlServer() { stop(); }
 
@@ -170,41 +185,68 @@ Endpoint ControlServer::local_endpoint() const {
 void ControlServer::accept_next() {
   acceptor_.async_accept([this](const boost::system::error_code& ec, tcp::socket socket) {
     if (ec == asio::error::operation_aborted || !acceptor_.is_open()) return;
-    if (!ec) {
-      auto session = ControlSession::encoder(config_.psk, config_.nonce, config_.params, config_.calibration,
-                                             SessionClock::now(), config_.timeouts);
-      session.set_stream_position(stream_position_);
-      // State of this decoder as the callbacks saw it, so each event fires once.
-      auto established = std::make_shared<bool>(false);
-      auto reports_seen = std::make_shared<std::uint64_t>(0);
-      auto conn = std::make_shared<ControlConnection>(
-          std::move(socket), std::move(session), [this, established, reports_seen](ControlConnection& c) {
-            auto& s = c.session();
-            std::optional<Endpoint> media_to;
-            if (s.peer_media_port()) media_to = Endpoint{c.peer().address, s.peer_media_port()};
-            if (!*established && s.state() == protocol::SessionState::established) {
-              *established = true;
-              if (callbacks_.on_established) callbacks_.on_established(c.peer(), media_to);
-            }
-            if (s.take_key_frame_request() && callbacks_.on_key_frame_request) callbacks_.on_key_frame_request(c.peer());
-            if (s.reports_received() != *reports_seen) {
-              if (*reports_seen == 0 && *established && callbacks_.on_ready) callbacks_.on_ready(c.peer());
-              *reports_seen = s.reports_received();
-              if (callbacks_.on_report) callbacks_.on_report(c.peer(), *s.last_report());
-            }
-            if (c.finished()) {
-              const Error why = c.transport_error() ? *c.transport_error()
-                                : s.close_error() ? *s.close_error()
-                                                  : make_error(ErrorCode::unavailable, "closed");
-              if (callbacks_.on_closed) callbacks_.on_closed(c.peer(), *established ? media_to : std::nullopt, why);
-              asio::post(io_, [this, ptr = &c] { forget(ptr); });
-            }
-          });
-      connections_.push_back(conn);
-      conn->start();
+    if (ec) {
+      if (callbacks_.on_refused)
+        callbacks_.on_refused(local_endpoint(), make_error(ErrorCode::unavailable, "cannot accept a decoder: " + ec.message()));
+      accept_pause_.expires_after(kAcceptPause);
+      accept_pause_.async_wait([this](const boost::system::error_code& e) {
+        if (!e) accept_next();
+      });
+      return;
     }
+    admit(std::move(socket));
     accept_next();
   });
+}
+
+void ControlServer::admit(tcp::socket socket) {
+  boost::system::error_code ec;
+  const Endpoint peer = from_asio(socket.remote_endpoint(ec));
+  std::size_t handshaking = 0, from_peer = 0;
+  for (const auto& c : connections_)
+    if (c->session().state() == protocol::SessionState::handshaking) {
+      ++handshaking;
+      from_peer += c->peer().address == peer.address ? 1 : 0;
+    }
+  if (handshaking >= config_.max_handshaking || from_peer >= config_.max_handshaking_per_address) {
+    socket.close(ec);
+    if (callbacks_.on_refused)
+      callbacks_.on_refused(peer, make_error(ErrorCode::unavailable, from_peer >= config_.max_handshaking_per_address
+                                                                         ? "too many handshakes from this address"
+                                                                         : "too many handshakes at once"));
+    return;
+  }
+  auto session = ControlSession::encoder(config_.psk, config_.nonce, config_.params, config_.calibration,
+                                         SessionClock::now(), config_.timeouts);
+  session.set_stream_position(stream_position_);
+  // State of this decoder as the callbacks saw it, so each event fires once.
+  auto established = std::make_shared<bool>(false);
+  auto reports_seen = std::make_shared<std::uint64_t>(0);
+  auto conn = std::make_shared<ControlConnection>(
+      std::move(socket), std::move(session), [this, established, reports_seen](ControlConnection& c) {
+        auto& s = c.session();
+        std::optional<Endpoint> media_to;
+        if (s.peer_media_port()) media_to = Endpoint{c.peer().address, s.peer_media_port()};
+        if (!*established && s.state() == protocol::SessionState::established) {
+          *established = true;
+          if (callbacks_.on_established) callbacks_.on_established(c.peer(), media_to);
+        }
+        if (s.take_key_frame_request() && callbacks_.on_key_frame_request) callbacks_.on_key_frame_request(c.peer());
+        if (s.reports_received() != *reports_seen) {
+          if (*reports_seen == 0 && *established && callbacks_.on_ready) callbacks_.on_ready(c.peer());
+          *reports_seen = s.reports_received();
+          if (callbacks_.on_report) callbacks_.on_report(c.peer(), *s.last_report());
+        }
+        if (c.finished()) {
+          const Error why = c.transport_error() ? *c.transport_error()
+                            : s.close_error() ? *s.close_error()
+                                              : make_error(ErrorCode::unavailable, "closed");
+          if (callbacks_.on_closed) callbacks_.on_closed(c.peer(), *established ? media_to : std::nullopt, why);
+          asio::post(io_, [this, ptr = &c] { forget(ptr); });
+        }
+      });
+  connections_.push_back(conn);
+  conn->start();
 }
 
 void ControlServer::forget(ControlConnection* c) {
@@ -221,6 +263,7 @@ void ControlServer::set_stream_position(std::uint64_t next_extended) {
 void ControlServer::stop() {
   boost::system::error_code ec;
   acceptor_.close(ec);
+  accept_pause_.cancel();
   for (auto& c : connections_) {
     c->session().close(protocol::ByeReason::shutting_down, "encoder shutting down");
     c->kick();

@@ -28,6 +28,11 @@ class ControlServer {
     protocol::SessionParams params;
     protocol::Calibration calibration;
     protocol::ControlTimeouts timeouts;
+    // Connections still in their handshake (not yet authenticated): at most this many at once,
+    // and this many from one address; more are closed as they are accepted. A flood, a
+    // port scan or slow peers cannot take the daemon's descriptors or its decoders' place;
+    // established decoders are not counted.
+    std::size_t max_handshaking = 64, max_handshaking_per_address = 8;
   };
   struct Callbacks {
     // A decoder finished the handshake; media_to is its unicast destination, if it has one.
@@ -38,6 +43,9 @@ class ControlServer {
     // An established decoder's first report (before on_report): it can receive the stream
     // (its socket open, its multicast group joined).
     std::function<void(const Endpoint& peer)> on_ready;
+    // A connection closed as it was accepted (over a handshake cap), or accept itself failed
+    // (out of descriptors: accepting pauses a moment instead of spinning).
+    std::function<void(const Endpoint& peer, const Error& why)> on_refused;
   };
 
   // Listens at once; a port in use is a clear error.
@@ -54,10 +62,12 @@ class ControlServer {
  private:
   ControlServer(boost::asio::io_context& io, Config config, Callbacks callbacks);
   void accept_next();
+  void admit(boost::asio::ip::tcp::socket socket);
   friend class ControlConnection;
   void forget(ControlConnection* c);
   boost::asio::io_context& io_;
   boost::asio::ip::tcp::acceptor acceptor_;
+  boost::asio::steady_timer accept_pause_;
   Config config_;
   Callbacks callbacks_;
   std::vector<std::shared_ptr<ControlConnection>> connections_;
