@@ -436,16 +436,30 @@ LoopCounters run_frames(const LoopContext& c) {
   std::uint64_t bytes_at_stats = 0, frames_at_stats = 0;
   std::size_t held_at = c.source.live() ? c.held.size() : 0;
   PointSetFilter smoother;
-  for (long i = 0; !c.stopping && (limit < 0 || i < limit); ++i) {
+  // A run of failed reads (a camera unplugged and looked for again) logs each new message
+  // once, and the frame that ends it says how long it lasted. --frames counts frames read.
+  std::string last_failure;
+  std::uint64_t failed_run = 0;
+  auto failed_since = Clock::now();
+  std::int64_t ticks = 0;  // frames paced (read or not)
+  while (!c.stopping && (limit < 0 || n.captured < static_cast<std::uint64_t>(limit))) {
     Result<CapturedFrame> f = held_at < c.held.size() ? Result<CapturedFrame>(std::move(c.held[held_at++])) : c.source.next();
     const std::int64_t capture_us = now_us();
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
       ++n.unreadable;
-      logger.log(LogLevel::warn, "%s", f.error().message.c_str());
+      if (failed_run++ == 0) failed_since = Clock::now();
+      if (f.error().message != last_failure) logger.log(LogLevel::warn, "%s", f.error().message.c_str());
+      last_failure = f.error().message;
       c.io.poll();
+      ++ticks;
       continue;
     }
+    if (failed_run > 0)
+      logger.log(LogLevel::info, "frames again from %s after %llu failed reads in %.1f s", c.source.description().c_str(),
+                 static_cast<unsigned long long>(failed_run), std::chrono::duration<double>(Clock::now() - failed_since).count());
+    failed_run = 0;
+    last_failure.clear();
     ++n.captured;
     // The RTP timestamp is the capture time on the 90 kHz clock (monotonic, so a harness on
     // the same machine can measure latency).
@@ -489,7 +503,8 @@ LoopCounters run_frames(const LoopContext& c) {
       bytes_at_stats = c.stream.payload_bytes();
       frames_at_stats = n.captured;
     }
-    if (c.pace) std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>((i + 1) * 1e6 / c.fps)));
+    ++ticks;
+    if (c.pace) std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>(ticks * 1e6 / c.fps)));
   }
   n.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return n;

@@ -2,6 +2,7 @@
 
 #include <cerrno>
 #include <cstring>
+#include <thread>
 #include <fcntl.h>
 #include <linux/videodev2.h>
 #include <poll.h>
@@ -182,11 +183,11 @@ std::string V4l2Source::description() const {
 Result<CapturedFrame> V4l2Source::next() {
   const std::string& dev = options_.device;
   if (fd_ < 0) {
-    // Unplugged earlier: try again, at most once a second.
-    const auto now = std::chrono::steady_clock::now();
-    if (now - last_reopen_attempt_ < std::chrono::seconds(1))
-      return make_error(ErrorCode::unavailable, "camera " + dev + ": gone, waiting to reopen");
-    last_reopen_attempt_ = now;
+    // Unplugged earlier: try again once a second, waiting here until then, so that a caller
+    // looping over next() neither spins a core nor floods its log while the camera is gone.
+    const auto next_try = last_reopen_attempt_ + kReopenInterval;
+    if (std::chrono::steady_clock::now() < next_try) std::this_thread::sleep_until(next_try);
+    last_reopen_attempt_ = std::chrono::steady_clock::now();
     if (auto ok = start(); !ok) return make_error(ErrorCode::unavailable, ok.error().message + " (will retry)");
     ++reopens_;
   }

@@ -110,7 +110,8 @@ TEST_F(V4l2, UnpluggedMidStreamIsReportedAndReopened) {
   ASSERT_FALSE(gone);
   EXPECT_EQ(gone.error().code, ErrorCode::unavailable);
   EXPECT_NE(gone.error().message.find("unplugged"), std::string::npos);
-  // Until it is back, every call says so (at most one reopen attempt a second).
+  // Until it is back, every call says so, and waits for the next reopen attempt (one a
+  // second): a caller that loops on next() without sleeping does not spin.
   const auto t0 = std::chrono::steady_clock::now();
   int errors = 0;
   for (;;) {
@@ -119,9 +120,10 @@ TEST_F(V4l2, UnpluggedMidStreamIsReportedAndReopened) {
     EXPECT_EQ(f.error().code, ErrorCode::unavailable);
     ++errors;
     ASSERT_LT(std::chrono::steady_clock::now() - t0, std::chrono::seconds(8)) << "never reopened";
-    std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
-  EXPECT_GT(errors, 3);
+  EXPECT_GE(errors, 1);  // the device is absent for 1.2 s: the attempt at 1 s fails
+  EXPECT_LE(errors, 3);
+  EXPECT_GE(std::chrono::steady_clock::now() - t0, std::chrono::milliseconds(1200));
   EXPECT_EQ((*cam)->reopen_count(), 1u);
   EXPECT_TRUE((*cam)->next());
 }

@@ -68,6 +68,8 @@ class V4l2Source final : public FrameSource {
   std::uint32_t fourcc_ = 0;
   std::uint64_t index_ = 0, reopens_ = 0;
   std::chrono::steady_clock::time_point last_reopen_attempt_{};
+  // A camera that vanished is looked for again this often (next() waits in between).
+  static constexpr auto kReopenInterval = std::chrono::seconds(1);
 };
 
 }  // namespace mbasic::encoder
