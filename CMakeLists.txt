@@ -20,6 +20,7 @@ option(MBASIC_FUZZ "Build libFuzzer targets (needs clang)" OFF)
 option(MBASIC_WERROR "Treat warnings as errors" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)
+include(GNUInstallDirs)
 include(MbasicWarnings)
 include(MbasicSanitizers)
 
@@ -35,3 +36,4 @@ add_subdirectory(protocol)
 add_subdirectory(encoder)
 add_subdirectory(decoder)
 add_subdirectory(tests)
+include(MbasicInstall)

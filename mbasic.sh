@@ -54,7 +54,7 @@ run_tests() {
     configure_and_build build-asan -DMBASIC_SANITIZE=ON
     (cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
        UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-       ctest --output-on-failure -j "$jobs" --timeout 900 -LE bench)
+       ctest --output-on-failure -j "$jobs" --timeout 900 -LE "bench|package")
   fi
   run_fuzzers
 }

@@ -4,6 +4,7 @@ configure_file(include/mbasic/common/version.hpp.in
 
 add_library(mbasic_common
   src/camera.cpp
+  src/data_dir.cpp
   src/face_model.cpp
   src/feature_points.cpp
   src/head_annotation.cpp
@@ -30,16 +31,21 @@ set(MBASIC_CGAL_DATA "/usr/share/doc/libcgal-demo/data.tar.gz" CACHE FILEPATH "C
 if(NOT EXISTS "${MBASIC_CGAL_DATA}")
   message(FATAL_ERROR "${MBASIC_CGAL_DATA} is missing: install the Debian package libcgal-demo (./mbasic.sh does)")
 endif()
-set(MBASIC_HEAD_MESH "${CMAKE_BINARY_DIR}/data/head.off")
+# The build tree's data folder has the installed layout (mbasic/common/data_dir.hpp).
+set(MBASIC_BUILD_DATA_DIR "${CMAKE_BINARY_DIR}/share/mbasic" CACHE INTERNAL "")
+set(MBASIC_HEAD_MESH "${MBASIC_BUILD_DATA_DIR}/head.off")
+set(MBASIC_HEAD_ANNOTATION "${MBASIC_BUILD_DATA_DIR}/cgal_head.annotation.json")
 add_custom_command(
   OUTPUT "${MBASIC_HEAD_MESH}"
-  COMMAND ${CMAKE_COMMAND} -E make_directory "${CMAKE_BINARY_DIR}/data/cgal"
+  COMMAND ${CMAKE_COMMAND} -E make_directory "${CMAKE_BINARY_DIR}/data/cgal" "${MBASIC_BUILD_DATA_DIR}"
   COMMAND tar -xzf "${MBASIC_CGAL_DATA}" -C "${CMAKE_BINARY_DIR}/data/cgal" data/meshes/head.off
   COMMAND ${CMAKE_COMMAND} -E copy "${CMAKE_BINARY_DIR}/data/cgal/data/meshes/head.off" "${MBASIC_HEAD_MESH}"
   DEPENDS "${MBASIC_CGAL_DATA}"
   COMMENT "Extracting CGAL's head.off")
-add_custom_target(mbasic_head_mesh ALL DEPENDS "${MBASIC_HEAD_MESH}")
+add_custom_command(
+  OUTPUT "${MBASIC_HEAD_ANNOTATION}"
+  COMMAND ${CMAKE_COMMAND} -E copy "${CMAKE_CURRENT_SOURCE_DIR}/data/cgal_head.annotation.json" "${MBASIC_HEAD_ANNOTATION}"
+  DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/data/cgal_head.annotation.json")
+add_custom_target(mbasic_head_mesh ALL DEPENDS "${MBASIC_HEAD_MESH}" "${MBASIC_HEAD_ANNOTATION}")
 add_dependencies(mbasic_common mbasic_head_mesh)
-target_compile_definitions(mbasic_common PRIVATE
-  MBASIC_DEFAULT_HEAD_MESH="${MBASIC_HEAD_MESH}"
-  MBASIC_DEFAULT_HEAD_ANNOTATION="${CMAKE_CURRENT_SOURCE_DIR}/data/cgal_head.annotation.json")
+install(FILES "${MBASIC_HEAD_MESH}" "${MBASIC_HEAD_ANNOTATION}" DESTINATION ${CMAKE_INSTALL_DATADIR}/mbasic COMPONENT runtime)

@@ -27,7 +27,18 @@ target_include_directories(mbasic_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbasic::decoder
                       opencv_core opencv_imgproc opencv_objdetect opencv_imgcodecs opencv_videoio
                       PRIVATE ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
-target_compile_definitions(mbasic_encoder PRIVATE MBASIC_SCRIPT_DIR="${CMAKE_CURRENT_SOURCE_DIR}/data/scripts")
+# The synthetic camera's scripts, in the build tree's data folder and installed.
+set(_scripts expressions head-turn talk)
+set(_script_copies)
+foreach(s IN LISTS _scripts)
+  set(_to "${MBASIC_BUILD_DATA_DIR}/scripts/${s}.json")
+  add_custom_command(OUTPUT "${_to}" COMMAND ${CMAKE_COMMAND} -E copy "${CMAKE_CURRENT_SOURCE_DIR}/data/scripts/${s}.json" "${_to}"
+                     DEPENDS "${CMAKE_CURRENT_SOURCE_DIR}/data/scripts/${s}.json")
+  list(APPEND _script_copies "${_to}")
+endforeach()
+add_custom_target(mbasic_scripts ALL DEPENDS ${_script_copies})
+add_dependencies(mbasic_encoder mbasic_scripts)
+install(FILES ${_script_copies} DESTINATION ${CMAKE_INSTALL_DATADIR}/mbasic/scripts COMPONENT runtime)
 
 add_executable(mbasic-encoder main.cpp daemon.cpp)
 target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder mbasic::transport opencv_imgproc opencv_imgcodecs mbasic_warnings)

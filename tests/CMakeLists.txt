@@ -328,3 +328,9 @@ set_tests_properties(mbasic-decoder_window_daemon_no_display PROPERTIES LABELS g
 if(MBASIC_SANITIZE)
   set_tests_properties(mbasic-loopback_window_xvfb PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The installation: cmake --install into a staging root and the CPack Debian package into a
+# throwaway dpkg root, the installed daemons run with the installed configs. Release only
+# (mbasic.sh leaves it out of the sanitizer pass: a package of sanitized binaries is no product).
+add_test(NAME package_install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR})
+set_tests_properties(package_install PROPERTIES LABELS package)

@@ -1,5 +1,6 @@
 // Importing a head: mesh + annotation -> HeadModel (docs/head-model.md).
 #include "mbasic/common/head_model.hpp"
+#include "mbasic/common/data_dir.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -374,11 +375,13 @@ Result<HeadModel> load_head_model(const std::string& mesh_path, const std::strin
   return build_head_model(*mesh, *ann);
 }
 
-std::string default_head_mesh_path() { return MBASIC_DEFAULT_HEAD_MESH; }
-std::string default_head_annotation_path() { return MBASIC_DEFAULT_HEAD_ANNOTATION; }
+std::string default_head_mesh_path() { return (data_dir() / "head.off").string(); }
+std::string default_head_annotation_path() { return (data_dir() / "cgal_head.annotation.json").string(); }
 
 Result<HeadModel> load_default_head_model() {
-  return load_head_model(default_head_mesh_path(), default_head_annotation_path());
+  auto head = load_head_model(default_head_mesh_path(), default_head_annotation_path());
+  if (!head) return make_error(head.error().code, head.error().message + data_dir_hint());
+  return head;
 }
 
 }  // namespace mbasic

@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "mbasic/common/data_dir.hpp"
 #include "mbasic/common/json_file.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 #include "mbasic/decoder/renderer.hpp"
@@ -98,8 +99,11 @@ Result<Script> load_script(const std::string& path) {
 }
 
 Result<Script> builtin_script(const std::string& name, std::uint32_t seed) {
-  if (name == "talk" || name == "expressions" || name == "head-turn")
-    return load_script(std::string(MBASIC_SCRIPT_DIR) + "/" + name + ".json");
+  if (name == "talk" || name == "expressions" || name == "head-turn") {
+    auto s = load_script((data_dir() / "scripts" / (name + ".json")).string());
+    if (!s) return make_error(s.error().code, s.error().message + data_dir_hint());
+    return s;
+  }
   if (name != "mixed") return make_error(ErrorCode::not_found, "unknown script \"" + name + "\" (talk, expressions, head-turn, mixed or a file)");
   // A seeded random walk: every half second, a few muscles, the jaw and the pose move on.
   std::mt19937 rng(seed);

@@ -2,6 +2,7 @@
 // The part of every tool's command line that is the same: --help, --version, --log-level,
 // and turning CLI11's exceptions into values. Each tool adds its own options to the app.
 
+#include <cstdlib>
 #include <filesystem>
 #include <string>
 #include <vector>
@@ -9,6 +10,7 @@
 #include <CLI/CLI.hpp>
 #include <toml++/toml.h>
 
+#include "mbasic/common/data_dir.hpp"
 #include "mbasic/common/result.hpp"
 #include "mbasic/common/version.hpp"
 
@@ -29,6 +31,12 @@ inline void add_common_options(CLI::App& app, const std::string& program, std::s
   app.allow_config_extras(false);
   app.add_option("--log-level", log_level, "trace|debug|info|warn|error")
       ->check(CLI::IsMember({"trace", "debug", "info", "warn", "error"}));
+  // The run-time data's folder (the default head, the synthetic camera's scripts): sets
+  // MBASIC_DATA_DIR for this process, which data_dir() reads. Parsed before any is loaded.
+  app.add_option_function<std::string>(
+         "--data-dir", [](const std::string& dir) { ::setenv(kDataDirVariable, dir.c_str(), 1); },
+         "the run-time data's folder (default: share/mbasic beside the bin folder; or MBASIC_DATA_DIR)")
+      ->check(CLI::ExistingDirectory);
 }
 
 // Parses args (without argv[0]). Unknown flags and bad values: ErrorCode::parse_error with a
