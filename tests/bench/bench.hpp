@@ -13,6 +13,7 @@ struct Options {
   std::uint32_t seed = 1;
   bool quick = false;  // a shorter run, for the ctest smoke test
   bool long_run = false;  // reliability --long: the scenarios at their full lengths
+  std::string only;  // reliability --only GROUP: one group of rows (pair, files, restarts, camera, control, many, load)
   std::string dump_dir;  // analyzer: write each real-photo crop with both point sets drawn here
 };
 

@@ -8,7 +8,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability [--json] [--seed N] [--quick] [--long (reliability)] [--dump DIR (analyzer: the real crops, drawn)]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)]\n", stderr);
   return 2;
 }
 }  // namespace
@@ -23,6 +23,7 @@ int main(int argc, char** argv) {
     if (a == "--quick") { opt.quick = true; continue; }
     if (a == "--long") { opt.long_run = true; continue; }
     if (a == "--dump" && i + 1 < argc) { opt.dump_dir = argv[++i]; continue; }
+    if (a == "--only" && i + 1 < argc) { opt.only = argv[++i]; continue; }
     if (a == "--seed" && i + 1 < argc) {
       try {
         opt.seed = static_cast<std::uint32_t>(std::stoul(argv[++i]));

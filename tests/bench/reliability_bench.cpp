@@ -1,9 +1,10 @@
-// mbasic-bench reliability: fault scenarios on the real daemons over 127.0.0.1, each through
-// mbasic-loopback (its impairment proxy between them: loss, bursts, outages, reordering,
-// duplicates, jitter, forged datagrams) or as the daemons' own runs on bad files and flags.
+// mbasic-bench reliability: fault scenarios on the real daemons over 127.0.0.1: here those
+// through mbasic-loopback (its impairment proxy between them: loss, bursts, outages,
+// reordering, duplicates, jitter, forged datagrams) and the daemons' own runs on bad files and
+// flags; reliability_daemons.cpp and reliability_control.cpp the daemons run directly.
 // One row per scenario: name, injected, result, pass; a failed row fails the run (checks).
-// Default: the short versions (about two minutes, ctest bench_reliability_smoke); --long the
-// scenarios as docs/benchmarks.md writes them (an outage of two minutes, a minute of loss).
+// Default: the short versions (about five minutes, ctest bench_reliability_smoke); --long the
+// scenarios as docs/benchmarks.md writes them (an outage of two minutes, a ten-minute soak).
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
@@ -16,22 +17,20 @@
 #include "bench.hpp"
 #include "free_port.hpp"
 #include "process.hpp"
+#include "reliability.hpp"
 
 namespace mbasic::bench {
+
+const std::filesystem::path& reliability::bin_dir() {
+  static const std::filesystem::path dir = std::filesystem::canonical("/proc/self/exe").parent_path();
+  return dir;
+}
+
 namespace {
 
 namespace fs = std::filesystem;
-
-struct Row {
-  std::string name, injected;
-  nlohmann::json result;
-  bool pass = false;
-};
-
-const fs::path& bin_dir() {
-  static const fs::path dir = fs::canonical("/proc/self/exe").parent_path();
-  return dir;
-}
+using reliability::bin_dir;
+using reliability::Row;
 
 // One mbasic-loopback run (--extractor truth: the faults are the transport's; no rendering
 // unless the row asks for it); its JSON, or null when it failed (the error in result).
@@ -144,14 +143,10 @@ std::vector<Row> files_and_flags() {
   return rows;
 }
 
-}  // namespace
-
-Result<nlohmann::json> run_reliability_bench(const Options& opt) {
-  const bool long_run = opt.long_run;
-  const std::string seed = std::to_string(opt.seed);
+// The scenarios through mbasic-loopback's proxy: loss, bursts, outages, reordering, forgery.
+void pair_rows(std::vector<Row>& rows, bool long_run, const std::string& seed) {
   const auto frames = [&](int seconds) { return std::to_string(30 * seconds); };
   const int loss_s = long_run ? 60 : 10;
-  std::vector<Row> rows;
   for (const char* loss : {"0.1", "0.2"}) {
     const double p = std::stod(loss);
     rows.push_back(pair_row(std::string("uniform_loss_") + (p < 0.15 ? "10" : "20"),
@@ -194,7 +189,27 @@ Result<nlohmann::json> run_reliability_bench(const Options& opt) {
     return forged > 0 && exact_at_key_frames(j) && j["frames"]["decoded"] == j["frames"]["sent"] &&
            as_int(j["packets"]["rejected"]) + as_int(j["packets"]["duplicate"]) >= forged;
   }));
-  for (auto& r : files_and_flags()) rows.push_back(std::move(r));
+}
+
+}  // namespace
+
+Result<nlohmann::json> run_reliability_bench(const Options& opt) {
+  const bool long_run = opt.long_run;
+  const std::string seed = std::to_string(opt.seed);
+  std::vector<Row> rows;
+  const std::vector<std::string> groups = {"pair", "files", "restarts", "camera", "control", "many", "load"};
+  if (!opt.only.empty() && std::find(groups.begin(), groups.end(), opt.only) == groups.end())
+    return make_error(ErrorCode::invalid_argument, "--only: no group '" + opt.only + "' (pair, files, restarts, camera, control, many, load)");
+  const auto want = [&](const char* group) { return opt.only.empty() || opt.only == group; };
+  if (want("pair")) pair_rows(rows, long_run, seed);
+  if (want("files"))
+    for (auto& r : files_and_flags()) rows.push_back(std::move(r));
+  const std::pair<const char*, std::vector<Row> (*)(bool)> daemon_groups[] = {
+      {"restarts", &reliability::restart_rows}, {"camera", &reliability::camera_rows}, {"control", &reliability::control_channel_rows},
+      {"many", &reliability::many_decoder_rows}, {"load", &reliability::load_rows}};
+  for (const auto& [group, make] : daemon_groups)
+    if (want(group))
+      for (auto& r : make(long_run)) rows.push_back(std::move(r));
 
   nlohmann::json out;
   out["rows"] = nlohmann::json::array();

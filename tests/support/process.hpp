@@ -86,6 +86,7 @@ class Process {
     if (pid_ > 0) ::kill(pid_, sig);
   }
   bool started() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
   // The exit code once the process has exited (128 + the signal if one ended it); nothing
   // while it runs. Does not block.
   std::optional<int> poll() {
