@@ -4,6 +4,8 @@
 #   ./mbasic.sh test    the whole test suite: Release build, the ASan+UBSan build, and each
 #                       libFuzzer target for a bounded time when clang is there
 #   ./mbasic.sh build   install and build only
+#   ./mbasic.sh fuzz [TARGET...]  the long fuzz run: each libFuzzer target (default all) for
+#                       MBASIC_FUZZ_RUNS executions (default 10,000,000), ASan+UBSan
 # Environment: MBASIC_JOBS (parallel jobs, default: nproc), MBASIC_SKIP_SANITIZE=1 (test:
 # skip the sanitizer pass), MBASIC_SKIP_INSTALL=1 (never call apt-get), MBASIC_FUZZ_SECONDS
 # (per fuzz target, default 20; 0 skips fuzzing).
@@ -59,30 +61,35 @@ run_tests() {
   run_fuzzers
 }
 
-# Each libFuzzer target (clang, ASan+UBSan, halting on the first error) for a bounded time,
-# starting from the committed corpus (copied: new inputs stay out of the tree).
+# Each libFuzzer target (clang, ASan+UBSan, halting on the first error) for a bounded time
+# (MBASIC_FUZZ_SECONDS) or a number of executions (MBASIC_FUZZ_RUNS), starting from the
+# committed corpus (copied: new inputs stay out of the tree). Arguments: the targets (default
+# all).
 run_fuzzers() {
-  local seconds=${MBASIC_FUZZ_SECONDS:-20}
-  [ "$seconds" = 0 ] && return 0
+  local seconds=${MBASIC_FUZZ_SECONDS:-20} runs=${MBASIC_FUZZ_RUNS:-}
+  [ -z "$runs" ] && [ "$seconds" = 0 ] && return 0
   if ! command -v clang++ >/dev/null; then
     log "fuzz: clang++ not found, fuzzers only replay their corpus (in ctest)"
-    return 0
+    [ -z "$runs" ] && return 0
+    return 1
   fi
   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
     -DMBASIC_FUZZ=ON -DMBASIC_SANITIZE=ON >/dev/null
-  local targets
-  targets=$(ls tests/fuzz/corpus)
+  local targets limit
+  if [ $# -gt 0 ]; then targets="$*"; else targets=$(ls tests/fuzz/corpus); fi
+  if [ -n "$runs" ]; then limit="-runs=$runs"; else limit="-max_total_time=$seconds"; fi
   # shellcheck disable=SC2086
   cmake --build build-fuzz -j "$jobs" --target $targets
   for t in $targets; do
     local work
     work=$(mktemp -d)
     cp tests/fuzz/corpus/"$t"/* "$work"/
-    log "fuzz: $t for ${seconds}s"
-    local rc=0
-    (cd "$work" && "$root"/build-fuzz/bin/"$t" -max_total_time="$seconds" -print_final_stats=1 \
+    log "fuzz: $t ($limit)"
+    local rc=0 started=$SECONDS
+    (cd "$work" && "$root"/build-fuzz/bin/"$t" "$limit" -print_final_stats=1 \
        "$work" >"$work.log" 2>&1) || rc=$?
     grep -E '^(Done|stat::number_of_executed_units)' "$work.log" || true
+    log "fuzz: $t: $((SECONDS - started)) s, exit $rc"
     if [ "$rc" != 0 ]; then
       tail -n 60 "$work.log"
       log "fuzz: $t failed (exit $rc); the input that failed is in $work"
@@ -118,5 +125,6 @@ case "$cmd" in
   demo) install_packages; run_demo ;;
   test) install_packages; run_tests ;;
   build) install_packages; configure_and_build build ;;
-  *) echo "usage: $0 demo|test|build" >&2; exit 2 ;;
+  fuzz) install_packages; shift; MBASIC_FUZZ_RUNS=${MBASIC_FUZZ_RUNS:-10000000} run_fuzzers "$@" ;;
+  *) echo "usage: $0 demo|test|build|fuzz [TARGET...]" >&2; exit 2 ;;
 esac
