@@ -203,6 +203,7 @@ class DisplayDaemon {
     sd.secure = key.has_value();
     sd.encoder_nonce = client_->encoder_nonce().value_or(protocol::SessionNonce{});
     sd.camera = c;
+    sd.stream_position = client_->stream_position();  // the stream's place as the recording starts
     auto w = transport::PcapngWriter::create(d_.record, transport::describe_session(sd));
     if (!w) {
       logger_.log(LogLevel::error, "%s", w.error().message.c_str());

@@ -33,6 +33,7 @@ struct SessionSeen {
   std::optional<protocol::SessionParams> params;
   std::optional<protocol::Calibration> calibration;
   std::optional<protocol::SessionNonce> encoder_nonce;
+  std::optional<protocol::StreamPosition> position;  // the last one heard
 };
 
 }  // namespace
@@ -137,17 +138,25 @@ int run_replay(const DecoderOptions& o) {
           seen.encoder_nonce = flow.hello_nonce;  // the side that sends SessionParams is the encoder
         }
         if (auto* c = std::get_if<protocol::Calibration>(&**m)) seen.calibration = *c;
+        // The stream's place, as the live decoder heard it (with the session, and after reports).
+        if (auto* sp = std::get_if<protocol::StreamPosition>(&**m)) {
+          seen.position = *sp;
+          if (started && sp->ssrc == started_ssrc) play.set_stream_position(sp->next_extended_sequence);
+        }
       }
       if (seen.params && seen.calibration && seen.encoder_nonce && (!started || seen.params->ssrc != started_ssrc)) {
         if (!start(seen.params->ssrc, seen.params->payload_type, seen.params->secure, *seen.encoder_nonce, *seen.calibration)) break;
+        if (seen.position && seen.position->ssrc == started_ssrc) play.set_stream_position(seen.position->next_extended_sequence);
       }
       continue;
     }
     if (d.replay_port && p.to.port != d.replay_port) continue;
     auto rtp = protocol::parse_rtp_header(p.payload);
     if (!rtp) continue;  // not RTP: another protocol on the wire
-    if (!started && described && rtp->ssrc == described->ssrc)
+    if (!started && described && rtp->ssrc == described->ssrc) {
       if (!start(described->ssrc, described->payload_type, described->secure, described->encoder_nonce, described->camera)) break;
+      if (described->stream_position) play.set_stream_position(*described->stream_position);
+    }
     if (!started || rtp->ssrc != started_ssrc) continue;
     if (!d.replay_fast) {
       if (!t0) t0 = frame.time_us;

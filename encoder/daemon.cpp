@@ -392,14 +392,17 @@ transport::ControlServer::Config session_config(const EncoderOptions& o, const N
   return cfg;
 }
 
-// --record FILE: a pcapng of every datagram sent, the session described in its header.
-Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::string& path, const transport::ControlServer::Config& cfg) {
+// --record FILE: a pcapng of every datagram sent, the session described in its header, with
+// the extended sequence number of the first one (`next_extended`).
+Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::string& path, const transport::ControlServer::Config& cfg,
+                                                                std::uint64_t next_extended) {
   transport::SessionDescription sd;
   sd.ssrc = cfg.params.ssrc;
   sd.payload_type = cfg.params.payload_type;
   sd.secure = cfg.params.secure;
   sd.encoder_nonce = cfg.nonce;
   sd.camera = cfg.calibration;
+  sd.stream_position = next_extended;
   return transport::PcapngWriter::create(path, transport::describe_session(sd));
 }
 
@@ -586,7 +589,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
 
   std::unique_ptr<transport::PcapngWriter> recorder;
   if (!o.record.empty()) {
-    auto w = open_recording(o.record, cfg);
+    auto w = open_recording(o.record, cfg, sealer.next_extended_sequence());
     if (!w) return fail(w.error(), 6);
     recorder = std::move(*w);
   }

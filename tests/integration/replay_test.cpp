@@ -67,9 +67,12 @@ class Replay : public ::testing::Test {
     ASSERT_TRUE(any.wait_until_live()) << any.log();
     ASSERT_TRUE(any_v1.wait_until_live()) << any_v1.log();
     const std::string key = (dir_ / "psk.key").string();
+    // A stream in its third sequence cycle that wraps mid-recording: no capture can be opened
+    // from its 16-bit numbers alone; each replay places it by the position it recorded
+    // (the recordings' description, the captured control channel's StreamPosition).
     Process enc(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key",
-                                        key, "--wait-decoders", "1", "--stats-interval", "0", "--record",
-                                        (dir_ / "encoder.pcapng").string()});
+                                        key, "--wait-decoders", "1", "--stats-interval", "0", "--first-sequence",
+                                        std::to_string(3 * 65536 - 40), "--record", (dir_ / "encoder.pcapng").string()});
     EXPECT_TRUE(enc.wait_for_err("control on ", 60s)) << enc.err_so_far();
     const auto dec = run_process(bin("mbasic-decoder"), {"--connect", "127.0.0.1:" + control, "--key", key, "--listen",
                                                          "127.0.0.1:" + media, "--render", "none", "--params-out",

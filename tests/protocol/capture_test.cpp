@@ -44,6 +44,25 @@ TEST(SessionDescription, RoundTripsWithTheNeutralPointsExactly) {
   }
 }
 
+// The stream's place at the recording's start: kept to the last bit (48), absent when not said.
+TEST(SessionDescription, CarriesTheStreamPosition) {
+  SessionDescription s = example();
+  EXPECT_FALSE(parse_session_description(describe_session(s))->stream_position.has_value());
+  s.stream_position = (std::uint64_t{1} << 48) - 1;
+  s.camera.neutral.set(FeaturePointId::chin, Vec2(320.0f, 401.75f), 1.0f);
+  auto back = parse_session_description(describe_session(s));
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->stream_position, s.stream_position);
+  EXPECT_EQ(back->camera.neutral.valid_mask, s.camera.neutral.valid_mask);
+  const std::string base = describe_session(example());
+  for (const std::string& bad : {base + " position=", base + " position=-1", base + " position=281474976710656",
+                                 base + " position=12x", base + " position=99999999999999999999999"}) {
+    auto r = parse_session_description(bad);
+    ASSERT_FALSE(r.ok()) << bad;
+    EXPECT_EQ(r.error().code, ErrorCode::parse_error) << bad;
+  }
+}
+
 TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
   auto plain = parse_session_description(describe_session(example()));
   ASSERT_TRUE(plain.ok());

@@ -1,8 +1,12 @@
 #include "mbasic/transport/capture.hpp"
 
+#include "mbasic/protocol/rtp.hpp"
+
 #include <pcap/pcap.h>
 
 #include <array>
+#include <cctype>
+#include <cerrno>
 #include <cstdio>
 #include <cmath>
 #include <cstdlib>
@@ -361,6 +365,7 @@ std::string describe_session(const SessionDescription& s) {
                 s.payload_type, s.secure ? 1 : 0, nonce.c_str(), s.camera.fx, s.camera.fy, s.camera.cx, s.camera.cy, s.camera.width,
                 s.camera.height);
   std::string out = buf;
+  if (s.stream_position) out += " position=" + std::to_string(*s.stream_position);
   // The speaker's neutral points as they crossed the wire (float32; 9 digits give them back
   // exactly), so a replay calibrates as the live decoder did.
   const FeaturePointSet& n = s.camera.neutral;
@@ -396,6 +401,16 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
   }
   s.camera.width = static_cast<std::uint16_t>(w);
   s.camera.height = static_cast<std::uint16_t>(h);
+  // Optional: " position=N" (decimal, below 2^48).
+  if (const auto at = text.find(" position="); at != std::string::npos) {
+    const char* c = text.c_str() + at + 10;
+    char* end = nullptr;
+    errno = 0;
+    const unsigned long long v = std::isdigit(static_cast<unsigned char>(*c)) ? std::strtoull(c, &end, 10) : 0;
+    if (end == nullptr || end == c || errno == ERANGE || v > protocol::kMaxExtendedSequence || (*end != '\0' && *end != ' '))
+      return make_error(ErrorCode::parse_error, "capture comment: the stream position is not a number below 2^48");
+    s.stream_position = v;
+  }
   // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 23-bit mask).
   if (const auto at = text.find(" neutral="); at != std::string::npos) {
     const char* c = text.c_str() + at + 9;

@@ -91,13 +91,16 @@ class PcapngWriter {
 
 // What a replay needs to know of a recorded session, kept in the pcapng section comment by
 // --record: the SSRC, the payload type, the encoder's nonce (public: it crossed the wire in
-// Hello; the media key also needs the pre-shared key) and the camera.
+// Hello; the media key also needs the pre-shared key), the camera, and where the stream was
+// when the recording began (the extended sequence number of its next datagram: a capture of
+// a stream past its first 65,536 datagrams cannot be opened from the 16-bit numbers alone).
 struct SessionDescription {
   std::uint32_t ssrc = 0;
   std::uint8_t payload_type = protocol::kDefaultPayloadType;
   bool secure = false;
   protocol::SessionNonce encoder_nonce{};
   protocol::Calibration camera;  // intrinsics and size only
+  std::optional<std::uint64_t> stream_position;  // < 2^48; absent in older captures
 };
 std::string describe_session(const SessionDescription& s);
 // parse_error when the text is not a description (for example another tool's comment).
