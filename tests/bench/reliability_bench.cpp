@@ -183,7 +183,8 @@ void pair_rows(std::vector<Row>& rows, bool long_run, const std::string& seed) {
                             return exact_at_key_frames(j) && as_int(j["frames"]["decoded"]) <= as_int(j["frames"]["sent"]) &&
                                    as_int(j["packets"]["duplicate"]) >= as_int(j["packets"]["proxy_duplicated"]) / 2;
                           }));
-  rows.push_back(pair_row("forgery", {"--frames", frames(long_run ? 60 : 5), "--forge", "4"}, [](const nlohmann::json& j) {
+  // Six kinds in turn (mbasic-loopback --forge); --long: 108,000 forged in a minute.
+  rows.push_back(pair_row("forgery", {"--frames", frames(long_run ? 60 : 5), "--forge", long_run ? "60" : "6"}, [](const nlohmann::json& j) {
     // Every genuine datagram decoded, every forged one refused, the state exact.
     const int forged = as_int(j["packets"]["proxy_forged"]);
     return forged > 0 && exact_at_key_frames(j) && j["frames"]["decoded"] == j["frames"]["sent"] &&

@@ -32,6 +32,7 @@
 
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/version.hpp"
+#include "mbasic/protocol/secure.hpp"
 #include "demo.hpp"
 #include "free_port.hpp"
 #include "process.hpp"
@@ -81,9 +82,13 @@ struct Options {
 // The impairment proxy: one datagram in, zero, one or two out, possibly later or swapped.
 class Proxy {
  public:
-  Proxy(asio::io_context& io, std::uint16_t listen_port, std::uint16_t to_port, const Options& o)
+  // psk: the session's key, for --forge's datagrams of an earlier session.
+  Proxy(asio::io_context& io, std::uint16_t listen_port, std::uint16_t to_port, const Options& o,
+        std::optional<mbasic::protocol::Key> psk)
       : io_(io), socket_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), listen_port)),
-        to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o), rng_(o.seed) {
+        spoofer_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), 0)), to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o),
+        rng_(o.seed), psk_(psk) {
+    for (auto& b : earlier_nonce_) b = static_cast<std::uint8_t>(rng_());
     // Gilbert-Elliott: a bad state that drops everything, entered and left so that the
     // stationary loss is --loss and the mean burst lasts --burst-ms (at --fps packets/s).
     if (o.burst_ms > 0 && o.loss > 0) {
@@ -125,31 +130,53 @@ class Proxy {
   // An attacker on the path, after each genuine datagram (--forge N, cycling through the
   // kinds): the next datagram's number with a flipped tag bit; the next number with another
   // key's bytes (random where the payload and tag were); a large jump forward (30,000 on);
-  // a replay of the datagram 10 before. None may be accepted, and none may move the decoder:
-  // the genuine next datagram, which comes after them, must still open.
+  // a replay of the datagram 10 before; a datagram of an earlier session (sealed with the
+  // pre-shared key and this SSRC under another session nonce, the next number: what a
+  // capture of yesterday's session holds); the next number with a flipped tag bit from
+  // another source port (spoofed). None may be accepted, and none may move the decoder: the
+  // genuine next datagram, which comes after them, must still open.
   void forge_after(const std::vector<std::uint8_t>& d) {
     if (d.size() < 12 + 16) return;
     history_.push_back(d);
     if (history_.size() > 10) history_.pop_front();
     std::uniform_int_distribution<int> byte(0, 255);
-    const auto renumber = [](std::vector<std::uint8_t>& f, int by) {
-      const auto seq = static_cast<std::uint16_t>(((f[2] << 8) | f[3]) + by);
+    const auto seq_of = [](const std::vector<std::uint8_t>& f) { return static_cast<std::uint16_t>((f[2] << 8) | f[3]); };
+    const auto renumber = [&](std::vector<std::uint8_t>& f, int by) {
+      const auto seq = static_cast<std::uint16_t>(seq_of(f) + by);
       f[2] = static_cast<std::uint8_t>(seq >> 8), f[3] = static_cast<std::uint8_t>(seq);
     };
     for (int k = 0; k < o_.forge; ++k) {
       std::vector<std::uint8_t> f = d;
-      switch (forge_kind_++ % 4) {
+      udp::socket* from = &socket_;
+      switch (forge_kind_++ % 6) {
         case 0: renumber(f, 1), f.back() ^= 0x01; break;
         case 1:
           renumber(f, 1);
           for (std::size_t i = 12; i < f.size(); ++i) f[i] = static_cast<std::uint8_t>(byte(rng_));
           break;
         case 2: renumber(f, 30000); break;
-        default: f = history_.front();
+        case 3: f = history_.front(); break;
+        case 4:
+          if (!earlier_session(d, f)) continue;
+          break;
+        default: renumber(f, 1), f.back() ^= 0x01, from = &spoofer_;
       }
-      socket_.send_to(asio::buffer(f), to_);
+      from->send_to(asio::buffer(f), to_);
       ++forged;
     }
+  }
+  // A datagram of another session of the same key and SSRC, numbered after `genuine`.
+  bool earlier_session(const std::vector<std::uint8_t>& genuine, std::vector<std::uint8_t>& out) {
+    if (!psk_) return false;
+    const std::uint32_t ssrc = (std::uint32_t{genuine[8]} << 24) | (genuine[9] << 16) | (genuine[10] << 8) | genuine[11];
+    const std::uint32_t ts = (std::uint32_t{genuine[4]} << 24) | (genuine[5] << 16) | (genuine[6] << 8) | genuine[7];
+    const std::uint16_t seq = static_cast<std::uint16_t>(((genuine[2] << 8) | genuine[3]) + 1);
+    mbasic::protocol::PacketSealer old(mbasic::protocol::derive_media_key(*psk_, earlier_nonce_, ssrc), ssrc, seq);
+    const std::vector<std::uint8_t> payload(genuine.begin() + 12, genuine.end() - 16);
+    auto sealed = old.seal(payload, ts, (genuine[1] & 0x80) != 0);
+    if (!sealed) return false;
+    out = std::move(*sealed);
+    return true;
   }
   void handle(std::vector<std::uint8_t> d) {
     std::uniform_real_distribution<double> u(0, 1);
@@ -198,7 +225,7 @@ class Proxy {
     });
   }
   asio::io_context& io_;
-  udp::socket socket_;
+  udp::socket socket_, spoofer_;  // spoofer_: another source port, for --forge
   udp::endpoint to_, from_;
   std::array<std::uint8_t, 2048> buf_{};
   Options o_;
@@ -209,6 +236,8 @@ class Proxy {
   std::optional<std::vector<std::uint8_t>> held_;
   std::deque<std::vector<std::uint8_t>> history_;  // --forge: the last genuine datagrams
   unsigned forge_kind_ = 0;
+  std::optional<mbasic::protocol::Key> psk_;
+  mbasic::protocol::SessionNonce earlier_nonce_{};  // --forge: the earlier session's
 };
 
 std::vector<nlohmann::json> read_lines(const std::string& path) {
@@ -260,7 +289,7 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
   app.add_option("--outage-datagrams", o.outage_datagrams, "the outage's length in datagrams (instead of --outage-ms)")
       ->check(CLI::Range(1L, 100000000L));
-  app.add_option("--forge", o.forge, "forged datagrams after each genuine one (bad tag, large jump, replay, another key)")
+  app.add_option("--forge", o.forge, "forged datagrams after each genuine one (bad tag, another key, large jump, replay, an earlier session, a spoofed source)")
       ->check(CLI::Range(0, 100));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
   app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, dlib, pfpe+dlib, or truth (the camera's true points)")
@@ -515,7 +544,10 @@ int main(int argc, char** argv) {
   const PairPorts ports{mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port()};
   const auto [enc, dec] = daemon_arguments(o, dir, ports);
   std::optional<Proxy> proxy;
-  if (o.proxied()) proxy.emplace(io, ports.proxy, ports.decoder, o);
+  if (o.proxied()) {
+    auto psk = mbasic::protocol::load_key_file((dir / "psk.key").string());
+    proxy.emplace(io, ports.proxy, ports.decoder, o, psk ? std::optional(*psk) : std::nullopt);
+  }
   if (const int failed = run_pair(o, dir, enc, dec, io)) return failed;
   const auto truth = read_lines((dir / "truth.jsonl").string());
   const auto decoded = read_lines((dir / "params.jsonl").string());
