@@ -108,7 +108,8 @@ Row refusal_row(const std::string& name, const std::string& injected, const std:
 std::vector<Row> files_and_flags() {
   std::vector<Row> rows;
   const fs::path dir = testing::scratch_dir();
-  const fs::path open_key = dir / "open.key", short_key = dir / "short.key", toml = dir / "bad.toml", pcap = dir / "cut.pcap";
+  const fs::path open_key = dir / "open.key", short_key = dir / "short.key", toml = dir / "bad.toml", pcap = dir / "cut.pcap",
+                 pcapng = dir / "cut.pcapng";
   std::ofstream(open_key) << std::string(64, 'c') << "\n";
   fs::permissions(open_key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::others_read, fs::perm_options::replace);
   std::ofstream(short_key) << std::string(60, 'c') << "\n";
@@ -118,6 +119,10 @@ std::vector<Row> files_and_flags() {
     // A pcap file header and the first 10 bytes of a record header: cut mid-record.
     const unsigned char head[] = {0xd4, 0xc3, 0xb2, 0xa1, 2, 0, 4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff, 0, 0, 1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
     std::ofstream(pcap, std::ios::binary).write(reinterpret_cast<const char*>(head), sizeof head);
+    // A pcapng section header block (type, length 28, byte-order magic, version 1.0) cut
+    // before its section length and trailer.
+    const unsigned char shb[] = {0x0a, 0x0d, 0x0d, 0x0a, 28, 0, 0, 0, 0x4d, 0x3c, 0x2b, 0x1a, 1, 0, 0, 0};
+    std::ofstream(pcapng, std::ios::binary).write(reinterpret_cast<const char*>(shb), sizeof shb);
   }
   rows.push_back(refusal_row("key_file_open_to_others", "key file mode 0604", "mbasic-decoder",
                              {"--connect", "127.0.0.1:5005", "--key", open_key.string(), "--render", "none"}, 10, "chmod 600"));
@@ -126,6 +131,8 @@ std::vector<Row> files_and_flags() {
   rows.push_back(refusal_row("bad_toml", "an unterminated array", "mbasic-decoder", {"--config", toml.string()}, 2, "line 1, column"));
   rows.push_back(refusal_row("truncated_pcap", "a pcap cut mid-record", "mbasic-decoder",
                              {"--replay", pcap.string(), "--render", "none", "--replay-fast"}, 12, "cut.pcap"));
+  rows.push_back(refusal_row("truncated_pcapng", "a pcapng cut inside its section header", "mbasic-decoder",
+                             {"--replay", pcapng.string(), "--render", "none", "--replay-fast"}, 12, "cut.pcapng"));
   // A control port another process holds.
   const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
   sockaddr_in a{};
