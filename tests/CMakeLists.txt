@@ -80,7 +80,7 @@ target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic::transport m
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
 # plain main that replays the committed corpus, and ctest runs that.
-set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer)
+set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer session_description_fuzzer)
 foreach(target ${MBASIC_FUZZ_TARGETS})
   if(MBASIC_FUZZ)
     add_executable(${target} fuzz/${target}.cpp)
@@ -95,6 +95,7 @@ foreach(target ${MBASIC_FUZZ_TARGETS})
   target_link_libraries(${target} PRIVATE mbasic::protocol mbasic_warnings)
 endforeach()
 target_link_libraries(capture_fuzzer PRIVATE mbasic::transport)
+target_link_libraries(session_description_fuzzer PRIVATE mbasic::transport)
 add_executable(make_fuzz_corpus fuzz/make_corpus.cpp)
 target_link_libraries(make_fuzz_corpus PRIVATE mbasic::protocol mbasic_test_support mbasic_warnings)
 

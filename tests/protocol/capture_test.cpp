@@ -55,6 +55,20 @@ TEST(SessionDescription, CarriesTheStreamPosition) {
   EXPECT_EQ(back->stream_position, s.stream_position);
   EXPECT_EQ(back->camera.neutral.valid_mask, s.camera.neutral.valid_mask);
   const std::string base = describe_session(example());
+  // Intrinsics a Calibration would refuse, and a width past the camera's limit.
+  const std::string cam = "camera=640,640,319.5,239.5,640,480";
+  for (const std::string& bad : {std::string("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=-1,640,319.5,239.5,640,480"),
+                                 std::string("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=640,640,319.5,inf,640,480"),
+                                 std::string("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=640,640,319.5,239.5,20000,480")})
+    EXPECT_FALSE(parse_session_description(bad).ok()) << bad;
+  EXPECT_TRUE(parse_session_description("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff " + cam).ok());
+  // Intrinsics of any size are written so that they read back exactly.
+  s.camera.fx = 1e300;
+  s.camera.cx = 1.0 / 3.0;
+  back = parse_session_description(describe_session(s));
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->camera.fx, 1e300);
+  EXPECT_EQ(back->camera.cx, 1.0 / 3.0);
   for (const std::string& bad : {base + " position=", base + " position=-1", base + " position=281474976710656",
                                  base + " position=12x", base + " position=99999999999999999999999"}) {
     auto r = parse_session_description(bad);

@@ -361,7 +361,8 @@ std::string describe_session(const SessionDescription& s) {
   char hex[3];
   for (auto b : s.encoder_nonce) std::snprintf(hex, sizeof hex, "%02x", b), nonce += hex;
   char buf[320];
-  std::snprintf(buf, sizeof buf, "mbasic-session v1 ssrc=%08x pt=%u secure=%d nonce=%s camera=%.6f,%.6f,%.6f,%.6f,%u,%u", s.ssrc,
+  // The intrinsics with 17 significant digits: they read back exactly, and any double fits.
+  std::snprintf(buf, sizeof buf, "mbasic-session v1 ssrc=%08x pt=%u secure=%d nonce=%s camera=%.17g,%.17g,%.17g,%.17g,%u,%u", s.ssrc,
                 s.payload_type, s.secure ? 1 : 0, nonce.c_str(), s.camera.fx, s.camera.fy, s.camera.cx, s.camera.cy, s.camera.width,
                 s.camera.height);
   std::string out = buf;
@@ -401,6 +402,9 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
   }
   s.camera.width = static_cast<std::uint16_t>(w);
   s.camera.height = static_cast<std::uint16_t>(h);
+  // The same checks as a Calibration from the control channel ([R33]).
+  if (auto cam = PinholeCamera::create(s.camera.fx, s.camera.fy, s.camera.cx, s.camera.cy, w, h); !cam)
+    return make_error(ErrorCode::parse_error, "capture comment: " + cam.error().message);
   // Optional: " position=N" (decimal, below 2^48).
   if (const auto at = text.find(" position="); at != std::string::npos) {
     const char* c = text.c_str() + at + 10;
