@@ -7,6 +7,7 @@
 #include <fcntl.h>
 #include <netinet/in.h>
 #include <poll.h>
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -171,10 +172,17 @@ std::vector<Row> slow_peers(std::uint16_t port) {
 // open to the end. The encoder keeps at most its handshake caps open and closes the rest.
 Row flood(std::uint16_t port, double seconds, const testing::Process& encoder) {
   Row row{"control_flood", "1000 connection attempts a second for " + std::to_string(static_cast<int>(seconds)) + " s, held open", nullptr, false};
+  // Each attempt holds a descriptor here: the soft limit raised to the hard one (a shell's
+  // default of 1024 would end the flood early), and the attempts capped below it.
+  rlimit lim{};
+  ::getrlimit(RLIMIT_NOFILE, &lim);
+  lim.rlim_cur = lim.rlim_max;
+  ::setrlimit(RLIMIT_NOFILE, &lim);
+  const std::size_t most = lim.rlim_cur > 200 ? static_cast<std::size_t>(lim.rlim_cur - 100) : 100;
   std::vector<int> fds;
   const std::int64_t start = now_us();
   long peak_fds = 0;
-  for (int k = 0; now_us() - start < static_cast<std::int64_t>(seconds * 1e6); ++k) {
+  for (int k = 0; now_us() - start < static_cast<std::int64_t>(seconds * 1e6) && fds.size() < most; ++k) {
     if (const int fd = connect_to(port, true); fd >= 0) fds.push_back(fd);
     if (k % 100 == 0) peak_fds = std::max(peak_fds, footprint(encoder.pid()).fds);
     const std::int64_t due = start + (k + 1) * 1000;
@@ -184,7 +192,7 @@ Row flood(std::uint16_t port, double seconds, const testing::Process& encoder) {
   for (int fd : fds) ::close(fd);
   row.result = {{"attempted", attempted}, {"encoder_fds_peak", peak_fds}};
   // The handshake caps (64 at once, 8 from one address) bound the descriptors it holds.
-  row.pass = attempted >= static_cast<std::size_t>(900 * seconds) && peak_fds > 0 && peak_fds < 200;
+  row.pass = attempted >= std::min(most, static_cast<std::size_t>(900 * seconds)) && peak_fds > 0 && peak_fds < 200;
   return row;
 }
 
