@@ -169,11 +169,13 @@ void ControlSession::on_tick(SessionClock::time_point now) {
     (void)fail(ByeReason::timeout, ErrorCode::unavailable, "handshake did not finish in time");
     return;
   }
-  // Only the encoder watches for silence: a live decoder reports every report interval, but
-  // an encoder has nothing to say once the session runs (the media stream is its voice), so
-  // a decoder learns of a dead encoder from the connection closing, not from a timer.
-  if (role_ == Role::encoder && state_ == SessionState::established && now - last_received_ > timeouts_.idle) {
-    (void)fail(ByeReason::timeout, ErrorCode::unavailable, "peer silent for too long");
+  // Both sides watch for silence: a live decoder reports every report interval, and a live
+  // encoder answers every report with its StreamPosition (since control version 2). A peer
+  // that stopped (a stalled process, a machine that lost power: no FIN, no RST) would
+  // otherwise hold the connection until TCP gives up, many minutes later.
+  if (state_ == SessionState::established && now - last_received_ > timeouts_.idle) {
+    (void)fail(ByeReason::timeout, ErrorCode::unavailable,
+               role_ == Role::encoder ? "peer silent for too long" : "encoder silent for too long (no answer to the reports)");
     return;
   }
   if (role_ == Role::decoder && state_ == SessionState::established &&

@@ -21,6 +21,22 @@ Row failed(Row row, const std::string& why) {
   return row;
 }
 
+// The restarts' starting point: an encoder of `frames` frames listening, a decoder in its
+// session, two seconds of the stream decoded. Nothing when one did not start (`why`).
+struct Streaming {
+  testing::Process *encoder = nullptr, *decoder = nullptr;
+};
+std::optional<Streaming> streaming(Run& run, const std::string& encoder, int frames, const std::string& decoder,
+                                   const std::vector<std::string>& decoder_extra, std::string& why) {
+  Streaming p;
+  p.encoder = run.encoder(encoder, frames);
+  if (!p.encoder->wait_for_err("control on ", kStartTimeout)) return why = "the encoder did not listen", std::nullopt;
+  p.decoder = run.decoder(decoder, decoder_extra);
+  if (!p.decoder->wait_for_err("established", kStartTimeout)) return why = "the decoder did not connect", std::nullopt;
+  sleep_ms(2000);
+  return p;
+}
+
 // --- Restarts ---------------------------------------------------------------------------
 
 // The decoder killed (SIGKILL: no Bye) mid-stream and started again: exact output from the
@@ -28,11 +44,10 @@ Row failed(Row row, const std::string& why) {
 Row decoder_restart() {
   Row row{"restart_decoder", "the decoder killed (SIGKILL) after 2 s and started again", nullptr, false};
   Run run("restart_decoder");
-  auto* enc = run.encoder("enc", 30 * 8);
-  if (!enc->wait_for_err("control on ", kStartTimeout)) return failed(row, "the encoder did not listen");
-  auto* first = run.decoder("first");
-  if (!first->wait_for_err("established", kStartTimeout)) return failed(row, "the first decoder did not connect");
-  sleep_ms(2000);
+  std::string why;
+  const auto pair = streaming(run, "enc", 30 * 8, "first", {}, why);
+  if (!pair) return failed(row, why);
+  auto *enc = pair->encoder, *first = pair->decoder;
   first->signal(SIGKILL);
   first->wait();
   const std::int64_t restarted = now_us();
@@ -55,11 +70,10 @@ Row encoder_restart(bool both) {
           both ? "both daemons killed (SIGKILL) after 2 s and started again" : "the encoder killed (SIGKILL) after 2 s and started again",
           nullptr, false};
   Run run(row.name);
-  auto* first = run.encoder("first", 30 * 20);
-  if (!first->wait_for_err("control on ", kStartTimeout)) return failed(row, "the encoder did not listen");
-  auto* dec = run.decoder("dec", {"--reconnect"});
-  if (!dec->wait_for_err("established", kStartTimeout)) return failed(row, "the decoder did not connect");
-  sleep_ms(2000);
+  std::string why;
+  const auto pair = streaming(run, "first", 30 * 20, "dec", {"--reconnect"}, why);
+  if (!pair) return failed(row, why);
+  auto *first = pair->encoder, *dec = pair->decoder;
   first->signal(SIGKILL);
   if (both) dec->signal(SIGKILL);
   first->wait();
@@ -73,20 +87,43 @@ Row encoder_restart(bool both) {
   auto* second = run.encoder("second", 30 * 5);
   if (!second->wait_for_err("control on ", kStartTimeout)) return failed(row, "the restarted encoder did not listen");
   const std::int64_t listening = now_us();
-  const auto re = second->wait();
-  // The restarted encoder's Bye ends this session; --reconnect would wait for the next.
-  dec->wait_for_err("peer said bye", std::chrono::seconds(5));
-  dec->signal(SIGTERM);
-  const auto rd = dec->wait();
-  SentFrames sent;
-  add_sent(sent, run.truth("second"));
-  const auto frames = decoded(run.params(params_name), sent);
+  const auto [re, rd, sent, frames] = finish(run, *second, "second", *dec, params_name, true);
   const auto recovery = exact_after(frames, listening);
   const auto from_restart = exact_after(frames, restarted);
   const std::size_t sessions = count(rd.err, "established");
   row.result = {{"recovery_ms", ms_or_null(recovery)}, {"from_restart_ms", ms_or_null(from_restart)}, {"sessions", sessions},
                 {"decoded_from_new_session", frames.size()}, {"encoder_exit", re.exit_code}, {"decoder_exit", rd.exit_code}};
   row.pass = re.exit_code == 0 && rd.exit_code == 0 && recovery && *recovery <= kKeyIntervalMs && sessions == (both ? 1u : 2u);
+  return row;
+}
+
+// The encoder stopped (SIGSTOP) for 12 s and continued: no FIN, no RST, the connection just
+// goes quiet, as when a capture PC hangs or loses power. The decoder (--reconnect) declares
+// it gone after 10 s without an answer to its reports, connects again, and is exact within a
+// key interval of the encoder's return.
+Row encoder_stalled() {
+  Row row{"restart_encoder_stalled", "the encoder stopped (SIGSTOP) for 12 s, then continued (SIGCONT)", nullptr, false};
+  Run run(row.name);
+  std::string why;
+  const auto pair = streaming(run, "enc", 30 * 20, "dec", {"--reconnect"}, why);
+  if (!pair) return failed(row, why);
+  auto *enc = pair->encoder, *dec = pair->decoder;
+  enc->signal(SIGSTOP);
+  const std::int64_t stopped = now_us();
+  const bool noticed = dec->wait_for_err("encoder silent", std::chrono::seconds(15));
+  const double noticed_ms = (now_us() - stopped) / 1000.0;
+  sleep_ms(std::max(0.0, 12000 - (now_us() - stopped) / 1000.0));  // the stall lasts 12 s in all
+  enc->signal(SIGCONT);
+  const std::int64_t resumed = now_us();
+  const auto [re, rd, sent, frames] = finish(run, *enc, "enc", *dec, "dec", true);
+  std::vector<DecodedFrame> fresh;  // frames captured after the encoder's return
+  for (const auto& f : frames)
+    if (f.capture_us >= resumed) fresh.push_back(f);
+  const auto recovery = exact_after(fresh, resumed);
+  const std::size_t sessions = count(rd.err, "established");
+  row.result = {{"decoder_noticed", noticed}, {"noticed_after_ms", noticed_ms}, {"recovery_ms", ms_or_null(recovery)}, {"sessions", sessions},
+                {"encoder_exit", re.exit_code}, {"decoder_exit", rd.exit_code}};
+  row.pass = re.exit_code == 0 && rd.exit_code == 0 && noticed && sessions == 2 && recovery && *recovery <= kKeyIntervalMs;
   return row;
 }
 
@@ -259,7 +296,7 @@ Row camera_vanishes() {
 
 }  // namespace
 
-std::vector<Row> restart_rows(bool) { return {decoder_restart(), encoder_restart(false), encoder_restart(true)}; }
+std::vector<Row> restart_rows(bool) { return {decoder_restart(), encoder_restart(false), encoder_restart(true), encoder_stalled()}; }
 
 std::vector<Row> load_rows(bool long_run) { return {starvation(long_run), soak(long_run)}; }
 

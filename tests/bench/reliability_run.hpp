@@ -5,6 +5,7 @@
 // latencies, a process's memory and descriptors.
 #include <algorithm>
 #include <chrono>
+#include <csignal>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
@@ -123,10 +124,16 @@ struct PairOutcome {
   SentFrames sent;
   std::vector<DecodedFrame> frames;
 };
+// A decoder with --reconnect (`reconnecting`) would wait for the encoder's next session: the
+// encoder's Bye ends its part, and SIGTERM the rest.
 inline PairOutcome finish(const Run& run, testing::Process& encoder, const std::string& encoder_name, testing::Process& decoder,
-                          const std::string& decoder_name) {
+                          const std::string& decoder_name, bool reconnecting = false) {
   PairOutcome out;
   out.encoder = encoder.wait();
+  if (reconnecting) {
+    decoder.wait_for_err("peer said bye", std::chrono::seconds(5));
+    decoder.signal(SIGTERM);
+  }
   out.decoder = decoder.wait();
   add_sent(out.sent, run.truth(encoder_name));
   out.frames = decoded(run.params(decoder_name), out.sent);

@@ -292,13 +292,22 @@ TEST(ControlSession, TimeoutsOnTheSimulatedClock) {
   EXPECT_EQ(p.enc.state(), SessionState::established);
   p.enc.on_tick(p.now + std::chrono::seconds(11));
   EXPECT_EQ(p.enc.state(), SessionState::closed);
-  // The decoder does not time out a quiet encoder: the encoder sends nothing once the
-  // session runs.
+  // The decoder times out a silent encoder too (its reports go unanswered), and not one
+  // that answers them.
   Pair q(std::nullopt, std::nullopt);
   q.pump();
   ASSERT_EQ(q.dec.state(), SessionState::established);
-  q.dec.on_tick(q.now + std::chrono::seconds(60));
+  for (int s = 1; s <= 30; ++s) {
+    q.now += std::chrono::seconds(1);
+    q.dec.on_tick(q.now);
+    q.pump();  // the report out, the encoder's StreamPosition back
+  }
   EXPECT_EQ(q.dec.state(), SessionState::established);
+  q.dec.on_tick(q.now + std::chrono::seconds(9));
+  EXPECT_EQ(q.dec.state(), SessionState::established);
+  q.dec.on_tick(q.now + std::chrono::seconds(11));
+  ASSERT_EQ(q.dec.state(), SessionState::closed);
+  EXPECT_NE(q.dec.close_error()->message.find("encoder silent"), std::string::npos);
 }
 
 }  // namespace
