@@ -169,9 +169,9 @@ Row starvation(bool long_run) {
 // daemon after a 10 s warm-up, nothing lost on the clean link. The growth is split into heap
 // (anonymous: the allocator, or a leak) and file-backed pages (code and data first touched).
 Row soak(bool long_run) {
-  // A p99 of a few hundred frames at 1-5 ms is the machine's noise: idle here, one 10 s
-  // window's differs from the next by up to 3 ms. A queue that grows adds tens of ms.
-  constexpr double kLatencyNoiseMs = 3.0;
+  // A p99 of a few hundred frames at 1-5 ms is the machine's noise: idle here, 10 s windows'
+  // p99 ranged 1.2-4.7 ms within one run. A queue that grows adds tens of ms.
+  constexpr double kLatencyNoiseMs = 5.0;
   const int seconds = long_run ? 600 : 60, window_s = long_run ? 60 : 20;
   Row row{"soak", std::to_string(seconds) + " s at 30 fps, sender clock +0.1%, receiver's -0.1%", nullptr, false};
   Run run("soak");
