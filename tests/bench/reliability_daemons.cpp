@@ -21,6 +21,8 @@ Row failed(Row row, const std::string& why) {
   return row;
 }
 
+// --- Restarts ---------------------------------------------------------------------------
+
 // The restarts' starting point: an encoder of `frames` frames listening, a decoder in its
 // session, two seconds of the stream decoded. Nothing when one did not start (`why`).
 struct Streaming {
@@ -36,8 +38,6 @@ std::optional<Streaming> streaming(Run& run, const std::string& encoder, int fra
   sleep_ms(2000);
   return p;
 }
-
-// --- Restarts ---------------------------------------------------------------------------
 
 // The decoder killed (SIGKILL: no Bye) mid-stream and started again: exact output from the
 // new one within a key interval of its start (the encoder sends a newcomer a key frame).
