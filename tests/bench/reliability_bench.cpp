@@ -180,6 +180,7 @@ void pair_rows(std::vector<Row>& rows, bool long_run, const std::string& seed) {
                           recovers));
   if (long_run) {
     rows.push_back(pair_row("outage_120s", {"--frames", frames(130), "--outage-at", "4", "--outage-ms", "120000"}, recovers));
+    rows.push_back(pair_row("outage_20min", {"--frames", frames(20 * 60 + 10), "--outage-at", "4", "--outage-ms", "1200000"}, recovers));
     rows.push_back(pair_row("outage_more_than_a_cycle", {"--frames", "70000", "--fps", "240", "--outage-at", "1", "--outage-datagrams", "66000"},
                             recovers));
   }

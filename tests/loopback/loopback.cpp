@@ -286,7 +286,7 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--duplicate", o.duplicate, "probability a packet is sent twice")->check(CLI::Range(0.0, 1.0));
   app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
   app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds after the stream's first datagram")->check(CLI::Range(0.0, 3600.0));
-  app.add_option("--outage-ms", o.outage_ms, "the outage's length")->check(CLI::Range(0.0, 600000.0));
+  app.add_option("--outage-ms", o.outage_ms, "the outage's length (up to an hour)")->check(CLI::Range(0.0, 3600000.0));
   app.add_option("--outage-datagrams", o.outage_datagrams, "the outage's length in datagrams (instead of --outage-ms)")
       ->check(CLI::Range(1L, 100000000L));
   app.add_option("--forge", o.forge, "forged datagrams after each genuine one (bad tag, another key, large jump, replay, an earlier session, a spoofed source)")
