@@ -1,5 +1,7 @@
 # encoder: frame sources, the feature point analyzer, and the mbasic-encoder daemon.
-find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs videoio dnn calib3d)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
 # dlib (Debian's libdlib-dev): its pkg-config file lists libraries as link flags, which land
 # before the objects; name them as libraries instead. Its shape predictor calls LAPACK.
 find_library(DLIB_LIBRARY dlib REQUIRED)
@@ -8,10 +10,16 @@ find_library(BLAS_LIBRARY blas REQUIRED)
 find_package(Threads REQUIRED)
 add_library(mbasic_encoder
   src/analyzer.cpp
+  src/camera_intrinsics.cpp
   src/command_line.cpp
   src/dlib_extractor.cpp
   src/frame_source.cpp
+  src/mesh/blazeface.cpp
+  src/mesh/crop.cpp
+  src/mesh/extractor.cpp
+  src/mesh/mapping.cpp
   src/one_euro.cpp
+  src/resizing_extractor.cpp
   src/pfpe/blobs.cpp
   src/pfpe/brows_eyes.cpp
   src/pfpe/colour.cpp
@@ -26,7 +34,7 @@ target_include_directories(mbasic_encoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/inc
 # The synthetic camera draws with the decoder's renderer: one renderer for both sides.
 target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbasic::decoder
                       opencv_core opencv_imgproc opencv_objdetect opencv_imgcodecs opencv_videoio
-                      PRIVATE ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
+                      PRIVATE opencv_dnn opencv_calib3d PkgConfig::SODIUM ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
 # The synthetic camera's scripts, in the build tree's data folder and installed.
 set(_scripts expressions head-turn talk)
 set(_script_copies)
@@ -39,6 +47,9 @@ endforeach()
 add_custom_target(mbasic_scripts ALL DEPENDS ${_script_copies})
 add_dependencies(mbasic_encoder mbasic_scripts)
 install(FILES ${_script_copies} DESTINATION ${CMAKE_INSTALL_DATADIR}/mbasic/scripts COMPONENT runtime)
+
+include(models/models.cmake)
+add_dependencies(mbasic_encoder mbasic_models)
 
 add_executable(mbasic-encoder main.cpp daemon.cpp)
 target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder mbasic::transport opencv_imgproc opencv_imgcodecs mbasic_warnings)

@@ -8,6 +8,8 @@
 // worker of its own, as idle work).
 #include "daemon.hpp"
 
+#include "mbasic/encoder/camera_intrinsics.hpp"
+
 #include <algorithm>
 #include <optional>
 #include <chrono>
@@ -122,6 +124,12 @@ class AnalysisStage {
   static Result<AnalysisStage> create(const EncoderOptions& o) {
     AnalysisStage a;
     a.use_truth_ = o.extractor == "truth";
+    if (!o.camera_file.empty()) {
+      auto c = load_camera_file(o.camera_file);
+      if (!c) return c.error();
+      a.intrinsics_ = *c;
+    }
+    a.hfov_deg_ = o.hfov_deg;
     // The daemon re-detects beside the tracking: a frame's latency is the tracking search's.
     // None at all for the truth.
     if (!a.use_truth_) {
@@ -140,7 +148,28 @@ class AnalysisStage {
     auto a = extractor_->analyze(f.bgr);
     if (!a) return a.error();
     from_fallback_ = a->from_fallback;
-    return a->points;
+    if (!frame_intrinsics_ || frame_intrinsics_->size != f.bgr.size()) {
+      auto c = intrinsics_for(f.bgr.size());
+      if (!c) return c.error();
+      frame_intrinsics_ = *c;
+    }
+    return undistort_points(a->points, *frame_intrinsics_);
+  }
+  // The session's camera for frames of `size`: --camera's (scaled to the size), --hfov's, or a
+  // focal length of one frame width.
+  PinholeCamera camera_for(cv::Size size) const {
+    if (auto c = intrinsics_for(size)) {
+      if (auto p = pinhole_of(*c, size)) return *p;
+    }
+    return PinholeCamera::create(size.width, size.width, size.height).value();
+  }
+  Result<CameraIntrinsics> intrinsics_for(cv::Size size) const {
+    if (intrinsics_) return intrinsics_for_frame(*intrinsics_, size);
+    if (hfov_deg_ > 0) return intrinsics_from_hfov(hfov_deg_, size);
+    CameraIntrinsics none;
+    none.fx = none.fy = size.width, none.cx = size.width / 2.0, none.cy = size.height / 2.0;
+    none.size = size;
+    return none;
   }
   // The calibration's frames are not the stream's: the track starts again.
   void reset() {
@@ -150,6 +179,9 @@ class AnalysisStage {
 
  private:
   bool use_truth_ = false;
+  std::optional<CameraIntrinsics> intrinsics_;        // --camera
+  double hfov_deg_ = 0;                               // --hfov
+  std::optional<CameraIntrinsics> frame_intrinsics_;  // for the frames' size
   std::unique_ptr<FeatureExtractor> extractor_;
   bool from_fallback_ = false;
 };
@@ -206,7 +238,7 @@ Result<CalibrationOutcome> calibrate(FrameSource& source, AnalysisStage& analysi
   if (held.empty()) return make_error(ErrorCode::unavailable, "the source gave no frames");
   protocol::Calibration& calibration = out.calibration;
   const cv::Size size = held.front().bgr.size();
-  const PinholeCamera cam = source.camera().value_or(PinholeCamera::create(size.width, size.width, size.height).value());
+  const PinholeCamera cam = source.camera().value_or(analysis.camera_for(size));
   calibration.fx = cam.fx();
   calibration.fy = cam.fy();
   calibration.cx = cam.cx();

@@ -215,6 +215,29 @@ mbasic_add_test(analyzer_test unit
   encoder/analyzer_test.cpp)
 target_link_libraries(analyzer_test PRIVATE mbasic::encoder mbasic_real_faces opencv_core opencv_imgproc opencv_imgcodecs opencv_videoio)
 target_compile_definitions(analyzer_test PRIVATE MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+# The learned tracker: its pure parts, and the models the set-up made (tests fail, not skip,
+# without them: ./mbasic.sh fetches them).
+mbasic_add_test(camera_intrinsics_test unit
+  encoder/camera_intrinsics_test.cpp)
+target_link_libraries(camera_intrinsics_test PRIVATE mbasic::encoder opencv_core opencv_calib3d)
+# A calibration file the daemon cannot use: a clear error and a non-zero exit.
+file(WRITE ${CMAKE_CURRENT_BINARY_DIR}/no_matrix_camera.yml "%YAML:1.0\n---\nimage_width: 640\n")
+add_test(NAME mbasic-encoder_bad_camera_file COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--source;images:${CMAKE_CURRENT_SOURCE_DIR}/data/camera;--extractor;pfpe;--camera;${CMAKE_CURRENT_BINARY_DIR}/no_matrix_camera.yml"
+         -DEXPECT_EXIT=7 -DEXPECT_STDERR=camera_matrix -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_bad_camera_file PROPERTIES LABELS integration)
+# The daemon without its models (a data folder that has none): the file and the fix, exit 7.
+add_test(NAME mbasic-encoder_mesh_without_models COMMAND ${CMAKE_COMMAND} -E env MBASIC_DATA_DIR=${CMAKE_CURRENT_BINARY_DIR}/no_data
+         ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder>
+         "-DARGS=--source;images:${CMAKE_CURRENT_SOURCE_DIR}/data/camera;--analyze;--extractor;mesh"
+         "-DEXPECT_EXIT=7" "-DEXPECT_STDERR=./mbasic.sh build" -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_mesh_without_models PROPERTIES LABELS integration)
+mbasic_add_test(mesh_test unit
+  encoder/mesh_test.cpp)
+target_link_libraries(mesh_test PRIVATE mbasic::encoder mbasic_real_faces opencv_core opencv_imgproc opencv_imgcodecs)
+target_compile_definitions(mesh_test PRIVATE MBASIC_TFJS_MODEL_DIR="${CMAKE_BINARY_DIR}/models-src/human/package/models"
+                           MBASIC_TFJS_CONVERTER="${CMAKE_SOURCE_DIR}/encoder/models/tfjs_to_onnx.py"
+                           MBASIC_PYTHON3="${MBASIC_PYTHON3}")
 
 add_library(v4l2_shim MODULE support/v4l2_shim.cpp)
 target_link_libraries(v4l2_shim PRIVATE opencv_core opencv_imgproc opencv_imgcodecs ${CMAKE_DL_LIBS})

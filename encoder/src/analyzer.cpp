@@ -5,6 +5,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "mbasic/encoder/mesh.hpp"
+
 namespace mbasic::encoder {
 
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks) {
@@ -34,6 +36,13 @@ Result<std::unique_ptr<PfpeExtractor>> make_pfpe(const PfpeSettings& s) {
 }
 }  // namespace
 
+namespace {
+// pfpe and dlib at their working resolution (every size a webcam gives).
+std::unique_ptr<FeatureExtractor> at_working_size(std::unique_ptr<FeatureExtractor> inner) {
+  return std::make_unique<ResizingExtractor>(std::move(inner), kClassicWorkingWidth);
+}
+}  // namespace
+
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking, bool background_redetection) {
   PfpeSettings pfpe;
   pfpe.tracking = tracking;
@@ -42,14 +51,21 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     if (name == "pfpe-paper") pfpe.eye_cascade_path.clear();  // the paper's steps alone
     auto p = make_pfpe(pfpe);
     if (!p) return p.error();
-    return std::unique_ptr<FeatureExtractor>(std::move(*p));
+    return at_working_size(std::move(*p));
   }
   if (name == "dlib") {
     DlibSettings s;
     s.tracking = tracking;
     auto d = DlibExtractor::create(s);
     if (!d) return d.error();
-    return std::unique_ptr<FeatureExtractor>(std::move(*d));
+    return at_working_size(std::move(*d));
+  }
+  if (name == "mesh") {
+    MeshSettings s;
+    s.tracking = tracking;
+    auto m = MeshExtractor::create(s);
+    if (!m) return m.error();
+    return std::unique_ptr<FeatureExtractor>(std::move(*m));
   }
   if (name == "pfpe+dlib") {
     // The daemon's (a second thread allowed, tracking): pfpe's detections after a lost track
@@ -61,10 +77,16 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     auto fallback = make_extractor("dlib", tracking, false);
     if (!fallback) return fallback.error();
     // Without tracking every frame stands alone: the primary first on each.
-    return std::unique_ptr<FeatureExtractor>(std::make_unique<FallbackExtractor>(
-        std::move(*primary), std::move(*fallback), tracking ? kFallbackRetryInterval : 1, concurrent));
+    return at_working_size(std::make_unique<FallbackExtractor>(std::move(*primary), std::move(*fallback),
+                                                               tracking ? kFallbackRetryInterval : 1, concurrent));
   }
-  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are pfpe, pfpe-paper, dlib and pfpe+dlib");
+  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are auto, mesh, pfpe, pfpe-paper, dlib and pfpe+dlib");
+}
+
+std::string_view resolve_extractor(std::string_view name, std::string_view source) {
+  if (name != "auto") return name;
+  // The synthetic camera films the decoder's own head, where the paper's extractor was made.
+  return source.rfind("synthetic", 0) == 0 ? "pfpe" : "mesh";
 }
 
 FallbackExtractor::FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback,

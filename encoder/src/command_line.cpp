@@ -1,4 +1,6 @@
 #include "mbasic/encoder/command_line.hpp"
+#include "mbasic/encoder/analyzer.hpp"
+
 
 #include "mbasic/common/command_line.hpp"
 
@@ -29,10 +31,18 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--pixel-format", out.options.pixel_format, "v4l2 pixel format")->check(CLI::IsMember({"YUYV", "MJPG"}, CLI::ignore_case));
   app.add_option("--list-formats", out.options.list_formats, "print the formats of a V4L2 DEVICE and exit");
   app.add_option("--extractor", out.options.extractor,
-                 "feature point extractor: pfpe (the paper's, with an eye detector where its dark objects give no eyes), "
-                 "pfpe-paper (the paper's steps alone) or dlib; truth (capture pipeline, synthetic source only) "
-                 "sends the camera's true points, to measure everything after the analyzer")
-      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
+                 "feature point extractor: auto (default: mesh on cameras, video files and GStreamer, pfpe on the "
+                 "synthetic camera), mesh (BlazeFace and MediaPipe's face mesh), pfpe (the paper's, with an eye detector "
+                 "where its dark objects give no eyes), pfpe-paper (the paper's steps alone), dlib, pfpe+dlib; truth "
+                 "(capture pipeline, synthetic source only) sends the camera's true points, to measure everything after "
+                 "the analyzer")
+      ->check(CLI::IsMember({"auto", "mesh", "pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
+  auto* camera = app.add_option("--camera", out.options.camera_file,
+                                "the camera's calibration (OpenCV's camera_matrix and distortion_coefficients, YAML/XML/JSON); "
+                                "the points are undistorted before they are sent");
+  auto* hfov = app.add_option("--hfov", out.options.hfov_deg, "the camera's horizontal field of view in degrees (no distortion)")
+                   ->check(CLI::Range(20.0, 170.0));
+  camera->excludes(hfov);
   app.add_flag("--no-tracking", out.options.no_tracking, "a full detection on every frame (no search around the last one)");
   app.add_option("--no-face-skip", out.options.no_face_skip,
                  "capture pipeline: after frames without a face, up to N frames pass unsearched before the next search "
@@ -70,8 +80,13 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   auto parsed = mbasic::parse_command_line(app, "mbasic-encoder", args);
   if (!parsed) return parsed.error();
   out.options.frames_given = frames->count() > 0;
+  out.options.extractor = std::string(resolve_extractor(out.options.extractor, out.options.source));
   if (out.options.extractor == "truth" && (out.options.analyze || out.options.source.rfind("synthetic", 0) != 0))
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --extractor truth needs the capture pipeline and a synthetic source");
+  if ((!out.options.camera_file.empty() || out.options.hfov_deg > 0) && out.options.source.rfind("synthetic", 0) == 0)
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --camera and --hfov describe a real camera; the synthetic camera knows its own");
+  if ((!out.options.camera_file.empty() || out.options.hfov_deg > 0) && (out.options.analyze || !out.options.dump_dir.empty()))
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --camera and --hfov go with the capture pipeline (--analyze prints the image's own points)");
   if ((out.options.json || !out.options.draw_dir.empty()) && !out.options.analyze)
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --json and --draw go with --analyze");
   if (out.options.smooth && out.options.extractor == "truth")

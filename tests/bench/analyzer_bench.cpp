@@ -16,6 +16,8 @@
 
 #include "bench.hpp"
 #include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/mesh.hpp"
+#include "mbasic/encoder/one_euro.hpp"
 #include "mbasic/encoder/synthetic_camera.hpp"
 #include "real_faces.hpp"
 
@@ -92,8 +94,13 @@ struct SyntheticSequence {
   std::vector<FeaturePointSet> truth;
 };
 
-Result<SyntheticSequence> render_sequence(const std::string& script, int frames, std::uint32_t seed, double exposure) {
+Result<SyntheticSequence> render_sequence(const std::string& script, int frames, std::uint32_t seed, double exposure,
+                                          cv::Size size = {640, 480}) {
   encoder::SyntheticCameraOptions so;
+  // The same scene at every size: the focal length grows with the width.
+  so.width = size.width;
+  so.height = size.height;
+  so.focal_px *= size.width / 640.0;
   so.script = script;
   so.seed = seed;
   so.cluttered_background = true;
@@ -110,6 +117,18 @@ Result<SyntheticSequence> render_sequence(const std::string& script, int frames,
     s.truth.push_back(f->truth.points);
   }
   return s;
+}
+
+// A script of the bench's own, written to a temporary file for the camera.
+Result<SyntheticSequence> render_script_text(const std::string& name, const std::string& keys, int frames, std::uint32_t seed) {
+  const fs::path script = fs::temp_directory_path() / ("mbasic-bench-" + name + "-" + std::to_string(::getpid()) + ".json");
+  {
+    std::ofstream f(script);
+    f << R"({"format": "mbasic-script", "version": 1, "name": ")" << name << R"(", "loop": true, "keys": [)" << keys << "]}";
+  }
+  auto seq = render_sequence(script.string(), frames, seed, 0.0);
+  fs::remove(script);
+  return seq;
 }
 
 // Frames with no face in them: the cluttered background with the head out of view, a
@@ -151,26 +170,40 @@ Result<std::vector<cv::Mat>> faceless_frames(int n, std::uint32_t seed) {
 // One extractor over the sequences, as a stream (tracking where it tracks).
 struct SyntheticScore {
   GroupErrors err;
+  GroupErrors calibrated;  // after the per-point offset of the first frames (kCalibrationFrames)
   int frames = 0, answered = 0, tracked = 0, from_fallback = 0, false_faces = 0, faceless = 0;
   double max_err = 0;
 };
+
+// The speaker's neutral calibration removes a constant per-point habit (an extractor's point
+// a few pixels off the head model's definition of it): the calibrated error takes each point's
+// mean signed error over a sequence's first kCalibrationFrames answered frames off the rest.
+constexpr int kCalibrationFrames = 5;
 
 void score_sequences(FeatureExtractor& ex, const std::vector<SyntheticSequence>& seqs, const std::vector<cv::Mat>& faceless,
                      SyntheticScore& s) {
   for (const auto& seq : seqs) {
     ex.reset();
+    std::array<Vec2, kFeaturePointCount> offset_sum{};
+    std::array<int, kFeaturePointCount> offset_n{};
+    int answered_here = 0;
     for (std::size_t i = 0; i < seq.frames.size(); ++i) {
       ++s.frames;
       auto a = ex.analyze(seq.frames[i]);
       if (!a) continue;
       ++s.answered;
+      ++answered_here;
       s.tracked += a->tracked ? 1 : 0;
       s.from_fallback += a->from_fallback ? 1 : 0;
       for (const auto& row : feature_point_table()) {
         if (!a->points.valid(row.id) || !seq.truth[i].valid(row.id)) continue;
-        const double e = glm::length(a->points.at(row.id) - seq.truth[i].at(row.id));
+        const Vec2 d = a->points.at(row.id) - seq.truth[i].at(row.id);
+        const double e = glm::length(d);
         s.err.add(row.id, e);
         s.max_err = std::max(s.max_err, e);
+        const auto k = index(row.id);
+        if (answered_here <= kCalibrationFrames) offset_sum[k] += d, ++offset_n[k];
+        else if (offset_n[k]) s.calibrated.add(row.id, glm::length(d - offset_sum[k] / static_cast<double>(offset_n[k])));
       }
     }
   }
@@ -187,6 +220,7 @@ nlohmann::json synthetic_json(const SyntheticScore& s) {
           {"tracked", s.tracked},
           {"answered_by_fallback", s.from_fallback},
           {"mean_err_px", s.err.mean()},
+          {"calibrated_mean_err_px", s.calibrated.mean()},
           {"max_err_px", s.max_err},
           {"mean_err_px_by_group", s.err.groups_json()},
           {"mean_err_px_by_point", s.err.points_json()},
@@ -318,6 +352,172 @@ double fps_of(const std::vector<cv::Mat>& frames, F&& f) {
   return best;
 }
 
+// Jitter: one real face repeated with fresh sensor noise (sigma 2), as a stream; each point's
+// RMS distance about its mean position, averaged over the 22, in the reference's outer-eye
+// distances. null when the extractor missed any frame.
+nlohmann::json jitter_of(FeatureExtractor& ex, const RealFace& face, int repeats, std::uint32_t seed) {
+  cv::RNG rng(seed);
+  std::vector<FeaturePointSet> answers;
+  ex.reset();
+  cv::Mat noisy, noise(face.crop.size(), CV_16SC3);
+  for (int i = 0; i < repeats; ++i) {
+    rng.fill(noise, cv::RNG::NORMAL, 0, 2);
+    face.crop.convertTo(noisy, CV_16SC3);
+    noisy += noise;
+    noisy.convertTo(noisy, CV_8UC3);
+    auto a = ex.analyze(noisy);
+    if (a && a->points.core_complete()) answers.push_back(a->points);
+  }
+  const double iod = glm::length(face.reference.at(FeaturePointId::eye_r_outer) - face.reference.at(FeaturePointId::eye_l_outer));
+  if (static_cast<int>(answers.size()) != repeats) return {{"answered", answers.size()}, {"rms_eye_distances", nullptr}};
+  double total = 0;
+  for (std::size_t k = 0; k < kCorePointCount; ++k) {
+    Vec2 mean{0, 0};
+    for (const auto& a : answers) mean += a.position[k];
+    mean /= static_cast<double>(answers.size());
+    double ss = 0;
+    for (const auto& a : answers) ss += glm::dot(a.position[k] - mean, a.position[k] - mean);
+    total += std::sqrt(ss / answers.size());
+  }
+  return {{"answered", answers.size()}, {"rms_eye_distances", total / kCorePointCount / iod}};
+}
+
+// The filter question on a sequence: the error against the truth over all frames and over the
+// fastest tenth (the truth's mean point speed), raw and through the One Euro filter.
+nlohmann::json filter_lag(FeatureExtractor& ex, const SyntheticSequence& seq, double fps) {
+  std::vector<double> speed(seq.frames.size(), 0.0);
+  for (std::size_t i = 1; i < seq.frames.size(); ++i) {
+    double sum = 0;
+    int n = 0;
+    for (std::size_t k = 0; k < kCorePointCount; ++k)
+      if ((seq.truth[i].valid_mask >> k & 1u) && (seq.truth[i - 1].valid_mask >> k & 1u))
+        sum += glm::length(seq.truth[i].position[k] - seq.truth[i - 1].position[k]), ++n;
+    speed[i] = n ? sum / n : 0;
+  }
+  std::vector<double> sorted = speed;
+  std::sort(sorted.begin(), sorted.end());
+  const double fast = sorted[sorted.size() * 9 / 10];
+  nlohmann::json out;
+  for (const bool filtered : {false, true}) {
+    ex.reset();
+    encoder::PointSetFilter filter;
+    double all = 0, fastest = 0;
+    int n_all = 0, n_fast = 0;
+    for (std::size_t i = 0; i < seq.frames.size(); ++i) {
+      auto a = ex.analyze(seq.frames[i]);
+      if (!a) continue;
+      const FeaturePointSet p = filtered ? filter.filter(a->points, static_cast<double>(i) / fps) : a->points;
+      for (std::size_t k = 0; k < kCorePointCount; ++k) {
+        if (!(p.valid_mask >> k & 1u) || !(seq.truth[i].valid_mask >> k & 1u)) continue;
+        const double e = glm::length(p.position[k] - seq.truth[i].position[k]);
+        all += e, ++n_all;
+        if (speed[i] >= fast) fastest += e, ++n_fast;
+      }
+    }
+    out[filtered ? "one_euro" : "raw"] = {{"mean_err_px", n_all ? all / n_all : 0.0}, {"fastest_tenth_mean_err_px", n_fast ? fastest / n_fast : 0.0}};
+  }
+  out["fastest_tenth_from_px_per_frame"] = fast;
+  return out;
+}
+
+// The learned tracker's rows (mesh), beside dlib's where dlib runs.
+Result<nlohmann::json> mesh_rows(const Options& opt, const std::vector<SyntheticSequence>& seqs, const std::vector<cv::Mat>& faceless,
+                                 DlibExtractor& dlib_ex, const std::vector<RealFace>& faces, const std::vector<RealFace>& portraits) {
+  nlohmann::json out;
+  auto mesh = encoder::MeshExtractor::create();
+  if (!mesh) return mesh.error();
+  encoder::MeshSettings detect_settings;
+  detect_settings.tracking = false;
+  auto mesh_detect = encoder::MeshExtractor::create(detect_settings);
+  if (!mesh_detect) return mesh_detect.error();
+  const int n = opt.quick ? 20 : 150;
+
+  SyntheticScore ms;
+  score_sequences(**mesh, seqs, faceless, ms);
+  out["synthetic_mesh"] = synthetic_json(ms);
+  // The head turned to +-45 degrees of yaw (the bench's own script, not tuned on).
+  auto yaw45 = render_script_text("yaw45",
+                                  R"({"t": 0, "pose": {"yaw": 0, "z": 620}}, {"t": 1.5, "pose": {"yaw": 45, "pitch": 5, "z": 620}},)"
+                                  R"({"t": 3, "pose": {"yaw": 0, "z": 620}}, {"t": 4.5, "pose": {"yaw": -45, "pitch": -5, "z": 620}},)"
+                                  R"({"t": 6, "pose": {"yaw": 0, "z": 620}})",
+                                  opt.quick ? 30 : 180, opt.seed);
+  if (!yaw45) return yaw45.error();
+  const std::vector<SyntheticSequence> turn{*yaw45};
+  const std::vector<cv::Mat> none;
+  SyntheticScore ym, yd, yp;
+  score_sequences(**mesh, turn, none, ym);
+  score_sequences(dlib_ex, turn, none, yd);
+  encoder::PfpeExtractor pfpe;
+  score_sequences(pfpe, turn, none, yp);
+  out["yaw45"] = {{"frames", ym.frames},
+                  {"mesh", {{"answered", ym.answered}, {"mean_err_px", ym.err.mean()}}},
+                  {"dlib", {{"answered", yd.answered}, {"mean_err_px", yd.err.mean()}}},
+                  {"pfpe", {{"answered", yp.answered}, {"mean_err_px", yp.err.mean()}}}};
+
+  out["real_mesh"] = score_real(**mesh_detect, faces);
+  out["real_mesh"]["tuning"] = "in-sample: the mapping table was chosen on these photographs";
+  out["real_portraits_mesh"] = score_real(**mesh_detect, portraits);
+  out["real_portraits_mesh"]["tuning"] = "held out: not tuned on";
+
+  // Jitter on the frontal portrait (230501201_1.jpg), mesh and dlib both tracking.
+  const RealFace* frontal = nullptr;
+  for (const auto& p : portraits)
+    if (p.image.find("230501201_1") != std::string::npos) frontal = &p;
+  if (!frontal) return make_error(ErrorCode::not_found, "jitter: the portrait 230501201_1.jpg is missing");
+  const int repeats = opt.quick ? 10 : 100;
+  auto jm = jitter_of(**mesh, *frontal, repeats, opt.seed);
+  auto jd = jitter_of(dlib_ex, *frontal, repeats, opt.seed);
+  out["jitter"] = {{"image", frontal->image}, {"repeats", repeats}, {"noise_sigma", 2}, {"mesh", jm}, {"dlib", jd}};
+  if (jm["rms_eye_distances"].is_number() && jd["rms_eye_distances"].is_number())
+    out["jitter"]["mesh_vs_dlib"] = jm["rms_eye_distances"].get<double>() / jd["rms_eye_distances"].get<double>();
+
+  // Does a filter help? The head-turn sequence (seqs[2]), raw and One Euro.
+  out["filter_head_turn"] = filter_lag(**mesh, seqs[2], 30.0);
+
+  // Speed, everything from the BGR frame to the 22 points, on the talk frames.
+  const auto& frames = seqs[0].frames;
+  int sink = 0;
+  nlohmann::json speed;
+  (*mesh)->reset();
+  speed["mesh_tracking_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += (*mesh)->analyze(f) ? 1 : 0; });
+  speed["mesh_detect_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += (*mesh_detect)->analyze(f) ? 1 : 0; });
+  encoder::DlibSettings dt;
+  dt.tracking = false;
+  auto dlib_detect = DlibExtractor::create(dt);
+  if (!dlib_detect) return dlib_detect.error();
+  dlib_ex.reset();
+  speed["dlib_tracking_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += dlib_ex.analyze(f) ? 1 : 0; });
+  speed["dlib_detect_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += (*dlib_detect)->analyze(f) ? 1 : 0; });
+  speed["mesh_tracking_vs_dlib_tracking"] = speed["mesh_tracking_fps"].get<double>() / speed["dlib_tracking_fps"].get<double>();
+  speed["mesh_detect_vs_dlib_detect"] = speed["mesh_detect_fps"].get<double>() / speed["dlib_detect_fps"].get<double>();
+  speed["answered"] = sink;
+  out["speed_mesh"] = speed;
+
+  // Every size a webcam gives: the talk script at 640x480, 1280x720, 1920x1080, mesh and pfpe
+  // (pfpe through its working-size stage, as make_extractor gives it).
+  nlohmann::json sizes = nlohmann::json::object();
+  for (const cv::Size size : {cv::Size(640, 480), cv::Size(1280, 720), cv::Size(1920, 1080)}) {
+    auto seq = render_sequence("talk", n, opt.seed, 0.0, size);
+    if (!seq) return seq.error();
+    nlohmann::json row;
+    for (const char* name : {"mesh", "pfpe"}) {
+      auto ex = encoder::make_extractor(name);
+      if (!ex) return ex.error();
+      SyntheticScore sc;
+      score_sequences(**ex, {*seq}, none, sc);
+      (*ex)->reset();
+      const double fps = fps_of(seq->frames, [&](const cv::Mat& f) { sink += (*ex)->analyze(f) ? 1 : 0; });
+      row[name] = {{"answered", sc.answered}, {"frames", sc.frames}, {"mean_err_px", sc.err.mean()}, {"tracking_fps", fps}};
+    }
+    sizes[std::to_string(size.width) + "x" + std::to_string(size.height)] = row;
+  }
+  for (const char* name : {"mesh", "pfpe"}) {
+    const double base = sizes["640x480"][name]["tracking_fps"].get<double>();
+    for (const char* big : {"1280x720", "1920x1080"}) sizes[big][name]["slowdown_vs_640x480"] = base / sizes[big][name]["tracking_fps"].get<double>();
+  }
+  out["sizes"] = sizes;
+  return out;
+}
 }  // namespace
 
 // Long: the bench's parts one after the other (synthetic, real, portraits, speed), each a few
@@ -359,6 +559,7 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   out["synthetic_pfpe_dlib"] = synthetic_json(fs_score);
 
   // Real photographs.
+  std::vector<RealFace> real_set, portrait_set;
   {
     encoder::DlibSettings ref_settings;
     ref_settings.upsample = 1;  // the photographs' faces are small
@@ -397,7 +598,12 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
                              {"mean_ms_per_face", both["mean_ms_per_face"]}};
     out["real_portraits_without_eye_detector"] = {{"answered", portraits_without["answered"]}, {"mean_nme", portraits_without["mean_nme"]},
                                                   {"failure_rate", portraits_without["failure_rate"]}};
+    real_set = std::move(*faces);
+    portrait_set = std::move(*portraits);
   }
+  auto mesh = mesh_rows(opt, seqs, *faceless, **dlib_ex, real_set, portrait_set);
+  if (!mesh) return mesh.error();
+  out.update(*mesh);
 
   // Speed on the same frames: the talk sequence.
   const auto& frames = seqs[0].frames;

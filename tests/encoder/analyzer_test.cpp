@@ -389,7 +389,7 @@ TEST(Extractors, FactoryKnowsTheNames) {
   auto paper = make_extractor("pfpe-paper");
   ASSERT_TRUE(paper) << paper.error().message;
   EXPECT_EQ((*paper)->name(), "pfpe-paper");
-  EXPECT_FALSE(dynamic_cast<PfpeExtractor&>(**paper).eye_detector_loaded());
+  EXPECT_FALSE(dynamic_cast<PfpeExtractor&>(dynamic_cast<ResizingExtractor&>(**paper).inner()).eye_detector_loaded());
   EXPECT_EQ(make_extractor("opencv").error().code, ErrorCode::not_found);
   auto both = make_extractor("pfpe+dlib");
   ASSERT_TRUE(both) << both.error().message;

@@ -292,8 +292,8 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--forge", o.forge, "forged datagrams after each genuine one (bad tag, another key, large jump, replay, an earlier session, a spoofed source)")
       ->check(CLI::Range(0, 100));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
-  app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, dlib, pfpe+dlib, or truth (the camera's true points)")
-      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
+  app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, mesh, dlib, pfpe+dlib, or truth (the camera's true points)")
+      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "mesh", "dlib", "pfpe+dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
   app.add_option("--render", o.render, "none | offscreen | window")->check(CLI::IsMember({"none", "offscreen", "window"}));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");

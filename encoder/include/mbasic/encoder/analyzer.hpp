@@ -14,8 +14,10 @@
 #include <optional>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include <opencv2/core/mat.hpp>
+#include <opencv2/core/types.hpp>
 
 #include "mbasic/common/feature_points.hpp"
 #include "mbasic/common/result.hpp"
@@ -50,6 +52,10 @@ struct FaceAnalysis {
   cv::Rect face_box;           // the face region's bounding box
   bool eyes_from_eye_detector = false;  // pfpe: the eyes were found by the eye detector fallback
   bool from_fallback = false;  // FallbackExtractor: the fallback backend answered, not the primary
+  // mesh: MediaPipe's 468 vertices (frame pixels; z in pixels, towards the camera negative) and
+  // the mesh's face score; empty for the other backends.
+  std::vector<cv::Point3f> mesh;
+  float face_score = 0;
 };
 
 class FeatureExtractor {
@@ -211,6 +217,34 @@ class FallbackExtractor final : public FeatureExtractor {
   std::optional<cv::Rect> primary_box_;  // the primary's face at its last answer
 };
 
+// A working resolution in front of another backend: a frame wider than `max_width` is
+// shrunk (INTER_AREA) to that width before the backend sees it, and the points, the face box
+// and the mesh are mapped back to the frame's pixels; smaller frames pass untouched (pfpe's
+// answers at 640x480 are its own). pfpe and dlib were made for 640x480; webcams give
+// 1280x720 and 1920x1080 by default.
+class ResizingExtractor final : public FeatureExtractor {
+ public:
+  ResizingExtractor(std::unique_ptr<FeatureExtractor> inner, int max_width);
+  Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
+  void reset() override { inner_->reset(); }
+  void expect_face_near(const cv::Rect& box) override;
+  std::string_view name() const noexcept override { return inner_->name(); }
+  FeatureExtractor& inner() noexcept { return *inner_; }
+
+ private:
+  std::unique_ptr<FeatureExtractor> inner_;
+  int max_width_;
+  double scale_ = 1.0;  // frame pixels per working pixel, of the last frame
+  cv::Mat small_, halved_;
+};
+
+// `in` shrunk to `size` (smaller in both axes): exact halves with the area filter, then
+// bilinear for the rest; `scratch` is reused between calls.
+void shrink(const cv::Mat& in, cv::Mat& out, cv::Mat& scratch, cv::Size size);
+
+// The working width of pfpe and dlib (ResizingExtractor).
+inline constexpr int kClassicWorkingWidth = 640;
+
 // How often to look for a face that is not there. A search that finds nothing costs the
 // extractor its whole detection (pfpe: 17-24 ms on a face it cannot find; pfpe+dlib adds
 // dlib's, about 30 ms at 640x480), so a camera on an empty room, or on a face no backend
@@ -244,6 +278,7 @@ class FaceSearchPacer {
 // The 68 iBUG landmarks mapped onto the feature point table (../shared/FEATURE-POINTS.md).
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 
+// "mesh" (MeshExtractor, mbasic/encoder/mesh.hpp: BlazeFace and MediaPipe's face mesh),
 // "pfpe", "pfpe-paper" (pfpe without the eye detector fallback: the paper's steps alone),
 // "dlib" or "pfpe+dlib" (FallbackExtractor: pfpe, dlib where it finds no face; pfpe retried
 // every 5th frame while dlib holds the face, every frame without tracking), with their
@@ -251,6 +286,10 @@ FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 // background_redetection: PfpeSettings::background_redetection (pfpe only).
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true,
                                                         bool background_redetection = false);
+
+// What "auto" means for a source (a --source string): the mesh on cameras, video files and
+// GStreamer pipelines, pfpe on the synthetic camera. Any other name is returned as it is.
+std::string_view resolve_extractor(std::string_view name, std::string_view source);
 
 // The frame checks every backend makes first (empty, channels, depth, minimum size).
 Result<void> check_frame(const cv::Mat& bgr);

@@ -19,8 +19,12 @@ struct EncoderOptions {
   int width = 640, height = 480;
   double fps = 30;
   std::string pixel_format = "YUYV";  // v4l2
-  std::string extractor = "pfpe";     // pfpe | dlib
+  std::string extractor = "auto";     // auto (resolved after parsing) | mesh | pfpe | pfpe-paper | dlib | pfpe+dlib | truth
   bool no_tracking = false;           // a full detection on every frame
+  // A real camera's intrinsics (camera_intrinsics.hpp): --camera FILE (OpenCV's calibration
+  // file) or --hfov DEG; neither: a focal length of one frame width (about 53 degrees).
+  std::string camera_file;
+  double hfov_deg = 0;
   int no_face_skip = 4;               // the capture pipeline: FaceSearchPacer's max_skip (0: search every frame)
   // --analyze: run the analyzer over the source and exit (no network); --json prints one
   // line per frame (../shared/FEATURE-POINTS.md form); --draw DIR writes the frames with

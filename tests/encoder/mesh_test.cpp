@@ -1,0 +1,335 @@
+// The learned tracker: BlazeFace's anchors, decoding and suppression, the crops, the 22-point
+// mapping (pure), and the extractor itself on real photographs against dlib's points, a face
+// that leaves and comes back, the bad model files and the converter.
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "mbasic/encoder/analyzer.hpp"
+#include "mbasic/encoder/mesh.hpp"
+#include "real_faces.hpp"
+
+namespace mbasic::encoder {
+namespace {
+
+namespace fs = std::filesystem;
+
+fs::path temp_dir(const std::string& name) {
+  const fs::path p = fs::temp_directory_path() / ("mbasic-mesh-test-" + name + "-" + std::to_string(::getpid()));
+  fs::remove_all(p);
+  fs::create_directories(p);
+  return p;
+}
+
+TEST(BlazeFaceAnchors, FollowMediaPipesScheme) {
+  const auto a = blazeface_front_anchors();
+  ASSERT_EQ(a.size(), 896u);
+  // 16 x 16 cells, 2 each, then 8 x 8 cells, 6 each.
+  EXPECT_FLOAT_EQ(a[0].x, 0.5f / 16);
+  EXPECT_FLOAT_EQ(a[1].x, 0.5f / 16);
+  EXPECT_FLOAT_EQ(a[2].x, 1.5f / 16);
+  EXPECT_FLOAT_EQ(a[32].y, 1.5f / 16);
+  EXPECT_FLOAT_EQ(a[511].x, 15.5f / 16);
+  EXPECT_FLOAT_EQ(a[512].x, 0.5f / 8);
+  EXPECT_FLOAT_EQ(a[517].x, 0.5f / 8);
+  EXPECT_FLOAT_EQ(a[518].x, 1.5f / 8);
+  EXPECT_FLOAT_EQ(a[895].x, 7.5f / 8);
+  EXPECT_FLOAT_EQ(a[895].y, 7.5f / 8);
+}
+
+TEST(BlazeFaceDecoding, BoxesAndKeyPointsAroundTheAnchor) {
+  const std::vector<Anchor> anchors{{0.25f, 0.5f}, {0.75f, 0.5f}};
+  std::vector<float> scores{3.0f, -3.0f};  // sigmoid 0.95 and 0.05
+  std::vector<float> boxes(32, 0.0f);
+  boxes[0] = 12.8f;   // x: +0.1 of the 128 input
+  boxes[1] = -6.4f;   // y: -0.05
+  boxes[2] = 32.0f;   // w: 0.25
+  boxes[3] = 64.0f;   // h: 0.5
+  boxes[4] = -12.8f;  // right eye x: -0.1
+  boxes[15] = 6.4f;   // last key point's y: +0.05
+  const auto d = decode_blazeface(scores, boxes, anchors, 128, 0.5f);
+  ASSERT_EQ(d.size(), 1u);
+  EXPECT_NEAR(d[0].score, 1 / (1 + std::exp(-3.0f)), 1e-6);
+  EXPECT_NEAR(d[0].box.x + d[0].box.width / 2, 0.35f, 1e-6);
+  EXPECT_NEAR(d[0].box.y + d[0].box.height / 2, 0.45f, 1e-6);
+  EXPECT_NEAR(d[0].box.width, 0.25f, 1e-6);
+  EXPECT_NEAR(d[0].box.height, 0.5f, 1e-6);
+  EXPECT_NEAR(d[0].keypoints[0].x, 0.15f, 1e-6);
+  EXPECT_NEAR(d[0].keypoints[5].y, 0.55f, 1e-6);
+  // Wrong sizes, and a box without area, give nothing.
+  EXPECT_TRUE(decode_blazeface(std::vector<float>{3.0f}, boxes, anchors, 128, 0.5f).empty());
+  boxes[2] = 0;
+  EXPECT_TRUE(decode_blazeface(scores, boxes, anchors, 128, 0.5f).empty());
+}
+
+TEST(BlazeFaceSuppression, MergesOverlapsByScoreAndKeepsTheRest) {
+  FaceDetection a, b, c;
+  a.box = {0, 0, 10, 10}, a.score = 0.9f;
+  b.box = {1, 0, 10, 10}, b.score = 0.6f;  // overlaps a (IoU 0.82)
+  c.box = {50, 50, 10, 10}, c.score = 0.7f;
+  a.keypoints[0] = {0, 0}, b.keypoints[0] = {3, 0};
+  EXPECT_NEAR(box_iou(a.box, b.box), 90.0f / 110.0f, 1e-6);
+  EXPECT_EQ(box_iou(a.box, c.box), 0.0f);
+  const auto out = weighted_nms({b, c, a}, 0.3f);
+  ASSERT_EQ(out.size(), 2u);
+  EXPECT_FLOAT_EQ(out[0].score, 0.9f);
+  EXPECT_NEAR(out[0].box.x, 0.6f / 1.5f, 1e-5);            // (0.9 * 0 + 0.6 * 1) / 1.5
+  EXPECT_NEAR(out[0].keypoints[0].x, 1.8f / 1.5f, 1e-5);  // (0.6 * 3) / 1.5
+  EXPECT_FLOAT_EQ(out[1].box.x, 50.0f);
+}
+
+cv::Point2d apply(const cv::Matx23d& m, cv::Point2d p) {
+  return {m(0, 0) * p.x + m(0, 1) * p.y + m(0, 2), m(1, 0) * p.x + m(1, 1) * p.y + m(1, 2)};
+}
+
+TEST(MeshCrop, LevelsATiltedEyeLineAndMapsBack) {
+  // Eyes 100 px apart on a line tilted by 30 degrees (clockwise on screen: y grows).
+  const double t = 30.0 * CV_PI / 180;
+  const cv::Point2f right(300, 200), left(static_cast<float>(300 + 100 * std::cos(t)), static_cast<float>(200 + 100 * std::sin(t)));
+  Crop c;
+  c.centre = (right + left) * 0.5f;
+  c.size = 300;
+  c.angle = eye_line_angle(right, left);
+  EXPECT_NEAR(c.angle, t, 1e-5);
+  const auto to = crop_from_frame(c, 192), back = frame_from_crop(c, 192);
+  const auto r = apply(to, right), l = apply(to, left);
+  EXPECT_NEAR(r.y, l.y, 1e-4);  // level in the crop
+  EXPECT_NEAR(l.x - r.x, 100.0 * 192 / 300, 1e-4);
+  EXPECT_NEAR((r.x + l.x) / 2, 96.0, 1e-4);  // centred
+  for (const cv::Point2d p : {cv::Point2d(0, 0), cv::Point2d(191, 17), cv::Point2d(96, 96)}) {
+    const auto q = apply(to, apply(back, p));
+    EXPECT_NEAR(q.x, p.x, 1e-5);  // float angle
+    EXPECT_NEAR(q.y, p.y, 1e-5);
+  }
+}
+
+TEST(MeshCrop, FromAMeshTakesItsRollAndExtent) {
+  // A flat 'mesh': every vertex on a 40 x 60 box, turned by -20 degrees about (320, 240).
+  std::vector<cv::Point3f> mesh(kMeshPointCount);
+  const double t = -20.0 * CV_PI / 180;
+  for (int i = 0; i < kMeshPointCount; ++i) {
+    const double u = (i % 2 ? 20.0 : -20.0) * (i % 3 ? 1.0 : 0.5), v = (i % 5 - 2) * 15.0;
+    mesh[static_cast<std::size_t>(i)] = {static_cast<float>(320 + u * std::cos(t) - v * std::sin(t)),
+                                         static_cast<float>(240 + u * std::sin(t) + v * std::cos(t)), 0};
+  }
+  // The eye corners: right at u = -20, left at u = +20 (v = 0).
+  mesh[33] = {static_cast<float>(320 - 20 * std::cos(t)), static_cast<float>(240 - 20 * std::sin(t)), 0};
+  mesh[263] = {static_cast<float>(320 + 20 * std::cos(t)), static_cast<float>(240 + 20 * std::sin(t)), 0};
+  const Crop c = crop_from_mesh(mesh, 1.5f);
+  EXPECT_NEAR(c.angle, t, 1e-4);
+  EXPECT_NEAR(c.centre.x, 320, 1e-2);
+  EXPECT_NEAR(c.centre.y, 240, 1e-2);
+  EXPECT_NEAR(c.size, 60 * 1.5, 1e-2);  // the longer side (v spans -30..30)
+  EXPECT_EQ(crop_from_mesh(std::vector<cv::Point3f>(10), 1.5f).size, 0.0f);
+}
+
+TEST(MeshMapping, TheTableOfTheConventions) {
+  std::vector<cv::Point3f> mesh(kMeshPointCount);
+  for (int i = 0; i < kMeshPointCount; ++i) mesh[static_cast<std::size_t>(i)] = {static_cast<float>(i), static_cast<float>(2 * i), 0};
+  const auto p = points_from_mesh468(mesh, 0.75f);
+  EXPECT_EQ(p.valid_count(), kFeaturePointCount);
+  EXPECT_EQ(p.at(FeaturePointId::chin), Vec2(152, 304));
+  EXPECT_EQ(p.at(FeaturePointId::brow_r_outer), Vec2(101, 202));  // mean of 46 and 156
+  EXPECT_EQ(p.at(FeaturePointId::eye_l_inner), Vec2(382, 764));
+  EXPECT_EQ(p.at(FeaturePointId::mouth_r), Vec2(61, 122));
+  EXPECT_FLOAT_EQ(p.confidence[index(FeaturePointId::nostril_l)], 0.75f);
+  EXPECT_EQ(points_from_mesh468(std::vector<cv::Point3f>(3), 1.0f).valid_count(), 0u);
+}
+
+TEST(ResolveExtractor, AutoIsTheMeshOnRealSourcesAndPfpeOnTheSyntheticCamera) {
+  EXPECT_EQ(resolve_extractor("auto", "v4l2:/dev/video0"), "mesh");
+  EXPECT_EQ(resolve_extractor("auto", "file:talk.mp4"), "mesh");
+  EXPECT_EQ(resolve_extractor("auto", "gst:videotestsrc ! appsink"), "mesh");
+  EXPECT_EQ(resolve_extractor("auto", "images:dir"), "mesh");
+  EXPECT_EQ(resolve_extractor("auto", "synthetic:talk"), "pfpe");
+  EXPECT_EQ(resolve_extractor("dlib", "v4l2:/dev/video0"), "dlib");
+}
+
+// A backend that answers one point at a fixed place of whatever frame it is given.
+class FixedPoint final : public FeatureExtractor {
+ public:
+  Result<FaceAnalysis> analyze(const cv::Mat& bgr) override {
+    seen = bgr.size();
+    FaceAnalysis a;
+    a.points.set(FeaturePointId::chin, {10, 20});
+    a.face_box = {4, 6, 100, 50};
+    return a;
+  }
+  void reset() override {}
+  std::string_view name() const noexcept override { return "fixed"; }
+  cv::Size seen;
+};
+
+TEST(ResizingExtractor, ShrinksLargeFramesAndMapsThePointsBack) {
+  auto inner = std::make_unique<FixedPoint>();
+  auto* raw = inner.get();
+  ResizingExtractor r(std::move(inner), 640);
+  auto big = r.analyze(cv::Mat(720, 1280, CV_8UC3, cv::Scalar(1, 2, 3)));
+  ASSERT_TRUE(big);
+  EXPECT_EQ(raw->seen, cv::Size(640, 360));
+  EXPECT_EQ(big->points.at(FeaturePointId::chin), Vec2(20.5, 40.5));  // pixel centres, 2x
+  EXPECT_EQ(big->face_box, cv::Rect(8, 12, 200, 100));
+  auto huge = r.analyze(cv::Mat(1080, 1920, CV_8UC3, cv::Scalar(1, 2, 3)));
+  ASSERT_TRUE(huge);
+  EXPECT_EQ(raw->seen, cv::Size(640, 360));
+  EXPECT_EQ(huge->points.at(FeaturePointId::chin), Vec2(31, 61));  // 3x
+  auto small = r.analyze(cv::Mat(480, 640, CV_8UC3, cv::Scalar(1, 2, 3)));
+  ASSERT_TRUE(small);
+  EXPECT_EQ(raw->seen, cv::Size(640, 480));
+  EXPECT_EQ(small->points.at(FeaturePointId::chin), Vec2(10, 20));  // untouched
+  EXPECT_FALSE(r.analyze(cv::Mat(480, 640, CV_8UC1)));
+}
+
+TEST(Shrink, HalvesThenInterpolates) {
+  cv::Mat in(1080, 1920, CV_8UC3, cv::Scalar(10, 20, 30)), out, scratch;
+  shrink(in, out, scratch, {640, 360});
+  EXPECT_EQ(out.size(), cv::Size(640, 360));
+  EXPECT_EQ(out.at<cv::Vec3b>(100, 100), cv::Vec3b(10, 20, 30));
+  shrink(in, out, scratch, {960, 540});
+  EXPECT_EQ(out.size(), cv::Size(960, 540));
+}
+
+// --- The extractor with the real models ---
+
+std::unique_ptr<MeshExtractor> make_mesh(bool tracking = true) {
+  MeshSettings s;
+  s.tracking = tracking;
+  auto m = MeshExtractor::create(s);
+  EXPECT_TRUE(m) << (m ? "" : m.error().message);
+  return m ? std::move(*m) : nullptr;
+}
+
+std::vector<test::RealFace> portraits() {
+  DlibSettings ref;
+  ref.upsample = 1;
+  auto dlib = DlibExtractor::create(ref);
+  EXPECT_TRUE(dlib);
+  std::vector<test::RealFace> out;
+  for (const char* photo : {"/usr/share/matplotlib/mpl-data/sample_data/grace_hopper.jpg",
+                            "/usr/share/doc/opencv-doc/opencv4/html/230501201_1.jpg",
+                            "/usr/share/doc/opencv-doc/opencv4/html/227943776_1.jpg"}) {
+    auto faces = test::real_faces_in(**dlib, photo);
+    EXPECT_TRUE(faces && faces->size() == 1u) << photo;
+    if (faces && !faces->empty()) out.push_back(faces->front());
+  }
+  return out;
+}
+
+TEST(MeshExtractor, RealPhotographsWithinATenthOfDlib) {
+  auto mesh = make_mesh(false);
+  ASSERT_TRUE(mesh);
+  const auto faces = portraits();
+  ASSERT_EQ(faces.size(), 3u);
+  for (const auto& f : faces) {
+    auto a = mesh->analyze(f.crop);
+    ASSERT_TRUE(a) << f.image << ": " << a.error().message;
+    ASSERT_TRUE(a->points.core_complete());
+    EXPECT_EQ(a->mesh.size(), static_cast<std::size_t>(kMeshPointCount));
+    EXPECT_GT(a->face_score, 0.5f);
+    EXPECT_LT(test::normalised_mean_error(a->points, f.reference), 0.10) << f.image;
+    // make_extractor's mesh, the one the daemon uses, answers the same.
+    auto made = make_extractor("mesh", false);
+    ASSERT_TRUE(made) << made.error().message;
+    auto b = (*made)->analyze(f.crop);
+    ASSERT_TRUE(b);
+    EXPECT_EQ(b->points.position, a->points.position);
+  }
+}
+
+TEST(MeshExtractor, AFaceThatLeavesAndComesBack) {
+  auto mesh = make_mesh();
+  ASSERT_TRUE(mesh);
+  const auto faces = portraits();
+  ASSERT_FALSE(faces.empty());
+  const cv::Mat& face = faces.front().crop;
+  auto first = mesh->analyze(face);
+  ASSERT_TRUE(first) << first.error().message;
+  EXPECT_FALSE(first->tracked);
+  auto second = mesh->analyze(face);
+  ASSERT_TRUE(second);
+  EXPECT_TRUE(second->tracked);  // from the last mesh's crop
+  const cv::Mat empty(face.size(), CV_8UC3, cv::Scalar(90, 110, 120));
+  for (int i = 0; i < 3; ++i) {
+    auto gone = mesh->analyze(empty);
+    ASSERT_FALSE(gone);
+    EXPECT_EQ(gone.error().code, ErrorCode::no_face);
+  }
+  auto back = mesh->analyze(face);
+  ASSERT_TRUE(back) << back.error().message;
+  EXPECT_FALSE(back->tracked);  // found again by the detector
+  EXPECT_LT(test::normalised_mean_error(back->points, faces.front().reference), 0.10);
+}
+
+TEST(MeshModels, MissingCorruptAndWrongFilesAreClearErrors) {
+  const auto dir = temp_dir("models");
+  const auto defaults = MeshModelFiles::defaults();
+  MeshSettings s;
+  s.models = {dir / "none.onnx", defaults.mesh};
+  auto missing = MeshExtractor::create(s);
+  ASSERT_FALSE(missing);
+  EXPECT_EQ(missing.error().code, ErrorCode::not_found);
+  EXPECT_NE(missing.error().message.find("none.onnx"), std::string::npos);
+  EXPECT_NE(missing.error().message.find("./mbasic.sh build"), std::string::npos);
+
+  // Cut short: the checksum says so first; without the check, OpenCV's reader does.
+  std::ifstream in(defaults.mesh, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  ASSERT_GT(bytes.size(), 100000u);
+  std::ofstream(dir / "cut.onnx", std::ios::binary) << bytes.substr(0, bytes.size() / 3);
+  s.models = {defaults.detector, dir / "cut.onnx"};
+  auto cut = MeshExtractor::create(s);
+  ASSERT_FALSE(cut);
+  EXPECT_EQ(cut.error().code, ErrorCode::parse_error);
+  EXPECT_NE(cut.error().message.find("SHA-256"), std::string::npos);
+  EXPECT_NE(cut.error().message.find("cut.onnx"), std::string::npos);
+  s.check_checksums = false;
+  auto unread = MeshExtractor::create(s);
+  ASSERT_FALSE(unread);
+  EXPECT_EQ(unread.error().code, ErrorCode::parse_error);
+  std::ofstream(dir / "junk.onnx", std::ios::binary) << "not a model at all";
+  s.models = {dir / "junk.onnx", defaults.mesh};
+  EXPECT_EQ(MeshExtractor::create(s).error().code, ErrorCode::parse_error);
+
+  // The right format, the wrong model: each in the other's place.
+  s.models = {defaults.mesh, defaults.detector};
+  auto swapped = MeshExtractor::create(s);
+  ASSERT_FALSE(swapped);
+  EXPECT_EQ(swapped.error().code, ErrorCode::parse_error);
+  EXPECT_NE(swapped.error().message.find(defaults.mesh.filename().string()), std::string::npos);
+  fs::remove_all(dir);
+}
+
+TEST(MeshModels, TheSetUpsFilesHaveTheirChecksums) {
+  const auto files = MeshModelFiles::defaults();
+  EXPECT_EQ(*file_sha256(files.detector), kBlazeFaceSha256);
+  EXPECT_EQ(*file_sha256(files.mesh), kFaceMeshSha256);
+  EXPECT_EQ(file_sha256("/nonexistent/model.onnx").error().code, ErrorCode::not_found);
+}
+
+int run(const std::string& command) { return std::system(command.c_str()); }
+
+TEST(MeshConverter, MakesTheSameModelAndRefusesOneCutShort) {
+  const fs::path src = MBASIC_TFJS_MODEL_DIR;
+  const auto dir = temp_dir("convert");
+  const std::string tool = std::string(MBASIC_PYTHON3) + " " + MBASIC_TFJS_CONVERTER;
+  ASSERT_EQ(run(tool + " " + (src / "facemesh.json").string() + " " + (dir / "whole.onnx").string()), 0);
+  EXPECT_EQ(*file_sha256(dir / "whole.onnx"), kFaceMeshSha256);  // deterministic, the one the build made
+
+  fs::copy_file(src / "facemesh.json", dir / "facemesh.json");
+  std::ifstream in(src / "facemesh.bin", std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  std::ofstream(dir / "facemesh.bin", std::ios::binary) << bytes.substr(0, bytes.size() - 1000);
+  const auto log = dir / "log.txt";
+  EXPECT_NE(run(tool + " " + (dir / "facemesh.json").string() + " " + (dir / "cut.onnx").string() + " 2> " + log.string()), 0);
+  EXPECT_FALSE(fs::exists(dir / "cut.onnx"));
+  std::ifstream l(log);
+  const std::string message((std::istreambuf_iterator<char>(l)), {});
+  EXPECT_NE(message.find("weight files end"), std::string::npos) << message;
+  fs::remove_all(dir);
+}
+
+}  // namespace
+}  // namespace mbasic::encoder
