@@ -47,12 +47,16 @@ target_link_libraries(mbasic_real_faces PUBLIC mbasic::encoder PRIVATE opencv_im
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
-               bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp)
+               bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
+               bench/video_bench.cpp)
+include(bench/videos.cmake)
+add_dependencies(mbasic-bench mbasic_eval_videos)
 target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # reliability: its camera scenario runs the encoder on the V4L2 shim's /dev/video0.
-target_compile_definitions(mbasic-bench PRIVATE MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>" MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+target_compile_definitions(mbasic-bench PRIVATE MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>" MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
+                           MBASIC_EVAL_VIDEO_DIR="${MBASIC_EVAL_VIDEO_DIR}")
 add_dependencies(mbasic-bench v4l2_shim)
 add_test(NAME bench_synth_smoke COMMAND mbasic-bench synth --json --quick)
 set_tests_properties(bench_synth_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "deform_us")
@@ -60,6 +64,8 @@ add_test(NAME bench_render_smoke COMMAND mbasic-bench render --json --quick)
 set_tests_properties(bench_render_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "gouraud_640x480_fps")
 add_test(NAME bench_analyzer_smoke COMMAND mbasic-bench analyzer --json --quick)
 set_tests_properties(bench_analyzer_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "pfpe_tracking_fps")
+add_test(NAME bench_video_smoke COMMAND mbasic-bench video --json --quick)
+set_tests_properties(bench_video_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "jitter_vs_reference")
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
 # Its exit status decides: mbasic-bench fails when one of the suite's checks does.
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench)

@@ -2,6 +2,7 @@
 // mbasic-bench: evaluation commands, one JSON object on stdout each.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <nlohmann/json.hpp>
 
@@ -15,6 +16,7 @@ struct Options {
   bool long_run = false;  // reliability --long: the scenarios at their full lengths
   std::string only;  // reliability --only GROUP: one group of rows (pair, files, restarts, camera, control, many, load)
   std::string dump_dir;  // analyzer: write each real-photo crop with both point sets drawn here
+  std::vector<std::string> videos;  // video --video FILE (repeatable): these clips instead of the set-up's
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);
@@ -22,5 +24,6 @@ Result<nlohmann::json> run_synth_bench(const Options& options);
 Result<nlohmann::json> run_render_bench(const Options& options);
 Result<nlohmann::json> run_analyzer_bench(const Options& options);
 Result<nlohmann::json> run_reliability_bench(const Options& options);
+Result<nlohmann::json> run_video_bench(const Options& options);
 
 }  // namespace mbasic::bench

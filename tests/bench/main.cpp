@@ -8,7 +8,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, repeatable)]\n", stderr);
   return 2;
 }
 }  // namespace
@@ -24,6 +24,7 @@ int main(int argc, char** argv) {
     if (a == "--long") { opt.long_run = true; continue; }
     if (a == "--dump" && i + 1 < argc) { opt.dump_dir = argv[++i]; continue; }
     if (a == "--only" && i + 1 < argc) { opt.only = argv[++i]; continue; }
+    if (a == "--video" && i + 1 < argc) { opt.videos.emplace_back(argv[++i]); continue; }
     if (a == "--seed" && i + 1 < argc) {
       try {
         opt.seed = static_cast<std::uint32_t>(std::stoul(argv[++i]));
@@ -42,6 +43,7 @@ int main(int argc, char** argv) {
   else if (suite == "render") r = mbasic::bench::run_render_bench(opt);
   else if (suite == "analyzer") r = mbasic::bench::run_analyzer_bench(opt);
   else if (suite == "reliability") r = mbasic::bench::run_reliability_bench(opt);
+  else if (suite == "video") r = mbasic::bench::run_video_bench(opt);
   else {
     std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
     return usage();
