@@ -57,6 +57,7 @@ fetch_models() {
     if ! command -v npm >/dev/null; then
       [ "${MBASIC_SKIP_INSTALL:-0}" = 1 ] && { log "models: npm is missing (apt-get install npm)"; return 1; }
       log "models: installing Debian's npm"
+      as_root apt-get update -q
       DEBIAN_FRONTEND=noninteractive as_root apt-get install -y -q --no-install-recommends npm
     fi
     log "models: npm pack $spec"
