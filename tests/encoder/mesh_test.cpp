@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/mesh.hpp"
@@ -261,6 +262,32 @@ TEST(MeshExtractor, AFaceThatLeavesAndComesBack) {
   ASSERT_TRUE(back) << back.error().message;
   EXPECT_FALSE(back->tracked);  // found again by the detector
   EXPECT_LT(test::normalised_mean_error(back->points, faces.front().reference), 0.10);
+}
+
+TEST(MeshExtractor, ASmallFaceInAWideFrameIsFoundInTheTiles) {
+  const auto faces = portraits();
+  ASSERT_FALSE(faces.empty());
+  // The portrait's face (about 160 px of its 400) at 80 px in a 1280x720 frame: a speaker
+  // sitting back from a wide camera.
+  cv::Mat frame(720, 1280, CV_8UC3, cv::Scalar(120, 130, 125)), small;
+  cv::resize(faces.front().crop, small, {200, 200}, 0, 0, cv::INTER_AREA);
+  small.copyTo(frame(cv::Rect(900, 400, 200, 200)));
+  MeshSettings whole_only;
+  whole_only.tile_search = false;
+  auto without = MeshExtractor::create(whole_only);
+  ASSERT_TRUE(without);
+  EXPECT_FALSE((*without)->analyze(frame));  // too small for the whole frame's pass
+  auto mesh = make_mesh();
+  ASSERT_TRUE(mesh);
+  auto a = mesh->analyze(frame);
+  ASSERT_TRUE(a) << a.error().message;
+  FeaturePointSet reference = faces.front().reference;
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k)
+    if ((reference.valid_mask >> k) & 1u) reference.position[k] = reference.position[k] * 0.5 + Vec2(900, 400);
+  EXPECT_LT(test::normalised_mean_error(a->points, reference), 0.10);
+  auto next = mesh->analyze(frame);  // and tracked from there
+  ASSERT_TRUE(next);
+  EXPECT_TRUE(next->tracked);
 }
 
 TEST(MeshModels, MissingCorruptAndWrongFilesAreClearErrors) {

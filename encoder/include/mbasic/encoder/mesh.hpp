@@ -124,6 +124,9 @@ struct MeshSettings {
   // prototype), 1.5 is MediaPipe's.
   float crop_scale = 1.5f;
   bool tracking = true;            // the next crop from this mesh (false: detect every frame)
+  // When the whole frame gives no face, search overlapping magnified tiles too (9 more
+  // detector passes, about 40 ms: only on frames the search finds nothing in).
+  bool tile_search = true;
 };
 
 class MeshExtractor final : public FeatureExtractor {
@@ -140,7 +143,8 @@ class MeshExtractor final : public FeatureExtractor {
   void reset() override;
   std::string_view name() const noexcept override { return "mesh"; }
 
-  // BlazeFace alone on a frame: every face, frame pixels, best first.
+  // BlazeFace alone on a frame (and its tiles when the whole finds nothing): every face,
+  // frame pixels, best first.
   Result<std::vector<FaceDetection>> detect(const cv::Mat& bgr);
   // The mesh alone on a crop of the frame: 468 frame-pixel points and the face score.
   struct MeshAnswer {
@@ -152,6 +156,8 @@ class MeshExtractor final : public FeatureExtractor {
  private:
   struct Impl;
   explicit MeshExtractor(std::unique_ptr<Impl> impl);
+  // The candidates in one image (the frame or a tile at `offset`), before suppression.
+  std::vector<FaceDetection> detect_in(const cv::Mat& image, cv::Point2f offset);
   std::unique_ptr<Impl> impl_;
 };
 
