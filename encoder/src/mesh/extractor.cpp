@@ -16,7 +16,6 @@ namespace mbasic::encoder {
 namespace {
 constexpr int kDetectorInput = 128;
 constexpr int kMeshInput = 192;
-constexpr std::size_t kDetectorAnchors = 896;
 constexpr std::size_t kMeshValues = 3 * kMeshPointCount;
 constexpr std::size_t kContourValues = 266;
 // The tiled second search: a 3 x 3 grid of tiles 0.4 of the frame (overlapping by a tenth),
@@ -153,10 +152,13 @@ std::vector<FaceDetection> MeshExtractor::detect_in(const cv::Mat& image, cv::Po
   const auto outs = forward_all(m.detector, detector_blob(m.rgb));
   const cv::Mat *s1 = output_of_size(outs, 512), *s2 = output_of_size(outs, 384);
   const cv::Mat *b1 = output_of_size(outs, 512 * 16), *b2 = output_of_size(outs, 384 * 16);
-  std::vector<float> scores(s1->ptr<float>(), s1->ptr<float>() + 512), boxes(b1->ptr<float>(), b1->ptr<float>() + 512 * 16);
-  scores.insert(scores.end(), s2->ptr<float>(), s2->ptr<float>() + 384);
-  boxes.insert(boxes.end(), b2->ptr<float>(), b2->ptr<float>() + 384 * 16);
-  auto faces = decode_blazeface(scores, boxes, m.anchors, kDetectorInput, m.settings.detection_score);
+  // The two output pairs are the anchors' two grids, in order: decoded in place.
+  const std::span<const Anchor> anchors(m.anchors);
+  auto faces = decode_blazeface({s1->ptr<float>(), 512}, {b1->ptr<float>(), 512 * 16}, anchors.first(512), kDetectorInput,
+                                m.settings.detection_score);
+  auto more = decode_blazeface({s2->ptr<float>(), 384}, {b2->ptr<float>(), 384 * 16}, anchors.subspan(512), kDetectorInput,
+                               m.settings.detection_score);
+  faces.insert(faces.end(), more.begin(), more.end());
   // Back from the letterbox's [0, 1] to frame pixels.
   const auto to_frame = [&](cv::Point2f p) {
     return cv::Point2f(static_cast<float>((p.x * kDetectorInput - ox) / scale) + offset.x,
