@@ -125,7 +125,7 @@ struct MeshSettings {
   float crop_scale = 1.5f;
   bool tracking = true;            // the next crop from this mesh (false: detect every frame)
   // When the whole frame gives no face, search overlapping magnified tiles too (9 more
-  // detector passes, about 40 ms: only on frames the search finds nothing in).
+  // detector passes: only on frames the search finds nothing in).
   bool tile_search = true;
 };
 
