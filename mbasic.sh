@@ -151,7 +151,10 @@ run_demo() {
   # The learned tracker (what --extractor auto picks on a camera) on real portraits Debian ships.
   build/bin/mbasic-encoder --source "images:/usr/share/doc/opencv-doc/opencv4/html/2*_1.jpg" --extractor mesh --analyze --json \
     --draw out/demo/real > out/demo/real.jsonl
-  log "demo: wrote the expressions (out/demo/*.png), the analyzer's drawn frames (out/demo/analyzed/) and the mesh on real faces (out/demo/real/)"
+  # MakeHuman's head: the eight presets side by side.
+  build/bin/mbasic-decoder --head-model makehuman --render-expression all --pose yaw=10 --focal 1100 --width 400 \
+    --height 480 --out out/demo/makehuman
+  log "demo: wrote the expressions (out/demo/*.png, out/demo/makehuman/contact_sheet.png), the analyzer's drawn frames (out/demo/analyzed/) and the mesh on real faces (out/demo/real/)"
 }
 
 cmd=${1:-}

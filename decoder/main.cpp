@@ -1,4 +1,5 @@
 // mbasic-decoder: the display machine's daemon. Thin glue: parse, build, run.
+#include <filesystem>
 #include <chrono>
 #include <cstdio>
 #include <string>
@@ -8,6 +9,7 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
 #include "mbasic/common/face_model.hpp"
@@ -145,11 +147,41 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
   return 0;
 }
 
+// --render-expression all --out DIR: each preset as DIR/NAME.png, and DIR/contact_sheet.png
+// with all of them side by side, labelled, to judge them against each other at a glance.
+int write_contact_sheet(const mbasic::decoder::StillOptions& s, const mbasic::FaceModel& face,
+                        mbasic::decoder::HeadRenderer& renderer, const mbasic::HeadPose& pose, mbasic::decoder::RenderMode mode) {
+  using namespace mbasic;
+  std::error_code ec;
+  std::filesystem::create_directories(s.out, ec);
+  if (ec || !std::filesystem::is_directory(s.out))
+    return fail(make_error(ErrorCode::io_error, "--render-expression all: --out " + s.out + " is not a folder that can be made"), 6);
+  constexpr int kColumns = 4;
+  const int rows = static_cast<int>((kExpressions.size() + kColumns - 1) / kColumns);
+  cv::Mat sheet(rows * s.height, kColumns * s.width, CV_8UC3, cv::Scalar(0, 0, 0));
+  std::vector<glm::vec3> positions;
+  for (std::size_t i = 0; i < kExpressions.size(); ++i) {
+    const Expression e = kExpressions[i];
+    face.deform(expression_params(e), positions);
+    auto image = renderer.render(positions, pose, {mode, s.muscles, s.points});
+    if (!image) return fail(image.error(), 5);
+    const std::string name(to_string(e));
+    if (int rc = write_image(*image, (std::filesystem::path(s.out) / (name + ".png")).string()); rc != 0) return rc;
+    cv::Mat cell = sheet(cv::Rect(static_cast<int>(i % kColumns) * s.width, static_cast<int>(i / kColumns) * s.height, s.width, s.height));
+    image->copyTo(cell);
+    cv::putText(cell, name, cv::Point(12, 36), cv::FONT_HERSHEY_SIMPLEX, 1.0, cv::Scalar(255, 255, 255), 2, cv::LINE_AA);
+  }
+  const std::string sheet_path = (std::filesystem::path(s.out) / "contact_sheet.png").string();
+  if (int rc = write_image(sheet, sheet_path); rc != 0) return rc;
+  std::fprintf(stderr, "mbasic-decoder: wrote %zu expressions and %s\n", kExpressions.size(), sheet_path.c_str());
+  return 0;
+}
+
 // --render-expression: the synthesizer makes an expression by itself (the paper's claim).
 int render_still(const mbasic::decoder::DecoderOptions& o) {
   using namespace mbasic;
   const auto& s = *o.still;
-  auto expression = expression_from_name(s.expression);
+  auto expression = expression_from_name(s.expression == "all" ? "neutral" : s.expression);
   if (!expression) return fail(expression.error(), 2);
   auto pose = decoder::parse_pose_text(s.pose_text);
   if (!pose) return fail(pose.error(), 2);
@@ -157,7 +189,7 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   if (!mode) return fail(mode.error(), 2);
   auto camera = PinholeCamera::create(s.focal_px, s.width, s.height);
   if (!camera) return fail(camera.error(), 2);
-  auto head = o.head_mesh.empty() ? load_default_head_model() : load_head_model(o.head_mesh, o.head_annotation);
+  auto head = load_head_option(o.head_mesh, o.head_annotation);
   if (!head) return fail(head.error(), 4);
   if (!s.texture.empty()) {
     auto adapted = adapt_to_speaker(s.texture_points, *head, *camera);
@@ -197,6 +229,7 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
     std::fprintf(stderr, "mbasic-decoder: wrote %s (%d frames)\n", s.video.c_str(), frames);
     return 0;
   }
+  if (s.expression == "all") return write_contact_sheet(s, face, **renderer, *pose, *mode);
   face.deform(expression_params(*expression), positions);
   auto image = (*renderer)->render(positions, *pose, {*mode, s.muscles, s.points});
   if (!image) return fail(image.error(), 5);

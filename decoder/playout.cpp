@@ -47,7 +47,7 @@ std::int64_t steady_now_us() {
 
 Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& exit_code) {
   const DaemonOptions& d = o.daemon;
-  auto head = o.head_mesh.empty() ? load_default_head_model() : load_head_model(o.head_mesh, o.head_annotation);
+  auto head = load_head_option(o.head_mesh, o.head_annotation);
   if (!head) return exit_code = 4, head.error();
   auto p = std::unique_ptr<Playout>(new Playout(o, std::move(*head)));
   auto mode = render_mode_from_name(d.mode);

@@ -12,6 +12,7 @@ mbasic_add_test(common_test unit
   common/camera_test.cpp
   common/feature_points_test.cpp
   common/geometry_test.cpp
+  common/head_import_test.cpp
   common/head_model_test.cpp
   common/params_test.cpp)
 target_link_libraries(common_test PRIVATE mbasic::common)
@@ -139,8 +140,20 @@ target_include_directories(renderer_GLTest PRIVATE support)
 add_test(NAME mbasic-decoder_render_still COMMAND mbasic-decoder --render-expression smile --pose yaw=20
          --mode flat --muscles --points --out ${CMAKE_CURRENT_BINARY_DIR}/still_smile.png)
 set_tests_properties(mbasic-decoder_render_still PROPERTIES LABELS gl PASS_REGULAR_EXPRESSION "wrote .*still_smile.png")
+# The contact sheet of every preset, on the MakeHuman head.
+add_test(NAME mbasic-decoder_contact_sheet COMMAND mbasic-decoder --head-model makehuman --render-expression all
+         --width 160 --height 200 --focal 700 --out ${CMAKE_CURRENT_BINARY_DIR}/contact_sheet)
+set_tests_properties(mbasic-decoder_contact_sheet PROPERTIES LABELS gl
+                     PASS_REGULAR_EXPRESSION "wrote 8 expressions and .*contact_sheet/contact_sheet.png")
+# A head that does not load: exit 4, naming the file.
+add_test(NAME mbasic-decoder_bad_head_file COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder>
+         "-DARGS=--render-expression;smile;--head-model;/nonexistent/head.glb;--head-annotation;${CMAKE_SOURCE_DIR}/common/data/makehuman_head.annotation.json"
+         -DEXPECT_EXIT=4 -DEXPECT_STDERR=/nonexistent/head.glb -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-decoder_bad_head_file PROPERTIES LABELS integration)
 foreach(bad "--render-expression;grimace" "--render-expression;smile;--pose;yaw=abc" "--render-expression;smile;--mode;cartoon"
-            "--render-expression;smile;--pose;z=-5" "--pose;yaw=3")
+            "--render-expression;smile;--pose;z=-5" "--pose;yaw=3" "--render-expression;all"
+            "--render-expression;smile;--head-model;makehuman;--head-annotation;x.json"
+            "--render-expression;smile;--head-model;head.glb")
   string(REPLACE ";" "_" name "${bad}")
   string(REGEX REPLACE "[^A-Za-z0-9_]" "" name "${name}")
   add_test(NAME mbasic-decoder_bad_${name} COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=${bad}"
@@ -152,7 +165,7 @@ endforeach()
 # module is unloaded by exit); the tests that load it run with leak checking off, every
 # other ASan and UBSan check on. Leaks in our own code are caught by all the other tests.
 if(MBASIC_SANITIZE)
-  set_tests_properties(renderer_GLTest mbasic-decoder_render_still PROPERTIES
+  set_tests_properties(renderer_GLTest mbasic-decoder_render_still mbasic-decoder_contact_sheet PROPERTIES
                        ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
 

@@ -85,6 +85,26 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
     if (glm::determinant(m) < 0) return fail("axes mirror the mesh (a left-handed mapping)");
   }
 
+  // source (optional): which meshes of a scene file, and a cut at the neck
+  if (auto it = j.find("source"); it != j.end()) {
+    const Fail fail{"source"};
+    if (!it->is_object()) return fail("must be an object");
+    for (auto f = it->begin(); f != it->end(); ++f)
+      if (f.key() != "skin" && f.key() != "eyes" && f.key() != "keep_above_y_mm") return fail("unknown field \"" + f.key() + "\"");
+    auto name = [&](const char* key, std::string& out) {
+      auto f = it->find(key);
+      if (f == it->end()) return true;
+      if (!f->is_string() || f->get<std::string>().empty()) return false;
+      out = f->get<std::string>();
+      return true;
+    };
+    if (!name("skin", a.skin_part)) return fail("skin must name a mesh or node");
+    if (!name("eyes", a.eye_part)) return fail("eyes must name a mesh or node");
+    if (it->contains("keep_above_y_mm") && !read_number(*it, "keep_above_y_mm", a.keep_above_y_mm))
+      return fail("keep_above_y_mm must be a number");
+    if (a.skin_part.empty() && !a.eye_part.empty()) return fail("eyes needs skin named too");
+  }
+
   // feature_points: all 23
   {
     auto it = j.find("feature_points");
@@ -165,6 +185,10 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
         !read_number(*it, "corner_x_mm", a.mouth_corner_x_mm) || !read_number(*it, "cavity_depth_mm", a.cavity_depth_mm) ||
         a.mouth_corner_x_mm <= 0 || a.cavity_depth_mm <= 0)
       return fail("needs lip_line_y_mm, corner_x_mm > 0 and cavity_depth_mm > 0");
+    if (auto cut = it->find("cut"); cut != it->end()) {
+      if (!cut->is_boolean()) return fail("cut must be true or false");
+      a.cut_mouth = cut->get<bool>();
+    }
   }
   {
     const Fail fail{"jaw"};

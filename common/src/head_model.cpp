@@ -73,6 +73,13 @@ Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<s
                            const HeadAnnotation& a) {
   const Vec3 corner_r = a.feature_points[index(FeaturePointId::mouth_r)];
   const Vec3 corner_l = a.feature_points[index(FeaturePointId::mouth_l)];
+  if (!a.cut_mouth) {
+    // Lips apart already: the seam is the lip line through the corners, nothing duplicated.
+    MouthCut cut;
+    cut.front_z = std::min(corner_r.z, corner_l.z) - 8.0;
+    cut.seam = {corner_r, Vec3(0.0, a.lip_line_y_mm, std::max(corner_r.z, corner_l.z)), corner_l};
+    return cut;
+  }
   auto nearest = [&](const Vec3& p) {
     std::size_t best = 0;
     double best_d = std::numeric_limits<double>::max();
@@ -164,7 +171,9 @@ void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_du
     // Inside the mouth the seam splits lips sharply; outside, the cheeks stretch over blend.
     const double outside = std::clamp((std::abs(p.x) - (a.mouth_corner_x_mm - 4.0)) / 8.0, 0.0, 1.0);
     const double blend = 0.75 + outside * (jaw.blend - 0.75);
-    double vertical = smoothstep01((seam_y - p.y) / blend + (v >= first_duplicate ? 1.0 : 0.0));
+    // Below a seam that was cut, or the slit of lips apart, the jaw takes the skin whole.
+    const bool split = v >= first_duplicate || (!a.cut_mouth && std::abs(p.x) < a.mouth_corner_x_mm - 4.0);
+    double vertical = smoothstep01((seam_y - p.y) / blend + (split ? 1.0 : 0.0));
     if (p.y > seam_y + 0.01 && v < first_duplicate) vertical = 0.0;
     const double neck = smoothstep01((p.y - jaw.bottom_y) / jaw.neck_blend);
     const double front = smoothstep01((p.z - jaw.front_z) / jaw.back_blend);
@@ -223,6 +232,41 @@ double distance_to_polyline_xy(const Vec3& p, const std::vector<Vec3>& line, boo
   return best;
 }
 
+// Whether the ray from p toward +z (out of the face) passes through the triangle, beyond a
+// millimetre (Moller-Trumbore with the direction fixed).
+bool covered_toward_front(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 dir(0, 0, 1), e1 = b - a, e2 = c - a;
+  const Vec3 h = glm::cross(dir, e2);
+  const double det = glm::dot(e1, h);
+  if (std::abs(det) < 1e-12) return false;
+  const Vec3 s = p - a;
+  const double u = glm::dot(s, h) / det;
+  if (u < 0 || u > 1) return false;
+  const Vec3 q = glm::cross(s, e1);
+  const double v = glm::dot(dir, q) / det;
+  if (v < 0 || u + v > 1) return false;
+  return glm::dot(e2, q) / det > 1.0;
+}
+
+// A mesh whose lips are apart has its own mouth lining behind them: the skin vertices near
+// the lip line, within cavity_depth behind the lips, with skin in front of them. They
+// become the mouth cavity's part (dark, unpainted), and keep deforming with the skin.
+void mark_mouth_lining(HeadModel& m, double lips_z) {
+  const auto& a = m.annotation;
+  constexpr double kReachY = 20.0;  // the lining's reach about the lip line (the nostrils are beyond)
+  for (std::size_t v = 0; v < m.skin_vertices; ++v) {
+    const Vec3 p = to_vec3(m.positions[v]);
+    if (std::abs(p.x) > a.mouth_corner_x_mm + 3.0 || std::abs(p.y - a.lip_line_y_mm) > kReachY || p.z > lips_z ||
+        p.z < lips_z - a.cavity_depth_mm)
+      continue;
+    for (const auto& t : m.triangles)
+      if (covered_toward_front(p, to_vec3(m.positions[t[0]]), to_vec3(m.positions[t[1]]), to_vec3(m.positions[t[2]]))) {
+        m.part[v] = MeshPart::mouth_cavity;
+        break;
+      }
+  }
+}
+
 }  // namespace
 
 double region_z_limit(const RegionSpec& r) {
@@ -266,6 +310,12 @@ void compute_vertex_normals(const std::vector<glm::vec3>& positions,
   }
 }
 
+Vec3 mesh_to_head(const HeadAnnotation& a, const Vec3& p) {
+  Vec3 h;
+  for (int i = 0; i < 3; ++i) h[i] = a.scale_mm_per_unit * a.axis_sign[i] * (p[a.axis_source[i]] - a.origin_mesh[a.axis_source[i]]);
+  return h;
+}
+
 std::array<Vec3, kFeaturePointCount> HeadModel::feature_positions(const std::vector<glm::vec3>& at) const {
   std::array<Vec3, kFeaturePointCount> out{};
   for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
@@ -287,12 +337,27 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   HeadModel m;
   m.annotation = a;
   m.positions.reserve(mesh.positions.size() + 600);
-  for (const auto& p : mesh.positions) {
-    Vec3 h;
-    for (int i = 0; i < 3; ++i) h[i] = a.scale_mm_per_unit * a.axis_sign[i] * (p[a.axis_source[i]] - a.origin_mesh[a.axis_source[i]]);
-    m.positions.emplace_back(h.x, h.y, h.z);
+  // The head frame, and the cut at the neck: triangles with a vertex below keep_above_y_mm go,
+  // then the vertices no triangle uses.
+  std::vector<Vec3> head_frame;
+  head_frame.reserve(mesh.positions.size());
+  for (const auto& p : mesh.positions) head_frame.push_back(mesh_to_head(a, p));
+  std::vector<std::uint32_t> renumber(head_frame.size(), UINT32_MAX);
+  for (const auto& t : mesh.triangles) {
+    if (head_frame[t[0]].y < a.keep_above_y_mm || head_frame[t[1]].y < a.keep_above_y_mm ||
+        head_frame[t[2]].y < a.keep_above_y_mm)
+      continue;
+    std::array<std::uint32_t, 3> kept{};
+    for (int i = 0; i < 3; ++i) {
+      if (renumber[t[i]] == UINT32_MAX) {
+        renumber[t[i]] = static_cast<std::uint32_t>(m.positions.size());
+        m.positions.emplace_back(head_frame[t[i]].x, head_frame[t[i]].y, head_frame[t[i]].z);
+      }
+      kept[i] = renumber[t[i]];
+    }
+    m.triangles.push_back(kept);
   }
-  m.triangles = mesh.triangles;
+  if (m.triangles.empty()) return make_error(ErrorCode::invalid_argument, "head model: no triangle above source.keep_above_y_mm");
   // Outward winding: if the triangles' normals point inward on average, flip them all, so
   // normals and back-face culling mean the same thing for every mesh.
   {
@@ -338,13 +403,17 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
                                                          std::to_string(best) + " mm off the mesh (annotation and mesh disagree)");
   }
 
-  // The mouth cavity: the back half of an ellipsoid behind the lips, seen from inside.
-  // Its rim stays behind the mouth corners' skin, or it shows through the cheeks beside them.
   const double lips_z = a.feature_points[index(FeaturePointId::lip_upper_r)].z;
-  const double corner_z = std::min(a.feature_points[index(FeaturePointId::mouth_r)].z, a.feature_points[index(FeaturePointId::mouth_l)].z);
-  const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, std::min(lips_z - a.cavity_depth_mm * 0.35, corner_z - 2.0));
-  add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
-                Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
+  if (a.cut_mouth) {
+    // The mouth cavity: the back half of an ellipsoid behind the lips, seen from inside.
+    // Its rim stays behind the mouth corners' skin, or it shows through the cheeks beside them.
+    const double corner_z = std::min(a.feature_points[index(FeaturePointId::mouth_r)].z, a.feature_points[index(FeaturePointId::mouth_l)].z);
+    const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, std::min(lips_z - a.cavity_depth_mm * 0.35, corner_z - 2.0));
+    add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
+                  Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
+  } else {
+    mark_mouth_lining(m, lips_z);
+  }
   // The eyeballs reach sideways to the eye corners (an ellipsoid where a sphere would
   // leave the opening's tips empty), so the sclera shows to where the corner points are.
   for (int e = 0; e < 2; ++e) {
@@ -367,21 +436,114 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   return m;
 }
 
-Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path) {
-  auto mesh = load_mesh(mesh_path);
-  if (!mesh) return mesh.error();
-  auto ann = load_head_annotation(annotation_path);
-  if (!ann) return ann.error();
-  return build_head_model(*mesh, *ann);
+namespace {
+
+std::string part_names(const std::vector<NamedMesh>& parts) {
+  std::string out;
+  for (const auto& p : parts) out += (out.empty() ? "" : ", ") + p.name + (p.node != p.name ? " (node " + p.node + ")" : "");
+  return out;
 }
 
-std::string default_head_mesh_path() { return (data_dir() / "head.off").string(); }
-std::string default_head_annotation_path() { return (data_dir() / "cgal_head.annotation.json").string(); }
+const NamedMesh* find_part(const std::vector<NamedMesh>& parts, const std::string& name) {
+  for (const auto& p : parts)
+    if (p.name == name || p.node == name) return &p;
+  return nullptr;
+}
 
-Result<HeadModel> load_default_head_model() {
-  auto head = load_head_model(default_head_mesh_path(), default_head_annotation_path());
+// Each eyeball from its half of the eye mesh (x < 0 is the right eye): the centre of the
+// half's bounding box, the radius half its height (an eye mesh's cornea bulges forward, so
+// its depth is not a diameter).
+Result<void> fit_eyes(const RawMesh& eyes, HeadAnnotation& a, const std::string& where) {
+  for (int e = 0; e < 2; ++e) {
+    Vec3 lo(std::numeric_limits<double>::max()), hi(-std::numeric_limits<double>::max());
+    std::size_t n = 0;
+    for (const auto& p : eyes.positions) {
+      const Vec3 h = mesh_to_head(a, p);
+      if ((e == 0) != (h.x < 0)) continue;
+      lo = glm::min(lo, h);
+      hi = glm::max(hi, h);
+      ++n;
+    }
+    if (n < 4) return make_error(ErrorCode::invalid_argument, where + ": the eye mesh has no " + (e == 0 ? "right" : "left") + " eye (x " + (e == 0 ? "<" : ">=") + " 0)");
+    auto& eye = a.eyes[e];
+    eye.centre = Vec3(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), hi.z - 0.5 * (hi.y - lo.y));
+    // The annotation's radius is the expected size: a part that is not an eye is refused.
+    const double expected = eye.radius_mm;
+    eye.radius_mm = 0.5 * (hi.y - lo.y);
+    if (!(eye.radius_mm > eye.iris_radius_mm) || eye.radius_mm > 2.0 * expected || eye.radius_mm < 0.5 * expected)
+      return make_error(ErrorCode::invalid_argument, where + ": the eye mesh's " + (e == 0 ? "right" : "left") + " eyeball is " +
+                                                         std::to_string(eye.radius_mm) + " mm in radius, not near the annotation's " +
+                                                         std::to_string(expected) + " mm (is source.eyes an eye mesh?)");
+  }
+  return {};
+}
+
+}  // namespace
+
+Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path) {
+  auto ann = load_head_annotation(annotation_path);
+  if (!ann) return ann.error();
+  auto with_paths = [&](const Error& e) {
+    return make_error(e.code, e.message + " (mesh " + mesh_path + ", annotation " + annotation_path + ")");
+  };
+  if (ann->skin_part.empty() && ann->eye_part.empty()) {
+    auto mesh = load_mesh(mesh_path);
+    if (!mesh) return mesh.error();
+    auto head = build_head_model(*mesh, *ann);
+    if (!head) return with_paths(head.error());
+    return head;
+  }
+  auto parts = load_mesh_parts(mesh_path);
+  if (!parts) return parts.error();
+  const NamedMesh* skin = find_part(*parts, ann->skin_part);
+  if (skin == nullptr)
+    return make_error(ErrorCode::not_found, "mesh " + mesh_path + " has no mesh or node \"" + ann->skin_part +
+                                                "\" (source.skin of " + annotation_path + "); it has: " + part_names(*parts));
+  if (!ann->eye_part.empty()) {
+    const NamedMesh* eyes = find_part(*parts, ann->eye_part);
+    if (eyes == nullptr)
+      return make_error(ErrorCode::not_found, "mesh " + mesh_path + " has no mesh or node \"" + ann->eye_part +
+                                                  "\" (source.eyes of " + annotation_path + "); it has: " + part_names(*parts));
+    if (auto ok = fit_eyes(eyes->mesh, *ann, "mesh " + mesh_path); !ok) return ok.error();
+  }
+  auto head = build_head_model(skin->mesh, *ann);
+  if (!head) return with_paths(head.error());
+  return head;
+}
+
+Result<BuiltInHead> built_in_head(const std::string& name) {
+  if (name == "makehuman")
+    return BuiltInHead{(data_dir() / "makehuman_head.zae").string(), (data_dir() / "makehuman_head.annotation.json").string()};
+  if (name == "cgal") return BuiltInHead{(data_dir() / "head.off").string(), (data_dir() / "cgal_head.annotation.json").string()};
+  return make_error(ErrorCode::not_found, "no built-in head \"" + name + "\" (known: makehuman, cgal)");
+}
+
+Result<HeadModel> load_built_in_head(const std::string& name) {
+  auto paths = built_in_head(name);
+  if (!paths) return paths.error();
+  auto head = load_head_model(paths->mesh_path, paths->annotation_path);
   if (!head) return make_error(head.error().code, head.error().message + data_dir_hint());
   return head;
 }
+
+Result<void> check_head_option(const std::string& model, const std::string& annotation) {
+  const bool built_in = !model.empty() && built_in_head(model).ok();
+  if (built_in && !annotation.empty())
+    return make_error(ErrorCode::parse_error, "--head-model " + model + " is a built-in head: it takes no --head-annotation");
+  if (!built_in && model.empty() != annotation.empty())
+    return make_error(ErrorCode::parse_error, "--head-model FILE and --head-annotation FILE go together (or --head-model makehuman | cgal)");
+  return {};
+}
+
+Result<HeadModel> load_head_option(const std::string& model, const std::string& annotation) {
+  if (auto ok = check_head_option(model, annotation); !ok) return ok.error();
+  if (model.empty()) return load_default_head_model();
+  if (annotation.empty()) return load_built_in_head(model);
+  return load_head_model(model, annotation);
+}
+
+std::string default_head_mesh_path() { return built_in_head(kDefaultHead)->mesh_path; }
+std::string default_head_annotation_path() { return built_in_head(kDefaultHead)->annotation_path; }
+Result<HeadModel> load_default_head_model() { return load_built_in_head(kDefaultHead); }
 
 }  // namespace mbasic

@@ -141,11 +141,6 @@ Result<RawMesh> parse_obj(std::string_view text, const MeshLimits& limits) {
 }
 
 Result<RawMesh> load_mesh(const std::string& path, const MeshLimits& limits) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) return make_error(ErrorCode::io_error, "mesh " + path + ": cannot be read");
-  std::stringstream ss;
-  ss << in.rdbuf();
-  const std::string text = ss.str();
   auto ends_with = [&](const char* ext) {
     const std::size_t n = std::char_traits<char>::length(ext);
     if (path.size() < n) return false;
@@ -153,10 +148,23 @@ Result<RawMesh> load_mesh(const std::string& path, const MeshLimits& limits) {
       if (std::tolower(static_cast<unsigned char>(path[path.size() - n + i])) != ext[i]) return false;
     return true;
   };
-  Result<RawMesh> mesh = ends_with(".off")   ? parse_off(text, limits)
-                         : ends_with(".obj") ? parse_obj(text, limits)
-                                             : Result<RawMesh>(make_error(ErrorCode::unsupported,
-                                                                          "mesh " + path + ": not .off or .obj"));
+  if (!ends_with(".off") && !ends_with(".obj")) {
+    auto parts = load_mesh_parts(path, limits);
+    if (!parts) return parts.error();
+    RawMesh all;
+    for (const auto& part : *parts) {
+      const auto base = static_cast<std::uint32_t>(all.positions.size());
+      all.positions.insert(all.positions.end(), part.mesh.positions.begin(), part.mesh.positions.end());
+      for (auto t : part.mesh.triangles) all.triangles.push_back({t[0] + base, t[1] + base, t[2] + base});
+    }
+    return all;
+  }
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return make_error(ErrorCode::io_error, "mesh " + path + ": cannot be read");
+  std::stringstream ss;
+  ss << in.rdbuf();
+  const std::string text = ss.str();
+  Result<RawMesh> mesh = ends_with(".off") ? parse_off(text, limits) : parse_obj(text, limits);
   if (!mesh) return make_error(mesh.error().code, "mesh " + path + ": " + mesh.error().message);
   return mesh;
 }

@@ -5,6 +5,7 @@
 #include <map>
 
 #include "mbasic/common/command_line.hpp"
+#include "mbasic/common/head_model.hpp"
 
 namespace mbasic::decoder {
 
@@ -65,11 +66,13 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_flag("--replay-fast", d.replay_fast, "with --replay: as fast as possible, not at the capture's pace");
   app.add_option("--replay-port", d.replay_port, "with --replay: only datagrams to this UDP port")->check(CLI::Range(1, 65535));
   app.add_option("--stats-interval", d.stats_interval_s, "seconds between stats lines (0: none)")->check(CLI::Range(0.0, 3600.0));
-  app.add_option("--head-model", o.head_mesh, "head mesh (OFF or OBJ) instead of the default head");
+  app.add_option("--head-model", o.head_mesh,
+                 "the head: makehuman (default) or cgal, or a mesh file (any format assimp reads) with --head-annotation");
   app.add_option("--head-annotation", o.head_annotation, "annotation of --head-model (JSON, docs/head-model.md)");
   StillOptions still;
   auto* expr = app.add_option("--render-expression", still.expression,
-                              "render one still of an expression (neutral, smile, laugh, fear, sad, anger, disgust, surprise) and exit");
+                              "render one still of an expression (neutral, smile, laugh, fear, sad, anger, disgust, surprise) and exit; "
+                              "all: each of them into the folder --out, with a contact sheet");
   app.add_option("--pose", still.pose_text, "yaw=DEG,pitch=DEG,roll=DEG,x=MM,y=MM,z=MM (default z=600)")->needs(expr);
   app.add_option("--mode", still.mode, "wireframe | flat | gouraud")->needs(expr);
   app.add_flag("--muscles", still.muscles, "draw the muscles")->needs(expr);
@@ -96,13 +99,15 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   still.out_given = out_opt->count() > 0;
   if (still.texture.empty() != still.texture_points.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
+  if (still.expression == "all" && (!still.out_given || still.window || !still.video.empty()))
+    return make_error(ErrorCode::parse_error, "mbasic-decoder: --render-expression all writes stills: it needs --out DIR (no --window, no --video)");
   if (!still.video.empty() && still.window)
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --video and --window are two different outputs");
   if (still.mode == "textured" && still.texture.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --mode textured needs --texture and --texture-points");
   if (!still.expression.empty()) o.still = still;
-  if (o.head_mesh.empty() != o.head_annotation.empty())
-    return make_error(ErrorCode::parse_error, "mbasic-decoder: --head-model and --head-annotation go together");
+  if (auto ok = check_head_option(o.head_mesh, o.head_annotation); !ok)
+    return make_error(ok.error().code, "mbasic-decoder: " + ok.error().message);
   return out;
 }
 

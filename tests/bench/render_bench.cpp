@@ -2,6 +2,8 @@
 #include <algorithm>
 #include <chrono>
 #include <ctime>
+#include <memory>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -88,6 +90,44 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
   }
   out["gouraud_every_33ms_vs_back_to_back"] =
       out["gouraud_every_33ms"]["frame_ms_p50"].get<double>() / out["gouraud_back_to_back"]["frame_ms_p50"].get<double>();
+  // Each built-in head, Gouraud 640x480 with read-back, the same talking, turning frames,
+  // interleaved (a frame of each in turn) so the machine's noise falls on both alike.
+  {
+    struct Head {
+      std::string name;
+      std::unique_ptr<HeadModel> model;  // where renderer and face point: it must not move
+      std::unique_ptr<decoder::HeadRenderer> renderer;
+      std::unique_ptr<FaceModel> face;
+      double seconds = 0;
+    };
+    std::vector<Head> heads;
+    for (const char* name : {"cgal", "makehuman"}) {
+      auto h = load_built_in_head(name);
+      if (!h) return h.error();
+      Head entry{name, std::make_unique<HeadModel>(std::move(*h)), nullptr, nullptr};
+      auto r = decoder::HeadRenderer::create(*entry.model, cam);
+      if (!r) return r.error();
+      entry.renderer = std::move(*r);
+      entry.face = std::make_unique<FaceModel>(*entry.model);
+      heads.push_back(std::move(entry));
+    }
+    for (int i = 0; i < frames; ++i)
+      for (auto& h : heads) {
+        const auto t0 = std::chrono::steady_clock::now();
+        SynthesisParams p = expression_params(Expression::smile);
+        p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
+        h.face->deform(p, positions);
+        const HeadPose pose = HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600));
+        auto img = h.renderer->render(positions, pose, {decoder::RenderMode::gouraud, false, false});
+        if (!img) return img.error();
+        h.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      }
+    for (const auto& h : heads)
+      out["heads"][h.name] = {{"gouraud_640x480_fps", frames / h.seconds},
+                              {"vertices", h.model->positions.size()},
+                              {"triangles", h.model->triangles.size()}};
+    out["heads"]["makehuman_vs_cgal_fps"] = heads[0].seconds / heads[1].seconds;
+  }
   return out;
 }
 

@@ -58,9 +58,10 @@ TEST(MeshIo, MissingFilesAndUnknownExtensions) {
   auto r = load_mesh("/nonexistent/head.off");
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::io_error);
-  r = load_mesh(default_head_annotation_path());  // a .json, not a mesh
+  r = load_mesh(default_head_annotation_path());  // a .json, not a mesh (assimp's turn)
   ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.error().code, ErrorCode::unsupported);
+  EXPECT_EQ(r.error().code, ErrorCode::parse_error);
+  EXPECT_NE(r.error().message.find(default_head_annotation_path()), std::string::npos) << r.error().message;
 }
 
 TEST(HeadModel, DefaultHeadImportsInMillimetresWithItsAdditions) {
@@ -75,14 +76,8 @@ TEST(HeadModel, DefaultHeadImportsInMillimetresWithItsAdditions) {
   }
   EXPECT_GT(cavity, 50u);
   EXPECT_GT(eyes, 200u);
-  // A real head's size: outer eye corners 80-100 mm apart, chin 100-140 mm below the eyes.
+  // (A real head's size on each built-in head: head_import_test.cpp.)
   const auto fp = h.feature_positions(h.positions);
-  const double eye_span = glm::length(fp[index(FeaturePointId::eye_l_outer)] - fp[index(FeaturePointId::eye_r_outer)]);
-  EXPECT_GT(eye_span, 80.0);
-  EXPECT_LT(eye_span, 100.0);
-  const double chin_drop = -fp[index(FeaturePointId::chin)].y;
-  EXPECT_GT(chin_drop, 80.0);
-  EXPECT_LT(chin_drop, 140.0);
   // The frame: left is +X, up is +Y, the nose points to +Z.
   EXPECT_GT(fp[index(FeaturePointId::eye_l_outer)].x, 0.0);
   EXPECT_GT(fp[index(FeaturePointId::brow_l_mid)].y, fp[index(FeaturePointId::eye_l_outer)].y);
@@ -227,35 +222,7 @@ TEST(FaceModel, JacobianMatchesFiniteDifferences) {
   }
 }
 
-TEST(FaceModel, MusclesMoveTheirFeaturePointsTheRightWay) {
-  const FaceModel fm(default_head());
-  const auto n = fm.neutral_feature_points();
-  auto moved_by = [&](Param param, double v) {
-    SynthesisParams p;
-    p[param] = v;
-    return fm.feature_points(p);
-  };
-  using P = FeaturePointId;
-  auto d = [&](const std::array<Vec3, kFeaturePointCount>& m, P id) { return m[index(id)] - n[index(id)]; };
-  EXPECT_GT(d(moved_by(Param::frontalis_l, 1), P::brow_l_mid).y, 2.0);           // brow up
-  const auto frown = moved_by(Param::corrugator_r, 1);
-  EXPECT_GT(d(frown, P::brow_r_inner).x, 1.0);  // the right inner brow moves in (+X, the midline)
-  EXPECT_LT(d(frown, P::brow_r_inner).y, 0.0);  // and down
-  const auto smile = moved_by(Param::zygomaticus_major_l, 1);
-  EXPECT_GT(d(smile, P::mouth_l).y, 2.0);  // corner up
-  EXPECT_GT(d(smile, P::mouth_l).x, 1.0);  // and out
-  EXPECT_LT(d(moved_by(Param::depressor_anguli_oris_r, 1), P::mouth_r).y, -1.5);  // corner down
-  const auto jaw = moved_by(Param::jaw, 1);
-  EXPECT_LT(d(jaw, P::chin).y, -15.0);          // the chin drops
-  EXPECT_LT(d(jaw, P::lip_lower_l).y, -8.0);    // the mouth opens
-  EXPECT_LT(std::abs(d(jaw, P::lip_upper_l).y), 0.5);  // the upper lip stays
-  EXPECT_LT(glm::length(d(jaw, P::eye_l_outer)), 1e-6);  // rigid points do not move
-  const auto blink = moved_by(Param::orbicularis_oculi_l, 1);
-  EXPECT_LT(d(blink, P::lid_l_upper).y, -3.0);  // the upper lid closes
-  EXPECT_LT(glm::length(d(blink, P::eye_l_outer)), 2.0);
-  // Each muscle moves only its own side.
-  EXPECT_LT(glm::length(d(smile, P::mouth_r)), 0.2);
-}
+// The muscles' directions on each built-in head: head_import_test.cpp.
 
 TEST(Expressions, NamesAndValidParameters) {
   for (auto e : kExpressions) {

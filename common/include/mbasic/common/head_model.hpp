@@ -7,6 +7,7 @@
 
 #include <array>
 #include <cstdint>
+#include <limits>
 #include <string>
 #include <string_view>
 #include <vector>
@@ -38,8 +39,18 @@ struct MeshLimits {
 // allowed). Errors name the line.
 Result<RawMesh> parse_off(std::string_view text, const MeshLimits& limits = {});
 Result<RawMesh> parse_obj(std::string_view text, const MeshLimits& limits = {});
-// By extension: .off or .obj.
+// By extension: .off and .obj through the parsers above; any other format through assimp,
+// all of the file's meshes in one.
 Result<RawMesh> load_mesh(const std::string& path, const MeshLimits& limits = {});
+
+// One mesh of a scene file (COLLADA, glTF, FBX, PLY, ...; src/mesh_assimp.cpp), placed by its
+// node's transform, its vertices welded by position.
+struct NamedMesh {
+  std::string name;  // the mesh's own name, or its node's when it has none
+  std::string node;
+  RawMesh mesh;
+};
+Result<std::vector<NamedMesh>> load_mesh_parts(const std::string& path, const MeshLimits& limits = {});
 
 // ---- The annotation ------------------------------------------------------------------
 
@@ -109,11 +120,16 @@ struct HeadAnnotation {
   std::array<int, 3> axis_source{0, 1, 2};  // head axis i comes from mesh axis axis_source[i]
   std::array<int, 3> axis_sign{1, 1, 1};
   Vec3 origin_mesh{0.0};
+  // Which meshes of a scene file are the head ("source"; empty: the whole file is the skin).
+  std::string skin_part;       // the skin's mesh (or node) name
+  std::string eye_part;        // the eyes' mesh: when named, it places and sizes the eyeballs
+  double keep_above_y_mm = -std::numeric_limits<double>::infinity();  // a body cut at the neck
   std::array<Vec3, kFeaturePointCount> feature_points{};
   std::vector<LinearMuscle> linear_muscles;      // the 16, in Param order
   std::vector<SphincterMuscle> sphincters;       // the 3, in Param order
   double full_contraction_mm = 7.0;              // a linear muscle's pull at weight 1, k = 1
   double lip_line_y_mm = 0, mouth_corner_x_mm = 0, cavity_depth_mm = 30;
+  bool cut_mouth = true;  // false: the mesh's lips are apart already (a slit into a mouth)
   JawSpec jaw{};
   std::array<EyeSpec, 2> eyes{};  // right, left
   std::vector<RegionSpec> regions;
@@ -153,10 +169,30 @@ struct HeadModel {
   std::array<Vec3, kFeaturePointCount> feature_positions(const std::vector<glm::vec3>& at) const;
 };
 
+// A mesh point in the head frame (the annotation's mesh_to_head).
+Vec3 mesh_to_head(const HeadAnnotation& annotation, const Vec3& p);
+
 Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& annotation);
+// Reads the annotation, then the mesh: with a "source" block, the named parts of a scene
+// file; the eye part, when named, fits each eyeball (centre and radius) to its half of it.
 Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path);
-// The default head: CGAL's head.off extracted at build time, and the committed annotation.
+
+// The heads the build provides, each with its committed annotation: "cgal" (the default:
+// CGAL's head.off, from libcgal-demo) and "makehuman" (MakeHuman's head, from Debian's
+// assimp-testmodels; it becomes the default when its lids and teeth are in, issue 22).
+inline constexpr const char* kDefaultHead = "cgal";
+struct BuiltInHead {
+  std::string mesh_path, annotation_path;
+};
+// Unknown names are not_found, listing the known ones.
+Result<BuiltInHead> built_in_head(const std::string& name);
+Result<HeadModel> load_built_in_head(const std::string& name);
 Result<HeadModel> load_default_head_model();
+// What a --head-model / --head-annotation pair names: empty, the default head; a built-in
+// name alone; or a mesh file with its annotation.
+Result<HeadModel> load_head_option(const std::string& model, const std::string& annotation);
+// The pair's check, for a command line: a file needs an annotation, a built-in name none.
+Result<void> check_head_option(const std::string& model, const std::string& annotation);
 std::string default_head_mesh_path();
 std::string default_head_annotation_path();
 

@@ -1,0 +1,203 @@
+// The built-in heads through the loader the daemons call (load_head_option), and what that
+// loader refuses: scene parts that are not there, meshes without faces, unreadable files.
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <map>
+
+#include <unistd.h>
+
+#include <glm/geometric.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/common/head_model.hpp"
+
+namespace mbasic {
+namespace {
+
+const HeadModel& built_in(const std::string& name) {
+  static std::map<std::string, HeadModel> heads;
+  auto it = heads.find(name);
+  if (it == heads.end()) {
+    auto h = load_head_option(name, "");
+    if (!h) {
+      ADD_FAILURE() << name << ": " << h.error().message;
+      std::abort();
+    }
+    it = heads.emplace(name, std::move(*h)).first;
+  }
+  return it->second;
+}
+
+class BuiltInHead : public ::testing::TestWithParam<const char*> {};
+
+TEST_P(BuiltInHead, ImportsAsAHumanSizedHeadWithItsParts) {
+  const HeadModel& h = built_in(GetParam());
+  std::size_t cavity = 0, eyes = 0;
+  for (auto p : h.part) {
+    cavity += p == MeshPart::mouth_cavity;
+    eyes += p == MeshPart::eyeball_r || p == MeshPart::eyeball_l;
+  }
+  EXPECT_GT(cavity, 50u);  // a cavity behind the lips, or the mesh's own lining marked as one
+  EXPECT_GT(eyes, 200u);
+  const auto fp = h.feature_positions(h.positions);
+  const double eye_span = glm::length(fp[index(FeaturePointId::eye_l_outer)] - fp[index(FeaturePointId::eye_r_outer)]);
+  EXPECT_GT(eye_span, 75.0);
+  EXPECT_LT(eye_span, 100.0);
+  const double chin_drop = -fp[index(FeaturePointId::chin)].y;
+  EXPECT_GT(chin_drop, 80.0);
+  EXPECT_LT(chin_drop, 140.0);
+  EXPECT_GT(fp[index(FeaturePointId::nostril_l)].z, fp[index(FeaturePointId::eye_l_outer)].z + 15.0);
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+    EXPECT_LT(glm::length(fp[i] - h.annotation.feature_points[i]), 4.0) << feature_point_table()[i].name;
+  // Each eyeball behind its eye's opening: centred between the corners within 4 mm.
+  for (int e = 0; e < 2; ++e) {
+    const Vec3 outer = fp[index(e == 0 ? FeaturePointId::eye_r_outer : FeaturePointId::eye_l_outer)];
+    const Vec3 inner = fp[index(e == 0 ? FeaturePointId::eye_r_inner : FeaturePointId::eye_l_inner)];
+    EXPECT_LT(std::abs(h.annotation.eyes[e].centre.x - 0.5 * (outer.x + inner.x)), 4.0) << e;
+    EXPECT_LT(h.annotation.eyes[e].centre.z, std::min(outer.z, inner.z)) << e;
+  }
+}
+
+TEST_P(BuiltInHead, MusclesAndJawMoveTheFaceTheWayTheirNamesSay) {
+  const FaceModel fm(built_in(GetParam()));
+  const auto n = fm.neutral_feature_points();
+  auto moved_by = [&](Param param, double v) {
+    SynthesisParams p;
+    p[param] = v;
+    return fm.feature_points(p);
+  };
+  using P = FeaturePointId;
+  auto d = [&](const std::array<Vec3, kFeaturePointCount>& m, P id) { return m[index(id)] - n[index(id)]; };
+  EXPECT_GT(d(moved_by(Param::frontalis_l, 1), P::brow_l_mid).y, 2.0);  // brow up
+  const auto frown = moved_by(Param::corrugator_r, 1);
+  EXPECT_GT(d(frown, P::brow_r_inner).x, 1.0);  // the right inner brow moves in (+X, the midline)
+  EXPECT_LT(d(frown, P::brow_r_inner).y, 0.0);  // and down
+  const auto smile = moved_by(Param::zygomaticus_major_l, 1);
+  EXPECT_GT(d(smile, P::mouth_l).y, 2.0);  // corner up
+  EXPECT_GT(d(smile, P::mouth_l).x, 1.0);  // and out
+  EXPECT_LT(glm::length(d(smile, P::mouth_r)), 0.2);  // each muscle moves only its own side
+  EXPECT_LT(d(moved_by(Param::depressor_anguli_oris_r, 1), P::mouth_r).y, -1.5);  // corner down
+  const auto jaw = moved_by(Param::jaw, 1);
+  EXPECT_LT(d(jaw, P::chin).y, -15.0);                   // the chin drops
+  EXPECT_LT(d(jaw, P::lip_lower_l).y, -8.0);             // the mouth opens
+  EXPECT_LT(std::abs(d(jaw, P::lip_upper_l).y), 0.5);    // the upper lip stays
+  EXPECT_LT(glm::length(d(jaw, P::eye_l_outer)), 1e-6);  // rigid points do not move
+  const auto blink = moved_by(Param::orbicularis_oculi_l, 1);
+  EXPECT_LT(d(blink, P::lid_l_upper).y, -3.0);  // the upper lid closes
+  EXPECT_LT(glm::length(d(blink, P::eye_l_outer)), 2.0);
+}
+
+INSTANTIATE_TEST_SUITE_P(Heads, BuiltInHead, ::testing::Values("cgal", "makehuman"));
+
+TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
+  const HeadModel& h = built_in("makehuman");
+  EXPECT_GT(h.skin_vertices, 3500u);
+  EXPECT_LT(h.skin_vertices, 6000u);
+  EXPECT_EQ(h.lip_cut_vertices, 0u);  // its lips are apart already
+  double lowest = 0, widest = 0;
+  for (std::size_t v = 0; v < h.skin_vertices; ++v) {
+    lowest = std::min(lowest, double(h.positions[v].y));
+    widest = std::max(widest, double(std::abs(h.positions[v].x)));
+  }
+  EXPECT_GE(lowest, h.annotation.keep_above_y_mm);
+  EXPECT_GT(widest, 70.0);  // the ears stand out beyond the temples
+  // The eyeballs were fitted to the mesh's eyes, not taken from the annotation's numbers.
+  for (const auto& e : h.annotation.eyes) {
+    EXPECT_GT(e.radius_mm, 10.0);
+    EXPECT_LT(e.radius_mm, 16.0);
+  }
+}
+
+class HeadFiles : public ::testing::Test {
+ protected:
+  std::filesystem::path dir_ = std::filesystem::temp_directory_path() / ("mbasic_head_import_" + std::to_string(::getpid()));
+  void SetUp() override { std::filesystem::create_directories(dir_); }
+  void TearDown() override { std::filesystem::remove_all(dir_); }
+  std::string write(const std::string& name, const std::string& text) {
+    const auto p = dir_ / name;
+    std::ofstream(p) << text;
+    return p.string();
+  }
+  std::string annotation_with(const std::function<void(nlohmann::json&)>& change) {
+    std::ifstream in(built_in_head("makehuman")->annotation_path);
+    auto j = nlohmann::json::parse(in);
+    change(j);
+    return write("head.annotation.json", j.dump());
+  }
+};
+
+TEST_F(HeadFiles, ASceneWithoutTheNamedPartsIsRefusedNamingFileAndField) {
+  const std::string mesh = built_in_head("makehuman")->mesh_path;
+  auto r = load_head_option(mesh, annotation_with([](auto& j) { j["source"]["skin"] = "torso"; }));
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::not_found);
+  EXPECT_NE(r.error().message.find("source.skin"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find(mesh), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("human-baseObject"), std::string::npos) << r.error().message;  // what it has
+  r = load_head_option(mesh, annotation_with([](auto& j) { j["source"]["eyes"] = "no-eyes"; }));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("source.eyes"), std::string::npos) << r.error().message;
+  // The skin named as the eyes: no eye on one side of it is a clear refusal, not a model.
+  r = load_head_option(mesh, annotation_with([](auto& j) { j["source"]["eyes"] = "human-baseObject"; }));
+  EXPECT_FALSE(r.ok());
+}
+
+TEST_F(HeadFiles, AnnotationPointsOffTheMeshAndBadSourceFieldsAreRefused) {
+  const std::string mesh = built_in_head("makehuman")->mesh_path;
+  auto r = load_head_option(mesh, annotation_with([](auto& j) { j["feature_points"]["chin"] = {0, -200, 0}; }));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("chin"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("annotation"), std::string::npos) << r.error().message;
+  for (auto change : std::vector<std::function<void(nlohmann::json&)>>{
+           [](auto& j) { j["source"]["colour"] = "red"; }, [](auto& j) { j["source"]["skin"] = 3; },
+           [](auto& j) { j["source"]["keep_above_y_mm"] = "low"; }, [](auto& j) { j["mouth"]["cut"] = "no"; }}) {
+    r = load_head_option(mesh, annotation_with(change));
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.error().code, ErrorCode::parse_error) << r.error().message;
+  }
+  // A cut above the whole head leaves nothing.
+  r = load_head_option(mesh, annotation_with([](auto& j) { j["source"]["keep_above_y_mm"] = 500.0; }));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("keep_above_y_mm"), std::string::npos) << r.error().message;
+}
+
+TEST_F(HeadFiles, MeshesWithoutFacesAndUnreadableFilesAreRefused) {
+  // PLY goes through assimp: vertices only.
+  const std::string ply = write("points.ply",
+                                "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                "end_header\n0 0 0\n1 0 0\n0 1 0\n");
+  auto r = load_mesh(ply);
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find(ply), std::string::npos) << r.error().message;
+  r = load_mesh(write("garbage.glb", "not a mesh at all"));
+  EXPECT_FALSE(r.ok());
+  r = load_mesh((dir_ / "missing.zae").string());
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::io_error);
+  // A PLY with a face reads through the same path.
+  const auto tri = load_mesh(write("tri.ply",
+                                   "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+                                   "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"));
+  ASSERT_TRUE(tri.ok()) << tri.error().message;
+  EXPECT_EQ(tri->triangles.size(), 1u);
+  EXPECT_EQ(tri->positions.size(), 3u);
+}
+
+TEST(HeadOption, BuiltInNamesStandAloneAndFilesNeedAnAnnotation) {
+  EXPECT_TRUE(check_head_option("", "").ok());
+  EXPECT_TRUE(check_head_option("makehuman", "").ok());
+  EXPECT_TRUE(check_head_option("cgal", "").ok());
+  EXPECT_TRUE(check_head_option("my_head.glb", "my_head.json").ok());
+  EXPECT_FALSE(check_head_option("makehuman", "my_head.json").ok());
+  EXPECT_FALSE(check_head_option("my_head.glb", "").ok());
+  EXPECT_FALSE(check_head_option("", "my_head.json").ok());
+  const auto unknown = built_in_head("mannequin");
+  ASSERT_FALSE(unknown.ok());
+  EXPECT_NE(unknown.error().message.find("makehuman"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace mbasic
