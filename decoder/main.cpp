@@ -230,7 +230,9 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
     return 0;
   }
   if (s.expression == "all") return write_contact_sheet(s, face, **renderer, *pose, *mode);
-  face.deform(expression_params(*expression), positions);
+  auto params = decoder::apply_param_text(s.set_text, expression_params(*expression));
+  if (!params) return fail(params.error(), 2);
+  face.deform(*params, positions);
   auto image = (*renderer)->render(positions, *pose, {*mode, s.muscles, s.points});
   if (!image) return fail(image.error(), 5);
   if (int rc = write_image(*image, s.out); rc != 0) return rc;

@@ -153,7 +153,8 @@ set_tests_properties(mbasic-decoder_bad_head_file PROPERTIES LABELS integration)
 foreach(bad "--render-expression;grimace" "--render-expression;smile;--pose;yaw=abc" "--render-expression;smile;--mode;cartoon"
             "--render-expression;smile;--pose;z=-5" "--pose;yaw=3" "--render-expression;all"
             "--render-expression;smile;--head-model;makehuman;--head-annotation;x.json"
-            "--render-expression;smile;--head-model;head.glb")
+            "--render-expression;smile;--head-model;head.glb" "--render-expression;smile;--set;jaw=2"
+            "--render-expression;smile;--set;risorius_r=0.5" "--render-expression;smile;--set;jaw")
   string(REPLACE ";" "_" name "${bad}")
   string(REGEX REPLACE "[^A-Za-z0-9_]" "" name "${name}")
   add_test(NAME mbasic-decoder_bad_${name} COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=${bad}"
@@ -367,6 +368,13 @@ add_test(NAME mbasic-loopback_window_xvfb COMMAND ${XVFB_RUN} -a $<TARGET_FILE:m
          --extractor truth --json)
 set_tests_properties(mbasic-loopback_window_xvfb PROPERTIES LABELS "gl;integration" RUN_SERIAL TRUE
                      PASS_REGULAR_EXPRESSION "\"decoded\":45")
+# MakeHuman's head on both sides, blinking: the camera films it, the decoder renders it.
+add_test(NAME mbasic-loopback_makehuman_blink COMMAND mbasic-loopback --frames 60 --camera-head makehuman
+         --head-model makehuman --source synthetic:blink --extractor truth --render offscreen --json)
+set_tests_properties(mbasic-loopback_makehuman_blink PROPERTIES LABELS "gl;integration" PASS_REGULAR_EXPRESSION "\"decoded\":60")
+if(MBASIC_SANITIZE)
+  set_tests_properties(mbasic-loopback_makehuman_blink PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
 add_test(NAME mbasic-decoder_window_daemon_no_display COMMAND ${CMAKE_COMMAND} -E env --unset=DISPLAY --unset=WAYLAND_DISPLAY
          ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=--connect;127.0.0.1:5999;--render;window" -DEXPECT_EXIT=5
          -DEXPECT_STDERR=display -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)

@@ -18,6 +18,7 @@ check_tree() {
     [ -x "$r/$f" ] || fail "$f is missing or not executable in $r"
   done
   for f in etc/mbasic/encoder.toml etc/mbasic/decoder.toml usr/share/mbasic/head.off usr/share/mbasic/cgal_head.annotation.json \
+           usr/share/mbasic/makehuman_head.zae usr/share/mbasic/makehuman_head.annotation.json usr/share/mbasic/scripts/blink.json \
            usr/share/mbasic/scripts/talk.json usr/lib/systemd/system/mbasic-encoder.service usr/lib/systemd/system/mbasic-decoder.service \
            usr/lib/x86_64-linux-gnu/wireshark/plugins/mbasic.lua usr/share/doc/mbasic/running.md; do
     [ -s "$r/$f" ] || fail "$f is missing in $r"
@@ -50,7 +51,7 @@ run_pair() {
   mkdir -p "$work/empty"
   local rc=0
   MBASIC_DATA_DIR=$work/empty "$r/usr/bin/mbasic-decoder" --render-expression smile --out "$work/x.png" 2> "$work/$tag.nodata.log" || rc=$?
-  [ $rc -ne 0 ] && grep -q "$work/empty/head.off" "$work/$tag.nodata.log" || fail "$tag: a missing data folder is not a clear error"
+  [ $rc -ne 0 ] && grep -q "$work/empty/cgal_head.annotation.json" "$work/$tag.nodata.log" || fail "$tag: a missing data folder is not a clear error"
   rc=0
   "$r/usr/bin/mbasic-decoder" --data-dir "$work/nonexistent" --render-expression smile --out "$work/x.png" 2>/dev/null || rc=$?
   [ $rc -eq 2 ] || fail "$tag: --data-dir of a folder that does not exist is not refused (exit $rc)"

@@ -37,6 +37,11 @@ Vec3 muscle_displacement(const HeadAnnotation& a, std::size_t m, const Vec3& p) 
   return Vec3((sm.centre.x - p.x) * share * sm.squeeze_x, (sm.centre.y - p.y) * share * sm.squeeze_y, 0.0);
 }
 
+// The lids close with orbicularis oculi (LidSpec).
+double lid_closure(const SynthesisParams& p, std::uint8_t eye) {
+  return p[eye == 0 ? Param::orbicularis_oculi_r : Param::orbicularis_oculi_l];
+}
+
 }  // namespace
 
 double linear_muscle_weight(const LinearMuscle& m, const Vec3& p) noexcept {
@@ -70,6 +75,10 @@ void deform_reference(const HeadModel& head, const SynthesisParams& params, std:
     const Vec3 neutral = to_vec3(head.positions[v]);
     Vec3 moved = neutral;
     for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * muscle_displacement(a, m, neutral);
+    if (head.lid_angle[v] != 0.0f) {
+      const Vec3& c = a.eyes[head.lid_eye[v]].centre;
+      moved = c + AxisRotation(Vec3(1, 0, 0), lid_closure(p, head.lid_eye[v]) * head.lid_angle[v])(moved - c);
+    }
     const double angle = p[Param::jaw] * a.jaw.max_angle_rad * head.jaw_weight[v];
     if (angle != 0.0) moved = a.jaw.pivot + AxisRotation(a.jaw.axis, angle)(moved - a.jaw.pivot);
     out[v] = glm::vec3(moved.x, moved.y, moved.z);
@@ -83,8 +92,10 @@ FaceModel::FaceModel(const HeadModel& head) : head_(head) {
       const Vec3 d = muscle_displacement(a, m, to_vec3(head.positions[v]));
       if (d != Vec3(0.0)) influence_[m].push_back({static_cast<std::uint32_t>(v), glm::vec3(d.x, d.y, d.z)});
     }
-  for (std::size_t v = 0; v < head.skin_vertices; ++v)
+  for (std::size_t v = 0; v < head.skin_vertices; ++v) {
     if (head.jaw_weight[v] > 0.0f) jaw_vertices_.push_back(static_cast<std::uint32_t>(v));
+    if (head.lid_angle[v] != 0.0f) lid_vertices_.push_back(static_cast<std::uint32_t>(v));
+  }
   for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
     const auto& sp = head.feature_points[i];
     const auto& tri = head.triangles[sp.triangle];
@@ -96,6 +107,8 @@ FaceModel::FaceModel(const HeadModel& head) : head_(head) {
       pv.neutral = to_vec3(head.positions[tri[k]]);
       for (std::size_t m = 0; m < kMuscleCount; ++m) pv.displacement[m] = muscle_displacement(a, m, pv.neutral);
       pv.jaw = head.jaw_weight[tri[k]];
+      pv.lid_angle = head.lid_angle[tri[k]];
+      pv.lid_eye = head.lid_eye[tri[k]];
       neutral_points_[i] += pv.weight * pv.neutral;
     }
   }
@@ -114,6 +127,16 @@ void FaceModel::deform(const SynthesisParams& params, std::vector<glm::vec3>& ou
     const auto c = static_cast<float>(p.value[m]);
     if (c == 0.0f) continue;
     for (const auto& inf : influence_[m]) out[inf.vertex] += c * inf.displacement;
+  }
+  const auto& eyes = head_.annotation.eyes;
+  for (std::uint32_t v : lid_vertices_) {
+    const std::uint8_t e = head_.lid_eye[v];
+    const float angle = static_cast<float>(lid_closure(p, e)) * head_.lid_angle[v];
+    if (angle == 0.0f) continue;
+    const glm::vec3 c(eyes[e].centre.x, eyes[e].centre.y, eyes[e].centre.z);
+    const float cs = std::cos(angle), sn = std::sin(angle);
+    const glm::vec3 r = out[v] - c;
+    out[v] = c + glm::vec3(r.x, r.y * cs - r.z * sn, r.y * sn + r.z * cs);
   }
   const double max_angle = p[Param::jaw] * head_.annotation.jaw.max_angle_rad;
   if (max_angle == 0.0) return;
@@ -148,13 +171,20 @@ std::array<Vec3, kFeaturePointCount> FaceModel::points_and_jacobian(
     for (const PointVertex& pv : point_vertices_[i]) {
       Vec3 moved = pv.neutral;
       for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * pv.displacement[m];
-      // Rotation by angle = jaw * max * w: d/d(jaw) of R(angle) r is (max * w) axis x R r.
+      // The lid, then the jaw, each a rotation by angle = param * max * w, whose derivative
+      // d/d(param) of R(angle) r is (max * w) axis x R r.
+      const Param lid_param = pv.lid_eye == 0 ? Param::orbicularis_oculi_r : Param::orbicularis_oculi_l;
+      const Vec3 lid_centre = head_.annotation.eyes[pv.lid_eye].centre, x_axis(1, 0, 0);
+      const AxisRotation lid(x_axis, p[lid_param] * pv.lid_angle);
+      const Vec3 lid_rotated = lid(moved - lid_centre);
+      moved = lid_centre + lid_rotated;
       const AxisRotation turn(jaw.axis, p[Param::jaw] * jaw.max_angle_rad * pv.jaw);
       const Vec3 rotated = turn(moved - jaw.pivot);
       out[i] += pv.weight * (jaw.pivot + rotated);
       if (!jacobian) continue;
       auto& row = (*jacobian)[i];
-      for (std::size_t m = 0; m < kMuscleCount; ++m) row[m] += pv.weight * turn(pv.displacement[m]);
+      for (std::size_t m = 0; m < kMuscleCount; ++m) row[m] += pv.weight * turn(lid(pv.displacement[m]));
+      row[index(lid_param)] += pv.weight * pv.lid_angle * turn(glm::cross(x_axis, lid_rotated));
       row[index(Param::jaw)] += pv.weight * jaw.max_angle_rad * pv.jaw * glm::cross(jaw.axis, rotated);
     }
   }

@@ -223,6 +223,13 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
     }
     if ((*it)[0].value("side", "") == (*it)[1].value("side", "")) return fail("one right and one left eye");
   }
+  if (auto it = j.find("lids"); it != j.end()) {
+    const Fail fail{"lids"};
+    if (!it->is_object() || !read_number(*it, "fold_mm", a.lids.fold_mm) || !read_number(*it, "meet", a.lids.meet) ||
+        !(a.lids.fold_mm > 0 && a.lids.fold_mm <= 20) || !(a.lids.meet >= 0 && a.lids.meet <= 1))
+      return fail("needs fold_mm in (0, 20] and meet in [0, 1]");
+    a.lids.enabled = true;
+  }
   {
     auto it = j.find("regions");
     if (it == j.end() || !it->is_object()) return Fail{"regions"}("missing");

@@ -1,6 +1,7 @@
 // Importing a head: mesh + annotation -> HeadModel (docs/head-model.md).
 #include "mbasic/common/head_model.hpp"
 #include "mbasic/common/data_dir.hpp"
+#include "mbasic/common/face_model.hpp"
 
 #include <algorithm>
 #include <cmath>
@@ -248,6 +249,58 @@ bool covered_toward_front(const Vec3& p, const Vec3& a, const Vec3& b, const Vec
   return glm::dot(e2, q) / det > 1.0;
 }
 
+// The lids (LidSpec): each skin vertex in front of an eyeball's centre, between its eye's
+// corners, above the corners' line (upper lid) or below it (lower lid), gets the rotation
+// that brings its lid's margin to the meeting line, fully near the margin and fading out
+// beyond it, tapered toward the corners.
+void compute_lid_angles(HeadModel& m) {
+  const auto& a = m.annotation;
+  m.lid_angle.assign(m.positions.size(), 0.0f);
+  m.lid_eye.assign(m.positions.size(), 0);
+  if (!a.lids.enabled) return;
+  using P = FeaturePointId;
+  for (int e = 0; e < 2; ++e) {
+    const Vec3 c = a.eyes[e].centre;
+    const Vec3 outer = a.feature_points[index(e == 0 ? P::eye_r_outer : P::eye_l_outer)];
+    const Vec3 inner = a.feature_points[index(e == 0 ? P::eye_r_inner : P::eye_l_inner)];
+    const Vec3 upper = a.feature_points[index(e == 0 ? P::lid_r_upper : P::lid_l_upper)];
+    const Vec3 lower = a.feature_points[index(e == 0 ? P::lid_r_lower : P::lid_l_lower)];
+    // Angles seen from the centre in the y-z plane, from the front (+z) toward up (+y); a
+    // rotation by +t about +x takes an angle phi to phi - t. The lids turn after the
+    // sphincter has squeezed them (face_model.cpp), so the angles are the squeezed points'.
+    const SphincterMuscle& ring = a.sphincters[e];  // orbicularis_oculi_r, _l (Param order)
+    auto squeezed = [&](const Vec3& q) {
+      const double share = std::min(1.0, ring.k / 2.0) * sphincter_weight(ring, q);
+      return Vec3(q.x, q.y + (ring.centre.y - q.y) * share * ring.squeeze_y, q.z);
+    };
+    const Vec3 upper_squeezed = squeezed(upper), lower_squeezed = squeezed(lower);
+    const double phi_upper = std::atan2(upper_squeezed.y - c.y, upper_squeezed.z - c.z);
+    const double phi_lower = std::atan2(lower_squeezed.y - c.y, lower_squeezed.z - c.z);
+    const double phi_meet = phi_lower + a.lids.meet * (phi_upper - phi_lower);
+    const double lo_x = std::min(outer.x, inner.x), hi_x = std::max(outer.x, inner.x);
+    const double reach = glm::length(upper - c) + 2.0 * a.lids.fold_mm;
+    for (std::size_t v = 0; v < m.skin_vertices; ++v) {
+      const Vec3 p = to_vec3(m.positions[v]);
+      if (p.x <= lo_x || p.x >= hi_x || p.z < c.z || glm::length(p - c) > reach) continue;
+      const double t = (p.x - lo_x) / (hi_x - lo_x);
+      const double taper = std::pow(std::sin(kPi * t), 0.25);  // full over most of the width
+      // The corners' line, and each margin as an arch over it through its lid point.
+      const double line_y = outer.y + (inner.y - outer.y) * (p.x - outer.x) / (inner.x - outer.x);
+      const double mid_line_y = outer.y + (inner.y - outer.y) * (upper.x - outer.x) / (inner.x - outer.x);
+      const double arch = std::sin(kPi * t);
+      const bool is_upper = p.y >= line_y;
+      const double margin_y = line_y + ((is_upper ? upper.y : lower.y) - mid_line_y) * arch;
+      const double beyond = is_upper ? p.y - margin_y : margin_y - p.y;  // mm past the margin, away from the eye
+      const double follow = 1.0 - smoothstep01((beyond - a.lids.fold_mm) / a.lids.fold_mm);
+      const double angle = is_upper ? phi_upper - phi_meet : phi_lower - phi_meet;
+      const double w = follow * taper;
+      if (w <= 0.0) continue;
+      m.lid_angle[v] = static_cast<float>(angle * w);
+      m.lid_eye[v] = static_cast<std::uint8_t>(e);
+    }
+  }
+}
+
 // A mesh whose lips are apart has its own mouth lining behind them: the skin vertices near
 // the lip line, within cavity_depth behind the lips, with skin in front of them. They
 // become the mouth cavity's part (dark, unpainted), and keep deforming with the skin.
@@ -382,6 +435,7 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   m.skin_vertices = m.positions.size();
   m.part.assign(m.skin_vertices, MeshPart::skin);
   compute_jaw_weights(m, *cut, first_duplicate);
+  compute_lid_angles(m);
 
   // Bind the feature points to the skin (before the extra parts are added).
   const std::size_t skin_triangles = m.triangles.size();
@@ -426,6 +480,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   }
 
   m.jaw_weight.resize(m.positions.size(), 0.0f);  // cavity and eyeballs stay
+  m.lid_angle.resize(m.positions.size(), 0.0f);
+  m.lid_eye.resize(m.positions.size(), 0);
   m.region.assign(m.positions.size(), SkinRegion::skin);
   for (std::size_t v = 0; v < m.skin_vertices; ++v) {
     const Vec3 p = to_vec3(m.positions[v]);

@@ -2,6 +2,7 @@
 
 #include <charconv>
 #include <cmath>
+#include <functional>
 #include <map>
 
 #include "mbasic/common/command_line.hpp"
@@ -9,28 +10,56 @@
 
 namespace mbasic::decoder {
 
-Result<HeadPose> parse_pose_text(const std::string& text) {
-  std::map<std::string, double> v = {{"yaw", 0}, {"pitch", 0}, {"roll", 0}, {"x", 0}, {"y", 0}, {"z", 600}};
+namespace {
+
+// "key=number,key=number": each pair to take(key, value), which may refuse it; flag names the
+// option in errors.
+Result<void> for_each_number(const std::string& text, const char* flag,
+                             const std::function<Result<void>(const std::string&, double)>& take) {
   std::size_t start = 0;
   while (start < text.size()) {
     const std::size_t end = std::min(text.find(',', start), text.size());
     const std::string item = text.substr(start, end - start);
     const auto eq = item.find('=');
-    if (eq == std::string::npos) return make_error(ErrorCode::parse_error, "--pose: \"" + item + "\" is not key=value");
-    const std::string key = item.substr(0, eq), value = item.substr(eq + 1);
-    auto it = v.find(key);
-    if (it == v.end()) return make_error(ErrorCode::parse_error, "--pose: unknown key \"" + key + "\" (yaw, pitch, roll, x, y, z)");
+    if (eq == std::string::npos) return make_error(ErrorCode::parse_error, std::string(flag) + ": \"" + item + "\" is not key=value");
+    const std::string value = item.substr(eq + 1);
     double d = 0;
     const auto [p, ec] = std::from_chars(value.data(), value.data() + value.size(), d);
     if (ec != std::errc{} || p != value.data() + value.size() || !std::isfinite(d))
-      return make_error(ErrorCode::parse_error, "--pose: \"" + value + "\" is not a number");
-    it->second = d;
+      return make_error(ErrorCode::parse_error, std::string(flag) + ": \"" + value + "\" is not a number");
+    if (auto ok = take(item.substr(0, eq), d); !ok) return ok;
     start = end + 1;
   }
+  return {};
+}
+
+}  // namespace
+
+Result<HeadPose> parse_pose_text(const std::string& text) {
+  std::map<std::string, double> v = {{"yaw", 0}, {"pitch", 0}, {"roll", 0}, {"x", 0}, {"y", 0}, {"z", 600}};
+  auto ok = for_each_number(text, "--pose", [&](const std::string& key, double d) -> Result<void> {
+    auto it = v.find(key);
+    if (it == v.end()) return make_error(ErrorCode::parse_error, "--pose: unknown key \"" + key + "\" (yaw, pitch, roll, x, y, z)");
+    it->second = d;
+    return {};
+  });
+  if (!ok) return ok.error();
   if (std::abs(v["yaw"]) > 90 || std::abs(v["pitch"]) > 90 || std::abs(v["roll"]) > 180)
     return make_error(ErrorCode::parse_error, "--pose: yaw and pitch within 90 degrees, roll within 180");
   if (!(v["z"] >= 100 && v["z"] <= 10000)) return make_error(ErrorCode::parse_error, "--pose: z must be 100..10000 mm");
   return HeadPose::from_euler_deg(v["yaw"], v["pitch"], v["roll"], Vec3(v["x"], v["y"], v["z"]));
+}
+
+Result<SynthesisParams> apply_param_text(const std::string& text, SynthesisParams base) {
+  auto ok = for_each_number(text, "--set", [&](const std::string& key, double d) -> Result<void> {
+    const auto param = param_from_name(key);
+    if (!param) return make_error(ErrorCode::parse_error, "--set: unknown parameter \"" + key + "\" (the 19 muscles and jaw)");
+    if (!(d >= 0 && d <= 1)) return make_error(ErrorCode::parse_error, "--set: " + key + " must be in [0, 1]");
+    base[*param] = d;
+    return {};
+  });
+  if (!ok) return ok.error();
+  return base;
 }
 
 Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& args) {
@@ -75,6 +104,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                               "all: each of them into the folder --out, with a contact sheet");
   app.add_option("--pose", still.pose_text, "yaw=DEG,pitch=DEG,roll=DEG,x=MM,y=MM,z=MM (default z=600)")->needs(expr);
   app.add_option("--mode", still.mode, "wireframe | flat | gouraud")->needs(expr);
+  app.add_option("--set", still.set_text, "PARAM=VALUE,...: parameters (0..1) over the expression's, e.g. orbicularis_oculi_r=1")
+      ->needs(expr);
   app.add_flag("--muscles", still.muscles, "draw the muscles")->needs(expr);
   app.add_flag("--points", still.points, "draw the feature points")->needs(expr);
   app.add_option("--width", still.width, "image width")->check(CLI::Range(16, 4096))->needs(expr);
@@ -105,6 +136,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --video and --window are two different outputs");
   if (still.mode == "textured" && still.texture.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --mode textured needs --texture and --texture-points");
+  if (!still.set_text.empty() && !apply_param_text(still.set_text, {}).ok()) return apply_param_text(still.set_text, {}).error();
   if (!still.expression.empty()) o.still = still;
   if (auto ok = check_head_option(o.head_mesh, o.head_annotation); !ok)
     return make_error(ok.error().code, "mbasic-decoder: " + ok.error().message);

@@ -14,6 +14,7 @@ SourceOptions source_options(const EncoderOptions& o) {
   so.pixel_format = o.pixel_format;
   so.seed = o.seed;
   so.cluttered = o.cluttered;
+  so.synthetic_head = o.synthetic_head;
   so.noise = o.noise;
   return so;
 }
@@ -23,7 +24,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   CLI::App app{"mbasic-encoder: camera frames in, 22 facial feature points out", "mbasic-encoder"};
   add_common_options(app, "mbasic-encoder", out.options.log_level);
   app.add_option("--source", out.options.source,
-                 "frame source: synthetic[:talk|expressions|head-turn|mixed|SCRIPT.json], images:DIR|'GLOB', file:VIDEO, "
+                 "frame source: synthetic[:talk|expressions|head-turn|blink|mixed|SCRIPT.json], images:DIR|'GLOB', file:VIDEO, "
                  "gst:PIPELINE, v4l2:/dev/videoN");
   app.add_option("--width", out.options.width, "capture width (v4l2, synthetic)")->check(CLI::Range(64, 8192));
   app.add_option("--height", out.options.height, "capture height (v4l2, synthetic)")->check(CLI::Range(48, 8192));
@@ -76,6 +77,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   auto* frames = app.add_option("--frames", out.options.frames, "frames to --dump, or at most to --analyze")->check(CLI::Range(1, 10000000));
   app.add_option("--seed", out.options.seed, "seed of the synthetic camera");
   app.add_flag("--cluttered", out.options.cluttered, "synthetic camera: a cluttered background");
+  app.add_option("--synthetic-head", out.options.synthetic_head, "synthetic camera: the head it films (cgal, makehuman; default cgal)")
+      ->check(CLI::IsMember({"cgal", "makehuman"}));
   app.add_option("--noise", out.options.noise, "synthetic camera: sensor noise sigma (8-bit levels)")->check(CLI::Range(0.0, 64.0));
   auto parsed = mbasic::parse_command_line(app, "mbasic-encoder", args);
   if (!parsed) return parsed.error();

@@ -142,6 +142,7 @@ Result<std::unique_ptr<FrameSource>> open_source(const std::string& spec, const 
     so.script = arg.empty() ? "talk" : arg;
     so.seed = o.seed;
     so.cluttered_background = o.cluttered;
+    so.head = o.synthetic_head;
     so.noise_sigma = o.noise;
     so.exposure_variation = o.exposure_variation;
     auto cam = SyntheticCamera::create(so);

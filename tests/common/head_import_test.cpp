@@ -4,6 +4,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <random>
 
 #include <unistd.h>
 
@@ -90,6 +91,47 @@ TEST_P(BuiltInHead, MusclesAndJawMoveTheFaceTheWayTheirNamesSay) {
   EXPECT_LT(glm::length(d(blink, P::eye_l_outer)), 2.0);
 }
 
+TEST_P(BuiltInHead, FastPathMatchesTheReferenceOverRandomParameters) {
+  const HeadModel& h = built_in(GetParam());
+  const FaceModel fm(h);
+  const unsigned seed = 77;
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::vector<glm::vec3> fast, ref;
+  for (int trial = 0; trial < 20; ++trial) {
+    SynthesisParams p;
+    for (auto& v : p.value) v = u(rng);
+    fm.deform(p, fast);
+    deform_reference(h, p, ref);
+    ASSERT_EQ(fast.size(), ref.size());
+    for (std::size_t v = 0; v < fast.size(); ++v)
+      ASSERT_LT(glm::length(fast[v] - ref[v]), 1e-3f) << "seed " << seed << " trial " << trial << " vertex " << v;
+    // The feature points the fast evaluator gives are the mesh's.
+    const auto fp = fm.feature_points(p);
+    const auto fp_mesh = h.feature_positions(ref);
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+      ASSERT_LT(glm::length(fp[i] - fp_mesh[i]), 1e-3) << feature_point_table()[i].name;
+  }
+}
+
+TEST_P(BuiltInHead, JacobianMatchesFiniteDifferences) {
+  const FaceModel fm(built_in(GetParam()));
+  SynthesisParams p;
+  for (std::size_t i = 0; i < kParamCount; ++i) p.value[i] = 0.2 + 0.03 * i;
+  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> jac;
+  const auto base = fm.feature_points(p, jac);
+  for (std::size_t k = 0; k < kParamCount; ++k) {
+    SynthesisParams q = p;
+    q.value[k] += 1e-5;
+    const auto moved = fm.feature_points(q);
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      const Vec3 fd = (moved[i] - base[i]) / 1e-5;
+      EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd)) << info(static_cast<Param>(k)).name << " on "
+                                                                                 << feature_point_table()[i].name;
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Heads, BuiltInHead, ::testing::Values("cgal", "makehuman"));
 
 TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
@@ -109,6 +151,41 @@ TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
     EXPECT_GT(e.radius_mm, 10.0);
     EXPECT_LT(e.radius_mm, 16.0);
   }
+}
+
+TEST(HeadImport, MakeHumansLidsCloseOverTheEyeWithOrbicularisOculi) {
+  const HeadModel& h = built_in("makehuman");
+  const FaceModel fm(h);
+  using P = FeaturePointId;
+  auto aperture = [&](double closure, P upper, P lower) {
+    SynthesisParams p;
+    p[Param::orbicularis_oculi_r] = closure;
+    p[Param::orbicularis_oculi_l] = closure;
+    const auto fp = fm.feature_points(p);
+    return fp[index(upper)].y - fp[index(lower)].y;
+  };
+  const double open = aperture(0, P::lid_r_upper, P::lid_r_lower);
+  EXPECT_GT(open, 6.0);
+  EXPECT_NEAR(aperture(0.5, P::lid_r_upper, P::lid_r_lower), 0.5 * open, 0.15 * open);  // a squint
+  EXPECT_LT(std::abs(aperture(1, P::lid_r_upper, P::lid_r_lower)), 1.0);               // a blink: closed
+  EXPECT_LT(std::abs(aperture(1, P::lid_l_upper, P::lid_l_lower)), 1.0);
+  // The closed lid covers the eyeball: every lid vertex stays outside the eyeball's sphere.
+  SynthesisParams shut;
+  shut[Param::orbicularis_oculi_r] = 1;
+  std::vector<glm::vec3> at;
+  fm.deform(shut, at);
+  std::size_t lid_vertices = 0;
+  for (std::size_t v = 0; v < h.skin_vertices; ++v) {
+    if (h.lid_angle[v] == 0.0f || h.lid_eye[v] != 0) continue;
+    ++lid_vertices;
+    const Vec3 c = h.annotation.eyes[0].centre;
+    const double before = glm::length(Vec3(h.positions[v].x, h.positions[v].y, h.positions[v].z) - c);
+    const double after = glm::length(Vec3(at[v].x, at[v].y, at[v].z) - c);
+    EXPECT_NEAR(after, before, 1.0) << v;  // rotated about the centre (the sphincter moves it a little)
+  }
+  EXPECT_GT(lid_vertices, 30u);
+  // CGAL's head has no lids block: no vertex turns.
+  for (float a : built_in("cgal").lid_angle) ASSERT_EQ(a, 0.0f);
 }
 
 class HeadFiles : public ::testing::Test {
@@ -153,7 +230,9 @@ TEST_F(HeadFiles, AnnotationPointsOffTheMeshAndBadSourceFieldsAreRefused) {
   EXPECT_NE(r.error().message.find("annotation"), std::string::npos) << r.error().message;
   for (auto change : std::vector<std::function<void(nlohmann::json&)>>{
            [](auto& j) { j["source"]["colour"] = "red"; }, [](auto& j) { j["source"]["skin"] = 3; },
-           [](auto& j) { j["source"]["keep_above_y_mm"] = "low"; }, [](auto& j) { j["mouth"]["cut"] = "no"; }}) {
+           [](auto& j) { j["source"]["keep_above_y_mm"] = "low"; }, [](auto& j) { j["mouth"]["cut"] = "no"; },
+           [](auto& j) { j["lids"]["meet"] = 1.5; }, [](auto& j) { j["lids"] = {{"fold_mm", 0}, {"meet", 0.3}}; },
+           [](auto& j) { j["lids"] = "yes"; }}) {
     r = load_head_option(mesh, annotation_with(change));
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.error().code, ErrorCode::parse_error) << r.error().message;

@@ -181,46 +181,8 @@ TEST(HeadModel, AnAnnotationThatDoesNotFitTheMeshIsRefused) {
   EXPECT_FALSE(load_head_model(default_head_mesh_path(), "/nonexistent.json").ok());
 }
 
-TEST(FaceModel, FastPathMatchesTheReferenceOverRandomParameters) {
-  const HeadModel& h = default_head();
-  const FaceModel fm(h);
-  const unsigned seed = 77;
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  std::vector<glm::vec3> fast, ref;
-  for (int trial = 0; trial < 20; ++trial) {
-    SynthesisParams p;
-    for (auto& v : p.value) v = u(rng);
-    fm.deform(p, fast);
-    deform_reference(h, p, ref);
-    ASSERT_EQ(fast.size(), ref.size());
-    for (std::size_t v = 0; v < fast.size(); ++v)
-      ASSERT_LT(glm::length(fast[v] - ref[v]), 1e-3f) << "seed " << seed << " trial " << trial << " vertex " << v;
-    // The feature points the fast evaluator gives are the mesh's.
-    const auto fp = fm.feature_points(p);
-    const auto fp_mesh = h.feature_positions(ref);
-    for (std::size_t i = 0; i < kFeaturePointCount; ++i)
-      ASSERT_LT(glm::length(fp[i] - fp_mesh[i]), 1e-3) << feature_point_table()[i].name;
-  }
-}
-
-TEST(FaceModel, JacobianMatchesFiniteDifferences) {
-  const FaceModel fm(default_head());
-  SynthesisParams p;
-  for (std::size_t i = 0; i < kParamCount; ++i) p.value[i] = 0.2 + 0.03 * i;
-  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> jac;
-  const auto base = fm.feature_points(p, jac);
-  for (std::size_t k = 0; k < kParamCount; ++k) {
-    SynthesisParams q = p;
-    q.value[k] += 1e-5;
-    const auto moved = fm.feature_points(q);
-    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
-      const Vec3 fd = (moved[i] - base[i]) / 1e-5;
-      EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd)) << info(static_cast<Param>(k)).name << " on "
-                                                                                 << feature_point_table()[i].name;
-    }
-  }
-}
+// The fast path against the reference, and the Jacobian, on each built-in head:
+// head_import_test.cpp.
 
 // The muscles' directions on each built-in head: head_import_test.cpp.
 

@@ -59,7 +59,7 @@ Result<nlohmann::json> compose_demo(const DemoInput& in) {
   if (!cam) return cam.error();
   auto gl = decoder::create_headless_context();
   if (!gl) return gl.error();
-  auto head = load_default_head_model();
+  auto head = load_head_option(in.decoder_head, "");
   if (!head) return head.error();
   const FaceModel face(*head);
   const PinholeCamera camera = (*cam)->camera();

@@ -11,6 +11,7 @@
 namespace mbasic::loopback {
 
 struct DemoInput {
+  std::string decoder_head;  // the decoder's built-in head (empty: the default)
   std::string out_dir;
   encoder::SyntheticCameraOptions camera;  // the encoder's camera, to render its frames again
   std::vector<nlohmann::json> truth;       // the encoder's --truth-out lines

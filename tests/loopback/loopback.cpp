@@ -64,6 +64,7 @@ struct Options {
   bool json = false;
   bool cluttered = false;
   double noise = 0;
+  std::string head_model, camera_head;  // --head-model (the decoder's), --camera-head (the synthetic camera's)
   std::string keep_dir;  // keep the run's files here
   std::string video;     // the decoder's rendered frames as a video
   std::string extractor = "pfpe";
@@ -280,6 +281,10 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--source", o.source, "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
   app.add_flag("--cluttered", o.cluttered, "synthetic camera: a cluttered background");
   app.add_option("--noise", o.noise, "synthetic camera: sensor noise sigma")->check(CLI::Range(0.0, 64.0));
+  app.add_option("--head-model", o.head_model, "the decoder's head (cgal, makehuman; default: the decoder's default)")
+      ->check(CLI::IsMember({"cgal", "makehuman"}));
+  app.add_option("--camera-head", o.camera_head, "the head the synthetic camera films (cgal, makehuman; default cgal)")
+      ->check(CLI::IsMember({"cgal", "makehuman"}));
   app.add_option("--loss", o.loss, "packet loss probability")->check(CLI::Range(0.0, 0.95));
   app.add_option("--burst-ms", o.burst_ms, "mean loss burst (Gilbert-Elliott), ms")->check(CLI::Range(0.0, 10000.0));
   app.add_option("--reorder", o.reorder, "probability a packet is held back behind the next")->check(CLI::Range(0.0, 1.0));
@@ -342,11 +347,13 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.smooth) enc.push_back("--smooth");
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
+  if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
                                   "--listen", "127.0.0.1:" + std::to_string(decoder_port), "--advertise-media-port",
                                   std::to_string(o.proxied() ? proxy_port : decoder_port), "--render", o.render, "--params-out",
                                   (dir / "params.jsonl").string(), "--stats-interval", "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
+  if (!o.head_model.empty()) dec.insert(dec.end(), {"--head-model", o.head_model});
   if (o.fps != 30) dec.insert(dec.end(), {"--fps", std::to_string(o.fps)});
   return {enc, dec};
 }
@@ -560,6 +567,8 @@ int main(int argc, char** argv) {
     di.camera.seed = o.seed;
     di.camera.cluttered_background = o.cluttered;
     di.camera.noise_sigma = o.noise;
+    di.camera.head = o.camera_head;
+    di.decoder_head = o.head_model;
     di.truth = truth;
     di.decoded = decoded;
     auto demo = o.source.rfind("synthetic", 0) == 0 ? mbasic::loopback::compose_demo(di)

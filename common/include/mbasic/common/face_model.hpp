@@ -1,7 +1,8 @@
 #pragma once
 // The forward model: 20 synthesis parameters in, a deformed head out. Waters' linear
 // muscles with the paper's exponents (equations 3.10-3.12, ../shared/paper/NOTES.md),
-// Waters' elliptical sphincters, and the jaw rotation. Everything that depends only on the
+// Waters' elliptical sphincters, the eyelids' rotation over the eyeballs (with orbicularis
+// oculi, where the head has lids), and the jaw rotation. Everything that depends only on the
 // neutral head (each muscle's vertices and weights) is computed once, so a frame costs a
 // sparse update. The plain per-vertex formulae are kept as deform_reference(); tests hold
 // the fast path to it.
@@ -58,10 +59,13 @@ class FaceModel {
     Vec3 neutral;
     std::array<Vec3, kMuscleCount> displacement;  // at full contraction, per muscle
     double jaw;          // jaw weight
+    double lid_angle;    // the lid's rotation at full closure (HeadModel::lid_angle)
+    std::uint8_t lid_eye;
   };
   const HeadModel& head_;
   std::array<std::vector<Influence>, kMuscleCount> influence_;
   std::vector<std::uint32_t> jaw_vertices_;
+  std::vector<std::uint32_t> lid_vertices_;
   std::array<std::array<PointVertex, 3>, kFeaturePointCount> point_vertices_{};
   std::array<Vec3, kFeaturePointCount> neutral_points_{};
 };

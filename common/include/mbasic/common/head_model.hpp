@@ -88,6 +88,16 @@ struct EyeSpec {
   double radius_mm, iris_radius_mm, pupil_radius_mm;
 };
 
+// Eyelids that close over the eyeball: orbicularis oculi at 1 turns the upper lid down and
+// the lower lid up about the eyeball's centre (an x axis) until their margins meet. The lid
+// skin follows fully from the margin to fold_mm beyond it, fading out over another fold_mm,
+// and tapers to nothing at the eye corners.
+struct LidSpec {
+  bool enabled = false;  // without a "lids" block the sphincter alone narrows the eye
+  double fold_mm = 6.0;
+  double meet = 0.3;     // where the margins meet, from the lower (0) to the upper (1)
+};
+
 // Regions a renderer paints on the skin (for the synthetic camera).
 enum class SkinRegion : std::uint8_t { skin = 0, brow, lip, nostril };
 // The shapes are tested in the X-Y plane of the neutral head, in front of the lowest point
@@ -132,6 +142,7 @@ struct HeadAnnotation {
   bool cut_mouth = true;  // false: the mesh's lips are apart already (a slit into a mouth)
   JawSpec jaw{};
   std::array<EyeSpec, 2> eyes{};  // right, left
+  LidSpec lids;
   std::vector<RegionSpec> regions;
 };
 
@@ -159,6 +170,10 @@ struct HeadModel {
   std::size_t skin_vertices = 0;       // vertices [0, skin_vertices) are skin
   std::size_t lip_cut_vertices = 0;    // how many vertices the mouth cut duplicated
   std::vector<float> jaw_weight;       // per vertex: the share of the jaw rotation it follows
+  // Per vertex: the lid rotation (rad, about +x through its eye's centre) at orbicularis
+  // oculi 1, positive closing an upper lid, negative a lower one; 0 off the lids.
+  std::vector<float> lid_angle;
+  std::vector<std::uint8_t> lid_eye;   // per vertex: 0 right, 1 left (where lid_angle != 0)
   std::array<SurfacePoint, kFeaturePointCount> feature_points{};
   HeadAnnotation annotation;
   // The mesh as it came in, in the head frame, before the cut: the input of a re-import

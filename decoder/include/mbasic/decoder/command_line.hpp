@@ -14,10 +14,13 @@ namespace mbasic::decoder {
 // --pose "yaw=20,pitch=-5,roll=0,x=0,y=0,z=600": degrees and millimetres; missing keys keep
 // the defaults (facing the camera at 600 mm).
 Result<HeadPose> parse_pose_text(const std::string& text);
+// --set PARAM=VALUE,...: base with the named parameters replaced (values in [0, 1]).
+Result<SynthesisParams> apply_param_text(const std::string& text, SynthesisParams base);
 
 struct StillOptions {  // --render-expression: one image, no network
   std::string expression;
   std::string pose_text = "z=600";
+  std::string set_text;  // --set: parameters over the expression's
   std::string mode = "gouraud";
   bool muscles = false;
   bool points = false;

@@ -63,6 +63,7 @@ struct EncoderOptions {
   std::uint32_t seed = 1;
   bool cluttered = false;
   double noise = 0;
+  std::string synthetic_head;  // --synthetic-head: the head the synthetic camera films
 };
 
 // What main() should do after parsing: run with options, or print text and exit.

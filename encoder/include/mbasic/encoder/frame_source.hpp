@@ -50,6 +50,7 @@ struct SourceOptions {
   std::string pixel_format = "YUYV";  // v4l2: YUYV or MJPG
   std::uint32_t seed = 1;             // synthetic
   bool cluttered = false;             // synthetic
+  std::string synthetic_head;         // synthetic: a built-in head (empty: the default)
   double noise = 0;                   // synthetic
   double exposure_variation = 0;      // synthetic
 };

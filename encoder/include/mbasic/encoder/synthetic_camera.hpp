@@ -46,6 +46,7 @@ struct SyntheticCameraOptions {
   double fps = 30;
   double focal_px = 800;
   std::string script = "talk";  // a built-in name or a path to a script file
+  std::string head;             // a built-in head (common/head_model.hpp); empty: the default
   std::uint32_t seed = 1;
   bool cluttered_background = false;
   double noise_sigma = 0;         // Gaussian sensor noise, in 8-bit levels
