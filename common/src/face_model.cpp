@@ -71,10 +71,12 @@ void deform_reference(const HeadModel& head, const SynthesisParams& params, std:
   const SynthesisParams p = params.clamped();
   const auto& a = head.annotation;
   out = head.positions;
-  for (std::size_t v = 0; v < head.skin_vertices; ++v) {
+  for (std::size_t v = 0; v < head.positions.size(); ++v) {
     const Vec3 neutral = to_vec3(head.positions[v]);
     Vec3 moved = neutral;
-    for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * muscle_displacement(a, m, neutral);
+    // Muscles move the skin; the jaw also carries the lower teeth and the tongue.
+    if (v < head.skin_vertices)
+      for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * muscle_displacement(a, m, neutral);
     if (head.lid_angle[v] != 0.0f) {
       const Vec3& c = a.eyes[head.lid_eye[v]].centre;
       moved = c + AxisRotation(Vec3(1, 0, 0), lid_closure(p, head.lid_eye[v]) * head.lid_angle[v])(moved - c);
@@ -92,7 +94,7 @@ FaceModel::FaceModel(const HeadModel& head) : head_(head) {
       const Vec3 d = muscle_displacement(a, m, to_vec3(head.positions[v]));
       if (d != Vec3(0.0)) influence_[m].push_back({static_cast<std::uint32_t>(v), glm::vec3(d.x, d.y, d.z)});
     }
-  for (std::size_t v = 0; v < head.skin_vertices; ++v) {
+  for (std::size_t v = 0; v < head.positions.size(); ++v) {
     if (head.jaw_weight[v] > 0.0f) jaw_vertices_.push_back(static_cast<std::uint32_t>(v));
     if (head.lid_angle[v] != 0.0f) lid_vertices_.push_back(static_cast<std::uint32_t>(v));
   }

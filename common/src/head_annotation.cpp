@@ -189,6 +189,10 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
       if (!cut->is_boolean()) return fail("cut must be true or false");
       a.cut_mouth = cut->get<bool>();
     }
+    if (auto lining = it->find("lining"); lining != it->end()) {
+      if (!lining->is_boolean()) return fail("lining must be true or false");
+      a.mouth_lining = lining->get<bool>();
+    }
   }
   {
     const Fail fail{"jaw"};
@@ -229,6 +233,16 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
         !(a.lids.fold_mm > 0 && a.lids.fold_mm <= 20) || !(a.lids.meet >= 0 && a.lids.meet <= 1))
       return fail("needs fold_mm in (0, 20] and meet in [0, 1]");
     a.lids.enabled = true;
+  }
+  if (auto it = j.find("teeth"); it != j.end()) {
+    const Fail fail{"teeth"};
+    TeethSpec& t = a.teeth;
+    if (!it->is_object() || !read_vec3(*it, "front", t.front) || !read_number(*it, "half_width_mm", t.half_width_mm) ||
+        !read_number(*it, "depth_mm", t.depth_mm) || !read_number(*it, "height_mm", t.height_mm) ||
+        !read_number(*it, "gap_mm", t.gap_mm) || !(t.half_width_mm > 5 && t.half_width_mm < 60) ||
+        !(t.depth_mm > 5 && t.depth_mm < 80) || !(t.height_mm > 2 && t.height_mm < 20) || !(t.gap_mm >= 0 && t.gap_mm < 10))
+      return fail("needs front [x, y, z], half_width_mm in (5, 60), depth_mm in (5, 80), height_mm in (2, 20), gap_mm in [0, 10)");
+    t.enabled = true;
   }
   {
     auto it = j.find("regions");

@@ -56,18 +56,23 @@ struct MouthCut {
   std::vector<Vec3> seam;  // right corner to left corner
   std::size_t duplicated = 0;
   double front_z = 0;
-  // The seam's height at x (flat beyond the corners).
-  double seam_y_at(double x) const {
-    if (x <= seam.front().x) return seam.front().y;
-    if (x >= seam.back().x) return seam.back().y;
+  // Vertices the band split (split_mouth_band) put on the jaw's side (1) or the skull's (0);
+  // -1 elsewhere.
+  std::vector<int> band_side;
+  // The seam's height (axis 1) or depth (axis 2) at x, flat beyond the corners.
+  double seam_at(double x, int axis) const {
+    if (x <= seam.front().x) return seam.front()[axis];
+    if (x >= seam.back().x) return seam.back()[axis];
     for (std::size_t i = 0; i + 1 < seam.size(); ++i) {
       const Vec3& p = seam[i];
       const Vec3& q = seam[i + 1];
       const double lo = std::min(p.x, q.x), hi = std::max(p.x, q.x);
-      if (x >= lo && x <= hi && hi > lo) return p.y + (q.y - p.y) * (x - p.x) / (q.x - p.x);
+      if (x >= lo && x <= hi && hi > lo) return p[axis] + (q[axis] - p[axis]) * (x - p.x) / (q.x - p.x);
     }
-    return seam.back().y;
+    return seam.back()[axis];
   }
+  double seam_y_at(double x) const { return seam_at(x, 1); }
+  double seam_z_at(double x) const { return seam_at(x, 2); }
 };
 
 Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint32_t, 3>>& tris,
@@ -155,6 +160,40 @@ Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<s
   return cut;
 }
 
+// A mesh with its own mouth lining is a closed pocket behind the lips, its walls crowded about
+// the lip line: a seam along the front leaves the pocket's back joining the upper lip's side
+// to the lower's, and weights by height tear its triangles when the jaw opens. Between the
+// corners and within kBand of the seam, each vertex takes a side (below the seam: the jaw's),
+// each triangle the side of its centre, and a triangle's vertex on the other side is replaced
+// by its duplicate on the triangle's side: every triangle moves whole, and the mouth opens
+// along a zig-zag of edges.
+void split_mouth_band(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint32_t, 3>>& tris, const HeadAnnotation& a,
+                      MouthCut& cut) {
+  constexpr double kBand = 4.0;  // mm about the seam: the pocket's crowded walls
+  const std::size_t n = pos.size();
+  cut.band_side.assign(n, -1);
+  auto side_of = [&](const glm::vec3& p) { return p.y < cut.seam_y_at(p.x) ? 1 : 0; };
+  for (std::size_t v = 0; v < n; ++v) {
+    const glm::vec3& p = pos[v];
+    if (std::abs(p.x) < a.mouth_corner_x_mm - 1.0 && std::abs(p.y - cut.seam_y_at(p.x)) < kBand && p.z > cut.front_z - a.cavity_depth_mm)
+      cut.band_side[v] = side_of(p);
+  }
+  std::unordered_map<std::uint32_t, std::uint32_t> duplicate;  // a band vertex's twin on the other side
+  for (auto& t : tris) {
+    const int side = side_of((pos[t[0]] + pos[t[1]] + pos[t[2]]) / 3.0f);
+    for (auto& v : t) {
+      if (v >= n || cut.band_side[v] < 0 || cut.band_side[v] == side) continue;
+      auto [it, fresh] = duplicate.emplace(v, static_cast<std::uint32_t>(pos.size()));
+      if (fresh) {
+        pos.push_back(pos[v]);
+        cut.band_side.push_back(side);
+      }
+      v = it->second;
+    }
+  }
+  cut.duplicated += duplicate.size();
+}
+
 double smoothstep01(double t) {
   t = std::clamp(t, 0.0, 1.0);
   return t * t * (3 - 2 * t);
@@ -178,6 +217,7 @@ void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_du
     if (p.y > seam_y + 0.01 && v < first_duplicate) vertical = 0.0;
     const double neck = smoothstep01((p.y - jaw.bottom_y) / jaw.neck_blend);
     const double front = smoothstep01((p.z - jaw.front_z) / jaw.back_blend);
+    if (v < cut.band_side.size() && cut.band_side[v] >= 0) vertical = cut.band_side[v];  // split_mouth_band's side
     m.jaw_weight[v] = static_cast<float>(vertical * neck * front);
   }
 }
@@ -301,10 +341,74 @@ void compute_lid_angles(HeadModel& m) {
   }
 }
 
+// The teeth (TeethSpec): each row a dozen boxes along the arch with a little gap between them,
+// the lower row on the jaw; then the tongue, an ellipsoid on the floor of the mouth. Refused
+// where a tooth would show in front of the closed lips.
+Result<void> add_teeth(HeadModel& m) {
+  const TeethSpec& t = m.annotation.teeth;
+  if (!t.enabled) return {};
+  const std::size_t skin_triangles = m.triangles.size();
+  constexpr int kTeethPerRow = 12;
+  constexpr double kSpan = 0.47 * kPi;   // the arch's half angle: the last molars at the cheeks
+  constexpr double kThickness = 4.0;     // mm, front to back
+  constexpr double kGap = 0.012;         // rad between neighbours
+  auto arch = [&](double a, double y, double inset) {
+    const Vec3 n = glm::normalize(Vec3(t.depth_mm * std::sin(a), 0.0, t.half_width_mm * std::cos(a)));
+    const Vec3 p(t.front.x + t.half_width_mm * std::sin(a), y, t.front.z - t.depth_mm * (1 - std::cos(a)));
+    return p - inset * n;
+  };
+  for (int row = 0; row < 2; ++row) {
+    const bool upper = row == 0;
+    const double y_near = t.front.y + (upper ? 0.5 : -0.5) * t.gap_mm;
+    const double y_far = y_near + (upper ? t.height_mm : -t.height_mm);
+    for (int k = 0; k < kTeethPerRow; ++k) {
+      const double a0 = -kSpan + 2 * kSpan * k / kTeethPerRow + kGap, a1 = -kSpan + 2 * kSpan * (k + 1) / kTeethPerRow - kGap;
+      const auto base = static_cast<std::uint32_t>(m.positions.size());
+      Vec3 centre(0.0);
+      for (int c = 0; c < 8; ++c) {  // bit 0: a1, bit 1: far edge, bit 2: back face
+        const Vec3 p = arch(c & 1 ? a1 : a0, c & 2 ? y_far : y_near, c & 4 ? kThickness : 0.0);
+        m.positions.emplace_back(p.x, p.y, p.z);
+        m.part.push_back(MeshPart::teeth);
+        m.jaw_weight.push_back(upper ? 0.0f : 1.0f);
+        centre += p / 8.0;
+      }
+      constexpr std::array<std::array<int, 4>, 6> kFaces = {{{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 2, 6, 4}, {1, 5, 7, 3}, {0, 4, 5, 1}, {2, 3, 7, 6}}};
+      for (const auto& f : kFaces)
+        for (const auto& tri : {std::array<int, 3>{f[0], f[1], f[2]}, std::array<int, 3>{f[0], f[2], f[3]}}) {
+          std::array<std::uint32_t, 3> out{base + tri[0], base + tri[1], base + tri[2]};
+          const Vec3 p0 = to_vec3(m.positions[out[0]]), p1 = to_vec3(m.positions[out[1]]), p2 = to_vec3(m.positions[out[2]]);
+          if (glm::dot(glm::cross(p1 - p0, p2 - p0), (p0 + p1 + p2) / 3.0 - centre) < 0) std::swap(out[1], out[2]);
+          m.triangles.push_back(out);
+        }
+      // The front face's corners must be behind the skin (the closed lips) at neutral.
+      for (int c = 0; c < 4; ++c) {
+        const Vec3 p = to_vec3(m.positions[base + c]);
+        bool covered = false;
+        for (std::size_t s = 0; s < skin_triangles && !covered; ++s) {
+          const auto& tri = m.triangles[s];
+          if (tri[0] >= m.skin_vertices) continue;  // the eyeballs and the cavity hide nothing
+          covered = covered_toward_front(p, to_vec3(m.positions[tri[0]]), to_vec3(m.positions[tri[1]]), to_vec3(m.positions[tri[2]]));
+        }
+        if (!covered)
+          return make_error(ErrorCode::invalid_argument, "head model: teeth: a tooth corner at (" + std::to_string(p.x) + ", " +
+                                                             std::to_string(p.y) + ", " + std::to_string(p.z) +
+                                                             ") shows in front of the skin (teeth.front too far forward, or too wide)");
+      }
+    }
+  }
+  const std::size_t first_tongue = m.positions.size();
+  add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::tongue,
+                Vec3(t.front.x, t.front.y - 0.5 * t.gap_mm - 0.6 * t.height_mm, t.front.z - 0.55 * t.depth_mm),
+                Vec3(0.75 * t.half_width_mm, 5.0, 0.5 * t.depth_mm), false);
+  m.jaw_weight.resize(first_tongue, 0.0f);
+  m.jaw_weight.resize(m.positions.size(), 1.0f);
+  return {};
+}
+
 // A mesh whose lips are apart has its own mouth lining behind them: the skin vertices near
 // the lip line, within cavity_depth behind the lips, with skin in front of them. They
 // become the mouth cavity's part (dark, unpainted), and keep deforming with the skin.
-void mark_mouth_lining(HeadModel& m, double lips_z) {
+void mark_mouth_lining(HeadModel& m, double lips_z, const MouthCut& cut) {
   const auto& a = m.annotation;
   constexpr double kReachY = 20.0;  // the lining's reach about the lip line (the nostrils are beyond)
   for (std::size_t v = 0; v < m.skin_vertices; ++v) {
@@ -312,12 +416,22 @@ void mark_mouth_lining(HeadModel& m, double lips_z) {
     if (std::abs(p.x) > a.mouth_corner_x_mm + 3.0 || std::abs(p.y - a.lip_line_y_mm) > kReachY || p.z > lips_z ||
         p.z < lips_z - a.cavity_depth_mm)
       continue;
+    // The lips' inner faces, crowded about the lip line behind their front: the band the
+    // split turned (the front half of the lips' thickness stays lip).
+    if (std::abs(p.x) < a.mouth_corner_x_mm - 1.0 && std::abs(p.y - cut.seam_y_at(p.x)) < 4.0 && p.z < cut.seam_z_at(p.x) - 3.0) {
+      m.part[v] = MeshPart::mouth_lining;
+      continue;
+    }
     for (const auto& t : m.triangles)
       if (covered_toward_front(p, to_vec3(m.positions[t[0]]), to_vec3(m.positions[t[1]]), to_vec3(m.positions[t[2]]))) {
-        m.part[v] = MeshPart::mouth_cavity;
+        m.part[v] = MeshPart::mouth_lining;
         break;
       }
   }
+  // A renderer shades a triangle by its last (provoking) vertex: a triangle that touches the
+  // lining is the lining's, so the lips' inner faces stay dark when the jaw opens.
+  for (auto& t : m.triangles)
+    for (int turn = 0; turn < 2 && m.part[t[2]] != MeshPart::mouth_lining; ++turn) t = {t[2], t[0], t[1]};
 }
 
 }  // namespace
@@ -431,11 +545,14 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   const std::size_t first_duplicate = m.positions.size();
   auto cut = cut_mouth(m.positions, m.triangles, a);
   if (!cut) return cut.error();
+  if (a.mouth_lining) split_mouth_band(m.positions, m.triangles, a, *cut);
   m.lip_cut_vertices = cut->duplicated;
   m.skin_vertices = m.positions.size();
   m.part.assign(m.skin_vertices, MeshPart::skin);
   compute_jaw_weights(m, *cut, first_duplicate);
   compute_lid_angles(m);
+  const double lips_z = a.feature_points[index(FeaturePointId::lip_upper_r)].z;
+  if (a.mouth_lining) mark_mouth_lining(m, lips_z, *cut);  // it may drop triangles: before any binding
 
   // Bind the feature points to the skin (before the extra parts are added).
   const std::size_t skin_triangles = m.triangles.size();
@@ -457,16 +574,21 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
                                                          std::to_string(best) + " mm off the mesh (annotation and mesh disagree)");
   }
 
-  const double lips_z = a.feature_points[index(FeaturePointId::lip_upper_r)].z;
-  if (a.cut_mouth) {
+  if (a.mouth_lining) {
+    // Behind the mesh's own lining, opened at the lip line: a dark cavity just behind the
+    // pocket's back, short enough in y that its rim stays inside the chin.
+    double back_z = lips_z;
+    for (std::size_t v = 0; v < m.skin_vertices; ++v)
+      if (m.part[v] == MeshPart::mouth_lining && std::abs(m.positions[v].x) < 3.0f) back_z = std::min(back_z, double(m.positions[v].z));
+    add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, Vec3(0.0, a.lip_line_y_mm - 4.0, back_z - 1.0),
+                  Vec3(a.mouth_corner_x_mm * 0.95, 10.0, a.cavity_depth_mm * 0.65), true);
+  } else {
     // The mouth cavity: the back half of an ellipsoid behind the lips, seen from inside.
     // Its rim stays behind the mouth corners' skin, or it shows through the cheeks beside them.
     const double corner_z = std::min(a.feature_points[index(FeaturePointId::mouth_r)].z, a.feature_points[index(FeaturePointId::mouth_l)].z);
     const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, std::min(lips_z - a.cavity_depth_mm * 0.35, corner_z - 2.0));
     add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
                   Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
-  } else {
-    mark_mouth_lining(m, lips_z);
   }
   // The eyeballs reach sideways to the eye corners (an ellipsoid where a sphere would
   // leave the opening's tips empty), so the sclera shows to where the corner points are.
@@ -480,6 +602,7 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   }
 
   m.jaw_weight.resize(m.positions.size(), 0.0f);  // cavity and eyeballs stay
+  if (auto ok = add_teeth(m); !ok) return ok.error();
   m.lid_angle.resize(m.positions.size(), 0.0f);
   m.lid_eye.resize(m.positions.size(), 0);
   m.region.assign(m.positions.size(), SkinRegion::skin);

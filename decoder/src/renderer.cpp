@@ -133,7 +133,10 @@ constexpr std::array<ShadedPart, 4> kShadedParts = {ShadedPart::painted_skin, Sh
 ShadedPart shaded_part(MeshPart p, bool under_paint) {
   switch (p) {
     case MeshPart::skin: return under_paint ? ShadedPart::painted_skin : ShadedPart::plain_skin;
-    case MeshPart::mouth_cavity: return ShadedPart::mouth_cavity;
+    case MeshPart::mouth_cavity:
+    case MeshPart::mouth_lining:
+    case MeshPart::teeth:
+    case MeshPart::tongue: return ShadedPart::mouth_cavity;  // lit vertex colour
     case MeshPart::eyeball_r:
     case MeshPart::eyeball_l: break;
   }
@@ -317,9 +320,16 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   std::vector<glm::vec3> colours(head.positions.size());
   std::vector<float> parts(head.positions.size());
   for (std::size_t v = 0; v < head.positions.size(); ++v) {
-    parts[v] = static_cast<float>(head.part[v]);
+    // Teeth and tongue are shaded as the cavity is: their vertex colour, lit.
+    const MeshPart part = head.part[v];
+    const bool in_mouth = part == MeshPart::teeth || part == MeshPart::tongue || part == MeshPart::mouth_lining;
+    parts[v] = static_cast<float>(in_mouth ? MeshPart::mouth_cavity : part);
     // The skin's regions are painted per fragment (the shader); vertices carry the skin tone.
-    colours[v] = head.part[v] == MeshPart::mouth_cavity ? glm::vec3(0.16f, 0.04f, 0.05f) : skin_colour(SkinRegion::skin);
+    colours[v] = part == MeshPart::mouth_cavity ? glm::vec3(0.16f, 0.04f, 0.05f)
+                 : part == MeshPart::teeth      ? glm::vec3(0.92f, 0.89f, 0.80f)
+                 : part == MeshPart::tongue     ? glm::vec3(0.72f, 0.33f, 0.36f)
+                 : part == MeshPart::mouth_lining ? glm::vec3(0.45f, 0.14f, 0.16f)
+                                                : skin_colour(SkinRegion::skin);
   }
   glGenVertexArrays(1, &g.vao);
   glBindVertexArray(g.vao);

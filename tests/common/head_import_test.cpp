@@ -38,10 +38,10 @@ TEST_P(BuiltInHead, ImportsAsAHumanSizedHeadWithItsParts) {
   const HeadModel& h = built_in(GetParam());
   std::size_t cavity = 0, eyes = 0;
   for (auto p : h.part) {
-    cavity += p == MeshPart::mouth_cavity;
+    cavity += p == MeshPart::mouth_cavity || p == MeshPart::mouth_lining;
     eyes += p == MeshPart::eyeball_r || p == MeshPart::eyeball_l;
   }
-  EXPECT_GT(cavity, 50u);  // a cavity behind the lips, or the mesh's own lining marked as one
+  EXPECT_GT(cavity, 50u);  // a cavity behind the lips (and on MakeHuman's head its own lining)
   EXPECT_GT(eyes, 200u);
   const auto fp = h.feature_positions(h.positions);
   const double eye_span = glm::length(fp[index(FeaturePointId::eye_l_outer)] - fp[index(FeaturePointId::eye_r_outer)]);
@@ -138,7 +138,7 @@ TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
   const HeadModel& h = built_in("makehuman");
   EXPECT_GT(h.skin_vertices, 3500u);
   EXPECT_LT(h.skin_vertices, 6000u);
-  EXPECT_EQ(h.lip_cut_vertices, 0u);  // its lips are apart already
+  EXPECT_GT(h.lip_cut_vertices, 20u);  // the seam and the band of its mouth's pocket
   double lowest = 0, widest = 0;
   for (std::size_t v = 0; v < h.skin_vertices; ++v) {
     lowest = std::min(lowest, double(h.positions[v].y));
@@ -188,6 +188,31 @@ TEST(HeadImport, MakeHumansLidsCloseOverTheEyeWithOrbicularisOculi) {
   for (float a : built_in("cgal").lid_angle) ASSERT_EQ(a, 0.0f);
 }
 
+TEST(HeadImport, MakeHumansTeethStayBehindTheLipsAndTheLowerRowFollowsTheJaw) {
+  const HeadModel& h = built_in("makehuman");
+  const FaceModel fm(h);
+  std::size_t teeth = 0, tongue = 0;
+  for (auto p : h.part) {
+    teeth += p == MeshPart::teeth;
+    tongue += p == MeshPart::tongue;
+  }
+  EXPECT_EQ(teeth, 2u * 12u * 8u);  // two rows of a dozen boxes
+  EXPECT_GT(tongue, 100u);
+  SynthesisParams open;
+  open[Param::jaw] = 1;
+  std::vector<glm::vec3> at;
+  fm.deform(open, at);
+  double upper_moved = 0, lower_drop = 1e9;
+  for (std::size_t v = 0; v < h.positions.size(); ++v) {
+    if (h.part[v] != MeshPart::teeth && h.part[v] != MeshPart::tongue) continue;
+    const double dy = at[v].y - h.positions[v].y;
+    if (h.jaw_weight[v] == 0.0f) upper_moved = std::max(upper_moved, std::abs(dy) + glm::length(at[v] - h.positions[v]));
+    else lower_drop = std::min(lower_drop, -dy);
+  }
+  EXPECT_EQ(upper_moved, 0.0);  // fixed to the skull
+  EXPECT_GT(lower_drop, 1.0);   // every lower tooth and the tongue go down with the jaw
+}
+
 class HeadFiles : public ::testing::Test {
  protected:
   std::filesystem::path dir_ = std::filesystem::temp_directory_path() / ("mbasic_head_import_" + std::to_string(::getpid()));
@@ -232,11 +257,16 @@ TEST_F(HeadFiles, AnnotationPointsOffTheMeshAndBadSourceFieldsAreRefused) {
            [](auto& j) { j["source"]["colour"] = "red"; }, [](auto& j) { j["source"]["skin"] = 3; },
            [](auto& j) { j["source"]["keep_above_y_mm"] = "low"; }, [](auto& j) { j["mouth"]["cut"] = "no"; },
            [](auto& j) { j["lids"]["meet"] = 1.5; }, [](auto& j) { j["lids"] = {{"fold_mm", 0}, {"meet", 0.3}}; },
-           [](auto& j) { j["lids"] = "yes"; }}) {
+           [](auto& j) { j["lids"] = "yes"; }, [](auto& j) { j["teeth"]["height_mm"] = 40; },
+           [](auto& j) { j["teeth"].erase("front"); }, [](auto& j) { j["mouth"]["lining"] = 1; }}) {
     r = load_head_option(mesh, annotation_with(change));
     ASSERT_FALSE(r.ok());
     EXPECT_EQ(r.error().code, ErrorCode::parse_error) << r.error().message;
   }
+  // Teeth in front of the closed lips are refused.
+  r = load_head_option(mesh, annotation_with([](auto& j) { j["teeth"]["front"] = {0, -66.6, 30}; }));
+  ASSERT_FALSE(r.ok());
+  EXPECT_NE(r.error().message.find("in front of the skin"), std::string::npos) << r.error().message;
   // A cut above the whole head leaves nothing.
   r = load_head_option(mesh, annotation_with([](auto& j) { j["source"]["keep_above_y_mm"] = 500.0; }));
   ASSERT_FALSE(r.ok());

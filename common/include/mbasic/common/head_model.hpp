@@ -124,6 +124,16 @@ double region_z_limit(const RegionSpec& region);
 // Whether the neutral skin point p is inside the region (see RegionShape).
 bool region_contains(const RegionSpec& region, const Vec3& p);
 
+// Teeth and a tongue inside the mouth (optional): two rows of teeth on a horseshoe arch, the
+// upper fixed to the skull, the lower and the tongue on the jaw. front is the arch's front at
+// the midline, between the rows; at neutral every tooth must lie behind the skin.
+struct TeethSpec {
+  bool enabled = false;
+  Vec3 front{0.0};
+  double half_width_mm = 20, depth_mm = 30;  // the arch: x = w sin t, z = front - d (1 - cos t)
+  double height_mm = 9, gap_mm = 1;          // each row's height; the rows' gap at the front
+};
+
 struct HeadAnnotation {
   // Mesh units to the head frame: head = scale * axes(mesh - origin_mesh).
   double scale_mm_per_unit = 1.0;
@@ -140,9 +150,11 @@ struct HeadAnnotation {
   double full_contraction_mm = 7.0;              // a linear muscle's pull at weight 1, k = 1
   double lip_line_y_mm = 0, mouth_corner_x_mm = 0, cavity_depth_mm = 30;
   bool cut_mouth = true;  // false: the mesh's lips are apart already (a slit into a mouth)
+  bool mouth_lining = false;  // the mesh has its own mouth behind the lips: no cavity is added
   JawSpec jaw{};
   std::array<EyeSpec, 2> eyes{};  // right, left
   LidSpec lids;
+  TeethSpec teeth;
   std::vector<RegionSpec> regions;
 };
 
@@ -153,7 +165,9 @@ Result<HeadAnnotation> load_head_annotation(const std::string& path);
 
 // ---- The imported model --------------------------------------------------------------
 
-enum class MeshPart : std::uint8_t { skin = 0, mouth_cavity, eyeball_r, eyeball_l };
+// mouth_lining: skin inside the mouth (a mesh's own), deformed with the skin, shaded as the
+// cavity is but in the mucosa's colour.
+enum class MeshPart : std::uint8_t { skin = 0, mouth_cavity, eyeball_r, eyeball_l, teeth, tongue, mouth_lining };
 
 // A point fixed on the skin: a triangle and barycentric weights, so it moves with the mesh.
 struct SurfacePoint {
