@@ -6,6 +6,7 @@ pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
 find_package(glfw3 3.3 REQUIRED)
 add_library(mbasic_decoder
   src/command_line.cpp
+  src/framing.cpp
   src/gl_context_egl.cpp
   src/gl_context_glfw.cpp
   src/renderer.cpp

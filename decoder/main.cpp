@@ -1,7 +1,9 @@
 // mbasic-decoder: the display machine's daemon. Thin glue: parse, build, run.
-#include <filesystem>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
+#include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -77,8 +79,12 @@ int write_image(const cv::Mat& image, const std::string& path) {
 }
 
 // --window: the same renderer, shown; keys switch what is drawn.
+// The still's view of a pose: framed, or the pose as given (--view).
+using ViewOf = std::function<mbasic::HeadPose(const mbasic::HeadPose&)>;
+
 int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& head, mbasic::decoder::RenderMode mode,
-               mbasic::Expression expression, const mbasic::HeadPose& start_pose, const mbasic::PinholeCamera& camera) {
+               mbasic::Expression expression, const mbasic::HeadPose& start_pose, const mbasic::PinholeCamera& camera,
+               const ViewOf& view) {
   using namespace mbasic;
   auto window = decoder::create_window_context(s.width, s.height, "mbasic-decoder");
   if (!window) return fail(window.error(), 5);
@@ -122,7 +128,7 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
   while (!(*window)->should_close()) {
     face.deform(expression_params(kExpressions[expression_index]), positions);
     const HeadPose pose = HeadPose::from_euler_deg(yaw, pitch, roll, start_pose.head_to_camera.translation);
-    auto image = (*renderer)->render(positions, pose, options);
+    auto image = (*renderer)->render(positions, view(pose), options);
     if (!image) return fail(image.error(), 5);
     last = *image;
     int w = 0, h = 0;
@@ -196,7 +202,10 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
     if (!adapted) return fail(adapted.error(), 4);
     head = std::move(*adapted);
   }
-  if (s.window) return run_window(s, *head, *mode, *expression, *pose, *camera);
+  std::optional<decoder::FramingCamera> framing;
+  if (o.daemon.view == "framed") framing.emplace(*head, *camera);
+  const ViewOf view = [&framing](const HeadPose& p) { return framing ? framing->frame(p, -1) : p; };
+  if (s.window) return run_window(s, *head, *mode, *expression, *pose, *camera, view);
   auto gl = decoder::create_headless_context();
   if (!gl) return fail(gl.error(), 5);
   auto renderer = decoder::HeadRenderer::create(*head, *camera);
@@ -222,18 +231,18 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
       face.deform(p, positions);
       const HeadPose at = HeadPose::from_euler_deg(yaw * std::sin(2 * kPi * i / frames), pitch, roll,
                                                    pose->head_to_camera.translation);
-      auto image = (*renderer)->render(positions, at, {*mode, s.muscles, s.points});
+      auto image = (*renderer)->render(positions, view(at), {*mode, s.muscles, s.points});
       if (!image) return fail(image.error(), 5);
       writer.write(*image);
     }
     std::fprintf(stderr, "mbasic-decoder: wrote %s (%d frames)\n", s.video.c_str(), frames);
     return 0;
   }
-  if (s.expression == "all") return write_contact_sheet(s, face, **renderer, *pose, *mode);
+  if (s.expression == "all") return write_contact_sheet(s, face, **renderer, view(*pose), *mode);
   auto params = decoder::apply_param_text(s.set_text, expression_params(*expression));
   if (!params) return fail(params.error(), 2);
   face.deform(*params, positions);
-  auto image = (*renderer)->render(positions, *pose, {*mode, s.muscles, s.points});
+  auto image = (*renderer)->render(positions, view(*pose), {*mode, s.muscles, s.points});
   if (!image) return fail(image.error(), 5);
   if (int rc = write_image(*image, s.out); rc != 0) return rc;
   std::fprintf(stderr, "mbasic-decoder: wrote %s (%s, %s, %dx%d)\n", s.out.c_str(), std::string(to_string(*expression)).c_str(),

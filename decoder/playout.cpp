@@ -108,6 +108,8 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
       if (!r) return exit_code = 5, r.error();
       renderer_ = std::move(*r);
     }
+    framing_.reset();
+    if (o_.daemon.view == "framed") framing_.emplace(head_, *camera_);
     // The speaker's own face: the encoder's neutral frame, posed from its neutral points.
     textured_ = false;
     if (!c.jpeg.empty() && c.neutral.core_complete()) {
@@ -246,7 +248,14 @@ void Playout::render_now(bool fresh) {
   // The pixels come back only when something stores them; a window blits the FBO itself.
   RenderOptions ro{mode, false, false};
   ro.read_back = video_.isOpened() || !o_.daemon.frames_dir.empty();
-  auto image = renderer_->render(positions_, latest_->pose, ro);
+  // The framed view follows the head's drift over time: dt from the previous render.
+  HeadPose view = latest_->pose;
+  if (framing_) {
+    const auto now = std::chrono::steady_clock::now();
+    const double dt = last_render_ == std::chrono::steady_clock::time_point{} ? -1.0 : std::chrono::duration<double>(now - last_render_).count();
+    view = framing_->frame(latest_->pose, dt);
+  }
+  auto image = renderer_->render(positions_, view, ro);
   if (!image) return;
   last_render_ = std::chrono::steady_clock::now();
   ++n_.rendered;

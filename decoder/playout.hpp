@@ -16,6 +16,7 @@
 
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/decoder/command_line.hpp"
+#include "mbasic/decoder/framing.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 #include "mbasic/decoder/reconstruction.hpp"
 #include "mbasic/decoder/renderer.hpp"
@@ -98,6 +99,7 @@ class Playout {
   std::unique_ptr<GlContext> gl_;
   WindowContext* window_ = nullptr;  // gl_ when it is a window
   std::unique_ptr<HeadRenderer> renderer_;
+  std::optional<FramingCamera> framing_;  // --view framed
   cv::VideoWriter video_;
   std::ofstream params_out_;
   std::optional<protocol::PacketOpener> opener_;

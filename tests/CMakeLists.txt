@@ -121,6 +121,7 @@ add_test(NAME codec_microbench COMMAND codec_microbench --benchmark_min_time=0.0
 set_tests_properties(codec_microbench PROPERTIES LABELS bench)
 
 mbasic_add_test(decoder_test unit
+  decoder/framing_test.cpp
   decoder/playout_test.cpp
   decoder/muscles_test.cpp
   decoder/pose_test.cpp

@@ -504,21 +504,21 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   HeadModel m;
   m.annotation = a;
   m.positions.reserve(mesh.positions.size() + 600);
-  // The head frame, and the cut at the neck: triangles with a vertex below keep_above_y_mm go,
-  // then the vertices no triangle uses.
+  // The head frame, and the cut at the neck: triangles whose centre is below keep_above_y_mm
+  // go, then the vertices no triangle uses, and the kept vertices below it are lifted onto it
+  // (a level cut, where the mesh's own edges would leave a jagged one).
   std::vector<Vec3> head_frame;
   head_frame.reserve(mesh.positions.size());
   for (const auto& p : mesh.positions) head_frame.push_back(mesh_to_head(a, p));
   std::vector<std::uint32_t> renumber(head_frame.size(), UINT32_MAX);
   for (const auto& t : mesh.triangles) {
-    if (head_frame[t[0]].y < a.keep_above_y_mm || head_frame[t[1]].y < a.keep_above_y_mm ||
-        head_frame[t[2]].y < a.keep_above_y_mm)
-      continue;
+    if ((head_frame[t[0]].y + head_frame[t[1]].y + head_frame[t[2]].y) / 3.0 < a.keep_above_y_mm) continue;
     std::array<std::uint32_t, 3> kept{};
     for (int i = 0; i < 3; ++i) {
       if (renumber[t[i]] == UINT32_MAX) {
         renumber[t[i]] = static_cast<std::uint32_t>(m.positions.size());
-        m.positions.emplace_back(head_frame[t[i]].x, head_frame[t[i]].y, head_frame[t[i]].z);
+        const Vec3& h = head_frame[t[i]];
+        m.positions.emplace_back(h.x, std::max(h.y, a.keep_above_y_mm), h.z);
       }
       kept[i] = renumber[t[i]];
     }

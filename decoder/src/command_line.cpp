@@ -78,6 +78,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                  "interface name or IPv4 address to join the encoder's multicast group on (default: the kernel's choice)");
   app.add_option("--render", d.render, "none | offscreen | window (needs a display; q or Esc closes it)")
       ->check(CLI::IsMember({"none", "offscreen", "window"}));
+  app.add_option("--view", d.view,
+                 "framed (the head fills two thirds of the frame, its drift smoothed) | camera (the encoder's view; "
+                 "with --render-expression: --pose as given)")
+      ->check(CLI::IsMember({"framed", "camera"}));
   app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud | textured (with the encoder's neutral frame)")
       ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "textured"}));
   app.add_option("--fps", d.fps, "render ticks per second")->check(CLI::Range(1.0, 240.0));

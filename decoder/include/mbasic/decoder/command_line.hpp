@@ -45,6 +45,7 @@ struct DaemonOptions {
   std::string multicast_interface;     // the interface (name or IPv4 address) a multicast group is joined on
   std::string render = "offscreen";    // none | offscreen
   std::string mode = "gouraud";        // wireframe | flat | gouraud
+  std::string view = "framed";         // framed (the face fills the frame) | camera (the encoder's view)
   double fps = 30;                     // render ticks per second (the latest parameters each tick)
   double playout_delay_ms = 33.3;      // how long a packet after a gap waits for the missing one
   std::string video;                   // write the rendered frames to a video file
