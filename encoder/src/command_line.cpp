@@ -77,7 +77,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   auto* frames = app.add_option("--frames", out.options.frames, "frames to --dump, or at most to --analyze")->check(CLI::Range(1, 10000000));
   app.add_option("--seed", out.options.seed, "seed of the synthetic camera");
   app.add_flag("--cluttered", out.options.cluttered, "synthetic camera: a cluttered background");
-  app.add_option("--synthetic-head", out.options.synthetic_head, "synthetic camera: the head it films (cgal, makehuman; default cgal)")
+  app.add_option("--synthetic-head", out.options.synthetic_head, "synthetic camera: the head it films (makehuman, the default, or cgal)")
       ->check(CLI::IsMember({"cgal", "makehuman"}));
   app.add_option("--noise", out.options.noise, "synthetic camera: sensor noise sigma (8-bit levels)")->check(CLI::Range(0.0, 64.0));
   auto parsed = mbasic::parse_command_line(app, "mbasic-encoder", args);

@@ -97,6 +97,7 @@ struct SyntheticSequence {
 Result<SyntheticSequence> render_sequence(const std::string& script, int frames, std::uint32_t seed, double exposure,
                                           cv::Size size = {640, 480}) {
   encoder::SyntheticCameraOptions so;
+  so.head = "cgal";  // the subject pfpe was tuned on; the makehuman rows are its own sequence set
   // The same scene at every size: the focal length grows with the width.
   so.width = size.width;
   so.height = size.height;

@@ -69,7 +69,7 @@ RigidTransform from_cv(const cv::Mat& rvec, const cv::Mat& tvec) {
 // Long: the bench's measurements one after the other over shared samples (pose solvers, P3P,
 // inversion, deformation); each block is one table of docs/benchmarks.md.
 Result<nlohmann::json> run_synth_bench(const Options& opt) {
-  auto head = load_default_head_model();
+  auto head = load_built_in_head("cgal");  // the figures of docs/benchmarks.md are on CGAL's head
   if (!head) return head.error();
   const FaceModel face(*head);
   const auto cam = PinholeCamera::create(800.0, 640, 480).value();

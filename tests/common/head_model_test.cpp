@@ -16,6 +16,10 @@ namespace {
 
 using testing::default_head;
 
+// This file's subject is CGAL's head (default_head.hpp); head_import_test.cpp has the others.
+std::string cgal_mesh_path() { return built_in_head("cgal")->mesh_path; }
+std::string cgal_annotation_path() { return built_in_head("cgal")->annotation_path; }
+
 TEST(MeshIo, OffAndObjAgreeOnASquare) {
   const auto off = parse_off("OFF\n# a square\n4 1 0\n0 0 0\n1 0 0\n1 1 0\n0 1 0\n4 0 1 2 3\n");
   ASSERT_TRUE(off.ok()) << off.error().message;
@@ -58,10 +62,10 @@ TEST(MeshIo, MissingFilesAndUnknownExtensions) {
   auto r = load_mesh("/nonexistent/head.off");
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::io_error);
-  r = load_mesh(default_head_annotation_path());  // a .json, not a mesh (assimp's turn)
+  r = load_mesh(cgal_annotation_path());  // a .json, not a mesh (assimp's turn)
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::parse_error);
-  EXPECT_NE(r.error().message.find(default_head_annotation_path()), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find(cgal_annotation_path()), std::string::npos) << r.error().message;
 }
 
 TEST(HeadModel, DefaultHeadImportsInMillimetresWithItsAdditions) {
@@ -102,7 +106,7 @@ TEST(HeadModel, DefaultHeadImportsInMillimetresWithItsAdditions) {
 }
 
 nlohmann::json default_annotation_json() {
-  std::ifstream in(default_head_annotation_path());
+  std::ifstream in(cgal_annotation_path());
   return nlohmann::json::parse(in);
 }
 
@@ -172,13 +176,13 @@ TEST(HeadModel, AnAnnotationThatDoesNotFitTheMeshIsRefused) {
   j["feature_points"]["chin"] = {0, -300, 40};  // 20 cm below the chin
   auto ann = parse_head_annotation(j);
   ASSERT_TRUE(ann.ok());
-  auto mesh = load_mesh(default_head_mesh_path());
+  auto mesh = load_mesh(cgal_mesh_path());
   ASSERT_TRUE(mesh.ok());
   auto h = build_head_model(*mesh, *ann);
   ASSERT_FALSE(h.ok());
   EXPECT_NE(h.error().message.find("chin"), std::string::npos);
-  EXPECT_FALSE(load_head_model("/nonexistent.off", default_head_annotation_path()).ok());
-  EXPECT_FALSE(load_head_model(default_head_mesh_path(), "/nonexistent.json").ok());
+  EXPECT_FALSE(load_head_model("/nonexistent.off", cgal_annotation_path()).ok());
+  EXPECT_FALSE(load_head_model(cgal_mesh_path(), "/nonexistent.json").ok());
 }
 
 // The fast path against the reference, and the Jacobian, on each built-in head:

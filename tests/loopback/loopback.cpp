@@ -281,9 +281,9 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--source", o.source, "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
   app.add_flag("--cluttered", o.cluttered, "synthetic camera: a cluttered background");
   app.add_option("--noise", o.noise, "synthetic camera: sensor noise sigma")->check(CLI::Range(0.0, 64.0));
-  app.add_option("--head-model", o.head_model, "the decoder's head (cgal, makehuman; default: the decoder's default)")
+  app.add_option("--head-model", o.head_model, "the decoder's head (makehuman, cgal; default: the decoder's, makehuman)")
       ->check(CLI::IsMember({"cgal", "makehuman"}));
-  app.add_option("--camera-head", o.camera_head, "the head the synthetic camera films (cgal, makehuman; default cgal)")
+  app.add_option("--camera-head", o.camera_head, "the head the synthetic camera films (makehuman, cgal; default: the encoder's, makehuman)")
       ->check(CLI::IsMember({"cgal", "makehuman"}));
   app.add_option("--loss", o.loss, "packet loss probability")->check(CLI::Range(0.0, 0.95));
   app.add_option("--burst-ms", o.burst_ms, "mean loss burst (Gilbert-Elliott), ms")->check(CLI::Range(0.0, 10000.0));

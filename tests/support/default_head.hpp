@@ -1,5 +1,7 @@
 #pragma once
-// The default head and its forward model, loaded once per test binary.
+// The tests' fixed subject, CGAL's head (their thresholds were set on it), and its forward
+// model, loaded once per test binary. head_import_test.cpp runs each built-in head, the
+// default (MakeHuman's) among them.
 #include <cstdio>
 #include <cstdlib>
 
@@ -10,7 +12,7 @@ namespace mbasic::testing {
 
 inline const HeadModel& default_head() {
   static const HeadModel head = [] {
-    auto h = load_default_head_model();
+    auto h = load_built_in_head("cgal");
     if (!h) {
       std::fprintf(stderr, "the default head does not load: %s\n", h.error().message.c_str());
       std::abort();

@@ -206,10 +206,10 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& an
 // file; the eye part, when named, fits each eyeball (centre and radius) to its half of it.
 Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path);
 
-// The heads the build provides, each with its committed annotation: "cgal" (the default:
-// CGAL's head.off, from libcgal-demo) and "makehuman" (MakeHuman's head, from Debian's
-// assimp-testmodels; it becomes the default when its lids and teeth are in, issue 22).
-inline constexpr const char* kDefaultHead = "cgal";
+// The heads the build provides, each with its committed annotation: "makehuman" (the
+// default: MakeHuman's head, from Debian's assimp-testmodels, with lids, teeth and ears) and
+// "cgal" (CGAL's head.off, from libcgal-demo: the paper analyzer's tuning subject).
+inline constexpr const char* kDefaultHead = "makehuman";
 struct BuiltInHead {
   std::string mesh_path, annotation_path;
 };
