@@ -34,7 +34,7 @@ FramingCamera::FramingCamera(const HeadModel& head, const PinholeCamera& camera,
     double top = std::numeric_limits<double>::max(), bottom = -top;
     for (std::size_t v = 0; v < head.skin_vertices; ++v) {
       const Vec3 p(head.positions[v].x, head.positions[v].y, head.positions[v].z);
-      if (p.y < chin_y) continue;
+      if (p.y < chin_y || p.z < centre_head_.z) continue;  // the face: the front half above the chin
       const Vec3 c = facing * (p - centre_head_) + Vec3(0, 0, distance_mm_);
       if (c.z <= 1.0) continue;
       const double y = camera.fy() * c.y / c.z;

@@ -132,6 +132,25 @@ TEST_P(BuiltInHead, JacobianMatchesFiniteDifferences) {
   }
 }
 
+// The presets read apart: each one's 22 points differ from neutral's and from every other
+// preset's by more than 1.5 mm RMS, 2 px at 600 mm through an 800 px lens (the decoder's
+// framed view shows them larger).
+TEST_P(BuiltInHead, EachPresetsPointsDifferFromNeutralAndFromEachOther) {
+  constexpr double kApartMm = 1.5;
+  const FaceModel fm(built_in(GetParam()));
+  std::vector<std::array<Vec3, kFeaturePointCount>> points;
+  for (auto e : kExpressions) points.push_back(fm.feature_points(expression_params(e)));
+  for (std::size_t i = 0; i < points.size(); ++i)
+    for (std::size_t j = i + 1; j < points.size(); ++j) {
+      double sum = 0;
+      for (std::size_t k = 0; k < kCorePointCount; ++k) {
+        const Vec3 d = points[i][k] - points[j][k];
+        sum += glm::dot(d, d);
+      }
+      EXPECT_GT(std::sqrt(sum / kCorePointCount), kApartMm) << to_string(kExpressions[i]) << " vs " << to_string(kExpressions[j]);
+    }
+}
+
 INSTANTIATE_TEST_SUITE_P(Heads, BuiltInHead, ::testing::Values("cgal", "makehuman"));
 
 TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {

@@ -18,12 +18,16 @@ struct Seen {
   double face_px, centre_x, centre_y;
 };
 Seen seen(const HeadModel& head, const HeadPose& pose) {
-  double top = 1e9, bottom = -1e9, crown_y = -1e9;
-  for (std::size_t v = 0; v < head.skin_vertices; ++v) crown_y = std::max(crown_y, double(head.positions[v].y));
+  double top = 1e9, bottom = -1e9, crown_y = -1e9, front_z = -1e9, back_z = 1e9;
+  for (std::size_t v = 0; v < head.skin_vertices; ++v) {
+    crown_y = std::max(crown_y, double(head.positions[v].y));
+    front_z = std::max(front_z, double(head.positions[v].z));
+    back_z = std::min(back_z, double(head.positions[v].z));
+  }
   const Vec3 chin = head.annotation.feature_points[index(FeaturePointId::chin)];
   for (std::size_t v = 0; v < head.skin_vertices; ++v) {
     const Vec3 p(head.positions[v].x, head.positions[v].y, head.positions[v].z);
-    if (p.y < chin.y) continue;
+    if (p.y < chin.y || p.z < 0.5 * (front_z + back_z)) continue;  // the face: the front half above the chin
     const auto q = kCamera.project(pose.head_to_camera.apply(p));
     if (!q) continue;
     top = std::min(top, q->y);

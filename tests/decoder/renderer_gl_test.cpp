@@ -9,6 +9,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "default_head.hpp"
+#include "mbasic/decoder/framing.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 
 namespace mbasic::decoder {
@@ -174,6 +175,26 @@ TEST_F(RendererGLTest, TexturedFromAFrameReproducesThatFrameAndFollowsExpression
 // renders are byte-identical from run to run; the tolerance absorbs other Mesa versions).
 // MBASIC_UPDATE_REFERENCES=1 rewrites them and fails the run (a rewrite is not a pass); look
 // at them before committing.
+// One reference image: rewritten under MBASIC_UPDATE_REFERENCES (and a failure), else compared.
+void expect_matches_reference(const cv::Mat& img, const std::string& name) {
+  const std::string path = std::string(MBASIC_TEST_DATA) + "/reference/" + name + ".png";
+  if (std::getenv("MBASIC_UPDATE_REFERENCES") != nullptr) {
+    ASSERT_TRUE(cv::imwrite(path, img)) << path;
+    ADD_FAILURE() << "rewrote " << path << " (MBASIC_UPDATE_REFERENCES): compared nothing";
+    return;
+  }
+  const cv::Mat ref = cv::imread(path, cv::IMREAD_COLOR);
+  ASSERT_FALSE(ref.empty()) << "missing reference " << path;
+  ASSERT_EQ(ref.size(), img.size());
+  cv::Mat diff, grey;
+  cv::absdiff(ref, img, diff);
+  cv::cvtColor(diff, grey, cv::COLOR_BGR2GRAY);
+  const double mean = cv::mean(grey)[0];
+  const double far_off = cv::countNonZero(grey > 40) / double(grey.total());
+  EXPECT_LT(mean, 2.0) << name;
+  EXPECT_LT(far_off, 0.01) << name;
+}
+
 TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
   auto context = create_headless_context();
   ASSERT_TRUE(context.ok()) << context.error().message;
@@ -187,7 +208,6 @@ TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
                         {"gouraud_laugh", RenderMode::gouraud, Expression::laugh, false},
                         {"gouraud_sad_muscles", RenderMode::gouraud, Expression::sad, true},
                         {"gouraud_surprise", RenderMode::gouraud, Expression::surprise, false}};
-  const bool update = std::getenv("MBASIC_UPDATE_REFERENCES") != nullptr;
   for (const auto& c : cases) {
     std::vector<glm::vec3> positions;
     testing::default_face().deform(expression_params(c.e), positions);
@@ -196,22 +216,39 @@ TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
     opt.muscles = c.muscles;
     auto img = (*renderer)->render(positions, pose, opt);
     ASSERT_TRUE(img.ok());
-    const std::string path = std::string(MBASIC_TEST_DATA) + "/reference/" + c.name + ".png";
-    if (update) {
-      ASSERT_TRUE(cv::imwrite(path, *img)) << path;
-      ADD_FAILURE() << "rewrote " << path << " (MBASIC_UPDATE_REFERENCES): compared nothing";
-      continue;
-    }
-    const cv::Mat ref = cv::imread(path, cv::IMREAD_COLOR);
-    ASSERT_FALSE(ref.empty()) << "missing reference " << path;
-    ASSERT_EQ(ref.size(), img->size());
-    cv::Mat diff, grey;
-    cv::absdiff(ref, *img, diff);
-    cv::cvtColor(diff, grey, cv::COLOR_BGR2GRAY);
-    const double mean = cv::mean(grey)[0];
-    const double far_off = cv::countNonZero(grey > 40) / double(grey.total());
-    EXPECT_LT(mean, 2.0) << c.name;
-    EXPECT_LT(far_off, 0.01) << c.name;
+    expect_matches_reference(*img, c.name);
+  }
+}
+
+// The default head, framed as the decoder shows it: each mode, a blink (the lids closed), an
+// open mouth (teeth and tongue), a turned head.
+TEST(RendererReferenceGLTest, TheDefaultHeadFramedMatchesTheCommittedImages) {
+  auto context = create_headless_context();
+  ASSERT_TRUE(context.ok()) << context.error().message;
+  auto head = load_default_head_model();
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  const FaceModel face(*head);
+  const auto cam = PinholeCamera::create(320.0, 240, 180).value();
+  auto renderer = HeadRenderer::create(*head, cam);
+  ASSERT_TRUE(renderer.ok());
+  FramingCamera framing(*head, cam);
+  SynthesisParams blink;
+  blink[Param::orbicularis_oculi_r] = 1;
+  blink[Param::orbicularis_oculi_l] = 1;
+  struct Case { const char* name; RenderMode mode; SynthesisParams params; double yaw; };
+  const Case cases[] = {{"makehuman_wireframe_neutral", RenderMode::wireframe, {}, 10},
+                        {"makehuman_flat_smile", RenderMode::flat, expression_params(Expression::smile), 10},
+                        {"makehuman_gouraud_neutral", RenderMode::gouraud, {}, 0},
+                        {"makehuman_gouraud_blink", RenderMode::gouraud, blink, 0},
+                        {"makehuman_gouraud_laugh_teeth", RenderMode::gouraud, expression_params(Expression::laugh), 0},
+                        {"makehuman_gouraud_turned_surprise", RenderMode::gouraud, expression_params(Expression::surprise), 40}};
+  for (const auto& c : cases) {
+    std::vector<glm::vec3> positions;
+    face.deform(c.params, positions);
+    const HeadPose pose = framing.frame(HeadPose::from_euler_deg(c.yaw, -5, 0, Vec3(0, 20, 600)), -1);
+    auto img = (*renderer)->render(positions, pose, {c.mode, false, false});
+    ASSERT_TRUE(img.ok());
+    expect_matches_reference(*img, c.name);
   }
 }
 
