@@ -51,7 +51,7 @@ run_pair() {
   mkdir -p "$work/empty"
   local rc=0
   MBASIC_DATA_DIR=$work/empty "$r/usr/bin/mbasic-decoder" --render-expression smile --out "$work/x.png" 2> "$work/$tag.nodata.log" || rc=$?
-  [ $rc -ne 0 ] && grep -q "$work/empty/cgal_head.annotation.json" "$work/$tag.nodata.log" || fail "$tag: a missing data folder is not a clear error"
+  [ $rc -ne 0 ] && grep -q "$work/empty/makehuman_head.annotation.json" "$work/$tag.nodata.log" || fail "$tag: a missing data folder is not a clear error"
   rc=0
   "$r/usr/bin/mbasic-decoder" --data-dir "$work/nonexistent" --render-expression smile --out "$work/x.png" 2>/dev/null || rc=$?
   [ $rc -eq 2 ] || fail "$tag: --data-dir of a folder that does not exist is not refused (exit $rc)"

@@ -95,9 +95,9 @@ struct SyntheticSequence {
 };
 
 Result<SyntheticSequence> render_sequence(const std::string& script, int frames, std::uint32_t seed, double exposure,
-                                          cv::Size size = {640, 480}) {
+                                          cv::Size size = {640, 480}, const std::string& head = "cgal") {
   encoder::SyntheticCameraOptions so;
-  so.head = "cgal";  // the subject pfpe was tuned on; the makehuman rows are its own sequence set
+  so.head = head;  // CGAL's: the subject pfpe was tuned on; synthetic_makehuman films the default head
   // The same scene at every size: the focal length grows with the width.
   so.width = size.width;
   so.height = size.height;
@@ -605,6 +605,27 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   auto mesh = mesh_rows(opt, seqs, *faceless, **dlib_ex, real_set, portrait_set);
   if (!mesh) return mesh.error();
   out.update(*mesh);
+
+  // The default head (MakeHuman's), which neither analyzer was tuned on: the same scenes and
+  // the blink script, pfpe and the learned tracker.
+  {
+    std::vector<SyntheticSequence> mh;
+    for (const auto& [script, exposure] : {std::pair<const char*, double>{"talk", 0.0}, {"expressions", 0.0}, {"head-turn", 0.0}, {"blink", 0.0}}) {
+      auto s = render_sequence(script, n, opt.seed, exposure, {640, 480}, "makehuman");
+      if (!s) return s.error();
+      mh.push_back(std::move(*s));
+    }
+    PfpeExtractor mh_pfpe;
+    SyntheticScore mp;
+    score_sequences(mh_pfpe, mh, *faceless, mp);
+    auto mh_mesh = encoder::MeshExtractor::create();
+    if (!mh_mesh) return mh_mesh.error();
+    SyntheticScore mm;
+    score_sequences(**mh_mesh, mh, *faceless, mm);
+    out["synthetic_makehuman"] = {{"pfpe", synthetic_json(mp)}, {"mesh", synthetic_json(mm)},
+                                  {"sequences", {"talk", "expressions", "head-turn", "blink"}},
+                                  {"conditions", "cluttered background, noise sigma 3; neither analyzer tuned on this head"}};
+  }
 
   // Speed on the same frames: the talk sequence.
   const auto& frames = seqs[0].frames;
