@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <Eigen/Dense>
 #include <glm/geometric.hpp>
@@ -78,6 +79,10 @@ Result<HeadModel> adapt_head_model(const HeadModel& generic, const SpeakerShape&
   a.jaw.top_y = w(Vec3(0, g.jaw.top_y, lips_z)).y;
   a.jaw.bottom_y = w(Vec3(0, g.jaw.bottom_y, lips_z)).y;
   a.mouth_corner_x_mm *= shape.mouth_width;
+  // The source was cut at the neck already: the warp may move the cut's edge, not cut again.
+  a.keep_above_y_mm = -std::numeric_limits<double>::infinity();
+  a.teeth.front = w(a.teeth.front);
+  a.teeth.half_width_mm *= shape.mouth_width;
   return build_head_model(mesh, a);
 }
 

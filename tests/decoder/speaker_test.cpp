@@ -48,6 +48,20 @@ TEST(Speaker, RecoversTheShapeOfAWarpedHead) {
   }
 }
 
+// The default head (MakeHuman's) adapts to a speaker at the ends of the allowed range: the
+// neck's cut and the teeth move with the warp, so nothing is cut away again and no tooth
+// ends up in front of the lips.
+TEST(Speaker, TheDefaultHeadAdaptsWithItsNeckAndTeeth) {
+  auto head = load_default_head_model();
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  for (const SpeakerShape& shape : {SpeakerShape{1.0, 0.0, 1.4, 1.0}, SpeakerShape{1.0, 0.0, 0.7, 1.4}, SpeakerShape{1.2, 5.0, 1.2, 0.7}}) {
+    auto adapted = adapt_head_model(*head, shape);
+    ASSERT_TRUE(adapted.ok()) << adapted.error().message;
+    EXPECT_EQ(adapted->triangles.size(), head->triangles.size());
+    EXPECT_EQ(adapted->source_in_head_frame.positions.size(), head->source_in_head_frame.positions.size());
+  }
+}
+
 TEST(Speaker, BadShapesAndIncompleteFramesAreRefused) {
   EXPECT_FALSE(adapt_head_model(generic_head(), SpeakerShape{2.0, 0, 1, 1}).ok());
   EXPECT_FALSE(adapt_head_model(generic_head(), SpeakerShape{1, 40, 1, 1}).ok());
