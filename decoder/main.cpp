@@ -78,9 +78,10 @@ int write_image(const cv::Mat& image, const std::string& path) {
   return 0;
 }
 
-// --window: the same renderer, shown; keys switch what is drawn.
 // The still's view of a pose: framed, or the pose as given (--view).
 using ViewOf = std::function<mbasic::HeadPose(const mbasic::HeadPose&)>;
+
+// --window: the same renderer, shown; keys switch what is drawn.
 
 int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& head, mbasic::decoder::RenderMode mode,
                mbasic::Expression expression, const mbasic::HeadPose& start_pose, const mbasic::PinholeCamera& camera,

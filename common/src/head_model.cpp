@@ -405,9 +405,10 @@ Result<void> add_teeth(HeadModel& m) {
   return {};
 }
 
-// A mesh whose lips are apart has its own mouth lining behind them: the skin vertices near
-// the lip line, within cavity_depth behind the lips, with skin in front of them. They
-// become the mouth cavity's part (dark, unpainted), and keep deforming with the skin.
+// A mesh with its own mouth (mouth.lining) has a pocket behind the lips: the skin vertices
+// near the lip line, within cavity_depth behind the lips, with skin in front of them or 3 mm
+// behind the seam, become mouth_lining (shaded in the mucosa's colour, unpainted), and keep
+// deforming with the skin.
 void mark_mouth_lining(HeadModel& m, double lips_z, const MouthCut& cut) {
   const auto& a = m.annotation;
   constexpr double kReachY = 20.0;  // the lining's reach about the lip line (the nostrils are beyond)
@@ -552,7 +553,7 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   compute_jaw_weights(m, *cut, first_duplicate);
   compute_lid_angles(m);
   const double lips_z = a.feature_points[index(FeaturePointId::lip_upper_r)].z;
-  if (a.mouth_lining) mark_mouth_lining(m, lips_z, *cut);  // it may drop triangles: before any binding
+  if (a.mouth_lining) mark_mouth_lining(m, lips_z, *cut);  // it reorders triangles' corners: before any binding
 
   // Bind the feature points to the skin (before the extra parts are added).
   const std::size_t skin_triangles = m.triangles.size();

@@ -13,6 +13,18 @@
 #include "mbasic/decoder/renderer.hpp"
 
 namespace mbasic::bench {
+namespace {
+
+// Frame i of the bench's talking, turning head: a smile with the jaw opening and closing,
+// the head swinging through +-20 degrees of yaw.
+SynthesisParams talking(int i) {
+  SynthesisParams p = expression_params(Expression::smile);
+  p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
+  return p;
+}
+HeadPose turning(int i) { return HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600)); }
+
+}  // namespace
 
 Result<nlohmann::json> run_render_bench(const Options& opt) {
   auto gl = decoder::create_headless_context();
@@ -43,10 +55,9 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
       const auto t0 = std::chrono::steady_clock::now();
       for (int i = 0; i < frames; ++i) {
         // A talking, turning head: deformation and read-back are part of every frame.
-        SynthesisParams p = expression_params(Expression::smile);
-        p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
+        const SynthesisParams p = talking(i);
         face.deform(p, positions);
-        const HeadPose pose = HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600));
+        const HeadPose pose = turning(i);
         auto img = (*renderer)->render(positions, pose, {mode, false, false});
         if (!img) return img.error();
       }
@@ -74,10 +85,9 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
       if (gap_ms > 0) std::this_thread::sleep_for(std::chrono::milliseconds(gap_ms));
       const double c0 = process_cpu_ms();
       const auto t0 = std::chrono::steady_clock::now();
-      SynthesisParams p = expression_params(Expression::smile);
-      p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
+      const SynthesisParams p = talking(i);
       face.deform(p, positions);
-      const HeadPose pose = HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600));
+      const HeadPose pose = turning(i);
       decoder::RenderOptions no_read_back{decoder::RenderMode::gouraud, false, false};
       no_read_back.read_back = false;  // as the decoder draws them (a window or only the time)
       auto img = (*renderer)->render(positions, pose, no_read_back);
@@ -114,10 +124,9 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
     for (int i = 0; i < frames; ++i)
       for (auto& h : heads) {
         const auto t0 = std::chrono::steady_clock::now();
-        SynthesisParams p = expression_params(Expression::smile);
-        p[Param::jaw] = 0.5 + 0.5 * std::sin(i * 0.3);
+        const SynthesisParams p = talking(i);
         h.face->deform(p, positions);
-        const HeadPose pose = HeadPose::from_euler_deg(20 * std::sin(i * 0.05), 0, 0, Vec3(0, 20, 600));
+        const HeadPose pose = turning(i);
         auto img = h.renderer->render(positions, pose, {decoder::RenderMode::gouraud, false, false});
         if (!img) return img.error();
         h.seconds += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
