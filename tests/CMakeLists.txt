@@ -227,8 +227,14 @@ add_test(NAME mbasic-decoder_textured COMMAND mbasic-decoder --render-expression
          --out ${CMAKE_CURRENT_BINARY_DIR}/textured_laugh.png)
 set_tests_properties(mbasic-decoder_textured PROPERTIES LABELS gl FIXTURES_REQUIRED texture_frame
                      PASS_REGULAR_EXPRESSION "wrote .*textured_laugh.png")
+# A texture that does not load: exit 4, naming the file.
+add_test(NAME mbasic-decoder_bad_texture COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder>
+         "-DARGS=--render-expression;smile;--mode;textured;--texture;/nonexistent/frame.png;--texture-points;${CMAKE_CURRENT_BINARY_DIR}/texture_frame/truth.jsonl;--out;${CMAKE_CURRENT_BINARY_DIR}/bad_texture.png"
+         -DEXPECT_EXIT=4 -DEXPECT_STDERR=/nonexistent/frame.png -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-decoder_bad_texture PROPERTIES LABELS gl FIXTURES_REQUIRED texture_frame)
 if(MBASIC_SANITIZE)
-  set_tests_properties(texture_frame mbasic-decoder_textured PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+  set_tests_properties(texture_frame mbasic-decoder_textured mbasic-decoder_bad_texture PROPERTIES
+                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
 
 # The analyzer: pure logic and file sources (unit), and the V4L2 path through the shim.
