@@ -17,6 +17,7 @@ set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
 
 option(MBASIC_SANITIZE "Build with AddressSanitizer + UndefinedBehaviorSanitizer (no recovery)" OFF)
 option(MBASIC_FUZZ "Build libFuzzer targets (needs clang)" OFF)
+option(MBASIC_BENCH "Build mbasic-bench and its smoke tests" ON)
 option(MBASIC_WERROR "Treat warnings as errors" ON)
 
 list(APPEND CMAKE_MODULE_PATH ${CMAKE_SOURCE_DIR}/cmake)

@@ -84,7 +84,10 @@ run_tests() {
   (cd build && ctest --output-on-failure -j "$jobs" --timeout 900)
   if [ "${MBASIC_SKIP_SANITIZE:-0}" != 1 ]; then
     log "tests: ASan + UBSan build (build-asan/)"
-    configure_and_build build-asan -DMBASIC_SANITIZE=ON
+    # No bench (its tests are not run here) and line tables only (-g1: enough for the
+    # sanitizers' stack traces, and the pass builds in much less time).
+    configure_and_build build-asan -DMBASIC_SANITIZE=ON -DMBASIC_BENCH=OFF \
+      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG"
     (cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
        UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
        ctest --output-on-failure -j "$jobs" --timeout 900 -LE "bench|package")

@@ -45,6 +45,8 @@ add_library(mbasic_real_faces STATIC support/real_faces.cpp)
 target_include_directories(mbasic_real_faces PUBLIC support)
 target_link_libraries(mbasic_real_faces PUBLIC mbasic::encoder PRIVATE opencv_imgproc opencv_imgcodecs mbasic_warnings)
 
+# MBASIC_BENCH=OFF (the sanitizer pass, which runs no bench) leaves it out of the build.
+if(MBASIC_BENCH)
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
@@ -70,10 +72,11 @@ set_tests_properties(bench_video_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPR
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
 # Its exit status decides: mbasic-bench fails when one of the suite's checks does.
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench)
-# The fault scenarios' short versions on the real daemons (about two minutes; --long is a
+# The fault scenarios' short versions on the real daemons (about four minutes; --long is a
 # documented command). Alone: its pairs measure recovery times.
 add_test(NAME bench_reliability_smoke COMMAND mbasic-bench reliability --json)
 set_tests_properties(bench_reliability_smoke PROPERTIES LABELS bench RUN_SERIAL TRUE)
+endif()
 
 mbasic_add_test(protocol_test unit
   protocol/arithmetic_coder_test.cpp

@@ -3,7 +3,7 @@
 // reordering, duplicates, jitter, forged datagrams) and the daemons' own runs on bad files and
 // flags; reliability_daemons.cpp and reliability_control.cpp the daemons run directly.
 // One row per scenario: name, injected, result, pass; a failed row fails the run (checks).
-// Default: the short versions (about five minutes, ctest bench_reliability_smoke); --long the
+// Default: the short versions (about four minutes, ctest bench_reliability_smoke); --long the
 // scenarios as docs/benchmarks.md writes them (an outage of two minutes, a ten-minute soak).
 #include <algorithm>
 #include <chrono>

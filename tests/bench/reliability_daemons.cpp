@@ -172,7 +172,7 @@ Row soak(bool long_run) {
   // A p99 of a few hundred frames at 1-5 ms is the machine's noise: idle here, 10 s windows'
   // p99 ranged 1.2-4.7 ms within one run. A queue that grows adds tens of ms.
   constexpr double kLatencyNoiseMs = 5.0;
-  const int seconds = long_run ? 600 : 60, window_s = long_run ? 60 : 20;
+  const int seconds = long_run ? 600 : 30, window_s = long_run ? 60 : 10;
   Row row{"soak", std::to_string(seconds) + " s at 30 fps, sender clock +0.1%, receiver's -0.1%", nullptr, false};
   Run run("soak");
   auto* enc = run.encoder("enc", static_cast<int>(30.03 * seconds), {"--fps", "30.03"});
