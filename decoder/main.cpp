@@ -89,7 +89,7 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
   using namespace mbasic;
   auto window = decoder::create_window_context(s.width, s.height, "mbasic-decoder");
   if (!window) return fail(window.error(), 5);
-  auto renderer = decoder::HeadRenderer::create(head, camera);
+  auto renderer = decoder::HeadRenderer::create(head, camera, s.msaa);
   if (!renderer) return fail(renderer.error(), 5);
   const FaceModel face(head);
   if (!s.texture.empty())
@@ -109,6 +109,7 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
       case '4':
         if ((*renderer)->has_texture()) options.mode = decoder::RenderMode::textured;
         break;
+      case '5': options.mode = decoder::RenderMode::phong; break;
       case 'M': options.muscles = !options.muscles; break;
       case 'P': options.feature_points = !options.feature_points; break;
       case 'E': expression_index = (expression_index + 1) % kExpressions.size(); break;
@@ -209,7 +210,7 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   if (s.window) return run_window(s, *head, *mode, *expression, *pose, *camera, view);
   auto gl = decoder::create_headless_context();
   if (!gl) return fail(gl.error(), 5);
-  auto renderer = decoder::HeadRenderer::create(*head, *camera);
+  auto renderer = decoder::HeadRenderer::create(*head, *camera, s.msaa);
   if (!renderer) return fail(renderer.error(), 5);
   const FaceModel face(*head);
   if (!s.texture.empty())

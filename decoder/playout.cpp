@@ -17,6 +17,9 @@ nlohmann::json pose_json(const HeadPose& pose) {
   return {{"yaw", yaw}, {"pitch", pitch}, {"roll", roll}, {"x", t.x}, {"y", t.y}, {"z", t.z}};
 }
 
+// What textured mode draws before the speaker's frame has come.
+constexpr RenderMode kTexturedFallback = RenderMode::phong;
+
 nlohmann::json params_json(const SynthesisParams& p) {
   nlohmann::json j;
   for (const auto& row : param_table()) j[std::string(row.name)] = p[row.id];
@@ -24,17 +27,18 @@ nlohmann::json params_json(const SynthesisParams& p) {
 }
 
 // A renderer for the camera, warmed up in the modes the playout draws: its own, and
-// Gouraud (textured falls back to it without the speaker's frame; textured is warmed on a
+// phong (textured falls back to it without the speaker's frame; textured is warmed on a
 // grey stand-in frame, which is never shown: the session's own frame replaces it).
-Result<std::unique_ptr<HeadRenderer>> make_session_renderer(const HeadModel& head, const PinholeCamera& camera, RenderMode mode) {
-  auto r = HeadRenderer::create(head, camera);
+Result<std::unique_ptr<HeadRenderer>> make_session_renderer(const HeadModel& head, const PinholeCamera& camera, RenderMode mode,
+                                                            int msaa) {
+  auto r = HeadRenderer::create(head, camera, msaa);
   if (!r) return r.error();
-  if (auto w = (*r)->warm_up(RenderMode::gouraud); !w) return w.error();
+  if (auto w = (*r)->warm_up(kTexturedFallback); !w) return w.error();
   if (mode == RenderMode::textured) {
     const cv::Mat grey(camera.height(), camera.width(), CV_8UC3, cv::Scalar(128, 128, 128));
     if (auto t = (*r)->set_texture(grey, camera, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600))); !t) return t.error();
   }
-  if (mode != RenderMode::gouraud)
+  if (mode != kTexturedFallback)
     if (auto w = (*r)->warm_up(mode); !w) return w.error();
   return r;
 }
@@ -71,7 +75,7 @@ Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& e
     // it, with its own intrinsics): its creation (about 20 ms: shaders, the paint texture) and
     // each mode's first draw (15-20 ms: llvmpipe compiles its shader variants) would otherwise
     // delay the session's first frames, which are already on the wire.
-    auto r = make_session_renderer(p->head_, PinholeCamera::create(800.0, 640, 480).value(), p->mode_);
+    auto r = make_session_renderer(p->head_, PinholeCamera::create(800.0, 640, 480).value(), p->mode_, d.msaa);
     if (!r) return exit_code = 5, r.error();
     p->renderer_ = std::move(*r);
   }
@@ -104,7 +108,7 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   latest_.reset();
   if (gl_) {
     if (!renderer_ || !renderer_->set_camera(*camera_)) {
-      auto r = make_session_renderer(head_, *camera_, mode_);
+      auto r = make_session_renderer(head_, *camera_, mode_, o_.daemon.msaa);
       if (!r) return exit_code = 5, r.error();
       renderer_ = std::move(*r);
     }
@@ -243,8 +247,8 @@ void Playout::render_held() {
 void Playout::render_now(bool fresh) {
   if (!renderer_ || !latest_) return;
   face_.deform(latest_->params, positions_);
-  // Textured needs the speaker's frame; without one, Gouraud.
-  const RenderMode mode = mode_ == RenderMode::textured && !textured_ ? RenderMode::gouraud : mode_;
+  // Textured needs the speaker's frame; without one, phong.
+  const RenderMode mode = mode_ == RenderMode::textured && !textured_ ? kTexturedFallback : mode_;
   // The pixels come back only when something stores them; a window blits the FBO itself.
   RenderOptions ro{mode, false, false};
   ro.read_back = video_.isOpened() || !o_.daemon.frames_dir.empty();

@@ -94,7 +94,7 @@ class Playout {
   const DecoderOptions& o_;
   HeadModel head_;
   FaceModel face_;
-  RenderMode mode_ = RenderMode::gouraud;
+  RenderMode mode_ = RenderMode::phong;
   bool textured_ = false;  // the renderer holds the speaker's neutral frame
   std::unique_ptr<GlContext> gl_;
   WindowContext* window_ = nullptr;  // gl_ when it is a window

@@ -158,7 +158,8 @@ foreach(bad "--render-expression;grimace" "--render-expression;smile;--pose;yaw=
             "--render-expression;smile;--pose;z=-5" "--pose;yaw=3" "--render-expression;all"
             "--render-expression;smile;--head-model;makehuman;--head-annotation;x.json"
             "--render-expression;smile;--head-model;head.glb" "--render-expression;smile;--set;jaw=2"
-            "--render-expression;smile;--set;risorius_r=0.5" "--render-expression;smile;--set;jaw")
+            "--render-expression;smile;--set;risorius_r=0.5" "--render-expression;smile;--set;jaw"
+            "--render-expression;smile;--msaa;3" "--connect;127.0.0.1:1;--msaa;16" "--connect;127.0.0.1:1;--render-mode;cartoon")
   string(REPLACE ";" "_" name "${bad}")
   string(REGEX REPLACE "[^A-Za-z0-9_]" "" name "${name}")
   add_test(NAME mbasic-decoder_bad_${name} COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=${bad}"

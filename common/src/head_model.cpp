@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <map>
 #include <queue>
 #include <string>
 #include <unordered_map>
@@ -419,7 +420,9 @@ void mark_mouth_lining(HeadModel& m, double lips_z, const MouthCut& cut) {
       continue;
     // The lips' inner faces, crowded about the lip line behind their front: the band the
     // split turned (the front half of the lips' thickness stays lip).
-    if (std::abs(p.x) < a.mouth_corner_x_mm - 1.0 && std::abs(p.y - cut.seam_y_at(p.x)) < 4.0 && p.z < cut.seam_z_at(p.x) - 3.0) {
+    const double from_seam = std::abs(p.y - cut.seam_y_at(p.x));
+    if ((std::abs(p.x) < a.mouth_corner_x_mm - 1.0 && from_seam < 7.0 && p.z < cut.seam_z_at(p.x) - 3.0) ||
+        (std::abs(p.x) < a.mouth_corner_x_mm + 2.0 && from_seam < 4.0 && p.z < cut.seam_z_at(p.x) - 3.0)) {
       m.part[v] = MeshPart::mouth_lining;
       continue;
     }
@@ -428,6 +431,34 @@ void mark_mouth_lining(HeadModel& m, double lips_z, const MouthCut& cut) {
         m.part[v] = MeshPart::mouth_lining;
         break;
       }
+  }
+  // Then the mouth's own inside, however deep a mesh makes it (MakeHuman's reaches 100 mm
+  // behind the lips): skin joined to the lining by an edge and covered toward the front,
+  // spreading; the lips' outer face is not covered, so the spread stays inside.
+  std::vector<std::vector<std::uint32_t>> next_to(m.skin_vertices);
+  for (const auto& t : m.triangles)
+    for (int i = 0; i < 3; ++i)
+      if (t[i] < m.skin_vertices && t[(i + 1) % 3] < m.skin_vertices) {
+        next_to[t[i]].push_back(t[(i + 1) % 3]);
+        next_to[t[(i + 1) % 3]].push_back(t[i]);
+      }
+  std::vector<std::uint32_t> spread;
+  for (std::uint32_t v = 0; v < m.skin_vertices; ++v)
+    if (m.part[v] == MeshPart::mouth_lining) spread.push_back(v);
+  constexpr double kInsideReachMm = 60.0;  // about the lip line, in x and y: the mouth's inside, not the neck
+  while (!spread.empty()) {
+    const std::uint32_t from = spread.back();
+    spread.pop_back();
+    for (std::uint32_t v : next_to[from]) {
+      const Vec3 p = to_vec3(m.positions[v]);
+      if (m.part[v] != MeshPart::skin || std::abs(p.x) > kInsideReachMm || std::abs(p.y - a.lip_line_y_mm) > kInsideReachMm) continue;
+      for (const auto& t : m.triangles)
+        if (covered_toward_front(p, to_vec3(m.positions[t[0]]), to_vec3(m.positions[t[1]]), to_vec3(m.positions[t[2]]))) {
+          m.part[v] = MeshPart::mouth_lining;
+          spread.push_back(v);
+          break;
+        }
+    }
   }
   // A renderer shades a triangle by its last (provoking) vertex: a triangle that touches the
   // lining is the lining's, so the lips' inner faces stay dark when the jaw opens.
@@ -494,6 +525,46 @@ std::array<Vec3, kFeaturePointCount> HeadModel::feature_positions(const std::vec
   return out;
 }
 
+// The triangles' part at or above y = cut, into out_positions / out_triangles (renumbered,
+// unused vertices dropped). An edge across the cut gets one new vertex on it, whichever
+// triangle asks first, so the clipped surface stays welded; winding is kept.
+static void clip_below(const std::vector<Vec3>& positions, const std::vector<std::array<std::uint32_t, 3>>& triangles, double cut,
+                std::vector<glm::vec3>& out_positions, std::vector<std::array<std::uint32_t, 3>>& out_triangles) {
+  std::vector<std::uint32_t> renumber(positions.size(), UINT32_MAX);
+  std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> on_edge;
+  const auto kept = [&](std::uint32_t v) {
+    if (renumber[v] == UINT32_MAX) {
+      renumber[v] = static_cast<std::uint32_t>(out_positions.size());
+      out_positions.emplace_back(positions[v].x, positions[v].y, positions[v].z);
+    }
+    return renumber[v];
+  };
+  const auto crossing = [&](std::uint32_t a, std::uint32_t b) {
+    const auto key = std::minmax(a, b);
+    auto [it, fresh] = on_edge.try_emplace({key.first, key.second}, 0);
+    if (fresh) {
+      const Vec3 &p = positions[key.first], &q = positions[key.second];
+      const double t = (cut - p.y) / (q.y - p.y);
+      Vec3 x = p + t * (q - p);
+      x.y = cut;
+      it->second = static_cast<std::uint32_t>(out_positions.size());
+      out_positions.emplace_back(x.x, x.y, x.z);
+    }
+    return it->second;
+  };
+  for (const auto& t : triangles) {
+    std::array<std::uint32_t, 4> poly{};
+    int n = 0;
+    for (int i = 0; i < 3; ++i) {
+      const std::uint32_t a = t[i], b = t[(i + 1) % 3];
+      const bool a_in = positions[a].y >= cut, b_in = positions[b].y >= cut;
+      if (a_in) poly[n++] = kept(a);
+      if (a_in != b_in) poly[n++] = crossing(a, b);
+    }
+    for (int k = 2; k < n; ++k) out_triangles.push_back({poly[0], poly[k - 1], poly[k]});
+  }
+}
+
 // Long on purpose: the model's parts built in dependency order (vertices, regions, muscles, jaw,
 // eyes), each refusing bad data where it is read.
 Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a) {
@@ -505,26 +576,13 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   HeadModel m;
   m.annotation = a;
   m.positions.reserve(mesh.positions.size() + 600);
-  // The head frame, and the cut at the neck: triangles whose centre is below keep_above_y_mm
-  // go, then the vertices no triangle uses, and the kept vertices below it are lifted onto it
-  // (a level cut, where the mesh's own edges would leave a jagged one).
+  // The head frame, and the level cut at the neck: triangles wholly below keep_above_y_mm go,
+  // those across it are clipped at it (a new vertex where an edge crosses, shared by the two
+  // triangles of that edge), then the vertices no triangle uses go.
   std::vector<Vec3> head_frame;
   head_frame.reserve(mesh.positions.size());
   for (const auto& p : mesh.positions) head_frame.push_back(mesh_to_head(a, p));
-  std::vector<std::uint32_t> renumber(head_frame.size(), UINT32_MAX);
-  for (const auto& t : mesh.triangles) {
-    if ((head_frame[t[0]].y + head_frame[t[1]].y + head_frame[t[2]].y) / 3.0 < a.keep_above_y_mm) continue;
-    std::array<std::uint32_t, 3> kept{};
-    for (int i = 0; i < 3; ++i) {
-      if (renumber[t[i]] == UINT32_MAX) {
-        renumber[t[i]] = static_cast<std::uint32_t>(m.positions.size());
-        const Vec3& h = head_frame[t[i]];
-        m.positions.emplace_back(h.x, std::max(h.y, a.keep_above_y_mm), h.z);
-      }
-      kept[i] = renumber[t[i]];
-    }
-    m.triangles.push_back(kept);
-  }
+  clip_below(head_frame, mesh.triangles, a.keep_above_y_mm, m.positions, m.triangles);
   if (m.triangles.empty()) return make_error(ErrorCode::invalid_argument, "head model: no triangle above source.keep_above_y_mm");
   // Outward winding: if the triangles' normals point inward on average, flip them all, so
   // normals and back-face culling mean the same thing for every mesh.

@@ -82,8 +82,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                  "framed (the head fills two thirds of the frame, its drift smoothed) | camera (the encoder's view; "
                  "with --render-expression: --pose as given)")
       ->check(CLI::IsMember({"framed", "camera"}));
-  app.add_option("--render-mode", d.mode, "wireframe | flat | gouraud | textured (with the encoder's neutral frame)")
-      ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "textured"}));
+  app.add_option("--render-mode", d.mode,
+                 "wireframe | flat | gouraud (lit at the vertices) | phong (lit per pixel, with highlights) | textured (with the "
+                 "encoder's neutral frame)")
+      ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "phong", "textured"}));
+  auto* msaa_opt = app.add_option("--msaa", d.msaa, "samples a pixel for antialiased edges: 0 (none), 2, 4, 8 (with --render-expression: default 4)")
+      ->check(CLI::IsMember({0, 2, 4, 8}));
   app.add_option("--fps", d.fps, "render ticks per second")->check(CLI::Range(1.0, 240.0));
   app.add_option("--playout-delay", d.playout_delay_ms,
                  "jitter buffer: ms a packet after a gap waits for the missing one (in-order packets never wait)")
@@ -107,7 +111,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                               "render one still of an expression (neutral, smile, laugh, fear, sad, anger, disgust, surprise) and exit; "
                               "all: each of them into the folder --out, with a contact sheet");
   app.add_option("--pose", still.pose_text, "yaw=DEG,pitch=DEG,roll=DEG,x=MM,y=MM,z=MM (default z=600)")->needs(expr);
-  app.add_option("--mode", still.mode, "wireframe | flat | gouraud")->needs(expr);
+  app.add_option("--mode", still.mode, "wireframe | flat | gouraud | phong")->needs(expr);
   app.add_option("--set", still.set_text, "PARAM=VALUE,...: parameters (0..1) over the expression's, e.g. orbicularis_oculi_r=1")
       ->needs(expr);
   app.add_flag("--muscles", still.muscles, "draw the muscles")->needs(expr);
@@ -117,7 +121,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--focal", still.focal_px, "focal length in pixels")->check(CLI::Range(10.0, 100000.0))->needs(expr);
   auto* out_opt = app.add_option("--out", still.out, "PNG (or any image file OpenCV writes)")->needs(expr);
   app.add_flag("--window", still.window,
-               "show an interactive window: 1/2/3 wireframe/flat/Gouraud, m muscles, p points, e next expression, "
+               "show an interactive window: 1/2/3/4/5 wireframe/flat/Gouraud/textured/phong, m muscles, p points, e next expression, "
                "arrows turn, r reset, q or Esc quit")->needs(expr);
   app.add_option("--video", still.video,
                  "write an animation (neutral to the expression and back, the head turning) as a video file "
@@ -132,6 +136,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   out.exit_now = parsed->exit_now;
   out.text = parsed->text;
   still.out_given = out_opt->count() > 0;
+  if (msaa_opt->count() > 0) still.msaa = d.msaa;
   if (still.texture.empty() != still.texture_points.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
   if (still.expression == "all" && (!still.out_given || still.window || !still.video.empty()))

@@ -31,13 +31,14 @@ layout(location = 5) in vec3 a_neutral;    // the neutral position: where the sk
 uniform mat4 u_model_view;                  // head frame -> GL eye space
 uniform mat4 u_projection;
 out vec3 v_eye_pos;
+out vec3 v_normal;                          // GL eye space, per fragment in textured and phong
 out vec3 v_uv_seen;
-out float v_light;
 out vec3 v_colour;
 out vec3 v_head_pos;
 out vec3 v_neutral;
 out float v_shade;
 flat out int v_part;
+flat out vec3 v_part_colour;  // the provoking vertex's colour: a mouth triangle is all of its part
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
 void main() {
@@ -47,28 +48,35 @@ void main() {
   v_neutral = a_neutral;
   v_part = int(a_part + 0.5);
   vec3 n = normalize(mat3(u_model_view) * a_normal);
+  v_normal = n;
   float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;  // key and fill light
   v_shade = 0.28 + d;
   // Gouraud: light at the vertices, interpolate the colour.
   v_colour = MODE == 2 ? a_colour * v_shade : a_colour;
+  v_part_colour = a_colour;
   v_uv_seen = a_uv_seen;
-  v_light = 0.55 + 0.45 * d / 0.95;
   gl_Position = u_projection * eye;
 }
 )";
 
+// MODE 4 (phong) lights each fragment: a soft key light from the upper left and a fill from
+// the right, wrapped past the terminator as skin scatters light, and a Blinn-Phong highlight
+// (broad and faint on skin, tight and bright on the wet eyes and lips). Textured (3) takes
+// the same per-fragment diffuse, softened: the photograph carries its own light.
 constexpr const char* kFragmentShader = R"(
 in vec3 v_eye_pos;
+in vec3 v_normal;
 in vec3 v_colour;
 in vec3 v_head_pos;
 in vec3 v_neutral;
 in float v_shade;
 flat in int v_part;
+flat in vec3 v_part_colour;
 in vec3 v_uv_seen;
-in float v_light;
 uniform sampler2D u_texture;
 uniform vec3 u_eye_centre[2];
 uniform vec2 u_iris_pupil;   // radii, mm
+uniform float u_mouth_front_z;  // the lips' front (head frame, mm)
 uniform vec3 u_flat_colour;  // wireframe and overlays (drawn with the wireframe program)
 // The skin's paint (common/head_model.hpp, region_contains) rasterised once over the
 // neutral head's x-y: rgb the colour, alpha the region's z limit (0: no paint).
@@ -77,47 +85,79 @@ uniform vec4 u_paint_frame;  // x-y origin (mm), then texture units per mm: uv =
 out vec4 o_colour;
 const vec3 kKey = normalize(vec3(-0.4, 0.5, 0.8));
 const vec3 kFill = normalize(vec3(0.6, -0.1, 0.7));
+const vec3 kSkin = vec3(0.87, 0.68, 0.56);
+// Diffuse light at a normal, wrapped by w (0: Lambert).
+float diffuse(vec3 n, float w) {
+  return clamp((dot(n, kKey) + w) / (1.0 + w), 0.0, 1.0) * 0.7 + clamp((dot(n, kFill) + w) / (1.0 + w), 0.0, 1.0) * 0.25;
+}
 void main() {
   if (MODE == 0) { o_colour = vec4(u_flat_colour, 1.0); return; }
-  vec3 colour = v_colour;
-  vec3 base = v_colour;  // the unlit vertex colour (Gouraud: the lit one)
-#if PART == 0 && PAINT
+  vec3 base = v_part_colour;  // the unlit surface colour
+  float gloss = 0.0;          // the highlight's strength (phong)
+  float sharpness = 16.0;     // and its Blinn-Phong exponent
+#if PART == 0
+  base = v_colour;  // Gouraud's is lit at the vertices; the others' is the skin tone
+  gloss = 0.07;
+#if PAINT
   // Per fragment, from the neutral position: painted edges are where the regions say.
   vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
   if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
-    base = paint.rgb;
-    colour = MODE == 2 ? base * v_shade : base;
+    base = MODE == 2 ? paint.rgb * v_shade : paint.rgb;
+    if (paint.r > paint.g * 2.0) gloss = 0.18, sharpness = 40.0;  // the lips' red: moister
   }
+#endif
+#elif PART == 1
+  // The mouth's parts: a lining triangle that shares corners with the lips' skin is lining
+  // throughout (interpolated, the skin tone of those corners would spread over it). Light
+  // reaches the inside through the lips only: the deeper, the darker (the back teeth and the
+  // walls in shadow, the front teeth lit).
+  base = v_part_colour * mix(1.0, 0.3, smoothstep(12.0, 40.0, u_mouth_front_z - v_head_pos.z));
+  if (MODE == 2) base *= v_shade;
+  gloss = 0.12, sharpness = 30.0;
 #elif PART == 2
   // The eye: white sclera, a dark iris and a black pupil around the forward axis.
   vec3 d = v_head_pos - u_eye_centre[v_part - 2];
   float r = length(d.xy);
-  vec3 eye = vec3(0.92, 0.92, 0.9);
-  if (d.z > 0.0 && r < u_iris_pupil.x) eye = vec3(0.22, 0.14, 0.08);
-  if (d.z > 0.0 && r < u_iris_pupil.y) eye = vec3(0.02);
-  colour = MODE == 2 ? eye * 0.9 : eye;
+  base = vec3(0.92, 0.92, 0.9);
+  if (d.z > 0.0 && r < u_iris_pupil.x) base = vec3(0.22, 0.14, 0.08);
+  if (d.z > 0.0 && r < u_iris_pupil.y) base = vec3(0.02);
+  if (MODE == 2) base *= 0.9;
+  gloss = 0.6, sharpness = 90.0;
 #endif
-  if (MODE == 3) {
-    // Textured: the speaker's frame where it saw the skin (it carries its own lighting, so
-    // only a soft shading on top), the skin tone lit elsewhere; eyes and mouth as painted.
-    // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
-    // third component averages the coordinates over the seen corners only, and that
-    // component is how much of the corner weight was seen, for a soft seam to the skin tone.
-#if PART <= 1
-    colour = base * v_light;  // (the cavity's base is its vertex colour)
-#endif
-#if PART == 0
-    if (v_uv_seen.z > 0.01) {
-      vec3 photo = texture(u_texture, v_uv_seen.xy / v_uv_seen.z).rgb * (0.6 + 0.4 * v_light);
-      colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
-    }
-#endif
-  }
+  vec3 colour = base;
   if (MODE == 1) {
     // Flat: one normal per triangle, from the screen-space derivatives of the position.
     vec3 n = normalize(cross(dFdx(v_eye_pos), dFdy(v_eye_pos)));
     float d = max(dot(n, kKey), 0.0) * 0.7 + max(dot(n, kFill), 0.0) * 0.25;
-    colour = (PART == 2 ? colour : base) * (0.28 + d);
+    colour = base * (0.28 + d);
+  }
+  if (MODE >= 3) {
+    vec3 n = normalize(v_normal);
+    if (MODE == 4) {
+      vec3 h = normalize(kKey + normalize(-v_eye_pos));
+      float highlight = gloss * pow(max(dot(n, h), 0.0), sharpness);
+#if PART == 2
+      colour = base * (0.7 + 0.3 * diffuse(n, 0.0)) + vec3(highlight);  // the eye lit by the room, not shaded
+#else
+      colour = base * (0.24 + diffuse(n, 0.35)) * vec3(1.0, 0.97, 0.95) + vec3(highlight);
+#endif
+    } else {
+      // Textured: the speaker's frame where it saw the skin (it carries its own lighting, so
+      // only a soft shading on top), the skin tone lit elsewhere; eyes and mouth as painted.
+      // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
+      // third component averages the coordinates over the seen corners only, and that
+      // component is how much of the corner weight was seen, for a soft seam to the skin tone.
+      float light = 0.55 + 0.45 * diffuse(n, 0.0) / 0.95;
+#if PART <= 1
+      colour = base * light;
+#endif
+#if PART == 0
+      if (v_uv_seen.z > 0.01) {
+        vec3 photo = texture(u_texture, v_uv_seen.xy / v_uv_seen.z).rgb * (0.6 + 0.4 * light);
+        colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
+      }
+#endif
+    }
   }
   o_colour = vec4(colour, 1.0);
 }
@@ -176,7 +216,7 @@ glm::vec3 skin_colour(SkinRegion r) {
 
 struct HeadRenderer::Gl {
   // By RenderMode and ShadedPart; overlays use a wireframe one (flat colour).
-  std::array<std::array<GLuint, 4>, 4> programs{};
+  std::array<std::array<GLuint, 4>, kRenderModes> programs{};
   // The triangles sorted by ShadedPart (of the provoking, last, vertex: v_part is flat):
   // part k's are indices [part_first[k], part_first[k + 1]).
   std::array<GLsizei, 5> part_first{};
@@ -186,6 +226,10 @@ struct HeadRenderer::Gl {
   GLuint texture = 0;
   GLuint line_vao = 0, line_vbo = 0;
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
+  // Multisampled: fbo's buffers hold the samples, resolved into resolve_fbo after each frame;
+  // else resolve_fbo is fbo. Reads (the pixels, a window's blit) come from resolve_fbo.
+  GLuint resolve_fbo = 0, resolve_rb = 0;
+  int samples = 0;
   GLsizei index_count = 0;
   ~Gl() {
     for (const auto& by_part : programs)
@@ -196,8 +240,9 @@ struct HeadRenderer::Gl {
     glDeleteTextures(1, &paint_texture);
     GLuint arrays[] = {vao, line_vao};
     glDeleteVertexArrays(2, arrays);
-    GLuint rbs[] = {colour_rb, depth_rb};
-    glDeleteRenderbuffers(2, rbs);
+    GLuint rbs[] = {colour_rb, depth_rb, resolve_rb};
+    glDeleteRenderbuffers(3, rbs);
+    if (resolve_fbo != fbo) glDeleteFramebuffers(1, &resolve_fbo);
     glDeleteFramebuffers(1, &fbo);
   }
 };
@@ -207,7 +252,7 @@ void HeadRenderer::blit_to_window(int ww, int wh) const {
   const double scale = std::min(double(ww) / w, double(wh) / h);
   const int dw = static_cast<int>(w * scale), dh = static_cast<int>(h * scale);
   const int x0 = (ww - dw) / 2, y0 = (wh - dh) / 2;
-  glBindFramebuffer(GL_READ_FRAMEBUFFER, gl_->fbo);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, gl_->resolve_fbo);
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
   glViewport(0, 0, ww, wh);
   glClearColor(0, 0, 0, 1);
@@ -270,10 +315,10 @@ Result<void> HeadRenderer::warm_up(RenderMode mode) {
 }
 
 Result<RenderMode> render_mode_from_name(std::string_view name) {
-  for (auto m : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured})
+  for (auto m : kAllRenderModes)
     if (to_string(m) == name) return m;
   return make_error(ErrorCode::not_found,
-                    "unknown render mode \"" + std::string(name) + "\" (wireframe, flat, gouraud, textured)");
+                    "unknown render mode \"" + std::string(name) + "\" (wireframe, flat, gouraud, textured, phong)");
 }
 
 std::string_view to_string(RenderMode mode) noexcept {
@@ -282,6 +327,7 @@ std::string_view to_string(RenderMode mode) noexcept {
     case RenderMode::flat: return "flat";
     case RenderMode::gouraud: return "gouraud";
     case RenderMode::textured: return "textured";
+    case RenderMode::phong: return "phong";
   }
   return "unknown";
 }
@@ -291,11 +337,13 @@ HeadRenderer::~HeadRenderer() = default;
 
 // Long on purpose: the GL objects made in the order they depend on one another (programs per mode
 // and part, buffers, textures), each failure released by RAII.
-Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head, const PinholeCamera& camera) {
+Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head, const PinholeCamera& camera, int samples) {
+  if (samples < 0 || samples == 1 || samples > kMaxSamples)
+    return make_error(ErrorCode::invalid_argument, "renderer: samples a pixel must be 0 (none) or 2.." + std::to_string(kMaxSamples));
   std::unique_ptr<HeadRenderer> r(new HeadRenderer(head, camera));
   r->gl_ = std::make_unique<Gl>();
   Gl& g = *r->gl_;
-  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured})
+  for (auto mode : kAllRenderModes)
     for (auto part : kShadedParts) {
       if (mode == RenderMode::wireframe && part != ShadedPart::painted_skin) continue;  // one colour, one draw
       auto vs = compile(GL_VERTEX_SHADER, kVertexShader, mode, part);
@@ -433,18 +481,38 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, 0, nullptr);
   glBindVertexArray(0);
 
+  if (samples > 0) {
+    GLint max_samples = 0;
+    glGetIntegerv(GL_MAX_SAMPLES, &max_samples);
+    if (samples > max_samples)
+      return make_error(ErrorCode::unavailable, "renderer: " + std::to_string(samples) + " samples a pixel asked, the GL offers " +
+                                                    std::to_string(max_samples));
+  }
+  g.samples = samples;
   glGenFramebuffers(1, &g.fbo);
   glBindFramebuffer(GL_FRAMEBUFFER, g.fbo);
   glGenRenderbuffers(1, &g.colour_rb);
   glBindRenderbuffer(GL_RENDERBUFFER, g.colour_rb);
-  glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, camera.width(), camera.height());
+  glRenderbufferStorageMultisample(GL_RENDERBUFFER, samples, GL_RGBA8, camera.width(), camera.height());
   glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, g.colour_rb);
   glGenRenderbuffers(1, &g.depth_rb);
   glBindRenderbuffer(GL_RENDERBUFFER, g.depth_rb);
-  glRenderbufferStorage(GL_RENDERBUFFER, GL_DEPTH_COMPONENT24, camera.width(), camera.height());
+  glRenderbufferStorageMultisample(GL_RENDERBUFFER, samples, GL_DEPTH_COMPONENT24, camera.width(), camera.height());
   glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_DEPTH_ATTACHMENT, GL_RENDERBUFFER, g.depth_rb);
   if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
     return make_error(ErrorCode::unavailable, "renderer: the offscreen framebuffer is incomplete");
+  g.resolve_fbo = g.fbo;
+  if (samples > 0) {
+    glGenFramebuffers(1, &g.resolve_fbo);
+    glBindFramebuffer(GL_FRAMEBUFFER, g.resolve_fbo);
+    glGenRenderbuffers(1, &g.resolve_rb);
+    glBindRenderbuffer(GL_RENDERBUFFER, g.resolve_rb);
+    glRenderbufferStorage(GL_RENDERBUFFER, GL_RGBA8, camera.width(), camera.height());
+    glFramebufferRenderbuffer(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_RENDERBUFFER, g.resolve_rb);
+    if (glCheckFramebufferStatus(GL_FRAMEBUFFER) != GL_FRAMEBUFFER_COMPLETE)
+      return make_error(ErrorCode::unavailable, "renderer: the resolve framebuffer is incomplete");
+    glBindFramebuffer(GL_FRAMEBUFFER, g.fbo);
+  }
   return r;
 }
 
@@ -481,6 +549,11 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
   glBindFramebuffer(GL_FRAMEBUFFER, g.fbo);
   glViewport(0, 0, w, h);
   glEnable(GL_DEPTH_TEST);
+  // The surfaces face outward (build_head_model winds them so; the mouth's inside faces into
+  // the mouth): filled modes skip the triangles turned away, about a quarter of the frame's
+  // time on MakeHuman's head. Wireframe draws every edge, as the paper's figure.
+  if (options.mode == RenderMode::wireframe) glDisable(GL_CULL_FACE);
+  else glEnable(GL_CULL_FACE);
   glClearColor(options.background.r, options.background.g, options.background.b, 1.0f);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
   // The mode's program for a part, or a wireframe one for overlays: every uniform it reads.
@@ -498,6 +571,8 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
     glUniform3fv(glGetUniformLocation(program, "u_eye_centre"), 2, eye_centres);
     glUniform2f(glGetUniformLocation(program, "u_iris_pupil"), static_cast<float>(eyes[0].iris_radius_mm),
                 static_cast<float>(eyes[0].pupil_radius_mm));
+    glUniform1f(glGetUniformLocation(program, "u_mouth_front_z"),
+                static_cast<float>(head_.annotation.feature_points[index(FeaturePointId::lip_upper_r)].z));
     glUniform1i(glGetUniformLocation(program, "u_texture"), 0);
     glUniform1i(glGetUniformLocation(program, "u_paint"), 1);
     glUniform4fv(glGetUniformLocation(program, "u_paint_frame"), 1, &g.paint_frame[0]);
@@ -566,6 +641,12 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
     draw_lines(dots, GL_POINTS, {0.2f, 1.0f, 0.3f});
   }
 
+  if (g.samples > 0) {
+    glBindFramebuffer(GL_READ_FRAMEBUFFER, g.fbo);
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, g.resolve_fbo);
+    glBlitFramebuffer(0, 0, w, h, 0, 0, w, h, GL_COLOR_BUFFER_BIT, GL_NEAREST);
+    glBindFramebuffer(GL_FRAMEBUFFER, g.resolve_fbo);
+  }
   if (!options.read_back) {
     glFinish();
     if (glGetError() != GL_NO_ERROR) return make_error(ErrorCode::unavailable, "renderer: OpenGL reported an error");

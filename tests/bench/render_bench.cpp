@@ -48,8 +48,7 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
     if (!frame) return frame.error();
     if (auto t = (*renderer)->set_texture(frame->clone(), cam, frame_pose); !t) return t.error();
   }
-  for (auto mode : {decoder::RenderMode::wireframe, decoder::RenderMode::flat, decoder::RenderMode::gouraud,
-                    decoder::RenderMode::textured}) {
+  for (auto mode : decoder::kAllRenderModes) {
     double best_fps = 0;
     for (int rep = 0; rep < 3; ++rep) {
       const auto t0 = std::chrono::steady_clock::now();
@@ -65,6 +64,31 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
       best_fps = std::max(best_fps, frames / s);
     }
     out[std::string(decoder::to_string(mode)) + "_640x480_fps"] = best_fps;
+  }
+  // Multisampling (the decoder's --msaa): phong and Gouraud with 4 samples a pixel, each
+  // against its own mode without, frames interleaved so the machine's noise falls on both.
+  {
+    auto msaa = decoder::HeadRenderer::create(*head, cam, 4);
+    if (!msaa) return msaa.error();
+    if (auto t = (*msaa)->set_texture(cv::Mat(cam.height(), cam.width(), CV_8UC3, cv::Scalar(128, 128, 128)), cam,
+                                      HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 20, 600)));
+        !t)
+      return t.error();
+    for (auto mode : {decoder::RenderMode::gouraud, decoder::RenderMode::phong}) {
+      double plain_s = 0, msaa_s = 0;
+      for (int i = 0; i < frames; ++i) {
+        face.deform(talking(i), positions);
+        for (auto* r : {renderer->get(), msaa->get()}) {
+          const auto t0 = std::chrono::steady_clock::now();
+          auto img = r->render(positions, turning(i), {mode, false, false});
+          if (!img) return img.error();
+          (r == renderer->get() ? plain_s : msaa_s) += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        }
+      }
+      const std::string name(decoder::to_string(mode));
+      out["msaa4"][name + "_640x480_fps"] = frames / msaa_s;
+      out["msaa4"][name + "_vs_no_msaa_fps"] = plain_s / msaa_s;
+    }
   }
   // One Gouraud frame at a time as the decoder renders them, every 33 ms (30 fps), against
   // back to back: per frame, wall time and the process's CPU time (all of llvmpipe's

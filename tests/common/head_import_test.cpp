@@ -165,6 +165,22 @@ TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
   }
   EXPECT_GE(lowest, h.annotation.keep_above_y_mm);
   EXPECT_GT(widest, 70.0);  // the ears stand out beyond the temples
+  // A level cut: the triangles across it were clipped, so the surface's open edge at the neck
+  // runs along the cut, none of it above (where whole triangles dropped would leave teeth).
+  std::map<std::pair<std::uint32_t, std::uint32_t>, int> uses;
+  for (const auto& t : h.triangles)
+    for (int i = 0; i < 3; ++i)
+      if (t[i] < h.skin_vertices && t[(i + 1) % 3] < h.skin_vertices) ++uses[std::minmax(t[i], t[(i + 1) % 3])];
+  int on_cut = 0, ragged = 0;
+  for (const auto& [edge, n] : uses) {
+    if (n != 1) continue;
+    const double y0 = h.positions[edge.first].y, y1 = h.positions[edge.second].y;
+    if (std::max(y0, y1) > h.annotation.keep_above_y_mm + 25.0) continue;  // not the neck's
+    if (std::abs(y0 - h.annotation.keep_above_y_mm) < 1e-3 && std::abs(y1 - h.annotation.keep_above_y_mm) < 1e-3) ++on_cut;
+    else ++ragged;
+  }
+  EXPECT_GT(on_cut, 30);
+  EXPECT_EQ(ragged, 0);
   // The eyeballs were fitted to the mesh's eyes, not taken from the annotation's numbers.
   for (const auto& e : h.annotation.eyes) {
     EXPECT_GT(e.radius_mm, 10.0);

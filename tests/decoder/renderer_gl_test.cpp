@@ -44,7 +44,7 @@ TEST_F(RendererGLTest, EveryModeDrawsAFaceNotABlankImage) {
   const HeadPose pose = HeadPose::from_euler_deg(10, 0, 0, Vec3(0, 20, 700));
   std::vector<glm::vec3> positions;
   testing::default_face().deform({}, positions);
-  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud}) {
+  for (auto mode : {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::phong}) {
     RenderOptions opt;
     opt.mode = mode;
     auto img = renderer_->render(positions, pose, opt);
@@ -241,7 +241,9 @@ TEST(RendererReferenceGLTest, TheDefaultHeadFramedMatchesTheCommittedImages) {
                         {"makehuman_gouraud_neutral", RenderMode::gouraud, {}, 0},
                         {"makehuman_gouraud_blink", RenderMode::gouraud, blink, 0},
                         {"makehuman_gouraud_laugh_teeth", RenderMode::gouraud, expression_params(Expression::laugh), 0},
-                        {"makehuman_gouraud_turned_surprise", RenderMode::gouraud, expression_params(Expression::surprise), 40}};
+                        {"makehuman_gouraud_turned_surprise", RenderMode::gouraud, expression_params(Expression::surprise), 40},
+                        {"makehuman_phong_smile", RenderMode::phong, expression_params(Expression::smile), 10},
+                        {"makehuman_phong_laugh_teeth", RenderMode::phong, expression_params(Expression::laugh), 0}};
   for (const auto& c : cases) {
     std::vector<glm::vec3> positions;
     face.deform(c.params, positions);
@@ -249,6 +251,89 @@ TEST(RendererReferenceGLTest, TheDefaultHeadFramedMatchesTheCommittedImages) {
     auto img = (*renderer)->render(positions, pose, {c.mode, false, false});
     ASSERT_TRUE(img.ok());
     expect_matches_reference(*img, c.name);
+  }
+}
+
+// The open mouth shows its inside (lining, teeth, tongue, all shaded as in shadow), never the
+// skin tone: MakeHuman's mouth reaches 100 mm behind the lips, and skin-coloured walls at the
+// corners were what a laugh showed before its inside was marked throughout.
+TEST(RendererMouthGLTest, ALaughsOpenMouthShowsNoSkinInside) {
+  auto context = create_headless_context();
+  ASSERT_TRUE(context.ok()) << context.error().message;
+  auto head = load_default_head_model();
+  ASSERT_TRUE(head.ok()) << head.error().message;
+  const FaceModel face(*head);
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  auto renderer = HeadRenderer::create(*head, cam);
+  ASSERT_TRUE(renderer.ok());
+  std::vector<glm::vec3> positions;
+  face.deform(expression_params(Expression::laugh), positions);
+  const HeadPose pose = HeadPose::from_euler_deg(0, 0, 0, Vec3(0, -75, 180));  // the mouth fills the middle
+  const auto points = head->feature_positions(positions);
+  const auto at = [&](FeaturePointId id) { return *cam.project(pose.head_to_camera.apply(points[index(id)])); };
+  const double x0 = at(FeaturePointId::mouth_r).x, x1 = at(FeaturePointId::mouth_l).x;
+  const double y0 = std::max(at(FeaturePointId::lip_upper_r).y, at(FeaturePointId::lip_upper_l).y);
+  const double y1 = std::min(at(FeaturePointId::lip_lower_r).y, at(FeaturePointId::lip_lower_l).y);
+  ASSERT_GT(x1 - x0, 100);
+  ASSERT_GT(y1 - y0, 40) << "the laugh opens the mouth";
+  // The opening: the corners' span less a tenth each side, the lips' inner edges less a
+  // fifth of the gap (the lips' own red is not the inside).
+  const cv::Rect box(cv::Point(int(x0 + 0.1 * (x1 - x0)), int(y0 + 0.2 * (y1 - y0))),
+                     cv::Point(int(x1 - 0.1 * (x1 - x0)), int(y1 - 0.2 * (y1 - y0))));
+  for (auto mode : {RenderMode::gouraud, RenderMode::phong}) {
+    auto img = (*renderer)->render(positions, pose, {mode, false, false});
+    ASSERT_TRUE(img.ok());
+    int skin_like = 0;
+    for (int y = box.y; y < box.y + box.height; ++y)
+      for (int x = box.x; x < box.x + box.width; ++x) {
+        const cv::Vec3b p = img->at<cv::Vec3b>(y, x);
+        const double r = p[2], g = p[1], b = p[0];
+        // The skin tone's hue at any light: red over green by 12-32%, green over blue by 10-30%.
+        if (r > 50 && r > g && g > b && (r - g) / r > 0.12 && (r - g) / r < 0.32 && (g - b) / g > 0.10 && (g - b) / g < 0.30)
+          ++skin_like;
+      }
+    EXPECT_LT(skin_like, box.area() / 50) << to_string(mode) << ": " << skin_like << " skin-toned pixels of " << box.area();
+  }
+}
+
+// Multisampling smooths the silhouette and changes nothing inside it: against the same frame
+// without, pixels differ only where a polygon edge crosses them, and there take colours in
+// between; sample counts the GL cannot give, or nonsense, are refused.
+TEST(RendererMultisampleGLTest, EdgesTakeMixedColoursTheInsideStays) {
+  auto context = create_headless_context();
+  ASSERT_TRUE(context.ok()) << context.error().message;
+  const auto cam = PinholeCamera::create(400.0, 320, 240).value();
+  EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, 1).error().code, ErrorCode::invalid_argument);
+  EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, -2).error().code, ErrorCode::invalid_argument);
+  EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, HeadRenderer::kMaxSamples + 1).error().code, ErrorCode::invalid_argument);
+  auto plain = HeadRenderer::create(testing::default_head(), cam);
+  auto msaa = HeadRenderer::create(testing::default_head(), cam, 4);
+  ASSERT_TRUE(plain.ok() && msaa.ok()) << (msaa.ok() ? "" : msaa.error().message);
+  std::vector<glm::vec3> positions;
+  testing::default_face().deform({}, positions);
+  const HeadPose pose = HeadPose::from_euler_deg(10, 0, 0, Vec3(0, 20, 700));
+  for (auto mode : {RenderMode::gouraud, RenderMode::phong}) {
+    auto a = (*plain)->render(positions, pose, {mode, false, false});
+    auto b = (*msaa)->render(positions, pose, {mode, false, false});
+    ASSERT_TRUE(a.ok() && b.ok());
+    // The head's silhouette in the plain frame: head pixels next to background ones.
+    cv::Mat grey_a, head, edge;
+    cv::cvtColor(*a, grey_a, cv::COLOR_BGR2GRAY);
+    cv::absdiff(*a, cv::Scalar(38, 33, 31), head);
+    cv::cvtColor(head, head, cv::COLOR_BGR2GRAY);
+    head = head > 0;
+    cv::Mat grown, shrunk;
+    cv::dilate(head, grown, cv::Mat());
+    cv::erode(head, shrunk, cv::Mat());
+    edge = grown - shrunk;
+    cv::Mat diff;
+    cv::absdiff(*a, *b, diff);
+    cv::cvtColor(diff, diff, cv::COLOR_BGR2GRAY);
+    const int changed = cv::countNonZero(diff > 8);
+    const int changed_on_edge = cv::countNonZero((diff > 8) & edge);
+    EXPECT_GT(changed_on_edge, cv::countNonZero(edge) / 4) << to_string(mode) << ": the silhouette is not smoothed";
+    // Inside, only the edges between the painted regions and the mesh's own creases change.
+    EXPECT_LT(changed - changed_on_edge, cv::countNonZero(shrunk) / 20) << to_string(mode);
   }
 }
 

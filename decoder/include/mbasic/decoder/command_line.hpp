@@ -21,7 +21,8 @@ struct StillOptions {  // --render-expression: one image, no network
   std::string expression;
   std::string pose_text = "z=600";
   std::string set_text;  // --set: parameters over the expression's
-  std::string mode = "gouraud";
+  std::string mode = "phong";
+  int msaa = 4;  // --msaa: samples a pixel (0: none); a still can afford them
   bool muscles = false;
   bool points = false;
   int width = 640, height = 480;
@@ -44,7 +45,8 @@ struct DaemonOptions {
   bool insecure = false;               // allow a keyless session with a non-loopback encoder
   std::string multicast_interface;     // the interface (name or IPv4 address) a multicast group is joined on
   std::string render = "offscreen";    // none | offscreen
-  std::string mode = "gouraud";        // wireframe | flat | gouraud
+  std::string mode = "phong";          // wireframe | flat | gouraud | phong | textured
+  int msaa = 0;                        // samples a pixel (0: none; 4 costs about 2.8x the render time on llvmpipe)
   std::string view = "framed";         // framed (the face fills the frame) | camera (the encoder's view)
   double fps = 30;                     // render ticks per second (the latest parameters each tick)
   double playout_delay_ms = 33.3;      // how long a packet after a gap waits for the missing one

@@ -4,6 +4,7 @@
 // as thin lines (the paper's Fig. 7c) and the feature points on top when asked.
 // Needs a current GlContext (gl_context.hpp).
 
+#include <cstddef>
 #include <memory>
 #include <vector>
 
@@ -17,7 +18,12 @@
 
 namespace mbasic::decoder {
 
-enum class RenderMode { wireframe, flat, gouraud, textured };
+// The paper's modes (wireframe, flat, Gouraud: lit at the vertices), the speaker's texture,
+// and phong: lit per fragment, with highlights.
+enum class RenderMode { wireframe, flat, gouraud, textured, phong };
+inline constexpr std::size_t kRenderModes = 5;
+inline constexpr RenderMode kAllRenderModes[kRenderModes] = {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud,
+                                                             RenderMode::textured, RenderMode::phong};
 Result<RenderMode> render_mode_from_name(std::string_view name);
 std::string_view to_string(RenderMode mode) noexcept;
 
@@ -33,8 +39,10 @@ struct RenderOptions {
 
 class HeadRenderer {
  public:
-  // Uploads the model's topology and colours. The camera fixes the image size.
-  static Result<std::unique_ptr<HeadRenderer>> create(const HeadModel& head, const PinholeCamera& camera);
+  // Uploads the model's topology and colours. The camera fixes the image size; samples > 1
+  // multisamples each pixel (antialiased edges; 0 none).
+  static constexpr int kMaxSamples = 16;
+  static Result<std::unique_ptr<HeadRenderer>> create(const HeadModel& head, const PinholeCamera& camera, int samples = 0);
   ~HeadRenderer();
   HeadRenderer(const HeadRenderer&) = delete;
   HeadRenderer& operator=(const HeadRenderer&) = delete;
