@@ -77,6 +77,7 @@ uniform sampler2D u_texture;
 uniform vec3 u_eye_centre[2];
 uniform vec2 u_iris_pupil;   // radii, mm
 uniform float u_mouth_front_z;  // the lips' front (head frame, mm)
+uniform vec3 u_skin_tone;       // textured: the speaker's skin where the frame did not see it
 uniform vec3 u_flat_colour;  // wireframe and overlays (drawn with the wireframe program)
 // The skin's paint (common/head_model.hpp, region_contains) rasterised once over the
 // neutral head's x-y: rgb the colour, alpha the region's z limit (0: no paint).
@@ -95,6 +96,7 @@ void main() {
   vec3 base = v_part_colour;  // the unlit surface colour
   float gloss = 0.0;          // the highlight's strength (phong)
   float sharpness = 16.0;     // and its Blinn-Phong exponent
+  bool painted = false;       // skin under a region's paint (brows, lips, nostrils)
 #if PART == 0
   base = v_colour;  // Gouraud's is lit at the vertices; the others' is the skin tone
   gloss = 0.07;
@@ -103,6 +105,7 @@ void main() {
   vec4 paint = texture(u_paint, (v_neutral.xy - u_paint_frame.xy) * u_paint_frame.zw);
   if (paint.a > 0.0 && v_neutral.z >= paint.a * 255.0 - 128.0) {
     base = MODE == 2 ? paint.rgb * v_shade : paint.rgb;
+    painted = true;
     if (paint.r > paint.g * 2.0) gloss = 0.18, sharpness = 40.0;  // the lips' red: moister
   }
 #endif
@@ -147,14 +150,19 @@ void main() {
       // Unseen vertices carry (0, 0, 0) and seen ones (u, v, 1): dividing by the interpolated
       // third component averages the coordinates over the seen corners only, and that
       // component is how much of the corner weight was seen, for a soft seam to the skin tone.
+      // The third component is also how far the frame is trusted there (set_texture): the
+      // photograph fades into the speaker's own skin tone toward the silhouette and the hair.
       float light = 0.55 + 0.45 * diffuse(n, 0.0) / 0.95;
-#if PART <= 1
+#if PART == 1
       colour = base * light;
+#elif PART == 0
+      if (!painted) base = u_skin_tone;
+      colour = base * (0.6 + 0.4 * light);
 #endif
-#if PART == 0
+#if PART != 1
       if (v_uv_seen.z > 0.01) {
         vec3 photo = texture(u_texture, v_uv_seen.xy / v_uv_seen.z).rgb * (0.6 + 0.4 * light);
-        colour = mix(colour, photo, smoothstep(0.4, 0.95, v_uv_seen.z));
+        colour = mix(colour, photo, smoothstep(0.1, 0.9, v_uv_seen.z));
       }
 #endif
     }
@@ -224,6 +232,7 @@ struct HeadRenderer::Gl {
   GLuint paint_texture = 0;
   glm::vec4 paint_frame{0.0f, 0.0f, 0.0f, 0.0f};  // x-y origin (mm), texture units per mm
   GLuint texture = 0;
+  glm::vec3 speaker_tone{0.87f, 0.68f, 0.56f};  // the frame's skin tone (set_texture)
   GLuint line_vao = 0, line_vbo = 0;
   GLuint fbo = 0, colour_rb = 0, depth_rb = 0;
   // Multisampled: fbo's buffers hold the samples, resolved into resolve_fbo after each frame;
@@ -267,21 +276,68 @@ Result<void> HeadRenderer::set_texture(const cv::Mat& frame, const PinholeCamera
   if (frame.cols != cam.width() || frame.rows != cam.height())
     return make_error(ErrorCode::invalid_argument, "texture: the frame's size is not the camera's");
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "texture: " + v.error().message);
-  // Texture coordinates from the neutral head seen in the frame.
+  // Texture coordinates from the neutral head seen in the frame, each with a weight: how far
+  // to trust the frame there. It fades out toward the silhouette (where a pixel smears over
+  // much skin and the background bleeds in) and outside the face (above the forehead the
+  // frame shows hair, below the chin collar and background), so the photograph blends into
+  // the speaker's skin tone instead of ending in a seam. The eyeballs take the frame too: the
+  // speaker's own irises where they were.
+  const auto points = head_.feature_positions(head_.positions);
+  const auto fp = [&](FeaturePointId id) { return points[index(id)]; };
+  const double brow_y = std::max(fp(FeaturePointId::brow_r_mid).y, fp(FeaturePointId::brow_l_mid).y);
+  const double chin_y = head_.annotation.feature_points[index(FeaturePointId::chin)].y;
+  const double half_width = 0.5 * std::abs(fp(FeaturePointId::eye_l_outer).x - fp(FeaturePointId::eye_r_outer).x);
+  // The face's ellipse on the neutral head (x-y): the eyes' span and a third more, brows to
+  // chin and the forehead above (a third of that height).
+  const double centre_y = 0.5 * (brow_y + chin_y) + 0.15 * (brow_y - chin_y);
+  const double ax = 1.35 * half_width, ay = 0.5 * (brow_y - chin_y) * 1.3;
+  const auto smooth = [](double e0, double e1, double x) {
+    const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
+    return t * t * (3 - 2 * t);
+  };
   std::vector<glm::vec3> uv_seen(head_.positions.size(), glm::vec3(0.0f));
   std::size_t seen = 0;
-  for (std::size_t v = 0; v < head_.skin_vertices; ++v) {
+  std::vector<cv::Vec3b> skin_pixels;
+  for (std::size_t v = 0; v < head_.positions.size(); ++v) {
+    const MeshPart part = head_.part[v];
+    if (part != MeshPart::skin && part != MeshPart::eyeball_r && part != MeshPart::eyeball_l) continue;
     const Vec3 p(head_.positions[v].x, head_.positions[v].y, head_.positions[v].z);
     const Vec3 pc = pose.head_to_camera.apply(p);
     const Vec3 n = pose.head_to_camera.rotation * Vec3(head_.normals[v].x, head_.normals[v].y, head_.normals[v].z);
     const auto px = cam.project(pc);
-    // Seen: in the image, and facing the camera (the normal points back along the ray).
-    if (!px || !cam.in_image(*px) || glm::dot(n, glm::normalize(pc)) > -0.3) continue;
-    uv_seen[v] = glm::vec3((px->x + 0.5) / cam.width(), (px->y + 0.5) / cam.height(), 1.0f);
+    if (!px || !cam.in_image(*px)) continue;
+    // Facing the camera: the normal points back along the ray.
+    const double facing = smooth(0.25, 0.6, -glm::dot(n, glm::normalize(pc)));
+    const double e = std::hypot(p.x / ax, (p.y - centre_y) / ay);
+    const double in_face = part == MeshPart::skin ? 1.0 - smooth(0.8, 1.05, e) : 1.0;
+    const double w = facing * in_face;
+    if (w <= 0.0) continue;
+    const double u = (px->x + 0.5) / cam.width(), t = (px->y + 0.5) / cam.height();
+    uv_seen[v] = glm::vec3(static_cast<float>(u * w), static_cast<float>(t * w), static_cast<float>(w));
+    if (part != MeshPart::skin) continue;
     ++seen;
+    // The skin tone: the cheeks and the forehead, well inside the face, away from brows,
+    // eyes, nose and lips (no region paints them).
+    if (w > 0.9 && e < 0.7 && std::abs(p.x) > 0.35 * half_width &&
+        std::none_of(head_.annotation.regions.begin(), head_.annotation.regions.end(),
+                     [&](const RegionSpec& r) { return region_contains(r, p); }) &&
+        (p.y > brow_y + 8.0 || (p.y < fp(FeaturePointId::eye_r_outer).y - 12.0 && p.y > fp(FeaturePointId::mouth_r).y)))
+      skin_pixels.push_back(frame.at<cv::Vec3b>(static_cast<int>(px->y), static_cast<int>(px->x)));
   }
   if (seen < head_.skin_vertices / 10)
     return make_error(ErrorCode::degenerate, "texture: the frame sees almost none of the head (wrong pose?)");
+  // The median of each channel (the frame is BGR), or the painted skin tone if none was found.
+  glm::vec3 tone = skin_colour(SkinRegion::skin);
+  if (skin_pixels.size() >= 20) {
+    for (int c = 0; c < 3; ++c) {
+      std::vector<std::uint8_t> values;
+      values.reserve(skin_pixels.size());
+      for (const auto& q : skin_pixels) values.push_back(q[c]);
+      std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+      tone[2 - c] = values[values.size() / 2] / 255.0f;
+    }
+  }
+  gl_->speaker_tone = tone;
   Gl& g = *gl_;
   glBindBuffer(GL_ARRAY_BUFFER, g.uv_vbo);
   glBufferSubData(GL_ARRAY_BUFFER, 0, static_cast<GLsizeiptr>(uv_seen.size() * sizeof(glm::vec3)), uv_seen.data());
@@ -573,6 +629,7 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
                 static_cast<float>(eyes[0].pupil_radius_mm));
     glUniform1f(glGetUniformLocation(program, "u_mouth_front_z"),
                 static_cast<float>(head_.annotation.feature_points[index(FeaturePointId::lip_upper_r)].z));
+    glUniform3fv(glGetUniformLocation(program, "u_skin_tone"), 1, &g.speaker_tone[0]);
     glUniform1i(glGetUniformLocation(program, "u_texture"), 0);
     glUniform1i(glGetUniformLocation(program, "u_paint"), 1);
     glUniform4fv(glGetUniformLocation(program, "u_paint_frame"), 1, &g.paint_frame[0]);

@@ -171,6 +171,67 @@ TEST_F(RendererGLTest, TexturedFromAFrameReproducesThatFrameAndFollowsExpression
   EXPECT_FALSE(renderer_->set_texture(photo, camera(), HeadPose::from_euler_deg(0, 0, 0, Vec3(5000, 0, 600))).ok());
 }
 
+// The speaker's own eyes, skin tone and no background: a frame with green irises painted
+// over the eyes, a green-tinted face and a blue background. Textured, the eyes are the
+// frame's, the skin the frame never saw (the back of the head) takes the frame's tone, and
+// the head's silhouette picks up none of the blue.
+TEST_F(RendererGLTest, TexturedTakesTheSpeakersEyesAndSkinToneAndNotTheBackground) {
+  const auto& face = testing::default_face();
+  const HeadModel& head = testing::default_head();
+  const HeadPose frame_pose = HeadPose::from_euler_deg(5, -4, 0, Vec3(0, 20, 600));
+  std::vector<glm::vec3> neutral;
+  face.deform({}, neutral);
+  RenderOptions over_blue;
+  over_blue.background = {0.0f, 0.0f, 1.0f};
+  auto frame = renderer_->render(neutral, frame_pose, over_blue);
+  ASSERT_TRUE(frame.ok());
+  cv::Mat photo = frame->clone();
+  const cv::Vec3b blue(255, 0, 0);
+  for (int y = 0; y < photo.rows; ++y)
+    for (int x = 0; x < photo.cols; ++x) {
+      cv::Vec3b& p = photo.at<cv::Vec3b>(y, x);
+      if (p != blue) p[0] = static_cast<std::uint8_t>(p[0] / 2), p[2] = static_cast<std::uint8_t>(p[2] / 2);  // green-tinted skin
+    }
+  std::vector<cv::Point> iris;
+  for (const auto& e : head.annotation.eyes) {
+    const auto c = *camera().project(frame_pose.head_to_camera.apply(e.centre + Vec3(0, 0, e.radius_mm)));
+    iris.emplace_back(static_cast<int>(std::lround(c.x)), static_cast<int>(std::lround(c.y)));
+    cv::circle(photo, iris.back(), 3, cv::Scalar(0, 255, 0), cv::FILLED);
+  }
+  ASSERT_TRUE(renderer_->set_texture(photo, camera(), frame_pose).ok());
+  RenderOptions textured;
+  textured.mode = RenderMode::textured;
+  auto front = renderer_->render(neutral, frame_pose, textured);
+  ASSERT_TRUE(front.ok());
+  for (const auto& c : iris) {
+    const cv::Vec3b p = front->at<cv::Vec3b>(c);
+    EXPECT_GT(p[1], 120) << "the eye at " << c << " is not the frame's green iris";
+    EXPECT_LT(p[2], 80) << "the eye at " << c;
+  }
+  // Turned away: the back of the head, unseen, in the frame's (green) tone.
+  const HeadPose away = HeadPose::from_euler_deg(100, 0, 0, Vec3(0, 20, 600));
+  auto back = renderer_->render(neutral, away, textured);
+  ASSERT_TRUE(back.ok());
+  const auto centre = *camera().project(away.head_to_camera.apply(Vec3(0, 20, -60)));
+  const cv::Vec3b b = back->at<cv::Vec3b>(static_cast<int>(centre.y), static_cast<int>(centre.x));
+  EXPECT_GT(b[1], b[2]) << "the unseen skin is not the speaker's tone: " << b;
+  // Turned a little, as a talking head is: no blue on the head.
+  for (double yaw : {-35.0, 35.0}) {
+    const HeadPose turned = HeadPose::from_euler_deg(yaw, 0, 0, Vec3(0, 20, 600));
+    auto img = renderer_->render(neutral, turned, textured);
+    ASSERT_TRUE(img.ok());
+    int head_pixels = 0, blue_pixels = 0;
+    for (int y = 0; y < img->rows; ++y)
+      for (int x = 0; x < img->cols; ++x) {
+        const cv::Vec3b p = img->at<cv::Vec3b>(y, x);
+        if (p == cv::Vec3b(38, 33, 31)) continue;  // the default background
+        ++head_pixels;
+        if (p[0] > 120 && p[0] > p[1] + 60 && p[0] > p[2] + 60) ++blue_pixels;
+      }
+    EXPECT_LT(blue_pixels, head_pixels / 500 + 1) << "yaw " << yaw << ": " << blue_pixels << " blue of " << head_pixels;
+  }
+}
+
 // Reference renders committed in tests/data/reference/, compared within a tolerance (llvmpipe
 // renders are byte-identical from run to run; the tolerance absorbs other Mesa versions).
 // MBASIC_UPDATE_REFERENCES=1 rewrites them and fails the run (a rewrite is not a pass); look
