@@ -9,6 +9,7 @@
 
 #include "bench.hpp"
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/decoder/framing.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 #include "mbasic/decoder/renderer.hpp"
 
@@ -64,6 +65,23 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
       best_fps = std::max(best_fps, frames / s);
     }
     out[std::string(decoder::to_string(mode)) + "_640x480_fps"] = best_fps;
+  }
+  // The decoder's own view (framed: the face fills two thirds of the height, so about six
+  // times the camera view's fragments) in its default mode, phong, against Gouraud.
+  {
+    decoder::FramingCamera framing(*head, cam);
+    double gouraud_s = 0, phong_s = 0;
+    for (int i = 0; i < frames; ++i) {
+      face.deform(talking(i), positions);
+      const HeadPose view = framing.frame(turning(i), 1.0 / 30);
+      for (auto mode : {decoder::RenderMode::gouraud, decoder::RenderMode::phong}) {
+        const auto t0 = std::chrono::steady_clock::now();
+        auto img = (*renderer)->render(positions, view, {mode, false, false});
+        if (!img) return img.error();
+        (mode == decoder::RenderMode::phong ? phong_s : gouraud_s) += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      }
+    }
+    out["framed"] = {{"gouraud_640x480_fps", frames / gouraud_s}, {"phong_640x480_fps", frames / phong_s}, {"phong_vs_gouraud_fps", gouraud_s / phong_s}};
   }
   // Multisampling (the decoder's --msaa): phong and Gouraud with 4 samples a pixel, each
   // against its own mode without, frames interleaved so the machine's noise falls on both.
