@@ -51,7 +51,7 @@ if(MBASIC_BENCH)
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
                bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
-               bench/video_bench.cpp)
+               bench/video_bench.cpp bench/fidelity_bench.cpp)
 include(bench/videos.cmake)
 add_dependencies(mbasic-bench mbasic_eval_videos)
 target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces
@@ -70,6 +70,15 @@ set_tests_properties(bench_analyzer_smoke PROPERTIES LABELS "bench;gl" PASS_REGU
 add_test(NAME bench_video_smoke COMMAND mbasic-bench video --json --quick)
 set_tests_properties(bench_video_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "jitter_vs_reference")
 add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
+add_test(NAME bench_fidelity_smoke COMMAND mbasic-bench fidelity --json --quick)
+set_tests_properties(bench_fidelity_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "reenactment_error_median")
+# A clip that is not there, a mode with no face to track: a clear error, exit 1.
+add_test(NAME bench_fidelity_missing_clip COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
+         "-DARGS=fidelity;--video;/nonexistent/clip.mp4" -DEXPECT_EXIT=1 -DEXPECT_STDERR=/nonexistent/clip.mp4
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+add_test(NAME bench_fidelity_wireframe COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
+         "-DARGS=fidelity;--render-mode;wireframe" -DEXPECT_EXIT=1 -DEXPECT_STDERR=wireframe -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(bench_fidelity_missing_clip bench_fidelity_wireframe PROPERTIES LABELS bench)
 # Its exit status decides: mbasic-bench fails when one of the suite's checks does.
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench)
 # The fault scenarios' short versions on the real daemons (about four minutes; --long is a

@@ -16,7 +16,9 @@ struct Options {
   bool long_run = false;  // reliability --long: the scenarios at their full lengths
   std::string only;  // reliability --only GROUP: one group of rows (pair, files, restarts, camera, control, many, load)
   std::string dump_dir;  // analyzer: write each real-photo crop with both point sets drawn here
-  std::vector<std::string> videos;  // video --video FILE (repeatable): these clips instead of the set-up's
+  std::vector<std::string> videos;  // video, fidelity --video FILE (repeatable): these clips instead of the set-up's
+  std::string extractor = "mesh";    // fidelity --extractor: the analyzer on the camera's and the display's frames
+  std::string render_mode = "textured";  // fidelity --render-mode
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);
@@ -25,5 +27,6 @@ Result<nlohmann::json> run_render_bench(const Options& options);
 Result<nlohmann::json> run_analyzer_bench(const Options& options);
 Result<nlohmann::json> run_reliability_bench(const Options& options);
 Result<nlohmann::json> run_video_bench(const Options& options);
+Result<nlohmann::json> run_fidelity_bench(const Options& options);
 
 }  // namespace mbasic::bench

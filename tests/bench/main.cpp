@@ -8,7 +8,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, repeatable)]\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] (fidelity)\n", stderr);
   return 2;
 }
 }  // namespace
@@ -25,6 +25,8 @@ int main(int argc, char** argv) {
     if (a == "--dump" && i + 1 < argc) { opt.dump_dir = argv[++i]; continue; }
     if (a == "--only" && i + 1 < argc) { opt.only = argv[++i]; continue; }
     if (a == "--video" && i + 1 < argc) { opt.videos.emplace_back(argv[++i]); continue; }
+    if (a == "--extractor" && i + 1 < argc) { opt.extractor = argv[++i]; continue; }
+    if (a == "--render-mode" && i + 1 < argc) { opt.render_mode = argv[++i]; continue; }
     if (a == "--seed" && i + 1 < argc) {
       try {
         opt.seed = static_cast<std::uint32_t>(std::stoul(argv[++i]));
@@ -44,6 +46,7 @@ int main(int argc, char** argv) {
   else if (suite == "analyzer") r = mbasic::bench::run_analyzer_bench(opt);
   else if (suite == "reliability") r = mbasic::bench::run_reliability_bench(opt);
   else if (suite == "video") r = mbasic::bench::run_video_bench(opt);
+  else if (suite == "fidelity") r = mbasic::bench::run_fidelity_bench(opt);
   else {
     std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
     return usage();
