@@ -14,7 +14,8 @@ add_library(mbasic_common
   src/mesh_io.cpp
   src/geometry.cpp
   src/params.cpp
-  src/result.cpp)
+  src/result.cpp
+  src/vertex_error.cpp)
 add_library(mbasic::common ALIAS mbasic_common)
 target_include_directories(mbasic_common PUBLIC
   ${CMAKE_CURRENT_SOURCE_DIR}/include

@@ -14,7 +14,8 @@ mbasic_add_test(common_test unit
   common/geometry_test.cpp
   common/head_import_test.cpp
   common/head_model_test.cpp
-  common/params_test.cpp)
+  common/params_test.cpp
+  common/vertex_error_test.cpp)
 target_link_libraries(common_test PRIVATE mbasic::common)
 target_include_directories(common_test PRIVATE support)
 

@@ -11,6 +11,7 @@
 
 #include "bench.hpp"
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/common/vertex_error.hpp"
 #include "mbasic/decoder/muscles.hpp"
 #include "mbasic/decoder/pose.hpp"
 
@@ -225,21 +226,30 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   }
 
   // ---- Inversion ----
+  // Besides the parameters' RMSE, the vertex error: the reconstructed face against the true
+  // one over the moving skin, every vertex of every sample pooled (mm).
+  const auto moving = moving_skin_vertices(face);
   auto rmse_of = [&](auto&& solve) {
-    std::vector<double> errs;
+    std::vector<double> errs, vertex_errs;
     int failures = 0;
     double us_total = 0;
     for (const auto& s : samples) {
       SynthesisParams est;
       bool ok = false;
       us_total += time_us([&] { ok = solve(s, est); }, 1);
-      if (ok) errs.push_back(rmse(est, s.params));
-      else ++failures;
+      if (ok) {
+        errs.push_back(rmse(est, s.params));
+        append_vertex_errors(face, moving, est, s.params, vertex_errs);
+      } else {
+        ++failures;
+      }
     }
     double mean_sq = 0;
     for (double e : errs) mean_sq += e * e;
     return nlohmann::json{{"rmse", errs.empty() ? 1.0 : std::sqrt(mean_sq / errs.size())},
                           {"rmse_median", percentile(errs, 0.5)},
+                          {"vertex_error_mm_median", percentile(vertex_errs, 0.5)},
+                          {"vertex_error_mm_p95", percentile(vertex_errs, 0.95)},
                           {"us_per_call", us_total / samples.size()},
                           {"failures", failures}};
   };
@@ -350,6 +360,11 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
                                  {"rmse_true_pose_sigma05", jt5["rmse"]},
                                  {"cramer_rao_rmse_sigma05", {{"pose_known", crb_known}, {"pose_unknown", crb_unknown}}},
                                  {"rmse_neutral_guess", neutral_guess["rmse"]},
+                                 {"vertex_error_mm_median_estimated_sigma05", j5["vertex_error_mm_median"]},
+                                 {"vertex_error_mm_median_neutral_guess", neutral_guess["vertex_error_mm_median"]},
+                                 {"vertex_error_vs_neutral_guess", j5["vertex_error_mm_median"].get<double>() /
+                                                                       neutral_guess["vertex_error_mm_median"].get<double>()},
+                                 {"moving_skin_vertices", moving.size()},
                                  {"exact_sigma0", j0},
                                  {"estimated_sigma05", j5}, {"true_pose_sigma05", jt5}}},
                       {"paper", {{"rmse_exact_sigma0", p0["rmse"]}, {"rmse_estimated_sigma05", p5["rmse"]},
