@@ -393,8 +393,15 @@ set_tests_properties(mbasic-loopback_window_xvfb PROPERTIES LABELS "gl;integrati
 add_test(NAME mbasic-loopback_makehuman_blink COMMAND mbasic-loopback --frames 60 --camera-head makehuman
          --head-model makehuman --source synthetic:blink --extractor truth --render offscreen --json)
 set_tests_properties(mbasic-loopback_makehuman_blink PROPERTIES LABELS "gl;integration" PASS_REGULAR_EXPRESSION "\"decoded\":60")
+# The held-out script, the decoder textured in the camera's view: the face's vertex error is
+# measured (a number under a millimetre with the camera's true points).
+add_test(NAME mbasic-loopback_asymmetry_textured COMMAND mbasic-loopback --frames 60 --source synthetic:asymmetry --extractor truth
+         --render offscreen --render-mode textured --view camera --json)
+set_tests_properties(mbasic-loopback_asymmetry_textured PROPERTIES LABELS "gl;integration"
+                     PASS_REGULAR_EXPRESSION "\"vertex_error_mm_median\":0\\.[0-9]+")
 if(MBASIC_SANITIZE)
-  set_tests_properties(mbasic-loopback_makehuman_blink PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+  set_tests_properties(mbasic-loopback_makehuman_blink mbasic-loopback_asymmetry_textured PROPERTIES
+                       ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
 add_test(NAME mbasic-decoder_window_daemon_no_display COMMAND ${CMAKE_COMMAND} -E env --unset=DISPLAY --unset=WAYLAND_DISPLAY
          ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-decoder> "-DARGS=--connect;127.0.0.1:5999;--render;window" -DEXPECT_EXIT=5

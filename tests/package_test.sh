@@ -18,7 +18,7 @@ check_tree() {
     [ -x "$r/$f" ] || fail "$f is missing or not executable in $r"
   done
   for f in etc/mbasic/encoder.toml etc/mbasic/decoder.toml usr/share/mbasic/head.off usr/share/mbasic/cgal_head.annotation.json \
-           usr/share/mbasic/makehuman_head.zae usr/share/mbasic/makehuman_head.annotation.json usr/share/mbasic/scripts/blink.json \
+           usr/share/mbasic/makehuman_head.zae usr/share/mbasic/makehuman_head.annotation.json usr/share/mbasic/scripts/blink.json usr/share/mbasic/scripts/asymmetry.json \
            usr/share/mbasic/scripts/talk.json usr/lib/systemd/system/mbasic-encoder.service usr/lib/systemd/system/mbasic-decoder.service \
            usr/lib/x86_64-linux-gnu/wireshark/plugins/mbasic.lua usr/share/doc/mbasic/running.md; do
     [ -s "$r/$f" ] || fail "$f is missing in $r"

@@ -24,7 +24,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   CLI::App app{"mbasic-encoder: camera frames in, 22 facial feature points out", "mbasic-encoder"};
   add_common_options(app, "mbasic-encoder", out.options.log_level);
   app.add_option("--source", out.options.source,
-                 "frame source: synthetic[:talk|expressions|head-turn|blink|mixed|SCRIPT.json], images:DIR|'GLOB', file:VIDEO, "
+                 "frame source: synthetic[:talk|expressions|head-turn|blink|asymmetry|mixed|SCRIPT.json], images:DIR|'GLOB', file:VIDEO, "
                  "gst:PIPELINE, v4l2:/dev/videoN");
   app.add_option("--width", out.options.width, "capture width (v4l2, synthetic)")->check(CLI::Range(64, 8192));
   app.add_option("--height", out.options.height, "capture height (v4l2, synthetic)")->check(CLI::Range(48, 8192));

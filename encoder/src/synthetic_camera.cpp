@@ -99,12 +99,12 @@ Result<Script> load_script(const std::string& path) {
 }
 
 Result<Script> builtin_script(const std::string& name, std::uint32_t seed) {
-  if (name == "talk" || name == "expressions" || name == "head-turn" || name == "blink") {
+  if (name == "talk" || name == "expressions" || name == "head-turn" || name == "blink" || name == "asymmetry") {
     auto s = load_script((data_dir() / "scripts" / (name + ".json")).string());
     if (!s) return make_error(s.error().code, s.error().message + data_dir_hint());
     return s;
   }
-  if (name != "mixed") return make_error(ErrorCode::not_found, "unknown script \"" + name + "\" (talk, expressions, head-turn, blink, mixed or a file)");
+  if (name != "mixed") return make_error(ErrorCode::not_found, "unknown script \"" + name + "\" (talk, expressions, head-turn, blink, asymmetry, mixed or a file)");
   // A seeded random walk: every half second, a few muscles, the jaw and the pose move on.
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);

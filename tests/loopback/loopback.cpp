@@ -30,7 +30,10 @@
 #include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/common/head_model.hpp"
 #include "mbasic/common/params.hpp"
+#include "mbasic/common/vertex_error.hpp"
 #include "mbasic/common/version.hpp"
 #include "mbasic/protocol/secure.hpp"
 #include "demo.hpp"
@@ -61,6 +64,7 @@ struct Options {
   int forge = 0;              // forged datagrams sent after each genuine one (an attacker on the path)
   std::uint32_t seed = 1;
   std::string render = "offscreen";
+  std::string render_mode, view;  // --render-mode, --view: the decoder's (its defaults when empty)
   bool json = false;
   bool cluttered = false;
   double noise = 0;
@@ -301,6 +305,10 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
       ->check(CLI::IsMember({"pfpe", "pfpe-paper", "mesh", "dlib", "pfpe+dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
   app.add_option("--render", o.render, "none | offscreen | window")->check(CLI::IsMember({"none", "offscreen", "window"}));
+  app.add_option("--render-mode", o.render_mode, "the decoder's --render-mode (default its own, phong)")
+      ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "phong", "textured"}));
+  app.add_option("--view", o.view, "the decoder's --view: framed (its default) | camera (the encoder's view)")
+      ->check(CLI::IsMember({"framed", "camera"}));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
@@ -354,6 +362,8 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
                                   (dir / "params.jsonl").string(), "--stats-interval", "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
   if (!o.head_model.empty()) dec.insert(dec.end(), {"--head-model", o.head_model});
+  if (!o.render_mode.empty()) dec.insert(dec.end(), {"--render-mode", o.render_mode});
+  if (!o.view.empty()) dec.insert(dec.end(), {"--view", o.view});
   if (o.fps != 30) dec.insert(dec.end(), {"--fps", std::to_string(o.fps)});
   return {enc, dec};
 }
@@ -403,14 +413,15 @@ int run_pair(const Options& o, const fs::path& dir, const std::vector<std::strin
 // Per frame, against the truth and the encoder's line: the samples the measures summarise.
 struct Samples {
   nlohmann::json enc_summary, dec_summary;
-  std::vector<double> fp_err, rot_err, param_sq, lat_params, lat_render, lat_encoder, lat_decoder, lat_transport, lat_reconstruct,
+  std::vector<double> fp_err, rot_err, param_sq, vertex_err, lat_params, lat_render, lat_encoder, lat_decoder, lat_transport, lat_reconstruct,
       lat_draw;
   std::uint64_t key_frames = 0, key_frames_agree = 0;
   std::int64_t recovered_us = -1;  // outage end to the first frame decoded exactly
 };
 
 Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vector<nlohmann::json>& decoded,
-                        const std::optional<Proxy>& proxy) {
+                        const std::optional<Proxy>& proxy, const mbasic::FaceModel& face) {
+  const auto moving = mbasic::moving_skin_vertices(face);
   std::map<std::uint32_t, const nlohmann::json*> by_ts;
   Samples x;
   nlohmann::json &enc_summary = x.enc_summary, &dec_summary = x.dec_summary;
@@ -461,19 +472,24 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
         fp_err.push_back(std::hypot(p.value()[0].get<double>() - tp[p.key()][0].get<double>(),
                                     p.value()[1].get<double>() - tp[p.key()][1].get<double>()));
     rot_err.push_back(rotation_error_deg(pose_of(d.at("pose")), pose_of(t.at("truth").at("pose"))));
+    mbasic::SynthesisParams decoded_params, true_params;
     for (const auto& row : mbasic::param_table()) {
       const std::string n(row.name);
-      const double e = d.at("params").at(n).get<double>() - t.at("truth").at("params").at(n).get<double>();
+      decoded_params[row.id] = d.at("params").at(n).get<double>();
+      true_params[row.id] = t.at("truth").at("params").at(n).get<double>();
+      const double e = decoded_params[row.id] - true_params[row.id];
       param_sq.push_back(e * e);
     }
+    // On the decoder's head: what the viewer sees of a wrong mix of parameters.
+    mbasic::append_vertex_errors(face, moving, decoded_params, true_params, x.vertex_err);
   }
   return x;
 }
 
 // The run's measures against the truth, and what the proxy did: the JSON it prints.
 nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& truth, const std::vector<nlohmann::json>& decoded,
-                       const std::optional<Proxy>& proxy) {
-  const Samples x = collect_samples(truth, decoded, proxy);
+                       const std::optional<Proxy>& proxy, const mbasic::FaceModel& face) {
+  const Samples x = collect_samples(truth, decoded, proxy, face);
   const nlohmann::json &enc_summary = x.enc_summary, &dec_summary = x.dec_summary;
   const auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params, &lat_render = x.lat_render,
              &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder, &lat_transport = x.lat_transport,
@@ -495,6 +511,8 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
       {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
       {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
       {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
+      {"vertex_error_mm_median", x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.5))},
+      {"vertex_error_mm_p95", x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.95))},
       {"latency_ms",
        {{"params_p50", percentile(lat_params, 0.5)},
         {"params_p99", percentile(lat_params, 0.99)},
@@ -558,7 +576,14 @@ int main(int argc, char** argv) {
   if (const int failed = run_pair(o, dir, enc, dec, io)) return failed;
   const auto truth = read_lines((dir / "truth.jsonl").string());
   const auto decoded = read_lines((dir / "params.jsonl").string());
-  nlohmann::json out = measure(o, truth, decoded, proxy);
+  // The decoder's head, for the vertex error.
+  auto head = mbasic::load_head_option(o.head_model, "");
+  if (!head) {
+    std::fprintf(stderr, "mbasic-loopback: %s\n", head.error().message.c_str());
+    return 4;
+  }
+  const mbasic::FaceModel face(*head);
+  nlohmann::json out = measure(o, truth, decoded, proxy, face);
   if (!o.demo_dir.empty()) {
     mbasic::loopback::DemoInput di;
     di.out_dir = o.demo_dir;
