@@ -103,6 +103,8 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   playout_delay_us_ = static_cast<std::int64_t>(o_.daemon.playout_delay_ms * 1000);
   frame_decoder_ = protocol::FrameDecoder{};
   pipeline_.emplace(face_, *camera_);
+  last_frame_ts_.reset();
+  frame_time_s_ = 0;
   // The analyzer's neutral face: its constant differences from the model are not expression.
   if (c.neutral.core_complete()) (void)pipeline_->calibrate(c.neutral);
   latest_.reset();
@@ -215,7 +217,12 @@ Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::siz
     render_now(false);  // the held face for this frame
     return frame.error().code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected;
   }
-  auto rec = pipeline_->update(frame->points);
+  // The capture time for the reconstruction's state, from the 90 kHz timestamps' differences
+  // (the 32-bit clock wraps every 13 hours; a difference does not).
+  if (last_frame_ts_)
+    frame_time_s_ += static_cast<std::int32_t>(frame->timestamp - *last_frame_ts_) / double(protocol::kRtpClockHz);
+  last_frame_ts_ = frame->timestamp;
+  auto rec = pipeline_->update(frame->points, frame_time_s_);
   if (!rec) return Outcome::concealed;  // too few points this frame: the last reconstruction stays
   ++n_.decoded;
   latest_ = *rec;

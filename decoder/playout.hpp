@@ -95,6 +95,8 @@ class Playout {
   HeadModel head_;
   FaceModel face_;
   RenderMode mode_ = RenderMode::phong;
+  std::optional<std::uint32_t> last_frame_ts_;  // the last decoded frame's timestamp (90 kHz)
+  double frame_time_s_ = 0;                     // its capture time since the session's first, s
   bool textured_ = false;  // the renderer holds the speaker's neutral frame
   std::unique_ptr<GlContext> gl_;
   WindowContext* window_ = nullptr;  // gl_ when it is a window

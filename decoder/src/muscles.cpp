@@ -151,6 +151,9 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
       if (with_jacobian) j(2 * n + m, m) = sw;
     }
     cost = res.squaredNorm();
+    // Most muscles rest most of the time: a cost linear in each contraction (an L1 prior on
+    // parameters that cannot go below zero), so a muscle the points do not ask for stays at 0.
+    for (std::size_t m = 0; m < kMuscleCount; ++m) cost += opt.rest_l1 * s.params.value[m];
     return true;
   };
   double cost = 0;
@@ -159,7 +162,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   JointResult out;
   for (int it = 0; it < opt.max_iterations; ++it) {
     out.iterations = it + 1;
-    const Eigen::VectorXd g = j.transpose() * res;
+    Eigen::VectorXd g = j.transpose() * res;
+    for (std::size_t m = 0; m < kMuscleCount; ++m) g(static_cast<Eigen::Index>(m)) += 0.5 * opt.rest_l1;  // half of d(cost)/dp, as J^T r
     // Active set: a parameter at a bound whose gradient pushes it further out stays put.
     std::vector<bool> free(unknowns, true);
     for (int m = 0; m < kP; ++m) free[m] = !((x.params.value[m] <= 0.0 && g(m) > 0) || (x.params.value[m] >= 1.0 && g(m) < 0));

@@ -32,7 +32,13 @@ Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
   return {};
 }
 
-Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& points) {
+Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& points, std::optional<double> time_s) {
+  // A long gap, or time running backward: what came before says nothing about this frame.
+  double dt = 0;
+  if (time_s && last_time_s_) {
+    dt = *time_s - *last_time_s_;
+    if (dt <= 0 || dt > temporal_.max_gap_s) reset();
+  }
   std::optional<HeadPose> previous;
   if (last_) previous = last_->pose;
   RefineOptions ro;
@@ -55,9 +61,25 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
       observed.position[k] = points.position[k] - (*with - *without);
     }
   }
-  auto joint = invert_joint(model_, camera_, pose->pose, observed, last_ ? last_->params : SynthesisParams{});
+  // The prediction: the last solution and a share of its last change.
+  SynthesisParams predicted;
+  if (last_) {
+    predicted = last_->params;
+    if (dt > 0 && temporal_.velocity_keep > 0)
+      for (std::size_t m = 0; m < kParamCount; ++m) predicted.value[m] += temporal_.velocity_keep * change_.value[m] * dt;
+    predicted = predicted.clamped();
+  }
+  JointOptions jo;
+  jo.prior_weight = temporal_.prior_weight;
+  jo.rest_l1 = temporal_.rest_l1;
+  auto joint = invert_joint(model_, camera_, pose->pose, observed, predicted, jo);
   if (!joint) return joint.error();
+  if (last_ && dt > 0)
+    for (std::size_t m = 0; m < kParamCount; ++m) change_.value[m] = (joint->params.value[m] - last_->params.value[m]) / dt;
+  else
+    change_ = {};
   last_ = Reconstruction{joint->pose, joint->params, joint->rms_reprojection_px};
+  if (time_s) last_time_s_ = time_s;
   return *last_;
 }
 

@@ -23,6 +23,8 @@ struct Options {
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);
 Result<nlohmann::json> run_synth_bench(const Options& options);
+// synth's block "temporal" (synth_temporal.cpp): the reconstruction's state across frames.
+Result<nlohmann::json> run_temporal_block(const Options& options);
 Result<nlohmann::json> run_render_bench(const Options& options);
 Result<nlohmann::json> run_analyzer_bench(const Options& options);
 Result<nlohmann::json> run_reliability_bench(const Options& options);

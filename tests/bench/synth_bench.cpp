@@ -378,6 +378,9 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   double best = 1e30;
   for (int rep = 0; rep < 5; ++rep) best = std::min(best, time_us([&] { face.deform(all, buffer); }, opt.quick ? 200 : 2000));
   out["deform_us"] = best;
+  auto temporal = run_temporal_block(opt);
+  if (!temporal) return temporal.error();
+  out["temporal"] = *temporal;
   out["deform_influences"] = face.influence_count();
   return out;
 }

@@ -86,5 +86,66 @@ TEST(ReconstructionPipeline, CalibrationNeedsAWholeNeutralFace) {
   EXPECT_FALSE(pipe.calibrated());
 }
 
+// The state across frames, on scripted inputs (the model's own points, no noise, 30 fps).
+FeaturePointSet view(const PinholeCamera& cam, const SynthesisParams& p) {
+  const auto pts = testing::default_face().feature_points(p);
+  const HeadPose pose = HeadPose::from_euler_deg(5, -3, 0, Vec3(0, 10, 600));
+  FeaturePointSet s;
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k) s.set(static_cast<FeaturePointId>(k), *cam.project(pose.head_to_camera.apply(pts[k])));
+  return s;
+}
+
+// A step in a muscle (a smile's zygomaticus from rest to 0.8 between two frames) and a blink
+// (orbicularis oculi to 1 and back in two frames) are followed at once: the state is a
+// prediction the points override, not a low-pass.
+TEST(ReconstructionState, AStepAndABlinkAreFollowedWithinAFrame) {
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  ReconstructionPipeline pipe(testing::default_face(), cam);
+  ASSERT_TRUE(pipe.calibrate(view(cam, {})).ok());
+  SynthesisParams smile, blink;
+  smile[Param::zygomaticus_major_r] = 0.8;
+  blink[Param::orbicularis_oculi_r] = blink[Param::orbicularis_oculi_l] = 1.0;
+  int frame = 0;
+  const auto step = [&](const SynthesisParams& p) {
+    auto r = pipe.update(view(cam, p), frame++ / 30.0);
+    EXPECT_TRUE(r.ok());
+    return r ? r->params : SynthesisParams{};
+  };
+  for (int i = 0; i < 10; ++i) EXPECT_LT(step({})[Param::zygomaticus_major_r], 0.02);
+  EXPECT_GT(step(smile)[Param::zygomaticus_major_r], 0.7) << "the step's first frame";
+  for (int i = 0; i < 5; ++i) step({});
+  EXPECT_GT(step(blink)[Param::orbicularis_oculi_r], 0.9) << "the blink's closed frame";
+  EXPECT_LT(step({})[Param::orbicularis_oculi_r], 0.1) << "open again the next frame";
+}
+
+// A gap longer than max_gap_s (lost frames, an outage's key frame) and time running backward
+// start the state again: the frame after them is solved as a fresh pipeline solves it.
+TEST(ReconstructionState, AGapOrTimeRunningBackwardStartsTheStateAgain) {
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  TemporalOptions sticky;
+  sticky.prior_weight = 50.0;  // a strong pull toward the prediction, so the state shows
+  SynthesisParams laugh = expression_params(Expression::laugh), sad = expression_params(Expression::sad);
+  const auto fresh_answer = [&](const SynthesisParams& p) {
+    ReconstructionPipeline fresh(testing::default_face(), cam, sticky);
+    EXPECT_TRUE(fresh.calibrate(view(cam, {})).ok());
+    return fresh.update(view(cam, p), 0.0).value().params;
+  };
+  const SynthesisParams fresh_sad = fresh_answer(sad);
+  for (double next_time : {0.1 + sticky.max_gap_s + 0.5, 0.05}) {
+    ReconstructionPipeline pipe(testing::default_face(), cam, sticky);
+    ASSERT_TRUE(pipe.calibrate(view(cam, {})).ok());
+    for (int i = 0; i < 4; ++i) ASSERT_TRUE(pipe.update(view(cam, laugh), 0.1 + i / 30.0).ok());
+    // Within the gap the laugh's state holds the sad face back ...
+    ReconstructionPipeline held(testing::default_face(), cam, sticky);
+    ASSERT_TRUE(held.calibrate(view(cam, {})).ok());
+    for (int i = 0; i < 4; ++i) ASSERT_TRUE(held.update(view(cam, laugh), 0.1 + i / 30.0).ok());
+    const SynthesisParams held_sad = held.update(view(cam, sad), 0.1 + 4 / 30.0).value().params;
+    EXPECT_GT(rmse(held_sad, fresh_sad), 0.01) << "the state shows within the gap (or this test shows nothing)";
+    // ... after it, or with time running backward, the sad face is solved afresh.
+    const SynthesisParams after = pipe.update(view(cam, sad), next_time).value().params;
+    EXPECT_LT(rmse(after, fresh_sad), 1e-9) << "at t = " << next_time;
+  }
+}
+
 }  // namespace
 }  // namespace mbasic::decoder

@@ -28,6 +28,7 @@ Result<SynthesisParams> invert_paper(const FaceModel& model, const FeaturePointS
 struct JointOptions {
   int max_iterations = 30;
   double prior_weight = 0.05;  // px^2 per unit^2 of parameter: the pull toward the prior
+  double rest_l1 = 0.0;        // px^2 per unit of each muscle's contraction: the pull toward rest (sparse)
   // Refine the head pose together with the parameters (26 unknowns): the solvers' rigid
   // points are not quite rigid under expressions, so a pose from them alone is biased.
   bool refine_pose = true;

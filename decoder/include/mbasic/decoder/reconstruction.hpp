@@ -20,9 +20,22 @@ struct Reconstruction {
   double rms_reprojection_px = 0;
 };
 
+// What the reconstruction keeps across frames: each frame's parameters start from, and are
+// pulled toward, a prediction from the frames before (the last solution, plus a share of its
+// last change), and every muscle is pulled toward rest (most muscles rest most of the time).
+// A gap longer than max_gap_s (lost frames, a key frame after an outage) or time running
+// backward starts the state again from the neutral face.
+struct TemporalOptions {
+  double prior_weight = 0.05;  // px^2 per unit^2: the pull toward the prediction (JointOptions::prior_weight)
+  double rest_l1 = 4.0;        // px^2 per unit of contraction (JointOptions::rest_l1); mbasic-bench synth, temporal
+  double velocity_keep = 0.0;  // the share of the last frame's change carried into the prediction
+  double max_gap_s = 0.25;     // about 7 frames at 30 fps
+};
+
 class ReconstructionPipeline {
  public:
-  ReconstructionPipeline(const FaceModel& model, PinholeCamera camera) : model_(model), camera_(camera) {}
+  ReconstructionPipeline(const FaceModel& model, PinholeCamera camera, TemporalOptions temporal = {})
+      : model_(model), camera_(camera), temporal_(temporal) {}
   // The speaker's neutral points as this analyzer sees them (the encoder's calibration):
   // where each one sits off the model's, fitted once and kept as a head-frame offset per
   // point, so a constant difference (this face's shape beyond the model's, or the
@@ -31,14 +44,23 @@ class ReconstructionPipeline {
   Result<void> calibrate(const FeaturePointSet& neutral);
   bool calibrated() const noexcept { return calibrated_; }
   // Errors (degenerate or missing rigid points) leave the last reconstruction unchanged.
-  Result<Reconstruction> update(const FeaturePointSet& points);
+  // time_s: the frame's capture time (seconds, any origin); without it frames are taken as
+  // consecutive and the prediction carries no velocity.
+  Result<Reconstruction> update(const FeaturePointSet& points, std::optional<double> time_s = std::nullopt);
   const std::optional<Reconstruction>& last() const noexcept { return last_; }
-  void reset() noexcept { last_.reset(); }
+  void reset() noexcept {
+    last_.reset();
+    last_time_s_.reset();
+    change_ = {};
+  }
 
  private:
   const FaceModel& model_;
   PinholeCamera camera_;
+  TemporalOptions temporal_;
   std::optional<Reconstruction> last_;
+  std::optional<double> last_time_s_;
+  SynthesisParams change_;  // the last frame's change of each parameter, per second (may be negative)
   bool calibrated_ = false;
   std::array<Vec3, kFeaturePointCount> offset_{};  // head frame, mm (zero until calibrated)
 };

@@ -1,0 +1,134 @@
+// mbasic-bench synth, block "temporal": the reconstruction's state across frames, on the
+// synthetic camera's scripts without rendering: each frame's true points (the script's
+// parameters and pose through the default head's forward model, projected) with Gaussian
+// noise go through ReconstructionPipeline as the decoder runs it (calibrated on the first,
+// neutral frame; timed at 30 fps). Variants of TemporalOptions side by side; scripts talk,
+// expressions and blink are the ones the defaults were chosen on, asymmetry is held out.
+#include <algorithm>
+#include <cmath>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "bench.hpp"
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/common/vertex_error.hpp"
+#include "mbasic/decoder/reconstruction.hpp"
+#include "mbasic/encoder/synthetic_camera.hpp"
+
+namespace mbasic::bench {
+namespace {
+
+constexpr double kFps = 30.0;
+constexpr int kMaxLagFrames = 5;
+
+double percentile_of(std::vector<double> v, double q) {
+  if (v.empty()) return std::nan("");
+  std::sort(v.begin(), v.end());
+  return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5))];
+}
+
+// The lag (frames the estimate trails the truth) at which they agree best (least squares).
+int lag_of(const std::vector<double>& truth, const std::vector<double>& estimate) {
+  int best = 0;
+  double best_err = 1e300;
+  for (int lag = -kMaxLagFrames; lag <= kMaxLagFrames; ++lag) {
+    double err = 0;
+    int n = 0;
+    for (std::size_t i = 0; i < truth.size(); ++i) {
+      const long j = static_cast<long>(i) + lag;
+      if (j < 0 || j >= static_cast<long>(estimate.size())) continue;
+      err += (truth[i] - estimate[static_cast<std::size_t>(j)]) * (truth[i] - estimate[static_cast<std::size_t>(j)]);
+      ++n;
+    }
+    if (n > 0 && err / n < best_err) best_err = err / n, best = lag;
+  }
+  return best;
+}
+
+}  // namespace
+
+Result<nlohmann::json> run_temporal_block(const Options& opt) {
+  auto head = load_default_head_model();
+  if (!head) return head.error();
+  const FaceModel face(*head);
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  const auto moving = moving_skin_vertices(face);
+  const int frames = opt.quick ? 60 : 300;
+  struct Variant {
+    const char* name;
+    decoder::TemporalOptions options;
+  };
+  const Variant variants[] = {
+      {"per_frame", {}},  // the previous solution as start and a weak pull: each frame nearly alone
+      {"rest_0.1", {0.05, 0.1, 0.0, 0.25}},
+      {"rest_0.3", {0.05, 0.3, 0.0, 0.25}},
+      {"rest_0.6", {0.05, 0.6, 0.0, 0.25}},
+      {"rest_1.0", {0.05, 1.0, 0.0, 0.25}},
+      {"rest_2.0", {0.05, 2.0, 0.0, 0.25}},
+      {"rest_4.0", {0.05, 4.0, 0.0, 0.25}},
+      {"rest_8.0", {0.05, 8.0, 0.0, 0.25}},
+      {"rest_16.0", {0.05, 16.0, 0.0, 0.25}},
+      {"prior_0.5", {0.5, 0.0, 0.0, 0.25}},
+      {"prior_0.5_rest_0.3", {0.5, 0.3, 0.0, 0.25}},
+      {"prior_0.5_rest_0.3_velocity", {0.5, 0.3, 0.7, 0.25}},
+  };
+  nlohmann::json out;
+  for (const double sigma : {0.5, 1.5}) {
+    const std::string noise_key = "sigma_" + std::string(sigma < 1 ? "0.5" : "1.5");
+    for (const char* script_name : {"talk", "expressions", "blink", "asymmetry"}) {
+      auto script = encoder::builtin_script(script_name, opt.seed);
+      if (!script) return script.error();
+      // The script's frames, their truth and noisy points (the same noise for every variant).
+      std::mt19937 rng(opt.seed);
+      std::normal_distribution<double> noise(0.0, sigma);
+      std::vector<SynthesisParams> truth;
+      std::vector<FeaturePointSet> seen;
+      for (int i = 0; i < frames; ++i) {
+        SynthesisParams p;
+        HeadPose pose;
+        script->at(i / kFps, p, pose);
+        FeaturePointSet s;
+        const auto pts = face.feature_points(p);
+        for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+          const auto px = cam.project(pose.head_to_camera.apply(pts[k]));
+          if (px) s.set(static_cast<FeaturePointId>(k), *px + Vec2(noise(rng), noise(rng)));
+        }
+        truth.push_back(p);
+        seen.push_back(s);
+      }
+      for (const auto& v : variants) {
+        decoder::ReconstructionPipeline pipeline(face, cam, v.options);
+        if (auto c = pipeline.calibrate(seen.front()); !c) return c.error();
+        double sq = 0;
+        int n = 0;
+        std::vector<double> vertex_errs, jaw_truth, jaw_est, lid_truth, lid_est;
+        for (int i = 0; i < frames; ++i) {
+          auto r = pipeline.update(seen[static_cast<std::size_t>(i)], i / kFps);
+          if (!r) continue;
+          const SynthesisParams& t = truth[static_cast<std::size_t>(i)];
+          for (std::size_t m = 0; m < kParamCount; ++m) sq += (r->params.value[m] - t.value[m]) * (r->params.value[m] - t.value[m]);
+          n += static_cast<int>(kParamCount);
+          append_vertex_errors(face, moving, r->params, t, vertex_errs);
+          jaw_truth.push_back(t[Param::jaw]), jaw_est.push_back(r->params[Param::jaw]);
+          lid_truth.push_back(t[Param::orbicularis_oculi_r]), lid_est.push_back(r->params[Param::orbicularis_oculi_r]);
+        }
+        out[noise_key][script_name][v.name] = {{"param_rmse", n ? std::sqrt(sq / n) : std::nan("")},
+                                               {"vertex_error_mm_median", percentile_of(vertex_errs, 0.5)},
+                                               {"vertex_error_mm_p95", percentile_of(vertex_errs, 0.95)},
+                                               {"jaw_lag_frames", lag_of(jaw_truth, jaw_est)},
+                                               {"lid_lag_frames", lag_of(lid_truth, lid_est)},
+                                               // A blink that closes on the display too: the lid's and jaw's peaks.
+                                               {"lid_peak", {{"truth", *std::max_element(lid_truth.begin(), lid_truth.end())},
+                                                             {"estimate", *std::max_element(lid_est.begin(), lid_est.end())}}},
+                                               {"jaw_peak", {{"truth", *std::max_element(jaw_truth.begin(), jaw_truth.end())},
+                                                             {"estimate", *std::max_element(jaw_est.begin(), jaw_est.end())}}}};
+      }
+    }
+  }
+  out["head"] = kDefaultHead;
+  out["frames"] = frames;
+  return out;
+}
+
+}  // namespace mbasic::bench
