@@ -15,8 +15,9 @@ mbasic_add_test(common_test unit
   common/head_import_test.cpp
   common/head_model_test.cpp
   common/params_test.cpp
-  common/vertex_error_test.cpp)
-target_link_libraries(common_test PRIVATE mbasic::common)
+  common/vertex_error_test.cpp
+  common/fidelity_measures_test.cpp)
+target_link_libraries(common_test PRIVATE mbasic::common mbasic_fidelity)
 target_include_directories(common_test PRIVATE support)
 
 
@@ -40,6 +41,11 @@ add_library(mbasic_test_support STATIC support/face_tracks.cpp)
 target_include_directories(mbasic_test_support PUBLIC support)
 target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_warnings)
 
+# The reenactment measures (mbasic-bench fidelity, mbasic-loopback on a file source).
+add_library(mbasic_fidelity STATIC support/fidelity.cpp)
+target_include_directories(mbasic_fidelity PUBLIC support)
+target_link_libraries(mbasic_fidelity PUBLIC mbasic::common opencv_core nlohmann_json::nlohmann_json PRIVATE mbasic_warnings)
+
 # Real photographs, cropped, with dlib's landmarks as the reference (the bench and the
 # analyzer's tests).
 add_library(mbasic_real_faces STATIC support/real_faces.cpp)
@@ -55,7 +61,7 @@ add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protoc
                bench/synth_temporal.cpp bench/video_bench.cpp bench/fidelity_bench.cpp)
 include(bench/videos.cmake)
 add_dependencies(mbasic-bench mbasic_eval_videos)
-target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces
+target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces mbasic_fidelity
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # reliability: its camera scenario runs the encoder on the V4L2 shim's /dev/video0.

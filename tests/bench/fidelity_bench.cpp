@@ -19,6 +19,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "bench.hpp"
+#include "fidelity.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 #include "mbasic/decoder/pose.hpp"
@@ -35,76 +36,6 @@ namespace fs = std::filesystem;
 constexpr int kMaxFrames = 300;    // 10-12 s of each clip keeps the run to minutes
 constexpr int kQuickFrames = 30;
 constexpr int kDumpEvery = 60;     // --dump: every 60th compared frame, side by side
-constexpr int kMaxLagFrames = 5;   // the mouth signal's lag is searched within +-5 frames
-// MediaPipe's face mesh: the inner lips' midpoints (upper, lower).
-constexpr std::size_t kInnerLipUpper = 13, kInnerLipLower = 14;
-
-struct Track {
-  std::optional<FeaturePointSet> points;
-  std::vector<cv::Point3f> mesh;
-};
-
-double distance(const Vec2& a, const Vec2& b) { return std::hypot(a.x - b.x, a.y - b.y); }
-Vec2 at(const FeaturePointSet& s, FeaturePointId id) { return s.at(id); }
-
-double eye_distance(const FeaturePointSet& s) { return distance(at(s, FeaturePointId::eye_r_outer), at(s, FeaturePointId::eye_l_outer)); }
-
-// The mouth's opening over the eye distance: the mesh's inner-lip midpoints where there is a
-// mesh, else the lip points' midpoints.
-double mouth_opening(const Track& t) {
-  const double eyes = eye_distance(*t.points);
-  if (t.mesh.size() > kInnerLipLower) {
-    const cv::Point3f d = t.mesh[kInnerLipUpper] - t.mesh[kInnerLipLower];
-    return std::hypot(d.x, d.y) / eyes;
-  }
-  const auto mid = [&](FeaturePointId a, FeaturePointId b) {
-    const Vec2 p = at(*t.points, a), q = at(*t.points, b);
-    return Vec2((p.x + q.x) / 2, (p.y + q.y) / 2);
-  };
-  return distance(mid(FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l), mid(FeaturePointId::lip_lower_r, FeaturePointId::lip_lower_l)) / eyes;
-}
-
-double lid_aperture(const FeaturePointSet& s, int eye) {
-  const auto upper = eye == 0 ? FeaturePointId::lid_r_upper : FeaturePointId::lid_l_upper;
-  const auto lower = eye == 0 ? FeaturePointId::lid_r_lower : FeaturePointId::lid_l_lower;
-  return distance(at(s, upper), at(s, lower)) / eye_distance(s);
-}
-
-double pearson(const std::vector<double>& a, const std::vector<double>& b) {
-  const std::size_t n = a.size();
-  if (n < 3) return std::nan("");
-  double ma = 0, mb = 0;
-  for (std::size_t i = 0; i < n; ++i) ma += a[i], mb += b[i];
-  ma /= n, mb /= n;
-  double sab = 0, saa = 0, sbb = 0;
-  for (std::size_t i = 0; i < n; ++i) sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
-  return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : std::nan("");
-}
-
-// The lag (frames the display trails the camera) at which the two signals correlate best.
-int best_lag(const std::vector<double>& camera, const std::vector<double>& display) {
-  int best = 0;
-  double best_r = -2;
-  for (int lag = -kMaxLagFrames; lag <= kMaxLagFrames; ++lag) {
-    std::vector<double> a, b;
-    for (std::size_t i = 0; i < camera.size(); ++i) {
-      const long j = static_cast<long>(i) + lag;
-      if (j < 0 || j >= static_cast<long>(display.size())) continue;
-      a.push_back(camera[i]), b.push_back(display[static_cast<std::size_t>(j)]);
-    }
-    const double r = pearson(a, b);
-    if (std::isfinite(r) && r > best_r) best_r = r, best = lag;
-  }
-  return best;
-}
-
-double quantile(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5))];
-}
-
-nlohmann::json number_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 
 Result<std::vector<cv::Mat>> read_frames(const fs::path& file, int max_frames) {
   std::error_code ec;
@@ -118,11 +49,15 @@ Result<std::vector<cv::Mat>> read_frames(const fs::path& file, int max_frames) {
   return frames;
 }
 
-Result<Track> track(encoder::FeatureExtractor& x, const cv::Mat& frame) {
+// The tracker's whole face on a frame, or none (no face, or some of the 22 missing).
+Result<std::optional<testing::TrackedFace>> track(encoder::FeatureExtractor& x, const cv::Mat& frame) {
   auto a = x.analyze(frame);
-  if (!a) return a.error().code == ErrorCode::no_face ? Result<Track>(Track{}) : Result<Track>(a.error());
-  if (!a->points.core_complete()) return Track{};
-  return Track{a->points, a->mesh};
+  if (!a) {
+    if (a.error().code == ErrorCode::no_face) return std::optional<testing::TrackedFace>();
+    return a.error();
+  }
+  if (!a->points.core_complete()) return std::optional<testing::TrackedFace>();
+  return std::optional<testing::TrackedFace>(testing::TrackedFace{a->points, a->mesh});
 }
 
 // Long on purpose: one clip through the whole chain, frame by frame, then its figures.
@@ -145,18 +80,17 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
   auto renderer = decoder::HeadRenderer::create(head, *camera);
   if (!renderer) return renderer.error();
 
-  std::vector<double> errors22, errors468, mouth_cam, mouth_disp;
-  std::array<std::vector<double>, 2> lid_cam, lid_disp;
-  int with_face = 0, compared = 0;
+  testing::FidelitySeries series;
+  int with_face = 0;
   bool started = false;
   std::vector<glm::vec3> positions;
   for (std::size_t i = 0; i < frames->size(); ++i) {
     const cv::Mat& frame = (*frames)[i];
     auto seen = track(**on_camera, frame);
     if (!seen) return seen.error();
-    if (!seen->points) continue;
+    if (!*seen) continue;
     ++with_face;
-    protocol::Frame f{*seen->points, static_cast<std::uint32_t>(i * 3000)};
+    protocol::Frame f{(*seen)->points, static_cast<std::uint32_t>(i * 3000)};
     auto bytes = codec->encode(f);
     if (!bytes) return bytes.error();
     auto received = decoder.decode(bytes->bytes);
@@ -178,44 +112,20 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
     if (!shown) return shown.error();
     auto again = track(**on_display, *shown);
     if (!again) return again.error();
-    if (!again->points) continue;
-    ++compared;
-    if (!opt.dump_dir.empty() && compared % kDumpEvery == 1) {
+    if (!*again) continue;
+    series.add(**seen, **again);
+    if (!opt.dump_dir.empty() && series.size() % kDumpEvery == 1) {
       // Camera and display side by side, each with its tracked points, to look at.
       cv::Mat pair;
-      cv::hconcat(encoder::draw_points(frame, *seen->points), encoder::draw_points(*shown, *again->points), pair);
+      cv::hconcat(encoder::draw_points(frame, (*seen)->points), encoder::draw_points(*shown, (*again)->points), pair);
       std::error_code ec;
       fs::create_directories(opt.dump_dir, ec);
       cv::imwrite((fs::path(opt.dump_dir) / (file.stem().string() + "_" + std::to_string(i) + ".png")).string(), pair);
     }
-    const double eyes = eye_distance(*seen->points);
-    double sum = 0;
-    for (std::size_t k = 0; k < kCorePointCount; ++k) sum += distance(seen->points->position[k], again->points->position[k]);
-    errors22.push_back(sum / kCorePointCount / eyes);
-    if (!seen->mesh.empty() && seen->mesh.size() == again->mesh.size()) {
-      double s = 0;
-      for (std::size_t k = 0; k < seen->mesh.size(); ++k) s += std::hypot(seen->mesh[k].x - again->mesh[k].x, seen->mesh[k].y - again->mesh[k].y);
-      errors468.push_back(s / seen->mesh.size() / eyes);
-    }
-    mouth_cam.push_back(mouth_opening(*seen));
-    mouth_disp.push_back(mouth_opening(*again));
-    for (int e = 0; e < 2; ++e) lid_cam[e].push_back(lid_aperture(*seen->points, e)), lid_disp[e].push_back(lid_aperture(*again->points, e));
   }
-  nlohmann::json out;
+  nlohmann::json out = series.summary();
   out["frames"] = frames->size();
   out["frames_with_a_face"] = with_face;
-  out["frames_compared"] = compared;
-  out["reenactment_error_median"] = number_or_null(quantile(errors22, 0.5));
-  out["reenactment_error_p90"] = number_or_null(quantile(errors22, 0.9));
-  out["reenactment_error_468_median"] = number_or_null(quantile(errors468, 0.5));
-  out["reenactment_error_468_p90"] = number_or_null(quantile(errors468, 0.9));
-  out["mouth_opening_correlation"] = number_or_null(pearson(mouth_cam, mouth_disp));
-  out["mouth_lag_frames"] = best_lag(mouth_cam, mouth_disp);
-  out["lid_aperture_correlation"] = {number_or_null(pearson(lid_cam[0], lid_disp[0])), number_or_null(pearson(lid_cam[1], lid_disp[1]))};
-  // How much the camera's signals move at all: a correlation of a still signal is noise.
-  const auto spread = [](const std::vector<double>& v) { return number_or_null(quantile(v, 0.95) - quantile(v, 0.05)); };
-  out["mouth_opening_range_camera"] = spread(mouth_cam);
-  out["lid_aperture_range_camera"] = {spread(lid_cam[0]), spread(lid_cam[1])};
   return out;
 }
 
