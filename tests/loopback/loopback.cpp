@@ -37,6 +37,7 @@
 #include "mbasic/common/version.hpp"
 #include "mbasic/protocol/secure.hpp"
 #include "demo.hpp"
+#include "file_fidelity.hpp"
 #include "free_port.hpp"
 #include "process.hpp"
 
@@ -65,6 +66,7 @@ struct Options {
   std::uint32_t seed = 1;
   std::string render = "offscreen";
   std::string render_mode, view;  // --render-mode, --view: the decoder's (its defaults when empty)
+  bool file_source() const { return source.rfind("file:", 0) == 0; }
   bool json = false;
   bool cluttered = false;
   double noise = 0;
@@ -319,6 +321,16 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   } catch (const CLI::ParseError& e) {
     return app.exit(e) == 0 ? 0 : 2;
   }
+  // A real source: the learned tracker, the speaker's own face in the camera's view, unless told.
+  if (o.file_source()) {
+    if (app.count("--extractor") == 0) o.extractor = "mesh";
+    if (o.render_mode.empty()) o.render_mode = "textured";
+    if (o.view.empty()) o.view = "camera";
+    if (o.extractor == "truth") {
+      std::fprintf(stderr, "mbasic-loopback: --extractor truth needs a synthetic source\n");
+      return 2;
+    }
+  }
   return std::nullopt;
 }
 
@@ -364,6 +376,8 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (!o.head_model.empty()) dec.insert(dec.end(), {"--head-model", o.head_model});
   if (!o.render_mode.empty()) dec.insert(dec.end(), {"--render-mode", o.render_mode});
   if (!o.view.empty()) dec.insert(dec.end(), {"--view", o.view});
+  // A file source is measured by what the display shows of each frame (file_fidelity).
+  if (o.file_source()) dec.insert(dec.end(), {"--frames-dir", (dir / "rendered").string()});
   if (o.fps != 30) dec.insert(dec.end(), {"--fps", std::to_string(o.fps)});
   return {enc, dec};
 }
@@ -584,6 +598,15 @@ int main(int argc, char** argv) {
   }
   const mbasic::FaceModel face(*head);
   nlohmann::json out = measure(o, truth, decoded, proxy, face);
+  if (o.file_source()) {
+    mbasic::loopback::FileFidelityInput fi{o.source.substr(5), (dir / "rendered").string(), truth, decoded};
+    auto f = mbasic::loopback::file_fidelity(fi);
+    if (!f) {
+      std::fprintf(stderr, "mbasic-loopback: %s\n", f.error().message.c_str());
+      return 6;
+    }
+    out["fidelity"] = *f;
+  }
   if (!o.demo_dir.empty()) {
     mbasic::loopback::DemoInput di;
     di.out_dir = o.demo_dir;

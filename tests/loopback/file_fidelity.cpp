@@ -1,0 +1,73 @@
+#include "file_fidelity.hpp"
+
+#include <cstdio>
+#include <map>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/videoio.hpp>
+
+#include "fidelity.hpp"
+#include "mbasic/encoder/analyzer.hpp"
+
+namespace mbasic::loopback {
+namespace {
+
+// The tracker's whole face on a frame, or none.
+Result<std::optional<testing::TrackedFace>> track(encoder::FeatureExtractor& x, const cv::Mat& frame) {
+  auto a = x.analyze(frame);
+  if (!a) {
+    if (a.error().code == ErrorCode::no_face) return std::optional<testing::TrackedFace>();
+    return a.error();
+  }
+  if (!a->points.core_complete()) return std::optional<testing::TrackedFace>();
+  return std::optional<testing::TrackedFace>(testing::TrackedFace{a->points, a->mesh});
+}
+
+}  // namespace
+
+Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
+  // Which source frame each render shows: the render's timestamp, the encoder's line for it.
+  std::map<std::uint32_t, std::int64_t> index_of;
+  for (const auto& t : in.truth)
+    if (t.contains("ts90k") && t.contains("index")) index_of[t.at("ts90k").get<std::uint32_t>()] = t.at("index").get<std::int64_t>();
+  std::vector<std::pair<std::int64_t, std::size_t>> shown;  // (source frame, render number), fresh renders only
+  std::size_t render = 0;
+  for (const auto& d : in.decoded) {
+    if (d.value("kind", "") != "render") continue;
+    const std::size_t k = render++;
+    if (!d.value("fresh", false)) continue;
+    auto it = index_of.find(d.at("ts90k").get<std::uint32_t>());
+    if (it != index_of.end()) shown.emplace_back(it->second, k);
+  }
+  if (shown.empty()) return make_error(ErrorCode::not_found, "fidelity: the decoder rendered none of the source's frames");
+  cv::VideoCapture cap(in.video, cv::CAP_FFMPEG);
+  if (!cap.isOpened()) return make_error(ErrorCode::io_error, "fidelity: cannot open " + in.video);
+  auto on_camera = encoder::make_extractor("mesh");
+  auto on_display = encoder::make_extractor("mesh");
+  if (!on_camera) return on_camera.error();
+  if (!on_display) return on_display.error();
+  testing::FidelitySeries series;
+  std::int64_t at = -1;
+  cv::Mat frame;
+  for (const auto& [index, k] : shown) {
+    if (index < at) continue;  // renders in order; a repeat of an older frame is not news
+    while (at < index) {
+      if (!cap.read(frame) || frame.empty()) return make_error(ErrorCode::io_error, "fidelity: " + in.video + " ended before frame " + std::to_string(index));
+      ++at;
+    }
+    char name[64];
+    std::snprintf(name, sizeof name, "/frame_%06zu.png", k);
+    const cv::Mat rendered = cv::imread(in.rendered_dir + name, cv::IMREAD_COLOR);
+    if (rendered.empty()) return make_error(ErrorCode::io_error, "fidelity: no rendered frame " + in.rendered_dir + name);
+    auto seen = track(**on_camera, frame);
+    if (!seen) return seen.error();
+    auto again = track(**on_display, rendered);
+    if (!again) return again.error();
+    if (*seen && *again) series.add(**seen, **again);
+  }
+  nlohmann::json out = series.summary();
+  out["frames_shown"] = shown.size();
+  return out;
+}
+
+}  // namespace mbasic::loopback
