@@ -44,7 +44,7 @@ target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_w
 # The reenactment measures (mbasic-bench fidelity, mbasic-loopback on a file source).
 add_library(mbasic_fidelity STATIC support/fidelity.cpp)
 target_include_directories(mbasic_fidelity PUBLIC support)
-target_link_libraries(mbasic_fidelity PUBLIC mbasic::common opencv_core nlohmann_json::nlohmann_json PRIVATE mbasic_warnings)
+target_link_libraries(mbasic_fidelity PUBLIC mbasic::common opencv_core nlohmann_json::nlohmann_json PRIVATE mbasic::encoder mbasic_warnings)
 
 # Real photographs, cropped, with dlib's landmarks as the reference (the bench and the
 # analyzer's tests).

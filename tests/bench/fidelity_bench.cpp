@@ -49,16 +49,6 @@ Result<std::vector<cv::Mat>> read_frames(const fs::path& file, int max_frames) {
   return frames;
 }
 
-// The tracker's whole face on a frame, or none (no face, or some of the 22 missing).
-Result<std::optional<testing::TrackedFace>> track(encoder::FeatureExtractor& x, const cv::Mat& frame) {
-  auto a = x.analyze(frame);
-  if (!a) {
-    if (a.error().code == ErrorCode::no_face) return std::optional<testing::TrackedFace>();
-    return a.error();
-  }
-  if (!a->points.core_complete()) return std::optional<testing::TrackedFace>();
-  return std::optional<testing::TrackedFace>(testing::TrackedFace{a->points, a->mesh});
-}
 
 // Long on purpose: one clip through the whole chain, frame by frame, then its figures.
 Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const HeadModel& head, decoder::RenderMode mode) {
@@ -86,7 +76,7 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
   std::vector<glm::vec3> positions;
   for (std::size_t i = 0; i < frames->size(); ++i) {
     const cv::Mat& frame = (*frames)[i];
-    auto seen = track(**on_camera, frame);
+    auto seen = testing::track_face(**on_camera, frame);
     if (!seen) return seen.error();
     if (!*seen) continue;
     ++with_face;
@@ -110,7 +100,7 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
     face.deform(rec->params, positions);
     auto shown = (*renderer)->render(positions, rec->pose, {mode, false, false});
     if (!shown) return shown.error();
-    auto again = track(**on_display, *shown);
+    auto again = testing::track_face(**on_display, *shown);
     if (!again) return again.error();
     if (!*again) continue;
     series.add(**seen, **again);

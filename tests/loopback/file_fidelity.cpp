@@ -12,16 +12,6 @@
 namespace mbasic::loopback {
 namespace {
 
-// The tracker's whole face on a frame, or none.
-Result<std::optional<testing::TrackedFace>> track(encoder::FeatureExtractor& x, const cv::Mat& frame) {
-  auto a = x.analyze(frame);
-  if (!a) {
-    if (a.error().code == ErrorCode::no_face) return std::optional<testing::TrackedFace>();
-    return a.error();
-  }
-  if (!a->points.core_complete()) return std::optional<testing::TrackedFace>();
-  return std::optional<testing::TrackedFace>(testing::TrackedFace{a->points, a->mesh});
-}
 
 }  // namespace
 
@@ -59,9 +49,9 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
     std::snprintf(name, sizeof name, "/frame_%06zu.png", k);
     const cv::Mat rendered = cv::imread(in.rendered_dir + name, cv::IMREAD_COLOR);
     if (rendered.empty()) return make_error(ErrorCode::io_error, "fidelity: no rendered frame " + in.rendered_dir + name);
-    auto seen = track(**on_camera, frame);
+    auto seen = testing::track_face(**on_camera, frame);
     if (!seen) return seen.error();
-    auto again = track(**on_display, rendered);
+    auto again = testing::track_face(**on_display, rendered);
     if (!again) return again.error();
     if (*seen && *again) series.add(**seen, **again);
   }

@@ -1,5 +1,7 @@
 #include "fidelity.hpp"
 
+#include "mbasic/encoder/analyzer.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -28,6 +30,16 @@ double quantile(std::vector<double> v, double q) {
 nlohmann::json number_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
 
 }  // namespace
+
+Result<std::optional<TrackedFace>> track_face(encoder::FeatureExtractor& x, const cv::Mat& frame) {
+  auto a = x.analyze(frame);
+  if (!a) {
+    if (a.error().code == ErrorCode::no_face) return std::optional<TrackedFace>();
+    return a.error();
+  }
+  if (!a->points.core_complete()) return std::optional<TrackedFace>();
+  return std::optional<TrackedFace>(TrackedFace{a->points, a->mesh});
+}
 
 double mouth_opening(const TrackedFace& t) {
   const double eyes = eye_distance(t.points);

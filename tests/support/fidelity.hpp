@@ -6,9 +6,15 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/core/mat.hpp>
 #include <opencv2/core/types.hpp>
 
 #include "mbasic/common/feature_points.hpp"
+#include "mbasic/common/result.hpp"
+
+namespace mbasic::encoder {
+class FeatureExtractor;
+}
 
 namespace mbasic::testing {
 
@@ -18,6 +24,10 @@ struct TrackedFace {
   FeaturePointSet points;
   std::vector<cv::Point3f> mesh;
 };
+
+// The tracker's whole face on a frame: none where it finds no face or misses some of the 22;
+// its other errors (a bad frame) as errors.
+Result<std::optional<TrackedFace>> track_face(encoder::FeatureExtractor& tracker, const cv::Mat& frame);
 
 class FidelitySeries {
  public:
