@@ -61,7 +61,7 @@ if(MBASIC_BENCH)
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
                bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
-               bench/synth_temporal.cpp bench/video_bench.cpp bench/fidelity_bench.cpp)
+               bench/synth_temporal.cpp bench/synth_points.cpp bench/video_bench.cpp bench/fidelity_bench.cpp)
 add_dependencies(mbasic-bench mbasic_eval_videos)
 target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces mbasic_fidelity
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)

@@ -25,6 +25,8 @@ Result<nlohmann::json> run_protocol_bench(const Options& options);
 Result<nlohmann::json> run_synth_bench(const Options& options);
 // synth's block "temporal" (synth_temporal.cpp): the reconstruction's state across frames.
 Result<nlohmann::json> run_temporal_block(const Options& options);
+// synth's block "points" (synth_points.cpp): the Cramer-Rao bound for more points than the 22.
+Result<nlohmann::json> run_points_block(const Options& options);
 Result<nlohmann::json> run_render_bench(const Options& options);
 Result<nlohmann::json> run_analyzer_bench(const Options& options);
 Result<nlohmann::json> run_reliability_bench(const Options& options);

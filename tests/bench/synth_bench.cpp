@@ -381,6 +381,9 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   auto temporal = run_temporal_block(opt);
   if (!temporal) return temporal.error();
   out["temporal"] = *temporal;
+  auto points = run_points_block(opt);
+  if (!points) return points.error();
+  out["points"] = *points;
   out["deform_influences"] = face.influence_count();
   return out;
 }
