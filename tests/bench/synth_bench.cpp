@@ -10,6 +10,7 @@
 #include <opencv2/calib3d.hpp>
 
 #include "bench.hpp"
+#include "cramer_rao.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/vertex_error.hpp"
 #include "mbasic/decoder/muscles.hpp"
@@ -287,7 +288,7 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     return r.ok();
   });
   // What the points can carry at all: the Cramer-Rao bound on the 20 parameters of an
-  // unbiased estimator, from the Fisher information A'A / sigma^2 of the 44 image coordinates
+  // unbiased estimator, from the Fisher information A'A / sigma^2 of the 46 image coordinates (the 22 points and the chin)
   // (A: their derivatives, by central differences of the forward model and the projection),
   // with the pose known (A over the 20 parameters) and unknown (20 + 6 pose unknowns: small
   // rotations about the camera axes and the translation). An estimator can only beat it with
@@ -298,39 +299,8 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     const double sigma = 0.5;
     std::array<std::vector<double>, kParamCount> per_param;
     for (const auto& s : samples) {
-      const int unknowns = static_cast<int>(kParamCount) + (pose_known ? 0 : 6);
-      auto project_all = [&](const SynthesisParams& p, const RigidTransform& t, std::array<double, 2 * kFeaturePointCount>& coords) {
-        const auto pts = face.feature_points(p);
-        for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
-          const auto px = cam.project(t.apply(pts[i]));
-          coords[2 * i] = px ? px->x : 0.0;
-          coords[2 * i + 1] = px ? px->y : 0.0;
-        }
-      };
-      cv::Mat a(2 * static_cast<int>(kFeaturePointCount), unknowns, CV_64F);
-      for (int u = 0; u < unknowns; ++u) {
-        std::array<double, 2 * kFeaturePointCount> plus{}, minus{};
-        const double h = u < static_cast<int>(kParamCount) ? 1e-4 : 1e-5;
-        for (const double sign : {1.0, -1.0}) {
-          SynthesisParams p = s.params;
-          RigidTransform t = s.pose.head_to_camera;
-          if (u < static_cast<int>(kParamCount)) {
-            p.value[static_cast<std::size_t>(u)] += sign * h;
-          } else if (u < static_cast<int>(kParamCount) + 3) {
-            Vec3 r(0.0);
-            r[u - static_cast<int>(kParamCount)] = sign * h;
-            t.rotation = rotation_from_vector(r) * t.rotation;
-          } else {
-            t.translation[u - static_cast<int>(kParamCount) - 3] += sign * h * 1e3;  // mm
-          }
-          project_all(p, t, sign > 0 ? plus : minus);
-        }
-        const double step = u < static_cast<int>(kParamCount) + 3 ? 2 * h : 2 * h * 1e3;
-        for (int row = 0; row < a.rows; ++row)
-          a.at<double>(row, u) = (plus[static_cast<std::size_t>(row)] - minus[static_cast<std::size_t>(row)]) / step;
-      }
-      cv::Mat fisher = a.t() * a / (sigma * sigma), cov;
-      if (cv::invert(fisher, cov, cv::DECOMP_CHOLESKY) == 0) continue;  // not identifiable here
+      const cv::Mat cov = cramer_rao_covariance(face, cam, s.params, s.pose, {}, pose_known, sigma);
+      if (cov.empty()) continue;  // not identifiable here
       double trace = 0;
       for (int m = 0; m < static_cast<int>(kParamCount); ++m) {
         trace += cov.at<double>(m, m);

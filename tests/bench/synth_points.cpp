@@ -1,6 +1,6 @@
 // mbasic-bench synth, block "points": would more points pay? The Cramer-Rao bound on the 20
 // parameters (as the synth block's cramer_rao_rmse_sigma05, sigma 0.5 px) for the 22 points
-// and for the 22 with candidate sets of the default head's skin beside them: the lip contour,
+// and the chin, and for those with candidate sets of the default head's skin beside them: the lip contour,
 // the lids' edges, the nasolabial folds, the cheeks, the jaw line, and all of them. Each
 // candidate is the front-most skin vertex at a place on the neutral face, derived from the
 // annotation's points (so the sets follow the head); a tracker would have to find those
@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 
 #include "bench.hpp"
+#include "cramer_rao.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/camera.hpp"
 #include "mbasic/common/geometry.hpp"
@@ -115,31 +116,32 @@ struct Sample {
   HeadPose pose;
 };
 
-// sqrt(trace / 20) of the bound's parameter block at one sample, or NaN where the points do not
-// identify the unknowns.
-double bound_rmse(const FaceModel& face, const PinholeCamera& cam, const Sample& s, const std::vector<std::uint32_t>& extra, bool pose_known,
-                  std::vector<glm::vec3>& scratch) {
+}  // namespace
+
+cv::Mat cramer_rao_covariance(const FaceModel& face, const PinholeCamera& cam, const SynthesisParams& params, const HeadPose& pose,
+                              const std::vector<std::uint32_t>& extra, bool pose_known, double sigma_px) {
   const int unknowns = static_cast<int>(kParamCount) + (pose_known ? 0 : 6);
-  const int rows = 2 * static_cast<int>(kCorePointCount + extra.size());
+  const int rows = 2 * static_cast<int>(kFeaturePointCount + extra.size());
+  std::vector<glm::vec3> deformed;
   const auto project_all = [&](const SynthesisParams& p, const RigidTransform& t, std::vector<double>& coords) {
     coords.clear();
     const auto pts = face.feature_points(p);
-    face.deform(p, scratch);
+    if (!extra.empty()) face.deform(p, deformed);
     const auto put = [&](const Vec3& x) {
       const auto px = cam.project(t.apply(x));
       coords.push_back(px ? px->x : 0.0);
       coords.push_back(px ? px->y : 0.0);
     };
-    for (std::size_t i = 0; i < kCorePointCount; ++i) put(pts[i]);
-    for (auto v : extra) put(Vec3(scratch[v].x, scratch[v].y, scratch[v].z));
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i) put(pts[i]);
+    for (auto v : extra) put(Vec3(deformed[v].x, deformed[v].y, deformed[v].z));
   };
   cv::Mat a(rows, unknowns, CV_64F);
   std::vector<double> plus, minus;
   for (int u = 0; u < unknowns; ++u) {
     const double h = u < static_cast<int>(kParamCount) ? 1e-4 : 1e-5;
     for (const double sign : {1.0, -1.0}) {
-      SynthesisParams p = s.params;
-      RigidTransform t = s.pose.head_to_camera;
+      SynthesisParams p = params;
+      RigidTransform t = pose.head_to_camera;
       if (u < static_cast<int>(kParamCount)) {
         p.value[static_cast<std::size_t>(u)] += sign * h;
       } else if (u < static_cast<int>(kParamCount) + 3) {
@@ -154,8 +156,18 @@ double bound_rmse(const FaceModel& face, const PinholeCamera& cam, const Sample&
     const double step = u < static_cast<int>(kParamCount) + 3 ? 2 * h : 2 * h * 1e3;
     for (int row = 0; row < rows; ++row) a.at<double>(row, u) = (plus[static_cast<std::size_t>(row)] - minus[static_cast<std::size_t>(row)]) / step;
   }
-  cv::Mat fisher = a.t() * a / (kSigmaPx * kSigmaPx), cov;
-  if (cv::invert(fisher, cov, cv::DECOMP_CHOLESKY) == 0) return std::nan("");
+  cv::Mat fisher = a.t() * a / (sigma_px * sigma_px), cov;
+  if (cv::invert(fisher, cov, cv::DECOMP_CHOLESKY) == 0) return cv::Mat();
+  return cov;
+}
+
+namespace {
+
+// sqrt(trace / 20) of the bound's parameter block at one sample, or NaN where the points do not
+// identify the unknowns.
+double bound_rmse(const FaceModel& face, const PinholeCamera& cam, const Sample& s, const std::vector<std::uint32_t>& extra, bool pose_known) {
+  const cv::Mat cov = cramer_rao_covariance(face, cam, s.params, s.pose, extra, pose_known, kSigmaPx);
+  if (cov.empty()) return std::nan("");
   double trace = 0;
   for (int m = 0; m < static_cast<int>(kParamCount); ++m) trace += cov.at<double>(m, m);
   return std::sqrt(trace / kParamCount);
@@ -190,16 +202,15 @@ Result<nlohmann::json> run_points_block(const Options& opt) {
   nlohmann::json out;
   out["head"] = kDefaultHead;
   out["samples"] = samples.size();
-  std::vector<glm::vec3> scratch;
   std::vector<Candidates> sets = candidate_sets(face);
-  sets.insert(sets.begin(), Candidates{"core_22", {}});
+  sets.insert(sets.begin(), Candidates{"points_23", {}});
   for (const auto& c : sets) {
     std::vector<double> known, unknown;
     for (const auto& s : samples) {
-      known.push_back(bound_rmse(face, cam, s, c.vertices, true, scratch));
-      unknown.push_back(bound_rmse(face, cam, s, c.vertices, false, scratch));
+      known.push_back(bound_rmse(face, cam, s, c.vertices, true));
+      unknown.push_back(bound_rmse(face, cam, s, c.vertices, false));
     }
-    out["profiles"][c.name] = {{"points", kCorePointCount + c.vertices.size()},
+    out["profiles"][c.name] = {{"points", kFeaturePointCount + c.vertices.size()},
                                {"cramer_rao_rmse_median_pose_known", median_of(known)},
                                {"cramer_rao_rmse_median_pose_unknown", median_of(unknown)}};
   }
