@@ -41,9 +41,14 @@ add_library(mbasic_test_support STATIC support/face_tracks.cpp)
 target_include_directories(mbasic_test_support PUBLIC support)
 target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_warnings)
 
+# OpenCV for the test support and the bench (the modules' own find_package is theirs: its
+# imported targets are not seen from here).
+find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
+
 # The reenactment measures (mbasic-bench fidelity, mbasic-loopback on a file source).
 add_library(mbasic_fidelity STATIC support/fidelity.cpp)
 target_include_directories(mbasic_fidelity PUBLIC support)
+target_include_directories(mbasic_fidelity SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(mbasic_fidelity PUBLIC mbasic::common opencv_core nlohmann_json::nlohmann_json PRIVATE mbasic::encoder mbasic_warnings)
 
 # Real photographs, cropped, with dlib's landmarks as the reference (the bench and the
@@ -58,7 +63,6 @@ include(bench/videos.cmake)
 # MBASIC_BENCH=OFF (the sanitizer pass, which runs no bench) leaves it out of the build.
 if(MBASIC_BENCH)
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
-find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
                bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
                bench/synth_temporal.cpp bench/synth_points.cpp bench/video_bench.cpp bench/fidelity_bench.cpp)
