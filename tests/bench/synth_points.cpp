@@ -15,6 +15,7 @@
 #include <opencv2/core.hpp>
 
 #include "bench.hpp"
+#include "fidelity.hpp"
 #include "cramer_rao.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/camera.hpp"
@@ -173,11 +174,10 @@ double bound_rmse(const FaceModel& face, const PinholeCamera& cam, const Sample&
   return std::sqrt(trace / kParamCount);
 }
 
+// The median over the samples where the bound exists.
 double median_of(std::vector<double> v) {
   v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
+  return testing::quantile(std::move(v), 0.5);
 }
 
 }  // namespace

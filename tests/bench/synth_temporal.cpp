@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "bench.hpp"
+#include "fidelity.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/vertex_error.hpp"
 #include "mbasic/decoder/reconstruction.hpp"
@@ -21,12 +22,6 @@ namespace {
 
 constexpr double kFps = 30.0;
 constexpr int kMaxLagFrames = 5;
-
-double percentile_of(std::vector<double> v, double q) {
-  if (v.empty()) return std::nan("");
-  std::sort(v.begin(), v.end());
-  return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5))];
-}
 
 // The lag (frames the estimate trails the truth) at which they agree best (least squares).
 int lag_of(const std::vector<double>& truth, const std::vector<double>& estimate) {
@@ -114,8 +109,8 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
           lid_truth.push_back(t[Param::orbicularis_oculi_r]), lid_est.push_back(r->params[Param::orbicularis_oculi_r]);
         }
         out[noise_key][script_name][v.name] = {{"param_rmse", n ? std::sqrt(sq / n) : std::nan("")},
-                                               {"vertex_error_mm_median", percentile_of(vertex_errs, 0.5)},
-                                               {"vertex_error_mm_p95", percentile_of(vertex_errs, 0.95)},
+                                               {"vertex_error_mm_median", testing::quantile(vertex_errs, 0.5)},
+                                               {"vertex_error_mm_p95", testing::quantile(vertex_errs, 0.95)},
                                                {"jaw_lag_frames", lag_of(jaw_truth, jaw_est)},
                                                {"lid_lag_frames", lag_of(lid_truth, lid_est)},
                                                // A blink that closes on the display too: the lid's and jaw's peaks.

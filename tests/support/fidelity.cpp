@@ -21,15 +21,15 @@ double lid_aperture(const FeaturePointSet& s, int eye) {
   return distance(s.at(upper), s.at(lower)) / eye_distance(s);
 }
 
+nlohmann::json number_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
+
+}  // namespace
+
 double quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
   return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5))];
 }
-
-nlohmann::json number_or_null(double v) { return std::isfinite(v) ? nlohmann::json(v) : nlohmann::json(nullptr); }
-
-}  // namespace
 
 Result<std::optional<TrackedFace>> track_face(encoder::FeatureExtractor& x, const cv::Mat& frame) {
   auto a = x.analyze(frame);

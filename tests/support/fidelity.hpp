@@ -47,6 +47,8 @@ class FidelitySeries {
 // The mouth's opening over the outer-eye distance: the mesh's inner-lip midpoints (vertices
 // 13, 14) where there is a mesh, else the lip points' midpoints.
 double mouth_opening(const TrackedFace& f);
+// The q-quantile (nearest rank, rounded); NaN for no samples.
+double quantile(std::vector<double> v, double q);
 // Pearson's correlation; NaN for fewer than 3 samples or a constant signal.
 double pearson(const std::vector<double>& a, const std::vector<double>& b);
 // The lag in samples (display behind camera, positive) of the best correlation within +-max_lag.
