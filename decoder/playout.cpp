@@ -91,7 +91,7 @@ Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& e
   return p;
 }
 
-Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_type, const protocol::Calibration& c,
+Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& c,
                                     std::optional<protocol::Key> media_key, int& exit_code) {
   auto cam = PinholeCamera::create(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
   if (!cam) return exit_code = 11, make_error(cam.error().code, "the encoder's calibration is unusable: " + cam.error().message);
@@ -101,7 +101,7 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   jitter_.clear();
   next_ext_.reset();
   playout_delay_us_ = static_cast<std::int64_t>(o_.daemon.playout_delay_ms * 1000);
-  frame_decoder_ = protocol::FrameDecoder{};
+  frame_decoder_ = protocol::FrameDecoder{protocol::CodecLimits{}, profile};
   pipeline_.emplace(face_, *camera_);
   last_frame_ts_.reset();
   frame_time_s_ = 0;

@@ -35,7 +35,7 @@ class Playout {
   // error, exit_code says which (daemon.hpp's table).
   static Result<std::unique_ptr<Playout>> create(const DecoderOptions& options, int& exit_code);
   // A session: its SSRC and payload type, the camera, the media key (none: unauthenticated).
-  Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, const protocol::Calibration& calibration,
+  Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& calibration,
                              std::optional<protocol::Key> media_key, int& exit_code);
   bool in_session() const noexcept { return opener_.has_value(); }
   // The encoder's stream position (StreamPosition, its next extended sequence number): where

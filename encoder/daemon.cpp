@@ -51,7 +51,7 @@ int fail(const Error& e, int code) {
 // found in most of them.
 FeaturePointSet median_points(const std::vector<FeaturePointSet>& sets) {
   FeaturePointSet out;
-  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
     std::vector<double> xs, ys;
     for (const auto& s : sets)
       if (s.valid(static_cast<FeaturePointId>(k))) xs.push_back(s.position[k].x), ys.push_back(s.position[k].y);
@@ -416,6 +416,7 @@ transport::ControlServer::Config session_config(const EncoderOptions& o, const N
   cfg.params.quant_step_64 = static_cast<std::uint16_t>(std::lround(o.quant_step * 64));
   cfg.params.key_interval_ms = static_cast<std::uint32_t>(std::lround(o.key_interval_s * 1000));
   cfg.params.secure = net.psk.has_value();
+  cfg.params.profile = o.profile;
   cfg.calibration = calibration;
   if (net.group) {
     cfg.params.multicast_group = net.group->address.to_string();
@@ -435,6 +436,7 @@ Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::strin
   sd.encoder_nonce = cfg.nonce;
   sd.camera = cfg.calibration;
   sd.stream_position = next_extended;
+  sd.profile = cfg.params.profile;
   return transport::PcapngWriter::create(path, transport::describe_session(sd));
 }
 
@@ -575,6 +577,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   protocol::CodecSettings codec;
   codec.quant_step_px = o.quant_step;
   codec.key_interval_s = o.key_interval_s;
+  codec.profile = o.profile;
   auto encoder = protocol::FrameEncoder::create(codec);
   if (!encoder) return fail(encoder.error(), 2);
 

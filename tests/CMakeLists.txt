@@ -242,6 +242,16 @@ if(MBASIC_SANITIZE)
   set_tests_properties(mbasic-encoder_dump mbasic-encoder_bad_source PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
 
+# Point profiles: an unknown one, and profile 1 with an analyzer that does not find the lip
+# contour, are refused before anything starts.
+foreach(bad "--source;synthetic:talk;--profile;2" "--source;synthetic:talk;--extractor;pfpe;--profile;1")
+  string(REPLACE ";" "_" name "${bad}")
+  string(REGEX REPLACE "[^A-Za-z0-9_]" "" name "${name}")
+  add_test(NAME mbasic-encoder_bad_${name} COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder> "-DARGS=${bad}"
+           -DEXPECT_EXIT=2 -DEXPECT_STDERR=profile -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+  set_tests_properties(mbasic-encoder_bad_${name} PROPERTIES LABELS integration)
+endforeach()
+
 # Texture mapping end to end: a synthetic camera frame and its true points become the
 # texture of the decoder's head (adapted to that "speaker" first), rendered laughing.
 add_test(NAME texture_frame COMMAND mbasic-encoder --source synthetic:head-turn --frames 1

@@ -98,10 +98,10 @@ FaceModel::FaceModel(const HeadModel& head) : head_(head) {
     if (head.jaw_weight[v] > 0.0f) jaw_vertices_.push_back(static_cast<std::uint32_t>(v));
     if (head.lid_angle[v] != 0.0f) lid_vertices_.push_back(static_cast<std::uint32_t>(v));
   }
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
     const auto& sp = head.feature_points[i];
     const auto& tri = head.triangles[sp.triangle];
-    neutral_points_[i] = Vec3(0.0);
+    neutral_all_[i] = Vec3(0.0);
     for (int k = 0; k < 3; ++k) {
       PointVertex& pv = point_vertices_[i][k];
       pv.vertex = tri[k];
@@ -111,9 +111,10 @@ FaceModel::FaceModel(const HeadModel& head) : head_(head) {
       pv.jaw = head.jaw_weight[tri[k]];
       pv.lid_angle = head.lid_angle[tri[k]];
       pv.lid_eye = head.lid_eye[tri[k]];
-      neutral_points_[i] += pv.weight * pv.neutral;
+      neutral_all_[i] += pv.weight * pv.neutral;
     }
   }
+  std::copy_n(neutral_all_.begin(), kFeaturePointCount, neutral_points_.begin());
 }
 
 std::size_t FaceModel::influence_count() const noexcept {
@@ -153,20 +154,35 @@ void FaceModel::deform(const SynthesisParams& params, std::vector<glm::vec3>& ou
 }
 
 std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisParams& params) const {
-  return points_and_jacobian(params, nullptr);
+  std::array<Vec3, kFeaturePointCount> out;
+  points_and_jacobian<std::tuple_size_v<decltype(out)>>(params, out, nullptr);
+  return out;
 }
 
-std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(
-    const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>& jacobian) const {
-  return points_and_jacobian(params, &jacobian);
+std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisParams& params, PointJacobian<kFeaturePointCount>& jacobian) const {
+  std::array<Vec3, kFeaturePointCount> out;
+  points_and_jacobian(params, out, &jacobian);
+  return out;
 }
 
-std::array<Vec3, kFeaturePointCount> FaceModel::points_and_jacobian(
-    const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>* jacobian) const {
+std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& params) const {
+  std::array<Vec3, kMaxPointCount> out;
+  points_and_jacobian<std::tuple_size_v<decltype(out)>>(params, out, nullptr);
+  return out;
+}
+
+std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& params, PointJacobian<kMaxPointCount>& jacobian) const {
+  std::array<Vec3, kMaxPointCount> out;
+  points_and_jacobian(params, out, &jacobian);
+  return out;
+}
+
+template <std::size_t N>
+void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Vec3, N>& out, PointJacobian<N>* jacobian) const {
+  static_assert(N <= kMaxPointCount);
   const SynthesisParams p = params.clamped();
   const auto& jaw = head_.annotation.jaw;
-  std::array<Vec3, kFeaturePointCount> out{};
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+  for (std::size_t i = 0; i < N; ++i) {
     out[i] = Vec3(0.0);
     if (jacobian)
       for (auto& col : (*jacobian)[i]) col = Vec3(0.0);
@@ -190,7 +206,6 @@ std::array<Vec3, kFeaturePointCount> FaceModel::points_and_jacobian(
       row[index(Param::jaw)] += pv.weight * jaw.max_angle_rad * pv.jaw * glm::cross(jaw.axis, rotated);
     }
   }
-  return out;
 }
 
 // ---- Expressions ------------------------------------------------------------------------

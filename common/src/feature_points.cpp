@@ -38,8 +38,26 @@ constexpr std::array<FeaturePointInfo, kFeaturePointCount> kTable{{
     {P::chin, "chin", 'Z', G::chin, "chin, lowest point (optional)", {8, -1}, true, false},
 }};
 
-constexpr std::uint32_t kAllPointsMask = (1u << kFeaturePointCount) - 1u;
-constexpr std::uint32_t kCoreMask = (1u << kCorePointCount) - 1u;
+// The lip contour's rows: names say the lip and the place, 1..8 from the right corner.
+constexpr std::array<std::string_view, kLipContourCount> kContourNames = {
+    "lip_contour_upper_1", "lip_contour_upper_2", "lip_contour_upper_3", "lip_contour_upper_4",
+    "lip_contour_upper_5", "lip_contour_upper_6", "lip_contour_upper_7", "lip_contour_upper_8",
+    "lip_contour_lower_1", "lip_contour_lower_2", "lip_contour_lower_3", "lip_contour_lower_4",
+    "lip_contour_lower_5", "lip_contour_lower_6", "lip_contour_lower_7", "lip_contour_lower_8"};
+
+constexpr std::array<FeaturePointInfo, kMaxPointCount> kAllTable = [] {
+  std::array<FeaturePointInfo, kMaxPointCount> t{};
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i) t[i] = kTable[i];
+  for (std::size_t k = 0; k < kLipContourCount; ++k)
+    t[kFeaturePointCount + k] = {lip_contour_id(k), kContourNames[k], '-', G::lip_contour,
+                                 k < kLipContourPerLip ? "outer upper lip contour" : "outer lower lip contour",
+                                 {-1, -1}, true, false};
+  return t;
+}();
+
+constexpr std::uint64_t kAllPointsMask = (std::uint64_t{1} << kMaxPointCount) - 1u;
+constexpr std::uint64_t kCoreMask = (std::uint64_t{1} << kCorePointCount) - 1u;
+constexpr std::uint64_t kContourMask = ((std::uint64_t{1} << kLipContourCount) - 1u) << kFeaturePointCount;
 
 bool finite(Vec2 p) { return std::isfinite(p.x) && std::isfinite(p.y); }
 
@@ -49,10 +67,12 @@ const std::array<FeaturePointInfo, kFeaturePointCount>& feature_point_table() no
   return kTable;
 }
 
-const FeaturePointInfo& info(FeaturePointId id) noexcept { return kTable[index(id)]; }
+const std::array<FeaturePointInfo, kMaxPointCount>& all_points_table() noexcept { return kAllTable; }
+
+const FeaturePointInfo& info(FeaturePointId id) noexcept { return kAllTable[index(id)]; }
 
 std::optional<FeaturePointId> feature_point_from_name(std::string_view name) noexcept {
-  for (const auto& row : kTable)
+  for (const auto& row : kAllTable)
     if (row.name == name) return row.id;
   return std::nullopt;
 }
@@ -65,14 +85,36 @@ std::string_view to_string(PointGroup group) noexcept {
     case G::nostrils: return "nostrils";
     case G::mouth: return "mouth";
     case G::chin: return "chin";
+    case G::lip_contour: return "lip_contour";
   }
   return "unknown";
+}
+
+std::string_view to_string(PointProfile p) noexcept {
+  return p == PointProfile::paper ? "paper" : "lip_contour";
+}
+
+Result<PointProfile> point_profile_from_name(std::string_view name) {
+  if (name == "0" || name == "paper") return PointProfile::paper;
+  if (name == "1" || name == "lip_contour") return PointProfile::lip_contour;
+  return make_error(ErrorCode::invalid_argument,
+                    "point profile \"" + std::string(name) + "\" is not 0 (paper) or 1 (lip_contour)");
 }
 
 void FeaturePointSet::clear(FeaturePointId id) noexcept {
   position[index(id)] = Vec2(0.0);
   confidence[index(id)] = 0.0f;
-  valid_mask &= ~(1u << index(id));
+  valid_mask &= ~(std::uint64_t{1} << index(id));
+}
+
+bool FeaturePointSet::lip_contour_complete() const noexcept {
+  return (valid_mask & kContourMask) == kContourMask;
+}
+
+FeaturePointSet FeaturePointSet::restricted_to(PointProfile p) const noexcept {
+  FeaturePointSet out = *this;
+  for (std::size_t i = point_count(p); i < kMaxPointCount; ++i) out.clear(static_cast<FeaturePointId>(i));
+  return out;
 }
 
 bool FeaturePointSet::core_complete() const noexcept {
@@ -96,8 +138,8 @@ std::optional<Vec2> FeaturePointSet::point_n() const noexcept {
 Result<void> validate(const FeaturePointSet& points) {
   if (points.valid_mask & ~kAllPointsMask)
     return make_error(ErrorCode::invalid_argument,
-                      "feature points: validity mask has bits set past the chin");
-  for (const auto& row : kTable) {
+                      "feature points: validity mask has bits set past the lip contour");
+  for (const auto& row : kAllTable) {
     if (!points.valid(row.id)) continue;
     const auto i = index(row.id);
     if (!finite(points.position[i]))
@@ -117,7 +159,7 @@ nlohmann::json to_json(const FeaturePointSet& points, std::string_view image_nam
   j["ok"] = true;
   nlohmann::json pts = nlohmann::json::object();
   nlohmann::json conf = nlohmann::json::object();
-  for (const auto& row : kTable) {
+  for (const auto& row : kAllTable) {
     if (!points.valid(row.id)) continue;
     const auto& p = points.at(row.id);
     pts[std::string(row.name)] = {p.x, p.y};

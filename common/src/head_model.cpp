@@ -50,6 +50,58 @@ std::array<double, 3> closest_on_triangle(const Vec3& p, const Vec3& a, const Ve
 
 Vec3 to_vec3(const glm::vec3& v) { return Vec3(v.x, v.y, v.z); }
 
+// Where the line x = x0, y = y0 enters the surface from the front: the hit on a triangle
+// (barycentric in x-y) with the largest z, over triangles [0, count) facing forward.
+std::optional<SurfacePoint> front_hit(const HeadModel& m, std::size_t count, double x0, double y0) {
+  const auto& pos = m.positions;
+  std::optional<SurfacePoint> best;
+  double best_z = -std::numeric_limits<double>::infinity();
+  for (std::size_t t = 0; t < count; ++t) {
+    const auto& tri = m.triangles[t];
+    if (m.part[tri[0]] != MeshPart::skin || m.part[tri[1]] != MeshPart::skin || m.part[tri[2]] != MeshPart::skin) continue;
+    const Vec3 a = to_vec3(pos[tri[0]]), b = to_vec3(pos[tri[1]]), c = to_vec3(pos[tri[2]]);
+    const double det = (b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y);
+    if (std::abs(det) < 1e-12) continue;
+    const double u = ((x0 - a.x) * (c.y - a.y) - (c.x - a.x) * (y0 - a.y)) / det;
+    const double v = ((b.x - a.x) * (y0 - a.y) - (x0 - a.x) * (b.y - a.y)) / det;
+    if (u < 0 || v < 0 || u + v > 1) continue;
+    const double z = a.z + u * (b.z - a.z) + v * (c.z - a.z);
+    if (z > best_z) best_z = z, best = SurfacePoint{static_cast<std::uint32_t>(t), {1 - u - v, u, v}};
+  }
+  return best;
+}
+
+// The lip contour's 16 places (common/feature_points.hpp): on each lip, the chain corner,
+// lip point right, lip point left, corner in the front view, sampled at (k - 0.5) / 8 of the
+// way across from the right corner to the left, where the skin is front-most there.
+Result<void> bind_lip_contour(HeadModel& m, std::size_t skin_triangles) {
+  using P = FeaturePointId;
+  const auto& fp = m.annotation.feature_points;
+  const auto at = [&](P id) { return fp[index(id)]; };
+  const std::array<std::array<P, 4>, 2> chains = {{{P::mouth_r, P::lip_upper_r, P::lip_upper_l, P::mouth_l},
+                                                   {P::mouth_r, P::lip_lower_r, P::lip_lower_l, P::mouth_l}}};
+  const double x_r = at(P::mouth_r).x, x_l = at(P::mouth_l).x;
+  for (std::size_t lip = 0; lip < 2; ++lip) {
+    for (std::size_t k = 0; k < kLipContourPerLip; ++k) {
+      const double x = x_r + (x_l - x_r) * (k + 0.5) / kLipContourPerLip;
+      double y = at(chains[lip][0]).y;
+      for (std::size_t s = 0; s + 1 < 4; ++s) {
+        const Vec3 a = at(chains[lip][s]), b = at(chains[lip][s + 1]);
+        if ((x - a.x) * (x - b.x) > 0 || a.x == b.x) continue;
+        y = a.y + (b.y - a.y) * (x - a.x) / (b.x - a.x);
+        break;
+      }
+      const auto hit = front_hit(m, skin_triangles, x, y);
+      const std::size_t i = index(lip_contour_id(lip * kLipContourPerLip + k));
+      if (!hit)
+        return make_error(ErrorCode::invalid_argument, "head model: no skin in front at lip contour place " +
+                                                           std::string(all_points_table()[i].name));
+      m.feature_points[i] = *hit;
+    }
+  }
+  return {};
+}
+
 // The mouth cut: the shortest edge path between the two mouth corner vertices that stays
 // near the lip line becomes a seam; its inner vertices are duplicated and every triangle
 // below the seam takes the duplicates, so the jaw can open the mouth.
@@ -515,9 +567,9 @@ Vec3 mesh_to_head(const HeadAnnotation& a, const Vec3& p) {
   return h;
 }
 
-std::array<Vec3, kFeaturePointCount> HeadModel::feature_positions(const std::vector<glm::vec3>& at) const {
-  std::array<Vec3, kFeaturePointCount> out{};
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+std::array<Vec3, kMaxPointCount> HeadModel::feature_positions(const std::vector<glm::vec3>& at) const {
+  std::array<Vec3, kMaxPointCount> out{};
+  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
     const auto& sp = feature_points[i];
     const auto& t = triangles[sp.triangle];
     out[i] = sp.weights[0] * to_vec3(at[t[0]]) + sp.weights[1] * to_vec3(at[t[1]]) + sp.weights[2] * to_vec3(at[t[2]]);
@@ -632,6 +684,7 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
       return make_error(ErrorCode::invalid_argument, "head model: feature point " + std::string(row.name) + " is " +
                                                          std::to_string(best) + " mm off the mesh (annotation and mesh disagree)");
   }
+  if (auto c = bind_lip_contour(m, skin_triangles); !c) return c.error();
 
   if (a.mouth_lining) {
     // Behind the mesh's own lining, opened at the lip line: a dark cavity just behind the

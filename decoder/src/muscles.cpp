@@ -102,11 +102,38 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   if (auto v = validate(image); !v) return make_error(ErrorCode::invalid_argument, "muscles: " + v.error().message);
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "muscles: " + v.error().message);
   if (auto v = validate(prior); !v) return make_error(ErrorCode::invalid_argument, "muscles: prior " + v.error().message);
-  std::vector<std::size_t> used;
+  // One residual row per coordinate of each valid point, and one per lip contour place: its
+  // distance across the lips' image contour (the normal of its neighbours' chord), since where
+  // a place sits along the contour is the tracker's and the head's convention, not the face's.
+  struct Row {
+    std::size_t point;
+    Vec2 direction;
+  };
+  std::vector<Row> rows;
+  std::size_t points_used = 0;
   for (std::size_t i = 0; i < kFeaturePointCount; ++i)
-    if (image.valid(static_cast<P>(i))) used.push_back(i);
-  if (used.size() < 6) return make_error(ErrorCode::degenerate, "muscles: fewer than six valid points");
-  const std::size_t n = used.size();
+    if (image.valid(static_cast<P>(i))) rows.push_back({i, Vec2(1, 0)}), rows.push_back({i, Vec2(0, 1)}), ++points_used;
+  if (points_used < 6) return make_error(ErrorCode::degenerate, "muscles: fewer than six valid points");
+  if (image.lip_contour_complete()) {
+    for (std::size_t k = 0; k < kLipContourCount; ++k) {
+      const std::size_t place = k % kLipContourPerLip, first = k - place;
+      const auto neighbour = [&](bool before) -> std::optional<Vec2> {
+        if (before ? place > 0 : place + 1 < kLipContourPerLip)
+          return image.at(lip_contour_id(before ? k - 1 : k + 1));
+        const P corner = before ? P::mouth_r : P::mouth_l;
+        if (image.valid(corner)) return image.at(corner);
+        return std::nullopt;
+      };
+      const Vec2 here = image.at(lip_contour_id(k));
+      const Vec2 a = neighbour(true).value_or(here), b = neighbour(false).value_or(here);
+      const Vec2 t = b - a;
+      const double len = glm::length(t);
+      if (len < 1e-6) continue;
+      rows.push_back({index(lip_contour_id(first + place)), Vec2(-t.y / len, t.x / len)});
+      ++points_used;
+    }
+  }
+  const std::size_t n = rows.size();
   constexpr int kP = static_cast<int>(kParamCount);
   const int unknowns = kP + (opt.refine_pose ? 6 : 0);
 
@@ -115,24 +142,24 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
     RigidTransform pose;
   };
   State x{prior, pose.head_to_camera};
-  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> jac;
-  Eigen::VectorXd res(2 * n + kP);
-  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(2 * n + kP, unknowns);
+  PointJacobian<kMaxPointCount> jac;
+  Eigen::VectorXd res(n + kP);
+  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(n + kP, unknowns);
   const double sw = std::sqrt(opt.prior_weight);
   auto evaluate = [&](const State& s, bool with_jacobian, double& cost) -> bool {
-    const auto pts = with_jacobian ? model.feature_points(s.params, jac) : model.feature_points(s.params);
+    const auto pts = with_jacobian ? model.all_points(s.params, jac) : model.all_points(s.params);
     const Mat3& r = s.pose.rotation;
     for (std::size_t k = 0; k < n; ++k) {
-      const std::size_t i = used[k];
+      const std::size_t i = rows[k].point;
+      const Vec2 d = rows[k].direction;
       const Vec3 pc = r * pts[i] + s.pose.translation;
       if (pc.z <= 1e-6) return false;
       const double iz = 1.0 / pc.z;
-      res(2 * k) = cam.fx() * pc.x * iz + cam.cx() - image.position[i].x;
-      res(2 * k + 1) = cam.fy() * pc.y * iz + cam.cy() - image.position[i].y;
+      const Vec2 seen(cam.fx() * pc.x * iz + cam.cx(), cam.fy() * pc.y * iz + cam.cy());
+      res(k) = glm::dot(d, seen - image.position[i]);
       if (!with_jacobian) continue;
       auto put = [&](int col, const Vec3& dpc) {
-        j(2 * k, col) = cam.fx() * (dpc.x * iz - pc.x * dpc.z * iz * iz);
-        j(2 * k + 1, col) = cam.fy() * (dpc.y * iz - pc.y * dpc.z * iz * iz);
+        j(k, col) = d.x * cam.fx() * (dpc.x * iz - pc.x * dpc.z * iz * iz) + d.y * cam.fy() * (dpc.y * iz - pc.y * dpc.z * iz * iz);
       };
       for (int m = 0; m < kP; ++m) put(m, r * jac[i][m]);
       if (opt.refine_pose) {
@@ -147,8 +174,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
       }
     }
     for (int m = 0; m < kP; ++m) {
-      res(2 * n + m) = sw * (s.params.value[m] - prior.value[m]);
-      if (with_jacobian) j(2 * n + m, m) = sw;
+      res(static_cast<Eigen::Index>(n) + m) = sw * (s.params.value[m] - prior.value[m]);
+      if (with_jacobian) j(static_cast<Eigen::Index>(n) + m, m) = sw;
     }
     cost = res.squaredNorm();
     // Most muscles rest most of the time: a cost linear in each contraction (an L1 prior on
@@ -208,8 +235,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   out.params = x.params;
   out.pose.head_to_camera = RigidTransform{orthonormalize(x.pose.rotation), x.pose.translation};
   double reproj = 0;
-  for (std::size_t k = 0; k < 2 * n; ++k) reproj += res(k) * res(k);
-  out.rms_reprojection_px = std::sqrt(reproj / n);
+  for (std::size_t k = 0; k < n; ++k) reproj += res(k) * res(k);
+  out.rms_reprojection_px = std::sqrt(reproj / points_used);
   if (auto v = validate(out.pose); !v) return make_error(ErrorCode::degenerate, "muscles: the joint refinement diverged");
   return out;
 }

@@ -8,15 +8,15 @@ namespace mbasic::decoder {
 Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
   if (!neutral.core_complete())
     return make_error(ErrorCode::invalid_argument, "calibration: the neutral face lacks some of the 22 points");
-  const auto& model = model_.neutral_feature_points();
-  auto pose = solve_pose_refined(camera_, neutral, model);
+  auto pose = solve_pose_refined(camera_, neutral, model_.neutral_feature_points());
+  const auto& model = model_.neutral_all_points();
   if (!pose) return pose.error();
   // The neutral face is neutral: the residual of the posed neutral model, taken back into the
   // head frame in the plane facing the camera, at each point's depth. (From one image a
   // habit's rigid part cannot be told from the pose; it stays in the pose, as it would.)
   const HeadPose& p0 = pose->pose;
-  std::array<Vec3, kFeaturePointCount> offset{};
-  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+  std::array<Vec3, kMaxPointCount> offset{};
+  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
     const auto id = static_cast<FeaturePointId>(k);
     if (!neutral.valid(id)) continue;
     const Vec3 x = p0.head_to_camera.apply(model[k]);
@@ -52,11 +52,12 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   // the forward model explains only what changed since the neutral face.
   FeaturePointSet observed = points;
   if (calibrated_) {
-    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);
       if (!points.valid(id)) continue;
-      const auto with = camera_.project(pose->pose.head_to_camera.apply(model[k]));
-      const auto without = camera_.project(pose->pose.head_to_camera.apply(model_.neutral_feature_points()[k]));
+      const Vec3 neutral = model_.neutral_all_points()[k];
+      const auto with = camera_.project(pose->pose.head_to_camera.apply(neutral + offset_[k]));
+      const auto without = camera_.project(pose->pose.head_to_camera.apply(neutral));
       if (!with || !without) continue;
       observed.position[k] = points.position[k] - (*with - *without);
     }

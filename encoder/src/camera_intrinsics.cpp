@@ -92,7 +92,7 @@ FeaturePointSet undistort_points(const FeaturePointSet& points, const CameraIntr
   if (c.distortion.empty()) return points;
   std::vector<cv::Point2d> in;
   std::vector<std::size_t> at;
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+  for (std::size_t i = 0; i < kMaxPointCount; ++i)
     if ((points.valid_mask >> i) & 1u) in.emplace_back(points.position[i].x, points.position[i].y), at.push_back(i);
   if (in.empty()) return points;
   const cv::Matx33d k(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);

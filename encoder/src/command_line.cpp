@@ -62,6 +62,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--multicast-interface", o.multicast_interface, "interface name or IPv4 address multicast leaves from");
   app.add_option("--quant", o.quant_step, "quantization step, pixels")->check(CLI::Range(1.0 / 64, 4.0));
   app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
+  std::string profile = "0";
+  app.add_option("--profile", profile, "point profile: 0 (paper, the 22 points and the chin) or 1 (lip_contour: and the lips' 16)");
   app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected and ready to receive")->check(CLI::Range(0, 64));
   app.add_flag("--no-pace", o.no_pace, "do not pace file and synthetic sources to their frame rate");
   app.add_option("--calibration-frames", o.calibration_frames, "frames whose median points are the neutral face")
@@ -83,6 +85,9 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   auto parsed = mbasic::parse_command_line(app, "mbasic-encoder", args);
   if (!parsed) return parsed.error();
   out.options.frames_given = frames->count() > 0;
+  auto point_profile = point_profile_from_name(profile);
+  if (!point_profile) return make_error(ErrorCode::parse_error, "mbasic-encoder: --profile: " + point_profile.error().message);
+  out.options.profile = *point_profile;
   out.options.extractor = std::string(resolve_extractor(out.options.extractor, out.options.source));
   if (out.options.extractor == "truth" && (out.options.analyze || out.options.source.rfind("synthetic", 0) != 0))
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --extractor truth needs the capture pipeline and a synthetic source");
@@ -92,6 +97,9 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --camera and --hfov go with the capture pipeline (--analyze prints the image's own points)");
   if ((out.options.json || !out.options.draw_dir.empty()) && !out.options.analyze)
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --json and --draw go with --analyze");
+  if (out.options.profile == PointProfile::lip_contour && out.options.extractor != "mesh" && out.options.extractor != "truth")
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --profile 1 needs an extractor that finds the lip contour (mesh or truth), not " +
+                                                  out.options.extractor);
   if (out.options.smooth && out.options.extractor == "truth")
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --smooth smooths the analyzer's points, not the camera's truth");
   out.exit_now = parsed->exit_now;

@@ -36,7 +36,7 @@ PointSetFilter::PointSetFilter(OneEuroSettings s) {
 
 FeaturePointSet PointSetFilter::filter(const FeaturePointSet& points, double t) {
   FeaturePointSet out = points;
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
     const auto id = static_cast<FeaturePointId>(i);
     if (!points.valid(id)) {
       filters_[2 * i].reset();

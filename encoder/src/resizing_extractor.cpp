@@ -48,7 +48,7 @@ Result<FaceAnalysis> ResizingExtractor::analyze(const cv::Mat& bgr) {
   if (!a) return a;
   // Pixel centres: working pixel u covers frame pixels [u * s, (u + 1) * s).
   const auto back = [&](Vec2 p) { return (p + 0.5) * scale_ - 0.5; };
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+  for (std::size_t i = 0; i < kMaxPointCount; ++i)
     if ((a->points.valid_mask >> i) & 1u) a->points.position[i] = back(a->points.position[i]);
   const auto& b = a->face_box;
   a->face_box = cv::Rect(static_cast<int>(b.x * scale_), static_cast<int>(b.y * scale_), static_cast<int>(b.width * scale_),

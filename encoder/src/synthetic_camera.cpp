@@ -219,7 +219,7 @@ Result<SyntheticFrame> SyntheticCamera::next() {
   // The truth: each point where it projects, valid only where the skin there faces the camera.
   const auto& normals = m.renderer->last_normals();
   const auto points = m.head.feature_positions(m.positions);
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
     const Vec3 pc = f.truth.pose.head_to_camera.apply(points[i]);
     const auto px = camera_.project(pc);
     if (!px || !camera_.in_image(*px)) continue;

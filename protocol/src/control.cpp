@@ -82,12 +82,13 @@ struct BodyWriter {
   void operator()(const Auth& m) { w.bytes(m.mac); }
   void operator()(const SessionParams& m) {
     w.u32(m.ssrc); w.u8(m.payload_type); w.u16(m.quant_step_64); w.u32(m.key_interval_ms);
-    w.u16(m.media_port); w.u8(m.secure ? 1 : 0); w.str(m.multicast_group);
+    w.u16(m.media_port); w.u8(m.secure ? 1 : 0); w.str(m.multicast_group); w.u8(static_cast<std::uint32_t>(m.profile));
   }
   void operator()(const Calibration& m) {
     w.f64(m.fx); w.f64(m.fy); w.f64(m.cx); w.f64(m.cy); w.u16(m.width); w.u16(m.height);
-    w.u32(m.neutral.valid_mask);
-    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+    w.u32(static_cast<std::uint32_t>(m.neutral.valid_mask >> 32));
+    w.u32(static_cast<std::uint32_t>(m.neutral.valid_mask));
+    for (std::size_t i = 0; i < kMaxPointCount; ++i) {
       if (!((m.neutral.valid_mask >> i) & 1u)) continue;
       w.f32(static_cast<float>(m.neutral.position[i].x));
       w.f32(static_cast<float>(m.neutral.position[i].y));
@@ -146,7 +147,10 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
       m.media_port = static_cast<std::uint16_t>(r.u16());
       const auto secure = r.u8();
       m.multicast_group = r.str();
+      const auto profile = r.u8();
       if (!r.error()) {
+        if (profile > kMaxPointProfile)
+          return rule_error(33, "session: point profile " + std::to_string(profile) + " is not one this build decodes (0, 1)");
         if (m.payload_type < 96 || m.payload_type > 127) return rule_error(33, "session: payload type outside 96..127");
         if (m.quant_step_64 < 1 || m.quant_step_64 > 255) return rule_error(33, "session: quantization step outside 1..255");
         if (m.key_interval_ms < 1 || m.key_interval_ms > 60000) return rule_error(33, "session: key interval outside 1..60000 ms");
@@ -156,6 +160,7 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
           return rule_error(34, "session: multicast group is not a printable address");
       }
       m.secure = secure == 1;
+      m.profile = static_cast<PointProfile>(profile);
       out = std::move(m);
       break;
     }
@@ -164,9 +169,10 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
       m.fx = r.f64(); m.fy = r.f64(); m.cx = r.f64(); m.cy = r.f64();
       m.width = static_cast<std::uint16_t>(r.u16());
       m.height = static_cast<std::uint16_t>(r.u16());
-      const std::uint32_t mask = r.u32();
-      if (!r.error() && (mask >> kFeaturePointCount)) return rule_error(33, "calibration: mask has bits past the chin");
-      for (std::size_t i = 0; i < kFeaturePointCount && !r.error(); ++i) {
+      const std::uint64_t high = r.u32();
+      const std::uint64_t mask = (high << 32) | r.u32();
+      if (!r.error() && (mask >> kMaxPointCount)) return rule_error(33, "calibration: mask has bits past the lip contour");
+      for (std::size_t i = 0; i < kMaxPointCount && !r.error(); ++i) {
         if (!((mask >> i) & 1u)) continue;
         const double x = r.f32(), y = r.f32();
         m.neutral.set(static_cast<FeaturePointId>(i), Vec2(x, y), 1.0f);

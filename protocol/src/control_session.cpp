@@ -11,10 +11,11 @@ const char* role_name(ControlSession::Role r) {
 
 ControlSession::ControlSession(Role role, std::optional<Key> psk, SessionNonce nonce,
                                SessionClock::time_point now, ControlTimeouts timeouts,
-                               std::uint16_t media_port)
+                               std::uint16_t media_port, std::uint8_t profile)
     : role_(role), psk_(psk), nonce_(nonce), timeouts_(timeouts), started_(now),
       last_received_(now), last_report_sent_(now) {
   Hello hello;
+  hello.profile = profile;
   hello.capabilities = (psk_ ? kCapAuthenticated : 0) | kCapMulticast | kCapTexture;
   hello.nonce = nonce_;
   hello.media_port = media_port;
@@ -26,7 +27,7 @@ ControlSession::ControlSession(Role role, std::optional<Key> psk, SessionNonce n
 ControlSession ControlSession::encoder(std::optional<Key> psk, SessionNonce nonce, SessionParams params,
                                        Calibration calibration, SessionClock::time_point now,
                                        ControlTimeouts timeouts) {
-  ControlSession s(Role::encoder, psk, nonce, now, timeouts, 0);
+  ControlSession s(Role::encoder, psk, nonce, now, timeouts, 0, static_cast<std::uint8_t>(params.profile));
   s.params_ = std::move(params);
   s.calibration_ = std::move(calibration);
   return s;
@@ -35,7 +36,7 @@ ControlSession ControlSession::encoder(std::optional<Key> psk, SessionNonce nonc
 ControlSession ControlSession::decoder(std::optional<Key> psk, SessionNonce nonce,
                                        SessionClock::time_point now, ControlTimeouts timeouts,
                                        std::uint16_t media_port) {
-  return ControlSession(Role::decoder, psk, nonce, now, timeouts, media_port);
+  return ControlSession(Role::decoder, psk, nonce, now, timeouts, media_port, static_cast<std::uint8_t>(kMaxPointProfile));
 }
 
 Result<void> ControlSession::fail(ByeReason reason, ErrorCode code, std::string text) {
@@ -66,9 +67,14 @@ Result<void> ControlSession::on_hello(const Hello& m) {
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
                 "peer speaks control protocol version " + std::to_string(m.version) + ", this build speaks " +
                     std::to_string(kControlVersion));
-  if (m.profile != 0)
+  if (role_ == Role::decoder && m.profile > kMaxPointProfile)
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
-                "peer uses stream profile " + std::to_string(m.profile) + ", not supported");
+                "the encoder streams point profile " + std::to_string(m.profile) + "; this decoder decodes profiles 0 to " +
+                    std::to_string(kMaxPointProfile));
+  if (role_ == Role::encoder && m.profile < static_cast<unsigned>(params_->profile))
+    return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
+                "the decoder decodes point profiles 0 to " + std::to_string(m.profile) + "; this stream is profile " +
+                    std::to_string(static_cast<unsigned>(params_->profile)));
   const bool peer_keyed = m.capabilities & kCapAuthenticated;
   if (peer_keyed != psk_.has_value())
     return fail(ByeReason::auth_failed, ErrorCode::auth_failed,

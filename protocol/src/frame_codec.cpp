@@ -14,30 +14,35 @@ using detail::PointPredictor;
 using detail::SignedContexts;
 
 constexpr unsigned kHeaderTypeKey = 0, kHeaderTypePredicted = 1;
-constexpr unsigned kMaskBits = kFeaturePointCount;  // 23
+// The mask has one bit per point of the profile: 23 or 39.
+unsigned mask_bits(Profile p) { return static_cast<unsigned>(point_count(p)); }
+std::uint64_t profile_mask(Profile p) { return (std::uint64_t{1} << point_count(p)) - 1u; }
 constexpr unsigned kOriginBits = 24;                // signed, two's complement
 constexpr unsigned kMaxWidthBits = 24;
 constexpr unsigned kMaxEscapePrefix = 32;
 // Alpha-beta predictor gains in 1/256 (docs/protocol.md, "Prediction").
-// Per context class (rigid, brows, lids, mouth, chin): the rigid points and brows move with
-// the head, smoothly, so they get slow gains that average the jitter away; lids and mouth
-// move fast (blinks, speech) and get fast ones.
-constexpr std::array<std::int64_t, detail::kContextClasses> kAlpha = {80, 80, 160, 160, 160};
-constexpr std::array<std::int64_t, detail::kContextClasses> kBeta = {10, 10, 48, 48, 48};
-// The other point of a left/right pair; the chin's partner is the right lower lip.
-constexpr std::array<std::uint8_t, kFeaturePointCount> kPartner = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14, 17, 16, 19, 18, 21, 20, 20};
+// Per context class (rigid, brows, lids, mouth, chin, lip contour): the rigid points and brows
+// move with the head, smoothly, so they get slow gains that average the jitter away; lids and
+// mouth move fast (blinks, speech) and get fast ones.
+constexpr std::array<std::int64_t, detail::kContextClasses> kAlpha = {80, 80, 160, 160, 160, 160};
+constexpr std::array<std::int64_t, detail::kContextClasses> kBeta = {10, 10, 48, 48, 48, 48};
+// The other point of a left/right pair; the chin's partner is the right lower lip; a contour
+// place's, its mirror on the same lip.
+constexpr std::array<std::uint8_t, kMaxPointCount> kPartner = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14, 17, 16, 19, 18, 21, 20, 20,
+                                                               30, 29, 28, 27, 26, 25, 24, 23, 38, 37, 36, 35, 34, 33, 32, 31};
 
 Error rule_error(ErrorCode code, int rule, const std::string& what) {
   return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
 }
 
-// Coding order: the rigid points first, so their common motion can steer the rest.
-constexpr std::array<std::uint8_t, kFeaturePointCount> kCodingOrder = [] {
-  std::array<std::uint8_t, kFeaturePointCount> order{};
+// Coding order: the rigid points first, so their common motion can steer the rest; the lip
+// contour last (profile 0's order is profile 1's without it).
+constexpr std::array<std::uint8_t, kMaxPointCount> kCodingOrder = [] {
+  std::array<std::uint8_t, kMaxPointCount> order{};
   constexpr std::uint8_t rigid[] = {6, 7, 8, 9, 14, 15};
   std::size_t n = 0;
   for (auto r : rigid) order[n++] = r;
-  for (std::uint8_t i = 0; i < kFeaturePointCount; ++i) {
+  for (std::uint8_t i = 0; i < kMaxPointCount; ++i) {
     bool is_rigid = false;
     for (auto r : rigid) is_rigid |= (r == i);
     if (!is_rigid) order[n++] = i;
@@ -46,15 +51,16 @@ constexpr std::array<std::uint8_t, kFeaturePointCount> kCodingOrder = [] {
 }();
 
 // Context class of each point: 0 rigid (eye corners, nostrils), 1 brows, 2 lids, 3 mouth,
-// 4 chin (the grouping of common/feature_points.hpp, written out for the hot loop).
-constexpr std::array<std::uint8_t, kFeaturePointCount> kContextClass = {
-    1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2, 2, 0, 0, 3, 3, 3, 3, 3, 3, 4};
+// 4 chin, 5 lip contour (the grouping of common/feature_points.hpp, written out for the hot loop).
+constexpr std::array<std::uint8_t, kMaxPointCount> kContextClass = {
+    1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2, 2, 0, 0, 3, 3, 3, 3, 3, 3, 4,
+    5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5};
 
-// 65536 / (n + 1), rounded: the shrunk mean divides by a multiply (a frame has at most 23
+// 65536 / (n + 1), rounded: the shrunk mean divides by a multiply (a frame has at most 39
 // points). Integer, so both sides compute the same prediction.
-constexpr std::array<std::int64_t, kFeaturePointCount + 1> kShrinkReciprocal = [] {
-  std::array<std::int64_t, kFeaturePointCount + 1> r{};
-  for (std::size_t n = 0; n <= kFeaturePointCount; ++n) r[n] = (65536 + (n + 1) / 2) / (n + 1);
+constexpr std::array<std::int64_t, kMaxPointCount + 1> kShrinkReciprocal = [] {
+  std::array<std::int64_t, kMaxPointCount + 1> r{};
+  for (std::size_t n = 0; n <= kMaxPointCount; ++n) r[n] = (65536 + (n + 1) / 2) / (n + 1);
   return r;
 }();
 
@@ -131,12 +137,12 @@ void reset_for_key(CodecState& s) {
 // quantized coordinates on the encoder side and receives them on the decoder side.
 // new_mask: the mask of the new frame. Returns false on a malformed escape code.
 template <typename Side>
-bool code_predicted_body(Side& side, CodecState& s, std::uint32_t new_mask,
+bool code_predicted_body(Side& side, CodecState& s, std::uint64_t new_mask,
                          std::int64_t& timestamp_dd,
-                         std::array<std::int32_t, 2 * kFeaturePointCount>& values) {
+                         std::array<std::int32_t, 2 * kMaxPointCount>& values) {
   if (!code_signed(side, s.timestamp_ctx, timestamp_dd)) return false;
   // Points that left the mask lose their velocity: when they come back, hold position.
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+  for (std::size_t i = 0; i < kMaxPointCount; ++i)
     if (!((new_mask >> i) & 1u))
       for (int a = 0; a < 2; ++a) s.predictor[2 * i + a].velocity_q8 = 0;
 
@@ -144,8 +150,8 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint32_t new_mask,
   std::array<std::int64_t, 2> coded_sum{0, 0};
   std::int64_t coded_count = 0;
   // Innovation of each point coded so far in this frame (x, y), for its partner.
-  std::array<std::int64_t, 2 * kFeaturePointCount> innovation{};
-  std::uint32_t coded_mask = 0;
+  std::array<std::int64_t, 2 * kMaxPointCount> innovation{};
+  std::uint64_t coded_mask = 0;
   for (std::uint8_t point : kCodingOrder) {
     if (!((new_mask >> point) & 1u)) continue;
     const std::size_t cls = kContextClass[point];
@@ -182,7 +188,7 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint32_t new_mask,
       values[k] = static_cast<std::int32_t>(std::clamp<std::int64_t>(v, INT32_MIN, INT32_MAX));
       coded_sum[a] += v;
     }
-    coded_mask |= 1u << point;
+    coded_mask |= std::uint64_t{1} << point;
     ++coded_count;
   }
   return true;
@@ -219,11 +225,12 @@ std::uint64_t detail::CodecState::hash() const noexcept {
     }
   };
   mix(synced, 1);
+  mix(static_cast<std::uint64_t>(profile), 1);
   mix(frame_number, 1);
   mix(timestamp, 4);
   mix(static_cast<std::uint64_t>(timestamp_delta), 8);
   mix(quant_step_64, 1);
-  mix(mask, 4);
+  mix(mask, 8);
   for (auto v : value) mix(static_cast<std::uint32_t>(v), 4);
   for (const auto& p : predictor) {
     mix(static_cast<std::uint64_t>(p.position_q8), 8);
@@ -244,7 +251,7 @@ Frame detail::CodecState::frame() const {
   Frame f;
   f.timestamp = timestamp;
   const double q = quant_step_64 / 64.0;
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+  for (std::size_t i = 0; i < kMaxPointCount; ++i)
     if ((mask >> i) & 1u)
       f.points.set(static_cast<FeaturePointId>(i), Vec2(value[2 * i] * q, value[2 * i + 1] * q), 1.0f);
   return f;
@@ -264,8 +271,8 @@ Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   if (h.version != kCodecVersion)
     return rule_error(ErrorCode::unsupported, 2, "payload version " + std::to_string(h.version) + " is not 1");
-  if (h.profile != static_cast<unsigned>(Profile::feature_points))
-    return rule_error(ErrorCode::unsupported, 3, "payload profile " + std::to_string(h.profile) + " is not supported");
+  if (h.profile > kMaxPointProfile)
+    return rule_error(ErrorCode::unsupported, 3, "payload profile " + std::to_string(h.profile) + " is not supported (0, 1)");
   if (type > kHeaderTypePredicted)
     return rule_error(ErrorCode::malformed_packet, 4, "reserved frame type " + std::to_string(type));
   if (reserved) return rule_error(ErrorCode::malformed_packet, 5, "reserved header bit is set");
@@ -273,7 +280,7 @@ Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload
   if (h.type == FrameType::key && !h.mask_present)
     return rule_error(ErrorCode::malformed_packet, 5, "key frame without its validity mask");
   if (h.type == FrameType::key) r.get(32 + 8);  // timestamp, quantization step
-  if (h.mask_present) h.mask = r.get(kMaskBits);
+  if (h.mask_present) h.mask = r.get64(mask_bits(static_cast<Profile>(h.profile)));
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   return h;
 }
@@ -293,14 +300,15 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   if (auto v = validate(frame.points); !v) return v.error();
   const double q = state_.quant_step_64 / 64.0;
   const double limit = settings_.limits.max_abs_coordinate_px;
-  std::array<std::int32_t, 2 * kFeaturePointCount> values{};
-  const std::uint32_t mask = frame.points.valid_mask;
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+  std::array<std::int32_t, 2 * kMaxPointCount> values{};
+  const Profile profile = settings_.profile;
+  const std::uint64_t mask = frame.points.valid_mask & profile_mask(profile);
+  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
     if (!((mask >> i) & 1u)) continue;
     const Vec2 p = frame.points.position[i];
     if (std::abs(p.x) > limit || std::abs(p.y) > limit)
       return make_error(ErrorCode::invalid_argument,
-                        "codec: point " + std::string(feature_point_table()[i].name) +
+                        "codec: point " + std::string(all_points_table()[i].name) +
                             " outside the coordinate limit");
     values[2 * i] = quantize(p.x / q);
     values[2 * i + 1] = quantize(p.y / q);
@@ -314,7 +322,8 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   next.frame_number = static_cast<std::uint8_t>(state_.synced ? state_.frame_number + 1 : 0);
   BitWriter w;
   w.put(kCodecVersion, 2);
-  w.put(static_cast<unsigned>(Profile::feature_points), 2);
+  w.put(static_cast<unsigned>(profile), 2);
+  next.profile = profile;
   if (key) {
     w.put(kHeaderTypeKey, 2);
     w.put_bit(true);   // mask present
@@ -322,10 +331,10 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
     w.put(next.frame_number, 8);
     w.put(frame.timestamp, 32);
     w.put(next.quant_step_64, 8);
-    w.put(mask, kMaskBits);
+    w.put64(mask, mask_bits(profile));
     if (mask) {
       std::int32_t min_x = INT32_MAX, min_y = INT32_MAX, max_x = INT32_MIN, max_y = INT32_MIN;
-      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      for (std::size_t i = 0; i < kMaxPointCount; ++i) {
         if (!((mask >> i) & 1u)) continue;
         min_x = std::min(min_x, values[2 * i]); max_x = std::max(max_x, values[2 * i]);
         min_y = std::min(min_y, values[2 * i + 1]); max_y = std::max(max_y, values[2 * i + 1]);
@@ -336,7 +345,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
       w.put(static_cast<std::uint32_t>(min_y) & 0xFFFFFFu, kOriginBits);
       w.put(wx, 5);
       w.put(wy, 5);
-      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      for (std::size_t i = 0; i < kMaxPointCount; ++i) {
         if (!((mask >> i) & 1u)) continue;
         w.put(static_cast<std::uint32_t>(values[2 * i] - min_x), wx);
         w.put(static_cast<std::uint32_t>(values[2 * i + 1] - min_y), wy);
@@ -354,7 +363,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
     w.put_bit(mask_changed);
     w.put_bit(false);
     w.put(next.frame_number, 8);
-    if (mask_changed) w.put(mask, kMaskBits);
+    if (mask_changed) w.put64(mask, mask_bits(profile));
     ArithmeticEncoder enc(w);
     EncodeSide side{enc};
     std::int64_t dd = static_cast<std::int32_t>(frame.timestamp - state_.timestamp) - state_.timestamp_delta;
@@ -395,6 +404,11 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
                       "payload of " + std::to_string(payload.size()) + " bytes exceeds the limit");
   auto header = parse_payload_header(payload);
   if (!header) return header.error();
+  if (header->profile != static_cast<unsigned>(profile_))
+    return rule_error(ErrorCode::unsupported, 3,
+                      "payload profile " + std::to_string(header->profile) + ", the session's is " +
+                          std::to_string(static_cast<unsigned>(profile_)));
+  const unsigned width = mask_bits(profile_);
   BitReader r(payload);
   r.get(16);  // the fixed header fields, checked above
   CodecState next = state_;
@@ -403,10 +417,11 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
   if (header->type == FrameType::key) {
     next.timestamp = r.get(32);
     next.quant_step_64 = r.get(8);
-    next.mask = r.get(kMaskBits);
+    next.mask = r.get64(width);
+    next.profile = profile_;
     if (next.quant_step_64 == 0)
       return rule_error(ErrorCode::malformed_packet, 6, "quantization step is zero");
-    std::array<std::int32_t, 2 * kFeaturePointCount> values{};
+    std::array<std::int32_t, 2 * kMaxPointCount> values{};
     if (next.mask) {
       auto sign_extend = [](std::uint32_t v) {
         return static_cast<std::int32_t>(v << 8) >> 8;  // 24-bit two's complement
@@ -416,7 +431,7 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
       const unsigned wx = r.get(5), wy = r.get(5);
       if (wx > kMaxWidthBits || wy > kMaxWidthBits)
         return rule_error(ErrorCode::malformed_packet, 8, "coordinate width over 24 bits");
-      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      for (std::size_t i = 0; i < kMaxPointCount; ++i) {
         if (!((next.mask >> i) & 1u)) continue;
         values[2 * i] = ox + static_cast<std::int32_t>(r.get(wx));
         values[2 * i + 1] = oy + static_cast<std::int32_t>(r.get(wy));
@@ -441,14 +456,14 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
                             " refers to frame " + std::to_string((header->frame_number + 255) % 256) +
                             ", decoder holds frame " + std::to_string(state_.frame_number));
     if (header->mask_present) {
-      r.get(kMaskBits);
+      r.get64(width);
       next.mask = header->mask;
     }
     if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "predicted frame truncated");
     ArithmeticDecoder dec(r);
     DecodeSide side{dec};
     std::int64_t dd = 0;
-    std::array<std::int32_t, 2 * kFeaturePointCount> values{};
+    std::array<std::int32_t, 2 * kMaxPointCount> values{};
     if (!code_predicted_body(side, next, next.mask, dd, values))
       return rule_error(ErrorCode::malformed_packet, 10, "escape code longer than 32 bits");
     next.timestamp_delta = static_cast<std::int32_t>(static_cast<std::uint32_t>(state_.timestamp_delta + dd));
@@ -476,7 +491,7 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
     if (!((next.mask >> (k / 2)) & 1u)) continue;
     if (std::abs(next.value[k] * q) > limits_.max_abs_coordinate_px)
       return rule_error(ErrorCode::malformed_packet, 7,
-                        "point " + std::string(feature_point_table()[k / 2].name) + " outside the coordinate limit");
+                        "point " + std::string(all_points_table()[k / 2].name) + " outside the coordinate limit");
   }
   next.frame_number = header->frame_number;
   next.synced = true;

@@ -17,18 +17,23 @@ local POINT_NAMES = {
   "mouth_r", "mouth_l", "lip_upper_r", "lip_upper_l", "lip_lower_r", "lip_lower_l",
   "chin",
 }
+-- Profile 1: the lip contour's 16 places (ids 23..38).
+for k = 1, 8 do POINT_NAMES[23 + k] = "lip_contour_upper_" .. k end
+for k = 1, 8 do POINT_NAMES[31 + k] = "lip_contour_lower_" .. k end
+local MASK_BITS = { [0] = 23, [1] = 39 }
 local FRAME_TYPES = { [0] = "key", [1] = "predicted", [2] = "reserved", [3] = "reserved" }
 
 local f = mbasic.fields
 f.version = ProtoField.uint8("mbasic.version", "Version")
-f.profile = ProtoField.uint8("mbasic.profile", "Profile", base.DEC, { [0] = "feature points" })
+f.profile = ProtoField.uint8("mbasic.profile", "Profile", base.DEC, { [0] = "feature points", [1] = "feature points and lip contour" })
 f.frame_type = ProtoField.uint8("mbasic.frame_type", "Frame type", base.DEC, FRAME_TYPES)
 f.mask_present = ProtoField.bool("mbasic.mask_present", "Validity mask present")
 f.frame_number = ProtoField.uint8("mbasic.frame_number", "Frame number")
 f.reference = ProtoField.uint8("mbasic.reference", "Reference frame")
 f.timestamp = ProtoField.uint32("mbasic.timestamp", "Capture timestamp (90 kHz)")
 f.quant_step = ProtoField.double("mbasic.quant_step_px", "Quantization step (px)")
-f.valid_mask = ProtoField.uint32("mbasic.valid_mask", "Validity mask", base.HEX)
+f.valid_mask = ProtoField.uint32("mbasic.valid_mask", "Validity mask (points 0-22)", base.HEX)
+f.contour_mask = ProtoField.uint16("mbasic.contour_mask", "Lip contour validity (points 23-38)", base.HEX)
 f.point_count = ProtoField.uint8("mbasic.point_count", "Valid points")
 f.origin_x = ProtoField.int32("mbasic.origin_x", "Origin x (quanta)")
 f.origin_y = ProtoField.int32("mbasic.origin_y", "Origin y (quanta)")
@@ -73,6 +78,17 @@ local function popcount(m)
   return c
 end
 
+local function bit_set(m, i)
+  return math.floor(m / 2 ^ i) % 2 == 1
+end
+
+-- The mask's fields: the 23 points' bits, and profile 1's contour bits apart.
+local function add_mask(t, range, mask, profile)
+  t:add(f.valid_mask, range, mask % 2 ^ 23)
+  if profile == 1 then t:add(f.contour_mask, range, math.floor(mask / 2 ^ 23)) end
+  t:add(f.point_count, range, popcount(mask))
+end
+
 local function sign24(v)
   if v >= 0x800000 then return v - 0x1000000 end
   return v
@@ -94,7 +110,7 @@ function mbasic.dissector(tvb, pinfo, tree)
   t:add(f.frame_type, tvb(0, 1), ftype)
   t:add(f.mask_present, tvb(0, 1), mask_present == 1)
   t:add(f.frame_number, tvb(1, 1), number)
-  if version ~= 1 or profile ~= 0 or ftype > 1 or reserved ~= 0 or (ftype == 0 and mask_present ~= 1) then
+  if version ~= 1 or profile > 1 or ftype > 1 or reserved ~= 0 or (ftype == 0 and mask_present ~= 1) then
     t:add_proto_expert_info(e_malformed, "header breaks rules R2-R5")
     return
   end
@@ -105,15 +121,15 @@ function mbasic.dissector(tvb, pinfo, tree)
   if ftype == 0 then
     local ts = r:get(32)
     local q64 = r:get(8)
-    mask = r:get(23)
+    mask = r:get(MASK_BITS[profile])
     if r.bad or q64 == 0 then
       t:add_proto_expert_info(e_malformed, "key frame header truncated or quantization step 0")
       return
     end
     t:add(f.timestamp, tvb(2, 4), ts)
     t:add(f.quant_step, tvb(6, 1), q64 / 64)
-    t:add(f.valid_mask, tvb(7, 3), mask)
-    t:add(f.point_count, tvb(7, 3), popcount(mask))
+    local mask_bytes = math.ceil((56 + MASK_BITS[profile]) / 8) - 7
+    add_mask(t, tvb(7, mask_bytes), mask, profile)
     local parts = {}
     if mask ~= 0 then
       local ox, oy = sign24(r:get(24)), sign24(r:get(24))
@@ -122,12 +138,13 @@ function mbasic.dissector(tvb, pinfo, tree)
         t:add_proto_expert_info(e_malformed, "coordinate width over 24 bits (R8)")
         return
       end
-      t:add(f.origin_x, tvb(10, 3), ox)
-      t:add(f.origin_y, tvb(13, 3), oy)
-      t:add(f.width_x, tvb(16, 1), wx)
-      t:add(f.width_y, tvb(16, 1), wy)
-      for i = 0, 22 do
-        if bit32.band(mask, bit32.lshift(1, i)) ~= 0 then
+      local at = math.floor((56 + MASK_BITS[profile]) / 8)
+      t:add(f.origin_x, tvb(at, 3), ox)
+      t:add(f.origin_y, tvb(at + 3, 3), oy)
+      t:add(f.width_x, tvb(at + 6, 1), wx)
+      t:add(f.width_y, tvb(at + 6, 1), wy)
+      for i = 0, MASK_BITS[profile] - 1 do
+        if bit_set(mask, i) then
           local x = (ox + r:get(wx)) * q64 / 64
           local y = (oy + r:get(wy)) * q64 / 64
           local text = string.format("%s:%.6f,%.6f", POINT_NAMES[i + 1], x, y)
@@ -148,13 +165,12 @@ function mbasic.dissector(tvb, pinfo, tree)
     pinfo.cols.info = string.format("mbasic key frame %d, %d points", number, popcount(mask))
   else
     if mask_present == 1 then
-      mask = r:get(23)
+      mask = r:get(MASK_BITS[profile])
       if r.bad then
         t:add_proto_expert_info(e_malformed, "predicted frame mask truncated (R1)")
         return
       end
-      t:add(f.valid_mask, tvb(2, 3), mask)
-      t:add(f.point_count, tvb(2, 3), popcount(mask))
+      add_mask(t, tvb(2, math.ceil((16 + MASK_BITS[profile]) / 8) - 2), mask, profile)
     end
     local body_start = math.floor(r.pos / 8)
     t:add(f.body_bytes, tvb(body_start), tvb:len() - body_start)

@@ -26,6 +26,7 @@ struct Sample {
   HeadPose pose;
   SynthesisParams params;
   FeaturePointSet clean, noisy;
+  FeaturePointSet clean_lips, noisy_lips;  // profile 1: the same, with the lip contour
 };
 
 double percentile(std::vector<double> v, double q) {
@@ -85,6 +86,7 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   // contraction uniform in [0, 1]; the jaw anywhere in [0, 0.8].
   std::uniform_real_distribution<double> contraction(0.0, 1.0), jaw(0.0, 0.8), coin(0.0, 1.0);
   std::normal_distribution<double> noise(0.0, 0.5);
+  std::mt19937 lips_rng(opt.seed + 1);  // the contour's noise apart, so profile 0's samples stay as they were
   std::vector<Sample> samples;
   while (static_cast<int>(samples.size()) < n) {
     Sample s;
@@ -99,6 +101,16 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
       if (!p || !cam.in_image(*p)) { inside = false; break; }
       s.clean.set(static_cast<FeaturePointId>(i), *p);
       s.noisy.set(static_cast<FeaturePointId>(i), *p + Vec2(noise(rng), noise(rng)));
+    }
+    if (!inside) continue;
+    s.clean_lips = s.clean;
+    s.noisy_lips = s.noisy;
+    const auto all = face.all_points(s.params);
+    for (std::size_t i = kFeaturePointCount; i < kMaxPointCount && inside; ++i) {
+      const auto p = cam.project(s.pose.head_to_camera.apply(all[i]));
+      if (!p || !cam.in_image(*p)) { inside = false; break; }
+      s.clean_lips.set(static_cast<FeaturePointId>(i), *p);
+      s.noisy_lips.set(static_cast<FeaturePointId>(i), *p + Vec2(noise(lips_rng), noise(lips_rng)));
     }
     if (inside) samples.push_back(s);
   }
@@ -254,20 +266,22 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
                           {"us_per_call", us_total / samples.size()},
                           {"failures", failures}};
   };
-  Stats joint_pose;
-  auto joint = [&](const Sample& s, bool exact, SynthesisParams& est) {
+  Stats joint_pose, joint_pose_lips;
+  auto joint = [&](const Sample& s, bool exact, SynthesisParams& est, bool lips = false) {
     HeadPose pose = s.pose;
     decoder::JointOptions jo;
     jo.refine_pose = !exact;  // exact: the true pose is given and kept
     const auto t0 = Clock::now();
+    const FeaturePointSet& noisy = lips ? s.noisy_lips : s.noisy;
     if (!exact) {
-      auto p = decoder::solve_pose_refined(cam, s.noisy, model, std::nullopt, weighted);
+      auto p = decoder::solve_pose_refined(cam, noisy, model, std::nullopt, weighted);
       if (!p) return false;
       pose = p->pose;
     }
-    auto r = decoder::invert_joint(face, cam, pose, exact ? s.clean : s.noisy, {}, jo);
+    auto r = decoder::invert_joint(face, cam, pose, exact ? (lips ? s.clean_lips : s.clean) : noisy, {}, jo);
     if (!r) return false;
-    if (!exact) joint_pose.add(s.pose, r->pose.head_to_camera, std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+    if (!exact)
+      (lips ? joint_pose_lips : joint_pose).add(s.pose, r->pose.head_to_camera, std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
     est = r->params;
     return true;
   };
@@ -284,6 +298,15 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     decoder::JointOptions jo;
     jo.refine_pose = false;
     auto r = decoder::invert_joint(face, cam, s.pose, s.noisy, {}, jo);
+    if (r) e = r->params;
+    return r.ok();
+  });
+  // Profile 1: the same samples with the lip contour's 16 places (their own noise).
+  const auto j5_lips = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, false, e, true); });
+  const auto jt5_lips = rmse_of([&](const Sample& s, SynthesisParams& e) {
+    decoder::JointOptions jo;
+    jo.refine_pose = false;
+    auto r = decoder::invert_joint(face, cam, s.pose, s.noisy_lips, {}, jo);
     if (r) e = r->params;
     return r.ok();
   });
@@ -337,6 +360,12 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
                                  {"moving_skin_vertices", moving.size()},
                                  {"exact_sigma0", j0},
                                  {"estimated_sigma05", j5}, {"true_pose_sigma05", jt5}}},
+                      {"joint_profile1", {{"rmse_estimated_sigma05", j5_lips["rmse"]},
+                                          {"vertex_error_mm_median_estimated_sigma05", j5_lips["vertex_error_mm_median"]},
+                                          {"vertex_error_vs_profile0", j5_lips["vertex_error_mm_median"].get<double>() /
+                                                                           j5["vertex_error_mm_median"].get<double>()},
+                                          {"estimated_sigma05", j5_lips}, {"true_pose_sigma05", jt5_lips},
+                                          {"pose", joint_pose_lips.json()}}},
                       {"paper", {{"rmse_exact_sigma0", p0["rmse"]}, {"rmse_estimated_sigma05", p5["rmse"]},
                                  {"exact_sigma0", p0}, {"estimated_sigma05", p5}}}};
 

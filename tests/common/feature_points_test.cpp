@@ -43,6 +43,31 @@ TEST(FeaturePointTable, MatchesTheSharedContract) {
   EXPECT_FALSE(feature_point_from_name("nose_tip").has_value());
 }
 
+TEST(FeaturePointTable, TheLipContourFollowsTheTwentyThree) {
+  const auto& all = all_points_table();
+  ASSERT_EQ(all.size(), kMaxPointCount);
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i) EXPECT_EQ(all[i].name, feature_point_table()[i].name);
+  std::set<std::string_view> names;
+  for (std::size_t k = 0; k < kLipContourCount; ++k) {
+    const auto& row = all[kFeaturePointCount + k];
+    EXPECT_EQ(row.id, lip_contour_id(k));
+    EXPECT_EQ(row.group, PointGroup::lip_contour);
+    EXPECT_TRUE(row.optional);
+    EXPECT_FALSE(row.rigid);
+    EXPECT_EQ(feature_point_from_name(row.name), row.id);
+    names.insert(row.name);
+  }
+  EXPECT_EQ(names.size(), kLipContourCount);
+  EXPECT_EQ(all[kFeaturePointCount].name, "lip_contour_upper_1");
+  EXPECT_EQ(all[kMaxPointCount - 1].name, "lip_contour_lower_8");
+  EXPECT_EQ(point_count(PointProfile::paper), 23u);
+  EXPECT_EQ(point_count(PointProfile::lip_contour), 39u);
+  EXPECT_EQ(point_profile_from_name("1").value(), PointProfile::lip_contour);
+  EXPECT_EQ(point_profile_from_name("paper").value(), PointProfile::paper);
+  EXPECT_FALSE(point_profile_from_name("2").ok());
+  EXPECT_FALSE(point_profile_from_name("").ok());
+}
+
 FeaturePointSet some_points() {
   FeaturePointSet s;
   for (const auto& row : feature_point_table())
@@ -83,7 +108,9 @@ TEST(FeaturePointSet, RejectsNaNInfinityAndBadConfidence) {
   EXPECT_NE(r.error().message.find("confidence"), std::string::npos);
 
   s = some_points();
-  s.valid_mask |= 1u << 30;
+  s.valid_mask |= std::uint64_t{1} << 30;  // a lip contour place: fine
+  EXPECT_TRUE(validate(s).ok());
+  s.valid_mask |= std::uint64_t{1} << kMaxPointCount;  // past the last point of any profile
   EXPECT_FALSE(validate(s).ok());
 
   // An invalid point may hold anything: it is not looked at.
@@ -91,6 +118,23 @@ TEST(FeaturePointSet, RejectsNaNInfinityAndBadConfidence) {
   s.clear(FeaturePointId::chin);
   s.position[index(FeaturePointId::chin)] = Vec2(std::nan(""));
   EXPECT_TRUE(validate(s).ok());
+}
+
+TEST(FeaturePointSet, TheContourIsAllOrNoneAndAProfileRestrictsIt) {
+  FeaturePointSet s = some_points();
+  EXPECT_FALSE(s.lip_contour_complete());
+  for (std::size_t k = 0; k < kLipContourCount; ++k) s.set(lip_contour_id(k), Vec2(10.0 * k, 5.0));
+  EXPECT_TRUE(s.lip_contour_complete());
+  EXPECT_EQ(s.valid_count(), 22u + 16u);
+  const auto paper = s.restricted_to(PointProfile::paper);
+  EXPECT_EQ(paper.valid_mask, s.valid_mask & ((std::uint64_t{1} << 23) - 1));
+  EXPECT_EQ(paper.position[index(lip_contour_id(3))], Vec2(0.0));
+  EXPECT_EQ(s.restricted_to(PointProfile::lip_contour).valid_mask, s.valid_mask);
+  // JSON carries the contour by name.
+  auto back = feature_points_from_json(to_json(s, "x"));
+  ASSERT_TRUE(back.ok());
+  EXPECT_EQ(back->valid_mask, s.valid_mask);
+  EXPECT_EQ(back->at(lip_contour_id(7)), Vec2(70.0, 5.0));
 }
 
 TEST(FeaturePointJson, RoundTripsTheSharedForm) {

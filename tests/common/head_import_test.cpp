@@ -106,11 +106,13 @@ TEST_P(BuiltInHead, FastPathMatchesTheReferenceOverRandomParameters) {
     ASSERT_EQ(fast.size(), ref.size());
     for (std::size_t v = 0; v < fast.size(); ++v)
       ASSERT_LT(glm::length(fast[v] - ref[v]), 1e-3f) << "seed " << seed << " trial " << trial << " vertex " << v;
-    // The feature points the fast evaluator gives are the mesh's.
-    const auto fp = fm.feature_points(p);
+    // The feature points and the lip contour the fast evaluator gives are the mesh's.
+    const auto fp = fm.all_points(p);
     const auto fp_mesh = h.feature_positions(ref);
-    for (std::size_t i = 0; i < kFeaturePointCount; ++i)
-      ASSERT_LT(glm::length(fp[i] - fp_mesh[i]), 1e-3) << feature_point_table()[i].name;
+    for (std::size_t i = 0; i < kMaxPointCount; ++i)
+      ASSERT_LT(glm::length(fp[i] - fp_mesh[i]), 1e-3) << all_points_table()[i].name;
+    const auto first = fm.feature_points(p);
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i) ASSERT_EQ(first[i], fp[i]);
   }
 }
 
@@ -118,17 +120,46 @@ TEST_P(BuiltInHead, JacobianMatchesFiniteDifferences) {
   const FaceModel fm(built_in(GetParam()));
   SynthesisParams p;
   for (std::size_t i = 0; i < kParamCount; ++i) p.value[i] = 0.2 + 0.03 * i;
-  std::array<std::array<Vec3, kParamCount>, kFeaturePointCount> jac;
-  const auto base = fm.feature_points(p, jac);
+  PointJacobian<kMaxPointCount> jac;
+  const auto base = fm.all_points(p, jac);
   for (std::size_t k = 0; k < kParamCount; ++k) {
     SynthesisParams q = p;
     q.value[k] += 1e-5;
-    const auto moved = fm.feature_points(q);
-    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+    const auto moved = fm.all_points(q);
+    for (std::size_t i = 0; i < kMaxPointCount; ++i) {
       const Vec3 fd = (moved[i] - base[i]) / 1e-5;
       EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd)) << info(static_cast<Param>(k)).name << " on "
-                                                                                 << feature_point_table()[i].name;
+                                                                                 << all_points_table()[i].name;
     }
+  }
+}
+
+// Profile 1's lip contour on the head: 8 places across each lip, right corner to left, on the
+// lips' front (in front of the corners), the upper above the lower; the jaw takes the lower
+// lip's places down and leaves the upper's.
+TEST_P(BuiltInHead, TheLipContourLiesAcrossTheLipsAndTheLowerFollowsTheJaw) {
+  const HeadModel& h = built_in(GetParam());
+  const FaceModel fm(h);
+  const auto& n = fm.neutral_all_points();
+  const Vec3 r = n[index(FeaturePointId::mouth_r)], l = n[index(FeaturePointId::mouth_l)];
+  for (std::size_t lip = 0; lip < 2; ++lip) {
+    double last_x = r.x;
+    for (std::size_t k = 0; k < kLipContourPerLip; ++k) {
+      const Vec3 p = n[index(lip_contour_id(lip * kLipContourPerLip + k))];
+      EXPECT_NEAR(p.x, r.x + (l.x - r.x) * (k + 0.5) / kLipContourPerLip, 1.0) << lip << " " << k;
+      EXPECT_GT(p.x, last_x);
+      last_x = p.x;
+      EXPECT_GT(p.z, std::min(r.z, l.z) - 1.0) << "a place behind the corners: " << lip << " " << k;
+    }
+  }
+  for (std::size_t k = 0; k < kLipContourPerLip; ++k)
+    EXPECT_GT(n[index(lip_contour_id(k))].y, n[index(lip_contour_id(k + kLipContourPerLip))].y) << k;
+  SynthesisParams open;
+  open[Param::jaw] = 0.8;
+  const auto moved = fm.all_points(open);
+  for (std::size_t k = 2; k < 6; ++k) {  // the middle places
+    EXPECT_LT(moved[index(lip_contour_id(kLipContourPerLip + k))].y, n[index(lip_contour_id(kLipContourPerLip + k))].y - 3.0) << k;
+    EXPECT_NEAR(moved[index(lip_contour_id(k))].y, n[index(lip_contour_id(k))].y, 1.0) << k;
   }
 }
 

@@ -14,10 +14,12 @@ namespace {
 
 const FaceModel& face() { return testing::default_face(); }
 
-FeaturePointSet image_of(const FaceModel& f, const PinholeCamera& cam, const HeadPose& pose, const SynthesisParams& p) {
+// The points the camera sees; with lips, profile 1's lip contour too.
+FeaturePointSet image_of(const FaceModel& f, const PinholeCamera& cam, const HeadPose& pose, const SynthesisParams& p,
+                         bool lips = false) {
   FeaturePointSet s;
-  const auto pts = f.feature_points(p);
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+  const auto pts = f.all_points(p);
+  for (std::size_t i = 0; i < (lips ? kMaxPointCount : kFeaturePointCount); ++i)
     s.set(static_cast<FeaturePointId>(i), *cam.project(pose.head_to_camera.apply(pts[i])));
   return s;
 }
@@ -41,6 +43,59 @@ TEST(JointInversion, RoundTripsSparseExpressionsExactly) {
     EXPECT_LT(rmse(r->params, truth), 0.05) << "seed " << seed;
     EXPECT_TRUE(validate(r->params).ok());
   }
+}
+
+// The lip contour's rows: with exact places the solve is exact as with the 23; with noise
+// on every point they halve the error on the mouth's muscles and the jaw (the places say
+// what the 6 mouth points cannot); and a place slid along the contour (where the tracker's
+// and the head's places disagree) moves the solution far less than one moved across it.
+TEST(JointInversion, TheLipContourPaysOnTheMouthAndSlidingAlongItCostsLittle) {
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  JointOptions opt;
+  opt.refine_pose = false;
+  const HeadPose pose = HeadPose::from_euler_deg(8, -4, 2, Vec3(0, 0, 600));
+  double err23 = 0, err39 = 0;
+  const std::array<Param, 7> mouth = {Param::zygomaticus_major_r, Param::zygomaticus_major_l, Param::depressor_anguli_oris_r,
+                                      Param::depressor_anguli_oris_l, Param::levator_labii_superioris_r,
+                                      Param::orbicularis_oris, Param::jaw};
+  for (unsigned seed = 1; seed <= 12; ++seed) {
+    std::mt19937 rng(seed);
+    std::uniform_real_distribution<double> u(0.0, 1.0);
+    std::normal_distribution<double> noise(0.0, 0.5);
+    SynthesisParams truth;
+    for (auto m : mouth) truth[m] = u(rng) < 0.5 ? u(rng) : 0.0;
+    const FeaturePointSet exact = image_of(face(), cam, pose, truth, true);
+    auto r = invert_joint(face(), cam, pose, exact, {}, opt);
+    ASSERT_TRUE(r.ok()) << r.error().message;
+    EXPECT_LT(r->rms_reprojection_px, 0.05) << seed;
+    FeaturePointSet noisy = exact;
+    for (std::size_t i = 0; i < kMaxPointCount; ++i) noisy.position[i] += Vec2(noise(rng), noise(rng));
+    const auto with = invert_joint(face(), cam, pose, noisy, {}, opt);
+    const auto without = invert_joint(face(), cam, pose, noisy.restricted_to(PointProfile::paper), {}, opt);
+    ASSERT_TRUE(with.ok() && without.ok());
+    for (auto m : mouth) {
+      err39 += std::pow(with->params[m] - truth[m], 2);
+      err23 += std::pow(without->params[m] - truth[m], 2);
+    }
+  }
+  EXPECT_LT(err39, 0.5 * err23) << "mouth RMSE with the contour " << std::sqrt(err39 / 84) << ", without " << std::sqrt(err23 / 84);
+
+  SynthesisParams smile;
+  smile[Param::zygomaticus_major_r] = smile[Param::zygomaticus_major_l] = 0.6;
+  const FeaturePointSet exact = image_of(face(), cam, pose, smile, true);
+  const auto base = invert_joint(face(), cam, pose, exact, {}, opt).value();
+  FeaturePointSet along = exact, across = exact;
+  for (std::size_t k = 0; k < kLipContourCount; ++k) {
+    const auto id = lip_contour_id(k);
+    const Vec2 r = exact.at(FeaturePointId::mouth_r), l = exact.at(FeaturePointId::mouth_l);
+    const Vec2 t = glm::normalize(l - r), n(-t.y, t.x);
+    along.position[index(id)] += 2.0 * t;   // 2 px along the lips (about the tangent at the middle places)
+    across.position[index(id)] += 2.0 * n;  // 2 px across them
+  }
+  const auto a = invert_joint(face(), cam, pose, along, {}, opt).value();
+  const auto c = invert_joint(face(), cam, pose, across, {}, opt).value();
+  EXPECT_LT(rmse(a.params, base.params), 0.5 * rmse(c.params, base.params))
+      << "along " << rmse(a.params, base.params) << ", across " << rmse(c.params, base.params);
 }
 
 TEST(JointInversion, RecoversEachPresetAndKeepsBounds) {

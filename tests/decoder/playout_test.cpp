@@ -46,7 +46,7 @@ TEST(Playout, DatagramsBeforeTheSessionAreHeldAndPlayedOnceItStarts) {
   EXPECT_EQ((*play)->on_datagram(datagrams[1], 1000), Playout::Outcome::buffered);
   EXPECT_FALSE((*play)->in_session());
   const protocol::Calibration c{800, 800, 320, 240, 640, 480, {}, {}};
-  ASSERT_TRUE((*play)->start_session(kSsrc, protocol::kDefaultPayloadType, c, std::nullopt, code));
+  ASSERT_TRUE((*play)->start_session(kSsrc, protocol::kDefaultPayloadType, PointProfile::paper, c, std::nullopt, code));
   const auto released = (*play)->release_early();
   EXPECT_NE(released, Playout::Outcome::need_key_frame);
   EXPECT_NE(released, Playout::Outcome::dropped);

@@ -131,13 +131,41 @@ TEST(MeshMapping, TheTableOfTheConventions) {
   std::vector<cv::Point3f> mesh(kMeshPointCount);
   for (int i = 0; i < kMeshPointCount; ++i) mesh[static_cast<std::size_t>(i)] = {static_cast<float>(i), static_cast<float>(2 * i), 0};
   const auto p = points_from_mesh468(mesh, 0.75f);
-  EXPECT_EQ(p.valid_count(), kFeaturePointCount);
+  EXPECT_EQ(p.valid_count(), kMaxPointCount);  // the 23 and the lip contour
   EXPECT_EQ(p.at(FeaturePointId::chin), Vec2(152, 304));
   EXPECT_EQ(p.at(FeaturePointId::brow_r_outer), Vec2(101, 202));  // mean of 46 and 156
   EXPECT_EQ(p.at(FeaturePointId::eye_l_inner), Vec2(382, 764));
   EXPECT_EQ(p.at(FeaturePointId::mouth_r), Vec2(61, 122));
   EXPECT_FLOAT_EQ(p.confidence[index(FeaturePointId::nostril_l)], 0.75f);
   EXPECT_EQ(points_from_mesh468(std::vector<cv::Point3f>(3), 1.0f).valid_count(), 0u);
+}
+
+// Profile 1's places from the mesh's outer lip contour: at (k - 0.5) / 8 of the way across
+// from the right corner (61) to the left (291), on the contour between its vertices.
+TEST(MeshMapping, TheLipContourSamplesTheOuterLipsAcrossFromCornerToCorner) {
+  std::vector<cv::Point3f> mesh(kMeshPointCount, cv::Point3f(150, 200, 0));
+  const int upper[] = {61, 185, 40, 39, 37, 0, 267, 269, 270, 409, 291};
+  const int lower[] = {61, 146, 91, 181, 84, 17, 314, 405, 321, 375, 291};
+  const auto lip = [](double t, double sign) { return 200.0 + sign * 20.0 * std::sin(3.14159265358979 * t); };
+  for (int i = 0; i <= 10; ++i) {
+    const double t = i / 10.0;
+    mesh[static_cast<std::size_t>(upper[i])] = {static_cast<float>(100 + 100 * t), static_cast<float>(lip(t, -1)), 0};
+    mesh[static_cast<std::size_t>(lower[i])] = {static_cast<float>(100 + 100 * t), static_cast<float>(lip(t, +1)), 0};
+  }
+  const auto p = points_from_mesh468(mesh, 0.5f);
+  ASSERT_TRUE(p.lip_contour_complete());
+  for (std::size_t k = 0; k < kLipContourCount; ++k) {
+    const double t = (k % kLipContourPerLip + 0.5) / kLipContourPerLip;
+    const Vec2 q = p.at(lip_contour_id(k));
+    EXPECT_NEAR(q.x, 100 + 100 * t, 1e-3) << k;
+    EXPECT_NEAR(q.y, lip(t, k < kLipContourPerLip ? -1 : 1), 0.8) << k;  // the chord under the sine
+    EXPECT_FLOAT_EQ(p.confidence[index(lip_contour_id(k))], 0.5f);
+  }
+  // Corners together (lips not seen): no contour, the 23 still there.
+  mesh[291] = mesh[61];
+  const auto q = points_from_mesh468(mesh, 0.5f);
+  EXPECT_EQ(q.valid_count(), kFeaturePointCount);
+  EXPECT_FALSE(q.valid(lip_contour_id(0)));
 }
 
 TEST(ResolveExtractor, AutoIsTheMeshOnRealSourcesAndPfpeOnTheSyntheticCamera) {

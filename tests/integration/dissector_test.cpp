@@ -65,8 +65,13 @@ long max_severity(const std::string& field) {
   return worst;
 }
 
-TEST(Dissector, DecodesEveryPacketOfARealCapture) {
-  const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()));
+// Each profile: profile 1 carries the lip contour (its mask in two fields, its coordinates
+// named).
+class Dissector : public ::testing::TestWithParam<PointProfile> {};
+
+TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
+  const PointProfile profile = GetParam();
+  const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()) + "_" + std::to_string(static_cast<int>(profile)));
   fs::create_directories(dir);
   const fs::path capture = dir / "stream.pcapng";
 
@@ -82,15 +87,19 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   // Send 3 s of the stream in clear (the dissector reads payloads, not ciphertext).
   auto sender = transport::MediaSender::open(io, (*probe)->local_endpoint()).value();
   sender.add_destination((*probe)->local_endpoint());
-  auto encoder = protocol::FrameEncoder::create({}).value();
-  protocol::FrameDecoder decoder;
+  protocol::CodecSettings settings;
+  settings.profile = profile;
+  auto encoder = protocol::FrameEncoder::create(settings).value();
+  protocol::FrameDecoder decoder({}, profile);
   protocol::PacketSealer sealer(std::nullopt, 0x5EED, 1000);
   testing::TrackSettings ts;
   ts.seconds = 3.0;
   std::map<int, std::pair<std::string, protocol::Frame>> sent;  // by send order
   int index = 0;
   for (const auto& f : testing::make_face_tracks(ts)) {
-    auto e = encoder.encode(protocol::Frame{f.points, f.timestamp_90k}).value();
+    FeaturePointSet points = f.points;
+    if (profile == PointProfile::lip_contour) testing::add_lip_contour(points);
+    auto e = encoder.encode(protocol::Frame{points, f.timestamp_90k}).value();
     auto d = decoder.decode(e.bytes).value();
     sent[index++] = {e.type == protocol::FrameType::key ? "0" : "1", d};
     ASSERT_TRUE(sender.send(sealer.seal(e.bytes, f.timestamp_90k, e.type == protocol::FrameType::key).value()).ok());
@@ -108,7 +117,7 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   const std::string fields = run("tshark -r " + capture.string() + " -X lua_script:" + lua + " -d udp.port==" +
                                  std::to_string(port) + ",rtp -Y udp.dstport==" + std::to_string(port) + " -T fields -E separator='|' -e rtp.seq" +
                                  " -e mbasic.frame_type -e mbasic.frame_number -e mbasic.valid_mask -e mbasic.coords" +
-                                 " -e _ws.malformed -e _ws.expert.severity 2>" + (dir / "decode.log").string());
+                                 " -e _ws.malformed -e _ws.expert.severity -e mbasic.contour_mask 2>" + (dir / "decode.log").string());
   const std::string decode_log = read_file(dir / "decode.log");
   EXPECT_EQ(decode_log.find("Lua"), std::string::npos) << "the dissector failed to load or run: " << decode_log;
   std::vector<std::string> lines;
@@ -118,7 +127,7 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   std::size_t keys = 0;
   for (const auto& line : lines) {
     const auto col = split(line, '|');
-    ASSERT_EQ(col.size(), 7u) << line;
+    ASSERT_EQ(col.size(), 8u) << line;
     const int seq = std::stoi(col[0]);
     if (seq == 2000) {
       EXPECT_GE(max_severity(col[6]), kExpertWarning) << "the bad payload was not flagged: " << line;
@@ -132,7 +141,13 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
     EXPECT_LT(max_severity(col[6]), kExpertWarning) << "expert warning or error: " << line;
     if (type != "0") continue;
     ++keys;
-    EXPECT_EQ(std::stoul(col[3], nullptr, 16), frame.points.valid_mask);
+    EXPECT_EQ(std::stoul(col[3], nullptr, 16), frame.points.valid_mask & ((1u << 23) - 1));
+    if (profile == PointProfile::lip_contour) {
+      ASSERT_FALSE(col[7].empty()) << line;
+      EXPECT_EQ(std::stoul(col[7], nullptr, 16), frame.points.valid_mask >> 23);
+    } else {
+      EXPECT_TRUE(col[7].empty()) << line;
+    }
     // Every coordinate as the decoder has it.
     std::size_t points = 0;
     for (const auto& item : split(col[4], ';')) {
@@ -149,6 +164,7 @@ TEST(Dissector, DecodesEveryPacketOfARealCapture) {
   EXPECT_EQ(keys, 3u);
   fs::remove_all(dir);
 }
+INSTANTIATE_TEST_SUITE_P(Profiles, Dissector, ::testing::Values(PointProfile::paper, PointProfile::lip_contour));
 
 }  // namespace
 }  // namespace mbasic

@@ -66,6 +66,7 @@ struct Options {
   std::uint32_t seed = 1;
   std::string render = "offscreen";
   std::string render_mode, view;  // --render-mode, --view: the decoder's (its defaults when empty)
+  std::string profile = "0";      // --profile: the encoder's point profile
   bool file_source() const { return source.rfind("file:", 0) == 0; }
   bool json = false;
   bool cluttered = false;
@@ -311,6 +312,8 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
       ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "phong", "textured"}));
   app.add_option("--view", o.view, "the decoder's --view: framed (its default) | camera (the encoder's view)")
       ->check(CLI::IsMember({"framed", "camera"}));
+  app.add_option("--profile", o.profile, "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
+      ->check(CLI::IsMember({"0", "1"}));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
@@ -366,6 +369,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.first_sequence) enc.insert(enc.end(), {"--first-sequence", std::to_string(*o.first_sequence)});
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.smooth) enc.push_back("--smooth");
+  if (o.profile != "0") enc.insert(enc.end(), {"--profile", o.profile});
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
@@ -563,7 +567,8 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
         {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"outage_datagrams", o.outage_datagrams}, {"seed", o.seed}}},
       {"authenticated", true},
       {"source", o.source},
-      {"extractor", o.extractor}};
+      {"extractor", o.extractor},
+      {"profile", std::stoi(o.profile)}};
 }
 
 }  // namespace

@@ -77,13 +77,26 @@ TEST(SessionDescription, CarriesTheStreamPosition) {
   }
 }
 
+TEST(SessionDescription, CarriesTheProfileAndTheLipContour) {
+  SessionDescription s = example();
+  s.profile = PointProfile::lip_contour;
+  for (std::size_t k = 0; k < kLipContourCount; ++k) s.camera.neutral.set(lip_contour_id(k), Vec2(300.5 + k, 351.25));
+  auto back = parse_session_description(describe_session(s));
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->profile, PointProfile::lip_contour);
+  EXPECT_EQ(back->camera.neutral.valid_mask, s.camera.neutral.valid_mask);
+  EXPECT_EQ(back->camera.neutral.at(lip_contour_id(9)).x, 309.5);
+  // Older descriptions say no profile: 0.
+  EXPECT_EQ(parse_session_description(describe_session(example()))->profile, PointProfile::paper);
+}
+
 TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
   auto plain = parse_session_description(describe_session(example()));
   ASSERT_TRUE(plain.ok());
   EXPECT_EQ(plain->camera.neutral.valid_mask, 0u);
   const std::string base = describe_session(example());
   for (const std::string& bad : {std::string("Wireshark capture"), base.substr(0, base.size() - 4), base + " neutral=zz",
-                                base + " neutral=1000000:1,2", base + " neutral=3:1,2", base + " neutral=1:1,nan",
+                                base + " neutral=8000000000:1,2", base + " neutral=3:1,2", base + " profile=2", base + " profile=x", base + " neutral=1:1,nan",
                                 base + " neutral=1:1,2:3,4"}) {
     auto r = parse_session_description(bad);
     ASSERT_FALSE(r.ok()) << bad;

@@ -262,6 +262,68 @@ TEST(ControlSession, AnotherVersionIsRefusedWithAClearReason) {
   EXPECT_EQ(std::get<Bye>(out.back()).reason, ByeReason::unsupported_version);
 }
 
+// Point profiles (docs/protocol.md section 7): the session parameters name the stream's, the
+// calibration carries the lip contour's neutral places, and a decoder that does not decode
+// the encoder's profile, or an encoder whose decoder cannot, ends the session with a reason.
+TEST(ControlMessages, ASecondProfilesSessionAndCalibrationRoundTrip) {
+  SessionParams sp{0x1234, 96, 16, 1000, 5004, true, "", PointProfile::lip_contour};
+  const auto back = std::get<SessionParams>(*parse_control_message(serialize(sp)));
+  EXPECT_EQ(back.profile, PointProfile::lip_contour);
+  Calibration c = sample_calibration();
+  for (std::size_t k = 0; k < kLipContourCount; ++k) c.neutral.set(lip_contour_id(k), Vec2(300.0 + k, 350.0 - k));
+  const auto cal = std::get<Calibration>(*parse_control_message(serialize(c)));
+  EXPECT_EQ(cal.neutral.valid_mask, c.neutral.valid_mask);
+  EXPECT_TRUE(cal.neutral.lip_contour_complete());
+  EXPECT_FLOAT_EQ(static_cast<float>(cal.neutral.at(lip_contour_id(15)).x), 315.0f);
+  // A profile this build does not decode is refused at the session parameters ([R33]).
+  auto bytes = serialize(sp);
+  bytes.back() = 2;
+  auto bad = parse_control_message(bytes);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.error().detail, 33);
+  EXPECT_NE(bad.error().message.find("profile 2"), std::string::npos) << bad.error().message;
+}
+
+TEST(ControlSession, AProfileOneStreamEstablishesWithThisDecoder) {
+  SessionClock::time_point now{};
+  auto enc = ControlSession::encoder(std::nullopt, random_session_nonce(),
+                                     SessionParams{0x1234, 96, 16, 1000, 5004, false, "", PointProfile::lip_contour},
+                                     sample_calibration(), now);
+  auto dec = ControlSession::decoder(std::nullopt, random_session_nonce(), now);
+  for (int round = 0; round < 10; ++round) {
+    for (auto& m : enc.take_outgoing()) ASSERT_TRUE(dec.on_message(parse_control_message(serialize(m)).value(), now).ok());
+    for (auto& m : dec.take_outgoing()) ASSERT_TRUE(enc.on_message(parse_control_message(serialize(m)).value(), now).ok());
+  }
+  ASSERT_EQ(dec.state(), SessionState::established);
+  EXPECT_EQ(dec.params()->profile, PointProfile::lip_contour);
+}
+
+TEST(ControlSession, AProfileThePeerCannotHandleIsRefusedWithAClearReason) {
+  // A decoder that decodes profile 0 only (an older one) meets a profile 1 encoder.
+  auto enc = ControlSession::encoder(std::nullopt, random_session_nonce(),
+                                     SessionParams{0x1234, 96, 16, 1000, 5004, false, "", PointProfile::lip_contour},
+                                     sample_calibration(), {});
+  Hello old_decoder;
+  old_decoder.profile = 0;
+  auto r = enc.on_message(old_decoder, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::unsupported);
+  EXPECT_NE(r.error().message.find("this stream is profile 1"), std::string::npos) << r.error().message;
+  EXPECT_EQ(std::get<Bye>(enc.take_outgoing().back()).reason, ByeReason::unsupported_version);
+  // An encoder of a profile this decoder does not know.
+  auto dec = ControlSession::decoder(std::nullopt, random_session_nonce(), {});
+  Hello future;
+  future.profile = 2;
+  r = dec.on_message(future, {});
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().code, ErrorCode::unsupported);
+  EXPECT_NE(r.error().message.find("point profile 2"), std::string::npos) << r.error().message;
+  EXPECT_EQ(dec.state(), SessionState::closed);
+  // The decoder announces the highest profile it decodes.
+  auto fresh = ControlSession::decoder(std::nullopt, random_session_nonce(), {});
+  EXPECT_EQ(std::get<Hello>(fresh.take_outgoing().front()).profile, kMaxPointProfile);
+}
+
 TEST(ControlSession, MessagesOutOfOrderCloseTheSession) {
   auto dec = ControlSession::decoder(key_of(1), random_session_nonce(), {});
   auto r = dec.on_message(SessionParams{}, {});

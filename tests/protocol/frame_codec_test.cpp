@@ -44,6 +44,71 @@ TEST(FrameCodec, RoundTripKeepsBothSidesIdenticalAndWithinHalfAStep) {
   }
 }
 
+// The track's frame with the lip contour added.
+Frame with_contour(const testing::TrackFrame& f) {
+  Frame out = frame_of(f);
+  testing::add_lip_contour(out.points);
+  return out;
+}
+
+TEST(FrameCodecProfiles, ProfileOneCarriesTheLipContourExactly) {
+  CodecSettings settings;
+  settings.profile = Profile::lip_contour;
+  auto enc = FrameEncoder::create(settings).value();
+  FrameDecoder dec({}, Profile::lip_contour);
+  const auto track = short_track(5, 3.0);
+  for (std::size_t i = 0; i < track.size(); ++i) {
+    Frame f = with_contour(track[i]);
+    if (i % 17 == 5)  // the contour comes and goes (a tracker that loses the lips)
+      for (std::size_t k = 0; k < kLipContourCount; ++k) f.points.clear(lip_contour_id(k));
+    auto e = enc.encode(f);
+    ASSERT_TRUE(e.ok()) << e.error().message;
+    const auto header = parse_payload_header(e->bytes);
+    ASSERT_TRUE(header.ok());
+    EXPECT_EQ(header->profile, 1u);
+    auto d = dec.decode(e->bytes);
+    ASSERT_TRUE(d.ok()) << d.error().message;
+    ASSERT_EQ(dec.state_hash(), enc.state_hash());
+    EXPECT_EQ(d->points.valid_mask, f.points.valid_mask);
+    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+      if (!f.points.valid(k)) continue;
+      EXPECT_LE(std::abs(d->points.position[k].x - f.points.position[k].x), 0.125 + 1e-9) << k;
+      EXPECT_LE(std::abs(d->points.position[k].y - f.points.position[k].y), 0.125 + 1e-9) << k;
+    }
+  }
+}
+
+TEST(FrameCodecProfiles, ProfileZeroDropsTheContourAndItsBitstreamIsUnchanged) {
+  // Profile 0's encoder sends the 23 whatever the analyzer found: the same bytes as without
+  // the contour, so decoders of profile 0 (older ones too) read it.
+  auto with = FrameEncoder::create({}).value();
+  auto without = FrameEncoder::create({}).value();
+  FrameDecoder dec;
+  for (const auto& t : short_track(6, 2.0)) {
+    const auto a = with.encode(with_contour(t)).value();
+    const auto b = without.encode(frame_of(t)).value();
+    ASSERT_EQ(a.bytes, b.bytes);
+    auto d = dec.decode(a.bytes);
+    ASSERT_TRUE(d.ok());
+    EXPECT_FALSE(d->points.valid(lip_contour_id(0)));
+  }
+  // A profile 0 session refuses profile 1 payloads, and the reverse, state unchanged.
+  CodecSettings one;
+  one.profile = Profile::lip_contour;
+  auto enc1 = FrameEncoder::create(one).value();
+  const auto p1 = enc1.encode(with_contour(short_track(6, 1.0)[0])).value();
+  const auto hash = dec.state_hash();
+  auto r = dec.decode(p1.bytes);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 3);
+  EXPECT_NE(r.error().message.find("the session's is 0"), std::string::npos) << r.error().message;
+  EXPECT_EQ(dec.state_hash(), hash);
+  FrameDecoder dec1({}, Profile::lip_contour);
+  r = dec1.decode(FrameEncoder::create({}).value().encode(frame_of(short_track(6, 1.0)[0])).value().bytes);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 3);
+}
+
 TEST(FrameCodec, KeyFramesAtTheIntervalAndOnRequest) {
   CodecSettings settings;
   settings.key_interval_s = 0.5;
@@ -210,7 +275,9 @@ TEST(FrameCodecRules, HeaderFieldsAreRangeChecked) {
   const Case cases[] = {
       {0b00000010, ErrorCode::unsupported, 2},      // version 0
       {0b11000010, ErrorCode::unsupported, 2},      // version 3
-      {0b01010010, ErrorCode::unsupported, 3},      // profile 1
+      {0b01010010, ErrorCode::unsupported, 3},      // profile 1: not this session's (0)
+      {0b01100010, ErrorCode::unsupported, 3},      // profile 2: unknown
+      {0b01110010, ErrorCode::unsupported, 3},      // profile 3: unknown
       {0b01001000, ErrorCode::malformed_packet, 4}, // frame type 2
       {0b01000011, ErrorCode::malformed_packet, 5}, // reserved bit
       {0b01000000, ErrorCode::malformed_packet, 5}, // key frame without mask

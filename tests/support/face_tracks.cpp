@@ -86,4 +86,14 @@ std::vector<TrackFrame> make_face_tracks(const TrackSettings& s) {
   return out;
 }
 
+void add_lip_contour(FeaturePointSet& p) {
+  const Vec2 r = p.at(FeaturePointId::mouth_r), l = p.at(FeaturePointId::mouth_l);
+  const Vec2 up = 0.5 * (p.at(FeaturePointId::lip_upper_r) + p.at(FeaturePointId::lip_upper_l)) - 0.5 * (r + l);
+  const Vec2 down = 0.5 * (p.at(FeaturePointId::lip_lower_r) + p.at(FeaturePointId::lip_lower_l)) - 0.5 * (r + l);
+  for (std::size_t k = 0; k < kLipContourCount; ++k) {
+    const double t = (k % kLipContourPerLip + 0.5) / kLipContourPerLip, bulge = 4 * t * (1 - t);
+    p.set(lip_contour_id(k), r + (l - r) * t + (k < kLipContourPerLip ? up : down) * bulge);
+  }
+}
+
 }  // namespace mbasic::testing

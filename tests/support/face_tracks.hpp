@@ -34,4 +34,9 @@ const std::array<Vec3, kFeaturePointCount>& stand_in_face_points() noexcept;
 
 std::vector<TrackFrame> make_face_tracks(const TrackSettings& settings);
 
+// Profile 1's lip contour for a frame of these tracks: places across the mouth from corner to
+// corner, bulging toward the lip points, so they move with the mouth (for protocol tests;
+// not the head model's contour).
+void add_lip_contour(FeaturePointSet& points);
+
 }  // namespace mbasic::testing

@@ -1,7 +1,11 @@
-// The 22 feature points + chin from MediaPipe's 468 mesh vertices: docs/conventions.md, "From
+// The 22 feature points + chin, and the lip contour of profile 1, from MediaPipe's 468 mesh vertices: docs/conventions.md, "From
 // the face mesh" (../shared/FEATURE-POINTS.md's starting table, chosen against dlib's points on
 // dlib's example photographs; where two vertices are listed, their mean).
 #include "mbasic/encoder/mesh.hpp"
+
+#include <optional>
+
+#include <glm/geometric.hpp>
 
 namespace mbasic::encoder {
 
@@ -24,6 +28,43 @@ const std::array<MeshVertices, kFeaturePointCount>& mesh_vertex_table() {
   return table;
 }
 
+namespace {
+
+// The mesh's outer lip contour, right corner to left (MediaPipe's lips topology).
+constexpr std::array<int, 11> kUpperOuter = {61, 185, 40, 39, 37, 0, 267, 269, 270, 409, 291};
+constexpr std::array<int, 11> kLowerOuter = {61, 146, 91, 181, 84, 17, 314, 405, 321, 375, 291};
+
+// Where the chain crosses fraction f of the way from its first point to its last (measured
+// along the corner-to-corner line): the first crossing, interpolated on its segment.
+std::optional<Vec2> at_fraction(std::span<const cv::Point3f> mesh, const std::array<int, 11>& chain, double f) {
+  const auto pt = [&](int v) { return Vec2{mesh[static_cast<std::size_t>(v)].x, mesh[static_cast<std::size_t>(v)].y}; };
+  const Vec2 r = pt(chain.front()), axis = pt(chain.back()) - r;
+  const double len2 = glm::dot(axis, axis);
+  if (len2 < 1e-6) return std::nullopt;
+  const auto u = [&](Vec2 p) { return glm::dot(p - r, axis) / len2; };
+  for (std::size_t s = 0; s + 1 < chain.size(); ++s) {
+    const Vec2 a = pt(chain[s]), b = pt(chain[s + 1]);
+    const double ua = u(a), ub = u(b);
+    if ((ua - f) * (ub - f) > 0 || ua == ub) continue;
+    return a + (b - a) * ((f - ua) / (ub - ua));
+  }
+  return std::nullopt;
+}
+
+}  // namespace
+
+void add_lip_contour_from_mesh468(std::span<const cv::Point3f> mesh, float confidence, FeaturePointSet& out) {
+  if (mesh.size() < static_cast<std::size_t>(kMeshPointCount)) return;
+  std::array<Vec2, kLipContourCount> places;
+  for (std::size_t k = 0; k < kLipContourCount; ++k) {
+    const auto p = at_fraction(mesh, k < kLipContourPerLip ? kUpperOuter : kLowerOuter,
+                               (k % kLipContourPerLip + 0.5) / kLipContourPerLip);
+    if (!p) return;  // all or none
+    places[k] = *p;
+  }
+  for (std::size_t k = 0; k < kLipContourCount; ++k) out.set(lip_contour_id(k), places[k], confidence);
+}
+
 FeaturePointSet points_from_mesh468(std::span<const cv::Point3f> mesh, float confidence) {
   FeaturePointSet out;
   if (mesh.size() < static_cast<std::size_t>(kMeshPointCount)) return out;
@@ -38,6 +79,7 @@ FeaturePointSet points_from_mesh468(std::span<const cv::Point3f> mesh, float con
     }
     out.set(static_cast<FeaturePointId>(i), p, confidence);
   }
+  add_lip_contour_from_mesh468(mesh, confidence, out);
   return out;
 }
 

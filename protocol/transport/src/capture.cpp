@@ -367,13 +367,14 @@ std::string describe_session(const SessionDescription& s) {
                 s.camera.height);
   std::string out = buf;
   if (s.stream_position) out += " position=" + std::to_string(*s.stream_position);
+  if (s.profile != PointProfile::paper) out += " profile=" + std::to_string(static_cast<unsigned>(s.profile));
   // The speaker's neutral points as they crossed the wire (float32; 9 digits give them back
   // exactly), so a replay calibrates as the live decoder did.
   const FeaturePointSet& n = s.camera.neutral;
   if (n.valid_mask) {
-    std::snprintf(buf, sizeof buf, " neutral=%06x", n.valid_mask);
+    std::snprintf(buf, sizeof buf, " neutral=%06llx", static_cast<unsigned long long>(n.valid_mask));
     out += buf;
-    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
       if (!((n.valid_mask >> k) & 1u)) continue;
       std::snprintf(buf, sizeof buf, ":%.9g,%.9g", static_cast<double>(static_cast<float>(n.position[k].x)),
                     static_cast<double>(static_cast<float>(n.position[k].y)));
@@ -415,15 +416,23 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
       return make_error(ErrorCode::parse_error, "capture comment: the stream position is not a number below 2^48");
     s.stream_position = v;
   }
-  // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 23-bit mask).
+  // Optional: " profile=N" (a point profile this build decodes).
+  if (const auto at = text.find(" profile="); at != std::string::npos) {
+    const char* c = text.c_str() + at + 9;
+    if (*c < '0' || *c > static_cast<char>('0' + kMaxPointProfile) || (c[1] != '\0' && c[1] != ' '))
+      return make_error(ErrorCode::parse_error, "capture comment: the point profile is not 0 or 1");
+    s.profile = static_cast<PointProfile>(*c - '0');
+  }
+  // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 39-bit mask).
   if (const auto at = text.find(" neutral="); at != std::string::npos) {
     const char* c = text.c_str() + at + 9;
     char* end = nullptr;
-    const unsigned long mask = std::strtoul(c, &end, 16);
-    if (end == c || mask >= (1ul << kFeaturePointCount))
-      return make_error(ErrorCode::parse_error, "capture comment: the neutral points' mask is not a 23-bit hex number");
+    errno = 0;
+    const unsigned long long mask = std::isxdigit(static_cast<unsigned char>(*c)) ? std::strtoull(c, &end, 16) : 0;
+    if (end == nullptr || end == c || errno == ERANGE || mask >= (1ull << kMaxPointCount))
+      return make_error(ErrorCode::parse_error, "capture comment: the neutral points' mask is not a 39-bit hex number");
     c = end;
-    for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
       if (!((mask >> k) & 1u)) continue;
       float x = 0, y = 0;
       int used = 0;

@@ -26,6 +26,10 @@ double sphincter_weight(const SphincterMuscle& m, const Vec3& p) noexcept;
 // The reference: evaluates every muscle on every skin vertex from the formulae.
 void deform_reference(const HeadModel& head, const SynthesisParams& params, std::vector<glm::vec3>& out);
 
+// d(point)/d(param) for the first N points and every parameter.
+template <std::size_t N>
+using PointJacobian = std::array<std::array<Vec3, kParamCount>, N>;
+
 class FaceModel {
  public:
   explicit FaceModel(const HeadModel& head);
@@ -37,18 +41,22 @@ class FaceModel {
   // The 23 feature points (head frame, mm) for params, without deforming the whole mesh.
   std::array<Vec3, kFeaturePointCount> feature_points(const SynthesisParams& params) const;
   // The same, and d(point)/d(param) for every point and parameter (for the inversion).
-  std::array<Vec3, kFeaturePointCount> feature_points(
-      const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>& jacobian) const;
+  std::array<Vec3, kFeaturePointCount> feature_points(const SynthesisParams& params,
+                                                      PointJacobian<kFeaturePointCount>& jacobian) const;
+  // The same with the lip contour after them (ids 23..38).
+  std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params) const;
+  std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params, PointJacobian<kMaxPointCount>& jacobian) const;
 
   const HeadModel& head() const noexcept { return head_; }
   const std::array<Vec3, kFeaturePointCount>& neutral_feature_points() const noexcept { return neutral_points_; }
+  const std::array<Vec3, kMaxPointCount>& neutral_all_points() const noexcept { return neutral_all_; }
   // How many (vertex, muscle) pairs the precomputation kept: the cost of one frame.
   std::size_t influence_count() const noexcept;
 
  private:
-  // Both feature_points(): the Jacobian too when one is given.
-  std::array<Vec3, kFeaturePointCount> points_and_jacobian(
-      const SynthesisParams& params, std::array<std::array<Vec3, kParamCount>, kFeaturePointCount>* jacobian) const;
+  // The first N points, and their Jacobian too when one is given.
+  template <std::size_t N>
+  void points_and_jacobian(const SynthesisParams& params, std::array<Vec3, N>& out, PointJacobian<N>* jacobian) const;
   struct Influence {
     std::uint32_t vertex;
     glm::vec3 displacement;  // at full contraction
@@ -66,7 +74,8 @@ class FaceModel {
   std::array<std::vector<Influence>, kMuscleCount> influence_;
   std::vector<std::uint32_t> jaw_vertices_;
   std::vector<std::uint32_t> lid_vertices_;
-  std::array<std::array<PointVertex, 3>, kFeaturePointCount> point_vertices_{};
+  std::array<std::array<PointVertex, 3>, kMaxPointCount> point_vertices_{};
+  std::array<Vec3, kMaxPointCount> neutral_all_{};
   std::array<Vec3, kFeaturePointCount> neutral_points_{};
 };
 

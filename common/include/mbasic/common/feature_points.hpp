@@ -1,7 +1,8 @@
 #pragma once
 // The feature point vocabulary: the 22 points of the paper plus the optional chin, in the
-// order of ../shared/FEATURE-POINTS.md. This table is the one definition that the analyzer,
-// the wire format and the synthesizer share; the wire order is the id order.
+// order of ../shared/FEATURE-POINTS.md, and the lip contour's 16 places that point profile 1
+// adds. This table is the one definition that the analyzer, the wire format and the
+// synthesizer share; the wire order is the id order.
 
 #include <array>
 #include <cstdint>
@@ -22,13 +23,33 @@ enum class FeaturePointId : std::uint8_t {
   nostril_r, nostril_l,
   mouth_r, mouth_l, lip_upper_r, lip_upper_l, lip_lower_r, lip_lower_l,
   chin,
+  // Profile 1: the outer lip contour, 8 places on the upper lip and 8 on the lower, evenly
+  // spaced by arc length between the corners (place k of 8 at (k - 0.5) / 8 of the way from
+  // the right corner to the left); the tracker and the head model both place them so.
+  lip_contour_first = 23,
 };
 
 inline constexpr std::size_t kCorePointCount = 22;     // ids 0..21, always sent
-inline constexpr std::size_t kFeaturePointCount = 23;  // plus the optional chin
+inline constexpr std::size_t kFeaturePointCount = 23;  // plus the optional chin: profile 0
+inline constexpr std::size_t kLipContourCount = 16;    // 8 upper (ids 23..30), 8 lower (31..38)
+inline constexpr std::size_t kLipContourPerLip = 8;
+inline constexpr std::size_t kMaxPointCount = kFeaturePointCount + kLipContourCount;  // profile 1
+
+// Which points travel (docs/protocol.md section 7): 0 the paper's 22 and the chin; 1 those
+// and the lip contour. Profiles nest: a decoder of profile n decodes every profile below.
+enum class PointProfile : std::uint8_t { paper = 0, lip_contour = 1 };
+inline constexpr unsigned kMaxPointProfile = 1;
+constexpr std::size_t point_count(PointProfile p) noexcept { return p == PointProfile::paper ? kFeaturePointCount : kMaxPointCount; }
+std::string_view to_string(PointProfile p) noexcept;
+// "0", "1", "paper" or "lip_contour" (a command line's --profile).
+Result<PointProfile> point_profile_from_name(std::string_view name);
+// The id of lip contour place k (0..15: upper right to left, then lower right to left).
+constexpr FeaturePointId lip_contour_id(std::size_t k) noexcept {
+  return static_cast<FeaturePointId>(kFeaturePointCount + k);
+}
 
 // Which part of the face a point belongs to; evaluation reports errors per group.
-enum class PointGroup : std::uint8_t { brows, eyes, lids, nostrils, mouth, chin };
+enum class PointGroup : std::uint8_t { brows, eyes, lids, nostrils, mouth, chin, lip_contour };
 
 struct FeaturePointInfo {
   FeaturePointId id;
@@ -38,12 +59,14 @@ struct FeaturePointInfo {
   std::string_view description;
   // Nearest iBUG-68 landmarks (0-based, dlib numbering); the point is their mean.
   std::array<std::int8_t, 2> ibug68;  // second entry -1 when a single landmark
-  bool optional;                 // only the chin
+  bool optional;                 // the chin and the lip contour
   // Rigid points move with the skull, not with expressions; the pose solvers use them.
   bool rigid;
 };
 
+// The paper's 23 (profile 0), and every point of every profile.
 const std::array<FeaturePointInfo, kFeaturePointCount>& feature_point_table() noexcept;
+const std::array<FeaturePointInfo, kMaxPointCount>& all_points_table() noexcept;
 const FeaturePointInfo& info(FeaturePointId id) noexcept;
 std::optional<FeaturePointId> feature_point_from_name(std::string_view name) noexcept;
 std::string_view to_string(PointGroup group) noexcept;
@@ -52,21 +75,27 @@ constexpr std::size_t index(FeaturePointId id) noexcept { return static_cast<std
 
 // One frame's (or image's) points in pixels: origin top-left, x right, y down.
 // A point is meaningful only where valid; invalid points hold (0, 0).
+// The lip contour (ids 23..38) is there when an analyzer measures it; profile 0 does not send it.
 struct FeaturePointSet {
-  std::array<Vec2, kFeaturePointCount> position{};
-  std::array<float, kFeaturePointCount> confidence{};  // 0..1, from the analyzer
-  std::uint32_t valid_mask = 0;                         // bit i = point i is valid
+  std::array<Vec2, kMaxPointCount> position{};
+  std::array<float, kMaxPointCount> confidence{};  // 0..1, from the analyzer
+  std::uint64_t valid_mask = 0;                     // bit i = point i is valid
 
   bool valid(FeaturePointId id) const noexcept { return (valid_mask >> index(id)) & 1u; }
+  bool valid(std::size_t i) const noexcept { return (valid_mask >> i) & 1u; }
   const Vec2& at(FeaturePointId id) const noexcept { return position[index(id)]; }
   void set(FeaturePointId id, Vec2 p, float conf = 1.0f) noexcept {
     position[index(id)] = p;
     confidence[index(id)] = conf;
-    valid_mask |= 1u << index(id);
+    valid_mask |= std::uint64_t{1} << index(id);
   }
   void clear(FeaturePointId id) noexcept;
   // All 22 core points valid (the chin may be missing).
   bool core_complete() const noexcept;
+  // All 16 places of the lip contour valid (an analyzer gives all or none).
+  bool lip_contour_complete() const noexcept;
+  // The points a profile carries (the others cleared).
+  FeaturePointSet restricted_to(PointProfile p) const noexcept;
   std::size_t valid_count() const noexcept;
 
   // The paper's derived points: M = (A + B) / 2, N = (E + F) / 2; empty if an input is missing.
@@ -75,7 +104,7 @@ struct FeaturePointSet {
 };
 
 // Checks data from outside: valid points finite, confidences in [0, 1], no bits set past the
-// chin. On error, says which point is wrong.
+// last point of profile 1. On error, says which point is wrong.
 Result<void> validate(const FeaturePointSet& points);
 
 // The JSON form of ../shared/FEATURE-POINTS.md (the analyzer's --json line).

@@ -40,7 +40,8 @@ class ReconstructionPipeline {
   // where each one sits off the model's, fitted once and kept as a head-frame offset per
   // point, so a constant difference (this face's shape beyond the model's, or the
   // analyzer's own habit, such as an eye corner found a little inside the true one) is not
-  // read as pose or expression. Needs every core point; on error nothing changes.
+  // read as pose or expression. Needs every core point (the lip contour's places are offset
+  // too where the neutral face has them); on error nothing changes.
   Result<void> calibrate(const FeaturePointSet& neutral);
   bool calibrated() const noexcept { return calibrated_; }
   // Errors (degenerate or missing rigid points) leave the last reconstruction unchanged.
@@ -62,7 +63,7 @@ class ReconstructionPipeline {
   std::optional<double> last_time_s_;
   SynthesisParams change_;  // the last frame's change of each parameter, per second (may be negative)
   bool calibrated_ = false;
-  std::array<Vec3, kFeaturePointCount> offset_{};  // head frame, mm (zero until calibrated)
+  std::array<Vec3, kMaxPointCount> offset_{};  // head frame, mm (zero until calibrated); lip contour too
 };
 
 }  // namespace mbasic::decoder

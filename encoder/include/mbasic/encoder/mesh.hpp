@@ -98,8 +98,11 @@ struct MeshVertices {
 };
 const std::array<MeshVertices, kFeaturePointCount>& mesh_vertex_table();
 
-// The 22 points + chin from the mesh (frame pixels), each with `confidence`.
+// The 22 points + chin and the lip contour from the mesh (frame pixels), each with `confidence`.
 FeaturePointSet points_from_mesh468(std::span<const cv::Point3f> mesh, float confidence);
+// The lip contour's 16 places (common/feature_points.hpp) from the mesh's outer lip contour,
+// at the same fractions across as the head model's: all, or none when the lips are degenerate.
+void add_lip_contour_from_mesh468(std::span<const cv::Point3f> mesh, float confidence, FeaturePointSet& out);
 
 // --- The extractor ---
 

@@ -38,7 +38,7 @@ class PointSetFilter {
   void reset();
 
  private:
-  std::array<OneEuroFilter, 2 * kFeaturePointCount> filters_;
+  std::array<OneEuroFilter, 2 * kMaxPointCount> filters_;
 };
 
 }  // namespace mbasic::encoder

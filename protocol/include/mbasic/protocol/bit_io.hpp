@@ -38,6 +38,11 @@ class BitWriter {
     }
   }
   void put_bit(unsigned bit) { put(bit & 1u, 1); }
+  // The low `bits` bits of value (bits in 0..64), most significant first.
+  void put64(std::uint64_t value, unsigned bits) {
+    if (bits > 32) put(static_cast<std::uint32_t>(value >> 32), bits - 32);
+    put(static_cast<std::uint32_t>(value), bits > 32 ? 32 : bits);
+  }
   // Appends `count` copies of bit.
   void put_run(unsigned bit, std::size_t count) {
     for (; count >= 32; count -= 32) put(bit ? 0xFFFFFFFFu : 0u, 32);
@@ -82,6 +87,11 @@ class BitReader {
   // Reads `bits` bits (0..32). Past the end: returns 0 and sets the sticky error.
   std::uint32_t get(unsigned bits) noexcept;
   bool get_bit() noexcept { return get(1) != 0; }
+  // bits in 0..64.
+  std::uint64_t get64(unsigned bits) noexcept {
+    const std::uint64_t high = bits > 32 ? get(bits - 32) : 0;
+    return (high << 32) | get(bits > 32 ? 32 : bits);
+  }
   void align() noexcept;
   // The bit at an absolute position (0 past the end); does not move the reader.
   unsigned bit_at(std::size_t pos) const noexcept {

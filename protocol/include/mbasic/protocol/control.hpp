@@ -19,7 +19,9 @@
 namespace mbasic::protocol {
 
 // 2: StreamPosition (a stream's place survives outages of more than a sequence cycle).
-inline constexpr std::uint16_t kControlVersion = 2;
+// 3: point profiles (Hello's profile negotiates, SessionParams names it, Calibration's mask
+//    has 39 bits).
+inline constexpr std::uint16_t kControlVersion = 3;
 inline constexpr std::size_t kControlHeaderBytes = 5;
 
 enum class ControlType : std::uint8_t {
@@ -41,7 +43,9 @@ inline constexpr std::uint32_t kCapTexture = 1u << 2;
 struct Hello {
   std::uint16_t version = kControlVersion;
   std::uint32_t capabilities = 0;
-  std::uint8_t profile = 0;  // frame codec profile (0 = feature points)
+  // The point profile (docs/protocol.md section 7): the encoder's stream's; from a decoder,
+  // the highest it decodes (profiles nest).
+  std::uint8_t profile = 0;
   SessionNonce nonce{};      // the challenge for the peer, and key derivation input
   std::uint16_t media_port = 0;  // decoder: its UDP port for a unicast stream (0: multicast)
   std::string software;      // at most 255 printable ASCII characters
@@ -60,12 +64,13 @@ struct SessionParams {
   std::uint16_t media_port = 5004;                  // where the encoder sends (unicast) or the group port
   bool secure = true;
   std::string multicast_group;  // empty for unicast; at most 63 characters
+  PointProfile profile = PointProfile::paper;  // which points the frames carry
 };
 
 struct Calibration {
   double fx = 0, fy = 0, cx = 0, cy = 0;
   std::uint16_t width = 0, height = 0;
-  FeaturePointSet neutral;           // the speaker's neutral points (confidences not sent)
+  FeaturePointSet neutral;           // the speaker's neutral points, lip contour too (confidences not sent)
   std::vector<std::uint8_t> jpeg;    // optional neutral frame for texture mapping
 };
 

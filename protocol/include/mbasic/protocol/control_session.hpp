@@ -5,7 +5,9 @@
 //
 // Handshake (both sides, in any interleaving):
 //   each side sends Hello (version, capabilities, profile, a fresh nonce);
-//   on the peer's Hello: a different version or profile ends the session (Bye);
+//   on the peer's Hello: a different version ends the session (Bye), and so does a profile
+//   the decoder does not decode (the encoder's Hello names its stream's profile, the
+//   decoder's the highest it decodes);
 //   keyed: each side sends Auth = MAC(psk, role, peer nonce, own nonce) and checks the
 //   peer's; a bad MAC, or one side keyed and the other not, ends the session (Bye);
 //   then the encoder sends SessionParams, StreamPosition and Calibration: the session is
@@ -96,7 +98,7 @@ class ControlSession {
 
  private:
   ControlSession(Role role, std::optional<Key> psk, SessionNonce nonce, SessionClock::time_point now,
-                 ControlTimeouts timeouts, std::uint16_t media_port);
+                 ControlTimeouts timeouts, std::uint16_t media_port, std::uint8_t profile);
   Result<void> fail(ByeReason reason, ErrorCode code, std::string text);
   void maybe_establish();
   Result<void> on_hello(const Hello& m);

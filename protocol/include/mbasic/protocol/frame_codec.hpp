@@ -1,6 +1,6 @@
 #pragma once
-// The feature point frame codec: one frame of 22 points + optional chin, their validity and
-// the capture timestamp, as key frames (absolute quantized coordinates, raw bit fields) and
+// The feature point frame codec: one frame of 22 points + optional chin (profile 0; profile 1
+// adds the lip contour's 16), their validity and the capture timestamp, as key frames (absolute quantized coordinates, raw bit fields) and
 // predicted frames (residuals against an alpha-beta predictor run on what the decoder
 // holds, coded with the adaptive arithmetic coder). Bit-exact layout and the rules
 // for malformed input: docs/protocol.md.
@@ -20,7 +20,7 @@ namespace mbasic::protocol {
 
 inline constexpr unsigned kCodecVersion = 1;
 
-enum class Profile : std::uint8_t { feature_points = 0 };
+using Profile = PointProfile;  // the payload's profile field (docs/protocol.md section 7)
 enum class FrameType : std::uint8_t { key = 0, predicted = 1 };
 
 // What protects a decoder from hostile bytes; the fuzzers set these too.
@@ -32,6 +32,7 @@ struct CodecLimits {
 struct CodecSettings {
   double quant_step_px = 0.25;  // in (0, 4], a multiple of 1/64 px
   double key_interval_s = 1.0;  // a key frame at least this often, in (0, 60]
+  Profile profile = Profile::paper;  // which points travel; the others are dropped
   CodecLimits limits;
 };
 Result<void> validate(const CodecSettings& settings);
@@ -58,7 +59,7 @@ struct PayloadHeader {
   FrameType type = FrameType::key;
   std::uint8_t frame_number = 0;
   bool mask_present = false;
-  std::uint32_t mask = 0;  // only when mask_present (always for key frames)
+  std::uint64_t mask = 0;  // only when mask_present (always for key frames); the profile's point count of bits
 };
 Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload);
 
@@ -72,16 +73,17 @@ struct PointPredictor {
 struct SignedContexts {
   SymbolContext symbol;  // 0, +1, -1, ..., +7, -7, escape
 };
-inline constexpr std::size_t kContextClasses = 5;  // rigid, brows, lids, mouth, chin
+inline constexpr std::size_t kContextClasses = 6;  // rigid, brows, lids, mouth, chin, lip contour
 struct CodecState {
   bool synced = false;
+  Profile profile = Profile::paper;
   std::uint8_t frame_number = 0;
   std::uint32_t timestamp = 0;
   std::int64_t timestamp_delta = 0;
   unsigned quant_step_64 = 16;  // quantization step in 1/64 px
-  std::uint32_t mask = 0;
-  std::array<std::int32_t, 2 * kFeaturePointCount> value{};  // reconstruction, in quanta
-  std::array<PointPredictor, 2 * kFeaturePointCount> predictor{};
+  std::uint64_t mask = 0;
+  std::array<std::int32_t, 2 * kMaxPointCount> value{};  // reconstruction, in quanta
+  std::array<PointPredictor, 2 * kMaxPointCount> predictor{};
   std::array<SignedContexts, 2 * kContextClasses> residual_ctx{};
   SignedContexts fresh_ctx{}, timestamp_ctx{};
   std::uint64_t hash() const noexcept;
@@ -113,7 +115,8 @@ class FrameEncoder {
 
 class FrameDecoder {
  public:
-  explicit FrameDecoder(CodecLimits limits = {}) : limits_(limits) {}
+  // profile: the session's (SessionParams); a payload of another profile is refused ([R3]).
+  explicit FrameDecoder(CodecLimits limits = {}, Profile profile = Profile::paper) : limits_(limits), profile_(profile) {}
 
   // Decodes one payload. On any error the state is unchanged, and the error names the rule
   // of docs/protocol.md (Error::detail = n of [Rn]). A predicted frame whose reference is
@@ -128,6 +131,7 @@ class FrameDecoder {
 
  private:
   CodecLimits limits_;
+  Profile profile_;
   detail::CodecState state_;
 };
 
