@@ -6,6 +6,7 @@
 
 #include <nlohmann/json.hpp>
 
+#include "mbasic/common/feature_points.hpp"
 #include "mbasic/common/result.hpp"
 
 namespace mbasic::bench {
@@ -19,6 +20,7 @@ struct Options {
   std::vector<std::string> videos;  // video, fidelity --video FILE (repeatable): these clips instead of the set-up's
   std::string extractor = "mesh";    // fidelity --extractor: the analyzer on the camera's and the display's frames
   std::string render_mode = "textured";  // fidelity --render-mode
+  PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);

@@ -37,23 +37,30 @@ constexpr int kMaxFrames = 300;    // 10-12 s of each clip keeps the run to minu
 constexpr int kQuickFrames = 30;
 constexpr int kDumpEvery = 60;     // --dump: every 60th compared frame, side by side
 
-Result<std::vector<cv::Mat>> read_frames(const fs::path& file, int max_frames) {
+struct Clip {
+  std::vector<cv::Mat> frames;
+  double fps = 30;  // the file's, or 30 when it does not say
+};
+
+Result<Clip> read_frames(const fs::path& file, int max_frames) {
   std::error_code ec;
   if (!fs::is_regular_file(file, ec)) return make_error(ErrorCode::not_found, "video " + file.string() + " not found (./mbasic.sh build fetches the clips)");
   cv::VideoCapture cap(file.string(), cv::CAP_FFMPEG);
   if (!cap.isOpened()) return make_error(ErrorCode::io_error, "video " + file.string() + ": OpenCV cannot open it");
-  std::vector<cv::Mat> frames;
+  Clip clip;
+  if (const double fps = cap.get(cv::CAP_PROP_FPS); fps > 1 && fps < 240) clip.fps = fps;
   cv::Mat f;
-  while (static_cast<int>(frames.size()) < max_frames && cap.read(f) && !f.empty()) frames.push_back(f.clone());
-  if (frames.empty()) return make_error(ErrorCode::io_error, "video " + file.string() + ": no frames");
-  return frames;
+  while (static_cast<int>(clip.frames.size()) < max_frames && cap.read(f) && !f.empty()) clip.frames.push_back(f.clone());
+  if (clip.frames.empty()) return make_error(ErrorCode::io_error, "video " + file.string() + ": no frames");
+  return clip;
 }
 
 
 // Long on purpose: one clip through the whole chain, frame by frame, then its figures.
 Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const HeadModel& head, decoder::RenderMode mode) {
-  auto frames = read_frames(file, opt.quick ? kQuickFrames : kMaxFrames);
-  if (!frames) return frames.error();
+  auto clip = read_frames(file, opt.quick ? kQuickFrames : kMaxFrames);
+  if (!clip) return clip.error();
+  const std::vector<cv::Mat>* frames = &clip->frames;
   const cv::Size size = frames->front().size();
   // The encoder's camera for a file without a calibration: a focal length of one frame width.
   const auto camera = PinholeCamera::create(size.width, size.width, size.height);
@@ -62,9 +69,12 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
   auto on_display = encoder::make_extractor(opt.extractor);
   if (!on_camera) return on_camera.error();
   if (!on_display) return on_display.error();
-  auto codec = protocol::FrameEncoder::create({});
+  protocol::CodecSettings settings;
+  settings.profile = opt.profile;
+  auto codec = protocol::FrameEncoder::create(settings);
   if (!codec) return codec.error();
-  protocol::FrameDecoder decoder;
+  protocol::FrameDecoder decoder({}, opt.profile);
+  std::size_t payload_bytes = 0;
   const FaceModel face(head);
   decoder::ReconstructionPipeline pipeline(face, *camera);
   auto renderer = decoder::HeadRenderer::create(head, *camera);
@@ -80,9 +90,12 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
     if (!seen) return seen.error();
     if (!*seen) continue;
     ++with_face;
-    protocol::Frame f{(*seen)->points, static_cast<std::uint32_t>(i * 3000)};
+    // Capture times on the RTP clock, as the encoder stamps a file's frames.
+    const double time_s = static_cast<double>(i) / clip->fps;
+    protocol::Frame f{(*seen)->points, static_cast<std::uint32_t>(std::lround(time_s * protocol::kRtpClockHz))};
     auto bytes = codec->encode(f);
     if (!bytes) return bytes.error();
+    payload_bytes += bytes->bytes.size();
     auto received = decoder.decode(bytes->bytes);
     if (!received) return received.error();
     if (!started) {
@@ -95,7 +108,7 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
       }
       started = true;
     }
-    auto rec = pipeline.update(received->points);
+    auto rec = pipeline.update(received->points, time_s);
     if (!rec) continue;
     face.deform(rec->params, positions);
     auto shown = (*renderer)->render(positions, rec->pose, {mode, false, false});
@@ -116,6 +129,8 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
   nlohmann::json out = series.summary();
   out["frames"] = frames->size();
   out["frames_with_a_face"] = with_face;
+  out["fps"] = clip->fps;
+  out["payload_kbps"] = with_face ? payload_bytes * 8.0 / (frames->size() / clip->fps) / 1000 : 0.0;
   return out;
 }
 
@@ -136,6 +151,7 @@ Result<nlohmann::json> run_fidelity_bench(const Options& opt) {
   nlohmann::json out;
   out["extractor"] = opt.extractor;
   out["render_mode"] = opt.render_mode;
+  out["profile"] = static_cast<int>(opt.profile);
   out["view"] = "camera";
   out["head"] = kDefaultHead;
   for (const auto& c : clips) {

@@ -106,9 +106,17 @@ std::vector<Candidates> candidate_sets(const FaceModel& face) {
   const Vec3 chin = h.annotation.feature_points[index(FeaturePointId::chin)];
   for (const double x : {-40.0, -20.0, 20.0, 40.0}) jaw.vertices.push_back(snap(h, chin.x + x, chin.y + (std::abs(x) > 30 ? 25.0 : 8.0)));
   sets.push_back(jaw);
+  // Profile 1's lip contour as the head places it (each place's heaviest triangle corner).
+  Candidates profile1{"profile_1_lip_contour_16", {}};
+  for (std::size_t k = 0; k < kLipContourCount; ++k) {
+    const SurfacePoint& sp = h.feature_points[index(lip_contour_id(k))];
+    const auto heaviest = static_cast<std::size_t>(std::max_element(sp.weights.begin(), sp.weights.end()) - sp.weights.begin());
+    profile1.vertices.push_back(h.triangles[sp.triangle][heaviest]);
+  }
   Candidates all{"all_40", {}};
   for (const auto& s : sets) all.vertices.insert(all.vertices.end(), s.vertices.begin(), s.vertices.end());
   sets.push_back(all);
+  sets.push_back(profile1);
   return sets;
 }
 
