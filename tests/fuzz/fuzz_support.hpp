@@ -15,14 +15,18 @@ inline protocol::CodecLimits limits() {
   return l;
 }
 
-// A decoder holding a few frames of a plausible face, so predicted payloads get decoded.
-inline protocol::FrameDecoder synced_decoder() {
-  auto enc = protocol::FrameEncoder::create({}).value();
-  protocol::FrameDecoder dec(limits());
+// A decoder of a profile holding a few frames of a plausible face, so predicted payloads get
+// decoded.
+inline protocol::FrameDecoder synced_decoder(protocol::Profile profile = protocol::Profile::paper) {
+  protocol::CodecSettings settings;
+  settings.profile = profile;
+  auto enc = protocol::FrameEncoder::create(settings).value();
+  protocol::FrameDecoder dec(limits(), profile);
   for (int i = 0; i < 3; ++i) {
     protocol::Frame f;
-    for (std::size_t k = 0; k < kCorePointCount; ++k)
-      f.points.set(static_cast<FeaturePointId>(k), Vec2(200.0 + 7.5 * k + i, 150.0 + 3.25 * k - i));
+    for (std::size_t k = 0; k < point_count(profile); ++k)
+      if (k != index(FeaturePointId::chin))
+        f.points.set(static_cast<FeaturePointId>(k), Vec2(200.0 + 7.5 * k + i, 150.0 + 3.25 * k - i));
     f.timestamp = 3000u * i;
     if (!dec.decode(enc.encode(f).value().bytes).ok()) std::abort();
   }
@@ -38,7 +42,7 @@ inline void check_decode(protocol::FrameDecoder& dec, std::span<const std::uint8
     return;
   }
   if (!validate(r->points).ok()) std::abort();
-  for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
+  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
     if (!r->points.valid(static_cast<FeaturePointId>(k))) continue;
     const Vec2 p = r->points.position[k];
     if (std::abs(p.x) > limits().max_abs_coordinate_px || std::abs(p.y) > limits().max_abs_coordinate_px) std::abort();

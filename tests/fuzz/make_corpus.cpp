@@ -38,10 +38,25 @@ int main(int argc, char** argv) {
     }
   }
   std::ofstream(std::string(argv[2]) + "/stream_0", std::ios::binary) << stream;
+  // Profile 1's payloads: the same track with the lip contour.
+  protocol::CodecSettings lips;
+  lips.profile = protocol::Profile::lip_contour;
+  auto enc1 = protocol::FrameEncoder::create(lips).value();
+  for (std::size_t i = 0; i < 4; ++i) {
+    FeaturePointSet points = track[i].points;
+    testing::add_lip_contour(points);
+    auto e = enc1.encode(protocol::Frame{points, track[i].timestamp_90k}).value();
+    std::ofstream(std::string(argv[1]) + "/frame_profile1_" + std::to_string(i), std::ios::binary)
+        .write(reinterpret_cast<const char*>(e.bytes.data()), static_cast<std::streamsize>(e.bytes.size()));
+  }
 
   // One of each control message, after the chunk-size byte.
   using namespace mbasic::protocol;
-  std::vector<ControlMessage> all = {Hello{}, Auth{}, SessionParams{}, KeyFrameRequest{}, ReceiverReport{}, Bye{}};
+  Hello profile1_hello;
+  profile1_hello.profile = 1;
+  SessionParams profile1_params;
+  profile1_params.profile = PointProfile::lip_contour;
+  std::vector<ControlMessage> all = {Hello{}, profile1_hello, Auth{}, SessionParams{}, profile1_params, KeyFrameRequest{}, ReceiverReport{}, Bye{}};
   Calibration c;
   c.fx = c.fy = 800;
   c.cx = 320;
@@ -49,6 +64,8 @@ int main(int argc, char** argv) {
   c.width = 640;
   c.height = 480;
   c.neutral.set(FeaturePointId::chin, {1, 2});
+  all.push_back(c);
+  c.neutral.set(lip_contour_id(5), {3, 4});
   all.push_back(c);
   std::string control(1, char(7));
   for (const auto& m : all) {

@@ -1,5 +1,5 @@
-// Fuzz target: the frame payload decoder, on a fresh decoder and on one that holds a frame
-// (so predicted-frame paths are reached). Every rejected payload must leave the state as it
+// Fuzz target: the frame payload decoder of each profile, on a fresh decoder and on one that
+// holds a frame (so predicted-frame paths are reached). Every rejected payload must leave the state as it
 // was; every accepted frame must be valid points inside the limits.
 #include <cstdint>
 #include <cstdlib>
@@ -11,9 +11,11 @@
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   using namespace mbasic::protocol;
   const std::span<const std::uint8_t> input(data, size);
-  FrameDecoder fresh(mbasic::fuzz::limits());
-  mbasic::fuzz::check_decode(fresh, input);
-  FrameDecoder synced = mbasic::fuzz::synced_decoder();
-  mbasic::fuzz::check_decode(synced, input);
+  for (const Profile profile : {Profile::paper, Profile::lip_contour}) {
+    FrameDecoder fresh(mbasic::fuzz::limits(), profile);
+    mbasic::fuzz::check_decode(fresh, input);
+    FrameDecoder synced = mbasic::fuzz::synced_decoder(profile);
+    mbasic::fuzz::check_decode(synced, input);
+  }
   return 0;
 }
