@@ -63,7 +63,7 @@ include(bench/videos.cmake)
 # MBASIC_BENCH=OFF (the sanitizer pass, which runs no bench) leaves it out of the build.
 if(MBASIC_BENCH)
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
-add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/render_bench.cpp
+add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/protocol_truth.cpp bench/render_bench.cpp
                bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
                bench/synth_temporal.cpp bench/synth_points.cpp bench/video_bench.cpp bench/fidelity_bench.cpp)
 add_dependencies(mbasic-bench mbasic_eval_videos)
@@ -82,7 +82,12 @@ add_test(NAME bench_analyzer_smoke COMMAND mbasic-bench analyzer --json --quick)
 set_tests_properties(bench_analyzer_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "pfpe_tracking_fps")
 add_test(NAME bench_video_smoke COMMAND mbasic-bench video --json --quick)
 set_tests_properties(bench_video_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "jitter_vs_reference")
-add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick)
+add_test(NAME bench_protocol_smoke COMMAND mbasic-bench protocol --json --quick --plot ${CMAKE_CURRENT_BINARY_DIR}/rate_distortion.png)
+# A plot that cannot be written: a clear error, exit 1.
+add_test(NAME bench_protocol_bad_plot COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
+         "-DARGS=protocol;--quick;--plot;/nonexistent/dir/rd.png" -DEXPECT_EXIT=1 -DEXPECT_STDERR=/nonexistent/dir/rd.png
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(bench_protocol_bad_plot PROPERTIES LABELS "bench;gl")
 add_test(NAME bench_fidelity_smoke COMMAND mbasic-bench fidelity --json --quick)
 set_tests_properties(bench_fidelity_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "reenactment_error_median")
 # A clip that is not there, a mode with no face to track: a clear error, exit 1.
@@ -93,7 +98,7 @@ add_test(NAME bench_fidelity_wireframe COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_F
          "-DARGS=fidelity;--render-mode;wireframe" -DEXPECT_EXIT=1 -DEXPECT_STDERR=wireframe -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 set_tests_properties(bench_fidelity_missing_clip bench_fidelity_wireframe PROPERTIES LABELS bench)
 # Its exit status decides: mbasic-bench fails when one of the suite's checks does.
-set_tests_properties(bench_protocol_smoke PROPERTIES LABELS bench)
+set_tests_properties(bench_protocol_smoke PROPERTIES LABELS "bench;gl")
 # The fault scenarios' short versions on the real daemons (about four minutes; --long is a
 # documented command). Alone: its pairs measure recovery times.
 add_test(NAME bench_reliability_smoke COMMAND mbasic-bench reliability --json)

@@ -11,6 +11,9 @@
 
 namespace mbasic::bench {
 
+// What a datagram costs beyond its payload: IPv4 (20) + UDP (8) + RTP (12) + the AEAD tag (16).
+inline constexpr double kWireOverheadBytes = 20 + 8 + 12 + 16;
+
 struct Options {
   std::uint32_t seed = 1;
   bool quick = false;  // a shorter run, for the ctest smoke test
@@ -21,9 +24,12 @@ struct Options {
   std::string extractor = "mesh";    // fidelity --extractor: the analyzer on the camera's and the display's frames
   std::string render_mode = "textured";  // fidelity --render-mode
   PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
+  std::string plot_path;  // protocol --plot FILE: the rate-distortion curves as a PNG
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);
+// protocol's block "truth_streams" (protocol_truth.cpp): rate against the error to the truth.
+Result<nlohmann::json> run_truth_block(const Options& options);
 Result<nlohmann::json> run_synth_bench(const Options& options);
 // synth's block "temporal" (synth_temporal.cpp): the reconstruction's state across frames.
 Result<nlohmann::json> run_temporal_block(const Options& options);

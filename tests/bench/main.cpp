@@ -8,7 +8,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity)\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol)\n", stderr);
   return 2;
 }
 }  // namespace
@@ -27,6 +27,7 @@ int main(int argc, char** argv) {
     if (a == "--video" && i + 1 < argc) { opt.videos.emplace_back(argv[++i]); continue; }
     if (a == "--extractor" && i + 1 < argc) { opt.extractor = argv[++i]; continue; }
     if (a == "--render-mode" && i + 1 < argc) { opt.render_mode = argv[++i]; continue; }
+    if (a == "--plot" && i + 1 < argc) { opt.plot_path = argv[++i]; continue; }
     if (a == "--profile" && i + 1 < argc) {
       auto p = mbasic::point_profile_from_name(argv[++i]);
       if (!p) {

@@ -14,8 +14,6 @@ namespace {
 using protocol::FrameDecoder;
 using protocol::FrameEncoder;
 
-// IPv4 (20) + UDP (8) + RTP (12) + AEAD tag (16) per datagram.
-constexpr double kWireOverheadBytes = 20 + 8 + 12 + 16;
 
 struct RunResult {
   double payload_kbps = 0, wire_kbps = 0, max_err_px = 0, mean_payload_bytes = 0;
@@ -127,6 +125,11 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
     best_us = std::min(best_us, std::chrono::duration<double, std::micro>(t1 - t0).count() / track.size());
   }
   out["codec_us_per_frame"] = best_us;
+
+  auto truth = run_truth_block(opt);
+  if (!truth) return truth.error();
+  out["truth_streams"] = *truth;
+  out["checks"]["encoder_decoder_states_agree_in_every_truth_row"] = (*truth)["encoder_decoder_states_agree"];
   return out;
 }
 
