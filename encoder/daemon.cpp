@@ -342,8 +342,8 @@ class DecoderRoster {
 class StreamSender {
  public:
   StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer, transport::MediaSender& sender,
-               transport::ControlServer& server, transport::PcapngWriter* recorder)
-      : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder) {}
+               transport::ControlServer& server, transport::PcapngWriter* recorder, std::optional<protocol::RateController> rate)
+      : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder), rate_(rate) {}
 
   // Codes and sends one frame's points (nothing goes out while no decoder is there); the
   // frame's JSON line gets what happened.
@@ -354,6 +354,13 @@ class StreamSender {
       logger_.log(LogLevel::error, "%s", e.error().message.c_str());
       return;
     }
+    // --rate-kbps: every coded frame counts (the codec's state moves on with no decoder too).
+    if (rate_)
+      if (auto step = rate_->on_frame(e->bytes.size(), ts90k / double(protocol::kRtpClockHz), e->type == protocol::FrameType::key)) {
+        (void)encoder_.set_quant_step(*step);  // on the grid and in range by construction
+        logger_.log(LogLevel::debug, "rate control: %.2f kbit/s measured, step %.4f px from the next key frame", rate_->measured_kbps(), *step);
+      }
+    line["quant_step_px"] = encoder_.quant_step_px();
     if (sender_.destination_count() == 0) return;
     auto datagram = sealer_.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
     server_.set_stream_position(sealer_.next_extended_sequence());
@@ -390,6 +397,7 @@ class StreamSender {
   transport::MediaSender& sender_;
   transport::ControlServer& server_;
   transport::PcapngWriter* recorder_;
+  std::optional<protocol::RateController> rate_;  // --rate-kbps
   bool sending_fails_ = false;  // the last send failed
   std::uint64_t sent_ = 0, payload_bytes_ = 0, wire_bytes_ = 0;
 };
@@ -628,7 +636,15 @@ int run_capture_pipeline(const EncoderOptions& o) {
     if (!w) return fail(w.error(), 6);
     recorder = std::move(*w);
   }
-  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get());
+  std::optional<protocol::RateController> rate;
+  if (o.rate_kbps > 0) {
+    protocol::RateControlSettings rs;
+    rs.target_kbps = o.rate_kbps;
+    auto rc = protocol::RateController::create(rs, o.quant_step);
+    if (!rc) return fail(rc.error(), 2);
+    rate = *rc;
+  }
+  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate);
 
   bool stopping = false;
   asio::signal_set signals(io, SIGINT, SIGTERM);

@@ -5,6 +5,7 @@ add_library(mbasic_protocol
   src/control.cpp
   src/control_session.cpp
   src/frame_codec.cpp
+  src/rate_control.cpp
   src/rtp.cpp
   src/secure.cpp)
 add_library(mbasic::protocol ALIAS mbasic_protocol)

@@ -110,6 +110,7 @@ mbasic_add_test(protocol_test unit
   protocol/bit_io_test.cpp
   protocol/control_test.cpp
   protocol/frame_codec_test.cpp
+  protocol/rate_control_test.cpp
   protocol/transport_test.cpp
   protocol/outage_test.cpp
   protocol/capture_test.cpp)
@@ -256,6 +257,10 @@ foreach(bad "--source;synthetic:talk;--profile;2" "--source;synthetic:talk;--ext
            -DEXPECT_EXIT=2 -DEXPECT_STDERR=profile -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
   set_tests_properties(mbasic-encoder_bad_${name} PROPERTIES LABELS integration)
 endforeach()
+
+add_test(NAME mbasic-encoder_bad_rate COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-encoder> "-DARGS=--source;synthetic:talk;--rate-kbps;-1"
+         -DEXPECT_EXIT=2 -DEXPECT_STDERR=rate-kbps -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(mbasic-encoder_bad_rate PROPERTIES LABELS integration)
 
 # Texture mapping end to end: a synthetic camera frame and its true points become the
 # texture of the decoder's head (adapted to that "speaker" first), rendered laughing.

@@ -298,7 +298,12 @@ Result<FrameEncoder> FrameEncoder::create(const CodecSettings& settings) {
 // FrameDecoder::decode mirrors it line for line.
 Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   if (auto v = validate(frame.points); !v) return v.error();
-  const double q = state_.quant_step_64 / 64.0;
+  const auto interval_ticks = static_cast<std::uint32_t>(settings_.key_interval_s * kRtpClockHz);
+  const bool key = key_requested_ || !state_.synced ||
+                   static_cast<std::uint32_t>(frame.timestamp - last_key_timestamp_) >= interval_ticks;
+  // A new quantization step (set_quant_step) starts with a key frame, which carries it.
+  const unsigned step_64 = key ? pending_step_64_.value_or(state_.quant_step_64) : state_.quant_step_64;
+  const double q = step_64 / 64.0;
   const double limit = settings_.limits.max_abs_coordinate_px;
   std::array<std::int32_t, 2 * kMaxPointCount> values{};
   const Profile profile = settings_.profile;
@@ -314,11 +319,8 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
     values[2 * i + 1] = quantize(p.y / q);
   }
 
-  const auto interval_ticks = static_cast<std::uint32_t>(settings_.key_interval_s * kRtpClockHz);
-  const bool key = key_requested_ || !state_.synced ||
-                   static_cast<std::uint32_t>(frame.timestamp - last_key_timestamp_) >= interval_ticks;
-
   CodecState next = state_;
+  next.quant_step_64 = step_64;
   next.frame_number = static_cast<std::uint8_t>(state_.synced ? state_.frame_number + 1 : 0);
   BitWriter w;
   w.put(kCodecVersion, 2);
@@ -389,9 +391,18 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   if (key) {
     last_key_timestamp_ = frame.timestamp;
     key_requested_ = false;
+    pending_step_64_.reset();
   }
   state_ = next;
   return out;
+}
+
+Result<void> FrameEncoder::set_quant_step(double step_px) {
+  CodecSettings s = settings_;
+  s.quant_step_px = step_px;
+  if (auto v = validate(s); !v) return v.error();
+  pending_step_64_ = static_cast<unsigned>(std::lround(step_px * 64.0));
+  return {};
 }
 
 // ---------------------------------------------------------------------------------------

@@ -4,6 +4,7 @@
 // analyzers' actual output on it, and the stand-in stream (its jitter-free track). Each at
 // several quantizers: payload and wire kbit/s at 30 fps, the decoded points' RMSE to the
 // truth, and the analyzer's own RMSE on the same points (what coding cannot undo).
+// `rate_control`: each stream under the rate control at 3 kbit/s (its second half).
 // `--plot FILE` draws the curves (rate against RMSE to the truth) as a PNG.
 #include <algorithm>
 #include <cmath>
@@ -19,12 +20,14 @@
 #include "mbasic/encoder/one_euro.hpp"
 #include "mbasic/encoder/synthetic_camera.hpp"
 #include "mbasic/protocol/frame_codec.hpp"
+#include "mbasic/protocol/rate_control.hpp"
 
 namespace mbasic::bench {
 namespace {
 
 constexpr double kFps = 30;
 constexpr std::array<double, 6> kQuantizers = {1.0 / 16, 1.0 / 8, 0.25, 0.5, 1.0, 2.0};
+constexpr double kRateTargetKbps = 3.0;  // the rate control's row: a target the default step misses
 
 // One stream: per frame the points the encoder gets (none where the analyzer found no face)
 // and the truth.
@@ -92,11 +95,22 @@ void add_error(const FeaturePointSet& a, const FeaturePointSet& truth, double& s
   }
 }
 
-Result<nlohmann::json> code_stream(const TruthStream& s, double q) {
+// The stream coded at step q; with a target rate, from q under the rate control and measured
+// over its second half (the first is the control settling).
+Result<nlohmann::json> code_stream(const TruthStream& s, double q, double target_kbps = 0) {
   protocol::CodecSettings settings;
   settings.quant_step_px = q;
   auto enc = protocol::FrameEncoder::create(settings);
   if (!enc) return enc.error();
+  std::optional<protocol::RateController> rate;
+  if (target_kbps > 0) {
+    protocol::RateControlSettings rs;
+    rs.target_kbps = target_kbps;
+    auto rc = protocol::RateController::create(rs, q);
+    if (!rc) return rc.error();
+    rate = *rc;
+  }
+  const std::size_t first = target_kbps > 0 ? s.measured.size() / 2 : 0;
   protocol::FrameDecoder dec;
   std::size_t bytes = 0, datagrams = 0, n_decoded = 0, n_measured = 0;
   double sq_decoded = 0, sq_measured = 0;
@@ -109,12 +123,16 @@ Result<nlohmann::json> code_stream(const TruthStream& s, double q) {
     auto d = dec.decode(e->bytes);
     if (!d) return d.error();
     agree &= dec.state_hash() == enc->state_hash();
+    if (rate)
+      if (auto step = rate->on_frame(e->bytes.size(), ts / double(protocol::kRtpClockHz), e->type == protocol::FrameType::key))
+        if (auto set = enc->set_quant_step(*step); !set) return set.error();
+    if (i < first) continue;
     bytes += e->bytes.size();
     ++datagrams;
     add_error(d->points, s.truth[i], sq_decoded, n_decoded);
     add_error(*s.measured[i], s.truth[i], sq_measured, n_measured);
   }
-  const double seconds = s.measured.size() / kFps;
+  const double seconds = (s.measured.size() - first) / kFps;
   const double rmse = n_decoded ? std::sqrt(sq_decoded / n_decoded) : 0, own = n_measured ? std::sqrt(sq_measured / n_measured) : 0;
   return nlohmann::json{{"q_px", q},
                         {"payload_kbps", bytes * 8.0 / seconds / 1000},
@@ -123,6 +141,7 @@ Result<nlohmann::json> code_stream(const TruthStream& s, double q) {
                         {"analyzer_rmse_to_truth_px", own},
                         {"coding_adds_px", rmse - own},
                         {"frames_coded", datagrams},
+                        {"final_step_px", enc->quant_step_px()},
                         {"encoder_decoder_states_agree", agree}};
 }
 
@@ -208,6 +227,11 @@ Result<nlohmann::json> run_truth_block(const Options& opt) {
     std::size_t answered = 0;
     for (const auto& m : s.measured) answered += m.has_value();
     out["streams"][s.name] = {{"frames", s.measured.size()}, {"frames_answered", answered}, {"curve", curve}};
+    // The rate control holding 3 kbit/s, started from the default step.
+    auto held = code_stream(s, 0.25, kRateTargetKbps);
+    if (!held) return held.error();
+    agree &= (*held)["encoder_decoder_states_agree"].get<bool>();
+    out["streams"][s.name]["rate_control"] = *held;
     for (const auto& p : curve)
       if (p["q_px"].get<double>() == 0.25) out["streams"][s.name]["default"] = p;
   }

@@ -67,6 +67,7 @@ struct Options {
   std::string render = "offscreen";
   std::string render_mode, view;  // --render-mode, --view: the decoder's (its defaults when empty)
   std::string profile = "0";      // --profile: the encoder's point profile
+  double rate_kbps = 0;           // --rate-kbps: the encoder's rate control (0: off)
   bool file_source() const { return source.rfind("file:", 0) == 0; }
   bool json = false;
   bool cluttered = false;
@@ -314,6 +315,7 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
       ->check(CLI::IsMember({"framed", "camera"}));
   app.add_option("--profile", o.profile, "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
       ->check(CLI::IsMember({"0", "1"}));
+  app.add_option("--rate-kbps", o.rate_kbps, "the encoder's --rate-kbps (0: off)")->check(CLI::Range(0.0, 1000.0));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
@@ -370,6 +372,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.smooth) enc.push_back("--smooth");
   if (o.profile != "0") enc.insert(enc.end(), {"--profile", o.profile});
+  if (o.rate_kbps > 0) enc.insert(enc.end(), {"--rate-kbps", std::to_string(o.rate_kbps)});
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
@@ -568,7 +571,8 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
       {"authenticated", true},
       {"source", o.source},
       {"extractor", o.extractor},
-      {"profile", std::stoi(o.profile)}};
+      {"profile", std::stoi(o.profile)},
+      {"rate_kbps_target", o.rate_kbps}};
 }
 
 }  // namespace

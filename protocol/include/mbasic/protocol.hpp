@@ -6,5 +6,6 @@
 #include "mbasic/protocol/control.hpp"           // control messages and their framer
 #include "mbasic/protocol/control_session.hpp"   // ControlSession: the control channel's state machine
 #include "mbasic/protocol/frame_codec.hpp"       // FrameEncoder / FrameDecoder: key and predicted frames
+#include "mbasic/protocol/rate_control.hpp"      // RateController: a target rate held by the quantization step
 #include "mbasic/protocol/rtp.hpp"               // RtpHeader, SequenceTracker (RFC 3550 A.1)
 #include "mbasic/protocol/secure.hpp"            // PacketSealer / PacketOpener (ChaCha20-Poly1305), keys

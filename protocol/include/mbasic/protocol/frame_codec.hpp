@@ -9,6 +9,7 @@
 
 #include <array>
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <vector>
 
@@ -99,6 +100,10 @@ class FrameEncoder {
   // comes first, then whenever key_interval_s has passed or one was requested.
   Result<EncodedFrame> encode(const Frame& frame);
   void request_key_frame() noexcept { key_requested_ = true; }
+  // A new quantization step (a multiple of 1/64 px in [1/64, 255/64], as CodecSettings'),
+  // used from the next key frame on (the step travels in key frames); the rate control's.
+  Result<void> set_quant_step(double step_px);
+  double quant_step_px() const noexcept { return state_.quant_step_64 / 64.0; }
 
   // What the decoder holds after decoding the last frame: the encoder predicts from it.
   Frame reconstruction() const { return state_.frame(); }
@@ -111,6 +116,7 @@ class FrameEncoder {
   detail::CodecState state_;
   std::uint32_t last_key_timestamp_ = 0;
   bool key_requested_ = true;
+  std::optional<unsigned> pending_step_64_;  // set_quant_step's, until a key frame carries it
 };
 
 class FrameDecoder {
