@@ -119,7 +119,7 @@ class DisplayDaemon {
   void on_established(const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
     if (!p.multicast_group.empty() && !join_group(p)) return;
     int code = 0;
-    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, c, key, code); !ok) {
+    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, c, key, code, p.tag_bytes); !ok) {
       logger_.log(LogLevel::error, "%s", ok.error().message.c_str());
       stop(code);
       return;
@@ -205,6 +205,7 @@ class DisplayDaemon {
     sd.camera = c;
     sd.stream_position = client_->stream_position();  // the stream's place as the recording starts
     sd.profile = p.profile;
+    sd.tag_bytes = p.tag_bytes;
     auto w = transport::PcapngWriter::create(d_.record, transport::describe_session(sd));
     if (!w) {
       logger_.log(LogLevel::error, "%s", w.error().message.c_str());

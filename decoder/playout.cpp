@@ -92,11 +92,11 @@ Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& e
 }
 
 Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& c,
-                                    std::optional<protocol::Key> media_key, int& exit_code) {
+                                    std::optional<protocol::Key> media_key, int& exit_code, std::size_t tag_bytes) {
   auto cam = PinholeCamera::create(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
   if (!cam) return exit_code = 11, make_error(cam.error().code, "the encoder's calibration is unusable: " + cam.error().message);
   camera_ = *cam;
-  opener_.emplace(media_key, ssrc, payload_type);
+  opener_.emplace(media_key, ssrc, payload_type, tag_bytes);
   ssrc_ = ssrc;
   jitter_.clear();
   next_ext_.reset();

@@ -36,7 +36,7 @@ class Playout {
   static Result<std::unique_ptr<Playout>> create(const DecoderOptions& options, int& exit_code);
   // A session: its SSRC and payload type, the camera, the media key (none: unauthenticated).
   Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& calibration,
-                             std::optional<protocol::Key> media_key, int& exit_code);
+                             std::optional<protocol::Key> media_key, int& exit_code, std::size_t tag_bytes = protocol::kTagBytes);
   bool in_session() const noexcept { return opener_.has_value(); }
   // The encoder's stream position (StreamPosition, its next extended sequence number): where
   // a datagram lies after an outage of more than a sequence cycle.

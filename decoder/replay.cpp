@@ -67,8 +67,8 @@ int run_replay(const DecoderOptions& o) {
   std::uint64_t malformed_frames = 0;
   int exit_code = 0;
 
-  auto start = [&](std::uint32_t ssrc, std::uint8_t pt, PointProfile profile, bool secure, const protocol::SessionNonce& nonce,
-                   const protocol::Calibration& cam) -> bool {
+  auto start = [&](std::uint32_t ssrc, std::uint8_t pt, PointProfile profile, std::size_t tag_bytes, bool secure,
+                   const protocol::SessionNonce& nonce, const protocol::Calibration& cam) -> bool {
     std::optional<protocol::Key> media_key;
     if (secure) {
       if (!psk) {
@@ -79,7 +79,7 @@ int run_replay(const DecoderOptions& o) {
       media_key = protocol::derive_media_key(*psk, nonce, ssrc);
     }
     int code = 0;
-    if (auto ok = play.start_session(ssrc, pt, profile, cam, media_key, code); !ok) {
+    if (auto ok = play.start_session(ssrc, pt, profile, cam, media_key, code, tag_bytes); !ok) {
       logger.log(LogLevel::error, "%s", ok.error().message.c_str());
       exit_code = code;
       return false;
@@ -145,7 +145,7 @@ int run_replay(const DecoderOptions& o) {
         }
       }
       if (seen.params && seen.calibration && seen.encoder_nonce && (!started || seen.params->ssrc != started_ssrc)) {
-        if (!start(seen.params->ssrc, seen.params->payload_type, seen.params->profile, seen.params->secure, *seen.encoder_nonce, *seen.calibration)) break;
+        if (!start(seen.params->ssrc, seen.params->payload_type, seen.params->profile, seen.params->tag_bytes, seen.params->secure, *seen.encoder_nonce, *seen.calibration)) break;
         if (seen.position && seen.position->ssrc == started_ssrc) play.set_stream_position(seen.position->next_extended_sequence);
       }
       continue;
@@ -154,7 +154,7 @@ int run_replay(const DecoderOptions& o) {
     auto rtp = protocol::parse_rtp_header(p.payload);
     if (!rtp) continue;  // not RTP: another protocol on the wire
     if (!started && described && rtp->ssrc == described->ssrc) {
-      if (!start(described->ssrc, described->payload_type, described->profile, described->secure, described->encoder_nonce, described->camera)) break;
+      if (!start(described->ssrc, described->payload_type, described->profile, described->tag_bytes, described->secure, described->encoder_nonce, described->camera)) break;
       if (described->stream_position) play.set_stream_position(*described->stream_position);
     }
     if (!started || rtp->ssrc != started_ssrc) continue;

@@ -425,6 +425,7 @@ transport::ControlServer::Config session_config(const EncoderOptions& o, const N
   cfg.params.key_interval_ms = static_cast<std::uint32_t>(std::lround(o.key_interval_s * 1000));
   cfg.params.secure = net.psk.has_value();
   cfg.params.profile = o.profile;
+  cfg.params.tag_bytes = static_cast<std::uint8_t>(o.tag_bits / 8);
   cfg.calibration = calibration;
   if (net.group) {
     cfg.params.multicast_group = net.group->address.to_string();
@@ -445,6 +446,7 @@ Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::strin
   sd.camera = cfg.calibration;
   sd.stream_position = next_extended;
   sd.profile = cfg.params.profile;
+  sd.tag_bytes = cfg.params.tag_bytes;
   return transport::PcapngWriter::create(path, transport::describe_session(sd));
 }
 
@@ -625,7 +627,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
              group ? ("to multicast group " + group->to_string()).c_str() : "unicast to each decoder");
   protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*net->psk, cfg.nonce, ssrc))
                                                   : std::nullopt,
-                                ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu));
+                                ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu), cfg.params.payload_type,
+                                cfg.params.tag_bytes);
   // Decoders learn where the stream is from the control channel (StreamPosition): after an
   // outage longer than a sequence cycle, or joining a stream past its first.
   (*server)->set_stream_position(sealer.next_extended_sequence());

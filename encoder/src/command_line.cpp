@@ -64,6 +64,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
   app.add_option("--rate-kbps", o.rate_kbps, "hold this payload rate by moving the quantization step (from --quant) at key frames (0: off)")
       ->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--tag-bits", o.tag_bits, "the datagrams' authentication tag: 128 (Poly1305's whole) or 80 (SRTP's default length)")
+      ->check(CLI::IsMember({128, 80}));
   std::string profile = "0";
   app.add_option("--profile", profile, "point profile: 0 (paper, the 22 points and the chin) or 1 (lip_contour: and the lips' 16)");
   app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected and ready to receive")->check(CLI::Range(0, 64));

@@ -83,6 +83,7 @@ struct BodyWriter {
   void operator()(const SessionParams& m) {
     w.u32(m.ssrc); w.u8(m.payload_type); w.u16(m.quant_step_64); w.u32(m.key_interval_ms);
     w.u16(m.media_port); w.u8(m.secure ? 1 : 0); w.str(m.multicast_group); w.u8(static_cast<std::uint32_t>(m.profile));
+    w.u8(m.tag_bytes);
   }
   void operator()(const Calibration& m) {
     w.f64(m.fx); w.f64(m.fy); w.f64(m.cx); w.f64(m.cy); w.u16(m.width); w.u16(m.height);
@@ -148,7 +149,10 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
       const auto secure = r.u8();
       m.multicast_group = r.str();
       const auto profile = r.u8();
+      m.tag_bytes = static_cast<std::uint8_t>(r.u8());
       if (!r.error()) {
+        if (!valid_tag_bytes(m.tag_bytes))
+          return rule_error(33, "session: tag length " + std::to_string(m.tag_bytes) + " bytes is not 16 or 10");
         if (profile > kMaxPointProfile)
           return rule_error(33, "session: point profile " + std::to_string(profile) + " is not one this build decodes (0, 1)");
         if (m.payload_type < 96 || m.payload_type > 127) return rule_error(33, "session: payload type outside 96..127");

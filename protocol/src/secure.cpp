@@ -2,6 +2,8 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
+#include <cassert>
 #include <cctype>
 #include <cstdio>
 #include <fstream>
@@ -23,16 +25,57 @@ Error rule_error(ErrorCode code, int rule, const std::string& what) {
   return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
 }
 
-// The payload of a sealed datagram whose extended sequence number is ext, if its tag verifies
-// there.
-bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span<const std::uint8_t> d,
+void le64(std::uint64_t v, std::uint8_t* out) {
+  for (int i = 0; i < 8; ++i) out[i] = static_cast<std::uint8_t>(v >> (8 * i));
+}
+
+}  // namespace
+
+std::array<std::uint8_t, kTagBytes> aead_tag(const Key& key, const std::array<std::uint8_t, 12>& nonce,
+                                             std::span<const std::uint8_t> ad, std::span<const std::uint8_t> ciphertext) {
+  ensure_sodium();
+  // RFC 8439 2.8: the one-time key is the first half of ChaCha20's block 0; the MAC covers
+  // the associated data and the ciphertext, each padded to 16 bytes, then both lengths.
+  std::array<std::uint8_t, 64> block0{};
+  crypto_stream_chacha20_ietf(block0.data(), block0.size(), nonce.data(), key.data());
+  crypto_onetimeauth_poly1305_state st;
+  crypto_onetimeauth_poly1305_init(&st, block0.data());
+  static constexpr std::array<std::uint8_t, 16> zeros{};
+  crypto_onetimeauth_poly1305_update(&st, ad.data(), ad.size());
+  crypto_onetimeauth_poly1305_update(&st, zeros.data(), (16 - ad.size() % 16) % 16);
+  crypto_onetimeauth_poly1305_update(&st, ciphertext.data(), ciphertext.size());
+  crypto_onetimeauth_poly1305_update(&st, zeros.data(), (16 - ciphertext.size() % 16) % 16);
+  std::array<std::uint8_t, 16> lengths{};
+  le64(ad.size(), lengths.data());
+  le64(ciphertext.size(), lengths.data() + 8);
+  crypto_onetimeauth_poly1305_update(&st, lengths.data(), lengths.size());
+  std::array<std::uint8_t, kTagBytes> tag{};
+  crypto_onetimeauth_poly1305_final(&st, tag.data());
+  sodium_memzero(block0.data(), block0.size());
+  return tag;
+}
+
+namespace {
+
+// The payload of a sealed datagram whose extended sequence number is ext, if its tag (the
+// last tag_bytes) verifies there.
+bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span<const std::uint8_t> d, std::size_t tag_bytes,
                 std::vector<std::uint8_t>& payload) {
   const auto body = d.subspan(kRtpHeaderBytes);
-  payload.resize(body.size() - kTagBytes);
+  payload.resize(body.size() - tag_bytes);
   const auto nonce = media_nonce(ssrc, ext);
-  unsigned long long plen = 0;
-  return crypto_aead_chacha20poly1305_ietf_decrypt(payload.data(), &plen, nullptr, body.data(), body.size(), d.data(),
-                                                   kRtpHeaderBytes, nonce.data(), key.data()) == 0;
+  if (tag_bytes == kTagBytes) {
+    unsigned long long plen = 0;
+    return crypto_aead_chacha20poly1305_ietf_decrypt(payload.data(), &plen, nullptr, body.data(), body.size(), d.data(),
+                                                     kRtpHeaderBytes, nonce.data(), key.data()) == 0;
+  }
+  // A truncated tag: the full one recomputed, its first tag_bytes compared in constant
+  // time, and only then the payload deciphered (ChaCha20 from block 1, as the AEAD does).
+  const auto ciphertext = body.first(body.size() - tag_bytes);
+  const auto expected = aead_tag(key, nonce, d.first(kRtpHeaderBytes), ciphertext);
+  if (sodium_memcmp(expected.data(), body.data() + ciphertext.size(), tag_bytes) != 0) return false;
+  crypto_stream_chacha20_ietf_xor_ic(payload.data(), ciphertext.data(), ciphertext.size(), nonce.data(), 1, key.data());
+  return true;
 }
 
 }  // namespace
@@ -107,14 +150,15 @@ std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t ext) 
 }
 
 PacketSealer::PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint64_t first_extended,
-                           std::uint8_t payload_type)
-    : key_(key), ssrc_(ssrc), next_ext_(first_extended), payload_type_(payload_type) {
+                           std::uint8_t payload_type, std::size_t tag_bytes)
+    : key_(key), ssrc_(ssrc), next_ext_(first_extended), payload_type_(payload_type), tag_bytes_(tag_bytes) {
+  assert(valid_tag_bytes(tag_bytes));
   ensure_sodium();
 }
 
 Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_t> payload,
                                                      std::uint32_t timestamp, bool marker) {
-  const std::size_t size = kRtpHeaderBytes + payload.size() + (key_ ? kTagBytes : 0);
+  const std::size_t size = kRtpHeaderBytes + payload.size() + (key_ ? tag_bytes_ : 0);
   if (size > kMaxDatagramBytes)
     return make_error(ErrorCode::invalid_argument, "seal: datagram would exceed 1200 bytes");
   // 2^48 datagrams (300 years at 30 fps): the nonce would repeat; a new session is needed.
@@ -126,10 +170,12 @@ Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_
   std::copy(header.begin(), header.end(), out.begin());
   if (key_) {
     const auto nonce = media_nonce(ssrc_, next_ext_);
-    unsigned long long clen = 0;
-    crypto_aead_chacha20poly1305_ietf_encrypt(out.data() + kRtpHeaderBytes, &clen, payload.data(),
-                                              payload.size(), header.data(), header.size(), nullptr,
-                                              nonce.data(), key_->data());
+    std::array<std::uint8_t, kTagBytes> tag{};
+    unsigned long long tag_len = 0;
+    crypto_aead_chacha20poly1305_ietf_encrypt_detached(out.data() + kRtpHeaderBytes, tag.data(), &tag_len, payload.data(),
+                                                       payload.size(), header.data(), header.size(), nullptr, nonce.data(),
+                                                       key_->data());
+    std::copy_n(tag.begin(), tag_bytes_, out.begin() + static_cast<std::ptrdiff_t>(kRtpHeaderBytes + payload.size()));
   } else {
     std::copy(payload.begin(), payload.end(), out.begin() + kRtpHeaderBytes);
   }
@@ -137,8 +183,9 @@ Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_
   return out;
 }
 
-PacketOpener::PacketOpener(std::optional<Key> key, std::uint32_t ssrc, std::uint8_t payload_type)
-    : key_(key), ssrc_(ssrc), payload_type_(payload_type), tracker_(true) {
+PacketOpener::PacketOpener(std::optional<Key> key, std::uint32_t ssrc, std::uint8_t payload_type, std::size_t tag_bytes)
+    : key_(key), ssrc_(ssrc), payload_type_(payload_type), tag_bytes_(tag_bytes), tracker_(true) {
+  assert(valid_tag_bytes(tag_bytes));
   ensure_sodium();
 }
 
@@ -156,7 +203,7 @@ Result<RtpHeader> PacketOpener::header_of(std::span<const std::uint8_t> d) const
     return rule_error(ErrorCode::malformed_packet, 23, "datagram from foreign SSRC " + std::to_string(header->ssrc));
   if (header->payload_type != payload_type_)
     return rule_error(ErrorCode::malformed_packet, 24, "unexpected RTP payload type " + std::to_string(header->payload_type));
-  if (key_ && d.size() < kRtpHeaderBytes + kTagBytes)
+  if (key_ && d.size() < kRtpHeaderBytes + tag_bytes_)
     return rule_error(ErrorCode::malformed_packet, 25, "datagram too short for its authentication tag");
   return header;
 }
@@ -220,7 +267,7 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
     return out;
   }
   for (std::size_t i = 0; i < n_places; ++i)
-    if (decrypt_at(*key_, ssrc_, places[i], d, out.payload)) {
+    if (decrypt_at(*key_, ssrc_, places[i], d, tag_bytes_, out.payload)) {
       take_place(places[i]);
       return out;
     }

@@ -1,7 +1,8 @@
 // Stateful fuzz target: a sequence of datagrams with fuzzed sequence numbers, timestamps,
 // SSRCs and payloads, through PacketOpener (keyed and insecure) and the frame decoder.
 // Input: records of [len:1][flags:1][seq:2][ts:4][payload:len]; flags bit 0 picks a
-// foreign SSRC, bit 1 seals with the right key (else the bytes go in as they are).
+// foreign SSRC, bit 1 seals with the right key (else the bytes go in as they are), bit 4
+// seals with 80-bit tags (an opener of each tag length sees every datagram).
 #include <cstdint>
 #include <cstdlib>
 #include <span>
@@ -16,7 +17,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   Key key{};
   key.fill(0x5A);
   const std::uint32_t ssrc = 0x0BADF00D;
-  PacketOpener keyed(key, ssrc), open_mode(std::nullopt, ssrc);
+  PacketOpener keyed(key, ssrc), keyed_short(key, ssrc, kDefaultPayloadType, kShortTagBytes), open_mode(std::nullopt, ssrc);
   FrameDecoder decoder = mbasic::fuzz::synced_decoder();
   std::size_t pos = 0;
   while (pos + 8 <= size) {
@@ -32,7 +33,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     const std::uint32_t which_ssrc = (flags & 1) ? ssrc ^ 0xFFFF : ssrc;
     std::vector<std::uint8_t> datagram;
     if (flags & 2) {
-      PacketSealer sealer(key, which_ssrc, seq);
+      PacketSealer sealer(key, which_ssrc, seq, kDefaultPayloadType, (flags & 16) ? kShortTagBytes : kTagBytes);
       datagram = sealer.seal(payload, ts, flags & 4).value();
     } else {
       RtpHeader h{bool(flags & 4), kDefaultPayloadType, seq, ts, which_ssrc};
@@ -44,8 +45,15 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     auto r = keyed.open(datagram);
     if (!r.ok() && keyed.sequence().received() != received_before) std::abort();
     if (r.ok()) {
-      if (which_ssrc != ssrc || !(flags & 2)) std::abort();  // unauthenticated got through
+      if (which_ssrc != ssrc || !(flags & 2) || (flags & 16)) std::abort();  // unauthenticated got through
       mbasic::fuzz::check_decode(decoder, r->payload);
+    }
+    const auto short_before = keyed_short.sequence().received();
+    auto s = keyed_short.open(datagram);
+    if (!s.ok() && keyed_short.sequence().received() != short_before) std::abort();
+    if (s.ok()) {
+      if (which_ssrc != ssrc || !(flags & 2) || !(flags & 16)) std::abort();
+      mbasic::fuzz::check_decode(decoder, s->payload);
     }
     auto plain = open_mode.open(datagram);
     if (plain.ok()) mbasic::fuzz::check_decode(decoder, plain->payload);

@@ -53,6 +53,8 @@ std::int64_t now_us() {
   return std::chrono::duration_cast<std::chrono::microseconds>(Clock::now().time_since_epoch()).count();
 }
 
+constexpr double kUdpIpv4Bytes = 20 + 8;  // IPv4 and UDP headers, without options
+
 struct Options {
   long frames = 150;
   double fps = 30;                              // the encoder's frame rate (its synthetic camera)
@@ -68,6 +70,7 @@ struct Options {
   std::string render_mode, view;  // --render-mode, --view: the decoder's (its defaults when empty)
   std::string profile = "0";      // --profile: the encoder's point profile
   double rate_kbps = 0;           // --rate-kbps: the encoder's rate control (0: off)
+  int tag_bits = 128;             // --tag-bits: the datagrams' tag
   bool file_source() const { return source.rfind("file:", 0) == 0; }
   bool json = false;
   bool cluttered = false;
@@ -316,6 +319,7 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--profile", o.profile, "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
       ->check(CLI::IsMember({"0", "1"}));
   app.add_option("--rate-kbps", o.rate_kbps, "the encoder's --rate-kbps (0: off)")->check(CLI::Range(0.0, 1000.0));
+  app.add_option("--tag-bits", o.tag_bits, "the encoder's --tag-bits: 128 or 80")->check(CLI::IsMember({128, 80}));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
@@ -373,6 +377,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.smooth) enc.push_back("--smooth");
   if (o.profile != "0") enc.insert(enc.end(), {"--profile", o.profile});
   if (o.rate_kbps > 0) enc.insert(enc.end(), {"--rate-kbps", std::to_string(o.rate_kbps)});
+  if (o.tag_bits != 128) enc.insert(enc.end(), {"--tag-bits", std::to_string(o.tag_bits)});
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
@@ -528,7 +533,10 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
         {"decoded", dec_summary.value("decoded", 0)},
         {"rendered", dec_summary.value("rendered", 0)}}},
       {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / seconds / 1000},
-      {"wire_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / seconds / 1000},
+      // One wire definition (the protocol bench's too): each datagram (RTP header, payload,
+      // tag) and the UDP/IPv4 headers it travels in; rtp_kbps without the latter.
+      {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("sent", 0)) * 8.0 / seconds / 1000},
+      {"rtp_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / seconds / 1000},
       {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
       {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
       {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
@@ -572,7 +580,8 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
       {"source", o.source},
       {"extractor", o.extractor},
       {"profile", std::stoi(o.profile)},
-      {"rate_kbps_target", o.rate_kbps}};
+      {"rate_kbps_target", o.rate_kbps},
+      {"tag_bits", o.tag_bits}};
 }
 
 }  // namespace

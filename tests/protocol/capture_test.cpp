@@ -86,8 +86,11 @@ TEST(SessionDescription, CarriesTheProfileAndTheLipContour) {
   EXPECT_EQ(back->profile, PointProfile::lip_contour);
   EXPECT_EQ(back->camera.neutral.valid_mask, s.camera.neutral.valid_mask);
   EXPECT_EQ(back->camera.neutral.at(lip_contour_id(9)).x, 309.5);
-  // Older descriptions say no profile: 0.
+  // Older descriptions say no profile: 0, and no tag: 16 bytes.
   EXPECT_EQ(parse_session_description(describe_session(example()))->profile, PointProfile::paper);
+  EXPECT_EQ(parse_session_description(describe_session(example()))->tag_bytes, protocol::kTagBytes);
+  s.tag_bytes = protocol::kShortTagBytes;
+  EXPECT_EQ(parse_session_description(describe_session(s))->tag_bytes, protocol::kShortTagBytes);
 }
 
 TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
@@ -96,7 +99,7 @@ TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
   EXPECT_EQ(plain->camera.neutral.valid_mask, 0u);
   const std::string base = describe_session(example());
   for (const std::string& bad : {std::string("Wireshark capture"), base.substr(0, base.size() - 4), base + " neutral=zz",
-                                base + " neutral=8000000000:1,2", base + " neutral=3:1,2", base + " profile=2", base + " profile=x", base + " neutral=1:1,nan",
+                                base + " neutral=8000000000:1,2", base + " neutral=3:1,2", base + " profile=2", base + " profile=x", base + " tag=12", base + " neutral=1:1,nan",
                                 base + " neutral=1:1,2:3,4"}) {
     auto r = parse_session_description(bad);
     ASSERT_FALSE(r.ok()) << bad;

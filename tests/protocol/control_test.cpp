@@ -275,9 +275,16 @@ TEST(ControlMessages, ASecondProfilesSessionAndCalibrationRoundTrip) {
   EXPECT_EQ(cal.neutral.valid_mask, c.neutral.valid_mask);
   EXPECT_TRUE(cal.neutral.lip_contour_complete());
   EXPECT_FLOAT_EQ(static_cast<float>(cal.neutral.at(lip_contour_id(15)).x), 315.0f);
+  // An 80-bit tag travels; another length is refused ([R33]).
+  SessionParams short_tags = sp;
+  short_tags.tag_bytes = kShortTagBytes;
+  EXPECT_EQ(std::get<SessionParams>(*parse_control_message(serialize(short_tags))).tag_bytes, kShortTagBytes);
+  auto tag_bytes = serialize(short_tags);
+  tag_bytes.back() = 12;
+  EXPECT_EQ(parse_control_message(tag_bytes).error().detail, 33);
   // A profile this build does not decode is refused at the session parameters ([R33]).
   auto bytes = serialize(sp);
-  bytes.back() = 2;
+  bytes[bytes.size() - 2] = 2;
   auto bad = parse_control_message(bytes);
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.error().detail, 33);

@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <gtest/gtest.h>
+#include <sodium.h>
 
 #include "mbasic/protocol/rtp.hpp"
 #include "mbasic/protocol/secure.hpp"
@@ -188,6 +189,55 @@ TEST(Secure, SealedPacketsOpenAndEveryForgeryIsRejectedWithStateUnchanged) {
   // sequence number fail earlier rules. The wrong key fails the tag too.
   EXPECT_GE(opener.auth_failures(), 1u + 5u);
   EXPECT_GE(opener.replays(), 2u);
+}
+
+// The tag computed apart (for truncated tags) is libsodium's, over lengths around the
+// 16-byte padding.
+TEST(Secure, TheTagComputedApartIsTheAeadsOwn) {
+  const Key key = test_key(5);
+  for (std::size_t n : {0u, 1u, 15u, 16u, 17u, 40u, 100u}) {
+    std::vector<std::uint8_t> plain(n), cipher(n), header(12);
+    for (std::size_t i = 0; i < n; ++i) plain[i] = static_cast<std::uint8_t>(i * 7 + 1);
+    for (std::size_t i = 0; i < header.size(); ++i) header[i] = static_cast<std::uint8_t>(0x80 + i);
+    const auto nonce = media_nonce(0xABCD, 1000 + n);
+    std::array<std::uint8_t, kTagBytes> tag{};
+    unsigned long long tag_len = 0;
+    crypto_aead_chacha20poly1305_ietf_encrypt_detached(cipher.data(), tag.data(), &tag_len, plain.data(), n, header.data(),
+                                                       header.size(), nullptr, nonce.data(), key.data());
+    EXPECT_EQ(aead_tag(key, nonce, header, cipher), tag) << n;
+  }
+}
+
+// An 80-bit tag (--tag-bits 80): 6 bytes shorter, and every forgery still refused.
+TEST(Secure, ShortTagsOpenAndEveryForgeryIsRejected) {
+  const Key key = test_key(6);
+  const std::uint32_t ssrc = 0x5566;
+  PacketSealer sealer(key, ssrc, 700, kDefaultPayloadType, kShortTagBytes);
+  PacketOpener opener(key, ssrc, kDefaultPayloadType, kShortTagBytes);
+  const std::vector<std::uint8_t> payload = {9, 8, 7, 6, 5, 4, 3, 2, 1, 0, 11, 12, 13, 14, 15, 16, 17};
+  std::vector<std::vector<std::uint8_t>> sent;
+  for (int i = 0; i < 20; ++i) sent.push_back(sealer.seal(payload, 3000u * i, i == 0).value());
+  EXPECT_EQ(sent[0].size(), 12 + payload.size() + 10);
+  for (int i = 0; i < 10; ++i) {
+    auto p = opener.open(sent[i]);
+    ASSERT_TRUE(p.ok()) << p.error().message;
+    EXPECT_EQ(p->payload, payload);
+  }
+  const auto received = opener.sequence().received();
+  for (std::size_t byte = 0; byte < sent[10].size(); ++byte) {
+    auto forged = sent[10];
+    forged[byte] ^= 0x10;
+    EXPECT_FALSE(opener.open(forged).ok()) << byte;
+  }
+  EXPECT_EQ(opener.sequence().received(), received);
+  // A full-tag opener reads the short tag as 6 bytes of payload short of a tag: refused.
+  PacketOpener full(key, ssrc);
+  EXPECT_EQ(full.open(sent[11]).error().detail, 27);
+  // The other way round too, and a datagram shorter than the short tag.
+  PacketSealer long_tags(key, ssrc, 712);
+  EXPECT_EQ(opener.open(long_tags.seal(payload, 0, false).value()).error().detail, 27);
+  EXPECT_EQ(opener.open(std::vector<std::uint8_t>(sent[12].begin(), sent[12].begin() + 21)).error().detail, 25);
+  EXPECT_TRUE(opener.open(sent[10]).ok());
 }
 
 TEST(Secure, ReorderedPacketsInsideTheWindowOpenOnce) {

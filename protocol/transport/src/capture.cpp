@@ -368,6 +368,7 @@ std::string describe_session(const SessionDescription& s) {
   std::string out = buf;
   if (s.stream_position) out += " position=" + std::to_string(*s.stream_position);
   if (s.profile != PointProfile::paper) out += " profile=" + std::to_string(static_cast<unsigned>(s.profile));
+  if (s.tag_bytes != protocol::kTagBytes) out += " tag=" + std::to_string(s.tag_bytes);
   // The speaker's neutral points as they crossed the wire (float32; 9 digits give them back
   // exactly), so a replay calibrates as the live decoder did.
   const FeaturePointSet& n = s.camera.neutral;
@@ -422,6 +423,13 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
     if (*c < '0' || *c > static_cast<char>('0' + kMaxPointProfile) || (c[1] != '\0' && c[1] != ' '))
       return make_error(ErrorCode::parse_error, "capture comment: the point profile is not 0 or 1");
     s.profile = static_cast<PointProfile>(*c - '0');
+  }
+  // Optional: " tag=10" (the datagrams' tag length; 16 when absent).
+  if (const auto at = text.find(" tag="); at != std::string::npos) {
+    const std::string_view v(text.c_str() + at + 5);
+    if (v.substr(0, 2) != "10" || (v.size() > 2 && v[2] != ' '))
+      return make_error(ErrorCode::parse_error, "capture comment: the tag length is not 10 (16 is the default, not written)");
+    s.tag_bytes = protocol::kShortTagBytes;
   }
   // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 39-bit mask).
   if (const auto at = text.find(" neutral="); at != std::string::npos) {

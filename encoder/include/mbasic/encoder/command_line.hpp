@@ -47,6 +47,7 @@ struct EncoderOptions {
   double key_interval_s = 1.0;
   PointProfile profile = PointProfile::paper;  // --profile: which points travel
   double rate_kbps = 0;                        // --rate-kbps: hold this payload rate by moving --quant (0: off)
+  int tag_bits = 128;                          // --tag-bits: the datagrams' tag, 128 or 80
   int wait_decoders = 0;                   // start capturing once this many decoders are connected
   bool no_pace = false;                    // do not pace a file or synthetic source to its frame rate
   int calibration_frames = 5;              // frames whose median points are the speaker's neutral

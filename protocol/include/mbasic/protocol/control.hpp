@@ -20,7 +20,7 @@ namespace mbasic::protocol {
 
 // 2: StreamPosition (a stream's place survives outages of more than a sequence cycle).
 // 3: point profiles (Hello's profile negotiates, SessionParams names it, Calibration's mask
-//    has 39 bits).
+//    has 39 bits); SessionParams names the datagrams' tag length.
 inline constexpr std::uint16_t kControlVersion = 3;
 inline constexpr std::size_t kControlHeaderBytes = 5;
 
@@ -65,6 +65,7 @@ struct SessionParams {
   bool secure = true;
   std::string multicast_group;  // empty for unicast; at most 63 characters
   PointProfile profile = PointProfile::paper;  // which points the frames carry
+  std::uint8_t tag_bytes = kTagBytes;          // the datagrams' tag: 16, or 10 (80 bits)
 };
 
 struct Calibration {

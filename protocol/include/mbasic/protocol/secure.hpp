@@ -18,7 +18,9 @@
 namespace mbasic::protocol {
 
 inline constexpr std::size_t kKeyBytes = 32;
-inline constexpr std::size_t kTagBytes = 16;
+inline constexpr std::size_t kTagBytes = 16;       // Poly1305's full tag: the default
+inline constexpr std::size_t kShortTagBytes = 10;  // 80 bits, as SRTP's default (docs/protocol.md section 3)
+constexpr bool valid_tag_bytes(std::size_t n) noexcept { return n == kTagBytes || n == kShortTagBytes; }
 inline constexpr std::size_t kSessionNonceBytes = 16;
 using Key = std::array<std::uint8_t, kKeyBytes>;
 using SessionNonce = std::array<std::uint8_t, kSessionNonceBytes>;
@@ -42,6 +44,11 @@ Key derive_media_key(const Key& psk, const SessionNonce& encoder_nonce, std::uin
 // 96-bit nonce: 16 zero bits, SSRC (32 bits), extended sequence number (48 bits), big-endian.
 std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t extended_seq) noexcept;
 
+// ChaCha20-Poly1305-IETF's tag over associated data and ciphertext (RFC 8439 2.8), computed
+// apart so a truncated tag can be checked; equal to libsodium's (tests).
+std::array<std::uint8_t, kTagBytes> aead_tag(const Key& key, const std::array<std::uint8_t, 12>& nonce,
+                                             std::span<const std::uint8_t> ad, std::span<const std::uint8_t> ciphertext);
+
 // The sender: builds datagrams RTP header || (sealed) payload.
 class PacketSealer {
  public:
@@ -49,8 +56,9 @@ class PacketSealer {
   // loopback or with an explicit flag.
   // first_extended: the first datagram's extended sequence number (a random 16-bit start in
   // the daemon; a later cycle only in tests of the rollover).
+  // tag_bytes: kTagBytes or kShortTagBytes (the session's, SessionParams).
   PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint64_t first_extended,
-               std::uint8_t payload_type = kDefaultPayloadType);
+               std::uint8_t payload_type = kDefaultPayloadType, std::size_t tag_bytes = kTagBytes);
   Result<std::vector<std::uint8_t>> seal(std::span<const std::uint8_t> payload,
                                          std::uint32_t timestamp, bool marker);
   std::uint32_t ssrc() const noexcept { return ssrc_; }
@@ -61,6 +69,7 @@ class PacketSealer {
   std::uint32_t ssrc_;
   std::uint64_t next_ext_;
   std::uint8_t payload_type_;
+  std::size_t tag_bytes_;
 };
 
 struct OpenedPacket {
@@ -83,7 +92,7 @@ struct OpenedPacket {
 class PacketOpener {
  public:
   PacketOpener(std::optional<Key> key, std::uint32_t ssrc,
-               std::uint8_t payload_type = kDefaultPayloadType);
+               std::uint8_t payload_type = kDefaultPayloadType, std::size_t tag_bytes = kTagBytes);
   // Order: RTP header rules, SSRC and payload type, replay window, tag; only then the
   // replay window and the sequence statistics move.
   Result<OpenedPacket> open(std::span<const std::uint8_t> datagram);
@@ -99,6 +108,7 @@ class PacketOpener {
   std::optional<Key> key_;
   std::uint32_t ssrc_;
   std::uint8_t payload_type_;
+  std::size_t tag_bytes_;
   SequenceTracker tracker_;
   // The RTP header rules, this session's SSRC and payload type, room for a tag.
   Result<RtpHeader> header_of(std::span<const std::uint8_t> datagram) const;

@@ -102,6 +102,7 @@ struct SessionDescription {
   protocol::Calibration camera;  // intrinsics and size only
   std::optional<std::uint64_t> stream_position;  // < 2^48; absent in older captures
   PointProfile profile = PointProfile::paper;    // " profile=N" (absent: 0)
+  std::size_t tag_bytes = protocol::kTagBytes;   // " tag=10" (absent: 16)
 };
 std::string describe_session(const SessionDescription& s);
 // parse_error when the text is not a description (for example another tool's comment).
