@@ -41,9 +41,10 @@ std::array<std::uint8_t, kTagBytes> aead_tag(const Key& key, const std::array<st
   crypto_onetimeauth_poly1305_state st;
   crypto_onetimeauth_poly1305_init(&st, block0.data());
   static constexpr std::array<std::uint8_t, 16> zeros{};
-  crypto_onetimeauth_poly1305_update(&st, ad.data(), ad.size());
+  // (An empty span may have no address; libsodium's arguments are declared nonnull.)
+  if (!ad.empty()) crypto_onetimeauth_poly1305_update(&st, ad.data(), ad.size());
   crypto_onetimeauth_poly1305_update(&st, zeros.data(), (16 - ad.size() % 16) % 16);
-  crypto_onetimeauth_poly1305_update(&st, ciphertext.data(), ciphertext.size());
+  if (!ciphertext.empty()) crypto_onetimeauth_poly1305_update(&st, ciphertext.data(), ciphertext.size());
   crypto_onetimeauth_poly1305_update(&st, zeros.data(), (16 - ciphertext.size() % 16) % 16);
   std::array<std::uint8_t, 16> lengths{};
   le64(ad.size(), lengths.data());
@@ -74,7 +75,8 @@ bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span
   const auto ciphertext = body.first(body.size() - tag_bytes);
   const auto expected = aead_tag(key, nonce, d.first(kRtpHeaderBytes), ciphertext);
   if (sodium_memcmp(expected.data(), body.data() + ciphertext.size(), tag_bytes) != 0) return false;
-  crypto_stream_chacha20_ietf_xor_ic(payload.data(), ciphertext.data(), ciphertext.size(), nonce.data(), 1, key.data());
+  if (!ciphertext.empty())
+    crypto_stream_chacha20_ietf_xor_ic(payload.data(), ciphertext.data(), ciphertext.size(), nonce.data(), 1, key.data());
   return true;
 }
 

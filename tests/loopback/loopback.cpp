@@ -524,6 +524,10 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
   for (double v : fp_err) fp_mean += v;
   for (double v : param_sq) sq += v;
   const double seconds = enc_summary.value("seconds", 1.0);
+  // Rates per second of the stream (its frames at the source's rate), not of the run: a run
+  // that falls behind real time would read low otherwise.
+  const double fps = enc_summary.value("fps", 0.0);
+  const double stream_seconds = fps > 0 && enc_summary.value("captured", 0) > 0 ? enc_summary.value("captured", 0) / fps : seconds;
   return {
       {"frames",
        {{"captured", enc_summary.value("captured", 0)},
@@ -532,11 +536,11 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
         {"sent", enc_summary.value("sent", 0)},
         {"decoded", dec_summary.value("decoded", 0)},
         {"rendered", dec_summary.value("rendered", 0)}}},
-      {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / seconds / 1000},
+      {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / stream_seconds / 1000},
       // One wire definition (the protocol bench's too): each datagram (RTP header, payload,
       // tag) and the UDP/IPv4 headers it travels in; rtp_kbps without the latter.
-      {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("sent", 0)) * 8.0 / seconds / 1000},
-      {"rtp_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / seconds / 1000},
+      {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("sent", 0)) * 8.0 / stream_seconds / 1000},
+      {"rtp_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / stream_seconds / 1000},
       {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
       {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
       {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
@@ -573,6 +577,7 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
       {"key_frames_state_equal", x.key_frames_agree},
       {"recovery_ms", x.recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(x.recovered_us / 1000.0)},
       {"seconds", seconds},
+      {"stream_seconds", stream_seconds},
       {"impairment",
        {{"loss", o.loss}, {"burst_ms", o.burst_ms}, {"reorder", o.reorder}, {"duplicate", o.duplicate}, {"jitter_ms", o.jitter_ms},
         {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"outage_datagrams", o.outage_datagrams}, {"seed", o.seed}}},

@@ -196,7 +196,8 @@ TEST(Secure, SealedPacketsOpenAndEveryForgeryIsRejectedWithStateUnchanged) {
 TEST(Secure, TheTagComputedApartIsTheAeadsOwn) {
   const Key key = test_key(5);
   for (std::size_t n : {0u, 1u, 15u, 16u, 17u, 40u, 100u}) {
-    std::vector<std::uint8_t> plain(n), cipher(n), header(12);
+    // One byte more than used, so even an empty message has an address (libsodium's are nonnull).
+    std::vector<std::uint8_t> plain(n + 1), cipher(n + 1), header(12);
     for (std::size_t i = 0; i < n; ++i) plain[i] = static_cast<std::uint8_t>(i * 7 + 1);
     for (std::size_t i = 0; i < header.size(); ++i) header[i] = static_cast<std::uint8_t>(0x80 + i);
     const auto nonce = media_nonce(0xABCD, 1000 + n);
@@ -204,7 +205,7 @@ TEST(Secure, TheTagComputedApartIsTheAeadsOwn) {
     unsigned long long tag_len = 0;
     crypto_aead_chacha20poly1305_ietf_encrypt_detached(cipher.data(), tag.data(), &tag_len, plain.data(), n, header.data(),
                                                        header.size(), nullptr, nonce.data(), key.data());
-    EXPECT_EQ(aead_tag(key, nonce, header, cipher), tag) << n;
+    EXPECT_EQ(aead_tag(key, nonce, header, std::span<const std::uint8_t>(cipher).first(n)), tag) << n;
   }
 }
 
