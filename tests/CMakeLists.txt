@@ -445,7 +445,7 @@ set_tests_properties(mbasic-loopback_file_fidelity PROPERTIES LABELS "gl;integra
 add_dependencies(mbasic-loopback mbasic_eval_videos)
 if(MBASIC_SANITIZE)
   set_tests_properties(mbasic-loopback_file_fidelity PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
-  set_tests_properties(mbasic-loopback_makehuman_blink mbasic-loopback_asymmetry_textured PROPERTIES
+  set_tests_properties(mbasic-loopback_makehuman_blink mbasic-loopback_asymmetry_textured mbasic-loopback_short_tags PROPERTIES
                        ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
 add_test(NAME mbasic-decoder_window_daemon_no_display COMMAND ${CMAKE_COMMAND} -E env --unset=DISPLAY --unset=WAYLAND_DISPLAY
