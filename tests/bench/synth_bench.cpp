@@ -294,22 +294,17 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   const auto j0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, true, e); });
   const auto j5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, false, e); });
   // The true pose kept, the noisy points: what the points carry at sigma 0.5 px, pose aside.
-  const auto jt5 = rmse_of([&](const Sample& s, SynthesisParams& e) {
+  auto true_pose = [&](const Sample& s, SynthesisParams& e, bool lips) {
     decoder::JointOptions jo;
     jo.refine_pose = false;
-    auto r = decoder::invert_joint(face, cam, s.pose, s.noisy, {}, jo);
+    auto r = decoder::invert_joint(face, cam, s.pose, lips ? s.noisy_lips : s.noisy, {}, jo);
     if (r) e = r->params;
     return r.ok();
-  });
+  };
+  const auto jt5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return true_pose(s, e, false); });
   // Profile 1: the same samples with the lip contour's 16 places (their own noise).
   const auto j5_lips = rmse_of([&](const Sample& s, SynthesisParams& e) { return joint(s, false, e, true); });
-  const auto jt5_lips = rmse_of([&](const Sample& s, SynthesisParams& e) {
-    decoder::JointOptions jo;
-    jo.refine_pose = false;
-    auto r = decoder::invert_joint(face, cam, s.pose, s.noisy_lips, {}, jo);
-    if (r) e = r->params;
-    return r.ok();
-  });
+  const auto jt5_lips = rmse_of([&](const Sample& s, SynthesisParams& e) { return true_pose(s, e, true); });
   // What the points can carry at all: the Cramer-Rao bound on the 20 parameters of an
   // unbiased estimator, from the Fisher information A'A / sigma^2 of the 46 image coordinates (the 22 points and the chin)
   // (A: their derivatives, by central differences of the forward model and the projection),
