@@ -586,6 +586,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   if (!net) return fail(net.error(), code);
   protocol::CodecSettings codec;
   codec.quant_step_px = o.quant_step;
+  codec.rd_lambda = o.rd_lambda;
+  codec.version = o.codec_version;
   codec.key_interval_s = o.key_interval_s;
   codec.profile = o.profile;
   auto encoder = protocol::FrameEncoder::create(codec);

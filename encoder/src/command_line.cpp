@@ -60,7 +60,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--multicast", o.multicast, "send the stream to this multicast GROUP:PORT (decoders join it) instead of unicast");
   app.add_option("--multicast-ttl", o.multicast_ttl, "multicast hops (1: this LAN only)")->check(CLI::Range(1, 255));
   app.add_option("--multicast-interface", o.multicast_interface, "interface name or IPv4 address multicast leaves from");
-  app.add_option("--quant", o.quant_step, "quantization step, pixels")->check(CLI::Range(1.0 / 64, 4.0));
+  app.add_option("--quant", o.quant_step, "quantization step, pixels (a multiple of 1/64)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
+  app.add_option("--rd-lambda", o.rd_lambda,
+                 "the residuals' rate-distortion choice: what a bit is worth in squared quantization steps (0: round every point to the nearest step)")
+      ->check(CLI::Range(0.0, 100.0));
+  app.add_option("--codec-version", o.codec_version, "the payload bitstream: 2 (default) or 1 (for decoders before it)")
+      ->check(CLI::IsMember({1u, 2u}));
   app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
   app.add_option("--rate-kbps", o.rate_kbps, "hold this payload rate by moving the quantization step (from --quant) at key frames (0: off)")
       ->check(CLI::Range(0.0, 1000.0));

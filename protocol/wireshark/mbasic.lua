@@ -42,6 +42,7 @@ f.width_y = ProtoField.uint8("mbasic.width_y", "Bits per y")
 f.point = ProtoField.string("mbasic.point", "Point")
 f.coords = ProtoField.string("mbasic.coords", "Coordinates")
 f.body_bytes = ProtoField.uint16("mbasic.body_bytes", "Entropy-coded body (bytes)")
+f.key_shift = ProtoField.uint8("mbasic.key_shift", "Key frame residuals' raw low bits (version 2)")
 
 local e_malformed = ProtoExpert.new("mbasic.malformed", "Malformed mbasic payload", expert.group.MALFORMED, expert.severity.ERROR)
 mbasic.experts = { e_malformed }
@@ -98,24 +99,31 @@ function mbasic.dissector(tvb, pinfo, tree)
   pinfo.cols.protocol = "MBASIC"
   local t = tree:add(mbasic, tvb(), "mbasic feature point frame")
   local r = bit_reader(tvb)
-  local version, profile, ftype = r:get(2), r:get(2), r:get(2)
-  local mask_present, reserved = r:get(1), r:get(1)
-  local number = r:get(8)
+  local version, profile = r:get(2), r:get(2)
+  -- Version 1: type(2) mask_present(1) reserved(1) frame number(8); version 2: type(1)
+  -- mask_present(1) frame number(2), 8 bits in all.
+  local ftype, mask_present, reserved, number, modulus = 0, 0, 0, 0, 256
+  if version == 2 then
+    ftype, mask_present, number, modulus = r:get(1), r:get(1), r:get(2), 4
+  else
+    ftype, mask_present, reserved, number = r:get(2), r:get(1), r:get(1), r:get(8)
+  end
   if r.bad then
     t:add_proto_expert_info(e_malformed, "payload shorter than its header")
     return
   end
+  local fixed = r.pos / 8  -- bytes of fixed fields: 2 (version 1) or 1 (version 2)
   t:add(f.version, tvb(0, 1), version)
   t:add(f.profile, tvb(0, 1), profile)
   t:add(f.frame_type, tvb(0, 1), ftype)
   t:add(f.mask_present, tvb(0, 1), mask_present == 1)
-  t:add(f.frame_number, tvb(1, 1), number)
-  if version ~= 1 or profile > 1 or ftype > 1 or reserved ~= 0 or (ftype == 0 and mask_present ~= 1) then
+  t:add(f.frame_number, tvb(fixed - 1, 1), number)
+  if (version ~= 1 and version ~= 2) or profile > 1 or ftype > 1 or reserved ~= 0 or (ftype == 0 and mask_present ~= 1) then
     t:add_proto_expert_info(e_malformed, "header breaks rules R2-R5")
     return
   end
   if ftype == 1 then
-    t:add(f.reference, tvb(1, 1), (number + 255) % 256)
+    t:add(f.reference, tvb(fixed - 1, 1), (number + modulus - 1) % modulus)
   end
   local mask
   if ftype == 0 then
@@ -126,11 +134,25 @@ function mbasic.dissector(tvb, pinfo, tree)
       t:add_proto_expert_info(e_malformed, "key frame header truncated or quantization step 0")
       return
     end
-    t:add(f.timestamp, tvb(2, 4), ts)
-    t:add(f.quant_step, tvb(6, 1), q64 / 64)
-    local mask_bytes = math.ceil((56 + MASK_BITS[profile]) / 8) - 7
-    add_mask(t, tvb(7, mask_bytes), mask, profile)
+    t:add(f.timestamp, tvb(fixed, 4), ts)
+    t:add(f.quant_step, tvb(fixed + 4, 1), q64 / 64)
+    local mask_bytes = math.ceil((8 * fixed + 40 + MASK_BITS[profile]) / 8) - (fixed + 5)
+    add_mask(t, tvb(fixed + 5, mask_bytes), mask, profile)
     local parts = {}
+    if mask ~= 0 and version == 2 then
+      -- Version 2 codes the points against a face template with the arithmetic coder: the
+      -- dissector shows the fields, not the coordinates (the codec's decoder does).
+      local shift = r:get(4)
+      if r.bad or shift > 12 then
+        t:add_proto_expert_info(e_malformed, "key frame shift missing or over 12 (R8)")
+        return
+      end
+      t:add(f.key_shift, tvb(math.floor((r.pos - 4) / 8), 1), shift)
+      local body_start = math.floor(r.pos / 8)
+      t:add(f.body_bytes, tvb(math.min(body_start, tvb:len() - 1)), tvb:len() - body_start)
+      pinfo.cols.info = string.format("mbasic key frame %d, %d points (version 2)", number, popcount(mask))
+      return
+    end
     if mask ~= 0 then
       local ox, oy = sign24(r:get(24)), sign24(r:get(24))
       local wx, wy = r:get(5), r:get(5)
@@ -138,7 +160,7 @@ function mbasic.dissector(tvb, pinfo, tree)
         t:add_proto_expert_info(e_malformed, "coordinate width over 24 bits (R8)")
         return
       end
-      local at = math.floor((56 + MASK_BITS[profile]) / 8)
+      local at = math.floor((8 * fixed + 40 + MASK_BITS[profile]) / 8)
       t:add(f.origin_x, tvb(at, 3), ox)
       t:add(f.origin_y, tvb(at + 3, 3), oy)
       t:add(f.width_x, tvb(at + 6, 1), wx)
@@ -170,11 +192,11 @@ function mbasic.dissector(tvb, pinfo, tree)
         t:add_proto_expert_info(e_malformed, "predicted frame mask truncated (R1)")
         return
       end
-      add_mask(t, tvb(2, math.ceil((16 + MASK_BITS[profile]) / 8) - 2), mask, profile)
+      add_mask(t, tvb(fixed, math.ceil((8 * fixed + MASK_BITS[profile]) / 8) - fixed), mask, profile)
     end
     local body_start = math.floor(r.pos / 8)
     t:add(f.body_bytes, tvb(body_start), tvb:len() - body_start)
-    pinfo.cols.info = string.format("mbasic predicted frame %d (refers to %d)%s", number, (number + 255) % 256,
+    pinfo.cols.info = string.format("mbasic predicted frame %d (refers to %d)%s", number, (number + modulus - 1) % modulus,
       mask and string.format(", %d points", popcount(mask)) or "")
   end
 end

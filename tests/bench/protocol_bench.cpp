@@ -22,9 +22,16 @@ struct RunResult {
   std::size_t frames = 0, keys = 0;
 };
 
+// The old coder: version 1, plain rounding (its defaults before version 2).
+protocol::CodecSettings old_coder() {
+  protocol::CodecSettings s;
+  s.version = 1;
+  s.rd_lambda = 0;
+  return s;
+}
+
 Result<RunResult> run(const std::vector<testing::TrackFrame>& track, double seconds, double q,
-                      double key_s) {
-  protocol::CodecSettings settings;
+                      double key_s, protocol::CodecSettings settings = {}) {
   settings.quant_step_px = q;
   settings.key_interval_s = key_s;
   auto enc = FrameEncoder::create(settings);
@@ -56,8 +63,9 @@ Result<RunResult> run(const std::vector<testing::TrackFrame>& track, double seco
   return r;
 }
 
-nlohmann::json to_json(const RunResult& r, double q, double key_s) {
-  return {{"q_px", q}, {"key_interval_s", key_s}, {"payload_kbps", r.payload_kbps},
+nlohmann::json to_json(const RunResult& r, double q, double key_s, const protocol::CodecSettings& settings) {
+  return {{"q_px", q}, {"key_interval_s", key_s}, {"version", settings.version}, {"rd_lambda", settings.rd_lambda},
+          {"payload_kbps", r.payload_kbps},
           {"wire_kbps", r.wire_kbps}, {"max_err_px", r.max_err_px},
           {"mean_payload_bytes", r.mean_payload_bytes}, {"key_frame_bytes_mean", r.key_bytes_mean},
           {"predicted_frame_bytes_mean", r.predicted_bytes_mean}, {"key_frames", r.keys},
@@ -76,13 +84,15 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
                    {"seed", ts.seed}, {"points_per_frame", track.front().points.valid_count()}};
   nlohmann::json table = nlohmann::json::array();
   bool all_agree = true;
-  for (double q : {0.125, 0.25, 0.5}) {
+  for (double q : {0.125, 0.25, 0.5, 1.0}) {
     for (double k : {0.5, 1.0, 2.0}) {
-      auto r = run(track, ts.seconds, q, k);
-      if (!r) return r.error();
-      all_agree &= r->states_agree;
-      table.push_back(to_json(*r, q, k));
-      if (q == 0.25 && k == 1.0) out["default"] = table.back();
+      for (const auto& settings : {protocol::CodecSettings{}, old_coder()}) {
+        auto r = run(track, ts.seconds, q, k, settings);
+        if (!r) return r.error();
+        all_agree &= r->states_agree;
+        table.push_back(to_json(*r, q, k, settings));
+        if (q == 0.25 && k == 1.0) out[settings.version == 1 ? "default_v1" : "default"] = table.back();
+      }
     }
   }
   out["table"] = table;
@@ -102,16 +112,18 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
   for (double jitter : {0.0, 0.1, 0.2, 0.3}) {
     testing::TrackSettings js = ts;
     js.jitter_px = jitter;
-    auto r = run(testing::make_face_tracks(js), ts.seconds, 0.25, 1.0);
+    auto r = run(testing::make_face_tracks(js), ts.seconds, 0.25, 1.0, old_coder());
     if (!r) return r.error();
     sweep.push_back({{"jitter_px", jitter}, {"payload_kbps", r->payload_kbps}, {"max_err_px", r->max_err_px}});
   }
   out["jitter_sweep"] = sweep;
 
-  // Speed: encode + decode of the whole stream at the default settings, best of 5.
+  // Speed: encode + decode of the whole stream at the default settings, best of 5; the old
+  // coder's in the same run.
+  for (const auto& settings : {protocol::CodecSettings{}, old_coder()}) {
   double best_us = 1e30;
   for (int rep = 0; rep < 5; ++rep) {
-    auto enc = FrameEncoder::create({}).value();
+    auto enc = FrameEncoder::create(settings).value();
     FrameDecoder dec;
     std::size_t sink = 0;
     const auto t0 = std::chrono::steady_clock::now();
@@ -124,7 +136,8 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
     if (sink == 0) return make_error(ErrorCode::invalid_argument, "no frames decoded");
     best_us = std::min(best_us, std::chrono::duration<double, std::micro>(t1 - t0).count() / track.size());
   }
-  out["codec_us_per_frame"] = best_us;
+  out[settings.version == 1 ? "codec_us_per_frame_v1" : "codec_us_per_frame"] = best_us;
+  }
 
   auto truth = run_truth_block(opt);
   if (!truth) return truth.error();

@@ -28,6 +28,9 @@ namespace {
 constexpr double kFps = 30;
 constexpr std::array<double, 6> kQuantizers = {1.0 / 16, 1.0 / 8, 0.25, 0.5, 1.0, 2.0};
 constexpr double kRateTargetKbps = 3.0;  // the rate control's row: a target the default step misses
+// The low-rate operating point (--quant 1 --rd-lambda 0.3): chosen on the synthetic camera's
+// seed 2, where it adds at most 0.03 px to the analyzers' error to the truth.
+constexpr double kLowRateStepPx = 1.0, kLowRateLambda = 0.3;
 
 // One stream: per frame the points the encoder gets (none where the analyzer found no face)
 // and the truth.
@@ -97,9 +100,8 @@ void add_error(const FeaturePointSet& a, const FeaturePointSet& truth, double& s
 
 // The stream coded at step q; with a target rate, from q under the rate control and measured
 // over its second half (the first is the control settling).
-Result<nlohmann::json> code_stream(const TruthStream& s, double q, double target_kbps = 0) {
-  protocol::CodecSettings settings;
-  settings.quant_step_px = q;
+Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSettings& settings, double target_kbps = 0) {
+  const double q = settings.quant_step_px;
   auto enc = protocol::FrameEncoder::create(settings);
   if (!enc) return enc.error();
   std::optional<protocol::RateController> rate;
@@ -112,7 +114,7 @@ Result<nlohmann::json> code_stream(const TruthStream& s, double q, double target
   }
   const std::size_t first = target_kbps > 0 ? s.measured.size() / 2 : 0;
   protocol::FrameDecoder dec;
-  std::size_t bytes = 0, datagrams = 0, n_decoded = 0, n_measured = 0;
+  std::size_t bytes = 0, key_bytes = 0, datagrams = 0, n_decoded = 0, n_measured = 0;
   double sq_decoded = 0, sq_measured = 0;
   bool agree = true;
   for (std::size_t i = 0; i < s.measured.size(); ++i) {
@@ -128,6 +130,7 @@ Result<nlohmann::json> code_stream(const TruthStream& s, double q, double target
         if (auto set = enc->set_quant_step(*step); !set) return set.error();
     if (i < first) continue;
     bytes += e->bytes.size();
+    if (e->type == protocol::FrameType::key) key_bytes += e->bytes.size();
     ++datagrams;
     add_error(d->points, s.truth[i], sq_decoded, n_decoded);
     add_error(*s.measured[i], s.truth[i], sq_measured, n_measured);
@@ -135,7 +138,10 @@ Result<nlohmann::json> code_stream(const TruthStream& s, double q, double target
   const double seconds = (s.measured.size() - first) / kFps;
   const double rmse = n_decoded ? std::sqrt(sq_decoded / n_decoded) : 0, own = n_measured ? std::sqrt(sq_measured / n_measured) : 0;
   return nlohmann::json{{"q_px", q},
+                        {"version", settings.version},
+                        {"rd_lambda", settings.rd_lambda},
                         {"payload_kbps", bytes * 8.0 / seconds / 1000},
+                        {"key_frame_kbps", key_bytes * 8.0 / seconds / 1000},
                         {"wire_kbps", (bytes + kWireOverheadBytes * datagrams) * 8.0 / seconds / 1000},
                         {"rmse_to_truth_px", rmse},
                         {"analyzer_rmse_to_truth_px", own},
@@ -217,23 +223,42 @@ Result<nlohmann::json> run_truth_block(const Options& opt) {
   nlohmann::json out;
   bool agree = true;
   for (const auto& s : streams) {
-    nlohmann::json curve = nlohmann::json::array();
+    // The curve: version 2 with its default rate-distortion choice at each step; version 1
+    // (the old coder, plain rounding) beside it.
+    nlohmann::json curve = nlohmann::json::array(), curve_v1 = nlohmann::json::array();
     for (double q : kQuantizers) {
-      auto r = code_stream(s, q);
-      if (!r) return r.error();
-      agree &= (*r)["encoder_decoder_states_agree"].get<bool>();
-      curve.push_back(*r);
+      protocol::CodecSettings v2, v1;
+      v2.quant_step_px = v1.quant_step_px = q;
+      v1.version = 1;
+      v1.rd_lambda = 0;
+      for (auto [settings, into] : {std::pair{v2, &curve}, std::pair{v1, &curve_v1}}) {
+        auto r = code_stream(s, settings);
+        if (!r) return r.error();
+        agree &= (*r)["encoder_decoder_states_agree"].get<bool>();
+        into->push_back(*r);
+      }
     }
     std::size_t answered = 0;
     for (const auto& m : s.measured) answered += m.has_value();
-    out["streams"][s.name] = {{"frames", s.measured.size()}, {"frames_answered", answered}, {"curve", curve}};
+    out["streams"][s.name] = {{"frames", s.measured.size()}, {"frames_answered", answered}, {"curve", curve}, {"curve_v1", curve_v1}};
+    // The three operating points: the old coder's default, the new default, the low-rate point.
+    protocol::CodecSettings old_default, low_rate;
+    old_default.version = 1;
+    old_default.rd_lambda = 0;
+    low_rate.quant_step_px = kLowRateStepPx;
+    low_rate.rd_lambda = kLowRateLambda;
+    for (auto [name, settings] : {std::pair{"v1_default", old_default}, std::pair{"v2_default", protocol::CodecSettings{}}, std::pair{"v2_low_rate", low_rate}}) {
+      auto r = code_stream(s, settings);
+      if (!r) return r.error();
+      agree &= (*r)["encoder_decoder_states_agree"].get<bool>();
+      out["streams"][s.name]["coders"][name] = *r;
+    }
     // The rate control holding 3 kbit/s, started from the default step.
-    auto held = code_stream(s, 0.25, kRateTargetKbps);
+    auto held = code_stream(s, protocol::CodecSettings{}, kRateTargetKbps);
     if (!held) return held.error();
     agree &= (*held)["encoder_decoder_states_agree"].get<bool>();
     out["streams"][s.name]["rate_control"] = *held;
-    for (const auto& p : curve)
-      if (p["q_px"].get<double>() == 0.25) out["streams"][s.name]["default"] = p;
+    out["streams"][s.name]["default"] = out["streams"][s.name]["coders"]["v2_default"];
   }
   out["fps"] = kFps;
   out["encoder_decoder_states_agree"] = agree;

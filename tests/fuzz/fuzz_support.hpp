@@ -15,11 +15,13 @@ inline protocol::CodecLimits limits() {
   return l;
 }
 
-// A decoder of a profile holding a few frames of a plausible face, so predicted payloads get
-// decoded.
-inline protocol::FrameDecoder synced_decoder(protocol::Profile profile = protocol::Profile::paper) {
+// A decoder of a profile holding a few frames of a plausible face coded in a bitstream
+// version, so predicted payloads of that version get decoded.
+inline protocol::FrameDecoder synced_decoder(protocol::Profile profile = protocol::Profile::paper,
+                                             unsigned version = protocol::kCodecVersion) {
   protocol::CodecSettings settings;
   settings.profile = profile;
+  settings.version = version;
   auto enc = protocol::FrameEncoder::create(settings).value();
   protocol::FrameDecoder dec(limits(), profile);
   for (int i = 0; i < 3; ++i) {

@@ -38,6 +38,15 @@ int main(int argc, char** argv) {
     }
   }
   std::ofstream(std::string(argv[2]) + "/stream_0", std::ios::binary) << stream;
+  // Version 1's payloads (old recordings stay decodable).
+  protocol::CodecSettings old;
+  old.version = 1;
+  auto enc_v1 = protocol::FrameEncoder::create(old).value();
+  for (std::size_t i = 0; i < 4; ++i) {
+    auto e = enc_v1.encode(protocol::Frame{track[i].points, track[i].timestamp_90k}).value();
+    std::ofstream(std::string(argv[1]) + "/frame_v1_" + std::to_string(i), std::ios::binary)
+        .write(reinterpret_cast<const char*>(e.bytes.data()), static_cast<std::streamsize>(e.bytes.size()));
+  }
   // Profile 1's payloads: the same track with the lip contour.
   protocol::CodecSettings lips;
   lips.profile = protocol::Profile::lip_contour;

@@ -1,5 +1,6 @@
 // Fuzz target: the frame payload decoder of each profile, on a fresh decoder and on one that
-// holds a frame (so predicted-frame paths are reached). Every rejected payload must leave the state as it
+// holds a frame of the payload's own version (so predicted-frame paths of both versions are
+// reached). Every rejected payload must leave the state as it
 // was; every accepted frame must be valid points inside the limits.
 #include <cstdint>
 #include <cstdlib>
@@ -14,7 +15,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   for (const Profile profile : {Profile::paper, Profile::lip_contour}) {
     FrameDecoder fresh(mbasic::fuzz::limits(), profile);
     mbasic::fuzz::check_decode(fresh, input);
-    FrameDecoder synced = mbasic::fuzz::synced_decoder(profile);
+    const unsigned version = size ? data[0] >> 6 : kCodecVersion;
+    FrameDecoder synced = mbasic::fuzz::synced_decoder(profile, version == 1 ? 1u : kCodecVersion);
     mbasic::fuzz::check_decode(synced, input);
   }
   return 0;

@@ -65,13 +65,14 @@ long max_severity(const std::string& field) {
   return worst;
 }
 
-// Each profile: profile 1 carries the lip contour (its mask in two fields, its coordinates
-// named).
-class Dissector : public ::testing::TestWithParam<PointProfile> {};
+// Each profile (profile 1 carries the lip contour: its mask in two fields, its coordinates
+// named) and each bitstream version: version 1's key frames show every coordinate, version
+// 2's (arithmetic coded against a template) their fields only.
+class Dissector : public ::testing::TestWithParam<std::tuple<PointProfile, unsigned>> {};
 
 TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
-  const PointProfile profile = GetParam();
-  const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()) + "_" + std::to_string(static_cast<int>(profile)));
+  const auto [profile, version] = GetParam();
+  const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()) + "_" + std::to_string(static_cast<int>(profile)) + "_v" + std::to_string(version));
   fs::create_directories(dir);
   const fs::path capture = dir / "stream.pcapng";
 
@@ -89,6 +90,7 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   sender.add_destination((*probe)->local_endpoint());
   protocol::CodecSettings settings;
   settings.profile = profile;
+  settings.version = version;
   auto encoder = protocol::FrameEncoder::create(settings).value();
   protocol::FrameDecoder decoder({}, profile);
   protocol::PacketSealer sealer(std::nullopt, 0x5EED, 1000);
@@ -148,6 +150,10 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
     } else {
       EXPECT_TRUE(col[7].empty()) << line;
     }
+    if (version == 2) {
+      EXPECT_TRUE(col[4].empty()) << line;
+      continue;
+    }
     // Every coordinate as the decoder has it.
     std::size_t points = 0;
     for (const auto& item : split(col[4], ';')) {
@@ -164,7 +170,8 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   EXPECT_EQ(keys, 3u);
   fs::remove_all(dir);
 }
-INSTANTIATE_TEST_SUITE_P(Profiles, Dissector, ::testing::Values(PointProfile::paper, PointProfile::lip_contour));
+INSTANTIATE_TEST_SUITE_P(ProfilesAndVersions, Dissector,
+                         ::testing::Combine(::testing::Values(PointProfile::paper, PointProfile::lip_contour), ::testing::Values(1u, 2u)));
 
 }  // namespace
 }  // namespace mbasic

@@ -118,7 +118,7 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
   // The decoder side: UDP -> opener -> codec.
   protocol::PacketOpener opener(*media_key, params->ssrc);
   protocol::FrameDecoder decoder;
-  std::map<std::uint8_t, std::uint64_t> encoder_hashes;
+  std::map<std::uint32_t, std::uint64_t> encoder_hashes;  // by capture timestamp: frame numbers wrap every 4
   std::size_t decoded = 0, mismatches = 0, rejected = 0;
   std::vector<std::vector<std::uint8_t>> captured;
   (*receiver)->start([&](std::span<const std::uint8_t> d, const Endpoint&) {
@@ -128,8 +128,7 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
     auto frame = decoder.decode(p->payload);
     if (!frame) { ++rejected; return; }
     ++decoded;
-    const auto h = protocol::parse_payload_header(p->payload).value();
-    mismatches += encoder_hashes.at(h.frame_number) != decoder.state_hash();
+    mismatches += encoder_hashes.at(frame->timestamp) != decoder.state_hash();
   });
 
   testing::TrackSettings ts;
@@ -137,7 +136,7 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
   const auto track = testing::make_face_tracks(ts);
   for (const auto& tf : track) {
     auto e = encoder.encode(protocol::Frame{tf.points, tf.timestamp_90k}).value();
-    encoder_hashes[e.frame_number] = encoder.state_hash();
+    encoder_hashes[tf.timestamp_90k] = encoder.state_hash();
     auto datagram = sealer.seal(e.bytes, tf.timestamp_90k, e.type == protocol::FrameType::key).value();
     ASSERT_TRUE(sender.send(datagram).ok());
     run_until(f.io, [&] { return decoded + rejected == captured.size() && captured.size() > 0; }, 200ms);

@@ -71,6 +71,8 @@ struct Options {
   std::string profile = "0";      // --profile: the encoder's point profile
   double rate_kbps = 0;           // --rate-kbps: the encoder's rate control (0: off)
   int tag_bits = 128;             // --tag-bits: the datagrams' tag
+  std::optional<double> quant, rd_lambda;  // --quant, --rd-lambda: the encoder's (its defaults)
+  unsigned codec_version = 0;              // --codec-version: the encoder's (0: its default)
   bool file_source() const { return source.rfind("file:", 0) == 0; }
   bool json = false;
   bool cluttered = false;
@@ -320,6 +322,9 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
       ->check(CLI::IsMember({"0", "1"}));
   app.add_option("--rate-kbps", o.rate_kbps, "the encoder's --rate-kbps (0: off)")->check(CLI::Range(0.0, 1000.0));
   app.add_option("--tag-bits", o.tag_bits, "the encoder's --tag-bits: 128 or 80")->check(CLI::IsMember({128, 80}));
+  app.add_option("--quant", o.quant, "the encoder's --quant (px)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
+  app.add_option("--rd-lambda", o.rd_lambda, "the encoder's --rd-lambda")->check(CLI::Range(0.0, 100.0));
+  app.add_option("--codec-version", o.codec_version, "the encoder's --codec-version: 1 or 2")->check(CLI::IsMember({1u, 2u}));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
@@ -378,6 +383,9 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.profile != "0") enc.insert(enc.end(), {"--profile", o.profile});
   if (o.rate_kbps > 0) enc.insert(enc.end(), {"--rate-kbps", std::to_string(o.rate_kbps)});
   if (o.tag_bits != 128) enc.insert(enc.end(), {"--tag-bits", std::to_string(o.tag_bits)});
+  if (o.quant) enc.insert(enc.end(), {"--quant", std::to_string(*o.quant)});
+  if (o.rd_lambda) enc.insert(enc.end(), {"--rd-lambda", std::to_string(*o.rd_lambda)});
+  if (o.codec_version) enc.insert(enc.end(), {"--codec-version", std::to_string(o.codec_version)});
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
@@ -586,7 +594,10 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
       {"extractor", o.extractor},
       {"profile", std::stoi(o.profile)},
       {"rate_kbps_target", o.rate_kbps},
-      {"tag_bits", o.tag_bits}};
+      {"tag_bits", o.tag_bits},
+      {"quant_px", o.quant ? nlohmann::json(*o.quant) : nlohmann::json("default")},
+      {"rd_lambda", o.rd_lambda ? nlohmann::json(*o.rd_lambda) : nlohmann::json("default")},
+      {"codec_version", o.codec_version ? nlohmann::json(o.codec_version) : nlohmann::json("default")}};
 }
 
 }  // namespace

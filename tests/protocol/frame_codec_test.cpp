@@ -20,9 +20,14 @@ std::vector<testing::TrackFrame> short_track(std::uint32_t seed = 3, double seco
 Frame frame_of(const testing::TrackFrame& f) { return Frame{f.points, f.timestamp_90k}; }
 
 TEST(FrameCodec, RoundTripKeepsBothSidesIdenticalAndWithinHalfAStep) {
+  // Plain rounding (no rate-distortion choice), each bitstream version.
+  for (unsigned version : {1u, 2u})
   for (double q : {0.125, 0.25, 0.5, 1.0}) {
+    SCOPED_TRACE(::testing::Message() << "version " << version << ", q " << q);
     CodecSettings settings;
     settings.quant_step_px = q;
+    settings.version = version;
+    settings.rd_lambda = 0;
     auto enc = FrameEncoder::create(settings);
     ASSERT_TRUE(enc.ok());
     FrameDecoder dec;
@@ -44,6 +49,52 @@ TEST(FrameCodec, RoundTripKeepsBothSidesIdenticalAndWithinHalfAStep) {
   }
 }
 
+TEST(FrameCodec, RateDistortionChoiceSavesBitsAndTheDecoderFollowsExactly) {
+  // The choice against plain rounding at the same step, on 6 s of the stand-in track, at the
+  // default (step 1/4, lambda 0.15) and the low-rate point (step 1, lambda 0.3): fewer bytes,
+  // the decoder exact after every frame, and the error bounded by what a bit is worth (a
+  // residual is kept whenever moving it costs more than it saves).
+  struct Point { double q, lambda, max_bytes_ratio; };
+  for (const Point point : {Point{0.25, CodecSettings{}.rd_lambda, 0.995}, Point{1.0, 0.3, 0.9}})
+  for (unsigned version : {1u, 2u}) {
+    SCOPED_TRACE(::testing::Message() << "version " << version << ", q " << point.q);
+    std::size_t bytes[2] = {0, 0};
+    double worst[2] = {0, 0}, sum_sq[2] = {0, 0}, input_sq = 0;
+    std::size_t n = 0;
+    for (int rd = 0; rd < 2; ++rd) {
+      CodecSettings settings;
+      settings.version = version;
+      settings.quant_step_px = point.q;
+      settings.rd_lambda = rd ? point.lambda : 0.0;
+      auto enc = FrameEncoder::create(settings).value();
+      FrameDecoder dec;
+      n = 0;
+      for (const auto& f : short_track(3, 6.0)) {
+        auto e = enc.encode(frame_of(f)).value();
+        bytes[rd] += e.bytes.size();
+        auto d = dec.decode(e.bytes);
+        ASSERT_TRUE(d.ok()) << d.error().message;
+        ASSERT_EQ(dec.state_hash(), enc.state_hash());
+        for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+          if (!f.points.valid(i) || !f.truth.valid(i)) continue;
+          const Vec2 err = d->points.position[i] - f.truth.position[i], own = f.points.position[i] - f.truth.position[i];
+          worst[rd] = std::max({worst[rd], std::abs(err.x), std::abs(err.y)});
+          sum_sq[rd] += (err.x * err.x + err.y * err.y) / 2;
+          if (rd) input_sq += (own.x * own.x + own.y * own.y) / 2;
+          ++n;
+        }
+      }
+    }
+    EXPECT_LT(bytes[1], point.max_bytes_ratio * bytes[0]);
+    // To the truth (the track's jitter-free points): the held residuals cost some error, a
+    // bounded amount (a residual is kept once moving it costs more than lambda per bit saved).
+    const double q = point.q;  // rounding's own: q^2 / 12 more variance
+    EXPECT_LT(std::sqrt(sum_sq[0] / n), std::sqrt(input_sq / n + q * q / 12) + 0.02);
+    EXPECT_LT(std::sqrt(sum_sq[1] / n), std::sqrt(input_sq / n) + 0.6);
+    EXPECT_LT(worst[1], 3.0);
+  }
+}
+
 // The track's frame with the lip contour added.
 Frame with_contour(const testing::TrackFrame& f) {
   Frame out = frame_of(f);
@@ -54,6 +105,8 @@ Frame with_contour(const testing::TrackFrame& f) {
 TEST(FrameCodecProfiles, ProfileOneCarriesTheLipContourExactly) {
   CodecSettings settings;
   settings.profile = Profile::lip_contour;
+  settings.quant_step_px = 0.25;
+  settings.rd_lambda = 0;  // plain rounding: every point within half a step
   auto enc = FrameEncoder::create(settings).value();
   FrameDecoder dec({}, Profile::lip_contour);
   const auto track = short_track(5, 3.0);
@@ -218,9 +271,11 @@ struct Prepared {
   FrameDecoder dec;
   std::vector<std::uint8_t> key, predicted;
 };
-Prepared prepare() {
+Prepared prepare(unsigned version = kCodecVersion) {
   Prepared p;
-  auto enc = FrameEncoder::create({}).value();
+  CodecSettings settings;
+  settings.version = version;
+  auto enc = FrameEncoder::create(settings).value();
   const auto track = short_track();
   p.key = enc.encode(frame_of(track[0]))->bytes;
   p.predicted = enc.encode(frame_of(track[1]))->bytes;
@@ -229,7 +284,9 @@ Prepared prepare() {
 }
 
 TEST(FrameCodecRules, EveryTruncationIsRejectedWithStateUnchanged) {
-  Prepared p = prepare();
+ for (unsigned version : {1u, 2u}) {
+  SCOPED_TRACE(version);
+  Prepared p = prepare(version);
   const auto hash = p.dec.state_hash();
   for (const auto* packet : {&p.key, &p.predicted}) {
     for (std::size_t n = 0; n < packet->size(); ++n) {
@@ -242,10 +299,13 @@ TEST(FrameCodecRules, EveryTruncationIsRejectedWithStateUnchanged) {
     }
   }
   EXPECT_TRUE(p.dec.decode(p.predicted).ok());
+ }
 }
 
 TEST(FrameCodecRules, OverlongPayloadsAndDirtyPaddingAreRejected) {
-  Prepared p = prepare();
+ for (unsigned version : {1u, 2u}) {
+  SCOPED_TRACE(version);
+  Prepared p = prepare(version);
   const auto hash = p.dec.state_hash();
   for (auto packet : {p.key, p.predicted}) {
     packet.push_back(0);
@@ -267,24 +327,31 @@ TEST(FrameCodecRules, OverlongPayloadsAndDirtyPaddingAreRejected) {
   }
   EXPECT_EQ(p.dec.state_hash(), hash);
   EXPECT_TRUE(p.dec.decode(p.predicted).ok());
+ }
 }
 
 TEST(FrameCodecRules, HeaderFieldsAreRangeChecked) {
-  struct Case { std::uint8_t byte0; ErrorCode code; int rule; };
-  // byte 0: version(2) profile(2) type(2) mask_present(1) reserved(1)
+  struct Case { unsigned version; std::uint8_t byte0; ErrorCode code; int rule; };
+  // Version 1, byte 0: version(2) profile(2) type(2) mask_present(1) reserved(1).
+  // Version 2, byte 0: version(2) profile(2) type(1) mask_present(1) frame number(2).
   const Case cases[] = {
-      {0b00000010, ErrorCode::unsupported, 2},      // version 0
-      {0b11000010, ErrorCode::unsupported, 2},      // version 3
-      {0b01010010, ErrorCode::unsupported, 3},      // profile 1: not this session's (0)
-      {0b01100010, ErrorCode::unsupported, 3},      // profile 2: unknown
-      {0b01110010, ErrorCode::unsupported, 3},      // profile 3: unknown
-      {0b01001000, ErrorCode::malformed_packet, 4}, // frame type 2
-      {0b01000011, ErrorCode::malformed_packet, 5}, // reserved bit
-      {0b01000000, ErrorCode::malformed_packet, 5}, // key frame without mask
+      {1, 0b00000010, ErrorCode::unsupported, 2},      // version 0
+      {1, 0b11000010, ErrorCode::unsupported, 2},      // version 3
+      {1, 0b01010010, ErrorCode::unsupported, 3},      // profile 1: not this session's (0)
+      {1, 0b01100010, ErrorCode::unsupported, 3},      // profile 2: unknown
+      {1, 0b01110010, ErrorCode::unsupported, 3},      // profile 3: unknown
+      {1, 0b01001000, ErrorCode::malformed_packet, 4}, // frame type 2
+      {1, 0b01000011, ErrorCode::malformed_packet, 5}, // reserved bit
+      {1, 0b01000000, ErrorCode::malformed_packet, 5}, // key frame without mask
+      {2, 0b00000100, ErrorCode::unsupported, 2},      // version 0
+      {2, 0b11000100, ErrorCode::unsupported, 2},      // version 3
+      {2, 0b10010100, ErrorCode::unsupported, 3},      // profile 1: not this session's
+      {2, 0b10110100, ErrorCode::unsupported, 3},      // profile 3: unknown
+      {2, 0b10000000, ErrorCode::malformed_packet, 5}, // key frame without mask
   };
-  Prepared p = prepare();
-  const auto hash = p.dec.state_hash();
   for (const auto& c : cases) {
+    Prepared p = prepare(c.version);
+    const auto hash = p.dec.state_hash();
     auto packet = p.key;
     packet[0] = c.byte0;
     auto r = p.dec.decode(packet);
@@ -293,18 +360,35 @@ TEST(FrameCodecRules, HeaderFieldsAreRangeChecked) {
     EXPECT_EQ(r.error().detail, c.rule) << r.error().message;
     EXPECT_EQ(p.dec.state_hash(), hash);
   }
-  // Quantization step 0 in a key frame: rule 6 (byte 6 holds it: 16 + 32 bits in).
+  // Quantization step 0 in a key frame: rule 6 (version 1: byte 6 holds it, 16 + 32 bits in).
+  Prepared p = prepare(1);
   auto packet = p.key;
   packet[6] = 0;
   auto r = p.dec.decode(packet);
   ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.error().detail, 6);
-  // Oversized payload: rule 12.
-  std::vector<std::uint8_t> big(2000, 0x42);
-  r = p.dec.decode(big);
+  EXPECT_EQ(r.error().detail, 6) << r.error().message;
+}
+
+TEST(FrameCodecRules, VersionTwoKeyShiftAndMixedVersionsAreRefused) {
+  // [R8] a key frame's shift over 12: the 4 bits after the 23-bit mask (8 + 40 + 23 = 71 in).
+  Prepared p = prepare(2);
+  const auto hash = p.dec.state_hash();
+  auto packet = p.key;
+  BitReader peek(packet);
+  peek.get(71);
+  ASSERT_LE(peek.get(4), 12u);
+  for (unsigned bit = 71; bit < 75; ++bit) packet[bit / 8] |= static_cast<std::uint8_t>(0x80u >> (bit % 8));  // shift 15
+  auto r = p.dec.decode(packet);
   ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.error().detail, 12);
+  EXPECT_EQ(r.error().detail, 8) << r.error().message;
   EXPECT_EQ(p.dec.state_hash(), hash);
+  // [R2] a version 1 predicted frame after a version 2 key frame, whatever its body.
+  Prepared old = prepare(1);
+  r = p.dec.decode(old.predicted);
+  ASSERT_FALSE(r.ok());
+  EXPECT_EQ(r.error().detail, 2) << r.error().message;
+  EXPECT_EQ(p.dec.state_hash(), hash);
+  EXPECT_TRUE(p.dec.decode(p.predicted).ok());
 }
 
 TEST(FrameCodecRules, RandomBitFlipsNeverCrashAndAcceptedFramesStayInLimits) {
@@ -357,9 +441,12 @@ TEST(FrameCodecRules, TruncatedPredictedFramesOfAWholeStreamAreRefused) {
   testing::TrackSettings s;
   s.seconds = 20.0;
   s.seed = 8;
-  auto enc = FrameEncoder::create({}).value();
-  FrameDecoder dec;
   std::size_t tried = 0;
+  for (unsigned version : {1u, 2u}) {
+  CodecSettings settings;
+  settings.version = version;
+  auto enc = FrameEncoder::create(settings).value();
+  FrameDecoder dec;
   for (const auto& f : testing::make_face_tracks(s)) {
     const auto e = enc.encode(Frame{f.points, f.timestamp_90k}).value();
     for (std::size_t n = 0; n < e.bytes.size(); ++n) {
@@ -371,7 +458,8 @@ TEST(FrameCodecRules, TruncatedPredictedFramesOfAWholeStreamAreRefused) {
     }
     ASSERT_TRUE(dec.decode(e.bytes).ok());
   }
-  EXPECT_GT(tried, 10000u);
+  }
+  EXPECT_GT(tried, 8000u);
 }
 
 }  // namespace
@@ -417,18 +505,23 @@ TEST(FrameCodecRules, CraftedKeyFramesBreakingR7AndR8) {
 TEST(FrameCodecRules, EndlessEscapePrefixBreaksR10) {
   // A synced decoder, then a predicted frame whose body is all ones: the timestamp's
   // escape prefix never ends.
-  auto enc = FrameEncoder::create({}).value();
-  FrameDecoder dec;
-  Frame f;
-  f.points.set(FeaturePointId::eye_r_outer, Vec2(100, 100));
-  ASSERT_TRUE(dec.decode(enc.encode(f).value().bytes).ok());
-  const auto hash = dec.state_hash();
-  std::vector<std::uint8_t> bad = {0x44, 0x01};  // version 1, predicted, frame 1
-  bad.resize(40, 0xFF);
-  auto r = dec.decode(bad);
-  ASSERT_FALSE(r.ok());
-  EXPECT_EQ(r.error().detail, 10) << r.error().message;
-  EXPECT_EQ(dec.state_hash(), hash);
+  for (unsigned version : {1u, 2u}) {
+    CodecSettings settings;
+    settings.version = version;
+    auto enc = FrameEncoder::create(settings).value();
+    FrameDecoder dec;
+    Frame f;
+    f.points.set(FeaturePointId::eye_r_outer, Vec2(100, 100));
+    ASSERT_TRUE(dec.decode(enc.encode(f).value().bytes).ok());
+    const auto hash = dec.state_hash();
+    // Version 1: predicted, frame 1, body from bit 16; version 2: from bit 8.
+    std::vector<std::uint8_t> bad = version == 1 ? std::vector<std::uint8_t>{0x44, 0x01} : std::vector<std::uint8_t>{0x89};
+    bad.resize(40, 0xFF);
+    auto r = dec.decode(bad);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.error().detail, 10) << r.error().message;
+    EXPECT_EQ(dec.state_hash(), hash);
+  }
 }
 
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include "mbasic/common/result.hpp"
 #include "mbasic/encoder/frame_source.hpp"
+#include "mbasic/protocol/frame_codec.hpp"
 
 namespace mbasic::encoder {
 
@@ -43,7 +44,9 @@ struct EncoderOptions {
   std::string multicast;
   int multicast_ttl = 1;
   std::string multicast_interface;
-  double quant_step = 0.25;                // px
+  double quant_step = protocol::CodecSettings{}.quant_step_px;  // px
+  double rd_lambda = protocol::CodecSettings{}.rd_lambda;   // --rd-lambda: squared steps a bit is worth (the residuals' choice)
+  unsigned codec_version = protocol::kCodecVersion;             // --codec-version: the payload bitstream, 1 or 2
   double key_interval_s = 1.0;
   PointProfile profile = PointProfile::paper;  // --profile: which points travel
   double rate_kbps = 0;                        // --rate-kbps: hold this payload rate by moving --quant (0: off)

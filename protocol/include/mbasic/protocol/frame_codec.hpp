@@ -19,7 +19,11 @@
 
 namespace mbasic::protocol {
 
-inline constexpr unsigned kCodecVersion = 1;
+// Version 2 (the default) codes key frames against a neutral face template, predicts with the
+// head's rigid motion and flags points that did not move; version 1 stays decodable and
+// selectable (CodecSettings::version) for old recordings and for comparison.
+inline constexpr unsigned kCodecVersion = 2;
+inline constexpr unsigned kMinCodecVersion = 1;
 
 using Profile = PointProfile;  // the payload's profile field (docs/protocol.md section 7)
 enum class FrameType : std::uint8_t { key = 0, predicted = 1 };
@@ -31,9 +35,17 @@ struct CodecLimits {
 };
 
 struct CodecSettings {
-  double quant_step_px = 0.25;  // in (0, 4], a multiple of 1/64 px
+  unsigned version = kCodecVersion;  // 1 or 2: the bitstream written (decoders read both)
+  // In (0, 4], a multiple of 1/64 px. 1/4 keeps the decoder's pose from exact points as
+  // before (docs/benchmarks.md, "truth_streams": 1 px with rd_lambda 0.3 is the low-rate
+  // point, half the rate, but 3.5 degrees of rotation error from the camera's true points).
+  double quant_step_px = 0.25;
   double key_interval_s = 1.0;  // a key frame at least this often, in (0, 60]
   Profile profile = Profile::paper;  // which points travel; the others are dropped
+  // Encoder only: what a bit is worth in squared quantization steps when choosing a predicted
+  // frame's residuals (0: round each to the nearest step), in [0, 100]. In steps, so a rate
+  // control that moves the step moves the choice with it.
+  double rd_lambda = 0.15;
   CodecLimits limits;
 };
 Result<void> validate(const CodecSettings& settings);
@@ -56,6 +68,7 @@ struct EncodedFrame {
 // the dissector's tests and the transport's marker bit).
 struct PayloadHeader {
   unsigned version = 0;
+  unsigned fixed_bits = 0;  // the fields every payload of this version starts with
   unsigned profile = 0;
   FrameType type = FrameType::key;
   std::uint8_t frame_number = 0;
@@ -77,6 +90,7 @@ struct SignedContexts {
 inline constexpr std::size_t kContextClasses = 6;  // rigid, brows, lids, mouth, chin, lip contour
 struct CodecState {
   bool synced = false;
+  unsigned version = kCodecVersion;
   Profile profile = Profile::paper;
   std::uint8_t frame_number = 0;
   std::uint32_t timestamp = 0;
@@ -87,6 +101,7 @@ struct CodecState {
   std::array<PointPredictor, 2 * kMaxPointCount> predictor{};
   std::array<SignedContexts, 2 * kContextClasses> residual_ctx{};
   SignedContexts fresh_ctx{}, timestamp_ctx{};
+  std::array<BitContext, kContextClasses> still_ctx{};  // version 2: "this point did not move"
   std::uint64_t hash() const noexcept;
   Frame frame() const;
 };
