@@ -188,8 +188,21 @@ Playout::Outcome Playout::accept(std::span<const std::uint8_t> datagram, std::in
   return drain(recv_us, false);
 }
 
-Playout::Outcome Playout::on_tick(std::int64_t now_us) { return drain(now_us, false); }
-Playout::Outcome Playout::flush() { return drain(0, true); }
+Playout::Outcome Playout::on_tick(std::int64_t now_us) { return worse(release_queued(now_us, false), drain(now_us, false)); }
+Playout::Outcome Playout::flush() {
+  const Outcome out = drain(0, true);
+  return worse(out, release_queued(0, true));
+}
+
+Playout::Outcome Playout::release_queued(std::int64_t now_us, bool all) {
+  Outcome out = Outcome::buffered;
+  while (!queued_.empty() && (all || queued_.front().due_us <= now_us)) {
+    const Queued q = std::move(queued_.front());
+    queued_.pop_front();
+    out = worse(out, present(q));
+  }
+  return out;
+}
 
 Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
   Outcome out = Outcome::buffered;
@@ -210,36 +223,54 @@ Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
 Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us) {
   n_.wire_bytes += datagram_bytes;
   n_.payload_bytes += packet.payload.size();
-  auto frame = frame_decoder_.decode(packet.payload);
-  if (!frame) {
+  // What an earlier datagram still holds plays first: its frames are older.
+  Outcome out = release_queued(0, true);
+  auto decoded = frame_decoder_.decode_frames(packet.payload);
+  for (std::size_t i = 0; i < decoded.frames.size(); ++i) {
+    Queued q{decoded.frames[i], decoded.state_hashes[i], decoded.types[i] == protocol::FrameType::key, recv_us, recv_us};
+    if (i == 0) {
+      out = worse(out, present(q));
+      continue;
+    }
+    // Its capture time after the datagram's first frame (a difference: the clock wraps).
+    const auto dt = static_cast<std::int32_t>(q.frame.timestamp - decoded.frames[0].timestamp);
+    q.due_us = recv_us + std::max<std::int64_t>(0, std::int64_t{dt} * 1000000 / protocol::kRtpClockHz);
+    queued_.push_back(std::move(q));
+  }
+  if (decoded.error) {
     ++n_.undecodable;
     ++n_.concealed;
-    render_now(false);  // the held face for this frame
-    return frame.error().code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected;
+    if (decoded.frames.empty()) render_now(false);  // the held face for this frame
+    return worse(out, decoded.error->code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected);
   }
+  return out;
+}
+
+Playout::Outcome Playout::present(const Queued& q) {
+  const protocol::Frame& frame = q.frame;
   // The capture time for the reconstruction's state, from the 90 kHz timestamps' differences
   // (the 32-bit clock wraps every 13 hours; a difference does not).
   if (last_frame_ts_)
-    frame_time_s_ += static_cast<std::int32_t>(frame->timestamp - *last_frame_ts_) / double(protocol::kRtpClockHz);
-  last_frame_ts_ = frame->timestamp;
-  auto rec = pipeline_->update(frame->points, frame_time_s_);
+    frame_time_s_ += static_cast<std::int32_t>(frame.timestamp - *last_frame_ts_) / double(protocol::kRtpClockHz);
+  last_frame_ts_ = frame.timestamp;
+  auto rec = pipeline_->update(frame.points, frame_time_s_);
   if (!rec) return Outcome::concealed;  // too few points this frame: the last reconstruction stays
   ++n_.decoded;
   latest_ = *rec;
-  latest_ts_ = frame->timestamp;
+  latest_ts_ = frame.timestamp;
   latest_ready_us_ = steady_now_us();
   // The face first, the log after it: the line is not on the way to the screen.
   render_now(true);
   if (params_out_) {
     const nlohmann::json j = {{"kind", "params"},
-                              {"ts90k", frame->timestamp},
-                              {"recv_us", recv_us},
+                              {"ts90k", frame.timestamp},
+                              {"recv_us", q.recv_us},
                               {"ready_us", latest_ready_us_},
-                              {"state_hash", frame_decoder_.state_hash()},
-                              {"key", packet.header.marker},
+                              {"state_hash", q.state_hash},
+                              {"key", q.key},
                               {"pose", pose_json(rec->pose)},
                               {"params", params_json(rec->params)},
-                              {"points", to_json(frame->points, "")["points"]}};
+                              {"points", to_json(frame.points, "")["points"]}};
     params_out_ << j.dump() << "\n";
   }
   return Outcome::decoded;

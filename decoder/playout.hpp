@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cstdint>
 #include <fstream>
+#include <deque>
 #include <map>
 #include <memory>
 #include <optional>
@@ -75,6 +76,17 @@ class Playout {
   Playout(const DecoderOptions& o, HeadModel head) : o_(o), head_(std::move(head)), face_(head_) {}
   void render_now(bool fresh);  // fresh: the parameters just decoded (not a held face)
   Outcome process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us);
+  // A datagram of several frames (--frames-per-packet): the first plays at once, the others
+  // wait until their capture times have passed since the first's arrival.
+  struct Queued {
+    protocol::Frame frame;
+    std::uint64_t state_hash = 0;
+    bool key = false;
+    std::int64_t recv_us = 0, due_us = 0;
+  };
+  Outcome present(const Queued& q);
+  Outcome release_queued(std::int64_t now_us, bool all);
+  std::deque<Queued> queued_;
   Outcome drain(std::int64_t now_us, bool all);
   struct Waiting {
     protocol::OpenedPacket packet;

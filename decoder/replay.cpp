@@ -162,7 +162,9 @@ int run_replay(const DecoderOptions& o) {
       if (!t0) t0 = frame.time_us;
       std::this_thread::sleep_until(wall0 + std::chrono::microseconds(frame.time_us - *t0));
     }
-    // The capture's clock drives the jitter buffer, so a replay waits as the live decoder did.
+    // The capture's clock drives the jitter buffer (and a joined datagram's later frames), so
+    // a replay waits as the live decoder did.
+    (void)play.on_tick(frame.time_us);
     (void)play.on_datagram(p.payload, frame.time_us);
     if (d.frames > 0 && static_cast<long>(play.counters().decoded) >= d.frames) break;
   }

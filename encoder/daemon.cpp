@@ -339,20 +339,26 @@ class DecoderRoster {
 };
 
 // --- The coding and sending: codec, seal, UDP to every decoder, the recording. ---
+// --frames-per-packet N: the coded frames wait until N are there (a key frame starts a
+// datagram of its own, so a decoder that lost the stream resumes from one datagram), then
+// travel joined in one datagram stamped with the first one's timestamp.
 class StreamSender {
  public:
   StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer, transport::MediaSender& sender,
-               transport::ControlServer& server, transport::PcapngWriter* recorder, std::optional<protocol::RateController> rate)
-      : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder), rate_(rate) {}
+               transport::ControlServer& server, transport::PcapngWriter* recorder, std::optional<protocol::RateController> rate,
+               std::size_t frames_per_packet)
+      : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder), rate_(rate),
+        frames_per_packet_(frames_per_packet) {}
 
-  // Codes and sends one frame's points (nothing goes out while no decoder is there); the
-  // frame's JSON line gets what happened.
-  void send(const FeaturePointSet& points, std::uint32_t ts90k, nlohmann::json& line) {
+  // Codes one frame's points (nothing goes out while no decoder is there) and sends when a
+  // datagram is full. Returns the JSON lines of the frames whose fate is now known (this
+  // one's, or none while it waits; a full datagram's, all of them).
+  std::vector<nlohmann::json> send(const FeaturePointSet& points, std::uint32_t ts90k, nlohmann::json line) {
     const protocol::Frame frame{points, ts90k};
     auto e = encoder_.encode(frame);
     if (!e) {
       logger_.log(LogLevel::error, "%s", e.error().message.c_str());
-      return;
+      return {std::move(line)};
     }
     // --rate-kbps: every coded frame counts (the codec's state moves on with no decoder too).
     if (rate_)
@@ -361,8 +367,44 @@ class StreamSender {
         logger_.log(LogLevel::debug, "rate control: %.2f kbit/s measured, step %.4f px from the next key frame", rate_->measured_kbps(), *step);
       }
     line["quant_step_px"] = encoder_.quant_step_px();
-    if (sender_.destination_count() == 0) return;
-    auto datagram = sealer_.seal(e->bytes, ts90k, e->type == protocol::FrameType::key);
+    line["key"] = e->type == protocol::FrameType::key;
+    line["state_hash"] = encoder_.state_hash();
+    std::vector<nlohmann::json> done;
+    if (sender_.destination_count() == 0) {
+      done = flush();  // what waited goes; this frame reaches nobody
+      line.erase("key");
+      line.erase("state_hash");
+      done.push_back(std::move(line));
+      return done;
+    }
+    if (e->type == protocol::FrameType::key) done = flush();
+    pending_.push_back(std::move(*e));
+    pending_lines_.push_back(std::move(line));
+    pending_ts_.push_back(ts90k);
+    if (pending_.size() >= frames_per_packet_) {
+      auto sent = flush();
+      done.insert(done.end(), std::make_move_iterator(sent.begin()), std::make_move_iterator(sent.end()));
+    }
+    return done;
+  }
+
+  // Sends what waits (the run's end, a key frame, the last decoder gone); the lines of the
+  // frames it held.
+  std::vector<nlohmann::json> flush() {
+    std::vector<nlohmann::json> lines = std::move(pending_lines_);
+    pending_lines_.clear();
+    if (pending_.empty()) return lines;
+    const bool key = pending_.front().type == protocol::FrameType::key;
+    const std::uint32_t ts90k = pending_ts_.front();
+    auto payload = protocol::join_frames(pending_);
+    std::size_t frames = pending_.size();
+    pending_.clear();
+    pending_ts_.clear();
+    if (!payload) {
+      logger_.log(LogLevel::error, "%s", payload.error().message.c_str());
+      return lines;
+    }
+    auto datagram = sealer_.seal(*payload, ts90k, key);
     server_.set_stream_position(sealer_.next_extended_sequence());
     // The encoder's share of the latency ends as the datagram goes to the kernel: stamped
     // before the call, since the decoder's process may run (and finish the frame) before
@@ -373,20 +415,23 @@ class StreamSender {
     // gone); the summary counts them all.
     if (!sent_ok && !sending_fails_) logger_.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
     sending_fails_ = !sent_ok;
-    if (!sent_ok) return;
+    if (!sent_ok) return lines;
     if (recorder_) {
       const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
       for (const auto& to : sender_.destinations()) (void)recorder_->write_udp(wall.count(), sender_.local_endpoint(), to, *datagram);
     }
-    ++sent_;
-    payload_bytes_ += e->bytes.size();
+    sent_ += frames;
+    ++datagrams_;
+    payload_bytes_ += payload->size();
     wire_bytes_ += datagram->size();
-    line["sent_us"] = sending_us;
-    line["sent"] = true;
-    line["key"] = e->type == protocol::FrameType::key;
-    line["state_hash"] = encoder_.state_hash();
+    for (auto& l : lines) {
+      l["sent_us"] = sending_us;
+      l["sent"] = true;
+    }
+    return lines;
   }
   std::uint64_t sent() const { return sent_; }
+  std::uint64_t datagrams() const { return datagrams_; }
   std::uint64_t payload_bytes() const { return payload_bytes_; }
   std::uint64_t wire_bytes() const { return wire_bytes_; }
 
@@ -398,8 +443,12 @@ class StreamSender {
   transport::ControlServer& server_;
   transport::PcapngWriter* recorder_;
   std::optional<protocol::RateController> rate_;  // --rate-kbps
+  std::size_t frames_per_packet_;
+  std::vector<protocol::EncodedFrame> pending_;
+  std::vector<nlohmann::json> pending_lines_;
+  std::vector<std::uint32_t> pending_ts_;
   bool sending_fails_ = false;  // the last send failed
-  std::uint64_t sent_ = 0, payload_bytes_ = 0, wire_bytes_ = 0;
+  std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0;
 };
 
 // The synthetic camera's truth for a frame's JSON line (--truth-out).
@@ -531,14 +580,16 @@ LoopCounters run_frames(const LoopContext& c) {
         ++n.by_fallback;
         line["from_fallback"] = true;
       }
-      c.stream.send(*a, ts90k, line);
       line["points"] = to_json(*a, "")["points"];
+      if (c.truth_out) add_truth(*f, line);
+      for (const auto& done : c.stream.send(*a, ts90k, std::move(line)))
+        if (c.truth_out) c.truth_out << done.dump() << "\n";
     } else {
       line["error"] = a.error().message;
-    }
-    if (c.truth_out) {
-      add_truth(*f, line);
-      c.truth_out << line.dump() << "\n";
+      if (c.truth_out) {
+        add_truth(*f, line);
+        c.truth_out << line.dump() << "\n";
+      }
     }
     c.io.poll();
     const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
@@ -566,6 +617,7 @@ nlohmann::json summary_of(const LoopCounters& n, const StreamSender& stream, con
           {"not_searched", n.not_searched},
           {"by_fallback", n.by_fallback},
           {"sent", stream.sent()},
+          {"datagrams", stream.datagrams()},
           {"send_errors", sender.send_errors()},
           {"unreadable", n.unreadable},
           {"payload_bytes", stream.payload_bytes()},
@@ -649,7 +701,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
     if (!rc) return fail(rc.error(), 2);
     rate = *rc;
   }
-  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate);
+  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate, static_cast<std::size_t>(o.frames_per_packet));
 
   bool stopping = false;
   asio::signal_set signals(io, SIGINT, SIGTERM);
@@ -661,6 +713,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   while (!stopping && static_cast<int>(roster.ready()) < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
 
   const LoopCounters n = run_frames({o, logger, **source, held, *analysis, stream, roster, io, truth_out, fps, pace, stopping});
+  for (const auto& done : stream.flush())
+    if (truth_out) truth_out << done.dump() << "\n";
   // Tell the decoders the session is over, and give the goodbyes a moment to leave.
   (*server)->stop();
   io.run_for(std::chrono::milliseconds(100));

@@ -1,4 +1,7 @@
 #include "mbasic/encoder/command_line.hpp"
+
+#include <cmath>
+
 #include "mbasic/encoder/analyzer.hpp"
 
 
@@ -64,6 +67,9 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--rd-lambda", o.rd_lambda,
                  "the residuals' rate-distortion choice: what a bit is worth in squared quantization steps (0: round every point to the nearest step)")
       ->check(CLI::Range(0.0, 100.0));
+  app.add_option("--frames-per-packet", o.frames_per_packet,
+                 "frames joined in one datagram: fewer headers and tags on the wire, N - 1 frame times more latency (1..8)")
+      ->check(CLI::Range(1, static_cast<int>(protocol::kMaxFramesPerPayload)));
   app.add_option("--codec-version", o.codec_version, "the payload bitstream: 2 (default) or 1 (for decoders before it)")
       ->check(CLI::IsMember({1u, 2u}));
   app.add_option("--key-interval", o.key_interval_s, "seconds between key frames")->check(CLI::Range(0.05, 60.0));
@@ -109,6 +115,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   if (out.options.profile == PointProfile::lip_contour && out.options.extractor != "mesh" && out.options.extractor != "truth")
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --profile 1 needs an extractor that finds the lip contour (mesh or truth), not " +
                                                   out.options.extractor);
+  if (const double q64 = out.options.quant_step * 64; std::abs(q64 - std::round(q64)) > 1e-9)
+    return make_error(ErrorCode::parse_error, "mbasic-encoder: --quant must be a multiple of 1/64 px (0.25, 0.5, 1, ...)");
   if (out.options.smooth && out.options.extractor == "truth")
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --smooth smooths the analyzer's points, not the camera's truth");
   out.exit_now = parsed->exit_now;

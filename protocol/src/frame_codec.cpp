@@ -515,8 +515,10 @@ Frame detail::CodecState::frame() const {
 
 // ---------------------------------------------------------------------------------------
 
-Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload) {
-  BitReader r(payload);
+namespace {
+// The header of the frame at the reader's position; fixed_bits is relative to it.
+Result<PayloadHeader> parse_header(BitReader& r) {
+  const std::size_t start = r.bit_position();
   PayloadHeader h;
   h.version = r.get(2);
   h.profile = r.get(2);
@@ -535,7 +537,7 @@ Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload
     h.mask_present = r.get_bit();
     h.frame_number = static_cast<std::uint8_t>(r.get(2));
   }
-  h.fixed_bits = static_cast<unsigned>(r.bit_position());
+  h.fixed_bits = static_cast<unsigned>(r.bit_position() - start);
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   if (h.profile > kMaxPointProfile)
     return rule_error(ErrorCode::unsupported, 3, "payload profile " + std::to_string(h.profile) + " is not supported (0, 1)");
@@ -549,6 +551,29 @@ Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload
   if (h.mask_present) h.mask = r.get64(mask_bits(static_cast<Profile>(h.profile)));
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   return h;
+}
+}  // namespace
+
+Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload) {
+  BitReader r(payload);
+  return parse_header(r);
+}
+
+Result<std::vector<std::uint8_t>> join_frames(std::span<const EncodedFrame> frames, const CodecLimits& limits) {
+  if (frames.empty() || frames.size() > kMaxFramesPerPayload)
+    return make_error(ErrorCode::invalid_argument, "codec: a payload holds 1 to " + std::to_string(kMaxFramesPerPayload) + " frames");
+  BitWriter w;
+  for (const auto& f : frames) {
+    std::size_t left = f.bits;
+    for (std::size_t i = 0; left > 0; ++i) {
+      const unsigned n = static_cast<unsigned>(std::min<std::size_t>(8, left));
+      w.put(static_cast<std::uint32_t>(f.bytes[i] >> (8 - n)), n);
+      left -= n;
+    }
+  }
+  if (w.overflowed() || (w.bit_count() + 7) / 8 > limits.max_payload_bytes)
+    return make_error(ErrorCode::invalid_argument, "codec: the frames exceed the payload limit together");
+  return w.take();
 }
 
 // ---------------------------------------------------------------------------------------
@@ -680,6 +705,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
 
   EncodedFrame out;
   if (w.overflowed()) return make_error(ErrorCode::invalid_argument, "codec: frame exceeds the payload limit");
+  out.bits = w.bit_count();
   out.bytes = w.take();
   if (out.bytes.size() > settings_.limits.max_payload_bytes)
     return make_error(ErrorCode::invalid_argument, "codec: frame exceeds the payload limit");
@@ -706,21 +732,21 @@ Result<void> FrameEncoder::set_quant_step(double step_px) {
 
 // Long on purpose: the bitstream in the order docs/protocol.md section 4 reads it, mirroring
 // FrameEncoder::encode.
-Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
-  if (payload.size() > limits_.max_payload_bytes)
-    return rule_error(ErrorCode::malformed_packet, 12,
-                      "payload of " + std::to_string(payload.size()) + " bytes exceeds the limit");
-  auto header = parse_payload_header(payload);
+Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payload, std::size_t start, std::size_t& end_bit,
+                                            FrameType& type) const {
+  BitReader r(payload);
+  r.seek(start);
+  auto header = parse_header(r);
   if (!header) return header.error();
+  type = header->type;
   if (header->profile != static_cast<unsigned>(profile_))
     return rule_error(ErrorCode::unsupported, 3,
                       "payload profile " + std::to_string(header->profile) + ", the session's is " +
                           std::to_string(static_cast<unsigned>(profile_)));
   const unsigned width = mask_bits(profile_);
-  BitReader r(payload);
-  r.get(header->fixed_bits);  // the fixed header fields, checked above
+  r.seek(start + header->fixed_bits);  // the fixed header fields, checked above
   CodecState next = state_;
-  std::size_t end_bit = 0;
+  end_bit = 0;
 
   if (header->type == FrameType::key) {
     next.version = header->version;
@@ -805,16 +831,6 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
       return rule_error(ErrorCode::malformed_packet, 11, "arithmetic coder termination bits do not match");
   }
 
-  // [R11] the payload ends in the byte holding the last coded bit, padded with zeros.
-  if ((end_bit + 7) / 8 != payload.size())
-    return rule_error(ErrorCode::malformed_packet, 11,
-                      "payload has " + std::to_string(payload.size()) + " bytes, the frame codes " +
-                          std::to_string((end_bit + 7) / 8));
-  if (end_bit % 8) {
-    const unsigned pad_bits = 8 - end_bit % 8;
-    if (payload.back() & ((1u << pad_bits) - 1u))
-      return rule_error(ErrorCode::malformed_packet, 11, "padding bits are not zero");
-  }
   // [R7] every reconstructed coordinate inside the limit.
   const double q = next.quant_step_64 / 64.0;
   for (std::size_t k = 0; k < next.value.size(); ++k) {
@@ -825,8 +841,81 @@ Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
   }
   next.frame_number = header->frame_number;
   next.synced = true;
-  state_ = next;
+  return next;
+}
+
+namespace {
+// [R11] the payload ends in the byte holding the last frame's last bit, padded with zeros.
+Result<void> check_payload_end(std::span<const std::uint8_t> payload, std::size_t end_bit) {
+  if ((end_bit + 7) / 8 != payload.size())
+    return rule_error(ErrorCode::malformed_packet, 11,
+                      "payload has " + std::to_string(payload.size()) + " bytes, the frames code " +
+                          std::to_string((end_bit + 7) / 8));
+  if (end_bit % 8) {
+    const unsigned pad_bits = 8 - end_bit % 8;
+    if (payload.back() & ((1u << pad_bits) - 1u))
+      return rule_error(ErrorCode::malformed_packet, 11, "padding bits are not zero");
+  }
+  return {};
+}
+
+// Whether every bit from pos to the end is zero: padding, not another frame (a frame never
+// starts with version 0).
+bool only_zeros_after(std::span<const std::uint8_t> payload, std::size_t pos) {
+  BitReader r(payload);
+  for (std::size_t i = pos; i < r.size_bits(); ++i)
+    if (r.bit_at(i)) return false;
+  return true;
+}
+}  // namespace
+
+Result<Frame> FrameDecoder::decode(std::span<const std::uint8_t> payload) {
+  if (payload.size() > limits_.max_payload_bytes)
+    return rule_error(ErrorCode::malformed_packet, 12,
+                      "payload of " + std::to_string(payload.size()) + " bytes exceeds the limit");
+  std::size_t end_bit = 0;
+  FrameType type{};
+  auto next = decode_one(payload, 0, end_bit, type);
+  if (!next) return next.error();
+  if (auto end = check_payload_end(payload, end_bit); !end) return end.error();
+  state_ = *next;
   return state_.frame();
+}
+
+FrameDecoder::Decoded FrameDecoder::decode_frames(std::span<const std::uint8_t> payload) {
+  Decoded out;
+  if (payload.size() > limits_.max_payload_bytes) {
+    out.error = rule_error(ErrorCode::malformed_packet, 12,
+                           "payload of " + std::to_string(payload.size()) + " bytes exceeds the limit");
+    return out;
+  }
+  std::size_t start = 0;
+  while (true) {
+    std::size_t end_bit = 0;
+    FrameType type{};
+    auto next = decode_one(payload, start, end_bit, type);
+    if (!next) {
+      out.error = next.error();
+      return out;
+    }
+    const bool last = (end_bit + 7) / 8 >= payload.size() || only_zeros_after(payload, end_bit);
+    if (last)
+      if (auto end = check_payload_end(payload, end_bit); !end) {
+        out.error = end.error();
+        return out;
+      }
+    if (!last && out.frames.size() + 1 >= kMaxFramesPerPayload) {
+      out.error = rule_error(ErrorCode::malformed_packet, 13,
+                             "more than " + std::to_string(kMaxFramesPerPayload) + " frames in one payload");
+      return out;
+    }
+    state_ = *next;
+    out.frames.push_back(state_.frame());
+    out.state_hashes.push_back(state_.hash());
+    out.types.push_back(type);
+    if (last) return out;
+    start = end_bit;
+  }
 }
 
 }  // namespace mbasic::protocol

@@ -35,7 +35,33 @@ inline protocol::FrameDecoder synced_decoder(protocol::Profile profile = protoco
   return dec;
 }
 
+inline void check_points(const FeaturePointSet& points) {
+  if (!validate(points).ok()) std::abort();
+  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+    if (!points.valid(static_cast<FeaturePointId>(k))) continue;
+    const Vec2 p = points.position[k];
+    if (std::abs(p.x) > limits().max_abs_coordinate_px || std::abs(p.y) > limits().max_abs_coordinate_px) std::abort();
+  }
+}
+
+// The decoder's path of the daemons: a payload of one or more frames. Frames before a refused
+// one are kept; nothing decoded leaves the state as it was; every frame valid, inside limits.
+inline void check_decode_frames(protocol::FrameDecoder& dec, std::span<const std::uint8_t> payload) {
+  const auto before = dec.state_hash();
+  const auto d = dec.decode_frames(payload);
+  if (d.frames.size() != d.state_hashes.size() || d.frames.size() > protocol::kMaxFramesPerPayload) std::abort();
+  if (d.frames.empty() && dec.state_hash() != before) std::abort();
+  if (!d.frames.empty() && dec.state_hash() != d.state_hashes.back()) std::abort();
+  if (d.error && (d.error->message.empty() || d.error->detail == 0)) std::abort();
+  if (!d.error && d.frames.empty()) std::abort();
+  for (const auto& f : d.frames) check_points(f.points);
+}
+
 inline void check_decode(protocol::FrameDecoder& dec, std::span<const std::uint8_t> payload) {
+  {
+    protocol::FrameDecoder copy = dec;
+    check_decode_frames(copy, payload);
+  }
   const auto before = dec.state_hash();
   auto r = dec.decode(payload);
   if (!r.ok()) {
@@ -43,12 +69,7 @@ inline void check_decode(protocol::FrameDecoder& dec, std::span<const std::uint8
     if (r.error().message.empty() || r.error().detail == 0) std::abort();
     return;
   }
-  if (!validate(r->points).ok()) std::abort();
-  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
-    if (!r->points.valid(static_cast<FeaturePointId>(k))) continue;
-    const Vec2 p = r->points.position[k];
-    if (std::abs(p.x) > limits().max_abs_coordinate_px || std::abs(p.y) > limits().max_abs_coordinate_px) std::abort();
-  }
+  check_points(r->points);
 }
 
 }  // namespace mbasic::fuzz

@@ -38,6 +38,19 @@ int main(int argc, char** argv) {
     }
   }
   std::ofstream(std::string(argv[2]) + "/stream_0", std::ios::binary) << stream;
+  // Joined payloads (--frames-per-packet): three frames back to back.
+  {
+    auto enc_joined = protocol::FrameEncoder::create({}).value();
+    std::vector<protocol::EncodedFrame> group;
+    for (std::size_t i = 0; i < 6; ++i) {
+      group.push_back(enc_joined.encode(protocol::Frame{track[i].points, track[i].timestamp_90k}).value());
+      if (group.size() < 3) continue;
+      const auto joined = protocol::join_frames(group).value();
+      std::ofstream(std::string(argv[1]) + "/joined_" + std::to_string(i), std::ios::binary)
+          .write(reinterpret_cast<const char*>(joined.data()), static_cast<std::streamsize>(joined.size()));
+      group.clear();
+    }
+  }
   // Version 1's payloads (old recordings stay decodable).
   protocol::CodecSettings old;
   old.version = 1;

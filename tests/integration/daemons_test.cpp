@@ -82,6 +82,23 @@ TEST(Daemons, CleanLinkCarriesEveryFrameExactly) {
   EXPECT_EQ(j["packets"]["proxy_in"], 0);
 }
 
+// --frames-per-packet 3: a third of the datagrams (a key frame starts its own), every frame
+// decoded exactly, played in order, and the wire rate about halved.
+TEST(Daemons, FramesJoinedInDatagramsDecodeExactly) {
+  const auto one = loopback({"--frames", "90", "--extractor", "truth", "--render", "none"});
+  const auto three = loopback({"--frames", "90", "--extractor", "truth", "--render", "none", "--frames-per-packet", "3"});
+  ASSERT_TRUE(one.is_object() && three.is_object());
+  EXPECT_EQ(three["frames"]["sent"], 90);
+  EXPECT_EQ(three["frames"]["decoded"], 90);
+  EXPECT_EQ(three["frames_state_equal"], 90);
+  EXPECT_EQ(one["frames"]["datagrams"], 90);
+  EXPECT_LE(three["frames"]["datagrams"].get<int>(), 34);  // 30, and a key frame's flush each second
+  EXPECT_GE(three["frames"]["datagrams"].get<int>(), 30);
+  EXPECT_EQ(three["packets"]["lost"], 0);
+  EXPECT_LT(three["wire_kbps"].get<double>(), 0.6 * one["wire_kbps"].get<double>());
+  EXPECT_LT(three["rot_err_deg_median"].get<double>(), 1.5);
+}
+
 TEST(Daemons, BurstLossConcealsAndResyncsAtKeyFrames) {
   const auto j = loopback({"--frames", "150", "--extractor", "truth", "--loss", "0.2", "--burst-ms", "30", "--seed", "7"});
   EXPECT_EQ(j["packets"]["via_proxy"], true);

@@ -73,6 +73,7 @@ struct Options {
   int tag_bits = 128;             // --tag-bits: the datagrams' tag
   std::optional<double> quant, rd_lambda;  // --quant, --rd-lambda: the encoder's (its defaults)
   unsigned codec_version = 0;              // --codec-version: the encoder's (0: its default)
+  int frames_per_packet = 1;               // --frames-per-packet: the encoder's
   bool file_source() const { return source.rfind("file:", 0) == 0; }
   bool json = false;
   bool cluttered = false;
@@ -325,6 +326,7 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--quant", o.quant, "the encoder's --quant (px)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
   app.add_option("--rd-lambda", o.rd_lambda, "the encoder's --rd-lambda")->check(CLI::Range(0.0, 100.0));
   app.add_option("--codec-version", o.codec_version, "the encoder's --codec-version: 1 or 2")->check(CLI::IsMember({1u, 2u}));
+  app.add_option("--frames-per-packet", o.frames_per_packet, "the encoder's --frames-per-packet (1..8)")->check(CLI::Range(1, 8));
   app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
@@ -386,6 +388,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.quant) enc.insert(enc.end(), {"--quant", std::to_string(*o.quant)});
   if (o.rd_lambda) enc.insert(enc.end(), {"--rd-lambda", std::to_string(*o.rd_lambda)});
   if (o.codec_version) enc.insert(enc.end(), {"--codec-version", std::to_string(o.codec_version)});
+  if (o.frames_per_packet != 1) enc.insert(enc.end(), {"--frames-per-packet", std::to_string(o.frames_per_packet)});
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
   std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
@@ -449,7 +452,7 @@ struct Samples {
   nlohmann::json enc_summary, dec_summary;
   std::vector<double> fp_err, rot_err, param_sq, vertex_err, lat_params, lat_render, lat_encoder, lat_decoder, lat_transport, lat_reconstruct,
       lat_draw;
-  std::uint64_t key_frames = 0, key_frames_agree = 0;
+  std::uint64_t key_frames = 0, key_frames_agree = 0, frames_agree = 0;  // frames_agree: every decoded frame whose state hash is the encoder's
   std::int64_t recovered_us = -1;  // outage end to the first frame decoded exactly
 };
 
@@ -493,6 +496,7 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
       lat_reconstruct.push_back((d.at("ready_us").get<std::int64_t>() - d.at("recv_us").get<std::int64_t>()) / 1000.0);
     }
     const bool exact = t.contains("state_hash") && t.at("state_hash") == d.at("state_hash");
+    x.frames_agree += exact ? 1 : 0;
     if (d.value("key", false)) {
       ++x.key_frames;
       x.key_frames_agree += exact ? 1 : 0;
@@ -542,12 +546,13 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
         {"analyzed", enc_summary.value("analyzed", 0)},
         {"by_fallback", enc_summary.value("by_fallback", 0)},
         {"sent", enc_summary.value("sent", 0)},
+        {"datagrams", enc_summary.value("datagrams", 0)},
         {"decoded", dec_summary.value("decoded", 0)},
         {"rendered", dec_summary.value("rendered", 0)}}},
       {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / stream_seconds / 1000},
       // One wire definition (the protocol bench's too): each datagram (RTP header, payload,
       // tag) and the UDP/IPv4 headers it travels in; rtp_kbps without the latter.
-      {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("sent", 0)) * 8.0 / stream_seconds / 1000},
+      {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("datagrams", 0)) * 8.0 / stream_seconds / 1000},
       {"rtp_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / stream_seconds / 1000},
       {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
       {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
@@ -583,6 +588,7 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
         {"rejected", dec_summary.value("rejected", 0)}}},
       {"key_frames_decoded", x.key_frames},
       {"key_frames_state_equal", x.key_frames_agree},
+      {"frames_state_equal", x.frames_agree},
       {"recovery_ms", x.recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(x.recovered_us / 1000.0)},
       {"seconds", seconds},
       {"stream_seconds", stream_seconds},
@@ -597,7 +603,8 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
       {"tag_bits", o.tag_bits},
       {"quant_px", o.quant ? nlohmann::json(*o.quant) : nlohmann::json("default")},
       {"rd_lambda", o.rd_lambda ? nlohmann::json(*o.rd_lambda) : nlohmann::json("default")},
-      {"codec_version", o.codec_version ? nlohmann::json(o.codec_version) : nlohmann::json("default")}};
+      {"codec_version", o.codec_version ? nlohmann::json(o.codec_version) : nlohmann::json("default")},
+      {"frames_per_packet", o.frames_per_packet}};
 }
 
 }  // namespace

@@ -526,3 +526,92 @@ TEST(FrameCodecRules, EndlessEscapePrefixBreaksR10) {
 
 }  // namespace
 }  // namespace mbasic::protocol
+
+namespace mbasic::protocol {
+namespace {
+
+// Several frames a payload: back to back, each decoding exactly as it would alone.
+TEST(FrameCodecJoin, JoinedFramesDecodeAsTheyWouldAlone) {
+  for (unsigned version : {1u, 2u})
+    for (std::size_t n : {1u, 2u, 3u, 5u}) {
+      SCOPED_TRACE(::testing::Message() << "version " << version << ", " << n << " a payload");
+      CodecSettings settings;
+      settings.version = version;
+      auto enc = FrameEncoder::create(settings).value();
+      FrameDecoder alone, joined;
+      std::vector<EncodedFrame> group;
+      std::vector<std::uint64_t> hashes;
+      std::size_t frames = 0;
+      for (const auto& f : short_track(4, 3.0)) {
+        auto e = enc.encode(frame_of(f)).value();
+        ASSERT_EQ((e.bits + 7) / 8, e.bytes.size());
+        ASSERT_TRUE(alone.decode(e.bytes).ok());
+        hashes.push_back(alone.state_hash());
+        group.push_back(std::move(e));
+        if (group.size() < n) continue;
+        auto payload = join_frames(group);
+        ASSERT_TRUE(payload.ok()) << payload.error().message;
+        std::size_t bits = 0;
+        for (const auto& g : group) bits += g.bits;
+        EXPECT_EQ(payload->size(), (bits + 7) / 8);
+        const auto d = joined.decode_frames(*payload);
+        ASSERT_FALSE(d.error) << d.error->message;
+        ASSERT_EQ(d.frames.size(), n);
+        for (std::size_t i = 0; i < n; ++i) {
+          EXPECT_EQ(d.state_hashes[i], hashes[hashes.size() - n + i]);
+          EXPECT_EQ(d.types[i], group[i].type);
+        }
+        EXPECT_EQ(joined.state_hash(), alone.state_hash());
+        frames += n;
+        group.clear();
+      }
+      EXPECT_GT(frames, 60u);
+    }
+}
+
+TEST(FrameCodecJoin, ABrokenFrameKeepsTheOnesBeforeItAndPaddingRulesHold) {
+  auto enc = FrameEncoder::create({}).value();
+  const auto track = short_track(4, 1.0);
+  std::vector<EncodedFrame> group;
+  for (std::size_t i = 0; i < 3; ++i) group.push_back(enc.encode(frame_of(track[i])).value());
+  const auto payload = join_frames(group).value();
+  FrameDecoder ref;
+  ASSERT_TRUE(ref.decode(group[0].bytes).ok());
+  const auto after_first = ref.state_hash();
+  // Cut inside the second frame: the first stays decoded, the state is the first's.
+  const std::size_t cut = (group[0].bits + group[1].bits / 2) / 8 + 1;
+  FrameDecoder dec;
+  const auto d = dec.decode_frames(std::span<const std::uint8_t>(payload.data(), cut));
+  ASSERT_TRUE(d.error.has_value());
+  EXPECT_EQ(d.frames.size(), 1u);
+  EXPECT_EQ(dec.state_hash(), after_first);
+  // A zero byte more: padding past the last frame, [R11], the frames before it kept.
+  auto longer = payload;
+  longer.push_back(0);
+  FrameDecoder dec2;
+  const auto d2 = dec2.decode_frames(longer);
+  ASSERT_TRUE(d2.error.has_value());
+  EXPECT_EQ(d2.error->detail, 11) << d2.error->message;
+  EXPECT_EQ(d2.frames.size(), 2u);
+  // decode() takes one frame only: a joined payload is [R11] there.
+  FrameDecoder dec3;
+  auto one = dec3.decode(payload);
+  ASSERT_FALSE(one.ok());
+  EXPECT_EQ(one.error().detail, 11);
+  // At most kMaxFramesPerPayload frames: join refuses more, the decoder [R13].
+  std::vector<EncodedFrame> many;
+  auto enc2 = FrameEncoder::create({}).value();
+  for (std::size_t i = 0; i <= kMaxFramesPerPayload; ++i) many.push_back(enc2.encode(frame_of(track[i])).value());
+  EXPECT_FALSE(join_frames(many).ok());
+  BitWriter w;
+  for (const auto& f : many)
+    for (std::size_t b = 0; b < f.bits; ++b) w.put_bit((f.bytes[b / 8] >> (7 - b % 8)) & 1u);
+  FrameDecoder dec4;
+  const auto d4 = dec4.decode_frames(w.take());
+  ASSERT_TRUE(d4.error.has_value());
+  EXPECT_EQ(d4.error->detail, 13) << d4.error->message;
+  EXPECT_EQ(d4.frames.size(), kMaxFramesPerPayload - 1);
+}
+
+}  // namespace
+}  // namespace mbasic::protocol

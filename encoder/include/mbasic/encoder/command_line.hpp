@@ -47,6 +47,7 @@ struct EncoderOptions {
   double quant_step = protocol::CodecSettings{}.quant_step_px;  // px
   double rd_lambda = protocol::CodecSettings{}.rd_lambda;   // --rd-lambda: squared steps a bit is worth (the residuals' choice)
   unsigned codec_version = protocol::kCodecVersion;             // --codec-version: the payload bitstream, 1 or 2
+  int frames_per_packet = 1;                                    // --frames-per-packet: frames joined in one datagram
   double key_interval_s = 1.0;
   PointProfile profile = PointProfile::paper;  // --profile: which points travel
   double rate_kbps = 0;                        // --rate-kbps: hold this payload rate by moving --quant (0: off)

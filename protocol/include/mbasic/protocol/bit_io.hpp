@@ -93,6 +93,11 @@ class BitReader {
     return (high << 32) | get(bits > 32 ? 32 : bits);
   }
   void align() noexcept;
+  // Moves to an absolute bit position (past the end: the sticky error).
+  void seek(std::size_t pos) noexcept {
+    if (pos > data_.size() * 8) error_ = true;
+    else pos_ = pos;
+  }
   // The bit at an absolute position (0 past the end); does not move the reader.
   unsigned bit_at(std::size_t pos) const noexcept {
     return pos < data_.size() * 8 ? (data_[pos >> 3] >> (7 - (pos & 7))) & 1u : 0u;

@@ -59,7 +59,8 @@ struct Frame {
 };
 
 struct EncodedFrame {
-  std::vector<std::uint8_t> bytes;
+  std::vector<std::uint8_t> bytes;  // zero-padded to the byte
+  std::size_t bits = 0;             // the frame's own bits, before the padding
   FrameType type = FrameType::key;
   std::uint8_t frame_number = 0;
 };
@@ -76,6 +77,12 @@ struct PayloadHeader {
   std::uint64_t mask = 0;  // only when mask_present (always for key frames); the profile's point count of bits
 };
 Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload);
+
+// Several frames in one payload (--frames-per-packet): their bits back to back, then the
+// zero padding of the last byte. Every frame's length follows from its own bits (the raw
+// fields and the arithmetic coder's exact end), so no lengths travel. Fails past the limit.
+inline constexpr std::size_t kMaxFramesPerPayload = 8;
+Result<std::vector<std::uint8_t>> join_frames(std::span<const EncodedFrame> frames, const CodecLimits& limits = {});
 
 namespace detail {
 // The state both sides keep identical: reconstruction, predictors and entropy contexts.
@@ -143,6 +150,16 @@ class FrameDecoder {
   // of docs/protocol.md (Error::detail = n of [Rn]). A predicted frame whose reference is
   // not the last decoded frame is ErrorCode::missing_reference: wait for (or ask for) a key.
   Result<Frame> decode(std::span<const std::uint8_t> payload);
+  // A payload of one or more frames (join_frames), decoded in order: the frames before a
+  // refused one stay decoded, the refused one and what follows it are dropped (error names
+  // the rule; the state is the last good frame's). decode() is the one-frame case.
+  struct Decoded {
+    std::vector<Frame> frames;
+    std::vector<std::uint64_t> state_hashes;  // after each frame
+    std::vector<FrameType> types;
+    std::optional<Error> error;
+  };
+  Decoded decode_frames(std::span<const std::uint8_t> payload);
   // The transport saw packets go missing: predicted frames are refused until a key frame.
   void note_loss() noexcept { state_.synced = false; }
   bool needs_key_frame() const noexcept { return !state_.synced; }
@@ -151,6 +168,9 @@ class FrameDecoder {
   std::uint64_t state_hash() const noexcept { return state_.hash(); }
 
  private:
+  // One frame starting at bit start: the state after it and, in end_bit, where it ends.
+  Result<detail::CodecState> decode_one(std::span<const std::uint8_t> payload, std::size_t start, std::size_t& end_bit,
+                                        FrameType& type) const;
   CodecLimits limits_;
   Profile profile_;
   detail::CodecState state_;
