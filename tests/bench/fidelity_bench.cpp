@@ -5,8 +5,11 @@
 // rendered ones. Per frame the reenactment error is the mean distance between the two sets of
 // 22 points (and of the mesh's 468) over the camera's outer-eye distance; the mouth's
 // opening and each eye's lid aperture are compared as signals (correlation, and the mouth's
-// lag at the cross-correlation's peak). Default clips: the set-up's real talking heads
-// (tests/bench/videos.cmake); --video FILE another. Nothing was tuned on them.
+// lag at the cross-correlation's peak). Each clip three times after the camera's tracking:
+// through the default coder (the top-level figures), uncoded, and at the low-rate point;
+// `coding_adds_to_reenactment_median` is a coder's median less the uncoded one's. Default
+// clips: the set-up's real talking heads (tests/bench/videos.cmake); --video FILE another.
+// Nothing was tuned on them.
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
@@ -56,23 +59,28 @@ Result<Clip> read_frames(const fs::path& file, int max_frames) {
 }
 
 
-// Long on purpose: one clip through the whole chain, frame by frame, then its figures.
-Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const HeadModel& head, decoder::RenderMode mode) {
-  auto clip = read_frames(file, opt.quick ? kQuickFrames : kMaxFrames);
-  if (!clip) return clip.error();
-  const std::vector<cv::Mat>* frames = &clip->frames;
-  const cv::Size size = frames->front().size();
+// What the camera's tracker saw on each frame of a clip (none: no face), once for all coders.
+struct Seen {
+  std::vector<std::optional<testing::TrackedFace>> faces;
+};
+
+// One clip through the chain after the analyzer, frame by frame, then its figures: the
+// points through the codec (settings) or straight (nullopt: what coding adds is measured
+// against this), the decoder's reconstruction rendered, the tracker on the rendering.
+Result<nlohmann::json> run_coder(const fs::path& file, const Clip& clip, const Seen& seen, const Options& opt, const HeadModel& head,
+                                 decoder::RenderMode mode, const std::optional<protocol::CodecSettings>& settings) {
+  const cv::Size size = clip.frames.front().size();
   // The encoder's camera for a file without a calibration: a focal length of one frame width.
   const auto camera = PinholeCamera::create(size.width, size.width, size.height);
   if (!camera) return camera.error();
-  auto on_camera = encoder::make_extractor(opt.extractor);
   auto on_display = encoder::make_extractor(opt.extractor);
-  if (!on_camera) return on_camera.error();
   if (!on_display) return on_display.error();
-  protocol::CodecSettings settings;
-  settings.profile = opt.profile;
-  auto codec = protocol::FrameEncoder::create(settings);
-  if (!codec) return codec.error();
+  std::optional<protocol::FrameEncoder> codec;
+  if (settings) {
+    auto c = protocol::FrameEncoder::create(*settings);
+    if (!c) return c.error();
+    codec = std::move(*c);
+  }
   protocol::FrameDecoder decoder({}, opt.profile);
   std::size_t payload_bytes = 0;
   const FaceModel face(head);
@@ -84,31 +92,33 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
   int with_face = 0;
   bool started = false;
   std::vector<glm::vec3> positions;
-  for (std::size_t i = 0; i < frames->size(); ++i) {
-    const cv::Mat& frame = (*frames)[i];
-    auto seen = testing::track_face(**on_camera, frame);
-    if (!seen) return seen.error();
-    if (!*seen) continue;
+  for (std::size_t i = 0; i < clip.frames.size(); ++i) {
+    const cv::Mat& frame = clip.frames[i];
+    if (!seen.faces[i]) continue;
     ++with_face;
     // Capture times on the RTP clock, as the encoder stamps a file's frames.
-    const double time_s = static_cast<double>(i) / clip->fps;
-    protocol::Frame f{(*seen)->points, static_cast<std::uint32_t>(std::lround(time_s * protocol::kRtpClockHz))};
-    auto bytes = codec->encode(f);
-    if (!bytes) return bytes.error();
-    payload_bytes += bytes->bytes.size();
-    auto received = decoder.decode(bytes->bytes);
-    if (!received) return received.error();
+    const double time_s = static_cast<double>(i) / clip.fps;
+    FeaturePointSet points = seen.faces[i]->points;
+    if (codec) {
+      protocol::Frame f{points, static_cast<std::uint32_t>(std::lround(time_s * protocol::kRtpClockHz))};
+      auto bytes = codec->encode(f);
+      if (!bytes) return bytes.error();
+      payload_bytes += bytes->bytes.size();
+      auto received = decoder.decode(bytes->bytes);
+      if (!received) return received.error();
+      points = received->points;
+    }
     if (!started) {
       // The session's start: the first face is the neutral one, its frame the texture.
-      if (auto c = pipeline.calibrate(received->points); !c) continue;
+      if (auto c = pipeline.calibrate(points); !c) continue;
       if (mode == decoder::RenderMode::textured) {
-        auto pose = decoder::solve_pose_refined(*camera, received->points, face.neutral_feature_points());
+        auto pose = decoder::solve_pose_refined(*camera, points, face.neutral_feature_points());
         if (!pose) continue;
         if (auto t = (*renderer)->set_texture(frame, *camera, pose->pose); !t) return t.error();
       }
       started = true;
     }
-    auto rec = pipeline.update(received->points, time_s);
+    auto rec = pipeline.update(points, time_s);
     if (!rec) continue;
     face.deform(rec->params, positions);
     auto shown = (*renderer)->render(positions, rec->pose, {mode, false, false});
@@ -116,22 +126,64 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
     auto again = testing::track_face(**on_display, *shown);
     if (!again) return again.error();
     if (!*again) continue;
-    series.add(**seen, **again);
-    if (!opt.dump_dir.empty() && series.size() % kDumpEvery == 1) {
+    series.add(*seen.faces[i], **again);
+    if (!opt.dump_dir.empty() && codec && settings->rd_lambda == protocol::CodecSettings{}.rd_lambda &&
+        settings->quant_step_px == protocol::CodecSettings{}.quant_step_px && series.size() % kDumpEvery == 1) {
       // Camera and display side by side, each with its tracked points, to look at.
       cv::Mat pair;
-      cv::hconcat(encoder::draw_points(frame, (*seen)->points), encoder::draw_points(*shown, (*again)->points), pair);
+      cv::hconcat(encoder::draw_points(frame, seen.faces[i]->points), encoder::draw_points(*shown, (*again)->points), pair);
       std::error_code ec;
       fs::create_directories(opt.dump_dir, ec);
       cv::imwrite((fs::path(opt.dump_dir) / (file.stem().string() + "_" + std::to_string(i) + ".png")).string(), pair);
     }
   }
   nlohmann::json out = series.summary();
-  out["frames"] = frames->size();
+  out["frames"] = clip.frames.size();
   out["frames_with_a_face"] = with_face;
-  out["fps"] = clip->fps;
-  out["payload_kbps"] = with_face ? payload_bytes * 8.0 / (frames->size() / clip->fps) / 1000 : 0.0;
+  out["fps"] = clip.fps;
+  out["payload_kbps"] = with_face ? payload_bytes * 8.0 / (clip.frames.size() / clip.fps) / 1000 : 0.0;
   return out;
+}
+
+// The low-rate operating point of docs/benchmarks.md ("truth_streams").
+protocol::CodecSettings low_rate(const Options& opt) {
+  protocol::CodecSettings s;
+  s.profile = opt.profile;
+  s.quant_step_px = 1.0;
+  s.rd_lambda = 0.3;
+  return s;
+}
+
+// A clip: the camera's tracking once, then the default coder (the top-level figures, as
+// before), the points uncoded, and the low-rate point; what each coder adds to the
+// reenactment error against the uncoded run.
+Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const HeadModel& head, decoder::RenderMode mode) {
+  auto clip = read_frames(file, opt.quick ? kQuickFrames : kMaxFrames);
+  if (!clip) return clip.error();
+  auto on_camera = encoder::make_extractor(opt.extractor);
+  if (!on_camera) return on_camera.error();
+  Seen seen;
+  for (const auto& frame : clip->frames) {
+    auto face = testing::track_face(**on_camera, frame);
+    if (!face) return face.error();
+    seen.faces.push_back(*face ? std::optional<testing::TrackedFace>(**face) : std::nullopt);
+  }
+  protocol::CodecSettings default_coder;
+  default_coder.profile = opt.profile;
+  auto out = run_coder(file, *clip, seen, opt, head, mode, default_coder);
+  if (!out) return out.error();
+  auto uncoded = run_coder(file, *clip, seen, opt, head, mode, std::nullopt);
+  if (!uncoded) return uncoded.error();
+  auto low = run_coder(file, *clip, seen, opt, head, mode, low_rate(opt));
+  if (!low) return low.error();
+  const auto adds = [&](const nlohmann::json& coded) {
+    return coded["reenactment_error_median"].get<double>() - (*uncoded)["reenactment_error_median"].get<double>();
+  };
+  (*out)["coding_adds_to_reenactment_median"] = adds(*out);
+  (*out)["uncoded"] = *uncoded;
+  (*out)["low_rate"] = *low;
+  (*out)["low_rate"]["coding_adds_to_reenactment_median"] = adds(*low);
+  return *out;
 }
 
 }  // namespace
