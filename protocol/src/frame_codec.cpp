@@ -424,8 +424,6 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint64_t new_mask,
 
 unsigned bits_for(std::uint32_t span) { return span ? static_cast<unsigned>(std::bit_width(span)) : 0; }
 
-}  // namespace
-
 // The shift whose raw bits hold about half of a typical template residual: the mean
 // absolute residual of the points after the first two, its bit width less 2.
 unsigned key_shift_guess(std::uint64_t mask, const std::array<std::int32_t, 2 * kMaxPointCount>& values) {
@@ -447,6 +445,8 @@ unsigned key_shift_guess(std::uint64_t mask, const std::array<std::int32_t, 2 * 
   const unsigned width = static_cast<unsigned>(std::bit_width(static_cast<std::uint64_t>(sum / count)));
   return std::min(width > 2 ? width - 2 : 0u, kMaxKeyShift);
 }
+
+}  // namespace
 
 // ---------------------------------------------------------------------------------------
 
@@ -547,7 +547,7 @@ Result<PayloadHeader> parse_header(BitReader& r) {
   h.type = static_cast<FrameType>(type);
   if (h.type == FrameType::key && !h.mask_present)
     return rule_error(ErrorCode::malformed_packet, 5, "key frame without its validity mask");
-  if (h.type == FrameType::key) r.get(32 + 8);  // timestamp, quantization step
+  if (h.type == FrameType::key) r.get(32), r.get(8);  // timestamp, quantization step
   if (h.mask_present) h.mask = r.get64(mask_bits(static_cast<Profile>(h.profile)));
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   return h;

@@ -375,7 +375,7 @@ TEST(FrameCodecRules, VersionTwoKeyShiftAndMixedVersionsAreRefused) {
   const auto hash = p.dec.state_hash();
   auto packet = p.key;
   BitReader peek(packet);
-  peek.get(71);
+  peek.seek(71);
   ASSERT_LE(peek.get(4), 12u);
   for (unsigned bit = 71; bit < 75; ++bit) packet[bit / 8] |= static_cast<std::uint8_t>(0x80u >> (bit % 8));  // shift 15
   auto r = p.dec.decode(packet);
@@ -533,7 +533,7 @@ namespace {
 // Several frames a payload: back to back, each decoding exactly as it would alone.
 TEST(FrameCodecJoin, JoinedFramesDecodeAsTheyWouldAlone) {
   for (unsigned version : {1u, 2u})
-    for (std::size_t n : {1u, 2u, 3u, 5u}) {
+    for (std::size_t n : {1u, 2u, 3u, 4u, 7u}) {  // 4 and 7: key frames inside a payload, at any bit
       SCOPED_TRACE(::testing::Message() << "version " << version << ", " << n << " a payload");
       CodecSettings settings;
       settings.version = version;
