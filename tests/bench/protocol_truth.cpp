@@ -115,6 +115,18 @@ Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSe
   const std::size_t first = target_kbps > 0 ? s.measured.size() / 2 : 0;
   protocol::FrameDecoder dec;
   std::size_t bytes = 0, key_bytes = 0, datagrams = 0, n_decoded = 0, n_measured = 0;
+  constexpr std::size_t kJoined = 3;
+  std::vector<protocol::EncodedFrame> joined;
+  std::size_t joined_bytes = 0, joined_datagrams = 0;
+  bool joined_ok = true;
+  const auto close_group = [&] {
+    if (joined.empty()) return;
+    auto payload = protocol::join_frames(joined);
+    joined_ok &= payload.ok();
+    if (payload) joined_bytes += payload->size();
+    ++joined_datagrams;
+    joined.clear();
+  };
   double sq_decoded = 0, sq_measured = 0;
   bool agree = true;
   for (std::size_t i = 0; i < s.measured.size(); ++i) {
@@ -132,9 +144,15 @@ Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSe
     bytes += e->bytes.size();
     if (e->type == protocol::FrameType::key) key_bytes += e->bytes.size();
     ++datagrams;
+    // The same frames three a datagram, as the encoder's --frames-per-packet 3 sends them (a
+    // key frame starts its own).
+    if (e->type == protocol::FrameType::key || joined.size() == kJoined) close_group();
+    joined.push_back(*e);
     add_error(d->points, s.truth[i], sq_decoded, n_decoded);
     add_error(*s.measured[i], s.truth[i], sq_measured, n_measured);
   }
+  close_group();
+  if (!joined_ok) return make_error(ErrorCode::invalid_argument, "protocol: frames that join_frames refused");
   const double seconds = (s.measured.size() - first) / kFps;
   const double rmse = n_decoded ? std::sqrt(sq_decoded / n_decoded) : 0, own = n_measured ? std::sqrt(sq_measured / n_measured) : 0;
   return nlohmann::json{{"q_px", q},
@@ -143,6 +161,8 @@ Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSe
                         {"payload_kbps", bytes * 8.0 / seconds / 1000},
                         {"key_frame_kbps", key_bytes * 8.0 / seconds / 1000},
                         {"wire_kbps", (bytes + kWireOverheadBytes * datagrams) * 8.0 / seconds / 1000},
+                        {"wire_kbps_3_a_datagram", (joined_bytes + kWireOverheadBytes * joined_datagrams) * 8.0 / seconds / 1000},
+                        {"payload_kbps_3_a_datagram", joined_bytes * 8.0 / seconds / 1000},
                         {"rmse_to_truth_px", rmse},
                         {"analyzer_rmse_to_truth_px", own},
                         {"coding_adds_px", rmse - own},
