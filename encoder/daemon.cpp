@@ -367,20 +367,19 @@ class StreamSender {
         logger_.log(LogLevel::debug, "rate control: %.2f kbit/s measured, step %.4f px from the next key frame", rate_->measured_kbps(), *step);
       }
     line["quant_step_px"] = encoder_.quant_step_px();
-    line["key"] = e->type == protocol::FrameType::key;
-    line["state_hash"] = encoder_.state_hash();
     std::vector<nlohmann::json> done;
     if (sender_.destination_count() == 0) {
       done = flush();  // what waited goes; this frame reaches nobody
-      line.erase("key");
-      line.erase("state_hash");
       done.push_back(std::move(line));
       return done;
     }
+    // The state after this frame, for the harness's exactness check (it moves on before the
+    // frame leaves).
+    line["key"] = e->type == protocol::FrameType::key;
+    line["state_hash"] = encoder_.state_hash();
     if (e->type == protocol::FrameType::key) done = flush();
     pending_.push_back(std::move(*e));
     pending_lines_.push_back(std::move(line));
-    pending_ts_.push_back(ts90k);
     if (pending_.size() >= frames_per_packet_) {
       auto sent = flush();
       done.insert(done.end(), std::make_move_iterator(sent.begin()), std::make_move_iterator(sent.end()));
@@ -395,11 +394,10 @@ class StreamSender {
     pending_lines_.clear();
     if (pending_.empty()) return lines;
     const bool key = pending_.front().type == protocol::FrameType::key;
-    const std::uint32_t ts90k = pending_ts_.front();
+    const auto ts90k = lines.front().at("ts90k").get<std::uint32_t>();  // the first frame's capture time
     auto payload = protocol::join_frames(pending_);
     std::size_t frames = pending_.size();
     pending_.clear();
-    pending_ts_.clear();
     if (!payload) {
       logger_.log(LogLevel::error, "%s", payload.error().message.c_str());
       return lines;
@@ -445,8 +443,7 @@ class StreamSender {
   std::optional<protocol::RateController> rate_;  // --rate-kbps
   std::size_t frames_per_packet_;
   std::vector<protocol::EncodedFrame> pending_;
-  std::vector<nlohmann::json> pending_lines_;
-  std::vector<std::uint32_t> pending_ts_;
+  std::vector<nlohmann::json> pending_lines_;  // their JSON lines, each with its ts90k
   bool sending_fails_ = false;  // the last send failed
   std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0;
 };

@@ -68,7 +68,7 @@ struct Seen {
 // points through the codec (settings) or straight (nullopt: what coding adds is measured
 // against this), the decoder's reconstruction rendered, the tracker on the rendering.
 Result<nlohmann::json> run_coder(const fs::path& file, const Clip& clip, const Seen& seen, const Options& opt, const HeadModel& head,
-                                 decoder::RenderMode mode, const std::optional<protocol::CodecSettings>& settings) {
+                                 decoder::RenderMode mode, const std::optional<protocol::CodecSettings>& settings, bool dump) {
   const cv::Size size = clip.frames.front().size();
   // The encoder's camera for a file without a calibration: a focal length of one frame width.
   const auto camera = PinholeCamera::create(size.width, size.width, size.height);
@@ -127,8 +127,7 @@ Result<nlohmann::json> run_coder(const fs::path& file, const Clip& clip, const S
     if (!again) return again.error();
     if (!*again) continue;
     series.add(*seen.faces[i], **again);
-    if (!opt.dump_dir.empty() && codec && settings->rd_lambda == protocol::CodecSettings{}.rd_lambda &&
-        settings->quant_step_px == protocol::CodecSettings{}.quant_step_px && series.size() % kDumpEvery == 1) {
+    if (dump && !opt.dump_dir.empty() && series.size() % kDumpEvery == 1) {
       // Camera and display side by side, each with its tracked points, to look at.
       cv::Mat pair;
       cv::hconcat(encoder::draw_points(frame, seen.faces[i]->points), encoder::draw_points(*shown, (*again)->points), pair);
@@ -170,11 +169,11 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
   }
   protocol::CodecSettings default_coder;
   default_coder.profile = opt.profile;
-  auto out = run_coder(file, *clip, seen, opt, head, mode, default_coder);
+  auto out = run_coder(file, *clip, seen, opt, head, mode, default_coder, true);  // --dump: the default coder's frames
   if (!out) return out.error();
-  auto uncoded = run_coder(file, *clip, seen, opt, head, mode, std::nullopt);
+  auto uncoded = run_coder(file, *clip, seen, opt, head, mode, std::nullopt, false);
   if (!uncoded) return uncoded.error();
-  auto low = run_coder(file, *clip, seen, opt, head, mode, low_rate(opt));
+  auto low = run_coder(file, *clip, seen, opt, head, mode, low_rate(opt), false);
   if (!low) return low.error();
   const auto adds = [&](const nlohmann::json& coded) {
     return coded["reenactment_error_median"].get<double>() - (*uncoded)["reenactment_error_median"].get<double>();

@@ -1,9 +1,10 @@
 #pragma once
 // The feature point frame codec: one frame of 22 points + optional chin (profile 0; profile 1
-// adds the lip contour's 16), their validity and the capture timestamp, as key frames (absolute quantized coordinates, raw bit fields) and
-// predicted frames (residuals against an alpha-beta predictor run on what the decoder
-// holds, coded with the adaptive arithmetic coder). Bit-exact layout and the rules
-// for malformed input: docs/protocol.md.
+// adds the lip contour's 16), their validity and the capture timestamp, as key frames
+// (version 2: residuals against a neutral face template, arithmetic coded; version 1: raw
+// bit fields) and predicted frames (residuals against an alpha-beta predictor and the
+// head's motion, run on what the decoder holds, arithmetic coded); one or more frames a
+// payload. Bit-exact layout and the rules for malformed input: docs/protocol.md.
 //
 // Pure: bytes in, structs out. No sockets, no clock, no logging.
 
