@@ -34,6 +34,7 @@ int fail(const Error& e, int code) { return report_failure(e, code); }
 constexpr auto kTickPeriod = std::chrono::milliseconds(5);        // the jitter buffer's and concealment's clock
 constexpr auto kReportPeriod = std::chrono::milliseconds(500);    // receiver report numbers and the stats line
 constexpr auto kReconnectDelay = std::chrono::milliseconds(500);  // --reconnect: the next try
+constexpr auto kRefusedLogInterval = std::chrono::seconds(5);    // --in-band: refused descriptions, a line at most this often
 // After a normal Bye, the stream quiet this long means its last datagrams are in.
 constexpr auto kByeGrace = std::chrono::milliseconds(300);
 
@@ -47,18 +48,23 @@ struct DecoderNetwork {
 Result<DecoderNetwork> network_setup(const DecoderOptions& o, int& code) {
   const DaemonOptions& d = o.daemon;
   DecoderNetwork n;
-  auto server = transport::parse_endpoint(d.connect);
-  if (!server) return code = 2, server.error();
-  n.server = *server;
   auto listen = transport::parse_endpoint(o.listen, true);
   if (!listen) return code = 2, listen.error();
   n.listen = *listen;
+  if (!d.in_band) {
+    auto server = transport::parse_endpoint(d.connect);
+    if (!server) return code = 2, server.error();
+    n.server = *server;
+  }
   if (!d.key_file.empty()) {
     auto k = protocol::load_key_file(d.key_file);
     if (!k) return code = 10, k.error();
     n.psk = *k;
   }
-  if (auto ok = transport::check_security_policy(n.server, n.psk.has_value(), d.insecure); !ok) return code = 10, ok.error();
+  // In band, whoever can send to the listening socket could start a session: without a key,
+  // only on loopback (or --insecure), as towards an encoder.
+  if (auto ok = transport::check_security_policy(d.in_band ? n.listen : n.server, n.psk.has_value(), d.insecure); !ok)
+    return code = 10, ok.error();
   auto group_interface = transport::find_multicast_interface(d.multicast_interface);
   if (!group_interface) return code = 9, group_interface.error();
   n.group_interface = *group_interface;
@@ -76,7 +82,7 @@ class DisplayDaemon {
 
   // Runs until the session ends, a signal comes or the window closes; the exit code.
   int run() {
-    connect();
+    if (!d_.in_band) connect();
     receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
     schedule_tick();
     schedule_report();
@@ -128,7 +134,9 @@ class DisplayDaemon {
     // Datagrams that came before the parameters (the first key frame can overtake them); a
     // key frame asked for at once if they need one.
     after_playout(play_.release_early(), true);
-    if (!d_.record.empty() && !recorder_ && !open_recording(p, c, key)) return;
+    if (!d_.record.empty() && !recorder_ && !open_recording(p, c, key, client_->encoder_nonce().value_or(protocol::SessionNonce{}),
+                                                             client_->stream_position()))
+      return;
     logger_.log(LogLevel::info, "session with %s established (ssrc %08x, %s, %ux%u)", d_.connect.c_str(), p.ssrc,
                 key ? "authenticated" : "unauthenticated", c.width, c.height);
     // The socket is open and the group joined: the first report tells the encoder so.
@@ -196,14 +204,16 @@ class DisplayDaemon {
     return true;
   }
 
-  bool open_recording(const protocol::SessionParams& p, const protocol::Calibration& c, const std::optional<protocol::Key>& key) {
+  // position: the stream's place as the recording starts.
+  bool open_recording(const protocol::SessionParams& p, const protocol::Calibration& c, const std::optional<protocol::Key>& key,
+                      const protocol::SessionNonce& nonce, std::optional<std::uint64_t> position) {
     transport::SessionDescription sd;
     sd.ssrc = p.ssrc;
     sd.payload_type = p.payload_type;
     sd.secure = key.has_value();
-    sd.encoder_nonce = client_->encoder_nonce().value_or(protocol::SessionNonce{});
+    sd.encoder_nonce = nonce;
     sd.camera = c;
-    sd.stream_position = client_->stream_position();  // the stream's place as the recording starts
+    sd.stream_position = position;
     sd.profile = p.profile;
     sd.tag_bytes = p.tag_bytes;
     auto w = transport::PcapngWriter::create(d_.record, transport::describe_session(sd));
@@ -223,13 +233,68 @@ class DisplayDaemon {
       const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
       (void)recorder_->write_udp(wall.count(), from, local_, datagram);
     }
+    if (d_.in_band && !in_band_datagram(datagram)) return;
     after_playout(play_.on_datagram(datagram, recv_us));
     if (d_.frames > 0 && static_cast<long>(play_.counters().decoded) >= d_.frames) stop(0);
   }
 
+  // --- In band (--in-band): the stream's description starts a session, and a description
+  // of another SSRC (the encoder restarted) the next; until then nothing can be checked.
+  // True when the datagram goes on to the playout. ---
+  bool in_band_datagram(std::span<const std::uint8_t> datagram) {
+    const auto header = protocol::parse_rtp_header(datagram);
+    const bool description = header && header->payload_type == protocol::kDescriptionPayloadType;
+    if (play_.in_session() && (!description || header->ssrc == play_.ssrc())) return true;
+    if (!description) {
+      play_.count_unplayed(false);  // before the description: cannot be checked, and needs it
+      return false;
+    }
+    auto opened = protocol::open_description(datagram, net_.psk);
+    if (!opened) return refuse_description(opened.error());
+    auto whole = assembler_.add(opened->fragment);
+    if (!whole) return refuse_description(whole.error());
+    if (!*whole) {
+      play_.count_unplayed(false);  // a fragment: more to come
+      return false;
+    }
+    auto described = protocol::parse_description(**whole);
+    if (!described) return refuse_description(described.error());
+    if (described->params.ssrc != opened->ssrc || described->params.secure != net_.psk.has_value())
+      return refuse_description(make_error(ErrorCode::malformed_packet, "[R37] description: names another SSRC or security than its datagram's"));
+    const auto& p = described->params;
+    int code = 0;
+    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, described->calibration, opened->media_key, code, p.tag_bytes); !ok) {
+      logger_.log(LogLevel::error, "%s", ok.error().message.c_str());
+      stop(code);
+      return false;
+    }
+    // Its next datagram is the stream's next: a place even past the first sequence cycle.
+    play_.set_stream_position(opened->extended_sequence + 1);
+    play_.count_unplayed(false);
+    if (!d_.record.empty() && !recorder_ && !open_recording(p, described->calibration, opened->media_key, opened->encoder_nonce,
+                                                             opened->extended_sequence))
+      return false;
+    logger_.log(LogLevel::info, "session from the stream's description (ssrc %08x, %s, %ux%u)", p.ssrc,
+                opened->media_key ? "authenticated" : "unauthenticated", described->calibration.width, described->calibration.height);
+    return false;
+  }
+
+  // A wrong key (or a forger) sends many: counted, a line every few seconds.
+  bool refuse_description(const Error& why) {
+    play_.count_unplayed(true);
+    if (Clock::now() - refused_logged_ > kRefusedLogInterval) {
+      logger_.log(LogLevel::warn, "stream description refused: %s (%llu datagrams refused so far)", why.message.c_str(),
+                  static_cast<unsigned long long>(play_.counters().rejected));
+      refused_logged_ = Clock::now();
+    }
+    return false;
+  }
+
   // --- The playout's key-frame requests: a predicted frame whose reference we lack asks
-  // for a key frame (again after two frame periods if none came). ---
+  // for a key frame (again after two frame periods if none came; in band there is no one to
+  // ask: key frames come at the key interval). ---
   void after_playout(Playout::Outcome outcome, bool at_once = false) {
+    if (!client_) return;
     if (outcome == Playout::Outcome::need_key_frame && (at_once || Clock::now() - last_key_request_ > period_ * 2)) {
       last_key_request_ = Clock::now();
       client_->request_key_frame();
@@ -273,7 +338,7 @@ class DisplayDaemon {
     r.late = static_cast<std::uint32_t>(seq.late());
     r.duplicates = static_cast<std::uint32_t>(seq.duplicates() + n.replayed);
     r.rejected = static_cast<std::uint32_t>(n.rejected);
-    client_->set_report(r);
+    if (client_) client_->set_report(r);
     // A jump beyond the dropout that a datagram's tag (or the stream position) proved.
     if (seq.resyncs() < resyncs_logged_) resyncs_logged_ = 0, lost_at_resync_ = 0;  // a new session
     if (seq.resyncs() > resyncs_logged_) {
@@ -308,6 +373,8 @@ class DisplayDaemon {
   const std::chrono::microseconds period_;  // a frame period at --fps
   std::shared_ptr<transport::ControlClient> client_;
   std::unique_ptr<transport::PcapngWriter> recorder_;
+  protocol::DescriptionAssembler assembler_;  // --in-band
+  Clock::time_point refused_logged_{};
   int exit_code_ = 0;
   bool stopping_ = false;
   Clock::time_point last_key_request_{};

@@ -267,7 +267,7 @@ int main(int argc, char** argv) {
   }
   if (parsed->options.still) return render_still(parsed->options);
   if (!parsed->options.daemon.replay.empty()) return mbasic::decoder::run_replay(parsed->options);
-  if (!parsed->options.daemon.connect.empty()) return mbasic::decoder::run_display_pipeline(parsed->options);
-  std::fprintf(stderr, "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder), --replay CAPTURE or --render-expression NAME\n");
+  if (!parsed->options.daemon.connect.empty() || parsed->options.daemon.in_band) return mbasic::decoder::run_display_pipeline(parsed->options);
+  std::fprintf(stderr, "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder), --in-band (a stream that describes itself), --replay CAPTURE or --render-expression NAME\n");
   return 2;
 }

@@ -222,6 +222,12 @@ Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
 
 Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us) {
   n_.wire_bytes += datagram_bytes;
+  if (packet.description) {
+    // The stream describing itself (for viewers with no control channel): this session
+    // already has what it says; its sequence number keeps the count of losses right.
+    ++n_.descriptions;
+    return Outcome::buffered;
+  }
   n_.payload_bytes += packet.payload.size();
   // What an earlier datagram still holds plays first: its frames are older.
   Outcome out = release_queued(0, true);
@@ -342,6 +348,7 @@ nlohmann::json Playout::summary() const {
           {"rendered", n_.rendered},
           {"concealed", n_.concealed},
           {"rejected", n_.rejected},
+          {"descriptions", n_.descriptions},
           {"undecodable", n_.undecodable},
           {"too_late", n_.too_late},
           {"lost", std::max<std::int64_t>(0, seq.lost())},

@@ -27,6 +27,7 @@ namespace mbasic::decoder {
 
 struct PlayoutCounters {
   std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, too_late = 0;
+  std::uint64_t descriptions = 0;  // the stream's description datagrams (payload type 127) in the session
   std::uint64_t payload_bytes = 0, wire_bytes = 0;
 };
 
@@ -39,6 +40,12 @@ class Playout {
   Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& calibration,
                              std::optional<protocol::Key> media_key, int& exit_code, std::size_t tag_bytes = protocol::kTagBytes);
   bool in_session() const noexcept { return opener_.has_value(); }
+  // A datagram before the session that was not held (an in-band viewer waiting for the
+  // stream's description): counted, rejected or not.
+  void count_unplayed(bool rejected) {
+    ++n_.datagrams;
+    if (rejected) ++n_.rejected;
+  }
   // The encoder's stream position (StreamPosition, its next extended sequence number): where
   // a datagram lies after an outage of more than a sequence cycle.
   void set_stream_position(std::uint64_t next_extended) {

@@ -87,6 +87,7 @@ struct NetworkSetup {
   std::optional<protocol::Key> psk;
   std::optional<transport::Endpoint> group;
   transport::MulticastInterface group_interface;
+  std::vector<transport::Endpoint> send_to;  // --send-to
 };
 
 // Errors carry the exit code (daemon.hpp's table) in `code`.
@@ -114,6 +115,17 @@ Result<NetworkSetup> network_setup(const EncoderOptions& o, int& code) {
     n.group_interface = *i;
   } else if (!o.multicast_interface.empty()) {
     return code = 2, make_error(ErrorCode::invalid_argument, "--multicast-interface needs --multicast");
+  }
+  for (const auto& to : o.send_to) {
+    auto e = transport::parse_endpoint(to);
+    if (!e) return code = 2, make_error(e.error().code, "--send-to: " + e.error().message);
+    if (e->port == 0) return code = 2, make_error(ErrorCode::invalid_argument, "--send-to " + to + ": needs a port");
+    // One socket sends everything: of --multicast's family, or --control's.
+    if (e->address.is_v4() != n.group.value_or(n.listen).address.is_v4())
+      return code = 2, make_error(ErrorCode::invalid_argument, "--send-to " + to + ": another address family than the stream's socket (--control's, or --multicast's)");
+    // A relay passes the stream on to anyone: the same rule as a LAN address.
+    if (auto ok = transport::check_security_policy(*e, n.psk.has_value(), o.insecure); !ok) return code = 10, ok.error();
+    n.send_to.push_back(*e);
   }
   return n;
 }
@@ -344,11 +356,19 @@ class DecoderRoster {
 // travel joined in one datagram stamped with the first one's timestamp.
 class StreamSender {
  public:
+  // The stream's description in band (--describe-every): its fragments, sent before a key
+  // frame once `every_us` has passed since the last.
+  struct InBand {
+    std::vector<std::vector<std::uint8_t>> fragments;
+    protocol::SessionNonce nonce{};
+    std::int64_t every_us = 0;  // 0: never
+    std::int64_t slack_us = 0;  // half a key interval: key frames a little early still carry one
+  };
   StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer, transport::MediaSender& sender,
                transport::ControlServer& server, transport::PcapngWriter* recorder, std::optional<protocol::RateController> rate,
-               std::size_t frames_per_packet)
+               std::size_t frames_per_packet, InBand in_band)
       : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder), rate_(rate),
-        frames_per_packet_(frames_per_packet) {}
+        frames_per_packet_(frames_per_packet), in_band_(std::move(in_band)) {}
 
   // Codes one frame's points (nothing goes out while no decoder is there) and sends when a
   // datagram is full. Returns the JSON lines of the frames whose fate is now known (this
@@ -402,6 +422,7 @@ class StreamSender {
       logger_.log(LogLevel::error, "%s", payload.error().message.c_str());
       return lines;
     }
+    if (key) describe(ts90k);
     auto datagram = sealer_.seal(*payload, ts90k, key);
     server_.set_stream_position(sealer_.next_extended_sequence());
     // The encoder's share of the latency ends as the datagram goes to the kernel: stamped
@@ -414,10 +435,7 @@ class StreamSender {
     if (!sent_ok && !sending_fails_) logger_.log(LogLevel::warn, "%s", sent_ok.error().message.c_str());
     sending_fails_ = !sent_ok;
     if (!sent_ok) return lines;
-    if (recorder_) {
-      const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
-      for (const auto& to : sender_.destinations()) (void)recorder_->write_udp(wall.count(), sender_.local_endpoint(), to, *datagram);
-    }
+    record(*datagram);
     sent_ += frames;
     ++datagrams_;
     payload_bytes_ += payload->size();
@@ -432,8 +450,38 @@ class StreamSender {
   std::uint64_t datagrams() const { return datagrams_; }
   std::uint64_t payload_bytes() const { return payload_bytes_; }
   std::uint64_t wire_bytes() const { return wire_bytes_; }
+  std::uint64_t description_datagrams() const { return description_datagrams_; }
+  std::uint64_t description_bytes() const { return description_bytes_; }
 
  private:
+  // The description's datagrams, when one is due, right before a key frame's: a viewer
+  // that has just joined starts with the next datagram. Counted in the wire's bytes.
+  void describe(std::uint32_t ts90k) {
+    if (in_band_.every_us <= 0 || in_band_.fragments.empty()) return;
+    const std::int64_t now = now_us();
+    if (last_description_us_ && now - *last_description_us_ < in_band_.every_us - in_band_.slack_us) return;
+    last_description_us_ = now;
+    for (const auto& f : in_band_.fragments) {
+      auto d = sealer_.seal_description(f, ts90k, in_band_.nonce);
+      if (!d) {
+        logger_.log(LogLevel::error, "%s", d.error().message.c_str());
+        return;
+      }
+      server_.set_stream_position(sealer_.next_extended_sequence());
+      if (!sender_.send(*d)) return;  // the frame's own send will say why
+      record(*d);
+      ++datagrams_;
+      ++description_datagrams_;
+      wire_bytes_ += d->size();
+      description_bytes_ += d->size();
+    }
+  }
+  void record(const std::vector<std::uint8_t>& datagram) {
+    if (!recorder_) return;
+    const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
+    for (const auto& to : sender_.destinations()) (void)recorder_->write_udp(wall.count(), sender_.local_endpoint(), to, datagram);
+  }
+
   const Logger& logger_;
   protocol::FrameEncoder& encoder_;
   protocol::PacketSealer& sealer_;
@@ -445,7 +493,9 @@ class StreamSender {
   std::vector<protocol::EncodedFrame> pending_;
   std::vector<nlohmann::json> pending_lines_;  // their JSON lines, each with its ts90k
   bool sending_fails_ = false;  // the last send failed
-  std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0;
+  InBand in_band_;
+  std::optional<std::int64_t> last_description_us_;
+  std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0, description_datagrams_ = 0, description_bytes_ = 0;
 };
 
 // The synthetic camera's truth for a frame's JSON line (--truth-out).
@@ -619,6 +669,8 @@ nlohmann::json summary_of(const LoopCounters& n, const StreamSender& stream, con
           {"unreadable", n.unreadable},
           {"payload_bytes", stream.payload_bytes()},
           {"wire_bytes", stream.wire_bytes()},
+          {"description_datagrams", stream.description_datagrams()},
+          {"description_bytes", stream.description_bytes()},
           {"seconds", n.seconds},
           {"key_requests", roster.key_requests()},
           {"reports", roster.reports()},
@@ -670,6 +722,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   auto sender = transport::MediaSender::open(io, group.value_or(net->listen), o.multicast_ttl, net->group_interface);
   if (!sender) return fail(sender.error(), 9);
   if (group) sender->add_destination(*group);
+  for (const auto& to : net->send_to) sender->add_destination(to);
   DecoderRoster roster(logger, group, *sender, *encoder);
   auto server = transport::ControlServer::start(io, cfg, roster.callbacks());
   if (!server) return fail(server.error(), 9);
@@ -698,7 +751,16 @@ int run_capture_pipeline(const EncoderOptions& o) {
     if (!rc) return fail(rc.error(), 2);
     rate = *rc;
   }
-  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate, static_cast<std::size_t>(o.frames_per_packet));
+  StreamSender::InBand in_band;
+  const double describe_every_s = o.describe_every_s >= 0 ? o.describe_every_s : (net->send_to.empty() ? 0.0 : o.key_interval_s);
+  if (describe_every_s > 0) {
+    auto fragments = protocol::fragment_description(protocol::serialize_description({cfg.params, cfg.calibration}), 1);
+    if (!fragments) return fail(fragments.error(), 2);
+    in_band = {std::move(*fragments), cfg.nonce, static_cast<std::int64_t>(describe_every_s * 1e6),
+               static_cast<std::int64_t>(o.key_interval_s * 1e6 / 2)};
+  }
+  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate, static_cast<std::size_t>(o.frames_per_packet),
+                      std::move(in_band));
 
   bool stopping = false;
   asio::signal_set signals(io, SIGINT, SIGTERM);

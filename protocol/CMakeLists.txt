@@ -4,6 +4,7 @@ add_library(mbasic_protocol
   src/bit_io.cpp
   src/control.cpp
   src/control_session.cpp
+  src/description.cpp
   src/frame_codec.cpp
   src/rate_control.cpp
   src/rtp.cpp

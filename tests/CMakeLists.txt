@@ -113,12 +113,13 @@ mbasic_add_test(protocol_test unit
   protocol/rate_control_test.cpp
   protocol/transport_test.cpp
   protocol/outage_test.cpp
-  protocol/capture_test.cpp)
+  protocol/capture_test.cpp
+  protocol/description_test.cpp)
 target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic::transport mbasic_test_support)
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
 # plain main that replays the committed corpus, and ctest runs that.
-set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer session_description_fuzzer)
+set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer session_description_fuzzer description_fuzzer)
 foreach(target ${MBASIC_FUZZ_TARGETS})
   if(MBASIC_FUZZ)
     add_executable(${target} fuzz/${target}.cpp)
@@ -381,6 +382,17 @@ target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CM
                            MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data" MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>")
 add_dependencies(daemons_integration_test mbasic-loopback mbasic-encoder mbasic-decoder v4l2_shim)
 set_tests_properties(daemons_integration_test PROPERTIES LABELS "integration;gl" RUN_SERIAL TRUE)
+# The stream that describes itself: --send-to, --describe-every, a decoder --in-band.
+mbasic_add_test(in_band_integration_test integration
+  integration/in_band_test.cpp)
+target_link_libraries(in_band_integration_test PRIVATE nlohmann_json::nlohmann_json)
+target_include_directories(in_band_integration_test PRIVATE support)
+target_compile_definitions(in_band_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+add_dependencies(in_band_integration_test mbasic-encoder mbasic-decoder)
+set_tests_properties(in_band_integration_test PROPERTIES LABELS integration RUN_SERIAL TRUE)
+if(MBASIC_SANITIZE)
+  set_tests_properties(in_band_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
 if(MBASIC_SANITIZE)
   set_tests_properties(daemons_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()

@@ -70,6 +70,8 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--listen", o.listen, "UDP address:port to receive the stream on (port 0: any free port)");
   auto& d = o.daemon;
   app.add_option("--connect", d.connect, "the encoder's control channel HOST:PORT (starts the display pipeline)");
+  app.add_flag("--in-band", d.in_band,
+               "no control channel: start from the stream's own description (an encoder's --describe-every; a viewer behind a relay)");
   app.add_option("--advertise-media-port", d.advertise_media_port, "tell the encoder to send to this port (a relay in between)")
       ->check(CLI::Range(1, 65535));
   app.add_option("--key", d.key_file, "pre-shared key file (without one, only loopback encoders)");
@@ -137,6 +139,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   out.text = parsed->text;
   still.out_given = out_opt->count() > 0;
   if (msaa_opt->count() > 0) still.msaa = d.msaa;
+  if (d.in_band && !d.connect.empty())
+    return make_error(ErrorCode::parse_error, "mbasic-decoder: --in-band takes the session from the stream, --connect from the encoder: one of them");
+  if (d.in_band && (d.advertise_media_port || d.reconnect || !d.replay.empty()))
+    return make_error(ErrorCode::parse_error,
+                      "mbasic-decoder: --in-band has no control channel (no --advertise-media-port, --reconnect: it follows a new session "
+                      "by itself) and reads the network (not --replay)");
   if (still.texture.empty() != still.texture_points.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
   if (still.expression == "all" && (!still.out_given || still.window || !still.video.empty()))

@@ -63,6 +63,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--multicast", o.multicast, "send the stream to this multicast GROUP:PORT (decoders join it) instead of unicast");
   app.add_option("--multicast-ttl", o.multicast_ttl, "multicast hops (1: this LAN only)")->check(CLI::Range(1, 255));
   app.add_option("--multicast-interface", o.multicast_interface, "interface name or IPv4 address multicast leaves from");
+  app.add_option("--send-to", o.send_to,
+                 "also send the stream to HOST:PORT whoever is connected (a Janus mountpoint's data port; repeatable)");
+  app.add_option("--describe-every", o.describe_every_s,
+                 "seconds between the stream's descriptions in band, each before a key frame, for viewers with no control channel "
+                 "(0: never; default: every key frame with --send-to, else never)")
+      ->check(CLI::Range(0.0, 3600.0));
   app.add_option("--quant", o.quant_step, "quantization step, pixels (a multiple of 1/64)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
   app.add_option("--rd-lambda", o.rd_lambda,
                  "the residuals' rate-distortion choice: what a bit is worth in squared quantization steps (0: round every point to the nearest step)")

@@ -60,20 +60,22 @@ namespace {
 
 // The payload of a sealed datagram whose extended sequence number is ext, if its tag (the
 // last tag_bytes) verifies there.
+// ad_bytes: the authenticated clear bytes at the datagram's start (the RTP header, and a
+// description's prefix).
 bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span<const std::uint8_t> d, std::size_t tag_bytes,
-                std::vector<std::uint8_t>& payload) {
-  const auto body = d.subspan(kRtpHeaderBytes);
+                std::vector<std::uint8_t>& payload, std::size_t ad_bytes = kRtpHeaderBytes) {
+  const auto body = d.subspan(ad_bytes);
   payload.resize(body.size() - tag_bytes);
   const auto nonce = media_nonce(ssrc, ext);
   if (tag_bytes == kTagBytes) {
     unsigned long long plen = 0;
     return crypto_aead_chacha20poly1305_ietf_decrypt(payload.data(), &plen, nullptr, body.data(), body.size(), d.data(),
-                                                     kRtpHeaderBytes, nonce.data(), key.data()) == 0;
+                                                     ad_bytes, nonce.data(), key.data()) == 0;
   }
   // A truncated tag: the full one recomputed, its first tag_bytes compared in constant
   // time, and only then the payload deciphered (ChaCha20 from block 1, as the AEAD does).
   const auto ciphertext = body.first(body.size() - tag_bytes);
-  const auto expected = aead_tag(key, nonce, d.first(kRtpHeaderBytes), ciphertext);
+  const auto expected = aead_tag(key, nonce, d.first(ad_bytes), ciphertext);
   if (sodium_memcmp(expected.data(), body.data() + ciphertext.size(), tag_bytes) != 0) return false;
   if (!ciphertext.empty())
     crypto_stream_chacha20_ietf_xor_ic(payload.data(), ciphertext.data(), ciphertext.size(), nonce.data(), 1, key.data());
@@ -160,26 +162,43 @@ PacketSealer::PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint
 
 Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_t> payload,
                                                      std::uint32_t timestamp, bool marker) {
-  const std::size_t size = kRtpHeaderBytes + payload.size() + (key_ ? tag_bytes_ : 0);
+  return seal_with(payload, timestamp, marker, payload_type_, {}, tag_bytes_);
+}
+
+Result<std::vector<std::uint8_t>> PacketSealer::seal_description(std::span<const std::uint8_t> fragment, std::uint32_t timestamp,
+                                                                 const SessionNonce& encoder_nonce) {
+  std::array<std::uint8_t, kDescriptionPrefixBytes> prefix{};
+  prefix[0] = kDescriptionDatagramVersion;
+  std::copy(encoder_nonce.begin(), encoder_nonce.end(), prefix.begin() + 1);
+  const auto rollover = static_cast<std::uint32_t>(next_ext_ >> 16);
+  for (int i = 0; i < 4; ++i) prefix[1 + kSessionNonceBytes + i] = static_cast<std::uint8_t>(rollover >> (24 - 8 * i));
+  return seal_with(fragment, timestamp, false, kDescriptionPayloadType, prefix, kTagBytes);
+}
+
+Result<std::vector<std::uint8_t>> PacketSealer::seal_with(std::span<const std::uint8_t> payload, std::uint32_t timestamp, bool marker,
+                                                          std::uint8_t payload_type, std::span<const std::uint8_t> prefix,
+                                                          std::size_t tag_bytes) {
+  const std::size_t ad = kRtpHeaderBytes + prefix.size();
+  const std::size_t size = ad + payload.size() + (key_ ? tag_bytes : 0);
   if (size > kMaxDatagramBytes)
     return make_error(ErrorCode::invalid_argument, "seal: datagram would exceed 1200 bytes");
   // 2^48 datagrams (300 years at 30 fps): the nonce would repeat; a new session is needed.
   if (next_ext_ > kMaxExtendedSequence)
     return make_error(ErrorCode::invalid_argument, "seal: the stream's 48-bit sequence space is used up");
-  RtpHeader h{marker, payload_type_, static_cast<std::uint16_t>(next_ext_), timestamp, ssrc_};
+  RtpHeader h{marker, payload_type, static_cast<std::uint16_t>(next_ext_), timestamp, ssrc_};
   const auto header = serialize(h);
   std::vector<std::uint8_t> out(size);
   std::copy(header.begin(), header.end(), out.begin());
+  std::copy(prefix.begin(), prefix.end(), out.begin() + kRtpHeaderBytes);
   if (key_) {
     const auto nonce = media_nonce(ssrc_, next_ext_);
     std::array<std::uint8_t, kTagBytes> tag{};
     unsigned long long tag_len = 0;
-    crypto_aead_chacha20poly1305_ietf_encrypt_detached(out.data() + kRtpHeaderBytes, tag.data(), &tag_len, payload.data(),
-                                                       payload.size(), header.data(), header.size(), nullptr, nonce.data(),
-                                                       key_->data());
-    std::copy_n(tag.begin(), tag_bytes_, out.begin() + static_cast<std::ptrdiff_t>(kRtpHeaderBytes + payload.size()));
+    crypto_aead_chacha20poly1305_ietf_encrypt_detached(out.data() + ad, tag.data(), &tag_len, payload.data(), payload.size(),
+                                                       out.data(), ad, nullptr, nonce.data(), key_->data());
+    std::copy_n(tag.begin(), tag_bytes, out.begin() + static_cast<std::ptrdiff_t>(ad + payload.size()));
   } else {
-    std::copy(payload.begin(), payload.end(), out.begin() + kRtpHeaderBytes);
+    std::copy(payload.begin(), payload.end(), out.begin() + static_cast<std::ptrdiff_t>(ad));
   }
   ++next_ext_;
   return out;
@@ -203,11 +222,56 @@ Result<RtpHeader> PacketOpener::header_of(std::span<const std::uint8_t> d) const
   if (!header) return header.error();
   if (header->ssrc != ssrc_)
     return rule_error(ErrorCode::malformed_packet, 23, "datagram from foreign SSRC " + std::to_string(header->ssrc));
-  if (header->payload_type != payload_type_)
+  const bool description = header->payload_type == kDescriptionPayloadType;
+  if (header->payload_type != payload_type_ && !description)
     return rule_error(ErrorCode::malformed_packet, 24, "unexpected RTP payload type " + std::to_string(header->payload_type));
-  if (key_ && d.size() < kRtpHeaderBytes + tag_bytes_)
+  if (description) {
+    if (d.size() < kRtpHeaderBytes + kDescriptionPrefixBytes + (key_ ? kTagBytes : 0))
+      return rule_error(ErrorCode::malformed_packet, 35, "description datagram too short for its prefix and tag");
+    if (d[kRtpHeaderBytes] != kDescriptionDatagramVersion)
+      return rule_error(ErrorCode::unsupported, 35, "description datagram of version " + std::to_string(d[kRtpHeaderBytes]));
+  } else if (key_ && d.size() < kRtpHeaderBytes + tag_bytes_) {
     return rule_error(ErrorCode::malformed_packet, 25, "datagram too short for its authentication tag");
+  }
   return header;
+}
+
+namespace {
+
+// The extended sequence number a description datagram's prefix names for itself.
+std::uint64_t described_place(std::span<const std::uint8_t> d, std::uint16_t seq) {
+  std::uint64_t rollover = 0;
+  for (int i = 0; i < 4; ++i) rollover = rollover << 8 | d[kRtpHeaderBytes + 1 + kSessionNonceBytes + i];
+  return rollover << 16 | seq;
+}
+
+}  // namespace
+
+Result<OpenedDescription> open_description(std::span<const std::uint8_t> d, const std::optional<Key>& psk) {
+  ensure_sodium();
+  auto header = parse_rtp_header(d);
+  if (!header) return header.error();
+  if (header->payload_type != kDescriptionPayloadType)
+    return rule_error(ErrorCode::malformed_packet, 24, "not a description datagram (payload type " + std::to_string(header->payload_type) + ")");
+  if (d.size() < kRtpHeaderBytes + kDescriptionPrefixBytes + (psk ? kTagBytes : 0))
+    return rule_error(ErrorCode::malformed_packet, 35, "description datagram too short for its prefix and tag");
+  if (d[kRtpHeaderBytes] != kDescriptionDatagramVersion)
+    return rule_error(ErrorCode::unsupported, 35, "description datagram of version " + std::to_string(d[kRtpHeaderBytes]));
+  OpenedDescription out;
+  out.ssrc = header->ssrc;
+  out.extended_sequence = described_place(d, header->sequence);
+  if (out.extended_sequence > kMaxExtendedSequence)
+    return rule_error(ErrorCode::malformed_packet, 35, "description datagram: rollover count past the 48-bit sequence space");
+  std::copy_n(d.begin() + kRtpHeaderBytes + 1, kSessionNonceBytes, out.encoder_nonce.begin());
+  constexpr std::size_t ad = kRtpHeaderBytes + kDescriptionPrefixBytes;
+  if (!psk) {
+    out.fragment.assign(d.begin() + ad, d.end());
+    return out;
+  }
+  out.media_key = derive_media_key(*psk, out.encoder_nonce, out.ssrc);
+  if (!decrypt_at(*out.media_key, out.ssrc, out.extended_sequence, d, kTagBytes, out.fragment, ad))
+    return rule_error(ErrorCode::auth_failed, 27, "description datagram: authentication tag does not verify");
+  return out;
 }
 
 Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
@@ -234,19 +298,29 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
   const bool tracker_placed = verdict == SequenceTracker::Verdict::accepted || verdict == SequenceTracker::Verdict::late;
   // The places this packet may have, most likely first: the tracker's reading; the one the
   // sender's stream position gives; after a large jump, a jump forward of less than a cycle.
-  std::array<std::uint64_t, 3> places{};
+  std::array<std::uint64_t, 4> places{};
   std::size_t n_places = 0;
   auto add_place = [&](std::uint64_t ext) {
     for (std::size_t i = 0; i < n_places; ++i)
       if (places[i] == ext) return;
     places[n_places++] = ext;
   };
+  const bool description = header->payload_type == kDescriptionPayloadType;
   if (tracker_placed) add_place(tracked);
   if (told) add_place(*told);
   if (verdict == SequenceTracker::Verdict::probation) add_place(tracker_.forward_extended(header->sequence));
+  // A description names its own place; with a key only its tag can make that count.
+  if (description && key_ && !tracker_placed) {
+    const std::uint64_t named = described_place(d, header->sequence);
+    if (named <= kMaxExtendedSequence && (!tracker_.started() || named > tracker_.highest_extended()) && n_places < places.size())
+      add_place(named);
+  }
+  const std::size_t ad_bytes = description ? kRtpHeaderBytes + kDescriptionPrefixBytes : kRtpHeaderBytes;
+  const std::size_t tag_bytes = description ? kTagBytes : tag_bytes_;
 
   OpenedPacket out;
   out.header = *header;
+  out.description = description;
   out.verdict = tracker_placed ? verdict : SequenceTracker::Verdict::accepted;
   auto take_place = [&](std::uint64_t ext) {
     out.extended_sequence = ext;
@@ -264,12 +338,12 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
       return rule_error(ErrorCode::malformed_packet, 28, "sequence number jump not yet confirmed by a following packet");
     }
     take_place(told && (!tracker_placed || far(*told, tracked)) ? *told : tracked);
-    const auto body = d.subspan(kRtpHeaderBytes);
+    const auto body = d.subspan(ad_bytes);
     out.payload.assign(body.begin(), body.end());
     return out;
   }
   for (std::size_t i = 0; i < n_places; ++i)
-    if (decrypt_at(*key_, ssrc_, places[i], d, tag_bytes_, out.payload)) {
+    if (decrypt_at(*key_, ssrc_, places[i], d, tag_bytes, out.payload, ad_bytes)) {
       take_place(places[i]);
       return out;
     }

@@ -1,5 +1,5 @@
 // Writes the seed corpus of the fuzz targets (real payloads and packet sequences) into the
-// directories given: make_corpus PAYLOAD_DIR STREAM_DIR CONTROL_DIR. The seeds are committed under
+// directories given: make_corpus PAYLOAD_DIR STREAM_DIR CONTROL_DIR [DESCRIPTION_DIR]. The seeds are committed under
 // tests/fuzz/corpus/; rerun this after a bitstream change.
 #include <cstdio>
 #include <fstream>
@@ -7,12 +7,14 @@
 
 #include "face_tracks.hpp"
 #include "mbasic/protocol/control.hpp"
+#include "mbasic/protocol/description.hpp"
+#include "mbasic/protocol/secure.hpp"
 #include "mbasic/protocol/frame_codec.hpp"
 
 int main(int argc, char** argv) {
   using namespace mbasic;
-  if (argc != 4) {
-    std::fprintf(stderr, "usage: make_corpus PAYLOAD_DIR STREAM_DIR CONTROL_DIR\n");
+  if (argc != 4 && argc != 5) {
+    std::fprintf(stderr, "usage: make_corpus PAYLOAD_DIR STREAM_DIR CONTROL_DIR [DESCRIPTION_DIR]\n");
     return 2;
   }
   testing::TrackSettings s;
@@ -95,5 +97,27 @@ int main(int argc, char** argv) {
     control.append(reinterpret_cast<const char*>(b.data()), b.size());
   }
   std::ofstream(std::string(argv[3]) + "/session_0", std::ios::binary) << control;
+
+  // The description fuzzer's seeds: a description's bytes, and its datagram unkeyed and
+  // sealed with the fuzzer's key (all zeros), each after the byte that picks the mode.
+  if (argc == 5) {
+    StreamDescription d;
+    d.params.ssrc = 0x01020304;
+    d.calibration = c;
+    const auto bytes = serialize_description(d);
+    const auto fragments = fragment_description(bytes, 1).value();
+    const auto write = [&](const std::string& name, char mode, std::span<const std::uint8_t> b) {
+      std::ofstream f(std::string(argv[4]) + "/" + name, std::ios::binary);
+      f << mode;
+      f.write(reinterpret_cast<const char*>(b.data()), static_cast<std::streamsize>(b.size()));
+    };
+    write("description", 0, bytes);
+    SessionNonce nonce{};
+    nonce[0] = 9;
+    PacketSealer clear(std::nullopt, d.params.ssrc, 70000);
+    write("datagram_clear", 1, clear.seal_description(fragments[0], 1234, nonce).value());
+    PacketSealer sealed(derive_media_key(Key{}, nonce, d.params.ssrc), d.params.ssrc, 70000);
+    write("datagram_sealed", 2, sealed.seal_description(fragments[0], 1234, nonce).value());
+  }
   return 0;
 }

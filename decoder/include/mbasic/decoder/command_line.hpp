@@ -39,7 +39,8 @@ struct StillOptions {  // --render-expression: one image, no network
 
 // The display pipeline: control connection to an encoder, media over UDP, render.
 struct DaemonOptions {
-  std::string connect;                 // the encoder's control address HOST:PORT (required)
+  std::string connect;                 // the encoder's control address HOST:PORT (or --in-band)
+  bool in_band = false;                // --in-band: no control channel; the stream's own description starts the session
   int advertise_media_port = 0;        // tell the encoder this port instead of --listen's (a relay or proxy in between)
   std::string key_file;                // the pre-shared key (docs/protocol.md); none: loopback only
   bool insecure = false;               // allow a keyless session with a non-loopback encoder

@@ -44,6 +44,8 @@ struct EncoderOptions {
   std::string multicast;
   int multicast_ttl = 1;
   std::string multicast_interface;
+  std::vector<std::string> send_to;        // --send-to HOST:PORT: also always to these (a relay's ingest port)
+  double describe_every_s = -1;            // --describe-every: the stream's description in band (-1: the key interval with --send-to, else never)
   double quant_step = protocol::CodecSettings{}.quant_step_px;  // px
   double rd_lambda = protocol::CodecSettings{}.rd_lambda;   // --rd-lambda: squared steps a bit is worth (the residuals' choice)
   unsigned codec_version = protocol::kCodecVersion;             // --codec-version: the payload bitstream, 1 or 2

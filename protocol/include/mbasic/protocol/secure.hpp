@@ -61,10 +61,18 @@ class PacketSealer {
                std::uint8_t payload_type = kDefaultPayloadType, std::size_t tag_bytes = kTagBytes);
   Result<std::vector<std::uint8_t>> seal(std::span<const std::uint8_t> payload,
                                          std::uint32_t timestamp, bool marker);
+  // A fragment of the stream's description (description.hpp) in the next sequence number:
+  // payload type 127, the clear prefix (version, the encoder's nonce, the rollover count)
+  // authenticated with the header, the fragment sealed, always the full 16-byte tag.
+  Result<std::vector<std::uint8_t>> seal_description(std::span<const std::uint8_t> fragment, std::uint32_t timestamp,
+                                                     const SessionNonce& encoder_nonce);
   std::uint32_t ssrc() const noexcept { return ssrc_; }
   std::uint64_t next_extended_sequence() const noexcept { return next_ext_; }
 
  private:
+  // The datagram: header, the clear prefix (authenticated), the payload sealed, tag_bytes of tag.
+  Result<std::vector<std::uint8_t>> seal_with(std::span<const std::uint8_t> payload, std::uint32_t timestamp, bool marker,
+                                              std::uint8_t payload_type, std::span<const std::uint8_t> prefix, std::size_t tag_bytes);
   std::optional<Key> key_;
   std::uint32_t ssrc_;
   std::uint64_t next_ext_;
@@ -76,8 +84,31 @@ struct OpenedPacket {
   RtpHeader header;
   std::uint64_t extended_sequence = 0;
   SequenceTracker::Verdict verdict = SequenceTracker::Verdict::accepted;
-  std::vector<std::uint8_t> payload;
+  std::vector<std::uint8_t> payload;  // frames, or a description's fragment
+  bool description = false;           // payload type 127: a fragment of the stream's description
 };
+
+// Description datagrams (docs/protocol.md section 5.1): RTP payload type 127 in the stream's
+// own sequence numbers, so the media payload type is another; the prefix's version.
+inline constexpr std::uint8_t kDescriptionPayloadType = 127;
+inline constexpr std::uint8_t kDescriptionDatagramVersion = 1;
+// A description datagram's clear prefix: version u8, the encoder's nonce, the rollover count
+// u32 (the datagram's extended sequence number >> 16).
+inline constexpr std::size_t kDescriptionPrefixBytes = 1 + kSessionNonceBytes + 4;
+
+// A description datagram opened by a viewer that has no session yet: the stream's key
+// derived from the pre-shared key and the nonce and SSRC it names, the tag checked at the
+// place the prefix gives. The fragment inside is description.hpp's to assemble.
+struct OpenedDescription {
+  std::uint32_t ssrc = 0;
+  std::uint64_t extended_sequence = 0;
+  SessionNonce encoder_nonce{};
+  std::optional<Key> media_key;  // derived; none for an unkeyed stream
+  std::vector<std::uint8_t> fragment;
+};
+// [R20]-[R22] for the header; not payload type 127 [R24]; [R35] for the prefix; [R27] where the
+// tag does not verify. Without a key (psk empty) the fragment is taken in clear.
+Result<OpenedDescription> open_description(std::span<const std::uint8_t> datagram, const std::optional<Key>& psk);
 
 // The receiver side of one session (one SSRC). Every rejection leaves the state unchanged,
 // except that without a key a large jump's first packet is remembered (RFC 3550's
@@ -94,7 +125,8 @@ class PacketOpener {
   PacketOpener(std::optional<Key> key, std::uint32_t ssrc,
                std::uint8_t payload_type = kDefaultPayloadType, std::size_t tag_bytes = kTagBytes);
   // Order: RTP header rules, SSRC and payload type, replay window, tag; only then the
-  // replay window and the sequence statistics move.
+  // replay window and the sequence statistics move. Description datagrams (payload type 127,
+  // the stream's sequence numbers) open too, marked; their prefix also places them.
   Result<OpenedPacket> open(std::span<const std::uint8_t> datagram);
   // The sender's next extended sequence number, as it last said (StreamPosition).
   void set_stream_position(std::uint64_t next_extended) noexcept { position_ = next_extended; }

@@ -1,0 +1,54 @@
+#pragma once
+// The stream's description of itself (docs/protocol.md section 5.1): what a decoder needs to
+// start when it cannot reach the encoder's control channel (a viewer behind a relay): the
+// session parameters and the calibration (intrinsics, neutral points; not the JPEG), as the
+// control channel's own SessionParams and Calibration frames, split into fragments that fit a
+// datagram. The datagrams themselves (RTP payload type 127, sealed with the stream's key, the
+// encoder's nonce in clear) are secure.hpp's. Pure.
+
+#include <cstdint>
+#include <optional>
+#include <span>
+#include <vector>
+
+#include "mbasic/common/result.hpp"
+#include "mbasic/protocol/control.hpp"
+
+namespace mbasic::protocol {
+
+// A fragment's header: revision u16, index u8, count u8.
+inline constexpr std::size_t kFragmentHeaderBytes = 4;
+// Room for a fragment's bytes: 1200 less RTP (12), the clear prefix (21), the tag (16) and
+// the fragment header.
+inline constexpr std::size_t kFragmentBytes = 1200 - 12 - 21 - 16 - kFragmentHeaderBytes;
+inline constexpr std::size_t kMaxFragments = 255;
+
+struct StreamDescription {
+  SessionParams params;
+  Calibration calibration;  // its jpeg is never carried
+};
+
+// SessionParams' frame then Calibration's (its JPEG left out).
+std::vector<std::uint8_t> serialize_description(const StreamDescription& d);
+// Exactly those two frames in that order, each checked as on the control channel ([R30]-[R34]);
+// anything else is [R37].
+Result<StreamDescription> parse_description(std::span<const std::uint8_t> bytes);
+
+// The fragments of a description's bytes (at most kMaxFragments; a revision tells one
+// description from the next).
+Result<std::vector<std::vector<std::uint8_t>>> fragment_description(std::span<const std::uint8_t> bytes, std::uint16_t revision);
+
+// Collects fragments until a revision is whole. A fragment of another revision starts over
+// (the encoder moved on); a malformed one ([R36]) is refused with the state unchanged.
+class DescriptionAssembler {
+ public:
+  // The whole description's bytes once this fragment completes its revision, else nothing.
+  Result<std::optional<std::vector<std::uint8_t>>> add(std::span<const std::uint8_t> fragment);
+  void reset() { parts_.clear(); revision_.reset(); }
+
+ private:
+  std::optional<std::uint16_t> revision_;
+  std::vector<std::optional<std::vector<std::uint8_t>>> parts_;
+};
+
+}  // namespace mbasic::protocol
