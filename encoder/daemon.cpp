@@ -728,7 +728,7 @@ int run_capture_pipeline(const EncoderOptions& o) {
   if (!server) return fail(server.error(), 9);
   logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s, media %s", (*source)->description().c_str(),
              (*server)->local_endpoint().to_string().c_str(), ssrc, net->psk ? "authenticated" : "unauthenticated",
-             group ? ("to multicast group " + group->to_string()).c_str() : "unicast to each decoder");
+             (group ? "to multicast group " + group->to_string() : std::string("unicast to each decoder")).append(net->send_to.empty() ? "" : " and to --send-to").c_str());
   protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*net->psk, cfg.nonce, ssrc))
                                                   : std::nullopt,
                                 ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu), cfg.params.payload_type,
