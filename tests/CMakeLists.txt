@@ -382,6 +382,18 @@ target_compile_definitions(daemons_integration_test PRIVATE MBASIC_BIN_DIR="${CM
                            MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data" MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>")
 add_dependencies(daemons_integration_test mbasic-loopback mbasic-encoder mbasic-decoder v4l2_shim)
 set_tests_properties(daemons_integration_test PROPERTIES LABELS "integration;gl" RUN_SERIAL TRUE)
+# Many viewers through Janus (Debian's), in a private network namespace: relay/.
+mbasic_add_test(janus_integration_test integration
+  integration/janus_test.cpp)
+target_link_libraries(janus_integration_test PRIVATE nlohmann_json::nlohmann_json)
+target_include_directories(janus_integration_test PRIVATE support)
+target_compile_definitions(janus_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                           MBASIC_RELAY_DIR="${PROJECT_SOURCE_DIR}/relay")
+add_dependencies(janus_integration_test mbasic-encoder mbasic-decoder)
+set_tests_properties(janus_integration_test PROPERTIES LABELS integration RUN_SERIAL TRUE)
+if(MBASIC_SANITIZE)
+  set_tests_properties(janus_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()
 # The stream that describes itself: --send-to, --describe-every, a decoder --in-band.
 mbasic_add_test(in_band_integration_test integration
   integration/in_band_test.cpp)

@@ -1,0 +1,239 @@
+// Many viewers through Janus: Debian's Janus started by relay/janus.sh, the encoder feeding its
+// mountpoint (--send-to), viewers subscribing over WebRTC data channels (relay/janus_bridge.py,
+// aiortc) and handing the datagrams to native mbasic-decoder --in-band processes. Janus offers
+// no loopback candidates, so the outer test runs the inner one in a private network namespace
+// with a veth pair (10.77.0.1/24). What must hold: every viewer with the key decodes exactly
+// (state hashes against the encoder's), a late joiner starts at a key frame within a key
+// interval, a viewer with the wrong key sees nothing, datagrams forged at the ingest port are
+// refused by every viewer and change nothing.
+#include <sys/socket.h>
+#include <netinet/in.h>
+#include <arpa/inet.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <csignal>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+
+#include "free_port.hpp"
+#include "process.hpp"
+
+namespace {
+
+namespace fs = std::filesystem;
+using mbasic::testing::Process;
+using mbasic::testing::ProcessOutcome;
+
+const std::string kBin = MBASIC_BIN_DIR;
+const std::string kRelay = MBASIC_RELAY_DIR;
+constexpr int kApiPort = 8188, kIngestPort = 5104;
+constexpr int kFrames = 150;  // five seconds at 30 fps, a key frame (and a description) each second
+
+std::string scratch(const std::string& name) { return (mbasic::testing::scratch_dir() / name).string(); }
+
+std::string write_key(const std::string& name, char digit) {
+  const fs::path p = mbasic::testing::scratch_dir() / (name + ".key");
+  std::ofstream(p) << std::string(64, digit) << "\n";
+  fs::permissions(p, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
+  return p.string();
+}
+
+std::string slurp(const std::string& path) {
+  std::ifstream in(path);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+bool wait_for_file_text(const std::string& path, const std::string& needle, std::chrono::seconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (slurp(path).find(needle) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+std::vector<nlohmann::json> json_lines(const std::string& path) {
+  std::vector<nlohmann::json> out;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);)
+    if (auto j = nlohmann::json::parse(line, nullptr, false); !j.is_discarded()) out.push_back(j);
+  return out;
+}
+
+nlohmann::json summary_of(const std::string& err) {
+  const auto at = err.rfind("{\"");
+  if (at == std::string::npos) return {};
+  return nlohmann::json::parse(err.substr(at, err.find('\n', at) - at), nullptr, false);
+}
+
+// One viewer: the bridge subscribed to the mountpoint, the decoder behind it.
+struct Viewer {
+  std::string name;
+  std::unique_ptr<Process> decoder, bridge;
+};
+
+std::unique_ptr<Viewer> start_viewer(const std::string& name, const std::string& key) {
+  auto v = std::make_unique<Viewer>();
+  v->name = name;
+  const auto port = std::to_string(mbasic::testing::free_udp_port());
+  v->decoder = std::make_unique<Process>(kBin + "/mbasic-decoder",
+                                         std::vector<std::string>{"--in-band", "--listen", "127.0.0.1:" + port, "--key", key, "--render",
+                                                                  "none", "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
+  v->bridge = std::make_unique<Process>("/usr/bin/python3",
+                                        std::vector<std::string>{kRelay + "/janus_bridge.py", "--janus",
+                                                                 "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--secrets",
+                                                                 scratch("janus/secrets.env"), "--forward", "127.0.0.1:" + port,
+                                                                 "--stats", scratch(name + "_bridge.json")});
+  return v;
+}
+
+// Datagrams no encoder sent, to the ingest port: a description of another stream under no
+// key, and "frames" of the real stream's SSRC with garbage where the tag should verify.
+void inject_forgeries(std::uint32_t ssrc, int count) {
+  const int s = ::socket(AF_INET, SOCK_DGRAM, 0);
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(kIngestPort);
+  to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  for (int i = 0; i < count; ++i) {
+    std::vector<std::uint8_t> d(120, static_cast<std::uint8_t>(0x5A + i));
+    const bool description = i % 2 == 0;
+    const std::uint32_t from = description ? 0x0BADF00D : ssrc;
+    d[0] = 0x80;
+    d[1] = description ? 127 : 96;
+    d[2] = static_cast<std::uint8_t>(i >> 8), d[3] = static_cast<std::uint8_t>(i);
+    for (int b = 0; b < 4; ++b) d[8 + b] = static_cast<std::uint8_t>(from >> (24 - 8 * b));
+    if (description) d[12] = 1;  // the prefix's version: it must fail at the tag, not before
+    ::sendto(s, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
+  }
+  ::close(s);
+}
+
+struct Agreement {
+  int decoded = 0, exact = 0;
+  bool first_is_key = false;
+};
+Agreement agreement(const std::string& encoder_lines, const std::string& decoder_lines) {
+  std::map<std::uint32_t, std::uint64_t> sent;
+  for (const auto& l : json_lines(encoder_lines))
+    if (l.contains("state_hash") && l.contains("ts90k")) sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
+  Agreement a;
+  for (const auto& l : json_lines(decoder_lines)) {
+    if (l.value("kind", "") != "params") continue;
+    if (a.decoded++ == 0) a.first_is_key = l.value("key", false);
+    const auto it = sent.find(l["ts90k"].get<std::uint32_t>());
+    a.exact += it != sent.end() && it->second == l["state_hash"].get<std::uint64_t>();
+  }
+  return a;
+}
+
+TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
+  const std::string key = write_key("janus_right", '2'), wrong = write_key("janus_wrong", '9');
+  fs::create_directories(scratch("janus"));
+  Process janus(kRelay + "/janus.sh", {scratch("janus"), "--api-port", std::to_string(kApiPort), "--ingest-port",
+                                       std::to_string(kIngestPort), "--ice-iface", "mbj0"});
+  ASSERT_TRUE(wait_for_file_text(scratch("janus/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
+      << slurp(scratch("janus/janus.log")) << janus.err_so_far();
+  std::vector<std::unique_ptr<Viewer>> viewers;
+  viewers.push_back(start_viewer("janus_a", key));
+  viewers.push_back(start_viewer("janus_b", key));
+  auto blind = start_viewer("janus_blind", wrong);
+  for (auto* v : {viewers[0].get(), viewers[1].get(), blind.get()})  // the subscriptions negotiated
+    ASSERT_TRUE(v->bridge->wait_for_err("receiving", std::chrono::seconds(30))) << v->name << ": " << v->bridge->err_so_far();
+  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0",
+                                         "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0",
+                                         "--truth-out", scratch("janus_enc.jsonl")});
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
+  const std::string start_line = enc.err_so_far();
+  const auto at = start_line.find("ssrc ");
+  ASSERT_NE(at, std::string::npos);
+  const auto ssrc = static_cast<std::uint32_t>(std::stoul(start_line.substr(at + 5, 8), nullptr, 16));
+  // A late joiner, once the stream has run for a second and a half.
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  viewers.push_back(start_viewer("janus_late", key));
+  // Forgeries once it is in its session too (the stream has three seconds left).
+  ASSERT_TRUE(viewers.back()->decoder->wait_for_err("session from the stream's description", std::chrono::seconds(3)))
+      << viewers.back()->bridge->err_so_far() << viewers.back()->decoder->err_so_far();
+  constexpr int kForged = 6;
+  inject_forgeries(ssrc, kForged);
+  const ProcessOutcome e = enc.wait();
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));  // the last datagrams through
+  viewers.push_back(std::move(blind));
+  std::map<std::string, nlohmann::json> summaries, bridged;
+  for (auto& v : viewers) {
+    v->bridge->signal(SIGTERM);
+    const ProcessOutcome b = v->bridge->wait();
+    EXPECT_EQ(b.exit_code, 0) << v->name << ": " << b.err;
+    bridged[v->name] = nlohmann::json::parse(slurp(scratch(v->name + "_bridge.json")), nullptr, false);
+    v->decoder->signal(SIGTERM);
+    const ProcessOutcome d = v->decoder->wait();
+    EXPECT_EQ(d.exit_code, 0) << v->name << ": " << d.err;
+    summaries[v->name] = summary_of(d.err);
+  }
+  const auto sent = summary_of(e.err);
+  for (const char* name : {"janus_a", "janus_b"}) {
+    const Agreement a = agreement(scratch("janus_enc.jsonl"), scratch(std::string(name) + ".jsonl"));
+    EXPECT_EQ(a.decoded, kFrames) << name;
+    EXPECT_EQ(a.exact, kFrames) << name;
+    EXPECT_TRUE(a.first_is_key) << name;
+    // Every datagram the encoder sent, and the forgeries, came through Janus.
+    EXPECT_EQ(bridged[name]["messages"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
+    EXPECT_EQ(summaries[name]["rejected"], kForged) << name << summaries[name].dump();
+    EXPECT_EQ(summaries[name]["lost"], 0) << name;
+  }
+  // The late joiner: from a key frame, exact, having missed at most the frames of one key
+  // interval after its first datagram came (and the two seconds before it joined).
+  const Agreement late = agreement(scratch("janus_enc.jsonl"), scratch("janus_late.jsonl"));
+  EXPECT_TRUE(late.first_is_key);
+  EXPECT_EQ(late.exact, late.decoded);
+  // Counted in frames, not time: of the frames captured after its first datagram came, it
+  // missed at most a key interval's (30) before its first, and none after.
+  const auto first_message_us = bridged["janus_late"]["first_message_monotonic_us"].get<std::int64_t>();
+  const auto late_lines = json_lines(scratch("janus_late.jsonl"));
+  std::uint32_t first_ts = 0;
+  for (const auto& l : late_lines)
+    if (l.value("kind", "") == "params") {
+      first_ts = l["ts90k"].get<std::uint32_t>();
+      break;
+    }
+  int missed = 0, after_first = 0;
+  bool reached = false;
+  for (const auto& l : json_lines(scratch("janus_enc.jsonl"))) {
+    if (!l.contains("ts90k") || !l.value("sent", false)) continue;
+    reached |= l["ts90k"].get<std::uint32_t>() == first_ts;
+    if (reached) ++after_first;
+    else if (l["capture_us"].get<std::int64_t>() > first_message_us) ++missed;
+  }
+  EXPECT_TRUE(reached);
+  EXPECT_LE(missed, 30);
+  EXPECT_EQ(late.decoded, after_first);
+  EXPECT_GT(summaries["janus_late"]["rejected"].get<int>(), 0);
+  // The wrong key: nothing decoded, the descriptions refused.
+  EXPECT_EQ(summaries["janus_blind"]["decoded"], 0);
+  EXPECT_GE(summaries["janus_blind"]["rejected"].get<int>(), 5);
+  janus.signal(SIGTERM);
+  (void)janus.wait();
+}
+
+TEST(Janus, ViewersThroughJanusInAPrivateNetworkNamespace) {
+  const std::string self = fs::read_symlink("/proc/self/exe").string();
+  const std::string setup =
+      "set -e; ip link set lo up; ip link add mbj0 type veth peer name mbj1; ip link set mbj1 up; "
+      "ip addr add 10.77.0.1/24 dev mbj0; ip link set mbj0 up; "
+      "exec \"$0\" --gtest_also_run_disabled_tests --gtest_filter=JanusNetns.DISABLED_ViewersThroughJanus";
+  const ProcessOutcome r = mbasic::testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self});
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_NE(r.out.find("[  PASSED  ] 1 test"), std::string::npos) << r.out << r.err;
+}
+
+}  // namespace
