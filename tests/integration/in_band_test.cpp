@@ -17,57 +17,22 @@
 
 #include "free_port.hpp"
 #include "process.hpp"
+#include "stream_lines.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 using mbasic::testing::Process;
 using mbasic::testing::ProcessOutcome;
+using mbasic::testing::agreement;
+using mbasic::testing::Agreement;
+using mbasic::testing::json_lines;
+using mbasic::testing::summary_of;
+const auto write_key = mbasic::testing::write_key_file;
 
 const std::string kBin = MBASIC_BIN_DIR;
 
-std::string write_key(const std::string& name, char digit) {
-  const fs::path p = mbasic::testing::scratch_dir() / (name + ".key");
-  std::ofstream(p) << std::string(64, digit) << "\n";
-  fs::permissions(p, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
-  return p.string();
-}
-
 std::string scratch(const std::string& name) { return (mbasic::testing::scratch_dir() / name).string(); }
-
-std::vector<nlohmann::json> json_lines(const std::string& path) {
-  std::vector<nlohmann::json> out;
-  std::ifstream in(path);
-  for (std::string line; std::getline(in, line);)
-    if (auto j = nlohmann::json::parse(line, nullptr, false); !j.is_discarded()) out.push_back(j);
-  return out;
-}
-
-// The decoder's decoded frames against the encoder's: how many, how many exact, whether the
-// first was a key frame.
-struct Agreement {
-  int decoded = 0, exact = 0;
-  bool first_is_key = false;
-};
-Agreement agreement(const std::string& encoder_lines, const std::string& decoder_lines) {
-  std::map<std::uint32_t, std::uint64_t> sent;
-  for (const auto& l : json_lines(encoder_lines))
-    if (l.contains("state_hash") && l.contains("ts90k")) sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
-  Agreement a;
-  for (const auto& l : json_lines(decoder_lines)) {
-    if (l.value("kind", "") != "params") continue;
-    if (a.decoded++ == 0) a.first_is_key = l.value("key", false);
-    const auto it = sent.find(l["ts90k"].get<std::uint32_t>());
-    a.exact += it != sent.end() && it->second == l["state_hash"].get<std::uint64_t>();
-  }
-  return a;
-}
-
-nlohmann::json summary_of(const std::string& err) {
-  const auto at = err.rfind("{\"");
-  if (at == std::string::npos) return {};
-  return nlohmann::json::parse(err.substr(at, err.find('\n', at) - at), nullptr, false);
-}
 
 std::vector<std::string> encoder_args(const std::string& key, int frames, const std::vector<std::string>& send_to, const std::string& out) {
   std::vector<std::string> a = {"--source", "synthetic:talk", "--frames", std::to_string(frames), "--control", "127.0.0.1:0",

@@ -26,12 +26,18 @@
 
 #include "free_port.hpp"
 #include "process.hpp"
+#include "stream_lines.hpp"
 
 namespace {
 
 namespace fs = std::filesystem;
 using mbasic::testing::Process;
 using mbasic::testing::ProcessOutcome;
+using mbasic::testing::agreement;
+using mbasic::testing::Agreement;
+using mbasic::testing::json_lines;
+using mbasic::testing::summary_of;
+const auto write_key = mbasic::testing::write_key_file;
 
 const std::string kBin = MBASIC_BIN_DIR;
 const std::string kRelay = MBASIC_RELAY_DIR;
@@ -39,13 +45,6 @@ constexpr int kApiPort = 8188, kIngestPort = 5104;
 constexpr int kFrames = 150;  // five seconds at 30 fps, a key frame (and a description) each second
 
 std::string scratch(const std::string& name) { return (mbasic::testing::scratch_dir() / name).string(); }
-
-std::string write_key(const std::string& name, char digit) {
-  const fs::path p = mbasic::testing::scratch_dir() / (name + ".key");
-  std::ofstream(p) << std::string(64, digit) << "\n";
-  fs::permissions(p, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
-  return p.string();
-}
 
 std::string slurp(const std::string& path) {
   std::ifstream in(path);
@@ -59,20 +58,6 @@ bool wait_for_file_text(const std::string& path, const std::string& needle, std:
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   return false;
-}
-
-std::vector<nlohmann::json> json_lines(const std::string& path) {
-  std::vector<nlohmann::json> out;
-  std::ifstream in(path);
-  for (std::string line; std::getline(in, line);)
-    if (auto j = nlohmann::json::parse(line, nullptr, false); !j.is_discarded()) out.push_back(j);
-  return out;
-}
-
-nlohmann::json summary_of(const std::string& err) {
-  const auto at = err.rfind("{\"");
-  if (at == std::string::npos) return {};
-  return nlohmann::json::parse(err.substr(at, err.find('\n', at) - at), nullptr, false);
 }
 
 // One viewer: the bridge subscribed to the mountpoint, the decoder behind it.
@@ -116,24 +101,6 @@ void inject_forgeries(std::uint32_t ssrc, int count) {
     ::sendto(s, d.data(), d.size(), 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
   }
   ::close(s);
-}
-
-struct Agreement {
-  int decoded = 0, exact = 0;
-  bool first_is_key = false;
-};
-Agreement agreement(const std::string& encoder_lines, const std::string& decoder_lines) {
-  std::map<std::uint32_t, std::uint64_t> sent;
-  for (const auto& l : json_lines(encoder_lines))
-    if (l.contains("state_hash") && l.contains("ts90k")) sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
-  Agreement a;
-  for (const auto& l : json_lines(decoder_lines)) {
-    if (l.value("kind", "") != "params") continue;
-    if (a.decoded++ == 0) a.first_is_key = l.value("key", false);
-    const auto it = sent.find(l["ts90k"].get<std::uint32_t>());
-    a.exact += it != sent.end() && it->second == l["state_hash"].get<std::uint64_t>();
-  }
-  return a;
 }
 
 TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
