@@ -101,7 +101,7 @@ async def run(args, secrets):
 
     # first_message_monotonic_us: CLOCK_MONOTONIC, the clock of the encoder's capture_us on
     # the same machine (a test compares them).
-    stats = {"messages": 0, "bytes": 0, "first_message_s": None, "first_message_monotonic_us": None}
+    stats = {"messages": 0, "bytes": 0, "first_message_s": None, "first_message_monotonic_us": None, "open_monotonic_us": None}
     started = time.monotonic()
     pc = RTCPeerConnection()
     await pc.setRemoteDescription(RTCSessionDescription(sdp=offer["sdp"], type=offer["type"]))
@@ -118,7 +118,11 @@ async def run(args, secrets):
         udp.sendto(message, forward)
 
     channel.on("message", on_message)
-    channel.on("open", lambda: print("janus_bridge: receiving", file=sys.stderr, flush=True))
+    def on_open():
+        stats["open_monotonic_us"] = int(time.monotonic() * 1e6)
+        print("janus_bridge: receiving", file=sys.stderr, flush=True)
+
+    channel.on("open", on_open)
 
     @pc.on("datachannel")
     def on_datachannel(ch):

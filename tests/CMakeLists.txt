@@ -65,14 +65,14 @@ if(MBASIC_BENCH)
 # mbasic-bench: the evaluation commands (JSON on stdout); docs/benchmarks.md.
 add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protocol_bench.cpp bench/protocol_truth.cpp bench/render_bench.cpp
                bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
-               bench/synth_temporal.cpp bench/synth_points.cpp bench/video_bench.cpp bench/fidelity_bench.cpp)
+               bench/synth_temporal.cpp bench/synth_points.cpp bench/video_bench.cpp bench/fidelity_bench.cpp bench/relay_bench.cpp)
 add_dependencies(mbasic-bench mbasic_eval_videos)
 target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces mbasic_fidelity
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # reliability: its camera scenario runs the encoder on the V4L2 shim's /dev/video0.
 target_compile_definitions(mbasic-bench PRIVATE MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>" MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
-                           MBASIC_EVAL_VIDEO_DIR="${MBASIC_EVAL_VIDEO_DIR}")
+                           MBASIC_EVAL_VIDEO_DIR="${MBASIC_EVAL_VIDEO_DIR}" MBASIC_RELAY_DIR="${PROJECT_SOURCE_DIR}/relay")
 add_dependencies(mbasic-bench v4l2_shim)
 add_test(NAME bench_synth_smoke COMMAND mbasic-bench synth --json --quick)
 set_tests_properties(bench_synth_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "deform_us")
@@ -99,6 +99,10 @@ add_test(NAME bench_fidelity_wireframe COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_F
 set_tests_properties(bench_fidelity_missing_clip bench_fidelity_wireframe PROPERTIES LABELS bench)
 # Its exit status decides: mbasic-bench fails when one of the suite's checks does.
 set_tests_properties(bench_protocol_smoke PROPERTIES LABELS "bench;gl")
+# Many viewers through Janus, two of them and seven seconds: the bench's own path (its
+# figures are the full run's, docs/benchmarks.md).
+add_test(NAME bench_relay_smoke COMMAND mbasic-bench relay --viewers 2 --quick --json)
+set_tests_properties(bench_relay_smoke PROPERTIES LABELS bench RUN_SERIAL TRUE)
 # The fault scenarios' short versions on the real daemons (about four minutes; --long is a
 # documented command). Alone: its pairs measure recovery times.
 add_test(NAME bench_reliability_smoke COMMAND mbasic-bench reliability --json)

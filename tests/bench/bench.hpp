@@ -25,6 +25,7 @@ struct Options {
   std::string render_mode = "textured";  // fidelity --render-mode
   PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
   std::string plot_path;  // protocol --plot FILE: the rate-distortion curves as a PNG
+  int viewers = 20;       // relay --viewers N: native viewers through Janus
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);
@@ -40,5 +41,7 @@ Result<nlohmann::json> run_analyzer_bench(const Options& options);
 Result<nlohmann::json> run_reliability_bench(const Options& options);
 Result<nlohmann::json> run_video_bench(const Options& options);
 Result<nlohmann::json> run_fidelity_bench(const Options& options);
+// relay (relay_bench.cpp): many viewers through Janus, in a network namespace.
+Result<nlohmann::json> run_relay_bench(const Options& options);
 
 }  // namespace mbasic::bench

@@ -1,6 +1,7 @@
 // mbasic-bench SUITE [--json] [--seed N] [--quick] [--long]: runs one evaluation, prints one JSON
 // object; exits 3 when one of its checks fails.
 #include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <string>
 
@@ -8,7 +9,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol)\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity|relay [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol) [--viewers N] (relay)\n", stderr);
   return 2;
 }
 }  // namespace
@@ -28,6 +29,15 @@ int main(int argc, char** argv) {
     if (a == "--extractor" && i + 1 < argc) { opt.extractor = argv[++i]; continue; }
     if (a == "--render-mode" && i + 1 < argc) { opt.render_mode = argv[++i]; continue; }
     if (a == "--plot" && i + 1 < argc) { opt.plot_path = argv[++i]; continue; }
+    if (a == "--viewers" && i + 1 < argc) {
+      const int n = std::atoi(argv[++i]);
+      if (n < 1 || n > 200) {
+        std::fprintf(stderr, "mbasic-bench: --viewers wants 1..200, got '%s'\n", argv[i]);
+        return 2;
+      }
+      opt.viewers = n;
+      continue;
+    }
     if (a == "--profile" && i + 1 < argc) {
       auto p = mbasic::point_profile_from_name(argv[++i]);
       if (!p) {
@@ -57,6 +67,7 @@ int main(int argc, char** argv) {
   else if (suite == "reliability") r = mbasic::bench::run_reliability_bench(opt);
   else if (suite == "video") r = mbasic::bench::run_video_bench(opt);
   else if (suite == "fidelity") r = mbasic::bench::run_fidelity_bench(opt);
+  else if (suite == "relay") r = mbasic::bench::run_relay_bench(opt);
   else {
     std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
     return usage();

@@ -1,7 +1,8 @@
 // mbasic-bench protocol, block "truth_streams": the codec's rate against the distortion that
 // matters, the decoded points' distance from what the face really did. Streams whose truth is
 // known: the synthetic camera (the default head, cluttered, noise 3, as in the pair) with the
-// analyzers' actual output on it, and the stand-in stream (its jitter-free track). Each at
+// analyzers' actual output on it, the camera's truth itself (the coder's floor), and the
+// stand-in stream (its jitter-free track). Each at
 // several quantizers: payload and wire kbit/s at 30 fps, the decoded points' RMSE to the
 // truth, and the analyzer's own RMSE on the same points (what coding cannot undo).
 // `rate_control`: each stream under the rate control at 3 kbit/s (its second half).
@@ -73,6 +74,13 @@ TruthStream smoothed(const TruthStream& s) {
     }
     out.measured.emplace_back(filter.filter(*s.measured[i], i / kFps));
   }
+  return out;
+}
+
+// The truth as the measurement: what coding costs with no analyzer error to carry.
+TruthStream truth_stream(const TruthStream& s, const std::string& script) {
+  TruthStream out{script + "_truth", {}, s.truth};
+  for (const auto& t : s.truth) out.measured.emplace_back(t.restricted_to(PointProfile::paper));
   return out;
 }
 
@@ -237,6 +245,9 @@ Result<nlohmann::json> run_truth_block(const Options& opt) {
     for (const char* extractor : {"pfpe", "mesh"}) {
       auto s = analyzed_stream(script, extractor, frames, opt.seed);
       if (!s) return make_error(s.error().code, std::string("protocol, ") + script + " with " + extractor + ": " + s.error().message);
+      // The coder's floor: the camera's true points themselves coded (a perfect analyzer and
+      // denoiser), once a script.
+      if (std::string(extractor) == "pfpe") streams.push_back(truth_stream(*s, script));
       streams.push_back(smoothed(*s));
       streams.push_back(std::move(*s));
     }

@@ -1,0 +1,264 @@
+// mbasic-bench relay [--viewers N] [--quick]: many viewers through Janus on this machine.
+// Debian's Janus (relay/janus.sh), the encoder feeding its mountpoint (--send-to, the
+// description in band), N native viewers (relay/janus_bridge.py, aiortc, handing datagrams
+// to mbasic-decoder --in-band, no rendering), one late joiner, and the peer in the same run: a
+// LAN viewer the encoder sends to directly. Janus offers no loopback candidates, so the
+// bench runs itself again inside a private network namespace (a veth pair, 10.77.0.1/24).
+// Reports: viewers exact, the latency from the encoder's send to a viewer's parameters ready
+// (through Janus, and the LAN peer's), the late joiner's first exact frame after it asked to
+// join, and the wire leaving Janus per viewer (DTLS/SCTP over UDP, captured with dumpcap on
+// the namespace's loopback) beside the LAN's (RTP/UDP/IPv4).
+#include <unistd.h>
+
+#include <algorithm>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "bench.hpp"
+#include "free_port.hpp"
+#include "process.hpp"
+#include "reliability_run.hpp"
+#include "stream_lines.hpp"
+
+namespace mbasic::bench {
+namespace {
+
+namespace fs = std::filesystem;
+using reliability::now_us;
+using reliability::percentile;
+
+constexpr int kApiPort = 8288, kIngestPort = 5204;
+constexpr const char* kInsideEnv = "MBASIC_RELAY_NETNS";  // set inside the namespace
+constexpr double kKeyIntervalS = 1.0;                     // the encoder's default
+constexpr const char* kJanusMediaPorts = "20000-40000";    // relay/janus.jcfg.in's rtp_port_range
+
+std::string slurp(const fs::path& p) {
+  std::ifstream in(p);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+bool wait_for_text(const fs::path& p, const std::string& needle, std::chrono::seconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (slurp(p).find(needle) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
+}
+
+struct Viewer {
+  std::string name;
+  std::uint16_t port = 0;
+  std::unique_ptr<testing::Process> decoder, bridge;
+  std::int64_t joined_us = 0;  // when it asked to join (the bridge started)
+};
+
+class RelayRun {
+ public:
+  explicit RelayRun(const fs::path& dir) : dir_(dir) { fs::create_directories(dir_); }
+  const fs::path& dir() const { return dir_; }
+  fs::path file(const std::string& name) const { return dir_ / name; }
+
+  std::unique_ptr<Viewer> viewer(const std::string& name, const std::string& key, bool through_janus) {
+    auto v = std::make_unique<Viewer>();
+    v->name = name;
+    v->port = testing::free_udp_port();
+    const std::string listen = "127.0.0.1:" + std::to_string(v->port);
+    v->decoder = std::make_unique<testing::Process>(
+        (reliability::bin_dir() / "mbasic-decoder").string(),
+        std::vector<std::string>{"--in-band", "--listen", listen, "--key", key, "--render", "none", "--stats-interval", "0", "--params-out",
+                                 file(name + ".jsonl").string()},
+        std::vector<std::string>{}, file(name + ".log").string());
+    v->joined_us = now_us();
+    if (through_janus)
+      v->bridge = std::make_unique<testing::Process>(
+          "/usr/bin/python3",
+          std::vector<std::string>{std::string(MBASIC_RELAY_DIR) + "/janus_bridge.py", "--janus",
+                                   "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--secrets",
+                                   file("janus/secrets.env").string(), "--forward", listen, "--stats",
+                                   file(name + "_bridge.json").string()},
+          std::vector<std::string>{}, file(name + "_bridge.log").string());
+    return v;
+  }
+
+ private:
+  fs::path dir_;
+};
+
+// Per viewer: frames decoded, exact, and the latencies from the encoder's send.
+struct Seen {
+  int decoded = 0, exact = 0;
+  std::vector<double> send_to_ready_ms;
+  std::optional<std::int64_t> first_exact_us;
+};
+Seen seen(const fs::path& params, const std::map<std::uint32_t, std::pair<std::int64_t, std::uint64_t>>& sent) {
+  Seen s;
+  for (const auto& d : testing::json_lines(params.string())) {
+    if (d.value("kind", "") != "params") continue;
+    ++s.decoded;
+    const auto it = sent.find(d["ts90k"].get<std::uint32_t>());
+    if (it == sent.end() || it->second.second != d["state_hash"].get<std::uint64_t>()) continue;
+    ++s.exact;
+    const auto ready = d["ready_us"].get<std::int64_t>();
+    if (!s.first_exact_us) s.first_exact_us = ready;
+    s.send_to_ready_ms.push_back((ready - it->second.first) / 1000.0);
+  }
+  return s;
+}
+
+// Bytes of the IP packets in a capture of the namespace's loopback (Linux's lo captures carry
+// a 14-byte Ethernet header), by tshark.
+Result<long long> ip_bytes(const fs::path& capture) {
+  const fs::path out = capture.string() + ".txt";
+  const std::string cmd = "tshark -r '" + capture.string() + "' -T fields -e ip.len > '" + out.string() + "' 2>/dev/null";
+  if (std::system(cmd.c_str()) != 0) return make_error(ErrorCode::io_error, "relay: tshark cannot read " + capture.string());
+  long long sum = 0;
+  std::ifstream in(out);
+  for (long long n; in >> n;) sum += n;
+  return sum;
+}
+
+Result<nlohmann::json> inside(const Options& opt) {
+  const int viewers_n = opt.viewers;
+  const int frames = opt.quick ? 210 : 300;  // --quick: 7 s, the late joiner at 2.95 s (its bridge starts in 1-3 s)
+  RelayRun run(testing::scratch_dir() / "relay");
+  const std::string key = testing::write_key_file("relay", '4');
+  fs::create_directories(run.file("janus"));
+  testing::Process janus(std::string(MBASIC_RELAY_DIR) + "/janus.sh",
+                         {run.file("janus").string(), "--api-port", std::to_string(kApiPort), "--ingest-port", std::to_string(kIngestPort),
+                          "--ice-iface", "mbr0"},
+                         {}, run.file("janus.out").string());
+  if (!wait_for_text(run.file("janus/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
+    return make_error(ErrorCode::unavailable, "relay: Janus did not start: " + slurp(run.file("janus.out")));
+  // The wire leaving Janus towards the viewers: its media ports, outgoing.
+  testing::Process capture("dumpcap", {"-q", "-i", "lo", "-f", std::string("udp src portrange ") + kJanusMediaPorts, "-w",
+                                       run.file("janus_out.pcapng").string()},
+                           {}, run.file("dumpcap.log").string());
+  std::vector<std::unique_ptr<Viewer>> viewers;
+  for (int i = 0; i < viewers_n; ++i) viewers.push_back(run.viewer("viewer" + std::to_string(i), key, true));
+  auto lan = run.viewer("lan", key, false);
+  for (auto& v : viewers)
+    if (!v->bridge->wait_for_err("receiving", std::chrono::seconds(60)))
+      return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp(run.file(v->name + "_bridge.log")));
+  if (!wait_for_text(run.file("dumpcap.log"), "Capturing on", std::chrono::seconds(10)))
+    return make_error(ErrorCode::unavailable, "relay: dumpcap did not start: " + slurp(run.file("dumpcap.log")));
+  testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(),
+                       {"--source", "synthetic:talk", "--extractor", "truth", "--frames", std::to_string(frames), "--control", "127.0.0.1:0",
+                        "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--send-to",
+                        "127.0.0.1:" + std::to_string(lan->port), "--stats-interval", "0", "--truth-out", run.file("encoder.jsonl").string()},
+                       {}, run.file("encoder.log").string());
+  if (!enc.wait_for_err("control on ", std::chrono::seconds(60))) return make_error(ErrorCode::unavailable, "relay: the encoder did not start");
+  const std::int64_t stream_start_us = now_us();
+  // The late joiner, in the stream's middle, a little before a key frame (its subscription
+  // takes some of that): at 4.45 s of 10 (--quick: 2.95 s of 7).
+  std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(std::max(500.0, frames / 30.0 * 1000 / 2 - 550))));
+  auto late = run.viewer("late", key, true);
+  const auto e = enc.wait();
+  const std::int64_t stream_end_us = now_us();
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  capture.signal(SIGTERM);
+  (void)capture.wait();
+  viewers.push_back(std::move(late));
+  viewers.push_back(std::move(lan));
+  for (auto& v : viewers) {
+    if (v->bridge) {
+      v->bridge->signal(SIGTERM);
+      (void)v->bridge->wait();
+    }
+    v->decoder->signal(SIGTERM);
+    (void)v->decoder->wait();
+  }
+  janus.signal(SIGTERM);
+  (void)janus.wait();
+  if (e.exit_code != 0) return make_error(ErrorCode::unavailable, "relay: the encoder failed: " + e.err);
+
+  std::map<std::uint32_t, std::pair<std::int64_t, std::uint64_t>> sent;  // ts90k -> sent_us, state hash
+  for (const auto& l : testing::json_lines(run.file("encoder.jsonl").string()))
+    if (l.contains("ts90k") && l.value("sent", false) && l.contains("sent_us"))
+      sent[l["ts90k"].get<std::uint32_t>()] = {l["sent_us"].get<std::int64_t>(), l["state_hash"].get<std::uint64_t>()};
+  const auto enc_summary = testing::summary_of(e.err);
+  int exact_viewers = 0;
+  std::vector<double> through, direct;
+  nlohmann::json per_viewer = nlohmann::json::array();
+  std::optional<double> late_first_ms, late_first_after_datagram_ms, late_first_after_open_ms;
+  int late_decoded = 0, late_exact = 0;
+  for (const auto& v : viewers) {
+    const Seen s = seen(run.file(v->name + ".jsonl"), sent);
+    if (v->name == "lan") {
+      direct = s.send_to_ready_ms;
+      continue;
+    }
+    if (v->name == "late") {
+      late_decoded = s.decoded, late_exact = s.exact;
+      if (s.first_exact_us) {
+        late_first_ms = (*s.first_exact_us - v->joined_us) / 1000.0;
+        const auto b = nlohmann::json::parse(slurp(run.file("late_bridge.json")), nullptr, false);
+        if (b.is_object() && b["first_message_monotonic_us"].is_number())
+          late_first_after_datagram_ms = (*s.first_exact_us - b["first_message_monotonic_us"].get<std::int64_t>()) / 1000.0;
+        if (b.is_object() && b["open_monotonic_us"].is_number())
+          late_first_after_open_ms = (*s.first_exact_us - b["open_monotonic_us"].get<std::int64_t>()) / 1000.0;
+      }
+      continue;
+    }
+    const bool all = s.decoded == static_cast<int>(sent.size()) && s.exact == s.decoded;
+    exact_viewers += all;
+    through.insert(through.end(), s.send_to_ready_ms.begin(), s.send_to_ready_ms.end());
+    per_viewer.push_back({{"name", v->name}, {"decoded", s.decoded}, {"exact", s.exact}});
+  }
+  auto janus_bytes = ip_bytes(run.file("janus_out.pcapng"));
+  if (!janus_bytes) return janus_bytes.error();
+  const double seconds = enc_summary.value("seconds", (stream_end_us - stream_start_us) / 1e6);  // the encoder's streaming time
+  const double datagrams = enc_summary.value("datagrams", 0.0), wire = enc_summary.value("wire_bytes", 0.0);
+  // The encoder's wire is per destination; the late joiner's share of the capture is counted
+  // in, so per viewer divides by the viewers weighted by the time they watched.
+  const double viewer_seconds = viewers_n * seconds + std::clamp((stream_end_us - viewers[viewers_n]->joined_us) / 1e6, 0.0, seconds);
+  nlohmann::json out;
+  out["viewers"] = viewers_n;
+  out["frames_sent"] = sent.size();
+  out["viewers_all_exact"] = exact_viewers;
+  out["per_viewer"] = per_viewer;
+  out["send_to_ready_ms"] = {{"through_janus_p50", percentile(through, 0.5)}, {"through_janus_p99", percentile(through, 0.99)},
+                             {"lan_p50", percentile(direct, 0.5)}, {"lan_p99", percentile(direct, 0.99)},
+                             {"p99_ratio_janus_to_lan", percentile(direct, 0.99) > 0 ? percentile(through, 0.99) / percentile(direct, 0.99) : -1}};
+  out["late_joiner"] = {{"decoded", late_decoded},
+                        {"exact", late_exact},
+                        {"first_exact_after_join_ms", late_first_ms ? *late_first_ms : -1},
+                        {"first_exact_after_channel_open_ms", late_first_after_open_ms ? *late_first_after_open_ms : -1},
+                        {"first_exact_after_first_datagram_ms", late_first_after_datagram_ms ? *late_first_after_datagram_ms : -1},
+                        {"target_ms", kKeyIntervalS * 1000 + 100}};
+  out["wire_kbps"] = {{"per_viewer_leaving_janus", *janus_bytes * 8 / viewer_seconds / 1000},
+                      {"lan_with_udp_ipv4", (wire + 28 * datagrams) * 8 / seconds / 1000},
+                      {"descriptions_in_lan", enc_summary.value("description_bytes", 0.0) * 8 / seconds / 1000}};
+  out["checks"]["every_viewer_exact"] = exact_viewers == viewers_n;
+  out["checks"]["late_joiner_exact"] = late_decoded > 0 && late_exact == late_decoded;
+  return out;
+}
+
+}  // namespace
+
+Result<nlohmann::json> run_relay_bench(const Options& opt) {
+  if (std::getenv(kInsideEnv)) return inside(opt);
+  // Outside: the same command again, inside a private network namespace.
+  const std::string self = fs::read_symlink("/proc/self/exe").string();
+  const std::string setup =
+      "set -e; ip link set lo up; ip link add mbr0 type veth peer name mbr1; ip link set mbr1 up; "
+      "ip addr add 10.77.0.1/24 dev mbr0; ip link set mbr0 up; "
+      "export " + std::string(kInsideEnv) + "=1; exec \"$0\" relay --viewers " + std::to_string(opt.viewers) + (opt.quick ? " --quick" : "");
+  const auto r = testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self});
+  auto j = nlohmann::json::parse(r.out, nullptr, false);
+  if (j.is_discarded() || !j.is_object())
+    return make_error(ErrorCode::unavailable, "relay: the run in the network namespace failed (exit " + std::to_string(r.exit_code) + "): " + r.err);
+  return j;
+}
+
+}  // namespace mbasic::bench
