@@ -36,25 +36,13 @@ namespace {
 namespace fs = std::filesystem;
 using reliability::now_us;
 using reliability::percentile;
+using testing::slurp_file;
+using testing::wait_for_file_text;
 
 constexpr int kApiPort = 8288, kIngestPort = 5204;
 constexpr const char* kInsideEnv = "MBASIC_RELAY_NETNS";  // set inside the namespace
 constexpr double kKeyIntervalS = 1.0;                     // the encoder's default
 constexpr const char* kJanusMediaPorts = "20000-40000";    // relay/janus.jcfg.in's rtp_port_range
-
-std::string slurp(const fs::path& p) {
-  std::ifstream in(p);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
-
-bool wait_for_text(const fs::path& p, const std::string& needle, std::chrono::seconds limit) {
-  const auto end = std::chrono::steady_clock::now() + limit;
-  while (std::chrono::steady_clock::now() < end) {
-    if (slurp(p).find(needle) != std::string::npos) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
 
 struct Viewer {
   std::string name;
@@ -138,8 +126,8 @@ Result<nlohmann::json> inside(const Options& opt) {
                          {run.file("janus").string(), "--api-port", std::to_string(kApiPort), "--ingest-port", std::to_string(kIngestPort),
                           "--ice-iface", "mbr0"},
                          {}, run.file("janus.out").string());
-  if (!wait_for_text(run.file("janus/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
-    return make_error(ErrorCode::unavailable, "relay: Janus did not start: " + slurp(run.file("janus.out")));
+  if (!wait_for_file_text(run.file("janus/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
+    return make_error(ErrorCode::unavailable, "relay: Janus did not start: " + slurp_file(run.file("janus.out")));
   // The wire leaving Janus towards the viewers: its media ports, outgoing.
   testing::Process capture("dumpcap", {"-q", "-i", "lo", "-f", std::string("udp src portrange ") + kJanusMediaPorts, "-w",
                                        run.file("janus_out.pcapng").string()},
@@ -149,9 +137,9 @@ Result<nlohmann::json> inside(const Options& opt) {
   auto lan = run.viewer("lan", key, false);
   for (auto& v : viewers)
     if (!v->bridge->wait_for_err("receiving", std::chrono::seconds(60)))
-      return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp(run.file(v->name + "_bridge.log")));
-  if (!wait_for_text(run.file("dumpcap.log"), "Capturing on", std::chrono::seconds(10)))
-    return make_error(ErrorCode::unavailable, "relay: dumpcap did not start: " + slurp(run.file("dumpcap.log")));
+      return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp_file(run.file(v->name + "_bridge.log")));
+  if (!wait_for_file_text(run.file("dumpcap.log"), "Capturing on", std::chrono::seconds(10)))
+    return make_error(ErrorCode::unavailable, "relay: dumpcap did not start: " + slurp_file(run.file("dumpcap.log")));
   testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(),
                        {"--source", "synthetic:talk", "--extractor", "truth", "--frames", std::to_string(frames), "--control", "127.0.0.1:0",
                         "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--send-to",
@@ -202,7 +190,7 @@ Result<nlohmann::json> inside(const Options& opt) {
       late_decoded = s.decoded, late_exact = s.exact;
       if (s.first_exact_us) {
         late_first_ms = (*s.first_exact_us - v->joined_us) / 1000.0;
-        const auto b = nlohmann::json::parse(slurp(run.file("late_bridge.json")), nullptr, false);
+        const auto b = nlohmann::json::parse(slurp_file(run.file("late_bridge.json")), nullptr, false);
         if (b.is_object() && b["first_message_monotonic_us"].is_number())
           late_first_after_datagram_ms = (*s.first_exact_us - b["first_message_monotonic_us"].get<std::int64_t>()) / 1000.0;
         if (b.is_object() && b["open_monotonic_us"].is_number())

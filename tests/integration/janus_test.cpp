@@ -38,6 +38,8 @@ using mbasic::testing::Agreement;
 using mbasic::testing::json_lines;
 using mbasic::testing::summary_of;
 const auto write_key = mbasic::testing::write_key_file;
+using mbasic::testing::wait_for_file_text;
+const auto slurp = [](const std::string& p) { return mbasic::testing::slurp_file(p); };
 
 const std::string kBin = MBASIC_BIN_DIR;
 const std::string kRelay = MBASIC_RELAY_DIR;
@@ -45,20 +47,6 @@ constexpr int kApiPort = 8188, kIngestPort = 5104;
 constexpr int kFrames = 150;  // five seconds at 30 fps, a key frame (and a description) each second
 
 std::string scratch(const std::string& name) { return (mbasic::testing::scratch_dir() / name).string(); }
-
-std::string slurp(const std::string& path) {
-  std::ifstream in(path);
-  return {std::istreambuf_iterator<char>(in), {}};
-}
-
-bool wait_for_file_text(const std::string& path, const std::string& needle, std::chrono::seconds limit) {
-  const auto end = std::chrono::steady_clock::now() + limit;
-  while (std::chrono::steady_clock::now() < end) {
-    if (slurp(path).find(needle) != std::string::npos) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return false;
-}
 
 // One viewer: the bridge subscribed to the mountpoint, the decoder behind it.
 struct Viewer {

@@ -2,11 +2,13 @@
 // What tests of the daemons read back: their JSON lines (the encoder's --truth-out, the
 // decoder's --params-out), the summary line each ends its log with, and the decoder's
 // frames against the encoder's by state hash at the same timestamp. Also a key file.
+#include <chrono>
 #include <cstdint>
 #include <filesystem>
 #include <fstream>
 #include <map>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -21,6 +23,21 @@ inline std::string write_key_file(const std::string& name, char digit) {
   std::filesystem::permissions(p, std::filesystem::perms::owner_read | std::filesystem::perms::owner_write,
                                std::filesystem::perm_options::replace);
   return p.string();
+}
+
+inline std::string slurp_file(const std::filesystem::path& path) {
+  std::ifstream in(path);
+  return {std::istreambuf_iterator<char>(in), {}};
+}
+
+// Waits until a file (a daemon's own log) holds `needle`; false after `limit`.
+inline bool wait_for_file_text(const std::filesystem::path& path, const std::string& needle, std::chrono::seconds limit) {
+  const auto end = std::chrono::steady_clock::now() + limit;
+  while (std::chrono::steady_clock::now() < end) {
+    if (slurp_file(path).find(needle) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return false;
 }
 
 inline std::vector<nlohmann::json> json_lines(const std::string& path) {
