@@ -253,11 +253,11 @@ class DisplayDaemon {
     if (!opened) return refuse_description(opened.error());
     auto whole = assembler_.add(opened->fragment);
     if (!whole) return refuse_description(whole.error());
-    if (!*whole) {
-      play_.count_unplayed(false);  // a fragment: more to come
+    if (!*whole || (*whole)->kind != protocol::DescriptionKind::session) {
+      play_.count_unplayed(false);  // a fragment (more to come), or the neutral frame's: the session first
       return false;
     }
-    auto described = protocol::parse_description(**whole);
+    auto described = protocol::parse_description((*whole)->bytes);
     if (!described) return refuse_description(described.error());
     if (described->params.ssrc != opened->ssrc || described->params.secure != net_.psk.has_value())
       return refuse_description(make_error(ErrorCode::malformed_packet, "[R37] description: names another SSRC or security than its datagram's"));

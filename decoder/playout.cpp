@@ -97,6 +97,7 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   if (!cam) return exit_code = 11, make_error(cam.error().code, "the encoder's calibration is unusable: " + cam.error().message);
   camera_ = *cam;
   opener_.emplace(media_key, ssrc, payload_type, tag_bytes);
+  carousel_.reset();
   ssrc_ = ssrc;
   jitter_.clear();
   next_ext_.reset();
@@ -118,12 +119,7 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
     if (o_.daemon.view == "framed") framing_.emplace(head_, *camera_);
     // The speaker's own face: the encoder's neutral frame, posed from its neutral points.
     textured_ = false;
-    if (!c.jpeg.empty() && c.neutral.core_complete()) {
-      const cv::Mat frame = cv::imdecode(c.jpeg, cv::IMREAD_COLOR);
-      auto pose = frame.empty() ? Result<PoseResult>(make_error(ErrorCode::io_error, "the neutral frame does not decode"))
-                                : solve_pose_refined(*camera_, c.neutral, face_.neutral_feature_points());
-      if (pose && renderer_->set_texture(frame, *camera_, pose->pose)) textured_ = true;
-    }
+    apply_neutral_frame(c);
     const DaemonOptions& d = o_.daemon;
     if (!d.video.empty() && !video_.isOpened()) {
       const bool avi = d.video.size() > 4 && d.video.substr(d.video.size() - 4) == ".avi";
@@ -220,12 +216,35 @@ Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
   return out;
 }
 
+void Playout::apply_neutral_frame(const protocol::Calibration& c) {
+  if (!gl_ || !renderer_ || !camera_ || textured_ || c.jpeg.empty() || !c.neutral.core_complete()) return;
+  const cv::Mat frame = cv::imdecode(c.jpeg, cv::IMREAD_COLOR);
+  auto pose = frame.empty() ? Result<PoseResult>(make_error(ErrorCode::io_error, "the neutral frame does not decode"))
+                            : solve_pose_refined(*camera_, c.neutral, face_.neutral_feature_points());
+  if (pose && renderer_->set_texture(frame, *camera_, pose->pose)) textured_ = true;
+}
+
 Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us) {
   n_.wire_bytes += datagram_bytes;
   if (packet.description) {
-    // The stream describing itself (for viewers with no control channel): this session
-    // already has what it says; its sequence number keeps the count of losses right.
+    // The stream describing itself (for viewers with no control channel): the session's
+    // description this session already has; the neutral frame's carousel gives the texture
+    // once whole. Its sequence number keeps the count of losses right either way.
     ++n_.descriptions;
+    auto whole = carousel_.add(packet.payload);
+    if (!whole) {
+      ++n_.rejected;
+      return Outcome::rejected;
+    }
+    if (*whole && (*whole)->kind == protocol::DescriptionKind::neutral_frame) {
+      auto c = protocol::parse_neutral_frame((*whole)->bytes);
+      if (!c) {
+        ++n_.rejected;
+        return Outcome::rejected;
+      }
+      ++n_.neutral_frames;
+      apply_neutral_frame(*c);
+    }
     return Outcome::buffered;
   }
   n_.payload_bytes += packet.payload.size();
@@ -349,6 +368,8 @@ nlohmann::json Playout::summary() const {
           {"concealed", n_.concealed},
           {"rejected", n_.rejected},
           {"descriptions", n_.descriptions},
+          {"neutral_frames", n_.neutral_frames},
+          {"textured", textured_},
           {"undecodable", n_.undecodable},
           {"too_late", n_.too_late},
           {"lost", std::max<std::int64_t>(0, seq.lost())},

@@ -28,6 +28,7 @@ namespace mbasic::decoder {
 struct PlayoutCounters {
   std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, too_late = 0;
   std::uint64_t descriptions = 0;  // the stream's description datagrams (payload type 127) in the session
+  std::uint64_t neutral_frames = 0;  // neutral frames whole from the carousel
   std::uint64_t payload_bytes = 0, wire_bytes = 0;
 };
 
@@ -82,6 +83,8 @@ class Playout {
  private:
   Playout(const DecoderOptions& o, HeadModel head) : o_(o), head_(std::move(head)), face_(head_) {}
   void render_now(bool fresh);  // fresh: the parameters just decoded (not a held face)
+  // The speaker's neutral frame as the texture, posed from its neutral points (once a session).
+  void apply_neutral_frame(const protocol::Calibration& c);
   Outcome process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us);
   // A datagram of several frames (--frames-per-packet): the first plays at once, the others
   // wait until their capture times have passed since the first's arrival.
@@ -117,6 +120,7 @@ class Playout {
   std::optional<std::uint32_t> last_frame_ts_;  // the last decoded frame's timestamp (90 kHz)
   double frame_time_s_ = 0;                     // its capture time since the session's first, s
   bool textured_ = false;  // the renderer holds the speaker's neutral frame
+  protocol::DescriptionAssembler carousel_;  // the neutral frame in band
   std::unique_ptr<GlContext> gl_;
   WindowContext* window_ = nullptr;  // gl_ when it is a window
   std::unique_ptr<HeadRenderer> renderer_;

@@ -363,6 +363,9 @@ class StreamSender {
     protocol::SessionNonce nonce{};
     std::int64_t every_us = 0;  // 0: never
     std::int64_t slack_us = 0;  // half a key interval: key frames a little early still carry one
+    // The neutral frame's carousel (--carousel-kbps): its fragments one at a time, round and round.
+    std::vector<std::vector<std::uint8_t>> carousel;
+    std::int64_t carousel_every_us = 0;
   };
   StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer, transport::MediaSender& sender,
                transport::ControlServer& server, transport::PcapngWriter* recorder, std::optional<protocol::RateController> rate,
@@ -436,6 +439,7 @@ class StreamSender {
     sending_fails_ = !sent_ok;
     if (!sent_ok) return lines;
     record(*datagram);
+    turn_carousel(ts90k);
     sent_ += frames;
     ++datagrams_;
     payload_bytes_ += payload->size();
@@ -451,7 +455,8 @@ class StreamSender {
   std::uint64_t payload_bytes() const { return payload_bytes_; }
   std::uint64_t wire_bytes() const { return wire_bytes_; }
   std::uint64_t description_datagrams() const { return description_datagrams_; }
-  std::uint64_t description_bytes() const { return description_bytes_; }
+  std::uint64_t description_bytes() const { return description_bytes_; }  // the carousel's too
+  std::uint64_t carousel_datagrams() const { return carousel_datagrams_; }
 
  private:
   // The description's datagrams, when one is due, right before a key frame's: a viewer
@@ -476,6 +481,23 @@ class StreamSender {
       description_bytes_ += d->size();
     }
   }
+  // The carousel's next fragment, when due (after a frame's datagram: it never delays one).
+  void turn_carousel(std::uint32_t ts90k) {
+    if (in_band_.carousel.empty()) return;
+    const std::int64_t now = now_us();
+    if (carousel_due_us_ && now < *carousel_due_us_) return;
+    carousel_due_us_ = now + in_band_.carousel_every_us;
+    auto d = sealer_.seal_description(in_band_.carousel[carousel_next_], ts90k, in_band_.nonce);
+    if (!d) return;
+    carousel_next_ = (carousel_next_ + 1) % in_band_.carousel.size();
+    server_.set_stream_position(sealer_.next_extended_sequence());
+    if (!sender_.send(*d)) return;
+    record(*d);
+    ++datagrams_;
+    ++carousel_datagrams_;
+    wire_bytes_ += d->size();
+    description_bytes_ += d->size();
+  }
   void record(const std::vector<std::uint8_t>& datagram) {
     if (!recorder_) return;
     const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
@@ -494,7 +516,9 @@ class StreamSender {
   std::vector<nlohmann::json> pending_lines_;  // their JSON lines, each with its ts90k
   bool sending_fails_ = false;  // the last send failed
   InBand in_band_;
-  std::optional<std::int64_t> last_description_us_;
+  std::optional<std::int64_t> last_description_us_, carousel_due_us_;
+  std::size_t carousel_next_ = 0;
+  std::uint64_t carousel_datagrams_ = 0;
   std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0, description_datagrams_ = 0, description_bytes_ = 0;
 };
 
@@ -671,6 +695,7 @@ nlohmann::json summary_of(const LoopCounters& n, const StreamSender& stream, con
           {"wire_bytes", stream.wire_bytes()},
           {"description_datagrams", stream.description_datagrams()},
           {"description_bytes", stream.description_bytes()},
+          {"carousel_datagrams", stream.carousel_datagrams()},
           {"seconds", n.seconds},
           {"key_requests", roster.key_requests()},
           {"reports", roster.reports()},
@@ -754,10 +779,27 @@ int run_capture_pipeline(const EncoderOptions& o) {
   StreamSender::InBand in_band;
   const double describe_every_s = o.describe_every_s >= 0 ? o.describe_every_s : (net->send_to.empty() ? 0.0 : o.key_interval_s);
   if (describe_every_s > 0) {
-    auto fragments = protocol::fragment_description(protocol::serialize_description({cfg.params, cfg.calibration}), 1);
+    auto fragments =
+        protocol::fragment_description(protocol::serialize_description({cfg.params, cfg.calibration}), protocol::DescriptionKind::session, 1);
     if (!fragments) return fail(fragments.error(), 2);
-    in_band = {std::move(*fragments), cfg.nonce, static_cast<std::int64_t>(describe_every_s * 1e6),
-               static_cast<std::int64_t>(o.key_interval_s * 1e6 / 2)};
+    in_band.fragments = std::move(*fragments);
+    in_band.every_us = static_cast<std::int64_t>(describe_every_s * 1e6);
+    in_band.slack_us = static_cast<std::int64_t>(o.key_interval_s * 1e6 / 2);
+  }
+  in_band.nonce = cfg.nonce;
+  if (o.carousel_kbps > 0) {
+    auto carousel = cfg.calibration.jpeg.empty()
+                        ? Result<std::vector<std::vector<std::uint8_t>>>(make_error(ErrorCode::unavailable, "there is no neutral frame (--no-neutral-frame, or no face in the calibration)"))
+                        : protocol::fragment_description(protocol::serialize_neutral_frame(cfg.calibration), protocol::DescriptionKind::neutral_frame, 1);
+    if (carousel) {
+      in_band.carousel = std::move(*carousel);
+      // A datagram's bits at the rate asked: the time between two fragments.
+      in_band.carousel_every_us = static_cast<std::int64_t>(protocol::kMaxDatagramBytes * 8 / (o.carousel_kbps * 1000) * 1e6);
+      logger.log(LogLevel::info, "neutral frame in band: %zu fragments, one every %.2f s (%.1f s a round)", in_band.carousel.size(),
+                 in_band.carousel_every_us / 1e6, in_band.carousel.size() * in_band.carousel_every_us / 1e6);
+    } else {
+      logger.log(LogLevel::warn, "no neutral frame in band: %s", carousel.error().message.c_str());
+    }
   }
   StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate, static_cast<std::size_t>(o.frames_per_packet),
                       std::move(in_band));

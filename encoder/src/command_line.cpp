@@ -69,6 +69,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
                  "seconds between the stream's descriptions in band, each before a key frame, for viewers with no control channel "
                  "(0: never; default: every key frame with --send-to, else never)")
       ->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--carousel-kbps", o.carousel_kbps,
+                 "send the neutral frame (the texture) in band too, round and round at this many kbit/s, for viewers with no control "
+                 "channel (0: not in band)")
+      ->check(CLI::Range(0.0, 1000.0));
   app.add_option("--quant", o.quant_step, "quantization step, pixels (a multiple of 1/64)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
   app.add_option("--rd-lambda", o.rd_lambda,
                  "the residuals' rate-distortion choice: what a bit is worth in squared quantization steps (0: round every point to the nearest step)")

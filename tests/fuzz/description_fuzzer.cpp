@@ -14,11 +14,11 @@ namespace {
 void parse_and_check(std::span<const std::uint8_t> bytes) {
   using namespace mbasic::protocol;
   auto d = parse_description(bytes);
-  if (!d.ok()) {
-    if (d.error().detail == 0) std::abort();  // every refusal names its rule
-    return;
-  }
-  if (!parse_description(serialize_description(*d)).ok()) std::abort();
+  if (d.ok() && !parse_description(serialize_description(*d)).ok()) std::abort();
+  if (!d.ok() && d.error().detail == 0) std::abort();  // every refusal names its rule
+  auto n = parse_neutral_frame(bytes);
+  if (n.ok() && !parse_neutral_frame(serialize_neutral_frame(*n)).ok()) std::abort();
+  if (!n.ok() && n.error().detail == 0) std::abort();
 }
 
 }  // namespace
@@ -45,7 +45,7 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
           if (whole.error().detail == 0) std::abort();
           return 0;
         }
-        if (whole->has_value()) parse_and_check(**whole);
+        if (whole->has_value()) parse_and_check((*whole)->bytes);
       }
     }
   }

@@ -105,7 +105,7 @@ int main(int argc, char** argv) {
     d.params.ssrc = 0x01020304;
     d.calibration = c;
     const auto bytes = serialize_description(d);
-    const auto fragments = fragment_description(bytes, 1).value();
+    const auto fragments = fragment_description(bytes, DescriptionKind::session, 1).value();
     const auto write = [&](const std::string& name, char mode, std::span<const std::uint8_t> b) {
       std::ofstream f(std::string(argv[4]) + "/" + name, std::ios::binary);
       f << mode;

@@ -3,6 +3,7 @@
 // every frame exact (the decoder's state hash against the encoder's at the same timestamp),
 // a late joiner, a viewer with the wrong key, a forger at the viewer's port, a restart, and
 // the flags' clear refusals.
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <filesystem>
@@ -147,6 +148,33 @@ TEST(InBand, AViewerFollowsARestartedEncoder) {
   EXPECT_NE(v.err.find("\"decoded\":50"), std::string::npos) << v.err;
 }
 
+// The neutral frame (the texture) on its slow carousel: a viewer with no control channel
+// gets the speaker's face too, once the round is whole.
+TEST(InBand, TheNeutralFrameComesRoundTheCarousel) {
+  const std::string key = write_key("inband6", '9');
+  const auto port = mbasic::testing::free_udp_port();
+  auto args = viewer_args(key, port, scratch("ib6_dec.jsonl"), 120);
+  args[std::find(args.begin(), args.end(), "none") - args.begin()] = "offscreen";
+  args.insert(args.end(), {"--render-mode", "textured"});
+  Process viewer(kBin + "/mbasic-decoder", args);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  auto enc_args = encoder_args(key, 150, {"127.0.0.1:" + std::to_string(port)}, scratch("ib6_enc.jsonl"));
+  enc_args.insert(enc_args.end(), {"--carousel-kbps", "400"});  // a round in about a second
+  const ProcessOutcome enc = mbasic::testing::run_process(kBin + "/mbasic-encoder", enc_args);
+  ASSERT_EQ(enc.exit_code, 0) << enc.err;
+  const ProcessOutcome v = viewer.wait();
+  ASSERT_EQ(v.exit_code, 0) << v.err;
+  const auto es = summary_of(enc.err), vs = summary_of(v.err);
+  EXPECT_GT(es["carousel_datagrams"].get<int>(), 5) << enc.err;
+  EXPECT_GE(vs["neutral_frames"].get<int>(), 1) << v.err;
+  EXPECT_EQ(vs["textured"], true) << v.err;
+  EXPECT_EQ(vs["rejected"], 0);
+  EXPECT_EQ(vs["lost"], 0);
+  const Agreement a = agreement(scratch("ib6_enc.jsonl"), scratch("ib6_dec.jsonl"));
+  EXPECT_EQ(a.decoded, 120);
+  EXPECT_EQ(a.exact, 120);
+}
+
 TEST(InBand, FlagsAreCheckedAndClear) {
   const std::string key = write_key("inband5", '8');
   const auto dec = [](std::vector<std::string> args) { return mbasic::testing::run_process(kBin + "/mbasic-decoder", args); };
@@ -163,6 +191,7 @@ TEST(InBand, FlagsAreCheckedAndClear) {
   EXPECT_EQ(enc({"--send-to", "127.0.0.1:0"}).exit_code, 2);
   EXPECT_EQ(enc({"--send-to", "[::1]:5000"}).exit_code, 2);  // the socket is --control's IPv4
   EXPECT_EQ(enc({"--describe-every", "-2"}).exit_code, 2);
+  EXPECT_EQ(enc({"--carousel-kbps", "-1"}).exit_code, 2);
   const auto keyless = enc({"--send-to", "192.0.2.1:5000"});
   EXPECT_EQ(keyless.exit_code, 10) << keyless.err;
   EXPECT_EQ(enc({"--send-to", "192.0.2.1:5000", "--key", key, "--describe-every", "0"}).exit_code, 0);

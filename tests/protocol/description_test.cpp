@@ -102,38 +102,68 @@ TEST(StreamDescription, AnythingButParamsThenCalibrationBreaksR37) {
 TEST(StreamDescription, FragmentsReassembleInAnyOrderAndBadOnesBreakR36) {
   std::vector<std::uint8_t> big(3 * kFragmentBytes + 17);
   for (std::size_t i = 0; i < big.size(); ++i) big[i] = static_cast<std::uint8_t>(i * 31);
-  auto parts = fragment_description(big, 7);
+  auto parts = fragment_description(big, DescriptionKind::neutral_frame, 7);
   ASSERT_TRUE(parts.ok());
   ASSERT_EQ(parts->size(), 4u);
   DescriptionAssembler a;
+  // A session description between the neutral frame's fragments completes on its own.
+  auto session = fragment_description(std::vector<std::uint8_t>(30, 1), DescriptionKind::session, 3);
   for (std::size_t i : {2u, 0u, 3u}) {
     auto r = a.add((*parts)[i]);
     ASSERT_TRUE(r.ok());
     EXPECT_FALSE(r->has_value());
+    if (i == 0) {
+      auto s = a.add((*session)[0]);
+      ASSERT_TRUE(s.ok() && s->has_value());
+      EXPECT_EQ((*s)->kind, DescriptionKind::session);
+      EXPECT_EQ((*s)->bytes, std::vector<std::uint8_t>(30, 1));
+    }
   }
   // Malformed fragments change nothing.
   const auto r36 = [&](std::vector<std::uint8_t> f) {
     auto r = a.add(f);
     return !r.ok() && r.error().detail == 36;
   };
-  EXPECT_TRUE(r36({0, 7, 0, 4}));                                    // header only
-  EXPECT_TRUE(r36({0, 7, 4, 4, 1}));                                 // index past the count
-  EXPECT_TRUE(r36({0, 7, 0, 0, 1}));                                 // count 0
-  EXPECT_TRUE(r36({0, 7, 1, 4, 1, 2}));                              // a short fragment before the last
+  EXPECT_TRUE(r36({1, 0, 7, 0, 4}));                                 // header only
+  EXPECT_TRUE(r36({1, 0, 7, 4, 4, 1}));                              // index past the count
+  EXPECT_TRUE(r36({1, 0, 7, 0, 0, 1}));                              // count 0
+  EXPECT_TRUE(r36({1, 0, 7, 1, 4, 1, 2}));                           // a short fragment before the last
+  EXPECT_TRUE(r36({2, 0, 7, 0, 1, 1}));                              // an unknown kind
   std::vector<std::uint8_t> overlong((*parts)[0]);
   overlong.push_back(0);
   EXPECT_TRUE(r36(overlong));
   auto last = a.add((*parts)[1]);
   ASSERT_TRUE(last.ok());
   ASSERT_TRUE(last->has_value());
-  EXPECT_EQ(**last, big);
+  EXPECT_EQ((*last)->kind, DescriptionKind::neutral_frame);
+  EXPECT_EQ((*last)->bytes, big);
   // A fragment of a newer revision starts over.
-  auto next = fragment_description(std::vector<std::uint8_t>(10, 5), 8);
+  auto next = fragment_description(std::vector<std::uint8_t>(10, 5), DescriptionKind::neutral_frame, 8);
   ASSERT_TRUE(a.add((*parts)[0]).ok());
   auto whole = a.add((*next)[0]);
   ASSERT_TRUE(whole.ok() && whole->has_value());
-  EXPECT_EQ(**whole, std::vector<std::uint8_t>(10, 5));
-  EXPECT_FALSE(fragment_description(std::vector<std::uint8_t>(kMaxFragments * kFragmentBytes + 1), 1).ok());
+  EXPECT_EQ((*whole)->bytes, std::vector<std::uint8_t>(10, 5));
+  EXPECT_FALSE(fragment_description(std::vector<std::uint8_t>(kMaxFragments * kFragmentBytes + 1), DescriptionKind::session, 1).ok());
+}
+
+TEST(StreamDescription, TheNeutralFrameIsOneCalibrationWithItsJpeg) {
+  Calibration c = example().calibration;
+  c.jpeg = {0xFF, 0xD8, 0xFF, 0xE0, 9, 9, 9};
+  auto back = parse_neutral_frame(serialize_neutral_frame(c));
+  ASSERT_TRUE(back.ok()) << back.error().message;
+  EXPECT_EQ(back->jpeg, c.jpeg);
+  EXPECT_EQ(back->neutral.valid_mask, c.neutral.valid_mask);
+  const auto r37 = [](std::vector<std::uint8_t> bytes) {
+    auto r = parse_neutral_frame(bytes);
+    return !r.ok() && r.error().detail == 37;
+  };
+  Calibration no_jpeg = c;
+  no_jpeg.jpeg.clear();
+  EXPECT_TRUE(r37(serialize_neutral_frame(no_jpeg)));
+  EXPECT_TRUE(r37(serialize(ControlMessage{example().params})));
+  auto trailing = serialize_neutral_frame(c);
+  trailing.push_back(1);
+  EXPECT_TRUE(r37(trailing));
 }
 
 TEST(DescriptionDatagrams, AViewerOpensThemWithThePreSharedKeyAlone) {
@@ -143,7 +173,7 @@ TEST(DescriptionDatagrams, AViewerOpensThemWithThePreSharedKeyAlone) {
   // Past the first sequence cycle: the prefix tells the place.
   PacketSealer sealer(derive_media_key(psk, nonce, ssrc), ssrc, (std::uint64_t{5} << 16) + 65530, 100, kShortTagBytes);
   const auto bytes = serialize_description(example());
-  auto parts = fragment_description(bytes, 1);
+  auto parts = fragment_description(bytes, DescriptionKind::session, 1);
   ASSERT_TRUE(parts.ok());
   for (int i = 0; i < 3; ++i) ASSERT_TRUE(sealer.seal(std::vector<std::uint8_t>{0x80}, 0, false).ok());  // frames before it
   const std::uint64_t at = sealer.next_extended_sequence();
@@ -192,7 +222,7 @@ TEST(DescriptionDatagrams, ASessionsOpenerTakesThemInItsSequenceAndMarksThem) {
   PacketSealer sealer(media, ssrc, 100, 96, kShortTagBytes);
   PacketOpener opener(media, ssrc, 96, kShortTagBytes);
   auto frame = sealer.seal(std::vector<std::uint8_t>{0x80, 1}, 0, true);
-  auto desc = sealer.seal_description(std::vector<std::uint8_t>{0, 1, 0, 1, 42}, 0, nonce);
+  auto desc = sealer.seal_description(std::vector<std::uint8_t>{0, 0, 1, 0, 1, 42}, 0, nonce);
   auto frame2 = sealer.seal(std::vector<std::uint8_t>{0x80, 2}, 3000, false);
   for (auto* d : {&frame, &desc, &frame2}) ASSERT_TRUE(d->ok());
   auto a = opener.open(*frame);
@@ -209,7 +239,7 @@ TEST(DescriptionDatagrams, ASessionsOpenerTakesThemInItsSequenceAndMarksThem) {
   auto b = opener.open(*desc);
   ASSERT_TRUE(b.ok()) << b.error().message;
   EXPECT_TRUE(b->description);
-  EXPECT_EQ(b->payload, (std::vector<std::uint8_t>{0, 1, 0, 1, 42}));
+  EXPECT_EQ(b->payload, (std::vector<std::uint8_t>{0, 0, 1, 0, 1, 42}));
   auto c = opener.open(*frame2);
   ASSERT_TRUE(c.ok());
   EXPECT_EQ(opener.sequence().lost(), 0);  // one sequence: no gap where the description was

@@ -45,6 +45,7 @@ struct EncoderOptions {
   int multicast_ttl = 1;
   std::string multicast_interface;
   std::vector<std::string> send_to;        // --send-to HOST:PORT: also always to these (a relay's ingest port)
+  double carousel_kbps = 0;                // --carousel-kbps: the neutral frame in band, at this rate (0: not in band)
   double describe_every_s = -1;            // --describe-every: the stream's description in band (-1: the key interval with --send-to, else never)
   double quant_step = protocol::CodecSettings{}.quant_step_px;  // px
   double rd_lambda = protocol::CodecSettings{}.rd_lambda;   // --rd-lambda: squared steps a bit is worth (the residuals' choice)
