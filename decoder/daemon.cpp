@@ -19,6 +19,7 @@
 #include "mbasic/protocol.hpp"
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
+#include "mbasic/transport/janus.hpp"
 #include "mbasic/transport/media_socket.hpp"
 #include "mbasic/transport/capture.hpp"
 #include "playout.hpp"
@@ -65,6 +66,9 @@ Result<DecoderNetwork> network_setup(const DecoderOptions& o, int& code) {
   // only on loopback (or --insecure), as towards an encoder.
   if (auto ok = transport::check_security_policy(d.in_band ? n.listen : n.server, n.psk.has_value(), d.insecure); !ok)
     return code = 10, ok.error();
+  // Through a relay anyone may have sent the stream: a key, or --insecure.
+  if (!d.janus.empty() && !n.psk && !d.insecure)
+    return code = 10, make_error(ErrorCode::invalid_argument, "--janus: a stream through a relay needs --key (or --insecure)");
   auto group_interface = transport::find_multicast_interface(d.multicast_interface);
   if (!group_interface) return code = 9, group_interface.error();
   n.group_interface = *group_interface;
@@ -76,14 +80,16 @@ class DisplayDaemon {
   DisplayDaemon(asio::io_context& io, const DecoderOptions& o, const DecoderNetwork& net, Playout& play,
                 std::unique_ptr<transport::MediaReceiver> receiver)
       : io_(io), d_(o.daemon), net_(net), play_(play), logger_("mbasic-decoder", log_level(o)), receiver_(std::move(receiver)),
-        local_(receiver_->local_endpoint()),
+        local_(receiver_ ? receiver_->local_endpoint() : transport::Endpoint{}),
         media_port_(d_.advertise_media_port ? static_cast<std::uint16_t>(d_.advertise_media_port) : local_.port),
         period_(std::chrono::microseconds(static_cast<std::int64_t>(1e6 / d_.fps))) {}
 
   // Runs until the session ends, a signal comes or the window closes; the exit code.
   int run() {
     if (!d_.in_band) connect();
-    receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
+    if (receiver_)
+      receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
+    if (!d_.janus.empty() && !subscribe_to_janus()) return exit_code_;
     schedule_tick();
     schedule_report();
     asio::signal_set signals(io_, SIGINT, SIGTERM);
@@ -106,7 +112,8 @@ class DisplayDaemon {
     if (stopping_) return;
     stopping_ = true;
     exit_code_ = code;
-    receiver_->stop();
+    if (receiver_) receiver_->stop();
+    if (janus_) janus_->stop();
     if (client_) client_->close();
     io_.stop();
   }
@@ -175,6 +182,37 @@ class DisplayDaemon {
       (void)play_.flush();
       stop(code);
     });
+  }
+
+  // --- The receive through Janus (--janus): a WebRTC viewer of its mountpoint; the stream
+  // describes itself (--in-band). A failure later ends the run with exit 9. ---
+  bool subscribe_to_janus() {
+    transport::JanusOptions jo;
+    jo.url = d_.janus;
+    jo.mountpoint = d_.mountpoint;
+    if (!d_.janus_secrets.empty()) {
+      auto read = transport::read_janus_secrets(d_.janus_secrets, jo);
+      if (!read) {
+        logger_.log(LogLevel::error, "%s", read.error().message.c_str());
+        exit_code_ = 2;
+        return false;
+      }
+      jo = *read;
+    }
+    auto j = transport::JanusReceiver::start(
+        io_, jo, [this](std::span<const std::uint8_t> datagram) { on_datagram(datagram, transport::Endpoint{}); },
+        [this](const Error& why) {
+          logger_.log(LogLevel::error, "%s", why.message.c_str());
+          stop(9);
+        });
+    if (!j) {
+      logger_.log(LogLevel::error, "%s", j.error().message.c_str());
+      exit_code_ = 9;
+      return false;
+    }
+    janus_ = std::move(*j);
+    logger_.log(LogLevel::info, "watching mountpoint %llu of Janus at %s", static_cast<unsigned long long>(d_.mountpoint), d_.janus.c_str());
+    return true;
   }
 
   // --- The receive: the socket, a group joined, the recording. ---
@@ -366,7 +404,8 @@ class DisplayDaemon {
   const DecoderNetwork& net_;
   Playout& play_;
   const Logger logger_;
-  std::unique_ptr<transport::MediaReceiver> receiver_;  // the unicast socket, or one joined to the group
+  std::unique_ptr<transport::MediaReceiver> receiver_;  // the unicast socket, or one joined to the group (none with --janus)
+  std::unique_ptr<transport::JanusReceiver> janus_;     // --janus
   std::vector<std::unique_ptr<transport::MediaReceiver>> retired_;
   transport::Endpoint local_;
   const std::uint16_t media_port_;
@@ -400,9 +439,13 @@ int run_display_pipeline(const DecoderOptions& o) {
   auto playout = Playout::create(o, code);
   if (!playout) return fail(playout.error(), code);
   asio::io_context io;
-  auto opened = transport::MediaReceiver::open(io, net->listen, net->group_interface);
-  if (!opened) return fail(opened.error(), 9);
-  DisplayDaemon daemon(io, o, *net, **playout, std::move(*opened));
+  std::unique_ptr<transport::MediaReceiver> receiver;
+  if (o.daemon.janus.empty()) {
+    auto opened = transport::MediaReceiver::open(io, net->listen, net->group_interface);
+    if (!opened) return fail(opened.error(), 9);
+    receiver = std::move(*opened);
+  }
+  DisplayDaemon daemon(io, o, *net, **playout, std::move(receiver));
   return daemon.run();
 }
 

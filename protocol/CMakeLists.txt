@@ -38,3 +38,15 @@ target_compile_definitions(mbasic_transport PUBLIC BOOST_ASIO_NO_DEPRECATED)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   set_source_files_properties(transport/src/control_channel.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
 endif()
+
+# protocol/transport's Janus viewer (webrtcbin, Janus's HTTP API): its own target, so only the
+# decoder links GStreamer.
+pkg_check_modules(GST_WEBRTC REQUIRED IMPORTED_TARGET gstreamer-webrtc-1.0 gstreamer-sdp-1.0 gstreamer-1.0)
+add_library(mbasic_transport_janus
+  transport/src/janus_api.cpp
+  transport/src/janus_receiver.cpp)
+add_library(mbasic::transport_janus ALIAS mbasic_transport_janus)
+target_include_directories(mbasic_transport_janus PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/transport/include)
+target_link_libraries(mbasic_transport_janus PUBLIC mbasic::common Boost::headers Threads::Threads nlohmann_json::nlohmann_json
+                      PRIVATE PkgConfig::GST_WEBRTC mbasic_warnings)
+target_compile_definitions(mbasic_transport_janus PUBLIC BOOST_ASIO_NO_DEPRECATED)

@@ -72,6 +72,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--connect", d.connect, "the encoder's control channel HOST:PORT (starts the display pipeline)");
   app.add_flag("--in-band", d.in_band,
                "no control channel: start from the stream's own description (an encoder's --describe-every; a viewer behind a relay)");
+  auto* janus = app.add_option("--janus", d.janus, "watch the stream through Janus: its HTTP API, http://HOST:PORT/janus (WebRTC; implies --in-band)");
+  app.add_option("--mountpoint", d.mountpoint, "with --janus: the streaming mountpoint's id")->check(CLI::Range(std::uint64_t{1}, std::uint64_t{1} << 53))->needs(janus);
+  app.add_option("--janus-secrets", d.janus_secrets, "with --janus: relay/janus.sh's secrets.env (the API secret and the mountpoint's pin)")
+      ->needs(janus);
   app.add_option("--advertise-media-port", d.advertise_media_port, "tell the encoder to send to this port (a relay in between)")
       ->check(CLI::Range(1, 65535));
   app.add_option("--key", d.key_file, "pre-shared key file (without one, only loopback encoders)");
@@ -139,6 +143,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   out.text = parsed->text;
   still.out_given = out_opt->count() > 0;
   if (msaa_opt->count() > 0) still.msaa = d.msaa;
+  if (!d.janus.empty()) d.in_band = true;
   if (d.in_band && !d.connect.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --in-band takes the session from the stream, --connect from the encoder: one of them");
   if (d.in_band && (d.advertise_media_port || d.reconnect || !d.replay.empty()))

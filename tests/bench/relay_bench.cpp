@@ -1,12 +1,11 @@
 // mbasic-bench relay [--viewers N] [--quick]: many viewers through Janus on this machine.
 // Debian's Janus (relay/janus.sh), the encoder feeding its mountpoint (--send-to, the
-// description in band), N native viewers (relay/janus_bridge.py, aiortc, handing datagrams
-// to mbasic-decoder --in-band, no rendering), one late joiner, and the peer in the same run: a
-// LAN viewer the encoder sends to directly. Janus offers no loopback candidates, so the
+// description in band), N native viewers (mbasic-decoder --janus: webrtcbin, no rendering),
+// one late joiner, and the peer in the same run: a LAN viewer the encoder sends to directly. Janus offers no loopback candidates, so the
 // bench runs itself again inside a private network namespace (a veth pair, 10.77.0.1/24).
 // Reports: viewers exact, the latency from the encoder's send to a viewer's parameters ready
-// (through Janus, and the LAN peer's), the late joiner's first exact frame after it asked to
-// join, and the wire leaving Janus per viewer (DTLS/SCTP over UDP, captured with dumpcap on
+// (through Janus, and the LAN peer's), the late joiner's first exact frame after it started
+// and after it said it was watching, and the wire leaving Janus per viewer (DTLS/SCTP over UDP, captured with dumpcap on
 // the namespace's loopback) beside the LAN's (RTP/UDP/IPv4).
 #include <unistd.h>
 
@@ -46,9 +45,9 @@ constexpr const char* kJanusMediaPorts = "20000-40000";    // relay/janus.jcfg.i
 
 struct Viewer {
   std::string name;
-  std::uint16_t port = 0;
-  std::unique_ptr<testing::Process> decoder, bridge;
-  std::int64_t joined_us = 0;  // when it asked to join (the bridge started)
+  std::uint16_t port = 0;  // the LAN viewer's
+  std::unique_ptr<testing::Process> decoder;
+  std::int64_t joined_us = 0;  // when it started
 };
 
 class RelayRun {
@@ -57,25 +56,22 @@ class RelayRun {
   const fs::path& dir() const { return dir_; }
   fs::path file(const std::string& name) const { return dir_ / name; }
 
+  // A viewer through Janus (mbasic-decoder --janus, webrtcbin), or the LAN's (--in-band on a
+  // UDP port the encoder sends to).
   std::unique_ptr<Viewer> viewer(const std::string& name, const std::string& key, bool through_janus) {
     auto v = std::make_unique<Viewer>();
     v->name = name;
-    v->port = testing::free_udp_port();
-    const std::string listen = "127.0.0.1:" + std::to_string(v->port);
-    v->decoder = std::make_unique<testing::Process>(
-        (reliability::bin_dir() / "mbasic-decoder").string(),
-        std::vector<std::string>{"--in-band", "--listen", listen, "--key", key, "--render", "none", "--stats-interval", "0", "--params-out",
-                                 file(name + ".jsonl").string()},
-        std::vector<std::string>{}, file(name + ".log").string());
+    std::vector<std::string> args = {"--key", key, "--render", "none", "--stats-interval", "0", "--params-out", file(name + ".jsonl").string()};
+    if (through_janus) {
+      args.insert(args.end(), {"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--janus-secrets",
+                               file("janus/secrets.env").string()});
+    } else {
+      v->port = testing::free_udp_port();
+      args.insert(args.end(), {"--in-band", "--listen", "127.0.0.1:" + std::to_string(v->port)});
+    }
     v->joined_us = now_us();
-    if (through_janus)
-      v->bridge = std::make_unique<testing::Process>(
-          "/usr/bin/python3",
-          std::vector<std::string>{std::string(MBASIC_RELAY_DIR) + "/janus_bridge.py", "--janus",
-                                   "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--secrets",
-                                   file("janus/secrets.env").string(), "--forward", listen, "--stats",
-                                   file(name + "_bridge.json").string()},
-          std::vector<std::string>{}, file(name + "_bridge.log").string());
+    v->decoder = std::make_unique<testing::Process>((reliability::bin_dir() / "mbasic-decoder").string(), args, std::vector<std::string>{},
+                                                    file(name + ".log").string());
     return v;
   }
 
@@ -118,7 +114,7 @@ Result<long long> ip_bytes(const fs::path& capture) {
 
 Result<nlohmann::json> inside(const Options& opt) {
   const int viewers_n = opt.viewers;
-  const int frames = opt.quick ? 210 : 300;  // --quick: 7 s, the late joiner at 2.95 s (its bridge starts in 1-3 s)
+  const int frames = opt.quick ? 210 : 300;  // --quick: 7 s, the late joiner at 2.95 s
   RelayRun run(testing::scratch_dir() / "relay");
   const std::string key = testing::write_key_file("relay", '4');
   fs::create_directories(run.file("janus"));
@@ -136,8 +132,8 @@ Result<nlohmann::json> inside(const Options& opt) {
   for (int i = 0; i < viewers_n; ++i) viewers.push_back(run.viewer("viewer" + std::to_string(i), key, true));
   auto lan = run.viewer("lan", key, false);
   for (auto& v : viewers)
-    if (!v->bridge->wait_for_err("receiving", std::chrono::seconds(60)))
-      return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp_file(run.file(v->name + "_bridge.log")));
+    if (!v->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(60)))
+      return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp_file(run.file(v->name + ".log")));
   if (!wait_for_file_text(run.file("dumpcap.log"), "Capturing on", std::chrono::seconds(10)))
     return make_error(ErrorCode::unavailable, "relay: dumpcap did not start: " + slurp_file(run.file("dumpcap.log")));
   testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(),
@@ -151,6 +147,8 @@ Result<nlohmann::json> inside(const Options& opt) {
   // takes some of that): at 4.45 s of 10 (--quick: 2.95 s of 7).
   std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(std::max(500.0, frames / 30.0 * 1000 / 2 - 550))));
   auto late = run.viewer("late", key, true);
+  std::optional<std::int64_t> late_watching_us;
+  if (late->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(10))) late_watching_us = now_us();
   const auto e = enc.wait();
   const std::int64_t stream_end_us = now_us();
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -159,10 +157,6 @@ Result<nlohmann::json> inside(const Options& opt) {
   viewers.push_back(std::move(late));
   viewers.push_back(std::move(lan));
   for (auto& v : viewers) {
-    if (v->bridge) {
-      v->bridge->signal(SIGTERM);
-      (void)v->bridge->wait();
-    }
     v->decoder->signal(SIGTERM);
     (void)v->decoder->wait();
   }
@@ -178,7 +172,7 @@ Result<nlohmann::json> inside(const Options& opt) {
   int exact_viewers = 0;
   std::vector<double> through, direct;
   nlohmann::json per_viewer = nlohmann::json::array();
-  std::optional<double> late_first_ms, late_first_after_datagram_ms, late_first_after_open_ms;
+  std::optional<double> late_first_ms, late_first_after_watching_ms;
   int late_decoded = 0, late_exact = 0;
   for (const auto& v : viewers) {
     const Seen s = seen(run.file(v->name + ".jsonl"), sent);
@@ -190,11 +184,7 @@ Result<nlohmann::json> inside(const Options& opt) {
       late_decoded = s.decoded, late_exact = s.exact;
       if (s.first_exact_us) {
         late_first_ms = (*s.first_exact_us - v->joined_us) / 1000.0;
-        const auto b = nlohmann::json::parse(slurp_file(run.file("late_bridge.json")), nullptr, false);
-        if (b.is_object() && b["first_message_monotonic_us"].is_number())
-          late_first_after_datagram_ms = (*s.first_exact_us - b["first_message_monotonic_us"].get<std::int64_t>()) / 1000.0;
-        if (b.is_object() && b["open_monotonic_us"].is_number())
-          late_first_after_open_ms = (*s.first_exact_us - b["open_monotonic_us"].get<std::int64_t>()) / 1000.0;
+        if (late_watching_us) late_first_after_watching_ms = (*s.first_exact_us - *late_watching_us) / 1000.0;
       }
       continue;
     }
@@ -221,12 +211,12 @@ Result<nlohmann::json> inside(const Options& opt) {
   out["late_joiner"] = {{"decoded", late_decoded},
                         {"exact", late_exact},
                         {"first_exact_after_join_ms", late_first_ms ? *late_first_ms : -1},
-                        {"first_exact_after_channel_open_ms", late_first_after_open_ms ? *late_first_after_open_ms : -1},
-                        {"first_exact_after_first_datagram_ms", late_first_after_datagram_ms ? *late_first_after_datagram_ms : -1},
+                        {"first_exact_after_watching_ms", late_first_after_watching_ms ? *late_first_after_watching_ms : -1},
                         {"target_ms", kKeyIntervalS * 1000 + 100}};
   out["wire_kbps"] = {{"per_viewer_leaving_janus", *janus_bytes * 8 / viewer_seconds / 1000},
                       {"lan_with_udp_ipv4", (wire + 28 * datagrams) * 8 / seconds / 1000},
-                      {"descriptions_in_lan", enc_summary.value("description_bytes", 0.0) * 8 / seconds / 1000}};
+                      {"descriptions", enc_summary.value("description_bytes", 0.0) * 8 / seconds / 1000}};
+  out["encoder"] = {{"seconds", seconds}, {"datagrams", datagrams}, {"description_datagrams", enc_summary.value("description_datagrams", 0)}};
   out["checks"]["every_viewer_exact"] = exact_viewers == viewers_n;
   out["checks"]["late_joiner_exact"] = late_decoded > 0 && late_exact == late_decoded;
   return out;

@@ -1,6 +1,7 @@
 // Many viewers through Janus: Debian's Janus started by relay/janus.sh, the encoder feeding its
-// mountpoint (--send-to), viewers subscribing over WebRTC data channels (relay/janus_bridge.py,
-// aiortc) and handing the datagrams to native mbasic-decoder --in-band processes. Janus offers
+// mountpoint (--send-to), viewers subscribing over WebRTC data channels: mbasic-decoder --janus
+// (GStreamer's webrtcbin), and relay/janus_bridge.py (aiortc) handing the datagrams to
+// mbasic-decoder --in-band. Janus offers
 // no loopback candidates, so the outer test runs the inner one in a private network namespace
 // with a veth pair (10.77.0.1/24). What must hold: every viewer with the key decodes exactly
 // (state hashes against the encoder's), a late joiner starts at a key frame within a key
@@ -54,6 +55,17 @@ struct Viewer {
   std::unique_ptr<Process> decoder, bridge;
 };
 
+// A native viewer: mbasic-decoder --janus (webrtcbin), no bridge.
+std::unique_ptr<Viewer> start_native_viewer(const std::string& name, const std::string& key) {
+  auto v = std::make_unique<Viewer>();
+  v->name = name;
+  v->decoder = std::make_unique<Process>(kBin + "/mbasic-decoder",
+                                         std::vector<std::string>{"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus",
+                                                                  "--janus-secrets", scratch("janus/secrets.env"), "--key", key, "--render",
+                                                                  "none", "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
+  return v;
+}
+
 std::unique_ptr<Viewer> start_viewer(const std::string& name, const std::string& key) {
   auto v = std::make_unique<Viewer>();
   v->name = name;
@@ -101,9 +113,11 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
   std::vector<std::unique_ptr<Viewer>> viewers;
   viewers.push_back(start_viewer("janus_a", key));
   viewers.push_back(start_viewer("janus_b", key));
+  viewers.push_back(start_native_viewer("janus_native", key));
   auto blind = start_viewer("janus_blind", wrong);
   for (auto* v : {viewers[0].get(), viewers[1].get(), blind.get()})  // the subscriptions negotiated
     ASSERT_TRUE(v->bridge->wait_for_err("receiving", std::chrono::seconds(30))) << v->name << ": " << v->bridge->err_so_far();
+  ASSERT_TRUE(viewers[2]->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(30))) << viewers[2]->decoder->err_so_far();
   Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0",
                                          "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0",
                                          "--truth-out", scratch("janus_enc.jsonl")});
@@ -126,23 +140,26 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
   viewers.push_back(std::move(blind));
   std::map<std::string, nlohmann::json> summaries, bridged;
   for (auto& v : viewers) {
-    v->bridge->signal(SIGTERM);
-    const ProcessOutcome b = v->bridge->wait();
-    EXPECT_EQ(b.exit_code, 0) << v->name << ": " << b.err;
-    bridged[v->name] = nlohmann::json::parse(slurp(scratch(v->name + "_bridge.json")), nullptr, false);
+    if (v->bridge) {
+      v->bridge->signal(SIGTERM);
+      const ProcessOutcome b = v->bridge->wait();
+      EXPECT_EQ(b.exit_code, 0) << v->name << ": " << b.err;
+      bridged[v->name] = nlohmann::json::parse(slurp(scratch(v->name + "_bridge.json")), nullptr, false);
+    }
     v->decoder->signal(SIGTERM);
     const ProcessOutcome d = v->decoder->wait();
     EXPECT_EQ(d.exit_code, 0) << v->name << ": " << d.err;
     summaries[v->name] = summary_of(d.err);
   }
   const auto sent = summary_of(e.err);
-  for (const char* name : {"janus_a", "janus_b"}) {
+  for (const char* name : {"janus_a", "janus_b", "janus_native"}) {
     const Agreement a = agreement(scratch("janus_enc.jsonl"), scratch(std::string(name) + ".jsonl"));
     EXPECT_EQ(a.decoded, kFrames) << name;
     EXPECT_EQ(a.exact, kFrames) << name;
     EXPECT_TRUE(a.first_is_key) << name;
     // Every datagram the encoder sent, and the forgeries, came through Janus.
-    EXPECT_EQ(bridged[name]["messages"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
+    if (bridged.count(name)) EXPECT_EQ(bridged[name]["messages"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
+    else EXPECT_EQ(summaries[name]["datagrams"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
     EXPECT_EQ(summaries[name]["rejected"], kForged) << name << summaries[name].dump();
     EXPECT_EQ(summaries[name]["lost"], 0) << name;
   }

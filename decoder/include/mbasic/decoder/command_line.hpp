@@ -41,6 +41,9 @@ struct StillOptions {  // --render-expression: one image, no network
 struct DaemonOptions {
   std::string connect;                 // the encoder's control address HOST:PORT (or --in-band)
   bool in_band = false;                // --in-band: no control channel; the stream's own description starts the session
+  std::string janus;                   // --janus URL: watch a Janus mountpoint (implies --in-band)
+  std::uint64_t mountpoint = 1;        // --mountpoint ID
+  std::string janus_secrets;           // --janus-secrets FILE: relay/janus.sh's secrets.env (API secret, pin)
   int advertise_media_port = 0;        // tell the encoder this port instead of --listen's (a relay or proxy in between)
   std::string key_file;                // the pre-shared key (docs/protocol.md); none: loopback only
   bool insecure = false;               // allow a keyless session with a non-loopback encoder
