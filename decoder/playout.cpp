@@ -211,6 +211,10 @@ Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
     Waiting w = std::move(it->second);
     jitter_.erase(it);
     next_ext_ = w.packet.extended_sequence + 1;
+    // Going on past missing datagrams: whatever they held is lost, and version 2's 2-bit
+    // frame number cannot tell a gap of 4 frames from none (docs/protocol.md 4.1: RTP's
+    // numbers catch it, here), so the next predicted frame waits for a key frame.
+    if (!in_order) frame_decoder_.note_loss();
     out = worse(out, process(w.packet, w.bytes, w.arrival_us));
   }
   return out;

@@ -62,5 +62,39 @@ TEST(Playout, DatagramsBeforeTheSessionAreHeldAndPlayedOnceItStarts) {
   EXPECT_EQ((*play)->counters().datagrams, 3u);
 }
 
+// Datagrams lost in a run of 4 (version 2's frame number counts mod 4): the predicted frame
+// after the gap carries the number the decoder expects, and only the RTP numbers' gap tells
+// that its reference is gone. It must wait for a key frame, not decode against a stale state.
+TEST(Playout, APredictedFrameAfterAGapOfFourWaitsForAKeyFrame) {
+  DecoderOptions o;
+  o.daemon.render = "none";
+  o.daemon.playout_delay_ms = 0;  // go on past the gap at once
+  int code = 0;
+  auto play = Playout::create(o, code);
+  ASSERT_TRUE(play) << play.error().message;
+  auto encoder = protocol::FrameEncoder::create(protocol::CodecSettings{});
+  ASSERT_TRUE(encoder);
+  constexpr std::uint32_t kSsrc = 0x51;
+  protocol::PacketSealer sealer(std::nullopt, kSsrc, 100);
+  const protocol::Calibration c{800, 800, 320, 240, 640, 480, {}, {}};
+  ASSERT_TRUE((*play)->start_session(kSsrc, protocol::kDefaultPayloadType, PointProfile::paper, c, std::nullopt, code));
+  for (int i = 0; i < 7; ++i) {
+    // A face that moves, so a stale reference would decode to other points.
+    auto e = encoder->encode({some_points(3.0f * static_cast<float>(i)), static_cast<std::uint32_t>(3000 * i)});
+    ASSERT_TRUE(e) << e.error().message;
+    auto d = sealer.seal(e->bytes, static_cast<std::uint32_t>(3000 * i), e->type == protocol::FrameType::key);
+    ASSERT_TRUE(d);
+    if (i >= 2 && i <= 5) continue;  // frames 2..5 lost: frame 6's number is 2 mod 4, as frame 2's
+    const auto out = (*play)->on_datagram(*d, 1000 * i);
+    (void)(*play)->on_tick(1000 * i + 1);
+    if (i == 6) {
+      EXPECT_EQ(out, Playout::Outcome::need_key_frame);
+    }
+  }
+  const auto& n = (*play)->counters();
+  EXPECT_EQ(n.decoded, 2u);  // the key frame and frame 1; frame 6 not
+  EXPECT_EQ(n.undecodable, 1u);
+}
+
 }  // namespace
 }  // namespace mbasic::decoder

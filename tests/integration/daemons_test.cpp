@@ -106,6 +106,8 @@ TEST(Daemons, BurstLossConcealsAndResyncsAtKeyFrames) {
   EXPECT_GT(j["packets"]["lost"].get<int>(), 10);
   EXPECT_GT(j["key_frames_decoded"].get<int>(), 1);
   EXPECT_EQ(j["key_frames_state_equal"], j["key_frames_decoded"]);
+  // Every frame decoded is the encoder's: none against a reference lost in a burst.
+  EXPECT_EQ(j["frames_state_equal"], j["frames"]["decoded"]);
   // A frame at (nearly) every tick: the held face while frames are missing.
   EXPECT_GE(j["frames"]["rendered"].get<int>(), 135);
 }
