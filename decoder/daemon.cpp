@@ -35,7 +35,8 @@ int fail(const Error& e, int code) { return report_failure(e, code); }
 constexpr auto kTickPeriod = std::chrono::milliseconds(5);        // the jitter buffer's and concealment's clock
 constexpr auto kReportPeriod = std::chrono::milliseconds(500);    // receiver report numbers and the stats line
 constexpr auto kReconnectDelay = std::chrono::milliseconds(500);  // --reconnect: the next try
-constexpr auto kRefusedLogInterval = std::chrono::seconds(5);    // --in-band: refused descriptions, a line at most this often
+constexpr auto kRefusedLogInterval = std::chrono::seconds(5);
+constexpr auto kJanusRetry = std::chrono::seconds(2);           // --janus --reconnect: the next try to watch    // --in-band: refused descriptions, a line at most this often
 // After a normal Bye, the stream quiet this long means its last datagrams are in.
 constexpr auto kByeGrace = std::chrono::milliseconds(300);
 
@@ -199,13 +200,23 @@ class DisplayDaemon {
       }
       jo = *read;
     }
+    jo.resubscribe = d_.reconnect;
     auto j = transport::JanusReceiver::start(
         io_, jo, [this](std::span<const std::uint8_t> datagram) { on_datagram(datagram, transport::Endpoint{}); },
         [this](const Error& why) {
           logger_.log(LogLevel::error, "%s", why.message.c_str());
           stop(9);
-        });
+        },
+        [this](const std::string& what) { logger_.log(LogLevel::info, "Janus: %s", what.c_str()); });
     if (!j) {
+      if (d_.reconnect) {  // Janus not up yet (or gone): tried again, as --reconnect does an encoder
+        logger_.log(LogLevel::info, "%s; trying again every 2 s", j.error().message.c_str());
+        reconnect_timer_.expires_after(kJanusRetry);
+        reconnect_timer_.async_wait([this](const boost::system::error_code& ec) {
+          if (!ec && !stopping_) (void)subscribe_to_janus();
+        });
+        return true;
+      }
       logger_.log(LogLevel::error, "%s", j.error().message.c_str());
       exit_code_ = 9;
       return false;

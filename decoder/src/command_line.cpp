@@ -146,10 +146,10 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   if (!d.janus.empty()) d.in_band = true;
   if (d.in_band && !d.connect.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --in-band takes the session from the stream, --connect from the encoder: one of them");
-  if (d.in_band && (d.advertise_media_port || d.reconnect || !d.replay.empty()))
+  if (d.in_band && (d.advertise_media_port || (d.reconnect && d.janus.empty()) || !d.replay.empty()))
     return make_error(ErrorCode::parse_error,
                       "mbasic-decoder: --in-band has no control channel (no --advertise-media-port, --reconnect: it follows a new session "
-                      "by itself) and reads the network (not --replay)");
+                      "by itself; with --janus, --reconnect watches again when Janus goes) and reads the network (not --replay)");
   if (still.texture.empty() != still.texture_points.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
   if (still.expression == "all" && (!still.out_given || still.window || !still.video.empty()))

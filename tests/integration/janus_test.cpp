@@ -6,7 +6,8 @@
 // with a veth pair (10.77.0.1/24). What must hold: every viewer with the key decodes exactly
 // (state hashes against the encoder's), a late joiner starts at a key frame within a key
 // interval, a viewer with the wrong key sees nothing, datagrams forged at the ingest port are
-// refused by every viewer and change nothing.
+// refused by every viewer and change nothing; a native viewer with --reconnect watches again
+// after Janus restarts.
 #include <sys/socket.h>
 #include <netinet/in.h>
 #include <arpa/inet.h>
@@ -197,15 +198,66 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
   (void)janus.wait();
 }
 
+// Janus restarted under a running stream: a native viewer with --reconnect watches again
+// and decodes exactly from the next key frame on; the encoder never noticed.
+TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
+  const std::string key = write_key("janus_restart", '3');
+  fs::create_directories(scratch("janus2"));
+  const std::vector<std::string> janus_args = {scratch("janus2"), "--api-port", std::to_string(kApiPort), "--ingest-port",
+                                               std::to_string(kIngestPort), "--ice-iface", "mbj0"};
+  auto janus = std::make_unique<Process>(kRelay + "/janus.sh", janus_args);
+  ASSERT_TRUE(wait_for_file_text(scratch("janus2/janus.log"), "HTTP webserver started", std::chrono::seconds(30)));
+  Process viewer(kBin + "/mbasic-decoder", {"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--janus-secrets",
+                                            scratch("janus2/secrets.env"), "--key", key, "--render", "none", "--stats-interval", "0",
+                                            "--reconnect", "--params-out", scratch("janus_restart.jsonl")});
+  ASSERT_TRUE(viewer.wait_for_err("watching mountpoint", std::chrono::seconds(30))) << viewer.err_so_far();
+  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", "300", "--control", "127.0.0.1:0", "--key", key,
+                                         "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0", "--truth-out",
+                                         scratch("janus_restart_enc.jsonl")});
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  janus->signal(SIGTERM);
+  (void)janus->wait();
+  fs::remove(scratch("janus2/janus.log"));
+  janus = std::make_unique<Process>(kRelay + "/janus.sh", janus_args);  // the same secrets and mountpoint
+  ASSERT_TRUE(wait_for_file_text(scratch("janus2/janus.log"), "HTTP webserver started", std::chrono::seconds(30)));
+  ASSERT_TRUE(viewer.wait_for_err("watching mountpoint 1 again", std::chrono::seconds(30))) << viewer.err_so_far();
+  const auto again_us = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  const ProcessOutcome e = enc.wait();
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  viewer.signal(SIGTERM);
+  const ProcessOutcome v = viewer.wait();
+  EXPECT_EQ(v.exit_code, 0) << v.err;
+  janus->signal(SIGTERM);
+  (void)janus->wait();
+  // Every frame it decoded exact; of those captured a key interval (and 100 ms) after it was
+  // watching again, none missed.
+  const Agreement a = agreement(scratch("janus_restart_enc.jsonl"), scratch("janus_restart.jsonl"));
+  EXPECT_EQ(a.exact, a.decoded);
+  std::map<std::uint32_t, std::int64_t> decoded;
+  for (const auto& l : json_lines(scratch("janus_restart.jsonl")))
+    if (l.value("kind", "") == "params") decoded[l["ts90k"].get<std::uint32_t>()] = 1;
+  int after = 0, missed = 0;
+  for (const auto& l : json_lines(scratch("janus_restart_enc.jsonl"))) {
+    if (!l.contains("ts90k") || !l.value("sent", false) || l["capture_us"].get<std::int64_t>() < again_us + 1'100'000) continue;
+    ++after;
+    missed += !decoded.count(l["ts90k"].get<std::uint32_t>());
+  }
+  EXPECT_GT(after, 30);
+  EXPECT_EQ(missed, 0) << "of " << after;
+  EXPECT_NE(v.err.find("watching mountpoint 1 again"), std::string::npos) << v.err;
+}
+
 TEST(Janus, ViewersThroughJanusInAPrivateNetworkNamespace) {
   const std::string self = fs::read_symlink("/proc/self/exe").string();
   const std::string setup =
       "set -e; ip link set lo up; ip link add mbj0 type veth peer name mbj1; ip link set mbj1 up; "
       "ip addr add 10.77.0.1/24 dev mbj0; ip link set mbj0 up; "
-      "exec \"$0\" --gtest_also_run_disabled_tests --gtest_filter=JanusNetns.DISABLED_ViewersThroughJanus";
+      "exec \"$0\" --gtest_also_run_disabled_tests --gtest_filter=JanusNetns.*";
   const ProcessOutcome r = mbasic::testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self});
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("[  PASSED  ] 1 test"), std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.find("[  PASSED  ] 2 tests"), std::string::npos) << r.out << r.err;
 }
 
 }  // namespace

@@ -21,7 +21,9 @@
 namespace mbasic::transport {
 namespace {
 
-constexpr auto kKeepAlive = std::chrono::seconds(25);  // Janus's session timeout is 60 s
+// Janus's session timeout is 60 s; more often than needed, so a Janus gone is noticed soon.
+constexpr auto kKeepAlive = std::chrono::seconds(5);
+constexpr auto kRetry = std::chrono::seconds(2);  // --reconnect: between two tries to watch again
 constexpr auto kGatherTimeout = std::chrono::seconds(10);
 constexpr auto kOfferTimeout = std::chrono::seconds(10);
 constexpr auto kOpenTimeout = std::chrono::seconds(10);
@@ -40,23 +42,35 @@ struct JanusReceiver::Impl {
   JanusOptions options;
   Handler on_datagram;
   FailureHandler on_failure;
+  NoticeHandler on_notice;
   std::string session_path, handle_path;
   GstElement* pipeline = nullptr;
   GstElement* webrtc = nullptr;
   std::vector<GstWebRTCDataChannel*> channels;
   std::mutex channels_mutex;
   std::thread keepalive;
-  std::atomic<bool> stopping{false}, failed{false};
+  std::atomic<bool> stopping{false}, failed{false}, broken{false};
 
-  Impl(boost::asio::io_context& i, JanusApi a, JanusOptions o, Handler d, FailureHandler f)
-      : io(i), api(std::move(a)), options(std::move(o)), on_datagram(std::move(d)), on_failure(std::move(f)) {}
+  Impl(boost::asio::io_context& i, JanusApi a, JanusOptions o, Handler d, FailureHandler f, NoticeHandler n)
+      : io(i), api(std::move(a)), options(std::move(o)), on_datagram(std::move(d)), on_failure(std::move(f)), on_notice(std::move(n)) {}
 
   ~Impl() { shut_down(); }
 
+  // A lost subscription: watched again by the keep-alive thread (--reconnect), or the end.
   void fail(const std::string& why) {
-    if (stopping || failed.exchange(true)) return;
+    if (stopping) return;
+    if (options.resubscribe) {
+      if (!broken.exchange(true)) notify(why + "; watching again every " + std::to_string(kRetry.count()) + " s");
+      return;
+    }
+    if (failed.exchange(true)) return;
     boost::asio::post(io, [this, why] {
       if (!stopping) on_failure(make_error(ErrorCode::unavailable, why));
+    });
+  }
+  void notify(const std::string& what) {
+    boost::asio::post(io, [this, what] {
+      if (!stopping && on_notice) on_notice(what);
     });
   }
 
@@ -86,6 +100,8 @@ struct JanusReceiver::Impl {
   }
 
   Result<void> subscribe() {
+    session_path.clear();
+    handle_path.clear();
     auto created = api.post("", {{"janus", "create"}});
     if (!created) return created.error();
     session_path = "/" + std::to_string((*created)["data"]["id"].get<std::uint64_t>());
@@ -196,6 +212,18 @@ struct JanusReceiver::Impl {
     auto last = std::chrono::steady_clock::now();
     while (!stopping) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
+      if (broken) {
+        teardown();
+        for (auto until = std::chrono::steady_clock::now() + kRetry; !stopping && std::chrono::steady_clock::now() < until;)
+          std::this_thread::sleep_for(std::chrono::milliseconds(100));
+        if (stopping) break;
+        if (auto again = subscribe(); again) {
+          broken = false;
+          notify("watching mountpoint " + std::to_string(options.mountpoint) + " again");
+        }
+        last = std::chrono::steady_clock::now();
+        continue;
+      }
       if (std::chrono::steady_clock::now() - last < kKeepAlive) continue;
       last = std::chrono::steady_clock::now();
       if (auto k = api.post(session_path, {{"janus", "keepalive"}}); !k) fail(k.error().message);
@@ -205,6 +233,11 @@ struct JanusReceiver::Impl {
   void shut_down() {
     stopping = true;
     if (keepalive.joinable()) keepalive.join();
+    teardown();
+  }
+
+  // The peer connection and the Janus session gone (a failure's, or the end's).
+  void teardown() {
     {
       std::lock_guard lock(channels_mutex);
       for (auto* ch : channels) {
@@ -227,11 +260,11 @@ struct JanusReceiver::Impl {
 };
 
 Result<std::unique_ptr<JanusReceiver>> JanusReceiver::start(boost::asio::io_context& io, const JanusOptions& o, Handler on_datagram,
-                                                            FailureHandler on_failure) {
+                                                            FailureHandler on_failure, NoticeHandler on_notice) {
   auto api = JanusApi::parse(o);
   if (!api) return api.error();
   if (!gst_is_initialized()) gst_init(nullptr, nullptr);
-  auto impl = std::make_unique<Impl>(io, *api, o, std::move(on_datagram), std::move(on_failure));
+  auto impl = std::make_unique<Impl>(io, *api, o, std::move(on_datagram), std::move(on_failure), std::move(on_notice));
   if (auto s = impl->subscribe(); !s) return s.error();
   Impl* raw = impl.get();
   impl->keepalive = std::thread([raw] { raw->keep_alive(); });

@@ -23,6 +23,7 @@ struct JanusOptions {
   std::uint64_t mountpoint = 1;
   std::string api_secret;      // relay/janus.sh's API_SECRET (empty: none)
   std::string pin;             // the mountpoint's PIN (empty: none)
+  bool resubscribe = false;    // a lost subscription (Janus restarted, the path gone) is watched again, every 2 s
 };
 
 // The API_SECRET and PIN of relay/janus.sh's secrets.env (NAME=value lines).
@@ -46,12 +47,13 @@ class JanusReceiver {
  public:
   using Handler = std::function<void(std::span<const std::uint8_t> datagram)>;
   using FailureHandler = std::function<void(const Error& why)>;
+  using NoticeHandler = std::function<void(const std::string& what)>;  // with resubscribe: lost, watching again
   // Subscribes (create, attach, watch, answer, start; returns once the data channel is open)
   // and delivers messages until stop();
-  // a failure later (Janus gone, the peer connection failed) comes to on_failure. Both
-  // handlers run on io.
+  // a failure later (Janus gone, the peer connection failed) comes to on_failure, or with
+  // resubscribe to on_notice while it watches again. The handlers run on io.
   static Result<std::unique_ptr<JanusReceiver>> start(boost::asio::io_context& io, const JanusOptions& o, Handler on_datagram,
-                                                      FailureHandler on_failure);
+                                                      FailureHandler on_failure, NoticeHandler on_notice = {});
   ~JanusReceiver();
   void stop();
 
