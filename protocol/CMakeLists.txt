@@ -50,3 +50,8 @@ target_include_directories(mbasic_transport_janus PUBLIC ${CMAKE_CURRENT_SOURCE_
 target_link_libraries(mbasic_transport_janus PUBLIC mbasic::common Boost::headers Threads::Threads nlohmann_json::nlohmann_json
                       PRIVATE PkgConfig::GST_WEBRTC mbasic_warnings)
 target_compile_definitions(mbasic_transport_janus PUBLIC BOOST_ASIO_NO_DEPRECATED)
+# GCC 12 reports false "maybe uninitialized" warnings inside Boost.Beast's HTTP parser (its
+# optional content length) in the sanitizer build; the rest of the warning set stays on.
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  set_source_files_properties(transport/src/janus_api.cpp PROPERTIES COMPILE_OPTIONS -Wno-maybe-uninitialized)
+endif()
