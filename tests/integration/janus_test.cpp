@@ -15,6 +15,7 @@
 
 #include <chrono>
 #include <csignal>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -67,13 +68,26 @@ std::unique_ptr<Viewer> start_native_viewer(const std::string& name, const std::
   return v;
 }
 
+// Whether a UDP socket is bound to this port on 127.0.0.1 (/proc/net/udp: the decoder, which
+// loads its head first, ready for what the bridge hands it).
+bool udp_port_bound(std::uint16_t port) {
+  std::ifstream in("/proc/net/udp");
+  char want[16];
+  std::snprintf(want, sizeof want, ":%04X ", port);
+  for (std::string line; std::getline(in, line);)
+    if (line.find(want) < 24) return true;  // the local address's port, not the remote's
+  return false;
+}
+
 std::unique_ptr<Viewer> start_viewer(const std::string& name, const std::string& key) {
   auto v = std::make_unique<Viewer>();
   v->name = name;
-  const auto port = std::to_string(mbasic::testing::free_udp_port());
+  const auto port_number = mbasic::testing::free_udp_port();
+  const auto port = std::to_string(port_number);
   v->decoder = std::make_unique<Process>(kBin + "/mbasic-decoder",
                                          std::vector<std::string>{"--in-band", "--listen", "127.0.0.1:" + port, "--key", key, "--render",
                                                                   "none", "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
+  for (int i = 0; i < 600 && !udp_port_bound(port_number); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
   v->bridge = std::make_unique<Process>("/usr/bin/python3",
                                         std::vector<std::string>{kRelay + "/janus_bridge.py", "--janus",
                                                                  "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--secrets",
