@@ -47,7 +47,7 @@ const auto slurp = [](const std::string& p) { return mbasic::testing::slurp_file
 const std::string kBin = MBASIC_BIN_DIR;
 const std::string kRelay = MBASIC_RELAY_DIR;
 constexpr int kApiPort = 8188, kIngestPort = 5104;
-constexpr int kFrames = 150;  // five seconds at 30 fps, a key frame (and a description) each second
+constexpr int kFrames = 240;  // eight seconds at 30 fps, a key frame (and a description) each second
 
 std::string scratch(const std::string& name) { return (mbasic::testing::scratch_dir() / name).string(); }
 
@@ -144,8 +144,9 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
   // A late joiner, once the stream has run for a second and a half.
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   viewers.push_back(start_viewer("janus_late", key));
-  // Forgeries once it is in its session too (the stream has three seconds left).
-  ASSERT_TRUE(viewers.back()->decoder->wait_for_err("session from the stream's description", std::chrono::seconds(3)))
+  // Forgeries once it is in its session too (the sanitizer's slow start included: the stream has
+  // some seconds left).
+  ASSERT_TRUE(viewers.back()->decoder->wait_for_err("session from the stream's description", std::chrono::seconds(15)))
       << viewers.back()->bridge->err_so_far() << viewers.back()->decoder->err_so_far();
   constexpr int kForged = 6;
   inject_forgeries(ssrc, kForged);
