@@ -12,8 +12,13 @@ add_library(mbasic_protocol
 add_library(mbasic::protocol ALIAS mbasic_protocol)
 target_include_directories(mbasic_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 find_package(PkgConfig REQUIRED)
-pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET GLOBAL libsodium)
 target_link_libraries(mbasic_protocol PUBLIC mbasic::common PRIVATE PkgConfig::SODIUM mbasic_warnings)
+# libsodium's few primitives written out (the browser viewer's WebAssembly has no libsodium;
+# decoder/web/). Natively only its test links it.
+add_library(mbasic_portable_crypto STATIC src/portable_crypto.cpp)
+target_include_directories(mbasic_portable_crypto PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+target_link_libraries(mbasic_portable_crypto PRIVATE mbasic_warnings)
 # GCC 12 reports false "maybe uninitialized" warnings when variants of aggregates move
 # (a known false positive of that compiler); the rest of the warning set stays on.
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
