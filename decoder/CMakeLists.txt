@@ -7,6 +7,7 @@ find_package(glfw3 3.3 REQUIRED)
 add_library(mbasic_decoder
   src/command_line.cpp
   src/framing.cpp
+  src/head_look.cpp
   src/gl_context_egl.cpp
   src/gl_context_glfw.cpp
   src/renderer.cpp
