@@ -28,3 +28,4 @@ target_include_directories(mbasic_decoder_playout PUBLIC ${CMAKE_CURRENT_SOURCE_
 target_link_libraries(mbasic_decoder_playout PUBLIC mbasic::decoder PRIVATE opencv_imgcodecs opencv_videoio mbasic_warnings)
 add_executable(mbasic-decoder main.cpp daemon.cpp replay.cpp)
 target_link_libraries(mbasic-decoder PRIVATE mbasic_decoder_playout mbasic::decoder mbasic::transport mbasic::transport_janus opencv_imgcodecs opencv_videoio mbasic_warnings)
+add_subdirectory(web)

@@ -235,19 +235,14 @@ Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::siz
     // description this session already has; the neutral frame's carousel gives the texture
     // once whole. Its sequence number keeps the count of losses right either way.
     ++n_.descriptions;
-    auto whole = carousel_.add(packet.payload);
-    if (!whole) {
+    auto neutral = protocol::add_carousel_fragment(carousel_, packet.payload);
+    if (!neutral) {
       ++n_.rejected;
       return Outcome::rejected;
     }
-    if (*whole && (*whole)->kind == protocol::DescriptionKind::neutral_frame) {
-      auto c = protocol::parse_neutral_frame((*whole)->bytes);
-      if (!c) {
-        ++n_.rejected;
-        return Outcome::rejected;
-      }
+    if (*neutral) {
       ++n_.neutral_frames;
-      apply_neutral_frame(*c);
+      apply_neutral_frame(**neutral);
     }
     return Outcome::buffered;
   }

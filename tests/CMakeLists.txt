@@ -490,3 +490,11 @@ endif()
 # (mbasic.sh leaves it out of the sanitizer pass: a package of sanitized binaries is no product).
 add_test(NAME package_install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/package_test.sh ${CMAKE_BINARY_DIR})
 set_tests_properties(package_install PROPERTIES LABELS package)
+# The browser viewer's decoder natively, on the real encoder's stream.
+mbasic_add_test(web_viewer_integration_test integration
+  integration/web_viewer_test.cpp)
+target_link_libraries(web_viewer_integration_test PRIVATE mbasic_web_viewer nlohmann_json::nlohmann_json opencv_imgcodecs opencv_imgproc)
+target_include_directories(web_viewer_integration_test PRIVATE support)
+target_compile_definitions(web_viewer_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
+add_dependencies(web_viewer_integration_test mbasic-encoder mbasic_web)
+set_tests_properties(web_viewer_integration_test PROPERTIES LABELS integration)

@@ -49,9 +49,24 @@ bool in_paper_range(double v) { return v >= 0.25 && v <= 4.0; }
 
 }  // namespace
 
+namespace {
+Result<HeadAnnotation> parse_annotation_fields(const json& j);
+}  // namespace
+
+// The fields' checks test types before they read; a value of another type where one is read
+// unchecked is refused here too, never thrown to the caller.
+Result<HeadAnnotation> parse_head_annotation(const json& j) {
+  try {
+    return parse_annotation_fields(j);
+  } catch (const json::exception& e) {
+    return make_error(ErrorCode::parse_error, std::string("head annotation: a field of the wrong type (") + e.what() + ")");
+  }
+}
+
+namespace {
 // Long on purpose: one check per field of the format, in docs/head-model.md's order; split, the
 // rules would scatter.
-Result<HeadAnnotation> parse_head_annotation(const json& j) {
+Result<HeadAnnotation> parse_annotation_fields(const json& j) {
   HeadAnnotation a;
   if (!j.is_object()) return Fail{"top level"}("not a JSON object");
   if (j.value("format", "") != "mbasic-head-annotation") return Fail{"format"}("not \"mbasic-head-annotation\"");
@@ -292,6 +307,8 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
   }
   return a;
 }
+
+}  // namespace
 
 Result<HeadAnnotation> load_head_annotation(const std::string& path) {
   auto j = read_json_file(path, "head annotation");

@@ -771,18 +771,13 @@ Result<void> fit_eyes(const RawMesh& eyes, HeadAnnotation& a, const std::string&
 
 }  // namespace
 
-Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path) {
+Result<HeadSource> load_head_source(const std::string& mesh_path, const std::string& annotation_path) {
   auto ann = load_head_annotation(annotation_path);
   if (!ann) return ann.error();
-  auto with_paths = [&](const Error& e) {
-    return make_error(e.code, e.message + " (mesh " + mesh_path + ", annotation " + annotation_path + ")");
-  };
   if (ann->skin_part.empty() && ann->eye_part.empty()) {
     auto mesh = load_mesh(mesh_path);
     if (!mesh) return mesh.error();
-    auto head = build_head_model(*mesh, *ann);
-    if (!head) return with_paths(head.error());
-    return head;
+    return HeadSource{std::move(*mesh), std::move(*ann)};
   }
   auto parts = load_mesh_parts(mesh_path);
   if (!parts) return parts.error();
@@ -797,8 +792,14 @@ Result<HeadModel> load_head_model(const std::string& mesh_path, const std::strin
                                                   "\" (source.eyes of " + annotation_path + "); it has: " + part_names(*parts));
     if (auto ok = fit_eyes(eyes->mesh, *ann, "mesh " + mesh_path); !ok) return ok.error();
   }
-  auto head = build_head_model(skin->mesh, *ann);
-  if (!head) return with_paths(head.error());
+  return HeadSource{skin->mesh, std::move(*ann)};
+}
+
+Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path) {
+  auto source = load_head_source(mesh_path, annotation_path);
+  if (!source) return source.error();
+  auto head = build_head_model(source->skin, source->annotation);
+  if (!head) return make_error(head.error().code, head.error().message + " (mesh " + mesh_path + ", annotation " + annotation_path + ")");
   return head;
 }
 

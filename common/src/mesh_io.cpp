@@ -1,6 +1,8 @@
 // OFF and OBJ readers: line-based, every number checked, every index range-checked.
 #include <charconv>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -29,9 +31,21 @@ std::vector<std::string_view> tokens(std::string_view line) {
 }
 
 bool to_double(std::string_view s, double& v) {
+#if defined(__EMSCRIPTEN__)
+  // Emscripten 3.1.6's libc++ has no floating-point from_chars: strtod in its C locale, on a
+  // copy that ends where the token does.
+  if (s.empty() || s.size() > 64 || std::isspace(static_cast<unsigned char>(s[0]))) return false;
+  char buf[65];
+  s.copy(buf, s.size());
+  buf[s.size()] = 0;
+  char* end = nullptr;
+  v = std::strtod(buf, &end);
+  return end == buf + s.size() && std::isfinite(v);
+#else
   // std::from_chars for double is in libstdc++ 11+.
   const auto [p, ec] = std::from_chars(s.data(), s.data() + s.size(), v);
   return ec == std::errc{} && p == s.data() + s.size() && std::isfinite(v);
+#endif
 }
 
 bool to_long(std::string_view s, long long& v) {
@@ -167,6 +181,21 @@ Result<RawMesh> load_mesh(const std::string& path, const MeshLimits& limits) {
   Result<RawMesh> mesh = ends_with(".off") ? parse_off(text, limits) : parse_obj(text, limits);
   if (!mesh) return make_error(mesh.error().code, "mesh " + path + ": " + mesh.error().message);
   return mesh;
+}
+
+std::string to_obj(const RawMesh& mesh) {
+  std::string out;
+  out.reserve(mesh.positions.size() * 60 + mesh.triangles.size() * 24);
+  char line[128];
+  for (const auto& p : mesh.positions) {
+    std::snprintf(line, sizeof line, "v %.17g %.17g %.17g\n", p.x, p.y, p.z);
+    out += line;
+  }
+  for (const auto& t : mesh.triangles) {
+    std::snprintf(line, sizeof line, "f %u %u %u\n", t[0] + 1, t[1] + 1, t[2] + 1);
+    out += line;
+  }
+  return out;
 }
 
 }  // namespace mbasic

@@ -1,6 +1,5 @@
 #include "mbasic/protocol/control.hpp"
 
-#include <bit>
 #include <cmath>
 #include <cstring>
 
@@ -8,6 +7,14 @@
 
 namespace mbasic::protocol {
 namespace {
+
+// std::bit_cast, which Emscripten 3.1.6's libc++ (the browser viewer's) lacks; both compilers
+// have the builtin.
+template <class To, class From>
+To bit_cast(const From& from) noexcept {
+  static_assert(sizeof(To) == sizeof(From));
+  return __builtin_bit_cast(To, from);
+}
 
 Error rule_error(int rule, const std::string& what) {
   return make_error(ErrorCode::malformed_packet, "[R" + std::to_string(rule) + "] " + what, rule);
@@ -19,11 +26,11 @@ class Writer {
   void u16(std::uint32_t v) { u8(v >> 8); u8(v); }
   void u32(std::uint32_t v) { u16(v >> 16); u16(v & 0xFFFF); }
   void f64(double d) {
-    const auto bits = std::bit_cast<std::uint64_t>(d);
+    const auto bits = bit_cast<std::uint64_t>(d);
     u32(static_cast<std::uint32_t>(bits >> 32));
     u32(static_cast<std::uint32_t>(bits));
   }
-  void f32(float f) { u32(std::bit_cast<std::uint32_t>(f)); }
+  void f32(float f) { u32(bit_cast<std::uint32_t>(f)); }
   void bytes(std::span<const std::uint8_t> b) { out.insert(out.end(), b.begin(), b.end()); }
   void str(const std::string& s) {
     u8(static_cast<std::uint32_t>(s.size()));
@@ -41,9 +48,9 @@ class Reader {
   std::uint32_t u32() { const auto a = u16(); return (a << 16) | u16(); }
   double f64() {
     const std::uint64_t hi = u32();
-    return std::bit_cast<double>((hi << 32) | u32());
+    return bit_cast<double>((hi << 32) | u32());
   }
-  float f32() { return std::bit_cast<float>(u32()); }
+  float f32() { return bit_cast<float>(u32()); }
   std::span<const std::uint8_t> bytes(std::size_t n) {
     if (!take(n)) return {};
     return d_.subspan(pos_ - n, n);

@@ -104,4 +104,13 @@ Result<std::optional<AssembledDescription>> DescriptionAssembler::add(std::span<
   return std::optional<AssembledDescription>{std::move(whole)};
 }
 
+Result<std::optional<Calibration>> add_carousel_fragment(DescriptionAssembler& carousel, std::span<const std::uint8_t> fragment) {
+  auto whole = carousel.add(fragment);
+  if (!whole) return whole.error();
+  if (!*whole || (*whole)->kind != DescriptionKind::neutral_frame) return std::optional<Calibration>{};
+  auto c = parse_neutral_frame((*whole)->bytes);
+  if (!c) return c.error();
+  return std::optional<Calibration>(std::move(*c));
+}
+
 }  // namespace mbasic::protocol

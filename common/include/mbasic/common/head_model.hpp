@@ -42,6 +42,8 @@ Result<RawMesh> parse_obj(std::string_view text, const MeshLimits& limits = {});
 // By extension: .off and .obj through the parsers above; any other format through assimp,
 // all of the file's meshes in one.
 Result<RawMesh> load_mesh(const std::string& path, const MeshLimits& limits = {});
+// Wavefront OBJ text (v and f lines) that parse_obj reads back exactly (17 digits).
+std::string to_obj(const RawMesh& mesh);
 
 // One mesh of a scene file (COLLADA, glTF, FBX, PLY, ...; src/mesh_assimp.cpp), placed by its
 // node's transform, its vertices welded by position.
@@ -204,6 +206,14 @@ struct HeadModel {
 Vec3 mesh_to_head(const HeadAnnotation& annotation, const Vec3& p);
 
 Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& annotation);
+// What build_head_model takes, read from a mesh file and its annotation: the skin's mesh (a
+// scene file's named part, or the whole file) and the annotation, its eyeballs fitted to the
+// eye part when one is named. (The browser viewer's head is this, written out: decoder/web.)
+struct HeadSource {
+  RawMesh skin;
+  HeadAnnotation annotation;
+};
+Result<HeadSource> load_head_source(const std::string& mesh_path, const std::string& annotation_path);
 // Reads the annotation, then the mesh: with a "source" block, the named parts of a scene
 // file; the eye part, when named, fits each eyeball (centre and radius) to its half of it.
 Result<HeadModel> load_head_model(const std::string& mesh_path, const std::string& annotation_path);

@@ -72,4 +72,9 @@ class DescriptionAssembler {
   std::array<Slot, kDescriptionKinds> slots_{};
 };
 
+// A description fragment inside a session (the neutral frame's carousel): the neutral frame
+// once its last fragment came (the session's own description, already had, gives nothing);
+// a malformed fragment or frame is refused ([R36], [R37]).
+Result<std::optional<Calibration>> add_carousel_fragment(DescriptionAssembler& carousel, std::span<const std::uint8_t> fragment);
+
 }  // namespace mbasic::protocol
