@@ -15,7 +15,7 @@ class Handler(http.server.SimpleHTTPRequestHandler):
     extensions_map = dict(http.server.SimpleHTTPRequestHandler.extensions_map, **{".wasm": "application/wasm"})
     report_path = None
     lock = threading.Lock()
-    max_report_bytes = 1 << 20  # one POST: a second of frames' lines is a few kilobytes
+    max_report_bytes = 8 << 20  # one POST: a second of frames' lines is a few kilobytes, a snapshot a few hundred
 
     def do_POST(self):
         length = int(self.headers.get("Content-Length", "0") or 0)

@@ -9,6 +9,7 @@
 //   &janus=URL (Janus's HTTP API; default this host's :8088/janus) &mountpoint=1 &pin=&secret=
 //   &mode=phong|wireframe|flat|gouraud|textured &view=framed|camera
 //   &report=/report (POST what was decoded, for tests and benchmarks) &frames=N (then stop)
+//   &snapshot=N (with report: the canvas as a PNG after the Nth frame)
 // The key is taken out of the address bar once read.
 
 const kModes = ['wireframe', 'flat', 'gouraud', 'textured', 'phong'];
@@ -27,6 +28,7 @@ const options = {
   framed: (fragment.get('view') || 'framed') !== 'camera',
   report: fragment.get('report') || '',
   frames: Number(fragment.get('frames') || 0),
+  snapshot: Number(fragment.get('snapshot') || 0),
 };
 
 const statusLine = document.getElementById('status');
@@ -174,6 +176,26 @@ class HeadView {
     report({kind: 'texture', ok: true, width: bitmap.width, height: bitmap.height});
   }
 
+  // The frame just drawn as a PNG, in a report line of its own (readPixels, then a 2D
+  // canvas's encoder: the WebGL canvas's own toDataURL stalled headless Chromium here).
+  snapshot(frame) {
+    const gl = this.gl, w = this.canvas.width, h = this.canvas.height;
+    const pixels = new Uint8ClampedArray(4 * w * h);
+    gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, pixels);
+    const flipped = new Uint8ClampedArray(4 * w * h);  // GL's rows bottom first
+    for (let y = 0; y < h; ++y) flipped.set(pixels.subarray(4 * (h - 1 - y) * w, 4 * (h - y) * w), 4 * y * w);
+    const canvas = new OffscreenCanvas(w, h);
+    canvas.getContext('2d').putImageData(new ImageData(flipped, w, h), 0, 0);
+    canvas.convertToBlob({type: 'image/png'}).then((blob) => blob.arrayBuffer()).then((png) => {
+      let text = '';
+      const bytes = new Uint8Array(png);
+      for (let i = 0; i < bytes.length; i += 0x8000) text += String.fromCharCode(...bytes.subarray(i, i + 0x8000));
+      flushReport();
+      report({kind: 'snapshot', frame, png: btoa(text)});
+      flushReport();
+    });
+  }
+
   // The latest frame: the deformed head from the decoder's memory, drawn in the mode.
   draw(mode, framed, dtS) {
     const gl = this.gl, wasm = this.wasm, v = this.viewer;
@@ -283,6 +305,7 @@ async function start() {
     line.decode_ms = t1 - t0, line.render_ms = t2 - t1;
     // The state hash stays a string: 64 bits do not fit a JavaScript number.
     report(JSON.stringify(line).replace(/"state_hash":"(\d+)"/, '"state_hash":$1'));
+    if (decodedCount === options.snapshot) view.snapshot(decodedCount);
     status(`${decodedCount} frames, ${kModes[Number(modeSelect.value)]}${view.textured ? ', textured' : ''}`);
     if (options.frames > 0 && decodedCount >= options.frames) finish();
   }
