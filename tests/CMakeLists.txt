@@ -393,8 +393,8 @@ mbasic_add_test(janus_integration_test integration
 target_link_libraries(janus_integration_test PRIVATE nlohmann_json::nlohmann_json)
 target_include_directories(janus_integration_test PRIVATE support)
 target_compile_definitions(janus_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
-                           MBASIC_RELAY_DIR="${PROJECT_SOURCE_DIR}/relay")
-add_dependencies(janus_integration_test mbasic-encoder mbasic-decoder)
+                           MBASIC_RELAY_DIR="${PROJECT_SOURCE_DIR}/relay" MBASIC_WEB_DIR="${MBASIC_BUILD_DATA_DIR}/web")
+add_dependencies(janus_integration_test mbasic-encoder mbasic-decoder mbasic_web)
 set_tests_properties(janus_integration_test PROPERTIES LABELS integration RUN_SERIAL TRUE)
 if(MBASIC_SANITIZE)
   set_tests_properties(janus_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")

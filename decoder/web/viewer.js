@@ -8,7 +8,7 @@
 //   #key=64 hex digits (the stream's pre-shared key; none: an unauthenticated stream)
 //   &janus=URL (Janus's HTTP API; default this host's :8088/janus) &mountpoint=1 &pin=&secret=
 //   &mode=phong|wireframe|flat|gouraud|textured &view=framed|camera
-//   &report=/report (POST what was decoded, for tests and benchmarks) &frames=N (then stop)
+//   &report=/report/NAME (POST what was decoded: serve.py --report-dir) &frames=N (then stop)
 //   &snapshot=N (with report: the canvas as a PNG after the Nth frame)
 // The key is taken out of the address bar once read.
 
@@ -48,7 +48,11 @@ function flushReport() {
   pending = [];
   fetch(options.report, {method: 'POST', body, headers: {'Content-Type': 'text/plain'}}).catch(() => {});
 }
-setInterval(flushReport, kReportPeriodMs);
+let summaryLine = null;  // the viewer's counters, once it runs: reported with every flush
+setInterval(() => {
+  if (summaryLine) report(summaryLine());
+  flushReport();
+}, kReportPeriodMs);
 
 // ---- WebGL 2 ----
 class HeadView {
@@ -309,14 +313,17 @@ async function start() {
     status(`${decodedCount} frames, ${kModes[Number(modeSelect.value)]}${view.textured ? ', textured' : ''}`);
     if (options.frames > 0 && decodedCount >= options.frames) finish();
   }
-  function finish() {
-    done = true;
+  summaryLine = () => {
     const summary = JSON.parse(wasm.UTF8ToString(wasm._mb_summary_json(viewer)));
     summary.mean_decode_ms = timings.frames ? timings.decode_ms / timings.frames : 0;
     summary.mean_render_ms = timings.frames ? timings.render_ms / timings.frames : 0;
     summary.textured = view.textured;
-    summary.done = true;
-    report(summary);
+    summary.done = done;
+    return summary;
+  };
+  function finish() {
+    done = true;
+    report(summaryLine());
     flushReport();
     status(`done: ${decodedCount} frames`);
   }

@@ -7,7 +7,8 @@
 // (state hashes against the encoder's), a late joiner starts at a key frame within a key
 // interval, a viewer with the wrong key sees nothing, datagrams forged at the ingest port are
 // refused by every viewer and change nothing; a native viewer with --reconnect watches again
-// after Janus restarts.
+// after Janus restarts; headless Chromium on the browser viewer's page (decoder/web) decodes
+// exactly too, textured from the carousel, and a page with the wrong key sees nothing.
 #include <sys/socket.h>
 #include <netinet/in.h>
 #include <arpa/inet.h>
@@ -27,6 +28,7 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
+#include "browser_viewer.hpp"
 #include "free_port.hpp"
 #include "process.hpp"
 #include "stream_lines.hpp"
@@ -46,6 +48,7 @@ const auto slurp = [](const std::string& p) { return mbasic::testing::slurp_file
 
 const std::string kBin = MBASIC_BIN_DIR;
 const std::string kRelay = MBASIC_RELAY_DIR;
+const std::string kWeb = MBASIC_WEB_DIR;  // the browser viewer's page, built
 constexpr int kApiPort = 8188, kIngestPort = 5104;
 constexpr int kFrames = 240;  // eight seconds at 30 fps, a key frame (and a description) each second
 
@@ -58,12 +61,12 @@ struct Viewer {
 };
 
 // A native viewer: mbasic-decoder --janus (webrtcbin), no bridge.
-std::unique_ptr<Viewer> start_native_viewer(const std::string& name, const std::string& key) {
+std::unique_ptr<Viewer> start_native_viewer(const std::string& name, const std::string& key, const std::string& janus_dir = "janus") {
   auto v = std::make_unique<Viewer>();
   v->name = name;
   v->decoder = std::make_unique<Process>(kBin + "/mbasic-decoder",
                                          std::vector<std::string>{"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus",
-                                                                  "--janus-secrets", scratch("janus/secrets.env"), "--key", key, "--render",
+                                                                  "--janus-secrets", scratch(janus_dir + "/secrets.env"), "--key", key, "--render",
                                                                   "none", "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
   return v;
 }
@@ -264,6 +267,94 @@ TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
   EXPECT_NE(v.err.find("watching mountpoint 1 again"), std::string::npos) << v.err;
 }
 
+// janus.sh's secrets.env: NAME=value lines.
+std::map<std::string, std::string> read_env_file(const std::string& path) {
+  std::map<std::string, std::string> out;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);)
+    if (const auto eq = line.find('='); eq != std::string::npos) out[line.substr(0, eq)] = line.substr(eq + 1);
+  return out;
+}
+
+// Two browsers with the key (one textured, one phong) and one with the wrong key, on the
+// page Janus's viewers would load, at the same time as a native viewer.
+TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
+  const std::string key = write_key("janus_browser", '5');
+  fs::create_directories(scratch("janus3"));
+  Process janus(kRelay + "/janus.sh", {scratch("janus3"), "--api-port", std::to_string(kApiPort), "--ingest-port",
+                                       std::to_string(kIngestPort), "--ice-iface", "mbj0"});
+  ASSERT_TRUE(wait_for_file_text(scratch("janus3/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
+      << slurp(scratch("janus3/janus.log"));
+  auto secrets = read_env_file(scratch("janus3/secrets.env"));
+  ASSERT_FALSE(secrets["PIN"].empty());
+  fs::remove_all(scratch("web_reports"));
+  auto web = mbasic::testing::start_web_server(kWeb, mbasic::testing::free_tcp_port(), scratch("web_reports"));
+  mbasic::testing::PageOptions page;
+  page.key_hex = std::string(64, '5');
+  page.janus_url = "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus";
+  page.pin = secrets["PIN"];
+  page.api_secret = secrets["API_SECRET"];
+  page.frames = kFrames;
+  std::map<std::string, std::unique_ptr<Process>> browsers;
+  page.mode = "textured", page.snapshot = 200;
+  browsers["browser_a"] = mbasic::testing::start_browser(web, "browser_a", page);
+  page.mode = "phong", page.snapshot = 0;
+  browsers["browser_b"] = mbasic::testing::start_browser(web, "browser_b", page);
+  page.key_hex = std::string(64, '8');
+  browsers["browser_blind"] = mbasic::testing::start_browser(web, "browser_blind", page);
+  auto native = start_native_viewer("janus_native_b", key, "janus3");
+  const auto opened_by = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+  for (const auto& [name, b] : browsers)
+    while (!mbasic::testing::page_opened(web, name) && std::chrono::steady_clock::now() < opened_by)
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  for (const auto& [name, b] : browsers) ASSERT_TRUE(mbasic::testing::page_opened(web, name)) << name << ": " << b->err_so_far();
+  ASSERT_TRUE(native->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(30))) << native->decoder->err_so_far();
+  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0",
+                                         "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0",
+                                         "--carousel-kbps", "200", "--truth-out", scratch("janus_browser_enc.jsonl")});
+  ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
+  const std::string start_line = enc.err_so_far();
+  const auto ssrc = static_cast<std::uint32_t>(std::stoul(start_line.substr(start_line.find("ssrc ") + 5, 8), nullptr, 16));
+  std::this_thread::sleep_for(std::chrono::seconds(3));  // the pages in their sessions
+  constexpr int kForged = 6;
+  inject_forgeries(ssrc, kForged);
+  const ProcessOutcome e = enc.wait();
+  ASSERT_EQ(e.exit_code, 0) << e.err;
+  for (const char* name : {"browser_a", "browser_b"})
+    EXPECT_TRUE(mbasic::testing::wait_for_page(web, name, std::chrono::seconds(20))) << name << ": " << browsers[name]->err_so_far();
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the blind page's last summary
+  native->decoder->signal(SIGTERM);
+  const ProcessOutcome d = native->decoder->wait();
+  for (auto& [name, b] : browsers) b->signal(SIGTERM), (void)b->wait();
+  web.process->signal(SIGTERM);
+  (void)web.process->wait();
+  janus.signal(SIGTERM);
+  (void)janus.wait();
+  for (const char* name : {"browser_a", "browser_b"}) {
+    const Agreement a = agreement(scratch("janus_browser_enc.jsonl"), mbasic::testing::page_report(web, name));
+    EXPECT_EQ(a.decoded, kFrames) << name;
+    EXPECT_EQ(a.exact, kFrames) << name;
+    EXPECT_TRUE(a.first_is_key) << name;
+    const auto summary = mbasic::testing::page_summary(web, name);
+    EXPECT_EQ(summary["rejected"], kForged) << name << summary.dump();
+    EXPECT_EQ(summary["lost"], 0) << name;
+    EXPECT_GT(summary["mean_render_ms"].get<double>(), 0.0) << name;
+  }
+  EXPECT_TRUE(mbasic::testing::page_summary(web, "browser_a")["textured"].get<bool>());
+  // The snapshot: the textured face drawn (skin-coloured pixels, not only the background).
+  bool snapshot = false;
+  for (const auto& l : json_lines(mbasic::testing::page_report(web, "browser_a")))
+    snapshot |= l.value("kind", "") == "snapshot" && l["png"].get<std::string>().size() > 10000;
+  EXPECT_TRUE(snapshot);
+  const auto blind = mbasic::testing::page_summary(web, "browser_blind");
+  EXPECT_EQ(blind["decoded"], 0) << blind.dump();
+  EXPECT_EQ(blind["sessions"], 0) << blind.dump();
+  EXPECT_GE(blind["rejected"].get<int>(), 5) << blind.dump();
+  // The native viewer beside the browsers, unaffected.
+  const Agreement n = agreement(scratch("janus_browser_enc.jsonl"), scratch("janus_native_b.jsonl"));
+  EXPECT_EQ(n.exact, kFrames) << d.err;
+}
+
 TEST(Janus, ViewersThroughJanusInAPrivateNetworkNamespace) {
   const std::string self = fs::read_symlink("/proc/self/exe").string();
   const std::string setup =
@@ -272,7 +363,7 @@ TEST(Janus, ViewersThroughJanusInAPrivateNetworkNamespace) {
       "exec \"$0\" --gtest_also_run_disabled_tests --gtest_filter=JanusNetns.*";
   const ProcessOutcome r = mbasic::testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self});
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
-  EXPECT_NE(r.out.find("[  PASSED  ] 2 tests"), std::string::npos) << r.out << r.err;
+  EXPECT_NE(r.out.find("[  PASSED  ] 3 tests"), std::string::npos) << r.out << r.err;
 }
 
 }  // namespace
