@@ -72,8 +72,9 @@ target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbas
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # reliability: its camera scenario runs the encoder on the V4L2 shim's /dev/video0.
 target_compile_definitions(mbasic-bench PRIVATE MBASIC_V4L2_SHIM="$<TARGET_FILE:v4l2_shim>" MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data"
-                           MBASIC_EVAL_VIDEO_DIR="${MBASIC_EVAL_VIDEO_DIR}" MBASIC_RELAY_DIR="${PROJECT_SOURCE_DIR}/relay")
-add_dependencies(mbasic-bench v4l2_shim)
+                           MBASIC_EVAL_VIDEO_DIR="${MBASIC_EVAL_VIDEO_DIR}" MBASIC_RELAY_DIR="${PROJECT_SOURCE_DIR}/relay"
+                           MBASIC_WEB_DIR="${MBASIC_BUILD_DATA_DIR}/web")
+add_dependencies(mbasic-bench v4l2_shim mbasic_web)
 add_test(NAME bench_synth_smoke COMMAND mbasic-bench synth --json --quick)
 set_tests_properties(bench_synth_smoke PROPERTIES LABELS bench PASS_REGULAR_EXPRESSION "deform_us")
 add_test(NAME bench_render_smoke COMMAND mbasic-bench render --json --quick)

@@ -9,7 +9,7 @@
 //   &janus=URL (Janus's HTTP API; default this host's :8088/janus) &mountpoint=1 &pin=&secret=
 //   &mode=phong|wireframe|flat|gouraud|textured &view=framed|camera
 //   &report=/report/NAME (POST what was decoded: serve.py --report-dir) &frames=N (then stop)
-//   &snapshot=N (with report: the canvas as a PNG after the Nth frame)
+//   &snapshot=N (with report: the canvas's pixels after the Nth frame)
 // The key is taken out of the address bar once read.
 
 const kModes = ['wireframe', 'flat', 'gouraud', 'textured', 'phong'];
@@ -154,16 +154,20 @@ class HeadView {
     const bytes = wasm._mb_neutral_jpeg_bytes(v);
     if (bytes === 0 || this.textured || this.texturing) return;
     this.texturing = true;
+    const T = [performance.now()];
     const jpeg = new Uint8Array(wasm.HEAPU8.buffer, wasm._mb_neutral_jpeg(v), bytes).slice();
     const bitmap = await createImageBitmap(new Blob([jpeg], {type: 'image/jpeg'}));
     const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
-    const ctx = canvas.getContext('2d');
+    const ctx = canvas.getContext('2d', {willReadFrequently: true});  // a CPU canvas: its pixels read back at once
     ctx.drawImage(bitmap, 0, 0);
+    T.push(performance.now());
     const rgba = ctx.getImageData(0, 0, bitmap.width, bitmap.height).data;
+    T.push(performance.now());
     const ptr = wasm._malloc(rgba.length);
     wasm.HEAPU8.set(rgba, ptr);
     const ok = wasm._mb_set_neutral_pixels(v, ptr, bitmap.width, bitmap.height);
     wasm._free(ptr);
+    T.push(performance.now());
     this.texturing = false;
     if (ok !== 0) {
       report({kind: 'texture', ok: false, message: wasm.UTF8ToString(wasm._mb_error(v))});
@@ -173,31 +177,40 @@ class HeadView {
     gl.bindBuffer(gl.ARRAY_BUFFER, this.uvSeen);
     gl.bufferSubData(gl.ARRAY_BUFFER, 0, new Float32Array(wasm.HEAPF32.buffer, wasm._mb_uv_seen(v), 3 * this.vertices));
     gl.bindTexture(gl.TEXTURE_2D, this.photo);
-    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGB8, gl.RGB, gl.UNSIGNED_BYTE, bitmap);  // rows top first: v = 0 is the top
+    // From the pixels already read (an ImageBitmap's upload went through the GPU process's
+    // conversions: seconds of stall on SwiftShader under load); rows top first: v = 0 is the top.
+    gl.texImage2D(gl.TEXTURE_2D, 0, gl.RGBA8, bitmap.width, bitmap.height, 0, gl.RGBA, gl.UNSIGNED_BYTE, new Uint8Array(rgba.buffer));
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
     for (const p of [gl.TEXTURE_WRAP_S, gl.TEXTURE_WRAP_T]) gl.texParameteri(gl.TEXTURE_2D, p, gl.CLAMP_TO_EDGE);
     this.textured = true;
-    report({kind: 'texture', ok: true, width: bitmap.width, height: bitmap.height});
+    T.push(performance.now());
+    report({kind: 'texture', ok: true, width: bitmap.width, height: bitmap.height, T: T.map((t) => t - T[0])});
   }
 
-  // The frame just drawn as a PNG, in a report line of its own (readPixels, then a 2D
-  // canvas's encoder: the WebGL canvas's own toDataURL stalled headless Chromium here).
+  // The frame just drawn, RGBA rows top first, base64, in a report line of its own (readPixels:
+  // the canvas's own encoders stalled headless Chromium's page for seconds here).
   snapshot(frame) {
     const gl = this.gl, w = this.canvas.width, h = this.canvas.height;
-    const pixels = new Uint8ClampedArray(4 * w * h);
+    const pixels = new Uint8Array(4 * w * h);
     gl.readPixels(0, 0, w, h, gl.RGBA, gl.UNSIGNED_BYTE, pixels);
-    const flipped = new Uint8ClampedArray(4 * w * h);  // GL's rows bottom first
-    for (let y = 0; y < h; ++y) flipped.set(pixels.subarray(4 * (h - 1 - y) * w, 4 * (h - y) * w), 4 * y * w);
-    const canvas = new OffscreenCanvas(w, h);
-    canvas.getContext('2d').putImageData(new ImageData(flipped, w, h), 0, 0);
-    canvas.convertToBlob({type: 'image/png'}).then((blob) => blob.arrayBuffer()).then((png) => {
-      let text = '';
-      const bytes = new Uint8Array(png);
-      for (let i = 0; i < bytes.length; i += 0x8000) text += String.fromCharCode(...bytes.subarray(i, i + 0x8000));
-      flushReport();
-      report({kind: 'snapshot', frame, png: btoa(text)});
-      flushReport();
-    });
+    const rowBytes = 4 * w;
+    let text = '';
+    for (let y = h - 1; y >= 0; --y) text += String.fromCharCode(...pixels.subarray(y * rowBytes, (y + 1) * rowBytes));  // GL's rows bottom first
+    flushReport();
+    report({kind: 'snapshot', frame, width: w, height: h, rgba: btoa(text)});
+    flushReport();
+  }
+
+  // Each program of a mode compiled and drawn once, unseen, before the stream: SwiftShader
+  // (and any GL) builds a shader at its first draw, which would otherwise fall on the first
+  // frames that count (as the desktop renderer's warm_up).
+  warmUp(modes) {
+    const gl = this.gl;
+    const view = new Float32Array(32);
+    for (const k of [0, 5, 10, 15, 16, 21, 26, 31]) view[k] = 1;
+    const look = new Float32Array(this.wasm.HEAPF32.buffer, this.wasm._mb_look(this.viewer), 16).slice();
+    for (const mode of modes) this.drawWith(mode, view, look, this.canvas.width, this.canvas.height);
+    gl.finish();
   }
 
   // The latest frame: the deformed head from the decoder's memory, drawn in the mode.
@@ -215,6 +228,11 @@ class HeadView {
     gl.bindBuffer(gl.ARRAY_BUFFER, this.normal);
     gl.bufferSubData(gl.ARRAY_BUFFER, 0, new Float32Array(wasm.HEAPF32.buffer, wasm._mb_normals(v), 3 * n));
     if (mode === kTextured && !this.textured) mode = kPhong;  // as the desktop decoder: phong until the frame comes
+    this.drawWith(mode, view, look, width, height);
+  }
+
+  drawWith(mode, view, look, width, height) {
+    const gl = this.gl;
     gl.viewport(0, 0, width, height);
     gl.enable(gl.DEPTH_TEST);
     if (mode === 0) gl.disable(gl.CULL_FACE);
@@ -282,6 +300,7 @@ async function start() {
   if (keyOk !== 0) throw new Error(`the key: ${wasm.UTF8ToString(wasm._mb_error(viewer))}`);
 
   const view = new HeadView(document.getElementById('view'), wasm, viewer);
+  view.warmUp([...new Set([options.mode, kPhong])]);
   const modeSelect = document.getElementById('mode'), framingSelect = document.getElementById('framing');
   modeSelect.value = String(options.mode);
   framingSelect.value = options.framed ? 'framed' : 'camera';
@@ -307,6 +326,7 @@ async function start() {
     timings.decode_ms += t1 - t0, timings.render_ms += t2 - t1, ++timings.frames;
     const line = JSON.parse(wasm.UTF8ToString(wasm._mb_frame_json(viewer)).replace(/"state_hash":(\d+)/, '"state_hash":"$1"'));
     line.decode_ms = t1 - t0, line.render_ms = t2 - t1;
+    line.ready_epoch_ms = performance.timeOrigin + t1;  // the parameters ready, on the wall clock
     // The state hash stays a string: 64 bits do not fit a JavaScript number.
     report(JSON.stringify(line).replace(/"state_hash":"(\d+)"/, '"state_hash":$1'));
     if (decodedCount === options.snapshot) view.snapshot(decodedCount);

@@ -26,6 +26,8 @@ struct Options {
   PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
   std::string plot_path;  // protocol --plot FILE: the rate-distortion curves as a PNG
   int viewers = 20;       // relay --viewers N: native viewers through Janus
+  int browsers = 2;       // relay --browsers N: headless Chromium viewers (the browser page) at the same time
+  std::string snapshot_path;  // relay --snapshot FILE.png: the first browser's textured frame
 };
 
 Result<nlohmann::json> run_protocol_bench(const Options& options);

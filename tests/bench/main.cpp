@@ -1,5 +1,6 @@
 // mbasic-bench SUITE [--json] [--seed N] [--quick] [--long]: runs one evaluation, prints one JSON
 // object; exits 3 when one of its checks fails.
+#include <cctype>
 #include <cstdio>
 #include <cstdlib>
 #include <cstring>
@@ -9,7 +10,7 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity|relay [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol) [--viewers N] (relay)\n", stderr);
+  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity|relay [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol) [--viewers N] [--browsers N] [--snapshot FILE.png] (relay)\n", stderr);
   return 2;
 }
 }  // namespace
@@ -38,6 +39,16 @@ int main(int argc, char** argv) {
       opt.viewers = n;
       continue;
     }
+    if (a == "--browsers" && i + 1 < argc) {
+      const int n = std::atoi(argv[++i]);
+      if (n < 0 || n > 8 || !std::isdigit(static_cast<unsigned char>(argv[i][0]))) {
+        std::fprintf(stderr, "mbasic-bench: --browsers wants 0..8, got '%s'\n", argv[i]);
+        return 2;
+      }
+      opt.browsers = n;
+      continue;
+    }
+    if (a == "--snapshot" && i + 1 < argc) { opt.snapshot_path = argv[++i]; continue; }
     if (a == "--profile" && i + 1 < argc) {
       auto p = mbasic::point_profile_from_name(argv[++i]);
       if (!p) {

@@ -1,10 +1,13 @@
-// mbasic-bench relay [--viewers N] [--quick]: many viewers through Janus on this machine.
-// Debian's Janus (relay/janus.sh), the encoder feeding its mountpoint (--send-to, the
-// description in band), N native viewers (mbasic-decoder --janus: webrtcbin, no rendering),
-// one late joiner, and the peer in the same run: a LAN viewer the encoder sends to directly. Janus offers no loopback candidates, so the
-// bench runs itself again inside a private network namespace (a veth pair, 10.77.0.1/24).
+// mbasic-bench relay [--viewers N] [--browsers N] [--snapshot FILE.png] [--quick]: many viewers
+// through Janus on this machine. Debian's Janus (relay/janus.sh), the encoder feeding its
+// mountpoint (--send-to, the description in band), N native viewers (mbasic-decoder --janus:
+// webrtcbin, no rendering), N headless Chromium viewers on the browser page (decoder/web:
+// WebAssembly, WebGL 2 on SwiftShader, rendering every frame), one late joiner, and the peer in
+// the same run: a LAN viewer the encoder sends to directly. Janus offers no loopback
+// candidates, so the bench runs itself again inside a private network namespace (a veth pair,
+// 10.77.0.1/24).
 // Reports: viewers exact, the latency from the encoder's send to a viewer's parameters ready
-// (through Janus, and the LAN peer's), the late joiner's first exact frame after it started
+// (through Janus, the browsers', and the LAN peer's), the page's decode and render per frame, the late joiner's first exact frame after it started
 // and after it said it was watching, and the wire leaving Janus per viewer (DTLS/SCTP over UDP, captured with dumpcap on
 // the namespace's loopback) beside the LAN's (RTP/UDP/IPv4).
 #include <unistd.h>
@@ -14,6 +17,7 @@
 #include <csignal>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -23,7 +27,11 @@
 #include <thread>
 #include <vector>
 
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
 #include "bench.hpp"
+#include "browser_viewer.hpp"
 #include "free_port.hpp"
 #include "process.hpp"
 #include "reliability_run.hpp"
@@ -37,6 +45,7 @@ using reliability::now_us;
 using reliability::percentile;
 using testing::slurp_file;
 using testing::wait_for_file_text;
+constexpr const char* kBase64 = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
 
 constexpr int kApiPort = 8288, kIngestPort = 5204;
 constexpr const char* kInsideEnv = "MBASIC_RELAY_NETNS";  // set inside the namespace
@@ -112,6 +121,49 @@ Result<long long> ip_bytes(const fs::path& capture) {
   return sum;
 }
 
+// A snapshot's pixels from the page's base64.
+std::vector<std::uint8_t> from_base64(const std::string& text) {
+  std::vector<std::uint8_t> out;
+  unsigned bits = 0;
+  int have = 0;
+  for (char c : text) {
+    const char* at = std::strchr(kBase64, c);
+    if (c == '=' || c == 0 || at == nullptr) continue;
+    bits = bits << 6 | static_cast<unsigned>(at - kBase64);
+    if ((have += 6) >= 8) out.push_back(static_cast<std::uint8_t>(bits >> (have -= 8)));
+  }
+  return out;
+}
+
+// The browser's frames: decoded, exact, the latency from the encoder's send to the page's
+// parameters (the page's wall clock mapped onto the monotonic one), and its decode + render.
+struct PageSeen {
+  int decoded = 0, exact = 0;
+  std::vector<double> send_to_ready_ms, decode_render_ms;
+  nlohmann::json summary;
+};
+PageSeen page_seen(const std::string& report, const std::map<std::uint32_t, std::pair<std::int64_t, std::uint64_t>>& sent,
+                   std::int64_t realtime_minus_monotonic_us) {
+  PageSeen s;
+  for (const auto& d : testing::json_lines(report)) {
+    if (d.value("kind", "") == "summary") s.summary = d;
+    if (d.value("kind", "") != "params") continue;
+    ++s.decoded;
+    s.decode_render_ms.push_back(d["decode_ms"].get<double>() + d["render_ms"].get<double>());
+    const auto it = sent.find(d["ts90k"].get<std::uint32_t>());
+    if (it == sent.end() || it->second.second != d["state_hash"].get<std::uint64_t>()) continue;
+    ++s.exact;
+    const double ready_us = d["ready_epoch_ms"].get<double>() * 1000.0 - static_cast<double>(realtime_minus_monotonic_us);
+    s.send_to_ready_ms.push_back((ready_us - static_cast<double>(it->second.first)) / 1000.0);
+  }
+  return s;
+}
+
+std::int64_t realtime_minus_monotonic_us() {
+  const auto real = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  return real - now_us();
+}
+
 Result<nlohmann::json> inside(const Options& opt) {
   const int viewers_n = opt.viewers;
   const int frames = opt.quick ? 210 : 300;  // --quick: 7 s, the late joiner at 2.95 s
@@ -134,13 +186,42 @@ Result<nlohmann::json> inside(const Options& opt) {
   for (auto& v : viewers)
     if (!v->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(60)))
       return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp_file(run.file(v->name + ".log")));
+  // The browsers, on the page a viewer would load (textured and phong in turn), rendering.
+  const auto secrets = testing::read_env_file(run.file("janus/secrets.env").string());
+  testing::WebServer web;
+  std::vector<std::string> browser_names;
+  std::vector<std::unique_ptr<testing::Process>> browsers;
+  if (opt.browsers > 0) {
+    web = testing::start_web_server(MBASIC_WEB_DIR, testing::free_tcp_port(), run.file("web_reports").string());
+    testing::PageOptions page;
+    page.key_hex = std::string(64, '4');
+    page.janus_url = "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus";
+    page.pin = secrets.count("PIN") ? secrets.at("PIN") : "";
+    page.api_secret = secrets.count("API_SECRET") ? secrets.at("API_SECRET") : "";
+    for (int i = 0; i < opt.browsers; ++i) {
+      page.mode = i % 2 == 0 ? "textured" : "phong";
+      page.snapshot = i == 0 && !opt.snapshot_path.empty() ? frames / 2 : 0;
+      browser_names.push_back("browser" + std::to_string(i));
+      browsers.push_back(testing::start_browser(web, browser_names.back(), page));
+    }
+    const auto by = std::chrono::steady_clock::now() + std::chrono::seconds(60);
+    for (const auto& name : browser_names)
+      while (!testing::page_opened(web, name) && std::chrono::steady_clock::now() < by)
+        std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    for (std::size_t i = 0; i < browsers.size(); ++i)
+      if (!testing::page_opened(web, browser_names[i]))
+        return make_error(ErrorCode::unavailable, "relay: " + browser_names[i] + " did not open its data channel: " + browsers[i]->err_so_far());
+  }
   if (!wait_for_file_text(run.file("dumpcap.log"), "Capturing on", std::chrono::seconds(10)))
     return make_error(ErrorCode::unavailable, "relay: dumpcap did not start: " + slurp_file(run.file("dumpcap.log")));
-  testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(),
-                       {"--source", "synthetic:talk", "--extractor", "truth", "--frames", std::to_string(frames), "--control", "127.0.0.1:0",
-                        "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--send-to",
-                        "127.0.0.1:" + std::to_string(lan->port), "--stats-interval", "0", "--truth-out", run.file("encoder.jsonl").string()},
-                       {}, run.file("encoder.log").string());
+  std::vector<std::string> enc_args = {"--source", "synthetic:talk", "--extractor", "truth", "--frames", std::to_string(frames), "--control",
+                                       "127.0.0.1:0", "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--send-to",
+                                       "127.0.0.1:" + std::to_string(lan->port), "--stats-interval", "0", "--truth-out",
+                                       run.file("encoder.jsonl").string()};
+  // --snapshot: the neutral frame on its carousel, so the first browser draws the face
+  // textured (its bytes then count in the wire figures).
+  if (!opt.snapshot_path.empty()) enc_args.insert(enc_args.end(), {"--carousel-kbps", "100"});
+  testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(), enc_args, {}, run.file("encoder.log").string());
   if (!enc.wait_for_err("control on ", std::chrono::seconds(60))) return make_error(ErrorCode::unavailable, "relay: the encoder did not start");
   const std::int64_t stream_start_us = now_us();
   // The late joiner, in the stream's middle, a little before a key frame (its subscription
@@ -154,6 +235,15 @@ Result<nlohmann::json> inside(const Options& opt) {
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
   capture.signal(SIGTERM);
   (void)capture.wait();
+  std::this_thread::sleep_for(std::chrono::milliseconds(opt.browsers > 0 ? 1200 : 0));  // the pages' last reports
+  for (auto& b : browsers) {
+    b->signal(SIGTERM);
+    (void)b->wait();
+  }
+  if (web.process) {
+    web.process->signal(SIGTERM);
+    (void)web.process->wait();
+  }
   viewers.push_back(std::move(late));
   viewers.push_back(std::move(lan));
   for (auto& v : viewers) {
@@ -193,6 +283,34 @@ Result<nlohmann::json> inside(const Options& opt) {
     through.insert(through.end(), s.send_to_ready_ms.begin(), s.send_to_ready_ms.end());
     per_viewer.push_back({{"name", v->name}, {"decoded", s.decoded}, {"exact", s.exact}});
   }
+  const std::int64_t clock_offset_us = realtime_minus_monotonic_us();
+  int exact_browsers = 0;
+  std::vector<double> through_browsers, page_ms;
+  nlohmann::json per_browser = nlohmann::json::array();
+  for (const auto& name : browser_names) {
+    const PageSeen p = page_seen(testing::page_report(web, name), sent, clock_offset_us);
+    exact_browsers += p.decoded == static_cast<int>(sent.size()) && p.exact == p.decoded;
+    through_browsers.insert(through_browsers.end(), p.send_to_ready_ms.begin(), p.send_to_ready_ms.end());
+    page_ms.insert(page_ms.end(), p.decode_render_ms.begin(), p.decode_render_ms.end());
+    per_browser.push_back({{"name", name},
+                           {"decoded", p.decoded},
+                           {"exact", p.exact},
+                           {"textured", p.summary.value("textured", false)},
+                           {"send_to_ready_p50_ms", percentile(p.send_to_ready_ms, 0.5)},
+                           {"send_to_ready_p99_ms", percentile(p.send_to_ready_ms, 0.99)},
+                           {"mean_decode_ms", p.summary.value("mean_decode_ms", -1.0)},
+                           {"mean_render_ms", p.summary.value("mean_render_ms", -1.0)}});
+  }
+  if (!opt.snapshot_path.empty() && !browser_names.empty())
+    for (const auto& l : testing::json_lines(testing::page_report(web, browser_names[0])))
+      if (l.value("kind", "") == "snapshot") {
+        auto rgba = from_base64(l["rgba"].get<std::string>());
+        const int w = l["width"].get<int>(), h = l["height"].get<int>();
+        if (rgba.size() != static_cast<std::size_t>(w) * h * 4) return make_error(ErrorCode::unavailable, "relay: the snapshot's size is wrong");
+        cv::Mat bgr;
+        cv::cvtColor(cv::Mat(h, w, CV_8UC4, rgba.data()), bgr, cv::COLOR_RGBA2BGR);
+        if (!cv::imwrite(opt.snapshot_path, bgr)) return make_error(ErrorCode::io_error, "relay: cannot write " + opt.snapshot_path);
+      }
   auto janus_bytes = ip_bytes(run.file("janus_out.pcapng"));
   if (!janus_bytes) return janus_bytes.error();
   const double seconds = enc_summary.value("seconds", (stream_end_us - stream_start_us) / 1e6);  // the encoder's streaming time
@@ -208,6 +326,13 @@ Result<nlohmann::json> inside(const Options& opt) {
   out["send_to_ready_ms"] = {{"through_janus_p50", percentile(through, 0.5)}, {"through_janus_p99", percentile(through, 0.99)},
                              {"lan_p50", percentile(direct, 0.5)}, {"lan_p99", percentile(direct, 0.99)},
                              {"p99_ratio_janus_to_lan", percentile(direct, 0.99) > 0 ? percentile(through, 0.99) / percentile(direct, 0.99) : -1}};
+  out["browsers"] = opt.browsers;
+  out["browsers_all_exact"] = exact_browsers;
+  out["per_browser"] = per_browser;
+  out["send_to_ready_ms"]["through_janus_browser_p50"] = percentile(through_browsers, 0.5);
+  out["send_to_ready_ms"]["through_janus_browser_p99"] = percentile(through_browsers, 0.99);
+  // The page's decode + render per frame (WebAssembly, then WebGL 2 on SwiftShader up to gl.finish).
+  out["page_decode_render_ms"] = {{"p50", percentile(page_ms, 0.5)}, {"p99", percentile(page_ms, 0.99)}};
   out["late_joiner"] = {{"decoded", late_decoded},
                         {"exact", late_exact},
                         {"first_exact_after_join_ms", late_first_ms ? *late_first_ms : -1},
@@ -219,6 +344,7 @@ Result<nlohmann::json> inside(const Options& opt) {
   out["encoder"] = {{"seconds", seconds}, {"datagrams", datagrams}, {"description_datagrams", enc_summary.value("description_datagrams", 0)}};
   out["checks"]["every_viewer_exact"] = exact_viewers == viewers_n;
   out["checks"]["late_joiner_exact"] = late_decoded > 0 && late_exact == late_decoded;
+  out["checks"]["every_browser_exact"] = exact_browsers == opt.browsers;
   return out;
 }
 
@@ -231,8 +357,10 @@ Result<nlohmann::json> run_relay_bench(const Options& opt) {
   const std::string setup =
       "set -e; ip link set lo up; ip link add mbr0 type veth peer name mbr1; ip link set mbr1 up; "
       "ip addr add 10.77.0.1/24 dev mbr0; ip link set mbr0 up; "
-      "export " + std::string(kInsideEnv) + "=1; exec \"$0\" relay --viewers " + std::to_string(opt.viewers) + (opt.quick ? " --quick" : "");
-  const auto r = testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self});
+      "export " + std::string(kInsideEnv) + "=1; exec \"$0\" relay --viewers " + std::to_string(opt.viewers) + " --browsers " +
+      std::to_string(opt.browsers) + (opt.quick ? " --quick" : "") + (opt.snapshot_path.empty() ? "" : " --snapshot \"$1\"");
+  const std::string snapshot = opt.snapshot_path.empty() ? "" : fs::absolute(opt.snapshot_path).string();
+  const auto r = testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self, snapshot});
   auto j = nlohmann::json::parse(r.out, nullptr, false);
   if (j.is_discarded() || !j.is_object())
     return make_error(ErrorCode::unavailable, "relay: the run in the network namespace failed (exit " + std::to_string(r.exit_code) + "): " + r.err);

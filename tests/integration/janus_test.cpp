@@ -267,15 +267,6 @@ TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
   EXPECT_NE(v.err.find("watching mountpoint 1 again"), std::string::npos) << v.err;
 }
 
-// janus.sh's secrets.env: NAME=value lines.
-std::map<std::string, std::string> read_env_file(const std::string& path) {
-  std::map<std::string, std::string> out;
-  std::ifstream in(path);
-  for (std::string line; std::getline(in, line);)
-    if (const auto eq = line.find('='); eq != std::string::npos) out[line.substr(0, eq)] = line.substr(eq + 1);
-  return out;
-}
-
 // Two browsers with the key (one textured, one phong) and one with the wrong key, on the
 // page Janus's viewers would load, at the same time as a native viewer.
 TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
@@ -285,7 +276,7 @@ TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
                                        std::to_string(kIngestPort), "--ice-iface", "mbj0"});
   ASSERT_TRUE(wait_for_file_text(scratch("janus3/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
       << slurp(scratch("janus3/janus.log"));
-  auto secrets = read_env_file(scratch("janus3/secrets.env"));
+  auto secrets = mbasic::testing::read_env_file(scratch("janus3/secrets.env"));
   ASSERT_FALSE(secrets["PIN"].empty());
   fs::remove_all(scratch("web_reports"));
   auto web = mbasic::testing::start_web_server(kWeb, mbasic::testing::free_tcp_port(), scratch("web_reports"));
@@ -341,10 +332,10 @@ TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
     EXPECT_GT(summary["mean_render_ms"].get<double>(), 0.0) << name;
   }
   EXPECT_TRUE(mbasic::testing::page_summary(web, "browser_a")["textured"].get<bool>());
-  // The snapshot: the textured face drawn (skin-coloured pixels, not only the background).
+  // The snapshot: the canvas's pixels, all of them.
   bool snapshot = false;
   for (const auto& l : json_lines(mbasic::testing::page_report(web, "browser_a")))
-    snapshot |= l.value("kind", "") == "snapshot" && l["png"].get<std::string>().size() > 10000;
+    snapshot |= l.value("kind", "") == "snapshot" && l["rgba"].get<std::string>().size() == (640 * 480 * 4 + 2) / 3 * 4;
   EXPECT_TRUE(snapshot);
   const auto blind = mbasic::testing::page_summary(web, "browser_blind");
   EXPECT_EQ(blind["decoded"], 0) << blind.dump();

@@ -40,6 +40,15 @@ inline bool wait_for_file_text(const std::filesystem::path& path, const std::str
   return false;
 }
 
+// NAME=value lines (relay/janus.sh's secrets.env).
+inline std::map<std::string, std::string> read_env_file(const std::string& path) {
+  std::map<std::string, std::string> out;
+  std::ifstream in(path);
+  for (std::string line; std::getline(in, line);)
+    if (const auto eq = line.find('='); eq != std::string::npos) out[line.substr(0, eq)] = line.substr(eq + 1);
+  return out;
+}
+
 inline std::vector<nlohmann::json> json_lines(const std::string& path) {
   std::vector<nlohmann::json> out;
   std::ifstream in(path);
