@@ -20,7 +20,8 @@ check_tree() {
   for f in etc/mbasic/encoder.toml etc/mbasic/decoder.toml usr/share/mbasic/head.off usr/share/mbasic/cgal_head.annotation.json \
            usr/share/mbasic/makehuman_head.zae usr/share/mbasic/makehuman_head.annotation.json usr/share/mbasic/scripts/blink.json usr/share/mbasic/scripts/asymmetry.json \
            usr/share/mbasic/scripts/talk.json usr/lib/systemd/system/mbasic-encoder.service usr/lib/systemd/system/mbasic-decoder.service \
-           usr/lib/x86_64-linux-gnu/wireshark/plugins/mbasic.lua usr/share/doc/mbasic/running.md; do
+           usr/lib/x86_64-linux-gnu/wireshark/plugins/mbasic.lua usr/share/doc/mbasic/running.md \
+           usr/share/mbasic/web/index.html usr/share/mbasic/web/viewer.js usr/share/mbasic/web/mbasic_viewer.wasm usr/share/mbasic/web/head.obj; do
     [ -s "$r/$f" ] || fail "$f is missing in $r"
   done
   grep -q '^ExecStart=mbasic-decoder --config /etc/mbasic/decoder.toml' "$r/usr/lib/systemd/system/mbasic-decoder.service" ||

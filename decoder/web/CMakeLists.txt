@@ -68,3 +68,7 @@ add_custom_command(OUTPUT ${web_out}/head.obj ${web_out}/head.annotation.json
   DEPENDS mbasic-web-head
   COMMENT "Writing the browser viewer's head")
 add_custom_target(mbasic_web ALL DEPENDS ${web_out}/mbasic_viewer.js ${web_copies} ${web_out}/janus.js ${web_out}/head.obj)
+# Installed: the page a web server serves (share/mbasic/web), serve.py the demo's server.
+install(DIRECTORY ${web_out}/ DESTINATION ${CMAKE_INSTALL_DATADIR}/mbasic/web COMPONENT runtime
+        FILE_PERMISSIONS OWNER_READ OWNER_WRITE GROUP_READ WORLD_READ PATTERN serve.py EXCLUDE)
+install(PROGRAMS serve.py DESTINATION ${CMAKE_INSTALL_DATADIR}/mbasic/web COMPONENT runtime)
