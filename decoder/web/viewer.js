@@ -154,20 +154,17 @@ class HeadView {
     const bytes = wasm._mb_neutral_jpeg_bytes(v);
     if (bytes === 0 || this.textured || this.texturing) return;
     this.texturing = true;
-    const T = [performance.now()];
+    const started = performance.now();
     const jpeg = new Uint8Array(wasm.HEAPU8.buffer, wasm._mb_neutral_jpeg(v), bytes).slice();
     const bitmap = await createImageBitmap(new Blob([jpeg], {type: 'image/jpeg'}));
     const canvas = new OffscreenCanvas(bitmap.width, bitmap.height);
     const ctx = canvas.getContext('2d', {willReadFrequently: true});  // a CPU canvas: its pixels read back at once
     ctx.drawImage(bitmap, 0, 0);
-    T.push(performance.now());
     const rgba = ctx.getImageData(0, 0, bitmap.width, bitmap.height).data;
-    T.push(performance.now());
     const ptr = wasm._malloc(rgba.length);
     wasm.HEAPU8.set(rgba, ptr);
     const ok = wasm._mb_set_neutral_pixels(v, ptr, bitmap.width, bitmap.height);
     wasm._free(ptr);
-    T.push(performance.now());
     this.texturing = false;
     if (ok !== 0) {
       report({kind: 'texture', ok: false, message: wasm.UTF8ToString(wasm._mb_error(v))});
@@ -183,8 +180,7 @@ class HeadView {
     gl.texParameteri(gl.TEXTURE_2D, gl.TEXTURE_MIN_FILTER, gl.LINEAR);
     for (const p of [gl.TEXTURE_WRAP_S, gl.TEXTURE_WRAP_T]) gl.texParameteri(gl.TEXTURE_2D, p, gl.CLAMP_TO_EDGE);
     this.textured = true;
-    T.push(performance.now());
-    report({kind: 'texture', ok: true, width: bitmap.width, height: bitmap.height, T: T.map((t) => t - T[0])});
+    report({kind: 'texture', ok: true, width: bitmap.width, height: bitmap.height, ms: performance.now() - started});
   }
 
   // The frame just drawn, RGBA rows top first, base64, in a report line of its own (readPixels:
