@@ -125,7 +125,8 @@ target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic::transport m
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a
 # plain main that replays the committed corpus, and ctest runs that.
-set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer session_description_fuzzer description_fuzzer)
+set(MBASIC_FUZZ_TARGETS payload_fuzzer stream_fuzzer control_fuzzer capture_fuzzer session_description_fuzzer description_fuzzer
+    head_fuzzer)
 foreach(target ${MBASIC_FUZZ_TARGETS})
   if(MBASIC_FUZZ)
     add_executable(${target} fuzz/${target}.cpp)
