@@ -500,3 +500,6 @@ target_include_directories(web_viewer_integration_test PRIVATE support)
 target_compile_definitions(web_viewer_integration_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin")
 add_dependencies(web_viewer_integration_test mbasic-encoder mbasic_web)
 set_tests_properties(web_viewer_integration_test PROPERTIES LABELS integration)
+if(MBASIC_SANITIZE)  # the encoder's process, as the other daemon tests run it
+  set_tests_properties(web_viewer_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
+endif()

@@ -24,6 +24,16 @@ std::vector<std::uint8_t> from_hex(const std::string& hex) {
   return v;
 }
 
+// libsodium's arguments are declared nonnull: an empty vector's data() may be null.
+const std::uint8_t* nonnull(const std::vector<std::uint8_t>& v) {
+  static const std::uint8_t kNone = 0;
+  return v.empty() ? &kNone : v.data();
+}
+std::uint8_t* nonnull(std::vector<std::uint8_t>& v) {
+  static std::uint8_t none = 0;
+  return v.empty() ? &none : v.data();
+}
+
 // The lengths where block and buffer logic goes wrong: around 16, 64 and 128.
 const std::vector<std::size_t> kLengths = {0, 1, 15, 16, 17, 31, 32, 63, 64, 65, 127, 128, 129, 255, 256, 257, 1000, 1200};
 
@@ -35,7 +45,7 @@ TEST(PortableCrypto, ChaCha20MatchesLibsodiumFromAnyCounter) {
       const auto key = random_bytes(rng, 32), nonce = random_bytes(rng, 12), m = random_bytes(rng, n);
       std::vector<std::uint8_t> ours(n), theirs(n);
       chacha20_xor(ours.data(), m.data(), n, nonce.data(), key.data(), counter);
-      crypto_stream_chacha20_ietf_xor_ic(theirs.data(), m.data(), n, nonce.data(), counter, key.data());
+      crypto_stream_chacha20_ietf_xor_ic(nonnull(theirs), nonnull(m), n, nonce.data(), counter, key.data());
       EXPECT_EQ(ours, theirs) << "n " << n << " counter " << counter;
     }
 }
@@ -53,7 +63,7 @@ TEST(PortableCrypto, Poly1305MatchesLibsodiumInAnyPieces) {
       }
       std::array<std::uint8_t, 16> ours{}, theirs{};
       mac.final(ours.data());
-      crypto_onetimeauth_poly1305(theirs.data(), m.data(), n, key.data());
+      crypto_onetimeauth_poly1305(theirs.data(), nonnull(m), n, key.data());
       EXPECT_EQ(ours, theirs) << "n " << n;
     }
   // All-ones keys and messages: the carries and the final reduction at their limits.
@@ -85,7 +95,7 @@ TEST(PortableCrypto, AeadMatchesLibsodiumAndRefusesAnyChangedByte) {
       std::vector<std::uint8_t> c(n + 16), theirs(n + 16);
       aead_seal_detached(c.data(), c.data() + n, m.data(), n, ad.data(), ad_bytes, nonce.data(), key.data());
       unsigned long long len = 0;
-      crypto_aead_chacha20poly1305_ietf_encrypt(theirs.data(), &len, m.data(), n, ad.data(), ad_bytes, nullptr, nonce.data(), key.data());
+      crypto_aead_chacha20poly1305_ietf_encrypt(theirs.data(), &len, nonnull(m), n, nonnull(ad), ad_bytes, nullptr, nonce.data(), key.data());
       EXPECT_EQ(c, theirs) << "n " << n << " ad " << ad_bytes;
       std::vector<std::uint8_t> back(n);
       ASSERT_TRUE(aead_open(back.data(), c.data(), c.size(), ad.data(), ad_bytes, nonce.data(), key.data()));
@@ -119,7 +129,7 @@ TEST(PortableCrypto, KeyedBlake2bMatchesLibsodiumGenerichash) {
         }
         std::vector<std::uint8_t> ours(out_bytes), theirs(out_bytes);
         h.final(ours.data());
-        crypto_generichash(theirs.data(), out_bytes, m.data(), n, key_bytes ? key.data() : nullptr, key_bytes);
+        crypto_generichash(theirs.data(), out_bytes, nonnull(m), n, key_bytes ? key.data() : nullptr, key_bytes);
         EXPECT_EQ(ours, theirs) << "n " << n << " key " << key_bytes << " out " << out_bytes;
       }
 }
