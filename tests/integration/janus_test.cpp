@@ -229,7 +229,9 @@ TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
                                             scratch("janus2/secrets.env"), "--key", key, "--render", "none", "--stats-interval", "0",
                                             "--reconnect", "--params-out", scratch("janus_restart.jsonl")});
   ASSERT_TRUE(viewer.wait_for_err("watching mountpoint", std::chrono::seconds(30))) << viewer.err_so_far();
-  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", "300", "--control", "127.0.0.1:0", "--key", key,
+  // The stream runs until stopped: a fixed time after the viewer watches again, however long
+  // Janus took to come back on a loaded machine.
+  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", "3000", "--control", "127.0.0.1:0", "--key", key,
                                          "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0", "--truth-out",
                                          scratch("janus_restart_enc.jsonl")});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
@@ -241,6 +243,8 @@ TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
   ASSERT_TRUE(wait_for_file_text(scratch("janus2/janus.log"), "HTTP webserver started", std::chrono::seconds(30)));
   ASSERT_TRUE(viewer.wait_for_err("watching mountpoint 1 again", std::chrono::seconds(30))) << viewer.err_so_far();
   const auto again_us = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  std::this_thread::sleep_for(std::chrono::seconds(3));  // 1.9 s of frames after the key interval
+  enc.signal(SIGINT);
   const ProcessOutcome e = enc.wait();
   ASSERT_EQ(e.exit_code, 0) << e.err;
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
