@@ -99,9 +99,7 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
   opener_.emplace(media_key, ssrc, payload_type, tag_bytes);
   carousel_.reset();
   ssrc_ = ssrc;
-  jitter_.clear();
-  next_ext_.reset();
-  playout_delay_us_ = static_cast<std::int64_t>(o_.daemon.playout_delay_ms * 1000);
+  jitter_.reset(static_cast<std::int64_t>(o_.daemon.playout_delay_ms * 1000));
   frame_decoder_ = protocol::FrameDecoder{protocol::CodecLimits{}, profile};
   pipeline_.emplace(face_, *camera_);
   last_frame_ts_.reset();
@@ -175,12 +173,10 @@ Playout::Outcome Playout::accept(std::span<const std::uint8_t> datagram, std::in
   using V = protocol::SequenceTracker::Verdict;
   if (packet->verdict == V::duplicate || packet->verdict == V::too_old) return Outcome::dropped;
   const std::uint64_t ext = packet->extended_sequence;
-  if (!next_ext_) next_ext_ = ext;
-  if (ext < *next_ext_) {
+  if (!jitter_.push(ext, Waiting{std::move(*packet), datagram.size(), recv_us}, recv_us)) {
     ++n_.too_late;  // its turn passed: the frames after it were decoded without it
     return Outcome::dropped;
   }
-  jitter_[ext] = Waiting{std::move(*packet), datagram.size(), recv_us};
   return drain(recv_us, false);
 }
 
@@ -202,20 +198,14 @@ Playout::Outcome Playout::release_queued(std::int64_t now_us, bool all) {
 
 Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
   Outcome out = Outcome::buffered;
-  while (!jitter_.empty()) {
-    auto it = jitter_.begin();
-    // In order: at once. After a gap: once the oldest waiter waited the playout delay (or the
-    // buffer holds a second's worth), go on without the missing packets.
-    const bool in_order = it->first == *next_ext_;
-    if (!in_order && !all && now_us - it->second.arrival_us < playout_delay_us_ && jitter_.size() < 64) break;
-    Waiting w = std::move(it->second);
-    jitter_.erase(it);
-    next_ext_ = w.packet.extended_sequence + 1;
+  // In order: at once. After a gap: once the first waiter waited the playout delay (or the
+  // buffer is full), on without the missing packets.
+  while (auto r = jitter_.pop(now_us, all)) {
     // Going on past missing datagrams: whatever they held is lost, and version 2's 2-bit
     // frame number cannot tell a gap of 4 frames from none (docs/protocol.md 4.1: RTP's
     // numbers catch it, here), so the next predicted frame waits for a key frame.
-    if (!in_order) frame_decoder_.note_loss();
-    out = worse(out, process(w.packet, w.bytes, w.arrival_us));
+    if (r->after_gap) frame_decoder_.note_loss();
+    out = worse(out, process(r->item.packet, r->item.bytes, r->item.arrival_us));
   }
   return out;
 }

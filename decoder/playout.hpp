@@ -104,14 +104,12 @@ class Playout {
     std::int64_t arrival_us = 0;
   };
   Outcome accept(std::span<const std::uint8_t> datagram, std::int64_t now_us);
-  std::map<std::uint64_t, Waiting> jitter_;  // by extended sequence number
+  protocol::ReorderBuffer<Waiting> jitter_;
   struct Early {
     std::vector<std::uint8_t> bytes;
     std::int64_t arrival_us = 0;
   };
   std::vector<Early> early_;  // before the first session, in arrival order
-  std::optional<std::uint64_t> next_ext_;
-  std::int64_t playout_delay_us_ = 33333;
 
   const DecoderOptions& o_;
   HeadModel head_;

@@ -120,7 +120,8 @@ mbasic_add_test(protocol_test unit
   protocol/outage_test.cpp
   protocol/capture_test.cpp
   protocol/description_test.cpp
-  protocol/portable_crypto_test.cpp)
+  protocol/portable_crypto_test.cpp
+  protocol/reorder_buffer_test.cpp)
 target_link_libraries(protocol_test PRIVATE mbasic::protocol mbasic::transport mbasic_portable_crypto mbasic_test_support PkgConfig::SODIUM)
 
 # Fuzz targets. With MBASIC_FUZZ (clang) they are libFuzzer binaries; otherwise each links a

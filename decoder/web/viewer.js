@@ -10,6 +10,8 @@
 //   &mode=phong|wireframe|flat|gouraud|textured &view=framed|camera
 //   &report=/report/NAME (POST what was decoded: serve.py --report-dir) &frames=N (then stop)
 //   &snapshot=N (with report: the canvas's pixels after the Nth frame)
+//   &delay=MS (the reorder buffer: how long a datagram after a gap waits for the missing one;
+//   default 33.3, the desktop decoder's --playout-delay)
 // The key is taken out of the address bar once read.
 
 const kModes = ['wireframe', 'flat', 'gouraud', 'textured', 'phong'];
@@ -29,7 +31,9 @@ const options = {
   report: fragment.get('report') || '',
   frames: Number(fragment.get('frames') || 0),
   snapshot: Number(fragment.get('snapshot') || 0),
+  delay: Number(fragment.get('delay') || 33.3),
 };
+const kTickMs = 10;  // the reorder buffer's timer: a held datagram goes on within 10 ms of its time
 
 const statusLine = document.getElementById('status');
 function status(text) { statusLine.textContent = text; }
@@ -300,7 +304,9 @@ async function start() {
   const modeSelect = document.getElementById('mode'), framingSelect = document.getElementById('framing');
   modeSelect.value = String(options.mode);
   framingSelect.value = options.framed ? 'framed' : 'camera';
-  let lastDraw = -1, decodedCount = 0, done = false;
+  if (!(options.delay >= 0)) throw new Error(`the delay: ${fragment.get('delay')}`);
+  wasm._mb_set_playout_delay(viewer, options.delay);
+  let lastDraw = -1, decodedCount = 0, done = false, snapped = false;
   const datagram = wasm._malloc(2048);
   const timings = {decode_ms: 0, render_ms: 0, frames: 0};
 
@@ -308,27 +314,42 @@ async function start() {
     if (done || bytes.length > 2048) return;
     wasm.HEAPU8.set(bytes, datagram);
     const t0 = performance.now();
-    const outcome = wasm._mb_datagram(viewer, datagram, bytes.length);
+    played(wasm._mb_datagram(viewer, datagram, bytes.length, t0), t0);
+  }
+  function onTick() {
+    if (done) return;
+    const t0 = performance.now();
+    played(wasm._mb_tick(viewer, t0), t0);
+  }
+  // After a call into the decoder (outcome: WebViewer::Outcome): what it decoded drawn once,
+  // each frame reported.
+  function played(outcome, t0) {
     const t1 = performance.now();
+    const n = wasm._mb_frame_count(viewer);
     if (outcome === 2) report(wasm.UTF8ToString(wasm._mb_summary_json(viewer)));  // a session
-    if (outcome === 7 || (outcome === 4 && !view.textured && wasm._mb_neutral_jpeg_bytes(viewer) > 0)) view.takeNeutralFrame();
-    if (outcome !== 4) return;  // decoded
+    if (outcome === 7 || (n > 0 && !view.textured && wasm._mb_neutral_jpeg_bytes(viewer) > 0)) view.takeNeutralFrame();
+    if (n === 0) return;
+    const lines = [];
+    for (let k = 0; k < n; ++k) lines.push(wasm.UTF8ToString(wasm._mb_frame_line(viewer, k)));
     const now = performance.now();
     view.draw(Number(modeSelect.value), framingSelect.value === 'framed', lastDraw < 0 ? -1 : (now - lastDraw) / 1000);
     if (options.report) view.gl.finish();  // measured: the draw done, not only queued
     const t2 = performance.now();
     lastDraw = now;
-    ++decodedCount;
-    timings.decode_ms += t1 - t0, timings.render_ms += t2 - t1, ++timings.frames;
-    const line = JSON.parse(wasm.UTF8ToString(wasm._mb_frame_json(viewer)).replace(/"state_hash":(\d+)/, '"state_hash":"$1"'));
-    line.decode_ms = t1 - t0, line.render_ms = t2 - t1;
-    line.ready_epoch_ms = performance.timeOrigin + t1;  // the parameters ready, on the wall clock
-    // The state hash stays a string: 64 bits do not fit a JavaScript number.
-    report(JSON.stringify(line).replace(/"state_hash":"(\d+)"/, '"state_hash":$1'));
-    if (decodedCount === options.snapshot) view.snapshot(decodedCount);
+    decodedCount += n;
+    timings.decode_ms += t1 - t0, timings.render_ms += t2 - t1, timings.frames += n;
+    for (const text of lines) {
+      // The state hash stays a string: 64 bits do not fit a JavaScript number.
+      const line = JSON.parse(text.replace(/"state_hash":(\d+)/, '"state_hash":"$1"'));
+      line.decode_ms = (t1 - t0) / n, line.render_ms = (t2 - t1) / n;  // the call's, per frame
+      line.ready_epoch_ms = performance.timeOrigin + t1;  // the parameters ready, on the wall clock
+      report(JSON.stringify(line).replace(/"state_hash":"(\d+)"/, '"state_hash":$1'));
+    }
+    if (options.snapshot > 0 && !snapped && decodedCount >= options.snapshot) snapped = true, view.snapshot(decodedCount);
     status(`${decodedCount} frames, ${kModes[Number(modeSelect.value)]}${view.textured ? ', textured' : ''}`);
     if (options.frames > 0 && decodedCount >= options.frames) finish();
   }
+  setInterval(onTick, kTickMs);
   summaryLine = () => {
     const summary = JSON.parse(wasm.UTF8ToString(wasm._mb_summary_json(viewer)));
     summary.mean_decode_ms = timings.frames ? timings.decode_ms / timings.frames : 0;

@@ -20,6 +20,8 @@ struct Handle {
   std::array<float, 16> look{};
 };
 
+std::int64_t to_us(double ms) { return static_cast<std::int64_t>(ms * 1000.0); }
+
 }  // namespace
 
 extern "C" {
@@ -54,9 +56,15 @@ EMSCRIPTEN_KEEPALIVE int mb_set_key(Handle* h, const char* hex) {
   return 0;
 }
 
-EMSCRIPTEN_KEEPALIVE int mb_datagram(Handle* h, const std::uint8_t* bytes, int n) {
-  return static_cast<int>(h->viewer->on_datagram(std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(n))));
+// now_ms: the page's clock (performance.now()). The outcome: WebViewer::Outcome's number.
+EMSCRIPTEN_KEEPALIVE int mb_datagram(Handle* h, const std::uint8_t* bytes, int n, double now_ms) {
+  return static_cast<int>(h->viewer->on_datagram(std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(n)), to_us(now_ms)));
 }
+EMSCRIPTEN_KEEPALIVE int mb_tick(Handle* h, double now_ms) { return static_cast<int>(h->viewer->on_tick(to_us(now_ms))); }
+EMSCRIPTEN_KEEPALIVE void mb_set_playout_delay(Handle* h, double ms) { h->viewer->set_playout_delay_us(to_us(ms)); }
+// The frames the last call decoded, oldest first: their lines (mb_frame_json's fields).
+EMSCRIPTEN_KEEPALIVE int mb_frame_count(Handle* h) { return static_cast<int>(h->viewer->frame_lines().size()); }
+EMSCRIPTEN_KEEPALIVE const char* mb_frame_line(Handle* h, int k) { return h->viewer->frame_lines().at(static_cast<std::size_t>(k)).c_str(); }
 
 EMSCRIPTEN_KEEPALIVE int mb_vertex_count(Handle* h) { return static_cast<int>(h->viewer->head().positions.size()); }
 EMSCRIPTEN_KEEPALIVE const float* mb_positions(Handle* h) { return &h->viewer->positions()[0].x; }
@@ -96,7 +104,6 @@ EMSCRIPTEN_KEEPALIVE const float* mb_view(Handle* h, int framed, double dt_s) {
   return h->view.data();
 }
 
-EMSCRIPTEN_KEEPALIVE const char* mb_frame_json(Handle* h) { return (h->text = h->viewer->last_frame_json()).c_str(); }
 EMSCRIPTEN_KEEPALIVE const char* mb_summary_json(Handle* h) { return (h->text = h->viewer->summary_json()).c_str(); }
 
 EMSCRIPTEN_KEEPALIVE const std::uint8_t* mb_neutral_jpeg(Handle* h) { return h->viewer->neutral_jpeg().data(); }

@@ -32,7 +32,18 @@ void WebViewer::set_key(std::optional<protocol::Key> psk) {
   assembler_.reset();
 }
 
-WebViewer::Outcome WebViewer::on_datagram(std::span<const std::uint8_t> datagram) {
+namespace {
+// The more telling of two outcomes of one call (the order of web_viewer.hpp's comment).
+WebViewer::Outcome telling(WebViewer::Outcome a, WebViewer::Outcome b) {
+  using O = WebViewer::Outcome;
+  for (O o : {O::session, O::neutral_frame, O::decoded, O::undecodable, O::described, O::rejected, O::dropped, O::held})
+    if (a == o || b == o) return o;
+  return a;
+}
+}  // namespace
+
+WebViewer::Outcome WebViewer::on_datagram(std::span<const std::uint8_t> datagram, std::int64_t now_us) {
+  frame_lines_.clear();
   ++n_.datagrams;
   const auto header = protocol::parse_rtp_header(datagram);
   if (!header) {
@@ -54,18 +65,30 @@ WebViewer::Outcome WebViewer::on_datagram(std::span<const std::uint8_t> datagram
   using V = protocol::SequenceTracker::Verdict;
   if (packet->verdict == V::duplicate || packet->verdict == V::too_old) return Outcome::dropped;
   const std::uint64_t ext = packet->extended_sequence;
-  if (next_ext_ && ext < *next_ext_) {
-    ++n_.too_late;  // unordered delivery: the frames after it were played already
-    return Outcome::dropped;
+  if (!reorder_.push(ext, std::move(*packet), now_us)) {
+    ++n_.too_late;  // its turn passed: the frames after it were played already
+    return telling(Outcome::dropped, release(now_us));
   }
-  // A gap: what it held is lost, and version 2's 2-bit frame number cannot tell a gap of 4
-  // frames from none (docs/protocol.md 4.1), so the next predicted frame waits for a key.
-  if (next_ext_ && ext > *next_ext_) {
-    ++n_.gaps;
-    decoder_.note_loss();
+  return telling(Outcome::held, release(now_us));
+}
+
+WebViewer::Outcome WebViewer::on_tick(std::int64_t now_us) {
+  frame_lines_.clear();
+  return opener_ ? release(now_us) : Outcome::waiting;
+}
+
+WebViewer::Outcome WebViewer::release(std::int64_t now_us) {
+  Outcome out = Outcome::held;
+  while (auto r = reorder_.pop(now_us)) {
+    // A gap given up: what it held is lost, and version 2's 2-bit frame number cannot tell a
+    // gap of 4 frames from none (docs/protocol.md 4.1), so the next predicted frame waits for a key.
+    if (r->after_gap) {
+      ++n_.gaps;
+      decoder_.note_loss();
+    }
+    out = telling(out, play(r->item));
   }
-  next_ext_ = ext + 1;
-  return play(*packet);
+  return out;
 }
 
 WebViewer::Outcome WebViewer::describe(std::span<const std::uint8_t> datagram, const protocol::RtpHeader& header) {
@@ -103,7 +126,8 @@ WebViewer::Outcome WebViewer::describe(std::span<const std::uint8_t> datagram, c
   // The analyzer's neutral face: its constant differences from the model are not expression.
   if (c.neutral.core_complete()) (void)pipeline_->calibrate(c.neutral);
   framing_.emplace(head_, *camera_);
-  next_ext_ = opened->extended_sequence + 1;
+  reorder_.reset(playout_delay_us_);
+  reorder_.start_at(opened->extended_sequence + 1);
   last_ts_.reset();
   time_s_ = 0;
   latest_.reset();
@@ -145,6 +169,7 @@ WebViewer::Outcome WebViewer::play(const protocol::OpenedPacket& packet) {
     latest_ts_ = frame.timestamp;
     latest_hash_ = decoded.state_hashes[i];
     latest_key_ = key;
+    frame_lines_.push_back(last_frame_json());
     out = Outcome::decoded;
   }
   if (out == Outcome::decoded) {

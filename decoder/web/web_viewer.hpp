@@ -6,9 +6,11 @@
 // parameters) and the head deformed, ready for the page's WebGL 2 to draw with head_look's
 // shaders. The neutral frame from the carousel gives the texture. No sockets, no GL, no clock.
 //
-// Unlike the daemon's playout there is no jitter buffer: the data channel runs unordered with
-// no retransmits, a datagram older than the last played is dropped and a gap makes the next
-// predicted frame wait for a key frame. A datagram of several frames plays them at once.
+// The data channel runs unordered with no retransmits: as the daemon's playout, a reorder
+// buffer (protocol::ReorderBuffer) passes datagrams that arrive in order straight through and
+// after a gap holds the later ones up to the playout delay for the missing one; then a gap
+// makes the next predicted frame wait for a key frame. The page passes the time (its own
+// clock) with each datagram and on a timer. A datagram of several frames plays them at once.
 
 #include <cstdint>
 #include <memory>
@@ -40,9 +42,22 @@ class WebViewer {
   // The pre-shared key (none: an unauthenticated stream). A new key ends the session.
   void set_key(std::optional<protocol::Key> psk);
 
-  enum class Outcome { waiting, rejected, session, described, decoded, dropped, undecodable, neutral_frame };
-  // One datagram as it came off the data channel.
-  Outcome on_datagram(std::span<const std::uint8_t> datagram);
+  // The desktop decoder's default (--playout-delay 33.3): a frame's time at 30 frames a second.
+  static constexpr std::int64_t kDefaultPlayoutDelayUs = 33333;
+  // How long a datagram after a gap waits for the missing one (0: never); from the next session.
+  void set_playout_delay_us(std::int64_t us) { playout_delay_us_ = us < 0 ? 0 : us; }
+
+  // What a call did, the most telling first when it did several things (a datagram can release
+  // held ones): session > neutral_frame > decoded > undecodable > described > rejected > dropped
+  // > held > waiting.
+  enum class Outcome { waiting, rejected, session, described, decoded, dropped, undecodable, neutral_frame, held };
+  // One datagram as it came off the data channel, at now_us (the page's clock, microseconds).
+  Outcome on_datagram(std::span<const std::uint8_t> datagram, std::int64_t now_us);
+  // The held datagrams whose wait is over at now_us (the page calls it on a timer).
+  Outcome on_tick(std::int64_t now_us);
+  // The frames the last call decoded, oldest first, each as last_frame_json() would have
+  // written it then.
+  const std::vector<std::string>& frame_lines() const noexcept { return frame_lines_; }
 
   const HeadModel& head() const noexcept { return head_; }
   const HeadSurface& surface() const noexcept { return surface_; }
@@ -73,6 +88,7 @@ class WebViewer {
   WebViewer(HeadModel head) : head_(std::move(head)), face_(head_), surface_(head_surface(head_)) {}
   Outcome describe(std::span<const std::uint8_t> datagram, const protocol::RtpHeader& header);
   Outcome play(const protocol::OpenedPacket& packet);
+  Outcome release(std::int64_t now_us);
   void neutral_frame(const protocol::Calibration& c);
 
   HeadModel head_;
@@ -87,7 +103,9 @@ class WebViewer {
   std::optional<ReconstructionPipeline> pipeline_;
   std::optional<PinholeCamera> camera_;
   std::optional<FramingCamera> framing_;
-  std::optional<std::uint64_t> next_ext_;
+  protocol::ReorderBuffer<protocol::OpenedPacket> reorder_;
+  std::int64_t playout_delay_us_ = kDefaultPlayoutDelayUs;
+  std::vector<std::string> frame_lines_;
   std::optional<std::uint32_t> last_ts_;
   double time_s_ = 0;
   std::uint32_t ssrc_ = 0;

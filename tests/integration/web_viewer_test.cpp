@@ -76,6 +76,19 @@ bool last_frame_exact(const WebViewer& v, const std::map<std::uint32_t, std::uin
   return it != sent.end() && it->second == line["state_hash"].get<std::uint64_t>();
 }
 
+// How many of the frames the viewer's last call decoded are the encoder's, hash for hash.
+int frames_exact(const WebViewer& v, const std::map<std::uint32_t, std::uint64_t>& sent) {
+  int exact = 0;
+  for (const auto& text : v.frame_lines()) {
+    const auto line = nlohmann::json::parse(text);
+    const auto it = sent.find(line["ts90k"].get<std::uint32_t>());
+    exact += it != sent.end() && it->second == line["state_hash"].get<std::uint64_t>();
+  }
+  return exact;
+}
+
+constexpr std::int64_t kFrameUs = 33333;  // datagrams arriving at 30 a second
+
 struct Received {
   std::vector<std::vector<std::uint8_t>> datagrams;
 };
@@ -124,13 +137,19 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   ASSERT_TRUE(v);
   v->set_key(mbasic::protocol::parse_key_file_text(std::string(64, '4')).value());
   int decoded = 0, exact = 0;
+  std::int64_t t = 0;
   for (const auto& d : r.datagrams) {
-    if (v->on_datagram(d) != WebViewer::Outcome::decoded) continue;
-    ++decoded;
-    exact += last_frame_exact(*v, sent);
-    if (decoded == 1) {
-      EXPECT_TRUE(nlohmann::json::parse(v->last_frame_json())["key"].get<bool>());
+    const auto outcome = v->on_datagram(d, t += kFrameUs);
+    const int n = static_cast<int>(v->frame_lines().size());
+    EXPECT_TRUE(outcome != WebViewer::Outcome::decoded || n > 0);
+    EXPECT_TRUE(n == 0 || outcome == WebViewer::Outcome::decoded || outcome == WebViewer::Outcome::neutral_frame);
+    if (n == 0) continue;
+    if (decoded == 0) {
+      EXPECT_TRUE(nlohmann::json::parse(v->frame_lines().front())["key"].get<bool>());
     }
+    decoded += n;
+    exact += frames_exact(*v, sent);
+    EXPECT_TRUE(last_frame_exact(*v, sent));
   }
   EXPECT_EQ(decoded, 90);
   EXPECT_EQ(exact, 90);
@@ -152,7 +171,7 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   ASSERT_TRUE(v->set_neutral_pixels(std::span<const std::uint8_t>(rgba.data, rgba.total() * 4), rgba.cols, rgba.rows).ok());
   ASSERT_TRUE(v->texture());
   std::size_t seen = 0;
-  for (const auto& t : v->texture()->uv_seen) seen += t.z > 0.5f;
+  for (const auto& uv : v->texture()->uv_seen) seen += uv.z > 0.5f;
   EXPECT_GT(seen, v->head().skin_vertices / 10);
 
   // Forgeries of the session's SSRC (a flipped byte in each real datagram) and a replay:
@@ -162,8 +181,8 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   for (std::size_t i = r.datagrams.size() - 10; i < r.datagrams.size(); ++i) {
     auto forged = r.datagrams[i];
     forged[forged.size() / 2] ^= 0x10;
-    EXPECT_NE(v->on_datagram(forged), WebViewer::Outcome::decoded);
-    EXPECT_NE(v->on_datagram(r.datagrams[i]), WebViewer::Outcome::decoded);  // replayed
+    EXPECT_EQ(v->on_datagram(forged, t += kFrameUs), WebViewer::Outcome::rejected);
+    EXPECT_EQ(v->on_datagram(r.datagrams[i], t += kFrameUs), WebViewer::Outcome::rejected);  // replayed
   }
   EXPECT_EQ(v->last_frame_json(), before);
   EXPECT_EQ(v->counters().decoded, decoded_before);
@@ -172,15 +191,17 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   auto blind = make_viewer();
   ASSERT_TRUE(blind);
   blind->set_key(mbasic::protocol::parse_key_file_text(std::string(64, '9')).value());
-  for (const auto& d : r.datagrams) EXPECT_NE(blind->on_datagram(d), WebViewer::Outcome::decoded);
+  for (const auto& d : r.datagrams) EXPECT_NE(blind->on_datagram(d, t += kFrameUs), WebViewer::Outcome::decoded);
   EXPECT_EQ(blind->counters().decoded, 0u);
   EXPECT_EQ(blind->counters().sessions, 0u);
   EXPECT_GT(blind->counters().rejected, 0u);
 }
 
-// Unordered delivery and loss: a datagram older than the last played is dropped, a gap makes
-// the next predicted frame wait for a key frame, and what decodes is still exact.
-TEST(WebViewer, LossAndReorderingNeverDecodeAWrongFrame) {
+// Unordered delivery and loss, as the data channel gives them: the reorder buffer puts
+// swapped datagrams back in order; a lost one is waited for up to the playout delay, then the
+// next predicted frame waits for a key frame; one that comes after its wait is dropped; what
+// decodes is exact. With no delay, a swapped datagram's turn has passed when it comes.
+TEST(WebViewer, TheReorderBufferMendsSwapsAndWhatDecodesIsExact) {
   const std::string truth = (mbasic::testing::scratch_dir() / "web_viewer_loss_enc.jsonl").string();
   ProcessOutcome e;
   const Received r = receive_stream({"--source", "synthetic:talk", "--frames", "120", "--control", "127.0.0.1:0", "--insecure",
@@ -188,31 +209,89 @@ TEST(WebViewer, LossAndReorderingNeverDecodeAWrongFrame) {
                                     e);
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const auto sent = sent_hashes(truth);
-  auto v = make_viewer();
-  ASSERT_TRUE(v);
-  std::vector<std::vector<std::uint8_t>> impaired;
-  for (std::size_t i = 0; i < r.datagrams.size(); ++i) {
-    if (i % 29 == 7) continue;  // lost
-    if (i % 17 == 3 && i + 1 < r.datagrams.size()) {  // swapped with the next
-      impaired.push_back(r.datagrams[i + 1]);
-      impaired.push_back(r.datagrams[i]);
-      ++i;
+  ASSERT_EQ(sent.size(), 120u);
+  const std::size_t n = r.datagrams.size();
+  ASSERT_GT(n, 120u);  // the descriptions too
+
+  struct Arrival {
+    std::size_t index;
+    std::int64_t t_us;
+  };
+  struct Played {
+    int decoded = 0, exact = 0;
+  };
+  // The arrivals in order, ticking every 10 ms between them as the page does.
+  auto play = [&](WebViewer& v, const std::vector<Arrival>& arrivals) {
+    Played p;
+    std::int64_t now = 0;
+    auto count = [&] {
+      p.decoded += static_cast<int>(v.frame_lines().size());
+      p.exact += frames_exact(v, sent);
+    };
+    for (const Arrival& a : arrivals) {
+      for (; now + 10000 < a.t_us; now += 10000) v.on_tick(now), count();
+      now = a.t_us;
+      v.on_datagram(r.datagrams[a.index], now);
+      count();
+    }
+    v.on_tick(now + 1000000), count();
+    return p;
+  };
+
+  // Every 17th datagram swapped with the next, which comes 1 ms before it.
+  std::vector<Arrival> swapped;
+  std::size_t swaps = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::int64_t t = static_cast<std::int64_t>(i + 1) * kFrameUs;
+    if (i % 17 == 3 && i + 1 < n) {
+      swapped.push_back({i + 1, t - 1000}), swapped.push_back({i, t}), ++i, ++swaps;
       continue;
     }
-    impaired.push_back(r.datagrams[i]);
+    swapped.push_back({i, t});
   }
-  int decoded = 0, exact = 0;
-  for (const auto& d : impaired) {
-    if (v->on_datagram(d) != WebViewer::Outcome::decoded) continue;
-    ++decoded;
-    exact += last_frame_exact(*v, sent);
+  ASSERT_GT(swaps, 5u);
+  auto v = make_viewer();
+  ASSERT_TRUE(v);
+  const Played mended = play(*v, swapped);
+  EXPECT_EQ(mended.decoded, 120);
+  EXPECT_EQ(mended.exact, 120);
+  EXPECT_EQ(v->counters().gaps, 0u);
+  EXPECT_EQ(v->counters().too_late, 0u);
+
+  // The same with no delay: each swapped datagram is too late, each a gap.
+  auto eager = make_viewer();
+  ASSERT_TRUE(eager);
+  eager->set_playout_delay_us(0);
+  const Played dropped = play(*eager, swapped);
+  EXPECT_EQ(eager->counters().too_late, swaps);
+  EXPECT_EQ(eager->counters().gaps, swaps);
+  EXPECT_LT(dropped.decoded, 120);
+  EXPECT_EQ(dropped.exact, dropped.decoded);
+
+  // Every 29th datagram lost; every 23rd comes 100 ms late, after its wait was given up.
+  std::vector<Arrival> impaired;
+  std::size_t lost = 0, late = 0;
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::int64_t t = static_cast<std::int64_t>(i + 1) * kFrameUs;
+    if (i % 29 == 7) {
+      ++lost;
+      continue;
+    }
+    if (i % 23 == 11 && i + 4 < n) {
+      impaired.push_back({i + 1, t}), impaired.push_back({i + 2, t + kFrameUs}), impaired.push_back({i + 3, t + 2 * kFrameUs});
+      impaired.push_back({i, t + 2 * kFrameUs + 1000}), i += 3, ++late;
+      continue;
+    }
+    impaired.push_back({i, t});
   }
-  // A gap every 29 datagrams and a swap (its later datagram dropped: a gap too) every 17, a
-  // key frame every 15 frames: most frames wait for one.
-  EXPECT_GT(decoded, 10);
-  EXPECT_EQ(exact, decoded);
-  EXPECT_GT(v->counters().gaps, 0u);
-  EXPECT_GT(v->counters().too_late, 0u);
+  auto lossy = make_viewer();
+  ASSERT_TRUE(lossy);
+  const Played through = play(*lossy, impaired);
+  EXPECT_EQ(lossy->counters().gaps, lost + late);
+  EXPECT_EQ(lossy->counters().too_late, late);
+  EXPECT_GT(through.decoded, 10);
+  EXPECT_LT(through.decoded, 120);
+  EXPECT_EQ(through.exact, through.decoded);
 }
 
 }  // namespace
