@@ -173,7 +173,7 @@ Playout::Outcome Playout::accept(std::span<const std::uint8_t> datagram, std::in
   using V = protocol::SequenceTracker::Verdict;
   if (packet->verdict == V::duplicate || packet->verdict == V::too_old) return Outcome::dropped;
   const std::uint64_t ext = packet->extended_sequence;
-  if (!jitter_.push(ext, Waiting{std::move(*packet), datagram.size(), recv_us}, recv_us)) {
+  if (!jitter_.push(ext, Waiting{std::move(*packet), datagram.size()}, recv_us)) {
     ++n_.too_late;  // its turn passed: the frames after it were decoded without it
     return Outcome::dropped;
   }
@@ -205,7 +205,7 @@ Playout::Outcome Playout::drain(std::int64_t now_us, bool all) {
     // frame number cannot tell a gap of 4 frames from none (docs/protocol.md 4.1: RTP's
     // numbers catch it, here), so the next predicted frame waits for a key frame.
     if (r->after_gap) frame_decoder_.note_loss();
-    out = worse(out, process(r->item.packet, r->item.bytes, r->item.arrival_us));
+    out = worse(out, process(r->item.packet, r->item.bytes, r->arrival_us));
   }
   return out;
 }

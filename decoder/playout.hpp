@@ -101,7 +101,6 @@ class Playout {
   struct Waiting {
     protocol::OpenedPacket packet;
     std::size_t bytes = 0;
-    std::int64_t arrival_us = 0;
   };
   Outcome accept(std::span<const std::uint8_t> datagram, std::int64_t now_us);
   protocol::ReorderBuffer<Waiting> jitter_;

@@ -304,7 +304,7 @@ async function start() {
   const modeSelect = document.getElementById('mode'), framingSelect = document.getElementById('framing');
   modeSelect.value = String(options.mode);
   framingSelect.value = options.framed ? 'framed' : 'camera';
-  if (!(options.delay >= 0)) throw new Error(`the delay: ${fragment.get('delay')}`);
+  if (!(options.delay >= 0)) throw new Error(`the delay must be milliseconds >= 0: ${fragment.get('delay')}`);
   wasm._mb_set_playout_delay(viewer, options.delay);
   let lastDraw = -1, decodedCount = 0, done = false, snapped = false;
   const datagram = wasm._malloc(2048);
@@ -329,8 +329,6 @@ async function start() {
     if (outcome === 2) report(wasm.UTF8ToString(wasm._mb_summary_json(viewer)));  // a session
     if (outcome === 7 || (n > 0 && !view.textured && wasm._mb_neutral_jpeg_bytes(viewer) > 0)) view.takeNeutralFrame();
     if (n === 0) return;
-    const lines = [];
-    for (let k = 0; k < n; ++k) lines.push(wasm.UTF8ToString(wasm._mb_frame_line(viewer, k)));
     const now = performance.now();
     view.draw(Number(modeSelect.value), framingSelect.value === 'framed', lastDraw < 0 ? -1 : (now - lastDraw) / 1000);
     if (options.report) view.gl.finish();  // measured: the draw done, not only queued
@@ -338,8 +336,9 @@ async function start() {
     lastDraw = now;
     decodedCount += n;
     timings.decode_ms += t1 - t0, timings.render_ms += t2 - t1, timings.frames += n;
-    for (const text of lines) {
+    for (let k = 0; options.report && k < n; ++k) {
       // The state hash stays a string: 64 bits do not fit a JavaScript number.
+      const text = wasm.UTF8ToString(wasm._mb_frame_line(viewer, k));
       const line = JSON.parse(text.replace(/"state_hash":(\d+)/, '"state_hash":"$1"'));
       line.decode_ms = (t1 - t0) / n, line.render_ms = (t2 - t1) / n;  // the call's, per frame
       line.ready_epoch_ms = performance.timeOrigin + t1;  // the parameters ready, on the wall clock

@@ -62,7 +62,8 @@ EMSCRIPTEN_KEEPALIVE int mb_datagram(Handle* h, const std::uint8_t* bytes, int n
 }
 EMSCRIPTEN_KEEPALIVE int mb_tick(Handle* h, double now_ms) { return static_cast<int>(h->viewer->on_tick(to_us(now_ms))); }
 EMSCRIPTEN_KEEPALIVE void mb_set_playout_delay(Handle* h, double ms) { h->viewer->set_playout_delay_us(to_us(ms)); }
-// The frames the last call decoded, oldest first: their lines (mb_frame_json's fields).
+// The frames the last call decoded, oldest first: their lines (kind, ts90k, state_hash, key,
+// pose, params: WebViewer::last_frame_json's).
 EMSCRIPTEN_KEEPALIVE int mb_frame_count(Handle* h) { return static_cast<int>(h->viewer->frame_lines().size()); }
 EMSCRIPTEN_KEEPALIVE const char* mb_frame_line(Handle* h, int k) { return h->viewer->frame_lines().at(static_cast<std::size_t>(k)).c_str(); }
 

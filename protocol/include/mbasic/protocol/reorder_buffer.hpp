@@ -40,6 +40,7 @@ class ReorderBuffer {
 
   struct Released {
     T item;
+    std::int64_t arrival_us = 0;
     bool after_gap = false;  // items before it were given up
   };
   // The next item whose turn came at now_us (all: every item held, gaps or not), or none.
@@ -48,7 +49,7 @@ class ReorderBuffer {
     auto it = waiting_.begin();
     const bool in_order = it->first == *next_;
     if (!in_order && !all && now_us - it->second.arrival_us < delay_us_ && waiting_.size() < capacity_) return std::nullopt;
-    Released r{std::move(it->second.item), !in_order};
+    Released r{std::move(it->second.item), it->second.arrival_us, !in_order};
     next_ = it->first + 1;
     waiting_.erase(it);
     return r;
