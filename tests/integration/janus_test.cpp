@@ -297,6 +297,8 @@ TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
   browsers["browser_b"] = mbasic::testing::start_browser(web, "browser_b", page);
   page.key_hex = std::string(64, '8');
   browsers["browser_blind"] = mbasic::testing::start_browser(web, "browser_blind", page);
+  page.key_hex = std::string(64, '5'), page.delay = "-5";  // a bad delay: the page says so and stops
+  auto bad_delay = mbasic::testing::start_browser(web, "browser_bad_delay", page);
   auto native = start_native_viewer("janus_native_b", key, "janus3");
   const auto opened_by = std::chrono::steady_clock::now() + std::chrono::seconds(60);
   for (const auto& [name, b] : browsers)
@@ -321,6 +323,7 @@ TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
   native->decoder->signal(SIGTERM);
   const ProcessOutcome d = native->decoder->wait();
   for (auto& [name, b] : browsers) b->signal(SIGTERM), (void)b->wait();
+  bad_delay->signal(SIGTERM), (void)bad_delay->wait();
   web.process->signal(SIGTERM);
   (void)web.process->wait();
   janus.signal(SIGTERM);
@@ -345,6 +348,11 @@ TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
   EXPECT_EQ(blind["decoded"], 0) << blind.dump();
   EXPECT_EQ(blind["sessions"], 0) << blind.dump();
   EXPECT_GE(blind["rejected"].get<int>(), 5) << blind.dump();
+  // The bad delay: an error naming it, nothing decoded.
+  const std::string bad = mbasic::testing::slurp_file(mbasic::testing::page_report(web, "browser_bad_delay"));
+  EXPECT_NE(bad.find("\"kind\":\"error\""), std::string::npos) << bad;
+  EXPECT_NE(bad.find("the delay must be milliseconds >= 0: -5"), std::string::npos) << bad;
+  EXPECT_EQ(bad.find("\"kind\":\"params\""), std::string::npos) << bad;
   // The native viewer beside the browsers, unaffected.
   const Agreement n = agreement(scratch("janus_browser_enc.jsonl"), scratch("janus_native_b.jsonl"));
   EXPECT_EQ(n.exact, kFrames) << d.err;

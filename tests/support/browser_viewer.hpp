@@ -39,6 +39,7 @@ inline WebServer start_web_server(const std::string& web_dir, std::uint16_t port
 struct PageOptions {
   std::string key_hex, janus_url, pin, api_secret, mode = "phong";
   int mountpoint = 1, frames = 0, snapshot = 0;
+  std::string delay;  // the reorder buffer's &delay= (empty: the page's default)
 };
 
 // One headless Chromium on the page, its report lines to report_dir/name.jsonl.
@@ -48,7 +49,7 @@ inline std::unique_ptr<Process> start_browser(const WebServer& server, const std
   const std::string url = server.base_url + "index.html#key=" + o.key_hex + "&janus=" + o.janus_url +
                           "&mountpoint=" + std::to_string(o.mountpoint) + "&pin=" + o.pin + "&secret=" + o.api_secret +
                           "&mode=" + o.mode + "&report=/report/" + name + "&frames=" + std::to_string(o.frames) +
-                          "&snapshot=" + std::to_string(o.snapshot);
+                          "&snapshot=" + std::to_string(o.snapshot) + (o.delay.empty() ? "" : "&delay=" + o.delay);
   return std::make_unique<Process>(
       "/usr/bin/chromium",
       std::vector<std::string>{"--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
