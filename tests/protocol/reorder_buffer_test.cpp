@@ -75,6 +75,11 @@ TEST(ReorderBuffer, AllReleasesEverythingAndResetStartsAgain) {
   EXPECT_EQ(b.delay_us(), 5000);
   ASSERT_TRUE(b.push(2, 2, 0));  // the first pushed sets the expected number
   EXPECT_EQ(drain(b, 0), Lines{"2"});
+  // Each item comes out with its arrival time.
+  ASSERT_TRUE(b.push(3, 3, 777));
+  const auto r = b.pop(777);
+  ASSERT_TRUE(r);
+  EXPECT_EQ(r->arrival_us, 777);
   // A duplicate of a held item replaces it: one comes out.
   ASSERT_TRUE(b.push(4, 40, 0));
   ASSERT_TRUE(b.push(4, 41, 0));
