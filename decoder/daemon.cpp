@@ -13,15 +13,15 @@
 #include <boost/asio/steady_timer.hpp>
 
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/common/log.hpp"
 #include "mbasic/decoder.hpp"
 #include "mbasic/decoder/reconstruction.hpp"
-#include "mbasic/common/log.hpp"
 #include "mbasic/protocol.hpp"
 #include "mbasic/transport/address.hpp"
+#include "mbasic/transport/capture.hpp"
 #include "mbasic/transport/control_channel.hpp"
 #include "mbasic/transport/janus.hpp"
 #include "mbasic/transport/media_socket.hpp"
-#include "mbasic/transport/capture.hpp"
 #include "playout.hpp"
 
 namespace mbasic::decoder {
@@ -36,7 +36,8 @@ constexpr auto kTickPeriod = std::chrono::milliseconds(5);        // the jitter 
 constexpr auto kReportPeriod = std::chrono::milliseconds(500);    // receiver report numbers and the stats line
 constexpr auto kReconnectDelay = std::chrono::milliseconds(500);  // --reconnect: the next try
 constexpr auto kRefusedLogInterval = std::chrono::seconds(5);
-constexpr auto kJanusRetry = std::chrono::seconds(2);           // --janus --reconnect: the next try to watch    // --in-band: refused descriptions, a line at most this often
+constexpr auto kJanusRetry = std::chrono::seconds(
+    2);  // --janus --reconnect: the next try to watch    // --in-band: refused descriptions, a line at most this often
 // After a normal Bye, the stream quiet this long means its last datagrams are in.
 constexpr auto kByeGrace = std::chrono::milliseconds(300);
 
@@ -69,7 +70,8 @@ Result<DecoderNetwork> network_setup(const DecoderOptions& o, int& code) {
     return code = 10, ok.error();
   // Through a relay anyone may have sent the stream: a key, or --insecure.
   if (!d.janus.empty() && !n.psk && !d.insecure)
-    return code = 10, make_error(ErrorCode::invalid_argument, "--janus: a stream through a relay needs --key (or --insecure)");
+    return code = 10,
+           make_error(ErrorCode::invalid_argument, "--janus: a stream through a relay needs --key (or --insecure)");
   auto group_interface = transport::find_multicast_interface(d.multicast_interface);
   if (!group_interface) return code = 9, group_interface.error();
   n.group_interface = *group_interface;
@@ -80,7 +82,12 @@ class DisplayDaemon {
  public:
   DisplayDaemon(asio::io_context& io, const DecoderOptions& o, const DecoderNetwork& net, Playout& play,
                 std::unique_ptr<transport::MediaReceiver> receiver)
-      : io_(io), d_(o.daemon), net_(net), play_(play), logger_("mbasic-decoder", log_level(o)), receiver_(std::move(receiver)),
+      : io_(io),
+        d_(o.daemon),
+        net_(net),
+        play_(play),
+        logger_("mbasic-decoder", log_level(o)),
+        receiver_(std::move(receiver)),
         local_(receiver_ ? receiver_->local_endpoint() : transport::Endpoint{}),
         media_port_(d_.advertise_media_port ? static_cast<std::uint16_t>(d_.advertise_media_port) : local_.port),
         period_(std::chrono::microseconds(static_cast<std::int64_t>(1e6 / d_.fps))) {}
@@ -89,7 +96,9 @@ class DisplayDaemon {
   int run() {
     if (!d_.in_band) connect();
     if (receiver_)
-      receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
+      receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
+        on_datagram(datagram, from);
+      });
     if (!d_.janus.empty() && !subscribe_to_janus()) return exit_code_;
     schedule_tick();
     schedule_report();
@@ -122,15 +131,15 @@ class DisplayDaemon {
   // --- The control: the connection, its session, reconnecting. ---
   void connect() {
     transport::ControlClient::Callbacks cb;
-    cb.on_established = [this](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
-      on_established(p, c, key);
-    };
+    cb.on_established = [this](const protocol::SessionParams& p, const protocol::Calibration& c,
+                               std::optional<protocol::Key> key) { on_established(p, c, key); };
     cb.on_closed = [this](const Error& why) { on_closed(why); };
     cb.on_stream_position = [this](std::uint64_t next_extended) { play_.set_stream_position(next_extended); };
     client_ = transport::ControlClient::connect(io_, net_.server, net_.psk, media_port_, {}, cb);
   }
 
-  void on_established(const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> key) {
+  void on_established(const protocol::SessionParams& p, const protocol::Calibration& c,
+                      std::optional<protocol::Key> key) {
     if (!p.multicast_group.empty() && !join_group(p)) return;
     int code = 0;
     if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, c, key, code, p.tag_bytes); !ok) {
@@ -142,8 +151,9 @@ class DisplayDaemon {
     // Datagrams that came before the parameters (the first key frame can overtake them); a
     // key frame asked for at once if they need one.
     after_playout(play_.release_early(), true);
-    if (!d_.record.empty() && !recorder_ && !open_recording(p, c, key, client_->encoder_nonce().value_or(protocol::SessionNonce{}),
-                                                             client_->stream_position()))
+    if (!d_.record.empty() && !recorder_ &&
+        !open_recording(p, c, key, client_->encoder_nonce().value_or(protocol::SessionNonce{}),
+                        client_->stream_position()))
       return;
     logger_.log(LogLevel::info, "session with %s established (ssrc %08x, %s, %ux%u)", d_.connect.c_str(), p.ssrc,
                 key ? "authenticated" : "unauthenticated", c.width, c.height);
@@ -165,7 +175,8 @@ class DisplayDaemon {
       });
       return;
     }
-    const int code = normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9));
+    const int code =
+        normal ? 0 : (why.code == ErrorCode::auth_failed ? 10 : (why.code == ErrorCode::unsupported ? 11 : 9));
     finish_after_quiet(code, normal ? kByeGrace : std::chrono::milliseconds(0));
   }
 
@@ -222,7 +233,8 @@ class DisplayDaemon {
       return false;
     }
     janus_ = std::move(*j);
-    logger_.log(LogLevel::info, "watching mountpoint %llu of Janus at %s", static_cast<unsigned long long>(d_.mountpoint), d_.janus.c_str());
+    logger_.log(LogLevel::info, "watching mountpoint %llu of Janus at %s",
+                static_cast<unsigned long long>(d_.mountpoint), d_.janus.c_str());
     return true;
   }
 
@@ -233,7 +245,8 @@ class DisplayDaemon {
     boost::system::error_code ec;
     const transport::Endpoint group{asio::ip::make_address(p.multicast_group, ec), p.media_port};
     if (ec || !group.address.is_multicast()) {
-      logger_.log(LogLevel::error, "the encoder's multicast group '%s' is not a multicast address", p.multicast_group.c_str());
+      logger_.log(LogLevel::error, "the encoder's multicast group '%s' is not a multicast address",
+                  p.multicast_group.c_str());
       stop(11);
       return false;
     }
@@ -248,14 +261,17 @@ class DisplayDaemon {
     retired_.push_back(std::move(receiver_));  // stopped; kept until its handlers are done
     receiver_ = std::move(*joined);
     local_ = group;
-    receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) { on_datagram(datagram, from); });
+    receiver_->start([this](std::span<const std::uint8_t> datagram, const transport::Endpoint& from) {
+      on_datagram(datagram, from);
+    });
     logger_.log(LogLevel::info, "joined multicast group %s", group.to_string().c_str());
     return true;
   }
 
   // position: the stream's place as the recording starts.
-  bool open_recording(const protocol::SessionParams& p, const protocol::Calibration& c, const std::optional<protocol::Key>& key,
-                      const protocol::SessionNonce& nonce, std::optional<std::uint64_t> position) {
+  bool open_recording(const protocol::SessionParams& p, const protocol::Calibration& c,
+                      const std::optional<protocol::Key>& key, const protocol::SessionNonce& nonce,
+                      std::optional<std::uint64_t> position) {
     transport::SessionDescription sd;
     sd.ssrc = p.ssrc;
     sd.payload_type = p.payload_type;
@@ -279,7 +295,8 @@ class DisplayDaemon {
     const std::int64_t recv_us = steady_now_us();
     last_datagram_ = Clock::now();
     if (recorder_) {
-      const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
+      const auto wall =
+          std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
       (void)recorder_->write_udp(wall.count(), from, local_, datagram);
     }
     if (d_.in_band && !in_band_datagram(datagram)) return;
@@ -309,10 +326,13 @@ class DisplayDaemon {
     auto described = protocol::parse_description((*whole)->bytes);
     if (!described) return refuse_description(described.error());
     if (described->params.ssrc != opened->ssrc || described->params.secure != net_.psk.has_value())
-      return refuse_description(make_error(ErrorCode::malformed_packet, "[R37] description: names another SSRC or security than its datagram's"));
+      return refuse_description(make_error(ErrorCode::malformed_packet,
+                                           "[R37] description: names another SSRC or security than its datagram's"));
     const auto& p = described->params;
     int code = 0;
-    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, described->calibration, opened->media_key, code, p.tag_bytes); !ok) {
+    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, described->calibration, opened->media_key,
+                                      code, p.tag_bytes);
+        !ok) {
       logger_.log(LogLevel::error, "%s", ok.error().message.c_str());
       stop(code);
       return false;
@@ -320,11 +340,12 @@ class DisplayDaemon {
     // Its next datagram is the stream's next: a place even past the first sequence cycle.
     play_.set_stream_position(opened->extended_sequence + 1);
     play_.count_unplayed(false);
-    if (!d_.record.empty() && !recorder_ && !open_recording(p, described->calibration, opened->media_key, opened->encoder_nonce,
-                                                             opened->extended_sequence))
+    if (!d_.record.empty() && !recorder_ &&
+        !open_recording(p, described->calibration, opened->media_key, opened->encoder_nonce, opened->extended_sequence))
       return false;
     logger_.log(LogLevel::info, "session from the stream's description (ssrc %08x, %s, %ux%u)", p.ssrc,
-                opened->media_key ? "authenticated" : "unauthenticated", described->calibration.width, described->calibration.height);
+                opened->media_key ? "authenticated" : "unauthenticated", described->calibration.width,
+                described->calibration.height);
     return false;
   }
 
@@ -415,8 +436,9 @@ class DisplayDaemon {
   const DecoderNetwork& net_;
   Playout& play_;
   const Logger logger_;
-  std::unique_ptr<transport::MediaReceiver> receiver_;  // the unicast socket, or one joined to the group (none with --janus)
-  std::unique_ptr<transport::JanusReceiver> janus_;     // --janus
+  std::unique_ptr<transport::MediaReceiver>
+      receiver_;  // the unicast socket, or one joined to the group (none with --janus)
+  std::unique_ptr<transport::JanusReceiver> janus_;  // --janus
   std::vector<std::unique_ptr<transport::MediaReceiver>> retired_;
   transport::Endpoint local_;
   const std::uint16_t media_port_;

@@ -11,4 +11,4 @@ int run_display_pipeline(const DecoderOptions& options);
 int run_replay(const DecoderOptions& options);
 // "mbasic-decoder: MESSAGE" on stderr; returns code.
 int report_failure(const Error& e, int code);
-}
+}  // namespace mbasic::decoder

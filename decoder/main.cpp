@@ -14,10 +14,10 @@
 #include <opencv2/imgproc.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "daemon.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/json_file.hpp"
 #include "mbasic/decoder.hpp"
-#include "daemon.hpp"
 
 namespace {
 
@@ -57,8 +57,7 @@ mbasic::Result<void> load_texture(const mbasic::decoder::StillOptions& s, const 
   cv::Mat frame;
   try {
     frame = cv::imread(s.texture, cv::IMREAD_COLOR);
-  } catch (const cv::Exception&) {
-  }
+  } catch (const cv::Exception&) {}
   if (frame.empty()) return make_error(ErrorCode::io_error, "--texture: cannot read an image from " + s.texture);
   auto points = read_points(s.texture_points);
   if (!points) return points.error();
@@ -103,24 +102,52 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
     if (kExpressions[i] == expression) expression_index = i;
   (*window)->on_key = [&](int key) {
     switch (key) {
-      case '1': options.mode = decoder::RenderMode::wireframe; break;
-      case '2': options.mode = decoder::RenderMode::flat; break;
-      case '3': options.mode = decoder::RenderMode::gouraud; break;
+      case '1':
+        options.mode = decoder::RenderMode::wireframe;
+        break;
+      case '2':
+        options.mode = decoder::RenderMode::flat;
+        break;
+      case '3':
+        options.mode = decoder::RenderMode::gouraud;
+        break;
       case '4':
         if ((*renderer)->has_texture()) options.mode = decoder::RenderMode::textured;
         break;
-      case '5': options.mode = decoder::RenderMode::phong; break;
-      case 'M': options.muscles = !options.muscles; break;
-      case 'P': options.feature_points = !options.feature_points; break;
-      case 'E': expression_index = (expression_index + 1) % kExpressions.size(); break;
-      case 'R': yaw = yaw0; pitch = pitch0; break;
-      case 262: yaw += 5; break;    // right arrow
-      case 263: yaw -= 5; break;    // left arrow
-      case 264: pitch += 5; break;  // down arrow
-      case 265: pitch -= 5; break;  // up arrow
+      case '5':
+        options.mode = decoder::RenderMode::phong;
+        break;
+      case 'M':
+        options.muscles = !options.muscles;
+        break;
+      case 'P':
+        options.feature_points = !options.feature_points;
+        break;
+      case 'E':
+        expression_index = (expression_index + 1) % kExpressions.size();
+        break;
+      case 'R':
+        yaw = yaw0;
+        pitch = pitch0;
+        break;
+      case 262:
+        yaw += 5;
+        break;  // right arrow
+      case 263:
+        yaw -= 5;
+        break;  // left arrow
+      case 264:
+        pitch += 5;
+        break;  // down arrow
+      case 265:
+        pitch -= 5;
+        break;  // up arrow
       case 'Q':
-      case 256: (*window)->request_close(); break;  // Esc
-      default: break;
+      case 256:
+        (*window)->request_close();
+        break;  // Esc
+      default:
+        break;
     }
   };
   std::vector<glm::vec3> positions;
@@ -142,7 +169,8 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
     const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (elapsed > 0.5) {
       char title[160];
-      std::snprintf(title, sizeof title, "mbasic-decoder - %s, %s - %.0f fps", std::string(to_string(kExpressions[expression_index])).c_str(),
+      std::snprintf(title, sizeof title, "mbasic-decoder - %s, %s - %.0f fps",
+                    std::string(to_string(kExpressions[expression_index])).c_str(),
                     std::string(decoder::to_string(options.mode)).c_str(), frames_since / elapsed);
       (*window)->set_title(title);
       t0 = std::chrono::steady_clock::now();
@@ -158,12 +186,15 @@ int run_window(const mbasic::decoder::StillOptions& s, const mbasic::HeadModel& 
 // --render-expression all --out DIR: each preset as DIR/NAME.png, and DIR/contact_sheet.png
 // with all of them side by side, labelled, to judge them against each other at a glance.
 int write_contact_sheet(const mbasic::decoder::StillOptions& s, const mbasic::FaceModel& face,
-                        mbasic::decoder::HeadRenderer& renderer, const mbasic::HeadPose& pose, mbasic::decoder::RenderMode mode) {
+                        mbasic::decoder::HeadRenderer& renderer, const mbasic::HeadPose& pose,
+                        mbasic::decoder::RenderMode mode) {
   using namespace mbasic;
   std::error_code ec;
   std::filesystem::create_directories(s.out, ec);
   if (ec || !std::filesystem::is_directory(s.out))
-    return fail(make_error(ErrorCode::io_error, "--render-expression all: --out " + s.out + " is not a folder that can be made"), 6);
+    return fail(make_error(ErrorCode::io_error,
+                           "--render-expression all: --out " + s.out + " is not a folder that can be made"),
+                6);
   constexpr int kColumns = 4;
   const int rows = static_cast<int>((kExpressions.size() + kColumns - 1) / kColumns);
   cv::Mat sheet(rows * s.height, kColumns * s.width, CV_8UC3, cv::Scalar(0, 0, 0));
@@ -175,9 +206,11 @@ int write_contact_sheet(const mbasic::decoder::StillOptions& s, const mbasic::Fa
     if (!image) return fail(image.error(), 5);
     const std::string name(to_string(e));
     if (int rc = write_image(*image, (std::filesystem::path(s.out) / (name + ".png")).string()); rc != 0) return rc;
-    cv::Mat cell = sheet(cv::Rect(static_cast<int>(i % kColumns) * s.width, static_cast<int>(i / kColumns) * s.height, s.width, s.height));
+    cv::Mat cell = sheet(cv::Rect(static_cast<int>(i % kColumns) * s.width, static_cast<int>(i / kColumns) * s.height,
+                                  s.width, s.height));
     image->copyTo(cell);
-    cv::putText(cell, name, cv::Point(12, 36), cv::FONT_HERSHEY_SIMPLEX, 1.0, cv::Scalar(255, 255, 255), 2, cv::LINE_AA);
+    cv::putText(cell, name, cv::Point(12, 36), cv::FONT_HERSHEY_SIMPLEX, 1.0, cv::Scalar(255, 255, 255), 2,
+                cv::LINE_AA);
   }
   const std::string sheet_path = (std::filesystem::path(s.out) / "contact_sheet.png").string();
   if (int rc = write_image(sheet, sheet_path); rc != 0) return rc;
@@ -220,8 +253,9 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
     // neutral -> expression -> neutral, the head turning through the given yaw and back.
     const int frames = s.frames > 0 ? s.frames : 60;
     const bool avi = s.video.size() > 4 && s.video.substr(s.video.size() - 4) == ".avi";
-    cv::VideoWriter writer(s.video, avi ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G') : cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
-                           30.0, cv::Size(s.width, s.height));
+    cv::VideoWriter writer(
+        s.video, avi ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G') : cv::VideoWriter::fourcc('m', 'p', '4', 'v'), 30.0,
+        cv::Size(s.width, s.height));
     if (!writer.isOpened()) return fail(make_error(ErrorCode::io_error, "cannot open the video file " + s.video), 6);
     double yaw = 0, pitch = 0, roll = 0;
     pose->to_euler_deg(yaw, pitch, roll);
@@ -231,8 +265,8 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
       SynthesisParams p;
       for (std::size_t k = 0; k < kParamCount; ++k) p.value[k] = target.value[k] * phase;
       face.deform(p, positions);
-      const HeadPose at = HeadPose::from_euler_deg(yaw * std::sin(2 * kPi * i / frames), pitch, roll,
-                                                   pose->head_to_camera.translation);
+      const HeadPose at =
+          HeadPose::from_euler_deg(yaw * std::sin(2 * kPi * i / frames), pitch, roll, pose->head_to_camera.translation);
       auto image = (*renderer)->render(positions, view(at), {*mode, s.muscles, s.points});
       if (!image) return fail(image.error(), 5);
       writer.write(*image);
@@ -247,8 +281,9 @@ int render_still(const mbasic::decoder::DecoderOptions& o) {
   auto image = (*renderer)->render(positions, view(*pose), {*mode, s.muscles, s.points});
   if (!image) return fail(image.error(), 5);
   if (int rc = write_image(*image, s.out); rc != 0) return rc;
-  std::fprintf(stderr, "mbasic-decoder: wrote %s (%s, %s, %dx%d)\n", s.out.c_str(), std::string(to_string(*expression)).c_str(),
-               std::string(decoder::to_string(*mode)).c_str(), s.width, s.height);
+  std::fprintf(stderr, "mbasic-decoder: wrote %s (%s, %s, %dx%d)\n", s.out.c_str(),
+               std::string(to_string(*expression)).c_str(), std::string(decoder::to_string(*mode)).c_str(), s.width,
+               s.height);
   return 0;
 }
 
@@ -267,7 +302,10 @@ int main(int argc, char** argv) {
   }
   if (parsed->options.still) return render_still(parsed->options);
   if (!parsed->options.daemon.replay.empty()) return mbasic::decoder::run_replay(parsed->options);
-  if (!parsed->options.daemon.connect.empty() || parsed->options.daemon.in_band) return mbasic::decoder::run_display_pipeline(parsed->options);
-  std::fprintf(stderr, "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder), --in-band (a stream that describes itself), --replay CAPTURE or --render-expression NAME\n");
+  if (!parsed->options.daemon.connect.empty() || parsed->options.daemon.in_band)
+    return mbasic::decoder::run_display_pipeline(parsed->options);
+  std::fprintf(
+      stderr,
+      "mbasic-decoder: nothing to do: --connect HOST:PORT (an encoder), --in-band (a stream that describes itself), --replay CAPTURE or --render-expression NAME\n");
   return 2;
 }

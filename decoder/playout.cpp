@@ -29,14 +29,15 @@ nlohmann::json params_json(const SynthesisParams& p) {
 // A renderer for the camera, warmed up in the modes the playout draws: its own, and
 // phong (textured falls back to it without the speaker's frame; textured is warmed on a
 // grey stand-in frame, which is never shown: the session's own frame replaces it).
-Result<std::unique_ptr<HeadRenderer>> make_session_renderer(const HeadModel& head, const PinholeCamera& camera, RenderMode mode,
-                                                            int msaa) {
+Result<std::unique_ptr<HeadRenderer>> make_session_renderer(const HeadModel& head, const PinholeCamera& camera,
+                                                            RenderMode mode, int msaa) {
   auto r = HeadRenderer::create(head, camera, msaa);
   if (!r) return r.error();
   if (auto w = (*r)->warm_up(kTexturedFallback); !w) return w.error();
   if (mode == RenderMode::textured) {
     const cv::Mat grey(camera.height(), camera.width(), CV_8UC3, cv::Scalar(128, 128, 128));
-    if (auto t = (*r)->set_texture(grey, camera, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600))); !t) return t.error();
+    if (auto t = (*r)->set_texture(grey, camera, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600))); !t)
+      return t.error();
   }
   if (mode != kTexturedFallback)
     if (auto w = (*r)->warm_up(mode); !w) return w.error();
@@ -46,7 +47,8 @@ Result<std::unique_ptr<HeadRenderer>> make_session_renderer(const HeadModel& hea
 }  // namespace
 
 std::int64_t steady_now_us() {
-  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
 }
 
 Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& exit_code) {
@@ -91,10 +93,13 @@ Result<std::unique_ptr<Playout>> Playout::create(const DecoderOptions& o, int& e
   return p;
 }
 
-Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& c,
-                                    std::optional<protocol::Key> media_key, int& exit_code, std::size_t tag_bytes) {
+Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile,
+                                    const protocol::Calibration& c, std::optional<protocol::Key> media_key,
+                                    int& exit_code, std::size_t tag_bytes) {
   auto cam = PinholeCamera::create(c.fx, c.fy, c.cx, c.cy, c.width, c.height);
-  if (!cam) return exit_code = 11, make_error(cam.error().code, "the encoder's calibration is unusable: " + cam.error().message);
+  if (!cam)
+    return exit_code = 11,
+           make_error(cam.error().code, "the encoder's calibration is unusable: " + cam.error().message);
   camera_ = *cam;
   opener_.emplace(media_key, ssrc, payload_type, tag_bytes);
   carousel_.reset();
@@ -121,9 +126,11 @@ Result<void> Playout::start_session(std::uint32_t ssrc, std::uint8_t payload_typ
     const DaemonOptions& d = o_.daemon;
     if (!d.video.empty() && !video_.isOpened()) {
       const bool avi = d.video.size() > 4 && d.video.substr(d.video.size() - 4) == ".avi";
-      video_.open(d.video, avi ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G') : cv::VideoWriter::fourcc('m', 'p', '4', 'v'), d.fps,
-                  cv::Size(c.width, c.height));
-      if (!video_.isOpened()) return exit_code = 6, make_error(ErrorCode::io_error, "cannot open the video file " + d.video);
+      video_.open(d.video,
+                  avi ? cv::VideoWriter::fourcc('M', 'J', 'P', 'G') : cv::VideoWriter::fourcc('m', 'p', '4', 'v'),
+                  d.fps, cv::Size(c.width, c.height));
+      if (!video_.isOpened())
+        return exit_code = 6, make_error(ErrorCode::io_error, "cannot open the video file " + d.video);
     }
   }
   return {};
@@ -180,7 +187,9 @@ Playout::Outcome Playout::accept(std::span<const std::uint8_t> datagram, std::in
   return drain(recv_us, false);
 }
 
-Playout::Outcome Playout::on_tick(std::int64_t now_us) { return worse(release_queued(now_us, false), drain(now_us, false)); }
+Playout::Outcome Playout::on_tick(std::int64_t now_us) {
+  return worse(release_queued(now_us, false), drain(now_us, false));
+}
 Playout::Outcome Playout::flush() {
   const Outcome out = drain(0, true);
   return worse(out, release_queued(0, true));
@@ -218,7 +227,8 @@ void Playout::apply_neutral_frame(const protocol::Calibration& c) {
   if (pose && renderer_->set_texture(frame, *camera_, pose->pose)) textured_ = true;
 }
 
-Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes, std::int64_t recv_us) {
+Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::size_t datagram_bytes,
+                                  std::int64_t recv_us) {
   n_.wire_bytes += datagram_bytes;
   if (packet.description) {
     // The stream describing itself (for viewers with no control channel): the session's
@@ -241,7 +251,8 @@ Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::siz
   Outcome out = release_queued(0, true);
   auto decoded = frame_decoder_.decode_frames(packet.payload);
   for (std::size_t i = 0; i < decoded.frames.size(); ++i) {
-    Queued q{decoded.frames[i], decoded.state_hashes[i], decoded.types[i] == protocol::FrameType::key, recv_us, recv_us};
+    Queued q{decoded.frames[i], decoded.state_hashes[i], decoded.types[i] == protocol::FrameType::key, recv_us,
+             recv_us};
     if (i == 0) {
       out = worse(out, present(q));
       continue;
@@ -255,7 +266,8 @@ Playout::Outcome Playout::process(const protocol::OpenedPacket& packet, std::siz
     ++n_.undecodable;
     ++n_.concealed;
     if (decoded.frames.empty()) render_now(false);  // the held face for this frame
-    return worse(out, decoded.error->code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected);
+    return worse(out,
+                 decoded.error->code == ErrorCode::missing_reference ? Outcome::need_key_frame : Outcome::rejected);
   }
   return out;
 }
@@ -308,7 +320,9 @@ void Playout::render_now(bool fresh) {
   HeadPose view = latest_->pose;
   if (framing_) {
     const auto now = std::chrono::steady_clock::now();
-    const double dt = last_render_ == std::chrono::steady_clock::time_point{} ? -1.0 : std::chrono::duration<double>(now - last_render_).count();
+    const double dt = last_render_ == std::chrono::steady_clock::time_point{}
+                          ? -1.0
+                          : std::chrono::duration<double>(now - last_render_).count();
     view = framing_->frame(latest_->pose, dt);
   }
   auto image = renderer_->render(positions_, view, ro);
@@ -329,8 +343,11 @@ void Playout::render_now(bool fresh) {
     cv::imwrite(d.frames_dir + name, *image);
   }
   if (params_out_)
-    params_out_ << nlohmann::json{{"kind", "render"}, {"ts90k", latest_ts_}, {"params_ready_us", latest_ready_us_},
-                                  {"rendered_us", steady_now_us()}, {"fresh", fresh}}
+    params_out_ << nlohmann::json{{"kind", "render"},
+                                  {"ts90k", latest_ts_},
+                                  {"params_ready_us", latest_ready_us_},
+                                  {"rendered_us", steady_now_us()},
+                                  {"fresh", fresh}}
                        .dump()
                 << "\n";
 }

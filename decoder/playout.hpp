@@ -3,8 +3,8 @@
 // capture (replay.cpp): open (AEAD, sequence), decode, pose + parameters, render, write.
 #include <chrono>
 #include <cstdint>
-#include <fstream>
 #include <deque>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <optional>
@@ -26,8 +26,9 @@
 namespace mbasic::decoder {
 
 struct PlayoutCounters {
-  std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0, too_late = 0;
-  std::uint64_t descriptions = 0;  // the stream's description datagrams (payload type 127) in the session
+  std::uint64_t datagrams = 0, rejected = 0, replayed = 0, decoded = 0, rendered = 0, concealed = 0, undecodable = 0,
+                too_late = 0;
+  std::uint64_t descriptions = 0;    // the stream's description datagrams (payload type 127) in the session
   std::uint64_t neutral_frames = 0;  // neutral frames whole from the carousel
   std::uint64_t payload_bytes = 0, wire_bytes = 0;
 };
@@ -38,8 +39,9 @@ class Playout {
   // error, exit_code says which (daemon.hpp's table).
   static Result<std::unique_ptr<Playout>> create(const DecoderOptions& options, int& exit_code);
   // A session: its SSRC and payload type, the camera, the media key (none: unauthenticated).
-  Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile, const protocol::Calibration& calibration,
-                             std::optional<protocol::Key> media_key, int& exit_code, std::size_t tag_bytes = protocol::kTagBytes);
+  Result<void> start_session(std::uint32_t ssrc, std::uint8_t payload_type, PointProfile profile,
+                             const protocol::Calibration& calibration, std::optional<protocol::Key> media_key,
+                             int& exit_code, std::size_t tag_bytes = protocol::kTagBytes);
   bool in_session() const noexcept { return opener_.has_value(); }
   // A datagram before the session that was not held (an in-band viewer waiting for the
   // stream's description): counted, rejected or not.
@@ -116,8 +118,8 @@ class Playout {
   RenderMode mode_ = RenderMode::phong;
   std::optional<std::uint32_t> last_frame_ts_;  // the last decoded frame's timestamp (90 kHz)
   double frame_time_s_ = 0;                     // its capture time since the session's first, s
-  bool textured_ = false;  // the renderer holds the speaker's neutral frame
-  protocol::DescriptionAssembler carousel_;  // the neutral frame in band
+  bool textured_ = false;                       // the renderer holds the speaker's neutral frame
+  protocol::DescriptionAssembler carousel_;     // the neutral frame in band
   std::unique_ptr<GlContext> gl_;
   WindowContext* window_ = nullptr;  // gl_ when it is a window
   std::unique_ptr<HeadRenderer> renderer_;

@@ -41,7 +41,8 @@ struct SessionSeen {
 // Long: the capture's set-up, its loop and the summary; not yet split into stages as daemon.cpp
 // is (it shares Playout with it).
 int run_replay(const DecoderOptions& o) {
-  const Logger logger("mbasic-decoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
+  const Logger logger("mbasic-decoder",
+                      parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
   const DaemonOptions& d = o.daemon;
   std::optional<protocol::Key> psk;
   if (!d.key_file.empty()) {
@@ -145,8 +146,11 @@ int run_replay(const DecoderOptions& o) {
         }
       }
       if (seen.params && seen.calibration && seen.encoder_nonce && (!started || seen.params->ssrc != started_ssrc)) {
-        if (!start(seen.params->ssrc, seen.params->payload_type, seen.params->profile, seen.params->tag_bytes, seen.params->secure, *seen.encoder_nonce, *seen.calibration)) break;
-        if (seen.position && seen.position->ssrc == started_ssrc) play.set_stream_position(seen.position->next_extended_sequence);
+        if (!start(seen.params->ssrc, seen.params->payload_type, seen.params->profile, seen.params->tag_bytes,
+                   seen.params->secure, *seen.encoder_nonce, *seen.calibration))
+          break;
+        if (seen.position && seen.position->ssrc == started_ssrc)
+          play.set_stream_position(seen.position->next_extended_sequence);
       }
       continue;
     }
@@ -154,7 +158,9 @@ int run_replay(const DecoderOptions& o) {
     auto rtp = protocol::parse_rtp_header(p.payload);
     if (!rtp) continue;  // not RTP: another protocol on the wire
     if (!started && described && rtp->ssrc == described->ssrc) {
-      if (!start(described->ssrc, described->payload_type, described->profile, described->tag_bytes, described->secure, described->encoder_nonce, described->camera)) break;
+      if (!start(described->ssrc, described->payload_type, described->profile, described->tag_bytes, described->secure,
+                 described->encoder_nonce, described->camera))
+        break;
       if (described->stream_position) play.set_stream_position(*described->stream_position);
     }
     if (!started || rtp->ssrc != started_ssrc) continue;
@@ -175,11 +181,13 @@ int run_replay(const DecoderOptions& o) {
   summary["malformed_frames"] = malformed_frames;
   logger.log(LogLevel::info, "%s", summary.dump().c_str());
   if (exit_code) return exit_code;
-  if (damaged) return fail(make_error(damage.code, d.replay + ": " + damage.message + " (everything before it was decoded)"), 12);
+  if (damaged)
+    return fail(make_error(damage.code, d.replay + ": " + damage.message + " (everything before it was decoded)"), 12);
   if (!started)
-    return fail(make_error(ErrorCode::not_found, d.replay + ": no mbasic session in the capture (capture the control port too, "
-                                                            "or record with --record)"),
-                12);
+    return fail(
+        make_error(ErrorCode::not_found, d.replay + ": no mbasic session in the capture (capture the control port too, "
+                                                    "or record with --record)"),
+        12);
   return 0;
 }
 

@@ -11,26 +11,26 @@
 #include "mbasic/encoder/camera_intrinsics.hpp"
 
 #include <algorithm>
-#include <optional>
 #include <chrono>
 #include <cstdio>
 #include <fstream>
 #include <map>
+#include <optional>
 #include <thread>
 
 #include <boost/asio/signal_set.hpp>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
-#include "mbasic/encoder/one_euro.hpp"
+#include "mbasic/common/log.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
-#include "mbasic/common/log.hpp"
+#include "mbasic/encoder/one_euro.hpp"
 #include "mbasic/protocol.hpp"
 #include "mbasic/transport/address.hpp"
+#include "mbasic/transport/capture.hpp"
 #include "mbasic/transport/control_channel.hpp"
 #include "mbasic/transport/media_socket.hpp"
-#include "mbasic/transport/capture.hpp"
 
 namespace mbasic::encoder {
 namespace {
@@ -71,7 +71,10 @@ double points_spread(const std::vector<FeaturePointSet>& sets, std::size_t first
     double x0 = 1e30, x1 = -1e30, y0 = 1e30, y1 = -1e30;
     bool all = true;
     for (std::size_t i = first; i < first + n; ++i) {
-      if (!sets[i].valid(static_cast<FeaturePointId>(k))) { all = false; break; }
+      if (!sets[i].valid(static_cast<FeaturePointId>(k))) {
+        all = false;
+        break;
+      }
       const Vec2 p = sets[i].position[k];
       x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
     }
@@ -79,7 +82,6 @@ double points_spread(const std::vector<FeaturePointSet>& sets, std::size_t first
   }
   return spread;
 }
-
 
 // --- The network set-up: where decoders connect, the key, the multicast group. ---
 struct NetworkSetup {
@@ -103,12 +105,14 @@ Result<NetworkSetup> network_setup(const EncoderOptions& o, int& code) {
   }
   // Listening on a non-loopback address without a key exposes the stream: refused unless
   // --insecure (docs/protocol.md).
-  if (auto ok = transport::check_security_policy(n.listen, n.psk.has_value(), o.insecure); !ok) return code = 10, ok.error();
+  if (auto ok = transport::check_security_policy(n.listen, n.psk.has_value(), o.insecure); !ok)
+    return code = 10, ok.error();
   if (!o.multicast.empty()) {
     auto g = transport::parse_multicast_group(o.multicast);
     if (!g) return code = 2, g.error();
     // A group reaches everyone on the LAN who joins it: the same rule as a LAN address.
-    if (auto ok = transport::check_security_policy(*g, n.psk.has_value(), o.insecure); !ok) return code = 10, ok.error();
+    if (auto ok = transport::check_security_policy(*g, n.psk.has_value(), o.insecure); !ok)
+      return code = 10, ok.error();
     auto i = transport::find_multicast_interface(o.multicast_interface);
     if (!i) return code = 9, i.error();
     n.group = *g;
@@ -122,9 +126,13 @@ Result<NetworkSetup> network_setup(const EncoderOptions& o, int& code) {
     if (e->port == 0) return code = 2, make_error(ErrorCode::invalid_argument, "--send-to " + to + ": needs a port");
     // One socket sends everything: of --multicast's family, or --control's.
     if (e->address.is_v4() != n.group.value_or(n.listen).address.is_v4())
-      return code = 2, make_error(ErrorCode::invalid_argument, "--send-to " + to + ": another address family than the stream's socket (--control's, or --multicast's)");
+      return code = 2,
+             make_error(ErrorCode::invalid_argument,
+                        "--send-to " + to +
+                            ": another address family than the stream's socket (--control's, or --multicast's)");
     // A relay passes the stream on to anyone: the same rule as a LAN address.
-    if (auto ok = transport::check_security_policy(*e, n.psk.has_value(), o.insecure); !ok) return code = 10, ok.error();
+    if (auto ok = transport::check_security_policy(*e, n.psk.has_value(), o.insecure); !ok)
+      return code = 10, ok.error();
     n.send_to.push_back(*e);
   }
   return n;
@@ -260,7 +268,8 @@ Result<CalibrationOutcome> calibrate(FrameSource& source, AnalysisStage& analysi
   calibration.neutral = median_points(neutral_sets);
   if (o.send_neutral_frame && !neutral_frame.empty()) {
     std::vector<std::uint8_t> jpeg;
-    if (cv::imencode(".jpg", neutral_frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, kNeutralJpegQuality}) && jpeg.size() < kMaxNeutralJpegBytes)
+    if (cv::imencode(".jpg", neutral_frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, kNeutralJpegQuality}) &&
+        jpeg.size() < kMaxNeutralJpegBytes)
       calibration.jpeg = jpeg;
   }
   return out;
@@ -284,12 +293,14 @@ class DecoderRoster {
       logger_.log(LogLevel::info, "decoder %s connected, media to %s", peer.to_string().c_str(),
                   group_ ? group_->to_string().c_str() : (media_to ? media_to->to_string().c_str() : "(none)"));
     };
-    cb.on_closed = [this](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to, const Error& why) {
+    cb.on_closed = [this](const transport::Endpoint& peer, std::optional<transport::Endpoint> media_to,
+                          const Error& why) {
       const bool was_decoder = std::find(established_.begin(), established_.end(), peer) != established_.end();
       if (media_to && !group_) sender_.remove_destination(*media_to);
       forget(established_, peer);
       forget(ready_, peer);
-      if (was_decoder) logger_.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
+      if (was_decoder)
+        logger_.log(LogLevel::info, "decoder %s left: %s", peer.to_string().c_str(), why.message.c_str());
       else refused(peer, why);
     };
     cb.on_refused = [this](const transport::Endpoint& peer, const Error& why) { refused(peer, why); };
@@ -328,10 +339,11 @@ class DecoderRoster {
       return;
     }
     if (refused_unlogged_ > 0)
-      logger_.log(LogLevel::warn, "control connection from %s refused: %s (and %llu more since the last such line)", peer.to_string().c_str(),
-                  why.message.c_str(), static_cast<unsigned long long>(refused_unlogged_));
+      logger_.log(LogLevel::warn, "control connection from %s refused: %s (and %llu more since the last such line)",
+                  peer.to_string().c_str(), why.message.c_str(), static_cast<unsigned long long>(refused_unlogged_));
     else
-      logger_.log(LogLevel::warn, "control connection from %s refused: %s", peer.to_string().c_str(), why.message.c_str());
+      logger_.log(LogLevel::warn, "control connection from %s refused: %s", peer.to_string().c_str(),
+                  why.message.c_str());
     refused_logged_at_ = now;
     refused_unlogged_ = 0;
   }
@@ -367,11 +379,18 @@ class StreamSender {
     std::vector<std::vector<std::uint8_t>> carousel;
     std::int64_t carousel_every_us = 0;
   };
-  StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer, transport::MediaSender& sender,
-               transport::ControlServer& server, transport::PcapngWriter* recorder, std::optional<protocol::RateController> rate,
-               std::size_t frames_per_packet, InBand in_band)
-      : logger_(logger), encoder_(encoder), sealer_(sealer), sender_(sender), server_(server), recorder_(recorder), rate_(rate),
-        frames_per_packet_(frames_per_packet), in_band_(std::move(in_band)) {}
+  StreamSender(const Logger& logger, protocol::FrameEncoder& encoder, protocol::PacketSealer& sealer,
+               transport::MediaSender& sender, transport::ControlServer& server, transport::PcapngWriter* recorder,
+               std::optional<protocol::RateController> rate, std::size_t frames_per_packet, InBand in_band)
+      : logger_(logger),
+        encoder_(encoder),
+        sealer_(sealer),
+        sender_(sender),
+        server_(server),
+        recorder_(recorder),
+        rate_(rate),
+        frames_per_packet_(frames_per_packet),
+        in_band_(std::move(in_band)) {}
 
   // Codes one frame's points (nothing goes out while no decoder is there) and sends when a
   // datagram is full. Returns the JSON lines of the frames whose fate is now known (this
@@ -385,9 +404,11 @@ class StreamSender {
     }
     // --rate-kbps: every coded frame counts (the codec's state moves on with no decoder too).
     if (rate_)
-      if (auto step = rate_->on_frame(e->bytes.size(), ts90k / double(protocol::kRtpClockHz), e->type == protocol::FrameType::key)) {
+      if (auto step = rate_->on_frame(e->bytes.size(), ts90k / double(protocol::kRtpClockHz),
+                                      e->type == protocol::FrameType::key)) {
         (void)encoder_.set_quant_step(*step);  // on the grid and in range by construction
-        logger_.log(LogLevel::debug, "rate control: %.2f kbit/s measured, step %.4f px from the next key frame", rate_->measured_kbps(), *step);
+        logger_.log(LogLevel::debug, "rate control: %.2f kbit/s measured, step %.4f px from the next key frame",
+                    rate_->measured_kbps(), *step);
       }
     line["quant_step_px"] = encoder_.quant_step_px();
     std::vector<nlohmann::json> done;
@@ -500,8 +521,10 @@ class StreamSender {
   }
   void record(const std::vector<std::uint8_t>& datagram) {
     if (!recorder_) return;
-    const auto wall = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
-    for (const auto& to : sender_.destinations()) (void)recorder_->write_udp(wall.count(), sender_.local_endpoint(), to, datagram);
+    const auto wall =
+        std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
+    for (const auto& to : sender_.destinations())
+      (void)recorder_->write_udp(wall.count(), sender_.local_endpoint(), to, datagram);
   }
 
   const Logger& logger_;
@@ -514,12 +537,13 @@ class StreamSender {
   std::size_t frames_per_packet_;
   std::vector<protocol::EncodedFrame> pending_;
   std::vector<nlohmann::json> pending_lines_;  // their JSON lines, each with its ts90k
-  bool sending_fails_ = false;  // the last send failed
+  bool sending_fails_ = false;                 // the last send failed
   InBand in_band_;
   std::optional<std::int64_t> last_description_us_, carousel_due_us_;
   std::size_t carousel_next_ = 0;
   std::uint64_t carousel_datagrams_ = 0;
-  std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0, description_datagrams_ = 0, description_bytes_ = 0;
+  std::uint64_t sent_ = 0, datagrams_ = 0, payload_bytes_ = 0, wire_bytes_ = 0, description_datagrams_ = 0,
+                description_bytes_ = 0;
 };
 
 // The synthetic camera's truth for a frame's JSON line (--truth-out).
@@ -535,7 +559,8 @@ void add_truth(const CapturedFrame& f, nlohmann::json& line) {
 
 // The session every decoder is told of: a fresh SSRC and nonce, the codec's settings, the
 // multicast group if any, the calibration.
-transport::ControlServer::Config session_config(const EncoderOptions& o, const NetworkSetup& net, const protocol::Calibration& calibration) {
+transport::ControlServer::Config session_config(const EncoderOptions& o, const NetworkSetup& net,
+                                                const protocol::Calibration& calibration) {
   transport::ControlServer::Config cfg;
   cfg.listen = net.listen;
   cfg.psk = net.psk;
@@ -556,7 +581,8 @@ transport::ControlServer::Config session_config(const EncoderOptions& o, const N
 
 // --record FILE: a pcapng of every datagram sent, the session described in its header, with
 // the extended sequence number of the first one (`next_extended`).
-Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::string& path, const transport::ControlServer::Config& cfg,
+Result<std::unique_ptr<transport::PcapngWriter>> open_recording(const std::string& path,
+                                                                const transport::ControlServer::Config& cfg,
                                                                 std::uint64_t next_extended) {
   transport::SessionDescription sd;
   sd.ssrc = cfg.params.ssrc;
@@ -610,7 +636,8 @@ LoopCounters run_frames(const LoopContext& c) {
   auto failed_since = Clock::now();
   std::int64_t ticks = 0;  // frames paced (read or not)
   while (!c.stopping && (limit < 0 || n.captured < static_cast<std::uint64_t>(limit))) {
-    Result<CapturedFrame> f = held_at < c.held.size() ? Result<CapturedFrame>(std::move(c.held[held_at++])) : c.source.next();
+    Result<CapturedFrame> f =
+        held_at < c.held.size() ? Result<CapturedFrame>(std::move(c.held[held_at++])) : c.source.next();
     const std::int64_t capture_us = now_us();
     if (!f) {
       if (f.error().code == ErrorCode::end_of_stream) break;
@@ -623,8 +650,9 @@ LoopCounters run_frames(const LoopContext& c) {
       continue;
     }
     if (failed_run > 0)
-      logger.log(LogLevel::info, "frames again from %s after %llu failed reads in %.1f s", c.source.description().c_str(),
-                 static_cast<unsigned long long>(failed_run), std::chrono::duration<double>(Clock::now() - failed_since).count());
+      logger.log(LogLevel::info, "frames again from %s after %llu failed reads in %.1f s",
+                 c.source.description().c_str(), static_cast<unsigned long long>(failed_run),
+                 std::chrono::duration<double>(Clock::now() - failed_since).count());
     failed_run = 0;
     last_failure.clear();
     ++n.captured;
@@ -665,15 +693,16 @@ LoopCounters run_frames(const LoopContext& c) {
     c.io.poll();
     const double dt = std::chrono::duration<double>(Clock::now() - last_stats).count();
     if (o.stats_interval_s > 0 && dt >= o.stats_interval_s) {
-      logger.log(LogLevel::info, "%.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d", (n.captured - frames_at_stats) / dt,
-                 (c.stream.payload_bytes() - bytes_at_stats) * 8 / dt / 1000, static_cast<int>(c.roster.connected()),
-                 c.roster.last_report().cumulative_lost);
+      logger.log(LogLevel::info, "%.1f fps, %.2f kbit/s payload, %d decoders, loss reported %d",
+                 (n.captured - frames_at_stats) / dt, (c.stream.payload_bytes() - bytes_at_stats) * 8 / dt / 1000,
+                 static_cast<int>(c.roster.connected()), c.roster.last_report().cumulative_lost);
       last_stats = Clock::now();
       bytes_at_stats = c.stream.payload_bytes();
       frames_at_stats = n.captured;
     }
     ++ticks;
-    if (c.pace) std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>(ticks * 1e6 / c.fps)));
+    if (c.pace)
+      std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>(ticks * 1e6 / c.fps)));
   }
   n.seconds = std::chrono::duration<double>(Clock::now() - start).count();
   return n;
@@ -706,7 +735,8 @@ nlohmann::json summary_of(const LoopCounters& n, const StreamSender& stream, con
 }  // namespace
 
 int run_capture_pipeline(const EncoderOptions& o) {
-  const Logger logger("mbasic-encoder", parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
+  const Logger logger("mbasic-encoder",
+                      parse_log_level(o.log_level).ok() ? *parse_log_level(o.log_level) : LogLevel::info);
   int code = 0;
   auto net = network_setup(o, code);
   if (!net) return fail(net.error(), code);
@@ -753,11 +783,13 @@ int run_capture_pipeline(const EncoderOptions& o) {
   if (!server) return fail(server.error(), 9);
   logger.log(LogLevel::info, "%s, control on %s, ssrc %08x, %s, media %s", (*source)->description().c_str(),
              (*server)->local_endpoint().to_string().c_str(), ssrc, net->psk ? "authenticated" : "unauthenticated",
-             (group ? "to multicast group " + group->to_string() : std::string("unicast to each decoder")).append(net->send_to.empty() ? "" : " and to --send-to").c_str());
-  protocol::PacketSealer sealer(cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*net->psk, cfg.nonce, ssrc))
-                                                  : std::nullopt,
-                                ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu), cfg.params.payload_type,
-                                cfg.params.tag_bytes);
+             (group ? "to multicast group " + group->to_string() : std::string("unicast to each decoder"))
+                 .append(net->send_to.empty() ? "" : " and to --send-to")
+                 .c_str());
+  protocol::PacketSealer sealer(
+      cfg.params.secure ? std::optional<protocol::Key>(protocol::derive_media_key(*net->psk, cfg.nonce, ssrc))
+                        : std::nullopt,
+      ssrc, o.first_sequence.value_or(protocol::random_u32() & 0xFFFFu), cfg.params.payload_type, cfg.params.tag_bytes);
   // Decoders learn where the stream is from the control channel (StreamPosition): after an
   // outage longer than a sequence cycle, or joining a stream past its first.
   (*server)->set_stream_position(sealer.next_extended_sequence());
@@ -777,10 +809,11 @@ int run_capture_pipeline(const EncoderOptions& o) {
     rate = *rc;
   }
   StreamSender::InBand in_band;
-  const double describe_every_s = o.describe_every_s >= 0 ? o.describe_every_s : (net->send_to.empty() ? 0.0 : o.key_interval_s);
+  const double describe_every_s =
+      o.describe_every_s >= 0 ? o.describe_every_s : (net->send_to.empty() ? 0.0 : o.key_interval_s);
   if (describe_every_s > 0) {
-    auto fragments =
-        protocol::fragment_description(protocol::serialize_description({cfg.params, cfg.calibration}), protocol::DescriptionKind::session, 1);
+    auto fragments = protocol::fragment_description(protocol::serialize_description({cfg.params, cfg.calibration}),
+                                                    protocol::DescriptionKind::session, 1);
     if (!fragments) return fail(fragments.error(), 2);
     in_band.fragments = std::move(*fragments);
     in_band.every_us = static_cast<std::int64_t>(describe_every_s * 1e6);
@@ -789,20 +822,25 @@ int run_capture_pipeline(const EncoderOptions& o) {
   in_band.nonce = cfg.nonce;
   if (o.carousel_kbps > 0) {
     auto carousel = cfg.calibration.jpeg.empty()
-                        ? Result<std::vector<std::vector<std::uint8_t>>>(make_error(ErrorCode::unavailable, "there is no neutral frame (--no-neutral-frame, or no face in the calibration)"))
-                        : protocol::fragment_description(protocol::serialize_neutral_frame(cfg.calibration), protocol::DescriptionKind::neutral_frame, 1);
+                        ? Result<std::vector<std::vector<std::uint8_t>>>(make_error(
+                              ErrorCode::unavailable,
+                              "there is no neutral frame (--no-neutral-frame, or no face in the calibration)"))
+                        : protocol::fragment_description(protocol::serialize_neutral_frame(cfg.calibration),
+                                                         protocol::DescriptionKind::neutral_frame, 1);
     if (carousel) {
       in_band.carousel = std::move(*carousel);
       // A datagram's bits at the rate asked: the time between two fragments.
-      in_band.carousel_every_us = static_cast<std::int64_t>(protocol::kMaxDatagramBytes * 8 / (o.carousel_kbps * 1000) * 1e6);
-      logger.log(LogLevel::info, "neutral frame in band: %zu fragments, one every %.2f s (%.1f s a round)", in_band.carousel.size(),
-                 in_band.carousel_every_us / 1e6, in_band.carousel.size() * in_band.carousel_every_us / 1e6);
+      in_band.carousel_every_us =
+          static_cast<std::int64_t>(protocol::kMaxDatagramBytes * 8 / (o.carousel_kbps * 1000) * 1e6);
+      logger.log(LogLevel::info, "neutral frame in band: %zu fragments, one every %.2f s (%.1f s a round)",
+                 in_band.carousel.size(), in_band.carousel_every_us / 1e6,
+                 in_band.carousel.size() * in_band.carousel_every_us / 1e6);
     } else {
       logger.log(LogLevel::warn, "no neutral frame in band: %s", carousel.error().message.c_str());
     }
   }
-  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate, static_cast<std::size_t>(o.frames_per_packet),
-                      std::move(in_band));
+  StreamSender stream(logger, *encoder, sealer, *sender, **server, recorder.get(), rate,
+                      static_cast<std::size_t>(o.frames_per_packet), std::move(in_band));
 
   bool stopping = false;
   asio::signal_set signals(io, SIGINT, SIGTERM);
@@ -813,7 +851,8 @@ int run_capture_pipeline(const EncoderOptions& o) {
   // parameters arrive, and the first (key) frame could miss it.
   while (!stopping && static_cast<int>(roster.ready()) < o.wait_decoders) io.run_for(std::chrono::milliseconds(20));
 
-  const LoopCounters n = run_frames({o, logger, **source, held, *analysis, stream, roster, io, truth_out, fps, pace, stopping});
+  const LoopCounters n =
+      run_frames({o, logger, **source, held, *analysis, stream, roster, io, truth_out, fps, pace, stopping});
   for (const auto& done : stream.flush())
     if (truth_out) truth_out << done.dump() << "\n";
   // Tell the decoders the session is over, and give the goodbyes a moment to leave.

@@ -9,8 +9,8 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "mbasic/encoder.hpp"
 #include "daemon.hpp"
+#include "mbasic/encoder.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 #include "mbasic/encoder/frame_source.hpp"
 #include "mbasic/encoder/one_euro.hpp"
@@ -29,9 +29,11 @@ int dump(const mbasic::encoder::EncoderOptions& o) {
   using namespace mbasic;
   const std::string prefix = "synthetic";
   if (o.source.rfind(prefix, 0) != 0)
-    return fail(make_error(ErrorCode::unsupported, "source \"" + o.source + "\": only the synthetic camera is built yet"), 2);
+    return fail(
+        make_error(ErrorCode::unsupported, "source \"" + o.source + "\": only the synthetic camera is built yet"), 2);
   encoder::SyntheticCameraOptions so;
-  so.script = o.source.size() > prefix.size() + 1 && o.source[prefix.size()] == ':' ? o.source.substr(prefix.size() + 1) : "talk";
+  so.script = o.source.size() > prefix.size() + 1 && o.source[prefix.size()] == ':' ? o.source.substr(prefix.size() + 1)
+                                                                                    : "talk";
   so.seed = o.seed;
   so.cluttered_background = o.cluttered;
   so.noise_sigma = o.noise;
@@ -46,11 +48,14 @@ int dump(const mbasic::encoder::EncoderOptions& o) {
     if (!f) return fail(f.error(), 5);
     char name[64];
     std::snprintf(name, sizeof name, "frame_%05d.png", i);
-    if (!cv::imwrite(o.dump_dir + "/" + name, f->bgr)) return fail(make_error(ErrorCode::io_error, "cannot write frames"), 6);
+    if (!cv::imwrite(o.dump_dir + "/" + name, f->bgr))
+      return fail(make_error(ErrorCode::io_error, "cannot write frames"), 6);
     cv::Mat marked = f->bgr.clone();
     for (std::size_t k = 0; k < kFeaturePointCount; ++k)
       if (f->truth.points.valid(static_cast<FeaturePointId>(k)))
-        cv::circle(marked, cv::Point(static_cast<int>(std::lround(f->truth.points.position[k].x)), static_cast<int>(std::lround(f->truth.points.position[k].y))),
+        cv::circle(marked,
+                   cv::Point(static_cast<int>(std::lround(f->truth.points.position[k].x)),
+                             static_cast<int>(std::lround(f->truth.points.position[k].y))),
                    2, cv::Scalar(0, 255, 0), cv::FILLED);
     std::snprintf(name, sizeof name, "points_%05d.png", i);
     cv::imwrite(o.dump_dir + "/" + name, marked);
@@ -94,7 +99,8 @@ int analyze(const mbasic::encoder::EncoderOptions& o) {
     if (ec) return fail(make_error(ErrorCode::io_error, "cannot create " + o.draw_dir), 6);
   }
   encoder::PointSetFilter smoother;
-  const bool endless = o.source.rfind("synthetic", 0) == 0 || o.source.rfind("v4l2", 0) == 0 || o.source.rfind("gst", 0) == 0;
+  const bool endless =
+      o.source.rfind("synthetic", 0) == 0 || o.source.rfind("v4l2", 0) == 0 || o.source.rfind("gst", 0) == 0;
   const long limit = o.frames_given || endless ? o.frames : -1;
   long done = 0, faces = 0, bad = 0;
   for (; limit < 0 || done < limit; ++done) {
@@ -123,11 +129,16 @@ int analyze(const mbasic::encoder::EncoderOptions& o) {
       line["eyes_from_eye_detector"] = a->eyes_from_eye_detector;
       line["from_fallback"] = a->from_fallback;
       // null: the backend cannot check that assumption (not "met").
-      const auto seen = [&](std::uint8_t bit, bool met) { return (r.checked & bit) ? nlohmann::json(met) : nlohmann::json(nullptr); };
+      const auto seen = [&](std::uint8_t bit, bool met) {
+        return (r.checked & bit) ? nlohmann::json(met) : nlohmann::json(nullptr);
+      };
       using AR = encoder::AssumptionReport;
-      line["assumptions"] = {{"a_face_centred", seen(AR::kA, r.face_centred)}, {"b_face_large_enough", seen(AR::kB, r.face_large_enough)},
-                             {"c_features_visible", seen(AR::kC, r.features_visible)}, {"d_no_dark_glasses", seen(AR::kD, r.no_dark_glasses)},
-                             {"e_axis_upright", seen(AR::kE, r.axis_upright)}, {"face_area_fraction", r.face_area_fraction},
+      line["assumptions"] = {{"a_face_centred", seen(AR::kA, r.face_centred)},
+                             {"b_face_large_enough", seen(AR::kB, r.face_large_enough)},
+                             {"c_features_visible", seen(AR::kC, r.features_visible)},
+                             {"d_no_dark_glasses", seen(AR::kD, r.no_dark_glasses)},
+                             {"e_axis_upright", seen(AR::kE, r.axis_upright)},
+                             {"face_area_fraction", r.face_area_fraction},
                              {"roll_deg", r.axis_angle_deg}};
     } else {
       if (o.smooth) smoother.reset();
@@ -136,7 +147,8 @@ int analyze(const mbasic::encoder::EncoderOptions& o) {
     if (o.json) std::printf("%s\n", line.dump().c_str());
     if (!o.draw_dir.empty()) {
       const cv::Mat drawn = encoder::draw_points(frame->bgr, points);
-      const std::string out = o.draw_dir + "/" + std::filesystem::path(name).replace_extension(".png").filename().string();
+      const std::string out =
+          o.draw_dir + "/" + std::filesystem::path(name).replace_extension(".png").filename().string();
       if (!cv::imwrite(out, drawn)) return fail(make_error(ErrorCode::io_error, "cannot write " + out), 6);
     }
   }

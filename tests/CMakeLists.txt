@@ -504,3 +504,11 @@ set_tests_properties(web_viewer_integration_test PROPERTIES LABELS integration)
 if(MBASIC_SANITIZE)  # the encoder's process, as the other daemon tests run it
   set_tests_properties(web_viewer_integration_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The code's style is .clang-format's: a file it would change fails (clang-format -i FILE mends it).
+find_program(MBASIC_CLANG_FORMAT clang-format)
+if(MBASIC_CLANG_FORMAT)
+  add_test(NAME code_format COMMAND ${CMAKE_COMMAND} -DCLANG_FORMAT=${MBASIC_CLANG_FORMAT}
+           -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_format.cmake)
+  set_tests_properties(code_format PROPERTIES LABELS unit)
+endif()

@@ -9,18 +9,15 @@ namespace {
 constexpr int kMaxImageSide = 16384;
 }
 
-Result<PinholeCamera> PinholeCamera::create(double fx, double fy, double cx, double cy,
-                                            int width, int height) {
+Result<PinholeCamera> PinholeCamera::create(double fx, double fy, double cx, double cy, int width, int height) {
   if (!(std::isfinite(fx) && fx > 0.0) || !(std::isfinite(fy) && fy > 0.0))
-    return make_error(ErrorCode::invalid_argument,
-                      "camera: focal length must be finite and positive (got fx=" +
-                          std::to_string(fx) + ", fy=" + std::to_string(fy) + ")");
+    return make_error(ErrorCode::invalid_argument, "camera: focal length must be finite and positive (got fx=" +
+                                                       std::to_string(fx) + ", fy=" + std::to_string(fy) + ")");
   if (!std::isfinite(cx) || !std::isfinite(cy))
     return make_error(ErrorCode::invalid_argument, "camera: principal point is not finite");
   if (width < 1 || height < 1 || width > kMaxImageSide || height > kMaxImageSide)
-    return make_error(ErrorCode::invalid_argument,
-                      "camera: image size " + std::to_string(width) + "x" +
-                          std::to_string(height) + " outside 1..16384");
+    return make_error(ErrorCode::invalid_argument, "camera: image size " + std::to_string(width) + "x" +
+                                                       std::to_string(height) + " outside 1..16384");
   return PinholeCamera(fx, fy, cx, cy, width, height);
 }
 
@@ -34,8 +31,7 @@ std::optional<Vec2> PinholeCamera::project(const Vec3& p) const noexcept {
 }
 
 Result<Vec3> PinholeCamera::back_project(const Vec2& pixel, double depth) const {
-  if (!is_finite(pixel))
-    return make_error(ErrorCode::invalid_argument, "back_project: pixel is not finite");
+  if (!is_finite(pixel)) return make_error(ErrorCode::invalid_argument, "back_project: pixel is not finite");
   if (!(std::isfinite(depth) && depth > 0.0))
     return make_error(ErrorCode::invalid_argument, "back_project: depth must be finite and > 0");
   return ray(pixel) * depth;

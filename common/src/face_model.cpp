@@ -159,7 +159,8 @@ std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisPa
   return out;
 }
 
-std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisParams& params, PointJacobian<kFeaturePointCount>& jacobian) const {
+std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisParams& params,
+                                                               PointJacobian<kFeaturePointCount>& jacobian) const {
   std::array<Vec3, kFeaturePointCount> out;
   points_and_jacobian(params, out, &jacobian);
   return out;
@@ -171,14 +172,16 @@ std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& pa
   return out;
 }
 
-std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& params, PointJacobian<kMaxPointCount>& jacobian) const {
+std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& params,
+                                                       PointJacobian<kMaxPointCount>& jacobian) const {
   std::array<Vec3, kMaxPointCount> out;
   points_and_jacobian(params, out, &jacobian);
   return out;
 }
 
 template <std::size_t N>
-void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Vec3, N>& out, PointJacobian<N>* jacobian) const {
+void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Vec3, N>& out,
+                                    PointJacobian<N>* jacobian) const {
   static_assert(N <= kMaxPointCount);
   const SynthesisParams p = params.clamped();
   const auto& jaw = head_.annotation.jaw;
@@ -212,14 +215,22 @@ void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Ve
 
 std::string_view to_string(Expression e) noexcept {
   switch (e) {
-    case Expression::neutral: return "neutral";
-    case Expression::smile: return "smile";
-    case Expression::laugh: return "laugh";
-    case Expression::fear: return "fear";
-    case Expression::sad: return "sad";
-    case Expression::anger: return "anger";
-    case Expression::disgust: return "disgust";
-    case Expression::surprise: return "surprise";
+    case Expression::neutral:
+      return "neutral";
+    case Expression::smile:
+      return "smile";
+    case Expression::laugh:
+      return "laugh";
+    case Expression::fear:
+      return "fear";
+    case Expression::sad:
+      return "sad";
+    case Expression::anger:
+      return "anger";
+    case Expression::disgust:
+      return "disgust";
+    case Expression::surprise:
+      return "surprise";
   }
   return "unknown";
 }

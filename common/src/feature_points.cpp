@@ -49,9 +49,14 @@ constexpr std::array<FeaturePointInfo, kMaxPointCount> kAllTable = [] {
   std::array<FeaturePointInfo, kMaxPointCount> t{};
   for (std::size_t i = 0; i < kFeaturePointCount; ++i) t[i] = kTable[i];
   for (std::size_t k = 0; k < kLipContourCount; ++k)
-    t[kFeaturePointCount + k] = {lip_contour_id(k), kContourNames[k], '-', G::lip_contour,
+    t[kFeaturePointCount + k] = {lip_contour_id(k),
+                                 kContourNames[k],
+                                 '-',
+                                 G::lip_contour,
                                  k < kLipContourPerLip ? "outer upper lip contour" : "outer lower lip contour",
-                                 {-1, -1}, true, false};
+                                 {-1, -1},
+                                 true,
+                                 false};
   return t;
 }();
 
@@ -63,9 +68,7 @@ bool finite(Vec2 p) { return std::isfinite(p.x) && std::isfinite(p.y); }
 
 }  // namespace
 
-const std::array<FeaturePointInfo, kFeaturePointCount>& feature_point_table() noexcept {
-  return kTable;
-}
+const std::array<FeaturePointInfo, kFeaturePointCount>& feature_point_table() noexcept { return kTable; }
 
 const std::array<FeaturePointInfo, kMaxPointCount>& all_points_table() noexcept { return kAllTable; }
 
@@ -79,20 +82,25 @@ std::optional<FeaturePointId> feature_point_from_name(std::string_view name) noe
 
 std::string_view to_string(PointGroup group) noexcept {
   switch (group) {
-    case G::brows: return "brows";
-    case G::eyes: return "eyes";
-    case G::lids: return "lids";
-    case G::nostrils: return "nostrils";
-    case G::mouth: return "mouth";
-    case G::chin: return "chin";
-    case G::lip_contour: return "lip_contour";
+    case G::brows:
+      return "brows";
+    case G::eyes:
+      return "eyes";
+    case G::lids:
+      return "lids";
+    case G::nostrils:
+      return "nostrils";
+    case G::mouth:
+      return "mouth";
+    case G::chin:
+      return "chin";
+    case G::lip_contour:
+      return "lip_contour";
   }
   return "unknown";
 }
 
-std::string_view to_string(PointProfile p) noexcept {
-  return p == PointProfile::paper ? "paper" : "lip_contour";
-}
+std::string_view to_string(PointProfile p) noexcept { return p == PointProfile::paper ? "paper" : "lip_contour"; }
 
 Result<PointProfile> point_profile_from_name(std::string_view name) {
   if (name == "0" || name == "paper") return PointProfile::paper;
@@ -107,9 +115,7 @@ void FeaturePointSet::clear(FeaturePointId id) noexcept {
   valid_mask &= ~(std::uint64_t{1} << index(id));
 }
 
-bool FeaturePointSet::lip_contour_complete() const noexcept {
-  return (valid_mask & kContourMask) == kContourMask;
-}
+bool FeaturePointSet::lip_contour_complete() const noexcept { return (valid_mask & kContourMask) == kContourMask; }
 
 FeaturePointSet FeaturePointSet::restricted_to(PointProfile p) const noexcept {
   FeaturePointSet out = *this;
@@ -117,9 +123,7 @@ FeaturePointSet FeaturePointSet::restricted_to(PointProfile p) const noexcept {
   return out;
 }
 
-bool FeaturePointSet::core_complete() const noexcept {
-  return (valid_mask & kCoreMask) == kCoreMask;
-}
+bool FeaturePointSet::core_complete() const noexcept { return (valid_mask & kCoreMask) == kCoreMask; }
 
 std::size_t FeaturePointSet::valid_count() const noexcept {
   return static_cast<std::size_t>(std::popcount(valid_mask & kAllPointsMask));
@@ -137,8 +141,7 @@ std::optional<Vec2> FeaturePointSet::point_n() const noexcept {
 
 Result<void> validate(const FeaturePointSet& points) {
   if (points.valid_mask & ~kAllPointsMask)
-    return make_error(ErrorCode::invalid_argument,
-                      "feature points: validity mask has bits set past the lip contour");
+    return make_error(ErrorCode::invalid_argument, "feature points: validity mask has bits set past the lip contour");
   for (const auto& row : kAllTable) {
     if (!points.valid(row.id)) continue;
     const auto i = index(row.id);
@@ -177,8 +180,7 @@ Result<FeaturePointSet> feature_points_from_json(const nlohmann::json& j) {
   if (ok == j.end() || !ok->is_boolean()) return fail("feature points JSON: missing boolean \"ok\"");
   if (!ok->get<bool>()) {
     auto err = j.find("error");
-    return make_error(ErrorCode::no_face,
-                      err != j.end() && err->is_string() ? err->get<std::string>() : "no face");
+    return make_error(ErrorCode::no_face, err != j.end() && err->is_string() ? err->get<std::string>() : "no face");
   }
   auto pts = j.find("points");
   if (pts == j.end() || !pts->is_object()) return fail("feature points JSON: missing \"points\" object");
@@ -195,8 +197,7 @@ Result<FeaturePointSet> feature_points_from_json(const nlohmann::json& j) {
     if (!conf->is_object()) return fail("feature points JSON: \"confidence\" is not an object");
     for (auto it = conf->begin(); it != conf->end(); ++it) {
       auto id = feature_point_from_name(it.key());
-      if (!id || !out.valid(*id))
-        return fail("feature points JSON: confidence for absent point \"" + it.key() + "\"");
+      if (!id || !out.valid(*id)) return fail("feature points JSON: confidence for absent point \"" + it.key() + "\"");
       if (!it.value().is_number())
         return fail("feature points JSON: confidence of \"" + it.key() + "\" is not a number");
       out.confidence[index(*id)] = it.value().get<float>();

@@ -9,34 +9,36 @@
 namespace mbasic {
 
 bool is_finite(const Vec2& v) noexcept { return std::isfinite(v.x) && std::isfinite(v.y); }
-bool is_finite(const Vec3& v) noexcept {
-  return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z);
-}
-bool is_finite(const Mat3& m) noexcept {
-  return is_finite(m[0]) && is_finite(m[1]) && is_finite(m[2]);
-}
+bool is_finite(const Vec3& v) noexcept { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
+bool is_finite(const Mat3& m) noexcept { return is_finite(m[0]) && is_finite(m[1]) && is_finite(m[2]); }
 
 Mat3 rotation_x(double a) noexcept {
   const double c = std::cos(a), s = std::sin(a);
   Mat3 r(1.0);
-  r[1][1] = c; r[1][2] = s;   // column 1 = R * e_y = (0, c, s)
-  r[2][1] = -s; r[2][2] = c;  // column 2 = R * e_z = (0, -s, c)
+  r[1][1] = c;
+  r[1][2] = s;  // column 1 = R * e_y = (0, c, s)
+  r[2][1] = -s;
+  r[2][2] = c;  // column 2 = R * e_z = (0, -s, c)
   return r;
 }
 
 Mat3 rotation_y(double a) noexcept {
   const double c = std::cos(a), s = std::sin(a);
   Mat3 r(1.0);
-  r[0][0] = c; r[0][2] = -s;  // R * e_x = (c, 0, -s)
-  r[2][0] = s; r[2][2] = c;   // R * e_z = (s, 0, c)
+  r[0][0] = c;
+  r[0][2] = -s;  // R * e_x = (c, 0, -s)
+  r[2][0] = s;
+  r[2][2] = c;  // R * e_z = (s, 0, c)
   return r;
 }
 
 Mat3 rotation_z(double a) noexcept {
   const double c = std::cos(a), s = std::sin(a);
   Mat3 r(1.0);
-  r[0][0] = c; r[0][1] = s;   // R * e_x = (c, s, 0)
-  r[1][0] = -s; r[1][1] = c;  // R * e_y = (-s, c, 0)
+  r[0][0] = c;
+  r[0][1] = s;  // R * e_x = (c, s, 0)
+  r[1][0] = -s;
+  r[1][1] = c;  // R * e_y = (-s, c, 0)
   return r;
 }
 
@@ -45,9 +47,12 @@ Mat3 rotation_from_vector(const Vec3& rvec) noexcept {
   // Below this angle the first-order form is exact to double precision.
   if (theta < 1e-12) {
     Mat3 r(1.0);
-    r[1][0] = -rvec.z; r[2][0] = rvec.y;
-    r[0][1] = rvec.z;  r[2][1] = -rvec.x;
-    r[0][2] = -rvec.y; r[1][2] = rvec.x;
+    r[1][0] = -rvec.z;
+    r[2][0] = rvec.y;
+    r[0][1] = rvec.z;
+    r[2][1] = -rvec.x;
+    r[0][2] = -rvec.y;
+    r[1][2] = rvec.x;
     return r;
   }
   const Vec3 k = rvec / theta;
@@ -69,8 +74,7 @@ Vec3 rotation_to_vector(const Mat3& r) noexcept {
   if (theta < 1e-6) return 0.5 * w;
   if (kPi - theta > 1e-4) return w * (theta / (2.0 * std::sin(theta)));
   // Near pi the antisymmetric part vanishes: take the axis from the symmetric part.
-  Vec3 k(std::sqrt(std::max(0.0, (r[0][0] + 1.0) * 0.5)),
-         std::sqrt(std::max(0.0, (r[1][1] + 1.0) * 0.5)),
+  Vec3 k(std::sqrt(std::max(0.0, (r[0][0] + 1.0) * 0.5)), std::sqrt(std::max(0.0, (r[1][1] + 1.0) * 0.5)),
          std::sqrt(std::max(0.0, (r[2][2] + 1.0) * 0.5)));
   // Fix signs relative to the largest component using the off-diagonal terms.
   if (k.x >= k.y && k.x >= k.z) {

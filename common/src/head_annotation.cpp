@@ -59,7 +59,8 @@ Result<HeadAnnotation> parse_head_annotation(const json& j) {
   try {
     return parse_annotation_fields(j);
   } catch (const json::exception& e) {
-    return make_error(ErrorCode::parse_error, std::string("head annotation: a field of the wrong type (") + e.what() + ")");
+    return make_error(ErrorCode::parse_error,
+                      std::string("head annotation: a field of the wrong type (") + e.what() + ")");
   }
 }
 
@@ -81,13 +82,17 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
       return fail("scale_mm_per_unit must be a positive number");
     if (!read_vec3(*it, "origin_mesh", a.origin_mesh)) return fail("origin_mesh must be [x, y, z]");
     auto axes = it->find("axes");
-    if (axes == it->end() || !axes->is_array() || axes->size() != 3) return fail("axes must list three of x, y, z, -x, -y, -z");
+    if (axes == it->end() || !axes->is_array() || axes->size() != 3)
+      return fail("axes must list three of x, y, z, -x, -y, -z");
     std::set<int> used;
     for (int i = 0; i < 3; ++i) {
       if (!(*axes)[i].is_string()) return fail("axes must be strings");
       std::string s = (*axes)[i].get<std::string>();
       int sign = 1;
-      if (!s.empty() && s[0] == '-') { sign = -1; s = s.substr(1); }
+      if (!s.empty() && s[0] == '-') {
+        sign = -1;
+        s = s.substr(1);
+      }
       if (s != "x" && s != "y" && s != "z") return fail("unknown axis \"" + s + "\"");
       a.axis_source[i] = s[0] - 'x';
       a.axis_sign[i] = sign;
@@ -105,7 +110,8 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
     const Fail fail{"source"};
     if (!it->is_object()) return fail("must be an object");
     for (auto f = it->begin(); f != it->end(); ++f)
-      if (f.key() != "skin" && f.key() != "eyes" && f.key() != "keep_above_y_mm") return fail("unknown field \"" + f.key() + "\"");
+      if (f.key() != "skin" && f.key() != "eyes" && f.key() != "keep_above_y_mm")
+        return fail("unknown field \"" + f.key() + "\"");
     auto name = [&](const char* key, std::string& out) {
       auto f = it->find(key);
       if (f == it->end()) return true;
@@ -146,8 +152,8 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
       if (!seen.insert(*id).second) return fail("listed twice");
       const std::string kind = m.value("kind", "");
       double k = 0, ca = 0, cr = 0;
-      if (!read_number(m, "k", k) || !read_number(m, "ca", ca) || !read_number(m, "cr", cr) ||
-          !in_paper_range(k) || !in_paper_range(ca) || !in_paper_range(cr))
+      if (!read_number(m, "k", k) || !read_number(m, "ca", ca) || !read_number(m, "cr", cr) || !in_paper_range(k) ||
+          !in_paper_range(ca) || !in_paper_range(cr))
         return fail("k, ca and cr must be numbers in [0.25, 4]");
       if (info(*id).kind == MuscleKind::linear) {
         if (kind != "linear") return fail("must be kind \"linear\"");
@@ -197,8 +203,8 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
     const Fail fail{"mouth"};
     auto it = j.find("mouth");
     if (it == j.end() || !it->is_object() || !read_number(*it, "lip_line_y_mm", a.lip_line_y_mm) ||
-        !read_number(*it, "corner_x_mm", a.mouth_corner_x_mm) || !read_number(*it, "cavity_depth_mm", a.cavity_depth_mm) ||
-        a.mouth_corner_x_mm <= 0 || a.cavity_depth_mm <= 0)
+        !read_number(*it, "corner_x_mm", a.mouth_corner_x_mm) ||
+        !read_number(*it, "cavity_depth_mm", a.cavity_depth_mm) || a.mouth_corner_x_mm <= 0 || a.cavity_depth_mm <= 0)
       return fail("needs lip_line_y_mm, corner_x_mm > 0 and cavity_depth_mm > 0");
     if (auto cut = it->find("cut"); cut != it->end()) {
       if (!cut->is_boolean()) return fail("cut must be true or false");
@@ -213,8 +219,8 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
     const Fail fail{"jaw"};
     auto it = j.find("jaw");
     double max_deg = 0;
-    if (it == j.end() || !it->is_object() || !read_vec3(*it, "pivot", a.jaw.pivot) || !read_vec3(*it, "axis", a.jaw.axis) ||
-        !read_number(*it, "max_angle_deg", max_deg))
+    if (it == j.end() || !it->is_object() || !read_vec3(*it, "pivot", a.jaw.pivot) ||
+        !read_vec3(*it, "axis", a.jaw.axis) || !read_number(*it, "max_angle_deg", max_deg))
       return fail("needs pivot, axis and max_angle_deg");
     if (std::abs(glm::length(a.jaw.axis) - 1.0) > 1e-6) return fail("axis must be a unit vector");
     if (max_deg <= 0 || max_deg > 45) return fail("max_angle_deg must be in (0, 45]");
@@ -235,9 +241,9 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
       if (side != "r" && side != "l") return fail("side must be \"r\" or \"l\"");
       EyeSpec& s = a.eyes[side == "r" ? 0 : 1];
       if (!read_vec3(e, "centre", s.centre) || !read_number(e, "radius_mm", s.radius_mm) ||
-          !read_number(e, "iris_radius_mm", s.iris_radius_mm) || !read_number(e, "pupil_radius_mm", s.pupil_radius_mm) ||
-          !(s.radius_mm > 0) || !(s.iris_radius_mm > s.pupil_radius_mm) || !(s.pupil_radius_mm > 0) ||
-          !(s.iris_radius_mm < s.radius_mm))
+          !read_number(e, "iris_radius_mm", s.iris_radius_mm) ||
+          !read_number(e, "pupil_radius_mm", s.pupil_radius_mm) || !(s.radius_mm > 0) ||
+          !(s.iris_radius_mm > s.pupil_radius_mm) || !(s.pupil_radius_mm > 0) || !(s.iris_radius_mm < s.radius_mm))
         return fail("each eye needs centre and radius > iris > pupil > 0");
     }
     if ((*it)[0].value("side", "") == (*it)[1].value("side", "")) return fail("one right and one left eye");
@@ -255,8 +261,10 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
     if (!it->is_object() || !read_vec3(*it, "front", t.front) || !read_number(*it, "half_width_mm", t.half_width_mm) ||
         !read_number(*it, "depth_mm", t.depth_mm) || !read_number(*it, "height_mm", t.height_mm) ||
         !read_number(*it, "gap_mm", t.gap_mm) || !(t.half_width_mm > 5 && t.half_width_mm < 60) ||
-        !(t.depth_mm > 5 && t.depth_mm < 80) || !(t.height_mm > 2 && t.height_mm < 20) || !(t.gap_mm >= 0 && t.gap_mm < 10))
-      return fail("needs front [x, y, z], half_width_mm in (5, 60), depth_mm in (5, 80), height_mm in (2, 20), gap_mm in [0, 10)");
+        !(t.depth_mm > 5 && t.depth_mm < 80) || !(t.height_mm > 2 && t.height_mm < 20) ||
+        !(t.gap_mm >= 0 && t.gap_mm < 10))
+      return fail(
+          "needs front [x, y, z], half_width_mm in (5, 60), depth_mm in (5, 80), height_mm in (2, 20), gap_mm in [0, 10)");
     t.enabled = true;
   }
   {
@@ -267,8 +275,8 @@ Result<HeadAnnotation> parse_annotation_fields(const json& j) {
       RegionSpec spec;
       spec.name = r.key();
       const std::string& n = spec.name;
-      spec.region = n.rfind("brow", 0) == 0 ? SkinRegion::brow
-                    : n.rfind("lip", 0) == 0 ? SkinRegion::lip
+      spec.region = n.rfind("brow", 0) == 0      ? SkinRegion::brow
+                    : n.rfind("lip", 0) == 0     ? SkinRegion::lip
                     : n.rfind("nostril", 0) == 0 ? SkinRegion::nostril
                                                  : SkinRegion::skin;
       if (spec.region == SkinRegion::skin) return fail("name must start with brow, lip or nostril");

@@ -58,7 +58,8 @@ std::optional<SurfacePoint> front_hit(const HeadModel& m, std::size_t count, dou
   double best_z = -std::numeric_limits<double>::infinity();
   for (std::size_t t = 0; t < count; ++t) {
     const auto& tri = m.triangles[t];
-    if (m.part[tri[0]] != MeshPart::skin || m.part[tri[1]] != MeshPart::skin || m.part[tri[2]] != MeshPart::skin) continue;
+    if (m.part[tri[0]] != MeshPart::skin || m.part[tri[1]] != MeshPart::skin || m.part[tri[2]] != MeshPart::skin)
+      continue;
     const Vec3 a = to_vec3(pos[tri[0]]), b = to_vec3(pos[tri[1]]), c = to_vec3(pos[tri[2]]);
     const double det = (b.x - a.x) * (c.y - a.y) - (c.x - a.x) * (b.y - a.y);
     if (std::abs(det) < 1e-12) continue;
@@ -144,7 +145,10 @@ Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<s
     double best_d = std::numeric_limits<double>::max();
     for (std::size_t i = 0; i < pos.size(); ++i) {
       const double d = glm::length(to_vec3(pos[i]) - p);
-      if (d < best_d) { best_d = d; best = i; }
+      if (d < best_d) {
+        best_d = d;
+        best = i;
+      }
     }
     return std::pair{best, best_d};
   };
@@ -187,7 +191,8 @@ Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<s
       }
     }
   }
-  if (prev[goal] == UINT32_MAX) return make_error(ErrorCode::invalid_argument, "head model: no edge path along the lip line");
+  if (prev[goal] == UINT32_MAX)
+    return make_error(ErrorCode::invalid_argument, "head model: no edge path along the lip line");
   std::vector<std::uint32_t> seam;
   for (std::uint32_t v = static_cast<std::uint32_t>(goal); v != UINT32_MAX; v = prev[v]) seam.push_back(v);
   std::reverse(seam.begin(), seam.end());  // right corner to left corner
@@ -220,15 +225,16 @@ Result<MouthCut> cut_mouth(std::vector<glm::vec3>& pos, std::vector<std::array<s
 // each triangle the side of its centre, and a triangle's vertex on the other side is replaced
 // by its duplicate on the triangle's side: every triangle moves whole, and the mouth opens
 // along a zig-zag of edges.
-void split_mouth_band(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint32_t, 3>>& tris, const HeadAnnotation& a,
-                      MouthCut& cut) {
+void split_mouth_band(std::vector<glm::vec3>& pos, std::vector<std::array<std::uint32_t, 3>>& tris,
+                      const HeadAnnotation& a, MouthCut& cut) {
   constexpr double kBand = 4.0;  // mm about the seam: the pocket's crowded walls
   const std::size_t n = pos.size();
   cut.band_side.assign(n, -1);
   auto side_of = [&](const glm::vec3& p) { return p.y < cut.seam_y_at(p.x) ? 1 : 0; };
   for (std::size_t v = 0; v < n; ++v) {
     const glm::vec3& p = pos[v];
-    if (std::abs(p.x) < a.mouth_corner_x_mm - 1.0 && std::abs(p.y - cut.seam_y_at(p.x)) < kBand && p.z > cut.front_z - a.cavity_depth_mm)
+    if (std::abs(p.x) < a.mouth_corner_x_mm - 1.0 && std::abs(p.y - cut.seam_y_at(p.x)) < kBand &&
+        p.z > cut.front_z - a.cavity_depth_mm)
       cut.band_side[v] = side_of(p);
   }
   std::unordered_map<std::uint32_t, std::uint32_t> duplicate;  // a band vertex's twin on the other side
@@ -402,9 +408,9 @@ Result<void> add_teeth(HeadModel& m) {
   if (!t.enabled) return {};
   const std::size_t skin_triangles = m.triangles.size();
   constexpr int kTeethPerRow = 12;
-  constexpr double kSpan = 0.47 * kPi;   // the arch's half angle: the last molars at the cheeks
-  constexpr double kThickness = 4.0;     // mm, front to back
-  constexpr double kGap = 0.012;         // rad between neighbours
+  constexpr double kSpan = 0.47 * kPi;  // the arch's half angle: the last molars at the cheeks
+  constexpr double kThickness = 4.0;    // mm, front to back
+  constexpr double kGap = 0.012;        // rad between neighbours
   auto arch = [&](double a, double y, double inset) {
     const Vec3 n = glm::normalize(Vec3(t.depth_mm * std::sin(a), 0.0, t.half_width_mm * std::cos(a)));
     const Vec3 p(t.front.x + t.half_width_mm * std::sin(a), y, t.front.z - t.depth_mm * (1 - std::cos(a)));
@@ -415,7 +421,8 @@ Result<void> add_teeth(HeadModel& m) {
     const double y_near = t.front.y + (upper ? 0.5 : -0.5) * t.gap_mm;
     const double y_far = y_near + (upper ? t.height_mm : -t.height_mm);
     for (int k = 0; k < kTeethPerRow; ++k) {
-      const double a0 = -kSpan + 2 * kSpan * k / kTeethPerRow + kGap, a1 = -kSpan + 2 * kSpan * (k + 1) / kTeethPerRow - kGap;
+      const double a0 = -kSpan + 2 * kSpan * k / kTeethPerRow + kGap,
+                   a1 = -kSpan + 2 * kSpan * (k + 1) / kTeethPerRow - kGap;
       const auto base = static_cast<std::uint32_t>(m.positions.size());
       Vec3 centre(0.0);
       for (int c = 0; c < 8; ++c) {  // bit 0: a1, bit 1: far edge, bit 2: back face
@@ -425,11 +432,13 @@ Result<void> add_teeth(HeadModel& m) {
         m.jaw_weight.push_back(upper ? 0.0f : 1.0f);
         centre += p / 8.0;
       }
-      constexpr std::array<std::array<int, 4>, 6> kFaces = {{{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 2, 6, 4}, {1, 5, 7, 3}, {0, 4, 5, 1}, {2, 3, 7, 6}}};
+      constexpr std::array<std::array<int, 4>, 6> kFaces = {
+          {{0, 1, 3, 2}, {4, 6, 7, 5}, {0, 2, 6, 4}, {1, 5, 7, 3}, {0, 4, 5, 1}, {2, 3, 7, 6}}};
       for (const auto& f : kFaces)
         for (const auto& tri : {std::array<int, 3>{f[0], f[1], f[2]}, std::array<int, 3>{f[0], f[2], f[3]}}) {
           std::array<std::uint32_t, 3> out{base + tri[0], base + tri[1], base + tri[2]};
-          const Vec3 p0 = to_vec3(m.positions[out[0]]), p1 = to_vec3(m.positions[out[1]]), p2 = to_vec3(m.positions[out[2]]);
+          const Vec3 p0 = to_vec3(m.positions[out[0]]), p1 = to_vec3(m.positions[out[1]]),
+                     p2 = to_vec3(m.positions[out[2]]);
           if (glm::dot(glm::cross(p1 - p0, p2 - p0), (p0 + p1 + p2) / 3.0 - centre) < 0) std::swap(out[1], out[2]);
           m.triangles.push_back(out);
         }
@@ -440,12 +449,14 @@ Result<void> add_teeth(HeadModel& m) {
         for (std::size_t s = 0; s < skin_triangles && !covered; ++s) {
           const auto& tri = m.triangles[s];
           if (tri[0] >= m.skin_vertices) continue;  // the eyeballs and the cavity hide nothing
-          covered = covered_toward_front(p, to_vec3(m.positions[tri[0]]), to_vec3(m.positions[tri[1]]), to_vec3(m.positions[tri[2]]));
+          covered = covered_toward_front(p, to_vec3(m.positions[tri[0]]), to_vec3(m.positions[tri[1]]),
+                                         to_vec3(m.positions[tri[2]]));
         }
         if (!covered)
-          return make_error(ErrorCode::invalid_argument, "head model: teeth: a tooth corner at (" + std::to_string(p.x) + ", " +
-                                                             std::to_string(p.y) + ", " + std::to_string(p.z) +
-                                                             ") shows in front of the skin (teeth.front too far forward, or too wide)");
+          return make_error(ErrorCode::invalid_argument,
+                            "head model: teeth: a tooth corner at (" + std::to_string(p.x) + ", " +
+                                std::to_string(p.y) + ", " + std::to_string(p.z) +
+                                ") shows in front of the skin (teeth.front too far forward, or too wide)");
       }
     }
   }
@@ -503,9 +514,12 @@ void mark_mouth_lining(HeadModel& m, double lips_z, const MouthCut& cut) {
     spread.pop_back();
     for (std::uint32_t v : next_to[from]) {
       const Vec3 p = to_vec3(m.positions[v]);
-      if (m.part[v] != MeshPart::skin || std::abs(p.x) > kInsideReachMm || std::abs(p.y - a.lip_line_y_mm) > kInsideReachMm) continue;
+      if (m.part[v] != MeshPart::skin || std::abs(p.x) > kInsideReachMm ||
+          std::abs(p.y - a.lip_line_y_mm) > kInsideReachMm)
+        continue;
       for (const auto& t : m.triangles)
-        if (covered_toward_front(p, to_vec3(m.positions[t[0]]), to_vec3(m.positions[t[1]]), to_vec3(m.positions[t[2]]))) {
+        if (covered_toward_front(p, to_vec3(m.positions[t[0]]), to_vec3(m.positions[t[1]]),
+                                 to_vec3(m.positions[t[2]]))) {
           m.part[v] = MeshPart::mouth_lining;
           spread.push_back(v);
           break;
@@ -529,9 +543,12 @@ double region_z_limit(const RegionSpec& r) {
 bool region_contains(const RegionSpec& r, const Vec3& p) {
   if (p.z < region_z_limit(r)) return false;  // only the front of the face
   switch (r.shape) {
-    case RegionShape::band: return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
-    case RegionShape::flat_band: return distance_to_polyline_xy(p, r.polyline, true) <= r.half_width_mm;
-    case RegionShape::disc: return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
+    case RegionShape::band:
+      return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
+    case RegionShape::flat_band:
+      return distance_to_polyline_xy(p, r.polyline, true) <= r.half_width_mm;
+    case RegionShape::disc:
+      return distance_to_polyline_xy(p, r.polyline, false) <= r.half_width_mm;
     case RegionShape::polygon: {
       // Even-odd crossings of a ray toward +x.
       bool in = false;
@@ -563,7 +580,8 @@ void compute_vertex_normals(const std::vector<glm::vec3>& positions,
 
 Vec3 mesh_to_head(const HeadAnnotation& a, const Vec3& p) {
   Vec3 h;
-  for (int i = 0; i < 3; ++i) h[i] = a.scale_mm_per_unit * a.axis_sign[i] * (p[a.axis_source[i]] - a.origin_mesh[a.axis_source[i]]);
+  for (int i = 0; i < 3; ++i)
+    h[i] = a.scale_mm_per_unit * a.axis_sign[i] * (p[a.axis_source[i]] - a.origin_mesh[a.axis_source[i]]);
   return h;
 }
 
@@ -580,8 +598,9 @@ std::array<Vec3, kMaxPointCount> HeadModel::feature_positions(const std::vector<
 // The triangles' part at or above y = cut, into out_positions / out_triangles (renumbered,
 // unused vertices dropped). An edge across the cut gets one new vertex on it, whichever
 // triangle asks first, so the clipped surface stays welded; winding is kept.
-static void clip_below(const std::vector<Vec3>& positions, const std::vector<std::array<std::uint32_t, 3>>& triangles, double cut,
-                std::vector<glm::vec3>& out_positions, std::vector<std::array<std::uint32_t, 3>>& out_triangles) {
+static void clip_below(const std::vector<Vec3>& positions, const std::vector<std::array<std::uint32_t, 3>>& triangles,
+                       double cut, std::vector<glm::vec3>& out_positions,
+                       std::vector<std::array<std::uint32_t, 3>>& out_triangles) {
   std::vector<std::uint32_t> renumber(positions.size(), UINT32_MAX);
   std::map<std::pair<std::uint32_t, std::uint32_t>, std::uint32_t> on_edge;
   const auto kept = [&](std::uint32_t v) {
@@ -624,7 +643,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     return make_error(ErrorCode::invalid_argument, "head model: the mesh is empty");
   for (const auto& t : mesh.triangles)
     for (auto v : t)
-      if (v >= mesh.positions.size()) return make_error(ErrorCode::invalid_argument, "head model: triangle index out of range");
+      if (v >= mesh.positions.size())
+        return make_error(ErrorCode::invalid_argument, "head model: triangle index out of range");
   HeadModel m;
   m.annotation = a;
   m.positions.reserve(mesh.positions.size() + 600);
@@ -635,7 +655,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
   head_frame.reserve(mesh.positions.size());
   for (const auto& p : mesh.positions) head_frame.push_back(mesh_to_head(a, p));
   clip_below(head_frame, mesh.triangles, a.keep_above_y_mm, m.positions, m.triangles);
-  if (m.triangles.empty()) return make_error(ErrorCode::invalid_argument, "head model: no triangle above source.keep_above_y_mm");
+  if (m.triangles.empty())
+    return make_error(ErrorCode::invalid_argument, "head model: no triangle above source.keep_above_y_mm");
   // Outward winding: if the triangles' normals point inward on average, flip them all, so
   // normals and back-face culling mean the same thing for every mesh.
   {
@@ -672,7 +693,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     double best = std::numeric_limits<double>::max();
     for (std::size_t t = 0; t < skin_triangles; ++t) {
       const auto& tri = m.triangles[t];
-      const Vec3 p0 = to_vec3(m.positions[tri[0]]), p1 = to_vec3(m.positions[tri[1]]), p2 = to_vec3(m.positions[tri[2]]);
+      const Vec3 p0 = to_vec3(m.positions[tri[0]]), p1 = to_vec3(m.positions[tri[1]]),
+                 p2 = to_vec3(m.positions[tri[2]]);
       const auto w = closest_on_triangle(target, p0, p1, p2);
       const double d = glm::length(w[0] * p0 + w[1] * p1 + w[2] * p2 - target);
       if (d < best) {
@@ -682,7 +704,8 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     }
     if (best > 4.0)
       return make_error(ErrorCode::invalid_argument, "head model: feature point " + std::string(row.name) + " is " +
-                                                         std::to_string(best) + " mm off the mesh (annotation and mesh disagree)");
+                                                         std::to_string(best) +
+                                                         " mm off the mesh (annotation and mesh disagree)");
   }
   if (auto c = bind_lip_contour(m, skin_triangles); !c) return c.error();
 
@@ -691,13 +714,16 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     // pocket's back, short enough in y that its rim stays inside the chin.
     double back_z = lips_z;
     for (std::size_t v = 0; v < m.skin_vertices; ++v)
-      if (m.part[v] == MeshPart::mouth_lining && std::abs(m.positions[v].x) < 3.0f) back_z = std::min(back_z, double(m.positions[v].z));
-    add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, Vec3(0.0, a.lip_line_y_mm - 4.0, back_z - 1.0),
+      if (m.part[v] == MeshPart::mouth_lining && std::abs(m.positions[v].x) < 3.0f)
+        back_z = std::min(back_z, double(m.positions[v].z));
+    add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity,
+                  Vec3(0.0, a.lip_line_y_mm - 4.0, back_z - 1.0),
                   Vec3(a.mouth_corner_x_mm * 0.95, 10.0, a.cavity_depth_mm * 0.65), true);
   } else {
     // The mouth cavity: the back half of an ellipsoid behind the lips, seen from inside.
     // Its rim stays behind the mouth corners' skin, or it shows through the cheeks beside them.
-    const double corner_z = std::min(a.feature_points[index(FeaturePointId::mouth_r)].z, a.feature_points[index(FeaturePointId::mouth_l)].z);
+    const double corner_z = std::min(a.feature_points[index(FeaturePointId::mouth_r)].z,
+                                     a.feature_points[index(FeaturePointId::mouth_l)].z);
     const Vec3 cavity_centre(0.0, a.lip_line_y_mm - 4.0, std::min(lips_z - a.cavity_depth_mm * 0.35, corner_z - 2.0));
     add_ellipsoid(m.positions, m.triangles, m.part, MeshPart::mouth_cavity, cavity_centre,
                   Vec3(a.mouth_corner_x_mm * 0.95, 20.0, a.cavity_depth_mm * 0.65), true);
@@ -731,7 +757,8 @@ namespace {
 
 std::string part_names(const std::vector<NamedMesh>& parts) {
   std::string out;
-  for (const auto& p : parts) out += (out.empty() ? "" : ", ") + p.name + (p.node != p.name ? " (node " + p.node + ")" : "");
+  for (const auto& p : parts)
+    out += (out.empty() ? "" : ", ") + p.name + (p.node != p.name ? " (node " + p.node + ")" : "");
   return out;
 }
 
@@ -755,16 +782,19 @@ Result<void> fit_eyes(const RawMesh& eyes, HeadAnnotation& a, const std::string&
       hi = glm::max(hi, h);
       ++n;
     }
-    if (n < 4) return make_error(ErrorCode::invalid_argument, where + ": the eye mesh has no " + (e == 0 ? "right" : "left") + " eye (x " + (e == 0 ? "<" : ">=") + " 0)");
+    if (n < 4)
+      return make_error(ErrorCode::invalid_argument, where + ": the eye mesh has no " + (e == 0 ? "right" : "left") +
+                                                         " eye (x " + (e == 0 ? "<" : ">=") + " 0)");
     auto& eye = a.eyes[e];
     eye.centre = Vec3(0.5 * (lo.x + hi.x), 0.5 * (lo.y + hi.y), hi.z - 0.5 * (hi.y - lo.y));
     // The annotation's radius is the expected size: a part that is not an eye is refused.
     const double expected = eye.radius_mm;
     eye.radius_mm = 0.5 * (hi.y - lo.y);
     if (!(eye.radius_mm > eye.iris_radius_mm) || eye.radius_mm > 2.0 * expected || eye.radius_mm < 0.5 * expected)
-      return make_error(ErrorCode::invalid_argument, where + ": the eye mesh's " + (e == 0 ? "right" : "left") + " eyeball is " +
-                                                         std::to_string(eye.radius_mm) + " mm in radius, not near the annotation's " +
-                                                         std::to_string(expected) + " mm (is source.eyes an eye mesh?)");
+      return make_error(ErrorCode::invalid_argument,
+                        where + ": the eye mesh's " + (e == 0 ? "right" : "left") + " eyeball is " +
+                            std::to_string(eye.radius_mm) + " mm in radius, not near the annotation's " +
+                            std::to_string(expected) + " mm (is source.eyes an eye mesh?)");
   }
   return {};
 }
@@ -784,12 +814,14 @@ Result<HeadSource> load_head_source(const std::string& mesh_path, const std::str
   const NamedMesh* skin = find_part(*parts, ann->skin_part);
   if (skin == nullptr)
     return make_error(ErrorCode::not_found, "mesh " + mesh_path + " has no mesh or node \"" + ann->skin_part +
-                                                "\" (source.skin of " + annotation_path + "); it has: " + part_names(*parts));
+                                                "\" (source.skin of " + annotation_path +
+                                                "); it has: " + part_names(*parts));
   if (!ann->eye_part.empty()) {
     const NamedMesh* eyes = find_part(*parts, ann->eye_part);
     if (eyes == nullptr)
       return make_error(ErrorCode::not_found, "mesh " + mesh_path + " has no mesh or node \"" + ann->eye_part +
-                                                  "\" (source.eyes of " + annotation_path + "); it has: " + part_names(*parts));
+                                                  "\" (source.eyes of " + annotation_path +
+                                                  "); it has: " + part_names(*parts));
     if (auto ok = fit_eyes(eyes->mesh, *ann, "mesh " + mesh_path); !ok) return ok.error();
   }
   return HeadSource{skin->mesh, std::move(*ann)};
@@ -799,14 +831,18 @@ Result<HeadModel> load_head_model(const std::string& mesh_path, const std::strin
   auto source = load_head_source(mesh_path, annotation_path);
   if (!source) return source.error();
   auto head = build_head_model(source->skin, source->annotation);
-  if (!head) return make_error(head.error().code, head.error().message + " (mesh " + mesh_path + ", annotation " + annotation_path + ")");
+  if (!head)
+    return make_error(head.error().code,
+                      head.error().message + " (mesh " + mesh_path + ", annotation " + annotation_path + ")");
   return head;
 }
 
 Result<BuiltInHead> built_in_head(const std::string& name) {
   if (name == "makehuman")
-    return BuiltInHead{(data_dir() / "makehuman_head.zae").string(), (data_dir() / "makehuman_head.annotation.json").string()};
-  if (name == "cgal") return BuiltInHead{(data_dir() / "head.off").string(), (data_dir() / "cgal_head.annotation.json").string()};
+    return BuiltInHead{(data_dir() / "makehuman_head.zae").string(),
+                       (data_dir() / "makehuman_head.annotation.json").string()};
+  if (name == "cgal")
+    return BuiltInHead{(data_dir() / "head.off").string(), (data_dir() / "cgal_head.annotation.json").string()};
   return make_error(ErrorCode::not_found, "no built-in head \"" + name + "\" (known: makehuman, cgal)");
 }
 
@@ -821,9 +857,11 @@ Result<HeadModel> load_built_in_head(const std::string& name) {
 Result<void> check_head_option(const std::string& model, const std::string& annotation) {
   const bool built_in = !model.empty() && built_in_head(model).ok();
   if (built_in && !annotation.empty())
-    return make_error(ErrorCode::parse_error, "--head-model " + model + " is a built-in head: it takes no --head-annotation");
+    return make_error(ErrorCode::parse_error,
+                      "--head-model " + model + " is a built-in head: it takes no --head-annotation");
   if (!built_in && model.empty() != annotation.empty())
-    return make_error(ErrorCode::parse_error, "--head-model FILE and --head-annotation FILE go together (or --head-model makehuman | cgal)");
+    return make_error(ErrorCode::parse_error,
+                      "--head-model FILE and --head-annotation FILE go together (or --head-model makehuman | cgal)");
   return {};
 }
 

@@ -5,9 +5,9 @@
 #include <map>
 #include <string>
 
-#include <assimp/Importer.hpp>
 #include <assimp/postprocess.h>
 #include <assimp/scene.h>
+#include <assimp/Importer.hpp>
 
 #include "mbasic/common/head_model.hpp"
 
@@ -23,7 +23,8 @@ struct Walk {
   Result<void> node(const aiNode& n, const aiMatrix4x4& parent) {
     const aiMatrix4x4 at = parent * n.mTransformation;
     for (unsigned k = 0; k < n.mNumMeshes; ++k) {
-      if (n.mMeshes[k] >= scene.mNumMeshes) return make_error(ErrorCode::parse_error, "a node names a mesh the file lacks");
+      if (n.mMeshes[k] >= scene.mNumMeshes)
+        return make_error(ErrorCode::parse_error, "a node names a mesh the file lacks");
       if (auto ok = mesh(*scene.mMeshes[n.mMeshes[k]], n.mName.C_Str(), at); !ok) return ok;
     }
     for (unsigned c = 0; c < n.mNumChildren; ++c)
@@ -62,7 +63,8 @@ struct Walk {
         t[i] = remap[face.mIndices[i]];
       }
       if (t[0] == t[1] || t[1] == t[2] || t[0] == t[2]) continue;  // collapsed by the weld
-      if (++triangles > limits.max_triangles) return make_error(ErrorCode::parse_error, "more triangles than the limit");
+      if (++triangles > limits.max_triangles)
+        return make_error(ErrorCode::parse_error, "more triangles than the limit");
       part.mesh.triangles.push_back(t);
     }
     if (!part.mesh.triangles.empty()) out.push_back(std::move(part));
@@ -74,7 +76,8 @@ struct Walk {
 
 Result<std::vector<NamedMesh>> load_mesh_parts(const std::string& path, const MeshLimits& limits) {
   std::error_code ec;
-  if (!std::filesystem::is_regular_file(path, ec)) return make_error(ErrorCode::io_error, "mesh " + path + ": cannot be read");
+  if (!std::filesystem::is_regular_file(path, ec))
+    return make_error(ErrorCode::io_error, "mesh " + path + ": cannot be read");
   Assimp::Importer importer;
   // No normals, UVs or materials are read, so none are generated.
   const aiScene* scene = importer.ReadFile(path, aiProcess_Triangulate | aiProcess_ValidateDataStructure);

@@ -60,7 +60,8 @@ struct LineReader {
   bool next(std::vector<std::string_view>& out) {
     while (pos < text.size()) {
       const std::size_t end = text.find('\n', pos);
-      const std::string_view line = text.substr(pos, end == std::string_view::npos ? std::string_view::npos : end - pos);
+      const std::string_view line =
+          text.substr(pos, end == std::string_view::npos ? std::string_view::npos : end - pos);
       pos = end == std::string_view::npos ? text.size() : end + 1;
       ++number;
       out = tokens(line);
@@ -92,8 +93,10 @@ Result<RawMesh> parse_off(std::string_view text, const MeshLimits& limits) {
   long long nv = 0, nf = 0;
   if (t.size() < 2 || !to_long(t[0], nv) || !to_long(t[1], nf) || nv < 3 || nf < 1)
     return parse_fail("OFF: bad vertex/face counts", r.number);
-  if (static_cast<std::size_t>(nv) > limits.max_vertices) return parse_fail("OFF: more vertices than the limit", r.number);
-  if (static_cast<std::size_t>(nf) > limits.max_triangles) return parse_fail("OFF: more faces than the limit", r.number);
+  if (static_cast<std::size_t>(nv) > limits.max_vertices)
+    return parse_fail("OFF: more vertices than the limit", r.number);
+  if (static_cast<std::size_t>(nf) > limits.max_triangles)
+    return parse_fail("OFF: more faces than the limit", r.number);
   RawMesh mesh;
   mesh.positions.reserve(static_cast<std::size_t>(nv));
   for (long long i = 0; i < nv; ++i) {
@@ -131,15 +134,15 @@ Result<RawMesh> parse_obj(std::string_view text, const MeshLimits& limits) {
       Vec3 p;
       if (t.size() < 4 || !to_double(t[1], p.x) || !to_double(t[2], p.y) || !to_double(t[3], p.z))
         return parse_fail("OBJ: vertex needs three finite numbers", r.number);
-      if (mesh.positions.size() >= limits.max_vertices) return parse_fail("OBJ: more vertices than the limit", r.number);
+      if (mesh.positions.size() >= limits.max_vertices)
+        return parse_fail("OBJ: more vertices than the limit", r.number);
       mesh.positions.push_back(p);
     } else if (t[0] == "f") {
       poly.clear();
       for (std::size_t k = 1; k < t.size(); ++k) {
         const auto slash = t[k].find('/');
         long long idx = 0;
-        if (!to_long(t[k].substr(0, slash), idx) || idx == 0)
-          return parse_fail("OBJ: bad face index", r.number);
+        if (!to_long(t[k].substr(0, slash), idx) || idx == 0) return parse_fail("OBJ: bad face index", r.number);
         const long long n = static_cast<long long>(mesh.positions.size());
         const long long zero_based = idx > 0 ? idx - 1 : n + idx;
         if (zero_based < 0 || zero_based >= n) return parse_fail("OBJ: face index out of range", r.number);

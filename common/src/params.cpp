@@ -16,18 +16,26 @@ constexpr std::array<ParamInfo, kParamCount> kParams{{
     {Param::frontalis_l, "frontalis_l", K::linear, "raises the left eyebrow (forehead)", 0, 1},
     {Param::corrugator_r, "corrugator_r", K::linear, "pulls the right inner brow down and in (frown)", 0, 1},
     {Param::corrugator_l, "corrugator_l", K::linear, "pulls the left inner brow down and in (frown)", 0, 1},
-    {Param::levator_labii_alaeque_nasi_r, "levator_labii_alaeque_nasi_r", K::linear, "raises the right nostril wing and upper lip (sneer)", 0, 1},
-    {Param::levator_labii_alaeque_nasi_l, "levator_labii_alaeque_nasi_l", K::linear, "raises the left nostril wing and upper lip (sneer)", 0, 1},
+    {Param::levator_labii_alaeque_nasi_r, "levator_labii_alaeque_nasi_r", K::linear,
+     "raises the right nostril wing and upper lip (sneer)", 0, 1},
+    {Param::levator_labii_alaeque_nasi_l, "levator_labii_alaeque_nasi_l", K::linear,
+     "raises the left nostril wing and upper lip (sneer)", 0, 1},
     {Param::levator_labii_superioris_r, "levator_labii_superioris_r", K::linear, "raises the right upper lip", 0, 1},
     {Param::levator_labii_superioris_l, "levator_labii_superioris_l", K::linear, "raises the left upper lip", 0, 1},
-    {Param::zygomaticus_major_r, "zygomaticus_major_r", K::linear, "pulls the right mouth corner up and out (smile)", 0, 1},
-    {Param::zygomaticus_major_l, "zygomaticus_major_l", K::linear, "pulls the left mouth corner up and out (smile)", 0, 1},
+    {Param::zygomaticus_major_r, "zygomaticus_major_r", K::linear, "pulls the right mouth corner up and out (smile)", 0,
+     1},
+    {Param::zygomaticus_major_l, "zygomaticus_major_l", K::linear, "pulls the left mouth corner up and out (smile)", 0,
+     1},
     {Param::buccinator_r, "buccinator_r", K::linear, "pulls the right mouth corner straight back", 0, 1},
     {Param::buccinator_l, "buccinator_l", K::linear, "pulls the left mouth corner straight back", 0, 1},
-    {Param::depressor_labii_inferioris_r, "depressor_labii_inferioris_r", K::linear, "pulls the right lower lip down", 0, 1},
-    {Param::depressor_labii_inferioris_l, "depressor_labii_inferioris_l", K::linear, "pulls the left lower lip down", 0, 1},
-    {Param::depressor_anguli_oris_r, "depressor_anguli_oris_r", K::linear, "pulls the right mouth corner down (sad)", 0, 1},
-    {Param::depressor_anguli_oris_l, "depressor_anguli_oris_l", K::linear, "pulls the left mouth corner down (sad)", 0, 1},
+    {Param::depressor_labii_inferioris_r, "depressor_labii_inferioris_r", K::linear, "pulls the right lower lip down",
+     0, 1},
+    {Param::depressor_labii_inferioris_l, "depressor_labii_inferioris_l", K::linear, "pulls the left lower lip down", 0,
+     1},
+    {Param::depressor_anguli_oris_r, "depressor_anguli_oris_r", K::linear, "pulls the right mouth corner down (sad)", 0,
+     1},
+    {Param::depressor_anguli_oris_l, "depressor_anguli_oris_l", K::linear, "pulls the left mouth corner down (sad)", 0,
+     1},
     {Param::orbicularis_oculi_r, "orbicularis_oculi_r", K::sphincter, "closes the right eye (squint, blink)", 0, 1},
     {Param::orbicularis_oculi_l, "orbicularis_oculi_l", K::sphincter, "closes the left eye (squint, blink)", 0, 1},
     {Param::orbicularis_oris, "orbicularis_oris", K::sphincter, "purses the lips", 0, 1},
@@ -59,9 +67,8 @@ Result<void> validate(const SynthesisParams& params) {
     const double v = params.value[i];
     if (!std::isfinite(v) || v < kParams[i].min || v > kParams[i].max)
       return make_error(ErrorCode::invalid_argument,
-                        "parameter " + std::string(kParams[i].name) + " = " + std::to_string(v) +
-                            " outside [" + std::to_string(kParams[i].min) + ", " +
-                            std::to_string(kParams[i].max) + "]");
+                        "parameter " + std::string(kParams[i].name) + " = " + std::to_string(v) + " outside [" +
+                            std::to_string(kParams[i].min) + ", " + std::to_string(kParams[i].max) + "]");
   }
   return {};
 }
@@ -83,8 +90,7 @@ Mat3 facing_camera_rotation() noexcept {
 }
 
 HeadPose HeadPose::from_euler_deg(double yaw, double pitch, double roll, const Vec3& t) {
-  const Mat3 head = rotation_y(deg_to_rad(yaw)) * rotation_x(deg_to_rad(pitch)) *
-                    rotation_z(deg_to_rad(roll));
+  const Mat3 head = rotation_y(deg_to_rad(yaw)) * rotation_x(deg_to_rad(pitch)) * rotation_z(deg_to_rad(roll));
   return HeadPose{RigidTransform{facing_camera_rotation() * head, t}};
 }
 

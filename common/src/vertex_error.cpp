@@ -22,8 +22,8 @@ std::vector<std::uint32_t> moving_skin_vertices(const FaceModel& face) {
   return out;
 }
 
-void append_vertex_errors(const FaceModel& face, const std::vector<std::uint32_t>& vertices, const SynthesisParams& estimate,
-                          const SynthesisParams& truth, std::vector<double>& out) {
+void append_vertex_errors(const FaceModel& face, const std::vector<std::uint32_t>& vertices,
+                          const SynthesisParams& estimate, const SynthesisParams& truth, std::vector<double>& out) {
   std::vector<glm::vec3> a, b;
   face.deform(estimate, a);
   face.deform(truth, b);

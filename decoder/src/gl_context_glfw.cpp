@@ -54,7 +54,8 @@ Result<std::unique_ptr<WindowContext>> create_window_context(int width, int heig
   if (!glfwInit()) {
     const char* why = nullptr;
     glfwGetError(&why);
-    return make_error(ErrorCode::unavailable, std::string("window: GLFW cannot start (no display?): ") + (why ? why : "unknown"));
+    return make_error(ErrorCode::unavailable,
+                      std::string("window: GLFW cannot start (no display?): ") + (why ? why : "unknown"));
   }
   glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 3);
   glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
@@ -65,7 +66,8 @@ Result<std::unique_ptr<WindowContext>> create_window_context(int width, int heig
     const char* why = nullptr;
     glfwGetError(&why);
     glfwTerminate();
-    return make_error(ErrorCode::unavailable, std::string("window: cannot create an OpenGL 3.3 core window: ") + (why ? why : "unknown"));
+    return make_error(ErrorCode::unavailable,
+                      std::string("window: cannot create an OpenGL 3.3 core window: ") + (why ? why : "unknown"));
   }
   glfwMakeContextCurrent(w);
   glfwSwapInterval(0);

@@ -170,10 +170,14 @@ std::string shader_defines(int mode, ShadedPart part) {
 
 glm::vec3 skin_colour(SkinRegion r) {
   switch (r) {
-    case SkinRegion::brow: return {0.20f, 0.14f, 0.10f};
-    case SkinRegion::lip: return {0.72f, 0.28f, 0.28f};
-    case SkinRegion::nostril: return {0.30f, 0.17f, 0.14f};
-    case SkinRegion::skin: break;
+    case SkinRegion::brow:
+      return {0.20f, 0.14f, 0.10f};
+    case SkinRegion::lip:
+      return {0.72f, 0.28f, 0.28f};
+    case SkinRegion::nostril:
+      return {0.30f, 0.17f, 0.14f};
+    case SkinRegion::skin:
+      break;
   }
   return {0.87f, 0.68f, 0.56f};
 }
@@ -183,13 +187,16 @@ namespace {
 // The triangle's part, by its provoking (last) vertex as v_part is flat.
 ShadedPart shaded_part(MeshPart p, bool under_paint) {
   switch (p) {
-    case MeshPart::skin: return under_paint ? ShadedPart::painted_skin : ShadedPart::plain_skin;
+    case MeshPart::skin:
+      return under_paint ? ShadedPart::painted_skin : ShadedPart::plain_skin;
     case MeshPart::mouth_cavity:
     case MeshPart::mouth_lining:
     case MeshPart::teeth:
-    case MeshPart::tongue: return ShadedPart::mouth_cavity;  // lit vertex colour
+    case MeshPart::tongue:
+      return ShadedPart::mouth_cavity;  // lit vertex colour
     case MeshPart::eyeball_r:
-    case MeshPart::eyeball_l: break;
+    case MeshPart::eyeball_l:
+      break;
   }
   return ShadedPart::eyeball;
 }
@@ -239,7 +246,8 @@ HeadSurface head_surface(const HeadModel& head) {
           if (!region_contains(reg, Vec3(xy.x, xy.y, z_limit))) continue;
           const glm::vec3 c = skin_colour(reg.region);
           std::uint8_t* t = &texels[4 * (static_cast<std::size_t>(ty) * kTexels + tx)];
-          t[0] = static_cast<std::uint8_t>(std::lround(c.r * 255)), t[1] = static_cast<std::uint8_t>(std::lround(c.g * 255));
+          t[0] = static_cast<std::uint8_t>(std::lround(c.r * 255)),
+          t[1] = static_cast<std::uint8_t>(std::lround(c.g * 255));
           t[2] = static_cast<std::uint8_t>(std::lround(c.b * 255));
           t[3] = static_cast<std::uint8_t>(std::clamp(std::lround(z_limit + 128.0), 1L, 255L));
         }
@@ -250,7 +258,8 @@ HeadSurface head_surface(const HeadModel& head) {
       float lx = 1e30f, ly = 1e30f, hx = -1e30f, hy = -1e30f, hz = -1e30f;
       for (auto v : t) {
         const glm::vec3& p = head.positions[v];
-        lx = std::min(lx, p.x), ly = std::min(ly, p.y), hx = std::max(hx, p.x), hy = std::max(hy, p.y), hz = std::max(hz, p.z);
+        lx = std::min(lx, p.x), ly = std::min(ly, p.y), hx = std::max(hx, p.x), hy = std::max(hy, p.y),
+        hz = std::max(hz, p.z);
       }
       const auto texel = [&](float v, float origin, float scale) {
         return std::clamp(static_cast<int>(std::floor((v - origin) * scale)), -1, kTexels);
@@ -271,7 +280,8 @@ HeadSurface head_surface(const HeadModel& head) {
   for (auto part : kShadedParts) {
     out.part_first[static_cast<std::size_t>(part)] = out.triangles.size() * 3;
     for (std::size_t k = 0; k < head.triangles.size(); ++k)
-      if (shaded_part(head.part[head.triangles[k][2]], under_paint[k]) == part) out.triangles.push_back(head.triangles[k]);
+      if (shaded_part(head.part[head.triangles[k][2]], under_paint[k]) == part)
+        out.triangles.push_back(head.triangles[k]);
   }
   out.part_first.back() = out.triangles.size() * 3;
   const auto& eyes = head.annotation.eyes;
@@ -282,7 +292,8 @@ HeadSurface head_surface(const HeadModel& head) {
   return out;
 }
 
-Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& cam, const HeadPose& pose, const PixelReader& pixel_rgb) {
+Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& cam, const HeadPose& pose,
+                                   const PixelReader& pixel_rgb) {
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "texture: " + v.error().message);
   // Texture coordinates from the neutral head seen in the frame, each with a weight: how far
   // to trust the frame there. It fades out toward the silhouette (where a pixel smears over

@@ -45,7 +45,8 @@ Result<SynthesisParams> invert_paper(const FaceModel& model, const FeaturePointS
   const Vec3 m3 = 0.5 * (a3 + b3), n3 = 0.5 * (neutral[index(P::nostril_r)] + neutral[index(P::nostril_l)]);
   const Vec2 e1 = b_img - a_img, e2 = n_img - m_img;
   const double det = e1.x * e2.y - e1.y * e2.x;
-  if (std::abs(det) < 1e-6 * glm::dot(e1, e1)) return make_error(ErrorCode::degenerate, "muscles: A'B' and M'N' are parallel");
+  if (std::abs(det) < 1e-6 * glm::dot(e1, e1))
+    return make_error(ErrorCode::degenerate, "muscles: A'B' and M'N' are parallel");
   // Front-view model point (X, Y) of an image point.
   auto front_view = [&](const Vec2& p) {
     const Vec2 d = p - m_img;
@@ -57,7 +58,9 @@ Result<SynthesisParams> invert_paper(const FaceModel& model, const FeaturePointS
 
   SynthesisParams out;
   auto set_max = [&](Param m, double v) { out[m] = std::max(out[m], v); };
-  auto single = [&](P point, Param m) { set_max(m, contraction_along(translation(point), unit_displacement(jac, point, m))); };
+  auto single = [&](P point, Param m) {
+    set_max(m, contraction_along(translation(point), unit_displacement(jac, point, m)));
+  };
   // The paper's table (../shared/paper/NOTES.md).
   for (auto [pt, side] : {std::pair{P::brow_r_outer, 0}, {P::brow_l_outer, 1}, {P::brow_r_mid, 0}, {P::brow_l_mid, 1}})
     single(pt, static_cast<Param>(index(Param::frontalis_r) + side));
@@ -75,7 +78,8 @@ Result<SynthesisParams> invert_paper(const FaceModel& model, const FeaturePointS
   for (int side = 0; side < 2; ++side) {
     const P corner = side == 0 ? P::mouth_r : P::mouth_l;
     const Vec2 t = translation(corner);
-    const Param first = static_cast<Param>(index(t.y >= 0 ? Param::zygomaticus_major_r : Param::depressor_labii_inferioris_r) + side);
+    const Param first =
+        static_cast<Param>(index(t.y >= 0 ? Param::zygomaticus_major_r : Param::depressor_labii_inferioris_r) + side);
     const Param second = static_cast<Param>(index(Param::buccinator_r) + side);
     const Vec3 d1 = unit_displacement(jac, corner, first), d2 = unit_displacement(jac, corner, second);
     const double dd = d1.x * d2.y - d1.y * d2.x;
@@ -101,7 +105,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
                                  const FeaturePointSet& image, const SynthesisParams& prior, const JointOptions& opt) {
   if (auto v = validate(image); !v) return make_error(ErrorCode::invalid_argument, "muscles: " + v.error().message);
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "muscles: " + v.error().message);
-  if (auto v = validate(prior); !v) return make_error(ErrorCode::invalid_argument, "muscles: prior " + v.error().message);
+  if (auto v = validate(prior); !v)
+    return make_error(ErrorCode::invalid_argument, "muscles: prior " + v.error().message);
   // One residual row per coordinate of each valid point, and one per lip contour place: its
   // distance across the lips' image contour (the normal of its neighbours' chord), since where
   // a place sits along the contour is the tracker's and the head's convention, not the face's.
@@ -118,8 +123,7 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
     for (std::size_t k = 0; k < kLipContourCount; ++k) {
       const std::size_t place = k % kLipContourPerLip, first = k - place;
       const auto neighbour = [&](bool before) -> std::optional<Vec2> {
-        if (before ? place > 0 : place + 1 < kLipContourPerLip)
-          return image.at(lip_contour_id(before ? k - 1 : k + 1));
+        if (before ? place > 0 : place + 1 < kLipContourPerLip) return image.at(lip_contour_id(before ? k - 1 : k + 1));
         const P corner = before ? P::mouth_r : P::mouth_l;
         if (image.valid(corner)) return image.at(corner);
         return std::nullopt;
@@ -159,7 +163,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
       res(k) = glm::dot(d, seen - image.position[i]);
       if (!with_jacobian) continue;
       auto put = [&](int col, const Vec3& dpc) {
-        j(k, col) = d.x * cam.fx() * (dpc.x * iz - pc.x * dpc.z * iz * iz) + d.y * cam.fy() * (dpc.y * iz - pc.y * dpc.z * iz * iz);
+        j(k, col) = d.x * cam.fx() * (dpc.x * iz - pc.x * dpc.z * iz * iz) +
+                    d.y * cam.fy() * (dpc.y * iz - pc.y * dpc.z * iz * iz);
       };
       for (int m = 0; m < kP; ++m) put(m, r * jac[i][m]);
       if (opt.refine_pose) {
@@ -184,16 +189,19 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
     return true;
   };
   double cost = 0;
-  if (!evaluate(x, true, cost)) return make_error(ErrorCode::degenerate, "muscles: the posed model is behind the camera");
+  if (!evaluate(x, true, cost))
+    return make_error(ErrorCode::degenerate, "muscles: the posed model is behind the camera");
   double lambda = 1e-3;
   JointResult out;
   for (int it = 0; it < opt.max_iterations; ++it) {
     out.iterations = it + 1;
     Eigen::VectorXd g = j.transpose() * res;
-    for (std::size_t m = 0; m < kMuscleCount; ++m) g(static_cast<Eigen::Index>(m)) += 0.5 * opt.rest_l1;  // half of d(cost)/dp, as J^T r
+    for (std::size_t m = 0; m < kMuscleCount; ++m)
+      g(static_cast<Eigen::Index>(m)) += 0.5 * opt.rest_l1;  // half of d(cost)/dp, as J^T r
     // Active set: a parameter at a bound whose gradient pushes it further out stays put.
     std::vector<bool> free(unknowns, true);
-    for (int m = 0; m < kP; ++m) free[m] = !((x.params.value[m] <= 0.0 && g(m) > 0) || (x.params.value[m] >= 1.0 && g(m) < 0));
+    for (int m = 0; m < kP; ++m)
+      free[m] = !((x.params.value[m] <= 0.0 && g(m) > 0) || (x.params.value[m] >= 1.0 && g(m) < 0));
     const Eigen::MatrixXd h = j.transpose() * j;
     bool improved = false;
     for (int tries = 0; tries < 10 && !improved; ++tries) {
@@ -237,7 +245,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   double reproj = 0;
   for (std::size_t k = 0; k < n; ++k) reproj += res(k) * res(k);
   out.rms_reprojection_px = std::sqrt(reproj / points_used);
-  if (auto v = validate(out.pose); !v) return make_error(ErrorCode::degenerate, "muscles: the joint refinement diverged");
+  if (auto v = validate(out.pose); !v)
+    return make_error(ErrorCode::degenerate, "muscles: the joint refinement diverged");
   return out;
 }
 

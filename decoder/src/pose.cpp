@@ -130,7 +130,8 @@ class ExpressionWeighting {
       // U'U, point by point: a point's entries only meet each other.
       for (std::size_t e = first; e < count_; ++e)
         for (std::size_t f = first; f < count_; ++f)
-          inner(entries_[e].param, entries_[f].param) += entries_[e].u0 * entries_[f].u0 + entries_[e].u1 * entries_[f].u1;
+          inner(entries_[e].param, entries_[f].param) +=
+              entries_[e].u0 * entries_[f].u0 + entries_[e].u1 * entries_[f].u1;
     }
     inner.diagonal().array() += pixel_sigma * pixel_sigma;
     const Eigen::LLT<Eigen::Matrix<double, kParams, kParams>> llt(inner);
@@ -160,7 +161,8 @@ class ExpressionWeighting {
   }
   WhitenedVector whiten_residual(const ResidualVector& r) const {
     WhitenedVector ut{};
-    for (std::size_t e = 0; e < count_; ++e) ut[entries_[e].param] += entries_[e].u0 * r(entries_[e].row) + entries_[e].u1 * r(entries_[e].row + 1);
+    for (std::size_t e = 0; e < count_; ++e)
+      ut[entries_[e].param] += entries_[e].u0 * r(entries_[e].row) + entries_[e].u1 * r(entries_[e].row + 1);
     for (int i = 0; i < kParams; ++i) {
       for (int k = 0; k < i; ++k) ut[i] -= l_[i][k] * ut[k];
       ut[i] *= inv_diag_[i];
@@ -196,7 +198,7 @@ class ExpressionWeighting {
 
  private:
   struct Entry {
-    int row;       // the point's first residual row (x; y is row + 1)
+    int row;  // the point's first residual row (x; y is row + 1)
     int param;
     double u0, u1;  // U(row, param), U(row + 1, param)
   };
@@ -356,12 +358,16 @@ namespace {
 struct LawOfCosines {
   double a2, b2, c2, ca, cb, cg;
   static LawOfCosines of(const std::array<Vec3, 3>& world, const std::array<Vec3, 3>& j) {
-    return {glm::dot(world[1] - world[2], world[1] - world[2]), glm::dot(world[0] - world[2], world[0] - world[2]),
-            glm::dot(world[0] - world[1], world[0] - world[1]), glm::dot(j[1], j[2]), glm::dot(j[0], j[2]),
+    return {glm::dot(world[1] - world[2], world[1] - world[2]),
+            glm::dot(world[0] - world[2], world[0] - world[2]),
+            glm::dot(world[0] - world[1], world[0] - world[1]),
+            glm::dot(j[1], j[2]),
+            glm::dot(j[0], j[2]),
             glm::dot(j[0], j[1])};
   }
   Eigen::Vector3d residual(const std::array<double, 3>& s) const {
-    return {s[1] * s[1] + s[2] * s[2] - 2 * s[1] * s[2] * ca - a2, s[0] * s[0] + s[2] * s[2] - 2 * s[0] * s[2] * cb - b2,
+    return {s[1] * s[1] + s[2] * s[2] - 2 * s[1] * s[2] * ca - a2,
+            s[0] * s[0] + s[2] * s[2] - 2 * s[0] * s[2] * cb - b2,
             s[0] * s[0] + s[1] * s[1] - 2 * s[0] * s[1] * cg - c2};
   }
 };
@@ -385,7 +391,8 @@ bool polish_depths(const LawOfCosines& law, std::array<double, 3>& s) {
 // Double roots give the same pose twice.
 void add_unique(std::vector<RigidTransform>& out, const RigidTransform& t) {
   for (const auto& o : out)
-    if (rotation_angle_between(o.rotation, t.rotation) < 1e-9 && glm::length(o.translation - t.translation) < 1e-6) return;
+    if (rotation_angle_between(o.rotation, t.rotation) < 1e-9 && glm::length(o.translation - t.translation) < 1e-6)
+      return;
   out.push_back(t);
 }
 
@@ -414,7 +421,9 @@ std::vector<double> cubic_real_roots(double c3, double c2, double c1, double c0)
 
 // det(A + g B) = k0 + k1 g + k2 g^2 + k3 g^3, by columns (multilinearity of the determinant).
 std::array<double, 4> pencil_determinant(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  auto det3 = [](const Eigen::Vector3d& x, const Eigen::Vector3d& y, const Eigen::Vector3d& z) { return x.dot(y.cross(z)); };
+  auto det3 = [](const Eigen::Vector3d& x, const Eigen::Vector3d& y, const Eigen::Vector3d& z) {
+    return x.dot(y.cross(z));
+  };
   const auto a0 = a.col(0), a1 = a.col(1), a2 = a.col(2), b0 = b.col(0), b1 = b.col(1), b2 = b.col(2);
   return {a.determinant(), det3(b0, a1, a2) + det3(a0, b1, a2) + det3(a0, a1, b2),
           det3(a0, b1, b2) + det3(b0, a1, b2) + det3(b0, b1, a2), b.determinant()};
@@ -629,12 +638,13 @@ Result<PoseResult> solve_pose_paper(const PinholeCamera& cam, const FeaturePoint
   std::vector<double> chosen_err;
   // Two triples: outer brow ends (B, N, M with A as the judge) and outer eye corners (D, N,
   // M_CD with C as the judge).
-  const std::array<std::pair<FeaturePointId, FeaturePointId>, 2> pairs = {{{P::brow_r_outer, P::brow_l_outer},
-                                                                           {P::eye_r_outer, P::eye_l_outer}}};
+  const std::array<std::pair<FeaturePointId, FeaturePointId>, 2> pairs = {
+      {{P::brow_r_outer, P::brow_l_outer}, {P::eye_r_outer, P::eye_l_outer}}};
   for (const auto& [ida, idb] : pairs) {
     const Vec2 a_img = image.at(ida), b_img = image.at(idb), m_img = 0.5 * (a_img + b_img);
     const Vec3 a_model = model[index(ida)], b_model = model[index(idb)], m_model = 0.5 * (a_model + b_model);
-    const auto solutions = solve_p3p({b_model, n_model, m_model}, {bearing(cam, b_img), bearing(cam, n_img), bearing(cam, m_img)});
+    const auto solutions =
+        solve_p3p({b_model, n_model, m_model}, {bearing(cam, b_img), bearing(cam, n_img), bearing(cam, m_img)});
     result.candidates += static_cast<int>(solutions.size());
     // The paper's choice by AM against BM: the candidates differ in which brow end is
     // nearer the camera, which shows in the image as AM against BM. In its measurable form:
@@ -714,8 +724,9 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
   std::vector<RigidTransform> starts;
   auto add_triple = [&](FeaturePointId a, FeaturePointId b, FeaturePointId c) {
     if (!image.valid(a) || !image.valid(b) || !image.valid(c)) return;
-    const auto s = solve_p3p_lambda_twist({model[index(a)], model[index(b)], model[index(c)]},
-                                          {bearing(cam, image.at(a)), bearing(cam, image.at(b)), bearing(cam, image.at(c))});
+    const auto s =
+        solve_p3p_lambda_twist({model[index(a)], model[index(b)], model[index(c)]},
+                               {bearing(cam, image.at(a)), bearing(cam, image.at(b)), bearing(cam, image.at(c))});
     result.candidates += static_cast<int>(s.size());
     starts.insert(starts.end(), s.begin(), s.end());
   };
@@ -764,7 +775,8 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
     }
     ExpressionWeighting weighting;
     if (weighting.build(cam, *best, world, used, *options.expression, options.pixel_sigma))
-      weighted = refine_weighted(cam, *best, world, pixels, weighting, options.max_iterations, prior, options.previous_weight);
+      weighted =
+          refine_weighted(cam, *best, world, pixels, weighting, options.max_iterations, prior, options.previous_weight);
   }
   if (!weighted) {
     used.resize(rigid_count);
@@ -772,7 +784,8 @@ Result<PoseResult> solve_pose_refined(const PinholeCamera& cam, const FeaturePoi
     pixels.resize(rigid_count);
   }
   const RigidTransform refined =
-      weighted ? *weighted : refine_lm(cam, *best, world, pixels, options.max_iterations, prior, options.previous_weight);
+      weighted ? *weighted
+               : refine_lm(cam, *best, world, pixels, options.max_iterations, prior, options.previous_weight);
   result.pose.head_to_camera = refined;
   result.rms_reprojection_px = reprojection_rms(cam, refined, world, pixels);
   if (auto v = validate(result.pose); !v || !std::isfinite(result.rms_reprojection_px))

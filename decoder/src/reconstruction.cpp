@@ -21,7 +21,8 @@ Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
     if (!neutral.valid(id)) continue;
     const Vec3 x = p0.head_to_camera.apply(model[k]);
     const auto seen = camera_.project(x);
-    if (!seen || x.z <= 0) return make_error(ErrorCode::degenerate, "calibration: a neutral point projects behind the camera");
+    if (!seen || x.z <= 0)
+      return make_error(ErrorCode::degenerate, "calibration: a neutral point projects behind the camera");
     const Vec2 r = neutral.at(id) - *seen;
     const Vec3 d_camera(r.x * x.z / camera_.fx(), r.y * x.z / camera_.fy(), 0.0);
     offset[k] = glm::transpose(p0.head_to_camera.rotation) * d_camera;
@@ -67,7 +68,8 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   if (last_) {
     predicted = last_->params;
     if (dt > 0 && temporal_.velocity_keep > 0)
-      for (std::size_t m = 0; m < kParamCount; ++m) predicted.value[m] += temporal_.velocity_keep * change_.value[m] * dt;
+      for (std::size_t m = 0; m < kParamCount; ++m)
+        predicted.value[m] += temporal_.velocity_keep * change_.value[m] * dt;
     predicted = predicted.clamped();
   }
   JointOptions jo;
@@ -76,9 +78,9 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   auto joint = invert_joint(model_, camera_, pose->pose, observed, predicted, jo);
   if (!joint) return joint.error();
   if (last_ && dt > 0)
-    for (std::size_t m = 0; m < kParamCount; ++m) change_.value[m] = (joint->params.value[m] - last_->params.value[m]) / dt;
-  else
-    change_ = {};
+    for (std::size_t m = 0; m < kParamCount; ++m)
+      change_.value[m] = (joint->params.value[m] - last_->params.value[m]) / dt;
+  else change_ = {};
   last_ = Reconstruction{joint->pose, joint->params, joint->rms_reprojection_px};
   if (time_s) last_time_s_ = time_s;
   return *last_;

@@ -18,8 +18,6 @@
 namespace mbasic::decoder {
 namespace {
 
-
-
 Result<GLuint> compile(GLenum type, const char* source, RenderMode mode, ShadedPart part) {
   const std::string header = "#version 330 core\n" + shader_defines(static_cast<int>(mode), part);
   const char* parts[] = {header.c_str(), source};
@@ -36,7 +34,6 @@ Result<GLuint> compile(GLenum type, const char* source, RenderMode mode, ShadedP
   }
   return s;
 }
-
 
 }  // namespace
 
@@ -142,11 +139,16 @@ Result<RenderMode> render_mode_from_name(std::string_view name) {
 
 std::string_view to_string(RenderMode mode) noexcept {
   switch (mode) {
-    case RenderMode::wireframe: return "wireframe";
-    case RenderMode::flat: return "flat";
-    case RenderMode::gouraud: return "gouraud";
-    case RenderMode::textured: return "textured";
-    case RenderMode::phong: return "phong";
+    case RenderMode::wireframe:
+      return "wireframe";
+    case RenderMode::flat:
+      return "flat";
+    case RenderMode::gouraud:
+      return "gouraud";
+    case RenderMode::textured:
+      return "textured";
+    case RenderMode::phong:
+      return "phong";
   }
   return "unknown";
 }
@@ -156,9 +158,11 @@ HeadRenderer::~HeadRenderer() = default;
 
 // Long on purpose: the GL objects made in the order they depend on one another (programs per mode
 // and part, buffers, textures), each failure released by RAII.
-Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head, const PinholeCamera& camera, int samples) {
+Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head, const PinholeCamera& camera,
+                                                           int samples) {
   if (samples < 0 || samples == 1 || samples > kMaxSamples)
-    return make_error(ErrorCode::invalid_argument, "renderer: samples a pixel must be 0 (none) or 2.." + std::to_string(kMaxSamples));
+    return make_error(ErrorCode::invalid_argument,
+                      "renderer: samples a pixel must be 0 (none) or 2.." + std::to_string(kMaxSamples));
   std::unique_ptr<HeadRenderer> r(new HeadRenderer(head, camera));
   r->gl_ = std::make_unique<Gl>();
   Gl& g = *r->gl_;
@@ -221,7 +225,8 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
   for (std::size_t k = 0; k < g.part_first.size(); ++k) g.part_first[k] = static_cast<GLsizei>(surface.part_first[k]);
   glGenBuffers(1, &g.ebo);
   glBindBuffer(GL_ELEMENT_ARRAY_BUFFER, g.ebo);
-  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(sorted.size() * sizeof(sorted[0])), sorted.data(), GL_STATIC_DRAW);
+  glBufferData(GL_ELEMENT_ARRAY_BUFFER, static_cast<GLsizeiptr>(sorted.size() * sizeof(sorted[0])), sorted.data(),
+               GL_STATIC_DRAW);
   g.index_count = static_cast<GLsizei>(sorted.size() * 3);
   glGenVertexArrays(1, &g.line_vao);
   glBindVertexArray(g.line_vao);
@@ -235,7 +240,8 @@ Result<std::unique_ptr<HeadRenderer>> HeadRenderer::create(const HeadModel& head
     GLint max_samples = 0;
     glGetIntegerv(GL_MAX_SAMPLES, &max_samples);
     if (samples > max_samples)
-      return make_error(ErrorCode::unavailable, "renderer: " + std::to_string(samples) + " samples a pixel asked, the GL offers " +
+      return make_error(ErrorCode::unavailable, "renderer: " + std::to_string(samples) +
+                                                    " samples a pixel asked, the GL offers " +
                                                     std::to_string(max_samples));
   }
   g.samples = samples;
@@ -334,8 +340,9 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
       const GLsizei count = g.part_first[k + 1] - g.part_first[k];
       if (count == 0) continue;
       use_program(options.mode, part);
-      glDrawElements(GL_TRIANGLES, count, GL_UNSIGNED_INT,
-                     reinterpret_cast<const void*>(static_cast<std::uintptr_t>(g.part_first[k]) * sizeof(std::uint32_t)));
+      glDrawElements(
+          GL_TRIANGLES, count, GL_UNSIGNED_INT,
+          reinterpret_cast<const void*>(static_cast<std::uintptr_t>(g.part_first[k]) * sizeof(std::uint32_t)));
     }
   }
   glPolygonMode(GL_FRONT_AND_BACK, GL_FILL);
@@ -366,7 +373,8 @@ Result<cv::Mat> HeadRenderer::render(const std::vector<glm::vec3>& positions, co
       for (int k = 0; k < 24; ++k)
         for (int e = 0; e < 2; ++e) {
           const double a = 2 * kPi * (k + e) / 24;
-          lines.emplace_back(s.centre.x + s.semi_axis_x_mm * std::cos(a), s.centre.y + s.semi_axis_y_mm * std::sin(a), s.centre.z + 2);
+          lines.emplace_back(s.centre.x + s.semi_axis_x_mm * std::cos(a), s.centre.y + s.semi_axis_y_mm * std::sin(a),
+                             s.centre.z + 2);
         }
     draw_lines(lines, GL_LINES, {0.9f, 0.25f, 0.2f});
   }

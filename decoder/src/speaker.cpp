@@ -28,7 +28,8 @@ double band(double v, double lo, double hi, double fade) {
 
 Result<void> validate(const SpeakerShape& s) {
   for (double v : {s.eye_spacing, s.nose_length, s.mouth_width})
-    if (!(v >= 0.7 && v <= 1.4)) return make_error(ErrorCode::invalid_argument, "speaker shape: a scale outside [0.7, 1.4]");
+    if (!(v >= 0.7 && v <= 1.4))
+      return make_error(ErrorCode::invalid_argument, "speaker shape: a scale outside [0.7, 1.4]");
   if (!(std::abs(s.brow_height_mm) <= 15.0))
     return make_error(ErrorCode::invalid_argument, "speaker shape: brow height beyond 15 mm");
   return {};
@@ -36,10 +37,10 @@ Result<void> validate(const SpeakerShape& s) {
 
 Vec3 warp_point(const SpeakerShape& s, const HeadAnnotation& g, const Vec3& p) {
   const auto& fp = g.feature_points;
-  const double nostril_y = fp[index(P::nostril_r)].y;        // below the eye line (< 0)
+  const double nostril_y = fp[index(P::nostril_r)].y;  // below the eye line (< 0)
   const double mouth_y = fp[index(P::mouth_r)].y;
   const double brow_y = fp[index(P::brow_r_mid)].y;
-  const double front = smooth((p.z + 40.0) / 30.0);          // the face, not the back of the head
+  const double front = smooth((p.z + 40.0) / 30.0);  // the face, not the back of the head
   Vec3 q = p;
   // Eye spacing: X around the eye line.
   q.x += (s.eye_spacing - 1.0) * p.x * band(p.y, -12.0, 12.0, 12.0) * front;
@@ -86,7 +87,8 @@ Result<HeadModel> adapt_head_model(const HeadModel& generic, const SpeakerShape&
   return build_head_model(mesh, a);
 }
 
-Result<SpeakerShape> fit_speaker_shape(const FaceModel& generic, const PinholeCamera& cam, const FeaturePointSet& image) {
+Result<SpeakerShape> fit_speaker_shape(const FaceModel& generic, const PinholeCamera& cam,
+                                       const FeaturePointSet& image) {
   if (auto v = validate(image); !v) return make_error(ErrorCode::invalid_argument, "speaker: " + v.error().message);
   for (std::size_t i = 0; i < kCorePointCount; ++i)
     if (!image.valid(static_cast<P>(i)))
@@ -138,7 +140,8 @@ Result<SpeakerShape> fit_speaker_shape(const FaceModel& generic, const PinholeCa
     for (int k = 0; k < kUnknowns; ++k) {
       std::array<double, kUnknowns> d{};
       d[k] = 1e-6;
-      if (!residuals(apply(x, d), r1)) return make_error(ErrorCode::degenerate, "speaker: the fit left the camera's view");
+      if (!residuals(apply(x, d), r1))
+        return make_error(ErrorCode::degenerate, "speaker: the fit left the camera's view");
       for (std::size_t m = 0; m < r0.size(); ++m) j(static_cast<int>(m), k) = (r1[m] - r0[m]) / 1e-6;
     }
     Eigen::Matrix<double, 2 * kCorePointCount + 4, 1> rv;

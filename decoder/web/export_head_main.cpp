@@ -30,7 +30,8 @@ int main(int argc, char** argv) {
   const auto json = nlohmann::json::parse(in, nullptr, false);
   auto files = mbasic::decoder::web::export_web_head(*source, json);
   if (!files) return std::fprintf(stderr, "mbasic-web-head: %s\n", files.error().message.c_str()), 4;
-  for (const auto& [name, text] : {std::pair{std::string("/head.obj"), files->obj}, std::pair{std::string("/head.annotation.json"), files->annotation_json}}) {
+  for (const auto& [name, text] : {std::pair{std::string("/head.obj"), files->obj},
+                                   std::pair{std::string("/head.annotation.json"), files->annotation_json}}) {
     std::ofstream out(out_dir + name, std::ios::binary);
     out << text;
     if (!out) return std::fprintf(stderr, "mbasic-web-head: cannot write %s%s\n", out_dir.c_str(), name.c_str()), 6;

@@ -58,14 +58,19 @@ EMSCRIPTEN_KEEPALIVE int mb_set_key(Handle* h, const char* hex) {
 
 // now_ms: the page's clock (performance.now()). The outcome: WebViewer::Outcome's number.
 EMSCRIPTEN_KEEPALIVE int mb_datagram(Handle* h, const std::uint8_t* bytes, int n, double now_ms) {
-  return static_cast<int>(h->viewer->on_datagram(std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(n)), to_us(now_ms)));
+  return static_cast<int>(
+      h->viewer->on_datagram(std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(n)), to_us(now_ms)));
 }
-EMSCRIPTEN_KEEPALIVE int mb_tick(Handle* h, double now_ms) { return static_cast<int>(h->viewer->on_tick(to_us(now_ms))); }
+EMSCRIPTEN_KEEPALIVE int mb_tick(Handle* h, double now_ms) {
+  return static_cast<int>(h->viewer->on_tick(to_us(now_ms)));
+}
 EMSCRIPTEN_KEEPALIVE void mb_set_playout_delay(Handle* h, double ms) { h->viewer->set_playout_delay_us(to_us(ms)); }
 // The frames the last call decoded, oldest first: their lines (kind, ts90k, state_hash, key,
 // pose, params: WebViewer::last_frame_json's).
 EMSCRIPTEN_KEEPALIVE int mb_frame_count(Handle* h) { return static_cast<int>(h->viewer->frame_lines().size()); }
-EMSCRIPTEN_KEEPALIVE const char* mb_frame_line(Handle* h, int k) { return h->viewer->frame_lines().at(static_cast<std::size_t>(k)).c_str(); }
+EMSCRIPTEN_KEEPALIVE const char* mb_frame_line(Handle* h, int k) {
+  return h->viewer->frame_lines().at(static_cast<std::size_t>(k)).c_str();
+}
 
 EMSCRIPTEN_KEEPALIVE int mb_vertex_count(Handle* h) { return static_cast<int>(h->viewer->head().positions.size()); }
 EMSCRIPTEN_KEEPALIVE const float* mb_positions(Handle* h) { return &h->viewer->positions()[0].x; }
@@ -74,7 +79,9 @@ EMSCRIPTEN_KEEPALIVE const float* mb_neutral_positions(Handle* h) { return &h->v
 EMSCRIPTEN_KEEPALIVE const float* mb_colours(Handle* h) { return &h->viewer->surface().colours[0].x; }
 EMSCRIPTEN_KEEPALIVE const float* mb_parts(Handle* h) { return h->viewer->surface().parts.data(); }
 EMSCRIPTEN_KEEPALIVE const std::uint32_t* mb_triangles(Handle* h) { return h->viewer->surface().triangles[0].data(); }
-EMSCRIPTEN_KEEPALIVE int mb_part_first(Handle* h, int k) { return static_cast<int>(h->viewer->surface().part_first.at(static_cast<std::size_t>(k))); }
+EMSCRIPTEN_KEEPALIVE int mb_part_first(Handle* h, int k) {
+  return static_cast<int>(h->viewer->surface().part_first.at(static_cast<std::size_t>(k)));
+}
 EMSCRIPTEN_KEEPALIVE const std::uint32_t* mb_edges(Handle* h) { return h->viewer->edges().data(); }
 EMSCRIPTEN_KEEPALIVE int mb_edge_index_count(Handle* h) { return static_cast<int>(h->viewer->edges().size()); }
 EMSCRIPTEN_KEEPALIVE const std::uint8_t* mb_paint_texels(Handle* h) { return h->viewer->surface().paint_texels.data(); }
@@ -86,9 +93,22 @@ EMSCRIPTEN_KEEPALIVE const float* mb_look(Handle* h) {
   const auto& s = h->viewer->surface();
   const auto& t = h->viewer->texture();
   const glm::vec3 tone = t ? t->tone : mbasic::decoder::skin_colour(mbasic::SkinRegion::skin);
-  h->look = {s.paint_frame.x, s.paint_frame.y, s.paint_frame.z, s.paint_frame.w, s.eye_centres[0].x, s.eye_centres[0].y,
-             s.eye_centres[0].z, s.eye_centres[1].x, s.eye_centres[1].y, s.eye_centres[1].z, s.iris_radius_mm, s.pupil_radius_mm,
-             s.mouth_front_z, tone.r, tone.g, tone.b};
+  h->look = {s.paint_frame.x,
+             s.paint_frame.y,
+             s.paint_frame.z,
+             s.paint_frame.w,
+             s.eye_centres[0].x,
+             s.eye_centres[0].y,
+             s.eye_centres[0].z,
+             s.eye_centres[1].x,
+             s.eye_centres[1].y,
+             s.eye_centres[1].z,
+             s.iris_radius_mm,
+             s.pupil_radius_mm,
+             s.mouth_front_z,
+             tone.r,
+             tone.g,
+             tone.b};
   return h->look.data();
 }
 
@@ -101,7 +121,9 @@ EMSCRIPTEN_KEEPALIVE const float* mb_view(Handle* h, int framed, double dt_s) {
   const glm::mat4 mv = mbasic::decoder::gl_model_view(h->viewer->view_pose(framed != 0, dt_s));
   const glm::mat4 proj = mbasic::decoder::gl_projection(*h->viewer->camera());
   for (int c = 0; c < 4; ++c)
-    for (int r = 0; r < 4; ++r) h->view[static_cast<std::size_t>(4 * c + r)] = mv[c][r], h->view[static_cast<std::size_t>(16 + 4 * c + r)] = proj[c][r];
+    for (int r = 0; r < 4; ++r)
+      h->view[static_cast<std::size_t>(4 * c + r)] = mv[c][r],
+                                               h->view[static_cast<std::size_t>(16 + 4 * c + r)] = proj[c][r];
   return h->view.data();
 }
 
@@ -111,14 +133,17 @@ EMSCRIPTEN_KEEPALIVE const std::uint8_t* mb_neutral_jpeg(Handle* h) { return h->
 EMSCRIPTEN_KEEPALIVE int mb_neutral_jpeg_bytes(Handle* h) { return static_cast<int>(h->viewer->neutral_jpeg().size()); }
 // The decoded neutral frame, RGBA: 0 once the texture is set.
 EMSCRIPTEN_KEEPALIVE int mb_set_neutral_pixels(Handle* h, const std::uint8_t* rgba, int w, int ht) {
-  auto ok = h->viewer->set_neutral_pixels(std::span<const std::uint8_t>(rgba, static_cast<std::size_t>(w) * ht * 4), w, ht);
+  auto ok =
+      h->viewer->set_neutral_pixels(std::span<const std::uint8_t>(rgba, static_cast<std::size_t>(w) * ht * 4), w, ht);
   if (!ok) {
     h->error = ok.error().message;
     return -1;
   }
   return 0;
 }
-EMSCRIPTEN_KEEPALIVE const float* mb_uv_seen(Handle* h) { return h->viewer->texture() ? &h->viewer->texture()->uv_seen[0].x : nullptr; }
+EMSCRIPTEN_KEEPALIVE const float* mb_uv_seen(Handle* h) {
+  return h->viewer->texture() ? &h->viewer->texture()->uv_seen[0].x : nullptr;
+}
 
 // A shader of the desktop renderer's for WebGL 2: GLSL ES 3.00, its mode and part defined.
 EMSCRIPTEN_KEEPALIVE const char* mb_shader(Handle* h, int vertex, int mode, int part) {

@@ -3,7 +3,8 @@
 namespace mbasic::decoder::web {
 
 Result<WebHeadFiles> export_web_head(const HeadSource& source, const nlohmann::json& annotation) {
-  if (!annotation.is_object() || !annotation.contains("eyes") || !annotation["eyes"].is_array() || annotation["eyes"].size() != 2)
+  if (!annotation.is_object() || !annotation.contains("eyes") || !annotation["eyes"].is_array() ||
+      annotation["eyes"].size() != 2)
     return make_error(ErrorCode::parse_error, "web head: the annotation has no two eyes");
   nlohmann::json out = annotation;
   // The skin is the whole OBJ now; the eye mesh's fit is in the eyes.

@@ -192,7 +192,8 @@ void WebViewer::neutral_frame(const protocol::Calibration& c) {
 
 Result<void> WebViewer::set_neutral_pixels(std::span<const std::uint8_t> rgba, int width, int height) {
   if (!neutral_ || !camera_) return make_error(ErrorCode::invalid_argument, "no neutral frame in this session");
-  if (width != camera_->width() || height != camera_->height() || rgba.size() != std::size_t(width) * std::size_t(height) * 4)
+  if (width != camera_->width() || height != camera_->height() ||
+      rgba.size() != std::size_t(width) * std::size_t(height) * 4)
     return make_error(ErrorCode::invalid_argument, "the neutral frame's size is not the camera's");
   auto pose = solve_pose_refined(*camera_, neutral_->neutral, face_.neutral_feature_points());
   if (!pose) return pose.error();

@@ -30,7 +30,8 @@
 namespace mbasic::decoder::web {
 
 struct WebViewerCounters {
-  std::uint64_t datagrams = 0, rejected = 0, descriptions = 0, sessions = 0, decoded = 0, key_frames = 0, undecodable = 0;
+  std::uint64_t datagrams = 0, rejected = 0, descriptions = 0, sessions = 0, decoded = 0, key_frames = 0,
+                undecodable = 0;
   std::uint64_t too_late = 0, gaps = 0, neutral_frames = 0;
 };
 

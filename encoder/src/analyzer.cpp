@@ -43,7 +43,8 @@ std::unique_ptr<FeatureExtractor> at_working_size(std::unique_ptr<FeatureExtract
 }
 }  // namespace
 
-Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking, bool background_redetection) {
+Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking,
+                                                         bool background_redetection) {
   PfpeSettings pfpe;
   pfpe.tracking = tracking;
   pfpe.background_redetection = background_redetection;
@@ -80,7 +81,8 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     return at_working_size(std::make_unique<FallbackExtractor>(std::move(*primary), std::move(*fallback),
                                                                tracking ? kFallbackRetryInterval : 1, concurrent));
   }
-  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) + "\": known are auto, mesh, pfpe, pfpe-paper, dlib and pfpe+dlib");
+  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) +
+                                              "\": known are auto, mesh, pfpe, pfpe-paper, dlib and pfpe+dlib");
 }
 
 std::string_view resolve_extractor(std::string_view name, std::string_view source) {
@@ -89,9 +91,11 @@ std::string_view resolve_extractor(std::string_view name, std::string_view sourc
   return source.rfind("synthetic", 0) == 0 ? "pfpe" : "mesh";
 }
 
-FallbackExtractor::FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback,
-                                     int retry_interval, bool concurrent)
-    : primary_(std::move(primary)), fallback_(std::move(fallback)), retry_interval_(std::max(1, retry_interval)),
+FallbackExtractor::FallbackExtractor(std::unique_ptr<FeatureExtractor> primary,
+                                     std::unique_ptr<FeatureExtractor> fallback, int retry_interval, bool concurrent)
+    : primary_(std::move(primary)),
+      fallback_(std::move(fallback)),
+      retry_interval_(std::max(1, retry_interval)),
       concurrent_(concurrent) {
   name_ = std::string(primary_->name()) + "+" + std::string(fallback_->name());
 }
@@ -158,8 +162,8 @@ Result<FaceAnalysis> FallbackExtractor::take_fallback(Result<FaceAnalysis> b, co
   }
   on_fallback_ = false;
   if (b.error().code != ErrorCode::no_face) return b.error();
-  return make_error(ErrorCode::no_face,
-                    std::string(primary_->name()) + ": " + why.message + "; " + std::string(fallback_->name()) + ": " + b.error().message);
+  return make_error(ErrorCode::no_face, std::string(primary_->name()) + ": " + why.message + "; " +
+                                            std::string(fallback_->name()) + ": " + b.error().message);
 }
 
 cv::Mat draw_points(const cv::Mat& bgr, const FeaturePointSet& points) {

@@ -37,7 +37,8 @@ void to_grey(const cv::Mat& bgr, cv::Mat& grey_cv, dlib::array2d<unsigned char>&
 }
 
 // The HOG detector's boxes, the image upsampled `upsample` times first (smaller faces).
-std::vector<dlib::rectangle> detect_boxes(dlib::frontal_face_detector& detector, const dlib::array2d<unsigned char>& grey, int upsample) {
+std::vector<dlib::rectangle> detect_boxes(dlib::frontal_face_detector& detector,
+                                          const dlib::array2d<unsigned char>& grey, int upsample) {
   if (upsample <= 0) return detector(grey);
   dlib::array2d<unsigned char> up;
   const double f = std::pow(2.0, upsample);
@@ -45,8 +46,8 @@ std::vector<dlib::rectangle> detect_boxes(dlib::frontal_face_detector& detector,
   dlib::resize_image(grey, up);
   std::vector<dlib::rectangle> boxes = detector(up);
   for (auto& b : boxes)
-    b = dlib::rectangle(static_cast<long>(b.left() / f), static_cast<long>(b.top() / f), static_cast<long>(b.right() / f),
-                        static_cast<long>(b.bottom() / f));
+    b = dlib::rectangle(static_cast<long>(b.left() / f), static_cast<long>(b.top() / f),
+                        static_cast<long>(b.right() / f), static_cast<long>(b.bottom() / f));
   return boxes;
 }
 
@@ -57,14 +58,16 @@ std::array<Vec2, 68> landmarks_of(const dlib::full_object_detection& d) {
 }
 
 cv::Rect to_cv(const dlib::rectangle& r) {
-  return cv::Rect(static_cast<int>(r.left()), static_cast<int>(r.top()), static_cast<int>(r.width()), static_cast<int>(r.height()));
+  return cv::Rect(static_cast<int>(r.left()), static_cast<int>(r.top()), static_cast<int>(r.width()),
+                  static_cast<int>(r.height()));
 }
 
 // The face nearest `last` among the detector's boxes in a crop around it (half its size
 // beyond each side), in frame coordinates; none when the detector finds none there.
-std::optional<dlib::rectangle> face_near(dlib::frontal_face_detector& detector, const cv::Mat& grey, const cv::Rect& last, int upsample) {
-  const cv::Rect around =
-      cv::Rect(last.x - last.width / 2, last.y - last.height / 2, 2 * last.width, 2 * last.height) & cv::Rect(0, 0, grey.cols, grey.rows);
+std::optional<dlib::rectangle> face_near(dlib::frontal_face_detector& detector, const cv::Mat& grey,
+                                         const cv::Rect& last, int upsample) {
+  const cv::Rect around = cv::Rect(last.x - last.width / 2, last.y - last.height / 2, 2 * last.width, 2 * last.height) &
+                          cv::Rect(0, 0, grey.cols, grey.rows);
   if (around.width < 40 || around.height < 40) return std::nullopt;
   dlib::array2d<unsigned char> crop;
   to_dlib(grey(around), crop);
@@ -91,8 +94,10 @@ void DlibExtractor::expect_face_near(const cv::Rect& box) { impl_->hint = box; }
 Result<std::unique_ptr<DlibExtractor>> DlibExtractor::create(DlibSettings settings) {
   std::error_code ec;
   if (!std::filesystem::is_regular_file(settings.model_path, ec))
-    return make_error(ErrorCode::not_found, "dlib model " + settings.model_path + " not found (Debian package libdlib-data)");
-  if (settings.upsample < 0 || settings.upsample > 3) return make_error(ErrorCode::invalid_argument, "dlib upsample outside 0..3");
+    return make_error(ErrorCode::not_found,
+                      "dlib model " + settings.model_path + " not found (Debian package libdlib-data)");
+  if (settings.upsample < 0 || settings.upsample > 3)
+    return make_error(ErrorCode::invalid_argument, "dlib upsample outside 0..3");
   auto impl = std::make_unique<Impl>();
   impl->settings = settings;
   try {
@@ -152,7 +157,10 @@ Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
     }
     // Several faces: the one nearest the image centre (the speaker, assumption (a)).
     const cv::Point2d c(bgr.cols / 2.0, bgr.rows / 2.0);
-    const auto middle = [](const dlib::rectangle& r) { const cv::Rect b = to_cv(r); return cv::Point2d((b.tl() + b.br()) / 2); };
+    const auto middle = [](const dlib::rectangle& r) {
+      const cv::Rect b = to_cv(r);
+      return cv::Point2d((b.tl() + b.br()) / 2);
+    };
     box = *std::min_element(boxes.begin(), boxes.end(), [&](const dlib::rectangle& x, const dlib::rectangle& y) {
       return cv::norm(middle(x) - c) < cv::norm(middle(y) - c);
     });
@@ -163,14 +171,15 @@ Result<FaceAnalysis> DlibExtractor::analyze(const cv::Mat& bgr) {
   a.points = points_from_ibug68(lm);
   // The next frame's box: the landmarks' extent, scaled like the detector's boxes.
   double x0 = 1e18, y0 = 1e18, x1 = -1e18, y1 = -1e18;
-  for (const auto& p : lm) x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
+  for (const auto& p : lm)
+    x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
   const double w = x1 - x0, h = y1 - y0;
   if (w < 8 || h < 8 || x1 < 0 || y1 < 0 || x0 >= bgr.cols || y0 >= bgr.rows) {
     m.last_box.reset();
     return make_error(ErrorCode::no_face, "no face: the tracked face left the image");
   }
-  m.last_box = dlib::rectangle(static_cast<long>(x0 - 0.02 * w), static_cast<long>(y0 - 0.12 * h), static_cast<long>(x1 + 0.02 * w),
-                               static_cast<long>(y1 + 0.02 * h));
+  m.last_box = dlib::rectangle(static_cast<long>(x0 - 0.02 * w), static_cast<long>(y0 - 0.12 * h),
+                               static_cast<long>(x1 + 0.02 * w), static_cast<long>(y1 + 0.02 * h));
   a.face_box = to_cv(box);
   // (a), (b) and (e) from the box and the points; (c) and (d) cannot be told from a shape
   // predictor's answer, which places every point whether it saw it or not.

@@ -1,8 +1,8 @@
 #include "mbasic/encoder/frame_source.hpp"
 
+#include <fnmatch.h>
 #include <algorithm>
 #include <filesystem>
-#include <fnmatch.h>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -39,7 +39,8 @@ class SyntheticSource final : public FrameSource {
 
 bool is_image_file(const fs::path& p) {
   std::string ext = p.extension().string();
-  std::transform(ext.begin(), ext.end(), ext.begin(), [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
   for (const char* e : {".png", ".jpg", ".jpeg", ".bmp", ".ppm", ".pgm", ".tif", ".tiff", ".webp"})
     if (ext == e) return true;
   return false;
@@ -79,16 +80,19 @@ class VideoSource final : public FrameSource {
     s->cap_.open(what, gstreamer ? cv::CAP_GSTREAMER : cv::CAP_FFMPEG);
     if (!s->cap_.isOpened())
       return make_error(gstreamer ? ErrorCode::unavailable : ErrorCode::io_error,
-                        (gstreamer ? "GStreamer pipeline \"" : "video file ") + what + (gstreamer ? "\" does not start" : ": cannot be opened"));
+                        (gstreamer ? "GStreamer pipeline \"" : "video file ") + what +
+                            (gstreamer ? "\" does not start" : ": cannot be opened"));
     s->fps_ = s->cap_.get(cv::CAP_PROP_FPS);
     return std::unique_ptr<FrameSource>(std::move(s));
   }
   Result<CapturedFrame> next() override {
     CapturedFrame out;
-    if (!cap_.read(out.bgr) || out.bgr.empty()) return make_error(ErrorCode::end_of_stream, "video " + what_ + " ended");
+    if (!cap_.read(out.bgr) || out.bgr.empty())
+      return make_error(ErrorCode::end_of_stream, "video " + what_ + " ended");
     out.index = index_++;
     const double ms = cap_.get(cv::CAP_PROP_POS_MSEC);
-    out.timestamp_us = ms > 0 ? static_cast<std::int64_t>(ms * 1000) : static_cast<std::int64_t>(out.index * 1e6 / (fps_ > 0 ? fps_ : 30));
+    out.timestamp_us = ms > 0 ? static_cast<std::int64_t>(ms * 1000)
+                              : static_cast<std::int64_t>(out.index * 1e6 / (fps_ > 0 ? fps_ : 30));
     if (out.bgr.channels() == 1) cv::cvtColor(out.bgr, out.bgr, cv::COLOR_GRAY2BGR);
     return out;
   }
@@ -116,14 +120,17 @@ Result<std::vector<std::string>> expand_image_spec(const std::string& spec) {
   } else if (spec.find_first_of("*?[") != std::string::npos) {
     const fs::path dir = p.has_parent_path() ? p.parent_path() : fs::path(".");
     if (dir.string().find_first_of("*?[") != std::string::npos)
-      return make_error(ErrorCode::invalid_argument, "images: a glob may only have wildcards in the file name: " + spec);
+      return make_error(ErrorCode::invalid_argument,
+                        "images: a glob may only have wildcards in the file name: " + spec);
     const std::string pattern = p.filename().string();
     for (const auto& e : fs::directory_iterator(dir, ec))
-      if (e.is_regular_file(ec) && fnmatch(pattern.c_str(), e.path().filename().c_str(), 0) == 0) files.push_back(e.path().string());
+      if (e.is_regular_file(ec) && fnmatch(pattern.c_str(), e.path().filename().c_str(), 0) == 0)
+        files.push_back(e.path().string());
   } else if (fs::is_regular_file(p, ec)) {
     files.push_back(spec);
   } else {
-    return make_error(ErrorCode::not_found, "images: " + spec + " is neither a directory, a file nor a glob that matches");
+    return make_error(ErrorCode::not_found,
+                      "images: " + spec + " is neither a directory, a file nor a glob that matches");
   }
   if (files.empty()) return make_error(ErrorCode::not_found, "images: nothing matches " + spec);
   std::sort(files.begin(), files.end());
@@ -170,7 +177,8 @@ Result<std::unique_ptr<FrameSource>> open_source(const std::string& spec, const 
     return std::unique_ptr<FrameSource>(std::move(*cam));
   }
   return make_error(ErrorCode::parse_error,
-                    "source \"" + spec + "\": the kinds are synthetic[:SCRIPT], images:DIR|GLOB, file:PATH, gst:PIPELINE, v4l2:DEVICE");
+                    "source \"" + spec +
+                        "\": the kinds are synthetic[:SCRIPT], images:DIR|GLOB, file:PATH, gst:PIPELINE, v4l2:DEVICE");
 }
 
 }  // namespace mbasic::encoder

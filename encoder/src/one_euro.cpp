@@ -43,7 +43,8 @@ FeaturePointSet PointSetFilter::filter(const FeaturePointSet& points, double t) 
       filters_[2 * i + 1].reset();
       continue;
     }
-    out.position[i] = Vec2(filters_[2 * i].filter(points.position[i].x, t), filters_[2 * i + 1].filter(points.position[i].y, t));
+    out.position[i] =
+        Vec2(filters_[2 * i].filter(points.position[i].x, t), filters_[2 * i + 1].filter(points.position[i].y, t));
   }
   return out;
 }

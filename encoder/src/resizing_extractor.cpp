@@ -31,8 +31,8 @@ ResizingExtractor::ResizingExtractor(std::unique_ptr<FeatureExtractor> inner, in
 
 void ResizingExtractor::expect_face_near(const cv::Rect& box) {
   const double k = 1.0 / scale_;
-  inner_->expect_face_near(cv::Rect(static_cast<int>(box.x * k), static_cast<int>(box.y * k), static_cast<int>(box.width * k),
-                                    static_cast<int>(box.height * k)));
+  inner_->expect_face_near(cv::Rect(static_cast<int>(box.x * k), static_cast<int>(box.y * k),
+                                    static_cast<int>(box.width * k), static_cast<int>(box.height * k)));
 }
 
 Result<FaceAnalysis> ResizingExtractor::analyze(const cv::Mat& bgr) {
@@ -51,8 +51,8 @@ Result<FaceAnalysis> ResizingExtractor::analyze(const cv::Mat& bgr) {
   for (std::size_t i = 0; i < kMaxPointCount; ++i)
     if ((a->points.valid_mask >> i) & 1u) a->points.position[i] = back(a->points.position[i]);
   const auto& b = a->face_box;
-  a->face_box = cv::Rect(static_cast<int>(b.x * scale_), static_cast<int>(b.y * scale_), static_cast<int>(b.width * scale_),
-                         static_cast<int>(b.height * scale_));
+  a->face_box = cv::Rect(static_cast<int>(b.x * scale_), static_cast<int>(b.y * scale_),
+                         static_cast<int>(b.width * scale_), static_cast<int>(b.height * scale_));
   for (auto& p : a->mesh) {
     const Vec2 q = back(Vec2{p.x, p.y});
     p = {static_cast<float>(q.x), static_cast<float>(q.y), static_cast<float>(p.z * scale_)};

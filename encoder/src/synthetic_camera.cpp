@@ -40,13 +40,15 @@ void Script::at(double t, SynthesisParams& params, HeadPose& pose) const {
   const auto& a = keys[i];
   const auto& b = keys[i + 1];
   const double s = smooth(std::clamp((t - a.t) / std::max(1e-9, b.t - a.t), 0.0, 1.0));
-  for (std::size_t k = 0; k < kParamCount; ++k) params.value[k] = a.params.value[k] + s * (b.params.value[k] - a.params.value[k]);
-  pose = HeadPose::from_euler_deg(a.yaw + s * (b.yaw - a.yaw), a.pitch + s * (b.pitch - a.pitch), a.roll + s * (b.roll - a.roll),
-                                  a.translation + s * (b.translation - a.translation));
+  for (std::size_t k = 0; k < kParamCount; ++k)
+    params.value[k] = a.params.value[k] + s * (b.params.value[k] - a.params.value[k]);
+  pose = HeadPose::from_euler_deg(a.yaw + s * (b.yaw - a.yaw), a.pitch + s * (b.pitch - a.pitch),
+                                  a.roll + s * (b.roll - a.roll), a.translation + s * (b.translation - a.translation));
 }
 
 Result<Script> parse_script(const nlohmann::json& j) {
-  if (!j.is_object() || j.value("format", "") != "mbasic-script") return script_error("not an \"mbasic-script\" object");
+  if (!j.is_object() || j.value("format", "") != "mbasic-script")
+    return script_error("not an \"mbasic-script\" object");
   if (j.value("version", 0) != 1) return script_error("only version 1 is known");
   Script s;
   s.name = j.value("name", "unnamed");
@@ -104,7 +106,9 @@ Result<Script> builtin_script(const std::string& name, std::uint32_t seed) {
     if (!s) return make_error(s.error().code, s.error().message + data_dir_hint());
     return s;
   }
-  if (name != "mixed") return make_error(ErrorCode::not_found, "unknown script \"" + name + "\" (talk, expressions, head-turn, blink, asymmetry, mixed or a file)");
+  if (name != "mixed")
+    return make_error(ErrorCode::not_found, "unknown script \"" + name +
+                                                "\" (talk, expressions, head-turn, blink, asymmetry, mixed or a file)");
   // A seeded random walk: every half second, a few muscles, the jaw and the pose move on.
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -146,8 +150,10 @@ SyntheticCamera::SyntheticCamera(PinholeCamera cam) : camera_(cam) {}
 SyntheticCamera::~SyntheticCamera() = default;
 
 Result<std::unique_ptr<SyntheticCamera>> SyntheticCamera::create(const SyntheticCameraOptions& o) {
-  if (!(o.fps > 0 && o.fps <= 240)) return make_error(ErrorCode::invalid_argument, "synthetic camera: fps must be in (0, 240]");
-  if (!(o.noise_sigma >= 0 && o.noise_sigma <= 64)) return make_error(ErrorCode::invalid_argument, "synthetic camera: noise sigma must be in [0, 64]");
+  if (!(o.fps > 0 && o.fps <= 240))
+    return make_error(ErrorCode::invalid_argument, "synthetic camera: fps must be in (0, 240]");
+  if (!(o.noise_sigma >= 0 && o.noise_sigma <= 64))
+    return make_error(ErrorCode::invalid_argument, "synthetic camera: noise sigma must be in [0, 64]");
   if (!(o.exposure_variation >= 0 && o.exposure_variation < 1))
     return make_error(ErrorCode::invalid_argument, "synthetic camera: exposure variation must be in [0, 1)");
   auto cam = PinholeCamera::create(o.focal_px, o.width, o.height);

@@ -1,14 +1,14 @@
 #include "mbasic/encoder/v4l2_source.hpp"
 
-#include <cerrno>
-#include <cstring>
-#include <thread>
 #include <fcntl.h>
 #include <linux/videodev2.h>
 #include <poll.h>
 #include <sys/ioctl.h>
 #include <sys/mman.h>
 #include <unistd.h>
+#include <cerrno>
+#include <cstring>
+#include <thread>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -36,7 +36,8 @@ Error sys_error(ErrorCode code, const std::string& device, const std::string& wh
 Result<int> open_device(const std::string& device) {
   const int fd = ::open(device.c_str(), O_RDWR | O_NONBLOCK | O_CLOEXEC);
   if (fd >= 0) return fd;
-  if (errno == ENOENT || errno == ENXIO || errno == ENODEV) return sys_error(ErrorCode::not_found, device, "no such device");
+  if (errno == ENOENT || errno == ENXIO || errno == ENODEV)
+    return sys_error(ErrorCode::not_found, device, "no such device");
   if (errno == EBUSY) return sys_error(ErrorCode::unavailable, device, "busy (another program has it)");
   return sys_error(ErrorCode::unavailable, device, "cannot open");
 }
@@ -88,7 +89,8 @@ Result<std::vector<V4l2Format>> V4l2Source::list_formats(const std::string& devi
 Result<std::unique_ptr<V4l2Source>> V4l2Source::open(const V4l2Options& o) {
   if (o.width < 16 || o.height < 16 || o.width > 8192 || o.height > 8192)
     return make_error(ErrorCode::invalid_argument, "camera size outside 16..8192");
-  if (!(o.fps > 0 && o.fps <= 1000)) return make_error(ErrorCode::invalid_argument, "camera frame rate outside (0, 1000]");
+  if (!(o.fps > 0 && o.fps <= 1000))
+    return make_error(ErrorCode::invalid_argument, "camera frame rate outside (0, 1000]");
   if (o.buffers < 2 || o.buffers > 32) return make_error(ErrorCode::invalid_argument, "camera buffers outside 2..32");
   auto s = std::unique_ptr<V4l2Source>(new V4l2Source(o));
   if (auto ok = s->start(); !ok) return ok.error();
@@ -107,8 +109,10 @@ Result<void> V4l2Source::start() {
   v4l2_capability cap{};
   if (xioctl(fd_, VIDIOC_QUERYCAP, &cap) != 0) return fail(sys_error(ErrorCode::unsupported, dev, "not a V4L2 device"));
   const std::uint32_t caps = (cap.capabilities & V4L2_CAP_DEVICE_CAPS) ? cap.device_caps : cap.capabilities;
-  if (!(caps & V4L2_CAP_VIDEO_CAPTURE)) return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": not a video capture device"));
-  if (!(caps & V4L2_CAP_STREAMING)) return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": does not support streaming I/O"));
+  if (!(caps & V4L2_CAP_VIDEO_CAPTURE))
+    return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": not a video capture device"));
+  if (!(caps & V4L2_CAP_STREAMING))
+    return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": does not support streaming I/O"));
 
   const std::uint32_t want = options_.pixel_format == PixelFormat::yuyv ? V4L2_PIX_FMT_YUYV : V4L2_PIX_FMT_MJPEG;
   v4l2_format fmt{};
@@ -118,18 +122,22 @@ Result<void> V4l2Source::start() {
   fmt.fmt.pix.pixelformat = want;
   fmt.fmt.pix.field = V4L2_FIELD_ANY;
   if (xioctl(fd_, VIDIOC_S_FMT, &fmt) != 0)
-    return fail(sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unsupported, dev, "cannot set the format"));
+    return fail(
+        sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unsupported, dev, "cannot set the format"));
   if (fmt.fmt.pix.pixelformat != want) {
     std::string offered;
     for (const auto& f : enumerate_formats(fd_)) offered += (offered.empty() ? "" : ", ") + f.fourcc;
-    return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": does not offer " + fourcc_name(want) + " (it offers: " + offered + ")"));
+    return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": does not offer " + fourcc_name(want) +
+                                                       " (it offers: " + offered + ")"));
   }
   width_ = static_cast<int>(fmt.fmt.pix.width);
   height_ = static_cast<int>(fmt.fmt.pix.height);
   fourcc_ = fmt.fmt.pix.pixelformat;
-  if (width_ <= 0 || height_ <= 0) return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": driver gave an empty size"));
+  if (width_ <= 0 || height_ <= 0)
+    return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": driver gave an empty size"));
   if (fourcc_ == V4L2_PIX_FMT_YUYV && fmt.fmt.pix.bytesperline < static_cast<std::uint32_t>(2 * width_))
-    return fail(make_error(ErrorCode::unsupported, "camera " + dev + ": driver gave a YUYV line shorter than its width"));
+    return fail(
+        make_error(ErrorCode::unsupported, "camera " + dev + ": driver gave a YUYV line shorter than its width"));
 
   // The frame rate is a request: drivers round it; not every driver supports S_PARM.
   v4l2_streamparm parm{};
@@ -137,21 +145,24 @@ Result<void> V4l2Source::start() {
   parm.parm.capture.timeperframe.numerator = 1000;
   parm.parm.capture.timeperframe.denominator = static_cast<std::uint32_t>(std::lround(options_.fps * 1000));
   if (xioctl(fd_, VIDIOC_S_PARM, &parm) == 0 && parm.parm.capture.timeperframe.numerator > 0)
-    options_.fps = parm.parm.capture.timeperframe.denominator / static_cast<double>(parm.parm.capture.timeperframe.numerator);
+    options_.fps =
+        parm.parm.capture.timeperframe.denominator / static_cast<double>(parm.parm.capture.timeperframe.numerator);
 
   v4l2_requestbuffers req{};
   req.count = static_cast<std::uint32_t>(options_.buffers);
   req.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   req.memory = V4L2_MEMORY_MMAP;
   if (xioctl(fd_, VIDIOC_REQBUFS, &req) != 0)
-    return fail(sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unsupported, dev, errno == EBUSY ? "busy (another program streams from it)" : "no mmap streaming"));
+    return fail(sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unsupported, dev,
+                          errno == EBUSY ? "busy (another program streams from it)" : "no mmap streaming"));
   if (req.count < 2) return fail(make_error(ErrorCode::unavailable, "camera " + dev + ": too few buffers"));
   for (std::uint32_t i = 0; i < req.count; ++i) {
     v4l2_buffer b{};
     b.type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
     b.memory = V4L2_MEMORY_MMAP;
     b.index = i;
-    if (xioctl(fd_, VIDIOC_QUERYBUF, &b) != 0) return fail(sys_error(ErrorCode::unavailable, dev, "cannot query a buffer"));
+    if (xioctl(fd_, VIDIOC_QUERYBUF, &b) != 0)
+      return fail(sys_error(ErrorCode::unavailable, dev, "cannot query a buffer"));
     void* p = ::mmap(nullptr, b.length, PROT_READ | PROT_WRITE, MAP_SHARED, fd_, b.m.offset);
     if (p == MAP_FAILED) return fail(sys_error(ErrorCode::unavailable, dev, "cannot map a buffer"));
     buffers_.push_back({p, b.length});
@@ -159,7 +170,8 @@ Result<void> V4l2Source::start() {
   }
   v4l2_buf_type type = V4L2_BUF_TYPE_VIDEO_CAPTURE;
   if (xioctl(fd_, VIDIOC_STREAMON, &type) != 0)
-    return fail(sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unavailable, dev, "cannot start streaming"));
+    return fail(
+        sys_error(errno == EBUSY ? ErrorCode::unavailable : ErrorCode::unavailable, dev, "cannot start streaming"));
   return {};
 }
 
@@ -177,7 +189,8 @@ void V4l2Source::stop() noexcept {
 V4l2Source::~V4l2Source() { stop(); }
 
 std::string V4l2Source::description() const {
-  return "camera " + options_.device + " " + std::to_string(width_) + "x" + std::to_string(height_) + " " + fourcc_name(fourcc_);
+  return "camera " + options_.device + " " + std::to_string(width_) + "x" + std::to_string(height_) + " " +
+         fourcc_name(fourcc_);
 }
 
 Result<CapturedFrame> V4l2Source::next() {
@@ -201,7 +214,9 @@ Result<CapturedFrame> V4l2Source::next() {
   int r;
   do r = ::poll(&p, 1, options_.timeout_ms);
   while (r == -1 && errno == EINTR);
-  if (r == 0) return make_error(ErrorCode::unavailable, "camera " + dev + ": no frame within " + std::to_string(options_.timeout_ms) + " ms");
+  if (r == 0)
+    return make_error(ErrorCode::unavailable,
+                      "camera " + dev + ": no frame within " + std::to_string(options_.timeout_ms) + " ms");
   if (r < 0 || (p.revents & (POLLERR | POLLHUP | POLLNVAL))) {
     if (r > 0) errno = ENODEV;
     return lost("unplugged or failed");

@@ -23,8 +23,14 @@ Error rule_error(int rule, const std::string& what) {
 class Writer {
  public:
   void u8(std::uint32_t v) { out.push_back(static_cast<std::uint8_t>(v)); }
-  void u16(std::uint32_t v) { u8(v >> 8); u8(v); }
-  void u32(std::uint32_t v) { u16(v >> 16); u16(v & 0xFFFF); }
+  void u16(std::uint32_t v) {
+    u8(v >> 8);
+    u8(v);
+  }
+  void u32(std::uint32_t v) {
+    u16(v >> 16);
+    u16(v & 0xFFFF);
+  }
   void f64(double d) {
     const auto bits = bit_cast<std::uint64_t>(d);
     u32(static_cast<std::uint32_t>(bits >> 32));
@@ -44,8 +50,14 @@ class Reader {
  public:
   explicit Reader(std::span<const std::uint8_t> d) : d_(d) {}
   std::uint32_t u8() { return take(1) ? d_[pos_ - 1] : 0; }
-  std::uint32_t u16() { const auto a = u8(); return (a << 8) | u8(); }
-  std::uint32_t u32() { const auto a = u16(); return (a << 16) | u16(); }
+  std::uint32_t u16() {
+    const auto a = u8();
+    return (a << 8) | u8();
+  }
+  std::uint32_t u32() {
+    const auto a = u16();
+    return (a << 16) | u16();
+  }
   double f64() {
     const std::uint64_t hi = u32();
     return bit_cast<double>((hi << 32) | u32());
@@ -65,7 +77,10 @@ class Reader {
 
  private:
   bool take(std::size_t n) {
-    if (error_ || d_.size() - pos_ < n) { error_ = true; return false; }
+    if (error_ || d_.size() - pos_ < n) {
+      error_ = true;
+      return false;
+    }
     pos_ += n;
     return true;
   }
@@ -83,17 +98,32 @@ bool printable(const std::string& s) {
 struct BodyWriter {
   Writer& w;
   void operator()(const Hello& m) {
-    w.u16(m.version); w.u32(m.capabilities); w.u8(m.profile); w.bytes(m.nonce); w.u16(m.media_port);
+    w.u16(m.version);
+    w.u32(m.capabilities);
+    w.u8(m.profile);
+    w.bytes(m.nonce);
+    w.u16(m.media_port);
     w.str(m.software);
   }
   void operator()(const Auth& m) { w.bytes(m.mac); }
   void operator()(const SessionParams& m) {
-    w.u32(m.ssrc); w.u8(m.payload_type); w.u16(m.quant_step_64); w.u32(m.key_interval_ms);
-    w.u16(m.media_port); w.u8(m.secure ? 1 : 0); w.str(m.multicast_group); w.u8(static_cast<std::uint32_t>(m.profile));
+    w.u32(m.ssrc);
+    w.u8(m.payload_type);
+    w.u16(m.quant_step_64);
+    w.u32(m.key_interval_ms);
+    w.u16(m.media_port);
+    w.u8(m.secure ? 1 : 0);
+    w.str(m.multicast_group);
+    w.u8(static_cast<std::uint32_t>(m.profile));
     w.u8(m.tag_bytes);
   }
   void operator()(const Calibration& m) {
-    w.f64(m.fx); w.f64(m.fy); w.f64(m.cx); w.f64(m.cy); w.u16(m.width); w.u16(m.height);
+    w.f64(m.fx);
+    w.f64(m.fy);
+    w.f64(m.cx);
+    w.f64(m.cy);
+    w.u16(m.width);
+    w.u16(m.height);
     w.u32(static_cast<std::uint32_t>(m.neutral.valid_mask >> 32));
     w.u32(static_cast<std::uint32_t>(m.neutral.valid_mask));
     for (std::size_t i = 0; i < kMaxPointCount; ++i) {
@@ -106,10 +136,19 @@ struct BodyWriter {
   }
   void operator()(const KeyFrameRequest&) {}
   void operator()(const ReceiverReport& m) {
-    w.u32(m.ssrc); w.u8(m.fraction_lost); w.u32(static_cast<std::uint32_t>(m.cumulative_lost));
-    w.u32(m.highest_sequence); w.u32(m.jitter); w.u32(m.late); w.u32(m.duplicates); w.u32(m.rejected);
+    w.u32(m.ssrc);
+    w.u8(m.fraction_lost);
+    w.u32(static_cast<std::uint32_t>(m.cumulative_lost));
+    w.u32(m.highest_sequence);
+    w.u32(m.jitter);
+    w.u32(m.late);
+    w.u32(m.duplicates);
+    w.u32(m.rejected);
   }
-  void operator()(const Bye& m) { w.u8(static_cast<std::uint32_t>(m.reason)); w.str(m.text); }
+  void operator()(const Bye& m) {
+    w.u8(static_cast<std::uint32_t>(m.reason));
+    w.str(m.text);
+  }
   void operator()(const StreamPosition& m) {
     w.u32(m.ssrc);
     w.u16(static_cast<std::uint32_t>(m.next_extended_sequence >> 32) & 0xFFFFu);
@@ -117,9 +156,7 @@ struct BodyWriter {
   }
 };
 
-constexpr ControlType type_of(const ControlMessage& m) {
-  return static_cast<ControlType>(m.index() + 1);
-}
+constexpr ControlType type_of(const ControlMessage& m) { return static_cast<ControlType>(m.index() + 1); }
 
 // Long on purpose: one case per message type, each its layout of docs/protocol.md section 5.
 Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t> body) {
@@ -161,10 +198,13 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
         if (!valid_tag_bytes(m.tag_bytes))
           return rule_error(33, "session: tag length " + std::to_string(m.tag_bytes) + " bytes is not 16 or 10");
         if (profile > kMaxPointProfile)
-          return rule_error(33, "session: point profile " + std::to_string(profile) + " is not one this build decodes (0, 1)");
+          return rule_error(
+              33, "session: point profile " + std::to_string(profile) + " is not one this build decodes (0, 1)");
         if (m.payload_type < 96 || m.payload_type > 127) return rule_error(33, "session: payload type outside 96..127");
-        if (m.quant_step_64 < 1 || m.quant_step_64 > 255) return rule_error(33, "session: quantization step outside 1..255");
-        if (m.key_interval_ms < 1 || m.key_interval_ms > 60000) return rule_error(33, "session: key interval outside 1..60000 ms");
+        if (m.quant_step_64 < 1 || m.quant_step_64 > 255)
+          return rule_error(33, "session: quantization step outside 1..255");
+        if (m.key_interval_ms < 1 || m.key_interval_ms > 60000)
+          return rule_error(33, "session: key interval outside 1..60000 ms");
         if (m.media_port == 0) return rule_error(33, "session: media port is 0");
         if (secure > 1) return rule_error(33, "session: secure flag is not 0 or 1");
         if (m.multicast_group.size() > 63 || !printable(m.multicast_group))
@@ -177,12 +217,16 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
     }
     case ControlType::calibration: {
       Calibration m;
-      m.fx = r.f64(); m.fy = r.f64(); m.cx = r.f64(); m.cy = r.f64();
+      m.fx = r.f64();
+      m.fy = r.f64();
+      m.cx = r.f64();
+      m.cy = r.f64();
       m.width = static_cast<std::uint16_t>(r.u16());
       m.height = static_cast<std::uint16_t>(r.u16());
       const std::uint64_t high = r.u32();
       const std::uint64_t mask = (high << 32) | r.u32();
-      if (!r.error() && (mask >> kMaxPointCount)) return rule_error(33, "calibration: mask has bits past the lip contour");
+      if (!r.error() && (mask >> kMaxPointCount))
+        return rule_error(33, "calibration: mask has bits past the lip contour");
       for (std::size_t i = 0; i < kMaxPointCount && !r.error(); ++i) {
         if (!((mask >> i) & 1u)) continue;
         const double x = r.f32(), y = r.f32();
@@ -263,10 +307,12 @@ Result<ControlMessage> parse_control_message(std::span<const std::uint8_t> frame
   if (frame.size() < kControlHeaderBytes) return rule_error(32, "control message shorter than its header");
   const std::uint8_t type = frame[0];
   if (!known_type(type)) return rule_error(30, "unknown control message type " + std::to_string(type));
-  const std::uint32_t len = std::uint32_t{frame[1]} << 24 | std::uint32_t{frame[2]} << 16 |
-                            std::uint32_t{frame[3]} << 8 | frame[4];
-  if (len > limits.max_message_bytes) return rule_error(31, "control message of " + std::to_string(len) + " bytes exceeds the cap");
-  if (frame.size() - kControlHeaderBytes != len) return rule_error(32, "control frame length does not match its header");
+  const std::uint32_t len =
+      std::uint32_t{frame[1]} << 24 | std::uint32_t{frame[2]} << 16 | std::uint32_t{frame[3]} << 8 | frame[4];
+  if (len > limits.max_message_bytes)
+    return rule_error(31, "control message of " + std::to_string(len) + " bytes exceeds the cap");
+  if (frame.size() - kControlHeaderBytes != len)
+    return rule_error(32, "control frame length does not match its header");
   return parse_body(static_cast<ControlType>(type), frame.subspan(kControlHeaderBytes));
 }
 
@@ -284,12 +330,13 @@ Result<std::optional<ControlMessage>> ControlFramer::next() {
     }
     return std::optional<ControlMessage>{};
   }
-  const std::uint32_t len = std::uint32_t{buffer_[1]} << 24 | std::uint32_t{buffer_[2]} << 16 |
-                            std::uint32_t{buffer_[3]} << 8 | buffer_[4];
+  const std::uint32_t len =
+      std::uint32_t{buffer_[1]} << 24 | std::uint32_t{buffer_[2]} << 16 | std::uint32_t{buffer_[3]} << 8 | buffer_[4];
   if (!known_type(buffer_[0]) || len > limits_.max_message_bytes) {
     poisoned_ = true;
-    return !known_type(buffer_[0]) ? rule_error(30, "unknown control message type " + std::to_string(buffer_[0]))
-                                   : rule_error(31, "control message of " + std::to_string(len) + " bytes exceeds the cap");
+    return !known_type(buffer_[0])
+               ? rule_error(30, "unknown control message type " + std::to_string(buffer_[0]))
+               : rule_error(31, "control message of " + std::to_string(len) + " bytes exceeds the cap");
   }
   if (buffer_.size() - kControlHeaderBytes < len) return std::optional<ControlMessage>{};
   const std::size_t total = kControlHeaderBytes + len;

@@ -4,16 +4,18 @@
 
 namespace mbasic::protocol {
 namespace {
-const char* role_name(ControlSession::Role r) {
-  return r == ControlSession::Role::encoder ? "encoder" : "decoder";
-}
+const char* role_name(ControlSession::Role r) { return r == ControlSession::Role::encoder ? "encoder" : "decoder"; }
 }  // namespace
 
-ControlSession::ControlSession(Role role, std::optional<Key> psk, SessionNonce nonce,
-                               SessionClock::time_point now, ControlTimeouts timeouts,
-                               std::uint16_t media_port, std::uint8_t profile)
-    : role_(role), psk_(psk), nonce_(nonce), timeouts_(timeouts), started_(now),
-      last_received_(now), last_report_sent_(now) {
+ControlSession::ControlSession(Role role, std::optional<Key> psk, SessionNonce nonce, SessionClock::time_point now,
+                               ControlTimeouts timeouts, std::uint16_t media_port, std::uint8_t profile)
+    : role_(role),
+      psk_(psk),
+      nonce_(nonce),
+      timeouts_(timeouts),
+      started_(now),
+      last_received_(now),
+      last_report_sent_(now) {
   Hello hello;
   hello.profile = profile;
   hello.capabilities = (psk_ ? kCapAuthenticated : 0) | kCapMulticast | kCapTexture;
@@ -33,10 +35,10 @@ ControlSession ControlSession::encoder(std::optional<Key> psk, SessionNonce nonc
   return s;
 }
 
-ControlSession ControlSession::decoder(std::optional<Key> psk, SessionNonce nonce,
-                                       SessionClock::time_point now, ControlTimeouts timeouts,
-                                       std::uint16_t media_port) {
-  return ControlSession(Role::decoder, psk, nonce, now, timeouts, media_port, static_cast<std::uint8_t>(kMaxPointProfile));
+ControlSession ControlSession::decoder(std::optional<Key> psk, SessionNonce nonce, SessionClock::time_point now,
+                                       ControlTimeouts timeouts, std::uint16_t media_port) {
+  return ControlSession(Role::decoder, psk, nonce, now, timeouts, media_port,
+                        static_cast<std::uint8_t>(kMaxPointProfile));
 }
 
 Result<void> ControlSession::fail(ByeReason reason, ErrorCode code, std::string text) {
@@ -69,8 +71,8 @@ Result<void> ControlSession::on_hello(const Hello& m) {
                     std::to_string(kControlVersion));
   if (role_ == Role::decoder && m.profile > kMaxPointProfile)
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
-                "the encoder streams point profile " + std::to_string(m.profile) + "; this decoder decodes profiles 0 to " +
-                    std::to_string(kMaxPointProfile));
+                "the encoder streams point profile " + std::to_string(m.profile) +
+                    "; this decoder decodes profiles 0 to " + std::to_string(kMaxPointProfile));
   if (role_ == Role::encoder && m.profile < static_cast<unsigned>(params_->profile))
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
                 "the decoder decodes point profiles 0 to " + std::to_string(m.profile) + "; this stream is profile " +
@@ -123,9 +125,9 @@ Result<void> ControlSession::on_message(const ControlMessage& message, SessionCl
       close_error_ = make_error(ErrorCode::unavailable, "peer said bye: " + bye->text);
       return {};
     }
-    const ErrorCode code = bye->reason == ByeReason::auth_failed ? ErrorCode::auth_failed
+    const ErrorCode code = bye->reason == ByeReason::auth_failed           ? ErrorCode::auth_failed
                            : bye->reason == ByeReason::unsupported_version ? ErrorCode::unsupported
-                                                                            : ErrorCode::malformed_packet;
+                                                                           : ErrorCode::malformed_packet;
     close_error_ = make_error(code, "peer closed the session: " + bye->text);
     return *close_error_;
   }
@@ -180,8 +182,9 @@ void ControlSession::on_tick(SessionClock::time_point now) {
   // that stopped (a stalled process, a machine that lost power: no FIN, no RST) would
   // otherwise hold the connection until TCP gives up, many minutes later.
   if (state_ == SessionState::established && now - last_received_ > timeouts_.idle) {
-    (void)fail(ByeReason::timeout, ErrorCode::unavailable,
-               role_ == Role::encoder ? "peer silent for too long" : "encoder silent for too long (no answer to the reports)");
+    (void)fail(
+        ByeReason::timeout, ErrorCode::unavailable,
+        role_ == Role::encoder ? "peer silent for too long" : "encoder silent for too long (no answer to the reports)");
     return;
   }
   if (role_ == Role::decoder && state_ == SessionState::established &&

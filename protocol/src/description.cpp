@@ -30,7 +30,9 @@ Result<StreamDescription> parse_description(std::span<const std::uint8_t> bytes)
   for (int i = 0; i < 2; ++i) {
     auto m = framer.next();
     if (!m) return m.error();
-    if (!*m) return rule_error(37, "description: ends inside its " + std::string(i == 0 ? "session parameters" : "calibration"));
+    if (!*m)
+      return rule_error(37,
+                        "description: ends inside its " + std::string(i == 0 ? "session parameters" : "calibration"));
     if (i == 0) {
       const auto* p = std::get_if<SessionParams>(&**m);
       if (!p) return rule_error(37, "description: does not start with the session parameters");
@@ -63,15 +65,16 @@ Result<Calibration> parse_neutral_frame(std::span<const std::uint8_t> bytes) {
   return *c;
 }
 
-Result<std::vector<std::vector<std::uint8_t>>> fragment_description(std::span<const std::uint8_t> bytes, DescriptionKind kind,
-                                                                    std::uint16_t revision) {
+Result<std::vector<std::vector<std::uint8_t>>> fragment_description(std::span<const std::uint8_t> bytes,
+                                                                    DescriptionKind kind, std::uint16_t revision) {
   const std::size_t count = bytes.empty() ? 1 : (bytes.size() + kFragmentBytes - 1) / kFragmentBytes;
   if (count > kMaxFragments) return make_error(ErrorCode::invalid_argument, "description: too large for 255 fragments");
   std::vector<std::vector<std::uint8_t>> out;
   for (std::size_t i = 0; i < count; ++i) {
     const auto part = bytes.subspan(i * kFragmentBytes, std::min(kFragmentBytes, bytes.size() - i * kFragmentBytes));
     std::vector<std::uint8_t> f = {static_cast<std::uint8_t>(kind), static_cast<std::uint8_t>(revision >> 8),
-                                   static_cast<std::uint8_t>(revision), static_cast<std::uint8_t>(i), static_cast<std::uint8_t>(count)};
+                                   static_cast<std::uint8_t>(revision), static_cast<std::uint8_t>(i),
+                                   static_cast<std::uint8_t>(count)};
     f.insert(f.end(), part.begin(), part.end());
     out.push_back(std::move(f));
   }
@@ -79,8 +82,10 @@ Result<std::vector<std::vector<std::uint8_t>>> fragment_description(std::span<co
 }
 
 Result<std::optional<AssembledDescription>> DescriptionAssembler::add(std::span<const std::uint8_t> f) {
-  if (f.size() <= kFragmentHeaderBytes) return rule_error(36, "description fragment: shorter than its header and one byte");
-  if (f.size() > kFragmentHeaderBytes + kFragmentBytes) return rule_error(36, "description fragment: longer than a fragment");
+  if (f.size() <= kFragmentHeaderBytes)
+    return rule_error(36, "description fragment: shorter than its header and one byte");
+  if (f.size() > kFragmentHeaderBytes + kFragmentBytes)
+    return rule_error(36, "description fragment: longer than a fragment");
   if (f[0] >= kDescriptionKinds) return rule_error(36, "description fragment: unknown kind " + std::to_string(f[0]));
   const auto kind = static_cast<DescriptionKind>(f[0]);
   const auto revision = static_cast<std::uint16_t>(f[1] << 8 | f[2]);
@@ -104,7 +109,8 @@ Result<std::optional<AssembledDescription>> DescriptionAssembler::add(std::span<
   return std::optional<AssembledDescription>{std::move(whole)};
 }
 
-Result<std::optional<Calibration>> add_carousel_fragment(DescriptionAssembler& carousel, std::span<const std::uint8_t> fragment) {
+Result<std::optional<Calibration>> add_carousel_fragment(DescriptionAssembler& carousel,
+                                                         std::span<const std::uint8_t> fragment) {
   auto whole = carousel.add(fragment);
   if (!whole) return whole.error();
   if (!*whole || (*whole)->kind != DescriptionKind::neutral_frame) return std::optional<Calibration>{};

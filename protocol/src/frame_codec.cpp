@@ -26,16 +26,16 @@ constexpr unsigned kMaxKeyShift = 12;
 // Version 2 key frames predict each point from a frontal neutral face placed by the first two
 // points coded (a similarity): the default head's 39 points seen from the front, eye_r_outer
 // at the origin, eye_l_outer at (1024, 0), mirror-symmetric (docs/protocol.md, "Key frames").
-constexpr std::array<std::array<std::int32_t, 2>, kMaxPointCount> kKeyTemplate = {{
-    {-25, -137}, {1049, -137}, {176, -176}, {848, -176}, {332, -117}, {692, -117}, {0, 0}, {1024, 0},
-    {276, 19}, {748, 19}, {134, -50}, {890, -50}, {135, 47}, {889, 47}, {397, 512}, {627, 512},
-    {242, 835}, {782, 835}, {428, 746}, {596, 746}, {429, 953}, {595, 953}, {512, 1308},
-    {274, 822}, {340, 791}, {408, 757}, {477, 748}, {547, 748}, {616, 757}, {684, 791}, {750, 822},
-    {274, 858}, {341, 901}, {409, 942}, {478, 954}, {546, 954}, {615, 942}, {683, 901}, {750, 858}}};
+constexpr std::array<std::array<std::int32_t, 2>, kMaxPointCount> kKeyTemplate = {
+    {{-25, -137}, {1049, -137}, {176, -176}, {848, -176}, {332, -117}, {692, -117}, {0, 0},      {1024, 0},
+     {276, 19},   {748, 19},    {134, -50},  {890, -50},  {135, 47},   {889, 47},   {397, 512},  {627, 512},
+     {242, 835},  {782, 835},   {428, 746},  {596, 746},  {429, 953},  {595, 953},  {512, 1308}, {274, 822},
+     {340, 791},  {408, 757},   {477, 748},  {547, 748},  {616, 757},  {684, 791},  {750, 822},  {274, 858},
+     {341, 901},  {409, 942},   {478, 954},  {546, 954},  {615, 942},  {683, 901},  {750, 858}}};
 // The mask has one bit per point of the profile: 23 or 39.
 unsigned mask_bits(Profile p) { return static_cast<unsigned>(point_count(p)); }
 std::uint64_t profile_mask(Profile p) { return (std::uint64_t{1} << point_count(p)) - 1u; }
-constexpr unsigned kOriginBits = 24;                // signed, two's complement
+constexpr unsigned kOriginBits = 24;  // signed, two's complement
 constexpr unsigned kMaxWidthBits = 24;
 constexpr unsigned kMaxEscapePrefix = 32;
 // Alpha-beta predictor gains in 1/256 (docs/protocol.md, "Prediction").
@@ -46,8 +46,9 @@ constexpr std::array<std::int64_t, detail::kContextClasses> kAlpha = {80, 80, 16
 constexpr std::array<std::int64_t, detail::kContextClasses> kBeta = {10, 10, 48, 48, 48, 48};
 // The other point of a left/right pair; the chin's partner is the right lower lip; a contour
 // place's, its mirror on the same lip.
-constexpr std::array<std::uint8_t, kMaxPointCount> kPartner = {1, 0, 3, 2, 5, 4, 7, 6, 9, 8, 11, 10, 13, 12, 15, 14, 17, 16, 19, 18, 21, 20, 20,
-                                                               30, 29, 28, 27, 26, 25, 24, 23, 38, 37, 36, 35, 34, 33, 32, 31};
+constexpr std::array<std::uint8_t, kMaxPointCount> kPartner = {1,  0,  3,  2,  5,  4,  7,  6,  9,  8,  11, 10, 13,
+                                                               12, 15, 14, 17, 16, 19, 18, 21, 20, 20, 30, 29, 28,
+                                                               27, 26, 25, 24, 23, 38, 37, 36, 35, 34, 33, 32, 31};
 
 Error rule_error(ErrorCode code, int rule, const std::string& what) {
   return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
@@ -70,9 +71,9 @@ constexpr std::array<std::uint8_t, kMaxPointCount> kCodingOrder = [] {
 
 // Context class of each point: 0 rigid (eye corners, nostrils), 1 brows, 2 lids, 3 mouth,
 // 4 chin, 5 lip contour (the grouping of common/feature_points.hpp, written out for the hot loop).
-constexpr std::array<std::uint8_t, kMaxPointCount> kContextClass = {
-    1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2, 2, 0, 0, 3, 3, 3, 3, 3, 3, 4,
-    5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5};
+constexpr std::array<std::uint8_t, kMaxPointCount> kContextClass = {1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2,
+                                                                    2, 0, 0, 3, 3, 3, 3, 3, 3, 4, 5, 5, 5,
+                                                                    5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5};
 
 // 65536 / (n + 1), rounded: the shrunk mean divides by a multiply (a frame has at most 39
 // points). Integer, so both sides compute the same prediction.
@@ -93,9 +94,18 @@ std::int64_t round_q8(std::int64_t v_q8) { return (v_q8 + 128) >> 8; }  // arith
 // receives it. Each side supplies symbol(value_for_encoder, ctx) and bypass(value).
 struct EncodeSide {
   ArithmeticEncoder& coder;
-  unsigned symbol(unsigned s, SymbolContext& ctx) { coder.encode_symbol(s, ctx); return s; }
-  unsigned bypass(unsigned b) { coder.encode_bypass(b); return b; }
-  unsigned bit(unsigned b, BitContext& ctx) { coder.encode(b, ctx); return b; }
+  unsigned symbol(unsigned s, SymbolContext& ctx) {
+    coder.encode_symbol(s, ctx);
+    return s;
+  }
+  unsigned bypass(unsigned b) {
+    coder.encode_bypass(b);
+    return b;
+  }
+  unsigned bit(unsigned b, BitContext& ctx) {
+    coder.encode(b, ctx);
+    return b;
+  }
 };
 struct DecodeSide {
   ArithmeticDecoder& coder;
@@ -119,7 +129,8 @@ template <typename Side>
   if constexpr (encoding) {
     magnitude_enc = v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v);
     symbol_enc = magnitude_enc >= static_cast<std::uint64_t>(kEscapeBase) ? kEscapeSymbol
-                 : v > 0 ? static_cast<unsigned>(2 * v - 1) : static_cast<unsigned>(-2 * v);
+                 : v > 0                                                  ? static_cast<unsigned>(2 * v - 1)
+                                                                          : static_cast<unsigned>(-2 * v);
   }
   const unsigned symbol = side.symbol(symbol_enc, ctx.symbol);
   if (symbol != kEscapeSymbol) {
@@ -164,7 +175,8 @@ double cost_bits(std::uint32_t width, unsigned total_bits) {
 double signed_cost_bits(const SignedContexts& ctx, std::int64_t v) {
   const std::uint64_t mag = v < 0 ? static_cast<std::uint64_t>(-v) : static_cast<std::uint64_t>(v);
   const unsigned symbol = mag >= static_cast<std::uint64_t>(kEscapeBase) ? kEscapeSymbol
-                          : v > 0 ? static_cast<unsigned>(2 * v - 1) : static_cast<unsigned>(-2 * v);
+                          : v > 0                                        ? static_cast<unsigned>(2 * v - 1)
+                                                                         : static_cast<unsigned>(-2 * v);
   double bits = cost_bits(ctx.symbol.bound(symbol + 1) - ctx.symbol.bound(symbol), 15);
   if (symbol == kEscapeSymbol) bits += 2.0 * std::bit_width(mag - static_cast<std::uint64_t>(kEscapeBase) + 1);
   return bits;
@@ -183,7 +195,8 @@ struct RdTarget {
 // nearly makes cost nothing, so the decoder's predictor carries them (the encoder's only
 // freedom: the decoder reads whatever residual comes).
 constexpr std::int64_t kRdZeroReach = 3;  // zero is tried for residuals up to this many steps
-std::int64_t choose_residual(const SignedContexts& ctx, double exact, std::int64_t rounded, double lambda, double& cost) {
+std::int64_t choose_residual(const SignedContexts& ctx, double exact, std::int64_t rounded, double lambda,
+                             double& cost) {
   std::int64_t best = rounded;
   double best_j = (exact - rounded) * (exact - rounded) + lambda * signed_cost_bits(ctx, rounded);
   if (rounded == 0) {
@@ -221,8 +234,8 @@ struct MotionFit {
   // Positions clamped to 2^24 quanta (a real one is under 2^21) and innovations by the caller
   // to 2^36 q8: every product below then stays under 2^110.
   static constexpr std::int64_t kPositionClamp = std::int64_t{1} << 24;
-  static constexpr std::int64_t kMinPoints = 3;  // two fix a similarity; one more to trust it
-  static constexpr std::int64_t kPrior = 3;      // the fit is shrunk by n / (n + kPrior)
+  static constexpr std::int64_t kMinPoints = 3;                      // two fix a similarity; one more to trust it
+  static constexpr std::int64_t kPrior = 3;                          // the fit is shrunk by n / (n + kPrior)
   static constexpr std::int64_t kGainClamp = std::int64_t{1} << 30;  // q8 per quantum, in 1/65536
   std::int64_t n = 0;
   std::array<Int128, 2> p{0, 0}, e{0, 0};  // sums of positions (quanta), innovations (q8)
@@ -242,7 +255,7 @@ struct MotionFit {
     if (n < kMinPoints) return;
     const Int128 spread = n * pp - (p[0] * p[0] + p[1] * p[1]);  // n^2 var
     if (spread <= 0) return;
-    const Int128 a = n * pe_dot - (p[0] * e[0] + p[1] * e[1]);   // n^2 cov, dot
+    const Int128 a = n * pe_dot - (p[0] * e[0] + p[1] * e[1]);    // n^2 cov, dot
     const Int128 b = n * pe_cross - (p[0] * e[1] - p[1] * e[0]);  // n^2 cov, cross
     const Int128 den = spread * (n + kPrior);
     a_q16 = std::clamp(div_round(a * 65536 * n, den), -kGainClamp, kGainClamp);
@@ -270,7 +283,8 @@ void reset_for_key(CodecState& s) {
 // The template's point j placed by the similarity that maps the template's points first and
 // second onto a and b: A + (B - A) (T_j - T_first) conj(D) / |D|^2, D = T_second - T_first
 // (complex numbers; the template's points are distinct, so |D| > 0).
-std::array<std::int64_t, 2> template_prediction(std::uint8_t first, std::uint8_t second, const std::array<std::int64_t, 2>& a,
+std::array<std::int64_t, 2> template_prediction(std::uint8_t first, std::uint8_t second,
+                                                const std::array<std::int64_t, 2>& a,
                                                 const std::array<std::int64_t, 2>& b, std::uint8_t j) {
   const auto& t0 = kKeyTemplate[first];
   const std::int64_t dx = kKeyTemplate[second][0] - t0[0], dy = kKeyTemplate[second][1] - t0[1];
@@ -325,8 +339,7 @@ bool code_key_body(Side& side, CodecState& s, std::uint64_t mask, unsigned shift
 // version 2 adds the similarity fitted to the innovations so far, takes the partner's own
 // motion (its innovation less the common motion), and codes a "did not move" flag first.
 template <typename Side>
-bool code_predicted_body(Side& side, CodecState& s, std::uint64_t new_mask,
-                         std::int64_t& timestamp_dd,
+bool code_predicted_body(Side& side, CodecState& s, std::uint64_t new_mask, std::int64_t& timestamp_dd,
                          std::array<std::int32_t, 2 * kMaxPointCount>& values, RdTarget rd = {}) {
   constexpr bool encoding = std::is_same_v<Side, EncodeSide>;
   const bool v2 = s.version >= 2;
@@ -374,7 +387,8 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint64_t new_mask,
         if (rd.value && rd.lambda > 0) {
           std::array<double, 2> cost{};
           for (int a = 0; a < 2; ++a)
-            residual[a] = choose_residual(s.residual_ctx[2 * cls + a], (*rd.value)[kx + a] - pred[a], residual[a], rd.lambda, cost[a]);
+            residual[a] = choose_residual(s.residual_ctx[2 * cls + a], (*rd.value)[kx + a] - pred[a], residual[a],
+                                          rd.lambda, cost[a]);
           if (v2 && (residual[0] || residual[1])) {
             const double ex = (*rd.value)[kx] - pred[0], ey = (*rd.value)[kx + 1] - pred[1];
             const double still = ex * ex + ey * ey + rd.lambda * bit_cost_bits(s.still_ctx[cls], 1);
@@ -399,8 +413,8 @@ bool code_predicted_body(Side& side, CodecState& s, std::uint64_t new_mask,
         coded_sum[a] += v;
       }
       if (v2 && !fit.frozen)
-        fit.add(round_q8(pred_q8[0]), round_q8(pred_q8[1]),
-                std::clamp(e[0], -kFitClamp, kFitClamp), std::clamp(e[1], -kFitClamp, kFitClamp));
+        fit.add(round_q8(pred_q8[0]), round_q8(pred_q8[1]), std::clamp(e[0], -kFitClamp, kFitClamp),
+                std::clamp(e[1], -kFitClamp, kFitClamp));
     } else {
       for (int a = 0; a < 2; ++a) {
         // First sight since the key frame: predict the mean of what this frame coded so far.
@@ -435,7 +449,8 @@ unsigned key_shift_guess(std::uint64_t mask, const std::array<std::int32_t, 2 * 
     if (!((mask >> point) & 1u)) continue;
     if (n >= 2) {
       const auto pred = template_prediction(first, second, a, b, point);
-      for (int axis = 0; axis < 2; ++axis) sum += std::abs(std::int64_t{values[2 * point + axis]} - pred[axis]), ++count;
+      for (int axis = 0; axis < 2; ++axis)
+        sum += std::abs(std::int64_t{values[2 * point + axis]} - pred[axis]), ++count;
     }
     if (n == 0) first = point, a = {values[2 * point], values[2 * point + 1]};
     if (n == 1) second = point, b = {values[2 * point], values[2 * point + 1]};
@@ -454,7 +469,8 @@ Result<void> validate(const CodecSettings& s) {
   if (s.version < kMinCodecVersion || s.version > kCodecVersion)
     return make_error(ErrorCode::invalid_argument, "codec: bitstream version must be 1 or 2");
   if (!std::isfinite(s.rd_lambda) || s.rd_lambda < 0 || s.rd_lambda > 100)
-    return make_error(ErrorCode::invalid_argument, "codec: the rate-distortion weight must be in [0, 100] squared steps a bit");
+    return make_error(ErrorCode::invalid_argument,
+                      "codec: the rate-distortion weight must be in [0, 100] squared steps a bit");
   const double q64 = s.quant_step_px * 64.0;
   if (!std::isfinite(q64) || q64 < 1.0 || q64 > 255.0 || std::abs(q64 - std::round(q64)) > 1e-9)
     return make_error(ErrorCode::invalid_argument,
@@ -540,7 +556,8 @@ Result<PayloadHeader> parse_header(BitReader& r) {
   h.fixed_bits = static_cast<unsigned>(r.bit_position() - start);
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   if (h.profile > kMaxPointProfile)
-    return rule_error(ErrorCode::unsupported, 3, "payload profile " + std::to_string(h.profile) + " is not supported (0, 1)");
+    return rule_error(ErrorCode::unsupported, 3,
+                      "payload profile " + std::to_string(h.profile) + " is not supported (0, 1)");
   if (type > kHeaderTypePredicted)
     return rule_error(ErrorCode::malformed_packet, 4, "reserved frame type " + std::to_string(type));
   if (reserved) return rule_error(ErrorCode::malformed_packet, 5, "reserved header bit is set");
@@ -561,7 +578,8 @@ Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload
 
 Result<std::vector<std::uint8_t>> join_frames(std::span<const EncodedFrame> frames, const CodecLimits& limits) {
   if (frames.empty() || frames.size() > kMaxFramesPerPayload)
-    return make_error(ErrorCode::invalid_argument, "codec: a payload holds 1 to " + std::to_string(kMaxFramesPerPayload) + " frames");
+    return make_error(ErrorCode::invalid_argument,
+                      "codec: a payload holds 1 to " + std::to_string(kMaxFramesPerPayload) + " frames");
   BitWriter w;
   for (const auto& f : frames) {
     std::size_t left = f.bits;
@@ -606,8 +624,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
     const Vec2 p = frame.points.position[i];
     if (std::abs(p.x) > limit || std::abs(p.y) > limit)
       return make_error(ErrorCode::invalid_argument,
-                        "codec: point " + std::string(all_points_table()[i].name) +
-                            " outside the coordinate limit");
+                        "codec: point " + std::string(all_points_table()[i].name) + " outside the coordinate limit");
     values[2 * i] = quantize(p.x / q);
     values[2 * i + 1] = quantize(p.y / q);
     exact[2 * i] = p.x / q;
@@ -618,7 +635,8 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   const unsigned version = settings_.version;
   next.version = version;
   next.quant_step_64 = step_64;
-  next.frame_number = static_cast<std::uint8_t>(state_.synced ? (state_.frame_number + 1) % frame_number_modulus(version) : 0);
+  next.frame_number =
+      static_cast<std::uint8_t>(state_.synced ? (state_.frame_number + 1) % frame_number_modulus(version) : 0);
   BitWriter w;
   w.put(version, 2);
   w.put(static_cast<unsigned>(profile), 2);
@@ -645,8 +663,10 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
       std::int32_t min_x = INT32_MAX, min_y = INT32_MAX, max_x = INT32_MIN, max_y = INT32_MIN;
       for (std::size_t i = 0; i < kMaxPointCount; ++i) {
         if (!((mask >> i) & 1u)) continue;
-        min_x = std::min(min_x, values[2 * i]); max_x = std::max(max_x, values[2 * i]);
-        min_y = std::min(min_y, values[2 * i + 1]); max_y = std::max(max_y, values[2 * i + 1]);
+        min_x = std::min(min_x, values[2 * i]);
+        max_x = std::max(max_x, values[2 * i]);
+        min_y = std::min(min_y, values[2 * i + 1]);
+        max_y = std::max(max_y, values[2 * i + 1]);
       }
       const unsigned wx = bits_for(static_cast<std::uint32_t>(max_x - min_x));
       const unsigned wy = bits_for(static_cast<std::uint32_t>(max_y - min_y));
@@ -732,8 +752,8 @@ Result<void> FrameEncoder::set_quant_step(double step_px) {
 
 // Long on purpose: the bitstream in the order docs/protocol.md section 4 reads it, mirroring
 // FrameEncoder::encode.
-Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payload, std::size_t start, std::size_t& end_bit,
-                                            FrameType& type) const {
+Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payload, std::size_t start,
+                                            std::size_t& end_bit, FrameType& type) const {
   BitReader r(payload);
   r.seek(start);
   auto header = parse_header(r);
@@ -754,8 +774,7 @@ Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payloa
     next.quant_step_64 = r.get(8);
     next.mask = r.get64(width);
     next.profile = profile_;
-    if (next.quant_step_64 == 0)
-      return rule_error(ErrorCode::malformed_packet, 6, "quantization step is zero");
+    if (next.quant_step_64 == 0) return rule_error(ErrorCode::malformed_packet, 6, "quantization step is zero");
     std::array<std::int32_t, 2 * kMaxPointCount> values{};
     reset_for_key(next);
     bool coded = false;  // version 2: the points went through the arithmetic coder
@@ -798,9 +817,9 @@ Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payloa
     if (!coded) end_bit = r.bit_position();
   } else {
     if (!state_.synced)
-      return rule_error(ErrorCode::missing_reference, 9,
-                        "predicted frame " + std::to_string(header->frame_number) +
-                            " but no key frame decoded since the last loss");
+      return rule_error(
+          ErrorCode::missing_reference, 9,
+          "predicted frame " + std::to_string(header->frame_number) + " but no key frame decoded since the last loss");
     if (header->version != state_.version)
       return rule_error(ErrorCode::malformed_packet, 2,
                         "predicted frame of version " + std::to_string(header->version) +
@@ -808,9 +827,9 @@ Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payloa
     const unsigned modulus = frame_number_modulus(header->version);
     if (header->frame_number != (state_.frame_number + 1) % modulus)
       return rule_error(ErrorCode::missing_reference, 9,
-                        "predicted frame " + std::to_string(header->frame_number) +
-                            " refers to frame " + std::to_string((header->frame_number + modulus - 1) % modulus) +
-                            ", decoder holds frame " + std::to_string(state_.frame_number));
+                        "predicted frame " + std::to_string(header->frame_number) + " refers to frame " +
+                            std::to_string((header->frame_number + modulus - 1) % modulus) + ", decoder holds frame " +
+                            std::to_string(state_.frame_number));
     if (header->mask_present) {
       r.get64(width);
       next.mask = header->mask;

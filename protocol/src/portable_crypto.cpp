@@ -27,7 +27,8 @@ void quarter(std::uint32_t* x, int a, int b, int c, int d) {
   x[c] += x[d], x[b] = rotl32(x[b] ^ x[c], 7);
 }
 
-void chacha_block(const std::uint8_t key[32], std::uint32_t counter, const std::uint8_t nonce[12], std::uint8_t out[64]) {
+void chacha_block(const std::uint8_t key[32], std::uint32_t counter, const std::uint8_t nonce[12],
+                  std::uint8_t out[64]) {
   std::uint32_t s[16] = {0x61707865, 0x3320646e, 0x79622d32, 0x6b206574};  // "expand 32-byte k"
   for (int i = 0; i < 8; ++i) s[4 + i] = le32(key + 4 * i);
   s[12] = counter;
@@ -61,8 +62,8 @@ void mix(std::uint64_t* v, int a, int b, int c, int d, std::uint64_t x, std::uin
 
 }  // namespace
 
-void chacha20_xor(std::uint8_t* out, const std::uint8_t* in, std::size_t n, const std::uint8_t nonce[12], const std::uint8_t key[32],
-                  std::uint32_t counter) {
+void chacha20_xor(std::uint8_t* out, const std::uint8_t* in, std::size_t n, const std::uint8_t nonce[12],
+                  const std::uint8_t key[32], std::uint32_t counter) {
   std::uint8_t ks[64];
   for (std::size_t at = 0; at < n; at += 64, ++counter) {
     chacha_block(key, counter, nonce, ks);
@@ -101,8 +102,8 @@ void Poly1305::block(const std::uint8_t* m, std::uint32_t hibit) {
   h3 = d3 & kMask, d4 += c, c = d4 >> 26;
   h4 = d4 & kMask, h0 += c * 5, c = h0 >> 26;
   h0 &= kMask, h1 += c;
-  h_ = {static_cast<std::uint32_t>(h0), static_cast<std::uint32_t>(h1), static_cast<std::uint32_t>(h2), static_cast<std::uint32_t>(h3),
-        static_cast<std::uint32_t>(h4)};
+  h_ = {static_cast<std::uint32_t>(h0), static_cast<std::uint32_t>(h1), static_cast<std::uint32_t>(h2),
+        static_cast<std::uint32_t>(h3), static_cast<std::uint32_t>(h4)};
 }
 
 void Poly1305::update(const std::uint8_t* m, std::size_t n) {
@@ -234,14 +235,15 @@ void aead_tag(std::uint8_t tag[16], const std::uint8_t* c, std::size_t n, const 
 }
 }  // namespace
 
-void aead_seal_detached(std::uint8_t* c, std::uint8_t tag[16], const std::uint8_t* m, std::size_t n, const std::uint8_t* ad,
-                        std::size_t ad_bytes, const std::uint8_t nonce[12], const std::uint8_t key[32]) {
+void aead_seal_detached(std::uint8_t* c, std::uint8_t tag[16], const std::uint8_t* m, std::size_t n,
+                        const std::uint8_t* ad, std::size_t ad_bytes, const std::uint8_t nonce[12],
+                        const std::uint8_t key[32]) {
   chacha20_xor(c, m, n, nonce, key, 1);
   aead_tag(tag, c, n, ad, ad_bytes, nonce, key);
 }
 
-bool aead_open(std::uint8_t* m, const std::uint8_t* c, std::size_t n_with_tag, const std::uint8_t* ad, std::size_t ad_bytes,
-               const std::uint8_t nonce[12], const std::uint8_t key[32]) {
+bool aead_open(std::uint8_t* m, const std::uint8_t* c, std::size_t n_with_tag, const std::uint8_t* ad,
+               std::size_t ad_bytes, const std::uint8_t nonce[12], const std::uint8_t key[32]) {
   if (n_with_tag < 16) return false;
   const std::size_t n = n_with_tag - 16;
   std::uint8_t expected[16];

@@ -14,8 +14,8 @@
 namespace mbasic::protocol::portable {
 
 // ChaCha20 (IETF: 96-bit nonce, 32-bit block counter) XORed onto in, from block `counter`.
-void chacha20_xor(std::uint8_t* out, const std::uint8_t* in, std::size_t n, const std::uint8_t nonce[12], const std::uint8_t key[32],
-                  std::uint32_t counter);
+void chacha20_xor(std::uint8_t* out, const std::uint8_t* in, std::size_t n, const std::uint8_t nonce[12],
+                  const std::uint8_t key[32], std::uint32_t counter);
 
 class Poly1305 {
  public:
@@ -47,10 +47,11 @@ class Blake2b {
 };
 
 // RFC 8439 2.8 with a 16-byte tag. open returns false (out untouched past n) if the tag fails.
-void aead_seal_detached(std::uint8_t* c, std::uint8_t tag[16], const std::uint8_t* m, std::size_t n, const std::uint8_t* ad,
-                        std::size_t ad_bytes, const std::uint8_t nonce[12], const std::uint8_t key[32]);
-bool aead_open(std::uint8_t* m, const std::uint8_t* c, std::size_t n_with_tag, const std::uint8_t* ad, std::size_t ad_bytes,
-               const std::uint8_t nonce[12], const std::uint8_t key[32]);
+void aead_seal_detached(std::uint8_t* c, std::uint8_t tag[16], const std::uint8_t* m, std::size_t n,
+                        const std::uint8_t* ad, std::size_t ad_bytes, const std::uint8_t nonce[12],
+                        const std::uint8_t key[32]);
+bool aead_open(std::uint8_t* m, const std::uint8_t* c, std::size_t n_with_tag, const std::uint8_t* ad,
+               std::size_t ad_bytes, const std::uint8_t nonce[12], const std::uint8_t key[32]);
 
 // 0 if the n bytes are equal, -1 if not; the time does not depend on where they differ.
 int constant_time_compare(const std::uint8_t* a, const std::uint8_t* b, std::size_t n);

@@ -6,7 +6,9 @@
 namespace mbasic::protocol {
 
 Result<void> validate(const RateControlSettings& s) {
-  const auto bad = [](const char* what) { return make_error(ErrorCode::invalid_argument, std::string("rate control: ") + what); };
+  const auto bad = [](const char* what) {
+    return make_error(ErrorCode::invalid_argument, std::string("rate control: ") + what);
+  };
   if (!(s.target_kbps > 0 && s.target_kbps <= 1000)) return bad("the target must be in (0, 1000] kbit/s");
   if (!(s.min_step_px >= 1.0 / 64 && s.max_step_px <= 255.0 / 64 && s.min_step_px <= s.max_step_px))
     return bad("the steps must satisfy 1/64 <= min <= max <= 255/64 px");

@@ -43,7 +43,8 @@ void SequenceTracker::init(std::uint16_t seq) noexcept {
 }
 
 std::uint64_t nearest_extended(std::uint64_t reference, std::uint16_t seq) noexcept {
-  const auto offset = static_cast<std::int16_t>(static_cast<std::uint16_t>(seq - static_cast<std::uint16_t>(reference)));
+  const auto offset =
+      static_cast<std::int16_t>(static_cast<std::uint16_t>(seq - static_cast<std::uint16_t>(reference)));
   if (offset < 0 && reference < static_cast<std::uint64_t>(-offset)) return seq;  // before the stream's first cycle
   return reference + static_cast<std::uint64_t>(static_cast<std::int64_t>(offset));
 }

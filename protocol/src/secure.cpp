@@ -32,7 +32,8 @@ void le64(std::uint64_t v, std::uint8_t* out) {
 }  // namespace
 
 std::array<std::uint8_t, kTagBytes> aead_tag(const Key& key, const std::array<std::uint8_t, 12>& nonce,
-                                             std::span<const std::uint8_t> ad, std::span<const std::uint8_t> ciphertext) {
+                                             std::span<const std::uint8_t> ad,
+                                             std::span<const std::uint8_t> ciphertext) {
   ensure_sodium();
   // RFC 8439 2.8: the one-time key is the first half of ChaCha20's block 0; the MAC covers
   // the associated data and the ciphertext, each padded to 16 bytes, then both lengths.
@@ -62,8 +63,8 @@ namespace {
 // last tag_bytes) verifies there.
 // ad_bytes: the authenticated clear bytes at the datagram's start (the RTP header, and a
 // description's prefix).
-bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span<const std::uint8_t> d, std::size_t tag_bytes,
-                std::vector<std::uint8_t>& payload, std::size_t ad_bytes = kRtpHeaderBytes) {
+bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span<const std::uint8_t> d,
+                std::size_t tag_bytes, std::vector<std::uint8_t>& payload, std::size_t ad_bytes = kRtpHeaderBytes) {
   const auto body = d.subspan(ad_bytes);
   payload.resize(body.size() - tag_bytes);
   const auto nonce = media_nonce(ssrc, ext);
@@ -78,7 +79,8 @@ bool decrypt_at(const Key& key, std::uint32_t ssrc, std::uint64_t ext, std::span
   const auto expected = aead_tag(key, nonce, d.first(ad_bytes), ciphertext);
   if (sodium_memcmp(expected.data(), body.data() + ciphertext.size(), tag_bytes) != 0) return false;
   if (!ciphertext.empty())
-    crypto_stream_chacha20_ietf_xor_ic(payload.data(), ciphertext.data(), ciphertext.size(), nonce.data(), 1, key.data());
+    crypto_stream_chacha20_ietf_xor_ic(payload.data(), ciphertext.data(), ciphertext.size(), nonce.data(), 1,
+                                       key.data());
   return true;
 }
 
@@ -93,8 +95,8 @@ Result<Key> parse_key_file_text(std::string_view text) {
     hex.push_back(c);
   }
   if (hex.size() != 2 * kKeyBytes)
-    return make_error(ErrorCode::parse_error, "key file: expected 64 hexadecimal digits, found " +
-                                                  std::to_string(hex.size()));
+    return make_error(ErrorCode::parse_error,
+                      "key file: expected 64 hexadecimal digits, found " + std::to_string(hex.size()));
   Key key{};
   for (std::size_t i = 0; i < kKeyBytes; ++i)
     key[i] = static_cast<std::uint8_t>(std::stoul(hex.substr(2 * i, 2), nullptr, 16));
@@ -108,7 +110,8 @@ Result<Key> load_key_file(const std::string& path) {
     char mode[8];
     std::snprintf(mode, sizeof mode, "%04o", static_cast<unsigned>(st.st_mode & 07777));
     return make_error(ErrorCode::invalid_argument, "key file " + path + " is open to others (mode " + mode +
-                                                       "): it must be readable by its owner only (chmod 600 " + path + ")");
+                                                       "): it must be readable by its owner only (chmod 600 " + path +
+                                                       ")");
   }
   std::ifstream in(path);
   if (!in) return make_error(ErrorCode::io_error, "key file " + path + ": cannot be read");
@@ -160,12 +163,13 @@ PacketSealer::PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint
   ensure_sodium();
 }
 
-Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_t> payload,
-                                                     std::uint32_t timestamp, bool marker) {
+Result<std::vector<std::uint8_t>> PacketSealer::seal(std::span<const std::uint8_t> payload, std::uint32_t timestamp,
+                                                     bool marker) {
   return seal_with(payload, timestamp, marker, payload_type_, {}, tag_bytes_);
 }
 
-Result<std::vector<std::uint8_t>> PacketSealer::seal_description(std::span<const std::uint8_t> fragment, std::uint32_t timestamp,
+Result<std::vector<std::uint8_t>> PacketSealer::seal_description(std::span<const std::uint8_t> fragment,
+                                                                 std::uint32_t timestamp,
                                                                  const SessionNonce& encoder_nonce) {
   std::array<std::uint8_t, kDescriptionPrefixBytes> prefix{};
   prefix[0] = kDescriptionDatagramVersion;
@@ -175,9 +179,10 @@ Result<std::vector<std::uint8_t>> PacketSealer::seal_description(std::span<const
   return seal_with(fragment, timestamp, false, kDescriptionPayloadType, prefix, kTagBytes);
 }
 
-Result<std::vector<std::uint8_t>> PacketSealer::seal_with(std::span<const std::uint8_t> payload, std::uint32_t timestamp, bool marker,
-                                                          std::uint8_t payload_type, std::span<const std::uint8_t> prefix,
-                                                          std::size_t tag_bytes) {
+Result<std::vector<std::uint8_t>> PacketSealer::seal_with(std::span<const std::uint8_t> payload,
+                                                          std::uint32_t timestamp, bool marker,
+                                                          std::uint8_t payload_type,
+                                                          std::span<const std::uint8_t> prefix, std::size_t tag_bytes) {
   const std::size_t ad = kRtpHeaderBytes + prefix.size();
   const std::size_t size = ad + payload.size() + (key_ ? tag_bytes : 0);
   if (size > kMaxDatagramBytes)
@@ -194,8 +199,9 @@ Result<std::vector<std::uint8_t>> PacketSealer::seal_with(std::span<const std::u
     const auto nonce = media_nonce(ssrc_, next_ext_);
     std::array<std::uint8_t, kTagBytes> tag{};
     unsigned long long tag_len = 0;
-    crypto_aead_chacha20poly1305_ietf_encrypt_detached(out.data() + ad, tag.data(), &tag_len, payload.data(), payload.size(),
-                                                       out.data(), ad, nullptr, nonce.data(), key_->data());
+    crypto_aead_chacha20poly1305_ietf_encrypt_detached(out.data() + ad, tag.data(), &tag_len, payload.data(),
+                                                       payload.size(), out.data(), ad, nullptr, nonce.data(),
+                                                       key_->data());
     std::copy_n(tag.begin(), tag_bytes, out.begin() + static_cast<std::ptrdiff_t>(ad + payload.size()));
   } else {
     std::copy(payload.begin(), payload.end(), out.begin() + static_cast<std::ptrdiff_t>(ad));
@@ -224,12 +230,14 @@ Result<RtpHeader> PacketOpener::header_of(std::span<const std::uint8_t> d) const
     return rule_error(ErrorCode::malformed_packet, 23, "datagram from foreign SSRC " + std::to_string(header->ssrc));
   const bool description = header->payload_type == kDescriptionPayloadType;
   if (header->payload_type != payload_type_ && !description)
-    return rule_error(ErrorCode::malformed_packet, 24, "unexpected RTP payload type " + std::to_string(header->payload_type));
+    return rule_error(ErrorCode::malformed_packet, 24,
+                      "unexpected RTP payload type " + std::to_string(header->payload_type));
   if (description) {
     if (d.size() < kRtpHeaderBytes + kDescriptionPrefixBytes + (key_ ? kTagBytes : 0))
       return rule_error(ErrorCode::malformed_packet, 35, "description datagram too short for its prefix and tag");
     if (d[kRtpHeaderBytes] != kDescriptionDatagramVersion)
-      return rule_error(ErrorCode::unsupported, 35, "description datagram of version " + std::to_string(d[kRtpHeaderBytes]));
+      return rule_error(ErrorCode::unsupported, 35,
+                        "description datagram of version " + std::to_string(d[kRtpHeaderBytes]));
   } else if (key_ && d.size() < kRtpHeaderBytes + tag_bytes_) {
     return rule_error(ErrorCode::malformed_packet, 25, "datagram too short for its authentication tag");
   }
@@ -252,16 +260,19 @@ Result<OpenedDescription> open_description(std::span<const std::uint8_t> d, cons
   auto header = parse_rtp_header(d);
   if (!header) return header.error();
   if (header->payload_type != kDescriptionPayloadType)
-    return rule_error(ErrorCode::malformed_packet, 24, "not a description datagram (payload type " + std::to_string(header->payload_type) + ")");
+    return rule_error(ErrorCode::malformed_packet, 24,
+                      "not a description datagram (payload type " + std::to_string(header->payload_type) + ")");
   if (d.size() < kRtpHeaderBytes + kDescriptionPrefixBytes + (psk ? kTagBytes : 0))
     return rule_error(ErrorCode::malformed_packet, 35, "description datagram too short for its prefix and tag");
   if (d[kRtpHeaderBytes] != kDescriptionDatagramVersion)
-    return rule_error(ErrorCode::unsupported, 35, "description datagram of version " + std::to_string(d[kRtpHeaderBytes]));
+    return rule_error(ErrorCode::unsupported, 35,
+                      "description datagram of version " + std::to_string(d[kRtpHeaderBytes]));
   OpenedDescription out;
   out.ssrc = header->ssrc;
   out.extended_sequence = described_place(d, header->sequence);
   if (out.extended_sequence > kMaxExtendedSequence)
-    return rule_error(ErrorCode::malformed_packet, 35, "description datagram: rollover count past the 48-bit sequence space");
+    return rule_error(ErrorCode::malformed_packet, 35,
+                      "description datagram: rollover count past the 48-bit sequence space");
   std::copy_n(d.begin() + kRtpHeaderBytes + 1, kSessionNonceBytes, out.encoder_nonce.begin());
   constexpr std::size_t ad = kRtpHeaderBytes + kDescriptionPrefixBytes;
   if (!psk) {
@@ -292,10 +303,12 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
   if ((verdict == SequenceTracker::Verdict::duplicate || verdict == SequenceTracker::Verdict::too_old) && !told) {
     ++rejected_;
     ++replays_;
-    return rule_error(ErrorCode::replayed, 26, "sequence number " + std::to_string(header->sequence) +
-                                                   " already received or older than the replay window");
+    return rule_error(
+        ErrorCode::replayed, 26,
+        "sequence number " + std::to_string(header->sequence) + " already received or older than the replay window");
   }
-  const bool tracker_placed = verdict == SequenceTracker::Verdict::accepted || verdict == SequenceTracker::Verdict::late;
+  const bool tracker_placed =
+      verdict == SequenceTracker::Verdict::accepted || verdict == SequenceTracker::Verdict::late;
   // The places this packet may have, most likely first: the tracker's reading; the one the
   // sender's stream position gives; after a large jump, a jump forward of less than a cycle.
   std::array<std::uint64_t, 4> places{};
@@ -312,7 +325,8 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
   // A description names its own place; with a key only its tag can make that count.
   if (description && key_ && !tracker_placed) {
     const std::uint64_t named = described_place(d, header->sequence);
-    if (named <= kMaxExtendedSequence && (!tracker_.started() || named > tracker_.highest_extended()) && n_places < places.size())
+    if (named <= kMaxExtendedSequence && (!tracker_.started() || named > tracker_.highest_extended()) &&
+        n_places < places.size())
       add_place(named);
   }
   const std::size_t ad_bytes = description ? kRtpHeaderBytes + kDescriptionPrefixBytes : kRtpHeaderBytes;
@@ -331,11 +345,14 @@ Result<OpenedPacket> PacketOpener::open(std::span<const std::uint8_t> d) {
     // No tag to tell the places apart: the tracker's reading unless the sender's position
     // is more than a dropout away from it; a jump without a position waits for the next
     // packet to confirm it (the pending jump is kept: nothing here is authenticated).
-    const auto far = [](std::uint64_t a, std::uint64_t b) { return (a > b ? a - b : b - a) >= SequenceTracker::kMaxDropout; };
+    const auto far = [](std::uint64_t a, std::uint64_t b) {
+      return (a > b ? a - b : b - a) >= SequenceTracker::kMaxDropout;
+    };
     if (!tracker_placed && !told) {
       tracker_ = trial;
       ++rejected_;
-      return rule_error(ErrorCode::malformed_packet, 28, "sequence number jump not yet confirmed by a following packet");
+      return rule_error(ErrorCode::malformed_packet, 28,
+                        "sequence number jump not yet confirmed by a following packet");
     }
     take_place(told && (!tracker_placed || far(*told, tracked)) ? *told : tracked);
     const auto body = d.subspan(ad_bytes);

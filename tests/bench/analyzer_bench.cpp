@@ -1,8 +1,8 @@
 // mbasic-bench analyzer: the feature point extractors against the synthetic camera's truth,
 // on real photographs against dlib's landmarks (NME), and their speed on one core next to
 // OpenCV's Haar face detector and the dlib backend, on the same frames.
-#include <array>
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -45,11 +45,11 @@ struct PortraitPhoto {
 };
 constexpr const char* kOpenCvDocHtml = "/usr/share/doc/opencv-doc/opencv4/html/";
 constexpr std::array<PortraitPhoto, 7> kPortraits{{
-    {"05.jpg", 0.0, 1.0 / 3},           // a film still (source panel of a figure)
-    {"12.jpg", 0.0, 1.0 / 3},           // a film still looking down (source panel)
-    {"227943776_1.jpg", 0.0, 1.0},      // a smiling man, turned
-    {"230501201_1.jpg", 0.0, 1.0},      // a man with a goatee, frontal
-    {"example.jpg", 0.0, 1.0 / 3},      // a webcam frame, glasses (first panel)
+    {"05.jpg", 0.0, 1.0 / 3},       // a film still (source panel of a figure)
+    {"12.jpg", 0.0, 1.0 / 3},       // a film still looking down (source panel)
+    {"227943776_1.jpg", 0.0, 1.0},  // a smiling man, turned
+    {"230501201_1.jpg", 0.0, 1.0},  // a man with a goatee, frontal
+    {"example.jpg", 0.0, 1.0 / 3},  // a webcam frame, glasses (first panel)
     {"/usr/share/doc/opencv-doc/examples/data/messi5.jpg", 0.0, 1.0},
     {"/usr/share/matplotlib/mpl-data/sample_data/grace_hopper.jpg", 0.0, 1.0},  // glasses
 }};
@@ -71,7 +71,8 @@ struct GroupErrors {
   nlohmann::json groups_json() const {
     nlohmann::json j;
     for (std::size_t g = 0; g < 6; ++g)
-      j[std::string(to_string(static_cast<PointGroup>(g)))] = count[g] ? nlohmann::json(sum[g] / count[g]) : nlohmann::json(nullptr);
+      j[std::string(to_string(static_cast<PointGroup>(g)))] =
+          count[g] ? nlohmann::json(sum[g] / count[g]) : nlohmann::json(nullptr);
     return j;
   }
   nlohmann::json points_json() const {
@@ -121,11 +122,14 @@ Result<SyntheticSequence> render_sequence(const std::string& script, int frames,
 }
 
 // A script of the bench's own, written to a temporary file for the camera.
-Result<SyntheticSequence> render_script_text(const std::string& name, const std::string& keys, int frames, std::uint32_t seed) {
-  const fs::path script = fs::temp_directory_path() / ("mbasic-bench-" + name + "-" + std::to_string(::getpid()) + ".json");
+Result<SyntheticSequence> render_script_text(const std::string& name, const std::string& keys, int frames,
+                                             std::uint32_t seed) {
+  const fs::path script =
+      fs::temp_directory_path() / ("mbasic-bench-" + name + "-" + std::to_string(::getpid()) + ".json");
   {
     std::ofstream f(script);
-    f << R"({"format": "mbasic-script", "version": 1, "name": ")" << name << R"(", "loop": true, "keys": [)" << keys << "]}";
+    f << R"({"format": "mbasic-script", "version": 1, "name": ")" << name << R"(", "loop": true, "keys": [)" << keys
+      << "]}";
   }
   auto seq = render_sequence(script.string(), frames, seed, 0.0);
   fs::remove(script);
@@ -161,7 +165,9 @@ Result<std::vector<cv::Mat>> faceless_frames(int n, std::uint32_t seed) {
       const cv::Scalar c(rng() % 256, rng() % 256, rng() % 256);
       const cv::Point a(static_cast<int>(rng() % 640), static_cast<int>(rng() % 480));
       if (k % 2) cv::circle(img, a, static_cast<int>(10 + rng() % 80), c, cv::FILLED);
-      else cv::rectangle(img, a, a + cv::Point(static_cast<int>(20 + rng() % 200), static_cast<int>(20 + rng() % 200)), c, cv::FILLED);
+      else
+        cv::rectangle(img, a, a + cv::Point(static_cast<int>(20 + rng() % 200), static_cast<int>(20 + rng() % 200)), c,
+                      cv::FILLED);
     }
     out.push_back(img);
   }
@@ -181,8 +187,8 @@ struct SyntheticScore {
 // mean signed error over a sequence's first kCalibrationFrames answered frames off the rest.
 constexpr int kCalibrationFrames = 5;
 
-void score_sequences(FeatureExtractor& ex, const std::vector<SyntheticSequence>& seqs, const std::vector<cv::Mat>& faceless,
-                     SyntheticScore& s) {
+void score_sequences(FeatureExtractor& ex, const std::vector<SyntheticSequence>& seqs,
+                     const std::vector<cv::Mat>& faceless, SyntheticScore& s) {
   for (const auto& seq : seqs) {
     ex.reset();
     std::array<Vec2, kFeaturePointCount> offset_sum{};
@@ -204,7 +210,8 @@ void score_sequences(FeatureExtractor& ex, const std::vector<SyntheticSequence>&
         s.max_err = std::max(s.max_err, e);
         const auto k = index(row.id);
         if (answered_here <= kCalibrationFrames) offset_sum[k] += d, ++offset_n[k];
-        else if (offset_n[k]) s.calibrated.add(row.id, glm::length(d - offset_sum[k] / static_cast<double>(offset_n[k])));
+        else if (offset_n[k])
+          s.calibrated.add(row.id, glm::length(d - offset_sum[k] / static_cast<double>(offset_n[k])));
       }
     }
   }
@@ -235,7 +242,8 @@ using test::RealFace;
 Result<std::vector<RealFace>> real_faces(DlibExtractor& dlib_ex) {
   std::error_code ec;
   if (!fs::is_directory(kRealPhotoDir, ec))
-    return make_error(ErrorCode::not_found, std::string("real photographs: ") + kRealPhotoDir + " not found (package libdlib19.1)");
+    return make_error(ErrorCode::not_found,
+                      std::string("real photographs: ") + kRealPhotoDir + " not found (package libdlib19.1)");
   std::vector<std::string> files;
   for (const auto& e : fs::directory_iterator(kRealPhotoDir, ec))
     if (e.path().extension() == ".jpg") files.push_back(e.path().string());
@@ -255,14 +263,17 @@ Result<std::vector<RealFace>> portrait_faces(DlibExtractor& dlib_ex) {
   for (const auto& p : kPortraits) {
     const std::string file = p.path[0] == '/' ? std::string(p.path) : std::string(kOpenCvDocHtml) + p.path;
     std::error_code ec;
-    if (!fs::exists(file, ec)) return make_error(ErrorCode::not_found, "portrait photographs: " + file + " not found (packages opencv-doc, python-matplotlib-data)");
+    if (!fs::exists(file, ec))
+      return make_error(ErrorCode::not_found,
+                        "portrait photographs: " + file + " not found (packages opencv-doc, python-matplotlib-data)");
     auto faces = test::real_faces_in(dlib_ex, file);
     if (!faces) return faces.error();
     for (auto& f : *faces)
       if (f.centre_x_fraction >= p.x_from && f.centre_x_fraction < p.x_to) out.push_back(std::move(f));
   }
   if (out.size() != kPortraits.size())
-    return make_error(ErrorCode::not_found, "portrait photographs: dlib found " + std::to_string(out.size()) + " faces, one a photograph expected");
+    return make_error(ErrorCode::not_found, "portrait photographs: dlib found " + std::to_string(out.size()) +
+                                                " faces, one a photograph expected");
   return out;
 }
 
@@ -295,14 +306,16 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
       fs::create_directories(dump_dir + "/crops");
       cv::imwrite(dump_dir + "/crops" + name + fs::path(f.image).stem().string() + ".png", f.crop);
     }
-    const double iod = glm::length(f.reference.at(FeaturePointId::eye_r_outer) - f.reference.at(FeaturePointId::eye_l_outer));
+    const double iod =
+        glm::length(f.reference.at(FeaturePointId::eye_r_outer) - f.reference.at(FeaturePointId::eye_l_outer));
     if (!a || !a->points.core_complete()) {
       ++failed;
       ++no_answer;
       per_face.push_back({{"image", f.image}, {"nme", nullptr}, {"error", a ? "incomplete" : a.error().message}});
       continue;
     }
-    const Vec2 across = (f.reference.at(FeaturePointId::eye_l_outer) - f.reference.at(FeaturePointId::eye_r_outer)) / iod;
+    const Vec2 across =
+        (f.reference.at(FeaturePointId::eye_l_outer) - f.reference.at(FeaturePointId::eye_r_outer)) / iod;
     const Vec2 down(-across.y, across.x);
     for (std::size_t k = 0; k < kCorePointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);
@@ -325,7 +338,8 @@ nlohmann::json score_real(FeatureExtractor& ex, const std::vector<RealFace>& fac
   std::sort(sorted.begin(), sorted.end());
   nlohmann::json bias = nlohmann::json::object();
   for (std::size_t k = 0; k < kCorePointCount && !nmes.empty(); ++k)
-    bias[std::string(feature_point_table()[k].name)] = {{"across", bias_sum[k].x / nmes.size()}, {"down", bias_sum[k].y / nmes.size()}};
+    bias[std::string(feature_point_table()[k].name)] = {{"across", bias_sum[k].x / nmes.size()},
+                                                        {"down", bias_sum[k].y / nmes.size()}};
   return {{"faces", faces.size()},
           {"answered", nmes.size()},
           {"no_answer", no_answer},
@@ -369,8 +383,10 @@ nlohmann::json jitter_of(FeatureExtractor& ex, const RealFace& face, int repeats
     auto a = ex.analyze(noisy);
     if (a && a->points.core_complete()) answers.push_back(a->points);
   }
-  const double iod = glm::length(face.reference.at(FeaturePointId::eye_r_outer) - face.reference.at(FeaturePointId::eye_l_outer));
-  if (static_cast<int>(answers.size()) != repeats) return {{"answered", answers.size()}, {"rms_eye_distances", nullptr}};
+  const double iod =
+      glm::length(face.reference.at(FeaturePointId::eye_r_outer) - face.reference.at(FeaturePointId::eye_l_outer));
+  if (static_cast<int>(answers.size()) != repeats)
+    return {{"answered", answers.size()}, {"rms_eye_distances", nullptr}};
   double total = 0;
   for (std::size_t k = 0; k < kCorePointCount; ++k) {
     Vec2 mean{0, 0};
@@ -415,15 +431,17 @@ nlohmann::json filter_lag(FeatureExtractor& ex, const SyntheticSequence& seq, do
         if (speed[i] >= fast) fastest += e, ++n_fast;
       }
     }
-    out[filtered ? "one_euro" : "raw"] = {{"mean_err_px", n_all ? all / n_all : 0.0}, {"fastest_tenth_mean_err_px", n_fast ? fastest / n_fast : 0.0}};
+    out[filtered ? "one_euro" : "raw"] = {{"mean_err_px", n_all ? all / n_all : 0.0},
+                                          {"fastest_tenth_mean_err_px", n_fast ? fastest / n_fast : 0.0}};
   }
   out["fastest_tenth_from_px_per_frame"] = fast;
   return out;
 }
 
 // The learned tracker's rows (mesh), beside dlib's where dlib runs.
-Result<nlohmann::json> mesh_rows(const Options& opt, const std::vector<SyntheticSequence>& seqs, const std::vector<cv::Mat>& faceless,
-                                 DlibExtractor& dlib_ex, const std::vector<RealFace>& faces, const std::vector<RealFace>& portraits) {
+Result<nlohmann::json> mesh_rows(const Options& opt, const std::vector<SyntheticSequence>& seqs,
+                                 const std::vector<cv::Mat>& faceless, DlibExtractor& dlib_ex,
+                                 const std::vector<RealFace>& faces, const std::vector<RealFace>& portraits) {
   nlohmann::json out;
   auto mesh = encoder::MeshExtractor::create();
   if (!mesh) return mesh.error();
@@ -437,11 +455,12 @@ Result<nlohmann::json> mesh_rows(const Options& opt, const std::vector<Synthetic
   score_sequences(**mesh, seqs, faceless, ms);
   out["synthetic_mesh"] = synthetic_json(ms);
   // The head turned to +-45 degrees of yaw (the bench's own script, not tuned on).
-  auto yaw45 = render_script_text("yaw45",
-                                  R"({"t": 0, "pose": {"yaw": 0, "z": 620}}, {"t": 1.5, "pose": {"yaw": 45, "pitch": 5, "z": 620}},)"
-                                  R"({"t": 3, "pose": {"yaw": 0, "z": 620}}, {"t": 4.5, "pose": {"yaw": -45, "pitch": -5, "z": 620}},)"
-                                  R"({"t": 6, "pose": {"yaw": 0, "z": 620}})",
-                                  opt.quick ? 30 : 180, opt.seed);
+  auto yaw45 = render_script_text(
+      "yaw45",
+      R"({"t": 0, "pose": {"yaw": 0, "z": 620}}, {"t": 1.5, "pose": {"yaw": 45, "pitch": 5, "z": 620}},)"
+      R"({"t": 3, "pose": {"yaw": 0, "z": 620}}, {"t": 4.5, "pose": {"yaw": -45, "pitch": -5, "z": 620}},)"
+      R"({"t": 6, "pose": {"yaw": 0, "z": 620}})",
+      opt.quick ? 30 : 180, opt.seed);
   if (!yaw45) return yaw45.error();
   const std::vector<SyntheticSequence> turn{*yaw45};
   const std::vector<cv::Mat> none;
@@ -489,7 +508,8 @@ Result<nlohmann::json> mesh_rows(const Options& opt, const std::vector<Synthetic
   dlib_ex.reset();
   speed["dlib_tracking_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += dlib_ex.analyze(f) ? 1 : 0; });
   speed["dlib_detect_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += (*dlib_detect)->analyze(f) ? 1 : 0; });
-  speed["mesh_tracking_vs_dlib_tracking"] = speed["mesh_tracking_fps"].get<double>() / speed["dlib_tracking_fps"].get<double>();
+  speed["mesh_tracking_vs_dlib_tracking"] =
+      speed["mesh_tracking_fps"].get<double>() / speed["dlib_tracking_fps"].get<double>();
   speed["mesh_detect_vs_dlib_detect"] = speed["mesh_detect_fps"].get<double>() / speed["dlib_detect_fps"].get<double>();
   speed["answered"] = sink;
   out["speed_mesh"] = speed;
@@ -508,13 +528,15 @@ Result<nlohmann::json> mesh_rows(const Options& opt, const std::vector<Synthetic
       score_sequences(**ex, {*seq}, none, sc);
       (*ex)->reset();
       const double fps = fps_of(seq->frames, [&](const cv::Mat& f) { sink += (*ex)->analyze(f) ? 1 : 0; });
-      row[name] = {{"answered", sc.answered}, {"frames", sc.frames}, {"mean_err_px", sc.err.mean()}, {"tracking_fps", fps}};
+      row[name] = {
+          {"answered", sc.answered}, {"frames", sc.frames}, {"mean_err_px", sc.err.mean()}, {"tracking_fps", fps}};
     }
     sizes[std::to_string(size.width) + "x" + std::to_string(size.height)] = row;
   }
   for (const char* name : {"mesh", "pfpe"}) {
     const double base = sizes["640x480"][name]["tracking_fps"].get<double>();
-    for (const char* big : {"1280x720", "1920x1080"}) sizes[big][name]["slowdown_vs_640x480"] = base / sizes[big][name]["tracking_fps"].get<double>();
+    for (const char* big : {"1280x720", "1920x1080"})
+      sizes[big][name]["slowdown_vs_640x480"] = base / sizes[big][name]["tracking_fps"].get<double>();
   }
   out["sizes"] = sizes;
   return out;
@@ -531,7 +553,8 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   out["single_thread"] = true;
 
   std::vector<SyntheticSequence> seqs;
-  for (const auto& [script, exposure] : {std::pair<const char*, double>{"talk", 0.0}, {"expressions", 0.0}, {"head-turn", 0.0}, {"mixed", 0.15}}) {
+  for (const auto& [script, exposure] :
+       {std::pair<const char*, double>{"talk", 0.0}, {"expressions", 0.0}, {"head-turn", 0.0}, {"mixed", 0.15}}) {
     auto s = render_sequence(script, n, opt.seed, exposure);
     if (!s) return s.error();
     seqs.push_back(std::move(*s));
@@ -569,7 +592,9 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
     auto faces = real_faces(**ref);
     if (!faces) return faces.error();
     PfpeExtractor detect_only(PfpeSettings{});
-    if (!detect_only.eye_detector_loaded()) return make_error(ErrorCode::not_found, std::string("eye cascade ") + encoder::kDefaultEyeCascade + " (opencv-data)");
+    if (!detect_only.eye_detector_loaded())
+      return make_error(ErrorCode::not_found,
+                        std::string("eye cascade ") + encoder::kDefaultEyeCascade + " (opencv-data)");
     if (!opt.dump_dir.empty()) fs::create_directories(opt.dump_dir);
     out["real"] = score_real(detect_only, *faces, opt.dump_dir);
     out["real"]["source"] = std::string(kRealPhotoDir) + "/*.jpg, every face dlib finds, cropped to 400x400";
@@ -579,25 +604,32 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
     paper_only.eye_cascade_path.clear();
     PfpeExtractor paper_pfpe(paper_only);
     const auto without = score_real(paper_pfpe, *faces);
-    out["real_without_eye_detector"] = {{"answered", without["answered"]}, {"mean_nme", without["mean_nme"]},
-                                        {"failure_rate", without["failure_rate"]}, {"mean_ms_per_face", without["mean_ms_per_face"]}};
+    out["real_without_eye_detector"] = {{"answered", without["answered"]},
+                                        {"mean_nme", without["mean_nme"]},
+                                        {"failure_rate", without["failure_rate"]},
+                                        {"mean_ms_per_face", without["mean_ms_per_face"]}};
     // dlib on its own crops: how far a re-run of the reference moves (not an accuracy figure).
     out["real_dlib_on_crops"] = score_real(**dlib_ex, *faces);
 
     auto portraits = portrait_faces(**ref);
     if (!portraits) return portraits.error();
     if (!opt.dump_dir.empty()) fs::create_directories(opt.dump_dir + "/portraits");
-    out["real_portraits"] = score_real(detect_only, *portraits, opt.dump_dir.empty() ? "" : opt.dump_dir + "/portraits");
-    out["real_portraits"]["source"] = "single-face colour photographs of opencv-doc and python-matplotlib-data, cropped to 400x400";
+    out["real_portraits"] =
+        score_real(detect_only, *portraits, opt.dump_dir.empty() ? "" : opt.dump_dir + "/portraits");
+    out["real_portraits"]["source"] =
+        "single-face colour photographs of opencv-doc and python-matplotlib-data, cropped to 400x400";
     const auto portraits_without = score_real(paper_pfpe, *portraits);
     // pfpe+dlib on the real faces: how many it answers and at what cost. No NME: the
     // fallback's answers are the reference's own backend on its own crops.
     auto each_alone = encoder::make_extractor("pfpe+dlib", false);
     if (!each_alone) return each_alone.error();
     const auto both = score_real(**each_alone, *faces);
-    out["real_pfpe_dlib"] = {{"faces", both["faces"]}, {"answered", both["answered"]}, {"answered_by_fallback", both["answered_by_fallback"]},
+    out["real_pfpe_dlib"] = {{"faces", both["faces"]},
+                             {"answered", both["answered"]},
+                             {"answered_by_fallback", both["answered_by_fallback"]},
                              {"mean_ms_per_face", both["mean_ms_per_face"]}};
-    out["real_portraits_without_eye_detector"] = {{"answered", portraits_without["answered"]}, {"mean_nme", portraits_without["mean_nme"]},
+    out["real_portraits_without_eye_detector"] = {{"answered", portraits_without["answered"]},
+                                                  {"mean_nme", portraits_without["mean_nme"]},
                                                   {"failure_rate", portraits_without["failure_rate"]}};
     real_set = std::move(*faces);
     portrait_set = std::move(*portraits);
@@ -610,7 +642,8 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   // the blink script, pfpe and the learned tracker.
   {
     std::vector<SyntheticSequence> mh;
-    for (const auto& [script, exposure] : {std::pair<const char*, double>{"talk", 0.0}, {"expressions", 0.0}, {"head-turn", 0.0}, {"blink", 0.0}}) {
+    for (const auto& [script, exposure] :
+         {std::pair<const char*, double>{"talk", 0.0}, {"expressions", 0.0}, {"head-turn", 0.0}, {"blink", 0.0}}) {
       auto s = render_sequence(script, n, opt.seed, exposure, {640, 480}, "makehuman");
       if (!s) return s.error();
       mh.push_back(std::move(*s));
@@ -622,9 +655,11 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
     if (!mh_mesh) return mh_mesh.error();
     SyntheticScore mm;
     score_sequences(**mh_mesh, mh, *faceless, mm);
-    out["synthetic_makehuman"] = {{"pfpe", synthetic_json(mp)}, {"mesh", synthetic_json(mm)},
-                                  {"sequences", {"talk", "expressions", "head-turn", "blink"}},
-                                  {"conditions", "cluttered background, noise sigma 3; neither analyzer tuned on this head"}};
+    out["synthetic_makehuman"] = {
+        {"pfpe", synthetic_json(mp)},
+        {"mesh", synthetic_json(mm)},
+        {"sequences", {"talk", "expressions", "head-turn", "blink"}},
+        {"conditions", "cluttered background, noise sigma 3; neither analyzer tuned on this head"}};
   }
 
   // Speed on the same frames: the talk sequence.
@@ -634,7 +669,8 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   no_tracking.tracking = false;
   PfpeExtractor detect_pfpe(no_tracking);
   cv::CascadeClassifier haar;
-  if (!haar.load(kHaarCascade)) return make_error(ErrorCode::not_found, std::string("Haar cascade ") + kHaarCascade + " (package opencv-data)");
+  if (!haar.load(kHaarCascade))
+    return make_error(ErrorCode::not_found, std::string("Haar cascade ") + kHaarCascade + " (package opencv-data)");
   int sink = 0;
   nlohmann::json speed;
   speed["pfpe_tracking_fps"] = fps_of(frames, [&](const cv::Mat& f) { sink += tracking_pfpe.analyze(f) ? 1 : 0; });
@@ -658,7 +694,8 @@ Result<nlohmann::json> run_analyzer_bench(const Options& opt) {
   speed["pfpe_tracking_vs_haar"] = speed["pfpe_tracking_fps"].get<double>() / speed["haar_fps"].get<double>();
   speed["pfpe_detect_vs_haar"] = speed["pfpe_detect_fps"].get<double>() / speed["haar_fps"].get<double>();
   // Like with like: tracking against dlib's tracking, full detection against its detection.
-  speed["pfpe_tracking_vs_dlib_tracking"] = speed["pfpe_tracking_fps"].get<double>() / speed["dlib_tracking_fps"].get<double>();
+  speed["pfpe_tracking_vs_dlib_tracking"] =
+      speed["pfpe_tracking_fps"].get<double>() / speed["dlib_tracking_fps"].get<double>();
   speed["pfpe_detect_vs_dlib_detect"] = speed["pfpe_detect_fps"].get<double>() / speed["dlib_fps"].get<double>();
   speed["frames"] = frames.size();
   speed["answered"] = sink;  // keeps the work from being optimised away

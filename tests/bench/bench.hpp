@@ -16,17 +16,17 @@ inline constexpr double kWireOverheadBytes = 20 + 8 + 12 + 16;
 
 struct Options {
   std::uint32_t seed = 1;
-  bool quick = false;  // a shorter run, for the ctest smoke test
+  bool quick = false;     // a shorter run, for the ctest smoke test
   bool long_run = false;  // reliability --long: the scenarios at their full lengths
   std::string only;  // reliability --only GROUP: one group of rows (pair, files, restarts, camera, control, many, load)
-  std::string dump_dir;  // analyzer: write each real-photo crop with both point sets drawn here
+  std::string dump_dir;             // analyzer: write each real-photo crop with both point sets drawn here
   std::vector<std::string> videos;  // video, fidelity --video FILE (repeatable): these clips instead of the set-up's
-  std::string extractor = "mesh";    // fidelity --extractor: the analyzer on the camera's and the display's frames
-  std::string render_mode = "textured";  // fidelity --render-mode
+  std::string extractor = "mesh";   // fidelity --extractor: the analyzer on the camera's and the display's frames
+  std::string render_mode = "textured";        // fidelity --render-mode
   PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
-  std::string plot_path;  // protocol --plot FILE: the rate-distortion curves as a PNG
-  int viewers = 20;       // relay --viewers N: native viewers through Janus
-  int browsers = 2;       // relay --browsers N: headless Chromium viewers (the browser page) at the same time
+  std::string plot_path;                       // protocol --plot FILE: the rate-distortion curves as a PNG
+  int viewers = 20;                            // relay --viewers N: native viewers through Janus
+  int browsers = 2;           // relay --browsers N: headless Chromium viewers (the browser page) at the same time
   std::string snapshot_path;  // relay --snapshot FILE.png: the first browser's textured frame
 };
 

@@ -15,7 +15,8 @@
 
 namespace mbasic::bench {
 
-cv::Mat cramer_rao_covariance(const FaceModel& face, const PinholeCamera& camera, const SynthesisParams& params, const HeadPose& pose,
-                              const std::vector<std::uint32_t>& extra, bool pose_known, double sigma_px);
+cv::Mat cramer_rao_covariance(const FaceModel& face, const PinholeCamera& camera, const SynthesisParams& params,
+                              const HeadPose& pose, const std::vector<std::uint32_t>& extra, bool pose_known,
+                              double sigma_px);
 
 }  // namespace mbasic::bench

@@ -10,7 +10,9 @@
 
 namespace {
 int usage() {
-  std::fputs("usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity|relay [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol) [--viewers N] [--browsers N] [--snapshot FILE.png] (relay)\n", stderr);
+  std::fputs(
+      "usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity|relay [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol) [--viewers N] [--browsers N] [--snapshot FILE.png] (relay)\n",
+      stderr);
   return 2;
 }
 }  // namespace
@@ -22,14 +24,38 @@ int main(int argc, char** argv) {
   for (int i = 2; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--json") continue;  // JSON is the only output format
-    if (a == "--quick") { opt.quick = true; continue; }
-    if (a == "--long") { opt.long_run = true; continue; }
-    if (a == "--dump" && i + 1 < argc) { opt.dump_dir = argv[++i]; continue; }
-    if (a == "--only" && i + 1 < argc) { opt.only = argv[++i]; continue; }
-    if (a == "--video" && i + 1 < argc) { opt.videos.emplace_back(argv[++i]); continue; }
-    if (a == "--extractor" && i + 1 < argc) { opt.extractor = argv[++i]; continue; }
-    if (a == "--render-mode" && i + 1 < argc) { opt.render_mode = argv[++i]; continue; }
-    if (a == "--plot" && i + 1 < argc) { opt.plot_path = argv[++i]; continue; }
+    if (a == "--quick") {
+      opt.quick = true;
+      continue;
+    }
+    if (a == "--long") {
+      opt.long_run = true;
+      continue;
+    }
+    if (a == "--dump" && i + 1 < argc) {
+      opt.dump_dir = argv[++i];
+      continue;
+    }
+    if (a == "--only" && i + 1 < argc) {
+      opt.only = argv[++i];
+      continue;
+    }
+    if (a == "--video" && i + 1 < argc) {
+      opt.videos.emplace_back(argv[++i]);
+      continue;
+    }
+    if (a == "--extractor" && i + 1 < argc) {
+      opt.extractor = argv[++i];
+      continue;
+    }
+    if (a == "--render-mode" && i + 1 < argc) {
+      opt.render_mode = argv[++i];
+      continue;
+    }
+    if (a == "--plot" && i + 1 < argc) {
+      opt.plot_path = argv[++i];
+      continue;
+    }
     if (a == "--viewers" && i + 1 < argc) {
       const int n = std::atoi(argv[++i]);
       if (n < 1 || n > 200) {
@@ -48,7 +74,10 @@ int main(int argc, char** argv) {
       opt.browsers = n;
       continue;
     }
-    if (a == "--snapshot" && i + 1 < argc) { opt.snapshot_path = argv[++i]; continue; }
+    if (a == "--snapshot" && i + 1 < argc) {
+      opt.snapshot_path = argv[++i];
+      continue;
+    }
     if (a == "--profile" && i + 1 < argc) {
       auto p = mbasic::point_profile_from_name(argv[++i]);
       if (!p) {

@@ -5,15 +5,14 @@
 #include <chrono>
 #include <cmath>
 
-#include "mbasic/protocol/frame_codec.hpp"
 #include "face_tracks.hpp"
+#include "mbasic/protocol/frame_codec.hpp"
 
 namespace mbasic::bench {
 namespace {
 
 using protocol::FrameDecoder;
 using protocol::FrameEncoder;
-
 
 struct RunResult {
   double payload_kbps = 0, wire_kbps = 0, max_err_px = 0, mean_payload_bytes = 0;
@@ -30,8 +29,8 @@ protocol::CodecSettings old_coder() {
   return s;
 }
 
-Result<RunResult> run(const std::vector<testing::TrackFrame>& track, double seconds, double q,
-                      double key_s, protocol::CodecSettings settings = {}) {
+Result<RunResult> run(const std::vector<testing::TrackFrame>& track, double seconds, double q, double key_s,
+                      protocol::CodecSettings settings = {}) {
   settings.quant_step_px = q;
   settings.key_interval_s = key_s;
   auto enc = FrameEncoder::create(settings);
@@ -46,8 +45,10 @@ Result<RunResult> run(const std::vector<testing::TrackFrame>& track, double seco
     if (!d) return d.error();
     r.states_agree &= dec.state_hash() == enc->state_hash();
     total += e->bytes.size();
-    if (e->type == protocol::FrameType::key) { ++r.keys; key_total += e->bytes.size(); }
-    else pred_total += e->bytes.size();
+    if (e->type == protocol::FrameType::key) {
+      ++r.keys;
+      key_total += e->bytes.size();
+    } else pred_total += e->bytes.size();
     for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
       if (!f.points.valid(static_cast<FeaturePointId>(i))) continue;
       const Vec2 err = d->points.position[i] - f.points.position[i];
@@ -64,12 +65,19 @@ Result<RunResult> run(const std::vector<testing::TrackFrame>& track, double seco
 }
 
 nlohmann::json to_json(const RunResult& r, double q, double key_s, const protocol::CodecSettings& settings) {
-  return {{"q_px", q}, {"key_interval_s", key_s}, {"version", settings.version}, {"rd_lambda", settings.rd_lambda},
+  return {{"q_px", q},
+          {"key_interval_s", key_s},
+          {"version", settings.version},
+          {"rd_lambda", settings.rd_lambda},
           {"payload_kbps", r.payload_kbps},
-          {"wire_kbps", r.wire_kbps}, {"max_err_px", r.max_err_px},
-          {"mean_payload_bytes", r.mean_payload_bytes}, {"key_frame_bytes_mean", r.key_bytes_mean},
-          {"predicted_frame_bytes_mean", r.predicted_bytes_mean}, {"key_frames", r.keys},
-          {"frames", r.frames}, {"encoder_decoder_states_agree", r.states_agree}};
+          {"wire_kbps", r.wire_kbps},
+          {"max_err_px", r.max_err_px},
+          {"mean_payload_bytes", r.mean_payload_bytes},
+          {"key_frame_bytes_mean", r.key_bytes_mean},
+          {"predicted_frame_bytes_mean", r.predicted_bytes_mean},
+          {"key_frames", r.keys},
+          {"frames", r.frames},
+          {"encoder_decoder_states_agree", r.states_agree}};
 }
 
 }  // namespace
@@ -80,8 +88,11 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
   ts.seed = opt.seed;
   const auto track = testing::make_face_tracks(ts);
   nlohmann::json out;
-  out["stream"] = {{"seconds", ts.seconds}, {"fps", ts.fps}, {"jitter_px", ts.jitter_px},
-                   {"seed", ts.seed}, {"points_per_frame", track.front().points.valid_count()}};
+  out["stream"] = {{"seconds", ts.seconds},
+                   {"fps", ts.fps},
+                   {"jitter_px", ts.jitter_px},
+                   {"seed", ts.seed},
+                   {"points_per_frame", track.front().points.valid_count()}};
   nlohmann::json table = nlohmann::json::array();
   bool all_agree = true;
   for (double q : {0.125, 0.25, 0.5, 1.0}) {
@@ -121,22 +132,22 @@ Result<nlohmann::json> run_protocol_bench(const Options& opt) {
   // Speed: encode + decode of the whole stream at the default settings, best of 5; the old
   // coder's in the same run.
   for (const auto& settings : {protocol::CodecSettings{}, old_coder()}) {
-  double best_us = 1e30;
-  for (int rep = 0; rep < 5; ++rep) {
-    auto enc = FrameEncoder::create(settings).value();
-    FrameDecoder dec;
-    std::size_t sink = 0;
-    const auto t0 = std::chrono::steady_clock::now();
-    for (const auto& f : track) {
-      auto e = enc.encode(protocol::Frame{f.points, f.timestamp_90k});
-      auto d = dec.decode(e->bytes);
-      sink += d->points.valid_mask;
+    double best_us = 1e30;
+    for (int rep = 0; rep < 5; ++rep) {
+      auto enc = FrameEncoder::create(settings).value();
+      FrameDecoder dec;
+      std::size_t sink = 0;
+      const auto t0 = std::chrono::steady_clock::now();
+      for (const auto& f : track) {
+        auto e = enc.encode(protocol::Frame{f.points, f.timestamp_90k});
+        auto d = dec.decode(e->bytes);
+        sink += d->points.valid_mask;
+      }
+      const auto t1 = std::chrono::steady_clock::now();
+      if (sink == 0) return make_error(ErrorCode::invalid_argument, "no frames decoded");
+      best_us = std::min(best_us, std::chrono::duration<double, std::micro>(t1 - t0).count() / track.size());
     }
-    const auto t1 = std::chrono::steady_clock::now();
-    if (sink == 0) return make_error(ErrorCode::invalid_argument, "no frames decoded");
-    best_us = std::min(best_us, std::chrono::duration<double, std::micro>(t1 - t0).count() / track.size());
-  }
-  out[settings.version == 1 ? "codec_us_per_frame_v1" : "codec_us_per_frame"] = best_us;
+    out[settings.version == 1 ? "codec_us_per_frame_v1" : "codec_us_per_frame"] = best_us;
   }
 
   auto truth = run_truth_block(opt);

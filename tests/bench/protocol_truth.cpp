@@ -41,7 +41,8 @@ struct TruthStream {
   std::vector<FeaturePointSet> truth;
 };
 
-Result<TruthStream> analyzed_stream(const std::string& script, const std::string& extractor, int frames, std::uint32_t seed) {
+Result<TruthStream> analyzed_stream(const std::string& script, const std::string& extractor, int frames,
+                                    std::uint32_t seed) {
   encoder::SyntheticCameraOptions so;
   so.script = script;
   so.seed = seed;
@@ -56,7 +57,8 @@ Result<TruthStream> analyzed_stream(const std::string& script, const std::string
     auto f = (*cam)->next();
     if (!f) return f.error();
     auto a = (*ex)->analyze(f->bgr);
-    s.measured.push_back(a ? std::optional<FeaturePointSet>(a->points.restricted_to(PointProfile::paper)) : std::nullopt);
+    s.measured.push_back(a ? std::optional<FeaturePointSet>(a->points.restricted_to(PointProfile::paper))
+                           : std::nullopt);
     s.truth.push_back(f->truth.points);
   }
   return s;
@@ -108,7 +110,8 @@ void add_error(const FeaturePointSet& a, const FeaturePointSet& truth, double& s
 
 // The stream coded at step q; with a target rate, from q under the rate control and measured
 // over its second half (the first is the control settling).
-Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSettings& settings, double target_kbps = 0) {
+Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSettings& settings,
+                                   double target_kbps = 0) {
   const double q = settings.quant_step_px;
   auto enc = protocol::FrameEncoder::create(settings);
   if (!enc) return enc.error();
@@ -146,7 +149,8 @@ Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSe
     if (!d) return d.error();
     agree &= dec.state_hash() == enc->state_hash();
     if (rate)
-      if (auto step = rate->on_frame(e->bytes.size(), ts / double(protocol::kRtpClockHz), e->type == protocol::FrameType::key))
+      if (auto step =
+              rate->on_frame(e->bytes.size(), ts / double(protocol::kRtpClockHz), e->type == protocol::FrameType::key))
         if (auto set = enc->set_quant_step(*step); !set) return set.error();
     if (i < first) continue;
     bytes += e->bytes.size();
@@ -162,21 +166,23 @@ Result<nlohmann::json> code_stream(const TruthStream& s, const protocol::CodecSe
   close_group();
   if (!joined_ok) return make_error(ErrorCode::invalid_argument, "protocol: frames that join_frames refused");
   const double seconds = (s.measured.size() - first) / kFps;
-  const double rmse = n_decoded ? std::sqrt(sq_decoded / n_decoded) : 0, own = n_measured ? std::sqrt(sq_measured / n_measured) : 0;
-  return nlohmann::json{{"q_px", q},
-                        {"version", settings.version},
-                        {"rd_lambda", settings.rd_lambda},
-                        {"payload_kbps", bytes * 8.0 / seconds / 1000},
-                        {"key_frame_kbps", key_bytes * 8.0 / seconds / 1000},
-                        {"wire_kbps", (bytes + kWireOverheadBytes * datagrams) * 8.0 / seconds / 1000},
-                        {"wire_kbps_3_a_datagram", (joined_bytes + kWireOverheadBytes * joined_datagrams) * 8.0 / seconds / 1000},
-                        {"payload_kbps_3_a_datagram", joined_bytes * 8.0 / seconds / 1000},
-                        {"rmse_to_truth_px", rmse},
-                        {"analyzer_rmse_to_truth_px", own},
-                        {"coding_adds_px", rmse - own},
-                        {"frames_coded", datagrams},
-                        {"final_step_px", enc->quant_step_px()},
-                        {"encoder_decoder_states_agree", agree}};
+  const double rmse = n_decoded ? std::sqrt(sq_decoded / n_decoded) : 0,
+               own = n_measured ? std::sqrt(sq_measured / n_measured) : 0;
+  return nlohmann::json{
+      {"q_px", q},
+      {"version", settings.version},
+      {"rd_lambda", settings.rd_lambda},
+      {"payload_kbps", bytes * 8.0 / seconds / 1000},
+      {"key_frame_kbps", key_bytes * 8.0 / seconds / 1000},
+      {"wire_kbps", (bytes + kWireOverheadBytes * datagrams) * 8.0 / seconds / 1000},
+      {"wire_kbps_3_a_datagram", (joined_bytes + kWireOverheadBytes * joined_datagrams) * 8.0 / seconds / 1000},
+      {"payload_kbps_3_a_datagram", joined_bytes * 8.0 / seconds / 1000},
+      {"rmse_to_truth_px", rmse},
+      {"analyzer_rmse_to_truth_px", own},
+      {"coding_adds_px", rmse - own},
+      {"frames_coded", datagrams},
+      {"final_step_px", enc->quant_step_px()},
+      {"encoder_decoder_states_agree", agree}};
 }
 
 // Rate (x, kbit/s, log scale) against RMSE to the truth (y, px), one polyline per stream.
@@ -207,12 +213,13 @@ Result<void> plot(const nlohmann::json& streams, const std::string& path) {
     cv::line(img, at(rate_lo, e), at(rate_hi, e), grid);
     cv::putText(img, cv::format("%.1f", e), at(rate_lo, e) + cv::Point(-40, 5), cv::FONT_HERSHEY_SIMPLEX, 0.45, axis);
   }
-  cv::putText(img, "payload kbit/s at 30 fps (log)", cv::Point(left + 180, h - 15), cv::FONT_HERSHEY_SIMPLEX, 0.55, axis);
+  cv::putText(img, "payload kbit/s at 30 fps (log)", cv::Point(left + 180, h - 15), cv::FONT_HERSHEY_SIMPLEX, 0.55,
+              axis);
   cv::putText(img, "RMSE to the truth, px", cv::Point(5, 20), cv::FONT_HERSHEY_SIMPLEX, 0.55, axis);
-  const std::array<cv::Scalar, 10> colours = {cv::Scalar(200, 60, 30), cv::Scalar(30, 130, 30), cv::Scalar(30, 30, 200),
-                                              cv::Scalar(160, 30, 160), cv::Scalar(30, 150, 200), cv::Scalar(90, 90, 90),
-                                              cv::Scalar(240, 160, 60), cv::Scalar(120, 200, 120), cv::Scalar(120, 120, 240),
-                                              cv::Scalar(0, 0, 0)};
+  const std::array<cv::Scalar, 10> colours = {
+      cv::Scalar(200, 60, 30),   cv::Scalar(30, 130, 30), cv::Scalar(30, 30, 200),  cv::Scalar(160, 30, 160),
+      cv::Scalar(30, 150, 200),  cv::Scalar(90, 90, 90),  cv::Scalar(240, 160, 60), cv::Scalar(120, 200, 120),
+      cv::Scalar(120, 120, 240), cv::Scalar(0, 0, 0)};
   int row = 0;
   for (const auto& [name, s] : streams.items()) {
     const cv::Scalar c = colours[static_cast<std::size_t>(row) % colours.size()];
@@ -244,7 +251,9 @@ Result<nlohmann::json> run_truth_block(const Options& opt) {
   for (const char* script : {"talk", "expressions"})
     for (const char* extractor : {"pfpe", "mesh"}) {
       auto s = analyzed_stream(script, extractor, frames, opt.seed);
-      if (!s) return make_error(s.error().code, std::string("protocol, ") + script + " with " + extractor + ": " + s.error().message);
+      if (!s)
+        return make_error(s.error().code,
+                          std::string("protocol, ") + script + " with " + extractor + ": " + s.error().message);
       // The coder's floor: the camera's true points themselves coded (a perfect analyzer and
       // denoiser), once a script.
       if (std::string(extractor) == "pfpe") streams.push_back(truth_stream(*s, script));
@@ -271,14 +280,17 @@ Result<nlohmann::json> run_truth_block(const Options& opt) {
     }
     std::size_t answered = 0;
     for (const auto& m : s.measured) answered += m.has_value();
-    out["streams"][s.name] = {{"frames", s.measured.size()}, {"frames_answered", answered}, {"curve", curve}, {"curve_v1", curve_v1}};
+    out["streams"][s.name] = {
+        {"frames", s.measured.size()}, {"frames_answered", answered}, {"curve", curve}, {"curve_v1", curve_v1}};
     // The three operating points: the old coder's default, the new default, the low-rate point.
     protocol::CodecSettings old_default, low_rate;
     old_default.version = 1;
     old_default.rd_lambda = 0;
     low_rate.quant_step_px = kLowRateStepPx;
     low_rate.rd_lambda = kLowRateLambda;
-    for (auto [name, settings] : {std::pair{"v1_default", old_default}, std::pair{"v2_default", protocol::CodecSettings{}}, std::pair{"v2_low_rate", low_rate}}) {
+    for (auto [name, settings] :
+         {std::pair{"v1_default", old_default}, std::pair{"v2_default", protocol::CodecSettings{}},
+          std::pair{"v2_low_rate", low_rate}}) {
       auto r = code_stream(s, settings);
       if (!r) return r.error();
       agree &= (*r)["encoder_decoder_states_agree"].get<bool>();

@@ -50,7 +50,7 @@ constexpr const char* kBase64 = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstu
 constexpr int kApiPort = 8288, kIngestPort = 5204;
 constexpr const char* kInsideEnv = "MBASIC_RELAY_NETNS";  // set inside the namespace
 constexpr double kKeyIntervalS = 1.0;                     // the encoder's default
-constexpr const char* kJanusMediaPorts = "20000-40000";    // relay/janus.jcfg.in's rtp_port_range
+constexpr const char* kJanusMediaPorts = "20000-40000";   // relay/janus.jcfg.in's rtp_port_range
 
 struct Viewer {
   std::string name;
@@ -70,7 +70,8 @@ class RelayRun {
   std::unique_ptr<Viewer> viewer(const std::string& name, const std::string& key, bool through_janus) {
     auto v = std::make_unique<Viewer>();
     v->name = name;
-    std::vector<std::string> args = {"--key", key, "--render", "none", "--stats-interval", "0", "--params-out", file(name + ".jsonl").string()};
+    std::vector<std::string> args = {
+        "--key", key, "--render", "none", "--stats-interval", "0", "--params-out", file(name + ".jsonl").string()};
     if (through_janus) {
       args.insert(args.end(), {"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--janus-secrets",
                                file("janus/secrets.env").string()});
@@ -79,8 +80,8 @@ class RelayRun {
       args.insert(args.end(), {"--in-band", "--listen", "127.0.0.1:" + std::to_string(v->port)});
     }
     v->joined_us = now_us();
-    v->decoder = std::make_unique<testing::Process>((reliability::bin_dir() / "mbasic-decoder").string(), args, std::vector<std::string>{},
-                                                    file(name + ".log").string());
+    v->decoder = std::make_unique<testing::Process>((reliability::bin_dir() / "mbasic-decoder").string(), args,
+                                                    std::vector<std::string>{}, file(name + ".log").string());
     return v;
   }
 
@@ -113,8 +114,10 @@ Seen seen(const fs::path& params, const std::map<std::uint32_t, std::pair<std::i
 // a 14-byte Ethernet header), by tshark.
 Result<long long> ip_bytes(const fs::path& capture) {
   const fs::path out = capture.string() + ".txt";
-  const std::string cmd = "tshark -r '" + capture.string() + "' -T fields -e ip.len > '" + out.string() + "' 2>/dev/null";
-  if (std::system(cmd.c_str()) != 0) return make_error(ErrorCode::io_error, "relay: tshark cannot read " + capture.string());
+  const std::string cmd =
+      "tshark -r '" + capture.string() + "' -T fields -e ip.len > '" + out.string() + "' 2>/dev/null";
+  if (std::system(cmd.c_str()) != 0)
+    return make_error(ErrorCode::io_error, "relay: tshark cannot read " + capture.string());
   long long sum = 0;
   std::ifstream in(out);
   for (long long n; in >> n;) sum += n;
@@ -142,7 +145,8 @@ struct PageSeen {
   std::vector<double> send_to_ready_ms, decode_render_ms;
   nlohmann::json summary;
 };
-PageSeen page_seen(const std::string& report, const std::map<std::uint32_t, std::pair<std::int64_t, std::uint64_t>>& sent,
+PageSeen page_seen(const std::string& report,
+                   const std::map<std::uint32_t, std::pair<std::int64_t, std::uint64_t>>& sent,
                    std::int64_t realtime_minus_monotonic_us) {
   PageSeen s;
   for (const auto& d : testing::json_lines(report)) {
@@ -153,14 +157,17 @@ PageSeen page_seen(const std::string& report, const std::map<std::uint32_t, std:
     const auto it = sent.find(d["ts90k"].get<std::uint32_t>());
     if (it == sent.end() || it->second.second != d["state_hash"].get<std::uint64_t>()) continue;
     ++s.exact;
-    const double ready_us = d["ready_epoch_ms"].get<double>() * 1000.0 - static_cast<double>(realtime_minus_monotonic_us);
+    const double ready_us =
+        d["ready_epoch_ms"].get<double>() * 1000.0 - static_cast<double>(realtime_minus_monotonic_us);
     s.send_to_ready_ms.push_back((ready_us - static_cast<double>(it->second.first)) / 1000.0);
   }
   return s;
 }
 
 std::int64_t realtime_minus_monotonic_us() {
-  const auto real = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch()).count();
+  const auto real =
+      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch())
+          .count();
   return real - now_us();
 }
 
@@ -171,21 +178,23 @@ Result<nlohmann::json> inside(const Options& opt) {
   const std::string key = testing::write_key_file("relay", '4');
   fs::create_directories(run.file("janus"));
   testing::Process janus(std::string(MBASIC_RELAY_DIR) + "/janus.sh",
-                         {run.file("janus").string(), "--api-port", std::to_string(kApiPort), "--ingest-port", std::to_string(kIngestPort),
-                          "--ice-iface", "mbr0"},
+                         {run.file("janus").string(), "--api-port", std::to_string(kApiPort), "--ingest-port",
+                          std::to_string(kIngestPort), "--ice-iface", "mbr0"},
                          {}, run.file("janus.out").string());
   if (!wait_for_file_text(run.file("janus/janus.log"), "HTTP webserver started", std::chrono::seconds(30)))
     return make_error(ErrorCode::unavailable, "relay: Janus did not start: " + slurp_file(run.file("janus.out")));
   // The wire leaving Janus towards the viewers: its media ports, outgoing.
-  testing::Process capture("dumpcap", {"-q", "-i", "lo", "-f", std::string("udp src portrange ") + kJanusMediaPorts, "-w",
-                                       run.file("janus_out.pcapng").string()},
+  testing::Process capture("dumpcap",
+                           {"-q", "-i", "lo", "-f", std::string("udp src portrange ") + kJanusMediaPorts, "-w",
+                            run.file("janus_out.pcapng").string()},
                            {}, run.file("dumpcap.log").string());
   std::vector<std::unique_ptr<Viewer>> viewers;
   for (int i = 0; i < viewers_n; ++i) viewers.push_back(run.viewer("viewer" + std::to_string(i), key, true));
   auto lan = run.viewer("lan", key, false);
   for (auto& v : viewers)
     if (!v->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(60)))
-      return make_error(ErrorCode::unavailable, "relay: " + v->name + " did not subscribe: " + slurp_file(run.file(v->name + ".log")));
+      return make_error(ErrorCode::unavailable,
+                        "relay: " + v->name + " did not subscribe: " + slurp_file(run.file(v->name + ".log")));
   // The browsers, on the page a viewer would load (textured and phong in turn), rendering.
   const auto secrets = testing::read_env_file(run.file("janus/secrets.env").string());
   testing::WebServer web;
@@ -210,23 +219,41 @@ Result<nlohmann::json> inside(const Options& opt) {
         std::this_thread::sleep_for(std::chrono::milliseconds(100));
     for (std::size_t i = 0; i < browsers.size(); ++i)
       if (!testing::page_opened(web, browser_names[i]))
-        return make_error(ErrorCode::unavailable, "relay: " + browser_names[i] + " did not open its data channel: " + browsers[i]->err_so_far());
+        return make_error(ErrorCode::unavailable, "relay: " + browser_names[i] +
+                                                      " did not open its data channel: " + browsers[i]->err_so_far());
   }
   if (!wait_for_file_text(run.file("dumpcap.log"), "Capturing on", std::chrono::seconds(10)))
     return make_error(ErrorCode::unavailable, "relay: dumpcap did not start: " + slurp_file(run.file("dumpcap.log")));
-  std::vector<std::string> enc_args = {"--source", "synthetic:talk", "--extractor", "truth", "--frames", std::to_string(frames), "--control",
-                                       "127.0.0.1:0", "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--send-to",
-                                       "127.0.0.1:" + std::to_string(lan->port), "--stats-interval", "0", "--truth-out",
+  std::vector<std::string> enc_args = {"--source",
+                                       "synthetic:talk",
+                                       "--extractor",
+                                       "truth",
+                                       "--frames",
+                                       std::to_string(frames),
+                                       "--control",
+                                       "127.0.0.1:0",
+                                       "--key",
+                                       key,
+                                       "--send-to",
+                                       "127.0.0.1:" + std::to_string(kIngestPort),
+                                       "--send-to",
+                                       "127.0.0.1:" + std::to_string(lan->port),
+                                       "--stats-interval",
+                                       "0",
+                                       "--truth-out",
                                        run.file("encoder.jsonl").string()};
   // --snapshot: the neutral frame on its carousel, so the first browser draws the face
   // textured (its bytes then count in the wire figures).
   if (!opt.snapshot_path.empty()) enc_args.insert(enc_args.end(), {"--carousel-kbps", "100"});
-  testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(), enc_args, {}, run.file("encoder.log").string());
-  if (!enc.wait_for_err("control on ", std::chrono::seconds(60))) return make_error(ErrorCode::unavailable, "relay: the encoder did not start");
+  testing::Process enc((reliability::bin_dir() / "mbasic-encoder").string(), enc_args, {},
+                       run.file("encoder.log").string());
+  if (!enc.wait_for_err("control on ", std::chrono::seconds(60)))
+    return make_error(ErrorCode::unavailable, "relay: the encoder did not start");
   const std::int64_t stream_start_us = now_us();
   // The late joiner, in the stream's middle, a little before a key frame (its subscription
   // takes some of that): at 4.45 s of 10 (--quick: 2.95 s of 7).
-  std::this_thread::sleep_for(std::chrono::milliseconds(static_cast<int>(std::max(500.0, frames / 30.0 * 1000 / 2 - 550))));
+  std::this_thread::sleep_for(
+      std::chrono::milliseconds(static_cast<int>(std::max(500.0, frames / 30.0 * 1000 / 2 - 550))));
   auto late = run.viewer("late", key, true);
   std::optional<std::int64_t> late_watching_us;
   if (late->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(10))) late_watching_us = now_us();
@@ -306,26 +333,34 @@ Result<nlohmann::json> inside(const Options& opt) {
       if (l.value("kind", "") == "snapshot") {
         auto rgba = from_base64(l["rgba"].get<std::string>());
         const int w = l["width"].get<int>(), h = l["height"].get<int>();
-        if (rgba.size() != static_cast<std::size_t>(w) * h * 4) return make_error(ErrorCode::unavailable, "relay: the snapshot's size is wrong");
+        if (rgba.size() != static_cast<std::size_t>(w) * h * 4)
+          return make_error(ErrorCode::unavailable, "relay: the snapshot's size is wrong");
         cv::Mat bgr;
         cv::cvtColor(cv::Mat(h, w, CV_8UC4, rgba.data()), bgr, cv::COLOR_RGBA2BGR);
-        if (!cv::imwrite(opt.snapshot_path, bgr)) return make_error(ErrorCode::io_error, "relay: cannot write " + opt.snapshot_path);
+        if (!cv::imwrite(opt.snapshot_path, bgr))
+          return make_error(ErrorCode::io_error, "relay: cannot write " + opt.snapshot_path);
       }
   auto janus_bytes = ip_bytes(run.file("janus_out.pcapng"));
   if (!janus_bytes) return janus_bytes.error();
-  const double seconds = enc_summary.value("seconds", (stream_end_us - stream_start_us) / 1e6);  // the encoder's streaming time
+  const double seconds =
+      enc_summary.value("seconds", (stream_end_us - stream_start_us) / 1e6);  // the encoder's streaming time
   const double datagrams = enc_summary.value("datagrams", 0.0), wire = enc_summary.value("wire_bytes", 0.0);
   // The encoder's wire is per destination; the late joiner's share of the capture is counted
   // in, so per viewer divides by the viewers weighted by the time they watched.
-  const double viewer_seconds = viewers_n * seconds + std::clamp((stream_end_us - viewers[viewers_n]->joined_us) / 1e6, 0.0, seconds);
+  const double viewer_seconds =
+      viewers_n * seconds + std::clamp((stream_end_us - viewers[viewers_n]->joined_us) / 1e6, 0.0, seconds);
   nlohmann::json out;
   out["viewers"] = viewers_n;
   out["frames_sent"] = sent.size();
   out["viewers_all_exact"] = exact_viewers;
   out["per_viewer"] = per_viewer;
-  out["send_to_ready_ms"] = {{"through_janus_p50", percentile(through, 0.5)}, {"through_janus_p99", percentile(through, 0.99)},
-                             {"lan_p50", percentile(direct, 0.5)}, {"lan_p99", percentile(direct, 0.99)},
-                             {"p99_ratio_janus_to_lan", percentile(direct, 0.99) > 0 ? percentile(through, 0.99) / percentile(direct, 0.99) : -1}};
+  out["send_to_ready_ms"] = {
+      {"through_janus_p50", percentile(through, 0.5)},
+      {"through_janus_p99", percentile(through, 0.99)},
+      {"lan_p50", percentile(direct, 0.5)},
+      {"lan_p99", percentile(direct, 0.99)},
+      {"p99_ratio_janus_to_lan",
+       percentile(direct, 0.99) > 0 ? percentile(through, 0.99) / percentile(direct, 0.99) : -1}};
   out["browsers"] = opt.browsers;
   out["browsers_all_exact"] = exact_browsers;
   out["per_browser"] = per_browser;
@@ -333,15 +368,18 @@ Result<nlohmann::json> inside(const Options& opt) {
   out["send_to_ready_ms"]["through_janus_browser_p99"] = percentile(through_browsers, 0.99);
   // The page's decode + render per frame (WebAssembly, then WebGL 2 on SwiftShader up to gl.finish).
   out["page_decode_render_ms"] = {{"p50", percentile(page_ms, 0.5)}, {"p99", percentile(page_ms, 0.99)}};
-  out["late_joiner"] = {{"decoded", late_decoded},
-                        {"exact", late_exact},
-                        {"first_exact_after_join_ms", late_first_ms ? *late_first_ms : -1},
-                        {"first_exact_after_watching_ms", late_first_after_watching_ms ? *late_first_after_watching_ms : -1},
-                        {"target_ms", kKeyIntervalS * 1000 + 100}};
+  out["late_joiner"] = {
+      {"decoded", late_decoded},
+      {"exact", late_exact},
+      {"first_exact_after_join_ms", late_first_ms ? *late_first_ms : -1},
+      {"first_exact_after_watching_ms", late_first_after_watching_ms ? *late_first_after_watching_ms : -1},
+      {"target_ms", kKeyIntervalS * 1000 + 100}};
   out["wire_kbps"] = {{"per_viewer_leaving_janus", *janus_bytes * 8 / viewer_seconds / 1000},
                       {"lan_with_udp_ipv4", (wire + 28 * datagrams) * 8 / seconds / 1000},
                       {"descriptions", enc_summary.value("description_bytes", 0.0) * 8 / seconds / 1000}};
-  out["encoder"] = {{"seconds", seconds}, {"datagrams", datagrams}, {"description_datagrams", enc_summary.value("description_datagrams", 0)}};
+  out["encoder"] = {{"seconds", seconds},
+                    {"datagrams", datagrams},
+                    {"description_datagrams", enc_summary.value("description_datagrams", 0)}};
   out["checks"]["every_viewer_exact"] = exact_viewers == viewers_n;
   out["checks"]["late_joiner_exact"] = late_decoded > 0 && late_exact == late_decoded;
   out["checks"]["every_browser_exact"] = exact_browsers == opt.browsers;
@@ -357,13 +395,16 @@ Result<nlohmann::json> run_relay_bench(const Options& opt) {
   const std::string setup =
       "set -e; ip link set lo up; ip link add mbr0 type veth peer name mbr1; ip link set mbr1 up; "
       "ip addr add 10.77.0.1/24 dev mbr0; ip link set mbr0 up; "
-      "export " + std::string(kInsideEnv) + "=1; exec \"$0\" relay --viewers " + std::to_string(opt.viewers) + " --browsers " +
-      std::to_string(opt.browsers) + (opt.quick ? " --quick" : "") + (opt.snapshot_path.empty() ? "" : " --snapshot \"$1\"");
+      "export " +
+      std::string(kInsideEnv) + "=1; exec \"$0\" relay --viewers " + std::to_string(opt.viewers) + " --browsers " +
+      std::to_string(opt.browsers) + (opt.quick ? " --quick" : "") +
+      (opt.snapshot_path.empty() ? "" : " --snapshot \"$1\"");
   const std::string snapshot = opt.snapshot_path.empty() ? "" : fs::absolute(opt.snapshot_path).string();
   const auto r = testing::run_process("unshare", {"--net", "/bin/sh", "-c", setup, self, snapshot});
   auto j = nlohmann::json::parse(r.out, nullptr, false);
   if (j.is_discarded() || !j.is_object())
-    return make_error(ErrorCode::unavailable, "relay: the run in the network namespace failed (exit " + std::to_string(r.exit_code) + "): " + r.err);
+    return make_error(ErrorCode::unavailable, "relay: the run in the network namespace failed (exit " +
+                                                  std::to_string(r.exit_code) + "): " + r.err);
   return j;
 }
 

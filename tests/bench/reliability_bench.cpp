@@ -40,7 +40,8 @@ nlohmann::json loopback(std::vector<std::string> args, std::string& error) {
   const auto r = testing::run_process((bin_dir() / "mbasic-loopback").string(), args);
   auto j = nlohmann::json::parse(r.out, nullptr, false);
   if (r.exit_code != 0 || j.is_discarded()) {
-    error = "mbasic-loopback exit " + std::to_string(r.exit_code) + ": " + r.err.substr(r.err.size() > 400 ? r.err.size() - 400 : 0);
+    error = "mbasic-loopback exit " + std::to_string(r.exit_code) + ": " +
+            r.err.substr(r.err.size() > 400 ? r.err.size() - 400 : 0);
     return nullptr;
   }
   return j;
@@ -63,9 +64,12 @@ nlohmann::json summary(const nlohmann::json& j) {
           {"lost", j["packets"]["lost"]},
           {"rejected", j["packets"]["rejected"]},
           {"duplicate", j["packets"]["duplicate"]},
-          {"proxy", {{"dropped", j["packets"]["proxy_dropped"]}, {"outage_dropped", j["packets"]["proxy_outage_dropped"]},
-                     {"duplicated", j["packets"]["proxy_duplicated"]}, {"reordered", j["packets"]["proxy_reordered"]},
-                     {"forged", j["packets"]["proxy_forged"]}}}};
+          {"proxy",
+           {{"dropped", j["packets"]["proxy_dropped"]},
+            {"outage_dropped", j["packets"]["proxy_outage_dropped"]},
+            {"duplicated", j["packets"]["proxy_duplicated"]},
+            {"reordered", j["packets"]["proxy_reordered"]},
+            {"forged", j["packets"]["proxy_forged"]}}}};
 }
 
 int as_int(const nlohmann::json& v) { return v.is_number() ? v.get<int>() : -1; }
@@ -76,7 +80,8 @@ bool exact_at_key_frames(const nlohmann::json& j) {
   return as_int(j["key_frames_decoded"]) > 0 && j["key_frames_state_equal"] == j["key_frames_decoded"];
 }
 
-Row pair_row(const std::string& name, const std::vector<std::string>& args, const std::function<bool(const nlohmann::json&)>& pass) {
+Row pair_row(const std::string& name, const std::vector<std::string>& args,
+             const std::function<bool(const nlohmann::json&)>& pass) {
   Row row{name, joined(args), nullptr, false};
   std::string error;
   const auto j = loopback(args, error);
@@ -90,15 +95,16 @@ Row pair_row(const std::string& name, const std::vector<std::string>& args, cons
 }
 
 // A daemon run that must fail with `code` and say `says` on stderr.
-Row refusal_row(const std::string& name, const std::string& injected, const std::string& daemon, const std::vector<std::string>& args,
-                int code, const std::string& says) {
+Row refusal_row(const std::string& name, const std::string& injected, const std::string& daemon,
+                const std::vector<std::string>& args, int code, const std::string& says) {
   const auto r = testing::run_process((bin_dir() / daemon).string(), args);
   Row row{name, injected, nullptr, false};
   // The line that says it (else the first).
   std::string said = r.err.substr(0, r.err.find('\n'));
   if (const auto at = r.err.find(says); at != std::string::npos) {
     const auto begin = r.err.rfind('\n', at), end = r.err.find('\n', at);
-    said = r.err.substr(begin == std::string::npos ? 0 : begin + 1, end == std::string::npos ? std::string::npos : end - begin - 1);
+    said = r.err.substr(begin == std::string::npos ? 0 : begin + 1,
+                        end == std::string::npos ? std::string::npos : end - begin - 1);
   }
   row.result = {{"exit", r.exit_code}, {"stderr", said.substr(0, 200)}};
   row.pass = r.exit_code == code && r.err.find(says) != std::string::npos;
@@ -108,16 +114,18 @@ Row refusal_row(const std::string& name, const std::string& injected, const std:
 std::vector<Row> files_and_flags() {
   std::vector<Row> rows;
   const fs::path dir = testing::scratch_dir();
-  const fs::path open_key = dir / "open.key", short_key = dir / "short.key", toml = dir / "bad.toml", pcap = dir / "cut.pcap",
-                 pcapng = dir / "cut.pcapng";
+  const fs::path open_key = dir / "open.key", short_key = dir / "short.key", toml = dir / "bad.toml",
+                 pcap = dir / "cut.pcap", pcapng = dir / "cut.pcapng";
   std::ofstream(open_key) << std::string(64, 'c') << "\n";
-  fs::permissions(open_key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::others_read, fs::perm_options::replace);
+  fs::permissions(open_key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::others_read,
+                  fs::perm_options::replace);
   std::ofstream(short_key) << std::string(60, 'c') << "\n";
   fs::permissions(short_key, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
   std::ofstream(toml) << "listen = [unterminated\n";
   {
     // A pcap file header and the first 10 bytes of a record header: cut mid-record.
-    const unsigned char head[] = {0xd4, 0xc3, 0xb2, 0xa1, 2, 0, 4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff, 0xff, 0, 0, 1, 0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
+    const unsigned char head[] = {0xd4, 0xc3, 0xb2, 0xa1, 2, 0, 4, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0xff,
+                                  0xff, 0,    0,    1,    0, 0, 0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10};
     std::ofstream(pcap, std::ios::binary).write(reinterpret_cast<const char*>(head), sizeof head);
     // A pcapng section header block (type, length 28, byte-order magic, version 1.0) cut
     // before its section length and trailer.
@@ -125,10 +133,13 @@ std::vector<Row> files_and_flags() {
     std::ofstream(pcapng, std::ios::binary).write(reinterpret_cast<const char*>(shb), sizeof shb);
   }
   rows.push_back(refusal_row("key_file_open_to_others", "key file mode 0604", "mbasic-decoder",
-                             {"--connect", "127.0.0.1:5005", "--key", open_key.string(), "--render", "none"}, 10, "chmod 600"));
+                             {"--connect", "127.0.0.1:5005", "--key", open_key.string(), "--render", "none"}, 10,
+                             "chmod 600"));
   rows.push_back(refusal_row("key_file_wrong_length", "60 hexadecimal digits", "mbasic-encoder",
-                             {"--source", "synthetic", "--frames", "3", "--key", short_key.string()}, 10, "64 hexadecimal digits"));
-  rows.push_back(refusal_row("bad_toml", "an unterminated array", "mbasic-decoder", {"--config", toml.string()}, 2, "line 1, column"));
+                             {"--source", "synthetic", "--frames", "3", "--key", short_key.string()}, 10,
+                             "64 hexadecimal digits"));
+  rows.push_back(refusal_row("bad_toml", "an unterminated array", "mbasic-decoder", {"--config", toml.string()}, 2,
+                             "line 1, column"));
   rows.push_back(refusal_row("truncated_pcap", "a pcap cut mid-record", "mbasic-decoder",
                              {"--replay", pcap.string(), "--render", "none", "--replay-fast"}, 12, "cut.pcap"));
   rows.push_back(refusal_row("truncated_pcapng", "a pcapng cut inside its section header", "mbasic-decoder",
@@ -143,9 +154,10 @@ std::vector<Row> files_and_flags() {
   if (fd >= 0 && ::bind(fd, reinterpret_cast<const sockaddr*>(&a), sizeof a) == 0 && ::listen(fd, 1) == 0 &&
       ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &n) == 0)
     port = std::to_string(ntohs(a.sin_port));
-  rows.push_back(refusal_row("control_port_in_use", "port " + port + " held by another socket", "mbasic-encoder",
-                             {"--source", "synthetic", "--frames", "3", "--control", "127.0.0.1:" + port, "--stats-interval", "0"}, 9,
-                             "in use"));
+  rows.push_back(
+      refusal_row("control_port_in_use", "port " + port + " held by another socket", "mbasic-encoder",
+                  {"--source", "synthetic", "--frames", "3", "--control", "127.0.0.1:" + port, "--stats-interval", "0"},
+                  9, "in use"));
   if (fd >= 0) ::close(fd);
   return rows;
 }
@@ -161,7 +173,8 @@ void pair_rows(std::vector<Row>& rows, bool long_run, const std::string& seed) {
                             [](const nlohmann::json& j) {
                               // A frame every tick (a decoded one, or the held face while a
                               // predicted frame lacks its reference), exact at every key frame.
-                              return exact_at_key_frames(j) && as_int(j["frames"]["rendered"]) >= 0.9 * as_int(j["frames"]["sent"]);
+                              return exact_at_key_frames(j) &&
+                                     as_int(j["frames"]["rendered"]) >= 0.9 * as_int(j["frames"]["sent"]);
                             }));
   }
   rows.push_back(pair_row("bursts", {"--frames", frames(loss_s), "--loss", "0.05", "--burst-ms", "30", "--seed", seed},
@@ -172,32 +185,41 @@ void pair_rows(std::vector<Row>& rows, bool long_run, const std::string& seed) {
   };
   rows.push_back(pair_row("outage_1s", {"--frames", frames(6), "--outage-at", "2", "--outage-ms", "1000"}, recovers));
   // Beyond RFC 3550's dropout (3000 datagrams, 100 s at 30 fps), compressed: 240 fps.
-  rows.push_back(pair_row("outage_3500_datagrams", {"--frames", "4300", "--fps", "240", "--outage-at", "1", "--outage-datagrams", "3500"},
+  rows.push_back(pair_row("outage_3500_datagrams",
+                          {"--frames", "4300", "--fps", "240", "--outage-at", "1", "--outage-datagrams", "3500"},
                           recovers));
   // A stream in its third sequence cycle, the outage across the next wrap.
   rows.push_back(pair_row("outage_across_a_wrap_in_cycle_3",
-                          {"--frames", frames(5), "--outage-at", "1", "--outage-ms", "1000", "--first-sequence", std::to_string(3 * 65536 - 45)},
+                          {"--frames", frames(5), "--outage-at", "1", "--outage-ms", "1000", "--first-sequence",
+                           std::to_string(3 * 65536 - 45)},
                           recovers));
   if (long_run) {
-    rows.push_back(pair_row("outage_120s", {"--frames", frames(130), "--outage-at", "4", "--outage-ms", "120000"}, recovers));
-    rows.push_back(pair_row("outage_20min", {"--frames", frames(20 * 60 + 10), "--outage-at", "4", "--outage-ms", "1200000"}, recovers));
-    rows.push_back(pair_row("outage_more_than_a_cycle", {"--frames", "70000", "--fps", "240", "--outage-at", "1", "--outage-datagrams", "66000"},
+    rows.push_back(
+        pair_row("outage_120s", {"--frames", frames(130), "--outage-at", "4", "--outage-ms", "120000"}, recovers));
+    rows.push_back(pair_row(
+        "outage_20min", {"--frames", frames(20 * 60 + 10), "--outage-at", "4", "--outage-ms", "1200000"}, recovers));
+    rows.push_back(pair_row("outage_more_than_a_cycle",
+                            {"--frames", "70000", "--fps", "240", "--outage-at", "1", "--outage-datagrams", "66000"},
                             recovers));
   }
   rows.push_back(pair_row("reorder_duplicates_jitter",
-                          {"--frames", frames(long_run ? 60 : 8), "--reorder", "0.1", "--duplicate", "0.05", "--jitter-ms", "5", "--seed", seed},
+                          {"--frames", frames(long_run ? 60 : 8), "--reorder", "0.1", "--duplicate", "0.05",
+                           "--jitter-ms", "5", "--seed", seed},
                           [](const nlohmann::json& j) {
                             // Each once (never more decoded than sent), the copies counted, exact.
-                            return exact_at_key_frames(j) && as_int(j["frames"]["decoded"]) <= as_int(j["frames"]["sent"]) &&
+                            return exact_at_key_frames(j) &&
+                                   as_int(j["frames"]["decoded"]) <= as_int(j["frames"]["sent"]) &&
                                    as_int(j["packets"]["duplicate"]) >= as_int(j["packets"]["proxy_duplicated"]) / 2;
                           }));
   // Six kinds in turn (mbasic-loopback --forge); --long: 108,000 forged in a minute.
-  rows.push_back(pair_row("forgery", {"--frames", frames(long_run ? 60 : 5), "--forge", long_run ? "60" : "6"}, [](const nlohmann::json& j) {
-    // Every genuine datagram decoded, every forged one refused, the state exact.
-    const int forged = as_int(j["packets"]["proxy_forged"]);
-    return forged > 0 && exact_at_key_frames(j) && j["frames"]["decoded"] == j["frames"]["sent"] &&
-           as_int(j["packets"]["rejected"]) + as_int(j["packets"]["duplicate"]) >= forged;
-  }));
+  rows.push_back(pair_row("forgery", {"--frames", frames(long_run ? 60 : 5), "--forge", long_run ? "60" : "6"},
+                          [](const nlohmann::json& j) {
+                            // Every genuine datagram decoded, every forged one refused, the state exact.
+                            const int forged = as_int(j["packets"]["proxy_forged"]);
+                            return forged > 0 && exact_at_key_frames(j) &&
+                                   j["frames"]["decoded"] == j["frames"]["sent"] &&
+                                   as_int(j["packets"]["rejected"]) + as_int(j["packets"]["duplicate"]) >= forged;
+                          }));
 }
 
 }  // namespace
@@ -208,14 +230,18 @@ Result<nlohmann::json> run_reliability_bench(const Options& opt) {
   std::vector<Row> rows;
   const std::vector<std::string> groups = {"pair", "files", "restarts", "camera", "control", "many", "load"};
   if (!opt.only.empty() && std::find(groups.begin(), groups.end(), opt.only) == groups.end())
-    return make_error(ErrorCode::invalid_argument, "--only: no group '" + opt.only + "' (pair, files, restarts, camera, control, many, load)");
+    return make_error(ErrorCode::invalid_argument,
+                      "--only: no group '" + opt.only + "' (pair, files, restarts, camera, control, many, load)");
   const auto want = [&](const char* group) { return opt.only.empty() || opt.only == group; };
   if (want("pair")) pair_rows(rows, long_run, seed);
   if (want("files"))
     for (auto& r : files_and_flags()) rows.push_back(std::move(r));
   const std::pair<const char*, std::vector<Row> (*)(bool)> daemon_groups[] = {
-      {"restarts", &reliability::restart_rows}, {"camera", &reliability::camera_rows}, {"control", &reliability::control_channel_rows},
-      {"many", &reliability::many_decoder_rows}, {"load", &reliability::load_rows}};
+      {"restarts", &reliability::restart_rows},
+      {"camera", &reliability::camera_rows},
+      {"control", &reliability::control_channel_rows},
+      {"many", &reliability::many_decoder_rows},
+      {"load", &reliability::load_rows}};
   for (const auto& [group, make] : daemon_groups)
     if (want(group))
       for (auto& r : make(long_run)) rows.push_back(std::move(r));

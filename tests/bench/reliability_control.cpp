@@ -101,8 +101,8 @@ Row reset_mid_stream(const Run& run, const testing::Process& encoder) {
     row.result = {{"error", "no key or no connection"}};
     return row;
   }
-  auto session = protocol::ControlSession::decoder(*key, protocol::random_session_nonce(), protocol::SessionClock::now(), {},
-                                                   testing::free_udp_port());
+  auto session = protocol::ControlSession::decoder(*key, protocol::random_session_nonce(),
+                                                   protocol::SessionClock::now(), {}, testing::free_udp_port());
   protocol::ControlFramer framer;
   const std::int64_t deadline = now_us() + 5000000;
   while (session.state() == protocol::SessionState::handshaking && now_us() < deadline) {
@@ -113,7 +113,8 @@ Row reset_mid_stream(const Run& run, const testing::Process& encoder) {
     const ssize_t n = ::recv(fd, buf, sizeof buf, 0);
     if (n <= 0) break;
     framer.feed(std::span<const std::uint8_t>(buf, static_cast<std::size_t>(n)));
-    for (auto m = framer.next(); m && m->has_value(); m = framer.next()) (void)session.on_message(**m, protocol::SessionClock::now());
+    for (auto m = framer.next(); m && m->has_value(); m = framer.next())
+      (void)session.on_message(**m, protocol::SessionClock::now());
   }
   const bool established = session.state() == protocol::SessionState::established;
   for (const auto& m : session.take_outgoing()) send_all(fd, protocol::serialize(m));  // its first report: ready
@@ -121,7 +122,8 @@ Row reset_mid_stream(const Run& run, const testing::Process& encoder) {
   reset(fd);
   sleep_ms(500);
   const std::string log = encoder.err_so_far();
-  const bool said = log.find("lost: Connection reset by peer") != std::string::npos || log.find("lost: End of file") != std::string::npos;
+  const bool said = log.find("lost: Connection reset by peer") != std::string::npos ||
+                    log.find("lost: End of file") != std::string::npos;
   row.result = {{"established", established}, {"encoder_logged_it", said}};
   row.pass = established && said;
   return row;
@@ -150,7 +152,8 @@ std::vector<Row> slow_peers(std::uint16_t port) {
         if (closed[k] >= 0 || (*set)[k] < 0) continue;
         pollfd p{(*set)[k], POLLIN, 0};
         std::uint8_t buf[4096];
-        if (::poll(&p, 1, 0) > 0 && ::recv((*set)[k], buf, sizeof buf, MSG_DONTWAIT) == 0) closed[k] = (now_us() - start) / 1000.0;
+        if (::poll(&p, 1, 0) > 0 && ::recv((*set)[k], buf, sizeof buf, MSG_DONTWAIT) == 0)
+          closed[k] = (now_us() - start) / 1000.0;
       }
     }
     sleep_ms(20);
@@ -159,19 +162,23 @@ std::vector<Row> slow_peers(std::uint16_t port) {
   for (int fd : loris) ::close(fd);
   auto row_of = [&](const std::string& name, const std::string& injected, const std::vector<double>& closed) {
     Row row{name, injected, nullptr, false};
-    const bool all = std::all_of(closed.begin(), closed.end(), [](double ms) { return ms >= 0 && ms <= kHandshakeMs + kCloseSlackMs; });
+    const bool all = std::all_of(closed.begin(), closed.end(),
+                                 [](double ms) { return ms >= 0 && ms <= kHandshakeMs + kCloseSlackMs; });
     row.result = {{"closed_after_ms", closed}, {"handshake_deadline_ms", kHandshakeMs}};
     row.pass = all;
     return row;
   };
   return {row_of("control_half_open", std::to_string(kEach) + " connections that send nothing", silent_closed),
-          row_of("control_slow_loris", std::to_string(kEach) + " connections sending a Hello a byte a second", loris_closed)};
+          row_of("control_slow_loris", std::to_string(kEach) + " connections sending a Hello a byte a second",
+                 loris_closed)};
 }
 
 // A flood: a thousand connection attempts a second for `seconds` from 127.0.0.1, each held
 // open to the end. The encoder keeps at most its handshake caps open and closes the rest.
 Row flood(std::uint16_t port, double seconds, const testing::Process& encoder) {
-  Row row{"control_flood", "1000 connection attempts a second for " + std::to_string(static_cast<int>(seconds)) + " s, held open", nullptr, false};
+  Row row{"control_flood",
+          "1000 connection attempts a second for " + std::to_string(static_cast<int>(seconds)) + " s, held open",
+          nullptr, false};
   // Each attempt holds a descriptor here: the soft limit raised to the hard one (a shell's
   // default of 1024 would end the flood early), and the attempts capped below it.
   rlimit lim{};
@@ -202,7 +209,8 @@ std::vector<Row> control_channel_rows(bool long_run) {
   Run run("control_channel");
   const double flood_s = long_run ? 30 : 3;
   auto* enc = run.encoder("enc", static_cast<int>(30 * (22 + flood_s)), {"--wait-decoders", "1"});
-  Row stream{"control_stream_unaffected", "all of the attacks above, while the encoder streams to a good decoder", nullptr, false};
+  Row stream{"control_stream_unaffected", "all of the attacks above, while the encoder streams to a good decoder",
+             nullptr, false};
   if (!enc->wait_for_err("control on ", std::chrono::seconds(60))) {
     stream.result = {{"error", "the encoder did not listen"}};
     return {stream};
@@ -229,8 +237,9 @@ std::vector<Row> control_channel_rows(bool long_run) {
                    {"refused_connections", es.is_object() ? es["control_refused"] : nlohmann::json(nullptr)},
                    {"refusal_log_lines", refusal_lines}};
   const double run_s = 22 + flood_s + 10;
-  stream.pass = re.exit_code == 0 && rd.exit_code == 0 && es.is_object() && ds.is_object() && ds["decoded"] == es["sent"] &&
-                ds["lost"] == 0 && after.fds <= before.fds && after.rss_kb - before.rss_kb < 2048 && refusal_lines >= 1 &&
+  stream.pass = re.exit_code == 0 && rd.exit_code == 0 && es.is_object() && ds.is_object() &&
+                ds["decoded"] == es["sent"] && ds["lost"] == 0 && after.fds <= before.fds &&
+                after.rss_kb - before.rss_kb < 2048 && refusal_lines >= 1 &&
                 static_cast<double>(refusal_lines) <= run_s;
   rows.push_back(std::move(stream));
   return rows;

@@ -55,9 +55,13 @@ Row decoder_restart() {
   const auto [re, rd, sent, frames] = finish(run, *enc, "enc", *second, "second");
   const auto recovery = exact_after(frames, restarted);
   const auto summary = summary_in(rd.err);
-  row.result = {{"recovery_ms", ms_or_null(recovery)}, {"decoded_after_restart", frames.size()}, {"lost", summary.is_object() ? summary["lost"] : nlohmann::json(nullptr)},
-                {"encoder_exit", re.exit_code}, {"decoder_exit", rd.exit_code}};
-  row.pass = re.exit_code == 0 && rd.exit_code == 0 && recovery && *recovery <= kKeyIntervalMs && summary.is_object() && summary["lost"] == 0;
+  row.result = {{"recovery_ms", ms_or_null(recovery)},
+                {"decoded_after_restart", frames.size()},
+                {"lost", summary.is_object() ? summary["lost"] : nlohmann::json(nullptr)},
+                {"encoder_exit", re.exit_code},
+                {"decoder_exit", rd.exit_code}};
+  row.pass = re.exit_code == 0 && rd.exit_code == 0 && recovery && *recovery <= kKeyIntervalMs && summary.is_object() &&
+             summary["lost"] == 0;
   return row;
 }
 
@@ -67,7 +71,8 @@ Row decoder_restart() {
 // the decoder too.
 Row encoder_restart(bool both) {
   Row row{both ? "restart_both" : "restart_encoder",
-          both ? "both daemons killed (SIGKILL) after 2 s and started again" : "the encoder killed (SIGKILL) after 2 s and started again",
+          both ? "both daemons killed (SIGKILL) after 2 s and started again"
+               : "the encoder killed (SIGKILL) after 2 s and started again",
           nullptr, false};
   Run run(row.name);
   std::string why;
@@ -91,9 +96,14 @@ Row encoder_restart(bool both) {
   const auto recovery = exact_after(frames, listening);
   const auto from_restart = exact_after(frames, restarted);
   const std::size_t sessions = count(rd.err, "established");
-  row.result = {{"recovery_ms", ms_or_null(recovery)}, {"from_restart_ms", ms_or_null(from_restart)}, {"sessions", sessions},
-                {"decoded_from_new_session", frames.size()}, {"encoder_exit", re.exit_code}, {"decoder_exit", rd.exit_code}};
-  row.pass = re.exit_code == 0 && rd.exit_code == 0 && recovery && *recovery <= kKeyIntervalMs && sessions == (both ? 1u : 2u);
+  row.result = {{"recovery_ms", ms_or_null(recovery)},
+                {"from_restart_ms", ms_or_null(from_restart)},
+                {"sessions", sessions},
+                {"decoded_from_new_session", frames.size()},
+                {"encoder_exit", re.exit_code},
+                {"decoder_exit", rd.exit_code}};
+  row.pass =
+      re.exit_code == 0 && rd.exit_code == 0 && recovery && *recovery <= kKeyIntervalMs && sessions == (both ? 1u : 2u);
   return row;
 }
 
@@ -102,7 +112,8 @@ Row encoder_restart(bool both) {
 // it gone after 10 s without an answer to its reports, connects again, and is exact within a
 // key interval of the encoder's return.
 Row encoder_stalled() {
-  Row row{"restart_encoder_stalled", "the encoder stopped (SIGSTOP) for 12 s, then continued (SIGCONT)", nullptr, false};
+  Row row{"restart_encoder_stalled", "the encoder stopped (SIGSTOP) for 12 s, then continued (SIGCONT)", nullptr,
+          false};
   Run run(row.name);
   std::string why;
   const auto pair = streaming(run, "enc", 30 * 20, "dec", {"--reconnect"}, why);
@@ -121,9 +132,10 @@ Row encoder_stalled() {
     if (f.capture_us >= resumed) fresh.push_back(f);
   const auto recovery = exact_after(fresh, resumed);
   const std::size_t sessions = count(rd.err, "established");
-  row.result = {{"decoder_noticed", noticed}, {"noticed_after_ms", noticed_ms}, {"recovery_ms", ms_or_null(recovery)}, {"sessions", sessions},
-                {"encoder_exit", re.exit_code}, {"decoder_exit", rd.exit_code}};
-  row.pass = re.exit_code == 0 && rd.exit_code == 0 && noticed && sessions == 2 && recovery && *recovery <= kKeyIntervalMs;
+  row.result = {{"decoder_noticed", noticed}, {"noticed_after_ms", noticed_ms}, {"recovery_ms", ms_or_null(recovery)},
+                {"sessions", sessions},       {"encoder_exit", re.exit_code},   {"decoder_exit", rd.exit_code}};
+  row.pass =
+      re.exit_code == 0 && rd.exit_code == 0 && noticed && sessions == 2 && recovery && *recovery <= kKeyIntervalMs;
   return row;
 }
 
@@ -135,7 +147,8 @@ Row encoder_stalled() {
 // or 5 ms more).
 Row starvation(bool long_run) {
   const double hog_s = long_run ? 30 : 5;
-  Row row{"starvation", "two CPU hogs (one per core) for " + std::to_string(static_cast<int>(hog_s)) + " s", nullptr, false};
+  Row row{"starvation", "two CPU hogs (one per core) for " + std::to_string(static_cast<int>(hog_s)) + " s", nullptr,
+          false};
   Run run("starvation");
   auto* enc = run.encoder("enc", static_cast<int>(30 * (hog_s + 9)));
   if (!enc->wait_for_err("control on ", kStartTimeout)) return failed(row, "the encoder did not listen");
@@ -150,16 +163,18 @@ Row starvation(bool long_run) {
   }  // the hogs killed here
   const std::int64_t hog_end = now_us();
   const auto [re, rd, sent, frames] = finish(run, *enc, "enc", *dec, "dec");
-  const auto before = latencies(frames, established + 500000, hog_start), during = latencies(frames, hog_start, hog_end),
-             after = latencies(frames, hog_end + 1000000, now_us());
-  const double p99_before = percentile(before, 0.99), p99_after = percentile(after, 0.99), max_during = percentile(during, 1.0);
+  const auto before = latencies(frames, established + 500000, hog_start),
+             during = latencies(frames, hog_start, hog_end), after = latencies(frames, hog_end + 1000000, now_us());
+  const double p99_before = percentile(before, 0.99), p99_after = percentile(after, 0.99),
+               max_during = percentile(during, 1.0);
   std::size_t sent_during = 0;
   for (const auto& [ts, f] : sent) sent_during += f.capture_us >= hog_start && f.capture_us < hog_end ? 1 : 0;
-  row.result = {{"latency_p99_before_ms", p99_before}, {"latency_p99_during_ms", percentile(during, 0.99)}, {"latency_max_during_ms", max_during},
-                {"latency_p99_after_ms", p99_after}, {"frames_sent_during", sent_during}, {"frames_decoded_during", during.size()},
-                {"encoder_exit", re.exit_code}, {"decoder_exit", rd.exit_code}};
-  row.pass = re.exit_code == 0 && rd.exit_code == 0 && !before.empty() && !after.empty() && !during.empty() && max_during < 1000 &&
-             p99_after <= std::max(2 * p99_before, p99_before + 5);
+  row.result = {{"latency_p99_before_ms", p99_before}, {"latency_p99_during_ms", percentile(during, 0.99)},
+                {"latency_max_during_ms", max_during}, {"latency_p99_after_ms", p99_after},
+                {"frames_sent_during", sent_during},   {"frames_decoded_during", during.size()},
+                {"encoder_exit", re.exit_code},        {"decoder_exit", rd.exit_code}};
+  row.pass = re.exit_code == 0 && rd.exit_code == 0 && !before.empty() && !after.empty() && !during.empty() &&
+             max_during < 1000 && p99_after <= std::max(2 * p99_before, p99_before + 5);
   return row;
 }
 
@@ -194,21 +209,31 @@ Row soak(bool long_run) {
   const double first = percentile(latencies(frames, start + 5000000, start + 5000000 + window_us), 0.99),
                last = percentile(latencies(frames, end - window_us, end), 0.99);
   std::vector<double> by_window;  // p99 of each window, for the row's reader
-  for (std::int64_t at = start; at + window_us <= end; at += window_us) by_window.push_back(percentile(latencies(frames, at, at + window_us), 0.99));
+  for (std::int64_t at = start; at + window_us <= end; at += window_us)
+    by_window.push_back(percentile(latencies(frames, at, at + window_us), 0.99));
   const long enc_growth = enc_last.rss_kb - enc_warm.rss_kb, dec_growth = dec_last.rss_kb - dec_warm.rss_kb;
   const auto summary = summary_in(rd.err);
   row.result = {{"latency_p99_first_ms", first},
                 {"latency_p99_last_ms", last},
                 {"latency_p99_by_window_ms", by_window},
-                {"encoder_rss_kb", {{"warm", enc_warm.rss_kb}, {"end", enc_last.rss_kb}, {"anon_growth", enc_last.anon_kb - enc_warm.anon_kb}, {"file_growth", enc_last.file_kb - enc_warm.file_kb}}},
-                {"decoder_rss_kb", {{"warm", dec_warm.rss_kb}, {"end", dec_last.rss_kb}, {"anon_growth", dec_last.anon_kb - dec_warm.anon_kb}, {"file_growth", dec_last.file_kb - dec_warm.file_kb}}},
+                {"encoder_rss_kb",
+                 {{"warm", enc_warm.rss_kb},
+                  {"end", enc_last.rss_kb},
+                  {"anon_growth", enc_last.anon_kb - enc_warm.anon_kb},
+                  {"file_growth", enc_last.file_kb - enc_warm.file_kb}}},
+                {"decoder_rss_kb",
+                 {{"warm", dec_warm.rss_kb},
+                  {"end", dec_last.rss_kb},
+                  {"anon_growth", dec_last.anon_kb - dec_warm.anon_kb},
+                  {"file_growth", dec_last.file_kb - dec_warm.file_kb}}},
                 {"sent", sent.size()},
                 {"decoded", frames.size()},
                 {"lost", summary.is_object() ? summary["lost"] : nlohmann::json(nullptr)},
                 {"encoder_exit", re.exit_code},
                 {"decoder_exit", rd.exit_code}};
-  row.pass = re.exit_code == 0 && rd.exit_code == 0 && first > 0 && last <= std::max(1.2 * first, first + kLatencyNoiseMs) && enc_growth < 2048 &&
-             dec_growth < 2048 && enc_last.rss_kb > 0 && frames.size() == sent.size() && summary.is_object() && summary["lost"] == 0;
+  row.pass = re.exit_code == 0 && rd.exit_code == 0 && first > 0 &&
+             last <= std::max(1.2 * first, first + kLatencyNoiseMs) && enc_growth < 2048 && dec_growth < 2048 &&
+             enc_last.rss_kb > 0 && frames.size() == sent.size() && summary.is_object() && summary["lost"] == 0;
   return row;
 }
 
@@ -218,13 +243,16 @@ Row soak(bool long_run) {
 // once it has decoded a second of the stream: every other one decodes every frame.
 Row many_decoders(int n, bool multicast, bool long_run) {
   const std::string name = std::string("many_decoders_") + std::to_string(n) + (multicast ? "_multicast" : "_unicast");
-  Row row{name, std::to_string(n) + (multicast ? " decoders of a multicast group" : " unicast decoders") + ", one stopped (SIGSTOP)",
+  Row row{name,
+          std::to_string(n) + (multicast ? " decoders of a multicast group" : " unicast decoders") +
+              ", one stopped (SIGSTOP)",
           nullptr, false};
   Run run(name);
   const int frames = 30 * (long_run ? 60 : 6);
   std::vector<std::string> enc_extra = {"--wait-decoders", std::to_string(n)}, dec_extra;
   if (multicast) {
-    enc_extra.insert(enc_extra.end(), {"--multicast", "239.255.71.9:" + std::to_string(testing::free_udp_port()), "--multicast-interface", "127.0.0.1"});
+    enc_extra.insert(enc_extra.end(), {"--multicast", "239.255.71.9:" + std::to_string(testing::free_udp_port()),
+                                       "--multicast-interface", "127.0.0.1"});
     dec_extra = {"--multicast-interface", "lo"};
   }
   auto* enc = run.encoder("enc", frames, enc_extra);
@@ -233,7 +261,8 @@ Row many_decoders(int n, bool multicast, bool long_run) {
   for (int k = 0; k < n; ++k) decs.push_back(run.decoder("dec" + std::to_string(k), dec_extra));
   // The first decoder stalls once it has a second of the stream.
   const auto deadline = std::chrono::steady_clock::now() + kStartTimeout;
-  while (read_lines(run.params("dec0")).size() < 30 && std::chrono::steady_clock::now() < deadline && !enc->poll()) sleep_ms(50);
+  while (read_lines(run.params("dec0")).size() < 30 && std::chrono::steady_clock::now() < deadline && !enc->poll())
+    sleep_ms(50);
   decs[0]->signal(SIGSTOP);
   const std::int64_t stalled = now_us();
   const auto re = enc->wait();
@@ -254,9 +283,12 @@ Row many_decoders(int n, bool multicast, bool long_run) {
   const auto encoder_summary = summary_in(re.err);
   // The encoder kept its pace: the stall cost the others nothing (at most a second late).
   const double streamed_s = (ended - stalled) / 1e6, expected_s = (frames - 30) / 30.0;
-  row.result = {{"others_with_every_frame", complete}, {"others", n - 1}, {"stream_after_stall_s", streamed_s},
+  row.result = {{"others_with_every_frame", complete},
+                {"others", n - 1},
+                {"stream_after_stall_s", streamed_s},
                 {"encoder_sent", encoder_summary.is_object() ? encoder_summary["sent"] : nlohmann::json(nullptr)},
-                {"incomplete_examples", others}, {"encoder_exit", re.exit_code}};
+                {"incomplete_examples", others},
+                {"encoder_exit", re.exit_code}};
   row.pass = re.exit_code == 0 && complete == n - 1 && exits_ok == n - 1 && streamed_s <= expected_s + 1.0;
   return row;
 }
@@ -269,11 +301,13 @@ Row many_decoders(int n, bool multicast, bool long_run) {
 Row camera_vanishes() {
   Row row{"camera_vanishes", "the V4L2 device unplugged after every 90 frames, back 1.5 s later", nullptr, false};
   Run run("camera_vanishes");
-  auto* enc = run.encoder("enc", 240, {"--source", "v4l2:/dev/video0", "--pixel-format", "MJPG", "--calibration-frames", "5"},
-                          {std::string("LD_PRELOAD=") + MBASIC_V4L2_SHIM, "ASAN_OPTIONS=verify_asan_link_order=0",
-                           std::string("MBASIC_SHIM_IMAGE=") + MBASIC_TEST_DATA + "/camera/synthetic_talk_0.png",
-                           "MBASIC_SHIM_UNPLUG_AFTER=90", "MBASIC_SHIM_REPLUG_MS=1500"});
-  if (!enc->wait_for_err("control on ", kStartTimeout)) return failed(row, "the encoder did not listen: " + enc->err_so_far().substr(0, 300));
+  auto* enc =
+      run.encoder("enc", 240, {"--source", "v4l2:/dev/video0", "--pixel-format", "MJPG", "--calibration-frames", "5"},
+                  {std::string("LD_PRELOAD=") + MBASIC_V4L2_SHIM, "ASAN_OPTIONS=verify_asan_link_order=0",
+                   std::string("MBASIC_SHIM_IMAGE=") + MBASIC_TEST_DATA + "/camera/synthetic_talk_0.png",
+                   "MBASIC_SHIM_UNPLUG_AFTER=90", "MBASIC_SHIM_REPLUG_MS=1500"});
+  if (!enc->wait_for_err("control on ", kStartTimeout))
+    return failed(row, "the encoder did not listen: " + enc->err_so_far().substr(0, 300));
   auto* dec = run.decoder("dec");
   const auto [re, rd, sent, frames] = finish(run, *enc, "enc", *dec, "dec");
   // The gap: the longest pause between frames the encoder sent.
@@ -285,22 +319,29 @@ Row camera_vanishes() {
     if (captures[k] - captures[k - 1] > gap_us) gap_us = captures[k] - captures[k - 1], back_us = captures[k];
   const auto recovery = exact_after(frames, back_us);
   const std::size_t sessions = count(rd.err, "established");
-  const bool said_gone = re.err.find("unplugged") != std::string::npos, said_back = re.err.find("frames again from") != std::string::npos;
-  row.result = {{"gap_ms", gap_us / 1000.0}, {"recovery_ms", ms_or_null(recovery)}, {"sessions", sessions}, {"sent", captures.size()},
-                {"decoded", frames.size()}, {"logged_gone", said_gone}, {"logged_back", said_back}, {"encoder_exit", re.exit_code},
+  const bool said_gone = re.err.find("unplugged") != std::string::npos,
+             said_back = re.err.find("frames again from") != std::string::npos;
+  row.result = {{"gap_ms", gap_us / 1000.0},   {"recovery_ms", ms_or_null(recovery)},
+                {"sessions", sessions},        {"sent", captures.size()},
+                {"decoded", frames.size()},    {"logged_gone", said_gone},
+                {"logged_back", said_back},    {"encoder_exit", re.exit_code},
                 {"decoder_exit", rd.exit_code}};
-  row.pass = re.exit_code == 0 && rd.exit_code == 0 && gap_us >= 1000000 && recovery && *recovery <= kKeyIntervalMs && sessions == 1 &&
-             said_gone && said_back && frames.size() == captures.size();
+  row.pass = re.exit_code == 0 && rd.exit_code == 0 && gap_us >= 1000000 && recovery && *recovery <= kKeyIntervalMs &&
+             sessions == 1 && said_gone && said_back && frames.size() == captures.size();
   return row;
 }
 
 }  // namespace
 
-std::vector<Row> restart_rows(bool) { return {decoder_restart(), encoder_restart(false), encoder_restart(true), encoder_stalled()}; }
+std::vector<Row> restart_rows(bool) {
+  return {decoder_restart(), encoder_restart(false), encoder_restart(true), encoder_stalled()};
+}
 
 std::vector<Row> load_rows(bool long_run) { return {starvation(long_run), soak(long_run)}; }
 
-std::vector<Row> many_decoder_rows(bool long_run) { return {many_decoders(16, false, long_run), many_decoders(32, true, long_run)}; }
+std::vector<Row> many_decoder_rows(bool long_run) {
+  return {many_decoders(16, false, long_run), many_decoders(32, true, long_run)};
+}
 
 std::vector<Row> camera_rows(bool) { return {camera_vanishes()}; }
 

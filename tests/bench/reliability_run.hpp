@@ -28,10 +28,13 @@ namespace fs = std::filesystem;
 
 inline std::int64_t now_us() {
   // The daemons' clock (steady, system-wide): their stamps and the scenario's compare.
-  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  return std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch())
+      .count();
 }
 
-inline void sleep_ms(double ms) { std::this_thread::sleep_for(std::chrono::microseconds(static_cast<std::int64_t>(ms * 1000))); }
+inline void sleep_ms(double ms) {
+  std::this_thread::sleep_for(std::chrono::microseconds(static_cast<std::int64_t>(ms * 1000)));
+}
 
 class Run {
  public:
@@ -53,14 +56,17 @@ class Run {
   // camera's true points (the faults here are not the analyzer's).
   testing::Process* encoder(const std::string& name, int frames, std::vector<std::string> extra = {},
                             std::vector<std::string> env = {}) {
-    std::vector<std::string> args = {"--frames", std::to_string(frames), "--control", control(), "--key", key_, "--truth-out",
-                                     truth(name).string(), "--stats-interval", "0"};
-    if (std::find(extra.begin(), extra.end(), "--source") == extra.end()) args.insert(args.end(), {"--source", "synthetic:talk", "--extractor", "truth"});
+    std::vector<std::string> args = {
+        "--frames", std::to_string(frames), "--control",          control(),          "--key",
+        key_,       "--truth-out",          truth(name).string(), "--stats-interval", "0"};
+    if (std::find(extra.begin(), extra.end(), "--source") == extra.end())
+      args.insert(args.end(), {"--source", "synthetic:talk", "--extractor", "truth"});
     args.insert(args.end(), extra.begin(), extra.end());
     return start(name, "mbasic-encoder", args, env);
   }
   testing::Process* decoder(const std::string& name, std::vector<std::string> extra = {}) {
-    std::vector<std::string> args = {"--connect", control(), "--key", key_, "--params-out", params(name).string(), "--stats-interval", "0"};
+    std::vector<std::string> args = {"--connect",           control(),          "--key", key_, "--params-out",
+                                     params(name).string(), "--stats-interval", "0"};
     if (std::find(extra.begin(), extra.end(), "--render") == extra.end()) args.insert(args.end(), {"--render", "none"});
     args.insert(args.end(), extra.begin(), extra.end());
     return start(name, "mbasic-decoder", args, {});
@@ -95,10 +101,14 @@ struct SentFrame {
 };
 using SentFrames = std::map<std::uint32_t, SentFrame>;
 // A frame's line of --truth-out that went out (the summary line has a count called "sent").
-inline bool sent_frame(const nlohmann::json& t) { return t.contains("ts90k") && t.value("kind", "") != "summary" && t["sent"].is_boolean() && t["sent"].get<bool>(); }
+inline bool sent_frame(const nlohmann::json& t) {
+  return t.contains("ts90k") && t.value("kind", "") != "summary" && t["sent"].is_boolean() && t["sent"].get<bool>();
+}
 inline void add_sent(SentFrames& frames, const fs::path& truth) {
   for (const auto& t : read_lines(truth))
-    if (sent_frame(t)) frames[t.at("ts90k").get<std::uint32_t>()] = {t.at("capture_us").get<std::int64_t>(), t.at("state_hash").get<std::uint64_t>()};
+    if (sent_frame(t))
+      frames[t.at("ts90k").get<std::uint32_t>()] = {t.at("capture_us").get<std::int64_t>(),
+                                                    t.at("state_hash").get<std::uint64_t>()};
 }
 
 // A decoder's frames joined with the encoders': when ready, exact or not, the latency.
@@ -113,7 +123,8 @@ inline std::vector<DecodedFrame> decoded(const fs::path& params, const SentFrame
     if (d.value("kind", "") != "params") continue;
     const auto it = sent.find(d.at("ts90k").get<std::uint32_t>());
     if (it == sent.end()) continue;
-    out.push_back({d.at("ready_us").get<std::int64_t>(), it->second.capture_us, it->second.state_hash == d.at("state_hash").get<std::uint64_t>()});
+    out.push_back({d.at("ready_us").get<std::int64_t>(), it->second.capture_us,
+                   it->second.state_hash == d.at("state_hash").get<std::uint64_t>()});
   }
   return out;
 }
@@ -126,8 +137,8 @@ struct PairOutcome {
 };
 // A decoder with --reconnect (`reconnecting`) would wait for the encoder's next session: the
 // encoder's Bye ends its part, and SIGTERM the rest.
-inline PairOutcome finish(const Run& run, testing::Process& encoder, const std::string& encoder_name, testing::Process& decoder,
-                          const std::string& decoder_name, bool reconnecting = false) {
+inline PairOutcome finish(const Run& run, testing::Process& encoder, const std::string& encoder_name,
+                          testing::Process& decoder, const std::string& decoder_name, bool reconnecting = false) {
   PairOutcome out;
   out.encoder = encoder.wait();
   if (reconnecting) {
@@ -154,7 +165,8 @@ inline double percentile(std::vector<double> v, double q) {
 }
 
 // Latencies of the frames captured in [from_us, to_us).
-inline std::vector<double> latencies(const std::vector<DecodedFrame>& frames, std::int64_t from_us, std::int64_t to_us) {
+inline std::vector<double> latencies(const std::vector<DecodedFrame>& frames, std::int64_t from_us,
+                                     std::int64_t to_us) {
   std::vector<double> out;
   for (const auto& f : frames)
     if (f.capture_us >= from_us && f.capture_us < to_us) out.push_back(f.latency_ms());
@@ -175,7 +187,9 @@ inline Footprint footprint(pid_t pid) {
   }
   std::error_code ec;
   f.fds = 0;
-  for (auto it = fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec); !ec && it != fs::directory_iterator(); it.increment(ec)) ++f.fds;
+  for (auto it = fs::directory_iterator("/proc/" + std::to_string(pid) + "/fd", ec);
+       !ec && it != fs::directory_iterator(); it.increment(ec))
+    ++f.fds;
   return f;
 }
 
@@ -193,6 +207,8 @@ inline nlohmann::json summary_in(const std::string& log) {
   return j.is_discarded() ? nlohmann::json(nullptr) : j;
 }
 
-inline nlohmann::json ms_or_null(const std::optional<double>& ms) { return ms ? nlohmann::json(*ms) : nlohmann::json(nullptr); }
+inline nlohmann::json ms_or_null(const std::optional<double>& ms) {
+  return ms ? nlohmann::json(*ms) : nlohmann::json(nullptr);
+}
 
 }  // namespace mbasic::bench::reliability

@@ -78,10 +78,13 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
         const auto t0 = std::chrono::steady_clock::now();
         auto img = (*renderer)->render(positions, view, {mode, false, false});
         if (!img) return img.error();
-        (mode == decoder::RenderMode::phong ? phong_s : gouraud_s) += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        (mode == decoder::RenderMode::phong ? phong_s : gouraud_s) +=
+            std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       }
     }
-    out["framed"] = {{"gouraud_640x480_fps", frames / gouraud_s}, {"phong_640x480_fps", frames / phong_s}, {"phong_vs_gouraud_fps", gouraud_s / phong_s}};
+    out["framed"] = {{"gouraud_640x480_fps", frames / gouraud_s},
+                     {"phong_640x480_fps", frames / phong_s},
+                     {"phong_vs_gouraud_fps", gouraud_s / phong_s}};
   }
   // Multisampling (the decoder's --msaa): phong and Gouraud with 4 samples a pixel, each
   // against its own mode without, frames interleaved so the machine's noise falls on both.
@@ -100,7 +103,8 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
           const auto t0 = std::chrono::steady_clock::now();
           auto img = r->render(positions, turning(i), {mode, false, false});
           if (!img) return img.error();
-          (r == renderer->get() ? plain_s : msaa_s) += std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+          (r == renderer->get() ? plain_s : msaa_s) +=
+              std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
         }
       }
       const std::string name(decoder::to_string(mode));
@@ -140,8 +144,8 @@ Result<nlohmann::json> run_render_bench(const Options& opt) {
     const std::string key = gap_ms > 0 ? "gouraud_every_33ms" : "gouraud_back_to_back";
     out[key] = {{"frame_ms_p50", median(wall)}, {"cpu_ms_p50", median(cpu)}, {"frames", paced}};
   }
-  out["gouraud_every_33ms_vs_back_to_back"] =
-      out["gouraud_every_33ms"]["frame_ms_p50"].get<double>() / out["gouraud_back_to_back"]["frame_ms_p50"].get<double>();
+  out["gouraud_every_33ms_vs_back_to_back"] = out["gouraud_every_33ms"]["frame_ms_p50"].get<double>() /
+                                              out["gouraud_back_to_back"]["frame_ms_p50"].get<double>();
   // Each built-in head, Gouraud 640x480 with read-back, the same talking, turning frames,
   // interleaved (a frame of each in turn) so the machine's noise falls on both alike.
   {

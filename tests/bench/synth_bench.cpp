@@ -39,9 +39,12 @@ struct Stats {
   std::vector<double> rot, trans, us;
   int failures = 0;
   nlohmann::json json() const {
-    return {{"rot_err_deg_median", percentile(rot, 0.5)}, {"rot_err_deg_p95", percentile(rot, 0.95)},
-            {"trans_err_mm_median", percentile(trans, 0.5)}, {"trans_err_mm_p95", percentile(trans, 0.95)},
-            {"us_per_call", percentile(us, 0.5)}, {"failures", failures}};
+    return {{"rot_err_deg_median", percentile(rot, 0.5)},
+            {"rot_err_deg_p95", percentile(rot, 0.95)},
+            {"trans_err_mm_median", percentile(trans, 0.5)},
+            {"trans_err_mm_p95", percentile(trans, 0.95)},
+            {"us_per_call", percentile(us, 0.5)},
+            {"failures", failures}};
   }
   void add(const HeadPose& truth, const RigidTransform& est, double us_call) {
     rot.push_back(rad_to_deg(rotation_angle_between(est.rotation, truth.head_to_camera.rotation)));
@@ -98,7 +101,10 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     bool inside = true;
     for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
       const auto p = cam.project(s.pose.head_to_camera.apply(pts[i]));
-      if (!p || !cam.in_image(*p)) { inside = false; break; }
+      if (!p || !cam.in_image(*p)) {
+        inside = false;
+        break;
+      }
       s.clean.set(static_cast<FeaturePointId>(i), *p);
       s.noisy.set(static_cast<FeaturePointId>(i), *p + Vec2(noise(rng), noise(rng)));
     }
@@ -108,7 +114,10 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     const auto all = face.all_points(s.params);
     for (std::size_t i = kFeaturePointCount; i < kMaxPointCount && inside; ++i) {
       const auto p = cam.project(s.pose.head_to_camera.apply(all[i]));
-      if (!p || !cam.in_image(*p)) { inside = false; break; }
+      if (!p || !cam.in_image(*p)) {
+        inside = false;
+        break;
+      }
       s.clean_lips.set(static_cast<FeaturePointId>(i), *p);
       s.noisy_lips.set(static_cast<FeaturePointId>(i), *p + Vec2(noise(lips_rng), noise(lips_rng)));
     }
@@ -134,11 +143,13 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     auto run = [&](Stats& stats, auto&& solve) {
       decoder::PoseResult pr;
       bool ok = true;
-      const double us = time_us([&] {
-        auto r = solve();
-        ok = r.ok();
-        if (ok) pr = *r;
-      }, reps);
+      const double us = time_us(
+          [&] {
+            auto r = solve();
+            ok = r.ok();
+            if (ok) pr = *r;
+          },
+          reps);
       if (ok) stats.add(s.pose, pr.pose.head_to_camera, us);
       else ++stats.failures;
     };
@@ -147,14 +158,19 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     run(paper, [&] { return decoder::solve_pose_paper(cam, s.noisy, model); });
     std::vector<cv::Point2d> image, image_all;
     for (auto id : kRigidPoints) image.emplace_back(s.noisy.at(id).x, s.noisy.at(id).y);
-    for (std::size_t i = 0; i < kCorePointCount; ++i) image_all.emplace_back(s.noisy.position[i].x, s.noisy.position[i].y);
-    for (auto [method, stats, all] : {std::tuple{cv::SOLVEPNP_SQPNP, &sqpnp, false}, std::tuple{cv::SOLVEPNP_EPNP, &epnp, false},
-                                      std::tuple{cv::SOLVEPNP_SQPNP, &sqpnp_all, true}}) {
+    for (std::size_t i = 0; i < kCorePointCount; ++i)
+      image_all.emplace_back(s.noisy.position[i].x, s.noisy.position[i].y);
+    for (auto [method, stats, all] :
+         {std::tuple{cv::SOLVEPNP_SQPNP, &sqpnp, false}, std::tuple{cv::SOLVEPNP_EPNP, &epnp, false},
+          std::tuple{cv::SOLVEPNP_SQPNP, &sqpnp_all, true}}) {
       cv::Mat rvec, tvec;
       bool cv_ok = false;
-      const double us = time_us([&] {
-        cv_ok = cv::solvePnP(all ? object_all : object, all ? image_all : image, k, cv::noArray(), rvec, tvec, false, method);
-      }, reps);
+      const double us = time_us(
+          [&] {
+            cv_ok = cv::solvePnP(all ? object_all : object, all ? image_all : image, k, cv::noArray(), rvec, tvec,
+                                 false, method);
+          },
+          reps);
       if (cv_ok) stats->add(s.pose, from_cv(rvec, tvec), us);
       else ++stats->failures;
     }
@@ -162,13 +178,15 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   nlohmann::json out;
   out["samples"] = samples.size();
   out["seed"] = opt.seed;
-  out["pose"] = {{"refined", refined.json()}, {"refined_rigid", refined_rigid.json()}, {"paper", paper.json()},
-                 {"opencv_sqpnp", sqpnp.json()}, {"opencv_epnp", epnp.json()}, {"opencv_sqpnp_all_points", sqpnp_all.json()}};
+  out["pose"] = {{"refined", refined.json()},  {"refined_rigid", refined_rigid.json()},
+                 {"paper", paper.json()},      {"opencv_sqpnp", sqpnp.json()},
+                 {"opencv_epnp", epnp.json()}, {"opencv_sqpnp_all_points", sqpnp_all.json()}};
   const double sq_rot = percentile(sqpnp.rot, 0.5), sq_us = percentile(sqpnp.us, 0.5);
   out["pose"]["refined_vs_sqpnp"] = {{"rot_err_ratio", percentile(refined.rot, 0.5) / sq_rot},
                                      {"time_ratio", percentile(refined.us, 0.5) / sq_us}};
-  out["pose"]["refined_vs_sqpnp_all_points"] = {{"rot_err_ratio", percentile(refined.rot, 0.5) / percentile(sqpnp_all.rot, 0.5)},
-                                                {"time_ratio", percentile(refined.us, 0.5) / percentile(sqpnp_all.us, 0.5)}};
+  out["pose"]["refined_vs_sqpnp_all_points"] = {
+      {"rot_err_ratio", percentile(refined.rot, 0.5) / percentile(sqpnp_all.rot, 0.5)},
+      {"time_ratio", percentile(refined.us, 0.5) / percentile(sqpnp_all.us, 0.5)}};
   out["pose"]["paper_vs_sqpnp"] = {{"rot_err_ratio", percentile(paper.rot, 0.5) / sq_rot},
                                    {"time_ratio", percentile(paper.us, 0.5) / sq_us}};
 
@@ -183,8 +201,10 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
       std::vector<double> us, best_err;  // best_err: the solution nearest the truth, rad + mm/1000
       int found = 0, solutions = 0;
       nlohmann::json json(std::size_t n) const {
-        return {{"us_per_call", percentile(us, 0.5)}, {"true_pose_found", double(found) / n},
-                {"solutions_mean", double(solutions) / n}, {"best_err_median", percentile(best_err, 0.5)},
+        return {{"us_per_call", percentile(us, 0.5)},
+                {"true_pose_found", double(found) / n},
+                {"solutions_mean", double(solutions) / n},
+                {"best_err_median", percentile(best_err, 0.5)},
                 {"best_err_max", percentile(best_err, 1.0)}};
       }
     } grunert, lambda, cv_p3p, cv_ap3p;
@@ -232,8 +252,10 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
       }
     }
     const auto n_s = samples.size();
-    out["p3p"] = {{"grunert", grunert.json(n_s)}, {"lambda_twist", lambda.json(n_s)},
-                  {"opencv_p3p", cv_p3p.json(n_s)}, {"opencv_ap3p", cv_ap3p.json(n_s)},
+    out["p3p"] = {{"grunert", grunert.json(n_s)},
+                  {"lambda_twist", lambda.json(n_s)},
+                  {"opencv_p3p", cv_p3p.json(n_s)},
+                  {"opencv_ap3p", cv_ap3p.json(n_s)},
                   {"lambda_twist_vs_grunert_time_ratio", percentile(lambda.us, 0.5) / percentile(grunert.us, 0.5)},
                   {"lambda_twist_vs_opencv_ap3p_time_ratio", percentile(lambda.us, 0.5) / percentile(cv_ap3p.us, 0.5)}};
   }
@@ -281,7 +303,8 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     auto r = decoder::invert_joint(face, cam, pose, exact ? (lips ? s.clean_lips : s.clean) : noisy, {}, jo);
     if (!r) return false;
     if (!exact)
-      (lips ? joint_pose_lips : joint_pose).add(s.pose, r->pose.head_to_camera, std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
+      (lips ? joint_pose_lips : joint_pose)
+          .add(s.pose, r->pose.head_to_camera, std::chrono::duration<double, std::micro>(Clock::now() - t0).count());
     est = r->params;
     return true;
   };
@@ -327,12 +350,12 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
       per_sample.push_back(std::sqrt(trace / kParamCount));
     }
     nlohmann::json by_param;
-    for (const auto& row : param_table()) by_param[std::string(row.name)] = percentile(per_param[static_cast<std::size_t>(row.id)], 0.5);
+    for (const auto& row : param_table())
+      by_param[std::string(row.name)] = percentile(per_param[static_cast<std::size_t>(row.id)], 0.5);
     // The median: a few samples (a muscle's points hidden in a fold, two muscles pulling alike)
     // are nearly singular and would swamp a mean.
-    return nlohmann::json{{"rmse_median", percentile(per_sample, 0.5)},
-                          {"samples", per_sample.size()},
-                          {"sd_median_by_param", by_param}};
+    return nlohmann::json{
+        {"rmse_median", percentile(per_sample, 0.5)}, {"samples", per_sample.size()}, {"sd_median_by_param", by_param}};
   };
   const auto crb_known = crb_rmse(true), crb_unknown = crb_rmse(false);
   // The yardstick below which the prior, not the points, is doing the work: the neutral face
@@ -344,25 +367,33 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   const auto p0 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, true, e); });
   const auto p5 = rmse_of([&](const Sample& s, SynthesisParams& e) { return paper_inv(s, false, e); });
   out["pose"]["joint_with_expression"] = joint_pose.json();
-  out["inversion"] = {{"joint", {{"rmse_exact_sigma0", j0["rmse"]}, {"rmse_estimated_sigma05", j5["rmse"]},
-                                 {"rmse_true_pose_sigma05", jt5["rmse"]},
-                                 {"cramer_rao_rmse_sigma05", {{"pose_known", crb_known}, {"pose_unknown", crb_unknown}}},
-                                 {"rmse_neutral_guess", neutral_guess["rmse"]},
-                                 {"vertex_error_mm_median_estimated_sigma05", j5["vertex_error_mm_median"]},
-                                 {"vertex_error_mm_median_neutral_guess", neutral_guess["vertex_error_mm_median"]},
-                                 {"vertex_error_vs_neutral_guess", j5["vertex_error_mm_median"].get<double>() /
-                                                                       neutral_guess["vertex_error_mm_median"].get<double>()},
-                                 {"moving_skin_vertices", moving.size()},
-                                 {"exact_sigma0", j0},
-                                 {"estimated_sigma05", j5}, {"true_pose_sigma05", jt5}}},
-                      {"joint_profile1", {{"rmse_estimated_sigma05", j5_lips["rmse"]},
-                                          {"vertex_error_mm_median_estimated_sigma05", j5_lips["vertex_error_mm_median"]},
-                                          {"vertex_error_vs_profile0", j5_lips["vertex_error_mm_median"].get<double>() /
-                                                                           j5["vertex_error_mm_median"].get<double>()},
-                                          {"estimated_sigma05", j5_lips}, {"true_pose_sigma05", jt5_lips},
-                                          {"pose", joint_pose_lips.json()}}},
-                      {"paper", {{"rmse_exact_sigma0", p0["rmse"]}, {"rmse_estimated_sigma05", p5["rmse"]},
-                                 {"exact_sigma0", p0}, {"estimated_sigma05", p5}}}};
+  out["inversion"] = {{"joint",
+                       {{"rmse_exact_sigma0", j0["rmse"]},
+                        {"rmse_estimated_sigma05", j5["rmse"]},
+                        {"rmse_true_pose_sigma05", jt5["rmse"]},
+                        {"cramer_rao_rmse_sigma05", {{"pose_known", crb_known}, {"pose_unknown", crb_unknown}}},
+                        {"rmse_neutral_guess", neutral_guess["rmse"]},
+                        {"vertex_error_mm_median_estimated_sigma05", j5["vertex_error_mm_median"]},
+                        {"vertex_error_mm_median_neutral_guess", neutral_guess["vertex_error_mm_median"]},
+                        {"vertex_error_vs_neutral_guess", j5["vertex_error_mm_median"].get<double>() /
+                                                              neutral_guess["vertex_error_mm_median"].get<double>()},
+                        {"moving_skin_vertices", moving.size()},
+                        {"exact_sigma0", j0},
+                        {"estimated_sigma05", j5},
+                        {"true_pose_sigma05", jt5}}},
+                      {"joint_profile1",
+                       {{"rmse_estimated_sigma05", j5_lips["rmse"]},
+                        {"vertex_error_mm_median_estimated_sigma05", j5_lips["vertex_error_mm_median"]},
+                        {"vertex_error_vs_profile0",
+                         j5_lips["vertex_error_mm_median"].get<double>() / j5["vertex_error_mm_median"].get<double>()},
+                        {"estimated_sigma05", j5_lips},
+                        {"true_pose_sigma05", jt5_lips},
+                        {"pose", joint_pose_lips.json()}}},
+                      {"paper",
+                       {{"rmse_exact_sigma0", p0["rmse"]},
+                        {"rmse_estimated_sigma05", p5["rmse"]},
+                        {"exact_sigma0", p0},
+                        {"estimated_sigma05", p5}}}};
 
   // ---- Forward deformation of the whole head, all 20 parameters ----
   SynthesisParams all;
@@ -370,7 +401,8 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
   std::vector<glm::vec3> buffer;
   face.deform(all, buffer);
   double best = 1e30;
-  for (int rep = 0; rep < 5; ++rep) best = std::min(best, time_us([&] { face.deform(all, buffer); }, opt.quick ? 200 : 2000));
+  for (int rep = 0; rep < 5; ++rep)
+    best = std::min(best, time_us([&] { face.deform(all, buffer); }, opt.quick ? 200 : 2000));
   out["deform_us"] = best;
   auto temporal = run_temporal_block(opt);
   if (!temporal) return temporal.error();

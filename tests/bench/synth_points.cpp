@@ -15,10 +15,10 @@
 #include <opencv2/core.hpp>
 
 #include "bench.hpp"
-#include "fidelity.hpp"
 #include "cramer_rao.hpp"
-#include "mbasic/common/face_model.hpp"
+#include "fidelity.hpp"
 #include "mbasic/common/camera.hpp"
+#include "mbasic/common/face_model.hpp"
 #include "mbasic/common/geometry.hpp"
 
 namespace mbasic::bench {
@@ -57,7 +57,8 @@ std::vector<Candidates> candidate_sets(const FaceModel& face) {
   for (const auto& r : h.annotation.regions) {
     if (r.region != SkinRegion::lip || r.polyline.size() < 3) continue;
     double perimeter = 0;
-    for (std::size_t i = 0; i < r.polyline.size(); ++i) perimeter += glm::length(Vec2(r.polyline[(i + 1) % r.polyline.size()]) - Vec2(r.polyline[i]));
+    for (std::size_t i = 0; i < r.polyline.size(); ++i)
+      perimeter += glm::length(Vec2(r.polyline[(i + 1) % r.polyline.size()]) - Vec2(r.polyline[i]));
     for (int k = 0; k < 16; ++k) {
       double want = perimeter * k / 16, walked = 0;
       for (std::size_t i = 0; i < r.polyline.size(); ++i) {
@@ -76,8 +77,10 @@ std::vector<Candidates> candidate_sets(const FaceModel& face) {
   // The lids' edges: two more places on each lid, either side of the lid point.
   Candidates lids{"lids_8", {}};
   for (const auto& [outer, inner, upper, lower] :
-       {std::array{FeaturePointId::eye_r_outer, FeaturePointId::eye_r_inner, FeaturePointId::lid_r_upper, FeaturePointId::lid_r_lower},
-        std::array{FeaturePointId::eye_l_outer, FeaturePointId::eye_l_inner, FeaturePointId::lid_l_upper, FeaturePointId::lid_l_lower}}) {
+       {std::array{FeaturePointId::eye_r_outer, FeaturePointId::eye_r_inner, FeaturePointId::lid_r_upper,
+                   FeaturePointId::lid_r_lower},
+        std::array{FeaturePointId::eye_l_outer, FeaturePointId::eye_l_inner, FeaturePointId::lid_l_upper,
+                   FeaturePointId::lid_l_lower}}) {
     const double w = at(outer).x - at(inner).x;
     for (const double t : {-0.25, 0.25})
       for (const auto lid : {upper, lower}) lids.vertices.push_back(snap(h, at(lid).x + t * w, at(lid).y));
@@ -85,7 +88,8 @@ std::vector<Candidates> candidate_sets(const FaceModel& face) {
   sets.push_back(lids);
   // The nasolabial folds: from beside the nostril to beside the mouth corner, 6 mm outward.
   Candidates folds{"folds_6", {}};
-  for (const auto& [nostril, corner] : {std::pair{FeaturePointId::nostril_r, FeaturePointId::mouth_r}, std::pair{FeaturePointId::nostril_l, FeaturePointId::mouth_l}}) {
+  for (const auto& [nostril, corner] : {std::pair{FeaturePointId::nostril_r, FeaturePointId::mouth_r},
+                                        std::pair{FeaturePointId::nostril_l, FeaturePointId::mouth_l}}) {
     const double out = at(nostril).x < 0 ? -1.0 : 1.0;
     for (const double t : {0.25, 0.5, 0.75}) {
       const Vec3 q = at(nostril) + (at(corner) - at(nostril)) * t;
@@ -95,7 +99,8 @@ std::vector<Candidates> candidate_sets(const FaceModel& face) {
   sets.push_back(folds);
   // The cheeks: under the eye, beside the nose, beside the mouth.
   Candidates cheeks{"cheeks_6", {}};
-  for (const auto& [eye, corner] : {std::pair{FeaturePointId::eye_r_outer, FeaturePointId::mouth_r}, std::pair{FeaturePointId::eye_l_outer, FeaturePointId::mouth_l}}) {
+  for (const auto& [eye, corner] : {std::pair{FeaturePointId::eye_r_outer, FeaturePointId::mouth_r},
+                                    std::pair{FeaturePointId::eye_l_outer, FeaturePointId::mouth_l}}) {
     cheeks.vertices.push_back(snap(h, 0.8 * at(eye).x, at(eye).y - 20.0));
     cheeks.vertices.push_back(snap(h, 0.85 * at(eye).x, at(FeaturePointId::nostril_r).y - 5.0));
     cheeks.vertices.push_back(snap(h, 1.6 * at(corner).x, at(corner).y));
@@ -104,13 +109,15 @@ std::vector<Candidates> candidate_sets(const FaceModel& face) {
   // The jaw line: beside the chin and along the jaw.
   Candidates jaw{"jaw_4", {}};
   const Vec3 chin = h.annotation.feature_points[index(FeaturePointId::chin)];
-  for (const double x : {-40.0, -20.0, 20.0, 40.0}) jaw.vertices.push_back(snap(h, chin.x + x, chin.y + (std::abs(x) > 30 ? 25.0 : 8.0)));
+  for (const double x : {-40.0, -20.0, 20.0, 40.0})
+    jaw.vertices.push_back(snap(h, chin.x + x, chin.y + (std::abs(x) > 30 ? 25.0 : 8.0)));
   sets.push_back(jaw);
   // Profile 1's lip contour as the head places it (each place's heaviest triangle corner).
   Candidates profile1{"profile_1_lip_contour_16", {}};
   for (std::size_t k = 0; k < kLipContourCount; ++k) {
     const SurfacePoint& sp = h.feature_points[index(lip_contour_id(k))];
-    const auto heaviest = static_cast<std::size_t>(std::max_element(sp.weights.begin(), sp.weights.end()) - sp.weights.begin());
+    const auto heaviest =
+        static_cast<std::size_t>(std::max_element(sp.weights.begin(), sp.weights.end()) - sp.weights.begin());
     profile1.vertices.push_back(h.triangles[sp.triangle][heaviest]);
   }
   Candidates all{"all_40", {}};
@@ -127,8 +134,9 @@ struct Sample {
 
 }  // namespace
 
-cv::Mat cramer_rao_covariance(const FaceModel& face, const PinholeCamera& cam, const SynthesisParams& params, const HeadPose& pose,
-                              const std::vector<std::uint32_t>& extra, bool pose_known, double sigma_px) {
+cv::Mat cramer_rao_covariance(const FaceModel& face, const PinholeCamera& cam, const SynthesisParams& params,
+                              const HeadPose& pose, const std::vector<std::uint32_t>& extra, bool pose_known,
+                              double sigma_px) {
   const int unknowns = static_cast<int>(kParamCount) + (pose_known ? 0 : 6);
   const int rows = 2 * static_cast<int>(kFeaturePointCount + extra.size());
   std::vector<glm::vec3> deformed;
@@ -163,7 +171,8 @@ cv::Mat cramer_rao_covariance(const FaceModel& face, const PinholeCamera& cam, c
       project_all(p, t, sign > 0 ? plus : minus);
     }
     const double step = u < static_cast<int>(kParamCount) + 3 ? 2 * h : 2 * h * 1e3;
-    for (int row = 0; row < rows; ++row) a.at<double>(row, u) = (plus[static_cast<std::size_t>(row)] - minus[static_cast<std::size_t>(row)]) / step;
+    for (int row = 0; row < rows; ++row)
+      a.at<double>(row, u) = (plus[static_cast<std::size_t>(row)] - minus[static_cast<std::size_t>(row)]) / step;
   }
   cv::Mat fisher = a.t() * a / (sigma_px * sigma_px), cov;
   if (cv::invert(fisher, cov, cv::DECOMP_CHOLESKY) == 0) return cv::Mat();
@@ -174,7 +183,8 @@ namespace {
 
 // sqrt(trace / 20) of the bound's parameter block at one sample, or NaN where the points do not
 // identify the unknowns.
-double bound_rmse(const FaceModel& face, const PinholeCamera& cam, const Sample& s, const std::vector<std::uint32_t>& extra, bool pose_known) {
+double bound_rmse(const FaceModel& face, const PinholeCamera& cam, const Sample& s,
+                  const std::vector<std::uint32_t>& extra, bool pose_known) {
   const cv::Mat cov = cramer_rao_covariance(face, cam, s.params, s.pose, extra, pose_known, kSigmaPx);
   if (cov.empty()) return std::nan("");
   double trace = 0;
@@ -198,8 +208,8 @@ Result<nlohmann::json> run_points_block(const Options& opt) {
   // Samples as the synth block's: random poses and expressions (each muscle active with
   // probability 0.35); fewer, since every derivative deforms the whole head.
   std::mt19937 rng(opt.seed);
-  std::uniform_real_distribution<double> yaw(-30, 30), pitch(-20, 20), roll(-15, 15), depth(400, 900), contraction(0.0, 1.0), jaw(0.0, 0.8),
-      coin(0.0, 1.0);
+  std::uniform_real_distribution<double> yaw(-30, 30), pitch(-20, 20), roll(-15, 15), depth(400, 900),
+      contraction(0.0, 1.0), jaw(0.0, 0.8), coin(0.0, 1.0);
   std::vector<Sample> samples(opt.quick ? 8 : 60);
   for (auto& s : samples) {
     const double z = depth(rng);

@@ -102,7 +102,8 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
           auto r = pipeline.update(seen[static_cast<std::size_t>(i)], i / kFps);
           if (!r) continue;
           const SynthesisParams& t = truth[static_cast<std::size_t>(i)];
-          for (std::size_t m = 0; m < kParamCount; ++m) sq += (r->params.value[m] - t.value[m]) * (r->params.value[m] - t.value[m]);
+          for (std::size_t m = 0; m < kParamCount; ++m)
+            sq += (r->params.value[m] - t.value[m]) * (r->params.value[m] - t.value[m]);
           n += static_cast<int>(kParamCount);
           append_vertex_errors(face, moving, r->params, t, vertex_errs);
           jaw_truth.push_back(t[Param::jaw]), jaw_est.push_back(r->params[Param::jaw]);
@@ -114,10 +115,12 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
                                                {"jaw_lag_frames", lag_of(jaw_truth, jaw_est)},
                                                {"lid_lag_frames", lag_of(lid_truth, lid_est)},
                                                // A blink that closes on the display too: the lid's and jaw's peaks.
-                                               {"lid_peak", {{"truth", *std::max_element(lid_truth.begin(), lid_truth.end())},
-                                                             {"estimate", *std::max_element(lid_est.begin(), lid_est.end())}}},
-                                               {"jaw_peak", {{"truth", *std::max_element(jaw_truth.begin(), jaw_truth.end())},
-                                                             {"estimate", *std::max_element(jaw_est.begin(), jaw_est.end())}}}};
+                                               {"lid_peak",
+                                                {{"truth", *std::max_element(lid_truth.begin(), lid_truth.end())},
+                                                 {"estimate", *std::max_element(lid_est.begin(), lid_est.end())}}},
+                                               {"jaw_peak",
+                                                {{"truth", *std::max_element(jaw_truth.begin(), jaw_truth.end())},
+                                                 {"estimate", *std::max_element(jaw_est.begin(), jaw_est.end())}}}};
       }
     }
   }

@@ -4,8 +4,8 @@
 #include <limits>
 #include <random>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 namespace mbasic {
 namespace {
@@ -60,21 +60,19 @@ TEST_P(CameraRejects, WithAClearError) {
   const auto cam = PinholeCamera::create(c.fx, c.fy, c.cx, c.cy, c.w, c.h);
   ASSERT_FALSE(cam.ok());
   EXPECT_EQ(cam.error().code, ErrorCode::invalid_argument);
-  EXPECT_NE(cam.error().message.find(c.expected_message_part), std::string::npos)
-      << cam.error().message;
+  EXPECT_NE(cam.error().message.find(c.expected_message_part), std::string::npos) << cam.error().message;
 }
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-INSTANTIATE_TEST_SUITE_P(
-    BadInput, CameraRejects,
-    testing::Values(BadCamera{0.0, 800, 320, 240, 640, 480, "focal length"},
-                    BadCamera{800, -1.0, 320, 240, 640, 480, "focal length"},
-                    BadCamera{std::nan(""), 800, 320, 240, 640, 480, "focal length"},
-                    BadCamera{kInf, 800, 320, 240, 640, 480, "focal length"},
-                    BadCamera{800, 800, std::nan(""), 240, 640, 480, "principal point"},
-                    BadCamera{800, 800, 320, 240, 0, 480, "image size"},
-                    BadCamera{800, 800, 320, 240, 640, -5, "image size"},
-                    BadCamera{800, 800, 320, 240, 100000, 480, "image size"}));
+INSTANTIATE_TEST_SUITE_P(BadInput, CameraRejects,
+                         testing::Values(BadCamera{0.0, 800, 320, 240, 640, 480, "focal length"},
+                                         BadCamera{800, -1.0, 320, 240, 640, 480, "focal length"},
+                                         BadCamera{std::nan(""), 800, 320, 240, 640, 480, "focal length"},
+                                         BadCamera{kInf, 800, 320, 240, 640, 480, "focal length"},
+                                         BadCamera{800, 800, std::nan(""), 240, 640, 480, "principal point"},
+                                         BadCamera{800, 800, 320, 240, 0, 480, "image size"},
+                                         BadCamera{800, 800, 320, 240, 640, -5, "image size"},
+                                         BadCamera{800, 800, 320, 240, 100000, 480, "image size"}));
 
 TEST(Camera, BackProjectRejectsBadDepthAndPixels) {
   const auto cam = PinholeCamera::create(800.0, 640, 480);

@@ -14,15 +14,12 @@ TEST(FeaturePointTable, MatchesTheSharedContract) {
   const auto& t = feature_point_table();
   ASSERT_EQ(t.size(), 23u);
   // Names and letters in id order, exactly as ../shared/FEATURE-POINTS.md lists them.
-  const char* names[] = {"brow_r_outer", "brow_l_outer", "brow_r_mid", "brow_l_mid",
-                         "brow_r_inner", "brow_l_inner", "eye_r_outer", "eye_l_outer",
-                         "eye_r_inner", "eye_l_inner", "lid_r_upper", "lid_l_upper",
-                         "lid_r_lower", "lid_l_lower", "nostril_r", "nostril_l",
-                         "mouth_r", "mouth_l", "lip_upper_r", "lip_upper_l",
-                         "lip_lower_r", "lip_lower_l", "chin"};
+  const char* names[] = {"brow_r_outer", "brow_l_outer", "brow_r_mid",  "brow_l_mid",  "brow_r_inner", "brow_l_inner",
+                         "eye_r_outer",  "eye_l_outer",  "eye_r_inner", "eye_l_inner", "lid_r_upper",  "lid_l_upper",
+                         "lid_r_lower",  "lid_l_lower",  "nostril_r",   "nostril_l",   "mouth_r",      "mouth_l",
+                         "lip_upper_r",  "lip_upper_l",  "lip_lower_r", "lip_lower_l", "chin"};
   const std::string letters = "ABIJKLCDSTUVWXEFGHOPQRZ";
-  const int ibug_first[] = {17, 26, 19, 24, 21, 22, 36, 45, 39, 42, 37, 43,
-                            40, 46, 32, 34, 48, 54, 50, 52, 58, 56, 8};
+  const int ibug_first[] = {17, 26, 19, 24, 21, 22, 36, 45, 39, 42, 37, 43, 40, 46, 32, 34, 48, 54, 50, 52, 58, 56, 8};
   std::set<std::string_view> seen_names;
   std::set<char> seen_letters;
   for (std::size_t i = 0; i < t.size(); ++i) {
@@ -170,18 +167,18 @@ TEST_P(FeaturePointJsonRejects, WithAClearError) {
 
 INSTANTIATE_TEST_SUITE_P(
     BadInput, FeaturePointJsonRejects,
-    testing::Values(
-        BadJson{R"([1, 2])", ErrorCode::parse_error, "not an object"},
-        BadJson{R"({"points": {}})", ErrorCode::parse_error, "\"ok\""},
-        BadJson{R"({"ok": false, "error": "no face found"})", ErrorCode::no_face, "no face found"},
-        BadJson{R"({"ok": true})", ErrorCode::parse_error, "points"},
-        BadJson{R"({"ok": true, "points": {"nose": [1, 2]}})", ErrorCode::parse_error, "unknown point name"},
-        BadJson{R"({"ok": true, "points": {"chin": [1]}})", ErrorCode::parse_error, "[x, y]"},
-        BadJson{R"({"ok": true, "points": {"chin": ["a", 2]}})", ErrorCode::parse_error, "[x, y]"},
-        BadJson{R"({"ok": true, "points": {"chin": [1, 2]}, "confidence": {"chin": 7}})",
-                ErrorCode::invalid_argument, "confidence"},
-        BadJson{R"({"ok": true, "points": {"chin": [1, 2]}, "confidence": {"mouth_l": 0.5}})",
-                ErrorCode::parse_error, "absent point"}));
+    testing::Values(BadJson{R"([1, 2])", ErrorCode::parse_error, "not an object"},
+                    BadJson{R"({"points": {}})", ErrorCode::parse_error, "\"ok\""},
+                    BadJson{R"({"ok": false, "error": "no face found"})", ErrorCode::no_face, "no face found"},
+                    BadJson{R"({"ok": true})", ErrorCode::parse_error, "points"},
+                    BadJson{R"({"ok": true, "points": {"nose": [1, 2]}})", ErrorCode::parse_error,
+                            "unknown point name"},
+                    BadJson{R"({"ok": true, "points": {"chin": [1]}})", ErrorCode::parse_error, "[x, y]"},
+                    BadJson{R"({"ok": true, "points": {"chin": ["a", 2]}})", ErrorCode::parse_error, "[x, y]"},
+                    BadJson{R"({"ok": true, "points": {"chin": [1, 2]}, "confidence": {"chin": 7}})",
+                            ErrorCode::invalid_argument, "confidence"},
+                    BadJson{R"({"ok": true, "points": {"chin": [1, 2]}, "confidence": {"mouth_l": 0.5}})",
+                            ErrorCode::parse_error, "absent point"}));
 
 }  // namespace
 }  // namespace mbasic

@@ -9,7 +9,8 @@ namespace {
 
 TrackedFace face_with_mouth(double opening) {
   TrackedFace f;
-  for (std::size_t k = 0; k < kCorePointCount; ++k) f.points.set(static_cast<FeaturePointId>(k), Vec2(100.0 + 3 * k, 100.0 + 2 * k));
+  for (std::size_t k = 0; k < kCorePointCount; ++k)
+    f.points.set(static_cast<FeaturePointId>(k), Vec2(100.0 + 3 * k, 100.0 + 2 * k));
   f.points.set(FeaturePointId::eye_r_outer, Vec2(60, 100));
   f.points.set(FeaturePointId::eye_l_outer, Vec2(160, 100));  // eye distance 100 px
   f.mesh.assign(468, cv::Point3f(0, 0, 0));

@@ -3,9 +3,9 @@
 #include <cmath>
 #include <random>
 
+#include <gtest/gtest.h>
 #include <glm/geometric.hpp>
 #include <glm/matrix.hpp>
-#include <gtest/gtest.h>
 
 namespace mbasic {
 namespace {

@@ -8,8 +8,8 @@
 
 #include <unistd.h>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 
 #include "mbasic/common/face_model.hpp"
@@ -77,9 +77,9 @@ TEST_P(BuiltInHead, MusclesAndJawMoveTheFaceTheWayTheirNamesSay) {
   EXPECT_GT(d(frown, P::brow_r_inner).x, 1.0);  // the right inner brow moves in (+X, the midline)
   EXPECT_LT(d(frown, P::brow_r_inner).y, 0.0);  // and down
   const auto smile = moved_by(Param::zygomaticus_major_l, 1);
-  EXPECT_GT(d(smile, P::mouth_l).y, 2.0);  // corner up
-  EXPECT_GT(d(smile, P::mouth_l).x, 1.0);  // and out
-  EXPECT_LT(glm::length(d(smile, P::mouth_r)), 0.2);  // each muscle moves only its own side
+  EXPECT_GT(d(smile, P::mouth_l).y, 2.0);                                         // corner up
+  EXPECT_GT(d(smile, P::mouth_l).x, 1.0);                                         // and out
+  EXPECT_LT(glm::length(d(smile, P::mouth_r)), 0.2);                              // each muscle moves only its own side
   EXPECT_LT(d(moved_by(Param::depressor_anguli_oris_r, 1), P::mouth_r).y, -1.5);  // corner down
   const auto jaw = moved_by(Param::jaw, 1);
   EXPECT_LT(d(jaw, P::chin).y, -15.0);                   // the chin drops
@@ -128,8 +128,8 @@ TEST_P(BuiltInHead, JacobianMatchesFiniteDifferences) {
     const auto moved = fm.all_points(q);
     for (std::size_t i = 0; i < kMaxPointCount; ++i) {
       const Vec3 fd = (moved[i] - base[i]) / 1e-5;
-      EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd)) << info(static_cast<Param>(k)).name << " on "
-                                                                                 << all_points_table()[i].name;
+      EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd))
+          << info(static_cast<Param>(k)).name << " on " << all_points_table()[i].name;
     }
   }
 }
@@ -158,7 +158,9 @@ TEST_P(BuiltInHead, TheLipContourLiesAcrossTheLipsAndTheLowerFollowsTheJaw) {
   open[Param::jaw] = 0.8;
   const auto moved = fm.all_points(open);
   for (std::size_t k = 2; k < 6; ++k) {  // the middle places
-    EXPECT_LT(moved[index(lip_contour_id(kLipContourPerLip + k))].y, n[index(lip_contour_id(kLipContourPerLip + k))].y - 3.0) << k;
+    EXPECT_LT(moved[index(lip_contour_id(kLipContourPerLip + k))].y,
+              n[index(lip_contour_id(kLipContourPerLip + k))].y - 3.0)
+        << k;
     EXPECT_NEAR(moved[index(lip_contour_id(k))].y, n[index(lip_contour_id(k))].y, 1.0) << k;
   }
 }
@@ -178,7 +180,8 @@ TEST_P(BuiltInHead, EachPresetsPointsDifferFromNeutralAndFromEachOther) {
         const Vec3 d = points[i][k] - points[j][k];
         sum += glm::dot(d, d);
       }
-      EXPECT_GT(std::sqrt(sum / kCorePointCount), kApartMm) << to_string(kExpressions[i]) << " vs " << to_string(kExpressions[j]);
+      EXPECT_GT(std::sqrt(sum / kCorePointCount), kApartMm)
+          << to_string(kExpressions[i]) << " vs " << to_string(kExpressions[j]);
     }
 }
 
@@ -207,7 +210,8 @@ TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
     if (n != 1) continue;
     const double y0 = h.positions[edge.first].y, y1 = h.positions[edge.second].y;
     if (std::max(y0, y1) > h.annotation.keep_above_y_mm + 25.0) continue;  // not the neck's
-    if (std::abs(y0 - h.annotation.keep_above_y_mm) < 1e-3 && std::abs(y1 - h.annotation.keep_above_y_mm) < 1e-3) ++on_cut;
+    if (std::abs(y0 - h.annotation.keep_above_y_mm) < 1e-3 && std::abs(y1 - h.annotation.keep_above_y_mm) < 1e-3)
+      ++on_cut;
     else ++ragged;
   }
   EXPECT_GT(on_cut, 30);
@@ -233,7 +237,7 @@ TEST(HeadImport, MakeHumansLidsCloseOverTheEyeWithOrbicularisOculi) {
   const double open = aperture(0, P::lid_r_upper, P::lid_r_lower);
   EXPECT_GT(open, 6.0);
   EXPECT_NEAR(aperture(0.5, P::lid_r_upper, P::lid_r_lower), 0.5 * open, 0.15 * open);  // a squint
-  EXPECT_LT(std::abs(aperture(1, P::lid_r_upper, P::lid_r_lower)), 1.0);               // a blink: closed
+  EXPECT_LT(std::abs(aperture(1, P::lid_r_upper, P::lid_r_lower)), 1.0);                // a blink: closed
   EXPECT_LT(std::abs(aperture(1, P::lid_l_upper, P::lid_l_lower)), 1.0);
   // The closed lid covers the eyeball: every lid vertex stays outside the eyeball's sphere.
   SynthesisParams shut;
@@ -272,7 +276,8 @@ TEST(HeadImport, MakeHumansTeethStayBehindTheLipsAndTheLowerRowFollowsTheJaw) {
   for (std::size_t v = 0; v < h.positions.size(); ++v) {
     if (h.part[v] != MeshPart::teeth && h.part[v] != MeshPart::tongue) continue;
     const double dy = at[v].y - h.positions[v].y;
-    if (h.jaw_weight[v] == 0.0f) upper_moved = std::max(upper_moved, std::abs(dy) + glm::length(at[v] - h.positions[v]));
+    if (h.jaw_weight[v] == 0.0f)
+      upper_moved = std::max(upper_moved, std::abs(dy) + glm::length(at[v] - h.positions[v]));
     else lower_drop = std::min(lower_drop, -dy);
   }
   EXPECT_EQ(upper_moved, 0.0);  // fixed to the skull
@@ -281,7 +286,8 @@ TEST(HeadImport, MakeHumansTeethStayBehindTheLipsAndTheLowerRowFollowsTheJaw) {
 
 class HeadFiles : public ::testing::Test {
  protected:
-  std::filesystem::path dir_ = std::filesystem::temp_directory_path() / ("mbasic_head_import_" + std::to_string(::getpid()));
+  std::filesystem::path dir_ =
+      std::filesystem::temp_directory_path() / ("mbasic_head_import_" + std::to_string(::getpid()));
   void SetUp() override { std::filesystem::create_directories(dir_); }
   void TearDown() override { std::filesystem::remove_all(dir_); }
   std::string write(const std::string& name, const std::string& text) {
@@ -322,7 +328,10 @@ TEST_F(HeadFiles, AnnotationPointsOffTheMeshAndBadSourceFieldsAreRefused) {
   for (auto change : std::vector<std::function<void(nlohmann::json&)>>{
            [](auto& j) { j["source"]["colour"] = "red"; }, [](auto& j) { j["source"]["skin"] = 3; },
            [](auto& j) { j["source"]["keep_above_y_mm"] = "low"; }, [](auto& j) { j["mouth"]["cut"] = "no"; },
-           [](auto& j) { j["lids"]["meet"] = 1.5; }, [](auto& j) { j["lids"] = {{"fold_mm", 0}, {"meet", 0.3}}; },
+           [](auto& j) { j["lids"]["meet"] = 1.5; },
+           [](auto& j) {
+             j["lids"] = {{"fold_mm", 0}, {"meet", 0.3}};
+           },
            [](auto& j) { j["lids"] = "yes"; }, [](auto& j) { j["teeth"]["height_mm"] = 40; },
            [](auto& j) { j["teeth"].erase("front"); }, [](auto& j) { j["mouth"]["lining"] = 1; }}) {
     r = load_head_option(mesh, annotation_with(change));
@@ -341,9 +350,10 @@ TEST_F(HeadFiles, AnnotationPointsOffTheMeshAndBadSourceFieldsAreRefused) {
 
 TEST_F(HeadFiles, MeshesWithoutFacesAndUnreadableFilesAreRefused) {
   // PLY goes through assimp: vertices only.
-  const std::string ply = write("points.ply",
-                                "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-                                "end_header\n0 0 0\n1 0 0\n0 1 0\n");
+  const std::string ply =
+      write("points.ply",
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+            "end_header\n0 0 0\n1 0 0\n0 1 0\n");
   auto r = load_mesh(ply);
   ASSERT_FALSE(r.ok());
   EXPECT_NE(r.error().message.find(ply), std::string::npos) << r.error().message;
@@ -353,9 +363,10 @@ TEST_F(HeadFiles, MeshesWithoutFacesAndUnreadableFilesAreRefused) {
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::io_error);
   // A PLY with a face reads through the same path.
-  const auto tri = load_mesh(write("tri.ply",
-                                   "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
-                                   "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"));
+  const auto tri = load_mesh(
+      write("tri.ply",
+            "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n"));
   ASSERT_TRUE(tri.ok()) << tri.error().message;
   EXPECT_EQ(tri->triangles.size(), 1u);
   EXPECT_EQ(tri->positions.size(), 3u);

@@ -2,8 +2,8 @@
 #include <fstream>
 #include <random>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 
 #include "default_head.hpp"
@@ -49,14 +49,15 @@ TEST_P(MeshRejects, WithTheLineAndTheReason) {
 INSTANTIATE_TEST_SUITE_P(
     BadInput, MeshRejects,
     ::testing::Values(BadMesh{"PLY\n", false, "does not start"}, BadMesh{"OFF\n3\n", false, "counts"},
-                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n", false, "ends inside the vertex list"},
-                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 nan\n0 1 0\n3 0 1 2\n", false, "finite"},
-                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", false, "out of range"},
-                    BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", false, "vertex count >= 3"},
-                    BadMesh{"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", false, "ends inside the face list"},
-                    BadMesh{"v 0 0 0\nv 1 0 0\nf 1 2 3\n", true, "out of range"},
-                    BadMesh{"v 0 0\n", true, "three finite numbers"}, BadMesh{"v 0 0 0\nf 1 x 1\n", true, "bad face index"},
-                    BadMesh{"# nothing\n", true, "no vertices"}));
+                      BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n", false, "ends inside the vertex list"},
+                      BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 nan\n0 1 0\n3 0 1 2\n", false, "finite"},
+                      BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n", false, "out of range"},
+                      BadMesh{"OFF\n3 1 0\n0 0 0\n1 0 0\n0 1 0\n2 0 1\n", false, "vertex count >= 3"},
+                      BadMesh{"OFF\n3 2 0\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n", false, "ends inside the face list"},
+                      BadMesh{"v 0 0 0\nv 1 0 0\nf 1 2 3\n", true, "out of range"},
+                      BadMesh{"v 0 0\n", true, "three finite numbers"},
+                      BadMesh{"v 0 0 0\nf 1 x 1\n", true, "bad face index"},
+                      BadMesh{"# nothing\n", true, "no vertices"}));
 
 TEST(MeshIo, MissingFilesAndUnknownExtensions) {
   auto r = load_mesh("/nonexistent/head.off");
@@ -71,7 +72,7 @@ TEST(MeshIo, MissingFilesAndUnknownExtensions) {
 TEST(HeadModel, DefaultHeadImportsInMillimetresWithItsAdditions) {
   const HeadModel& h = default_head();
   EXPECT_EQ(h.skin_vertices, 1487u + h.lip_cut_vertices);
-  EXPECT_GT(h.lip_cut_vertices, 8u);  // the seam along the lips has many vertices
+  EXPECT_GT(h.lip_cut_vertices, 8u);               // the seam along the lips has many vertices
   EXPECT_GT(h.positions.size(), h.skin_vertices);  // the cavity and the eyeballs
   std::size_t cavity = 0, eyes = 0;
   for (auto p : h.part) {
@@ -120,8 +121,14 @@ TEST(HeadAnnotation, RejectsEachBrokenField) {
       {[](auto& j) { j["format"] = "something"; }, "format"},
       {[](auto& j) { j["version"] = 2; }, "version"},
       {[](auto& j) { j["feature_points"].erase("chin"); }, "chin"},
-      {[](auto& j) { j["feature_points"]["nose_tip"] = {0, 0, 0}; }, "unknown point"},
-      {[](auto& j) { j["feature_points"]["mouth_l"] = {0, "a", 0}; }, "mouth_l"},
+      {[](auto& j) {
+         j["feature_points"]["nose_tip"] = {0, 0, 0};
+       },
+       "unknown point"},
+      {[](auto& j) {
+         j["feature_points"]["mouth_l"] = {0, "a", 0};
+       },
+       "mouth_l"},
       {[](auto& j) { j["muscles"].erase(0); }, "all 19"},
       {[](auto& j) { j["muscles"][1] = j["muscles"][0]; }, "twice"},
       {[](auto& j) { j["muscles"][0]["k"] = 5.0; }, "[0.25, 4]"},
@@ -129,15 +136,33 @@ TEST(HeadAnnotation, RejectsEachBrokenField) {
       {[](auto& j) { j["muscles"][0]["rf_mm"] = 1.0; }, "rs_mm < rf_mm"},
       {[](auto& j) { j["muscles"][0]["zone_deg"] = 120; }, "zone_deg"},
       {[](auto& j) { j["muscles"][0]["name"] = "risorius_r"; }, "not one of the 19"},
-      {[](auto& j) { j["muscles"][16]["semi_axes_mm"] = {-1, 2}; }, "semi axes"},
-      {[](auto& j) { j["jaw"]["axis"] = {1, 1, 0}; }, "unit"},
+      {[](auto& j) {
+         j["muscles"][16]["semi_axes_mm"] = {-1, 2};
+       },
+       "semi axes"},
+      {[](auto& j) {
+         j["jaw"]["axis"] = {1, 1, 0};
+       },
+       "unit"},
       {[](auto& j) { j["jaw"]["max_angle_deg"] = 90; }, "max_angle_deg"},
       {[](auto& j) { j["eyes"][0]["iris_radius_mm"] = 1.0; }, "radius > iris > pupil"},
-      {[](auto& j) { j["mesh_to_head"]["axes"] = {"x", "x", "z"}; }, "once each"},
-      {[](auto& j) { j["mesh_to_head"]["axes"] = {"-x", "y", "z"}; }, "mirror"},
-      {[](auto& j) { j["regions"]["cheek"] = {{"kind", "disc"}, {"centre", {0, 0, 0}}, {"radius_mm", 3}}; }, "brow, lip or nostril"},
+      {[](auto& j) {
+         j["mesh_to_head"]["axes"] = {"x", "x", "z"};
+       },
+       "once each"},
+      {[](auto& j) {
+         j["mesh_to_head"]["axes"] = {"-x", "y", "z"};
+       },
+       "mirror"},
+      {[](auto& j) {
+         j["regions"]["cheek"] = {{"kind", "disc"}, {"centre", {0, 0, 0}}, {"radius_mm", 3}};
+       },
+       "brow, lip or nostril"},
       {[](auto& j) { j["regions"]["brow_r"]["ends"] = "square"; }, "ends must be"},
-      {[](auto& j) { j["regions"]["lips"]["points"] = {{0, 0, 0}, {1, 0, 0}}; }, "three or more"},
+      {[](auto& j) {
+         j["regions"]["lips"]["points"] = {{0, 0, 0}, {1, 0, 0}};
+       },
+       "three or more"},
       {[](auto& j) { j["regions"]["lips"]["kind"] = "blob"; }, "kind must be"},
   };
   for (const auto& c : cases) {
@@ -159,8 +184,11 @@ TEST(HeadModel, RegionShapesContainWhatTheySay) {
   EXPECT_FALSE(region_contains(flat, Vec3(11, 0, 0)));  // cut square at the end point
   EXPECT_FALSE(region_contains(flat, Vec3(-0.5, 0, 0)));
   EXPECT_TRUE(region_contains(flat, Vec3(9.5, 1, 0)));
-  RegionSpec hexagon{"lips", SkinRegion::lip, RegionShape::polygon,
-                     {Vec3(-10, 0, 0), Vec3(-3, 5, 0), Vec3(3, 5, 0), Vec3(10, 0, 0), Vec3(3, -5, 0), Vec3(-3, -5, 0)}, 0.0};
+  RegionSpec hexagon{"lips",
+                     SkinRegion::lip,
+                     RegionShape::polygon,
+                     {Vec3(-10, 0, 0), Vec3(-3, 5, 0), Vec3(3, 5, 0), Vec3(10, 0, 0), Vec3(3, -5, 0), Vec3(-3, -5, 0)},
+                     0.0};
   EXPECT_TRUE(region_contains(hexagon, Vec3(0, 0, 0)));
   EXPECT_TRUE(region_contains(hexagon, Vec3(-9, 0, 0)));
   EXPECT_FALSE(region_contains(hexagon, Vec3(-10.5, 0, 0)));

@@ -28,7 +28,8 @@ TEST(EncoderCommandLine, DefaultsAndFlags) {
   EXPECT_EQ(r->options.extractor, "pfpe+dlib");
   EXPECT_EQ(r->options.no_face_skip, 0);
   // The codec's: the step, the rate-distortion weight, the bitstream, frames a datagram.
-  r = encoder::parse_command_line({"--quant", "1", "--rd-lambda", "0.3", "--codec-version", "1", "--frames-per-packet", "3"});
+  r = encoder::parse_command_line(
+      {"--quant", "1", "--rd-lambda", "0.3", "--codec-version", "1", "--frames-per-packet", "3"});
   ASSERT_TRUE(r.ok()) << r.error().message;
   EXPECT_EQ(r->options.quant_step, 1.0);
   EXPECT_EQ(r->options.rd_lambda, 0.3);
@@ -47,11 +48,21 @@ TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
 }
 
 TEST(EncoderCommandLine, BadFlagsAreParseErrors) {
-  for (const auto& args : std::vector<std::vector<std::string>>{
-           {"--no-such-flag"}, {"--log-level", "loud"}, {"--source"}, {"--json"}, {"--multicast-ttl", "0"},
-           {"--smooth", "--extractor", "truth"}, {"--no-face-skip", "-1"}, {"--no-face-skip", "many"},
-           {"--extractor", "dlib+pfpe"}, {"--frames-per-packet", "0"}, {"--frames-per-packet", "9"}, {"--rd-lambda", "-1"},
-           {"--codec-version", "3"}, {"--quant", "5"}, {"--quant", "0.3"}}) {
+  for (const auto& args : std::vector<std::vector<std::string>>{{"--no-such-flag"},
+                                                                {"--log-level", "loud"},
+                                                                {"--source"},
+                                                                {"--json"},
+                                                                {"--multicast-ttl", "0"},
+                                                                {"--smooth", "--extractor", "truth"},
+                                                                {"--no-face-skip", "-1"},
+                                                                {"--no-face-skip", "many"},
+                                                                {"--extractor", "dlib+pfpe"},
+                                                                {"--frames-per-packet", "0"},
+                                                                {"--frames-per-packet", "9"},
+                                                                {"--rd-lambda", "-1"},
+                                                                {"--codec-version", "3"},
+                                                                {"--quant", "5"},
+                                                                {"--quant", "0.3"}}) {
     const auto r = encoder::parse_command_line(args);
     ASSERT_FALSE(r.ok()) << args[0];
     EXPECT_EQ(r.error().code, ErrorCode::parse_error);

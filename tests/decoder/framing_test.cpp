@@ -58,7 +58,8 @@ TEST(Framing, FollowsSlowDriftButNotFrameToFrameNoise) {
   const double dt = 1.0 / 30;
   std::vector<double> xs;
   for (int i = 0; i < 300; ++i) {
-    const HeadPose decoded = HeadPose::from_euler_deg(10 * std::sin(i * 0.05), 0, 0, Vec3(noise(rng), 20 + noise(rng), 600));
+    const HeadPose decoded =
+        HeadPose::from_euler_deg(10 * std::sin(i * 0.05), 0, 0, Vec3(noise(rng), 20 + noise(rng), 600));
     xs.push_back(seen(head, framing.frame(decoded, dt)).centre_x);
   }
   // Jitter of the decoded centre is 4 mm, 5.3 px at 600 mm; framed, well under a pixel.

@@ -55,9 +55,13 @@ TEST(JointInversion, TheLipContourPaysOnTheMouthAndSlidingAlongItCostsLittle) {
   opt.refine_pose = false;
   const HeadPose pose = HeadPose::from_euler_deg(8, -4, 2, Vec3(0, 0, 600));
   double err23 = 0, err39 = 0;
-  const std::array<Param, 7> mouth = {Param::zygomaticus_major_r, Param::zygomaticus_major_l, Param::depressor_anguli_oris_r,
-                                      Param::depressor_anguli_oris_l, Param::levator_labii_superioris_r,
-                                      Param::orbicularis_oris, Param::jaw};
+  const std::array<Param, 7> mouth = {Param::zygomaticus_major_r,
+                                      Param::zygomaticus_major_l,
+                                      Param::depressor_anguli_oris_r,
+                                      Param::depressor_anguli_oris_l,
+                                      Param::levator_labii_superioris_r,
+                                      Param::orbicularis_oris,
+                                      Param::jaw};
   for (unsigned seed = 1; seed <= 12; ++seed) {
     std::mt19937 rng(seed);
     std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -78,7 +82,8 @@ TEST(JointInversion, TheLipContourPaysOnTheMouthAndSlidingAlongItCostsLittle) {
       err23 += std::pow(without->params[m] - truth[m], 2);
     }
   }
-  EXPECT_LT(err39, 0.5 * err23) << "mouth RMSE with the contour " << std::sqrt(err39 / 84) << ", without " << std::sqrt(err23 / 84);
+  EXPECT_LT(err39, 0.5 * err23) << "mouth RMSE with the contour " << std::sqrt(err39 / 84) << ", without "
+                                << std::sqrt(err23 / 84);
 
   SynthesisParams smile;
   smile[Param::zygomaticus_major_r] = smile[Param::zygomaticus_major_l] = 0.6;

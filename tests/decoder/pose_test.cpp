@@ -4,8 +4,8 @@
 #include <cmath>
 #include <random>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "default_head.hpp"
 
@@ -46,7 +46,8 @@ TEST_P(P3PSolvers, EveryKnownPoseIsAmongTheSolutions) {
   std::uniform_real_distribution<double> u(-60, 60);
   int total_solutions = 0, multi = 0;
   for (int trial = 0; trial < 500; ++trial) {
-    const std::array<Vec3, 3> world = {Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng))};
+    const std::array<Vec3, 3> world = {Vec3(u(rng), u(rng), u(rng)), Vec3(u(rng), u(rng), u(rng)),
+                                       Vec3(u(rng), u(rng), u(rng))};
     const HeadPose pose = random_pose(rng);
     std::array<Vec3, 3> bearings;
     for (int k = 0; k < 3; ++k) bearings[k] = glm::normalize(pose.head_to_camera.apply(world[k]));
@@ -72,14 +73,16 @@ TEST_P(P3PSolvers, EveryKnownPoseIsAmongTheSolutions) {
 
 TEST_P(P3PSolvers, DegenerateTrianglesGiveNoSolution) {
   const std::array<Vec3, 3> collinear = {Vec3(0, 0, 0), Vec3(10, 0, 0), Vec3(20, 0, 0)};
-  const std::array<Vec3, 3> b = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0.1, 0, 1)), glm::normalize(Vec3(0.2, 0, 1))};
+  const std::array<Vec3, 3> b = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0.1, 0, 1)),
+                                 glm::normalize(Vec3(0.2, 0, 1))};
   EXPECT_TRUE(GetParam()(collinear, b).empty());
   const std::array<Vec3, 3> coincident = {Vec3(1, 2, 3), Vec3(1, 2, 3), Vec3(4, 5, 6)};
   EXPECT_TRUE(GetParam()(coincident, b).empty());
   // Bearings that no triangle can produce (two the same, the third elsewhere) give none
   // either, rather than a NaN pose.
   const std::array<Vec3, 3> triangle = {Vec3(0, 0, 0), Vec3(30, 0, 0), Vec3(0, 40, 0)};
-  const std::array<Vec3, 3> same = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0.1, 0.1, 1))};
+  const std::array<Vec3, 3> same = {glm::normalize(Vec3(0, 0, 1)), glm::normalize(Vec3(0, 0, 1)),
+                                    glm::normalize(Vec3(0.1, 0.1, 1))};
   for (const auto& s : GetParam()(triangle, same)) EXPECT_TRUE(is_finite(s.translation));
 }
 
@@ -116,13 +119,15 @@ TEST(P3P, LambdaTwistFindsWhatGrunertFinds) {
       for (const auto& r : reference) {
         double best = 1e9;
         for (const auto& f : fast)
-          best = std::min(best, rotation_angle_between(f.rotation, r.rotation) + 1e-3 * glm::length(f.translation - r.translation));
+          best = std::min(
+              best, rotation_angle_between(f.rotation, r.rotation) + 1e-3 * glm::length(f.translation - r.translation));
         // Every reference solution the fast path has (a double root may be merged).
         if (best > 1e-5) {
           bool near_double = false;
           for (const auto& other : reference)
             near_double |= &other != &r && rotation_angle_between(other.rotation, r.rotation) < 1e-2;
-          EXPECT_TRUE(near_double) << "seed " << seed << " trial " << trial << ": a solution is missing (" << best << ")";
+          EXPECT_TRUE(near_double) << "seed " << seed << " trial " << trial << ": a solution is missing (" << best
+                                   << ")";
         }
       }
     }
@@ -139,7 +144,8 @@ TEST(Kabsch, RecoversARigidTransformAndRefusesCollinearPoints) {
   ASSERT_TRUE(fit.has_value());
   EXPECT_LT(rotation_angle_between(fit->rotation, t.rotation), 1e-9);
   EXPECT_LT(glm::length(fit->translation - t.translation), 1e-6);
-  EXPECT_FALSE(fit_rigid_transform({Vec3(0), Vec3(1, 0, 0), Vec3(2, 0, 0)}, {Vec3(0), Vec3(1, 0, 0), Vec3(2, 0, 0)}).has_value());
+  EXPECT_FALSE(fit_rigid_transform({Vec3(0), Vec3(1, 0, 0), Vec3(2, 0, 0)}, {Vec3(0), Vec3(1, 0, 0), Vec3(2, 0, 0)})
+                   .has_value());
 }
 
 TEST(Pose, BothSolversRecoverExactPosesOfTheNeutralHead) {
@@ -151,14 +157,16 @@ TEST(Pose, BothSolversRecoverExactPosesOfTheNeutralHead) {
     const auto image = project_all(cam, truth, model, 0.0, rng);
     const auto refined = solve_pose_refined(cam, image, model);
     ASSERT_TRUE(refined.ok()) << refined.error().message;
-    EXPECT_LT(rad_to_deg(rotation_angle_between(refined->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 1e-4)
+    EXPECT_LT(rad_to_deg(rotation_angle_between(refined->pose.head_to_camera.rotation, truth.head_to_camera.rotation)),
+              1e-4)
         << "trial " << trial;
     EXPECT_LT(glm::length(refined->pose.head_to_camera.translation - truth.head_to_camera.translation), 1e-3);
     EXPECT_LT(refined->rms_reprojection_px, 1e-6);
     // The paper's method is biased by its 2D midpoint M, but it lands near the truth.
     const auto paper = solve_pose_paper(cam, image, model);
     ASSERT_TRUE(paper.ok()) << paper.error().message;
-    EXPECT_LT(rad_to_deg(rotation_angle_between(paper->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 8.0)
+    EXPECT_LT(rad_to_deg(rotation_angle_between(paper->pose.head_to_camera.rotation, truth.head_to_camera.rotation)),
+              8.0)
         << "trial " << trial;
   }
 }
@@ -202,7 +210,8 @@ TEST(Pose, ExpressionWeightingIsExactOnNeutralFacesAndHelpsOnExpressions) {
       const auto image = project_all(cam, truth, model, 0.0, rng);
       const auto r = solve_pose_refined(cam, image, model, std::nullopt, weighted);
       ASSERT_TRUE(r.ok()) << "seed " << seed;
-      EXPECT_LT(rad_to_deg(rotation_angle_between(r->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 1e-4)
+      EXPECT_LT(rad_to_deg(rotation_angle_between(r->pose.head_to_camera.rotation, truth.head_to_camera.rotation)),
+                1e-4)
           << "seed " << seed;
       continue;
     }
@@ -241,7 +250,8 @@ TEST(Pose, ExpressionWeightingWithAPreviousPoseAndOnlyRigidPoints) {
     if (!info(static_cast<FeaturePointId>(i)).rigid) image.clear(static_cast<FeaturePointId>(i));
   const auto rigid_only = solve_pose_refined(cam, image, model, std::nullopt, weighted);
   ASSERT_TRUE(rigid_only.ok()) << rigid_only.error().message;
-  EXPECT_LT(rad_to_deg(rotation_angle_between(rigid_only->pose.head_to_camera.rotation, truth.head_to_camera.rotation)), 3.0);
+  EXPECT_LT(rad_to_deg(rotation_angle_between(rigid_only->pose.head_to_camera.rotation, truth.head_to_camera.rotation)),
+            3.0);
   EXPECT_TRUE(validate(rigid_only->pose).ok());
 }
 
@@ -283,7 +293,8 @@ TEST(Pose, DegenerateInputIsAStatusNeverANaNPose) {
   FeaturePointSet collinear = good;
   int k = 0;
   for (auto id : kRigidPoints) collinear.set(id, Vec2(100 + 40 * k++, 240));
-  for (auto id : {FeaturePointId::brow_r_outer, FeaturePointId::brow_l_outer}) collinear.set(id, Vec2(100 + 40 * k++, 240));
+  for (auto id : {FeaturePointId::brow_r_outer, FeaturePointId::brow_l_outer})
+    collinear.set(id, Vec2(100 + 40 * k++, 240));
   expect_refused(collinear, "collinear");
   FeaturePointSet missing = good;
   for (auto id : kRigidPoints) missing.clear(id);

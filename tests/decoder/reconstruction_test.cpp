@@ -32,15 +32,15 @@ FeaturePointSet biased_view(const PinholeCamera& cam, const HeadPose& pose, cons
 }
 
 struct Errors {
-  double neutral_rmse = 0;    // worst parameter RMSE on neutral frames
-  double expression_rmse = 0; // mean parameter RMSE on the expressions
-  double rotation_deg = 0;    // worst rotation error
+  double neutral_rmse = 0;     // worst parameter RMSE on neutral frames
+  double expression_rmse = 0;  // mean parameter RMSE on the expressions
+  double rotation_deg = 0;     // worst rotation error
 };
 
 Errors run(ReconstructionPipeline& pipe, const PinholeCamera& cam) {
   Errors e;
-  const SynthesisParams expressions[] = {SynthesisParams{}, expression_params(Expression::smile), expression_params(Expression::surprise),
-                                         expression_params(Expression::sad)};
+  const SynthesisParams expressions[] = {SynthesisParams{}, expression_params(Expression::smile),
+                                         expression_params(Expression::surprise), expression_params(Expression::sad)};
   int n = 0;
   for (const auto& truth : expressions)
     for (double yaw : {-12.0, 0.0, 12.0}) {
@@ -52,8 +52,9 @@ Errors run(ReconstructionPipeline& pipe, const PinholeCamera& cam) {
       const double err = rmse(r->params, truth);
       if (&truth == &expressions[0]) e.neutral_rmse = std::max(e.neutral_rmse, err);
       else e.expression_rmse += err / 9;
-      e.rotation_deg = std::max(e.rotation_deg,
-                                rotation_angle_between(r->pose.head_to_camera.rotation, pose.head_to_camera.rotation) * 180 / kPi);
+      e.rotation_deg =
+          std::max(e.rotation_deg,
+                   rotation_angle_between(r->pose.head_to_camera.rotation, pose.head_to_camera.rotation) * 180 / kPi);
       ++n;
     }
   EXPECT_EQ(n, 12);
@@ -91,7 +92,8 @@ FeaturePointSet view(const PinholeCamera& cam, const SynthesisParams& p) {
   const auto pts = testing::default_face().feature_points(p);
   const HeadPose pose = HeadPose::from_euler_deg(5, -3, 0, Vec3(0, 10, 600));
   FeaturePointSet s;
-  for (std::size_t k = 0; k < kFeaturePointCount; ++k) s.set(static_cast<FeaturePointId>(k), *cam.project(pose.head_to_camera.apply(pts[k])));
+  for (std::size_t k = 0; k < kFeaturePointCount; ++k)
+    s.set(static_cast<FeaturePointId>(k), *cam.project(pose.head_to_camera.apply(pts[k])));
   return s;
 }
 

@@ -73,7 +73,8 @@ TEST_F(RendererGLTest, PaintedFeaturesAreWhereThePointsSay) {
   for (const auto& eye : eyes) {
     // The pupil: the front of the eyeball, dark.
     const cv::Vec3b pupil = pixel(*img, eye.centre + Vec3(0, 0, eye.radius_mm), pose);
-    EXPECT_LT(pupil[0] + pupil[1] + pupil[2], 150) << "pupil " << int(pupil[0]) << "," << int(pupil[1]) << "," << int(pupil[2]);
+    EXPECT_LT(pupil[0] + pupil[1] + pupil[2], 150)
+        << "pupil " << int(pupil[0]) << "," << int(pupil[1]) << "," << int(pupil[2]);
   }
   // Skin on the forehead is warm and bright; lips redder than the cheek.
   const auto fp = face.neutral_feature_points();
@@ -88,7 +89,8 @@ TEST_F(RendererGLTest, PaintedFeaturesAreWhereThePointsSay) {
   face.deform(open, open_positions);
   auto open_img = renderer_->render(open_positions, pose, {});
   ASSERT_TRUE(open_img.ok());
-  const Vec3 open_mid = 0.5 * (fp[index(FeaturePointId::lip_upper_r)] + face.feature_points(open)[index(FeaturePointId::lip_lower_l)]);
+  const Vec3 open_mid =
+      0.5 * (fp[index(FeaturePointId::lip_upper_r)] + face.feature_points(open)[index(FeaturePointId::lip_lower_l)]);
   const cv::Vec3b closed_px = pixel(*img, mouth_mid, pose);
   const cv::Vec3b open_px = pixel(*open_img, open_mid, pose);
   EXPECT_LT(open_px[0] + open_px[1] + open_px[2], 150) << "open mouth should be dark";
@@ -117,8 +119,9 @@ TEST_F(RendererGLTest, PaintedEdgesAreAtTheFeaturePoints) {
     const auto [inside, outside] = at(corner, Vec3(1.5 * outward, 0, 0));
     EXPECT_GT(redness(inside), redness(outside) + 40) << feature_point_table()[index(corner)].name;
   }
-  for (auto [end, outward] : {std::pair{FeaturePointId::brow_r_outer, -1.0}, std::pair{FeaturePointId::brow_l_outer, 1.0},
-                              std::pair{FeaturePointId::brow_r_inner, 1.0}, std::pair{FeaturePointId::brow_l_inner, -1.0}}) {
+  for (auto [end, outward] :
+       {std::pair{FeaturePointId::brow_r_outer, -1.0}, std::pair{FeaturePointId::brow_l_outer, 1.0},
+        std::pair{FeaturePointId::brow_r_inner, 1.0}, std::pair{FeaturePointId::brow_l_inner, -1.0}}) {
     const auto [inside, outside] = at(end, Vec3(1.5 * outward, 0, 0));
     EXPECT_GT(darkness(inside), darkness(outside) + 150) << feature_point_table()[index(end)].name;
   }
@@ -155,7 +158,8 @@ TEST_F(RendererGLTest, TexturedFromAFrameReproducesThatFrameAndFollowsExpression
   const auto fp = face.neutral_feature_points();
   const auto a = *camera().project(frame_pose.head_to_camera.apply(fp[index(FeaturePointId::brow_r_outer)]));
   const auto b = *camera().project(frame_pose.head_to_camera.apply(fp[index(FeaturePointId::chin)]));
-  const cv::Rect box(cv::Point(static_cast<int>(a.x), static_cast<int>(a.y)), cv::Point(static_cast<int>(b.x + (b.x - a.x)), static_cast<int>(b.y)));
+  const cv::Rect box(cv::Point(static_cast<int>(a.x), static_cast<int>(a.y)),
+                     cv::Point(static_cast<int>(b.x + (b.x - a.x)), static_cast<int>(b.y)));
   cv::Mat diff;
   cv::absdiff((*again)(box), photo(box), diff);
   const cv::Scalar mean = cv::mean(diff);
@@ -190,7 +194,8 @@ TEST_F(RendererGLTest, TexturedTakesTheSpeakersEyesAndSkinToneAndNotTheBackgroun
   for (int y = 0; y < photo.rows; ++y)
     for (int x = 0; x < photo.cols; ++x) {
       cv::Vec3b& p = photo.at<cv::Vec3b>(y, x);
-      if (p != blue) p[0] = static_cast<std::uint8_t>(p[0] / 2), p[2] = static_cast<std::uint8_t>(p[2] / 2);  // green-tinted skin
+      if (p != blue)
+        p[0] = static_cast<std::uint8_t>(p[0] / 2), p[2] = static_cast<std::uint8_t>(p[2] / 2);  // green-tinted skin
     }
   std::vector<cv::Point> iris;
   for (const auto& e : head.annotation.eyes) {
@@ -263,7 +268,12 @@ TEST(RendererReferenceGLTest, ModesAndExpressionsMatchTheCommittedImages) {
   auto renderer = HeadRenderer::create(testing::default_head(), cam);
   ASSERT_TRUE(renderer.ok());
   const HeadPose pose = HeadPose::from_euler_deg(15, -5, 0, Vec3(0, 25, 600));
-  struct Case { const char* name; RenderMode mode; Expression e; bool muscles; };
+  struct Case {
+    const char* name;
+    RenderMode mode;
+    Expression e;
+    bool muscles;
+  };
   const Case cases[] = {{"wireframe_neutral", RenderMode::wireframe, Expression::neutral, false},
                         {"flat_smile", RenderMode::flat, Expression::smile, false},
                         {"gouraud_laugh", RenderMode::gouraud, Expression::laugh, false},
@@ -296,15 +306,21 @@ TEST(RendererReferenceGLTest, TheDefaultHeadFramedMatchesTheCommittedImages) {
   SynthesisParams blink;
   blink[Param::orbicularis_oculi_r] = 1;
   blink[Param::orbicularis_oculi_l] = 1;
-  struct Case { const char* name; RenderMode mode; SynthesisParams params; double yaw; };
-  const Case cases[] = {{"makehuman_wireframe_neutral", RenderMode::wireframe, {}, 10},
-                        {"makehuman_flat_smile", RenderMode::flat, expression_params(Expression::smile), 10},
-                        {"makehuman_gouraud_neutral", RenderMode::gouraud, {}, 0},
-                        {"makehuman_gouraud_blink", RenderMode::gouraud, blink, 0},
-                        {"makehuman_gouraud_laugh_teeth", RenderMode::gouraud, expression_params(Expression::laugh), 0},
-                        {"makehuman_gouraud_turned_surprise", RenderMode::gouraud, expression_params(Expression::surprise), 40},
-                        {"makehuman_phong_smile", RenderMode::phong, expression_params(Expression::smile), 10},
-                        {"makehuman_phong_laugh_teeth", RenderMode::phong, expression_params(Expression::laugh), 0}};
+  struct Case {
+    const char* name;
+    RenderMode mode;
+    SynthesisParams params;
+    double yaw;
+  };
+  const Case cases[] = {
+      {"makehuman_wireframe_neutral", RenderMode::wireframe, {}, 10},
+      {"makehuman_flat_smile", RenderMode::flat, expression_params(Expression::smile), 10},
+      {"makehuman_gouraud_neutral", RenderMode::gouraud, {}, 0},
+      {"makehuman_gouraud_blink", RenderMode::gouraud, blink, 0},
+      {"makehuman_gouraud_laugh_teeth", RenderMode::gouraud, expression_params(Expression::laugh), 0},
+      {"makehuman_gouraud_turned_surprise", RenderMode::gouraud, expression_params(Expression::surprise), 40},
+      {"makehuman_phong_smile", RenderMode::phong, expression_params(Expression::smile), 10},
+      {"makehuman_phong_laugh_teeth", RenderMode::phong, expression_params(Expression::laugh), 0}};
   for (const auto& c : cases) {
     std::vector<glm::vec3> positions;
     face.deform(c.params, positions);
@@ -350,10 +366,12 @@ TEST(RendererMouthGLTest, ALaughsOpenMouthShowsNoSkinInside) {
         const cv::Vec3b p = img->at<cv::Vec3b>(y, x);
         const double r = p[2], g = p[1], b = p[0];
         // The skin tone's hue at any light: red over green by 12-32%, green over blue by 10-30%.
-        if (r > 50 && r > g && g > b && (r - g) / r > 0.12 && (r - g) / r < 0.32 && (g - b) / g > 0.10 && (g - b) / g < 0.30)
+        if (r > 50 && r > g && g > b && (r - g) / r > 0.12 && (r - g) / r < 0.32 && (g - b) / g > 0.10 &&
+            (g - b) / g < 0.30)
           ++skin_like;
       }
-    EXPECT_LT(skin_like, box.area() / 50) << to_string(mode) << ": " << skin_like << " skin-toned pixels of " << box.area();
+    EXPECT_LT(skin_like, box.area() / 50)
+        << to_string(mode) << ": " << skin_like << " skin-toned pixels of " << box.area();
   }
 }
 
@@ -366,7 +384,8 @@ TEST(RendererMultisampleGLTest, EdgesTakeMixedColoursTheInsideStays) {
   const auto cam = PinholeCamera::create(400.0, 320, 240).value();
   EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, 1).error().code, ErrorCode::invalid_argument);
   EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, -2).error().code, ErrorCode::invalid_argument);
-  EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, HeadRenderer::kMaxSamples + 1).error().code, ErrorCode::invalid_argument);
+  EXPECT_EQ(HeadRenderer::create(testing::default_head(), cam, HeadRenderer::kMaxSamples + 1).error().code,
+            ErrorCode::invalid_argument);
   auto plain = HeadRenderer::create(testing::default_head(), cam);
   auto msaa = HeadRenderer::create(testing::default_head(), cam, 4);
   ASSERT_TRUE(plain.ok() && msaa.ok()) << (msaa.ok() ? "" : msaa.error().message);
@@ -425,7 +444,8 @@ TEST(RendererCameraGLTest, SameSizeCameraTakesItsIntrinsicsOtherSizesAreRefused)
   const double before = head_centre_x();
   ASSERT_TRUE((*renderer)->set_camera(PinholeCamera::create(400.0, 400.0, 180.0, 120.0, 320, 240).value()).ok());
   EXPECT_NEAR(head_centre_x() - before, 20.0, 1.0);
-  EXPECT_EQ((*renderer)->set_camera(PinholeCamera::create(400.0, 640, 480).value()).error().code, ErrorCode::invalid_argument);
+  EXPECT_EQ((*renderer)->set_camera(PinholeCamera::create(400.0, 640, 480).value()).error().code,
+            ErrorCode::invalid_argument);
 }
 
 TEST_F(RendererGLTest, BadInputIsRefused) {

@@ -2,8 +2,8 @@
 
 #include <random>
 
-#include <glm/geometric.hpp>
 #include <gtest/gtest.h>
+#include <glm/geometric.hpp>
 
 #include "default_head.hpp"
 
@@ -25,7 +25,8 @@ TEST(Speaker, RecoversTheShapeOfAWarpedHead) {
     const HeadPose pose = HeadPose::from_euler_deg(yaw, 5, -3, Vec3(10, 5, 600));
     FeaturePointSet image;
     for (std::size_t i = 0; i < kFeaturePointCount; ++i)
-      image.set(static_cast<FeaturePointId>(i), *cam.project(pose.head_to_camera.apply(speaker.neutral_feature_points()[i])));
+      image.set(static_cast<FeaturePointId>(i),
+                *cam.project(pose.head_to_camera.apply(speaker.neutral_feature_points()[i])));
     auto fit = fit_speaker_shape(generic, cam, image);
     ASSERT_TRUE(fit.ok()) << fit.error().message;
     // Up to the trades a single image allows, the shape goes the right way on every measure.
@@ -54,7 +55,8 @@ TEST(Speaker, RecoversTheShapeOfAWarpedHead) {
 TEST(Speaker, TheDefaultHeadAdaptsWithItsNeckAndTeeth) {
   auto head = load_default_head_model();
   ASSERT_TRUE(head.ok()) << head.error().message;
-  for (const SpeakerShape& shape : {SpeakerShape{1.0, 0.0, 1.4, 1.0}, SpeakerShape{1.0, 0.0, 0.7, 1.4}, SpeakerShape{1.2, 5.0, 1.2, 0.7}}) {
+  for (const SpeakerShape& shape :
+       {SpeakerShape{1.0, 0.0, 1.4, 1.0}, SpeakerShape{1.0, 0.0, 0.7, 1.4}, SpeakerShape{1.2, 5.0, 1.2, 0.7}}) {
     auto adapted = adapt_head_model(*head, shape);
     ASSERT_TRUE(adapted.ok()) << adapted.error().message;
     EXPECT_EQ(adapted->triangles.size(), head->triangles.size());

@@ -3,13 +3,13 @@
 // regressions of what the extractors do today (docs/benchmarks.md has the figures).
 #include <array>
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
 #include <functional>
 #include <memory>
 #include <span>
 #include <vector>
-#include <cstdio>
-#include <filesystem>
-#include <fstream>
 
 #include <gtest/gtest.h>
 
@@ -144,8 +144,8 @@ TEST(AnalyzerGL, MouthPointsOfATurnedHeadStayOnTheLips) {
   ASSERT_GT(s.frames, 12);
   EXPECT_GE(s.answered, s.frames / 2);
   ASSERT_GT(s.points, 0);
-  std::printf("mouth points of a turned head: %.2f px mean over %d frames answered of %d\n", s.sum / s.points, s.answered,
-              s.frames);
+  std::printf("mouth points of a turned head: %.2f px mean over %d frames answered of %d\n", s.sum / s.points,
+              s.answered, s.frames);
   EXPECT_LT(s.sum / s.points, 2.0);
 }
 
@@ -293,7 +293,8 @@ TEST(AnalyzerGL, DlibReportsOnlyTheAssumptionsItChecks) {
   EXPECT_TRUE(a->assumptions.all());
   // A face moved off the centre is no longer centred (the image shifted by half its width).
   cv::Mat shifted = cv::Mat::zeros(f->bgr.size(), f->bgr.type());
-  f->bgr(cv::Rect(0, 0, f->bgr.cols * 5 / 8, f->bgr.rows)).copyTo(shifted(cv::Rect(f->bgr.cols * 3 / 8, 0, f->bgr.cols * 5 / 8, f->bgr.rows)));
+  f->bgr(cv::Rect(0, 0, f->bgr.cols * 5 / 8, f->bgr.rows))
+      .copyTo(shifted(cv::Rect(f->bgr.cols * 3 / 8, 0, f->bgr.cols * 5 / 8, f->bgr.rows)));
   (*dlib_ex)->reset();
   auto off = (*dlib_ex)->analyze(shifted);
   ASSERT_TRUE(off) << off.error().message;
@@ -341,7 +342,8 @@ TEST(AnalyzerGL, ConcurrentPfpeDlibAnswersAsTheSequentialPair) {
 
 TEST(AnalyzerGL, NoFaceWhenTheHeadIsOutOfView) {
   const auto script = std::filesystem::temp_directory_path() / ("mbasic-away-" + std::to_string(::getpid()) + ".json");
-  std::ofstream(script) << R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "pose": {"x": 1400, "z": 600}}]})";
+  std::ofstream(script)
+      << R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "pose": {"x": 1400, "z": 600}}]})";
   SyntheticCameraOptions so = tuned_camera();
   so.script = script.string();
   so.cluttered_background = true;

@@ -3,9 +3,9 @@
 // per backend and source, sharing this file's fixtures (the real photographs, the drawn
 // faces); analyzer_gl_test.cpp holds the tests that render.
 #include <filesystem>
+#include <fstream>
 #include <functional>
 #include <future>
-#include <fstream>
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
@@ -98,7 +98,8 @@ TEST(Pfpe, FindsTheSyntheticFaceInTheCommittedFrame) {
   auto b = pfpe.analyze(frame);
   ASSERT_TRUE(b);
   EXPECT_TRUE(b->tracked);
-  for (std::size_t i = 0; i < kCorePointCount; ++i) EXPECT_NEAR(glm::length(a->points.position[i] - b->points.position[i]), 0.0, 1.5);
+  for (std::size_t i = 0; i < kCorePointCount; ++i)
+    EXPECT_NEAR(glm::length(a->points.position[i] - b->points.position[i]), 0.0, 1.5);
   // Two speakers side by side: neither is at the centre, so no face (a), not a made-up one.
   cv::Mat two;
   cv::Mat half;
@@ -139,9 +140,11 @@ class PfpeOnCommittedFrame : public ::testing::Test {
 // head) makes that eye too wide for its brow: no face, not a corner far off in the background.
 TEST_F(PfpeOnCommittedFrame, AnEyeGrownPastItsBrowIsNoFace) {
   const Vec2 corner = clean.points.at(FeaturePointId::eye_l_outer);
-  const double d = glm::length(clean.points.at(FeaturePointId::eye_l_outer) - clean.points.at(FeaturePointId::eye_r_outer));
+  const double d =
+      glm::length(clean.points.at(FeaturePointId::eye_l_outer) - clean.points.at(FeaturePointId::eye_r_outer));
   cv::Mat spoilt = frame.clone();
-  cv::rectangle(spoilt, cv::Rect(static_cast<int>(corner.x) - 2, static_cast<int>(corner.y) - 2, static_cast<int>(0.5 * d), 4),
+  cv::rectangle(spoilt,
+                cv::Rect(static_cast<int>(corner.x) - 2, static_cast<int>(corner.y) - 2, static_cast<int>(0.5 * d), 4),
                 cv::Scalar(20, 15, 15), cv::FILLED);
   auto a = pfpe.analyze(spoilt);
   ASSERT_FALSE(a) << "eye_l_outer at " << a->points.at(FeaturePointId::eye_l_outer).x << " (clean " << corner.x << ")";
@@ -178,8 +181,9 @@ TEST_F(PfpeOnCommittedFrame, DarkGlassesAreNoFace) {
     const Vec2 o = clean.points.at(outer), i = clean.points.at(inner);
     const Vec2 c = 0.5 * (o + i);
     const double w = glm::length(o - i);
-    cv::ellipse(glasses, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)), cv::Size(static_cast<int>(0.6 * w), static_cast<int>(0.3 * w)),
-                0, 0, 360, cv::Scalar(25, 22, 20), cv::FILLED);
+    cv::ellipse(glasses, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)),
+                cv::Size(static_cast<int>(0.6 * w), static_cast<int>(0.3 * w)), 0, 0, 360, cv::Scalar(25, 22, 20),
+                cv::FILLED);
   }
   auto a = pfpe.analyze(glasses);
   ASSERT_FALSE(a) << "eye_r_outer at " << a->points.at(FeaturePointId::eye_r_outer).x;
@@ -330,7 +334,8 @@ TEST(Pfpe, NostrilsOnTheNoseBaseWhenNoneShow) {
     EXPECT_LE(a->points.confidence[index(FeaturePointId::nostril_r)], 0.3f);
     EXPECT_LE(a->points.confidence[index(FeaturePointId::nostril_l)], 0.3f);
     // The nostrils where the reference has them, within a sixth of the eye distance.
-    const double iod = glm::length(face->reference.at(FeaturePointId::eye_r_outer) - face->reference.at(FeaturePointId::eye_l_outer));
+    const double iod =
+        glm::length(face->reference.at(FeaturePointId::eye_r_outer) - face->reference.at(FeaturePointId::eye_l_outer));
     for (const auto id : {FeaturePointId::nostril_r, FeaturePointId::nostril_l})
       EXPECT_LT(glm::length(a->points.at(id) - face->reference.at(id)), iod / 6) << face->image;
   }
@@ -348,11 +353,16 @@ TEST(Pfpe, BrowTailsReachTheirEnds) {
     pfpe.reset();
     const auto a = pfpe.analyze(face.crop);
     if (!a) continue;
-    const Vec2 r_eye = face.reference.at(FeaturePointId::eye_r_outer), l_eye = face.reference.at(FeaturePointId::eye_l_outer);
+    const Vec2 r_eye = face.reference.at(FeaturePointId::eye_r_outer),
+               l_eye = face.reference.at(FeaturePointId::eye_l_outer);
     const double iod = glm::length(l_eye - r_eye);
     const Vec2 across = (l_eye - r_eye) / iod;  // toward the subject's left
-    outward += glm::dot(face.reference.at(FeaturePointId::brow_r_outer) - a->points.at(FeaturePointId::brow_r_outer), across) / iod;
-    outward += glm::dot(a->points.at(FeaturePointId::brow_l_outer) - face.reference.at(FeaturePointId::brow_l_outer), across) / iod;
+    outward +=
+        glm::dot(face.reference.at(FeaturePointId::brow_r_outer) - a->points.at(FeaturePointId::brow_r_outer), across) /
+        iod;
+    outward +=
+        glm::dot(a->points.at(FeaturePointId::brow_l_outer) - face.reference.at(FeaturePointId::brow_l_outer), across) /
+        iod;
     ends += 2;
   }
   ASSERT_GE(ends, 20);
@@ -400,7 +410,8 @@ TEST(Extractors, FactoryKnowsTheNames) {
 // no_face, and the calls it saw.
 class ScriptedExtractor final : public FeatureExtractor {
  public:
-  ScriptedExtractor(std::string name, std::function<bool(int)> answers) : name_(std::move(name)), answers_(std::move(answers)) {}
+  ScriptedExtractor(std::string name, std::function<bool(int)> answers)
+      : name_(std::move(name)), answers_(std::move(answers)) {}
   Result<FaceAnalysis> analyze(const cv::Mat& bgr) override {
     if (auto ok = check_frame(bgr); !ok) return ok.error();
     const int frame = bgr.at<cv::Vec3b>(0, 0)[0];
@@ -449,7 +460,8 @@ TEST(Fallback, ThePrimaryWhileItAnswersTheFallbackWhereItFindsNone) {
   const std::vector<bool> from_fallback = from_fallback_of_frames(ex, 14);
   // 0-2 primary; 3 the primary fails, the fallback answers and holds until the primary's
   // next try at 7 (every 4 frames) fails again, then 11 takes the face back.
-  EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true, false, false, false}));
+  EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true,
+                                              false, false, false}));
   EXPECT_EQ(p->calls, (std::vector<int>{0, 1, 2, 3, 7, 11, 12, 13}));
   EXPECT_EQ(b->calls, (std::vector<int>{3, 4, 5, 6, 7, 8, 9, 10}));
   EXPECT_GE(b->resets, 1);  // handed back: the fallback forgets its track
@@ -468,7 +480,8 @@ TEST(Fallback, ConcurrentDetectionsGiveTheSameAnswers) {
   ScriptedExtractor* b = fallback.get();
   FallbackExtractor ex(std::move(primary), std::move(fallback), 4, true);
   const std::vector<bool> from_fallback = from_fallback_of_frames(ex, 14);
-  EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true, false, false, false}));
+  EXPECT_EQ(from_fallback, (std::vector<bool>{false, false, false, true, true, true, true, true, true, true, true,
+                                              false, false, false}));
   EXPECT_EQ(p->calls, (std::vector<int>{0, 1, 2, 3, 3, 7, 11, 12, 13}));
   EXPECT_EQ(b->calls, (std::vector<int>{3, 4, 5, 6, 7, 8, 9, 10, 11}));
   EXPECT_EQ(b->hints, (std::vector<cv::Rect>{cv::Rect(2, 10, 20, 20)}));
@@ -547,7 +560,8 @@ TEST(Fallback, PfpeAndDlibOnARealAndASyntheticFace) {
   EXPECT_TRUE(a->from_fallback);
   ASSERT_TRUE(a->points.core_complete());
   EXPECT_LE(test::normalised_mean_error(a->points, faces[0].reference), 0.05);  // dlib on its own crop
-  const cv::Mat synthetic = cv::imread(std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png", cv::IMREAD_COLOR);
+  const cv::Mat synthetic =
+      cv::imread(std::string(MBASIC_TEST_DATA) + "/camera/synthetic_talk_0.png", cv::IMREAD_COLOR);
   ASSERT_FALSE(synthetic.empty());
   const auto b = (*ex)->analyze(synthetic);
   ASSERT_TRUE(b) << b.error().message;

@@ -80,7 +80,7 @@ TEST(CameraIntrinsics, FieldOfViewAndScaling) {
   auto half = intrinsics_for_frame(k, {640, 360});
   ASSERT_TRUE(half);
   EXPECT_NEAR(half->fx, 450, 1e-9);
-  EXPECT_NEAR(half->cx, 319.5, 1e-9);  // the centre stays the centre
+  EXPECT_NEAR(half->cx, 319.5, 1e-9);                 // the centre stays the centre
   EXPECT_FALSE(intrinsics_for_frame(k, {640, 480}));  // another aspect ratio
   auto pin = pinhole_of(*half, {640, 360});
   ASSERT_TRUE(pin);
@@ -94,7 +94,8 @@ TEST(CameraIntrinsics, UndistortedPointsAreThePinholeProjection) {
   ASSERT_TRUE(c);
   // Points of a face-sized patch off-centre, seen through the distorting lens.
   std::vector<cv::Point3d> world;
-  for (std::size_t i = 0; i < kFeaturePointCount; ++i) world.emplace_back(-150 + 12.0 * static_cast<double>(i), -60 + 5.0 * static_cast<double>(i % 7), 600);
+  for (std::size_t i = 0; i < kFeaturePointCount; ++i)
+    world.emplace_back(-150 + 12.0 * static_cast<double>(i), -60 + 5.0 * static_cast<double>(i % 7), 600);
   std::vector<cv::Point2d> ideal, seen;
   cv::projectPoints(world, cv::Vec3d(), cv::Vec3d(), kK, cv::noArray(), ideal);
   cv::projectPoints(world, cv::Vec3d(), cv::Vec3d(), kK, kD, seen);

@@ -77,7 +77,7 @@ TEST(BlazeFaceSuppression, MergesOverlapsByScoreAndKeepsTheRest) {
   const auto out = weighted_nms({b, c, a}, 0.3f);
   ASSERT_EQ(out.size(), 2u);
   EXPECT_FLOAT_EQ(out[0].score, 0.9f);
-  EXPECT_NEAR(out[0].box.x, 0.6f / 1.5f, 1e-5);            // (0.9 * 0 + 0.6 * 1) / 1.5
+  EXPECT_NEAR(out[0].box.x, 0.6f / 1.5f, 1e-5);           // (0.9 * 0 + 0.6 * 1) / 1.5
   EXPECT_NEAR(out[0].keypoints[0].x, 1.8f / 1.5f, 1e-5);  // (0.6 * 3) / 1.5
   EXPECT_FLOAT_EQ(out[1].box.x, 50.0f);
 }
@@ -89,7 +89,8 @@ cv::Point2d apply(const cv::Matx23d& m, cv::Point2d p) {
 TEST(MeshCrop, LevelsATiltedEyeLineAndMapsBack) {
   // Eyes 100 px apart on a line tilted by 30 degrees (clockwise on screen: y grows).
   const double t = 30.0 * CV_PI / 180;
-  const cv::Point2f right(300, 200), left(static_cast<float>(300 + 100 * std::cos(t)), static_cast<float>(200 + 100 * std::sin(t)));
+  const cv::Point2f right(300, 200),
+      left(static_cast<float>(300 + 100 * std::cos(t)), static_cast<float>(200 + 100 * std::sin(t)));
   Crop c;
   c.centre = (right + left) * 0.5f;
   c.size = 300;
@@ -129,7 +130,8 @@ TEST(MeshCrop, FromAMeshTakesItsRollAndExtent) {
 
 TEST(MeshMapping, TheTableOfTheConventions) {
   std::vector<cv::Point3f> mesh(kMeshPointCount);
-  for (int i = 0; i < kMeshPointCount; ++i) mesh[static_cast<std::size_t>(i)] = {static_cast<float>(i), static_cast<float>(2 * i), 0};
+  for (int i = 0; i < kMeshPointCount; ++i)
+    mesh[static_cast<std::size_t>(i)] = {static_cast<float>(i), static_cast<float>(2 * i), 0};
   const auto p = points_from_mesh468(mesh, 0.75f);
   EXPECT_EQ(p.valid_count(), kMaxPointCount);  // the 23 and the lip contour
   EXPECT_EQ(p.at(FeaturePointId::chin), Vec2(152, 304));
@@ -378,7 +380,9 @@ TEST(MeshConverter, MakesTheSameModelAndRefusesOneCutShort) {
   std::string bytes((std::istreambuf_iterator<char>(in)), {});
   std::ofstream(dir / "facemesh.bin", std::ios::binary) << bytes.substr(0, bytes.size() - 1000);
   const auto log = dir / "log.txt";
-  EXPECT_NE(run(tool + " " + (dir / "facemesh.json").string() + " " + (dir / "cut.onnx").string() + " 2> " + log.string()), 0);
+  EXPECT_NE(
+      run(tool + " " + (dir / "facemesh.json").string() + " " + (dir / "cut.onnx").string() + " 2> " + log.string()),
+      0);
   EXPECT_FALSE(fs::exists(dir / "cut.onnx"));
   std::ifstream l(log);
   const std::string message((std::istreambuf_iterator<char>(l)), {});

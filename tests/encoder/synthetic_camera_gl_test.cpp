@@ -44,7 +44,8 @@ TEST(SyntheticCameraGLTest, TruthPointsLandOnThePaintedFeatures) {
     bool red = false;
     for (int dy = -4; dy <= 4; ++dy)
       for (int dx = -4; dx <= 4; ++dx) {
-        const cv::Vec3b c = f->bgr.at<cv::Vec3b>(static_cast<int>(pts.at(corner).y) + dy, static_cast<int>(pts.at(corner).x) + dx);
+        const cv::Vec3b c =
+            f->bgr.at<cv::Vec3b>(static_cast<int>(pts.at(corner).y) + dy, static_cast<int>(pts.at(corner).x) + dx);
         red |= c[2] > c[1] + 40;
       }
     EXPECT_TRUE(red) << info(corner).name;
@@ -73,8 +74,10 @@ TEST(SyntheticCameraGLTest, ScriptsMoveTheTruthAndRunsAreRepeatable) {
       EXPECT_TRUE(validate(fa->truth.params).ok());
       EXPECT_TRUE(validate(fa->truth.pose).ok());
       if (i == 0) first = fa->truth.params;
-      moved = std::max(moved, rmse(first, fa->truth.params) + rotation_angle_between(fa->truth.pose.head_to_camera.rotation,
-                                                                                      HeadPose::from_euler_deg(0, 0, 0, {}).head_to_camera.rotation));
+      moved =
+          std::max(moved, rmse(first, fa->truth.params) +
+                              rotation_angle_between(fa->truth.pose.head_to_camera.rotation,
+                                                     HeadPose::from_euler_deg(0, 0, 0, {}).head_to_camera.rotation));
     }
     EXPECT_GT(moved, 0.01) << script << " does not move";
   }

@@ -15,7 +15,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   ControlFramer framer({4096});
   Key key{};
   auto session = ControlSession::decoder(key, SessionNonce{}, SessionClock::time_point{});
-  auto encoder = ControlSession::encoder(key, SessionNonce{}, SessionParams{}, Calibration{}, SessionClock::time_point{});
+  auto encoder =
+      ControlSession::encoder(key, SessionNonce{}, SessionParams{}, Calibration{}, SessionClock::time_point{});
   for (std::size_t pos = 1; pos < size; pos += chunk) {
     framer.feed(std::span(data + pos, std::min(chunk, size - pos)));
     for (;;) {

@@ -8,8 +8,8 @@
 #include "face_tracks.hpp"
 #include "mbasic/protocol/control.hpp"
 #include "mbasic/protocol/description.hpp"
-#include "mbasic/protocol/secure.hpp"
 #include "mbasic/protocol/frame_codec.hpp"
+#include "mbasic/protocol/secure.hpp"
 
 int main(int argc, char** argv) {
   using namespace mbasic;
@@ -31,10 +31,11 @@ int main(int argc, char** argv) {
     if (i < 12 && e.bytes.size() < 256) {
       const std::uint16_t seq = static_cast<std::uint16_t>(100 + i);
       const std::uint32_t ts = track[i].timestamp_90k;
-      const unsigned char rec[8] = {static_cast<unsigned char>(e.bytes.size()), static_cast<unsigned char>(i % 3 ? 2 : 6),
-                                    static_cast<unsigned char>(seq >> 8), static_cast<unsigned char>(seq),
-                                    static_cast<unsigned char>(ts >> 24), static_cast<unsigned char>(ts >> 16),
-                                    static_cast<unsigned char>(ts >> 8), static_cast<unsigned char>(ts)};
+      const unsigned char rec[8] = {
+          static_cast<unsigned char>(e.bytes.size()), static_cast<unsigned char>(i % 3 ? 2 : 6),
+          static_cast<unsigned char>(seq >> 8),       static_cast<unsigned char>(seq),
+          static_cast<unsigned char>(ts >> 24),       static_cast<unsigned char>(ts >> 16),
+          static_cast<unsigned char>(ts >> 8),        static_cast<unsigned char>(ts)};
       stream.append(reinterpret_cast<const char*>(rec), 8);
       stream.append(reinterpret_cast<const char*>(e.bytes.data()), e.bytes.size());
     }
@@ -80,7 +81,8 @@ int main(int argc, char** argv) {
   profile1_hello.profile = 1;
   SessionParams profile1_params;
   profile1_params.profile = PointProfile::lip_contour;
-  std::vector<ControlMessage> all = {Hello{}, profile1_hello, Auth{}, SessionParams{}, profile1_params, KeyFrameRequest{}, ReceiverReport{}, Bye{}};
+  std::vector<ControlMessage> all = {Hello{},         profile1_hello,    Auth{},           SessionParams{},
+                                     profile1_params, KeyFrameRequest{}, ReceiverReport{}, Bye{}};
   Calibration c;
   c.fx = c.fy = 800;
   c.cx = 320;

@@ -16,8 +16,9 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
     return 0;
   }
   auto again = parse_session_description(describe_session(*s));
-  if (!again || again->ssrc != s->ssrc || again->encoder_nonce != s->encoder_nonce || again->stream_position != s->stream_position ||
-      again->camera.width != s->camera.width || again->camera.neutral.valid_mask != s->camera.neutral.valid_mask)
+  if (!again || again->ssrc != s->ssrc || again->encoder_nonce != s->encoder_nonce ||
+      again->stream_position != s->stream_position || again->camera.width != s->camera.width ||
+      again->camera.neutral.valid_mask != s->camera.neutral.valid_mask)
     std::abort();
   return 0;
 }

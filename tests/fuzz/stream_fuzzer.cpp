@@ -8,8 +8,8 @@
 #include <cstdint>
 #include <cstdlib>
 #include <optional>
-#include <utility>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "fuzz_support.hpp"
@@ -22,7 +22,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
   Key key{};
   key.fill(0x5A);
   const std::uint32_t ssrc = 0x0BADF00D;
-  PacketOpener keyed(key, ssrc), keyed_short(key, ssrc, kDefaultPayloadType, kShortTagBytes), open_mode(std::nullopt, ssrc);
+  PacketOpener keyed(key, ssrc), keyed_short(key, ssrc, kDefaultPayloadType, kShortTagBytes),
+      open_mode(std::nullopt, ssrc);
   FrameDecoder decoder = mbasic::fuzz::synced_decoder();
   // The jitter buffer: released in increasing sequence order, never more held than it holds,
   // a push refused exactly when its turn has passed.
@@ -73,7 +74,8 @@ extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size
       const std::uint64_t ext = r->extended_sequence;
       const bool due = !next_ext || ext >= *next_ext;
       if (!next_ext && reorder.empty()) next_ext = ext;
-      if (reorder.push(ext, {ext, std::vector<std::uint8_t>(r->payload.begin(), r->payload.end())}, now_us) != due) std::abort();
+      if (reorder.push(ext, {ext, std::vector<std::uint8_t>(r->payload.begin(), r->payload.end())}, now_us) != due)
+        std::abort();
       release(false);
     }
     const auto short_before = keyed_short.sequence().received();

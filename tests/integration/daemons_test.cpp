@@ -5,8 +5,8 @@
 #include <algorithm>
 #include <array>
 #include <atomic>
-#include <csignal>
 #include <chrono>
+#include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -14,18 +14,18 @@
 #include <thread>
 #include <vector>
 
+#include <gtest/gtest.h>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/write.hpp>
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 
+#include "free_port.hpp"
 #include "mbasic/protocol/control.hpp"
 #include "mbasic/transport/address.hpp"
 #include "mbasic/transport/control_channel.hpp"
 #include "mbasic/transport/media_socket.hpp"
-#include "free_port.hpp"
 #include "process.hpp"
 
 namespace {
@@ -86,7 +86,8 @@ TEST(Daemons, CleanLinkCarriesEveryFrameExactly) {
 // decoded exactly, played in order, and the wire rate about halved.
 TEST(Daemons, FramesJoinedInDatagramsDecodeExactly) {
   const auto one = loopback({"--frames", "90", "--extractor", "truth", "--render", "none"});
-  const auto three = loopback({"--frames", "90", "--extractor", "truth", "--render", "none", "--frames-per-packet", "3"});
+  const auto three =
+      loopback({"--frames", "90", "--extractor", "truth", "--render", "none", "--frames-per-packet", "3"});
   ASSERT_TRUE(one.is_object() && three.is_object());
   EXPECT_EQ(three["frames"]["sent"], 90);
   EXPECT_EQ(three["frames"]["decoded"], 90);
@@ -100,7 +101,8 @@ TEST(Daemons, FramesJoinedInDatagramsDecodeExactly) {
 }
 
 TEST(Daemons, BurstLossConcealsAndResyncsAtKeyFrames) {
-  const auto j = loopback({"--frames", "150", "--extractor", "truth", "--loss", "0.2", "--burst-ms", "30", "--seed", "7"});
+  const auto j =
+      loopback({"--frames", "150", "--extractor", "truth", "--loss", "0.2", "--burst-ms", "30", "--seed", "7"});
   EXPECT_EQ(j["packets"]["via_proxy"], true);
   ASSERT_TRUE(j.is_object());
   EXPECT_GT(j["packets"]["lost"].get<int>(), 10);
@@ -147,8 +149,8 @@ TEST(Daemons, AStreamPastItsFirstCycleRecoversFromAnOutageAcrossAWrap) {
 // compressed by a frame rate of 240): the decoder resumes within a key interval, its tag
 // proving the jump (it rejected every datagram for good before).
 TEST(Daemons, AnOutageLongerThanTheDropoutRecoversWithinAKeyInterval) {
-  const auto j = loopback({"--frames", "4300", "--fps", "240", "--extractor", "truth", "--render", "none", "--outage-at", "1",
-                           "--outage-datagrams", "3500"});
+  const auto j = loopback({"--frames", "4300", "--fps", "240", "--extractor", "truth", "--render", "none",
+                           "--outage-at", "1", "--outage-datagrams", "3500"});
   ASSERT_TRUE(j.is_object());
   EXPECT_EQ(j["packets"]["proxy_outage_dropped"].get<int>(), 3500);
   ASSERT_FALSE(j["recovery_ms"].is_null());
@@ -158,7 +160,8 @@ TEST(Daemons, AnOutageLongerThanTheDropoutRecoversWithinAKeyInterval) {
 }
 
 TEST(Daemons, DuplicatesAndReorderingAreCountedNotDecodedTwice) {
-  const auto j = loopback({"--frames", "120", "--extractor", "truth", "--duplicate", "0.2", "--reorder", "0.1", "--jitter-ms", "5"});
+  const auto j = loopback(
+      {"--frames", "120", "--extractor", "truth", "--duplicate", "0.2", "--reorder", "0.1", "--jitter-ms", "5"});
   ASSERT_TRUE(j.is_object());
   EXPECT_GT(j["packets"]["duplicate"].get<int>(), 5);
   EXPECT_GT(j["packets"]["proxy_reordered"].get<int>(), 3);
@@ -184,16 +187,18 @@ TEST(Daemons, CameraStreamsFromItsNextFrameNotItsCalibrationFrames) {
   const std::string port = std::to_string(free_tcp_port());
   const fs::path truth = mbasic::testing::scratch_dir() / "camera_truth.jsonl";
   const char* asan = std::getenv("ASAN_OPTIONS");
-  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
-                               {"--source", "v4l2:/dev/video0", "--pixel-format", "MJPG", "--calibration-frames", "5", "--frames",
-                                "20", "--control", "127.0.0.1:" + port, "--wait-decoders", "1", "--stats-interval", "0",
-                                "--truth-out", truth.string()},
-                               {std::string("LD_PRELOAD=") + MBASIC_V4L2_SHIM,
-                                "ASAN_OPTIONS=" + std::string(asan ? std::string(asan) + ":" : "") + "verify_asan_link_order=0",
-                                std::string("MBASIC_SHIM_IMAGE=") + MBASIC_TEST_DATA + "/camera/synthetic_talk_0.png"});
+  mbasic::testing::Process enc(
+      std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+      {"--source", "v4l2:/dev/video0", "--pixel-format", "MJPG", "--calibration-frames", "5", "--frames", "20",
+       "--control", "127.0.0.1:" + port, "--wait-decoders", "1", "--stats-interval", "0", "--truth-out",
+       truth.string()},
+      {std::string("LD_PRELOAD=") + MBASIC_V4L2_SHIM,
+       "ASAN_OPTIONS=" + std::string(asan ? std::string(asan) + ":" : "") + "verify_asan_link_order=0",
+       std::string("MBASIC_SHIM_IMAGE=") + MBASIC_TEST_DATA + "/camera/synthetic_talk_0.png"});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   EXPECT_NE(enc.err_so_far().find("a camera: streaming from its next frame"), std::string::npos) << enc.err_so_far();
-  const Outcome dec = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
+  const Outcome dec =
+      run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
   const Outcome e = enc.wait();
   EXPECT_EQ(e.exit_code, 0) << e.err;
   EXPECT_EQ(dec.exit_code, 0) << dec.err;
@@ -225,16 +230,18 @@ TEST(Daemons, FramesWithoutAFaceAreSearchedLessOften) {
   }
   for (const std::string skip : {"4", "0"}) {
     const fs::path truth = mbasic::testing::scratch_dir() / ("faceless_truth_" + skip + ".jsonl");
-    const Outcome e = run("mbasic-encoder", {"--source", "images:" + dir.string(), "--calibration-frames", "3", "--control",
-                                             "127.0.0.1:" + std::to_string(free_tcp_port()), "--stats-interval", "0",
-                                             "--no-face-skip", skip, "--truth-out", truth.string()});
+    const Outcome e =
+        run("mbasic-encoder", {"--source", "images:" + dir.string(), "--calibration-frames", "3", "--control",
+                               "127.0.0.1:" + std::to_string(free_tcp_port()), "--stats-interval", "0",
+                               "--no-face-skip", skip, "--truth-out", truth.string()});
     ASSERT_EQ(e.exit_code, 0) << e.err;
     std::vector<bool> searched, face_found;
     std::ifstream in(truth);
     for (std::string line; std::getline(in, line);) {
       const auto j = nlohmann::json::parse(line);
       if (!j.contains("index")) continue;
-      searched.push_back(!(j.contains("error") && j["error"].get<std::string>().find("not searched") != std::string::npos));
+      searched.push_back(
+          !(j.contains("error") && j["error"].get<std::string>().find("not searched") != std::string::npos));
       face_found.push_back(j.contains("points"));
     }
     ASSERT_EQ(searched.size(), 40u) << e.err;  // every image streamed, in order
@@ -250,7 +257,9 @@ TEST(Daemons, FramesWithoutAFaceAreSearchedLessOften) {
     }
     EXPECT_GE(first_face, 30);
     for (auto k = static_cast<std::size_t>(first_face); k < 40; ++k) EXPECT_TRUE(face_found[k]) << "frame " << k;
-    EXPECT_NE(e.err.find("\"not_searched\":" + std::to_string(30 - searched_faceless + (first_face - 30))), std::string::npos) << e.err;
+    EXPECT_NE(e.err.find("\"not_searched\":" + std::to_string(30 - searched_faceless + (first_face - 30))),
+              std::string::npos)
+        << e.err;
   }
 }
 
@@ -259,13 +268,15 @@ TEST(Daemons, FramesWithoutAFaceAreSearchedLessOften) {
 TEST(Daemons, FramesTheFallbackAnsweredAreCounted) {
   const fs::path dir = mbasic::testing::scratch_dir() / "fallback_faces";
   fs::create_directories(dir);
-  const cv::Mat photo = cv::imread("/usr/share/doc/libdlib19.1/examples/faces/Tom_Cruise_avp_2014_4.jpg", cv::IMREAD_COLOR);
+  const cv::Mat photo =
+      cv::imread("/usr/share/doc/libdlib19.1/examples/faces/Tom_Cruise_avp_2014_4.jpg", cv::IMREAD_COLOR);
   ASSERT_FALSE(photo.empty()) << "libdlib-data's example photographs";
   for (int k = 0; k < 6; ++k) ASSERT_TRUE(cv::imwrite((dir / ("f_" + std::to_string(k) + ".png")).string(), photo));
   const fs::path truth = mbasic::testing::scratch_dir() / "fallback_truth.jsonl";
-  const Outcome e = run("mbasic-encoder", {"--source", "images:" + dir.string(), "--calibration-frames", "3", "--extractor",
-                                           "pfpe+dlib", "--control", "127.0.0.1:" + std::to_string(free_tcp_port()),
-                                           "--stats-interval", "0", "--truth-out", truth.string()});
+  const Outcome e =
+      run("mbasic-encoder",
+          {"--source", "images:" + dir.string(), "--calibration-frames", "3", "--extractor", "pfpe+dlib", "--control",
+           "127.0.0.1:" + std::to_string(free_tcp_port()), "--stats-interval", "0", "--truth-out", truth.string()});
   ASSERT_EQ(e.exit_code, 0) << e.err;
   EXPECT_NE(e.err.find("\"by_fallback\":6"), std::string::npos) << e.err;
   int lines = 0, by_fallback = 0;
@@ -284,8 +295,8 @@ TEST(Daemons, WrongKeyIsRefusedWithExit10) {
   const std::string ka = write_key("a", '1'), kb = write_key("b", '2');
   const std::string port = std::to_string(free_tcp_port());
   mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
-                               {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port, "--key", ka,
-                                "--wait-decoders", "1", "--stats-interval", "0"});
+                               {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port,
+                                "--key", ka, "--wait-decoders", "1", "--stats-interval", "0"});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   const Outcome dec = run("mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--key", kb, "--render", "none"});
   EXPECT_EQ(dec.exit_code, 10) << dec.err;
@@ -298,7 +309,8 @@ TEST(Daemons, WrongKeyIsRefusedWithExit10) {
 }
 
 // An encoder waiting for two decoders, and the two decoders: their outcomes, encoder last.
-std::array<Outcome, 3> encoder_and_two_decoders(const std::vector<std::string>& enc_args, const std::vector<std::string>& dec_args) {
+std::array<Outcome, 3> encoder_and_two_decoders(const std::vector<std::string>& enc_args,
+                                                const std::vector<std::string>& dec_args) {
   mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder", enc_args);
   EXPECT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   mbasic::testing::Process a(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder", dec_args);
@@ -319,7 +331,8 @@ TEST(Daemons, TheEncoderWaitsForTheDecodersFirstReport) {
                                 "--wait-decoders", "1", "--stats-interval", "0"});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   boost::asio::io_context io;
-  auto media = mbasic::transport::MediaReceiver::open(io, mbasic::transport::parse_endpoint("127.0.0.1:0", true).value());
+  auto media =
+      mbasic::transport::MediaReceiver::open(io, mbasic::transport::parse_endpoint("127.0.0.1:0", true).value());
   ASSERT_TRUE(media.ok()) << media.error().message;
   int datagrams = 0;
   (*media)->start([&](std::span<const std::uint8_t>, const mbasic::transport::Endpoint&) { ++datagrams; });
@@ -329,8 +342,9 @@ TEST(Daemons, TheEncoderWaitsForTheDecodersFirstReport) {
                           std::optional<mbasic::protocol::Key>) { established = true; };
   mbasic::protocol::ControlTimeouts timeouts;
   timeouts.report_interval = std::chrono::seconds(60);
-  auto client = mbasic::transport::ControlClient::connect(io, mbasic::transport::parse_endpoint("127.0.0.1:" + port).value(),
-                                                          std::nullopt, (*media)->local_endpoint().port, timeouts, cb);
+  auto client =
+      mbasic::transport::ControlClient::connect(io, mbasic::transport::parse_endpoint("127.0.0.1:" + port).value(),
+                                                std::nullopt, (*media)->local_endpoint().port, timeouts, cb);
   const auto run_for = [&](std::chrono::milliseconds limit, auto done) {
     const auto end = std::chrono::steady_clock::now() + limit;
     while (!done() && std::chrono::steady_clock::now() < end) io.run_for(std::chrono::milliseconds(10));
@@ -349,9 +363,10 @@ TEST(Daemons, TheEncoderWaitsForTheDecodersFirstReport) {
 
 TEST(Daemons, TwoDecodersGetTheWholeStream) {
   const std::string port = std::to_string(free_tcp_port());
-  const auto [ra, rb, re] = encoder_and_two_decoders(
-      {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--wait-decoders", "2", "--stats-interval", "0"},
-      {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
+  const auto [ra, rb, re] =
+      encoder_and_two_decoders({"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port,
+                                "--wait-decoders", "2", "--stats-interval", "0"},
+                               {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
   EXPECT_EQ(re.exit_code, 0) << re.err;
   for (const auto* r : {&ra, &rb}) {
     EXPECT_EQ(r->exit_code, 0) << r->err;
@@ -364,10 +379,12 @@ TEST(Daemons, TwoDecodersGetTheWholeStream) {
 TEST(Daemons, ReconnectFollowsARestartedEncoder) {
   const std::string port = std::to_string(free_tcp_port());
   const std::string bin_dir = MBASIC_BIN_DIR;
-  mbasic::testing::Process dec(bin_dir + "/mbasic-decoder", {"--connect", "127.0.0.1:" + port, "--render", "none", "--reconnect",
-                                                             "--stop-after", "50", "--stats-interval", "0"});
-  const std::vector<std::string> enc_args = {"--source", "synthetic:talk", "--frames", "30", "--control", "127.0.0.1:" + port,
-                                             "--wait-decoders", "1", "--stats-interval", "0"};
+  mbasic::testing::Process dec(bin_dir + "/mbasic-decoder",
+                               {"--connect", "127.0.0.1:" + port, "--render", "none", "--reconnect", "--stop-after",
+                                "50", "--stats-interval", "0"});
+  const std::vector<std::string> enc_args = {
+      "--source", "synthetic:talk",   "--frames", "30", "--control", "127.0.0.1:" + port, "--wait-decoders",
+      "1",        "--stats-interval", "0"};
   const auto first = run("mbasic-encoder", enc_args);
   EXPECT_EQ(first.exit_code, 0) << first.err;
   const auto second = run("mbasic-encoder", enc_args);
@@ -377,14 +394,16 @@ TEST(Daemons, ReconnectFollowsARestartedEncoder) {
   EXPECT_NE(rd.err.find("\"decoded\":50"), std::string::npos) << rd.err;
   // Two sessions, two SSRCs.
   std::size_t sessions = 0;
-  for (std::size_t at = rd.err.find("established"); at != std::string::npos; at = rd.err.find("established", at + 1)) ++sessions;
+  for (std::size_t at = rd.err.find("established"); at != std::string::npos; at = rd.err.find("established", at + 1))
+    ++sessions;
   EXPECT_EQ(sessions, 2u) << rd.err;
 }
 
 TEST(Daemons, SigtermEndsBothCleanly) {
   const std::string port = std::to_string(free_tcp_port());
-  mbasic::testing::Process enc(std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
-                               {"--source", "synthetic:talk", "--control", "127.0.0.1:" + port, "--stats-interval", "0"});
+  mbasic::testing::Process enc(
+      std::string(MBASIC_BIN_DIR) + "/mbasic-encoder",
+      {"--source", "synthetic:talk", "--control", "127.0.0.1:" + port, "--stats-interval", "0"});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   mbasic::testing::Process dec(std::string(MBASIC_BIN_DIR) + "/mbasic-decoder",
                                {"--connect", "127.0.0.1:" + port, "--render", "none", "--stats-interval", "0"});
@@ -461,14 +480,16 @@ TEST(Daemons, PortInUseIsExit9) {
   boost::asio::io_context io;
   boost::asio::ip::tcp::acceptor busy(io, {boost::asio::ip::make_address("127.0.0.1"), 0});
   const std::string port = std::to_string(busy.local_endpoint().port());
-  const Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "127.0.0.1:" + port});
+  const Outcome r =
+      run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "127.0.0.1:" + port});
   EXPECT_EQ(r.exit_code, 9) << r.err;
 }
 
 // An address this machine does not have (TEST-NET-1): exit 9 with the reason, both sides.
 TEST(Daemons, AddressThatDoesNotExistIsExit9) {
   const std::string key = write_key("net", '3');
-  Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--control", "192.0.2.1:5005", "--key", key});
+  Outcome r = run("mbasic-encoder",
+                  {"--source", "synthetic:talk", "--frames", "5", "--control", "192.0.2.1:5005", "--key", key});
   EXPECT_EQ(r.exit_code, 9) << r.err;
   EXPECT_NE(r.err.find("192.0.2.1"), std::string::npos) << r.err;
   r = run("mbasic-decoder", {"--connect", "127.0.0.1:5005", "--listen", "192.0.2.1:0", "--render", "none"});
@@ -492,7 +513,8 @@ TEST(Daemons, AKeyFileOpenToOthersOrOfTheWrongLengthIsExit10) {
   const std::string key = write_key("open", '7');
   fs::permissions(key, fs::perms::owner_read | fs::perms::owner_write | fs::perms::group_read | fs::perms::others_read,
                   fs::perm_options::replace);
-  Outcome r = run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--key", key, "--stats-interval", "0"});
+  Outcome r =
+      run("mbasic-encoder", {"--source", "synthetic:talk", "--frames", "5", "--key", key, "--stats-interval", "0"});
   EXPECT_EQ(r.exit_code, 10) << r.err;
   EXPECT_NE(r.err.find("chmod 600"), std::string::npos) << r.err;
   fs::permissions(key, fs::perms::owner_read | fs::perms::group_read, fs::perm_options::replace);
@@ -514,9 +536,10 @@ TEST(Daemons, MulticastStreamReachesTwoDecoders) {
   const std::string port = std::to_string(free_tcp_port());
   const std::string group = "239.255.71.3:" + std::to_string(free_tcp_port());
   const auto [ra, rb, re] = encoder_and_two_decoders(
-      {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--key", key, "--multicast", group,
-       "--multicast-interface", "127.0.0.1", "--wait-decoders", "2", "--stats-interval", "0"},
-      {"--connect", "127.0.0.1:" + port, "--key", key, "--multicast-interface", "lo", "--render", "none", "--stats-interval", "0"});
+      {"--source", "synthetic:talk", "--frames", "60", "--control", "127.0.0.1:" + port, "--key", key, "--multicast",
+       group, "--multicast-interface", "127.0.0.1", "--wait-decoders", "2", "--stats-interval", "0"},
+      {"--connect", "127.0.0.1:" + port, "--key", key, "--multicast-interface", "lo", "--render", "none",
+       "--stats-interval", "0"});
   EXPECT_EQ(re.exit_code, 0) << re.err;
   EXPECT_NE(re.err.find("media to multicast group 239.255.71.3"), std::string::npos) << re.err;
   for (const auto* r : {&ra, &rb}) {
@@ -559,8 +582,8 @@ TEST(DaemonsNetns, DISABLED_Ipv6MulticastAcrossAVethPair) {
   const auto [ra, rb, re] = encoder_and_two_decoders(
       {"--source", "synthetic:talk", "--frames", "60", "--control", "[fd00:77::1]:" + port, "--key", key, "--multicast",
        "[ff15::77]:5004", "--multicast-interface", "mbv0", "--wait-decoders", "2", "--stats-interval", "0"},
-      {"--connect", "[fd00:77::1]:" + port, "--key", key, "--listen", "[::]:0", "--multicast-interface", "mbv1", "--render", "none",
-       "--stats-interval", "0"});
+      {"--connect", "[fd00:77::1]:" + port, "--key", key, "--listen", "[::]:0", "--multicast-interface", "mbv1",
+       "--render", "none", "--stats-interval", "0"});
   EXPECT_EQ(re.exit_code, 0) << re.err;
   for (const auto* r : {&ra, &rb}) {
     EXPECT_EQ(r->exit_code, 0) << r->err;

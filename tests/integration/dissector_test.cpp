@@ -12,8 +12,8 @@
 #include <sstream>
 #include <thread>
 
-#include <boost/asio/io_context.hpp>
 #include <gtest/gtest.h>
+#include <boost/asio/io_context.hpp>
 
 #include "face_tracks.hpp"
 #include "live_capture.hpp"
@@ -48,8 +48,10 @@ std::vector<std::string> split(const std::string& s, char sep) {
   std::vector<std::string> out;
   std::string cur;
   for (char c : s) {
-    if (c == sep) { out.push_back(cur); cur.clear(); }
-    else cur.push_back(c);
+    if (c == sep) {
+      out.push_back(cur);
+      cur.clear();
+    } else cur.push_back(c);
   }
   out.push_back(cur);
   return out;
@@ -72,7 +74,9 @@ class Dissector : public ::testing::TestWithParam<std::tuple<PointProfile, unsig
 
 TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   const auto [profile, version] = GetParam();
-  const fs::path dir = fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()) + "_" + std::to_string(static_cast<int>(profile)) + "_v" + std::to_string(version));
+  const fs::path dir =
+      fs::temp_directory_path() / ("mbasic_dissector_" + std::to_string(getpid()) + "_" +
+                                   std::to_string(static_cast<int>(profile)) + "_v" + std::to_string(version));
   fs::create_directories(dir);
   const fs::path capture = dir / "stream.pcapng";
 
@@ -116,10 +120,11 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   ASSERT_TRUE(fs::exists(capture)) << tshark.log();
 
   const std::string lua = std::string(MBASIC_SOURCE_DIR) + "/protocol/wireshark/mbasic.lua";
-  const std::string fields = run("tshark -r " + capture.string() + " -X lua_script:" + lua + " -d udp.port==" +
-                                 std::to_string(port) + ",rtp -Y udp.dstport==" + std::to_string(port) + " -T fields -E separator='|' -e rtp.seq" +
-                                 " -e mbasic.frame_type -e mbasic.frame_number -e mbasic.valid_mask -e mbasic.coords" +
-                                 " -e _ws.malformed -e _ws.expert.severity -e mbasic.contour_mask 2>" + (dir / "decode.log").string());
+  const std::string fields =
+      run("tshark -r " + capture.string() + " -X lua_script:" + lua + " -d udp.port==" + std::to_string(port) +
+          ",rtp -Y udp.dstport==" + std::to_string(port) + " -T fields -E separator='|' -e rtp.seq" +
+          " -e mbasic.frame_type -e mbasic.frame_number -e mbasic.valid_mask -e mbasic.coords" +
+          " -e _ws.malformed -e _ws.expert.severity -e mbasic.contour_mask 2>" + (dir / "decode.log").string());
   const std::string decode_log = read_file(dir / "decode.log");
   EXPECT_EQ(decode_log.find("Lua"), std::string::npos) << "the dissector failed to load or run: " << decode_log;
   std::vector<std::string> lines;
@@ -171,7 +176,8 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   fs::remove_all(dir);
 }
 INSTANTIATE_TEST_SUITE_P(ProfilesAndVersions, Dissector,
-                         ::testing::Combine(::testing::Values(PointProfile::paper, PointProfile::lip_contour), ::testing::Values(1u, 2u)));
+                         ::testing::Combine(::testing::Values(PointProfile::paper, PointProfile::lip_contour),
+                                            ::testing::Values(1u, 2u)));
 
 }  // namespace
 }  // namespace mbasic

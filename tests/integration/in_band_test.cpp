@@ -23,11 +23,11 @@
 namespace {
 
 namespace fs = std::filesystem;
-using mbasic::testing::Process;
-using mbasic::testing::ProcessOutcome;
 using mbasic::testing::agreement;
 using mbasic::testing::Agreement;
 using mbasic::testing::json_lines;
+using mbasic::testing::Process;
+using mbasic::testing::ProcessOutcome;
 using mbasic::testing::summary_of;
 const auto write_key = mbasic::testing::write_key_file;
 
@@ -35,16 +35,28 @@ const std::string kBin = MBASIC_BIN_DIR;
 
 std::string scratch(const std::string& name) { return (mbasic::testing::scratch_dir() / name).string(); }
 
-std::vector<std::string> encoder_args(const std::string& key, int frames, const std::vector<std::string>& send_to, const std::string& out) {
-  std::vector<std::string> a = {"--source", "synthetic:talk", "--frames", std::to_string(frames), "--control", "127.0.0.1:0",
-                                "--key", key, "--stats-interval", "0", "--truth-out", out};
+std::vector<std::string> encoder_args(const std::string& key, int frames, const std::vector<std::string>& send_to,
+                                      const std::string& out) {
+  std::vector<std::string> a = {
+      "--source", "synthetic:talk",   "--frames", std::to_string(frames), "--control", "127.0.0.1:0", "--key",
+      key,        "--stats-interval", "0",        "--truth-out",          out};
   for (const auto& to : send_to) a.insert(a.end(), {"--send-to", to});
   return a;
 }
 
-std::vector<std::string> viewer_args(const std::string& key, std::uint16_t port, const std::string& out, int stop_after) {
-  std::vector<std::string> a = {"--in-band", "--listen", "127.0.0.1:" + std::to_string(port), "--key", key, "--render", "none",
-                                "--stats-interval", "0", "--params-out", out};
+std::vector<std::string> viewer_args(const std::string& key, std::uint16_t port, const std::string& out,
+                                     int stop_after) {
+  std::vector<std::string> a = {"--in-band",
+                                "--listen",
+                                "127.0.0.1:" + std::to_string(port),
+                                "--key",
+                                key,
+                                "--render",
+                                "none",
+                                "--stats-interval",
+                                "0",
+                                "--params-out",
+                                out};
   if (stop_after > 0) a.insert(a.end(), {"--stop-after", std::to_string(stop_after)});
   return a;
 }
@@ -54,8 +66,8 @@ TEST(InBand, AViewerStartsFromTheStreamsDescriptionAndDecodesEveryFrameExactly) 
   const auto port = mbasic::testing::free_udp_port();
   Process viewer(kBin + "/mbasic-decoder", viewer_args(key, port, scratch("ib1_dec.jsonl"), 60));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // its socket open
-  const ProcessOutcome enc = mbasic::testing::run_process(kBin + "/mbasic-encoder",
-                                                          encoder_args(key, 60, {"127.0.0.1:" + std::to_string(port)}, scratch("ib1_enc.jsonl")));
+  const ProcessOutcome enc = mbasic::testing::run_process(
+      kBin + "/mbasic-encoder", encoder_args(key, 60, {"127.0.0.1:" + std::to_string(port)}, scratch("ib1_enc.jsonl")));
   ASSERT_EQ(enc.exit_code, 0) << enc.err;
   const ProcessOutcome v = viewer.wait();
   ASSERT_EQ(v.exit_code, 0) << v.err;
@@ -82,10 +94,12 @@ TEST(InBand, AViewerStartsFromTheStreamsDescriptionAndDecodesEveryFrameExactly) 
 TEST(InBand, ALateJoinerStartsAtTheNextKeyFrame) {
   const std::string key = write_key("inband2", '4');
   const auto port = mbasic::testing::free_udp_port();
-  Process enc(kBin + "/mbasic-encoder", encoder_args(key, 150, {"127.0.0.1:" + std::to_string(port)}, scratch("ib2_enc.jsonl")));
+  Process enc(kBin + "/mbasic-encoder",
+              encoder_args(key, 150, {"127.0.0.1:" + std::to_string(port)}, scratch("ib2_enc.jsonl")));
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   std::this_thread::sleep_for(std::chrono::milliseconds(1300));
-  const ProcessOutcome v = mbasic::testing::run_process(kBin + "/mbasic-decoder", viewer_args(key, port, scratch("ib2_dec.jsonl"), 30));
+  const ProcessOutcome v =
+      mbasic::testing::run_process(kBin + "/mbasic-decoder", viewer_args(key, port, scratch("ib2_dec.jsonl"), 30));
   ASSERT_EQ(v.exit_code, 0) << v.err;
   const ProcessOutcome e = enc.wait();
   ASSERT_EQ(e.exit_code, 0) << e.err;
@@ -106,10 +120,12 @@ TEST(InBand, TheWrongKeySeesNothingAndAForgerMovesNothing) {
   Process viewer(kBin + "/mbasic-decoder", viewer_args(right, port, scratch("ib3_dec.jsonl"), 90));
   Process blind(kBin + "/mbasic-decoder", viewer_args(wrong, other, scratch("ib3_blind.jsonl"), 0));
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  Process forger(kBin + "/mbasic-encoder", encoder_args(wrong, 120, {"127.0.0.1:" + std::to_string(port)}, scratch("ib3_forger.jsonl")));
+  Process forger(kBin + "/mbasic-encoder",
+                 encoder_args(wrong, 120, {"127.0.0.1:" + std::to_string(port)}, scratch("ib3_forger.jsonl")));
   const ProcessOutcome enc = mbasic::testing::run_process(
       kBin + "/mbasic-encoder",
-      encoder_args(right, 90, {"127.0.0.1:" + std::to_string(port), "127.0.0.1:" + std::to_string(other)}, scratch("ib3_enc.jsonl")));
+      encoder_args(right, 90, {"127.0.0.1:" + std::to_string(port), "127.0.0.1:" + std::to_string(other)},
+                   scratch("ib3_enc.jsonl")));
   ASSERT_EQ(enc.exit_code, 0) << enc.err;
   const ProcessOutcome v = viewer.wait();
   ASSERT_EQ(v.exit_code, 0) << v.err;
@@ -137,13 +153,16 @@ TEST(InBand, AViewerFollowsARestartedEncoder) {
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   for (int i = 0; i < 2; ++i) {
     const ProcessOutcome e = mbasic::testing::run_process(
-        kBin + "/mbasic-encoder", encoder_args(key, 30, {"127.0.0.1:" + std::to_string(port)}, scratch("ib4_enc" + std::to_string(i) + ".jsonl")));
+        kBin + "/mbasic-encoder", encoder_args(key, 30, {"127.0.0.1:" + std::to_string(port)},
+                                               scratch("ib4_enc" + std::to_string(i) + ".jsonl")));
     ASSERT_EQ(e.exit_code, 0) << e.err;
   }
   const ProcessOutcome v = viewer.wait();
   ASSERT_EQ(v.exit_code, 0) << v.err;
   std::size_t sessions = 0;
-  for (auto at = v.err.find("session from the stream's description"); at != std::string::npos; at = v.err.find("session from", at + 1)) ++sessions;
+  for (auto at = v.err.find("session from the stream's description"); at != std::string::npos;
+       at = v.err.find("session from", at + 1))
+    ++sessions;
   EXPECT_EQ(sessions, 2u) << v.err;
   EXPECT_NE(v.err.find("\"decoded\":50"), std::string::npos) << v.err;
 }
@@ -177,9 +196,12 @@ TEST(InBand, TheNeutralFrameComesRoundTheCarousel) {
 
 TEST(InBand, FlagsAreCheckedAndClear) {
   const std::string key = write_key("inband5", '8');
-  const auto dec = [](std::vector<std::string> args) { return mbasic::testing::run_process(kBin + "/mbasic-decoder", args); };
+  const auto dec = [](std::vector<std::string> args) {
+    return mbasic::testing::run_process(kBin + "/mbasic-decoder", args);
+  };
   const auto enc = [](std::vector<std::string> args) {
-    args.insert(args.begin(), {"--source", "synthetic:talk", "--frames", "5", "--control", "127.0.0.1:0", "--stats-interval", "0"});
+    args.insert(args.begin(),
+                {"--source", "synthetic:talk", "--frames", "5", "--control", "127.0.0.1:0", "--stats-interval", "0"});
     return mbasic::testing::run_process(kBin + "/mbasic-encoder", args);
   };
   EXPECT_EQ(dec({"--in-band", "--connect", "127.0.0.1:5000"}).exit_code, 2);

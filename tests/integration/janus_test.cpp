@@ -9,9 +9,9 @@
 // refused by every viewer and change nothing; a native viewer with --reconnect watches again
 // after Janus restarts; headless Chromium on the browser viewer's page (decoder/web) decodes
 // exactly too, textured from the carousel, and a page with the wrong key sees nothing.
-#include <sys/socket.h>
-#include <netinet/in.h>
 #include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <unistd.h>
 
 #include <chrono>
@@ -36,11 +36,11 @@
 namespace {
 
 namespace fs = std::filesystem;
-using mbasic::testing::Process;
-using mbasic::testing::ProcessOutcome;
 using mbasic::testing::agreement;
 using mbasic::testing::Agreement;
 using mbasic::testing::json_lines;
+using mbasic::testing::Process;
+using mbasic::testing::ProcessOutcome;
 using mbasic::testing::summary_of;
 const auto write_key = mbasic::testing::write_key_file;
 using mbasic::testing::wait_for_file_text;
@@ -61,13 +61,15 @@ struct Viewer {
 };
 
 // A native viewer: mbasic-decoder --janus (webrtcbin), no bridge.
-std::unique_ptr<Viewer> start_native_viewer(const std::string& name, const std::string& key, const std::string& janus_dir = "janus") {
+std::unique_ptr<Viewer> start_native_viewer(const std::string& name, const std::string& key,
+                                            const std::string& janus_dir = "janus") {
   auto v = std::make_unique<Viewer>();
   v->name = name;
-  v->decoder = std::make_unique<Process>(kBin + "/mbasic-decoder",
-                                         std::vector<std::string>{"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus",
-                                                                  "--janus-secrets", scratch(janus_dir + "/secrets.env"), "--key", key, "--render",
-                                                                  "none", "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
+  v->decoder = std::make_unique<Process>(
+      kBin + "/mbasic-decoder",
+      std::vector<std::string>{"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--janus-secrets",
+                               scratch(janus_dir + "/secrets.env"), "--key", key, "--render", "none",
+                               "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
   return v;
 }
 
@@ -87,15 +89,17 @@ std::unique_ptr<Viewer> start_viewer(const std::string& name, const std::string&
   v->name = name;
   const auto port_number = mbasic::testing::free_udp_port();
   const auto port = std::to_string(port_number);
-  v->decoder = std::make_unique<Process>(kBin + "/mbasic-decoder",
-                                         std::vector<std::string>{"--in-band", "--listen", "127.0.0.1:" + port, "--key", key, "--render",
-                                                                  "none", "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
-  for (int i = 0; i < 600 && !udp_port_bound(port_number); ++i) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  v->bridge = std::make_unique<Process>("/usr/bin/python3",
-                                        std::vector<std::string>{kRelay + "/janus_bridge.py", "--janus",
-                                                                 "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--secrets",
-                                                                 scratch("janus/secrets.env"), "--forward", "127.0.0.1:" + port,
-                                                                 "--stats", scratch(name + "_bridge.json")});
+  v->decoder = std::make_unique<Process>(
+      kBin + "/mbasic-decoder",
+      std::vector<std::string>{"--in-band", "--listen", "127.0.0.1:" + port, "--key", key, "--render", "none",
+                               "--stats-interval", "0", "--params-out", scratch(name + ".jsonl")});
+  for (int i = 0; i < 600 && !udp_port_bound(port_number); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  v->bridge = std::make_unique<Process>(
+      "/usr/bin/python3", std::vector<std::string>{kRelay + "/janus_bridge.py", "--janus",
+                                                   "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus",
+                                                   "--secrets", scratch("janus/secrets.env"), "--forward",
+                                                   "127.0.0.1:" + port, "--stats", scratch(name + "_bridge.json")});
   return v;
 }
 
@@ -134,11 +138,14 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
   viewers.push_back(start_native_viewer("janus_native", key));
   auto blind = start_viewer("janus_blind", wrong);
   for (auto* v : {viewers[0].get(), viewers[1].get(), blind.get()})  // the subscriptions negotiated
-    ASSERT_TRUE(v->bridge->wait_for_err("receiving", std::chrono::seconds(30))) << v->name << ": " << v->bridge->err_so_far();
-  ASSERT_TRUE(viewers[2]->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(30))) << viewers[2]->decoder->err_so_far();
-  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0",
-                                         "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0",
-                                         "--truth-out", scratch("janus_enc.jsonl")});
+    ASSERT_TRUE(v->bridge->wait_for_err("receiving", std::chrono::seconds(30)))
+        << v->name << ": " << v->bridge->err_so_far();
+  ASSERT_TRUE(viewers[2]->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(30)))
+      << viewers[2]->decoder->err_so_far();
+  Process enc(kBin + "/mbasic-encoder",
+              {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0", "--key",
+               key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0", "--truth-out",
+               scratch("janus_enc.jsonl")});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   const std::string start_line = enc.err_so_far();
   const auto at = start_line.find("ssrc ");
@@ -177,7 +184,8 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
     EXPECT_EQ(a.exact, kFrames) << name;
     EXPECT_TRUE(a.first_is_key) << name;
     // Every datagram the encoder sent, and the forgeries, came through Janus.
-    if (bridged.count(name)) EXPECT_EQ(bridged[name]["messages"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
+    if (bridged.count(name))
+      EXPECT_EQ(bridged[name]["messages"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
     else EXPECT_EQ(summaries[name]["datagrams"].get<int>(), sent["datagrams"].get<int>() + kForged) << name;
     EXPECT_EQ(summaries[name]["rejected"], kForged) << name << summaries[name].dump();
     EXPECT_EQ(summaries[name]["lost"], 0) << name;
@@ -221,19 +229,21 @@ TEST(JanusNetns, DISABLED_ViewersThroughJanus) {
 TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
   const std::string key = write_key("janus_restart", '3');
   fs::create_directories(scratch("janus2"));
-  const std::vector<std::string> janus_args = {scratch("janus2"), "--api-port", std::to_string(kApiPort), "--ingest-port",
-                                               std::to_string(kIngestPort), "--ice-iface", "mbj0"};
+  const std::vector<std::string> janus_args = {
+      scratch("janus2"), "--api-port", std::to_string(kApiPort), "--ingest-port", std::to_string(kIngestPort),
+      "--ice-iface",     "mbj0"};
   auto janus = std::make_unique<Process>(kRelay + "/janus.sh", janus_args);
   ASSERT_TRUE(wait_for_file_text(scratch("janus2/janus.log"), "HTTP webserver started", std::chrono::seconds(30)));
-  Process viewer(kBin + "/mbasic-decoder", {"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--janus-secrets",
-                                            scratch("janus2/secrets.env"), "--key", key, "--render", "none", "--stats-interval", "0",
-                                            "--reconnect", "--params-out", scratch("janus_restart.jsonl")});
+  Process viewer(kBin + "/mbasic-decoder",
+                 {"--janus", "http://10.77.0.1:" + std::to_string(kApiPort) + "/janus", "--janus-secrets",
+                  scratch("janus2/secrets.env"), "--key", key, "--render", "none", "--stats-interval", "0",
+                  "--reconnect", "--params-out", scratch("janus_restart.jsonl")});
   ASSERT_TRUE(viewer.wait_for_err("watching mountpoint", std::chrono::seconds(30))) << viewer.err_so_far();
   // The stream runs until stopped: a fixed time after the viewer watches again, however long
   // Janus took to come back on a loaded machine.
-  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", "3000", "--control", "127.0.0.1:0", "--key", key,
-                                         "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0", "--truth-out",
-                                         scratch("janus_restart_enc.jsonl")});
+  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", "3000", "--control", "127.0.0.1:0",
+                                         "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort),
+                                         "--stats-interval", "0", "--truth-out", scratch("janus_restart_enc.jsonl")});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   std::this_thread::sleep_for(std::chrono::seconds(2));
   janus->signal(SIGTERM);
@@ -242,7 +252,9 @@ TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
   janus = std::make_unique<Process>(kRelay + "/janus.sh", janus_args);  // the same secrets and mountpoint
   ASSERT_TRUE(wait_for_file_text(scratch("janus2/janus.log"), "HTTP webserver started", std::chrono::seconds(30)));
   ASSERT_TRUE(viewer.wait_for_err("watching mountpoint 1 again", std::chrono::seconds(30))) << viewer.err_so_far();
-  const auto again_us = std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch()).count();
+  const auto again_us =
+      std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::steady_clock::now().time_since_epoch())
+          .count();
   std::this_thread::sleep_for(std::chrono::seconds(3));  // 1.9 s of frames after the key interval
   enc.signal(SIGINT);
   const ProcessOutcome e = enc.wait();
@@ -262,7 +274,8 @@ TEST(JanusNetns, DISABLED_ANativeViewerWatchesAgainAfterJanusRestarts) {
     if (l.value("kind", "") == "params") decoded[l["ts90k"].get<std::uint32_t>()] = 1;
   int after = 0, missed = 0;
   for (const auto& l : json_lines(scratch("janus_restart_enc.jsonl"))) {
-    if (!l.contains("ts90k") || !l.value("sent", false) || l["capture_us"].get<std::int64_t>() < again_us + 1'100'000) continue;
+    if (!l.contains("ts90k") || !l.value("sent", false) || l["capture_us"].get<std::int64_t>() < again_us + 1'100'000)
+      continue;
     ++after;
     missed += !decoded.count(l["ts90k"].get<std::uint32_t>());
   }
@@ -304,21 +317,26 @@ TEST(JanusNetns, DISABLED_BrowsersThroughJanus) {
   for (const auto& [name, b] : browsers)
     while (!mbasic::testing::page_opened(web, name) && std::chrono::steady_clock::now() < opened_by)
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  for (const auto& [name, b] : browsers) ASSERT_TRUE(mbasic::testing::page_opened(web, name)) << name << ": " << b->err_so_far();
-  ASSERT_TRUE(native->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(30))) << native->decoder->err_so_far();
-  Process enc(kBin + "/mbasic-encoder", {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0",
-                                         "--key", key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0",
-                                         "--carousel-kbps", "200", "--truth-out", scratch("janus_browser_enc.jsonl")});
+  for (const auto& [name, b] : browsers)
+    ASSERT_TRUE(mbasic::testing::page_opened(web, name)) << name << ": " << b->err_so_far();
+  ASSERT_TRUE(native->decoder->wait_for_err("watching mountpoint", std::chrono::seconds(30)))
+      << native->decoder->err_so_far();
+  Process enc(kBin + "/mbasic-encoder",
+              {"--source", "synthetic:talk", "--frames", std::to_string(kFrames), "--control", "127.0.0.1:0", "--key",
+               key, "--send-to", "127.0.0.1:" + std::to_string(kIngestPort), "--stats-interval", "0", "--carousel-kbps",
+               "200", "--truth-out", scratch("janus_browser_enc.jsonl")});
   ASSERT_TRUE(enc.wait_for_err("control on ", std::chrono::seconds(60))) << enc.err_so_far();
   const std::string start_line = enc.err_so_far();
-  const auto ssrc = static_cast<std::uint32_t>(std::stoul(start_line.substr(start_line.find("ssrc ") + 5, 8), nullptr, 16));
+  const auto ssrc =
+      static_cast<std::uint32_t>(std::stoul(start_line.substr(start_line.find("ssrc ") + 5, 8), nullptr, 16));
   std::this_thread::sleep_for(std::chrono::seconds(3));  // the pages in their sessions
   constexpr int kForged = 6;
   inject_forgeries(ssrc, kForged);
   const ProcessOutcome e = enc.wait();
   ASSERT_EQ(e.exit_code, 0) << e.err;
   for (const char* name : {"browser_a", "browser_b"})
-    EXPECT_TRUE(mbasic::testing::wait_for_page(web, name, std::chrono::seconds(20))) << name << ": " << browsers[name]->err_so_far();
+    EXPECT_TRUE(mbasic::testing::wait_for_page(web, name, std::chrono::seconds(20)))
+        << name << ": " << browsers[name]->err_so_far();
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));  // the blind page's last summary
   native->decoder->signal(SIGTERM);
   const ProcessOutcome d = native->decoder->wait();

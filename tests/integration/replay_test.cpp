@@ -10,10 +10,10 @@
 #include <random>
 #include <thread>
 
+#include <gtest/gtest.h>
 #include <boost/asio/io_context.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/asio/ip/udp.hpp>
-#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
 #include "live_capture.hpp"
@@ -36,7 +36,8 @@ std::map<std::uint32_t, nlohmann::json> decoded(const fs::path& params) {
   std::string line;
   while (std::getline(in, line)) {
     auto j = nlohmann::json::parse(line, nullptr, false);
-    if (!j.is_discarded() && j.value("kind", "") == "params") out[j["ts90k"].get<std::uint32_t>()] = {j["state_hash"], j["params"]};
+    if (!j.is_discarded() && j.value("kind", "") == "params")
+      out[j["ts90k"].get<std::uint32_t>()] = {j["state_hash"], j["params"]};
   }
   return out;
 }
@@ -70,14 +71,15 @@ class Replay : public ::testing::Test {
     // A stream in its third sequence cycle that wraps mid-recording: no capture can be opened
     // from its 16-bit numbers alone; each replay places it by the position it recorded
     // (the recordings' description, the captured control channel's StreamPosition).
-    Process enc(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key",
-                                        key, "--wait-decoders", "1", "--stats-interval", "0", "--first-sequence",
-                                        std::to_string(3 * 65536 - 40), "--record", (dir_ / "encoder.pcapng").string()});
+    Process enc(bin("mbasic-encoder"),
+                {"--source", "synthetic:talk", "--frames", "75", "--control", "127.0.0.1:" + control, "--key", key,
+                 "--wait-decoders", "1", "--stats-interval", "0", "--first-sequence", std::to_string(3 * 65536 - 40),
+                 "--record", (dir_ / "encoder.pcapng").string()});
     EXPECT_TRUE(enc.wait_for_err("control on ", 60s)) << enc.err_so_far();
-    const auto dec = run_process(bin("mbasic-decoder"), {"--connect", "127.0.0.1:" + control, "--key", key, "--listen",
-                                                         "127.0.0.1:" + media, "--render", "none", "--params-out",
-                                                         (dir_ / "live.jsonl").string(), "--record",
-                                                         (dir_ / "decoder.pcapng").string(), "--stats-interval", "0"});
+    const auto dec = run_process(bin("mbasic-decoder"),
+                                 {"--connect", "127.0.0.1:" + control, "--key", key, "--listen", "127.0.0.1:" + media,
+                                  "--render", "none", "--params-out", (dir_ / "live.jsonl").string(), "--record",
+                                  (dir_ / "decoder.pcapng").string(), "--stats-interval", "0"});
     live_exit_ = dec.exit_code;
     live_err_ = dec.err;
     enc.wait();
@@ -95,8 +97,9 @@ class Replay : public ::testing::Test {
     const auto live = decoded(dir_ / "live.jsonl");
     ASSERT_GE(live.size(), 70u);
     const fs::path out = dir_ / (capture + ".jsonl");
-    const auto r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / capture).string(), "--key", (dir_ / "psk.key").string(),
-                                                       "--replay-fast", "--render", "none", "--params-out", out.string()});
+    const auto r =
+        run_process(bin("mbasic-decoder"), {"--replay", (dir_ / capture).string(), "--key", (dir_ / "psk.key").string(),
+                                            "--replay-fast", "--render", "none", "--params-out", out.string()});
     ASSERT_EQ(r.exit_code, 0) << r.err;
     const auto replayed = decoded(out);
     EXPECT_EQ(replayed.size(), live.size()) << capture;
@@ -146,8 +149,9 @@ TEST_F(Replay, TruncatedCaptureDecodesWhatIsThereThenFails) {
     ASSERT_GT(all.size(), 8000u);
     std::ofstream(cut, std::ios::binary) << all.substr(0, all.size() - 2501);
   }
-  const auto r = run_process(bin("mbasic-decoder"), {"--replay", cut.string(), "--key", (dir_ / "psk.key").string(), "--replay-fast",
-                                                     "--render", "none", "--params-out", (dir_ / "cut.jsonl").string()});
+  const auto r = run_process(bin("mbasic-decoder"),
+                             {"--replay", cut.string(), "--key", (dir_ / "psk.key").string(), "--replay-fast",
+                              "--render", "none", "--params-out", (dir_ / "cut.jsonl").string()});
   EXPECT_EQ(r.exit_code, 12) << r.err;
   EXPECT_NE(r.err.find("damaged"), std::string::npos) << r.err;
   const auto part = decoded(dir_ / "cut.jsonl");
@@ -156,15 +160,17 @@ TEST_F(Replay, TruncatedCaptureDecodesWhatIsThereThenFails) {
 }
 
 TEST_F(Replay, SealedWithoutKeyWrongKeyJunkAndMissing) {
-  auto r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "encoder.pcapng").string(), "--replay-fast", "--render", "none"});
+  auto r = run_process(bin("mbasic-decoder"),
+                       {"--replay", (dir_ / "encoder.pcapng").string(), "--replay-fast", "--render", "none"});
   EXPECT_EQ(r.exit_code, 10) << r.err;
   EXPECT_NE(r.err.find("--key"), std::string::npos) << r.err;
   // The wrong key: every datagram fails its tag, nothing is decoded.
   const fs::path wrong = dir_ / "wrong.key";
   std::ofstream(wrong) << std::string(64, 'a');
   fs::permissions(wrong, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
-  r = run_process(bin("mbasic-decoder"), {"--replay", (dir_ / "encoder.pcapng").string(), "--key", wrong.string(), "--replay-fast",
-                                          "--render", "none", "--params-out", (dir_ / "wrong.jsonl").string()});
+  r = run_process(bin("mbasic-decoder"),
+                  {"--replay", (dir_ / "encoder.pcapng").string(), "--key", wrong.string(), "--replay-fast", "--render",
+                   "none", "--params-out", (dir_ / "wrong.jsonl").string()});
   EXPECT_EQ(decoded(dir_ / "wrong.jsonl").size(), 0u);
   EXPECT_NE(r.err.find("\"rejected\":75"), std::string::npos) << r.err;
   std::ofstream(dir_ / "junk.pcap") << "not a capture at all";

@@ -3,8 +3,8 @@
 #include <chrono>
 #include <map>
 
-#include <boost/asio/io_context.hpp>
 #include <gtest/gtest.h>
+#include <boost/asio/io_context.hpp>
 
 #include "face_tracks.hpp"
 #include "mbasic/protocol/frame_codec.hpp"
@@ -57,7 +57,8 @@ struct Fixture {
 
   int refused = 0;
 
-  explicit Fixture(std::optional<protocol::Key> key, const std::string& listen = "127.0.0.1:0", std::size_t per_address_cap = 8) {
+  explicit Fixture(std::optional<protocol::Key> key, const std::string& listen = "127.0.0.1:0",
+                   std::size_t per_address_cap = 8) {
     ControlServer::Config cfg;
     cfg.max_handshaking_per_address = per_address_cap;
     cfg.listen = parse_endpoint(listen, true).value();
@@ -96,7 +97,8 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
   std::optional<protocol::SessionParams> params;
   std::optional<protocol::Key> media_key;
   ControlClient::Callbacks cb;
-  cb.on_established = [&](const protocol::SessionParams& p, const protocol::Calibration& c, std::optional<protocol::Key> k) {
+  cb.on_established = [&](const protocol::SessionParams& p, const protocol::Calibration& c,
+                          std::optional<protocol::Key> k) {
     params = p;
     media_key = k;
     EXPECT_EQ(c.width, 640);
@@ -124,9 +126,15 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
   (*receiver)->start([&](std::span<const std::uint8_t> d, const Endpoint&) {
     captured.emplace_back(d.begin(), d.end());
     auto p = opener.open(d);
-    if (!p) { ++rejected; return; }
+    if (!p) {
+      ++rejected;
+      return;
+    }
     auto frame = decoder.decode(p->payload);
-    if (!frame) { ++rejected; return; }
+    if (!frame) {
+      ++rejected;
+      return;
+    }
     ++decoded;
     mismatches += encoder_hashes.at(frame->timestamp) != decoder.state_hash();
   });
@@ -139,7 +147,8 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
     encoder_hashes[tf.timestamp_90k] = encoder.state_hash();
     auto datagram = sealer.seal(e.bytes, tf.timestamp_90k, e.type == protocol::FrameType::key).value();
     ASSERT_TRUE(sender.send(datagram).ok());
-    run_until(f.io, [&] { return decoded + rejected == captured.size() && captured.size() > 0; }, 200ms);
+    run_until(
+        f.io, [&] { return decoded + rejected == captured.size() && captured.size() > 0; }, 200ms);
   }
   ASSERT_TRUE(run_until(f.io, [&] { return decoded == track.size(); }));
   EXPECT_EQ(mismatches, 0u);
@@ -157,7 +166,8 @@ TEST(TransportIntegration, KeyedSessionCarriesTheStreamExactly) {
   // Control traffic: a key frame request and receiver reports reach the encoder.
   client->set_report(protocol::ReceiverReport{f.ssrc, 0, 0, 60, 0, 0, 0, 0});
   client->request_key_frame();
-  ASSERT_TRUE(run_until(f.io, [&] { return f.key_requests == 1 && f.reports >= 1; }, 3000ms));
+  ASSERT_TRUE(run_until(
+      f.io, [&] { return f.key_requests == 1 && f.reports >= 1; }, 3000ms));
   client->close();
   ASSERT_TRUE(run_until(f.io, [&] { return f.closed == 1; }));
 }
@@ -176,7 +186,8 @@ TEST(TransportIntegration, TheFirstReportSaysTheDecoderIsReady) {
   timeouts.report_interval = 60s;
   auto client = ControlClient::connect(f.io, f.server->local_endpoint(), key_of(0x12), 5004, timeouts, cb);
   ASSERT_TRUE(run_until(f.io, [&] { return established; }));
-  run_until(f.io, [] { return false; }, 200ms);
+  run_until(
+      f.io, [] { return false; }, 200ms);
   EXPECT_EQ(f.ready, 0);  // through the handshake, not yet ready
   client->report_now();
   ASSERT_TRUE(run_until(f.io, [&] { return f.ready == 1 && f.reports == 1; }));
@@ -320,8 +331,8 @@ TEST(TransportAddresses, ParseAndPolicy) {
   EXPECT_TRUE(parse_endpoint("[::1]:5004").ok());
   EXPECT_TRUE(parse_endpoint("239.1.2.3:5004")->address.is_multicast());
   EXPECT_TRUE(parse_endpoint("0.0.0.0:0", true).ok());
-  for (const char* bad : {"", "127.0.0.1", "127.0.0.1:0", "127.0.0.1:70000", "::1:5004", "[::1]5004",
-                          "localhost:5004", "1.2.3.4:12x", "[zz]:1"}) {
+  for (const char* bad : {"", "127.0.0.1", "127.0.0.1:0", "127.0.0.1:70000", "::1:5004", "[::1]5004", "localhost:5004",
+                          "1.2.3.4:12x", "[zz]:1"}) {
     auto r = parse_endpoint(bad);
     ASSERT_FALSE(r.ok()) << bad;
     EXPECT_EQ(r.error().code, ErrorCode::parse_error);

@@ -65,7 +65,8 @@ TEST(WebHead, BadFilesAreRefused) {
 std::map<std::uint32_t, std::uint64_t> sent_hashes(const std::string& truth) {
   std::map<std::uint32_t, std::uint64_t> sent;
   for (const auto& l : mbasic::testing::json_lines(truth))
-    if (l.contains("state_hash") && l.contains("ts90k")) sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
+    if (l.contains("state_hash") && l.contains("ts90k"))
+      sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
   return sent;
 }
 
@@ -127,9 +128,10 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   const std::string key = mbasic::testing::write_key_file("web_viewer", '4');
   const std::string truth = (mbasic::testing::scratch_dir() / "web_viewer_enc.jsonl").string();
   ProcessOutcome e;
-  const Received r = receive_stream({"--source", "synthetic:talk", "--frames", "90", "--control", "127.0.0.1:0", "--key", key,
-                                     "--stats-interval", "0", "--carousel-kbps", "400", "--truth-out", truth},
-                                    e);
+  const Received r =
+      receive_stream({"--source", "synthetic:talk", "--frames", "90", "--control", "127.0.0.1:0", "--key", key,
+                      "--stats-interval", "0", "--carousel-kbps", "400", "--truth-out", truth},
+                     e);
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const auto sent = sent_hashes(truth);
 
@@ -167,8 +169,10 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   ASSERT_FALSE(bgr.empty());
   cv::Mat rgba;
   cv::cvtColor(bgr, rgba, cv::COLOR_BGR2RGBA);
-  EXPECT_FALSE(v->set_neutral_pixels(std::span<const std::uint8_t>(rgba.data, 16), rgba.cols, rgba.rows).ok());  // wrong size
-  ASSERT_TRUE(v->set_neutral_pixels(std::span<const std::uint8_t>(rgba.data, rgba.total() * 4), rgba.cols, rgba.rows).ok());
+  EXPECT_FALSE(
+      v->set_neutral_pixels(std::span<const std::uint8_t>(rgba.data, 16), rgba.cols, rgba.rows).ok());  // wrong size
+  ASSERT_TRUE(
+      v->set_neutral_pixels(std::span<const std::uint8_t>(rgba.data, rgba.total() * 4), rgba.cols, rgba.rows).ok());
   ASSERT_TRUE(v->texture());
   std::size_t seen = 0;
   for (const auto& uv : v->texture()->uv_seen) seen += uv.z > 0.5f;
@@ -204,9 +208,10 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
 TEST(WebViewer, TheReorderBufferMendsSwapsAndWhatDecodesIsExact) {
   const std::string truth = (mbasic::testing::scratch_dir() / "web_viewer_loss_enc.jsonl").string();
   ProcessOutcome e;
-  const Received r = receive_stream({"--source", "synthetic:talk", "--frames", "120", "--control", "127.0.0.1:0", "--insecure",
-                                     "--stats-interval", "0", "--key-interval", "0.5", "--truth-out", truth},
-                                    e);
+  const Received r =
+      receive_stream({"--source", "synthetic:talk", "--frames", "120", "--control", "127.0.0.1:0", "--insecure",
+                      "--stats-interval", "0", "--key-interval", "0.5", "--truth-out", truth},
+                     e);
   ASSERT_EQ(e.exit_code, 0) << e.err;
   const auto sent = sent_hashes(truth);
   ASSERT_EQ(sent.size(), 120u);
@@ -278,7 +283,8 @@ TEST(WebViewer, TheReorderBufferMendsSwapsAndWhatDecodesIsExact) {
       continue;
     }
     if (i % 23 == 11 && i + 4 < n) {
-      impaired.push_back({i + 1, t}), impaired.push_back({i + 2, t + kFrameUs}), impaired.push_back({i + 3, t + 2 * kFrameUs});
+      impaired.push_back({i + 1, t}), impaired.push_back({i + 2, t + kFrameUs}),
+          impaired.push_back({i + 3, t + 2 * kFrameUs});
       impaired.push_back({i, t + 2 * kFrameUs + 1000}), i += 3, ++late;
       continue;
     }

@@ -127,7 +127,8 @@ Result<nlohmann::json> compose_demo(const DemoInput& in) {
     }
     ++written;
   }
-  return nlohmann::json{{"video", in.out_dir + "/demo.avi"}, {"frames", written}, {"stills", stills}, {"textured", textured}};
+  return nlohmann::json{
+      {"video", in.out_dir + "/demo.avi"}, {"frames", written}, {"stills", stills}, {"textured", textured}};
 }
 
 }  // namespace mbasic::loopback

@@ -10,16 +10,14 @@
 #include "mbasic/encoder/analyzer.hpp"
 
 namespace mbasic::loopback {
-namespace {
-
-
-}  // namespace
+namespace {}  // namespace
 
 Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
   // Which source frame each render shows: the render's timestamp, the encoder's line for it.
   std::map<std::uint32_t, std::int64_t> index_of;
   for (const auto& t : in.truth)
-    if (t.contains("ts90k") && t.contains("index")) index_of[t.at("ts90k").get<std::uint32_t>()] = t.at("index").get<std::int64_t>();
+    if (t.contains("ts90k") && t.contains("index"))
+      index_of[t.at("ts90k").get<std::uint32_t>()] = t.at("index").get<std::int64_t>();
   std::vector<std::pair<std::int64_t, std::size_t>> shown;  // (source frame, render number), fresh renders only
   std::size_t render = 0;
   for (const auto& d : in.decoded) {
@@ -29,7 +27,8 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
     auto it = index_of.find(d.at("ts90k").get<std::uint32_t>());
     if (it != index_of.end()) shown.emplace_back(it->second, k);
   }
-  if (shown.empty()) return make_error(ErrorCode::not_found, "fidelity: the decoder rendered none of the source's frames");
+  if (shown.empty())
+    return make_error(ErrorCode::not_found, "fidelity: the decoder rendered none of the source's frames");
   cv::VideoCapture cap(in.video, cv::CAP_FFMPEG);
   if (!cap.isOpened()) return make_error(ErrorCode::io_error, "fidelity: cannot open " + in.video);
   auto on_camera = encoder::make_extractor("mesh");
@@ -42,13 +41,16 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
   for (const auto& [index, k] : shown) {
     if (index < at) continue;  // renders in order; a repeat of an older frame is not news
     while (at < index) {
-      if (!cap.read(frame) || frame.empty()) return make_error(ErrorCode::io_error, "fidelity: " + in.video + " ended before frame " + std::to_string(index));
+      if (!cap.read(frame) || frame.empty())
+        return make_error(ErrorCode::io_error,
+                          "fidelity: " + in.video + " ended before frame " + std::to_string(index));
       ++at;
     }
     char name[64];
     std::snprintf(name, sizeof name, "/frame_%06zu.png", k);
     const cv::Mat rendered = cv::imread(in.rendered_dir + name, cv::IMREAD_COLOR);
-    if (rendered.empty()) return make_error(ErrorCode::io_error, "fidelity: no rendered frame " + in.rendered_dir + name);
+    if (rendered.empty())
+      return make_error(ErrorCode::io_error, "fidelity: no rendered frame " + in.rendered_dir + name);
     auto seen = testing::track_face(**on_camera, frame);
     if (!seen) return seen.error();
     auto again = testing::track_face(**on_display, rendered);

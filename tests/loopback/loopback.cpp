@@ -14,8 +14,8 @@
 #include <deque>
 #include <filesystem>
 #include <fstream>
-#include <map>
 #include <limits>
+#include <map>
 #include <optional>
 #include <random>
 #include <string>
@@ -30,17 +30,16 @@
 #include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 
-#include "mbasic/common/face_model.hpp"
-#include "mbasic/common/head_model.hpp"
-#include "mbasic/common/params.hpp"
-#include "mbasic/common/vertex_error.hpp"
-#include "mbasic/common/version.hpp"
-#include "mbasic/protocol/secure.hpp"
 #include "demo.hpp"
 #include "file_fidelity.hpp"
 #include "free_port.hpp"
+#include "mbasic/common/face_model.hpp"
+#include "mbasic/common/head_model.hpp"
+#include "mbasic/common/params.hpp"
+#include "mbasic/common/version.hpp"
+#include "mbasic/common/vertex_error.hpp"
+#include "mbasic/protocol/secure.hpp"
 #include "process.hpp"
-
 
 namespace {
 
@@ -67,10 +66,10 @@ struct Options {
   int forge = 0;              // forged datagrams sent after each genuine one (an attacker on the path)
   std::uint32_t seed = 1;
   std::string render = "offscreen";
-  std::string render_mode, view;  // --render-mode, --view: the decoder's (its defaults when empty)
-  std::string profile = "0";      // --profile: the encoder's point profile
-  double rate_kbps = 0;           // --rate-kbps: the encoder's rate control (0: off)
-  int tag_bits = 128;             // --tag-bits: the datagrams' tag
+  std::string render_mode, view;           // --render-mode, --view: the decoder's (its defaults when empty)
+  std::string profile = "0";               // --profile: the encoder's point profile
+  double rate_kbps = 0;                    // --rate-kbps: the encoder's rate control (0: off)
+  int tag_bits = 128;                      // --tag-bits: the datagrams' tag
   std::optional<double> quant, rd_lambda;  // --quant, --rd-lambda: the encoder's (its defaults)
   unsigned codec_version = 0;              // --codec-version: the encoder's (0: its default)
   int frames_per_packet = 1;               // --frames-per-packet: the encoder's
@@ -79,11 +78,11 @@ struct Options {
   bool cluttered = false;
   double noise = 0;
   std::string head_model, camera_head;  // --head-model (the decoder's), --camera-head (the synthetic camera's)
-  std::string keep_dir;  // keep the run's files here
-  std::string video;     // the decoder's rendered frames as a video
+  std::string keep_dir;                 // keep the run's files here
+  std::string video;                    // the decoder's rendered frames as a video
   std::string extractor = "pfpe";
-  bool smooth = false;  // the encoder's One Euro filter on the points
-  std::string demo_dir;  // --demo DIR: the side-by-side video and stills of the run
+  bool smooth = false;     // the encoder's One Euro filter on the points
+  std::string demo_dir;    // --demo DIR: the side-by-side video and stills of the run
   bool via_proxy = false;  // the proxy even when no impairment is asked for
   // The media go through the proxy when it has something to do (or when asked to): on a
   // clean link it would only add a third process's hop (0.2 ms at the median, milliseconds
@@ -100,9 +99,13 @@ class Proxy {
   // psk: the session's key, for --forge's datagrams of an earlier session.
   Proxy(asio::io_context& io, std::uint16_t listen_port, std::uint16_t to_port, const Options& o,
         std::optional<mbasic::protocol::Key> psk)
-      : io_(io), socket_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), listen_port)),
-        spoofer_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), 0)), to_(asio::ip::make_address("127.0.0.1"), to_port), o_(o),
-        rng_(o.seed), psk_(psk) {
+      : io_(io),
+        socket_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), listen_port)),
+        spoofer_(io, udp::endpoint(asio::ip::make_address("127.0.0.1"), 0)),
+        to_(asio::ip::make_address("127.0.0.1"), to_port),
+        o_(o),
+        rng_(o.seed),
+        psk_(psk) {
     for (auto& b : earlier_nonce_) b = static_cast<std::uint8_t>(rng_());
     // Gilbert-Elliott: a bad state that drops everything, entered and left so that the
     // stationary loss is --loss and the mean burst lasts --burst-ms (at --fps packets/s).
@@ -155,7 +158,9 @@ class Proxy {
     history_.push_back(d);
     if (history_.size() > 10) history_.pop_front();
     std::uniform_int_distribution<int> byte(0, 255);
-    const auto seq_of = [](const std::vector<std::uint8_t>& f) { return static_cast<std::uint16_t>((f[2] << 8) | f[3]); };
+    const auto seq_of = [](const std::vector<std::uint8_t>& f) {
+      return static_cast<std::uint16_t>((f[2] << 8) | f[3]);
+    };
     const auto renumber = [&](std::vector<std::uint8_t>& f, int by) {
       const auto seq = static_cast<std::uint16_t>(seq_of(f) + by);
       f[2] = static_cast<std::uint8_t>(seq >> 8), f[3] = static_cast<std::uint8_t>(seq);
@@ -164,17 +169,24 @@ class Proxy {
       std::vector<std::uint8_t> f = d;
       udp::socket* from = &socket_;
       switch (forge_kind_++ % 6) {
-        case 0: renumber(f, 1), f.back() ^= 0x01; break;
+        case 0:
+          renumber(f, 1), f.back() ^= 0x01;
+          break;
         case 1:
           renumber(f, 1);
           for (std::size_t i = 12; i < f.size(); ++i) f[i] = static_cast<std::uint8_t>(byte(rng_));
           break;
-        case 2: renumber(f, 30000); break;
-        case 3: f = history_.front(); break;
+        case 2:
+          renumber(f, 30000);
+          break;
+        case 3:
+          f = history_.front();
+          break;
         case 4:
           if (!earlier_session(d, f)) continue;
           break;
-        default: renumber(f, 1), f.back() ^= 0x01, from = &spoofer_;
+        default:
+          renumber(f, 1), f.back() ^= 0x01, from = &spoofer_;
       }
       from->send_to(asio::buffer(f), to_);
       ++forged;
@@ -183,7 +195,8 @@ class Proxy {
   // A datagram of another session of the same key and SSRC, numbered after `genuine`.
   bool earlier_session(const std::vector<std::uint8_t>& genuine, std::vector<std::uint8_t>& out) {
     if (!psk_) return false;
-    const std::uint32_t ssrc = (std::uint32_t{genuine[8]} << 24) | (genuine[9] << 16) | (genuine[10] << 8) | genuine[11];
+    const std::uint32_t ssrc =
+        (std::uint32_t{genuine[8]} << 24) | (genuine[9] << 16) | (genuine[10] << 8) | genuine[11];
     const std::uint32_t ts = (std::uint32_t{genuine[4]} << 24) | (genuine[5] << 16) | (genuine[6] << 8) | genuine[7];
     const std::uint16_t seq = static_cast<std::uint16_t>(((genuine[2] << 8) | genuine[3]) + 1);
     mbasic::protocol::PacketSealer old(mbasic::protocol::derive_media_key(*psk_, earlier_nonce_, ssrc), ssrc, seq);
@@ -233,7 +246,8 @@ class Proxy {
       socket_.send_to(asio::buffer(d), to_);
       return;
     }
-    auto timer = std::make_shared<asio::steady_timer>(io_, std::chrono::microseconds(static_cast<std::int64_t>(delay_ms * 1000)));
+    auto timer = std::make_shared<asio::steady_timer>(
+        io_, std::chrono::microseconds(static_cast<std::int64_t>(delay_ms * 1000)));
     auto data = std::make_shared<std::vector<std::uint8_t>>(d);
     timer->async_wait([this, timer, data](const boost::system::error_code& ec) {
       if (!ec) socket_.send_to(asio::buffer(*data), to_);
@@ -266,7 +280,6 @@ std::vector<nlohmann::json> read_lines(const std::string& path) {
   return out;
 }
 
-
 double percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0;
   std::sort(v.begin(), v.end());
@@ -274,8 +287,9 @@ double percentile(std::vector<double> v, double q) {
 }
 
 mbasic::HeadPose pose_of(const nlohmann::json& j) {
-  return mbasic::HeadPose::from_euler_deg(j.at("yaw").get<double>(), j.at("pitch").get<double>(), j.at("roll").get<double>(),
-                                          mbasic::Vec3(j.at("x").get<double>(), j.at("y").get<double>(), j.at("z").get<double>()));
+  return mbasic::HeadPose::from_euler_deg(
+      j.at("yaw").get<double>(), j.at("pitch").get<double>(), j.at("roll").get<double>(),
+      mbasic::Vec3(j.at("x").get<double>(), j.at("y").get<double>(), j.at("z").get<double>()));
 }
 
 double rotation_error_deg(const mbasic::HeadPose& a, const mbasic::HeadPose& b) {
@@ -286,51 +300,68 @@ double rotation_error_deg(const mbasic::HeadPose& a, const mbasic::HeadPose& b) 
 
 // The command line; an exit code when the run ends here (--help, --version, a bad flag).
 std::optional<int> parse_options(int argc, char** argv, Options& o) {
-  CLI::App app{"mbasic-loopback: the encoder and decoder on 127.0.0.1 (through an impairment proxy when asked), measured", "mbasic-loopback"};
+  CLI::App app{
+      "mbasic-loopback: the encoder and decoder on 127.0.0.1 (through an impairment proxy when asked), measured",
+      "mbasic-loopback"};
   app.set_version_flag("--version", std::string("mbasic-loopback ") + mbasic::kVersion);
   app.add_option("--frames", o.frames, "frames to capture")->check(CLI::Range(10L, 1000000L));
   app.add_option("--fps", o.fps, "the encoder's frame rate (a higher one compresses a long outage in datagrams)")
       ->check(CLI::Range(1.0, 240.0));
-  app.add_option("--first-sequence", o.first_sequence, "the stream's first extended sequence number (to cross the 16-bit rollover)");
-  app.add_option("--source", o.source, "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
+  app.add_option("--first-sequence", o.first_sequence,
+                 "the stream's first extended sequence number (to cross the 16-bit rollover)");
+  app.add_option("--source", o.source,
+                 "the encoder's source (default synthetic:talk; the truth needs a synthetic one)");
   app.add_flag("--cluttered", o.cluttered, "synthetic camera: a cluttered background");
   app.add_option("--noise", o.noise, "synthetic camera: sensor noise sigma")->check(CLI::Range(0.0, 64.0));
-  app.add_option("--head-model", o.head_model, "the decoder's head (makehuman, cgal; default: the decoder's, makehuman)")
+  app.add_option("--head-model", o.head_model,
+                 "the decoder's head (makehuman, cgal; default: the decoder's, makehuman)")
       ->check(CLI::IsMember({"cgal", "makehuman"}));
-  app.add_option("--camera-head", o.camera_head, "the head the synthetic camera films (makehuman, cgal; default: the encoder's, makehuman)")
+  app.add_option("--camera-head", o.camera_head,
+                 "the head the synthetic camera films (makehuman, cgal; default: the encoder's, makehuman)")
       ->check(CLI::IsMember({"cgal", "makehuman"}));
   app.add_option("--loss", o.loss, "packet loss probability")->check(CLI::Range(0.0, 0.95));
   app.add_option("--burst-ms", o.burst_ms, "mean loss burst (Gilbert-Elliott), ms")->check(CLI::Range(0.0, 10000.0));
-  app.add_option("--reorder", o.reorder, "probability a packet is held back behind the next")->check(CLI::Range(0.0, 1.0));
+  app.add_option("--reorder", o.reorder, "probability a packet is held back behind the next")
+      ->check(CLI::Range(0.0, 1.0));
   app.add_option("--duplicate", o.duplicate, "probability a packet is sent twice")->check(CLI::Range(0.0, 1.0));
   app.add_option("--jitter-ms", o.jitter_ms, "random extra delay, uniform 0..MS")->check(CLI::Range(0.0, 2000.0));
-  app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds after the stream's first datagram")->check(CLI::Range(0.0, 3600.0));
+  app.add_option("--outage-at", o.outage_at_s, "an outage this many seconds after the stream's first datagram")
+      ->check(CLI::Range(0.0, 3600.0));
   app.add_option("--outage-ms", o.outage_ms, "the outage's length (up to an hour)")->check(CLI::Range(0.0, 3600000.0));
   app.add_option("--outage-datagrams", o.outage_datagrams, "the outage's length in datagrams (instead of --outage-ms)")
       ->check(CLI::Range(1L, 100000000L));
-  app.add_option("--forge", o.forge, "forged datagrams after each genuine one (bad tag, another key, large jump, replay, an earlier session, a spoofed source)")
+  app.add_option(
+         "--forge", o.forge,
+         "forged datagrams after each genuine one (bad tag, another key, large jump, replay, an earlier session, a spoofed source)")
       ->check(CLI::Range(0, 100));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
-  app.add_option("--extractor", o.extractor, "the encoder's analyzer: pfpe, pfpe-paper, mesh, dlib, pfpe+dlib, or truth (the camera's true points)")
+  app.add_option("--extractor", o.extractor,
+                 "the encoder's analyzer: pfpe, pfpe-paper, mesh, dlib, pfpe+dlib, or truth (the camera's true points)")
       ->check(CLI::IsMember({"pfpe", "pfpe-paper", "mesh", "dlib", "pfpe+dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
-  app.add_option("--render", o.render, "none | offscreen | window")->check(CLI::IsMember({"none", "offscreen", "window"}));
+  app.add_option("--render", o.render, "none | offscreen | window")
+      ->check(CLI::IsMember({"none", "offscreen", "window"}));
   app.add_option("--render-mode", o.render_mode, "the decoder's --render-mode (default its own, phong)")
       ->check(CLI::IsMember({"wireframe", "flat", "gouraud", "phong", "textured"}));
   app.add_option("--view", o.view, "the decoder's --view: framed (its default) | camera (the encoder's view)")
       ->check(CLI::IsMember({"framed", "camera"}));
-  app.add_option("--profile", o.profile, "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
+  app.add_option("--profile", o.profile,
+                 "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
       ->check(CLI::IsMember({"0", "1"}));
   app.add_option("--rate-kbps", o.rate_kbps, "the encoder's --rate-kbps (0: off)")->check(CLI::Range(0.0, 1000.0));
   app.add_option("--tag-bits", o.tag_bits, "the encoder's --tag-bits: 128 or 80")->check(CLI::IsMember({128, 80}));
   app.add_option("--quant", o.quant, "the encoder's --quant (px)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
   app.add_option("--rd-lambda", o.rd_lambda, "the encoder's --rd-lambda")->check(CLI::Range(0.0, 100.0));
-  app.add_option("--codec-version", o.codec_version, "the encoder's --codec-version: 1 or 2")->check(CLI::IsMember({1u, 2u}));
-  app.add_option("--frames-per-packet", o.frames_per_packet, "the encoder's --frames-per-packet (1..8)")->check(CLI::Range(1, 8));
-  app.add_flag("--via-proxy", o.via_proxy, "the media through the proxy even on a clean link (by default only with an impairment)");
+  app.add_option("--codec-version", o.codec_version, "the encoder's --codec-version: 1 or 2")
+      ->check(CLI::IsMember({1u, 2u}));
+  app.add_option("--frames-per-packet", o.frames_per_packet, "the encoder's --frames-per-packet (1..8)")
+      ->check(CLI::Range(1, 8));
+  app.add_flag("--via-proxy", o.via_proxy,
+               "the media through the proxy even on a clean link (by default only with an impairment)");
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
-  app.add_option("--demo", o.demo_dir, "write DIR/demo.avi (camera + points | wireframe + muscles | Gouraud | textured) and stills");
+  app.add_option("--demo", o.demo_dir,
+                 "write DIR/demo.avi (camera + points | wireframe + muscles | Gouraud | textured) and stills");
   app.add_option("--video", o.video, "the decoder's rendered frames as a video file");
   try {
     app.parse(argc, argv);
@@ -369,15 +400,31 @@ void write_key(const fs::path& path) {
 struct PairPorts {
   std::uint16_t control = 0, proxy = 0, decoder = 0;
 };
-std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(const Options& o, const fs::path& dir, const PairPorts& ports) {
+std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(const Options& o, const fs::path& dir,
+                                                                               const PairPorts& ports) {
   const fs::path self = fs::canonical("/proc/self/exe").parent_path();
   const std::string encoder_bin = (self / "mbasic-encoder").string(), decoder_bin = (self / "mbasic-decoder").string();
   const std::uint16_t control_port = ports.control, proxy_port = ports.proxy, decoder_port = ports.decoder;
   const std::string key = (dir / "psk.key").string();
-  std::vector<std::string> enc = {encoder_bin, "--source", o.source, "--frames", std::to_string(o.frames), "--control",
-                                  "127.0.0.1:" + std::to_string(control_port), "--key", key, "--wait-decoders", "1",
-                                  "--truth-out", (dir / "truth.jsonl").string(), "--seed", std::to_string(o.seed),
-                                  "--stats-interval", "0", "--extractor", o.extractor};
+  std::vector<std::string> enc = {encoder_bin,
+                                  "--source",
+                                  o.source,
+                                  "--frames",
+                                  std::to_string(o.frames),
+                                  "--control",
+                                  "127.0.0.1:" + std::to_string(control_port),
+                                  "--key",
+                                  key,
+                                  "--wait-decoders",
+                                  "1",
+                                  "--truth-out",
+                                  (dir / "truth.jsonl").string(),
+                                  "--seed",
+                                  std::to_string(o.seed),
+                                  "--stats-interval",
+                                  "0",
+                                  "--extractor",
+                                  o.extractor};
   if (o.fps != 30) enc.insert(enc.end(), {"--fps", std::to_string(o.fps)});
   if (o.first_sequence) enc.insert(enc.end(), {"--first-sequence", std::to_string(*o.first_sequence)});
   if (o.cluttered) enc.push_back("--cluttered");
@@ -391,10 +438,21 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.frames_per_packet != 1) enc.insert(enc.end(), {"--frames-per-packet", std::to_string(o.frames_per_packet)});
   if (o.noise > 0) enc.insert(enc.end(), {"--noise", std::to_string(o.noise)});
   if (!o.camera_head.empty()) enc.insert(enc.end(), {"--synthetic-head", o.camera_head});
-  std::vector<std::string> dec = {decoder_bin, "--connect", "127.0.0.1:" + std::to_string(control_port), "--key", key,
-                                  "--listen", "127.0.0.1:" + std::to_string(decoder_port), "--advertise-media-port",
-                                  std::to_string(o.proxied() ? proxy_port : decoder_port), "--render", o.render, "--params-out",
-                                  (dir / "params.jsonl").string(), "--stats-interval", "0"};
+  std::vector<std::string> dec = {decoder_bin,
+                                  "--connect",
+                                  "127.0.0.1:" + std::to_string(control_port),
+                                  "--key",
+                                  key,
+                                  "--listen",
+                                  "127.0.0.1:" + std::to_string(decoder_port),
+                                  "--advertise-media-port",
+                                  std::to_string(o.proxied() ? proxy_port : decoder_port),
+                                  "--render",
+                                  o.render,
+                                  "--params-out",
+                                  (dir / "params.jsonl").string(),
+                                  "--stats-interval",
+                                  "0"};
   if (!o.video.empty()) dec.insert(dec.end(), {"--record-video", o.video});
   if (!o.head_model.empty()) dec.insert(dec.end(), {"--head-model", o.head_model});
   if (!o.render_mode.empty()) dec.insert(dec.end(), {"--render-mode", o.render_mode});
@@ -407,8 +465,8 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
 
 // Runs the pair to its end (or a deadline): the encoder first, the decoder once the encoder
 // listens, the proxy's io_context turning meanwhile. 0, or the exit code of the harness.
-int run_pair(const Options& o, const fs::path& dir, const std::vector<std::string>& enc, const std::vector<std::string>& dec,
-             asio::io_context& io) {
+int run_pair(const Options& o, const fs::path& dir, const std::vector<std::string>& enc,
+             const std::vector<std::string>& dec, asio::io_context& io) {
   const std::string& encoder_bin = enc.front();
   mbasic::testing::Process encoder_process(enc.front(), std::vector<std::string>(enc.begin() + 1, enc.end()), {},
                                            (dir / "encoder.log").string());
@@ -420,7 +478,8 @@ int run_pair(const Options& o, const fs::path& dir, const std::vector<std::strin
   // its control port (seconds when it finds no face at once), and its log says when.
   if (!encoder_process.wait_for_err("control on ", std::chrono::seconds(60))) {
     if (const auto code = encoder_process.poll()) {
-      std::fprintf(stderr, "mbasic-loopback: the encoder exited (%d) before it listened (log in %s)\n", *code, dir.c_str());
+      std::fprintf(stderr, "mbasic-loopback: the encoder exited (%d) before it listened (log in %s)\n", *code,
+                   dir.c_str());
       return 1;
     }
   }
@@ -441,7 +500,8 @@ int run_pair(const Options& o, const fs::path& dir, const std::vector<std::strin
   enc_status = encoder_process.wait().exit_code;
   dec_status = decoder_process.wait().exit_code;
   if (*enc_status != 0 || *dec_status != 0) {
-    std::fprintf(stderr, "mbasic-loopback: encoder exit %d, decoder exit %d (logs in %s)\n", *enc_status, *dec_status, dir.c_str());
+    std::fprintf(stderr, "mbasic-loopback: encoder exit %d, decoder exit %d (logs in %s)\n", *enc_status, *dec_status,
+                 dir.c_str());
     return 1;
   }
   return 0;
@@ -450,9 +510,10 @@ int run_pair(const Options& o, const fs::path& dir, const std::vector<std::strin
 // Per frame, against the truth and the encoder's line: the samples the measures summarise.
 struct Samples {
   nlohmann::json enc_summary, dec_summary;
-  std::vector<double> fp_err, rot_err, param_sq, vertex_err, lat_params, lat_render, lat_encoder, lat_decoder, lat_transport, lat_reconstruct,
-      lat_draw;
-  std::uint64_t key_frames = 0, key_frames_agree = 0, frames_agree = 0;  // frames_agree: every decoded frame whose state hash is the encoder's
+  std::vector<double> fp_err, rot_err, param_sq, vertex_err, lat_params, lat_render, lat_encoder, lat_decoder,
+      lat_transport, lat_reconstruct, lat_draw;
+  std::uint64_t key_frames = 0, key_frames_agree = 0,
+                frames_agree = 0;  // frames_agree: every decoded frame whose state hash is the encoder's
   std::int64_t recovered_us = -1;  // outage end to the first frame decoded exactly
 };
 
@@ -465,9 +526,9 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
   for (const auto& t : truth)
     if (t.value("kind", "") == "summary") enc_summary = t;
     else by_ts[t.at("ts90k").get<std::uint32_t>()] = &t;
-  auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params, &lat_render = x.lat_render,
-       &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder, &lat_transport = x.lat_transport,
-       &lat_reconstruct = x.lat_reconstruct, &lat_draw = x.lat_draw;
+  auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params,
+       &lat_render = x.lat_render, &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder,
+       &lat_transport = x.lat_transport, &lat_reconstruct = x.lat_reconstruct, &lat_draw = x.lat_draw;
   for (const auto& d : decoded) {
     const std::string kind = d.value("kind", "");
     if (kind == "summary") {
@@ -481,7 +542,8 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
       // Latency is for frames showing new parameters; a held face repeats an old capture.
       if (!d.value("fresh", true)) continue;
       lat_render.push_back((d.at("rendered_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
-      lat_draw.push_back((d.at("rendered_us").get<std::int64_t>() - d.at("params_ready_us").get<std::int64_t>()) / 1000.0);
+      lat_draw.push_back((d.at("rendered_us").get<std::int64_t>() - d.at("params_ready_us").get<std::int64_t>()) /
+                         1000.0);
       continue;
     }
     lat_params.push_back((d.at("ready_us").get<std::int64_t>() - t.at("capture_us").get<std::int64_t>()) / 1000.0);
@@ -501,7 +563,8 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
       ++x.key_frames;
       x.key_frames_agree += exact ? 1 : 0;
     }
-    if (proxy && proxy->outage_started() && x.recovered_us < 0 && exact && d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
+    if (proxy && proxy->outage_started() && x.recovered_us < 0 && exact &&
+        d.at("ready_us").get<std::int64_t>() > proxy->outage_end_us())
       x.recovered_us = d.at("ready_us").get<std::int64_t>() - proxy->outage_end_us();
     if (!t.contains("truth")) continue;
     const auto& tp = t.at("truth").at("points");
@@ -525,13 +588,14 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
 }
 
 // The run's measures against the truth, and what the proxy did: the JSON it prints.
-nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& truth, const std::vector<nlohmann::json>& decoded,
-                       const std::optional<Proxy>& proxy, const mbasic::FaceModel& face) {
+nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& truth,
+                       const std::vector<nlohmann::json>& decoded, const std::optional<Proxy>& proxy,
+                       const mbasic::FaceModel& face) {
   const Samples x = collect_samples(truth, decoded, proxy, face);
   const nlohmann::json &enc_summary = x.enc_summary, &dec_summary = x.dec_summary;
-  const auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params, &lat_render = x.lat_render,
-             &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder, &lat_transport = x.lat_transport,
-             &lat_reconstruct = x.lat_reconstruct, &lat_draw = x.lat_draw;
+  const auto &fp_err = x.fp_err, &rot_err = x.rot_err, &param_sq = x.param_sq, &lat_params = x.lat_params,
+             &lat_render = x.lat_render, &lat_encoder = x.lat_encoder, &lat_decoder = x.lat_decoder,
+             &lat_transport = x.lat_transport, &lat_reconstruct = x.lat_reconstruct, &lat_draw = x.lat_draw;
   double fp_mean = 0, sq = 0;
   for (double v : fp_err) fp_mean += v;
   for (double v : param_sq) sq += v;
@@ -539,72 +603,82 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
   // Rates per second of the stream (its frames at the source's rate), not of the run: a run
   // that falls behind real time would read low otherwise.
   const double fps = enc_summary.value("fps", 0.0);
-  const double stream_seconds = fps > 0 && enc_summary.value("captured", 0) > 0 ? enc_summary.value("captured", 0) / fps : seconds;
-  return {
-      {"frames",
-       {{"captured", enc_summary.value("captured", 0)},
-        {"analyzed", enc_summary.value("analyzed", 0)},
-        {"by_fallback", enc_summary.value("by_fallback", 0)},
-        {"sent", enc_summary.value("sent", 0)},
-        {"datagrams", enc_summary.value("datagrams", 0)},
-        {"decoded", dec_summary.value("decoded", 0)},
-        {"rendered", dec_summary.value("rendered", 0)}}},
-      {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / stream_seconds / 1000},
-      // One wire definition (the protocol bench's too): each datagram (RTP header, payload,
-      // tag) and the UDP/IPv4 headers it travels in; rtp_kbps without the latter.
-      {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("datagrams", 0)) * 8.0 / stream_seconds / 1000},
-      {"rtp_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / stream_seconds / 1000},
-      {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
-      {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
-      {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
-      {"vertex_error_mm_median", x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.5))},
-      {"vertex_error_mm_p95", x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.95))},
-      {"latency_ms",
-       {{"params_p50", percentile(lat_params, 0.5)},
-        {"params_p99", percentile(lat_params, 0.99)},
-        {"render_p50", percentile(lat_render, 0.5)},
-        {"render_p99", percentile(lat_render, 0.99)},
-        {"capture_to_sent_p50", percentile(lat_encoder, 0.5)},
-        {"capture_to_sent_p99", percentile(lat_encoder, 0.99)},
-        {"sent_to_params_p50", percentile(lat_decoder, 0.5)},
-        {"sent_to_params_p99", percentile(lat_decoder, 0.99)},
-        {"sent_to_received_p50", percentile(lat_transport, 0.5)},
-        {"sent_to_received_p99", percentile(lat_transport, 0.99)},
-        {"received_to_params_p50", percentile(lat_reconstruct, 0.5)},
-        {"received_to_params_p99", percentile(lat_reconstruct, 0.99)},
-        {"params_to_rendered_p50", percentile(lat_draw, 0.5)},
-        {"params_to_rendered_p99", percentile(lat_draw, 0.99)}}},
-      {"packets",
-       {{"via_proxy", proxy.has_value()},
-        {"proxy_in", proxy ? proxy->in : 0},
-        {"proxy_dropped", proxy ? proxy->dropped + proxy->outage_dropped : 0},
-        {"proxy_outage_dropped", proxy ? proxy->outage_dropped : 0},
-        {"proxy_duplicated", proxy ? proxy->duplicated : 0},
-        {"proxy_reordered", proxy ? proxy->reordered : 0},
-        {"proxy_forged", proxy ? proxy->forged : 0},
-        {"lost", dec_summary.value("lost", 0)},
-        {"late", dec_summary.value("late", 0)},
-        {"duplicate", dec_summary.value("duplicate", 0)},
-        {"rejected", dec_summary.value("rejected", 0)}}},
-      {"key_frames_decoded", x.key_frames},
-      {"key_frames_state_equal", x.key_frames_agree},
-      {"frames_state_equal", x.frames_agree},
-      {"recovery_ms", x.recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(x.recovered_us / 1000.0)},
-      {"seconds", seconds},
-      {"stream_seconds", stream_seconds},
-      {"impairment",
-       {{"loss", o.loss}, {"burst_ms", o.burst_ms}, {"reorder", o.reorder}, {"duplicate", o.duplicate}, {"jitter_ms", o.jitter_ms},
-        {"outage_at_s", o.outage_at_s}, {"outage_ms", o.outage_ms}, {"outage_datagrams", o.outage_datagrams}, {"seed", o.seed}}},
-      {"authenticated", true},
-      {"source", o.source},
-      {"extractor", o.extractor},
-      {"profile", std::stoi(o.profile)},
-      {"rate_kbps_target", o.rate_kbps},
-      {"tag_bits", o.tag_bits},
-      {"quant_px", o.quant ? nlohmann::json(*o.quant) : nlohmann::json("default")},
-      {"rd_lambda", o.rd_lambda ? nlohmann::json(*o.rd_lambda) : nlohmann::json("default")},
-      {"codec_version", o.codec_version ? nlohmann::json(o.codec_version) : nlohmann::json("default")},
-      {"frames_per_packet", o.frames_per_packet}};
+  const double stream_seconds =
+      fps > 0 && enc_summary.value("captured", 0) > 0 ? enc_summary.value("captured", 0) / fps : seconds;
+  return {{"frames",
+           {{"captured", enc_summary.value("captured", 0)},
+            {"analyzed", enc_summary.value("analyzed", 0)},
+            {"by_fallback", enc_summary.value("by_fallback", 0)},
+            {"sent", enc_summary.value("sent", 0)},
+            {"datagrams", enc_summary.value("datagrams", 0)},
+            {"decoded", dec_summary.value("decoded", 0)},
+            {"rendered", dec_summary.value("rendered", 0)}}},
+          {"payload_kbps", enc_summary.value("payload_bytes", 0) * 8.0 / stream_seconds / 1000},
+          // One wire definition (the protocol bench's too): each datagram (RTP header, payload,
+          // tag) and the UDP/IPv4 headers it travels in; rtp_kbps without the latter.
+          {"wire_kbps", (enc_summary.value("wire_bytes", 0) + kUdpIpv4Bytes * enc_summary.value("datagrams", 0)) * 8.0 /
+                            stream_seconds / 1000},
+          {"rtp_kbps", enc_summary.value("wire_bytes", 0) * 8.0 / stream_seconds / 1000},
+          {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
+          {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
+          {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
+          {"vertex_error_mm_median",
+           x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.5))},
+          {"vertex_error_mm_p95",
+           x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.95))},
+          {"latency_ms",
+           {{"params_p50", percentile(lat_params, 0.5)},
+            {"params_p99", percentile(lat_params, 0.99)},
+            {"render_p50", percentile(lat_render, 0.5)},
+            {"render_p99", percentile(lat_render, 0.99)},
+            {"capture_to_sent_p50", percentile(lat_encoder, 0.5)},
+            {"capture_to_sent_p99", percentile(lat_encoder, 0.99)},
+            {"sent_to_params_p50", percentile(lat_decoder, 0.5)},
+            {"sent_to_params_p99", percentile(lat_decoder, 0.99)},
+            {"sent_to_received_p50", percentile(lat_transport, 0.5)},
+            {"sent_to_received_p99", percentile(lat_transport, 0.99)},
+            {"received_to_params_p50", percentile(lat_reconstruct, 0.5)},
+            {"received_to_params_p99", percentile(lat_reconstruct, 0.99)},
+            {"params_to_rendered_p50", percentile(lat_draw, 0.5)},
+            {"params_to_rendered_p99", percentile(lat_draw, 0.99)}}},
+          {"packets",
+           {{"via_proxy", proxy.has_value()},
+            {"proxy_in", proxy ? proxy->in : 0},
+            {"proxy_dropped", proxy ? proxy->dropped + proxy->outage_dropped : 0},
+            {"proxy_outage_dropped", proxy ? proxy->outage_dropped : 0},
+            {"proxy_duplicated", proxy ? proxy->duplicated : 0},
+            {"proxy_reordered", proxy ? proxy->reordered : 0},
+            {"proxy_forged", proxy ? proxy->forged : 0},
+            {"lost", dec_summary.value("lost", 0)},
+            {"late", dec_summary.value("late", 0)},
+            {"duplicate", dec_summary.value("duplicate", 0)},
+            {"rejected", dec_summary.value("rejected", 0)}}},
+          {"key_frames_decoded", x.key_frames},
+          {"key_frames_state_equal", x.key_frames_agree},
+          {"frames_state_equal", x.frames_agree},
+          {"recovery_ms", x.recovered_us < 0 ? nlohmann::json(nullptr) : nlohmann::json(x.recovered_us / 1000.0)},
+          {"seconds", seconds},
+          {"stream_seconds", stream_seconds},
+          {"impairment",
+           {{"loss", o.loss},
+            {"burst_ms", o.burst_ms},
+            {"reorder", o.reorder},
+            {"duplicate", o.duplicate},
+            {"jitter_ms", o.jitter_ms},
+            {"outage_at_s", o.outage_at_s},
+            {"outage_ms", o.outage_ms},
+            {"outage_datagrams", o.outage_datagrams},
+            {"seed", o.seed}}},
+          {"authenticated", true},
+          {"source", o.source},
+          {"extractor", o.extractor},
+          {"profile", std::stoi(o.profile)},
+          {"rate_kbps_target", o.rate_kbps},
+          {"tag_bits", o.tag_bits},
+          {"quant_px", o.quant ? nlohmann::json(*o.quant) : nlohmann::json("default")},
+          {"rd_lambda", o.rd_lambda ? nlohmann::json(*o.rd_lambda) : nlohmann::json("default")},
+          {"codec_version", o.codec_version ? nlohmann::json(o.codec_version) : nlohmann::json("default")},
+          {"frames_per_packet", o.frames_per_packet}};
 }
 
 }  // namespace
@@ -612,7 +686,9 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
 int main(int argc, char** argv) {
   Options o;
   if (const auto done = parse_options(argc, argv, o)) return *done;
-  const fs::path dir = o.keep_dir.empty() ? fs::temp_directory_path() / ("mbasic-loopback-" + std::to_string(::getpid())) : fs::path(o.keep_dir);
+  const fs::path dir = o.keep_dir.empty()
+                           ? fs::temp_directory_path() / ("mbasic-loopback-" + std::to_string(::getpid()))
+                           : fs::path(o.keep_dir);
   std::error_code ec;
   fs::create_directories(dir, ec);
   if (ec) {
@@ -621,7 +697,8 @@ int main(int argc, char** argv) {
   }
   write_key(dir / "psk.key");
   asio::io_context io;
-  const PairPorts ports{mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port()};
+  const PairPorts ports{mbasic::testing::free_udp_port(), mbasic::testing::free_udp_port(),
+                        mbasic::testing::free_udp_port()};
   const auto [enc, dec] = daemon_arguments(o, dir, ports);
   std::optional<Proxy> proxy;
   if (o.proxied()) {
@@ -660,9 +737,10 @@ int main(int argc, char** argv) {
     di.decoder_head = o.head_model;
     di.truth = truth;
     di.decoded = decoded;
-    auto demo = o.source.rfind("synthetic", 0) == 0 ? mbasic::loopback::compose_demo(di)
-                                                    : mbasic::Result<nlohmann::json>(mbasic::make_error(
-                                                          mbasic::ErrorCode::unsupported, "--demo needs a synthetic source"));
+    auto demo = o.source.rfind("synthetic", 0) == 0
+                    ? mbasic::loopback::compose_demo(di)
+                    : mbasic::Result<nlohmann::json>(
+                          mbasic::make_error(mbasic::ErrorCode::unsupported, "--demo needs a synthetic source"));
     if (!demo) {
       std::fprintf(stderr, "mbasic-loopback: demo: %s\n", demo.error().message.c_str());
       return 6;

@@ -24,8 +24,10 @@ SessionDescription example() {
 TEST(SessionDescription, RoundTripsWithTheNeutralPointsExactly) {
   SessionDescription s = example();
   // Values as float32 carries them (the Calibration message's width), awkward ones included.
-  s.camera.neutral.set(FeaturePointId::eye_r_outer, Vec2(static_cast<float>(271.123456789), static_cast<float>(233.3)), 1.0f);
-  s.camera.neutral.set(FeaturePointId::nostril_l, Vec2(static_cast<float>(1.0 / 3.0), static_cast<float>(-0.0001)), 1.0f);
+  s.camera.neutral.set(FeaturePointId::eye_r_outer, Vec2(static_cast<float>(271.123456789), static_cast<float>(233.3)),
+                       1.0f);
+  s.camera.neutral.set(FeaturePointId::nostril_l, Vec2(static_cast<float>(1.0 / 3.0), static_cast<float>(-0.0001)),
+                       1.0f);
   s.camera.neutral.set(FeaturePointId::chin, Vec2(320.0f, 401.75f), 1.0f);
   const std::string text = describe_session(s);
   auto back = parse_session_description(text);
@@ -57,11 +59,18 @@ TEST(SessionDescription, CarriesTheStreamPosition) {
   const std::string base = describe_session(example());
   // Intrinsics a Calibration would refuse, and a width past the camera's limit.
   const std::string cam = "camera=640,640,319.5,239.5,640,480";
-  for (const std::string& bad : {std::string("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=-1,640,319.5,239.5,640,480"),
-                                 std::string("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=640,640,319.5,inf,640,480"),
-                                 std::string("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=640,640,319.5,239.5,20000,480")})
+  for (
+      const std::string& bad :
+      {std::string(
+           "mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=-1,640,319.5,239.5,640,480"),
+       std::string(
+           "mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=640,640,319.5,inf,640,480"),
+       std::string(
+           "mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff camera=640,640,319.5,239.5,20000,480")})
     EXPECT_FALSE(parse_session_description(bad).ok()) << bad;
-  EXPECT_TRUE(parse_session_description("mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff " + cam).ok());
+  EXPECT_TRUE(parse_session_description(
+                  "mbasic-session v1 ssrc=00000001 pt=96 secure=0 nonce=ffffffffffffffffffffffffffffffff " + cam)
+                  .ok());
   // Intrinsics of any size are written so that they read back exactly.
   s.camera.fx = 1e300;
   s.camera.cx = 1.0 / 3.0;
@@ -98,9 +107,10 @@ TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
   ASSERT_TRUE(plain.ok());
   EXPECT_EQ(plain->camera.neutral.valid_mask, 0u);
   const std::string base = describe_session(example());
-  for (const std::string& bad : {std::string("Wireshark capture"), base.substr(0, base.size() - 4), base + " neutral=zz",
-                                base + " neutral=8000000000:1,2", base + " neutral=3:1,2", base + " profile=2", base + " profile=x", base + " tag=12", base + " neutral=1:1,nan",
-                                base + " neutral=1:1,2:3,4"}) {
+  for (const std::string& bad :
+       {std::string("Wireshark capture"), base.substr(0, base.size() - 4), base + " neutral=zz",
+        base + " neutral=8000000000:1,2", base + " neutral=3:1,2", base + " profile=2", base + " profile=x",
+        base + " tag=12", base + " neutral=1:1,nan", base + " neutral=1:1,2:3,4"}) {
     auto r = parse_session_description(bad);
     ASSERT_FALSE(r.ok()) << bad;
     EXPECT_EQ(r.error().code, ErrorCode::parse_error) << bad;

@@ -30,7 +30,12 @@ TEST(ControlMessages, EveryTypeRoundTrips) {
   sp.ssrc = 0xDEADBEEF;
   sp.multicast_group = "239.1.2.3";
   ReceiverReport rr{7, 25, -3, 70000, 120, 4, 2, 1};
-  const std::vector<ControlMessage> all = {h, Auth{{1, 2, 3}}, sp, sample_calibration(), KeyFrameRequest{}, rr,
+  const std::vector<ControlMessage> all = {h,
+                                           Auth{{1, 2, 3}},
+                                           sp,
+                                           sample_calibration(),
+                                           KeyFrameRequest{},
+                                           rr,
                                            Bye{ByeReason::shutting_down, "bye now"},
                                            StreamPosition{0xDEADBEEF, kMaxExtendedSequence}};
   for (const auto& m : all) {
@@ -53,14 +58,14 @@ struct BadControl {
 
 TEST(ControlMessages, MalformedFramesNameTheirRule) {
   std::vector<BadControl> cases;
-  cases.push_back({{9, 0, 0, 0, 0}, 30});                // unknown type
-  cases.push_back({{5, 0x10, 0, 0, 0}, 31});             // length over the cap
-  cases.push_back({{5, 0, 0, 0, 1, 0}, 32});             // key frame request with a body
-  cases.push_back({{2, 0, 0, 0, 3, 1, 2, 3}, 32});       // auth too short
-  cases.push_back({{5, 0, 0}, 32});                      // header cut
+  cases.push_back({{9, 0, 0, 0, 0}, 30});                             // unknown type
+  cases.push_back({{5, 0x10, 0, 0, 0}, 31});                          // length over the cap
+  cases.push_back({{5, 0, 0, 0, 1, 0}, 32});                          // key frame request with a body
+  cases.push_back({{2, 0, 0, 0, 3, 1, 2, 3}, 32});                    // auth too short
+  cases.push_back({{5, 0, 0}, 32});                                   // header cut
   cases.push_back({{8, 0, 0, 0, 9, 0, 0, 0, 1, 0, 0, 0, 0, 1}, 32});  // stream position one byte short
   auto sp = serialize(SessionParams{});
-  sp[kControlHeaderBytes + 4] = 12;                      // payload type 12
+  sp[kControlHeaderBytes + 4] = 12;  // payload type 12
   cases.push_back({sp, 33});
   SessionParams zero_port;
   zero_port.media_port = 0;
@@ -120,7 +125,8 @@ struct Pair {
   SessionClock::time_point now{};
   ControlSession enc, dec;
   Pair(std::optional<Key> enc_key, std::optional<Key> dec_key)
-      : enc(ControlSession::encoder(enc_key, random_session_nonce(), SessionParams{0x1234, 96, 16, 1000, 5004, enc_key.has_value(), ""},
+      : enc(ControlSession::encoder(enc_key, random_session_nonce(),
+                                    SessionParams{0x1234, 96, 16, 1000, 5004, enc_key.has_value(), ""},
                                     sample_calibration(), now)),
         dec(ControlSession::decoder(dec_key, random_session_nonce(), now)) {}
   // Delivers queued messages both ways (serialized and parsed, as on the wire) until quiet.
@@ -298,8 +304,10 @@ TEST(ControlSession, AProfileOneStreamEstablishesWithThisDecoder) {
                                      sample_calibration(), now);
   auto dec = ControlSession::decoder(std::nullopt, random_session_nonce(), now);
   for (int round = 0; round < 10; ++round) {
-    for (auto& m : enc.take_outgoing()) ASSERT_TRUE(dec.on_message(parse_control_message(serialize(m)).value(), now).ok());
-    for (auto& m : dec.take_outgoing()) ASSERT_TRUE(enc.on_message(parse_control_message(serialize(m)).value(), now).ok());
+    for (auto& m : enc.take_outgoing())
+      ASSERT_TRUE(dec.on_message(parse_control_message(serialize(m)).value(), now).ok());
+    for (auto& m : dec.take_outgoing())
+      ASSERT_TRUE(enc.on_message(parse_control_message(serialize(m)).value(), now).ok());
   }
   ASSERT_EQ(dec.state(), SessionState::established);
   EXPECT_EQ(dec.params()->profile, PointProfile::lip_contour);

@@ -56,7 +56,8 @@ TEST(StreamDescription, RoundTripsAndLeavesTheJpegOut) {
     EXPECT_EQ(back->params.tag_bytes, kShortTagBytes);
     EXPECT_TRUE(back->calibration.jpeg.empty());
     EXPECT_EQ(back->calibration.neutral.valid_mask, d.calibration.neutral.valid_mask);
-    for (std::size_t k = 0; k < point_count(profile); ++k) EXPECT_EQ(back->calibration.neutral.position[k], d.calibration.neutral.position[k]);
+    for (std::size_t k = 0; k < point_count(profile); ++k)
+      EXPECT_EQ(back->calibration.neutral.position[k], d.calibration.neutral.position[k]);
     // One datagram's worth: a description of either profile is one fragment.
     EXPECT_LE(bytes.size(), kFragmentBytes);
   }
@@ -71,26 +72,26 @@ TEST(StreamDescription, AnythingButParamsThenCalibrationBreaksR37) {
     auto r = parse_description(bytes);
     return !r.ok() && r.error().detail == 37;
   };
-  EXPECT_TRUE(r37(params));                                           // no calibration
-  EXPECT_TRUE(r37({}));                                               // nothing
+  EXPECT_TRUE(r37(params));  // no calibration
+  EXPECT_TRUE(r37({}));      // nothing
   std::vector<std::uint8_t> swapped = cal;
   swapped.insert(swapped.end(), params.begin(), params.end());
-  EXPECT_TRUE(r37(swapped));                                          // calibration first
+  EXPECT_TRUE(r37(swapped));  // calibration first
   std::vector<std::uint8_t> trailing = good;
   trailing.push_back(0);
-  EXPECT_TRUE(r37(trailing));                                         // bytes after it
+  EXPECT_TRUE(r37(trailing));  // bytes after it
   std::vector<std::uint8_t> twice = params;
   twice.insert(twice.end(), params.begin(), params.end());
-  EXPECT_TRUE(r37(twice));                                            // params twice
+  EXPECT_TRUE(r37(twice));  // params twice
   StreamDescription with_jpeg = d;
   with_jpeg.calibration.jpeg = {0xFF, 0xD8, 0xFF, 0xE0};
   std::vector<std::uint8_t> jpeg = params;
   const auto cal_jpeg = serialize(ControlMessage{with_jpeg.calibration});
   jpeg.insert(jpeg.end(), cal_jpeg.begin(), cal_jpeg.end());
-  EXPECT_TRUE(r37(jpeg));                                             // a neutral frame inside
+  EXPECT_TRUE(r37(jpeg));  // a neutral frame inside
   StreamDescription own_type = d;
   own_type.params.payload_type = kDescriptionPayloadType;
-  EXPECT_TRUE(r37(serialize_description(own_type)));                  // media in payload type 127
+  EXPECT_TRUE(r37(serialize_description(own_type)));  // media in payload type 127
   // A field out of range inside keeps the control channel's rule.
   std::vector<std::uint8_t> bad_step = good;
   bad_step[5 + 4 + 1] = 0, bad_step[5 + 4 + 2] = 0;  // SessionParams' quantization step: 0
@@ -124,11 +125,11 @@ TEST(StreamDescription, FragmentsReassembleInAnyOrderAndBadOnesBreakR36) {
     auto r = a.add(f);
     return !r.ok() && r.error().detail == 36;
   };
-  EXPECT_TRUE(r36({1, 0, 7, 0, 4}));                                 // header only
-  EXPECT_TRUE(r36({1, 0, 7, 4, 4, 1}));                              // index past the count
-  EXPECT_TRUE(r36({1, 0, 7, 0, 0, 1}));                              // count 0
-  EXPECT_TRUE(r36({1, 0, 7, 1, 4, 1, 2}));                           // a short fragment before the last
-  EXPECT_TRUE(r36({2, 0, 7, 0, 1, 1}));                              // an unknown kind
+  EXPECT_TRUE(r36({1, 0, 7, 0, 4}));        // header only
+  EXPECT_TRUE(r36({1, 0, 7, 4, 4, 1}));     // index past the count
+  EXPECT_TRUE(r36({1, 0, 7, 0, 0, 1}));     // count 0
+  EXPECT_TRUE(r36({1, 0, 7, 1, 4, 1, 2}));  // a short fragment before the last
+  EXPECT_TRUE(r36({2, 0, 7, 0, 1, 1}));     // an unknown kind
   std::vector<std::uint8_t> overlong((*parts)[0]);
   overlong.push_back(0);
   EXPECT_TRUE(r36(overlong));
@@ -143,7 +144,9 @@ TEST(StreamDescription, FragmentsReassembleInAnyOrderAndBadOnesBreakR36) {
   auto whole = a.add((*next)[0]);
   ASSERT_TRUE(whole.ok() && whole->has_value());
   EXPECT_EQ((*whole)->bytes, std::vector<std::uint8_t>(10, 5));
-  EXPECT_FALSE(fragment_description(std::vector<std::uint8_t>(kMaxFragments * kFragmentBytes + 1), DescriptionKind::session, 1).ok());
+  EXPECT_FALSE(
+      fragment_description(std::vector<std::uint8_t>(kMaxFragments * kFragmentBytes + 1), DescriptionKind::session, 1)
+          .ok());
 }
 
 TEST(StreamDescription, TheNeutralFrameIsOneCalibrationWithItsJpeg) {
@@ -175,7 +178,8 @@ TEST(DescriptionDatagrams, AViewerOpensThemWithThePreSharedKeyAlone) {
   const auto bytes = serialize_description(example());
   auto parts = fragment_description(bytes, DescriptionKind::session, 1);
   ASSERT_TRUE(parts.ok());
-  for (int i = 0; i < 3; ++i) ASSERT_TRUE(sealer.seal(std::vector<std::uint8_t>{0x80}, 0, false).ok());  // frames before it
+  for (int i = 0; i < 3; ++i)
+    ASSERT_TRUE(sealer.seal(std::vector<std::uint8_t>{0x80}, 0, false).ok());  // frames before it
   const std::uint64_t at = sealer.next_extended_sequence();
   auto datagram = sealer.seal_description((*parts)[0], 9000, nonce);
   ASSERT_TRUE(datagram.ok());

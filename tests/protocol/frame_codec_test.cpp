@@ -22,31 +22,31 @@ Frame frame_of(const testing::TrackFrame& f) { return Frame{f.points, f.timestam
 TEST(FrameCodec, RoundTripKeepsBothSidesIdenticalAndWithinHalfAStep) {
   // Plain rounding (no rate-distortion choice), each bitstream version.
   for (unsigned version : {1u, 2u})
-  for (double q : {0.125, 0.25, 0.5, 1.0}) {
-    SCOPED_TRACE(::testing::Message() << "version " << version << ", q " << q);
-    CodecSettings settings;
-    settings.quant_step_px = q;
-    settings.version = version;
-    settings.rd_lambda = 0;
-    auto enc = FrameEncoder::create(settings);
-    ASSERT_TRUE(enc.ok());
-    FrameDecoder dec;
-    for (const auto& f : short_track()) {
-      auto e = enc->encode(frame_of(f));
-      ASSERT_TRUE(e.ok()) << e.error().message;
-      auto d = dec.decode(e->bytes);
-      ASSERT_TRUE(d.ok()) << d.error().message;
-      ASSERT_EQ(dec.state_hash(), enc->state_hash());
-      EXPECT_EQ(d->timestamp, f.timestamp_90k);
-      EXPECT_EQ(d->points.valid_mask, f.points.valid_mask);
-      for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
-        if (!f.points.valid(static_cast<FeaturePointId>(i))) continue;
-        EXPECT_LE(std::abs(d->points.position[i].x - f.points.position[i].x), q / 2 + 1e-9);
-        EXPECT_LE(std::abs(d->points.position[i].y - f.points.position[i].y), q / 2 + 1e-9);
-        EXPECT_EQ(d->points.position[i], enc->reconstruction().points.position[i]);
+    for (double q : {0.125, 0.25, 0.5, 1.0}) {
+      SCOPED_TRACE(::testing::Message() << "version " << version << ", q " << q);
+      CodecSettings settings;
+      settings.quant_step_px = q;
+      settings.version = version;
+      settings.rd_lambda = 0;
+      auto enc = FrameEncoder::create(settings);
+      ASSERT_TRUE(enc.ok());
+      FrameDecoder dec;
+      for (const auto& f : short_track()) {
+        auto e = enc->encode(frame_of(f));
+        ASSERT_TRUE(e.ok()) << e.error().message;
+        auto d = dec.decode(e->bytes);
+        ASSERT_TRUE(d.ok()) << d.error().message;
+        ASSERT_EQ(dec.state_hash(), enc->state_hash());
+        EXPECT_EQ(d->timestamp, f.timestamp_90k);
+        EXPECT_EQ(d->points.valid_mask, f.points.valid_mask);
+        for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+          if (!f.points.valid(static_cast<FeaturePointId>(i))) continue;
+          EXPECT_LE(std::abs(d->points.position[i].x - f.points.position[i].x), q / 2 + 1e-9);
+          EXPECT_LE(std::abs(d->points.position[i].y - f.points.position[i].y), q / 2 + 1e-9);
+          EXPECT_EQ(d->points.position[i], enc->reconstruction().points.position[i]);
+        }
       }
     }
-  }
 }
 
 TEST(FrameCodec, RateDistortionChoiceSavesBitsAndTheDecoderFollowsExactly) {
@@ -54,45 +54,48 @@ TEST(FrameCodec, RateDistortionChoiceSavesBitsAndTheDecoderFollowsExactly) {
   // default (step 1/4, lambda 0.15) and the low-rate point (step 1, lambda 0.3): fewer bytes,
   // the decoder exact after every frame, and the error bounded by what a bit is worth (a
   // residual is kept whenever moving it costs more than it saves).
-  struct Point { double q, lambda, max_bytes_ratio; };
+  struct Point {
+    double q, lambda, max_bytes_ratio;
+  };
   for (const Point point : {Point{0.25, CodecSettings{}.rd_lambda, 0.995}, Point{1.0, 0.3, 0.9}})
-  for (unsigned version : {1u, 2u}) {
-    SCOPED_TRACE(::testing::Message() << "version " << version << ", q " << point.q);
-    std::size_t bytes[2] = {0, 0};
-    double worst[2] = {0, 0}, sum_sq[2] = {0, 0}, input_sq = 0;
-    std::size_t n = 0;
-    for (int rd = 0; rd < 2; ++rd) {
-      CodecSettings settings;
-      settings.version = version;
-      settings.quant_step_px = point.q;
-      settings.rd_lambda = rd ? point.lambda : 0.0;
-      auto enc = FrameEncoder::create(settings).value();
-      FrameDecoder dec;
-      n = 0;
-      for (const auto& f : short_track(3, 6.0)) {
-        auto e = enc.encode(frame_of(f)).value();
-        bytes[rd] += e.bytes.size();
-        auto d = dec.decode(e.bytes);
-        ASSERT_TRUE(d.ok()) << d.error().message;
-        ASSERT_EQ(dec.state_hash(), enc.state_hash());
-        for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
-          if (!f.points.valid(i) || !f.truth.valid(i)) continue;
-          const Vec2 err = d->points.position[i] - f.truth.position[i], own = f.points.position[i] - f.truth.position[i];
-          worst[rd] = std::max({worst[rd], std::abs(err.x), std::abs(err.y)});
-          sum_sq[rd] += (err.x * err.x + err.y * err.y) / 2;
-          if (rd) input_sq += (own.x * own.x + own.y * own.y) / 2;
-          ++n;
+    for (unsigned version : {1u, 2u}) {
+      SCOPED_TRACE(::testing::Message() << "version " << version << ", q " << point.q);
+      std::size_t bytes[2] = {0, 0};
+      double worst[2] = {0, 0}, sum_sq[2] = {0, 0}, input_sq = 0;
+      std::size_t n = 0;
+      for (int rd = 0; rd < 2; ++rd) {
+        CodecSettings settings;
+        settings.version = version;
+        settings.quant_step_px = point.q;
+        settings.rd_lambda = rd ? point.lambda : 0.0;
+        auto enc = FrameEncoder::create(settings).value();
+        FrameDecoder dec;
+        n = 0;
+        for (const auto& f : short_track(3, 6.0)) {
+          auto e = enc.encode(frame_of(f)).value();
+          bytes[rd] += e.bytes.size();
+          auto d = dec.decode(e.bytes);
+          ASSERT_TRUE(d.ok()) << d.error().message;
+          ASSERT_EQ(dec.state_hash(), enc.state_hash());
+          for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+            if (!f.points.valid(i) || !f.truth.valid(i)) continue;
+            const Vec2 err = d->points.position[i] - f.truth.position[i],
+                       own = f.points.position[i] - f.truth.position[i];
+            worst[rd] = std::max({worst[rd], std::abs(err.x), std::abs(err.y)});
+            sum_sq[rd] += (err.x * err.x + err.y * err.y) / 2;
+            if (rd) input_sq += (own.x * own.x + own.y * own.y) / 2;
+            ++n;
+          }
         }
       }
+      EXPECT_LT(bytes[1], point.max_bytes_ratio * bytes[0]);
+      // To the truth (the track's jitter-free points): the held residuals cost some error, a
+      // bounded amount (a residual is kept once moving it costs more than lambda per bit saved).
+      const double q = point.q;  // rounding's own: q^2 / 12 more variance
+      EXPECT_LT(std::sqrt(sum_sq[0] / n), std::sqrt(input_sq / n + q * q / 12) + 0.02);
+      EXPECT_LT(std::sqrt(sum_sq[1] / n), std::sqrt(input_sq / n) + 0.6);
+      EXPECT_LT(worst[1], 3.0);
     }
-    EXPECT_LT(bytes[1], point.max_bytes_ratio * bytes[0]);
-    // To the truth (the track's jitter-free points): the held residuals cost some error, a
-    // bounded amount (a residual is kept once moving it costs more than lambda per bit saved).
-    const double q = point.q;  // rounding's own: q^2 / 12 more variance
-    EXPECT_LT(std::sqrt(sum_sq[0] / n), std::sqrt(input_sq / n + q * q / 12) + 0.02);
-    EXPECT_LT(std::sqrt(sum_sq[1] / n), std::sqrt(input_sq / n) + 0.6);
-    EXPECT_LT(worst[1], 3.0);
-  }
 }
 
 // The track's frame with the lip contour added.
@@ -169,8 +172,7 @@ TEST(FrameCodec, KeyFramesAtTheIntervalAndOnRequest) {
   std::vector<FrameType> types;
   for (const auto& f : short_track(3, 2.0)) types.push_back(enc.encode(frame_of(f))->type);
   // 30 fps, 0.5 s: frames 0, 15, 30, 45 are keys.
-  for (std::size_t i = 0; i < types.size(); ++i)
-    EXPECT_EQ(types[i] == FrameType::key, i % 15 == 0) << "frame " << i;
+  for (std::size_t i = 0; i < types.size(); ++i) EXPECT_EQ(types[i] == FrameType::key, i % 15 == 0) << "frame " << i;
   enc.request_key_frame();
   auto f = short_track(3, 2.0)[7];
   f.timestamp_90k += 90000 * 2 + 3000;
@@ -284,70 +286,75 @@ Prepared prepare(unsigned version = kCodecVersion) {
 }
 
 TEST(FrameCodecRules, EveryTruncationIsRejectedWithStateUnchanged) {
- for (unsigned version : {1u, 2u}) {
-  SCOPED_TRACE(version);
-  Prepared p = prepare(version);
-  const auto hash = p.dec.state_hash();
-  for (const auto* packet : {&p.key, &p.predicted}) {
-    for (std::size_t n = 0; n < packet->size(); ++n) {
-      const std::span<const std::uint8_t> cut(packet->data(), n);
-      auto r = p.dec.decode(cut);
-      ASSERT_FALSE(r.ok()) << "prefix of " << n << " bytes accepted";
-      EXPECT_EQ(r.error().code, ErrorCode::malformed_packet);
-      EXPECT_TRUE(r.error().detail == 1 || r.error().detail == 11) << r.error().message;
-      EXPECT_EQ(p.dec.state_hash(), hash);
+  for (unsigned version : {1u, 2u}) {
+    SCOPED_TRACE(version);
+    Prepared p = prepare(version);
+    const auto hash = p.dec.state_hash();
+    for (const auto* packet : {&p.key, &p.predicted}) {
+      for (std::size_t n = 0; n < packet->size(); ++n) {
+        const std::span<const std::uint8_t> cut(packet->data(), n);
+        auto r = p.dec.decode(cut);
+        ASSERT_FALSE(r.ok()) << "prefix of " << n << " bytes accepted";
+        EXPECT_EQ(r.error().code, ErrorCode::malformed_packet);
+        EXPECT_TRUE(r.error().detail == 1 || r.error().detail == 11) << r.error().message;
+        EXPECT_EQ(p.dec.state_hash(), hash);
+      }
     }
+    EXPECT_TRUE(p.dec.decode(p.predicted).ok());
   }
-  EXPECT_TRUE(p.dec.decode(p.predicted).ok());
- }
 }
 
 TEST(FrameCodecRules, OverlongPayloadsAndDirtyPaddingAreRejected) {
- for (unsigned version : {1u, 2u}) {
-  SCOPED_TRACE(version);
-  Prepared p = prepare(version);
-  const auto hash = p.dec.state_hash();
-  for (auto packet : {p.key, p.predicted}) {
-    packet.push_back(0);
-    auto r = p.dec.decode(packet);
-    ASSERT_FALSE(r.ok());
-    EXPECT_EQ(r.error().detail, 11) << r.error().message;
+  for (unsigned version : {1u, 2u}) {
+    SCOPED_TRACE(version);
+    Prepared p = prepare(version);
+    const auto hash = p.dec.state_hash();
+    for (auto packet : {p.key, p.predicted}) {
+      packet.push_back(0);
+      auto r = p.dec.decode(packet);
+      ASSERT_FALSE(r.ok());
+      EXPECT_EQ(r.error().detail, 11) << r.error().message;
+    }
+    // Set the last bit of the payload: either padding (rule 11) or a coded bit whose change
+    // breaks the length or the values; never accepted silently as the same frame.
+    ASSERT_FALSE(p.predicted.empty());
+    auto dirty = p.predicted;
+    dirty[dirty.size() - 1] ^= 1;
+    FrameDecoder copy = p.dec;
+    auto r = copy.decode(dirty);
+    if (!r.ok()) {
+      EXPECT_EQ(copy.state_hash(), hash);
+    } else {
+      EXPECT_NE(copy.state_hash(), hash);
+    }
+    EXPECT_EQ(p.dec.state_hash(), hash);
+    EXPECT_TRUE(p.dec.decode(p.predicted).ok());
   }
-  // Set the last bit of the payload: either padding (rule 11) or a coded bit whose change
-  // breaks the length or the values; never accepted silently as the same frame.
-  ASSERT_FALSE(p.predicted.empty());
-  auto dirty = p.predicted;
-  dirty[dirty.size() - 1] ^= 1;
-  FrameDecoder copy = p.dec;
-  auto r = copy.decode(dirty);
-  if (!r.ok()) {
-    EXPECT_EQ(copy.state_hash(), hash);
-  } else {
-    EXPECT_NE(copy.state_hash(), hash);
-  }
-  EXPECT_EQ(p.dec.state_hash(), hash);
-  EXPECT_TRUE(p.dec.decode(p.predicted).ok());
- }
 }
 
 TEST(FrameCodecRules, HeaderFieldsAreRangeChecked) {
-  struct Case { unsigned version; std::uint8_t byte0; ErrorCode code; int rule; };
+  struct Case {
+    unsigned version;
+    std::uint8_t byte0;
+    ErrorCode code;
+    int rule;
+  };
   // Version 1, byte 0: version(2) profile(2) type(2) mask_present(1) reserved(1).
   // Version 2, byte 0: version(2) profile(2) type(1) mask_present(1) frame number(2).
   const Case cases[] = {
-      {1, 0b00000010, ErrorCode::unsupported, 2},      // version 0
-      {1, 0b11000010, ErrorCode::unsupported, 2},      // version 3
-      {1, 0b01010010, ErrorCode::unsupported, 3},      // profile 1: not this session's (0)
-      {1, 0b01100010, ErrorCode::unsupported, 3},      // profile 2: unknown
-      {1, 0b01110010, ErrorCode::unsupported, 3},      // profile 3: unknown
-      {1, 0b01001000, ErrorCode::malformed_packet, 4}, // frame type 2
-      {1, 0b01000011, ErrorCode::malformed_packet, 5}, // reserved bit
-      {1, 0b01000000, ErrorCode::malformed_packet, 5}, // key frame without mask
-      {2, 0b00000100, ErrorCode::unsupported, 2},      // version 0
-      {2, 0b11000100, ErrorCode::unsupported, 2},      // version 3
-      {2, 0b10010100, ErrorCode::unsupported, 3},      // profile 1: not this session's
-      {2, 0b10110100, ErrorCode::unsupported, 3},      // profile 3: unknown
-      {2, 0b10000000, ErrorCode::malformed_packet, 5}, // key frame without mask
+      {1, 0b00000010, ErrorCode::unsupported, 2},       // version 0
+      {1, 0b11000010, ErrorCode::unsupported, 2},       // version 3
+      {1, 0b01010010, ErrorCode::unsupported, 3},       // profile 1: not this session's (0)
+      {1, 0b01100010, ErrorCode::unsupported, 3},       // profile 2: unknown
+      {1, 0b01110010, ErrorCode::unsupported, 3},       // profile 3: unknown
+      {1, 0b01001000, ErrorCode::malformed_packet, 4},  // frame type 2
+      {1, 0b01000011, ErrorCode::malformed_packet, 5},  // reserved bit
+      {1, 0b01000000, ErrorCode::malformed_packet, 5},  // key frame without mask
+      {2, 0b00000100, ErrorCode::unsupported, 2},       // version 0
+      {2, 0b11000100, ErrorCode::unsupported, 2},       // version 3
+      {2, 0b10010100, ErrorCode::unsupported, 3},       // profile 1: not this session's
+      {2, 0b10110100, ErrorCode::unsupported, 3},       // profile 3: unknown
+      {2, 0b10000000, ErrorCode::malformed_packet, 5},  // key frame without mask
   };
   for (const auto& c : cases) {
     Prepared p = prepare(c.version);
@@ -377,7 +384,8 @@ TEST(FrameCodecRules, VersionTwoKeyShiftAndMixedVersionsAreRefused) {
   BitReader peek(packet);
   peek.seek(71);
   ASSERT_LE(peek.get(4), 12u);
-  for (unsigned bit = 71; bit < 75; ++bit) packet[bit / 8] |= static_cast<std::uint8_t>(0x80u >> (bit % 8));  // shift 15
+  for (unsigned bit = 71; bit < 75; ++bit)
+    packet[bit / 8] |= static_cast<std::uint8_t>(0x80u >> (bit % 8));  // shift 15
   auto r = p.dec.decode(packet);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().detail, 8) << r.error().message;
@@ -443,21 +451,21 @@ TEST(FrameCodecRules, TruncatedPredictedFramesOfAWholeStreamAreRefused) {
   s.seed = 8;
   std::size_t tried = 0;
   for (unsigned version : {1u, 2u}) {
-  CodecSettings settings;
-  settings.version = version;
-  auto enc = FrameEncoder::create(settings).value();
-  FrameDecoder dec;
-  for (const auto& f : testing::make_face_tracks(s)) {
-    const auto e = enc.encode(Frame{f.points, f.timestamp_90k}).value();
-    for (std::size_t n = 0; n < e.bytes.size(); ++n) {
-      FrameDecoder copy = dec;
-      ++tried;
-      ASSERT_FALSE(copy.decode(std::span<const std::uint8_t>(e.bytes.data(), n)).ok())
-          << "frame " << int(e.frame_number) << " cut to " << n << " of " << e.bytes.size();
-      ASSERT_EQ(copy.state_hash(), dec.state_hash());
+    CodecSettings settings;
+    settings.version = version;
+    auto enc = FrameEncoder::create(settings).value();
+    FrameDecoder dec;
+    for (const auto& f : testing::make_face_tracks(s)) {
+      const auto e = enc.encode(Frame{f.points, f.timestamp_90k}).value();
+      for (std::size_t n = 0; n < e.bytes.size(); ++n) {
+        FrameDecoder copy = dec;
+        ++tried;
+        ASSERT_FALSE(copy.decode(std::span<const std::uint8_t>(e.bytes.data(), n)).ok())
+            << "frame " << int(e.frame_number) << " cut to " << n << " of " << e.bytes.size();
+        ASSERT_EQ(copy.state_hash(), dec.state_hash());
+      }
+      ASSERT_TRUE(dec.decode(e.bytes).ok());
     }
-    ASSERT_TRUE(dec.decode(e.bytes).ok());
-  }
   }
   EXPECT_GT(tried, 8000u);
 }
@@ -515,7 +523,8 @@ TEST(FrameCodecRules, EndlessEscapePrefixBreaksR10) {
     ASSERT_TRUE(dec.decode(enc.encode(f).value().bytes).ok());
     const auto hash = dec.state_hash();
     // Version 1: predicted, frame 1, body from bit 16; version 2: from bit 8.
-    std::vector<std::uint8_t> bad = version == 1 ? std::vector<std::uint8_t>{0x44, 0x01} : std::vector<std::uint8_t>{0x89};
+    std::vector<std::uint8_t> bad =
+        version == 1 ? std::vector<std::uint8_t>{0x44, 0x01} : std::vector<std::uint8_t>{0x89};
     bad.resize(40, 0xFF);
     auto r = dec.decode(bad);
     ASSERT_FALSE(r.ok());

@@ -71,7 +71,8 @@ INSTANTIATE_TEST_SUITE_P(Lengths, Outage,
                          ::testing::Values(OutageCase{true, 100}, OutageCase{true, 3500}, OutageCase{true, 65486},
                                            OutageCase{true, 98304}, OutageCase{true, 20 * 65536 + 77},
                                            OutageCase{true, 65546}, OutageCase{false, 100}, OutageCase{false, 3500},
-                                           OutageCase{false, 65486}, OutageCase{false, 98304}, OutageCase{false, 20 * 65536 + 77}));
+                                           OutageCase{false, 65486}, OutageCase{false, 98304},
+                                           OutageCase{false, 20 * 65536 + 77}));
 
 // Without a position (a capture replayed, an encoder that never said), a jump of less than a
 // cycle is still found: with a key the tag proves the forward reading at once; without one
@@ -134,7 +135,8 @@ TEST(Outage, ForgedJumpsMoveNothing) {
   for (std::uint64_t jump : {3001ull, 30000ull, 65000ull, 65536ull, 100000ull}) {
     auto bad_tag = datagram_at(key, base + 10 + jump);
     bad_tag.back() ^= 1;
-    for (const auto& forged : {datagram_at(wrong, base + 10 + jump), bad_tag, datagram_at(key, base + 10 + jump, kSsrc ^ 1)}) {
+    for (const auto& forged :
+         {datagram_at(wrong, base + 10 + jump), bad_tag, datagram_at(key, base + 10 + jump, kSsrc ^ 1)}) {
       EXPECT_FALSE(opener.open(forged).ok()) << jump;
       EXPECT_EQ(opener.sequence().received(), received);
       EXPECT_EQ(opener.sequence().highest_extended(), base + 9);

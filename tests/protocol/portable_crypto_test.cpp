@@ -20,7 +20,8 @@ std::vector<std::uint8_t> random_bytes(std::mt19937& rng, std::size_t n) {
 
 std::vector<std::uint8_t> from_hex(const std::string& hex) {
   std::vector<std::uint8_t> v;
-  for (std::size_t i = 0; i + 1 < hex.size(); i += 2) v.push_back(static_cast<std::uint8_t>(std::stoul(hex.substr(i, 2), nullptr, 16)));
+  for (std::size_t i = 0; i + 1 < hex.size(); i += 2)
+    v.push_back(static_cast<std::uint8_t>(std::stoul(hex.substr(i, 2), nullptr, 16)));
   return v;
 }
 
@@ -35,7 +36,8 @@ std::uint8_t* nonnull(std::vector<std::uint8_t>& v) {
 }
 
 // The lengths where block and buffer logic goes wrong: around 16, 64 and 128.
-const std::vector<std::size_t> kLengths = {0, 1, 15, 16, 17, 31, 32, 63, 64, 65, 127, 128, 129, 255, 256, 257, 1000, 1200};
+const std::vector<std::size_t> kLengths = {0,  1,   15,  16,  17,  31,  32,  63,   64,
+                                           65, 127, 128, 129, 255, 256, 257, 1000, 1200};
 
 TEST(PortableCrypto, ChaCha20MatchesLibsodiumFromAnyCounter) {
   ASSERT_GE(sodium_init(), 0);
@@ -91,11 +93,13 @@ TEST(PortableCrypto, AeadMatchesLibsodiumAndRefusesAnyChangedByte) {
   std::mt19937 rng(3);
   for (std::size_t n : kLengths)
     for (std::size_t ad_bytes : {0, 12, 21, 33}) {
-      const auto key = random_bytes(rng, 32), nonce = random_bytes(rng, 12), m = random_bytes(rng, n), ad = random_bytes(rng, ad_bytes);
+      const auto key = random_bytes(rng, 32), nonce = random_bytes(rng, 12), m = random_bytes(rng, n),
+                 ad = random_bytes(rng, ad_bytes);
       std::vector<std::uint8_t> c(n + 16), theirs(n + 16);
       aead_seal_detached(c.data(), c.data() + n, m.data(), n, ad.data(), ad_bytes, nonce.data(), key.data());
       unsigned long long len = 0;
-      crypto_aead_chacha20poly1305_ietf_encrypt(theirs.data(), &len, nonnull(m), n, nonnull(ad), ad_bytes, nullptr, nonce.data(), key.data());
+      crypto_aead_chacha20poly1305_ietf_encrypt(theirs.data(), &len, nonnull(m), n, nonnull(ad), ad_bytes, nullptr,
+                                                nonce.data(), key.data());
       EXPECT_EQ(c, theirs) << "n " << n << " ad " << ad_bytes;
       std::vector<std::uint8_t> back(n);
       ASSERT_TRUE(aead_open(back.data(), c.data(), c.size(), ad.data(), ad_bytes, nonce.data(), key.data()));
@@ -139,7 +143,10 @@ TEST(PortableCrypto, Blake2bRfc7693Vector) {  // RFC 7693 appendix A: BLAKE2b-51
   h.update(reinterpret_cast<const std::uint8_t*>("abc"), 3);
   std::vector<std::uint8_t> out(64);
   h.final(out.data());
-  EXPECT_EQ(out, from_hex("ba80a53f981c4d0d6a2797b69f12f6e94c212f14685ac4b74b12bb6fdbffa2d17d87c5392aab792dc252d5de4533cc9518d38aa8dbf1925ab92386edd4009923"));
+  EXPECT_EQ(
+      out,
+      from_hex(
+          "ba80a53f981c4d0d6a2797b69f12f6e94c212f14685ac4b74b12bb6fdbffa2d17d87c5392aab792dc252d5de4533cc9518d38aa8dbf1925ab92386edd4009923"));
 }
 
 TEST(PortableCrypto, ConstantTimeCompare) {

@@ -24,7 +24,8 @@ TEST(RateControl, SettlesOnAModelWhoseSlopeItDoesNotKnow) {
     if (pending > 0) in_force = pending, pending = 0;
     rate = rate_at(in_force);
     for (int f = 0; f < 30; ++f)
-      if (auto step = rc.on_frame(static_cast<std::size_t>(rate * 1000 / 8 / 30), second + f / 30.0, f == 0)) pending = *step;
+      if (auto step = rc.on_frame(static_cast<std::size_t>(rate * 1000 / 8 / 30), second + f / 30.0, f == 0))
+        pending = *step;
   }
   EXPECT_NEAR(rate, 3.0, 0.3) << "step " << in_force;
   EXPECT_EQ(std::round(rc.step_px() * 64), rc.step_px() * 64);  // on the codec's grid

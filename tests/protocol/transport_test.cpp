@@ -29,11 +29,14 @@ TEST(Rtp, HeaderRoundTripsAndRulesHold) {
   EXPECT_TRUE(back->marker);
 
   EXPECT_EQ(parse_rtp_header(std::span(bytes.data(), 11)).error().detail, 20);
-  auto v1 = bytes; v1[0] = 0x40;
+  auto v1 = bytes;
+  v1[0] = 0x40;
   EXPECT_EQ(parse_rtp_header(v1).error().detail, 21);
-  auto padded = bytes; padded[0] |= 0x20;
+  auto padded = bytes;
+  padded[0] |= 0x20;
   EXPECT_EQ(parse_rtp_header(padded).error().detail, 22);
-  auto csrc = bytes; csrc[0] |= 0x01;
+  auto csrc = bytes;
+  csrc[0] |= 0x01;
   EXPECT_EQ(parse_rtp_header(csrc).error().detail, 22);
   std::vector<std::uint8_t> jumbo(1201, 0);
   jumbo[0] = 0x80;
@@ -180,8 +183,7 @@ TEST(Secure, SealedPacketsOpenAndEveryForgeryIsRejectedWithStateUnchanged) {
   PacketSealer other(key, ssrc + 1, 14);
   expect_rejected(other.seal(payload, 0, false).value(), ErrorCode::malformed_packet, 23);
   // Truncated below the tag.
-  expect_rejected(std::vector<std::uint8_t>(sent[50].begin(), sent[50].begin() + 20),
-                  ErrorCode::malformed_packet, 25);
+  expect_rejected(std::vector<std::uint8_t>(sent[50].begin(), sent[50].begin() + 20), ErrorCode::malformed_packet, 25);
   // The genuine packet still opens after all that: nothing was consumed by the forgeries.
   auto ok = opener.open(sent[50]);
   ASSERT_TRUE(ok.ok()) << ok.error().message;
@@ -203,8 +205,8 @@ TEST(Secure, TheTagComputedApartIsTheAeadsOwn) {
     const auto nonce = media_nonce(0xABCD, 1000 + n);
     std::array<std::uint8_t, kTagBytes> tag{};
     unsigned long long tag_len = 0;
-    crypto_aead_chacha20poly1305_ietf_encrypt_detached(cipher.data(), tag.data(), &tag_len, plain.data(), n, header.data(),
-                                                       header.size(), nullptr, nonce.data(), key.data());
+    crypto_aead_chacha20poly1305_ietf_encrypt_detached(cipher.data(), tag.data(), &tag_len, plain.data(), n,
+                                                       header.data(), header.size(), nullptr, nonce.data(), key.data());
     EXPECT_EQ(aead_tag(key, nonce, header, std::span<const std::uint8_t>(cipher).first(n)), tag) << n;
   }
 }
@@ -246,7 +248,8 @@ TEST(Secure, ReorderedPacketsInsideTheWindowOpenOnce) {
   PacketSealer sealer(key, 5, 10);
   PacketOpener opener(key, 5);
   std::vector<std::vector<std::uint8_t>> sent;
-  for (int i = 0; i < 200; ++i) sent.push_back(sealer.seal(std::vector<std::uint8_t>{std::uint8_t(i)}, 0, false).value());
+  for (int i = 0; i < 200; ++i)
+    sent.push_back(sealer.seal(std::vector<std::uint8_t>{std::uint8_t(i)}, 0, false).value());
   std::mt19937 rng(1);
   // Shuffle within blocks of 16: every packet inside the 64-packet window.
   for (std::size_t b = 0; b < sent.size(); b += 16)

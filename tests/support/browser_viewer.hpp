@@ -30,8 +30,9 @@ inline WebServer start_web_server(const std::string& web_dir, std::uint16_t port
   WebServer s;
   s.report_dir = report_dir;
   s.base_url = "http://127.0.0.1:" + std::to_string(port) + "/";
-  s.process = std::make_unique<Process>("/usr/bin/python3", std::vector<std::string>{web_dir + "/serve.py", "--dir", web_dir, "--port",
-                                                                                     std::to_string(port), "--report-dir", report_dir});
+  s.process = std::make_unique<Process>("/usr/bin/python3",
+                                        std::vector<std::string>{web_dir + "/serve.py", "--dir", web_dir, "--port",
+                                                                 std::to_string(port), "--report-dir", report_dir});
   (void)s.process->wait_for_err("serving", std::chrono::seconds(10));
   return s;
 }
@@ -52,9 +53,9 @@ inline std::unique_ptr<Process> start_browser(const WebServer& server, const std
                           "&snapshot=" + std::to_string(o.snapshot) + (o.delay.empty() ? "" : "&delay=" + o.delay);
   return std::make_unique<Process>(
       "/usr/bin/chromium",
-      std::vector<std::string>{"--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader",
-                               "--disable-features=WebRtcHideLocalIpsWithMdns", "--no-first-run", "--user-data-dir=" + profile,
-                               "--window-size=700,600", url});
+      std::vector<std::string>{"--headless=new", "--no-sandbox", "--enable-unsafe-swiftshader",
+                               "--use-angle=swiftshader", "--disable-features=WebRtcHideLocalIpsWithMdns",
+                               "--no-first-run", "--user-data-dir=" + profile, "--window-size=700,600", url});
 }
 
 inline std::string page_report(const WebServer& server, const std::string& name) {

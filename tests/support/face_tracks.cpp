@@ -69,9 +69,9 @@ std::vector<TrackFrame> make_face_tracks(const TrackSettings& s) {
     move(P::lid_l_upper, 0, -8 * blink, 0);
 
     TrackFrame f;
-    f.pose = HeadPose::from_euler_deg(25 * std::sin(2 * kPi * t / 8.0), 8 * std::sin(2 * kPi * t / 5.3),
-                                      5 * std::sin(2 * kPi * t / 7.0),
-                                      Vec3(20 * std::sin(t / 3.0), 10 * std::sin(t / 4.0), 600 + 50 * std::sin(t / 11.0)));
+    f.pose = HeadPose::from_euler_deg(
+        25 * std::sin(2 * kPi * t / 8.0), 8 * std::sin(2 * kPi * t / 5.3), 5 * std::sin(2 * kPi * t / 7.0),
+        Vec3(20 * std::sin(t / 3.0), 10 * std::sin(t / 4.0), 600 + 50 * std::sin(t / 11.0)));
     f.timestamp_90k = static_cast<std::uint32_t>(std::llround(t * 90000.0));
     for (std::size_t k = 0; k < kFeaturePointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);

@@ -13,7 +13,9 @@ constexpr int kMaxLagFrames = 5;  // the mouth signal's lag is searched within +
 constexpr std::size_t kInnerLipUpper = 13, kInnerLipLower = 14;
 
 double distance(const Vec2& a, const Vec2& b) { return std::hypot(a.x - b.x, a.y - b.y); }
-double eye_distance(const FeaturePointSet& s) { return distance(s.at(FeaturePointId::eye_r_outer), s.at(FeaturePointId::eye_l_outer)); }
+double eye_distance(const FeaturePointSet& s) {
+  return distance(s.at(FeaturePointId::eye_r_outer), s.at(FeaturePointId::eye_l_outer));
+}
 
 double lid_aperture(const FeaturePointSet& s, int eye) {
   const auto upper = eye == 0 ? FeaturePointId::lid_r_upper : FeaturePointId::lid_l_upper;
@@ -51,7 +53,8 @@ double mouth_opening(const TrackedFace& t) {
     const Vec2 p = t.points.at(a), q = t.points.at(b);
     return Vec2((p.x + q.x) / 2, (p.y + q.y) / 2);
   };
-  return distance(mid(FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l), mid(FeaturePointId::lip_lower_r, FeaturePointId::lip_lower_l)) /
+  return distance(mid(FeaturePointId::lip_upper_r, FeaturePointId::lip_upper_l),
+                  mid(FeaturePointId::lip_lower_r, FeaturePointId::lip_lower_l)) /
          eyes;
 }
 
@@ -62,7 +65,8 @@ double pearson(const std::vector<double>& a, const std::vector<double>& b) {
   for (std::size_t i = 0; i < n; ++i) ma += a[i], mb += b[i];
   ma /= n, mb /= n;
   double sab = 0, saa = 0, sbb = 0;
-  for (std::size_t i = 0; i < n; ++i) sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
+  for (std::size_t i = 0; i < n; ++i)
+    sab += (a[i] - ma) * (b[i] - mb), saa += (a[i] - ma) * (a[i] - ma), sbb += (b[i] - mb) * (b[i] - mb);
   return saa > 0 && sbb > 0 ? sab / std::sqrt(saa * sbb) : std::nan("");
 }
 
@@ -85,20 +89,25 @@ int best_lag(const std::vector<double>& camera, const std::vector<double>& displ
 void FidelitySeries::add(const TrackedFace& camera, const TrackedFace& display) {
   const double eyes = eye_distance(camera.points);
   double sum = 0;
-  for (std::size_t k = 0; k < kCorePointCount; ++k) sum += distance(camera.points.position[k], display.points.position[k]);
+  for (std::size_t k = 0; k < kCorePointCount; ++k)
+    sum += distance(camera.points.position[k], display.points.position[k]);
   errors22_.push_back(sum / kCorePointCount / eyes);
   if (!camera.mesh.empty() && camera.mesh.size() == display.mesh.size()) {
     double s = 0;
-    for (std::size_t k = 0; k < camera.mesh.size(); ++k) s += std::hypot(camera.mesh[k].x - display.mesh[k].x, camera.mesh[k].y - display.mesh[k].y);
+    for (std::size_t k = 0; k < camera.mesh.size(); ++k)
+      s += std::hypot(camera.mesh[k].x - display.mesh[k].x, camera.mesh[k].y - display.mesh[k].y);
     errors468_.push_back(s / camera.mesh.size() / eyes);
   }
   mouth_cam_.push_back(mouth_opening(camera));
   mouth_disp_.push_back(mouth_opening(display));
-  for (int e = 0; e < 2; ++e) lid_cam_[e].push_back(lid_aperture(camera.points, e)), lid_disp_[e].push_back(lid_aperture(display.points, e));
+  for (int e = 0; e < 2; ++e)
+    lid_cam_[e].push_back(lid_aperture(camera.points, e)), lid_disp_[e].push_back(lid_aperture(display.points, e));
 }
 
 nlohmann::json FidelitySeries::summary() const {
-  const auto spread = [](const std::vector<double>& v) { return number_or_null(quantile(v, 0.95) - quantile(v, 0.05)); };
+  const auto spread = [](const std::vector<double>& v) {
+    return number_or_null(quantile(v, 0.95) - quantile(v, 0.05));
+  };
   return {{"frames_compared", errors22_.size()},
           {"reenactment_error_median", number_or_null(quantile(errors22_, 0.5))},
           {"reenactment_error_p90", number_or_null(quantile(errors22_, 0.9))},
@@ -106,7 +115,8 @@ nlohmann::json FidelitySeries::summary() const {
           {"reenactment_error_468_p90", number_or_null(quantile(errors468_, 0.9))},
           {"mouth_opening_correlation", number_or_null(pearson(mouth_cam_, mouth_disp_))},
           {"mouth_lag_frames", best_lag(mouth_cam_, mouth_disp_, kMaxLagFrames)},
-          {"lid_aperture_correlation", {number_or_null(pearson(lid_cam_[0], lid_disp_[0])), number_or_null(pearson(lid_cam_[1], lid_disp_[1]))}},
+          {"lid_aperture_correlation",
+           {number_or_null(pearson(lid_cam_[0], lid_disp_[0])), number_or_null(pearson(lid_cam_[1], lid_disp_[1]))}},
           // How much the camera's signals move at all: a correlation of a still signal is noise.
           {"mouth_opening_range_camera", spread(mouth_cam_)},
           {"lid_aperture_range_camera", {spread(lid_cam_[0]), spread(lid_cam_[1])}}};

@@ -27,7 +27,8 @@ class LiveCapture {
   // tshark's -y (LINUX_SLL2 on "any", whose default is v1 here); empty: the interface's.
   LiveCapture(const std::string& interface, const std::string& filter, const std::string& file,
               const std::string& link_type = {})
-      : probe_port_(free_udp_port()), tshark_(std::make_unique<Process>("tshark", arguments(interface, filter, file, link_type))) {}
+      : probe_port_(free_udp_port()),
+        tshark_(std::make_unique<Process>("tshark", arguments(interface, filter, file, link_type))) {}
 
   // Sends probes until tshark shows it took one (true), or `timeout` passed (false).
   bool wait_until_live(std::chrono::milliseconds timeout = std::chrono::seconds(20)) { return probe_taken(timeout); }
@@ -46,7 +47,7 @@ class LiveCapture {
   std::vector<std::string> arguments(const std::string& interface, const std::string& filter, const std::string& file,
                                      const std::string& link_type) const {
     std::vector<std::string> a = {"-i", interface, "-f", "(" + filter + ") or udp port " + std::to_string(probe_port_),
-                                  "-w", file, "-P", "-l"};
+                                  "-w", file,      "-P", "-l"};
     if (!link_type.empty()) a.insert(a.end(), {"-y", link_type});
     return a;
   }
@@ -62,7 +63,8 @@ class LiveCapture {
     to.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     const std::uint8_t probe = 0;
     bool taken = false;
-    for (const auto end = std::chrono::steady_clock::now() + timeout; !taken && std::chrono::steady_clock::now() < end;) {
+    for (const auto end = std::chrono::steady_clock::now() + timeout;
+         !taken && std::chrono::steady_clock::now() < end;) {
       (void)::sendto(fd, &probe, 1, 0, reinterpret_cast<const sockaddr*>(&to), sizeof to);
       std::this_thread::sleep_for(std::chrono::milliseconds(50));
       taken = probes_printed() > before;

@@ -1,12 +1,12 @@
 #pragma once
 // Test support (and mbasic-loopback): run a binary of build/bin as a child process, its
 // stdout and stderr kept.
-#include <algorithm>
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
+#include <algorithm>
 
 #include <chrono>
 #include <filesystem>
@@ -66,7 +66,8 @@ class Process {
     for (char** e = environ; *e; ++e) {
       const std::string v(*e);
       const std::string name = v.substr(0, v.find('=') + 1);
-      if (std::none_of(env.begin(), env.end(), [&](const std::string& x) { return x.rfind(name, 0) == 0; })) vars.push_back(v);
+      if (std::none_of(env.begin(), env.end(), [&](const std::string& x) { return x.rfind(name, 0) == 0; }))
+        vars.push_back(v);
     }
     std::vector<char*> envp;
     for (auto& v : vars) envp.push_back(v.data());

@@ -28,7 +28,8 @@ Result<std::vector<RealFace>> real_faces_in(encoder::DlibExtractor& dlib, const 
     rf.centre_x_fraction = c.x / img.cols;
     cv::warpAffine(img, rf.crop, m, cv::Size(kRealCropSize, kRealCropSize), cv::INTER_CUBIC, cv::BORDER_REPLICATE);
     std::array<Vec2, 68> lm;
-    for (std::size_t k = 0; k < 68; ++k) lm[k] = Vec2(scale * f.landmarks[k].x + (half - scale * c.x), scale * f.landmarks[k].y + (half - scale * c.y));
+    for (std::size_t k = 0; k < 68; ++k)
+      lm[k] = Vec2(scale * f.landmarks[k].x + (half - scale * c.x), scale * f.landmarks[k].y + (half - scale * c.y));
     rf.reference = encoder::points_from_ibug68(lm);
     out.push_back(std::move(rf));
   }

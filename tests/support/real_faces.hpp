@@ -15,9 +15,9 @@
 namespace mbasic::test {
 
 struct RealFace {
-  std::string image;  // the photograph's file name
-  cv::Mat crop;       // 400x400 BGR
-  FeaturePointSet reference;  // dlib's landmarks on the full photograph, in crop pixels
+  std::string image;             // the photograph's file name
+  cv::Mat crop;                  // 400x400 BGR
+  FeaturePointSet reference;     // dlib's landmarks on the full photograph, in crop pixels
   double centre_x_fraction = 0;  // the face's centre across the photograph, 0 (left) to 1
 };
 

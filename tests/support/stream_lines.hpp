@@ -31,7 +31,8 @@ inline std::string slurp_file(const std::filesystem::path& path) {
 }
 
 // Waits until a file (a daemon's own log) holds `needle`; false after `limit`.
-inline bool wait_for_file_text(const std::filesystem::path& path, const std::string& needle, std::chrono::seconds limit) {
+inline bool wait_for_file_text(const std::filesystem::path& path, const std::string& needle,
+                               std::chrono::seconds limit) {
   const auto end = std::chrono::steady_clock::now() + limit;
   while (std::chrono::steady_clock::now() < end) {
     if (slurp_file(path).find(needle) != std::string::npos) return true;
@@ -73,7 +74,8 @@ struct Agreement {
 inline Agreement agreement(const std::string& encoder_lines, const std::string& decoder_lines) {
   std::map<std::uint32_t, std::uint64_t> sent;
   for (const auto& l : json_lines(encoder_lines))
-    if (l.contains("state_hash") && l.contains("ts90k")) sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
+    if (l.contains("state_hash") && l.contains("ts90k"))
+      sent[l["ts90k"].get<std::uint32_t>()] = l["state_hash"].get<std::uint64_t>();
   Agreement a;
   for (const auto& l : json_lines(decoder_lines)) {
     if (l.value("kind", "") != "params") continue;

@@ -10,21 +10,21 @@
 //   MBASIC_SHIM_BUSY=1       open fails with EBUSY
 //   MBASIC_SHIM_UNPLUG_AFTER N frames, then the device vanishes (POLLERR, ENODEV) ...
 //   MBASIC_SHIM_REPLUG_MS    ... and opens fail with ENOENT for this long (default 1500)
-#include <cerrno>
+#include <dlfcn.h>
+#include <fcntl.h>
+#include <linux/videodev2.h>
+#include <poll.h>
+#include <sys/mman.h>
+#include <unistd.h>
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdarg>
 #include <cstdlib>
 #include <cstring>
-#include <dlfcn.h>
-#include <fcntl.h>
-#include <linux/videodev2.h>
 #include <mutex>
-#include <poll.h>
 #include <string>
-#include <sys/mman.h>
-#include <unistd.h>
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
@@ -71,7 +71,8 @@ bool is_device(const char* path) { return path && env("MBASIC_SHIM_DEVICE", "/de
 // The frame for the negotiated size and format, written into buffer b.
 void fill(Device::Buffer& b) {
   cv::Mat bgr;
-  if (!g_dev.image.empty()) cv::resize(g_dev.image, bgr, cv::Size(static_cast<int>(g_dev.width), static_cast<int>(g_dev.height)));
+  if (!g_dev.image.empty())
+    cv::resize(g_dev.image, bgr, cv::Size(static_cast<int>(g_dev.width), static_cast<int>(g_dev.height)));
   else bgr = cv::Mat(static_cast<int>(g_dev.height), static_cast<int>(g_dev.width), CV_8UC3, cv::Scalar(90, 120, 160));
   if (g_dev.fourcc == V4L2_PIX_FMT_YUYV) {
     // BT.601 studio range, as cameras send it; by hand, so no OpenCV worker threads start
@@ -133,7 +134,8 @@ int device_ioctl(unsigned long req, void* arg) {
       auto* d = static_cast<v4l2_fmtdesc*>(arg);
       if (d->type != V4L2_BUF_TYPE_VIDEO_CAPTURE || d->index >= g_dev.formats.size()) return fail(EINVAL);
       d->pixelformat = g_dev.formats[d->index];
-      std::strcpy(reinterpret_cast<char*>(d->description), d->pixelformat == V4L2_PIX_FMT_YUYV ? "YUYV 4:2:2" : "Motion-JPEG");
+      std::strcpy(reinterpret_cast<char*>(d->description),
+                  d->pixelformat == V4L2_PIX_FMT_YUYV ? "YUYV 4:2:2" : "Motion-JPEG");
       return 0;
     }
     case VIDIOC_ENUM_FRAMESIZES: {
@@ -177,7 +179,7 @@ int device_ioctl(unsigned long req, void* arg) {
         b.length = g_dev.width * g_dev.height * 2;
         // libc's mmap, not this file's (which would take the lock again).
         b.data = real<void* (*)(void*, size_t, int, int, int, off_t)>("mmap")(nullptr, b.length, PROT_READ | PROT_WRITE,
-                                                                          MAP_SHARED | MAP_ANONYMOUS, -1, 0);
+                                                                              MAP_SHARED | MAP_ANONYMOUS, -1, 0);
         g_dev.buffers.push_back(b);
       }
       return 0;
@@ -216,9 +218,14 @@ int device_ioctl(unsigned long req, void* arg) {
       }
       return fail(EAGAIN);
     }
-    case VIDIOC_STREAMON: g_dev.streaming = true; return 0;
-    case VIDIOC_STREAMOFF: g_dev.streaming = false; return 0;
-    default: return fail(ENOTTY);
+    case VIDIOC_STREAMON:
+      g_dev.streaming = true;
+      return 0;
+    case VIDIOC_STREAMOFF:
+      g_dev.streaming = false;
+      return 0;
+    default:
+      return fail(ENOTTY);
   }
 }
 
@@ -227,13 +234,13 @@ int device_ioctl(unsigned long req, void* arg) {
 extern "C" {
 
 // open's optional third argument, present only when the flags create a file.
-#define MBASIC_SHIM_MODE_ARG(flags, mode)        \
-  mode_t mode = 0;                               \
-  if ((flags) & (O_CREAT | O_TMPFILE)) {         \
-    va_list ap;                                  \
-    va_start(ap, flags);                         \
-    mode = va_arg(ap, mode_t);                   \
-    va_end(ap);                                  \
+#define MBASIC_SHIM_MODE_ARG(flags, mode) \
+  mode_t mode = 0;                        \
+  if ((flags) & (O_CREAT | O_TMPFILE)) {  \
+    va_list ap;                           \
+    va_start(ap, flags);                  \
+    mode = va_arg(ap, mode_t);            \
+    va_end(ap);                           \
   }
 
 int open(const char* path, int flags, ...) {
@@ -299,7 +306,9 @@ void* mmap(void* addr, size_t len, int prot, int flags, int fd, off_t off) {
   return real<void* (*)(void*, size_t, int, int, int, off_t)>("mmap")(addr, len, prot, flags, fd, off);
 }
 
-void* mmap64(void* addr, size_t len, int prot, int flags, int fd, off_t off) { return mmap(addr, len, prot, flags, fd, off); }
+void* mmap64(void* addr, size_t len, int prot, int flags, int fd, off_t off) {
+  return mmap(addr, len, prot, flags, fd, off);
+}
 
 int munmap(void* addr, size_t len) {
   {
@@ -316,7 +325,8 @@ int poll(pollfd* fds, nfds_t n, int timeout) {
     if (n == 1 && fds[0].fd >= 0 && fds[0].fd == g_dev.fd) {
       if (g_dev.unplug_after >= 0 && g_dev.frames >= g_dev.unplug_after && !g_dev.unplugged) {
         g_dev.unplugged = true;
-        g_absent_until = Clock::now() + std::chrono::milliseconds(std::atol(env("MBASIC_SHIM_REPLUG_MS", "1500").c_str()));
+        g_absent_until =
+            Clock::now() + std::chrono::milliseconds(std::atol(env("MBASIC_SHIM_REPLUG_MS", "1500").c_str()));
       }
       fds[0].revents = g_dev.unplugged ? (POLLERR | POLLHUP) : (g_dev.streaming ? POLLIN : 0);
       return fds[0].revents ? 1 : 0;

@@ -31,7 +31,8 @@ std::vector<Anchor> blazeface_front_anchors() {
     for (int y = 0; y < grid; ++y)
       for (int x = 0; x < grid; ++x)
         for (int k = 0; k < per_cell; ++k)
-          anchors.push_back({(static_cast<float>(x) + 0.5f) / static_cast<float>(grid), (static_cast<float>(y) + 0.5f) / static_cast<float>(grid)});
+          anchors.push_back({(static_cast<float>(x) + 0.5f) / static_cast<float>(grid),
+                             (static_cast<float>(y) + 0.5f) / static_cast<float>(grid)});
     layer = same;
   }
   return anchors;
@@ -40,7 +41,8 @@ std::vector<Anchor> blazeface_front_anchors() {
 std::vector<FaceDetection> decode_blazeface(std::span<const float> raw_scores, std::span<const float> raw_boxes,
                                             std::span<const Anchor> anchors, float input_size, float min_score) {
   std::vector<FaceDetection> out;
-  if (raw_scores.size() != anchors.size() || raw_boxes.size() != anchors.size() * kValuesPerAnchor || input_size <= 0) return out;
+  if (raw_scores.size() != anchors.size() || raw_boxes.size() != anchors.size() * kValuesPerAnchor || input_size <= 0)
+    return out;
   for (std::size_t i = 0; i < anchors.size(); ++i) {
     const float logit = std::clamp(raw_scores[i], -kScoreClip, kScoreClip);
     const float score = 1.0f / (1.0f + std::exp(-logit));

@@ -4,9 +4,9 @@
 #include <cmath>
 #include <fstream>
 
+#include <sodium.h>
 #include <opencv2/dnn.hpp>
 #include <opencv2/imgproc.hpp>
-#include <sodium.h>
 
 #include "mbasic/common/data_dir.hpp"
 #include "mbasic/encoder/mesh.hpp"
@@ -50,7 +50,9 @@ Result<cv::dnn::Net> load_net(const std::filesystem::path& file, const char* sha
   if (check) {
     auto sum = file_sha256(file);
     if (!sum) return model_error(ErrorCode::not_found, file, sum.error().message);
-    if (*sum != sha256) return model_error(ErrorCode::parse_error, file, "SHA-256 " + *sum + ", expected " + sha256 + " (corrupt or another model)");
+    if (*sum != sha256)
+      return model_error(ErrorCode::parse_error, file,
+                         "SHA-256 " + *sum + ", expected " + sha256 + " (corrupt or another model)");
   }
   try {
     cv::dnn::Net net = cv::dnn::readNetFromONNX(file.string());
@@ -59,7 +61,8 @@ Result<cv::dnn::Net> load_net(const std::filesystem::path& file, const char* sha
     net.setPreferableTarget(cv::dnn::DNN_TARGET_CPU);
     return net;
   } catch (const cv::Exception& e) {
-    return model_error(ErrorCode::parse_error, file, std::string("not a model OpenCV's dnn can read (") + e.what() + ")");
+    return model_error(ErrorCode::parse_error, file,
+                       std::string("not a model OpenCV's dnn can read (") + e.what() + ")");
   }
 }
 
@@ -86,7 +89,8 @@ Result<std::string> file_sha256(const std::filesystem::path& path) {
   std::vector<char> buf(1 << 16);
   while (in) {
     in.read(buf.data(), static_cast<std::streamsize>(buf.size()));
-    crypto_hash_sha256_update(&st, reinterpret_cast<const unsigned char*>(buf.data()), static_cast<unsigned long long>(in.gcount()));
+    crypto_hash_sha256_update(&st, reinterpret_cast<const unsigned char*>(buf.data()),
+                              static_cast<unsigned long long>(in.gcount()));
   }
   unsigned char digest[crypto_hash_sha256_BYTES];
   crypto_hash_sha256_final(&st, digest);
@@ -118,18 +122,25 @@ Result<std::unique_ptr<MeshExtractor>> MeshExtractor::create(MeshSettings settin
   impl->mesh = std::move(*mesh);
   // One pass of each on a blank input: the shapes the code reads must be there.
   try {
-    const auto outs = forward_all(impl->detector, detector_blob(cv::Mat::zeros(kDetectorInput, kDetectorInput, CV_8UC3)));
-    if (!output_of_size(outs, 512) || !output_of_size(outs, 384) || !output_of_size(outs, 512 * 16) || !output_of_size(outs, 384 * 16))
-      return model_error(ErrorCode::parse_error, files.detector, "its outputs are not BlazeFace front's (512 + 384 scores, 16 values each)");
+    const auto outs =
+        forward_all(impl->detector, detector_blob(cv::Mat::zeros(kDetectorInput, kDetectorInput, CV_8UC3)));
+    if (!output_of_size(outs, 512) || !output_of_size(outs, 384) || !output_of_size(outs, 512 * 16) ||
+        !output_of_size(outs, 384 * 16))
+      return model_error(ErrorCode::parse_error, files.detector,
+                         "its outputs are not BlazeFace front's (512 + 384 scores, 16 values each)");
   } catch (const cv::Exception& e) {
-    return model_error(ErrorCode::parse_error, files.detector, std::string("does not take a 1x128x128x3 input (") + e.what() + ")");
+    return model_error(ErrorCode::parse_error, files.detector,
+                       std::string("does not take a 1x128x128x3 input (") + e.what() + ")");
   }
   try {
-    const auto outs = forward_all(impl->mesh, cv::dnn::blobFromImage(cv::Mat::zeros(kMeshInput, kMeshInput, CV_8UC3), 1.0 / 255));
+    const auto outs =
+        forward_all(impl->mesh, cv::dnn::blobFromImage(cv::Mat::zeros(kMeshInput, kMeshInput, CV_8UC3), 1.0 / 255));
     if (!output_of_size(outs, kMeshValues) || !output_of_size(outs, 1) || !output_of_size(outs, kContourValues))
-      return model_error(ErrorCode::parse_error, files.mesh, "its outputs are not the face mesh's (1404 mesh values, a face score, 266 contour values)");
+      return model_error(ErrorCode::parse_error, files.mesh,
+                         "its outputs are not the face mesh's (1404 mesh values, a face score, 266 contour values)");
   } catch (const cv::Exception& e) {
-    return model_error(ErrorCode::parse_error, files.mesh, std::string("does not take a 1x3x192x192 input (") + e.what() + ")");
+    return model_error(ErrorCode::parse_error, files.mesh,
+                       std::string("does not take a 1x3x192x192 input (") + e.what() + ")");
   }
   return std::unique_ptr<MeshExtractor>(new MeshExtractor(std::move(impl)));
 }
@@ -154,10 +165,10 @@ std::vector<FaceDetection> MeshExtractor::detect_in(const cv::Mat& image, cv::Po
   const cv::Mat *b1 = output_of_size(outs, 512 * 16), *b2 = output_of_size(outs, 384 * 16);
   // The two output pairs are the anchors' two grids, in order: decoded in place.
   const std::span<const Anchor> anchors(m.anchors);
-  auto faces = decode_blazeface({s1->ptr<float>(), 512}, {b1->ptr<float>(), 512 * 16}, anchors.first(512), kDetectorInput,
-                                m.settings.detection_score);
-  auto more = decode_blazeface({s2->ptr<float>(), 384}, {b2->ptr<float>(), 384 * 16}, anchors.subspan(512), kDetectorInput,
-                               m.settings.detection_score);
+  auto faces = decode_blazeface({s1->ptr<float>(), 512}, {b1->ptr<float>(), 512 * 16}, anchors.first(512),
+                                kDetectorInput, m.settings.detection_score);
+  auto more = decode_blazeface({s2->ptr<float>(), 384}, {b2->ptr<float>(), 384 * 16}, anchors.subspan(512),
+                               kDetectorInput, m.settings.detection_score);
   faces.insert(faces.end(), more.begin(), more.end());
   // Back from the letterbox's [0, 1] to frame pixels.
   const auto to_frame = [&](cv::Point2f p) {
@@ -200,8 +211,10 @@ Result<MeshExtractor::MeshAnswer> MeshExtractor::run_mesh(const cv::Mat& bgr, co
   Crop local = crop;
   if (crop.size >= 2 * kMeshInput) {
     const float reach = crop.size * 0.5f * std::sqrt(2.0f) + 2;  // the turned square's bounding circle
-    const cv::Rect roi = cv::Rect(cv::Point(static_cast<int>(std::floor(crop.centre.x - reach)), static_cast<int>(std::floor(crop.centre.y - reach))),
-                                  cv::Point(static_cast<int>(std::ceil(crop.centre.x + reach)), static_cast<int>(std::ceil(crop.centre.y + reach)))) &
+    const cv::Rect roi = cv::Rect(cv::Point(static_cast<int>(std::floor(crop.centre.x - reach)),
+                                            static_cast<int>(std::floor(crop.centre.y - reach))),
+                                  cv::Point(static_cast<int>(std::ceil(crop.centre.x + reach)),
+                                            static_cast<int>(std::ceil(crop.centre.y + reach)))) &
                          cv::Rect(0, 0, bgr.cols, bgr.rows);
     int k = 1;
     while (crop.size / (2 * k) >= kMeshInput && roi.width / (2 * k) >= 1 && roi.height / (2 * k) >= 1) k *= 2;
@@ -215,9 +228,10 @@ Result<MeshExtractor::MeshAnswer> MeshExtractor::run_mesh(const cv::Mat& bgr, co
       local.size = crop.size / static_cast<float>(k);
     }
   }
-  cv::warpAffine(*src, m.crop_img, cv::Mat(crop_from_frame(local, kMeshInput)), cv::Size(kMeshInput, kMeshInput), cv::INTER_LINEAR,
-                 cv::BORDER_CONSTANT, cv::Scalar::all(0));
-  const auto outs = forward_all(m.mesh, cv::dnn::blobFromImage(m.crop_img, 1.0 / 255, cv::Size(), cv::Scalar(), true, false));
+  cv::warpAffine(*src, m.crop_img, cv::Mat(crop_from_frame(local, kMeshInput)), cv::Size(kMeshInput, kMeshInput),
+                 cv::INTER_LINEAR, cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  const auto outs =
+      forward_all(m.mesh, cv::dnn::blobFromImage(m.crop_img, 1.0 / 255, cv::Size(), cv::Scalar(), true, false));
   const cv::Mat* raw = output_of_size(outs, kMeshValues);
   const cv::Mat* flag = output_of_size(outs, 1);
   MeshAnswer a;
@@ -229,7 +243,8 @@ Result<MeshExtractor::MeshAnswer> MeshExtractor::run_mesh(const cv::Mat& bgr, co
   for (int i = 0; i < kMeshPointCount; ++i) {
     const double x = v[3 * i], y = v[3 * i + 1];
     a.points[static_cast<std::size_t>(i)] = {static_cast<float>(back(0, 0) * x + back(0, 1) * y + back(0, 2)),
-                                             static_cast<float>(back(1, 0) * x + back(1, 1) * y + back(1, 2)), v[3 * i + 2] * z_scale};
+                                             static_cast<float>(back(1, 0) * x + back(1, 1) * y + back(1, 2)),
+                                             v[3 * i + 2] * z_scale};
   }
   return a;
 }
@@ -260,7 +275,8 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
       const cv::Point2f c(f.box.x + f.box.width / 2, f.box.y + f.box.height / 2);
       return f.box.area() * (1.0f - 0.5f * std::min(1.0f, std::hypot(c.x - mid.x, c.y - mid.y) / half_diag));
     };
-    std::stable_sort(faces->begin(), faces->end(), [&](const auto& a, const auto& b) { return preference(a) > preference(b); });
+    std::stable_sort(faces->begin(), faces->end(),
+                     [&](const auto& a, const auto& b) { return preference(a) > preference(b); });
     for (const auto& f : *faces) {
       auto a = run_mesh(bgr, crop_from_detection(f, m.settings.crop_scale));
       if (!a) return a.error();
@@ -277,8 +293,10 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
   out.points = points_from_mesh468(answer->points, std::clamp(answer->face_score, 0.0f, 1.0f));
   out.tracked = tracked;
   float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
-  for (const auto& p : answer->points) x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
-  out.face_box = cv::Rect(cv::Point(static_cast<int>(x0), static_cast<int>(y0)), cv::Point(static_cast<int>(x1), static_cast<int>(y1)));
+  for (const auto& p : answer->points)
+    x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);
+  out.face_box = cv::Rect(cv::Point(static_cast<int>(x0), static_cast<int>(y0)),
+                          cv::Point(static_cast<int>(x1), static_cast<int>(y1)));
   // The paper's assumptions are not this backend's: it checks none of them.
   out.assumptions.checked = 0;
   out.mesh = std::move(answer->points);

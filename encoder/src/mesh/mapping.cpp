@@ -12,18 +12,18 @@ namespace mbasic::encoder {
 const std::array<MeshVertices, kFeaturePointCount>& mesh_vertex_table() {
   // In FeaturePointId order; subject's right, then left.
   static const std::array<MeshVertices, kFeaturePointCount> table{{
-      {46, 156}, {276, 383},  // brow outer
-      {105, 52}, {334, 282},  // brow middle
-      {107, 55}, {336, 285},  // brow inner
-      {33, 163}, {263, 390},  // eye outer corner
-      {155, -1}, {382, -1},   // eye inner corner
-      {161, 157}, {384, 388}, // upper lid
-      {145, -1}, {374, -1},   // lower lid
-      {97, -1}, {326, -1},    // nostril
-      {61, -1}, {291, -1},    // mouth corner
-      {37, 38}, {267, 268},   // upper lip
-      {84, -1}, {314, -1},    // lower lip (right of centre, left of centre)
-      {152, -1},              // chin
+      {46, 156},  {276, 383},  // brow outer
+      {105, 52},  {334, 282},  // brow middle
+      {107, 55},  {336, 285},  // brow inner
+      {33, 163},  {263, 390},  // eye outer corner
+      {155, -1},  {382, -1},   // eye inner corner
+      {161, 157}, {384, 388},  // upper lid
+      {145, -1},  {374, -1},   // lower lid
+      {97, -1},   {326, -1},   // nostril
+      {61, -1},   {291, -1},   // mouth corner
+      {37, 38},   {267, 268},  // upper lip
+      {84, -1},   {314, -1},   // lower lip (right of centre, left of centre)
+      {152, -1},               // chin
   }};
   return table;
 }

@@ -64,7 +64,6 @@ void fill_holes(cv::Mat& mask) {
   mask |= holes(cv::Rect(1, 1, mask.cols, mask.rows));
 }
 
-
 Extent extent_of(const Blob& b, const FaceFrame& f) {
   Extent e;
   for (const auto& p : b.pixels) {
@@ -121,7 +120,8 @@ Dip deepest_dip(const std::vector<double>& profile) {
   for (std::size_t j = 1; j + 1 < profile.size(); ++j) {
     if (profile[j] > profile[j - 1] || profile[j] > profile[j + 1]) continue;
     const auto at = profile.begin() + static_cast<std::ptrdiff_t>(j);
-    const double dj = std::min(*std::max_element(profile.begin(), at), *std::max_element(at + 1, profile.end())) - profile[j];
+    const double dj =
+        std::min(*std::max_element(profile.begin(), at), *std::max_element(at + 1, profile.end())) - profile[j];
     if (dj > dip.depth) dip.depth = dj, dip.at = j;
   }
   return dip;
@@ -129,8 +129,8 @@ Dip deepest_dip(const std::vector<double>& profile) {
 
 // Per row t0, t0 + 1, .. t1 of face coordinates, the median luma over s0 .. s1 (1-px steps,
 // pixels outside the image left out); none when a row has fewer than `min_samples`.
-std::optional<std::vector<double>> median_row_profile(const cv::Mat& ycrcb, const FaceFrame& f, double s0, double s1, double t0,
-                                                      double t1, std::size_t min_samples) {
+std::optional<std::vector<double>> median_row_profile(const cv::Mat& ycrcb, const FaceFrame& f, double s0, double s1,
+                                                      double t0, double t1, std::size_t min_samples) {
   const cv::Rect image(cv::Point(0, 0), ycrcb.size());
   std::vector<double> profile;
   std::vector<int> row;

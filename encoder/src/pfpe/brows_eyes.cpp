@@ -21,7 +21,8 @@ std::optional<std::pair<Blob, Blob>> split_brow_and_eye(const Blob& b, const Fac
   if (e.height() < 6 || e.width() < 1.0 * e.height() || cols < 8) return std::nullopt;
   std::vector<std::vector<double>> column(static_cast<std::size_t>(cols));
   const auto q = face_coords(b, f);
-  for (const auto& p : q) column[static_cast<std::size_t>(std::clamp(static_cast<int>(p.x - e.s_min), 0, cols - 1))].push_back(p.y);
+  for (const auto& p : q)
+    column[static_cast<std::size_t>(std::clamp(static_cast<int>(p.x - e.s_min), 0, cols - 1))].push_back(p.y);
   // Per column: the widest gap between the 1-px rows the object covers, and its middle.
   std::vector<double> gs, gt;
   for (int c = 0; c < cols; ++c) {
@@ -71,8 +72,8 @@ namespace {
 // columns of lo/hi, which start at s0, after the `skip` outermost ones), then the extreme of
 // the end's pixels (those within `reach` of it in s) along that direction, pushed out half a
 // pixel, at the mean of their offsets across it within `band` of the extreme.
-cv::Point2d brow_end(const std::vector<cv::Point2d>& q, const std::vector<double>& lo, const std::vector<double>& hi, double s0,
-                     int side, double skip, double reach, double band) {
+cv::Point2d brow_end(const std::vector<cv::Point2d>& q, const std::vector<double>& lo, const std::vector<double>& hi,
+                     double s0, int side, double skip, double reach, double band) {
   const int n = static_cast<int>(lo.size());
   // The end's own columns are cut short by the slanted end: their middles lie off the
   // centre line, so the slope skips them.
@@ -117,7 +118,8 @@ BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
   }
   std::vector<double> thick;
   for (int i = 0; i < n; ++i)
-    if (lo[static_cast<std::size_t>(i)] <= hi[static_cast<std::size_t>(i)]) thick.push_back(hi[static_cast<std::size_t>(i)] - lo[static_cast<std::size_t>(i)] + 1);
+    if (lo[static_cast<std::size_t>(i)] <= hi[static_cast<std::size_t>(i)])
+      thick.push_back(hi[static_cast<std::size_t>(i)] - lo[static_cast<std::size_t>(i)] + 1);
   std::nth_element(thick.begin(), thick.begin() + static_cast<std::ptrdiff_t>(thick.size() / 2), thick.end());
   const double h = thick.empty() ? 1.0 : thick[thick.size() / 2];
   // The ends: the tips, each along the brow's own direction there (brow_end).
@@ -155,7 +157,8 @@ BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right) {
 // the tail goes on while the luma stays below 30% of the way from the brow's median luma to
 // the face's (the synthetic brows' outer ends 0.79-0.82 -> 0.67-0.79 px; real photographs: the
 // outer ends 0.09 eye distances short of the reference's before, 0.02-0.03 after).
-cv::Point2d extend_brow_tail(const BrowPoints& brow, const Blob& b, const cv::Mat& luma, double face_luma, double max_px) {
+cv::Point2d extend_brow_tail(const BrowPoints& brow, const Blob& b, const cv::Mat& luma, double face_luma,
+                             double max_px) {
   std::vector<std::uint8_t> values;
   values.reserve(b.pixels.size());
   for (const auto& p : b.pixels) values.push_back(luma.at<std::uint8_t>(p));
@@ -197,9 +200,9 @@ cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, cons
     if (!bounds.contains(px)) break;
     const cv::Vec3b v = ycrcb.at<cv::Vec3b>(px);
     // Skin in shade (the far side of a turned head) is darker but not an eye.
-    const bool differs = !shaded_skin(v, c, 0.5 * s.chroma_tolerance) &&
-                         (std::max(std::abs(v[1] - c.cr), std::abs(v[2] - c.cb)) > 0.5 * s.chroma_tolerance ||
-                          v[0] > 1.15 * c.y);
+    const bool differs =
+        !shaded_skin(v, c, 0.5 * s.chroma_tolerance) &&
+        (std::max(std::abs(v[1] - c.cr), std::abs(v[2] - c.cb)) > 0.5 * s.chroma_tolerance || v[0] > 1.15 * c.y);
     if (!differs) break;
     last = q;
   }
@@ -208,8 +211,8 @@ cv::Point2d extend_corner(cv::Point2d end, double direction, double max_px, cons
 
 }  // namespace
 
-std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right, const cv::Mat& ycrcb, const FaceColour& c,
-                                    const PfpeSettings& s) {
+std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right, const cv::Mat& ycrcb,
+                                    const FaceColour& c, const PfpeSettings& s) {
   const auto q = face_coords(b, f);
   Ends e = ends_of(q, 1.0);
   const double s_mid = 0.5 * (e.low.x + e.high.x);
@@ -235,7 +238,8 @@ std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool righ
 // it). The brow's rows: the deepest dip of that row profile with lighter rows on both sides;
 // the brow: the pixels of those rows darker than halfway up the dip, their largest long
 // component.
-std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Blob& eye, double d, const cv::Size& bounds) {
+std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Blob& eye, double d,
+                               const cv::Size& bounds) {
   const Extent e = extent_of(eye, f);
   const double ct = f.to_face(eye.centroid).y;
   const double t0 = ct - 0.75 * d, t1 = e.t_min - 1.0;
@@ -277,7 +281,8 @@ std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Bl
   for (int y = 0; y < r.height; ++y)
     for (int x = 0; x < r.width; ++x) {
       const cv::Point p(r.x + x, r.y + y);
-      if (inside(f.to_face(cv::Point2d(p)), s0, s1, ta, tb) && luma.at<std::uint8_t>(p) < level) dark.at<std::uint8_t>(y, x) = 255;
+      if (inside(f.to_face(cv::Point2d(p)), s0, s1, ta, tb) && luma.at<std::uint8_t>(p) < level)
+        dark.at<std::uint8_t>(y, x) = 255;
     }
   cv::morphologyEx(dark, dark, cv::MORPH_CLOSE, cv::getStructuringElement(cv::MORPH_ELLIPSE, {3, 3}));
   auto bands = blobs_of(dark, r.tl(), std::max(4, static_cast<int>(0.002 * d * d)));

@@ -37,8 +37,9 @@ FaceColour median_colour(const cv::Mat& ycrcb, const cv::Rect& r) {
 
 // Skin chrominance per Chai and Ngan (1999: Cr 133..173, Cb 77..127), a little widened: the centre colour must be in it, or the
 // centre is not a face (assumption (a)).
-bool plausible_skin(const FaceColour& c) { return c.cr >= 133 && c.cr <= 185 && c.cb >= 70 && c.cb <= 130 && c.y >= 30; }
-
+bool plausible_skin(const FaceColour& c) {
+  return c.cr >= 133 && c.cr <= 185 && c.cb >= 70 && c.cb <= 130 && c.y >= 30;
+}
 
 // Face-coloured: chroma within `tolerance` of the face's. In shade the same skin has less
 // chroma (Cr - 128 and Cb - 128 scale with the light, as Y does: the far side of a turned
@@ -47,7 +48,8 @@ bool plausible_skin(const FaceColour& c) { return c.cr >= 133 && c.cr <= 185 && 
 bool shaded_skin(const cv::Vec3b& v, const FaceColour& c, double tolerance) {
   if (v[0] < std::max(16.0, c.y / 3) || v[0] >= c.y) return false;
   const double k = c.y / v[0];
-  return std::abs((v[1] - 128.0) * k - (c.cr - 128.0)) <= tolerance && std::abs((v[2] - 128.0) * k - (c.cb - 128.0)) <= tolerance;
+  return std::abs((v[1] - 128.0) * k - (c.cr - 128.0)) <= tolerance &&
+         std::abs((v[2] - 128.0) * k - (c.cb - 128.0)) <= tolerance;
 }
 
 cv::Mat skin_mask(const cv::Mat& ycrcb_roi, const FaceColour& c, int tolerance) {
@@ -104,8 +106,8 @@ ObjectEvidence object_evidence(const cv::Mat& ycrcb, const cv::Mat& luma, const 
   e.not_skin_or_dark = ~skin | m.dark;
   return e;
 }
-cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s,
-                    int kernel) {
+cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c,
+                    const PfpeSettings& s, int kernel) {
   return object_evidence(ycrcb, luma, rect, c, s, kernel).objects(s.dark_contrast, c);
 }
 

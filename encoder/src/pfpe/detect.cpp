@@ -16,8 +16,8 @@ namespace {
 
 // The brows (right, left) over a pair of eyes found first, each as the darkest band of skin
 // above its eye (brow_above), in the eyes' own frame.
-std::optional<std::pair<Blob, Blob>> brows_above_eyes(const cv::Mat& luma, const Blob& eye_r_blob, const Blob& eye_l_blob,
-                                                      const cv::Size& size) {
+std::optional<std::pair<Blob, Blob>> brows_above_eyes(const cv::Mat& luma, const Blob& eye_r_blob,
+                                                      const Blob& eye_l_blob, const cv::Size& size) {
   const FaceFrame ef = frame_from_eyes(eye_r_blob, eye_l_blob);
   const cv::Point2d between = eye_l_blob.centroid - eye_r_blob.centroid;
   const double d = std::hypot(between.x, between.y);
@@ -30,7 +30,8 @@ std::optional<std::pair<Blob, Blob>> brows_above_eyes(const cv::Mat& luma, const
 // the brow, its sides skin) darker than halfway from the darkest of them to the face's luma,
 // the component nearest the box's centre for its size.
 std::optional<Blob> eye_in_box(const cv::Mat& luma, const cv::Rect& box, double face_luma) {
-  const cv::Rect middle = cv::Rect(box.x + box.width * 15 / 100, box.y + box.height * 25 / 100, box.width * 70 / 100, box.height * 55 / 100) &
+  const cv::Rect middle = cv::Rect(box.x + box.width * 15 / 100, box.y + box.height * 25 / 100, box.width * 70 / 100,
+                                   box.height * 55 / 100) &
                           cv::Rect(cv::Point(0, 0), luma.size());
   if (middle.area() < 16) return std::nullopt;
   double darkest = 0;
@@ -51,19 +52,24 @@ std::optional<Blob> eye_in_box(const cv::Mat& luma, const cv::Rect& box, double 
 // The eye pair among the detector's boxes (axis: the face's frame): side by side, alike in
 // size, 1..3.5 box widths apart (an eye's box is about 1.5 eye widths; eye centres are 2.5
 // eye widths apart) and 0.2..0.7 of the face region's width.
-std::optional<std::array<cv::Rect, 2>> eye_box_pair(const std::vector<cv::Rect>& boxes, const FaceFrame& axis, const cv::Rect& face_box) {
-  const auto centre = [&](const cv::Rect& r) { return axis.to_face(cv::Point2d(r.x + 0.5 * r.width, r.y + 0.5 * r.height)); };
+std::optional<std::array<cv::Rect, 2>> eye_box_pair(const std::vector<cv::Rect>& boxes, const FaceFrame& axis,
+                                                    const cv::Rect& face_box) {
+  const auto centre = [&](const cv::Rect& r) {
+    return axis.to_face(cv::Point2d(r.x + 0.5 * r.width, r.y + 0.5 * r.height));
+  };
   double best_score = 1e18;
   std::optional<std::array<cv::Rect, 2>> best;
   for (std::size_t i = 0; i < boxes.size(); ++i)
     for (std::size_t j = i + 1; j < boxes.size(); ++j) {
       const auto a = centre(boxes[i]), b = centre(boxes[j]);
       const double w = 0.5 * (boxes[i].width + boxes[j].width), ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y);
-      const double ratio = std::max(boxes[i].width, boxes[j].width) / static_cast<double>(std::min(boxes[i].width, boxes[j].width));
+      const double ratio =
+          std::max(boxes[i].width, boxes[j].width) / static_cast<double>(std::min(boxes[i].width, boxes[j].width));
       if (ds < 1.0 * w || ds > 3.5 * w || dt > 0.3 * ds || ratio > 1.6) continue;
       if (ds < 0.2 * face_box.width || ds > 0.7 * face_box.width) continue;
       const double score = std::abs(ds / w - 1.8) + 2.0 * dt / ds + 0.5 * (ratio - 1);
-      if (score < best_score) best_score = score, best = a.x < b.x ? std::array{boxes[i], boxes[j]} : std::array{boxes[j], boxes[i]};
+      if (score < best_score)
+        best_score = score, best = a.x < b.x ? std::array{boxes[i], boxes[j]} : std::array{boxes[j], boxes[i]};
     }
   return best;
 }
@@ -73,7 +79,8 @@ std::optional<std::array<cv::Rect, 2>> eye_box_pair(const std::vector<cv::Rect>&
 std::vector<cv::Rect> EyeDetector::boxes(const cv::Mat& luma, const cv::Rect& face_box) {
   // The eyes lie in the upper 60% of a face region (one that took in the neck too); an
   // eye's box is an eighth to a third of the region's width.
-  const cv::Rect upper = cv::Rect(face_box.x, face_box.y, face_box.width, face_box.height * 6 / 10) & cv::Rect(cv::Point(0, 0), luma.size());
+  const cv::Rect upper = cv::Rect(face_box.x, face_box.y, face_box.width, face_box.height * 6 / 10) &
+                         cv::Rect(cv::Point(0, 0), luma.size());
   const int min_side = std::max(12, face_box.width / 8), max_side = std::max(min_side + 1, face_box.width / 3);
   std::vector<cv::Rect> found;
   for (const Search& earlier : searches)
@@ -82,7 +89,8 @@ std::vector<cv::Rect> EyeDetector::boxes(const cv::Mat& luma, const cv::Rect& fa
         if ((b & upper) == b && b.width >= min_side && b.width <= max_side) found.push_back(b);
       return found;
     }
-  if (upper.area() > 0) cascade->detectMultiScale(luma(upper), found, 1.2, 3, 0, {min_side, min_side}, {max_side, max_side});
+  if (upper.area() > 0)
+    cascade->detectMultiScale(luma(upper), found, 1.2, 3, 0, {min_side, min_side}, {max_side, max_side});
   for (auto& b : found) b += upper.tl();
   searches.push_back({upper, found});
   return found;
@@ -108,15 +116,15 @@ constexpr int kOutlineKernelDivisor = 10, kBlackhatKernelDivisor = 9;
 // Assumption (b): the face covers at least this much of the image.
 constexpr double kMinFaceFraction = 1.0 / 16.0;
 
-Result<FaceRegion> find_face_region(const cv::Mat& ycrcb, const cv::Rect& centre, const FaceColour& colour, int region_tolerance,
-                                    AssumptionReport& rep) {
+Result<FaceRegion> find_face_region(const cv::Mat& ycrcb, const cv::Rect& centre, const FaceColour& colour,
+                                    int region_tolerance, AssumptionReport& rep) {
   cv::Mat skin = skin_mask(ycrcb, colour, region_tolerance);
   cv::morphologyEx(skin, skin, cv::MORPH_OPEN, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(skin, labels, stats, centroids, 8, CV_32S);
   const auto box_of = [&](int k) {
-    return cv::Rect(stats.at<int>(k, cv::CC_STAT_LEFT), stats.at<int>(k, cv::CC_STAT_TOP), stats.at<int>(k, cv::CC_STAT_WIDTH),
-                    stats.at<int>(k, cv::CC_STAT_HEIGHT));
+    return cv::Rect(stats.at<int>(k, cv::CC_STAT_LEFT), stats.at<int>(k, cv::CC_STAT_TOP),
+                    stats.at<int>(k, cv::CC_STAT_WIDTH), stats.at<int>(k, cv::CC_STAT_HEIGHT));
   };
   int face_label = -1;
   FaceRegion r;
@@ -162,9 +170,13 @@ FaceFrame region_axis(const FaceRegion& region) {
 // the image's vertical when the region's axis leans.
 class BrowEyeSearch {
  public:
-  BrowEyeSearch(const cv::Mat& ycrcb, const cv::Mat& luma, const FaceRegion& region, const FaceColour& colour, const PfpeSettings& s,
-                EyeDetector& eye_detector)
-      : luma_(luma), region_(region), colour_(colour), s_(s), eye_detector_(eye_detector),
+  BrowEyeSearch(const cv::Mat& ycrcb, const cv::Mat& luma, const FaceRegion& region, const FaceColour& colour,
+                const PfpeSettings& s, EyeDetector& eye_detector)
+      : luma_(luma),
+        region_(region),
+        colour_(colour),
+        s_(s),
+        eye_detector_(eye_detector),
         blackhat_kernel_(std::max(5, (std::min(region.box.width, region.box.height) / kBlackhatKernelDivisor) | 1)),
         min_area_(std::max(4, static_cast<int>(region.area * kMinObjectFraction))),
         evidence_(object_evidence(ycrcb, luma, region.box, colour, s, blackhat_kernel_)) {
@@ -212,7 +224,8 @@ class BrowEyeSearch {
   // kept for the second axis.
   const std::vector<Blob>& rung_objects(std::size_t r) {
     if (!rungs_[r]) {
-      rungs_[r] = blobs_of(inner_ & evidence_.objects(s_.dark_contrast * kContrastScales[r], colour_), region_.box.tl(), min_area_);
+      rungs_[r] = blobs_of(inner_ & evidence_.objects(s_.dark_contrast * kContrastScales[r], colour_), region_.box.tl(),
+                           min_area_);
       std::erase_if(*rungs_[r], [&](const Blob& b) { return b.area() > region_.area / kMaxObjectDivisor; });
     }
     return *rungs_[r];
@@ -244,7 +257,8 @@ class BrowEyeSearch {
     const double w = extents_[brow].width();
     std::optional<std::size_t> best;
     for (std::size_t j = 0; j < blobs_.size(); ++j) {
-      if (j == brow || j == other || blobs_[j].id == blobs_[brow].parent_id || blobs_[j].parent_id == blobs_[brow].id) continue;
+      if (j == brow || j == other || blobs_[j].id == blobs_[brow].parent_id || blobs_[j].parent_id == blobs_[brow].id)
+        continue;
       const auto q = axis_.to_face(blobs_[j].centroid);
       if (q.y <= c.y + 0.1 * w || q.y > c.y + 1.0 * w || std::abs(q.x - c.x) > 0.5 * w) continue;
       if (extents_[j].width() < 0.4 * w || extents_[j].width() > 1.6 * w) continue;
@@ -262,7 +276,8 @@ class BrowEyeSearch {
       for (std::size_t j = i + 1; j < blobs_.size(); ++j) {
         if (extents_[j].width() < 1.3 * extents_[j].height()) continue;
         const auto a = axis_.to_face(blobs_[i].centroid), b = axis_.to_face(blobs_[j].centroid);
-        const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = std::max(extents_[i].width(), extents_[j].width());
+        const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y),
+                     w = std::max(extents_[i].width(), extents_[j].width());
         if (ds < 1.1 * w || ds > 4.0 * w || dt > 0.35 * ds || area_ratio(blobs_[i], blobs_[j]) > 3.5) continue;
         std::size_t r = i, l = j;
         if (a.x > b.x) std::swap(r, l);  // the subject's right is on the image's left
@@ -288,9 +303,11 @@ class BrowEyeSearch {
       for (std::size_t j = i + 1; j < blobs_.size(); ++j) {
         if (extents_[j].width() < 1.2 * extents_[j].height()) continue;
         const auto a = axis_.to_face(blobs_[i].centroid), b = axis_.to_face(blobs_[j].centroid);
-        const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y), w = 0.5 * (extents_[i].width() + extents_[j].width());
+        const double ds = std::abs(b.x - a.x), dt = std::abs(b.y - a.y),
+                     w = 0.5 * (extents_[i].width() + extents_[j].width());
         const double sizes = area_ratio(blobs_[i], blobs_[j]);
-        const double width_ratio = std::max(extents_[i].width(), extents_[j].width()) / std::min(extents_[i].width(), extents_[j].width());
+        const double width_ratio =
+            std::max(extents_[i].width(), extents_[j].width()) / std::min(extents_[i].width(), extents_[j].width());
         if (ds < 1.6 * w || ds > 4.0 * w || dt > 0.3 * ds || sizes > 3.0 || width_ratio > 1.8) continue;
         if (ds < 0.2 * region_.box.width || ds > 0.7 * region_.box.width) continue;
         const double score = std::abs(ds / w - 2.5) + 0.5 * (sizes - 1) + 2.0 * dt / ds;
@@ -359,8 +376,9 @@ int box_upper_quartile(const cv::Mat& luma, const Blob& b) {
 
 }  // namespace
 
-Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& centre, const FaceColour& colour,
-                                 const PfpeSettings& s, int region_tolerance, EyeDetector& eye_detector) {
+Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& centre,
+                                 const FaceColour& colour, const PfpeSettings& s, int region_tolerance,
+                                 EyeDetector& eye_detector) {
   const cv::Size size = ycrcb.size();
   AssumptionReport rep;
   // 2. Chrominance threshold, then the largest face-coloured region at the centre.

@@ -12,8 +12,8 @@
 #include <future>
 #include <optional>
 
-#include <opencv2/imgproc.hpp>
 #include <sched.h>
+#include <opencv2/imgproc.hpp>
 
 #include "steps.hpp"
 
@@ -25,12 +25,12 @@ Result<void> check_frame(const cv::Mat& bgr) {
   if (bgr.empty()) return make_error(ErrorCode::invalid_argument, "empty frame");
   if (bgr.depth() != CV_8U) return make_error(ErrorCode::invalid_argument, "frame is not 8-bit");
   if (bgr.channels() != 3)
-    return make_error(ErrorCode::invalid_argument,
-                      bgr.channels() == 1 ? "grey-scale frame: the analyzer needs colour (BGR)" : "frame is not 3-channel BGR");
+    return make_error(ErrorCode::invalid_argument, bgr.channels() == 1
+                                                       ? "grey-scale frame: the analyzer needs colour (BGR)"
+                                                       : "frame is not 3-channel BGR");
   if (bgr.cols < 64 || bgr.rows < 48) return make_error(ErrorCode::invalid_argument, "frame smaller than 64x48");
   return {};
 }
-
 
 namespace {
 // The extractor a background re-detection runs: full detections, none of its own beside them.
@@ -42,7 +42,8 @@ std::unique_ptr<PfpeExtractor> make_background_extractor(const PfpeSettings& s) 
 }
 }  // namespace
 
-PfpeExtractor::PfpeExtractor(PfpeSettings settings) : settings_(std::move(settings)), state_(std::make_unique<State>()) {
+PfpeExtractor::PfpeExtractor(PfpeSettings settings)
+    : settings_(std::move(settings)), state_(std::make_unique<State>()) {
   // A cascade that does not load leaves the fallback off; make_extractor reports it.
   if (!settings_.eye_cascade_path.empty()) {
     try {
@@ -77,7 +78,6 @@ void PfpeExtractor::reset() {
   state_->region_tolerance = 0;
 }
 
-
 namespace {
 // Where a periodic re-detection looks: the tracked face with a margin of a quarter of its
 // size (a face moves little in the frames of a track that held).
@@ -108,7 +108,8 @@ void convert_work_area(const cv::Mat& bgr, const cv::Rect& work, cv::Mat& ycrcb,
 // by the window. The mask covers the window and half a black-hat kernel around it, so that
 // the window's border does not change what counts as dark inside it.
 std::optional<Blob> follow_object(const Blob& old, const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& work,
-                                  const FaceColour& colour, const PfpeSettings& s, int margin, int blackhat_kernel, int min_area) {
+                                  const FaceColour& colour, const PfpeSettings& s, int margin, int blackhat_kernel,
+                                  int min_area) {
   const cv::Size size = ycrcb.size();
   const cv::Rect win = grow(old.box, margin, size) & work;
   if (win.area() == 0) return std::nullopt;
@@ -185,19 +186,20 @@ void PfpeExtractor::start_background_redetection(const cv::Mat& bgr) {
       st.background->state_->region_tolerance = st.region_tolerance;
       st.frames_since_detection = 0;
       st.pending_stale = false;
-      st.pending = std::async(std::launch::async, [crop = bgr(around).clone(), off = around.tl(), bg = st.background.get()]() {
-        // Scheduled as idle work (SCHED_IDLE: it runs only when nothing else wants the CPU):
-        // the tracking of the next frames, and on a shared machine the decoder's work, go
-        // first; the detection takes the idle time between frames.
-        const sched_param idle{};
-        (void)::sched_setscheduler(0, SCHED_IDLE, &idle);
-        std::optional<TrackedFeatures> out;
-        if (bg->analyze(crop) && bg->state_->last) {
-          out = *bg->state_->last;
-          offset_features(*out, off);
-        }
-        return out;
-      });
+      st.pending =
+          std::async(std::launch::async, [crop = bgr(around).clone(), off = around.tl(), bg = st.background.get()]() {
+            // Scheduled as idle work (SCHED_IDLE: it runs only when nothing else wants the CPU):
+            // the tracking of the next frames, and on a shared machine the decoder's work, go
+            // first; the detection takes the idle time between frames.
+            const sched_param idle{};
+            (void)::sched_setscheduler(0, SCHED_IDLE, &idle);
+            std::optional<TrackedFeatures> out;
+            if (bg->analyze(crop) && bg->state_->last) {
+              out = *bg->state_->last;
+              offset_features(*out, off);
+            }
+            return out;
+          });
     }
   }
 }
@@ -219,15 +221,16 @@ std::optional<FaceAnalysis> PfpeExtractor::track(const cv::Mat& bgr) {
   const cv::Mat& luma = st.luma;
   TrackedFeatures tf = prev;
   // The face colour follows the lighting: the skin between the eyes and the nose.
-  const cv::Rect bridge = window_rect(prev.frame, -0.12 * prev.eye_distance, 0.12 * prev.eye_distance, 0.12 * prev.eye_distance,
-                                      0.3 * prev.eye_distance, size) & work;
+  const cv::Rect bridge = window_rect(prev.frame, -0.12 * prev.eye_distance, 0.12 * prev.eye_distance,
+                                      0.12 * prev.eye_distance, 0.3 * prev.eye_distance, size) &
+                          work;
   bool lost = bridge.area() < 4;
   if (!lost) {
     const FaceColour now = median_colour(ycrcb, bridge);
-    if (std::abs(now.cr - prev.colour.cr) < s.chroma_tolerance && std::abs(now.cb - prev.colour.cb) < s.chroma_tolerance)
+    if (std::abs(now.cr - prev.colour.cr) < s.chroma_tolerance &&
+        std::abs(now.cb - prev.colour.cb) < s.chroma_tolerance)
       tf.colour.y = now.y;
-    else
-      lost = true;
+    else lost = true;
   }
   const int min_area = min_object_area(prev.eye_distance);
   for (int k = brow_r; k <= eye_l && !lost; ++k) {
@@ -251,8 +254,9 @@ std::optional<FaceAnalysis> PfpeExtractor::track(const cv::Mat& bgr) {
       tf.blobs[nostrils] = low->nostrils_union;
       tf.blobs[mouth] = low->mouth;
       const cv::Point2d shift = tf.frame.origin - prev.frame.origin;
-      tf.face_box = cv::Rect(all.x + static_cast<int>(shift.x), all.y + static_cast<int>(shift.y), all.width, all.height) &
-                    cv::Rect(cv::Point(0, 0), size);
+      tf.face_box =
+          cv::Rect(all.x + static_cast<int>(shift.x), all.y + static_cast<int>(shift.y), all.width, all.height) &
+          cv::Rect(cv::Point(0, 0), size);
       bool ok = false;
       FaceAnalysis a = points_from(tf, *low, ycrcb, luma, s, why, ok);
       if (ok) {

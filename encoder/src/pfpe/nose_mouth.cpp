@@ -45,12 +45,13 @@ namespace {
 // the midline below the nose, with lighter rows above (the upper lip, the philtrum) and below.
 // The mouth's object: the pixels of the mouth's window darker than halfway from the valley
 // to the face's luma, the component on the valley at the midline.
-std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, double mid_s,
-                                         double t0, double t1, const cv::Rect& window, int min_area) {
+std::optional<Blob> mouth_from_dark_line(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c,
+                                         double mid_s, double t0, double t1, const cv::Rect& window, int min_area) {
   const auto rows = median_row_profile(ycrcb, f, mid_s - 0.25 * d, mid_s + 0.25 * d, t0, t1, 4);
   if (!rows || rows->size() < 5) return std::nullopt;
   const std::vector<double>& profile = *rows;
-  const auto valley = static_cast<std::size_t>(std::min_element(profile.begin() + 1, profile.end() - 1) - profile.begin());
+  const auto valley =
+      static_cast<std::size_t>(std::min_element(profile.begin() + 1, profile.end() - 1) - profile.begin());
   const double v = profile[valley];
   const double above = *std::max_element(profile.begin(), profile.begin() + static_cast<std::ptrdiff_t>(valley));
   const double below = *std::max_element(profile.begin() + static_cast<std::ptrdiff_t>(valley) + 1, profile.end());
@@ -95,14 +96,16 @@ std::optional<std::pair<std::size_t, std::size_t>> best_nostril_pair(const std::
       if (i == j) continue;
       const auto a = f.to_face(cands[i].centroid), b = f.to_face(cands[j].centroid);
       const double ds = b.x - a.x, dt = std::abs(b.y - a.y);
-      if (ds < lim.min_apart || ds > lim.max_apart || dt > lim.max_dt || std::abs(a.x + b.x) > lim.max_off_midline) continue;
+      if (ds < lim.min_apart || ds > lim.max_apart || dt > lim.max_dt || std::abs(a.x + b.x) > lim.max_off_midline)
+        continue;
       if (area_ratio(cands[i], cands[j]) > lim.max_area_ratio) continue;
       const double score = 0.5 * (a.y + b.y) + std::abs(a.x + b.x) + 2.0 * dt;
       if (score < best) best = score, pair = std::make_pair(i, j);
     }
   return pair;
 }
-std::optional<NostrilPair> soft_nostril_pair(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, int min_area) {
+std::optional<NostrilPair> soft_nostril_pair(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c,
+                                             int min_area) {
   const cv::Size bounds = ycrcb.size();
   const double s0 = -0.4 * d, s1 = 0.4 * d, t0 = 0.4 * d, t1 = 0.85 * d;
   const cv::Rect nr = window_rect(f, s0, s1, t0, t1, bounds);
@@ -165,7 +168,8 @@ std::optional<NostrilPair> nostrils_on_nose_base(const cv::Mat& ycrcb, const Fac
 }
 
 // The nostril pair below the eyes (why: none).
-std::optional<NostrilPair> find_nostrils(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, std::string& why) {
+std::optional<NostrilPair> find_nostrils(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c,
+                                         std::string& why) {
   const cv::Size bounds = ycrcb.size();
   const int min_area = min_object_area(d);
   // Nostrils: the darkest objects 0.3..1.0 eye distances below the eye line, near the axis.
@@ -189,7 +193,8 @@ std::optional<NostrilPair> find_nostrils(const cv::Mat& ycrcb, const FaceFrame& 
     }
     return std::nullopt;
   };
-  if (window_rect(f, -0.45 * d, 0.45 * d, nt0, nt1, bounds).area() == 0) return why = "nose outside the image", std::nullopt;
+  if (window_rect(f, -0.45 * d, 0.45 * d, nt0, nt1, bounds).area() == 0)
+    return why = "nose outside the image", std::nullopt;
   auto nostrils = nostril_pair(0.45 * d, 4);
   // A head turned beyond about 25 degrees: its far nostril is a thin crescent (a fifth of the
   // near one's area) beyond 0.45 d of the eyes' midpoint, and the window above pairs the near
@@ -199,7 +204,8 @@ std::optional<NostrilPair> find_nostrils(const cv::Mat& ycrcb, const FaceFrame& 
   if (nostrils && nostrils->rung > 0)
     if (auto wide = nostril_pair(0.6 * d, 8); wide && wide->rung < nostrils->rung) {
       const auto within = [](const Blob& a, const Blob& b) { return b.box.contains(cv::Point(a.centroid)); };
-      if (within(wide->r, nostrils->r) || within(wide->r, nostrils->l) || within(wide->l, nostrils->r) || within(wide->l, nostrils->l))
+      if (within(wide->r, nostrils->r) || within(wide->r, nostrils->l) || within(wide->l, nostrils->r) ||
+          within(wide->l, nostrils->l))
         nostrils = std::move(wide);
     }
   // A small, softly lit face's nostrils are soft shades no darker than three quarters of the
@@ -214,8 +220,9 @@ std::optional<NostrilPair> find_nostrils(const cv::Mat& ycrcb, const FaceFrame& 
 
 // The mouth below the nostrils (at t_nose; mid_s: their midpoint across the face): the
 // largest lip-red (or dark, for an open mouth) object, or the dark line between the lips.
-std::optional<Blob> find_mouth(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c, const PfpeSettings& s,
-                               double t_nose, double mid_s, const cv::Mat& face_region, std::string& why) {
+std::optional<Blob> find_mouth(const cv::Mat& ycrcb, const FaceFrame& f, double d, const FaceColour& c,
+                               const PfpeSettings& s, double t_nose, double mid_s, const cv::Mat& face_region,
+                               std::string& why) {
   const cv::Size bounds = ycrcb.size();
   const int min_area = min_object_area(d);
   const double ms0 = -0.85 * d, ms1 = 0.85 * d, mt0 = t_nose + 0.12 * d, mt1 = t_nose + 1.0 * d;
@@ -231,7 +238,8 @@ std::optional<Blob> find_mouth(const cv::Mat& ycrcb, const FaceFrame& f, double 
   if (!face_region.empty()) lips &= face_region(mr);
   auto mouths = blobs_of(lips, mr.tl(), min_area * 4);
   std::erase_if(mouths, [&](const Blob& b) { return !inside(f.to_face(b.centroid), -0.5 * d, 0.5 * d, mt0, mt1); });
-  const auto largest = std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
+  const auto largest =
+      std::max_element(mouths.begin(), mouths.end(), [](const Blob& a, const Blob& b) { return a.area() < b.area(); });
   // No lip object, or one too narrow for a mouth: the dark line between the lips.
   std::optional<Blob> line_mouth;
   if (largest == mouths.end() || extent_of(*largest, f).width() < 0.35 * d) {
@@ -270,7 +278,8 @@ std::optional<LowerFace> find_lower_face(const cv::Mat& ycrcb, const FaceFrame& 
   out.nostril_r = std::move(nostrils->r);
   out.nostril_l = std::move(nostrils->l);
   out.nostrils_union = out.nostril_r;
-  out.nostrils_union.pixels.insert(out.nostrils_union.pixels.end(), out.nostril_l.pixels.begin(), out.nostril_l.pixels.end());
+  out.nostrils_union.pixels.insert(out.nostrils_union.pixels.end(), out.nostril_l.pixels.begin(),
+                                   out.nostril_l.pixels.end());
   out.nostrils_union.box |= out.nostril_l.box;
   const double t_nose = 0.5 * (f.to_face(out.nostril_r.centroid).y + f.to_face(out.nostril_l.centroid).y);
 

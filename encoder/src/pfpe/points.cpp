@@ -12,8 +12,8 @@
 namespace mbasic::encoder::pfpe {
 
 // Everything from the found blobs: the points, their confidence, the assumptions.
-FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const cv::Mat& ycrcb, const cv::Mat& luma, const PfpeSettings& s,
-                         std::string& why, bool& ok) {
+FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const cv::Mat& ycrcb, const cv::Mat& luma,
+                         const PfpeSettings& s, std::string& why, bool& ok) {
   FaceAnalysis a;
   a.assumptions = tf.assumptions;
   a.face_box = tf.face_box;
@@ -32,7 +32,8 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
   // face's, or a search took one for another, and an answer would be invented points.
   for (const auto& [brow, eye] : {std::pair{brow_r, eye_r}, std::pair{brow_l, eye_l}}) {
     const double above = f.to_face(tf.blobs[eye].centroid).y - f.to_face(tf.blobs[brow].centroid).y;
-    if (above < 0.12 * tf.eye_distance || above > 0.9 * tf.eye_distance) return why = "(c) a brow is not above its eye", a;
+    if (above < 0.12 * tf.eye_distance || above > 0.9 * tf.eye_distance)
+      return why = "(c) a brow is not above its eye", a;
   }
   // The eyes alike: a turned head narrows the far one, but an eye much wider than the other
   // has taken in something beside it (hair, the face's edge, the background).
@@ -52,7 +53,9 @@ FaceAnalysis points_from(const TrackedFeatures& tf, const LowerFace& low, const 
       return why = "the mouth is not level under the nose", a;
   }
   // Confidence: how alike the paired features are (area ratio), per group.
-  auto pair_conf = [](const Blob& x, const Blob& y) { return static_cast<float>(std::clamp(1.5 - 0.5 * area_ratio(x, y), 0.2, 1.0)); };
+  auto pair_conf = [](const Blob& x, const Blob& y) {
+    return static_cast<float>(std::clamp(1.5 - 0.5 * area_ratio(x, y), 0.2, 1.0));
+  };
   const float cb = pair_conf(tf.blobs[brow_r], tf.blobs[brow_l]);
   const float ce = pair_conf(tf.blobs[eye_r], tf.blobs[eye_l]);
   const float cn = low.nostrils_on_nose_base ? 0.3f : pair_conf(low.nostril_r, low.nostril_l);

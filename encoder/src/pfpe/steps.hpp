@@ -60,8 +60,8 @@ Masks compute_masks(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour
 cv::Mat lip_mask(const cv::Mat& ycrcb, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s);
 ObjectEvidence object_evidence(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c,
                                const PfpeSettings& s, int kernel);
-cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c, const PfpeSettings& s,
-                    int kernel);
+cv::Mat object_mask(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& rect, const FaceColour& c,
+                    const PfpeSettings& s, int kernel);
 
 // --- blobs.cpp -------------------------------------------------------------------------
 
@@ -117,8 +117,8 @@ cv::Rect grow(const cv::Rect& r, int m, const cv::Size& bounds);
 cv::Rect window_rect(const FaceFrame& f, double s0, double s1, double t0, double t1, const cv::Size& bounds);
 bool inside(const cv::Point2d& q, double s0, double s1, double t0, double t1);
 Dip deepest_dip(const std::vector<double>& profile);
-std::optional<std::vector<double>> median_row_profile(const cv::Mat& ycrcb, const FaceFrame& f, double s0, double s1, double t0,
-                                                      double t1, std::size_t min_samples);
+std::optional<std::vector<double>> median_row_profile(const cv::Mat& ycrcb, const FaceFrame& f, double s0, double s1,
+                                                      double t0, double t1, std::size_t min_samples);
 FaceFrame frame_from_eyes(const Blob& eye_r_blob, const Blob& eye_l_blob);
 // The smallest object worth a look at eye distance d (0.08% of d squared, at least 3 px).
 int min_object_area(double eye_distance);
@@ -134,10 +134,12 @@ struct EyePoints {
 
 std::optional<std::pair<Blob, Blob>> split_brow_and_eye(const Blob& b, const FaceFrame& f);
 BrowPoints brow_points(const Blob& b, const FaceFrame& f, bool right);
-cv::Point2d extend_brow_tail(const BrowPoints& brow, const Blob& b, const cv::Mat& luma, double face_luma, double max_px);
-std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right, const cv::Mat& ycrcb, const FaceColour& c,
-                                    const PfpeSettings& s);
-std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Blob& eye, double d, const cv::Size& bounds);
+cv::Point2d extend_brow_tail(const BrowPoints& brow, const Blob& b, const cv::Mat& luma, double face_luma,
+                             double max_px);
+std::optional<EyePoints> eye_points(const Blob& b, const FaceFrame& f, bool right, const cv::Mat& ycrcb,
+                                    const FaceColour& c, const PfpeSettings& s);
+std::optional<Blob> brow_above(const cv::Mat& luma, const FaceFrame& f, const Blob& eye, double d,
+                               const cv::Size& bounds);
 
 // --- nose_mouth.cpp ----------------------------------------------------------------------
 
@@ -198,8 +200,9 @@ struct DetectedFace {
 
 // The paper's steps 2-5 on one frame (converted to YCrCb, and its luma) whose `centre` has
 // the face colour `colour`, with face-coloured meaning within `region_tolerance` of it.
-Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& centre, const FaceColour& colour,
-                                 const PfpeSettings& s, int region_tolerance, EyeDetector& eye_detector);
+Result<DetectedFace> detect_face(const cv::Mat& ycrcb, const cv::Mat& luma, const cv::Rect& centre,
+                                 const FaceColour& colour, const PfpeSettings& s, int region_tolerance,
+                                 EyeDetector& eye_detector);
 
 }  // namespace mbasic::encoder::pfpe
 

@@ -8,6 +8,6 @@
 #include "mbasic/protocol/description.hpp"       // the stream's description of itself: fragments, assembler
 #include "mbasic/protocol/frame_codec.hpp"       // FrameEncoder / FrameDecoder: key and predicted frames
 #include "mbasic/protocol/rate_control.hpp"      // RateController: a target rate held by the quantization step
-#include "mbasic/protocol/reorder_buffer.hpp"     // ReorderBuffer: datagrams back in sequence order
+#include "mbasic/protocol/reorder_buffer.hpp"    // ReorderBuffer: datagrams back in sequence order
 #include "mbasic/protocol/rtp.hpp"               // RtpHeader, SequenceTracker (RFC 3550 A.1)
 #include "mbasic/protocol/secure.hpp"            // PacketSealer / PacketOpener (ChaCha20-Poly1305), keys

@@ -30,7 +30,8 @@ Result<Endpoint> parse_endpoint(const std::string& text, bool allow_any_port) {
     return make_error(ErrorCode::parse_error, "address '" + text + "': port must be 1..65535");
   boost::system::error_code err;
   const auto addr = boost::asio::ip::make_address(host, err);
-  if (err) return make_error(ErrorCode::parse_error, "address '" + text + "': '" + host + "' is not a numeric IP address");
+  if (err)
+    return make_error(ErrorCode::parse_error, "address '" + text + "': '" + host + "' is not a numeric IP address");
   return Endpoint{addr, static_cast<std::uint16_t>(value)};
 }
 

@@ -7,8 +7,8 @@
 #include <array>
 #include <cctype>
 #include <cerrno>
-#include <cstdio>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -20,7 +20,8 @@ Error bad(const std::string& what) { return make_error(ErrorCode::malformed_pack
 
 std::uint16_t be16(const std::uint8_t* p) { return static_cast<std::uint16_t>(p[0] << 8 | p[1]); }
 std::uint32_t be32(const std::uint8_t* p) {
-  return static_cast<std::uint32_t>(p[0]) << 24 | static_cast<std::uint32_t>(p[1]) << 16 | static_cast<std::uint32_t>(p[2]) << 8 | p[3];
+  return static_cast<std::uint32_t>(p[0]) << 24 | static_cast<std::uint32_t>(p[1]) << 16 |
+         static_cast<std::uint32_t>(p[2]) << 8 | p[3];
 }
 
 // UDP or TCP inside an IPv4 or IPv6 packet.
@@ -123,7 +124,8 @@ Result<std::optional<TransportPacket>> decode_captured_frame(int link_type, std:
     }
     case LinkType::raw:
     case LinkType::ipv4:
-    case LinkType::ipv6: return decode_ip(f);
+    case LinkType::ipv6:
+      return decode_ip(f);
     case LinkType::linux_sll:
       if (f.size() < 16) return bad("Linux cooked header truncated");
       return by_ethertype(be16(&f[14]), f.subspan(16));
@@ -152,7 +154,8 @@ std::string section_comment(const std::string& path) {
   std::array<std::uint8_t, 28> head{};
   if (!in.read(reinterpret_cast<char*>(head.data()), head.size())) return {};
   auto u32 = [&](const std::uint8_t* p, bool little) {
-    return little ? (static_cast<std::uint32_t>(p[3]) << 24 | static_cast<std::uint32_t>(p[2]) << 16 | p[1] << 8 | p[0]) : be32(p);
+    return little ? (static_cast<std::uint32_t>(p[3]) << 24 | static_cast<std::uint32_t>(p[2]) << 16 | p[1] << 8 | p[0])
+                  : be32(p);
   };
   if (!(head[0] == 0x0a && head[1] == 0x0d && head[2] == 0x0d && head[3] == 0x0a)) return {};
   const bool little = head[8] == 0x4d;  // byte-order magic 0x1A2B3C4D
@@ -164,9 +167,12 @@ std::string section_comment(const std::string& path) {
   std::size_t at = 24;
   while (at + 4 <= total - 4) {
     const std::uint16_t code = little ? static_cast<std::uint16_t>(block[at] | block[at + 1] << 8) : be16(&block[at]);
-    const std::uint16_t len = little ? static_cast<std::uint16_t>(block[at + 2] | block[at + 3] << 8) : be16(&block[at + 2]);
+    const std::uint16_t len =
+        little ? static_cast<std::uint16_t>(block[at + 2] | block[at + 3] << 8) : be16(&block[at + 2]);
     if (code == 0 || at + 4 + len > total - 4) break;
-    if (code == 1) return std::string(block.begin() + static_cast<std::ptrdiff_t>(at + 4), block.begin() + static_cast<std::ptrdiff_t>(at + 4 + len));
+    if (code == 1)
+      return std::string(block.begin() + static_cast<std::ptrdiff_t>(at + 4),
+                         block.begin() + static_cast<std::ptrdiff_t>(at + 4 + len));
     at += 4 + ((len + 3u) & ~3u);
   }
   return {};
@@ -187,11 +193,23 @@ Result<std::unique_ptr<CaptureReader>> CaptureReader::open(const std::string& pa
   r->handle_->pcap = p;
   r->link_type_ = pcap_datalink(p);
   switch (r->link_type_) {
-    case 0: case 1: case 12: case 14: case 101: case 108: case 113: case 228: case 229: case 276: break;
+    case 0:
+    case 1:
+    case 12:
+    case 14:
+    case 101:
+    case 108:
+    case 113:
+    case 228:
+    case 229:
+    case 276:
+      break;
     default:
-      return make_error(ErrorCode::unsupported, "capture " + path + ": link type " + std::to_string(r->link_type_) +
-                                                    " (" + (pcap_datalink_val_to_name(r->link_type_) ? pcap_datalink_val_to_name(r->link_type_) : "?") +
-                                                    ") is not supported");
+      return make_error(
+          ErrorCode::unsupported,
+          "capture " + path + ": link type " + std::to_string(r->link_type_) + " (" +
+              (pcap_datalink_val_to_name(r->link_type_) ? pcap_datalink_val_to_name(r->link_type_) : "?") +
+              ") is not supported");
   }
   r->comment_ = section_comment(path);
   return r;
@@ -203,7 +221,8 @@ Result<std::optional<CapturedFrame>> CaptureReader::next() {
   const int rc = pcap_next_ex(handle_->pcap, &h, &data);
   if (rc == PCAP_ERROR_BREAK) return std::optional<CapturedFrame>{};
   if (rc != 1)
-    return make_error(ErrorCode::io_error, "capture damaged after " + std::to_string(frames_) + " frames: " + pcap_geterr(handle_->pcap));
+    return make_error(ErrorCode::io_error,
+                      "capture damaged after " + std::to_string(frames_) + " frames: " + pcap_geterr(handle_->pcap));
   ++frames_;
   CapturedFrame f;
   f.time_us = static_cast<std::int64_t>(h->ts.tv_sec) * 1000000 + h->ts.tv_usec;
@@ -282,8 +301,12 @@ std::vector<std::uint8_t> ip_udp(const Endpoint& from, const Endpoint& to, std::
     add_words(sum, s.data(), 4);
     add_words(sum, d.data(), 4);
   } else {
-    const auto s = from.address.is_v6() ? from.address.to_v6().to_bytes() : boost::asio::ip::make_address_v6(boost::asio::ip::v4_mapped, from.address.to_v4()).to_bytes();
-    const auto d = to.address.is_v6() ? to.address.to_v6().to_bytes() : boost::asio::ip::make_address_v6(boost::asio::ip::v4_mapped, to.address.to_v4()).to_bytes();
+    const auto s = from.address.is_v6()
+                       ? from.address.to_v6().to_bytes()
+                       : boost::asio::ip::make_address_v6(boost::asio::ip::v4_mapped, from.address.to_v4()).to_bytes();
+    const auto d = to.address.is_v6()
+                       ? to.address.to_v6().to_bytes()
+                       : boost::asio::ip::make_address_v6(boost::asio::ip::v4_mapped, to.address.to_v4()).to_bytes();
     ip = {0x60, 0, 0, 0};
     push_be16(ip, static_cast<std::uint16_t>(udp.size()));
     ip.push_back(17);
@@ -326,7 +349,7 @@ Result<std::unique_ptr<PcapngWriter>> PcapngWriter::create(const std::string& pa
   };
   if (!comment.empty()) option(shb, 1, comment.substr(0, 60000));
   option(shb, 4, "mbasic");  // shb_userappl
-  put32(shb, 0);              // opt_endofopt
+  put32(shb, 0);             // opt_endofopt
   std::vector<std::uint8_t> idb;
   put16(idb, 101);  // LINKTYPE_RAW
   put16(idb, 0);
@@ -338,7 +361,8 @@ Result<std::unique_ptr<PcapngWriter>> PcapngWriter::create(const std::string& pa
   return w;
 }
 
-Result<void> PcapngWriter::write_udp(std::int64_t time_us, const Endpoint& from, const Endpoint& to, std::span<const std::uint8_t> payload) {
+Result<void> PcapngWriter::write_udp(std::int64_t time_us, const Endpoint& from, const Endpoint& to,
+                                     std::span<const std::uint8_t> payload) {
   const auto pkt = ip_udp(from, to, payload);
   std::vector<std::uint8_t> epb;
   put32(epb, 0);  // interface 0
@@ -362,9 +386,10 @@ std::string describe_session(const SessionDescription& s) {
   for (auto b : s.encoder_nonce) std::snprintf(hex, sizeof hex, "%02x", b), nonce += hex;
   char buf[320];
   // The intrinsics with 17 significant digits: they read back exactly, and any double fits.
-  std::snprintf(buf, sizeof buf, "mbasic-session v1 ssrc=%08x pt=%u secure=%d nonce=%s camera=%.17g,%.17g,%.17g,%.17g,%u,%u", s.ssrc,
-                s.payload_type, s.secure ? 1 : 0, nonce.c_str(), s.camera.fx, s.camera.fy, s.camera.cx, s.camera.cy, s.camera.width,
-                s.camera.height);
+  std::snprintf(buf, sizeof buf,
+                "mbasic-session v1 ssrc=%08x pt=%u secure=%d nonce=%s camera=%.17g,%.17g,%.17g,%.17g,%u,%u", s.ssrc,
+                s.payload_type, s.secure ? 1 : 0, nonce.c_str(), s.camera.fx, s.camera.fy, s.camera.cx, s.camera.cy,
+                s.camera.width, s.camera.height);
   std::string out = buf;
   if (s.stream_position) out += " position=" + std::to_string(*s.stream_position);
   if (s.profile != PointProfile::paper) out += " profile=" + std::to_string(static_cast<unsigned>(s.profile));
@@ -389,10 +414,11 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
   SessionDescription s;
   char nonce[2 * protocol::kSessionNonceBytes + 1] = {};
   unsigned ssrc = 0, pt = 0, secure = 0, w = 0, h = 0;
-  const int n = std::sscanf(text.c_str(), "mbasic-session v1 ssrc=%8x pt=%u secure=%u nonce=%32[0-9a-f] camera=%lf,%lf,%lf,%lf,%u,%u", &ssrc,
-                            &pt, &secure, nonce, &s.camera.fx, &s.camera.fy, &s.camera.cx, &s.camera.cy, &w, &h);
-  if (n != 10 || std::strlen(nonce) != 2 * protocol::kSessionNonceBytes || pt < 96 || pt > 127 || w == 0 || h == 0 || w > 65535 ||
-      h > 65535)
+  const int n = std::sscanf(text.c_str(),
+                            "mbasic-session v1 ssrc=%8x pt=%u secure=%u nonce=%32[0-9a-f] camera=%lf,%lf,%lf,%lf,%u,%u",
+                            &ssrc, &pt, &secure, nonce, &s.camera.fx, &s.camera.fy, &s.camera.cx, &s.camera.cy, &w, &h);
+  if (n != 10 || std::strlen(nonce) != 2 * protocol::kSessionNonceBytes || pt < 96 || pt > 127 || w == 0 || h == 0 ||
+      w > 65535 || h > 65535)
     return make_error(ErrorCode::parse_error, "capture comment: not an mbasic session description");
   s.ssrc = ssrc;
   s.payload_type = static_cast<std::uint8_t>(pt);
@@ -413,7 +439,8 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
     char* end = nullptr;
     errno = 0;
     const unsigned long long v = std::isdigit(static_cast<unsigned char>(*c)) ? std::strtoull(c, &end, 10) : 0;
-    if (end == nullptr || end == c || errno == ERANGE || v > protocol::kMaxExtendedSequence || (*end != '\0' && *end != ' '))
+    if (end == nullptr || end == c || errno == ERANGE || v > protocol::kMaxExtendedSequence ||
+        (*end != '\0' && *end != ' '))
       return make_error(ErrorCode::parse_error, "capture comment: the stream position is not a number below 2^48");
     s.stream_position = v;
   }
@@ -428,7 +455,8 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
   if (const auto at = text.find(" tag="); at != std::string::npos) {
     const std::string_view v(text.c_str() + at + 5);
     if (v.substr(0, 2) != "10" || (v.size() > 2 && v[2] != ' '))
-      return make_error(ErrorCode::parse_error, "capture comment: the tag length is not 10 (16 is the default, not written)");
+      return make_error(ErrorCode::parse_error,
+                        "capture comment: the tag length is not 10 (16 is the default, not written)");
     s.tag_bytes = protocol::kShortTagBytes;
   }
   // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 39-bit mask).
@@ -444,13 +472,14 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
       if (!((mask >> k) & 1u)) continue;
       float x = 0, y = 0;
       int used = 0;
-      if (std::sscanf(c, ":%g,%g%n", &x, &y, &used) != 2 || !std::isfinite(x) || !std::isfinite(y) || std::abs(x) > 1e5f ||
-          std::abs(y) > 1e5f)
+      if (std::sscanf(c, ":%g,%g%n", &x, &y, &used) != 2 || !std::isfinite(x) || !std::isfinite(y) ||
+          std::abs(x) > 1e5f || std::abs(y) > 1e5f)
         return make_error(ErrorCode::parse_error, "capture comment: a neutral point is not two finite numbers");
       s.camera.neutral.set(static_cast<FeaturePointId>(k), Vec2(x, y), 1.0f);
       c += used;
     }
-    if (*c != '\0' && *c != ' ') return make_error(ErrorCode::parse_error, "capture comment: more neutral points than the mask says");
+    if (*c != '\0' && *c != ' ')
+      return make_error(ErrorCode::parse_error, "capture comment: more neutral points than the mask says");
   }
   return s;
 }

@@ -31,7 +31,9 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
  public:
   using Events = std::function<void(ControlConnection&)>;
   ControlConnection(tcp::socket socket, ControlSession session, Events on_change)
-      : socket_(std::move(socket)), timer_(socket_.get_executor()), session_(std::move(session)),
+      : socket_(std::move(socket)),
+        timer_(socket_.get_executor()),
+        session_(std::move(session)),
         on_change_(std::move(on_change)) {
     boost::system::error_code ec;
     peer_ = from_asio(socket_.remote_endpoint(ec));
@@ -66,7 +68,8 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
       if (finished_) return;
       if (ec) {
         if (session_.state() != protocol::SessionState::closed)
-          transport_error_ = make_error(ErrorCode::unavailable, "control connection to " + peer_.to_string() + " lost: " + ec.message());
+          transport_error_ = make_error(ErrorCode::unavailable,
+                                        "control connection to " + peer_.to_string() + " lost: " + ec.message());
         finish();
         return;
       }
@@ -106,7 +109,8 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
       queued_bytes_ += queue_.back().size();
     }
     if (queued_bytes_ > kMaxQueuedBytes) {
-      transport_error_ = make_error(ErrorCode::unavailable, "control connection to " + peer_.to_string() + " closed: it does not read");
+      transport_error_ = make_error(ErrorCode::unavailable,
+                                    "control connection to " + peer_.to_string() + " closed: it does not read");
       finish();
       return;
     }
@@ -117,18 +121,20 @@ class ControlConnection : public std::enable_shared_from_this<ControlConnection>
     }
     writing_ = true;
     auto self = shared_from_this();
-    asio::async_write(socket_, asio::buffer(queue_.front()), [this, self](const boost::system::error_code& ec, std::size_t) {
-      writing_ = false;
-      if (finished_) return;
-      if (ec) {
-        transport_error_ = make_error(ErrorCode::unavailable, "control write to " + peer_.to_string() + ": " + ec.message());
-        finish();
-        return;
-      }
-      queued_bytes_ -= queue_.front().size();
-      queue_.pop_front();
-      flush();
-    });
+    asio::async_write(
+        socket_, asio::buffer(queue_.front()), [this, self](const boost::system::error_code& ec, std::size_t) {
+          writing_ = false;
+          if (finished_) return;
+          if (ec) {
+            transport_error_ =
+                make_error(ErrorCode::unavailable, "control write to " + peer_.to_string() + ": " + ec.message());
+            finish();
+            return;
+          }
+          queued_bytes_ -= queue_.front().size();
+          queue_.pop_front();
+          flush();
+        });
   }
 
   void notify() {
@@ -187,7 +193,8 @@ void ControlServer::accept_next() {
     if (ec == asio::error::operation_aborted || !acceptor_.is_open()) return;
     if (ec) {
       if (callbacks_.on_refused)
-        callbacks_.on_refused(local_endpoint(), make_error(ErrorCode::unavailable, "cannot accept a decoder: " + ec.message()));
+        callbacks_.on_refused(local_endpoint(),
+                              make_error(ErrorCode::unavailable, "cannot accept a decoder: " + ec.message()));
       accept_pause_.expires_after(kAcceptPause);
       accept_pause_.async_wait([this](const boost::system::error_code& e) {
         if (!e) accept_next();
@@ -239,8 +246,8 @@ void ControlServer::admit(tcp::socket socket) {
         }
         if (c.finished()) {
           const Error why = c.transport_error() ? *c.transport_error()
-                            : s.close_error() ? *s.close_error()
-                                              : make_error(ErrorCode::unavailable, "closed");
+                            : s.close_error()   ? *s.close_error()
+                                                : make_error(ErrorCode::unavailable, "closed");
           if (callbacks_.on_closed) callbacks_.on_closed(c.peer(), *established ? media_to : std::nullopt, why);
           asio::post(io_, [this, ptr = &c] { forget(ptr); });
         }
@@ -250,9 +257,9 @@ void ControlServer::admit(tcp::socket socket) {
 }
 
 void ControlServer::forget(ControlConnection* c) {
-  connections_.erase(std::remove_if(connections_.begin(), connections_.end(),
-                                    [c](const auto& p) { return p.get() == c; }),
-                     connections_.end());
+  connections_.erase(
+      std::remove_if(connections_.begin(), connections_.end(), [c](const auto& p) { return p.get() == c; }),
+      connections_.end());
 }
 
 void ControlServer::set_stream_position(std::uint64_t next_extended) {
@@ -279,17 +286,18 @@ std::shared_ptr<ControlClient> ControlClient::connect(asio::io_context& io, cons
   client->callbacks_ = std::move(callbacks);
   auto socket = std::make_shared<tcp::socket>(io);
   std::weak_ptr<ControlClient> weak = client;
-  socket->async_connect(tcp::endpoint(server.address, server.port),
-                        [weak, socket, server, psk, media_port, timeouts](const boost::system::error_code& ec) {
+  socket->async_connect(tcp::endpoint(server.address, server.port), [weak, socket, server, psk, media_port,
+                                                                     timeouts](const boost::system::error_code& ec) {
     auto self = weak.lock();
     if (!self) return;
     if (ec) {
       if (self->callbacks_.on_closed)
-        self->callbacks_.on_closed(make_error(ErrorCode::unavailable,
-                                              "cannot connect to the encoder at " + server.to_string() + ": " + ec.message()));
+        self->callbacks_.on_closed(make_error(
+            ErrorCode::unavailable, "cannot connect to the encoder at " + server.to_string() + ": " + ec.message()));
       return;
     }
-    auto session = ControlSession::decoder(psk, protocol::random_session_nonce(), SessionClock::now(), timeouts, media_port);
+    auto session =
+        ControlSession::decoder(psk, protocol::random_session_nonce(), SessionClock::now(), timeouts, media_port);
     auto established = std::make_shared<bool>(false);
     auto closed = std::make_shared<bool>(false);
     auto positions_seen = std::make_shared<std::uint64_t>(0);
@@ -301,7 +309,8 @@ std::shared_ptr<ControlClient> ControlClient::connect(asio::io_context& io, cons
           if (!*established && s.state() == protocol::SessionState::established) {
             *established = true;
             *positions_seen = s.positions_received();
-            if (me->callbacks_.on_established) me->callbacks_.on_established(*s.params(), *s.calibration(), s.media_key());
+            if (me->callbacks_.on_established)
+              me->callbacks_.on_established(*s.params(), *s.calibration(), s.media_key());
           }
           if (*established && s.positions_received() != *positions_seen) {
             *positions_seen = s.positions_received();
@@ -309,7 +318,7 @@ std::shared_ptr<ControlClient> ControlClient::connect(asio::io_context& io, cons
           }
           if (c.finished() && !*closed) {
             *closed = true;
-            const Error why = s.close_error() ? *s.close_error()
+            const Error why = s.close_error()       ? *s.close_error()
                               : c.transport_error() ? *c.transport_error()
                                                     : make_error(ErrorCode::unavailable, "closed");
             if (me->callbacks_.on_closed) me->callbacks_.on_closed(why);

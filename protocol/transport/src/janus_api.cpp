@@ -44,7 +44,8 @@ Result<JanusOptions> read_janus_secrets(const std::string& path, JanusOptions ba
 Result<JanusApi> JanusApi::parse(const JanusOptions& o) {
   constexpr std::string_view scheme = "http://";
   if (o.url.rfind(scheme, 0) != 0)
-    return make_error(ErrorCode::invalid_argument, "--janus " + o.url + ": an http:// URL of Janus's API (https is a proxy's job)");
+    return make_error(ErrorCode::invalid_argument,
+                      "--janus " + o.url + ": an http:// URL of Janus's API (https is a proxy's job)");
   const std::string rest = o.url.substr(scheme.size());
   const auto slash = rest.find('/');
   const std::string authority = rest.substr(0, slash);
@@ -67,7 +68,8 @@ Result<JanusApi> JanusApi::parse(const JanusOptions& o) {
   return api;
 }
 
-Result<nlohmann::json> JanusApi::request(const std::string& method, const std::string& target, const std::string& body) const {
+Result<nlohmann::json> JanusApi::request(const std::string& method, const std::string& target,
+                                         const std::string& body) const {
   try {
     asio::io_context io;
     beast::tcp_stream stream(io);
@@ -89,11 +91,14 @@ Result<nlohmann::json> JanusApi::request(const std::string& method, const std::s
     stream.socket().shutdown(asio::ip::tcp::socket::shutdown_both, ec);
     const auto& res = parser.get();
     if (res.result() != http::status::ok)
-      return make_error(ErrorCode::unavailable, "Janus at " + host_ + ":" + port_ + ": HTTP " + std::to_string(res.result_int()));
+      return make_error(ErrorCode::unavailable,
+                        "Janus at " + host_ + ":" + port_ + ": HTTP " + std::to_string(res.result_int()));
     auto j = nlohmann::json::parse(res.body(), nullptr, false);
-    if (j.is_discarded() || !j.is_object()) return make_error(ErrorCode::malformed_packet, "Janus: an answer that is not a JSON object");
+    if (j.is_discarded() || !j.is_object())
+      return make_error(ErrorCode::malformed_packet, "Janus: an answer that is not a JSON object");
     if (j.value("janus", "") == "error")
-      return make_error(ErrorCode::unavailable, "Janus refused: " + j.value("/error/reason"_json_pointer, std::string("no reason")));
+      return make_error(ErrorCode::unavailable,
+                        "Janus refused: " + j.value("/error/reason"_json_pointer, std::string("no reason")));
     return j;
   } catch (const std::exception& e) {
     return make_error(ErrorCode::unavailable, "Janus at " + host_ + ":" + port_ + ": " + e.what());

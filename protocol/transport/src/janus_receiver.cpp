@@ -52,7 +52,12 @@ struct JanusReceiver::Impl {
   std::atomic<bool> stopping{false}, failed{false}, broken{false};
 
   Impl(boost::asio::io_context& i, JanusApi a, JanusOptions o, Handler d, FailureHandler f, NoticeHandler n)
-      : io(i), api(std::move(a)), options(std::move(o)), on_datagram(std::move(d)), on_failure(std::move(f)), on_notice(std::move(n)) {}
+      : io(i),
+        api(std::move(a)),
+        options(std::move(o)),
+        on_datagram(std::move(d)),
+        on_failure(std::move(f)),
+        on_notice(std::move(n)) {}
 
   ~Impl() { shut_down(); }
 
@@ -91,12 +96,15 @@ struct JanusReceiver::Impl {
     channels.push_back(GST_WEBRTC_DATA_CHANNEL(g_object_ref(ch)));
   }
 
-  static void on_data_channel(GstElement*, GstWebRTCDataChannel* ch, gpointer self) { static_cast<Impl*>(self)->watch_channel(ch); }
+  static void on_data_channel(GstElement*, GstWebRTCDataChannel* ch, gpointer self) {
+    static_cast<Impl*>(self)->watch_channel(ch);
+  }
 
   static void on_connection_state(GstElement* w, GParamSpec*, gpointer self) {
     GstWebRTCPeerConnectionState st{};
     g_object_get(w, "connection-state", &st, nullptr);
-    if (st == GST_WEBRTC_PEER_CONNECTION_STATE_FAILED) static_cast<Impl*>(self)->fail("Janus: the peer connection failed");
+    if (st == GST_WEBRTC_PEER_CONNECTION_STATE_FAILED)
+      static_cast<Impl*>(self)->fail("Janus: the peer connection failed");
   }
 
   Result<void> subscribe() {
@@ -118,20 +126,27 @@ struct JanusReceiver::Impl {
       auto ev = api.poll(session_path);
       if (!ev) return ev.error();
       if (ev->value("janus", "") != "event") continue;
-      if (const auto* err = ev->contains("plugindata") ? &(*ev)["plugindata"]["data"] : nullptr; err && err->contains("error"))
-        return make_error(ErrorCode::unavailable, "Janus refused to show mountpoint " + std::to_string(options.mountpoint) + ": " +
+      if (const auto* err = ev->contains("plugindata") ? &(*ev)["plugindata"]["data"] : nullptr;
+          err && err->contains("error"))
+        return make_error(ErrorCode::unavailable, "Janus refused to show mountpoint " +
+                                                      std::to_string(options.mountpoint) + ": " +
                                                       (*err)["error"].get<std::string>());
       if (ev->contains("jsep")) offer = (*ev)["jsep"]["sdp"].get<std::string>();
     }
-    if (!offer) return make_error(ErrorCode::unavailable, "Janus sent no offer for mountpoint " + std::to_string(options.mountpoint));
+    if (!offer)
+      return make_error(ErrorCode::unavailable,
+                        "Janus sent no offer for mountpoint " + std::to_string(options.mountpoint));
     auto answer = answer_offer(*offer);
     if (!answer) return answer.error();
-    auto started = api.post(handle_path, {{"janus", "message"}, {"body", {{"request", "start"}}}, {"jsep", {{"type", "answer"}, {"sdp", *answer}}}});
+    auto started = api.post(
+        handle_path,
+        {{"janus", "message"}, {"body", {{"request", "start"}}}, {"jsep", {{"type", "answer"}, {"sdp", *answer}}}});
     if (!started) return started.error();
     // Receiving once a channel is open (ICE, DTLS and SCTP done): what comes before is lost.
     const auto open_by = std::chrono::steady_clock::now() + kOpenTimeout;
     while (!channel_open()) {
-      if (std::chrono::steady_clock::now() > open_by) return make_error(ErrorCode::unavailable, "Janus: the data channel did not open in 10 s");
+      if (std::chrono::steady_clock::now() > open_by)
+        return make_error(ErrorCode::unavailable, "Janus: the data channel did not open in 10 s");
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     return {};
@@ -153,7 +168,8 @@ struct JanusReceiver::Impl {
     pipeline = gst_pipeline_new(nullptr);
     webrtc = gst_element_factory_make("webrtcbin", nullptr);
     if (!pipeline || !webrtc)
-      return make_error(ErrorCode::unavailable, "GStreamer has no webrtcbin (Debian: gstreamer1.0-plugins-bad, gstreamer1.0-nice)");
+      return make_error(ErrorCode::unavailable,
+                        "GStreamer has no webrtcbin (Debian: gstreamer1.0-plugins-bad, gstreamer1.0-nice)");
     g_object_set(webrtc, "bundle-policy", GST_WEBRTC_BUNDLE_POLICY_MAX_BUNDLE, nullptr);
     gst_bin_add(GST_BIN(pipeline), webrtc);
     g_signal_connect(webrtc, "on-data-channel", G_CALLBACK(&Impl::on_data_channel), this);
@@ -169,8 +185,8 @@ struct JanusReceiver::Impl {
     gst_promise_wait(p);
     gst_promise_unref(p);
     gst_webrtc_session_description_free(offer);
-    GstStructure* opts = gst_structure_new("application/data-channel", "ordered", G_TYPE_BOOLEAN, FALSE, "max-retransmits", G_TYPE_INT, 0,
-                                           nullptr);
+    GstStructure* opts = gst_structure_new("application/data-channel", "ordered", G_TYPE_BOOLEAN, FALSE,
+                                           "max-retransmits", G_TYPE_INT, 0, nullptr);
     GstWebRTCDataChannel* ours = nullptr;
     g_signal_emit_by_name(webrtc, "create-data-channel", "JanusDataChannel", opts, &ours);
     gst_structure_free(opts);
@@ -195,7 +211,8 @@ struct JanusReceiver::Impl {
       GstWebRTCICEGatheringState st{};
       g_object_get(webrtc, "ice-gathering-state", &st, nullptr);
       if (st == GST_WEBRTC_ICE_GATHERING_STATE_COMPLETE) break;
-      if (std::chrono::steady_clock::now() > until) return make_error(ErrorCode::unavailable, "webrtcbin: candidates not gathered in 10 s");
+      if (std::chrono::steady_clock::now() > until)
+        return make_error(ErrorCode::unavailable, "webrtcbin: candidates not gathered in 10 s");
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
     GstWebRTCSessionDescription* local = nullptr;
@@ -214,7 +231,8 @@ struct JanusReceiver::Impl {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
       if (broken) {
         teardown();
-        for (auto until = std::chrono::steady_clock::now() + kRetry; !stopping && std::chrono::steady_clock::now() < until;)
+        for (auto until = std::chrono::steady_clock::now() + kRetry;
+             !stopping && std::chrono::steady_clock::now() < until;)
           std::this_thread::sleep_for(std::chrono::milliseconds(100));
         if (stopping) break;
         if (auto again = subscribe(); again) {
@@ -259,8 +277,9 @@ struct JanusReceiver::Impl {
   }
 };
 
-Result<std::unique_ptr<JanusReceiver>> JanusReceiver::start(boost::asio::io_context& io, const JanusOptions& o, Handler on_datagram,
-                                                            FailureHandler on_failure, NoticeHandler on_notice) {
+Result<std::unique_ptr<JanusReceiver>> JanusReceiver::start(boost::asio::io_context& io, const JanusOptions& o,
+                                                            Handler on_datagram, FailureHandler on_failure,
+                                                            NoticeHandler on_notice) {
   auto api = JanusApi::parse(o);
   if (!api) return api.error();
   if (!gst_is_initialized()) gst_init(nullptr, nullptr);

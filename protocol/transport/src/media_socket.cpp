@@ -44,12 +44,14 @@ Result<MulticastInterface> find_multicast_interface(const std::string& name_or_a
     bool v4_found = false;
     for (const ifaddrs* a = list; a && !v4_found; a = a->ifa_next)
       if (a->ifa_addr && a->ifa_addr->sa_family == AF_INET && name == a->ifa_name) {
-        out.v4_address = asio::ip::address_v4(ntohl(reinterpret_cast<const sockaddr_in*>(a->ifa_addr)->sin_addr.s_addr));
+        out.v4_address =
+            asio::ip::address_v4(ntohl(reinterpret_cast<const sockaddr_in*>(a->ifa_addr)->sin_addr.s_addr));
         v4_found = true;
       }
   }
   out.v6_index = if_nametoindex(name.c_str());
-  if (out.v6_index == 0) return make_error(ErrorCode::not_found, "multicast interface: no interface named '" + name + "'");
+  if (out.v6_index == 0)
+    return make_error(ErrorCode::not_found, "multicast interface: no interface named '" + name + "'");
   return out;
 }
 
@@ -138,7 +140,8 @@ Result<std::unique_ptr<MediaReceiver>> MediaReceiver::open(asio::io_context& io,
   if (at.address.is_multicast()) {
     if (v6) s.set_option(asio::ip::multicast::join_group(at.address.to_v6(), interface.v6_index), ec);
     else s.set_option(asio::ip::multicast::join_group(at.address.to_v4(), interface.v4_address), ec);
-    if (ec) return make_error(ErrorCode::unavailable, "cannot join multicast group " + at.to_string() + ": " + ec.message());
+    if (ec)
+      return make_error(ErrorCode::unavailable, "cannot join multicast group " + at.to_string() + ": " + ec.message());
   }
   return std::unique_ptr<MediaReceiver>(new MediaReceiver(std::move(s)));
 }

@@ -13,8 +13,7 @@ namespace mbasic {
 class PinholeCamera {
  public:
   // Validates: focal lengths finite and > 0, principal point finite, size in [1, 16384].
-  static Result<PinholeCamera> create(double fx, double fy, double cx, double cy, int width,
-                                      int height);
+  static Result<PinholeCamera> create(double fx, double fy, double cx, double cy, int width, int height);
   // Square pixels, principal point at the image centre.
   static Result<PinholeCamera> create(double focal_px, int width, int height);
 

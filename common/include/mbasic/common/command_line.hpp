@@ -7,8 +7,8 @@
 #include <string>
 #include <vector>
 
-#include <CLI/CLI.hpp>
 #include <toml++/toml.h>
+#include <CLI/CLI.hpp>
 
 #include "mbasic/common/data_dir.hpp"
 #include "mbasic/common/result.hpp"
@@ -53,8 +53,9 @@ inline Result<CommandLineExit> parse_command_line(CLI::App& app, const std::stri
     try {
       (void)toml::parse_file(path);
     } catch (const toml::parse_error& e) {
-      return make_error(ErrorCode::parse_error, program + ": --config " + path + ": line " + std::to_string(e.source().begin.line) +
-                                                    ", column " + std::to_string(e.source().begin.column) + ": " +
+      return make_error(ErrorCode::parse_error, program + ": --config " + path + ": line " +
+                                                    std::to_string(e.source().begin.line) + ", column " +
+                                                    std::to_string(e.source().begin.column) + ": " +
                                                     std::string(e.description()));
     }
   }

@@ -45,7 +45,8 @@ class FaceModel {
                                                       PointJacobian<kFeaturePointCount>& jacobian) const;
   // The same with the lip contour after them (ids 23..38).
   std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params) const;
-  std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params, PointJacobian<kMaxPointCount>& jacobian) const;
+  std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params,
+                                              PointJacobian<kMaxPointCount>& jacobian) const;
 
   const HeadModel& head() const noexcept { return head_; }
   const std::array<Vec3, kFeaturePointCount>& neutral_feature_points() const noexcept { return neutral_points_; }
@@ -63,11 +64,11 @@ class FaceModel {
   };
   struct PointVertex {  // one of a feature point's three triangle corners
     std::uint32_t vertex;
-    double weight;       // barycentric
+    double weight;  // barycentric
     Vec3 neutral;
     std::array<Vec3, kMuscleCount> displacement;  // at full contraction, per muscle
-    double jaw;          // jaw weight
-    double lid_angle;    // the lid's rotation at full closure (HeadModel::lid_angle)
+    double jaw;                                   // jaw weight
+    double lid_angle;                             // the lid's rotation at full closure (HeadModel::lid_angle)
     std::uint8_t lid_eye;
   };
   const HeadModel& head_;
@@ -81,9 +82,9 @@ class FaceModel {
 
 // The expressions the paper's synthesizer makes by itself (docs/head-model.md lists them).
 enum class Expression { neutral, smile, laugh, fear, sad, anger, disgust, surprise };
-inline constexpr std::array<Expression, 8> kExpressions = {
-    Expression::neutral, Expression::smile, Expression::laugh, Expression::fear,
-    Expression::sad,     Expression::anger, Expression::disgust, Expression::surprise};
+inline constexpr std::array<Expression, 8> kExpressions = {Expression::neutral, Expression::smile,   Expression::laugh,
+                                                           Expression::fear,    Expression::sad,     Expression::anger,
+                                                           Expression::disgust, Expression::surprise};
 std::string_view to_string(Expression e) noexcept;
 Result<Expression> expression_from_name(std::string_view name);
 SynthesisParams expression_params(Expression e) noexcept;

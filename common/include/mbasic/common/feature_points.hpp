@@ -17,11 +17,28 @@
 namespace mbasic {
 
 enum class FeaturePointId : std::uint8_t {
-  brow_r_outer = 0, brow_l_outer, brow_r_mid, brow_l_mid, brow_r_inner, brow_l_inner,
-  eye_r_outer, eye_l_outer, eye_r_inner, eye_l_inner,
-  lid_r_upper, lid_l_upper, lid_r_lower, lid_l_lower,
-  nostril_r, nostril_l,
-  mouth_r, mouth_l, lip_upper_r, lip_upper_l, lip_lower_r, lip_lower_l,
+  brow_r_outer = 0,
+  brow_l_outer,
+  brow_r_mid,
+  brow_l_mid,
+  brow_r_inner,
+  brow_l_inner,
+  eye_r_outer,
+  eye_l_outer,
+  eye_r_inner,
+  eye_l_inner,
+  lid_r_upper,
+  lid_l_upper,
+  lid_r_lower,
+  lid_l_lower,
+  nostril_r,
+  nostril_l,
+  mouth_r,
+  mouth_l,
+  lip_upper_r,
+  lip_upper_l,
+  lip_lower_r,
+  lip_lower_l,
   chin,
   // Profile 1: the outer lip contour, 8 places on the upper lip and 8 on the lower, evenly
   // spaced by arc length between the corners (place k of 8 at (k - 0.5) / 8 of the way from
@@ -39,7 +56,9 @@ inline constexpr std::size_t kMaxPointCount = kFeaturePointCount + kLipContourCo
 // and the lip contour. Profiles nest: a decoder of profile n decodes every profile below.
 enum class PointProfile : std::uint8_t { paper = 0, lip_contour = 1 };
 inline constexpr unsigned kMaxPointProfile = 1;
-constexpr std::size_t point_count(PointProfile p) noexcept { return p == PointProfile::paper ? kFeaturePointCount : kMaxPointCount; }
+constexpr std::size_t point_count(PointProfile p) noexcept {
+  return p == PointProfile::paper ? kFeaturePointCount : kMaxPointCount;
+}
 std::string_view to_string(PointProfile p) noexcept;
 // "0", "1", "paper" or "lip_contour" (a command line's --profile).
 Result<PointProfile> point_profile_from_name(std::string_view name);
@@ -53,13 +72,13 @@ enum class PointGroup : std::uint8_t { brows, eyes, lids, nostrils, mouth, chin,
 
 struct FeaturePointInfo {
   FeaturePointId id;
-  std::string_view name;         // identifier in code, JSON and docs
-  char letter;                   // the paper's letter (S-X and Z are this project's)
+  std::string_view name;  // identifier in code, JSON and docs
+  char letter;            // the paper's letter (S-X and Z are this project's)
   PointGroup group;
   std::string_view description;
   // Nearest iBUG-68 landmarks (0-based, dlib numbering); the point is their mean.
   std::array<std::int8_t, 2> ibug68;  // second entry -1 when a single landmark
-  bool optional;                 // the chin and the lip contour
+  bool optional;                      // the chin and the lip contour
   // Rigid points move with the skull, not with expressions; the pose solvers use them.
   bool rigid;
 };
@@ -79,7 +98,7 @@ constexpr std::size_t index(FeaturePointId id) noexcept { return static_cast<std
 struct FeaturePointSet {
   std::array<Vec2, kMaxPointCount> position{};
   std::array<float, kMaxPointCount> confidence{};  // 0..1, from the analyzer
-  std::uint64_t valid_mask = 0;                     // bit i = point i is valid
+  std::uint64_t valid_mask = 0;                    // bit i = point i is valid
 
   bool valid(FeaturePointId id) const noexcept { return (valid_mask >> index(id)) & 1u; }
   bool valid(std::size_t i) const noexcept { return (valid_mask >> i) & 1u; }

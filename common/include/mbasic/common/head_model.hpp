@@ -58,9 +58,9 @@ Result<std::vector<NamedMesh>> load_mesh_parts(const std::string& path, const Me
 
 struct LinearMuscle {
   Param id;
-  Vec3 attachment;  // V1, on the bone (mm)
-  Vec3 insertion;   // V2, in the skin
-  double zone_rad;  // Omega: half-angle of the zone of influence around V1 -> V2
+  Vec3 attachment;      // V1, on the bone (mm)
+  Vec3 insertion;       // V2, in the skin
+  double zone_rad;      // Omega: half-angle of the zone of influence around V1 -> V2
   double rs_mm, rf_mm;  // radial fall-off starts at Rs and ends at Rf (from V1), Rs < Rf
   double k, ca, cr;     // strength and the paper's angular and radial exponents, in [0.25, 4]
 };
@@ -71,15 +71,15 @@ struct SphincterMuscle {
   Param id;
   Vec3 centre;
   double semi_axis_x_mm, semi_axis_y_mm;
-  double k, ca, cr;  // k in [0.25, 4]: at full contraction and weight 1 the skin moves k / 2
-                     // of the way to the centre (at most all of it)
+  double k, ca, cr;                     // k in [0.25, 4]: at full contraction and weight 1 the skin moves k / 2
+                                        // of the way to the centre (at most all of it)
   double squeeze_x = 1, squeeze_y = 1;  // per-axis share: the eyelids close vertically
 };
 
 struct JawSpec {
-  Vec3 pivot;               // on the axis through both jaw joints
-  Vec3 axis;                // unit; positive rotation opens the mouth
-  double max_angle_rad;     // the opening at jaw = 1
+  Vec3 pivot;            // on the axis through both jaw joints
+  Vec3 axis;             // unit; positive rotation opens the mouth
+  double max_angle_rad;  // the opening at jaw = 1
   // The region the jaw moves: full weight below top_y - blend down to bottom_y + neck_blend,
   // fading to zero over the blends, and in front of front_z (fading over back_blend).
   double top_y, blend, bottom_y, neck_blend, front_z, back_blend;
@@ -97,7 +97,7 @@ struct EyeSpec {
 struct LidSpec {
   bool enabled = false;  // without a "lids" block the sphincter alone narrows the eye
   double fold_mm = 6.0;
-  double meet = 0.3;     // where the margins meet, from the lower (0) to the upper (1)
+  double meet = 0.3;  // where the margins meet, from the lower (0) to the upper (1)
 };
 
 // Regions a renderer paints on the skin (for the synthetic camera).
@@ -143,15 +143,15 @@ struct HeadAnnotation {
   std::array<int, 3> axis_sign{1, 1, 1};
   Vec3 origin_mesh{0.0};
   // Which meshes of a scene file are the head ("source"; empty: the whole file is the skin).
-  std::string skin_part;       // the skin's mesh (or node) name
-  std::string eye_part;        // the eyes' mesh: when named, it places and sizes the eyeballs
+  std::string skin_part;  // the skin's mesh (or node) name
+  std::string eye_part;   // the eyes' mesh: when named, it places and sizes the eyeballs
   double keep_above_y_mm = -std::numeric_limits<double>::infinity();  // a body cut at the neck
   std::array<Vec3, kFeaturePointCount> feature_points{};
-  std::vector<LinearMuscle> linear_muscles;      // the 16, in Param order
-  std::vector<SphincterMuscle> sphincters;       // the 3, in Param order
-  double full_contraction_mm = 7.0;              // a linear muscle's pull at weight 1, k = 1
+  std::vector<LinearMuscle> linear_muscles;  // the 16, in Param order
+  std::vector<SphincterMuscle> sphincters;   // the 3, in Param order
+  double full_contraction_mm = 7.0;          // a linear muscle's pull at weight 1, k = 1
   double lip_line_y_mm = 0, mouth_corner_x_mm = 0, cavity_depth_mm = 30;
-  bool cut_mouth = true;  // false: the mesh's lips are apart already (a slit into a mouth)
+  bool cut_mouth = true;      // false: the mesh's lips are apart already (a slit into a mouth)
   bool mouth_lining = false;  // the mesh has its own mouth behind the lips: no cavity is added
   JawSpec jaw{};
   std::array<EyeSpec, 2> eyes{};  // right, left
@@ -181,15 +181,15 @@ struct HeadModel {
   std::vector<glm::vec3> positions;  // neutral, head frame, mm
   std::vector<glm::vec3> normals;
   std::vector<std::array<std::uint32_t, 3>> triangles;
-  std::vector<MeshPart> part;          // per vertex
-  std::vector<SkinRegion> region;      // per vertex, for painting
-  std::size_t skin_vertices = 0;       // vertices [0, skin_vertices) are skin
-  std::size_t lip_cut_vertices = 0;    // how many vertices the mouth cut duplicated
-  std::vector<float> jaw_weight;       // per vertex: the share of the jaw rotation it follows
+  std::vector<MeshPart> part;        // per vertex
+  std::vector<SkinRegion> region;    // per vertex, for painting
+  std::size_t skin_vertices = 0;     // vertices [0, skin_vertices) are skin
+  std::size_t lip_cut_vertices = 0;  // how many vertices the mouth cut duplicated
+  std::vector<float> jaw_weight;     // per vertex: the share of the jaw rotation it follows
   // Per vertex: the lid rotation (rad, about +x through its eye's centre) at orbicularis
   // oculi 1, positive closing an upper lid, negative a lower one; 0 off the lids.
   std::vector<float> lid_angle;
-  std::vector<std::uint8_t> lid_eye;   // per vertex: 0 right, 1 left (where lid_angle != 0)
+  std::vector<std::uint8_t> lid_eye;  // per vertex: 0 right, 1 left (where lid_angle != 0)
   // The 23 feature points, then the lip contour's 16 places (derived from the mouth's feature
   // points: common/src/head_model.cpp, bind_lip_contour).
   std::array<SurfacePoint, kMaxPointCount> feature_points{};

@@ -18,7 +18,7 @@ std::vector<std::uint32_t> moving_skin_vertices(const FaceModel& face);
 
 // Per vertex of `vertices`, the distance (mm, head frame) between the head deformed by
 // `estimate` and by `truth`; appended to `out`.
-void append_vertex_errors(const FaceModel& face, const std::vector<std::uint32_t>& vertices, const SynthesisParams& estimate,
-                          const SynthesisParams& truth, std::vector<double>& out);
+void append_vertex_errors(const FaceModel& face, const std::vector<std::uint32_t>& vertices,
+                          const SynthesisParams& estimate, const SynthesisParams& truth, std::vector<double>& out);
 
 }  // namespace mbasic

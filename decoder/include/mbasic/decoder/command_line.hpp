@@ -39,38 +39,38 @@ struct StillOptions {  // --render-expression: one image, no network
 
 // The display pipeline: control connection to an encoder, media over UDP, render.
 struct DaemonOptions {
-  std::string connect;                 // the encoder's control address HOST:PORT (or --in-band)
-  bool in_band = false;                // --in-band: no control channel; the stream's own description starts the session
-  std::string janus;                   // --janus URL: watch a Janus mountpoint (implies --in-band)
-  std::uint64_t mountpoint = 1;        // --mountpoint ID
-  std::string janus_secrets;           // --janus-secrets FILE: relay/janus.sh's secrets.env (API secret, pin)
-  int advertise_media_port = 0;        // tell the encoder this port instead of --listen's (a relay or proxy in between)
-  std::string key_file;                // the pre-shared key (docs/protocol.md); none: loopback only
-  bool insecure = false;               // allow a keyless session with a non-loopback encoder
-  std::string multicast_interface;     // the interface (name or IPv4 address) a multicast group is joined on
-  std::string render = "offscreen";    // none | offscreen
-  std::string mode = "phong";          // wireframe | flat | gouraud | phong | textured
-  int msaa = 0;                        // samples a pixel (0: none; 4 costs about 2.8x the render time on llvmpipe)
-  std::string view = "framed";         // framed (the face fills the frame) | camera (the encoder's view)
-  double fps = 30;                     // render ticks per second (the latest parameters each tick)
-  double playout_delay_ms = 33.3;      // how long a packet after a gap waits for the missing one
-  std::string video;                   // write the rendered frames to a video file
-  std::string frames_dir;              // write every --save-every'th rendered frame as PNG here
+  std::string connect;               // the encoder's control address HOST:PORT (or --in-band)
+  bool in_band = false;              // --in-band: no control channel; the stream's own description starts the session
+  std::string janus;                 // --janus URL: watch a Janus mountpoint (implies --in-band)
+  std::uint64_t mountpoint = 1;      // --mountpoint ID
+  std::string janus_secrets;         // --janus-secrets FILE: relay/janus.sh's secrets.env (API secret, pin)
+  int advertise_media_port = 0;      // tell the encoder this port instead of --listen's (a relay or proxy in between)
+  std::string key_file;              // the pre-shared key (docs/protocol.md); none: loopback only
+  bool insecure = false;             // allow a keyless session with a non-loopback encoder
+  std::string multicast_interface;   // the interface (name or IPv4 address) a multicast group is joined on
+  std::string render = "offscreen";  // none | offscreen
+  std::string mode = "phong";        // wireframe | flat | gouraud | phong | textured
+  int msaa = 0;                      // samples a pixel (0: none; 4 costs about 2.8x the render time on llvmpipe)
+  std::string view = "framed";       // framed (the face fills the frame) | camera (the encoder's view)
+  double fps = 30;                   // render ticks per second (the latest parameters each tick)
+  double playout_delay_ms = 33.3;    // how long a packet after a gap waits for the missing one
+  std::string video;                 // write the rendered frames to a video file
+  std::string frames_dir;            // write every --save-every'th rendered frame as PNG here
   int save_every = 1;
-  long frames = 0;                     // stop after this many decoded frames (0: until the encoder ends)
-  std::string params_out;              // JSON lines: every decoded frame's pose and parameters
-  double stats_interval_s = 5;         // a stats line on stderr this often (0: never)
-  std::string record;                  // --record FILE.pcapng: every received datagram
-  bool reconnect = false;              // follow the encoder's next session instead of exiting
-  std::string replay;                  // --replay CAPTURE: decode a pcap/pcapng file instead of the network
-  bool replay_fast = false;            // as fast as possible instead of the capture's pace
-  int replay_port = 0;                 // only UDP datagrams to this port (0: the first RTP stream's)
+  long frames = 0;              // stop after this many decoded frames (0: until the encoder ends)
+  std::string params_out;       // JSON lines: every decoded frame's pose and parameters
+  double stats_interval_s = 5;  // a stats line on stderr this often (0: never)
+  std::string record;           // --record FILE.pcapng: every received datagram
+  bool reconnect = false;       // follow the encoder's next session instead of exiting
+  std::string replay;           // --replay CAPTURE: decode a pcap/pcapng file instead of the network
+  bool replay_fast = false;     // as fast as possible instead of the capture's pace
+  int replay_port = 0;          // only UDP datagrams to this port (0: the first RTP stream's)
 };
 
 struct DecoderOptions {
   std::string listen = "127.0.0.1:0";  // UDP address:port to receive on (port 0: any)
   std::string log_level = "info";
-  std::string head_mesh, head_annotation;   // --head-model, --head-annotation (default head if empty)
+  std::string head_mesh, head_annotation;  // --head-model, --head-annotation (default head if empty)
   std::optional<StillOptions> still;
   DaemonOptions daemon;
 };

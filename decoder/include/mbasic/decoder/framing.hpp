@@ -17,10 +17,10 @@ enum class View { framed, camera };
 Result<View> view_from_name(const std::string& name);  // "framed" | "camera"
 
 struct FramingOptions {
-  double fill = 2.0 / 3.0;     // the face's share (crown to chin) of the frame height
-  double centre_height = 0.45; // where the face's centre sits, from the top (a portrait's: a little high)
-  double drift_time_s = 1.5;   // the low-pass's time constant on the head's position
-  double max_offset = 0.15;    // the drift may move the head's centre this share of the frame from its middle
+  double fill = 2.0 / 3.0;      // the face's share (crown to chin) of the frame height
+  double centre_height = 0.45;  // where the face's centre sits, from the top (a portrait's: a little high)
+  double drift_time_s = 1.5;    // the low-pass's time constant on the head's position
+  double max_offset = 0.15;     // the drift may move the head's centre this share of the frame from its middle
 };
 
 class FramingCamera {
@@ -35,7 +35,7 @@ class FramingCamera {
  private:
   FramingOptions options_;
   PinholeCamera camera_;
-  Vec3 centre_head_{0.0};   // the skin's bounding-box centre, head frame
+  Vec3 centre_head_{0.0};  // the skin's bounding-box centre, head frame
   double distance_mm_ = 600;
   std::optional<Vec3> smoothed_;  // the head centre's direction (x/z, y/z, 1), low-passed
 };

@@ -25,8 +25,8 @@ namespace mbasic::decoder {
 // What a fragment shader does by the mesh part under it. Most of the skin (the head's back
 // and sides, the cheeks, the forehead) lies under no paint and skips the lookup.
 enum class ShadedPart : int { painted_skin = 0, plain_skin, mouth_cavity, eyeball };
-inline constexpr std::array<ShadedPart, 4> kShadedParts = {ShadedPart::painted_skin, ShadedPart::plain_skin, ShadedPart::mouth_cavity,
-                                                           ShadedPart::eyeball};
+inline constexpr std::array<ShadedPart, 4> kShadedParts = {ShadedPart::painted_skin, ShadedPart::plain_skin,
+                                                           ShadedPart::mouth_cavity, ShadedPart::eyeball};
 
 // GLSL 3.30 core and GLSL ES 3.00 alike: the version line (and ES's precision) first, then
 // shader_defines, then the source.
@@ -40,7 +40,8 @@ glm::vec3 skin_colour(SkinRegion region);
 
 struct HeadSurface {
   std::vector<glm::vec3> colours;  // per vertex (attribute 2)
-  std::vector<float> parts;        // per vertex: 0 skin, 1 mouth (cavity, lining, teeth, tongue), 2 and 3 the eyes (attribute 3)
+  std::vector<float>
+      parts;  // per vertex: 0 skin, 1 mouth (cavity, lining, teeth, tongue), 2 and 3 the eyes (attribute 3)
   // The triangles by ShadedPart (of the provoking, last, vertex: the part is flat): part k's
   // are indices [part_first[k], part_first[k + 1]).
   std::vector<std::array<std::uint32_t, 3>> triangles;

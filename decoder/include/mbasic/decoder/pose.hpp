@@ -35,7 +35,8 @@ std::vector<RigidTransform> solve_p3p(const std::array<Vec3, 3>& world, const st
 // a cubic for a degenerate member of the pencil of two conics through the solutions, whose
 // plane pair cuts each solution out with a quadratic; the pose in closed form from the two
 // triangles. No quartic, no SVD: the fast path, tested against solve_p3p.
-std::vector<RigidTransform> solve_p3p_lambda_twist(const std::array<Vec3, 3>& world, const std::array<Vec3, 3>& bearings);
+std::vector<RigidTransform> solve_p3p_lambda_twist(const std::array<Vec3, 3>& world,
+                                                   const std::array<Vec3, 3>& bearings);
 
 // The rigid transform that best maps `from` onto `to` (least squares, Kabsch); needs three
 // or more non-collinear points.
@@ -52,8 +53,8 @@ Result<PoseResult> solve_pose_paper(const PinholeCamera& camera, const FeaturePo
 
 // The points the refined solver uses.
 inline constexpr std::array<FeaturePointId, 8> kRigidPoints = {
-    FeaturePointId::eye_r_outer, FeaturePointId::eye_l_outer, FeaturePointId::eye_r_inner,
-    FeaturePointId::eye_l_inner, FeaturePointId::nostril_r,   FeaturePointId::nostril_l,
+    FeaturePointId::eye_r_outer,  FeaturePointId::eye_l_outer, FeaturePointId::eye_r_inner,
+    FeaturePointId::eye_l_inner,  FeaturePointId::nostril_r,   FeaturePointId::nostril_l,
     FeaturePointId::brow_r_inner, FeaturePointId::brow_l_inner};
 
 // How expressions move the feature points: for each point, its head-frame displacement (mm)
@@ -72,7 +73,7 @@ struct RefineOptions {
   // expression motion seen from the best start (generalised least squares): the pose is
   // taken mostly from the directions expressions do not move.
   const PointMotion* expression = nullptr;
-  bool all_points = false;  // with expression: the fit uses every valid point, not only the rigid ones
+  bool all_points = false;   // with expression: the fit uses every valid point, not only the rigid ones
   double pixel_sigma = 0.5;  // the analyzer's point noise, px
 };
 

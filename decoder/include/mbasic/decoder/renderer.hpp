@@ -22,8 +22,8 @@ namespace mbasic::decoder {
 // and phong: lit per fragment, with highlights.
 enum class RenderMode { wireframe, flat, gouraud, textured, phong };
 inline constexpr std::size_t kRenderModes = 5;
-inline constexpr RenderMode kAllRenderModes[kRenderModes] = {RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud,
-                                                             RenderMode::textured, RenderMode::phong};
+inline constexpr RenderMode kAllRenderModes[kRenderModes] = {
+    RenderMode::wireframe, RenderMode::flat, RenderMode::gouraud, RenderMode::textured, RenderMode::phong};
 Result<RenderMode> render_mode_from_name(std::string_view name);
 std::string_view to_string(RenderMode mode) noexcept;
 
@@ -42,7 +42,8 @@ class HeadRenderer {
   // Uploads the model's topology and colours. The camera fixes the image size; samples > 1
   // multisamples each pixel (antialiased edges; 0 none).
   static constexpr int kMaxSamples = 16;
-  static Result<std::unique_ptr<HeadRenderer>> create(const HeadModel& head, const PinholeCamera& camera, int samples = 0);
+  static Result<std::unique_ptr<HeadRenderer>> create(const HeadModel& head, const PinholeCamera& camera,
+                                                      int samples = 0);
   ~HeadRenderer();
   HeadRenderer(const HeadRenderer&) = delete;
   HeadRenderer& operator=(const HeadRenderer&) = delete;

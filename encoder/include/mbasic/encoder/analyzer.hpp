@@ -30,13 +30,13 @@ namespace mbasic::encoder {
 struct AssumptionReport {
   static constexpr std::uint8_t kA = 1, kB = 2, kC = 4, kD = 8, kE = 16, kAll = 31;
   std::uint8_t checked = kAll;
-  bool face_centred = false;        // (a) the face region covers the image centre
-  bool face_large_enough = false;   // (b) the face covers at least 1/16 of the image
-  bool features_visible = false;    // (c) eyebrows, eyes and mouth were found
-  bool no_dark_glasses = false;     // (d) the eyes are not hidden by one dark region
-  bool axis_upright = false;        // (e) the face's axis is within 90 degrees of vertical
-  double face_area_fraction = 0;    // face region / image area
-  double axis_angle_deg = 0;        // the face axis from vertical (roll), degrees
+  bool face_centred = false;       // (a) the face region covers the image centre
+  bool face_large_enough = false;  // (b) the face covers at least 1/16 of the image
+  bool features_visible = false;   // (c) eyebrows, eyes and mouth were found
+  bool no_dark_glasses = false;    // (d) the eyes are not hidden by one dark region
+  bool axis_upright = false;       // (e) the face's axis is within 90 degrees of vertical
+  double face_area_fraction = 0;   // face region / image area
+  double axis_angle_deg = 0;       // the face axis from vertical (roll), degrees
   // Every assumption the backend checked holds.
   bool all() const noexcept {
     const auto holds = [&](std::uint8_t bit, bool met) { return !(checked & bit) || met; };
@@ -46,12 +46,12 @@ struct AssumptionReport {
 };
 
 struct FaceAnalysis {
-  FeaturePointSet points;      // image pixels; confidence per point in points.confidence
+  FeaturePointSet points;  // image pixels; confidence per point in points.confidence
   AssumptionReport assumptions;
-  bool tracked = false;        // found by the tracking search rather than a full detection
-  cv::Rect face_box;           // the face region's bounding box
+  bool tracked = false;                 // found by the tracking search rather than a full detection
+  cv::Rect face_box;                    // the face region's bounding box
   bool eyes_from_eye_detector = false;  // pfpe: the eyes were found by the eye detector fallback
-  bool from_fallback = false;  // FallbackExtractor: the fallback backend answered, not the primary
+  bool from_fallback = false;           // FallbackExtractor: the fallback backend answered, not the primary
   // mesh: MediaPipe's 468 vertices (frame pixels; z in pixels, towards the camera negative) and
   // the mesh's face score; empty for the other backends.
   std::vector<cv::Point3f> mesh;
@@ -81,18 +81,18 @@ struct PfpeSettings {
   // |Cr - Cr0|, |Cb - Cb0| within this: face colour (8-bit). A pixel darker than the face
   // (down to a third of its luma) is also judged by its chroma scaled up to the face's luma.
   int chroma_tolerance = 14;
-  double dark_fraction = 0.30;      // special objects: luma below this fraction of the face's
+  double dark_fraction = 0.30;     // special objects: luma below this fraction of the face's
   double dark_contrast = 0.40;     // or this fraction of the face's luma darker than its surroundings
-  int lip_cr_offset = 22;           // lips: Cr above the face's by at least this much
-  double lip_point_offset = 0.10;   // lip outline points: this fraction of the mouth width from its centre
-  bool tracking = true;             // search around the previous features instead of detecting
-  int redetect_interval = 60;       // a full detection at least every N frames (0: never forced)
+  int lip_cr_offset = 22;          // lips: Cr above the face's by at least this much
+  double lip_point_offset = 0.10;  // lip outline points: this fraction of the mouth width from its centre
+  bool tracking = true;            // search around the previous features instead of detecting
+  int redetect_interval = 60;      // a full detection at least every N frames (0: never forced)
   // The periodic re-detection on a second thread, beside the tracking: every frame is
   // answered by the tracking search, and the detection's features replace the track's at the
   // first frame after it is done (the daemon's choice: the re-detection is off the frame's
   // latency; the bench's figures are one core's, with this off).
   bool background_redetection = false;
-  double track_margin = 0.18;       // search window margin, as a fraction of the eye distance
+  double track_margin = 0.18;  // search window margin, as a fraction of the eye distance
   // A frame whose tracking search loses the face gets a full detection at once (true), or
   // is no_face at once, "lost its track", and the next call detects (false: the pfpe+dlib
   // daemon's primary, whose detection then runs beside dlib: FallbackExtractor concurrent).
@@ -147,8 +147,8 @@ inline constexpr const char* kDefaultDlibModel = "/usr/share/dlib/shape_predicto
 
 struct DlibSettings {
   std::string model_path = kDefaultDlibModel;
-  int upsample = 0;           // HOG detector pyramid upsampling (1 finds faces down to ~40 px)
-  bool tracking = true;       // reuse the previous face box instead of running the detector
+  int upsample = 0;      // HOG detector pyramid upsampling (1 finds faces down to ~40 px)
+  bool tracking = true;  // reuse the previous face box instead of running the detector
   int redetect_interval = 30;
   // While tracking, every Nth frame the detector checks a crop around the box (0: never):
   // the shape predictor answers in any box, so a face that left would get invented points
@@ -195,8 +195,8 @@ class DlibExtractor final : public FeatureExtractor {
 // track, not detect first (PfpeSettings::detect_when_track_lost false): the loss is the cue.
 class FallbackExtractor final : public FeatureExtractor {
  public:
-  FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback, int retry_interval = 30,
-                    bool concurrent = false);
+  FallbackExtractor(std::unique_ptr<FeatureExtractor> primary, std::unique_ptr<FeatureExtractor> fallback,
+                    int retry_interval = 30, bool concurrent = false);
   Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
   void reset() override;
   std::string_view name() const noexcept override { return name_; }
@@ -213,7 +213,7 @@ class FallbackExtractor final : public FeatureExtractor {
   bool concurrent_;
   std::string name_;
   bool on_fallback_ = false;
-  int frames_on_fallback_ = 0;  // since the primary was last tried
+  int frames_on_fallback_ = 0;           // since the primary was last tried
   std::optional<cv::Rect> primary_box_;  // the primary's face at its last answer
 };
 
@@ -255,7 +255,8 @@ inline constexpr int kClassicWorkingWidth = 640;
 // found again within a sixth of a second at 30 frames/s). max_skip 0: every frame searched.
 class FaceSearchPacer {
  public:
-  explicit FaceSearchPacer(int max_skip, int grace = 3) noexcept : max_skip_(max_skip > 0 ? max_skip : 0), grace_(grace > 0 ? grace : 0) {}
+  explicit FaceSearchPacer(int max_skip, int grace = 3) noexcept
+      : max_skip_(max_skip > 0 ? max_skip : 0), grace_(grace > 0 ? grace : 0) {}
   // Once a frame: whether to search this one.
   bool search_this_frame() noexcept {
     if (to_skip_ == 0) return true;
@@ -285,7 +286,7 @@ FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 // default settings (tracking on unless told otherwise).
 // background_redetection: PfpeSettings::background_redetection (pfpe only).
 Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, bool tracking = true,
-                                                        bool background_redetection = false);
+                                                         bool background_redetection = false);
 
 // What "auto" means for a source (a --source string): the mesh on cameras, video files and
 // GStreamer pipelines, pfpe on the synthetic camera. Any other name is returned as it is.

@@ -119,14 +119,14 @@ inline constexpr const char* kFaceMeshSha256 = "93dbe0ef72cf9ab03737ebd0933132a8
 
 struct MeshSettings {
   MeshModelFiles models = MeshModelFiles::defaults();
-  bool check_checksums = true;     // refuse files whose SHA-256 differs from the set-up's
-  float detection_score = 0.6f;    // BlazeFace: a face at this score or above
-  float nms_iou = 0.3f;            // candidates overlapping more are one face
-  float face_score = 0.5f;         // the mesh's face flag: below this the face is lost
+  bool check_checksums = true;   // refuse files whose SHA-256 differs from the set-up's
+  float detection_score = 0.6f;  // BlazeFace: a face at this score or above
+  float nms_iou = 0.3f;          // candidates overlapping more are one face
+  float face_score = 0.5f;       // the mesh's face flag: below this the face is lost
   // The crop, as a multiple of the face's extent: 1.25 lost faces in fast turns (the issue's
   // prototype), 1.5 is MediaPipe's.
   float crop_scale = 1.5f;
-  bool tracking = true;            // the next crop from this mesh (false: detect every frame)
+  bool tracking = true;  // the next crop from this mesh (false: detect every frame)
   // When the whole frame gives no face, search overlapping magnified tiles too (9 more
   // detector passes: only on frames the search finds nothing in).
   bool tile_search = true;

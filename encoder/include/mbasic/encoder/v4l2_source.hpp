@@ -29,8 +29,8 @@ struct V4l2Options {
 };
 
 struct V4l2Format {
-  std::string fourcc;       // "YUYV", "MJPG", ...
-  std::string description;  // the driver's words
+  std::string fourcc;                      // "YUYV", "MJPG", ...
+  std::string description;                 // the driver's words
   std::vector<std::pair<int, int>> sizes;  // discrete sizes the driver lists (may be empty)
 };
 

@@ -78,7 +78,7 @@ class ArithmeticEncoder {
  public:
   explicit ArithmeticEncoder(BitWriter& out) noexcept : out_(out) {}
   void encode(unsigned bit, BitContext& ctx);
-  void encode_bypass(unsigned bit);  // probability 1/2, no adaptation
+  void encode_bypass(unsigned bit);                         // probability 1/2, no adaptation
   void encode_symbol(unsigned symbol, SymbolContext& ctx);  // symbol < 16
   // Writes the 2 terminating bits (plus pending ones). Call once, last.
   void finish();
@@ -211,8 +211,7 @@ inline void ArithmeticEncoder::finish() {
   emit(low_ < arithmetic_detail::kQuarter ? 0 : 1);
 }
 
-inline ArithmeticDecoder::ArithmeticDecoder(BitReader& in) noexcept
-    : in_(in), start_bit_(in.bit_position()) {
+inline ArithmeticDecoder::ArithmeticDecoder(BitReader& in) noexcept : in_(in), start_bit_(in.bit_position()) {
   std::size_t pos = start_bit_;
   for (; pos & 7; ++pos, ++available_) window_ |= std::uint64_t{in_.bit_at(pos)} << (63 - available_);
   next_byte_ = pos >> 3;

@@ -46,9 +46,9 @@ struct Hello {
   // The point profile (docs/protocol.md section 7): the encoder's stream's; from a decoder,
   // the highest it decodes (profiles nest).
   std::uint8_t profile = 0;
-  SessionNonce nonce{};      // the challenge for the peer, and key derivation input
+  SessionNonce nonce{};          // the challenge for the peer, and key derivation input
   std::uint16_t media_port = 0;  // decoder: its UDP port for a unicast stream (0: multicast)
-  std::string software;      // at most 255 printable ASCII characters
+  std::string software;          // at most 255 printable ASCII characters
 };
 
 // Proof of the pre-shared key: keyed BLAKE2b over the role, the peer's nonce and one's own.
@@ -63,7 +63,7 @@ struct SessionParams {
   std::uint32_t key_interval_ms = 1000;             // 1..60000
   std::uint16_t media_port = 5004;                  // where the encoder sends (unicast) or the group port
   bool secure = true;
-  std::string multicast_group;  // empty for unicast; at most 63 characters
+  std::string multicast_group;                 // empty for unicast; at most 63 characters
   PointProfile profile = PointProfile::paper;  // which points the frames carry
   std::uint8_t tag_bytes = kTagBytes;          // the datagrams' tag: 16, or 10 (80 bits)
 };
@@ -71,8 +71,8 @@ struct SessionParams {
 struct Calibration {
   double fx = 0, fy = 0, cx = 0, cy = 0;
   std::uint16_t width = 0, height = 0;
-  FeaturePointSet neutral;           // the speaker's neutral points, lip contour too (confidences not sent)
-  std::vector<std::uint8_t> jpeg;    // optional neutral frame for texture mapping
+  FeaturePointSet neutral;         // the speaker's neutral points, lip contour too (confidences not sent)
+  std::vector<std::uint8_t> jpeg;  // optional neutral frame for texture mapping
 };
 
 struct KeyFrameRequest {};
@@ -110,8 +110,8 @@ struct StreamPosition {
 };
 
 // The variant's order is the wire's type numbering (index + 1).
-using ControlMessage = std::variant<Hello, Auth, SessionParams, Calibration, KeyFrameRequest, ReceiverReport,
-                                    Bye, StreamPosition>;
+using ControlMessage =
+    std::variant<Hello, Auth, SessionParams, Calibration, KeyFrameRequest, ReceiverReport, Bye, StreamPosition>;
 
 struct ControlLimits {
   std::size_t max_message_bytes = 512 * 1024;  // body cap; a calibration JPEG fits
@@ -120,8 +120,7 @@ struct ControlLimits {
 std::vector<std::uint8_t> serialize(const ControlMessage& message);
 
 // A complete frame (header + body) to a message. Every field is range-checked.
-Result<ControlMessage> parse_control_message(std::span<const std::uint8_t> frame,
-                                             const ControlLimits& limits = {});
+Result<ControlMessage> parse_control_message(std::span<const std::uint8_t> frame, const ControlLimits& limits = {});
 
 // Splits a TCP byte stream into frames. feed() appends bytes; next() yields a complete
 // frame, nothing yet (need more bytes), or an error for an unknown type or an oversized
@@ -140,8 +139,8 @@ class ControlFramer {
 };
 
 // The authentication MAC: role "encoder" or "decoder" proves it knows psk.
-std::array<std::uint8_t, 32> auth_mac(const Key& psk, std::string_view role,
-                                      const SessionNonce& peer_nonce, const SessionNonce& own_nonce);
+std::array<std::uint8_t, 32> auth_mac(const Key& psk, std::string_view role, const SessionNonce& peer_nonce,
+                                      const SessionNonce& own_nonce);
 bool auth_mac_matches(const std::array<std::uint8_t, 32>& a, const std::array<std::uint8_t, 32>& b);
 
 }  // namespace mbasic::protocol

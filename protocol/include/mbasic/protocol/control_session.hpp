@@ -44,13 +44,11 @@ class ControlSession {
 
   // The encoder side: it announces the stream (params, calibration) once authenticated.
   static ControlSession encoder(std::optional<Key> psk, SessionNonce nonce, SessionParams params,
-                                Calibration calibration, SessionClock::time_point now,
-                                ControlTimeouts timeouts = {});
+                                Calibration calibration, SessionClock::time_point now, ControlTimeouts timeouts = {});
   // The decoder side.
   // media_port: the UDP port this decoder receives a unicast stream on (0 for multicast).
-  static ControlSession decoder(std::optional<Key> psk, SessionNonce nonce,
-                                SessionClock::time_point now, ControlTimeouts timeouts = {},
-                                std::uint16_t media_port = 0);
+  static ControlSession decoder(std::optional<Key> psk, SessionNonce nonce, SessionClock::time_point now,
+                                ControlTimeouts timeouts = {}, std::uint16_t media_port = 0);
 
   // A message from the peer. An error ends the session (state closed, a Bye queued).
   Result<void> on_message(const ControlMessage& message, SessionClock::time_point now);

@@ -46,8 +46,8 @@ Result<Calibration> parse_neutral_frame(std::span<const std::uint8_t> bytes);
 
 // The fragments of a description's bytes (at most kMaxFragments; a revision tells one
 // description of a kind from the next).
-Result<std::vector<std::vector<std::uint8_t>>> fragment_description(std::span<const std::uint8_t> bytes, DescriptionKind kind,
-                                                                    std::uint16_t revision);
+Result<std::vector<std::vector<std::uint8_t>>> fragment_description(std::span<const std::uint8_t> bytes,
+                                                                    DescriptionKind kind, std::uint16_t revision);
 
 struct AssembledDescription {
   DescriptionKind kind = DescriptionKind::session;
@@ -75,6 +75,7 @@ class DescriptionAssembler {
 // A description fragment inside a session (the neutral frame's carousel): the neutral frame
 // once its last fragment came (the session's own description, already had, gives nothing);
 // a malformed fragment or frame is refused ([R36], [R37]).
-Result<std::optional<Calibration>> add_carousel_fragment(DescriptionAssembler& carousel, std::span<const std::uint8_t> fragment);
+Result<std::optional<Calibration>> add_carousel_fragment(DescriptionAssembler& carousel,
+                                                         std::span<const std::uint8_t> fragment);
 
 }  // namespace mbasic::protocol

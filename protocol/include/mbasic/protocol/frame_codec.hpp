@@ -41,7 +41,7 @@ struct CodecSettings {
   // before (docs/benchmarks.md, "truth_streams": 1 px with rd_lambda 0.3 is the low-rate
   // point, half the rate, but 3.5 degrees of rotation error from the camera's true points).
   double quant_step_px = 0.25;
-  double key_interval_s = 1.0;  // a key frame at least this often, in (0, 60]
+  double key_interval_s = 1.0;       // a key frame at least this often, in (0, 60]
   Profile profile = Profile::paper;  // which points travel; the others are dropped
   // Encoder only: what a bit is worth in squared quantization steps when choosing a predicted
   // frame's residuals (0: round each to the nearest step), in [0, 100]. In steps, so a rate
@@ -90,7 +90,7 @@ namespace detail {
 struct PointPredictor {
   std::int64_t position_q8 = 0;  // 1/256 quantum
   std::int64_t velocity_q8 = 0;
-  bool seen = false;             // valid at least once since the key frame
+  bool seen = false;  // valid at least once since the key frame
 };
 struct SignedContexts {
   SymbolContext symbol;  // 0, +1, -1, ..., +7, -7, escape
@@ -145,7 +145,8 @@ class FrameEncoder {
 class FrameDecoder {
  public:
   // profile: the session's (SessionParams); a payload of another profile is refused ([R3]).
-  explicit FrameDecoder(CodecLimits limits = {}, Profile profile = Profile::paper) : limits_(limits), profile_(profile) {}
+  explicit FrameDecoder(CodecLimits limits = {}, Profile profile = Profile::paper)
+      : limits_(limits), profile_(profile) {}
 
   // Decodes one payload. On any error the state is unchanged, and the error names the rule
   // of docs/protocol.md (Error::detail = n of [Rn]). A predicted frame whose reference is

@@ -14,12 +14,12 @@
 namespace mbasic::protocol {
 
 struct RateControlSettings {
-  double target_kbps = 0;           // the payload rate to hold, > 0
-  double min_step_px = 1.0 / 16;    // the finest step the control may choose
-  double max_step_px = 2.0;         // the coarsest (the codec's limit is 255/64)
-  double kbps_per_octave = 1.3;     // the rate's fall per doubling of the step (the bench's streams: 1.1-1.7)
-  double damping = 0.7;             // the share of the estimated correction applied each interval
-  double min_window_s = 0.4;        // a shorter interval (a requested key frame) is not measured
+  double target_kbps = 0;         // the payload rate to hold, > 0
+  double min_step_px = 1.0 / 16;  // the finest step the control may choose
+  double max_step_px = 2.0;       // the coarsest (the codec's limit is 255/64)
+  double kbps_per_octave = 1.3;   // the rate's fall per doubling of the step (the bench's streams: 1.1-1.7)
+  double damping = 0.7;           // the share of the estimated correction applied each interval
+  double min_window_s = 0.4;      // a shorter interval (a requested key frame) is not measured
 };
 Result<void> validate(const RateControlSettings& settings);
 

@@ -19,7 +19,8 @@ class ReorderBuffer {
   // whatever the delay.
   static constexpr std::size_t kDefaultCapacity = 64;
 
-  explicit ReorderBuffer(std::int64_t delay_us = 0, std::size_t capacity = kDefaultCapacity) : delay_us_(delay_us), capacity_(capacity) {}
+  explicit ReorderBuffer(std::int64_t delay_us = 0, std::size_t capacity = kDefaultCapacity)
+      : delay_us_(delay_us), capacity_(capacity) {}
 
   // A new stream: nothing held; the first item pushed (or start_at) sets the expected number.
   void reset(std::int64_t delay_us) {
@@ -48,7 +49,8 @@ class ReorderBuffer {
     if (waiting_.empty()) return std::nullopt;
     auto it = waiting_.begin();
     const bool in_order = it->first == *next_;
-    if (!in_order && !all && now_us - it->second.arrival_us < delay_us_ && waiting_.size() < capacity_) return std::nullopt;
+    if (!in_order && !all && now_us - it->second.arrival_us < delay_us_ && waiting_.size() < capacity_)
+      return std::nullopt;
     Released r{std::move(it->second.item), it->second.arrival_us, !in_order};
     next_ = it->first + 1;
     waiting_.erase(it);

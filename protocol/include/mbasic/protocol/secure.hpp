@@ -47,7 +47,8 @@ std::array<std::uint8_t, 12> media_nonce(std::uint32_t ssrc, std::uint64_t exten
 // ChaCha20-Poly1305-IETF's tag over associated data and ciphertext (RFC 8439 2.8), computed
 // apart so a truncated tag can be checked; equal to libsodium's (tests).
 std::array<std::uint8_t, kTagBytes> aead_tag(const Key& key, const std::array<std::uint8_t, 12>& nonce,
-                                             std::span<const std::uint8_t> ad, std::span<const std::uint8_t> ciphertext);
+                                             std::span<const std::uint8_t> ad,
+                                             std::span<const std::uint8_t> ciphertext);
 
 // The sender: builds datagrams RTP header || (sealed) payload.
 class PacketSealer {
@@ -59,8 +60,7 @@ class PacketSealer {
   // tag_bytes: kTagBytes or kShortTagBytes (the session's, SessionParams).
   PacketSealer(std::optional<Key> key, std::uint32_t ssrc, std::uint64_t first_extended,
                std::uint8_t payload_type = kDefaultPayloadType, std::size_t tag_bytes = kTagBytes);
-  Result<std::vector<std::uint8_t>> seal(std::span<const std::uint8_t> payload,
-                                         std::uint32_t timestamp, bool marker);
+  Result<std::vector<std::uint8_t>> seal(std::span<const std::uint8_t> payload, std::uint32_t timestamp, bool marker);
   // A fragment of the stream's description (description.hpp) in the next sequence number:
   // payload type 127, the clear prefix (version, the encoder's nonce, the rollover count)
   // authenticated with the header, the fragment sealed, always the full 16-byte tag.
@@ -71,8 +71,9 @@ class PacketSealer {
 
  private:
   // The datagram: header, the clear prefix (authenticated), the payload sealed, tag_bytes of tag.
-  Result<std::vector<std::uint8_t>> seal_with(std::span<const std::uint8_t> payload, std::uint32_t timestamp, bool marker,
-                                              std::uint8_t payload_type, std::span<const std::uint8_t> prefix, std::size_t tag_bytes);
+  Result<std::vector<std::uint8_t>> seal_with(std::span<const std::uint8_t> payload, std::uint32_t timestamp,
+                                              bool marker, std::uint8_t payload_type,
+                                              std::span<const std::uint8_t> prefix, std::size_t tag_bytes);
   std::optional<Key> key_;
   std::uint32_t ssrc_;
   std::uint64_t next_ext_;
@@ -122,8 +123,8 @@ Result<OpenedDescription> open_description(std::span<const std::uint8_t> datagra
 // only when the packet's tag verifies there, so a forged jump moves nothing.
 class PacketOpener {
  public:
-  PacketOpener(std::optional<Key> key, std::uint32_t ssrc,
-               std::uint8_t payload_type = kDefaultPayloadType, std::size_t tag_bytes = kTagBytes);
+  PacketOpener(std::optional<Key> key, std::uint32_t ssrc, std::uint8_t payload_type = kDefaultPayloadType,
+               std::size_t tag_bytes = kTagBytes);
   // Order: RTP header rules, SSRC and payload type, replay window, tag; only then the
   // replay window and the sequence statistics move. Description datagrams (payload type 127,
   // the stream's sequence numbers) open too, marked; their prefix also places them.
@@ -150,6 +151,5 @@ class PacketOpener {
   std::optional<std::uint64_t> position_;
   std::uint64_t rejected_ = 0, auth_failures_ = 0, replays_ = 0;
 };
-
 
 }  // namespace mbasic::protocol

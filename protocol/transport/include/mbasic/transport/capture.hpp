@@ -19,11 +19,11 @@ namespace mbasic::transport {
 
 // Link-layer types (the LINKTYPE_ values of pcap files) this reader understands.
 enum class LinkType : int {
-  null = 0,          // BSD loopback: 4-byte address family, host byte order
-  ethernet = 1,      // with 802.1Q VLAN tags
-  raw = 101,         // raw IPv4 or IPv6
-  linux_sll = 113,   // Linux cooked v1 (tcpdump -i any)
-  loop = 108,        // OpenBSD loopback: 4-byte address family, network byte order
+  null = 0,         // BSD loopback: 4-byte address family, host byte order
+  ethernet = 1,     // with 802.1Q VLAN tags
+  raw = 101,        // raw IPv4 or IPv6
+  linux_sll = 113,  // Linux cooked v1 (tcpdump -i any)
+  loop = 108,       // OpenBSD loopback: 4-byte address family, network byte order
   ipv4 = 228,
   ipv6 = 229,
   linux_sll2 = 276,  // Linux cooked v2 (tshark -i any)
@@ -81,7 +81,8 @@ class PcapngWriter {
   ~PcapngWriter();
   PcapngWriter(const PcapngWriter&) = delete;
   PcapngWriter& operator=(const PcapngWriter&) = delete;
-  Result<void> write_udp(std::int64_t time_us, const Endpoint& from, const Endpoint& to, std::span<const std::uint8_t> payload);
+  Result<void> write_udp(std::int64_t time_us, const Endpoint& from, const Endpoint& to,
+                         std::span<const std::uint8_t> payload);
 
  private:
   PcapngWriter() = default;
@@ -99,7 +100,7 @@ struct SessionDescription {
   std::uint8_t payload_type = protocol::kDefaultPayloadType;
   bool secure = false;
   protocol::SessionNonce encoder_nonce{};
-  protocol::Calibration camera;  // intrinsics and size only
+  protocol::Calibration camera;                  // intrinsics and size only
   std::optional<std::uint64_t> stream_position;  // < 2^48; absent in older captures
   PointProfile profile = PointProfile::paper;    // " profile=N" (absent: 0)
   std::size_t tag_bytes = protocol::kTagBytes;   // " tag=10" (absent: 16)

@@ -49,8 +49,7 @@ class ControlServer {
   };
 
   // Listens at once; a port in use is a clear error.
-  static Result<std::unique_ptr<ControlServer>> start(boost::asio::io_context& io, Config config,
-                                                      Callbacks callbacks);
+  static Result<std::unique_ptr<ControlServer>> start(boost::asio::io_context& io, Config config, Callbacks callbacks);
   ~ControlServer();
   Endpoint local_endpoint() const;
   // The extended sequence number of the stream's next datagram, told to every decoder at its
@@ -78,7 +77,7 @@ class ControlClient {
  public:
   struct Callbacks {
     std::function<void(const protocol::SessionParams&, const protocol::Calibration&,
-                        std::optional<protocol::Key> media_key)>
+                       std::optional<protocol::Key> media_key)>
         on_established;
     std::function<void(const Error& why)> on_closed;
     // A StreamPosition after the handshake (the one that came with it: stream_position()).

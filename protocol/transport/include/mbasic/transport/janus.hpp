@@ -19,11 +19,11 @@
 namespace mbasic::transport {
 
 struct JanusOptions {
-  std::string url;             // Janus's HTTP API: http://HOST:PORT/janus (plain HTTP)
+  std::string url;  // Janus's HTTP API: http://HOST:PORT/janus (plain HTTP)
   std::uint64_t mountpoint = 1;
-  std::string api_secret;      // relay/janus.sh's API_SECRET (empty: none)
-  std::string pin;             // the mountpoint's PIN (empty: none)
-  bool resubscribe = false;    // a lost subscription (Janus restarted, the path gone) is watched again, every 2 s
+  std::string api_secret;    // relay/janus.sh's API_SECRET (empty: none)
+  std::string pin;           // the mountpoint's PIN (empty: none)
+  bool resubscribe = false;  // a lost subscription (Janus restarted, the path gone) is watched again, every 2 s
 };
 
 // The API_SECRET and PIN of relay/janus.sh's secrets.env (NAME=value lines).
@@ -52,8 +52,9 @@ class JanusReceiver {
   // and delivers messages until stop();
   // a failure later (Janus gone, the peer connection failed) comes to on_failure, or with
   // resubscribe to on_notice while it watches again. The handlers run on io.
-  static Result<std::unique_ptr<JanusReceiver>> start(boost::asio::io_context& io, const JanusOptions& o, Handler on_datagram,
-                                                      FailureHandler on_failure, NoticeHandler on_notice = {});
+  static Result<std::unique_ptr<JanusReceiver>> start(boost::asio::io_context& io, const JanusOptions& o,
+                                                      Handler on_datagram, FailureHandler on_failure,
+                                                      NoticeHandler on_notice = {});
   ~JanusReceiver();
   void stop();
 

@@ -37,8 +37,8 @@ Result<Endpoint> parse_multicast_group(const std::string& text);
 class MediaSender {
  public:
   // Opens a socket for the address family of `family_of`; multicast_hops applies to groups.
-  static Result<MediaSender> open(boost::asio::io_context& io, const Endpoint& family_of,
-                                  int multicast_hops = 1, MulticastInterface interface = {});
+  static Result<MediaSender> open(boost::asio::io_context& io, const Endpoint& family_of, int multicast_hops = 1,
+                                  MulticastInterface interface = {});
   void add_destination(const Endpoint& to);
   void remove_destination(const Endpoint& to);
   std::size_t destination_count() const noexcept { return destinations_.size(); }
