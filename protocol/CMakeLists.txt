@@ -14,10 +14,12 @@ target_include_directories(mbasic_protocol PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/in
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET GLOBAL libsodium)
 target_link_libraries(mbasic_protocol PUBLIC mbasic::common PRIVATE PkgConfig::SODIUM mbasic_warnings)
-# libsodium's few primitives written out (the browser viewer's WebAssembly has no libsodium;
-# decoder/web/). Natively only its test links it.
-add_library(mbasic_portable_crypto STATIC src/portable_crypto.cpp)
-target_include_directories(mbasic_portable_crypto PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/src)
+# protocol/portable: libsodium's few primitives written out, and shim/sodium.h, which puts them
+# under libsodium's names for a build that has no libsodium (the browser viewer's WebAssembly,
+# decoder/web/, takes both from here: MBASIC_PORTABLE_SHIM_DIR). Natively only its test links it.
+add_library(mbasic_portable_crypto STATIC portable/portable_crypto.cpp)
+target_include_directories(mbasic_portable_crypto PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/portable)
+set_target_properties(mbasic_portable_crypto PROPERTIES MBASIC_PORTABLE_SHIM_DIR ${CMAKE_CURRENT_SOURCE_DIR}/portable/shim)
 target_link_libraries(mbasic_portable_crypto PRIVATE mbasic_warnings)
 # GCC 12 reports false "maybe uninitialized" warnings when variants of aggregates move
 # (a known false positive of that compiler); the rest of the warning set stays on.

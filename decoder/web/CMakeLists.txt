@@ -20,6 +20,9 @@ foreach(f ${MBASIC_JANUS_JS} ${MBASIC_ADAPTER_JS})
 endforeach()
 
 set(web_out ${MBASIC_BUILD_DATA_DIR}/web)
+# protocol/ without libsodium: its portable crypto, and the shim that stands in for <sodium.h>.
+get_target_property(portable_dir mbasic_portable_crypto INTERFACE_INCLUDE_DIRECTORIES)
+get_target_property(portable_shim mbasic_portable_crypto MBASIC_PORTABLE_SHIM_DIR)
 set(src ${PROJECT_SOURCE_DIR})
 set(web_sources
   ${src}/common/src/camera.cpp ${src}/common/src/data_dir.cpp ${src}/common/src/face_model.cpp ${src}/common/src/feature_points.cpp
@@ -27,7 +30,7 @@ set(web_sources
   ${src}/common/src/mesh_io.cpp ${src}/common/src/params.cpp ${src}/common/src/result.cpp
   ${src}/protocol/src/arithmetic_coder.cpp ${src}/protocol/src/bit_io.cpp ${src}/protocol/src/control.cpp
   ${src}/protocol/src/description.cpp ${src}/protocol/src/frame_codec.cpp ${src}/protocol/src/rtp.cpp ${src}/protocol/src/secure.cpp
-  ${src}/protocol/src/portable_crypto.cpp
+  ${portable_dir}/portable_crypto.cpp
   ${src}/decoder/src/framing.cpp ${src}/decoder/src/head_look.cpp ${src}/decoder/src/muscles.cpp ${src}/decoder/src/pose.cpp
   ${src}/decoder/src/reconstruction.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/web_head.cpp ${CMAKE_CURRENT_SOURCE_DIR}/web_viewer.cpp ${CMAKE_CURRENT_SOURCE_DIR}/wasm_api.cpp
@@ -39,8 +42,8 @@ file(MAKE_DIRECTORY ${web_include})
 file(CREATE_LINK /usr/include/glm ${web_include}/glm SYMBOLIC)
 file(CREATE_LINK /usr/include/nlohmann ${web_include}/nlohmann SYMBOLIC)
 set(web_flags -std=c++20 -O2 -DNDEBUG -DGLM_FORCE_RADIANS -DGLM_FORCE_SILENT_WARNINGS -fexceptions
-  -I${CMAKE_CURRENT_SOURCE_DIR}/shim -I${CMAKE_CURRENT_SOURCE_DIR} -I${src}/common/include -I${CMAKE_BINARY_DIR}/common/include
-  -I${src}/protocol/include -I${src}/protocol/src -I${src}/decoder/include -isystem ${web_include} -isystem /usr/include/eigen3)
+  -I${portable_shim} -I${portable_dir} -I${CMAKE_CURRENT_SOURCE_DIR} -I${src}/common/include -I${CMAKE_BINARY_DIR}/common/include
+  -I${src}/protocol/include -I${src}/decoder/include -isystem ${web_include} -isystem /usr/include/eigen3)
 set(web_link -sMODULARIZE=1 -sEXPORT_NAME=createMbasicViewer -sENVIRONMENT=web -sALLOW_MEMORY_GROWTH=1
   -sEXPORTED_RUNTIME_METHODS=UTF8ToString,stringToUTF8,lengthBytesUTF8 -sEXPORTED_FUNCTIONS=_malloc,_free)
 add_custom_command(

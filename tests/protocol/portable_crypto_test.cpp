@@ -1,4 +1,4 @@
-// The portable primitives (the browser viewer's, protocol/src/portable_crypto.hpp) against
+// The portable primitives (the browser viewer's, protocol/portable/portable_crypto.hpp) against
 // libsodium on random inputs of every awkward length, and against the RFCs' own vectors.
 #include "portable_crypto.hpp"
 

@@ -1,5 +1,5 @@
 #pragma once
-// The browser build's libsodium: the calls protocol/ makes, on protocol/src/portable_crypto
+// The browser build's libsodium: the calls protocol/ makes, on protocol/portable/portable_crypto
 // (RFC 8439, RFC 7693; tested against libsodium natively). Only the WebAssembly build puts
 // this folder on its include path.
 #include <sys/random.h>
