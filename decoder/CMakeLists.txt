@@ -14,7 +14,8 @@ add_library(mbasic_decoder
   src/muscles.cpp
   src/pose.cpp
   src/reconstruction.cpp
-  src/speaker.cpp)
+  src/speaker.cpp
+  src/stream_player.cpp)
 add_library(mbasic::decoder ALIAS mbasic_decoder)
 target_include_directories(mbasic_decoder PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(mbasic_decoder PUBLIC mbasic::common mbasic::protocol

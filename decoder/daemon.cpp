@@ -30,8 +30,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 namespace asio = boost::asio;
 
-int fail(const Error& e, int code) { return report_failure(e, code); }
-
 constexpr auto kTickPeriod = std::chrono::milliseconds(5);        // the jitter buffer's and concealment's clock
 constexpr auto kReportPeriod = std::chrono::milliseconds(500);    // receiver report numbers and the stats line
 constexpr auto kReconnectDelay = std::chrono::milliseconds(500);  // --reconnect: the next try
@@ -59,15 +57,11 @@ Result<DecoderNetwork> network_setup(const DecoderOptions& o, int& code) {
     if (!server) return code = 2, server.error();
     n.server = *server;
   }
-  if (!d.key_file.empty()) {
-    auto k = protocol::load_key_file(d.key_file);
-    if (!k) return code = 10, k.error();
-    n.psk = *k;
-  }
   // In band, whoever can send to the listening socket could start a session: without a key,
   // only on loopback (or --insecure), as towards an encoder.
-  if (auto ok = transport::check_security_policy(d.in_band ? n.listen : n.server, n.psk.has_value(), d.insecure); !ok)
-    return code = 10, ok.error();
+  auto key = transport::load_session_key(d.key_file, d.in_band ? n.listen : n.server, d.insecure);
+  if (!key) return code = 10, key.error();
+  n.psk = *key;
   // Through a relay anyone may have sent the stream: a key, or --insecure.
   if (!d.janus.empty() && !n.psk && !d.insecure)
     return code = 10,
@@ -142,7 +136,14 @@ class DisplayDaemon {
                       std::optional<protocol::Key> key) {
     if (!p.multicast_group.empty() && !join_group(p)) return;
     int code = 0;
-    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, c, key, code, p.tag_bytes); !ok) {
+    StreamSession session;
+    session.ssrc = p.ssrc;
+    session.payload_type = p.payload_type;
+    session.profile = p.profile;
+    session.tag_bytes = p.tag_bytes;
+    session.calibration = c;
+    session.media_key = key;
+    if (auto ok = play_.start_session(session, code); !ok) {
       logger_.log(LogLevel::error, "%s", ok.error().message.c_str());
       stop(code);
       return;
@@ -299,65 +300,45 @@ class DisplayDaemon {
           std::chrono::duration_cast<std::chrono::microseconds>(std::chrono::system_clock::now().time_since_epoch());
       (void)recorder_->write_udp(wall.count(), from, local_, datagram);
     }
-    if (d_.in_band && !in_band_datagram(datagram)) return;
-    after_playout(play_.on_datagram(datagram, recv_us));
-    if (d_.frames > 0 && static_cast<long>(play_.counters().decoded) >= d_.frames) stop(0);
+    const auto outcome = play_.on_datagram(datagram, recv_us);
+    if (d_.in_band && !in_band(outcome)) return;
+    after_playout(outcome);
+    if (d_.frames > 0 && static_cast<long>(play_.counters().stream.decoded) >= d_.frames) stop(0);
   }
 
-  // --- In band (--in-band): the stream's description starts a session, and a description
-  // of another SSRC (the encoder restarted) the next; until then nothing can be checked.
-  // True when the datagram goes on to the playout. ---
-  bool in_band_datagram(std::span<const std::uint8_t> datagram) {
-    const auto header = protocol::parse_rtp_header(datagram);
-    const bool description = header && header->payload_type == protocol::kDescriptionPayloadType;
-    if (play_.in_session() && (!description || header->ssrc == play_.ssrc())) return true;
-    if (!description) {
-      play_.count_unplayed(false);  // before the description: cannot be checked, and needs it
+  // --- In band (--in-band): the stream's description starts a session (the playout's
+  // StreamPlayer reads it), and a description of another SSRC the next; until then nothing can
+  // be checked. False when the run stops. ---
+  bool in_band(Playout::Outcome outcome) {
+    if (const auto& failed = play_.failure()) {  // a session the display cannot follow
+      logger_.log(LogLevel::error, "%s", failed->second.message.c_str());
+      stop(failed->first);
       return false;
     }
-    auto opened = protocol::open_description(datagram, net_.psk);
-    if (!opened) return refuse_description(opened.error());
-    auto whole = assembler_.add(opened->fragment);
-    if (!whole) return refuse_description(whole.error());
-    if (!*whole || (*whole)->kind != protocol::DescriptionKind::session) {
-      play_.count_unplayed(false);  // a fragment (more to come), or the neutral frame's: the session first
-      return false;
+    if (outcome == Playout::Outcome::rejected && !play_.in_session()) {
+      // A wrong key (or a forger) sends many: counted, a line every few seconds.
+      if (Clock::now() - refused_logged_ > kRefusedLogInterval) {
+        logger_.log(LogLevel::warn, "stream description refused: %s (%llu datagrams refused so far)",
+                    play_.last_refusal().message.c_str(),
+                    static_cast<unsigned long long>(play_.counters().stream.rejected));
+        refused_logged_ = Clock::now();
+      }
+      return true;
     }
-    auto described = protocol::parse_description((*whole)->bytes);
-    if (!described) return refuse_description(described.error());
-    if (described->params.ssrc != opened->ssrc || described->params.secure != net_.psk.has_value())
-      return refuse_description(make_error(ErrorCode::malformed_packet,
-                                           "[R37] description: names another SSRC or security than its datagram's"));
-    const auto& p = described->params;
-    int code = 0;
-    if (auto ok = play_.start_session(p.ssrc, p.payload_type, p.profile, described->calibration, opened->media_key,
-                                      code, p.tag_bytes);
-        !ok) {
-      logger_.log(LogLevel::error, "%s", ok.error().message.c_str());
-      stop(code);
-      return false;
+    if (outcome != Playout::Outcome::session) return true;
+    const StreamSession& s = play_.session();
+    const protocol::Calibration& c = s.calibration;
+    if (!d_.record.empty() && !recorder_) {
+      protocol::SessionParams p;
+      p.ssrc = s.ssrc;
+      p.payload_type = s.payload_type;
+      p.profile = s.profile;
+      p.tag_bytes = s.tag_bytes;
+      if (!open_recording(p, c, s.media_key, s.encoder_nonce, s.described_at)) return false;
     }
-    // Its next datagram is the stream's next: a place even past the first sequence cycle.
-    play_.set_stream_position(opened->extended_sequence + 1);
-    play_.count_unplayed(false);
-    if (!d_.record.empty() && !recorder_ &&
-        !open_recording(p, described->calibration, opened->media_key, opened->encoder_nonce, opened->extended_sequence))
-      return false;
-    logger_.log(LogLevel::info, "session from the stream's description (ssrc %08x, %s, %ux%u)", p.ssrc,
-                opened->media_key ? "authenticated" : "unauthenticated", described->calibration.width,
-                described->calibration.height);
-    return false;
-  }
-
-  // A wrong key (or a forger) sends many: counted, a line every few seconds.
-  bool refuse_description(const Error& why) {
-    play_.count_unplayed(true);
-    if (Clock::now() - refused_logged_ > kRefusedLogInterval) {
-      logger_.log(LogLevel::warn, "stream description refused: %s (%llu datagrams refused so far)", why.message.c_str(),
-                  static_cast<unsigned long long>(play_.counters().rejected));
-      refused_logged_ = Clock::now();
-    }
-    return false;
+    logger_.log(LogLevel::info, "session from the stream's description (ssrc %08x, %s, %ux%u)", s.ssrc,
+                s.media_key ? "authenticated" : "unauthenticated", c.width, c.height);
+    return true;
   }
 
   // --- The playout's key-frame requests: a predicted frame whose reference we lack asks
@@ -379,6 +360,11 @@ class DisplayDaemon {
     tick_timer_.async_wait([this](const boost::system::error_code& ec) {
       if (ec || stopping_) return;
       after_playout(play_.on_tick(steady_now_us()));
+      // --stop-after counts the frames a tick plays too (a joined datagram's later ones).
+      if (d_.frames > 0 && static_cast<long>(play_.counters().stream.decoded) >= d_.frames) {
+        stop(0);
+        return;
+      }
       if (play_.in_session() && Clock::now() - play_.last_render() > period_ * 3 / 2) play_.render_held();
       if (play_.poll_window()) {
         stop(0);  // the user closed the window
@@ -406,8 +392,8 @@ class DisplayDaemon {
     r.highest_sequence = static_cast<std::uint32_t>(seq.highest_extended());
     r.cumulative_lost = static_cast<std::int32_t>(std::max<std::int64_t>(0, seq.lost()));
     r.late = static_cast<std::uint32_t>(seq.late());
-    r.duplicates = static_cast<std::uint32_t>(seq.duplicates() + n.replayed);
-    r.rejected = static_cast<std::uint32_t>(n.rejected);
+    r.duplicates = static_cast<std::uint32_t>(seq.duplicates() + n.stream.replayed);
+    r.rejected = static_cast<std::uint32_t>(n.stream.rejected);
     if (client_) client_->set_report(r);
     // A jump beyond the dropout that a datagram's tag (or the stream position) proved.
     if (seq.resyncs() < resyncs_logged_) resyncs_logged_ = 0, lost_at_resync_ = 0;  // a new session
@@ -424,8 +410,9 @@ class DisplayDaemon {
     const double dt = std::chrono::duration<double>(Clock::now() - last_stats_).count();
     if (d_.stats_interval_s <= 0 || dt < d_.stats_interval_s) return;
     logger_.log(LogLevel::info, "%.1f decoded/s, %.1f rendered/s, %.2f kbit/s wire, %llu rejected, %lld lost",
-                (n.decoded - at_last_stats_.decoded) / dt, (n.rendered - at_last_stats_.rendered) / dt,
-                (n.wire_bytes - at_last_stats_.wire_bytes) * 8 / dt / 1000, static_cast<unsigned long long>(n.rejected),
+                (n.stream.decoded - at_last_stats_.stream.decoded) / dt, (n.rendered - at_last_stats_.rendered) / dt,
+                (n.stream.wire_bytes - at_last_stats_.stream.wire_bytes) * 8 / dt / 1000,
+                static_cast<unsigned long long>(n.stream.rejected),
                 static_cast<long long>(play_.sequence() ? std::max<std::int64_t>(0, play_.sequence()->lost()) : 0));
     last_stats_ = Clock::now();
     at_last_stats_ = n;
@@ -445,7 +432,6 @@ class DisplayDaemon {
   const std::chrono::microseconds period_;  // a frame period at --fps
   std::shared_ptr<transport::ControlClient> client_;
   std::unique_ptr<transport::PcapngWriter> recorder_;
-  protocol::DescriptionAssembler assembler_;  // --in-band
   Clock::time_point refused_logged_{};
   int exit_code_ = 0;
   bool stopping_ = false;
@@ -460,16 +446,11 @@ class DisplayDaemon {
 
 }  // namespace
 
-int report_failure(const Error& e, int code) {
-  std::fprintf(stderr, "mbasic-decoder: %s\n", e.message.c_str());
-  return code;
-}
-
 int run_display_pipeline(const DecoderOptions& o) {
   int code = 0;
   auto net = network_setup(o, code);
   if (!net) return fail(net.error(), code);
-  auto playout = Playout::create(o, code);
+  auto playout = Playout::create(o, net->psk, code);
   if (!playout) return fail(playout.error(), code);
   asio::io_context io;
   std::unique_ptr<transport::MediaReceiver> receiver;

@@ -21,10 +21,7 @@
 
 namespace {
 
-int fail(const mbasic::Error& e, int code) {
-  std::fprintf(stderr, "mbasic-decoder: %s\n", e.message.c_str());
-  return code;
-}
+using mbasic::decoder::fail;
 
 // The speaker's neutral points, one JSON object in the form of ../shared/FEATURE-POINTS.md.
 mbasic::Result<mbasic::FeaturePointSet> read_points(const std::string& path) {

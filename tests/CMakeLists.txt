@@ -163,6 +163,7 @@ set_tests_properties(codec_microbench PROPERTIES LABELS bench)
 mbasic_add_test(decoder_test unit
   decoder/framing_test.cpp
   decoder/playout_test.cpp
+  decoder/stream_player_test.cpp
   decoder/muscles_test.cpp
   decoder/pose_test.cpp
   decoder/reconstruction_test.cpp
@@ -511,4 +512,17 @@ if(MBASIC_CLANG_FORMAT)
   add_test(NAME code_format COMMAND ${CMAKE_COMMAND} -DCLANG_FORMAT=${MBASIC_CLANG_FORMAT}
            -DSOURCE_DIR=${PROJECT_SOURCE_DIR} -P ${CMAKE_CURRENT_SOURCE_DIR}/check_format.cmake)
   set_tests_properties(code_format PROPERTIES LABELS unit)
+endif()
+
+# Both viewers on recorded streams give exactly the frames they gave before their receive paths
+# became one (tests/data/stream/).
+mbasic_add_test(stream_golden_test integration
+  integration/stream_golden_test.cpp)
+target_link_libraries(stream_golden_test PRIVATE mbasic_web_viewer mbasic::transport nlohmann_json::nlohmann_json)
+target_include_directories(stream_golden_test PRIVATE support)
+target_compile_definitions(stream_golden_test PRIVATE MBASIC_BIN_DIR="${CMAKE_BINARY_DIR}/bin"
+                           MBASIC_TEST_DATA="${CMAKE_CURRENT_SOURCE_DIR}/data")
+add_dependencies(stream_golden_test mbasic-decoder mbasic_web)
+if(MBASIC_SANITIZE)  # the decoder's process, as the other daemon tests run it
+  set_tests_properties(stream_golden_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()

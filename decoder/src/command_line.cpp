@@ -75,7 +75,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--connect", d.connect, "the encoder's control channel HOST:PORT (starts the display pipeline)");
   app.add_flag(
       "--in-band", d.in_band,
-      "no control channel: start from the stream's own description (an encoder's --describe-every; a viewer behind a relay)");
+      "no control channel: start from the stream's own description (an encoder's --describe-every; a viewer behind a relay; with --replay, a capture of such a stream)");
   auto* janus = app.add_option(
       "--janus", d.janus,
       "watch the stream through Janus: its HTTP API, http://HOST:PORT/janus (WebRTC; implies --in-band)");
@@ -177,11 +177,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
     return make_error(
         ErrorCode::parse_error,
         "mbasic-decoder: --in-band takes the session from the stream, --connect from the encoder: one of them");
-  if (d.in_band && (d.advertise_media_port || (d.reconnect && d.janus.empty()) || !d.replay.empty()))
+  if (d.in_band &&
+      (d.advertise_media_port || (d.reconnect && d.janus.empty()) || (!d.replay.empty() && !d.janus.empty())))
     return make_error(
         ErrorCode::parse_error,
         "mbasic-decoder: --in-band has no control channel (no --advertise-media-port, --reconnect: it follows a new session "
-        "by itself; with --janus, --reconnect watches again when Janus goes) and reads the network (not --replay)");
+        "by itself; with --janus, --reconnect watches again when Janus goes); --janus reads the network (not --replay)");
   if (still.texture.empty() != still.texture_points.empty())
     return make_error(ErrorCode::parse_error, "mbasic-decoder: --texture and --texture-points go together");
   if (still.expression == "all" && (!still.out_given || still.window || !still.video.empty()))

@@ -321,13 +321,15 @@ async function start() {
     const t0 = performance.now();
     played(wasm._mb_tick(viewer, t0), t0);
   }
-  // After a call into the decoder (outcome: WebViewer::Outcome): what it decoded drawn once,
+  // StreamOutcome's numbers (decoder/stream_player.hpp; wasm_api.cpp checks them).
+  const kOutcomeNeutralFrame = 8, kOutcomeSession = 9;
+  // After a call into the decoder (outcome: a StreamOutcome): what it decoded drawn once,
   // each frame reported.
   function played(outcome, t0) {
     const t1 = performance.now();
     const n = wasm._mb_frame_count(viewer);
-    if (outcome === 2) report(wasm.UTF8ToString(wasm._mb_summary_json(viewer)));  // a session
-    if (outcome === 7 || (n > 0 && !view.textured && wasm._mb_neutral_jpeg_bytes(viewer) > 0)) view.takeNeutralFrame();
+    if (outcome === kOutcomeSession) report(wasm.UTF8ToString(wasm._mb_summary_json(viewer)));  // a session
+    if (outcome === kOutcomeNeutralFrame || (n > 0 && !view.textured && wasm._mb_neutral_jpeg_bytes(viewer) > 0)) view.takeNeutralFrame();
     if (n === 0) return;
     const now = performance.now();
     view.draw(Number(modeSelect.value), framingSelect.value === 'framed', lastDraw < 0 ? -1 : (now - lastDraw) / 1000);

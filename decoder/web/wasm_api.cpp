@@ -22,6 +22,10 @@ struct Handle {
 
 std::int64_t to_us(double ms) { return static_cast<std::int64_t>(ms * 1000.0); }
 
+// viewer.js reads these two outcomes by number.
+static_assert(static_cast<int>(WebViewer::Outcome::neutral_frame) == 8);
+static_assert(static_cast<int>(WebViewer::Outcome::session) == 9);
+
 }  // namespace
 
 extern "C" {
@@ -56,7 +60,7 @@ EMSCRIPTEN_KEEPALIVE int mb_set_key(Handle* h, const char* hex) {
   return 0;
 }
 
-// now_ms: the page's clock (performance.now()). The outcome: WebViewer::Outcome's number.
+// now_ms: the page's clock (performance.now()). The outcome: StreamOutcome's number.
 EMSCRIPTEN_KEEPALIVE int mb_datagram(Handle* h, const std::uint8_t* bytes, int n, double now_ms) {
   return static_cast<int>(
       h->viewer->on_datagram(std::span<const std::uint8_t>(bytes, static_cast<std::size_t>(n)), to_us(now_ms)));

@@ -3,7 +3,8 @@
 // the exported one (mbasic-web-head's files in the data folder), the same HeadModel as the
 // desktop decoder's; every frame it decodes is exact (state hashes against the encoder's); the
 // carousel's neutral frame gives it the texture; forged datagrams and a wrong key change
-// nothing.
+// nothing. The receive's own rules (reorder, loss, late, gaps) are the core's
+// (tests/decoder/stream_player_test.cpp).
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <poll.h>
@@ -179,17 +180,19 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   EXPECT_GT(seen, v->head().skin_vertices / 10);
 
   // Forgeries of the session's SSRC (a flipped byte in each real datagram) and a replay:
-  // refused, and the state stays (the last frame's line is the same).
+  // dropped (their sequence numbers are taken: replays, refused before any tag is checked),
+  // and the state stays (the last frame's line is the same).
   const std::string before = v->last_frame_json();
   const auto decoded_before = v->counters().decoded;
   for (std::size_t i = r.datagrams.size() - 10; i < r.datagrams.size(); ++i) {
     auto forged = r.datagrams[i];
     forged[forged.size() / 2] ^= 0x10;
-    EXPECT_EQ(v->on_datagram(forged, t += kFrameUs), WebViewer::Outcome::rejected);
-    EXPECT_EQ(v->on_datagram(r.datagrams[i], t += kFrameUs), WebViewer::Outcome::rejected);  // replayed
+    EXPECT_EQ(v->on_datagram(forged, t += kFrameUs), WebViewer::Outcome::dropped);
+    EXPECT_EQ(v->on_datagram(r.datagrams[i], t += kFrameUs), WebViewer::Outcome::dropped);  // replayed
   }
   EXPECT_EQ(v->last_frame_json(), before);
   EXPECT_EQ(v->counters().decoded, decoded_before);
+  EXPECT_EQ(v->counters().replayed, 20u);
 
   // The wrong key: every description refused, nothing decoded.
   auto blind = make_viewer();
@@ -199,105 +202,6 @@ TEST(WebViewer, DecodesTheEncodersStreamExactlyAndTakesTheNeutralFrame) {
   EXPECT_EQ(blind->counters().decoded, 0u);
   EXPECT_EQ(blind->counters().sessions, 0u);
   EXPECT_GT(blind->counters().rejected, 0u);
-}
-
-// Unordered delivery and loss, as the data channel gives them: the reorder buffer puts
-// swapped datagrams back in order; a lost one is waited for up to the playout delay, then the
-// next predicted frame waits for a key frame; one that comes after its wait is dropped; what
-// decodes is exact. With no delay, a swapped datagram's turn has passed when it comes.
-TEST(WebViewer, TheReorderBufferMendsSwapsAndWhatDecodesIsExact) {
-  const std::string truth = (mbasic::testing::scratch_dir() / "web_viewer_loss_enc.jsonl").string();
-  ProcessOutcome e;
-  const Received r =
-      receive_stream({"--source", "synthetic:talk", "--frames", "120", "--control", "127.0.0.1:0", "--insecure",
-                      "--stats-interval", "0", "--key-interval", "0.5", "--truth-out", truth},
-                     e);
-  ASSERT_EQ(e.exit_code, 0) << e.err;
-  const auto sent = sent_hashes(truth);
-  ASSERT_EQ(sent.size(), 120u);
-  const std::size_t n = r.datagrams.size();
-  ASSERT_GT(n, 120u);  // the descriptions too
-
-  struct Arrival {
-    std::size_t index;
-    std::int64_t t_us;
-  };
-  struct Played {
-    int decoded = 0, exact = 0;
-  };
-  // The arrivals in order, ticking every 10 ms between them as the page does.
-  auto play = [&](WebViewer& v, const std::vector<Arrival>& arrivals) {
-    Played p;
-    std::int64_t now = 0;
-    auto count = [&] {
-      p.decoded += static_cast<int>(v.frame_lines().size());
-      p.exact += frames_exact(v, sent);
-    };
-    for (const Arrival& a : arrivals) {
-      for (; now + 10000 < a.t_us; now += 10000) v.on_tick(now), count();
-      now = a.t_us;
-      v.on_datagram(r.datagrams[a.index], now);
-      count();
-    }
-    v.on_tick(now + 1000000), count();
-    return p;
-  };
-
-  // Every 17th datagram swapped with the next, which comes 1 ms before it.
-  std::vector<Arrival> swapped;
-  std::size_t swaps = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::int64_t t = static_cast<std::int64_t>(i + 1) * kFrameUs;
-    if (i % 17 == 3 && i + 1 < n) {
-      swapped.push_back({i + 1, t - 1000}), swapped.push_back({i, t}), ++i, ++swaps;
-      continue;
-    }
-    swapped.push_back({i, t});
-  }
-  ASSERT_GT(swaps, 5u);
-  auto v = make_viewer();
-  ASSERT_TRUE(v);
-  const Played mended = play(*v, swapped);
-  EXPECT_EQ(mended.decoded, 120);
-  EXPECT_EQ(mended.exact, 120);
-  EXPECT_EQ(v->counters().gaps, 0u);
-  EXPECT_EQ(v->counters().too_late, 0u);
-
-  // The same with no delay: each swapped datagram is too late, each a gap.
-  auto eager = make_viewer();
-  ASSERT_TRUE(eager);
-  eager->set_playout_delay_us(0);
-  const Played dropped = play(*eager, swapped);
-  EXPECT_EQ(eager->counters().too_late, swaps);
-  EXPECT_EQ(eager->counters().gaps, swaps);
-  EXPECT_LT(dropped.decoded, 120);
-  EXPECT_EQ(dropped.exact, dropped.decoded);
-
-  // Every 29th datagram lost; every 23rd comes 100 ms late, after its wait was given up.
-  std::vector<Arrival> impaired;
-  std::size_t lost = 0, late = 0;
-  for (std::size_t i = 0; i < n; ++i) {
-    const std::int64_t t = static_cast<std::int64_t>(i + 1) * kFrameUs;
-    if (i % 29 == 7) {
-      ++lost;
-      continue;
-    }
-    if (i % 23 == 11 && i + 4 < n) {
-      impaired.push_back({i + 1, t}), impaired.push_back({i + 2, t + kFrameUs}),
-          impaired.push_back({i + 3, t + 2 * kFrameUs});
-      impaired.push_back({i, t + 2 * kFrameUs + 1000}), i += 3, ++late;
-      continue;
-    }
-    impaired.push_back({i, t});
-  }
-  auto lossy = make_viewer();
-  ASSERT_TRUE(lossy);
-  const Played through = play(*lossy, impaired);
-  EXPECT_EQ(lossy->counters().gaps, lost + late);
-  EXPECT_EQ(lossy->counters().too_late, late);
-  EXPECT_GT(through.decoded, 10);
-  EXPECT_LT(through.decoded, 120);
-  EXPECT_EQ(through.exact, through.decoded);
 }
 
 }  // namespace

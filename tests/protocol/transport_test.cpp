@@ -10,6 +10,7 @@
 
 #include "mbasic/protocol/rtp.hpp"
 #include "mbasic/protocol/secure.hpp"
+#include "mbasic/transport/address.hpp"
 
 namespace mbasic::protocol {
 namespace {
@@ -123,6 +124,28 @@ TEST(Secure, KeyFilesOpenToOthersAreRefused) {
     fs::permissions(p, mode, fs::perm_options::replace);
     EXPECT_TRUE(load_key_file(p.string()).ok());
   }
+  fs::remove(p);
+}
+
+// The daemons' key and policy together (transport::load_session_key, what both daemons call):
+// a key file that does not load is refused; without a key only a loopback peer is allowed.
+TEST(Secure, ASessionKeyIsLoadedThenThePolicyChecked) {
+  namespace fs = std::filesystem;
+  const auto lan = transport::parse_endpoint("192.0.2.7:5005").value();
+  const auto loopback = transport::parse_endpoint("127.0.0.1:5005").value();
+  EXPECT_FALSE(transport::load_session_key("/nonexistent/mbasic.key", loopback, false).ok());
+  EXPECT_FALSE(transport::load_session_key("", lan, false).ok());
+  auto none = transport::load_session_key("", loopback, false);
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->has_value());
+  EXPECT_TRUE(transport::load_session_key("", lan, true).ok());  // --insecure
+  const fs::path p = fs::temp_directory_path() / ("mbasic-session-key-" + std::to_string(::getpid()));
+  std::ofstream(p) << std::string(64, 'c') << "\n";
+  fs::permissions(p, fs::perms::owner_read | fs::perms::owner_write, fs::perm_options::replace);
+  auto keyed = transport::load_session_key(p.string(), lan, false);
+  ASSERT_TRUE(keyed.ok()) << keyed.error().message;
+  ASSERT_TRUE(keyed->has_value());
+  EXPECT_EQ((**keyed)[0], 0xCC);
   fs::remove(p);
 }
 

@@ -42,4 +42,16 @@ Result<void> check_security_policy(const Endpoint& peer, bool have_key, bool ins
                         " without a key: give --key FILE, or --insecure to send in clear on purpose");
 }
 
+Result<std::optional<protocol::Key>> load_session_key(const std::string& key_file, const Endpoint& peer,
+                                                      bool insecure_allowed) {
+  std::optional<protocol::Key> key;
+  if (!key_file.empty()) {
+    auto k = protocol::load_key_file(key_file);
+    if (!k) return k.error();
+    key = *k;
+  }
+  if (auto ok = check_security_policy(peer, key.has_value(), insecure_allowed); !ok) return ok.error();
+  return key;
+}
+
 }  // namespace mbasic::transport

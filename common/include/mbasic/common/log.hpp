@@ -12,6 +12,13 @@ namespace mbasic {
 
 enum class LogLevel { trace = 0, debug, info, warn, error };
 
+// A program's failure, before or instead of its logger: "PROGRAM: MESSAGE" on stderr; returns
+// code, the exit code.
+inline int report_failure(std::string_view program, const Error& e, int code) {
+  std::fprintf(stderr, "%.*s: %s\n", static_cast<int>(program.size()), program.data(), e.message.c_str());
+  return code;
+}
+
 inline Result<LogLevel> parse_log_level(std::string_view s) {
   if (s == "trace") return LogLevel::trace;
   if (s == "debug") return LogLevel::debug;

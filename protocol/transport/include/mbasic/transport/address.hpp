@@ -3,11 +3,13 @@
 // endpoints (no DNS: the daemons run on a LAN and must not hang on a resolver).
 
 #include <cstdint>
+#include <optional>
 #include <string>
 
 #include <boost/asio/ip/address.hpp>
 
 #include "mbasic/common/result.hpp"
+#include "mbasic/protocol/secure.hpp"
 
 namespace mbasic::transport {
 
@@ -25,5 +27,10 @@ Result<Endpoint> parse_endpoint(const std::string& text, bool allow_any_port = f
 // Without a key, only loopback peers are allowed unless the user said --insecure: a stream
 // in clear on a LAN is a choice to make explicitly.
 Result<void> check_security_policy(const Endpoint& peer, bool have_key, bool insecure_allowed);
+
+// A daemon's --key FILE (empty: none), then the policy above for `peer`: the key, or the error
+// of either (the daemons exit 10 on both).
+Result<std::optional<protocol::Key>> load_session_key(const std::string& key_file, const Endpoint& peer,
+                                                      bool insecure_allowed);
 
 }  // namespace mbasic::transport
