@@ -51,5 +51,6 @@ install(FILES ${_script_copies} DESTINATION ${CMAKE_INSTALL_DATADIR}/mbasic/scri
 include(models/models.cmake)
 add_dependencies(mbasic_encoder mbasic_models)
 
-add_executable(mbasic-encoder main.cpp daemon.cpp)
+add_executable(mbasic-encoder main.cpp daemon.cpp stages/network.cpp stages/analysis.cpp stages/calibration.cpp stages/roster.cpp
+               stages/sending.cpp stages/frame_loop.cpp)
 target_link_libraries(mbasic-encoder PRIVATE mbasic::encoder mbasic::transport opencv_imgproc opencv_imgcodecs mbasic_warnings)

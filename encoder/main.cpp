@@ -18,10 +18,7 @@
 
 namespace {
 
-int fail(const mbasic::Error& e, int code) {
-  std::fprintf(stderr, "mbasic-encoder: %s\n", e.message.c_str());
-  return code;
-}
+using mbasic::encoder::fail;
 
 // --dump DIR: frames of the synthetic camera as PNG (with the true points drawn in a copy),
 // and one JSON line of ground truth per frame in DIR/truth.jsonl.
