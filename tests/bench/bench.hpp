@@ -17,6 +17,7 @@ inline constexpr double kWireOverheadBytes = 20 + 8 + 12 + 16;
 struct Options {
   std::uint32_t seed = 1;
   bool quick = false;     // a shorter run, for the ctest smoke test
+  bool json = true;       // --json: accepted; JSON is the only output
   bool long_run = false;  // reliability --long: the scenarios at their full lengths
   std::string only;  // reliability --only GROUP: one group of rows (pair, files, restarts, camera, control, many, load)
   std::string dump_dir;             // analyzer: write each real-photo crop with both point sets drawn here

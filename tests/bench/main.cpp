@@ -1,119 +1,116 @@
-// mbasic-bench SUITE [--json] [--seed N] [--quick] [--long]: runs one evaluation, prints one JSON
-// object; exits 3 when one of its checks fails.
-#include <cctype>
+// mbasic-bench SUITE [options]: runs one evaluation, prints one JSON object; exits 3 when one of
+// its checks fails, 2 on a bad command line, 1 when the suite cannot run. Each suite is a
+// subcommand with its own options (mbasic-bench SUITE --help).
+#include <algorithm>
 #include <cstdio>
-#include <cstdlib>
 #include <cstring>
+#include <iterator>
 #include <string>
+
+#include <CLI/CLI.hpp>
 
 #include "bench.hpp"
 
 namespace {
-int usage() {
-  std::fputs(
-      "usage: mbasic-bench protocol|synth|render|analyzer|reliability|video|fidelity|relay [--json] [--seed N] [--quick] [--long] [--only GROUP] (reliability) [--dump DIR (analyzer: the real crops, drawn)] [--video FILE (video, fidelity: repeatable)] [--extractor E] [--render-mode M] [--profile 0|1] (fidelity) [--plot FILE.png] (protocol) [--viewers N] [--browsers N] [--snapshot FILE.png] (relay)\n",
-      stderr);
-  return 2;
+
+using mbasic::bench::Options;
+using Runner = mbasic::Result<nlohmann::json> (*)(const Options&);
+
+struct Suite {
+  const char* name;
+  const char* what;
+  Runner run;
+};
+
+constexpr Suite kSuites[] = {
+    {"protocol", "the codec: rate against distortion, the datagrams' cost, the truth streams",
+     mbasic::bench::run_protocol_bench},
+    {"synth", "the synthesis: pose and parameters from the synthetic camera's points, deformation time",
+     mbasic::bench::run_synth_bench},
+    {"render", "the renderer: frames a second per mode", mbasic::bench::run_render_bench},
+    {"analyzer", "the extractors on the synthetic camera and on real photographs", mbasic::bench::run_analyzer_bench},
+    {"reliability", "the daemons through faults: loss, outages, restarts, attacks",
+     mbasic::bench::run_reliability_bench},
+    {"video", "the extractors on real clips: jitter and agreement", mbasic::bench::run_video_bench},
+    {"fidelity", "the pair on real clips: the displayed face against the speaker's", mbasic::bench::run_fidelity_bench},
+    {"relay", "many viewers through Janus, native and in browsers", mbasic::bench::run_relay_bench},
+};
+
+// The options every suite takes.
+void add_common(CLI::App& s, Options& o) {
+  s.add_flag("--json", o.json, "JSON on stdout (the only output; accepted for scripts)");
+  s.add_option("--seed", o.seed, "the random seed")->capture_default_str();
+  s.add_flag("--quick", o.quick, "a shorter run (the ctest smoke test)");
 }
+
+// Each suite's own.
+void add_suite_options(const std::string& suite, CLI::App& s, Options& o) {
+  if (suite == "protocol") s.add_option("--plot", o.plot_path, "the rate-distortion curves as a PNG");
+  if (suite == "analyzer") s.add_option("--dump", o.dump_dir, "write each real-photo crop with both point sets drawn");
+  if (suite == "fidelity")
+    s.add_option("--dump", o.dump_dir, "every 60th compared frame, camera and display side by side");
+  if (suite == "reliability") {
+    s.add_flag("--long", o.long_run, "the scenarios at their full lengths");
+    s.add_option("--only", o.only, "one group of rows")
+        ->check(CLI::IsMember({"pair", "files", "restarts", "camera", "control", "many", "load"}));
+  }
+  if (suite == "video" || suite == "fidelity")
+    s.add_option("--video", o.videos, "this clip instead of the set-up's (repeatable)");
+  if (suite == "fidelity") {
+    s.add_option("--extractor", o.extractor, "the analyzer on the camera's and the display's frames")
+        ->capture_default_str();
+    s.add_option("--render-mode", o.render_mode, "the display's mode")->capture_default_str();
+    s.add_option_function<std::string>(
+        "--profile",
+        [&o](const std::string& name) {
+          auto p = mbasic::point_profile_from_name(name);
+          if (!p) throw CLI::ValidationError("--profile", p.error().message);
+          o.profile = *p;
+        },
+        "the points that travel (0: the paper's 22, 1: with the lip contour)");
+  }
+  if (suite == "relay") {
+    s.add_option("--viewers", o.viewers, "native viewers through Janus")
+        ->check(CLI::Range(1, 200))
+        ->capture_default_str();
+    s.add_option("--browsers", o.browsers, "headless Chromium viewers beside them")
+        ->check(CLI::Range(0, 8))
+        ->capture_default_str();
+    s.add_option("--snapshot", o.snapshot_path, "the first browser's textured frame as a PNG");
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) return usage();
-  const std::string suite = argv[1];
-  mbasic::bench::Options opt;
-  for (int i = 2; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--json") continue;  // JSON is the only output format
-    if (a == "--quick") {
-      opt.quick = true;
-      continue;
-    }
-    if (a == "--long") {
-      opt.long_run = true;
-      continue;
-    }
-    if (a == "--dump" && i + 1 < argc) {
-      opt.dump_dir = argv[++i];
-      continue;
-    }
-    if (a == "--only" && i + 1 < argc) {
-      opt.only = argv[++i];
-      continue;
-    }
-    if (a == "--video" && i + 1 < argc) {
-      opt.videos.emplace_back(argv[++i]);
-      continue;
-    }
-    if (a == "--extractor" && i + 1 < argc) {
-      opt.extractor = argv[++i];
-      continue;
-    }
-    if (a == "--render-mode" && i + 1 < argc) {
-      opt.render_mode = argv[++i];
-      continue;
-    }
-    if (a == "--plot" && i + 1 < argc) {
-      opt.plot_path = argv[++i];
-      continue;
-    }
-    if (a == "--viewers" && i + 1 < argc) {
-      const int n = std::atoi(argv[++i]);
-      if (n < 1 || n > 200) {
-        std::fprintf(stderr, "mbasic-bench: --viewers wants 1..200, got '%s'\n", argv[i]);
-        return 2;
-      }
-      opt.viewers = n;
-      continue;
-    }
-    if (a == "--browsers" && i + 1 < argc) {
-      const int n = std::atoi(argv[++i]);
-      if (n < 0 || n > 8 || !std::isdigit(static_cast<unsigned char>(argv[i][0]))) {
-        std::fprintf(stderr, "mbasic-bench: --browsers wants 0..8, got '%s'\n", argv[i]);
-        return 2;
-      }
-      opt.browsers = n;
-      continue;
-    }
-    if (a == "--snapshot" && i + 1 < argc) {
-      opt.snapshot_path = argv[++i];
-      continue;
-    }
-    if (a == "--profile" && i + 1 < argc) {
-      auto p = mbasic::point_profile_from_name(argv[++i]);
-      if (!p) {
-        std::fprintf(stderr, "mbasic-bench: --profile: %s\n", p.error().message.c_str());
-        return 2;
-      }
-      opt.profile = *p;
-      continue;
-    }
-    if (a == "--seed" && i + 1 < argc) {
-      try {
-        opt.seed = static_cast<std::uint32_t>(std::stoul(argv[++i]));
-      } catch (const std::exception&) {
-        std::fprintf(stderr, "mbasic-bench: --seed wants a number, got '%s'\n", argv[i]);
-        return 2;
-      }
-      continue;
-    }
-    std::fprintf(stderr, "mbasic-bench: unknown argument '%s'\n", a.c_str());
-    return usage();
+  CLI::App app{"mbasic-bench: the project's evaluations, one JSON object on stdout each", "mbasic-bench"};
+  app.require_subcommand(1);
+  Options opt;
+  const Suite* chosen = nullptr;
+  for (const Suite& suite : kSuites) {
+    CLI::App* s = app.add_subcommand(suite.name, suite.what);
+    add_common(*s, opt);
+    add_suite_options(suite.name, *s, opt);
+    s->callback([&chosen, &suite] { chosen = &suite; });
   }
-  mbasic::Result<nlohmann::json> r = mbasic::make_error(mbasic::ErrorCode::not_found, "");
-  if (suite == "protocol") r = mbasic::bench::run_protocol_bench(opt);
-  else if (suite == "synth") r = mbasic::bench::run_synth_bench(opt);
-  else if (suite == "render") r = mbasic::bench::run_render_bench(opt);
-  else if (suite == "analyzer") r = mbasic::bench::run_analyzer_bench(opt);
-  else if (suite == "reliability") r = mbasic::bench::run_reliability_bench(opt);
-  else if (suite == "video") r = mbasic::bench::run_video_bench(opt);
-  else if (suite == "fidelity") r = mbasic::bench::run_fidelity_bench(opt);
-  else if (suite == "relay") r = mbasic::bench::run_relay_bench(opt);
-  else {
-    std::fprintf(stderr, "mbasic-bench: unknown suite '%s'\n", suite.c_str());
-    return usage();
+  if (argc > 1 && argv[1][0] != '-' && std::none_of(std::begin(kSuites), std::end(kSuites), [&](const Suite& x) {
+        return std::strcmp(x.name, argv[1]) == 0;
+      })) {
+    std::string names;
+    for (const Suite& x : kSuites) names += std::string(names.empty() ? "" : ", ") + x.name;
+    std::fprintf(stderr, "mbasic-bench: unknown suite '%s' (%s)\nRun with --help for more information.\n", argv[1],
+                 names.c_str());
+    return 2;
   }
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    const int code = app.exit(e);  // --help: the usage on stdout, 0; else the error named on stderr
+    return code == 0 ? 0 : 2;
+  }
+  mbasic::Result<nlohmann::json> r = chosen->run(opt);
   if (!r) {
-    std::fprintf(stderr, "mbasic-bench %s: %s\n", suite.c_str(), r.error().message.c_str());
+    std::fprintf(stderr, "mbasic-bench %s: %s\n", chosen->name, r.error().message.c_str());
     return 1;
   }
   std::printf("%s\n", r->dump(2).c_str());
@@ -123,7 +120,7 @@ int main(int argc, char** argv) {
   if (r->contains("checks"))
     for (const auto& [name, ok] : r->at("checks").items())
       if (!ok.is_boolean() || !ok.get<bool>()) {
-        std::fprintf(stderr, "mbasic-bench %s: check %s failed\n", suite.c_str(), name.c_str());
+        std::fprintf(stderr, "mbasic-bench %s: check %s failed\n", chosen->name, name.c_str());
         ++failed;
       }
   return failed ? 3 : 0;

@@ -3,6 +3,9 @@
 // asked for (or --via-proxy), a seeded impairment proxy between them, then prints one JSON
 // object measured against the synthetic camera's truth.
 //   encoder --media--> [proxy (loss, bursts, reordering, duplicates, jitter, outage)] --> decoder
+//
+// One file for the harness: its options, the impairment proxy and the measures share the run's
+// directory and truth lines; the demo and the file fidelity are in files of their own.
 #include <fcntl.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -74,6 +77,8 @@ struct Options {
   unsigned codec_version = 0;              // --codec-version: the encoder's (0: its default)
   int frames_per_packet = 1;               // --frames-per-packet: the encoder's
   bool file_source() const { return source.rfind("file:", 0) == 0; }
+  // A file source whose display is drawn: measured by what it shows (--render none: not).
+  bool measure_display() const { return file_source() && render != "none"; }
   bool json = false;
   bool cluttered = false;
   double noise = 0;
@@ -458,7 +463,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (!o.render_mode.empty()) dec.insert(dec.end(), {"--render-mode", o.render_mode});
   if (!o.view.empty()) dec.insert(dec.end(), {"--view", o.view});
   // A file source is measured by what the display shows of each frame (file_fidelity).
-  if (o.file_source()) dec.insert(dec.end(), {"--frames-dir", (dir / "rendered").string()});
+  if (o.measure_display()) dec.insert(dec.end(), {"--frames-dir", (dir / "rendered").string()});
   if (o.fps != 30) dec.insert(dec.end(), {"--fps", std::to_string(o.fps)});
   return {enc, dec};
 }
@@ -716,7 +721,12 @@ int main(int argc, char** argv) {
   }
   const mbasic::FaceModel face(*head);
   nlohmann::json out = measure(o, truth, decoded, proxy, face);
-  if (o.file_source()) {
+  if (o.file_source() && !o.measure_display()) {
+    // The bitrate and the codec's figures of a real clip need no display.
+    std::fprintf(stderr, "mbasic-loopback: --render none: the display's measures (fidelity) are skipped\n");
+    out["fidelity"] = {{"skipped", "--render none: nothing was drawn to measure"}};
+  }
+  if (o.measure_display()) {
     mbasic::loopback::FileFidelityInput fi{o.source.substr(5), (dir / "rendered").string(), truth, decoded};
     auto f = mbasic::loopback::file_fidelity(fi);
     if (!f) {
