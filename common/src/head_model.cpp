@@ -1,4 +1,8 @@
 // Importing a head: mesh + annotation -> HeadModel (docs/head-model.md).
+//
+// One file for one job, long because the job is: the steps that turn a mesh and its annotation
+// into a HeadModel (the lip contour, the mouth cut, the jaw weights, lids, teeth, the mouth's
+// lining, the regions), which share the half-built model and run in this order only.
 #include "mbasic/common/head_model.hpp"
 #include "mbasic/common/data_dir.hpp"
 #include "mbasic/common/face_model.hpp"

@@ -1,3 +1,8 @@
+// The parameter codec (docs/protocol.md section 4): the frame encoder and decoder and the state
+// they share. One file on purpose: the encoder's and the decoder's halves must stay mirror
+// images bit for bit (each context, each rule), and reading them side by side is how a change to
+// one is checked against the other; the sections below are the shared state, the header, the
+// encoder, the decoder.
 #include "mbasic/protocol/frame_codec.hpp"
 
 #include <algorithm>

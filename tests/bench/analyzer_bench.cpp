@@ -1,6 +1,9 @@
 // mbasic-bench analyzer: the feature point extractors against the synthetic camera's truth,
 // on real photographs against dlib's landmarks (NME), and their speed on one core next to
 // OpenCV's Haar face detector and the dlib backend, on the same frames.
+//
+// One file for the suite: its blocks (synthetic, real photographs, speed) share the frames and
+// the extractors they are measured on, so that each figure has its peer in the same run.
 #include <algorithm>
 #include <array>
 #include <chrono>

@@ -2,6 +2,9 @@
 // and reordering), and each daemon's clear refusals (wrong key, port in use, no key for a
 // non-loopback address, a missing key file). Figures against targets live in
 // docs/benchmarks.md; these tests assert what must hold on any machine.
+//
+// One file for the daemons' end-to-end tests: they share the process helpers and the runs'
+// agreement checks; the in-band, replay, Janus and web viewer tests are files of their own.
 #include <algorithm>
 #include <array>
 #include <atomic>

@@ -1,3 +1,5 @@
+// The codec's tests, one file as frame_codec.cpp is one: each rule of docs/protocol.md section 4
+// has its test here, the encoder and decoder run against each other.
 #include "mbasic/protocol/frame_codec.hpp"
 
 #include <cmath>
