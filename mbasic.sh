@@ -71,10 +71,12 @@ fetch_models() {
   done <<< "$models"
 }
 
-# configure_and_build DIR [cmake args...]
+# configure_and_build DIR [cmake args...]. Line tables only (-g1): backtraces and gdb's lines,
+# and a quarter less compile time than full debug info; the code is the same.
 configure_and_build() {
   local dir=$1; shift
-  cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMBASIC_MODEL_CACHE="$model_cache" "$@" >/dev/null
+  cmake -S . -B "$dir" -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo -DMBASIC_MODEL_CACHE="$model_cache" \
+    -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" "$@" >/dev/null
   cmake --build "$dir" -j "$jobs"
 }
 
@@ -84,10 +86,8 @@ run_tests() {
   (cd build && ctest --output-on-failure -j "$jobs" --timeout 900)
   if [ "${MBASIC_SKIP_SANITIZE:-0}" != 1 ]; then
     log "tests: ASan + UBSan build (build-asan/)"
-    # No bench (its tests are not run here) and line tables only (-g1: enough for the
-    # sanitizers' stack traces, and the pass builds in much less time).
-    configure_and_build build-asan -DMBASIC_SANITIZE=ON -DMBASIC_BENCH=OFF \
-      -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG" -DCMAKE_C_FLAGS_RELWITHDEBINFO="-O2 -g1 -DNDEBUG"
+    # No bench (its tests are not run here).
+    configure_and_build build-asan -DMBASIC_SANITIZE=ON -DMBASIC_BENCH=OFF
     (cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
        UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
        ctest --output-on-failure -j "$jobs" --timeout 900 -LE "bench|package")
