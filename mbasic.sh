@@ -100,7 +100,7 @@ run_tests() {
 # committed corpus (copied: new inputs stay out of the tree). Arguments: the targets (default
 # all).
 run_fuzzers() {
-  local seconds=${MBASIC_FUZZ_SECONDS:-20} runs=${MBASIC_FUZZ_RUNS:-}
+  local seconds=${MBASIC_FUZZ_SECONDS:-10} runs=${MBASIC_FUZZ_RUNS:-}
   [ -z "$runs" ] && [ "$seconds" = 0 ] && return 0
   if ! command -v clang++ >/dev/null; then
     log "fuzz: clang++ not found, fuzzers only replay their corpus (in ctest)"

@@ -546,3 +546,11 @@ add_dependencies(stream_golden_test mbasic-decoder mbasic_web)
 if(MBASIC_SANITIZE)  # the decoder's process, as the other daemon tests run it
   set_tests_properties(stream_golden_test PROPERTIES ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1")
 endif()
+
+# The longest tests that share the machine start first (ctest -j2 on a fresh clone has no timing
+# history; by number they would start last and run on alone). The RUN_SERIAL ones run alone anyway.
+foreach(t analyzer_test analyzer_GLTest bench_analyzer_smoke mesh_test bench_video_smoke)
+  if(TEST ${t})
+    set_tests_properties(${t} PROPERTIES COST 100)
+  endif()
+endforeach()
