@@ -16,7 +16,8 @@ mbasic_add_test(common_test unit
   common/head_model_test.cpp
   common/params_test.cpp
   common/vertex_error_test.cpp
-  common/fidelity_measures_test.cpp)
+  common/fidelity_measures_test.cpp
+  common/judged_series_test.cpp)
 target_link_libraries(common_test PRIVATE mbasic::common mbasic_fidelity)
 target_include_directories(common_test PRIVATE support)
 
@@ -46,10 +47,21 @@ target_link_libraries(mbasic_test_support PUBLIC mbasic::common PRIVATE mbasic_w
 find_package(OpenCV REQUIRED COMPONENTS core calib3d objdetect)
 
 # The reenactment measures (mbasic-bench fidelity, mbasic-loopback on a file source).
-add_library(mbasic_fidelity STATIC support/fidelity.cpp)
+add_library(mbasic_fidelity STATIC support/fidelity.cpp support/judged_series.cpp)
 target_include_directories(mbasic_fidelity PUBLIC support)
 target_include_directories(mbasic_fidelity SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
-target_link_libraries(mbasic_fidelity PUBLIC mbasic::common opencv_core nlohmann_json::nlohmann_json PRIVATE mbasic::encoder mbasic_warnings)
+target_link_libraries(mbasic_fidelity PUBLIC mbasic::common opencv_core opencv_videoio nlohmann_json::nlohmann_json
+                      PRIVATE mbasic::encoder opencv_imgproc opencv_imgcodecs mbasic_warnings)
+# The second judge (dlib's 68 points, sub-pixel): the fidelity bench's --judge dlib and the
+# harness on a file source. DLIB_LIBRARY and the LAPACK/BLAS it needs: encoder/CMakeLists.txt.
+add_library(mbasic_judge STATIC support/dlib_judge.cpp)
+target_include_directories(mbasic_judge PUBLIC support)
+target_include_directories(mbasic_judge SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(mbasic_judge PUBLIC mbasic::common opencv_core PRIVATE mbasic::encoder opencv_imgproc
+                      ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} mbasic_warnings)
+
+mbasic_add_test(judge_test unit encoder/dlib_judge_test.cpp)
+target_link_libraries(judge_test PRIVATE mbasic_judge mbasic::encoder opencv_imgcodecs)
 
 # Real photographs, cropped, with dlib's landmarks as the reference (the bench and the
 # analyzer's tests).
@@ -67,7 +79,7 @@ add_executable(mbasic-bench bench/main.cpp bench/analyzer_bench.cpp bench/protoc
                bench/reliability_bench.cpp bench/reliability_control.cpp bench/reliability_daemons.cpp bench/synth_bench.cpp
                bench/synth_temporal.cpp bench/synth_points.cpp bench/video_bench.cpp bench/fidelity_bench.cpp bench/relay_bench.cpp)
 add_dependencies(mbasic-bench mbasic_eval_videos)
-target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces mbasic_fidelity
+target_link_libraries(mbasic-bench PRIVATE mbasic::protocol mbasic::decoder mbasic::encoder mbasic_test_support mbasic_real_faces mbasic_fidelity mbasic_judge
                       opencv_core opencv_calib3d opencv_objdetect mbasic_warnings)
 target_include_directories(mbasic-bench SYSTEM PRIVATE ${OpenCV_INCLUDE_DIRS})
 # reliability: its camera scenario runs the encoder on the V4L2 shim's /dev/video0.
@@ -91,6 +103,16 @@ add_test(NAME bench_protocol_bad_plot COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FI
 set_tests_properties(bench_protocol_bad_plot PROPERTIES LABELS "bench;gl")
 add_test(NAME bench_fidelity_smoke COMMAND mbasic-bench fidelity --json --quick)
 set_tests_properties(bench_fidelity_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "reenactment_error_median")
+# The second judge on a short run of one clip, with its plot and the display's video.
+add_test(NAME bench_fidelity_judge_smoke COMMAND mbasic-bench fidelity --json --quick --judge dlib
+         --video ${MBASIC_EVAL_VIDEO_DIR}/cap13_edit2.mp4 --plot ${CMAKE_CURRENT_BINARY_DIR}/fidelity_plots
+         --display-video ${CMAKE_CURRENT_BINARY_DIR}/fidelity_display.avi)
+set_tests_properties(bench_fidelity_judge_smoke PROPERTIES LABELS "bench;gl" PASS_REGULAR_EXPRESSION "deviation_gap_closed")
+# --judge dlib refuses a system that runs dlib itself.
+add_test(NAME bench_fidelity_judge_refuses_dlib COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
+         "-DARGS=fidelity;--judge;dlib;--extractor;pfpe+dlib" -DEXPECT_EXIT=1 "-DEXPECT_STDERR=judges a system"
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(bench_fidelity_judge_refuses_dlib PROPERTIES LABELS bench)
 # A clip that is not there, a mode with no face to track: a clear error, exit 1.
 add_test(NAME bench_fidelity_missing_clip COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
          "-DARGS=fidelity;--video;/nonexistent/clip.mp4" -DEXPECT_EXIT=1 -DEXPECT_STDERR=/nonexistent/clip.mp4

@@ -25,8 +25,14 @@ struct Options {
   std::string extractor = "mesh";   // fidelity --extractor: the analyzer on the camera's and the display's frames
   std::string render_mode = "textured";        // fidelity --render-mode
   PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
-  std::string plot_path;                       // protocol --plot FILE: the rate-distortion curves as a PNG
-  int viewers = 20;                            // relay --viewers N: native viewers through Janus
+  std::string judge;                           // fidelity --judge dlib: a second tracker judges the display
+  int frames = 0;                              // fidelity --frames N: each clip's first N frames (0: whole clips)
+  std::string display_video;                   // fidelity --display-video FILE: the display, one frame a source frame
+  std::string plot_dir;                        // fidelity --plot DIR: the judge's signals over time, a PNG a clip
+  std::vector<int> split_at;  // fidelity --split-at N: the judge's figures also before and from frame N
+  std::string params_out;     // fidelity --params-out FILE: a JSON line a frame (the decoder's answer, the judge's)
+  std::string plot_path;      // protocol --plot FILE: the rate-distortion curves as a PNG
+  int viewers = 20;           // relay --viewers N: native viewers through Janus
   int browsers = 2;           // relay --browsers N: headless Chromium viewers (the browser page) at the same time
   std::string snapshot_path;  // relay --snapshot FILE.png: the first browser's textured frame
 };

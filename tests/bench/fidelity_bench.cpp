@@ -1,18 +1,20 @@
-// mbasic-bench fidelity: does the display make the face the camera saw? On real video: the
-// encoder's analyzer on each frame, the points through the codec, the decoder's
-// reconstruction (calibrated on the first face, textured with that frame) rendered in the
-// encoder's camera view; then the same learned tracker on the camera frames and on the
-// rendered ones. Per frame the reenactment error is the mean distance between the two sets of
-// 22 points (and of the mesh's 468) over the camera's outer-eye distance; the mouth's
-// opening and each eye's lid aperture are compared as signals (correlation, and the mouth's
-// lag at the cross-correlation's peak). Each clip three times after the camera's tracking:
-// through the default coder (the top-level figures), uncoded, and at the low-rate point;
-// `coding_adds_to_reenactment_median` is a coder's median less the uncoded one's. Default
-// clips: the set-up's real talking heads (tests/bench/videos.cmake); --video FILE another.
-// Nothing was tuned on them.
+// mbasic-bench fidelity: does the display make the face the camera saw? On real video, frame
+// by frame in one pass: the encoder's analyzer on the camera frame, the points through the
+// codec, the decoder's reconstruction (calibrated on the first face, textured with that
+// frame) rendered in the encoder's camera view; then the same learned tracker on the
+// rendered frame (the self-check: reenactment error, mouth and lid correlations). Without a
+// judge each clip goes through three coders at once (the default, the figures at the top;
+// uncoded; the low-rate point) and `coding_adds_to_reenactment_median` is a coder's median
+// less the uncoded one's. With `--judge dlib` the default coder only, and dlib's 68 points
+// (tests/support/dlib_judge, which the system never runs) judge the camera frame, the display
+// and the display with the pose alone: tests/support/judged_series's measures. Whole clips
+// unless --frames cuts them. Default clips: the set-up's real talking heads
+// (tests/bench/videos.cmake); --video FILE another.
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <limits>
 #include <memory>
 #include <optional>
 #include <vector>
@@ -22,8 +24,11 @@
 #include <opencv2/videoio.hpp>
 
 #include "bench.hpp"
+#include "dlib_judge.hpp"
 #include "fidelity.hpp"
+#include "judged_series.hpp"
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/common/params.hpp"
 #include "mbasic/decoder/gl_context.hpp"
 #include "mbasic/decoder/pose.hpp"
 #include "mbasic/decoder/reconstruction.hpp"
@@ -36,117 +41,8 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr int kMaxFrames = 300;  // 10-12 s of each clip keeps the run to minutes
 constexpr int kQuickFrames = 30;
 constexpr int kDumpEvery = 60;  // --dump: every 60th compared frame, side by side
-
-struct Clip {
-  std::vector<cv::Mat> frames;
-  double fps = 30;  // the file's, or 30 when it does not say
-};
-
-Result<Clip> read_frames(const fs::path& file, int max_frames) {
-  std::error_code ec;
-  if (!fs::is_regular_file(file, ec))
-    return make_error(ErrorCode::not_found,
-                      "video " + file.string() + " not found (./mbasic.sh build fetches the clips)");
-  cv::VideoCapture cap(file.string(), cv::CAP_FFMPEG);
-  if (!cap.isOpened()) return make_error(ErrorCode::io_error, "video " + file.string() + ": OpenCV cannot open it");
-  Clip clip;
-  if (const double fps = cap.get(cv::CAP_PROP_FPS); fps > 1 && fps < 240) clip.fps = fps;
-  cv::Mat f;
-  while (static_cast<int>(clip.frames.size()) < max_frames && cap.read(f) && !f.empty())
-    clip.frames.push_back(f.clone());
-  if (clip.frames.empty()) return make_error(ErrorCode::io_error, "video " + file.string() + ": no frames");
-  return clip;
-}
-
-// What the camera's tracker saw on each frame of a clip (none: no face), once for all coders.
-struct Seen {
-  std::vector<std::optional<testing::TrackedFace>> faces;
-};
-
-// One clip through the chain after the analyzer, frame by frame, then its figures: the
-// points through the codec (settings) or straight (nullopt: what coding adds is measured
-// against this), the decoder's reconstruction rendered, the tracker on the rendering.
-Result<nlohmann::json> run_coder(const fs::path& file, const Clip& clip, const Seen& seen, const Options& opt,
-                                 const HeadModel& head, decoder::RenderMode mode,
-                                 const std::optional<protocol::CodecSettings>& settings, bool dump) {
-  const cv::Size size = clip.frames.front().size();
-  // The encoder's camera for a file without a calibration: a focal length of one frame width.
-  const auto camera = PinholeCamera::create(size.width, size.width, size.height);
-  if (!camera) return camera.error();
-  auto on_display = encoder::make_extractor(opt.extractor);
-  if (!on_display) return on_display.error();
-  std::optional<protocol::FrameEncoder> codec;
-  if (settings) {
-    auto c = protocol::FrameEncoder::create(*settings);
-    if (!c) return c.error();
-    codec = std::move(*c);
-  }
-  protocol::FrameDecoder decoder({}, opt.profile);
-  std::size_t payload_bytes = 0;
-  const FaceModel face(head);
-  decoder::ReconstructionPipeline pipeline(face, *camera);
-  auto renderer = decoder::HeadRenderer::create(head, *camera);
-  if (!renderer) return renderer.error();
-
-  testing::FidelitySeries series;
-  int with_face = 0;
-  bool started = false;
-  std::vector<glm::vec3> positions;
-  for (std::size_t i = 0; i < clip.frames.size(); ++i) {
-    const cv::Mat& frame = clip.frames[i];
-    if (!seen.faces[i]) continue;
-    ++with_face;
-    // Capture times on the RTP clock, as the encoder stamps a file's frames.
-    const double time_s = static_cast<double>(i) / clip.fps;
-    FeaturePointSet points = seen.faces[i]->points;
-    if (codec) {
-      protocol::Frame f{points, static_cast<std::uint32_t>(std::lround(time_s * protocol::kRtpClockHz))};
-      auto bytes = codec->encode(f);
-      if (!bytes) return bytes.error();
-      payload_bytes += bytes->bytes.size();
-      auto received = decoder.decode(bytes->bytes);
-      if (!received) return received.error();
-      points = received->points;
-    }
-    if (!started) {
-      // The session's start: the first face is the neutral one, its frame the texture.
-      if (auto c = pipeline.calibrate(points); !c) continue;
-      if (mode == decoder::RenderMode::textured) {
-        auto pose = decoder::solve_pose_refined(*camera, points, face.neutral_feature_points());
-        if (!pose) continue;
-        if (auto t = (*renderer)->set_texture(frame, *camera, pose->pose); !t) return t.error();
-      }
-      started = true;
-    }
-    auto rec = pipeline.update(points, time_s);
-    if (!rec) continue;
-    face.deform(rec->params, positions);
-    auto shown = (*renderer)->render(positions, rec->pose, {mode, false, false});
-    if (!shown) return shown.error();
-    auto again = testing::track_face(**on_display, *shown);
-    if (!again) return again.error();
-    if (!*again) continue;
-    series.add(*seen.faces[i], **again);
-    if (dump && !opt.dump_dir.empty() && series.size() % kDumpEvery == 1) {
-      // Camera and display side by side, each with its tracked points, to look at.
-      cv::Mat pair;
-      cv::hconcat(encoder::draw_points(frame, seen.faces[i]->points), encoder::draw_points(*shown, (*again)->points),
-                  pair);
-      std::error_code ec;
-      fs::create_directories(opt.dump_dir, ec);
-      cv::imwrite((fs::path(opt.dump_dir) / (file.stem().string() + "_" + std::to_string(i) + ".png")).string(), pair);
-    }
-  }
-  nlohmann::json out = series.summary();
-  out["frames"] = clip.frames.size();
-  out["frames_with_a_face"] = with_face;
-  out["fps"] = clip.fps;
-  out["payload_kbps"] = with_face ? payload_bytes * 8.0 / (clip.frames.size() / clip.fps) / 1000 : 0.0;
-  return out;
-}
 
 // The low-rate operating point of docs/benchmarks.md ("truth_streams").
 protocol::CodecSettings low_rate(const Options& opt) {
@@ -157,37 +53,261 @@ protocol::CodecSettings low_rate(const Options& opt) {
   return s;
 }
 
-// A clip: the camera's tracking once, then the default coder (the top-level figures, as
-// before), the points uncoded, and the low-rate point; what each coder adds to the
-// reenactment error against the uncoded run.
-Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const HeadModel& head,
-                                decoder::RenderMode mode) {
-  auto clip = read_frames(file, opt.quick ? kQuickFrames : kMaxFrames);
-  if (!clip) return clip.error();
-  auto on_camera = encoder::make_extractor(opt.extractor);
-  if (!on_camera) return on_camera.error();
-  Seen seen;
-  for (const auto& frame : clip->frames) {
-    auto face = testing::track_face(**on_camera, frame);
-    if (!face) return face.error();
-    seen.faces.push_back(*face ? std::optional<testing::TrackedFace>(**face) : std::nullopt);
+// What the display shows of one camera frame.
+struct Shown {
+  cv::Mat image;
+  HeadPose pose;
+  SynthesisParams params;
+};
+
+// The chain after the analyzer for one coder: codec (none: the points straight), the
+// decoder's reconstruction, the renderer, the tracker on the rendering, and its figures.
+class Chain {
+ public:
+  static Result<std::unique_ptr<Chain>> create(const Options& opt, const HeadModel& head, const FaceModel& face,
+                                               const PinholeCamera& camera, decoder::RenderMode mode,
+                                               std::optional<protocol::CodecSettings> settings) {
+    auto on_display = encoder::make_extractor(opt.extractor);
+    if (!on_display) return on_display.error();
+    auto renderer = decoder::HeadRenderer::create(head, camera);
+    if (!renderer) return renderer.error();
+    auto c = std::unique_ptr<Chain>(new Chain(opt, face, camera, mode, std::move(*on_display), std::move(*renderer)));
+    if (settings) {
+      auto codec = protocol::FrameEncoder::create(*settings);
+      if (!codec) return codec.error();
+      c->codec_ = std::move(*codec);
+    }
+    return c;
   }
+
+  // One camera frame the tracker saw a face on: what the display shows (none before the
+  // session starts or when the reconstruction has no answer).
+  Result<std::optional<Shown>> show(const cv::Mat& frame, const FeaturePointSet& seen, double time_s) {
+    ++with_face_;
+    FeaturePointSet points = seen;
+    if (codec_) {
+      protocol::Frame f{points, static_cast<std::uint32_t>(std::lround(time_s * protocol::kRtpClockHz))};
+      auto bytes = codec_->encode(f);
+      if (!bytes) return bytes.error();
+      payload_bytes_ += bytes->bytes.size();
+      auto received = decoder_.decode(bytes->bytes);
+      if (!received) return received.error();
+      points = received->points;
+    }
+    if (!started_) {
+      // The session's start: the first face is the neutral one, its frame the texture.
+      if (auto c = pipeline_.calibrate(points); !c) return std::optional<Shown>();
+      if (mode_ == decoder::RenderMode::textured) {
+        auto pose = decoder::solve_pose_refined(camera_, points, face_.neutral_feature_points());
+        if (!pose) return std::optional<Shown>();
+        if (auto t = renderer_->set_texture(frame, camera_, pose->pose); !t) return t.error();
+      }
+      started_ = true;
+    }
+    auto rec = pipeline_.update(points, time_s);
+    if (!rec) return std::optional<Shown>();
+    face_.deform(rec->params, positions_);
+    auto image = renderer_->render(positions_, rec->pose, {mode_, false, false});
+    if (!image) return image.error();
+    return std::optional<Shown>(Shown{image->clone(), rec->pose, rec->params});
+  }
+  // The same pose with the expression at neutral (the pose-only baseline).
+  Result<cv::Mat> show_pose_only(const HeadPose& pose) {
+    face_.deform(SynthesisParams::neutral(), positions_);
+    auto image = renderer_->render(positions_, pose, {mode_, false, false});
+    if (!image) return image.error();
+    return image->clone();
+  }
+  // The tracker on the display's frame, into the self-check's figures; the display's face.
+  Result<std::optional<testing::TrackedFace>> track(const testing::TrackedFace& camera, const cv::Mat& shown) {
+    auto again = testing::track_face(*on_display_, shown);
+    if (!again) return again.error();
+    if (*again) series_.add(camera, **again);
+    return *again;
+  }
+
+  nlohmann::json summary(std::size_t frames, double fps) const {
+    nlohmann::json out = series_.summary();
+    out["frames"] = frames;
+    out["frames_with_a_face"] = with_face_;
+    out["fps"] = fps;
+    out["payload_kbps"] = with_face_ ? payload_bytes_ * 8.0 / (frames / fps) / 1000 : 0.0;
+    return out;
+  }
+
+ private:
+  Chain(const Options& opt, const FaceModel& face, const PinholeCamera& camera, decoder::RenderMode mode,
+        std::unique_ptr<encoder::FeatureExtractor> on_display, std::unique_ptr<decoder::HeadRenderer> renderer)
+      : face_(face),
+        camera_(camera),
+        mode_(mode),
+        decoder_({}, opt.profile),
+        pipeline_(face, camera),
+        renderer_(std::move(renderer)),
+        on_display_(std::move(on_display)) {}
+
+  const FaceModel& face_;
+  PinholeCamera camera_;
+  decoder::RenderMode mode_;
+  std::optional<protocol::FrameEncoder> codec_;
+  protocol::FrameDecoder decoder_;
+  decoder::ReconstructionPipeline pipeline_;
+  std::unique_ptr<decoder::HeadRenderer> renderer_;
+  std::unique_ptr<encoder::FeatureExtractor> on_display_;
+  testing::FidelitySeries series_;
+  std::vector<glm::vec3> positions_;
+  std::size_t payload_bytes_ = 0;
+  int with_face_ = 0;
+  bool started_ = false;
+};
+
+// A per-clip output file: PATH itself for one clip, PATH's stem + "_" + the clip's + its
+// extension for several.
+std::string per_clip(const std::string& path, const fs::path& clip, std::size_t clips) {
+  if (clips == 1) return path;
+  const fs::path p(path);
+  return (p.parent_path() / (p.stem().string() + "_" + clip.stem().string() + p.extension().string())).string();
+}
+
+Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const HeadModel& head,
+                                decoder::RenderMode mode, std::size_t clips) {
+  auto opened = testing::open_clip(file.string());
+  if (!opened) return opened.error();
+  cv::VideoCapture& cap = *opened;
+  std::error_code ec;
+  double fps = 30;  // the file's, or 30 when it does not say
+  if (const double f = cap.get(cv::CAP_PROP_FPS); f > 1 && f < 240) fps = f;
+  const int max_frames = opt.quick ? kQuickFrames : opt.frames > 0 ? opt.frames : std::numeric_limits<int>::max();
+  cv::Mat frame;
+  if (!cap.read(frame) || frame.empty())
+    return make_error(ErrorCode::io_error, "video " + file.string() + ": no frames");
+  const cv::Size size = frame.size();
+  // The encoder's camera for a file without a calibration: a focal length of one frame width.
+  const auto camera = PinholeCamera::create(size.width, size.width, size.height);
+  if (!camera) return camera.error();
+  const FaceModel face(head);
+  const bool judging = !opt.judge.empty();
+  std::vector<std::unique_ptr<Chain>> chains;
   protocol::CodecSettings default_coder;
   default_coder.profile = opt.profile;
-  auto out = run_coder(file, *clip, seen, opt, head, mode, default_coder, true);  // --dump: the default coder's frames
-  if (!out) return out.error();
-  auto uncoded = run_coder(file, *clip, seen, opt, head, mode, std::nullopt, false);
-  if (!uncoded) return uncoded.error();
-  auto low = run_coder(file, *clip, seen, opt, head, mode, low_rate(opt), false);
-  if (!low) return low.error();
-  const auto adds = [&](const nlohmann::json& coded) {
-    return coded["reenactment_error_median"].get<double>() - (*uncoded)["reenactment_error_median"].get<double>();
-  };
-  (*out)["coding_adds_to_reenactment_median"] = adds(*out);
-  (*out)["uncoded"] = *uncoded;
-  (*out)["low_rate"] = *low;
-  (*out)["low_rate"]["coding_adds_to_reenactment_median"] = adds(*low);
-  return *out;
+  std::vector<std::optional<protocol::CodecSettings>> coders = {default_coder};
+  if (!judging) coders.insert(coders.end(), {std::nullopt, low_rate(opt)});
+  for (const auto& s : coders) {
+    auto c = Chain::create(opt, head, face, *camera, mode, s);
+    if (!c) return c.error();
+    chains.push_back(std::move(*c));
+  }
+  auto on_camera = encoder::make_extractor(opt.extractor);
+  if (!on_camera) return on_camera.error();
+  // The judge: one instance a side (each remembers where its last face was).
+  std::vector<testing::DlibJudge> judges;
+  for (int k = 0; judging && k < 3; ++k) {
+    auto j = testing::DlibJudge::create();
+    if (!j) return j.error();
+    judges.push_back(std::move(*j));
+  }
+  testing::JudgedSeries judged(fps);
+  int judge_missed_camera = 0, judge_missed_display = 0;
+  cv::VideoWriter display_video;
+  if (!opt.display_video.empty()) {
+    const std::string out = per_clip(opt.display_video, file, clips);
+    if (!display_video.open(out, cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), fps, size))
+      return make_error(ErrorCode::io_error, "fidelity: cannot write the display video " + out);
+  }
+
+  std::ofstream params_out;
+  if (!opt.params_out.empty()) {
+    params_out.open(per_clip(opt.params_out, file, clips));
+    if (!params_out) return make_error(ErrorCode::io_error, "fidelity: cannot write " + opt.params_out);
+  }
+  std::size_t frames = 0;
+  for (int i = 0; i < max_frames && !frame.empty(); ++i) {
+    ++frames;
+    const double time_s = i / fps;  // capture times on the RTP clock, as the encoder stamps a file's frames
+    auto seen = testing::track_face(**on_camera, frame);
+    if (!seen) return seen.error();
+    cv::Mat displayed;
+    if (*seen) {
+      for (std::size_t c = 0; c < chains.size(); ++c) {
+        auto shown = chains[c]->show(frame, (*seen)->points, time_s);
+        if (!shown) return shown.error();
+        if (!*shown) continue;
+        auto again = chains[c]->track(**seen, (*shown)->image);
+        if (!again) return again.error();
+        if (c != 0) continue;
+        displayed = (*shown)->image;
+        if (*again && !opt.dump_dir.empty() && i % kDumpEvery == 0) {
+          // Camera and display side by side, each with its tracked points, to look at.
+          cv::Mat pair;
+          cv::hconcat(encoder::draw_points(frame, (*seen)->points), encoder::draw_points(displayed, (**again).points),
+                      pair);
+          fs::create_directories(opt.dump_dir, ec);
+          cv::imwrite((fs::path(opt.dump_dir) / (file.stem().string() + "_" + std::to_string(i) + ".png")).string(),
+                      pair);
+        }
+        if (judges.empty()) continue;
+        auto on_cam = judges[0].judge(frame);
+        if (!on_cam) return on_cam.error();
+        auto on_disp = judges[1].judge(displayed);
+        if (!on_disp) return on_disp.error();
+        auto pose_only = chains[c]->show_pose_only((*shown)->pose);
+        if (!pose_only) return pose_only.error();
+        auto on_pose = judges[2].judge(*pose_only);
+        if (!on_pose) return on_pose.error();
+        judge_missed_camera += !*on_cam;
+        judge_missed_display += *on_cam && !*on_disp;
+        if (params_out.is_open()) {
+          double yaw = 0, pitch = 0, roll = 0;
+          (*shown)->pose.to_euler_deg(yaw, pitch, roll);
+          nlohmann::json line = {{"frame", i}, {"yaw", yaw}, {"pitch", pitch}, {"roll", roll}};
+          for (std::size_t m = 0; m < kParamCount; ++m)
+            line["params"][std::string(info(static_cast<Param>(m)).name)] = (*shown)->params.value[m];
+          const auto put = [&](const char* side, const std::optional<testing::JudgedFace>& f) {
+            if (!f) return;
+            const auto v = testing::face_signals(f->points);
+            for (const auto sig : testing::kSignals)
+              line[side][testing::signal_name(sig)] = v[static_cast<std::size_t>(sig)];
+          };
+          put("judge_camera", *on_cam), put("judge_display", *on_disp), put("judge_pose_only", *on_pose);
+          params_out << line.dump() << '\n';
+        }
+        if (*on_cam && *on_disp)
+          judged.add(i, (*on_cam)->points, (*on_disp)->points, *on_pose ? &(*on_pose)->points : nullptr,
+                     &(*seen)->points);
+      }
+    }
+    if (display_video.isOpened())  // one frame for each source frame: black where nothing was shown
+      display_video.write(displayed.empty() ? cv::Mat(size, CV_8UC3, cv::Scalar::all(0)) : displayed);
+    if (!cap.read(frame)) frame = cv::Mat();
+  }
+
+  nlohmann::json out = chains[0]->summary(frames, fps);
+  if (!judging) {
+    const auto uncoded = chains[1]->summary(frames, fps), low = chains[2]->summary(frames, fps);
+    const auto adds = [&](const nlohmann::json& coded) {
+      return coded["reenactment_error_median"].get<double>() - uncoded["reenactment_error_median"].get<double>();
+    };
+    out["coding_adds_to_reenactment_median"] = adds(out);
+    out["uncoded"] = uncoded;
+    out["low_rate"] = low;
+    out["low_rate"]["coding_adds_to_reenactment_median"] = adds(low);
+  } else {
+    nlohmann::json j = judged.summary();
+    j["judge"] = opt.judge;
+    j["frames_the_judge_missed"] = {{"camera", judge_missed_camera}, {"display", judge_missed_display}};
+    for (const int n : opt.split_at) {
+      j["parts"].push_back(judged.summary(0, n - 1));
+      j["parts"].push_back(judged.summary(n));
+    }
+    out["judged"] = j;
+    if (!opt.plot_dir.empty() && judged.size() > 0) {
+      fs::create_directories(opt.plot_dir, ec);
+      const std::string png = (fs::path(opt.plot_dir) / (file.stem().string() + "_signals.png")).string();
+      if (auto p = judged.plot(png, file.filename().string()); !p) return p.error();
+      out["judged"]["plot"] = png;
+    }
+  }
+  return out;
 }
 
 }  // namespace
@@ -202,6 +322,13 @@ Result<nlohmann::json> run_fidelity_bench(const Options& opt) {
   if (!mode) return mode.error();
   if (*mode == decoder::RenderMode::wireframe)
     return make_error(ErrorCode::invalid_argument, "fidelity: a wireframe has no face to track");
+  if (!opt.judge.empty() && opt.judge != "dlib")
+    return make_error(ErrorCode::invalid_argument, "fidelity: --judge " + opt.judge + ": the judge is dlib");
+  if (!opt.judge.empty() && opt.extractor.find("dlib") != std::string::npos)
+    return make_error(ErrorCode::invalid_argument,
+                      "fidelity: --judge dlib judges a system that does not run dlib; "
+                      "--extractor " +
+                          opt.extractor + " does (use mesh)");
   auto gl = decoder::create_headless_context();
   if (!gl) return gl.error();
   auto head = load_default_head_model();
@@ -212,8 +339,9 @@ Result<nlohmann::json> run_fidelity_bench(const Options& opt) {
   out["profile"] = static_cast<int>(opt.profile);
   out["view"] = "camera";
   out["head"] = kDefaultHead;
+  if (!opt.judge.empty()) out["judge"] = opt.judge;
   for (const auto& c : clips) {
-    auto r = run_clip(c, opt, *head, *mode);
+    auto r = run_clip(c, opt, *head, *mode, clips.size());
     if (!r) return make_error(r.error().code, c.filename().string() + ": " + r.error().message);
     out["clips"][c.filename().string()] = *r;
   }

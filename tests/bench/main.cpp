@@ -68,6 +68,17 @@ void add_suite_options(const std::string& suite, CLI::App& s, Options& o) {
           o.profile = *p;
         },
         "the points that travel (0: the paper's 22, 1: with the lip contour)");
+    s.add_option("--judge", o.judge, "a second tracker on the camera's and the display's frames (dlib)")
+        ->check(CLI::IsMember({"dlib"}));
+    s.add_option("--frames", o.frames, "each clip's first N frames (default: whole clips)")->check(CLI::PositiveNumber);
+    s.add_option("--display-video", o.display_video,
+                 "the display's frames, one for each source frame (MJPG; with several clips, one file each)");
+    s.add_option("--plot", o.plot_dir, "with --judge: the judge's signals over time, a PNG a clip, in this directory");
+    s.add_option("--split-at", o.split_at,
+                 "with --judge: the figures also for the frames before and from N (repeatable)")
+        ->check(CLI::PositiveNumber);
+    s.add_option("--params-out", o.params_out,
+                 "a JSON line a frame: the decoder's pose and parameters, the judge's signals (one clip)");
   }
   if (suite == "relay") {
     s.add_option("--viewers", o.viewers, "native viewers through Janus")

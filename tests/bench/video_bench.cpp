@@ -12,6 +12,7 @@
 #include <opencv2/videoio.hpp>
 
 #include "bench.hpp"
+#include "fidelity.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 #include "real_faces.hpp"
 
@@ -34,12 +35,9 @@ struct Clip {
 };
 
 Result<Clip> read_clip(const fs::path& file, int max_frames) {
-  std::error_code ec;
-  if (!fs::is_regular_file(file, ec))
-    return make_error(ErrorCode::not_found,
-                      "video " + file.string() + " not found (./mbasic.sh build fetches the clips)");
-  cv::VideoCapture cap(file.string(), cv::CAP_FFMPEG);
-  if (!cap.isOpened()) return make_error(ErrorCode::io_error, "video " + file.string() + ": OpenCV cannot open it");
+  auto opened = testing::open_clip(file.string());
+  if (!opened) return opened.error();
+  cv::VideoCapture& cap = *opened;
   Clip c;
   c.name = file.filename().string();
   c.fps = cap.get(cv::CAP_PROP_FPS);

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 
 namespace mbasic::testing {
 namespace {
@@ -31,6 +32,15 @@ double quantile(std::vector<double> v, double q) {
   if (v.empty()) return std::nan("");
   std::sort(v.begin(), v.end());
   return v[static_cast<std::size_t>(std::min<double>(v.size() - 1, q * (v.size() - 1) + 0.5))];
+}
+
+Result<cv::VideoCapture> open_clip(const std::string& file) {
+  std::error_code ec;
+  if (!std::filesystem::is_regular_file(file, ec))
+    return make_error(ErrorCode::not_found, "video " + file + " not found (./mbasic.sh build fetches the clips)");
+  cv::VideoCapture cap(file, cv::CAP_FFMPEG);
+  if (!cap.isOpened()) return make_error(ErrorCode::io_error, "video " + file + ": OpenCV cannot open it");
+  return cap;
 }
 
 Result<std::optional<TrackedFace>> track_face(encoder::FeatureExtractor& x, const cv::Mat& frame) {

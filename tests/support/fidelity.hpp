@@ -8,6 +8,7 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/core/mat.hpp>
 #include <opencv2/core/types.hpp>
+#include <opencv2/videoio.hpp>
 
 #include "mbasic/common/feature_points.hpp"
 #include "mbasic/common/result.hpp"
@@ -24,6 +25,9 @@ struct TrackedFace {
   FeaturePointSet points;
   std::vector<cv::Point3f> mesh;
 };
+
+// A real clip for reading: not_found (with where the set-up puts the clips) or io_error.
+Result<cv::VideoCapture> open_clip(const std::string& file);
 
 // The tracker's whole face on a frame: none where it finds no face or misses some of the 22;
 // its other errors (a bad frame) as errors.
