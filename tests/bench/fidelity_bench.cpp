@@ -53,6 +53,12 @@ protocol::CodecSettings low_rate(const Options& opt) {
   return s;
 }
 
+decoder::TemporalOptions temporal(const Options& opt) {
+  decoder::TemporalOptions t;
+  if (opt.rest_l1 >= 0) t.rest_l1 = opt.rest_l1;
+  return t;
+}
+
 // What the display shows of one camera frame.
 struct Shown {
   cv::Mat image;
@@ -142,7 +148,7 @@ class Chain {
         camera_(camera),
         mode_(mode),
         decoder_({}, opt.profile),
-        pipeline_(face, camera),
+        pipeline_(face, camera, temporal(opt)),
         renderer_(std::move(renderer)),
         on_display_(std::move(on_display)) {}
 
@@ -269,6 +275,20 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
               line[side][testing::signal_name(sig)] = v[static_cast<std::size_t>(sig)];
           };
           put("judge_camera", *on_cam), put("judge_display", *on_disp), put("judge_pose_only", *on_pose);
+          // The model's own points, deformed and posed: what the fit says the display shows.
+          FeaturePointSet model;
+          const auto at = face.feature_points((*shown)->params);
+          for (std::size_t k = 0; k < kCorePointCount; ++k)
+            if (auto q = camera->project((*shown)->pose.head_to_camera.apply(at[k])))
+              model.set(static_cast<FeaturePointId>(k), *q);
+          if (model.core_complete()) {
+            const auto m = testing::face_signals(model);
+            for (const auto sig : testing::kSignals)
+              line["model_projected"][testing::signal_name(sig)] = m[static_cast<std::size_t>(sig)];
+          }
+          const auto v = testing::face_signals((*seen)->points);
+          for (const auto sig : testing::kSignals)
+            line["tracker_camera"][testing::signal_name(sig)] = v[static_cast<std::size_t>(sig)];
           params_out << line.dump() << '\n';
         }
         if (*on_cam && *on_disp)

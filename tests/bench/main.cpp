@@ -77,6 +77,8 @@ void add_suite_options(const std::string& suite, CLI::App& s, Options& o) {
     s.add_option("--split-at", o.split_at,
                  "with --judge: the figures also for the frames before and from N (repeatable)")
         ->check(CLI::PositiveNumber);
+    s.add_option("--rest-l1", o.rest_l1, "the reconstruction's pull to rest, px^2 a unit (default: the decoder's)")
+        ->check(CLI::NonNegativeNumber);
     s.add_option("--params-out", o.params_out,
                  "a JSON line a frame: the decoder's pose and parameters, the judge's signals (one clip)");
   }
