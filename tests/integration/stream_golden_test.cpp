@@ -1,5 +1,6 @@
 // Both viewers on recorded streams, against what they gave at 6053835 (before their receive
-// paths became one, decoder/stream_player.hpp): the desktop decoder replaying the capture
+// paths became one, decoder/stream_player.hpp; rewritten for a head that moves them, see
+// tests/data/stream/README.md): the desktop decoder replaying the capture
 // (--replay) and the browser viewer's decoder fed its datagrams at their capture times must
 // give exactly the frames, state hashes, poses and parameters in tests/data/stream/.
 //
