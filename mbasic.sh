@@ -86,7 +86,8 @@ run_tests() {
   (cd build && ctest --output-on-failure -j "$jobs" --timeout 900)
   if [ "${MBASIC_SKIP_SANITIZE:-0}" != 1 ]; then
     log "tests: ASan + UBSan build (build-asan/)"
-    # No bench (its tests are not run here).
+    # No bench (its tests are not run here). UBSan without its null and alignment checks
+    # (cmake/MbasicSanitizers.cmake: most of its compile time); the fuzzers keep them.
     configure_and_build build-asan -DMBASIC_SANITIZE=ON -DMBASIC_BENCH=OFF
     (cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
        UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
@@ -108,7 +109,7 @@ run_fuzzers() {
     return 1
   fi
   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DMBASIC_FUZZ=ON -DMBASIC_SANITIZE=ON >/dev/null
+    -DMBASIC_FUZZ=ON -DMBASIC_SANITIZE=ON -DMBASIC_UBSAN_SKIP= >/dev/null
   local targets limit
   if [ $# -gt 0 ]; then targets="$*"; else targets=$(ls tests/fuzz/corpus); fi
   if [ -n "$runs" ]; then limit="-runs=$runs"; else limit="-max_total_time=$seconds"; fi
