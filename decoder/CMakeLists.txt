@@ -12,6 +12,7 @@ add_library(mbasic_decoder
   src/gl_context_glfw.cpp
   src/renderer.cpp
   src/muscles.cpp
+  src/neutral.cpp
   src/pose.cpp
   src/reconstruction.cpp
   src/speaker.cpp

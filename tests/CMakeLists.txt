@@ -113,6 +113,11 @@ add_test(NAME bench_fidelity_judge_refuses_dlib COMMAND ${CMAKE_COMMAND} -DCMD=$
          "-DARGS=fidelity;--judge;dlib;--extractor;pfpe+dlib" -DEXPECT_EXIT=1 "-DEXPECT_STDERR=judges a system"
          -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 set_tests_properties(bench_fidelity_judge_refuses_dlib PROPERTIES LABELS bench)
+# The neutral's percentile outside [0, 0.5]: the command line's error, exit 2.
+add_test(NAME bench_fidelity_neutral_percentile_range COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
+         "-DARGS=fidelity;--neutral-percentile;0.7" -DEXPECT_EXIT=2 -DEXPECT_STDERR=neutral-percentile
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(bench_fidelity_neutral_percentile_range PROPERTIES LABELS bench)
 # A clip that is not there, a mode with no face to track: a clear error, exit 1.
 add_test(NAME bench_fidelity_missing_clip COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
          "-DARGS=fidelity;--video;/nonexistent/clip.mp4" -DEXPECT_EXIT=1 -DEXPECT_STDERR=/nonexistent/clip.mp4
@@ -200,6 +205,7 @@ mbasic_add_test(decoder_test unit
   decoder/playout_test.cpp
   decoder/stream_player_test.cpp
   decoder/muscles_test.cpp
+  decoder/neutral_test.cpp
   decoder/pose_test.cpp
   decoder/reconstruction_test.cpp
   decoder/speaker_test.cpp)

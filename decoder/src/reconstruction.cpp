@@ -1,9 +1,25 @@
 #include "mbasic/decoder/reconstruction.hpp"
 
+#include <optional>
+
 #include "mbasic/decoder/muscles.hpp"
 #include "mbasic/decoder/pose.hpp"
 
 namespace mbasic::decoder {
+
+namespace {
+// The offset that makes `seen` the posed model point's image: the residual taken back into the
+// head frame in the plane facing the camera, at the point's depth. Empty behind the camera.
+std::optional<Vec3> offset_to(const PinholeCamera& camera, const HeadPose& pose, const Vec3& model_point,
+                              const Vec2& seen) {
+  const Vec3 x = pose.head_to_camera.apply(model_point);
+  const auto at = camera.project(x);
+  if (!at || x.z <= 0) return std::nullopt;
+  const Vec2 r = seen - *at;
+  const Vec3 d_camera(r.x * x.z / camera.fx(), r.y * x.z / camera.fy(), 0.0);
+  return glm::transpose(pose.head_to_camera.rotation) * d_camera;
+}
+}  // namespace
 
 Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
   if (!neutral.core_complete())
@@ -12,22 +28,18 @@ Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
   const auto& model = model_.neutral_all_points();
   if (!pose) return pose.error();
   // The neutral face is neutral: the residual of the posed neutral model, taken back into the
-  // head frame in the plane facing the camera, at each point's depth. (From one image a
-  // habit's rigid part cannot be told from the pose; it stays in the pose, as it would.)
-  const HeadPose& p0 = pose->pose;
+  // head frame. (From one image a habit's rigid part cannot be told from the pose; it stays
+  // in the pose, as it would.)
   std::array<Vec3, kMaxPointCount> offset{};
   for (std::size_t k = 0; k < kMaxPointCount; ++k) {
     const auto id = static_cast<FeaturePointId>(k);
     if (!neutral.valid(id)) continue;
-    const Vec3 x = p0.head_to_camera.apply(model[k]);
-    const auto seen = camera_.project(x);
-    if (!seen || x.z <= 0)
-      return make_error(ErrorCode::degenerate, "calibration: a neutral point projects behind the camera");
-    const Vec2 r = neutral.at(id) - *seen;
-    const Vec3 d_camera(r.x * x.z / camera_.fx(), r.y * x.z / camera_.fy(), 0.0);
-    offset[k] = glm::transpose(p0.head_to_camera.rotation) * d_camera;
+    const auto o = offset_to(camera_, pose->pose, model[k], neutral.at(id));
+    if (!o) return make_error(ErrorCode::degenerate, "calibration: a neutral point projects behind the camera");
+    offset[k] = *o;
   }
   offset_ = offset;
+  neutral_.reset(offset);
   calibrated_ = true;
   last_.reset();
   return {};
@@ -49,6 +61,16 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   for (std::size_t k = 0; k < kFeaturePointCount; ++k) model[k] += offset_[k];
   auto pose = solve_pose_refined(camera_, points, model, previous, ro);
   if (!pose) return pose.error();
+  // The speaker's neutral from the frames so far (off unless TemporalOptions::neutral asks).
+  if (calibrated_ && neutral_.enabled()) {
+    std::array<std::optional<Vec3>, kMaxPointCount> candidates{};
+    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+      const auto id = static_cast<FeaturePointId>(k);
+      if (points.valid(id))
+        candidates[k] = offset_to(camera_, pose->pose, model_.neutral_all_points()[k], points.at(id));
+    }
+    if (neutral_.add(candidates)) offset_ = neutral_.offsets();
+  }
   // The parameters from the points moved back by the offsets (as seen from this pose), so
   // the forward model explains only what changed since the neutral face.
   FeaturePointSet observed = points;

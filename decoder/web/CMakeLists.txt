@@ -31,7 +31,7 @@ set(web_sources
   ${src}/protocol/src/arithmetic_coder.cpp ${src}/protocol/src/bit_io.cpp ${src}/protocol/src/control.cpp
   ${src}/protocol/src/description.cpp ${src}/protocol/src/frame_codec.cpp ${src}/protocol/src/rtp.cpp ${src}/protocol/src/secure.cpp
   ${portable_dir}/portable_crypto.cpp
-  ${src}/decoder/src/framing.cpp ${src}/decoder/src/head_look.cpp ${src}/decoder/src/muscles.cpp ${src}/decoder/src/pose.cpp
+  ${src}/decoder/src/framing.cpp ${src}/decoder/src/head_look.cpp ${src}/decoder/src/muscles.cpp ${src}/decoder/src/neutral.cpp ${src}/decoder/src/pose.cpp
   ${src}/decoder/src/reconstruction.cpp ${src}/decoder/src/stream_player.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/web_head.cpp ${CMAKE_CURRENT_SOURCE_DIR}/web_viewer.cpp ${CMAKE_CURRENT_SOURCE_DIR}/wasm_api.cpp
   ${CMAKE_CURRENT_SOURCE_DIR}/mesh_parts_unavailable.cpp)

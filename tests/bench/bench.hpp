@@ -29,8 +29,9 @@ struct Options {
   int frames = 0;                              // fidelity --frames N: each clip's first N frames (0: whole clips)
   std::string display_video;                   // fidelity --display-video FILE: the display, one frame a source frame
   std::string plot_dir;                        // fidelity --plot DIR: the judge's signals over time, a PNG a clip
-  std::vector<int> split_at;  // fidelity --split-at N: the judge's figures also before and from frame N
-  double rest_l1 = -1;        // fidelity --rest-l1: the reconstruction's pull to rest (negative: the decoder's)
+  std::vector<int> split_at;       // fidelity --split-at N: the judge's figures also before and from frame N
+  double rest_l1 = -1;             // fidelity --rest-l1: the reconstruction's pull to rest (negative: the decoder's)
+  double neutral_percentile = -1;  // fidelity --neutral-percentile: the neutral from the frames so far (neutral.hpp)
   std::string params_out;     // fidelity --params-out FILE: a JSON line a frame (the decoder's answer, the judge's)
   std::string plot_path;      // protocol --plot FILE: the rate-distortion curves as a PNG
   int viewers = 20;           // relay --viewers N: native viewers through Janus

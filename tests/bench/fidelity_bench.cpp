@@ -56,6 +56,7 @@ protocol::CodecSettings low_rate(const Options& opt) {
 decoder::TemporalOptions temporal(const Options& opt) {
   decoder::TemporalOptions t;
   if (opt.rest_l1 >= 0) t.rest_l1 = opt.rest_l1;
+  if (opt.neutral_percentile >= 0) t.neutral.percentile = opt.neutral_percentile;
   return t;
 }
 

@@ -79,6 +79,10 @@ void add_suite_options(const std::string& suite, CLI::App& s, Options& o) {
         ->check(CLI::PositiveNumber);
     s.add_option("--rest-l1", o.rest_l1, "the reconstruction's pull to rest, px^2 a unit (default: the decoder's)")
         ->check(CLI::NonNegativeNumber);
+    s.add_option("--neutral-percentile", o.neutral_percentile,
+                 "the speaker's neutral from the frames so far: the percentile along a one-way axis (0: off, "
+                 "the default; at most 0.5)")
+        ->check(CLI::Range(0.0, 0.5));
     s.add_option("--params-out", o.params_out,
                  "a JSON line a frame: the decoder's pose and parameters, the judge's signals (one clip)");
   }

@@ -56,17 +56,19 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
   };
   const Variant variants[] = {
       {"per_frame", {}},  // the previous solution as start and a weak pull: each frame nearly alone
-      {"rest_0.1", {0.05, 0.1, 0.0, 0.25}},
-      {"rest_0.3", {0.05, 0.3, 0.0, 0.25}},
-      {"rest_0.6", {0.05, 0.6, 0.0, 0.25}},
-      {"rest_1.0", {0.05, 1.0, 0.0, 0.25}},
-      {"rest_2.0", {0.05, 2.0, 0.0, 0.25}},
-      {"rest_4.0", {0.05, 4.0, 0.0, 0.25}},
-      {"rest_8.0", {0.05, 8.0, 0.0, 0.25}},
-      {"rest_16.0", {0.05, 16.0, 0.0, 0.25}},
-      {"prior_0.5", {0.5, 0.0, 0.0, 0.25}},
-      {"prior_0.5_rest_0.3", {0.5, 0.3, 0.0, 0.25}},
-      {"prior_0.5_rest_0.3_velocity", {0.5, 0.3, 0.7, 0.25}},
+      {"rest_0.1", {0.05, 0.1, 0.0, 0.25, {}}},
+      {"rest_0.3", {0.05, 0.3, 0.0, 0.25, {}}},
+      {"rest_0.6", {0.05, 0.6, 0.0, 0.25, {}}},
+      {"rest_1.0", {0.05, 1.0, 0.0, 0.25, {}}},
+      {"rest_2.0", {0.05, 2.0, 0.0, 0.25, {}}},
+      {"rest_4.0", {0.05, 4.0, 0.0, 0.25, {}}},
+      {"rest_8.0", {0.05, 8.0, 0.0, 0.25, {}}},
+      {"rest_16.0", {0.05, 16.0, 0.0, 0.25, {}}},
+      {"prior_0.5", {0.5, 0.0, 0.0, 0.25, {}}},
+      {"prior_0.5_rest_0.3", {0.5, 0.3, 0.0, 0.25, {}}},
+      {"prior_0.5_rest_0.3_velocity", {0.5, 0.3, 0.7, 0.25, {}}},
+      // The default with the neutral from the frames so far (decoder/neutral.hpp).
+      {"rest_4.0_neutral_0.15", {0.05, 4.0, 0.0, 0.25, {0.15}}},
   };
   nlohmann::json out;
   for (const double sigma : {0.5, 1.5}) {

@@ -11,6 +11,7 @@
 #include "mbasic/common/feature_points.hpp"
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/result.hpp"
+#include "mbasic/decoder/neutral.hpp"
 
 namespace mbasic::decoder {
 
@@ -30,12 +31,13 @@ struct TemporalOptions {
   double rest_l1 = 4.0;        // px^2 per unit of contraction (JointOptions::rest_l1); mbasic-bench synth, temporal
   double velocity_keep = 0.0;  // the share of the last frame's change carried into the prediction
   double max_gap_s = 0.25;     // about 7 frames at 30 fps
+  NeutralOptions neutral;      // the neutral from the frames so far (neutral.hpp); off by default
 };
 
 class ReconstructionPipeline {
  public:
   ReconstructionPipeline(const FaceModel& model, PinholeCamera camera, TemporalOptions temporal = {})
-      : model_(model), camera_(camera), temporal_(temporal) {}
+      : model_(model), camera_(camera), temporal_(temporal), neutral_(model, temporal.neutral) {}
   // The speaker's neutral points as this analyzer sees them (the encoder's calibration):
   // where each one sits off the model's, fitted once and kept as a head-frame offset per
   // point, so a constant difference (this face's shape beyond the model's, or the
@@ -62,6 +64,7 @@ class ReconstructionPipeline {
   std::optional<Reconstruction> last_;
   std::optional<double> last_time_s_;
   SynthesisParams change_;  // the last frame's change of each parameter, per second (may be negative)
+  NeutralEstimator neutral_;
   bool calibrated_ = false;
   std::array<Vec3, kMaxPointCount> offset_{};  // head frame, mm (zero until calibrated); lip contour too
 };
