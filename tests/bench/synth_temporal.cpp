@@ -55,7 +55,8 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
     decoder::TemporalOptions options;
   };
   const Variant variants[] = {
-      {"per_frame", {}},  // the previous solution as start and a weak pull: each frame nearly alone
+      // The previous solution as start and a weak pull, no rest prior: each frame nearly alone.
+      {"per_frame", {0.05, 0.0, 0.0, 0.25, {}}},
       {"rest_0.1", {0.05, 0.1, 0.0, 0.25, {}}},
       {"rest_0.3", {0.05, 0.3, 0.0, 0.25, {}}},
       {"rest_0.6", {0.05, 0.6, 0.0, 0.25, {}}},
