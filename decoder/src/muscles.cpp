@@ -147,9 +147,13 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
   };
   State x{prior, pose.head_to_camera};
   PointJacobian<kMaxPointCount> jac;
-  Eigen::VectorXd res(n + kP);
-  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(n + kP, unknowns);
+  const bool anchored = opt.refine_pose && opt.pose_prior > 0;
+  const Eigen::Index anchor_rows = anchored ? 3 : 0;
+  Eigen::VectorXd res(static_cast<Eigen::Index>(n) + kP + anchor_rows);
+  Eigen::MatrixXd j = Eigen::MatrixXd::Zero(static_cast<Eigen::Index>(n) + kP + anchor_rows, unknowns);
   const double sw = std::sqrt(opt.prior_weight);
+  const Mat3 given_inverse = glm::transpose(pose.head_to_camera.rotation);
+  const double anchor_per_rad = opt.pose_prior * 180.0 / kPi;
   auto evaluate = [&](const State& s, bool with_jacobian, double& cost) -> bool {
     const auto pts = with_jacobian ? model.all_points(s.params, jac) : model.all_points(s.params);
     const Mat3& r = s.pose.rotation;
@@ -181,6 +185,17 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
     for (int m = 0; m < kP; ++m) {
       res(static_cast<Eigen::Index>(n) + m) = sw * (s.params.value[m] - prior.value[m]);
       if (with_jacobian) j(static_cast<Eigen::Index>(n) + m, m) = sw;
+    }
+    if (anchored) {
+      // The rotation from the given pose, as a small-angle vector (the skew part of R R0^T);
+      // a step d moves it by d, to first order.
+      const Mat3 rd = s.pose.rotation * given_inverse;
+      const Vec3 w(0.5 * (rd[1][2] - rd[2][1]), 0.5 * (rd[2][0] - rd[0][2]), 0.5 * (rd[0][1] - rd[1][0]));
+      for (int a = 0; a < 3; ++a) {
+        const Eigen::Index row = static_cast<Eigen::Index>(n) + kP + a;
+        res(row) = anchor_per_rad * w[a];
+        if (with_jacobian) j(row, kP + a) = anchor_per_rad;
+      }
     }
     cost = res.squaredNorm();
     // Most muscles rest most of the time: a cost linear in each contraction (an L1 prior on

@@ -97,6 +97,7 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   JointOptions jo;
   jo.prior_weight = temporal_.prior_weight;
   jo.rest_l1 = temporal_.rest_l1;
+  jo.pose_prior = temporal_.pose_prior;
   auto joint = invert_joint(model_, camera_, pose->pose, observed, predicted, jo);
   if (!joint) return joint.error();
   if (last_ && dt > 0)

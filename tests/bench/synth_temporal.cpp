@@ -41,6 +41,23 @@ int lag_of(const std::vector<double>& truth, const std::vector<double>& estimate
   return best;
 }
 
+// A variant of the decoder's state options: its defaults but the ones named.
+decoder::TemporalOptions variant(double rest_l1, double prior_weight = 0.05, double velocity_keep = 0.0) {
+  decoder::TemporalOptions t;
+  t.rest_l1 = rest_l1;
+  t.prior_weight = prior_weight;
+  t.velocity_keep = velocity_keep;
+  return t;
+}
+decoder::TemporalOptions with_neutral(decoder::TemporalOptions t, double percentile) {
+  t.neutral.percentile = percentile;
+  return t;
+}
+decoder::TemporalOptions with_pose_prior(decoder::TemporalOptions t, double pose_prior) {
+  t.pose_prior = pose_prior;
+  return t;
+}
+
 }  // namespace
 
 Result<nlohmann::json> run_temporal_block(const Options& opt) {
@@ -56,20 +73,23 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
   };
   const Variant variants[] = {
       // The previous solution as start and a weak pull, no rest prior: each frame nearly alone.
-      {"per_frame", {0.05, 0.0, 0.0, 0.25, {}}},
-      {"rest_0.1", {0.05, 0.1, 0.0, 0.25, {}}},
-      {"rest_0.3", {0.05, 0.3, 0.0, 0.25, {}}},
-      {"rest_0.6", {0.05, 0.6, 0.0, 0.25, {}}},
-      {"rest_1.0", {0.05, 1.0, 0.0, 0.25, {}}},
-      {"rest_2.0", {0.05, 2.0, 0.0, 0.25, {}}},
-      {"rest_4.0", {0.05, 4.0, 0.0, 0.25, {}}},
-      {"rest_8.0", {0.05, 8.0, 0.0, 0.25, {}}},
-      {"rest_16.0", {0.05, 16.0, 0.0, 0.25, {}}},
-      {"prior_0.5", {0.5, 0.0, 0.0, 0.25, {}}},
-      {"prior_0.5_rest_0.3", {0.5, 0.3, 0.0, 0.25, {}}},
-      {"prior_0.5_rest_0.3_velocity", {0.5, 0.3, 0.7, 0.25, {}}},
+      {"per_frame", variant(0.0)},
+      {"rest_0.1", variant(0.1)},
+      {"rest_0.3", variant(0.3)},
+      {"rest_0.6", variant(0.6)},
+      {"rest_1.0", variant(1.0)},
+      {"rest_2.0", variant(2.0)},
+      {"rest_4.0", variant(4.0)},
+      {"rest_8.0", variant(8.0)},
+      {"rest_16.0", variant(16.0)},
+      {"prior_0.5", variant(0.0, 0.5)},
+      {"prior_0.5_rest_0.3", variant(0.3, 0.5)},
+      {"prior_0.5_rest_0.3_velocity", variant(0.3, 0.5, 0.7)},
       // The default with the neutral from the frames so far (decoder/neutral.hpp).
-      {"rest_4.0_neutral_0.15", {0.05, 4.0, 0.0, 0.25, {0.15}}},
+      {"rest_4.0_neutral_0.15", with_neutral(variant(4.0), 0.15)},
+      // The joint fit's pose free, and held near the rigid points' pose (JointOptions::pose_prior).
+      {"rest_4.0_pose_free", with_pose_prior(variant(4.0), 0.0)},
+      {"rest_4.0_pose_prior_16", with_pose_prior(variant(4.0), 16.0)},
   };
   nlohmann::json out;
   for (const double sigma : {0.5, 1.5}) {

@@ -103,6 +103,31 @@ TEST(JointInversion, TheLipContourPaysOnTheMouthAndSlidingAlongItCostsLittle) {
       << "along " << rmse(a.params, base.params) << ", across " << rmse(c.params, base.params);
 }
 
+// The pose prior: with a given pose 3 degrees off (as the rigid points give it when an
+// expression moves the inner brows), the free joint fit moves the rotation well away from
+// it; anchored, the rotation stays within a tenth of a degree of it.
+TEST(JointInversion, ThePosePriorHoldsTheRotationNearTheGivenPose) {
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  const HeadPose truth_pose = HeadPose::from_euler_deg(8, -4, 2, Vec3(0, 0, 600));
+  const HeadPose given = HeadPose::from_euler_deg(8, -1, 2, Vec3(0, 0, 600));
+  SynthesisParams truth;
+  truth[Param::frontalis_l] = truth[Param::frontalis_r] = 0.6;
+  const auto image = image_of(face(), cam, truth_pose, truth);
+  const auto moved = [&](const JointResult& r) {
+    return rotation_angle_between(r.pose.head_to_camera.rotation, given.head_to_camera.rotation) * 180 / kPi;
+  };
+  JointOptions free_fit;
+  free_fit.rest_l1 = 4.0;  // the decoder's rest prior (TemporalOptions)
+  JointOptions anchored = free_fit;
+  anchored.pose_prior = 1000;
+  const auto a = invert_joint(face(), cam, given, image, {}, free_fit);
+  const auto b = invert_joint(face(), cam, given, image, {}, anchored);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_GT(moved(*a), 1.0);
+  EXPECT_LT(moved(*b), 0.1);
+  EXPECT_GT(b->params[Param::frontalis_l], 0.1);  // the brows still rise
+}
+
 TEST(JointInversion, RecoversEachPresetAndKeepsBounds) {
   const auto cam = PinholeCamera::create(800.0, 640, 480).value();
   const HeadPose pose = HeadPose::from_euler_deg(10, -5, 3, Vec3(15, -10, 650));

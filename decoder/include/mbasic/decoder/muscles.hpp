@@ -32,6 +32,10 @@ struct JointOptions {
   // Refine the head pose together with the parameters (26 unknowns): the solvers' rigid
   // points are not quite rigid under expressions, so a pose from them alone is biased.
   bool refine_pose = true;
+  // With refine_pose: px of residual per degree the rotation moves from the given pose (0:
+  // free). The given pose stands on the rigid points; free, the rest prior's cost makes the
+  // fit explain a brow raise or an open jaw by pitch.
+  double pose_prior = 0.0;
 };
 
 struct JointResult {

@@ -32,6 +32,11 @@ struct TemporalOptions {
   double velocity_keep = 0.0;  // the share of the last frame's change carried into the prediction
   double max_gap_s = 0.25;     // about 7 frames at 30 fps
   NeutralOptions neutral;      // the neutral from the frames so far (neutral.hpp); off by default
+  // px of residual per degree the joint fit turns the head from the rigid points' pose
+  // (JointOptions::pose_prior; 0: free). Free, the rest prior's cost made the fit read brow
+  // raises and mouth motion as pitch (the pair with true points, expressions: 4.0 -> 2.6 deg;
+  // docs/benchmarks/fidelity.md, pair.md).
+  double pose_prior = 16.0;
 };
 
 class ReconstructionPipeline {
