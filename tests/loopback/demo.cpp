@@ -38,21 +38,60 @@ void label(cv::Mat& img, const std::string& text) {
   cv::putText(img, text, {12, 28}, cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
 }
 
+// What the encoder saw and sent, by RTP timestamp; what the decoder made of it, in order.
+struct RunLines {
+  std::map<std::uint32_t, const nlohmann::json*> sent;
+  std::vector<const nlohmann::json*> decoded;
+};
+Result<RunLines> index_run(const std::string& out_dir, const std::vector<nlohmann::json>& truth,
+                           const std::vector<nlohmann::json>& decoded) {
+  std::error_code ec;
+  std::filesystem::create_directories(out_dir, ec);
+  if (ec) return make_error(ErrorCode::io_error, "cannot create " + out_dir);
+  RunLines run;
+  for (const auto& t : truth)
+    if (t.contains("ts90k") && t.contains("index")) run.sent[t.at("ts90k").get<std::uint32_t>()] = &t;
+  for (const auto& d : decoded)
+    if (d.value("kind", "") == "params") run.decoded.push_back(&d);
+  if (run.decoded.empty()) return make_error(ErrorCode::not_found, "demo: the decoder decoded nothing");
+  return run;
+}
+
+// The demo video and its stills: every frame to the video, every `still_every`-th to a PNG (six at most).
+class DemoWriter {
+ public:
+  DemoWriter(std::string out_dir, int still_every) : out_dir_(std::move(out_dir)), still_every_(still_every) {}
+  bool open(double fps, cv::Size size) {
+    return video_.open(out_dir_ + "/demo.avi", cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), fps, size);
+  }
+  void write(const cv::Mat& frame) {
+    video_.write(frame);
+    if (written_ % still_every_ == 0 && stills_ < 6) {
+      char name[64];
+      std::snprintf(name, sizeof name, "/still_%03d.png", written_);
+      cv::imwrite(out_dir_ + name, frame);
+      ++stills_;
+    }
+    ++written_;
+  }
+  nlohmann::json summary(bool textured) const {
+    return {{"video", out_dir_ + "/demo.avi"}, {"frames", written_}, {"stills", stills_}, {"textured", textured}};
+  }
+
+ private:
+  std::string out_dir_;
+  int still_every_;
+  cv::VideoWriter video_;
+  int written_ = 0, stills_ = 0;
+};
+
 }  // namespace
 
 // Long on purpose: the demo video's layout, panel by panel.
 Result<nlohmann::json> compose_demo(const DemoInput& in) {
-  std::error_code ec;
-  std::filesystem::create_directories(in.out_dir, ec);
-  if (ec) return make_error(ErrorCode::io_error, "cannot create " + in.out_dir);
-  // What the encoder saw and sent, by RTP timestamp; what the decoder made of it, in order.
-  std::map<std::uint32_t, const nlohmann::json*> sent;
-  for (const auto& t : in.truth)
-    if (t.contains("ts90k") && t.contains("index")) sent[t.at("ts90k").get<std::uint32_t>()] = &t;
-  std::vector<const nlohmann::json*> decoded;
-  for (const auto& d : in.decoded)
-    if (d.value("kind", "") == "params") decoded.push_back(&d);
-  if (decoded.empty()) return make_error(ErrorCode::not_found, "demo: the decoder decoded nothing");
+  auto run = index_run(in.out_dir, in.truth, in.decoded);
+  if (!run) return run.error();
+  const auto& [sent, decoded] = *run;
 
   encoder::SyntheticCameraOptions so = in.camera;
   auto cam = encoder::SyntheticCamera::create(so);
@@ -66,15 +105,14 @@ Result<nlohmann::json> compose_demo(const DemoInput& in) {
   auto renderer = decoder::HeadRenderer::create(*head, camera);
   if (!renderer) return renderer.error();
 
-  cv::VideoWriter video(in.out_dir + "/demo.avi", cv::VideoWriter::fourcc('M', 'J', 'P', 'G'), so.fps,
-                        cv::Size(2 * so.width, 2 * so.height));
-  if (!video.isOpened()) return make_error(ErrorCode::io_error, "cannot write " + in.out_dir + "/demo.avi");
+  DemoWriter out(in.out_dir, 45);
+  if (!out.open(so.fps, cv::Size(2 * so.width, 2 * so.height)))
+    return make_error(ErrorCode::io_error, "cannot write " + in.out_dir + "/demo.avi");
 
   std::uint64_t camera_index = 0;
   encoder::SyntheticFrame frame;
   bool textured = false;
   std::vector<glm::vec3> positions;
-  int written = 0, stills = 0;
   for (const auto* d : decoded) {
     auto it = sent.find(d->at("ts90k").get<std::uint32_t>());
     if (it == sent.end()) continue;
@@ -118,17 +156,78 @@ Result<nlohmann::json> compose_demo(const DemoInput& in) {
     cv::hconcat(camera_img, wire_img, top);
     cv::hconcat(gouraud_img, tex_img, bottom);
     cv::vconcat(top, bottom, grid);
-    video.write(grid);
-    if (written % 45 == 0 && stills < 6) {
-      char name[64];
-      std::snprintf(name, sizeof name, "/still_%03d.png", written);
-      cv::imwrite(in.out_dir + name, grid);
-      ++stills;
-    }
-    ++written;
+    out.write(grid);
   }
-  return nlohmann::json{
-      {"video", in.out_dir + "/demo.avi"}, {"frames", written}, {"stills", stills}, {"textured", textured}};
+  return out.summary(textured);
+}
+
+// Long on purpose: the file demo's loop, frame by frame, beside compose_demo's.
+Result<nlohmann::json> compose_file_demo(const FileDemoInput& in) {
+  auto run = index_run(in.out_dir, in.truth, in.decoded);
+  if (!run) return run.error();
+  const auto& [sent, decoded] = *run;
+  cv::VideoCapture cap(in.video, cv::CAP_FFMPEG);
+  if (!cap.isOpened()) return make_error(ErrorCode::io_error, "demo: cannot open " + in.video);
+  const int width = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_WIDTH));
+  const int height = static_cast<int>(cap.get(cv::CAP_PROP_FRAME_HEIGHT));
+  const double fps = cap.get(cv::CAP_PROP_FPS) > 0 ? cap.get(cv::CAP_PROP_FPS) : 25.0;
+  auto camera = PinholeCamera::create(width, width, height);
+  if (!camera) return camera.error();
+  auto gl = decoder::create_headless_context();
+  if (!gl) return gl.error();
+  auto head = load_head_option(in.decoder_head, "");
+  if (!head) return head.error();
+  const FaceModel face(*head);
+  auto renderer = decoder::HeadRenderer::create(*head, *camera);
+  if (!renderer) return renderer.error();
+  DemoWriter out(in.out_dir, 75);
+  if (!out.open(fps, cv::Size(3 * width, height)))
+    return make_error(ErrorCode::io_error, "cannot write " + in.out_dir + "/demo.avi");
+  std::int64_t at = -1;
+  cv::Mat frame;
+  bool textured = false;
+  std::vector<glm::vec3> positions;
+  for (const auto* d : decoded) {
+    auto it = sent.find(d->at("ts90k").get<std::uint32_t>());
+    if (it == sent.end()) continue;
+    const auto want = it->second->at("index").get<std::int64_t>();
+    if (want <= at) continue;
+    while (at < want) {
+      if (!cap.read(frame) || frame.empty())
+        return make_error(ErrorCode::io_error, "demo: " + in.video + " ended before frame " + std::to_string(want));
+      ++at;
+    }
+    FeaturePointSet analyzed;
+    if (it->second->contains("points")) {
+      auto p = feature_points_from_json({{"ok", true}, {"points", it->second->at("points")}});
+      if (p) analyzed = *p;
+    }
+    // The texture: the first frame with a whole face, posed from its own points, as the decoder does.
+    if (!textured && analyzed.core_complete()) {
+      auto pose = decoder::solve_pose_refined(*camera, analyzed, face.neutral_feature_points());
+      if (pose && (*renderer)->set_texture(frame.clone(), *camera, pose->pose)) textured = true;
+    }
+    const HeadPose pose = pose_of(d->at("pose"));
+    face.deform(params_of(d->at("params")), positions);
+    auto phong = (*renderer)->render(positions, pose, {decoder::RenderMode::phong, false, false});
+    if (!phong) return make_error(ErrorCode::unavailable, "demo: rendering failed");
+    cv::Mat phong_img = phong->clone(), tex_img;
+    if (textured) {
+      auto t = (*renderer)->render(positions, pose, {decoder::RenderMode::textured, false, false});
+      if (!t) return t.error();
+      tex_img = t->clone();
+    } else {
+      tex_img = cv::Mat(phong_img.size(), phong_img.type(), cv::Scalar(40, 40, 40));
+    }
+    cv::Mat camera_img = encoder::draw_points(frame, analyzed);
+    label(camera_img, "camera + 22 points (encoder)");
+    label(tex_img, textured ? "textured (decoder)" : "textured: waiting for a face");
+    label(phong_img, "phong (decoder)");
+    cv::Mat row;
+    cv::hconcat(std::vector<cv::Mat>{camera_img, tex_img, phong_img}, row);
+    out.write(row);
+  }
+  return out.summary(textured);
 }
 
 }  // namespace mbasic::loopback

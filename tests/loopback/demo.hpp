@@ -1,5 +1,6 @@
 #pragma once
-// mbasic-loopback --demo: the side-by-side video of a finished loopback run (demo.cpp).
+// mbasic-loopback --demo: the side-by-side video of a finished loopback run (demo.cpp), on
+// the synthetic camera or on a file.
 #include <string>
 #include <vector>
 
@@ -21,5 +22,18 @@ struct DemoInput {
 // Writes OUT/demo.avi (2x2: camera + points, wireframe + muscles, Gouraud, textured) and a
 // few OUT/still_NNN.png; returns what it wrote.
 Result<nlohmann::json> compose_demo(const DemoInput& input);
+
+// A file source's run: the source frames read again from the file.
+struct FileDemoInput {
+  std::string decoder_head;  // the decoder's built-in head (empty: the default)
+  std::string out_dir;
+  std::string video;                    // the source file
+  std::vector<nlohmann::json> truth;    // the encoder's --truth-out lines (index, the points it sent)
+  std::vector<nlohmann::json> decoded;  // the decoder's --params-out lines
+};
+
+// Writes OUT/demo.avi (camera + points | textured | phong, the head in the camera's view as
+// the encoder assumes it for a file: a focal length of one frame width) and a few stills.
+Result<nlohmann::json> compose_file_demo(const FileDemoInput& input);
 
 }  // namespace mbasic::loopback

@@ -1,12 +1,15 @@
 #include "file_fidelity.hpp"
 
 #include <cstdio>
+#include <filesystem>
 #include <map>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/videoio.hpp>
 
+#include "dlib_judge.hpp"
 #include "fidelity.hpp"
+#include "judged_series.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 
 namespace mbasic::loopback {
@@ -36,6 +39,15 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
   if (!on_camera) return on_camera.error();
   if (!on_display) return on_display.error();
   testing::FidelitySeries series;
+  // The judge: one instance a side (each remembers where its last face was).
+  std::vector<testing::DlibJudge> judges;
+  for (int side = 0; in.judge && side < 2; ++side) {
+    auto j = testing::DlibJudge::create();
+    if (!j) return j.error();
+    judges.push_back(std::move(*j));
+  }
+  const double clip_fps = cap.get(cv::CAP_PROP_FPS);
+  testing::JudgedSeries judged(in.fps > 0 ? in.fps : clip_fps > 0 ? clip_fps : 25.0);
   std::int64_t at = -1;
   cv::Mat frame;
   for (const auto& [index, k] : shown) {
@@ -56,9 +68,25 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
     auto again = testing::track_face(**on_display, rendered);
     if (!again) return again.error();
     if (*seen && *again) series.add(**seen, **again);
+    if (judges.empty()) continue;
+    auto on_camera_judged = judges[0].judge(frame);
+    if (!on_camera_judged) return on_camera_judged.error();
+    auto on_display_judged = judges[1].judge(rendered);
+    if (!on_display_judged) return on_display_judged.error();
+    if (*on_camera_judged && *on_display_judged)
+      judged.add(static_cast<int>(index), (*on_camera_judged)->points, (*on_display_judged)->points, nullptr,
+                 *seen ? &(*seen)->points : nullptr);
   }
   nlohmann::json out = series.summary();
   out["frames_shown"] = shown.size();
+  if (in.judge) {
+    out["judged"] = judged.summary();
+    out["judged"]["judge"] = "dlib";
+    if (!in.plot_path.empty() && judged.size() > 0) {
+      if (auto p = judged.plot(in.plot_path, std::filesystem::path(in.video).filename().string()); !p) return p.error();
+      out["judged"]["plot"] = in.plot_path;
+    }
+  }
   return out;
 }
 

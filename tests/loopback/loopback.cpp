@@ -88,6 +88,7 @@ struct Options {
   std::string extractor = "pfpe";
   bool smooth = false;     // the encoder's One Euro filter on the points
   std::string demo_dir;    // --demo DIR: the side-by-side video and stills of the run
+  std::string judge;       // --judge dlib: a file source's display judged by dlib too
   bool via_proxy = false;  // the proxy even when no impairment is asked for
   // The media go through the proxy when it has something to do (or when asked to): on a
   // clean link it would only add a third process's hop (0.2 ms at the median, milliseconds
@@ -366,8 +367,13 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_flag("--json", o.json, "JSON only (the default prints JSON too, plus progress on stderr)");
   app.add_option("--keep", o.keep_dir, "keep the run's files (logs, truth, parameters) in DIR");
   app.add_option("--demo", o.demo_dir,
-                 "write DIR/demo.avi (camera + points | wireframe + muscles | Gouraud | textured) and stills");
+                 "write DIR/demo.avi and stills: the synthetic camera's run as camera + points | wireframe + muscles | "
+                 "Gouraud | textured; a file's as camera + points | textured | phong (with --judge, DIR/signals.png)");
   app.add_option("--video", o.video, "the decoder's rendered frames as a video file");
+  app.add_option("--judge", o.judge,
+                 "a file source's display judged by a second tracker too: dlib (its 68 points; refused beside a "
+                 "dlib-based --extractor)")
+      ->check(CLI::IsMember({"dlib"}));
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {
@@ -382,6 +388,15 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
       std::fprintf(stderr, "mbasic-loopback: --extractor truth needs a synthetic source\n");
       return 2;
     }
+  }
+  if (!o.judge.empty() && !o.measure_display()) {
+    std::fprintf(stderr, "mbasic-loopback: --judge needs a file source and a display (--render offscreen)\n");
+    return 2;
+  }
+  if (!o.judge.empty() && o.extractor.find("dlib") != std::string::npos) {
+    std::fprintf(stderr, "mbasic-loopback: --judge dlib judges a system that runs no dlib (--extractor %s)\n",
+                 o.extractor.c_str());
+    return 2;
   }
   return std::nullopt;
 }
@@ -727,7 +742,16 @@ int main(int argc, char** argv) {
     out["fidelity"] = {{"skipped", "--render none: nothing was drawn to measure"}};
   }
   if (o.measure_display()) {
-    mbasic::loopback::FileFidelityInput fi{o.source.substr(5), (dir / "rendered").string(), truth, decoded};
+    mbasic::loopback::FileFidelityInput fi;
+    fi.video = o.source.substr(5);
+    fi.rendered_dir = (dir / "rendered").string();
+    fi.truth = truth;
+    fi.decoded = decoded;
+    fi.judge = !o.judge.empty();
+    if (fi.judge && !o.demo_dir.empty()) {
+      fs::create_directories(o.demo_dir, ec);
+      fi.plot_path = o.demo_dir + "/signals.png";
+    }
     auto f = mbasic::loopback::file_fidelity(fi);
     if (!f) {
       std::fprintf(stderr, "mbasic-loopback: %s\n", f.error().message.c_str());
@@ -747,10 +771,9 @@ int main(int argc, char** argv) {
     di.decoder_head = o.head_model;
     di.truth = truth;
     di.decoded = decoded;
-    auto demo = o.source.rfind("synthetic", 0) == 0
-                    ? mbasic::loopback::compose_demo(di)
-                    : mbasic::Result<nlohmann::json>(
-                          mbasic::make_error(mbasic::ErrorCode::unsupported, "--demo needs a synthetic source"));
+    mbasic::loopback::FileDemoInput fd{o.head_model, o.demo_dir, o.file_source() ? o.source.substr(5) : "", truth,
+                                       decoded};
+    auto demo = o.file_source() ? mbasic::loopback::compose_file_demo(fd) : mbasic::loopback::compose_demo(di);
     if (!demo) {
       std::fprintf(stderr, "mbasic-loopback: demo: %s\n", demo.error().message.c_str());
       return 6;

@@ -260,8 +260,10 @@ Result<void> JudgedSeries::plot(const std::string& path, const std::string& titl
   const std::array<Signal, 5> shown = {Signal::mouth_opening, Signal::mouth_width, Signal::brow_height,
                                        Signal::lid_aperture, Signal::roll};
   cv::Mat img(kTop + kPanel * static_cast<int>(shown.size()) + 30, kWidth, CV_8UC3, cv::Scalar(255, 255, 255));
-  cv::putText(img, title + "   black: camera   red: display   grey: pose only   (the judge on each)", {10, 20},
-              cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1, cv::LINE_AA);
+  const std::string legend = pose_only_.signals.empty()
+                                 ? "   black: camera   red: display   (the judge on each)"
+                                 : "   black: camera   red: display   grey: pose only   (the judge on each)";
+  cv::putText(img, title + legend, {10, 20}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1, cv::LINE_AA);
   if (frames_.empty()) return make_error(ErrorCode::invalid_argument, "plot: no judged frames");
   const double first = frames_.front(), last = std::max<double>(frames_.back(), first + 1);
   const auto x_of = [&](int frame) { return kLeft + (kWidth - kLeft - 10) * (frame - first) / (last - first); };
