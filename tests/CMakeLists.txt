@@ -118,6 +118,10 @@ add_test(NAME bench_fidelity_neutral_percentile_range COMMAND ${CMAKE_COMMAND} -
          "-DARGS=fidelity;--neutral-percentile;0.7" -DEXPECT_EXIT=2 -DEXPECT_STDERR=neutral-percentile
          -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
 set_tests_properties(bench_fidelity_neutral_percentile_range PROPERTIES LABELS bench)
+add_test(NAME bench_fidelity_pose_prior_negative COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
+         "-DARGS=fidelity;--pose-prior;-1" -DEXPECT_EXIT=2 -DEXPECT_STDERR=pose-prior
+         -P ${CMAKE_CURRENT_SOURCE_DIR}/expect_exit.cmake)
+set_tests_properties(bench_fidelity_pose_prior_negative PROPERTIES LABELS bench)
 # A clip that is not there, a mode with no face to track: a clear error, exit 1.
 add_test(NAME bench_fidelity_missing_clip COMMAND ${CMAKE_COMMAND} -DCMD=$<TARGET_FILE:mbasic-bench>
          "-DARGS=fidelity;--video;/nonexistent/clip.mp4" -DEXPECT_EXIT=1 -DEXPECT_STDERR=/nonexistent/clip.mp4

@@ -32,6 +32,7 @@ struct Options {
   std::vector<int> split_at;       // fidelity --split-at N: the judge's figures also before and from frame N
   double rest_l1 = -1;             // fidelity --rest-l1: the reconstruction's pull to rest (negative: the decoder's)
   double neutral_percentile = -1;  // fidelity --neutral-percentile: the neutral from the frames so far (neutral.hpp)
+  double pose_prior = -1;          // fidelity --pose-prior: px a degree (negative: the decoder's)
   std::string params_out;     // fidelity --params-out FILE: a JSON line a frame (the decoder's answer, the judge's)
   std::string plot_path;      // protocol --plot FILE: the rate-distortion curves as a PNG
   int viewers = 20;           // relay --viewers N: native viewers through Janus

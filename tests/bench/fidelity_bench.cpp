@@ -57,6 +57,7 @@ decoder::TemporalOptions temporal(const Options& opt) {
   decoder::TemporalOptions t;
   if (opt.rest_l1 >= 0) t.rest_l1 = opt.rest_l1;
   if (opt.neutral_percentile >= 0) t.neutral.percentile = opt.neutral_percentile;
+  if (opt.pose_prior >= 0) t.pose_prior = opt.pose_prior;
   return t;
 }
 

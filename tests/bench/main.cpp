@@ -79,6 +79,10 @@ void add_suite_options(const std::string& suite, CLI::App& s, Options& o) {
         ->check(CLI::PositiveNumber);
     s.add_option("--rest-l1", o.rest_l1, "the reconstruction's pull to rest, px^2 a unit (default: the decoder's)")
         ->check(CLI::NonNegativeNumber);
+    s.add_option("--pose-prior", o.pose_prior,
+                 "px a degree the joint fit may turn the head from the rigid points' pose (0: free; default: the "
+                 "decoder's)")
+        ->check(CLI::NonNegativeNumber);
     s.add_option("--neutral-percentile", o.neutral_percentile,
                  "the speaker's neutral from the frames so far: the percentile along a one-way axis (0: off, "
                  "the default; at most 0.5)")
