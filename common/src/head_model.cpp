@@ -262,25 +262,42 @@ double smoothstep01(double t) {
   return t * t * (3 - 2 * t);
 }
 
-// The share of the jaw rotation each skin vertex follows: everything below the seam between
-// the corners, blending out over the cheeks, toward the neck and toward the back.
+// The share of the jaw rotation each skin vertex follows. At the seam the lips' edges follow
+// so that the mouth opens as an ellipse between its corners, and the corners themselves
+// follow by kCornerJawShare (the mesh tracker's corners on cap12_edit and cap13_edit2 drop
+// 0.23-0.28 of the lower lip's drop from the upper lip). Held still, the corners stayed put
+// while the lower lip dropped: the reconstruction pulled them down with the depressor anguli
+// oris, which also widens, and the mouth opened as a slot from corner to corner, which dlib
+// reads wider, where the speaker's rounds and narrows. Away from the seam the weight goes to
+// the skull's 0 above and the jaw's 1 below over the blend; over the cheeks the corners'
+// share fades out, and everything fades toward the neck and the back.
 void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_duplicate) {
+  constexpr double kCornerJawShare = 0.25;
+  constexpr double kCornerFade = 15.0;  // mm beyond the corner over which its share fades out
   const auto& a = m.annotation;
   const auto& jaw = a.jaw;
+  const double corner_x = a.mouth_corner_x_mm;
   m.jaw_weight.assign(m.positions.size(), 0.0f);
   for (std::size_t v = 0; v < m.skin_vertices; ++v) {
     const Vec3 p = to_vec3(m.positions[v]);
-    const double seam_y = cut.seam_y_at(p.x);
-    // Inside the mouth the seam splits lips sharply; outside, the cheeks stretch over blend.
-    const double outside = std::clamp((std::abs(p.x) - (a.mouth_corner_x_mm - 4.0)) / 8.0, 0.0, 1.0);
-    const double blend = 0.75 + outside * (jaw.blend - 0.75);
-    // Below a seam that was cut, or the slit of lips apart, the jaw takes the skin whole.
-    const bool split = v >= first_duplicate || (!a.cut_mouth && std::abs(p.x) < a.mouth_corner_x_mm - 4.0);
-    double vertical = smoothstep01((seam_y - p.y) / blend + (split ? 1.0 : 0.0));
-    if (p.y > seam_y + 0.01 && v < first_duplicate) vertical = 0.0;
+    const double below = cut.seam_y_at(p.x) - p.y;  // mm below the seam
+    // The jaw's side: split_mouth_band's choice, a duplicate (below a seam that was cut), or
+    // below the seam (lips apart already, or away from the lips).
+    const bool banded = v < cut.band_side.size() && cut.band_side[v] >= 0;
+    const bool lower = banded ? cut.band_side[v] == 1 : (v >= first_duplicate || below > 0.0);
+    const double ax = std::abs(p.x);
+    double upper_edge = 0.0, lower_edge = 0.0;
+    if (ax < corner_x) {
+      const double open = std::sqrt(1.0 - (ax / corner_x) * (ax / corner_x));  // the ellipse's height, 0-1
+      upper_edge = kCornerJawShare * (1.0 - open);
+      lower_edge = kCornerJawShare + (1.0 - kCornerJawShare) * open;
+    } else {
+      upper_edge = lower_edge = kCornerJawShare * (1.0 - smoothstep01((ax - corner_x) / kCornerFade));
+    }
+    const double vertical = lower ? lower_edge + (1.0 - lower_edge) * smoothstep01(below / jaw.blend)
+                                  : upper_edge * (1.0 - smoothstep01(-below / jaw.blend));
     const double neck = smoothstep01((p.y - jaw.bottom_y) / jaw.neck_blend);
     const double front = smoothstep01((p.z - jaw.front_z) / jaw.back_blend);
-    if (v < cut.band_side.size() && cut.band_side[v] >= 0) vertical = cut.band_side[v];  // split_mouth_band's side
     m.jaw_weight[v] = static_cast<float>(vertical * neck * front);
   }
 }

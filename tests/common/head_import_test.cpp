@@ -165,6 +165,34 @@ TEST_P(BuiltInHead, TheLipContourLiesAcrossTheLipsAndTheLowerFollowsTheJaw) {
   }
 }
 
+// The jaw opens the mouth as a real one opens: the corners, between the lips, drop part of the
+// lower lip's way (the mesh tracker's corners on real clips: 0.23-0.28) and keep their width,
+// and the opening is rounded, not a slot from corner to corner (the places next to the corners
+// open much less than the middle's).
+TEST_P(BuiltInHead, TheJawTakesTheCornersPartWayAndOpensTheMouthRound) {
+  const FaceModel fm(built_in(GetParam()));
+  const auto& n = fm.neutral_all_points();
+  SynthesisParams open;
+  open[Param::jaw] = 0.5;
+  const auto m = fm.all_points(open);
+  using P = FeaturePointId;
+  const double lower_drop = n[index(P::lip_lower_r)].y - m[index(P::lip_lower_r)].y;
+  ASSERT_GT(lower_drop, 5.0);
+  for (P corner : {P::mouth_r, P::mouth_l}) {
+    const double drop = n[index(corner)].y - m[index(corner)].y;
+    EXPECT_GT(drop, 0.1 * lower_drop) << index(corner);
+    EXPECT_LT(drop, 0.35 * lower_drop) << index(corner);
+    EXPECT_NEAR(m[index(corner)].x, n[index(corner)].x, 0.1) << index(corner);
+  }
+  auto opened = [&](std::size_t k) {  // how much wider the lips are apart at contour place k
+    const auto up = index(lip_contour_id(k)), lo = index(lip_contour_id(k + kLipContourPerLip));
+    return (m[up].y - m[lo].y) - (n[up].y - n[lo].y);
+  };
+  const double middle = 0.5 * (opened(3) + opened(4));
+  EXPECT_LT(opened(0), 0.7 * middle);
+  EXPECT_LT(opened(kLipContourPerLip - 1), 0.7 * middle);
+}
+
 // The presets read apart: each one's 22 points differ from neutral's and from every other
 // preset's by more than 1.5 mm RMS, 2 px at 600 mm through an 800 px lens (the decoder's
 // framed view shows them larger).
