@@ -1,15 +1,18 @@
 #!/usr/bin/env python3
-"""Converts MediaPipe's face mesh, as a TensorFlow.js graph model (model.json + weight shards),
-to an ONNX model that OpenCV's dnn reads (cv::dnn::readNetFromONNX, OpenCV 4.6).
+"""Converts MediaPipe's face mesh and iris landmark models, as TensorFlow.js graph models
+(model.json + weight shards), to ONNX models that OpenCV's dnn reads
+(cv::dnn::readNetFromONNX, OpenCV 4.6).
 
 Usage: tfjs_to_onnx.py MODEL.json OUT.onnx
 
-Only the ops that model uses are known (_FusedConv2D with BiasAdd and PReLU, depthwise
-convolution, AddV2, Prelu, MaxPool, channel Pad, Reshape, Sigmoid, Identity); any other op,
-a weight file shorter than its manifest, or a shape that does not fit is an error naming the
-file (exit 1), never a half-written model. The ONNX graph is NCHW with input "input"
-[1, 3, H, W] (RGB in [0, 1]) and outputs "mesh", "face_flag", "contours" in the order the
-tfjs signature names them (output_mesh, output_faceflag, output_contours).
+Only the ops those models use are known (_FusedConv2D with BiasAdd and PReLU, depthwise
+convolution, AddV2, Prelu, MaxPool, channel Pad, channel ConcatV2, Reshape, Sigmoid,
+Identity); any other op, a weight file shorter than its manifest, or a shape that does not
+fit is an error naming the file (exit 1), never a half-written model. The ONNX graph is NCHW
+with input "input" [1, 3, H, W] (RGB in [0, 1]). Outputs: the face mesh's "mesh",
+"face_flag", "contours" (the tfjs signature's output_mesh, output_faceflag,
+output_contours); a model with one output (the iris model: 71 eye and brow contour points
+and 5 iris points, x y z each) names it "landmarks".
 """
 import base64
 import json
@@ -72,7 +75,10 @@ class Converter:
         self.path = model_path
         self.weights = load_weights(model_path, model["weightsManifest"])
         self.nodes = model["modelTopology"]["node"]
-        self.signature = model["signature"]
+        # Converters put the signature at the top or in the user-defined metadata.
+        self.signature = model.get("signature") or model.get("userDefinedMetadata", {}).get("signature")
+        if not self.signature or "outputs" not in self.signature:
+            raise ConvertError(f"{model_path}: no signature names the model's outputs")
         self.onnx_nodes, self.initializers = [], []
         self.shape = {}  # tensor name -> (channels, height, width)
         self.names = {}  # tfjs name -> onnx tensor name
@@ -191,6 +197,17 @@ class Converter:
                 self.onnx_nodes.append(helper.make_node("Concat", parts, [name], axis=1))
                 self.shape[name] = (c + int(p[3].sum()), h, w)
                 self.names[name] = name
+            elif op == "ConcatV2":
+                parts = [self.src(i) for i in node["input"][:-1]]
+                axis = int(np.asarray(self.weight(node["input"][-1])).reshape(-1)[0])
+                if axis not in (3, -1):
+                    raise ConvertError(f"{self.path}: {name}: only channel concatenation is known, axis {axis}")
+                sizes = {self.shape[x][1:] for x in parts}
+                if len(sizes) != 1:
+                    raise ConvertError(f"{self.path}: {name}: concatenates maps of sizes {sorted(sizes)}")
+                self.onnx_nodes.append(helper.make_node("Concat", parts, [name], axis=1))
+                self.shape[name] = (sum(self.shape[x][0] for x in parts),) + sizes.pop()
+                self.names[name] = name
             elif op == "Sigmoid":
                 x = self.src(node["input"][0])
                 self.onnx_nodes.append(helper.make_node("Sigmoid", [x], [name]))
@@ -211,6 +228,8 @@ class Converter:
                 raise ConvertError(f"{self.path}: op {op} ({name}) is not known to this converter")
         sig = self.signature["outputs"]
         wanted = [("mesh", "output_mesh"), ("face_flag", "output_faceflag"), ("contours", "output_contours")]
+        if "output_mesh" not in sig and len(sig) == 1:
+            wanted = [("landmarks", next(iter(sig)))]
         graph_outputs = []
         for onnx_name, key in wanted:
             if key not in sig:
@@ -219,10 +238,16 @@ class Converter:
             if tf_name not in outputs:
                 raise ConvertError(f"{self.path}: output {key} ({tf_name}) is not produced by the graph")
             src = outputs[tf_name]
+            c, h, w = self.shape[src]
+            if h != 1 or w != 1:
+                raise ConvertError(f"{self.path}: output {key} is a {h}x{w} map; only vectors are known")
+            if onnx_name == "landmarks":  # the iris model's 1x1 map leaves as a vector, as the mesh's reshapes do
+                self.onnx_nodes.append(helper.make_node("Flatten", [src], [src + "/flat"], axis=1))
+                src = src + "/flat"
             self.onnx_nodes.append(helper.make_node("Identity", [src], [onnx_name]))
-            graph_outputs.append(helper.make_tensor_value_info(onnx_name, TensorProto.FLOAT, [1, self.shape[src][0]]))
+            graph_outputs.append(helper.make_tensor_value_info(onnx_name, TensorProto.FLOAT, [1, c]))
         _, h, w = self.input
-        graph = helper.make_graph(self.onnx_nodes, "facemesh",
+        graph = helper.make_graph(self.onnx_nodes, "facemesh" if wanted[0][0] == "mesh" else "landmarks",
                                   [helper.make_tensor_value_info("input", TensorProto.FLOAT, [1, 3, h, w])],
                                   graph_outputs, self.initializers)
         model = helper.make_model(graph, producer_name="mbasic tfjs_to_onnx",

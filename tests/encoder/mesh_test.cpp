@@ -324,7 +324,7 @@ TEST(MeshModels, MissingCorruptAndWrongFilesAreClearErrors) {
   const auto dir = temp_dir("models");
   const auto defaults = MeshModelFiles::defaults();
   MeshSettings s;
-  s.models = {dir / "none.onnx", defaults.mesh};
+  s.models = {dir / "none.onnx", defaults.mesh, defaults.iris};
   auto missing = MeshExtractor::create(s);
   ASSERT_FALSE(missing);
   EXPECT_EQ(missing.error().code, ErrorCode::not_found);
@@ -336,7 +336,7 @@ TEST(MeshModels, MissingCorruptAndWrongFilesAreClearErrors) {
   std::string bytes((std::istreambuf_iterator<char>(in)), {});
   ASSERT_GT(bytes.size(), 100000u);
   std::ofstream(dir / "cut.onnx", std::ios::binary) << bytes.substr(0, bytes.size() / 3);
-  s.models = {defaults.detector, dir / "cut.onnx"};
+  s.models = {defaults.detector, dir / "cut.onnx", defaults.iris};
   auto cut = MeshExtractor::create(s);
   ASSERT_FALSE(cut);
   EXPECT_EQ(cut.error().code, ErrorCode::parse_error);
@@ -347,11 +347,11 @@ TEST(MeshModels, MissingCorruptAndWrongFilesAreClearErrors) {
   ASSERT_FALSE(unread);
   EXPECT_EQ(unread.error().code, ErrorCode::parse_error);
   std::ofstream(dir / "junk.onnx", std::ios::binary) << "not a model at all";
-  s.models = {dir / "junk.onnx", defaults.mesh};
+  s.models = {dir / "junk.onnx", defaults.mesh, defaults.iris};
   EXPECT_EQ(MeshExtractor::create(s).error().code, ErrorCode::parse_error);
 
   // The right format, the wrong model: each in the other's place.
-  s.models = {defaults.mesh, defaults.detector};
+  s.models = {defaults.mesh, defaults.detector, defaults.iris};
   auto swapped = MeshExtractor::create(s);
   ASSERT_FALSE(swapped);
   EXPECT_EQ(swapped.error().code, ErrorCode::parse_error);
@@ -363,6 +363,7 @@ TEST(MeshModels, TheSetUpsFilesHaveTheirChecksums) {
   const auto files = MeshModelFiles::defaults();
   EXPECT_EQ(*file_sha256(files.detector), kBlazeFaceSha256);
   EXPECT_EQ(*file_sha256(files.mesh), kFaceMeshSha256);
+  EXPECT_EQ(*file_sha256(files.iris), kIrisSha256);
   EXPECT_EQ(file_sha256("/nonexistent/model.onnx").error().code, ErrorCode::not_found);
 }
 
@@ -374,6 +375,9 @@ TEST(MeshConverter, MakesTheSameModelAndRefusesOneCutShort) {
   const std::string tool = std::string(MBASIC_PYTHON3) + " " + MBASIC_TFJS_CONVERTER;
   ASSERT_EQ(run(tool + " " + (src / "facemesh.json").string() + " " + (dir / "whole.onnx").string()), 0);
   EXPECT_EQ(*file_sha256(dir / "whole.onnx"), kFaceMeshSha256);  // deterministic, the one the build made
+  // The iris model (a channel concatenation, one output) the same way.
+  ASSERT_EQ(run(tool + " " + (src / "iris.json").string() + " " + (dir / "iris.onnx").string()), 0);
+  EXPECT_EQ(*file_sha256(dir / "iris.onnx"), kIrisSha256);
 
   fs::copy_file(src / "facemesh.json", dir / "facemesh.json");
   std::ifstream in(src / "facemesh.bin", std::ios::binary);

@@ -77,7 +77,7 @@ cv::Mat detector_blob(const cv::Mat& rgb128) {
 
 MeshModelFiles MeshModelFiles::defaults() {
   const auto dir = data_dir() / "models";
-  return {dir / "blazeface_front_128.onnx", dir / "facemesh.onnx"};
+  return {dir / "blazeface_front_128.onnx", dir / "facemesh.onnx", dir / "iris.onnx"};
 }
 
 Result<std::string> file_sha256(const std::filesystem::path& path) {

@@ -111,11 +111,13 @@ void add_lip_contour_from_mesh468(std::span<const cv::Point3f> mesh, float confi
 struct MeshModelFiles {
   std::filesystem::path detector;  // BlazeFace front, ONNX
   std::filesystem::path mesh;      // the face mesh, ONNX (our converter's output)
+  std::filesystem::path iris;      // MediaPipe's iris landmark model (the eyes: lids and irises), ONNX, the same way
   static MeshModelFiles defaults();
 };
 // The checksums the set-up's files have (tests/models checks the set-up against them too).
 inline constexpr const char* kBlazeFaceSha256 = "d388b1cf8a5f6f1af2b3f4c14f6d0f138bab970cd618cccd12dddb7484e82e51";
 inline constexpr const char* kFaceMeshSha256 = "93dbe0ef72cf9ab03737ebd0933132a8c1d5798e685d6601fc38a8a6bd94c1e9";
+inline constexpr const char* kIrisSha256 = "7a2340e5d1558c948af2d36c31bc41402bab1aebd2a8ed94a3c3a49932ee0e1c";
 
 struct MeshSettings {
   MeshModelFiles models = MeshModelFiles::defaults();
