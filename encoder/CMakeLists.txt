@@ -16,6 +16,7 @@ add_library(mbasic_encoder
   src/frame_source.cpp
   src/mesh/blazeface.cpp
   src/mesh/crop.cpp
+  src/mesh/eyes.cpp
   src/mesh/extractor.cpp
   src/mesh/mapping.cpp
   src/one_euro.cpp

@@ -223,6 +223,63 @@ TEST(Shrink, HalvesThenInterpolates) {
   EXPECT_EQ(out.size(), cv::Size(960, 540));
 }
 
+TEST(EyeCrop, CentresTheEyeAndMirrorsTheRightOne) {
+  const cv::Point2f a(100, 200), b(140, 200);
+  for (bool mirror : {false, true}) {
+    const cv::Matx23d m = eye_crop(a, b, mirror);
+    auto apply = [&](cv::Point2f p) {
+      return cv::Point2d(m(0, 0) * p.x + m(0, 1) * p.y + m(0, 2), m(1, 0) * p.x + m(1, 1) * p.y + m(1, 2));
+    };
+    const cv::Point2d c = apply((a + b) * 0.5f), pa = apply(a), pb = apply(b);
+    EXPECT_NEAR(c.x, kEyeInput / 2.0, 1e-9);
+    EXPECT_NEAR(c.y, kEyeInput / 2.0, 1e-9);
+    EXPECT_NEAR(std::abs(pb.x - pa.x), kEyeInput / kEyeCropScale, 1e-4);  // the corners 1/2.3 of the side apart
+    EXPECT_EQ(pa.x < pb.x, !mirror);
+  }
+}
+
+// A contour in the model's order (0-8 the lower lid corner to corner, 9-15 the upper back
+// toward 8), an eye 30 px wide, 10 px open, tilted 10 degrees.
+std::array<cv::Point2f, kEyeContourPoints> eye_contour(cv::Point2f a, cv::Point2f b, float open) {
+  std::array<cv::Point2f, kEyeContourPoints> c{};
+  const cv::Point2f u = (b - a) / static_cast<float>(cv::norm(b - a)), v(-u.y, u.x);
+  const float len = static_cast<float>(cv::norm(b - a));
+  for (int k = 0; k <= 8; ++k) {
+    const float s = len * k / 8.0f, t = open / 2 * std::sin(3.14159265f * k / 8.0f);
+    c[static_cast<std::size_t>(k)] = a + u * s + v * t;
+  }
+  for (int k = 9; k <= 15; ++k) {
+    const float f = (k - 8) / 8.0f, s = len * f, t = -open / 2 * std::sin(3.14159265f * f);
+    c[static_cast<std::size_t>(k)] = a + u * s + v * t;
+  }
+  return c;
+}
+
+TEST(EyeLids, MidwayBetweenTheCornersOnEachLid) {
+  const float angle = 10 * 3.14159265f / 180;
+  const cv::Point2f a(50, 80), b = a + cv::Point2f(std::cos(angle), std::sin(angle)) * 30.0f;
+  const auto contour = eye_contour(a, b, 10);
+  const auto lids = lids_from_contour(contour, a, b);
+  ASSERT_TRUE(lids);
+  const cv::Point2f mid = (a + b) * 0.5f, v(-std::sin(angle), std::cos(angle));
+  EXPECT_LT(cv::norm(lids->first - (mid - v * 5.0f)), 0.3) << lids->first;    // the upper lid
+  EXPECT_LT(cv::norm(lids->second - (mid + v * 5.0f)), 0.3) << lids->second;  // the lower
+  // Corners given the other way round: the same lids.
+  const auto swapped = lids_from_contour(contour, b, a);
+  ASSERT_TRUE(swapped);
+  EXPECT_LT(cv::norm(swapped->first - lids->first), 1e-3);
+  // A shut eye: both lids on the line between the corners.
+  const auto shut = lids_from_contour(eye_contour(a, b, 0), a, b);
+  ASSERT_TRUE(shut);
+  EXPECT_LT(cv::norm(shut->first - shut->second), 1e-3);
+  // No contour across the middle, a wrong count, coincident corners: none.
+  auto squeezed = contour;
+  for (auto& p : squeezed) p = a + (p - a) * 0.3f;  // all on the first third
+  EXPECT_FALSE(lids_from_contour(squeezed, a, b));
+  EXPECT_FALSE(lids_from_contour(std::span(contour).first(10), a, b));
+  EXPECT_FALSE(lids_from_contour(contour, a, a));
+}
+
 // --- The extractor with the real models ---
 
 std::unique_ptr<MeshExtractor> make_mesh(bool tracking = true) {
@@ -267,6 +324,42 @@ TEST(MeshExtractor, RealPhotographsWithinATenthOfDlib) {
     auto b = (*made)->analyze(f.crop);
     ASSERT_TRUE(b);
     EXPECT_EQ(b->points.position, a->points.position);
+  }
+}
+
+// The lids from the eye model against dlib's on the portraits (eye distances), beside the
+// mesh's own; and each lid lies between its eye's corners' line and beyond it on its side.
+TEST(MeshExtractor, TheEyeModelsLidsOnRealPhotographs) {
+  auto with_eyes = make_mesh(false);
+  MeshSettings s;
+  s.tracking = false;
+  s.eye_model = false;
+  auto without = MeshExtractor::create(s);
+  ASSERT_TRUE(with_eyes && without);
+  using P = FeaturePointId;
+  const std::array<P, 4> lids = {P::lid_r_upper, P::lid_r_lower, P::lid_l_upper, P::lid_l_lower};
+  for (const auto& f : portraits()) {
+    auto a = with_eyes->analyze(f.crop);
+    auto b = (*without)->analyze(f.crop);
+    ASSERT_TRUE(a && b) << f.image;
+    const Vec2 er = f.reference.position[index(P::eye_r_outer)], el = f.reference.position[index(P::eye_l_outer)];
+    const double eyes = glm::length(el - er);
+    double model = 0, mesh = 0;
+    for (P id : lids) {
+      model += glm::length(a->points.position[index(id)] - f.reference.position[index(id)]) / eyes / 4;
+      mesh += glm::length(b->points.position[index(id)] - f.reference.position[index(id)]) / eyes / 4;
+    }
+    std::printf("%s: lids from the eye model %.4f, the mesh's %.4f eye distances from dlib's\n", f.image.c_str(), model,
+                mesh);
+    EXPECT_LT(model, 0.04) << f.image;
+    for (auto [upper, lower] : {std::pair{P::lid_r_upper, P::lid_r_lower}, std::pair{P::lid_l_upper, P::lid_l_lower}})
+      EXPECT_LT(a->points.position[index(upper)].y, a->points.position[index(lower)].y) << f.image;
+    // Everything else is the mesh's.
+    for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
+      if (std::find(lids.begin(), lids.end(), static_cast<P>(i)) == lids.end()) {
+        EXPECT_EQ(a->points.position[i], b->points.position[i]) << i;
+      }
+    }
   }
 }
 
@@ -356,6 +449,22 @@ TEST(MeshModels, MissingCorruptAndWrongFilesAreClearErrors) {
   ASSERT_FALSE(swapped);
   EXPECT_EQ(swapped.error().code, ErrorCode::parse_error);
   EXPECT_NE(swapped.error().message.find(defaults.mesh.filename().string()), std::string::npos);
+
+  // The eye model: missing, or the mesh in its place (unchecked: its input is not 64x64).
+  s.check_checksums = true;
+  s.models = {defaults.detector, defaults.mesh, dir / "no_iris.onnx"};
+  auto no_iris = MeshExtractor::create(s);
+  ASSERT_FALSE(no_iris);
+  EXPECT_EQ(no_iris.error().code, ErrorCode::not_found);
+  EXPECT_NE(no_iris.error().message.find("no_iris.onnx"), std::string::npos);
+  s.check_checksums = false;
+  s.models = {defaults.detector, defaults.mesh, defaults.mesh};
+  EXPECT_EQ(MeshExtractor::create(s).error().code, ErrorCode::parse_error);
+  // Off, it is not needed.
+  s.check_checksums = true;
+  s.eye_model = false;
+  s.models = {defaults.detector, defaults.mesh, dir / "no_iris.onnx"};
+  EXPECT_TRUE(MeshExtractor::create(s));
   fs::remove_all(dir);
 }
 

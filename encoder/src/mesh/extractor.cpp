@@ -101,10 +101,10 @@ Result<std::string> file_sha256(const std::filesystem::path& path) {
 
 struct MeshExtractor::Impl {
   MeshSettings settings;
-  cv::dnn::Net detector, mesh;
+  cv::dnn::Net detector, mesh, iris;
   std::vector<Anchor> anchors = blazeface_front_anchors();
   std::optional<Crop> track;  // the next frame's crop, from this frame's mesh
-  cv::Mat rgb, crop_img, letterbox, shrunk, scratch;
+  cv::Mat rgb, crop_img, eye_img, letterbox, shrunk, scratch;
 };
 
 MeshExtractor::MeshExtractor(std::unique_ptr<Impl> impl) : impl_(std::move(impl)) {}
@@ -120,6 +120,20 @@ Result<std::unique_ptr<MeshExtractor>> MeshExtractor::create(MeshSettings settin
   if (!mesh) return mesh.error();
   impl->detector = std::move(*det);
   impl->mesh = std::move(*mesh);
+  if (impl->settings.eye_model) {
+    auto iris = load_net(files.iris, kIrisSha256, impl->settings.check_checksums);
+    if (!iris) return iris.error();
+    impl->iris = std::move(*iris);
+    try {
+      const auto outs =
+          forward_all(impl->iris, cv::dnn::blobFromImage(cv::Mat::zeros(kEyeInput, kEyeInput, CV_8UC3), 1.0 / 255));
+      if (!output_of_size(outs, kEyeLandmarkValues))
+        return model_error(ErrorCode::parse_error, files.iris, "its output is not the iris model's (228 values)");
+    } catch (const cv::Exception& e) {
+      return model_error(ErrorCode::parse_error, files.iris,
+                         std::string("does not take a 1x3x64x64 input (") + e.what() + ")");
+    }
+  }
   // One pass of each on a blank input: the shapes the code reads must be there.
   try {
     const auto outs =
@@ -198,6 +212,32 @@ Result<std::vector<FaceDetection>> MeshExtractor::detect(const cv::Mat& bgr) {
       }
   }
   return weighted_nms(std::move(faces), impl_->settings.nms_iou);
+}
+
+Result<EyeAnswer> MeshExtractor::run_eye(const cv::Mat& bgr, cv::Point2f a, cv::Point2f b, bool mirror) {
+  if (auto ok = check_frame(bgr); !ok) return ok.error();
+  auto& m = *impl_;
+  if (m.iris.empty()) return make_error(ErrorCode::unavailable, "mesh: the eye model is off (MeshSettings::eye_model)");
+  if (!std::isfinite(a.x) || !std::isfinite(a.y) || !std::isfinite(b.x) || !std::isfinite(b.y))
+    return make_error(ErrorCode::invalid_argument, "mesh: non-finite eye corners");
+  const cv::Matx23d to_crop = eye_crop(a, b, mirror);
+  cv::warpAffine(bgr, m.eye_img, cv::Mat(to_crop), cv::Size(kEyeInput, kEyeInput), cv::INTER_LINEAR,
+                 cv::BORDER_CONSTANT, cv::Scalar::all(0));
+  const auto outs =
+      forward_all(m.iris, cv::dnn::blobFromImage(m.eye_img, 1.0 / 255, cv::Size(), cv::Scalar(), true, false));
+  const cv::Mat* raw = output_of_size(outs, kEyeLandmarkValues);
+  cv::Matx23d back;
+  cv::invertAffineTransform(to_crop, back);
+  const float* v = raw->ptr<float>();
+  auto at = [&](int k) {
+    const double x = v[3 * k], y = v[3 * k + 1];
+    return cv::Point2f(static_cast<float>(back(0, 0) * x + back(0, 1) * y + back(0, 2)),
+                       static_cast<float>(back(1, 0) * x + back(1, 1) * y + back(1, 2)));
+  };
+  EyeAnswer e;
+  for (int k = 0; k < kEyeContourPoints; ++k) e.contour[static_cast<std::size_t>(k)] = at(k);
+  for (int k = 0; k < 5; ++k) e.iris[static_cast<std::size_t>(k)] = at(71 + k);
+  return e;
 }
 
 Result<MeshExtractor::MeshAnswer> MeshExtractor::run_mesh(const cv::Mat& bgr, const Crop& crop) {
@@ -292,6 +332,25 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
   FaceAnalysis out;
   out.points = points_from_mesh468(answer->points, std::clamp(answer->face_score, 0.0f, 1.0f));
   out.tracked = tracked;
+  if (!m.iris.empty()) {
+    using P = FeaturePointId;
+    struct Eye {
+      P a, b, upper, lower;
+      bool mirror;
+    };
+    for (const Eye& eye : {Eye{P::eye_r_outer, P::eye_r_inner, P::lid_r_upper, P::lid_r_lower, true},
+                           Eye{P::eye_l_inner, P::eye_l_outer, P::lid_l_upper, P::lid_l_lower, false}}) {
+      const auto pa = out.points.position[index(eye.a)], pb = out.points.position[index(eye.b)];
+      const cv::Point2f a(static_cast<float>(pa.x), static_cast<float>(pa.y));
+      const cv::Point2f b(static_cast<float>(pb.x), static_cast<float>(pb.y));
+      auto e = run_eye(bgr, a, b, eye.mirror);
+      if (!e) return e.error();
+      const auto lids = lids_from_contour(e->contour, a, b);
+      if (!lids) continue;  // the mesh's lids stay
+      out.points.set(eye.upper, Vec2(lids->first.x, lids->first.y), out.points.confidence[index(eye.upper)]);
+      out.points.set(eye.lower, Vec2(lids->second.x, lids->second.y), out.points.confidence[index(eye.lower)]);
+    }
+  }
   float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
   for (const auto& p : answer->points)
     x0 = std::min(x0, p.x), y0 = std::min(y0, p.y), x1 = std::max(x1, p.x), y1 = std::max(y1, p.y);

@@ -14,8 +14,10 @@
 #include <array>
 #include <filesystem>
 #include <memory>
+#include <optional>
 #include <span>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -132,7 +134,29 @@ struct MeshSettings {
   // When the whole frame gives no face, search overlapping magnified tiles too (9 more
   // detector passes: only on frames the search finds nothing in).
   bool tile_search = true;
+  // The lids from the iris landmark model (one pass an eye, on a crop about its corners)
+  // instead of the mesh's vertices, which barely move in a blink (franck's first half: the
+  // mesh's lids show 2 of dlib's 22 blink events, the iris model's 19).
+  bool eye_model = true;
 };
+
+// --- The eyes (MediaPipe's iris landmark model) ---
+inline constexpr int kEyeInput = 64;            // the model's square input
+inline constexpr float kEyeCropScale = 2.3f;    // the crop's side over the corners' distance (MediaPipe's)
+inline constexpr int kEyeContourPoints = 16;    // the lids' contour, first of the model's 71
+inline constexpr int kEyeLandmarkValues = 228;  // 71 contour and 5 iris points, x y z each
+// One eye: the lids' contour and the iris (centre first, then four on its rim), frame pixels.
+struct EyeAnswer {
+  std::array<cv::Point2f, kEyeContourPoints> contour{};
+  std::array<cv::Point2f, 5> iris{};
+};
+// The crop about an eye (the frame -> the model's input), square, upright, centred between the
+// corners; the subject's right eye mirrored, as the model was trained on the left.
+cv::Matx23d eye_crop(cv::Point2f corner_a, cv::Point2f corner_b, bool mirror);
+// The lids midway between the corners: the contour's upper and lower edges at the corners'
+// midpoint, along the corners' line. None when a lid's side has no contour across the middle.
+std::optional<std::pair<cv::Point2f, cv::Point2f>> lids_from_contour(std::span<const cv::Point2f> contour,
+                                                                     cv::Point2f corner_a, cv::Point2f corner_b);
 
 class MeshExtractor final : public FeatureExtractor {
  public:
@@ -151,6 +175,8 @@ class MeshExtractor final : public FeatureExtractor {
   // BlazeFace alone on a frame (and its tiles when the whole finds nothing): every face,
   // frame pixels, best first.
   Result<std::vector<FaceDetection>> detect(const cv::Mat& bgr);
+  // The iris model alone on one eye, its corners in the frame (mirror: the subject's right).
+  Result<EyeAnswer> run_eye(const cv::Mat& bgr, cv::Point2f corner_a, cv::Point2f corner_b, bool mirror);
   // The mesh alone on a crop of the frame: 468 frame-pixel points and the face score.
   struct MeshAnswer {
     std::vector<cv::Point3f> points;
