@@ -61,9 +61,10 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     if (!d) return d.error();
     return at_working_size(std::move(*d));
   }
-  if (name == "mesh") {
+  if (name == "mesh" || name == "mesh-plain") {
     MeshSettings s;
     s.tracking = tracking;
+    s.eye_model = name == "mesh";  // mesh-plain: the mesh's own lids, without the eye model's cost
     auto m = MeshExtractor::create(s);
     if (!m) return m.error();
     return std::unique_ptr<FeatureExtractor>(std::move(*m));
@@ -81,8 +82,9 @@ Result<std::unique_ptr<FeatureExtractor>> make_extractor(std::string_view name, 
     return at_working_size(std::make_unique<FallbackExtractor>(std::move(*primary), std::move(*fallback),
                                                                tracking ? kFallbackRetryInterval : 1, concurrent));
   }
-  return make_error(ErrorCode::not_found, "extractor \"" + std::string(name) +
-                                              "\": known are auto, mesh, pfpe, pfpe-paper, dlib and pfpe+dlib");
+  return make_error(ErrorCode::not_found,
+                    "extractor \"" + std::string(name) +
+                        "\": known are auto, mesh, mesh-plain, pfpe, pfpe-paper, dlib and pfpe+dlib");
 }
 
 std::string_view resolve_extractor(std::string_view name, std::string_view source) {

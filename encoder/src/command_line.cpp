@@ -38,11 +38,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option(
          "--extractor", out.options.extractor,
          "feature point extractor: auto (default: mesh on cameras, video files and GStreamer, pfpe on the "
-         "synthetic camera), mesh (BlazeFace and MediaPipe's face mesh), pfpe (the paper's, with an eye detector "
+         "synthetic camera), mesh (BlazeFace and MediaPipe's face mesh, the lids from its iris model), mesh-plain "
+         "(the mesh's own lids: no eye model, about 6 ms a frame less), pfpe (the paper's, with an eye detector "
          "where its dark objects give no eyes), pfpe-paper (the paper's steps alone), dlib, pfpe+dlib; truth "
          "(capture pipeline, synthetic source only) sends the camera's true points, to measure everything after "
          "the analyzer")
-      ->check(CLI::IsMember({"auto", "mesh", "pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
+      ->check(CLI::IsMember({"auto", "mesh", "mesh-plain", "pfpe", "pfpe-paper", "dlib", "pfpe+dlib", "truth"}));
   auto* camera =
       app.add_option("--camera", out.options.camera_file,
                      "the camera's calibration (OpenCV's camera_matrix and distortion_coefficients, YAML/XML/JSON); "
@@ -152,7 +153,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   if ((out.options.json || !out.options.draw_dir.empty()) && !out.options.analyze)
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --json and --draw go with --analyze");
   if (out.options.profile == PointProfile::lip_contour && out.options.extractor != "mesh" &&
-      out.options.extractor != "truth")
+      out.options.extractor != "mesh-plain" && out.options.extractor != "truth")
     return make_error(
         ErrorCode::parse_error,
         "mbasic-encoder: --profile 1 needs an extractor that finds the lip contour (mesh or truth), not " +

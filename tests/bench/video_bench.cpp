@@ -14,7 +14,6 @@
 #include "bench.hpp"
 #include "fidelity.hpp"
 #include "mbasic/encoder/analyzer.hpp"
-#include "mbasic/encoder/mesh.hpp"
 #include "real_faces.hpp"
 
 namespace mbasic::bench {
@@ -155,7 +154,8 @@ Result<nlohmann::json> run_video_bench(const Options& opt) {
         {"frames", clip->frames.size()},
         {"reference_frames", with_reference},
         {"reference_jitter_eye_distances", ref_jitter.json()}};
-    for (const char* name : {"mesh", "pfpe", "pfpe+dlib", "dlib"}) {
+    // mesh-plain: the mesh's own lids, without the eye model: what that model costs a frame.
+    for (const char* name : {"mesh", "mesh-plain", "pfpe", "pfpe+dlib", "dlib"}) {
       auto ex = encoder::make_extractor(name);
       if (!ex) return ex.error();
       row[name] = score_clip(**ex, *clip);
@@ -163,13 +163,6 @@ Result<nlohmann::json> run_video_bench(const Options& opt) {
         row[name]["jitter_vs_reference"] =
             row[name]["jitter_eye_distances"].get<double>() / row["reference_jitter_eye_distances"].get<double>();
     }
-    // The mesh with its own lids, as before the eye model (MeshSettings::eye_model): what the
-    // eye model costs a frame and what it changes in the agreement with dlib.
-    encoder::MeshSettings without_eyes;
-    without_eyes.eye_model = false;
-    auto plain = encoder::MeshExtractor::create(without_eyes);
-    if (!plain) return plain.error();
-    row["mesh_without_eye_model"] = score_clip(**plain, *clip);
     clips.push_back(std::move(row));
   }
   out["clips"] = clips;

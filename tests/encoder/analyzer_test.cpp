@@ -401,6 +401,10 @@ TEST(Extractors, FactoryKnowsTheNames) {
   EXPECT_EQ((*paper)->name(), "pfpe-paper");
   EXPECT_FALSE(dynamic_cast<PfpeExtractor&>(dynamic_cast<ResizingExtractor&>(**paper).inner()).eye_detector_loaded());
   EXPECT_EQ(make_extractor("opencv").error().code, ErrorCode::not_found);
+  auto mesh = make_extractor("mesh"), plain = make_extractor("mesh-plain");
+  ASSERT_TRUE(mesh && plain) << (mesh ? plain.error().message : mesh.error().message);
+  EXPECT_EQ((*mesh)->name(), "mesh");
+  EXPECT_EQ((*plain)->name(), "mesh-plain");
   auto both = make_extractor("pfpe+dlib");
   ASSERT_TRUE(both) << both.error().message;
   EXPECT_EQ((*both)->name(), "pfpe+dlib");

@@ -341,9 +341,10 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
          "forged datagrams after each genuine one (bad tag, another key, large jump, replay, an earlier session, a spoofed source)")
       ->check(CLI::Range(0, 100));
   app.add_flag("--smooth", o.smooth, "the encoder smooths the points (One Euro filter)");
-  app.add_option("--extractor", o.extractor,
-                 "the encoder's analyzer: pfpe, pfpe-paper, mesh, dlib, pfpe+dlib, or truth (the camera's true points)")
-      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "mesh", "dlib", "pfpe+dlib", "truth"}));
+  app.add_option(
+         "--extractor", o.extractor,
+         "the encoder's analyzer: pfpe, pfpe-paper, mesh, mesh-plain, dlib, pfpe+dlib, or truth (the camera's true points)")
+      ->check(CLI::IsMember({"pfpe", "pfpe-paper", "mesh", "mesh-plain", "dlib", "pfpe+dlib", "truth"}));
   app.add_option("--seed", o.seed, "seed of the proxy and the synthetic camera");
   app.add_option("--render", o.render, "none | offscreen | window")
       ->check(CLI::IsMember({"none", "offscreen", "window"}));

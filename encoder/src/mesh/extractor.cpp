@@ -161,6 +161,8 @@ Result<std::unique_ptr<MeshExtractor>> MeshExtractor::create(MeshSettings settin
 
 void MeshExtractor::reset() { impl_->track.reset(); }
 
+std::string_view MeshExtractor::name() const noexcept { return impl_->settings.eye_model ? "mesh" : "mesh-plain"; }
+
 std::vector<FaceDetection> MeshExtractor::detect_in(const cv::Mat& image, cv::Point2f offset) {
   auto& m = *impl_;
   // Letterboxed into 128 x 128: the longer side fits, the shorter is padded on both sides.

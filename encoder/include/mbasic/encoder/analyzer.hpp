@@ -279,7 +279,8 @@ class FaceSearchPacer {
 // The 68 iBUG landmarks mapped onto the feature point table (../shared/FEATURE-POINTS.md).
 FeaturePointSet points_from_ibug68(const std::array<Vec2, 68>& landmarks);
 
-// "mesh" (MeshExtractor, mbasic/encoder/mesh.hpp: BlazeFace and MediaPipe's face mesh),
+// "mesh" (MeshExtractor, mbasic/encoder/mesh.hpp: BlazeFace and MediaPipe's face mesh, the
+// lids from the iris landmark model), "mesh-plain" (the mesh's own lids, without that model),
 // "pfpe", "pfpe-paper" (pfpe without the eye detector fallback: the paper's steps alone),
 // "dlib" or "pfpe+dlib" (FallbackExtractor: pfpe, dlib where it finds no face; pfpe retried
 // every 5th frame while dlib holds the face, every frame without tracking), with their

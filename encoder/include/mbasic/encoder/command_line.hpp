@@ -21,7 +21,7 @@ struct EncoderOptions {
   double fps = 30;
   std::string pixel_format = "YUYV";  // v4l2
   std::string extractor =
-      "auto";                // auto (resolved after parsing) | mesh | pfpe | pfpe-paper | dlib | pfpe+dlib | truth
+      "auto";  // auto (resolved after parsing) | mesh | mesh-plain | pfpe | pfpe-paper | dlib | pfpe+dlib | truth
   bool no_tracking = false;  // a full detection on every frame
   // A real camera's intrinsics (camera_intrinsics.hpp): --camera FILE (OpenCV's calibration
   // file) or --hfov DEG; neither: a focal length of one frame width (about 53 degrees).

@@ -170,7 +170,7 @@ class MeshExtractor final : public FeatureExtractor {
 
   Result<FaceAnalysis> analyze(const cv::Mat& bgr) override;
   void reset() override;
-  std::string_view name() const noexcept override { return "mesh"; }
+  std::string_view name() const noexcept override;
 
   // BlazeFace alone on a frame (and its tiles when the whole finds nothing): every face,
   // frame pixels, best first.
