@@ -265,12 +265,11 @@ double smoothstep01(double t) {
 // The share of the jaw rotation each skin vertex follows. At the seam the lips' edges follow
 // so that the mouth opens as an ellipse between its corners, and the corners themselves
 // follow by kCornerJawShare (the mesh tracker's corners on cap12_edit and cap13_edit2 drop
-// 0.23-0.28 of the lower lip's drop from the upper lip). Held still, the corners stayed put
-// while the lower lip dropped: the reconstruction pulled them down with the depressor anguli
-// oris, which also widens, and the mouth opened as a slot from corner to corner, which dlib
-// reads wider, where the speaker's rounds and narrows. Away from the seam the weight goes to
-// the skull's 0 above and the jaw's 1 below over the blend; over the cheeks the corners'
-// share fades out, and everything fades toward the neck and the back.
+// 0.23-0.28 of the lower lip's drop from the upper lip): corners held still made the
+// reconstruction pull them down with the depressor anguli oris, which widens the mouth. Away
+// from the seam the weight goes to the skull's 0 above and the jaw's 1 below over the blend;
+// over the cheeks the corners' share fades out, and everything fades toward the neck and the
+// back.
 void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_duplicate) {
   constexpr double kCornerJawShare = 0.25;
   constexpr double kCornerFade = 15.0;  // mm beyond the corner over which its share fades out

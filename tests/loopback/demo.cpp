@@ -38,6 +38,22 @@ void label(cv::Mat& img, const std::string& text) {
   cv::putText(img, text, {12, 28}, cv::FONT_HERSHEY_SIMPLEX, 0.7, cv::Scalar(255, 255, 255), 1, cv::LINE_AA);
 }
 
+// The points the encoder sent with a frame (none: an empty set).
+FeaturePointSet sent_points(const nlohmann::json& line) {
+  if (!line.contains("points")) return {};
+  auto p = feature_points_from_json({{"ok", true}, {"points", line.at("points")}});
+  return p ? *p : FeaturePointSet{};
+}
+
+// The texture from the first frame with a whole face, posed from its own points, as the
+// decoder does; whether it took.
+bool texture_from(decoder::HeadRenderer& renderer, const cv::Mat& frame, const PinholeCamera& camera,
+                  const FaceModel& face, const FeaturePointSet& points) {
+  if (!points.core_complete()) return false;
+  auto pose = decoder::solve_pose_refined(camera, points, face.neutral_feature_points());
+  return pose && renderer.set_texture(frame.clone(), camera, pose->pose).ok();
+}
+
 // What the encoder saw and sent, by RTP timestamp; what the decoder made of it, in order.
 struct RunLines {
   std::map<std::uint32_t, const nlohmann::json*> sent;
@@ -124,16 +140,8 @@ Result<nlohmann::json> compose_demo(const DemoInput& in) {
       frame = std::move(*f);
       ++camera_index;
     }
-    FeaturePointSet analyzed;
-    if (it->second->contains("points")) {
-      auto p = feature_points_from_json({{"ok", true}, {"points", it->second->at("points")}});
-      if (p) analyzed = *p;
-    }
-    // The texture: the first frame, posed from its own analyzed points.
-    if (!textured && analyzed.core_complete()) {
-      auto pose = decoder::solve_pose_refined(camera, analyzed, face.neutral_feature_points());
-      if (pose && (*renderer)->set_texture(frame.bgr.clone(), camera, pose->pose)) textured = true;
-    }
+    const FeaturePointSet analyzed = sent_points(*it->second);
+    if (!textured) textured = texture_from(**renderer, frame.bgr, camera, face, analyzed);
     const HeadPose pose = pose_of(d->at("pose"));
     face.deform(params_of(d->at("params")), positions);
     auto wire = (*renderer)->render(positions, pose, {decoder::RenderMode::wireframe, true, false});
@@ -197,16 +205,8 @@ Result<nlohmann::json> compose_file_demo(const FileDemoInput& in) {
         return make_error(ErrorCode::io_error, "demo: " + in.video + " ended before frame " + std::to_string(want));
       ++at;
     }
-    FeaturePointSet analyzed;
-    if (it->second->contains("points")) {
-      auto p = feature_points_from_json({{"ok", true}, {"points", it->second->at("points")}});
-      if (p) analyzed = *p;
-    }
-    // The texture: the first frame with a whole face, posed from its own points, as the decoder does.
-    if (!textured && analyzed.core_complete()) {
-      auto pose = decoder::solve_pose_refined(*camera, analyzed, face.neutral_feature_points());
-      if (pose && (*renderer)->set_texture(frame.clone(), *camera, pose->pose)) textured = true;
-    }
+    const FeaturePointSet analyzed = sent_points(*it->second);
+    if (!textured) textured = texture_from(**renderer, frame, *camera, face, analyzed);
     const HeadPose pose = pose_of(d->at("pose"));
     face.deform(params_of(d->at("params")), positions);
     auto phong = (*renderer)->render(positions, pose, {decoder::RenderMode::phong, false, false});
