@@ -6,6 +6,7 @@
 #include <fstream>
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -500,6 +501,43 @@ TEST(MeshConverter, MakesTheSameModelAndRefusesOneCutShort) {
   std::ifstream l(log);
   const std::string message((std::istreambuf_iterator<char>(l)), {});
   EXPECT_NE(message.find("weight files end"), std::string::npos) << message;
+  fs::remove_all(dir);
+}
+
+// A graph the converter must refuse, written as tfjs writes one: a concatenation along the
+// height (only the channels' is known), and a model whose signature names no outputs.
+TEST(MeshConverter, RefusesAConcatenationItDoesNotKnowAndAModelWithoutOutputs) {
+  const auto dir = temp_dir("convert_bad");
+  const std::string tool = std::string(MBASIC_PYTHON3) + " " + MBASIC_TFJS_CONVERTER;
+  const std::int32_t axis = 1;  // NHWC: the height
+  std::ofstream(dir / "tiny.bin", std::ios::binary).write(reinterpret_cast<const char*>(&axis), sizeof axis);
+  auto write_model = [&](const fs::path& file, bool with_signature) {
+    auto m = nlohmann::json::parse(R"({
+      "format": "graph-model",
+      "modelTopology": {"node": [
+        {"name": "x", "op": "Placeholder",
+         "attr": {"shape": {"shape": {"dim": [{"size": "1"}, {"size": "4"}, {"size": "4"}, {"size": "3"}]}}}},
+        {"name": "axis", "op": "Const"},
+        {"name": "cat", "op": "ConcatV2", "input": ["x", "x", "axis"]},
+        {"name": "Identity", "op": "Identity", "input": ["cat"]}]},
+      "weightsManifest": [{"paths": ["tiny.bin"], "weights": [{"name": "axis", "shape": [], "dtype": "int32"}]}]})");
+    if (with_signature)
+      m["userDefinedMetadata"] =
+          nlohmann::json::parse(R"({"signature": {"outputs": {"Identity:0": {"name": "Identity:0"}}}})");
+    std::ofstream(file) << m.dump();
+  };
+  auto refused = [&](const fs::path& model, const std::string& why) {
+    const auto log = dir / "log.txt";
+    EXPECT_EQ(run(tool + " " + model.string() + " " + (dir / "out.onnx").string() + " 2> " + log.string()) >> 8, 1);
+    EXPECT_FALSE(fs::exists(dir / "out.onnx"));
+    std::ifstream l(log);
+    const std::string message((std::istreambuf_iterator<char>(l)), {});
+    EXPECT_NE(message.find(why), std::string::npos) << message;
+  };
+  write_model(dir / "height.json", true);
+  refused(dir / "height.json", "only channel concatenation");
+  write_model(dir / "unsigned.json", false);
+  refused(dir / "unsigned.json", "no signature");
   fs::remove_all(dir);
 }
 
