@@ -68,6 +68,18 @@ def same_pads(size, kernel, stride):
     return total // 2, total - total // 2, out
 
 
+# OpenCV 4.6's depthwise convolution takes a slow scalar path on maps narrower than 18 columns
+# (64 channels of 16x16: 124 us against 32 us for the same map computed 18 wide and sliced, one
+# core); below 8 columns the widening no longer pays. Both measured on this machine's OpenCV.
+FAST_DEPTHWISE_WIDTH = 18
+NARROWEST_WIDENED = 8
+
+
+def narrow_depthwise_extra(width):
+    """Columns of zeros to compute past a stride-1 depthwise map so OpenCV takes its fast path."""
+    return FAST_DEPTHWISE_WIDTH - width if NARROWEST_WIDENED <= width < FAST_DEPTHWISE_WIDTH else 0
+
+
 class Converter:
     def __init__(self, model_path):
         with open(model_path) as f:
@@ -127,8 +139,17 @@ class Converter:
                 raise ConvertError(f"{self.path}: {name}: fused ops {fused} are not known")
             inputs.append(self.const(name + "/B", self.weight(node["input"][2]).reshape(-1)))
         out = name if len(fused) <= 1 else name + "/conv"
-        self.onnx_nodes.append(helper.make_node("Conv", inputs, [out], kernel_shape=[kh, kw], strides=stride,
-                                                pads=[t, l, b, r], group=group))
+        extra = narrow_depthwise_extra(ow) if depthwise and stride == [1, 1] else 0
+        conv_out = out + "/wide" if extra else out
+        self.onnx_nodes.append(helper.make_node("Conv", inputs, [conv_out], kernel_shape=[kh, kw], strides=stride,
+                                                pads=[t, l, b, r + extra], group=group))
+        if extra:
+            # The extra columns on the right are computed from zeros past the map and never read:
+            # the first ow columns are the narrow convolution's, exactly.
+            self.onnx_nodes.append(helper.make_node(
+                "Slice", [conv_out, self.const(name + "/wide/starts", np.array([0], np.int64)),
+                          self.const(name + "/wide/ends", np.array([ow], np.int64)),
+                          self.const(name + "/wide/axes", np.array([3], np.int64))], [out]))
         self.shape[out] = (out_c, oh, ow)
         if "Prelu" in fused:
             self.prelu(out, node["input"][3], name)

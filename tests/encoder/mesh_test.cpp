@@ -7,6 +7,7 @@
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <opencv2/dnn.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -538,6 +539,67 @@ TEST(MeshConverter, RefusesAConcatenationItDoesNotKnowAndAModelWithoutOutputs) {
   refused(dir / "height.json", "only channel concatenation");
   write_model(dir / "unsigned.json", false);
   refused(dir / "unsigned.json", "no signature");
+  fs::remove_all(dir);
+}
+
+// A depthwise convolution on a map narrower than OpenCV's fast path is computed wider and sliced
+// back: the converted graph must give the narrow convolution's values exactly (here against a
+// plain loop), whatever the widening. The head is an identity convolution so every value shows.
+TEST(MeshConverter, ANarrowDepthwiseMapComputedWideGivesTheNarrowValues) {
+  const auto dir = temp_dir("convert_narrow");
+  const std::string tool = std::string(MBASIC_PYTHON3) + " " + MBASIC_TFJS_CONVERTER;
+  constexpr int kSide = 16, kC = 3, kValues = kSide * kSide * kC;
+  cv::RNG rng(5);
+  std::vector<float> dw(3 * 3 * kC), head(static_cast<std::size_t>(kValues) * kValues, 0.0f), bias(kValues, 0.0f);
+  for (auto& w : dw) w = static_cast<float>(rng.uniform(-1.0, 1.0));
+  for (int k = 0; k < kValues; ++k) head[static_cast<std::size_t>(k) * kValues + static_cast<std::size_t>(k)] = 1;
+  {
+    std::ofstream bin(dir / "narrow.bin", std::ios::binary);
+    for (const auto* v : {&dw, &head, &bias})
+      bin.write(reinterpret_cast<const char*>(v->data()), static_cast<std::streamsize>(v->size() * sizeof(float)));
+  }
+  // tfjs keeps attribute strings base64: "SAME", "VALID", "BiasAdd".
+  std::ofstream(dir / "narrow.json") << R"({"format": "graph-model",
+    "modelTopology": {"node": [
+      {"name": "x", "op": "Placeholder",
+       "attr": {"shape": {"shape": {"dim": [{"size": "1"}, {"size": "16"}, {"size": "16"}, {"size": "3"}]}}}},
+      {"name": "dw", "op": "DepthwiseConv2dNative", "input": ["x", "dw_k"],
+       "attr": {"strides": {"list": {"i": ["1", "1", "1", "1"]}}, "padding": {"s": "U0FNRQ=="}}},
+      {"name": "head", "op": "_FusedConv2D", "input": ["dw", "head_k", "head_b"],
+       "attr": {"strides": {"list": {"i": ["1", "1", "1", "1"]}}, "padding": {"s": "VkFMSUQ="},
+                "fused_ops": {"list": {"s": ["Qmlhc0FkZA=="]}}}},
+      {"name": "Identity", "op": "Identity", "input": ["head"]}]},
+    "userDefinedMetadata": {"signature": {"outputs": {"Identity:0": {"name": "Identity:0"}}}},
+    "weightsManifest": [{"paths": ["narrow.bin"], "weights": [
+      {"name": "dw_k", "shape": [3, 3, 3, 1], "dtype": "float32"},
+      {"name": "head_k", "shape": [16, 16, 3, 768], "dtype": "float32"},
+      {"name": "head_b", "shape": [768], "dtype": "float32"}]}]})";
+  ASSERT_EQ(run(tool + " " + (dir / "narrow.json").string() + " " + (dir / "narrow.onnx").string()), 0);
+  std::ifstream in(dir / "narrow.onnx", std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  EXPECT_NE(bytes.find("Slice"), std::string::npos);  // widened: 16 columns is under OpenCV's fast width
+
+  cv::dnn::Net net = cv::dnn::readNetFromONNX((dir / "narrow.onnx").string());
+  const int dims[] = {1, kC, kSide, kSide};
+  cv::Mat x(4, dims, CV_32F);
+  rng.fill(x, cv::RNG::UNIFORM, -1.0, 1.0);
+  net.setInput(x);
+  const cv::Mat out = net.forward().reshape(1, 1);
+  ASSERT_EQ(out.total(), static_cast<std::size_t>(kValues));
+  const auto at = [&](int c, int y, int xx) {
+    return y < 0 || y >= kSide || xx < 0 || xx >= kSide ? 0.0f : x.ptr<float>()[(c * kSide + y) * kSide + xx];
+  };
+  double worst = 0;
+  for (int y = 0; y < kSide; ++y)
+    for (int xx = 0; xx < kSide; ++xx)
+      for (int c = 0; c < kC; ++c) {
+        float want = 0;
+        for (int i = 0; i < 3; ++i)
+          for (int j = 0; j < 3; ++j)
+            want += at(c, y + i - 1, xx + j - 1) * dw[static_cast<std::size_t>((i * 3 + j) * kC + c)];
+        worst = std::max(worst, std::abs(double(out.at<float>((y * kSide + xx) * kC + c)) - want));
+      }
+  EXPECT_LT(worst, 1e-5);
   fs::remove_all(dir);
 }
 

@@ -118,8 +118,8 @@ struct MeshModelFiles {
 };
 // The checksums the set-up's files have (tests/models checks the set-up against them too).
 inline constexpr const char* kBlazeFaceSha256 = "d388b1cf8a5f6f1af2b3f4c14f6d0f138bab970cd618cccd12dddb7484e82e51";
-inline constexpr const char* kFaceMeshSha256 = "93dbe0ef72cf9ab03737ebd0933132a8c1d5798e685d6601fc38a8a6bd94c1e9";
-inline constexpr const char* kIrisSha256 = "7a2340e5d1558c948af2d36c31bc41402bab1aebd2a8ed94a3c3a49932ee0e1c";
+inline constexpr const char* kFaceMeshSha256 = "0bb9d10be9ba8c07c202fbd4298b522b5d39e873d781567cd95521f5e775095e";
+inline constexpr const char* kIrisSha256 = "5fa9cebc9e4ba84c18f76bd4cb83cc1a0ea546d3f611e9de6c315ab2bc613fd8";
 
 struct MeshSettings {
   MeshModelFiles models = MeshModelFiles::defaults();
