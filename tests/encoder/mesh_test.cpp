@@ -282,6 +282,27 @@ TEST(EyeLids, MidwayBetweenTheCornersOnEachLid) {
   EXPECT_FALSE(lids_from_contour(contour, a, a));
 }
 
+// The opening carried to a frame the eye model did not see: offsets across the corners' line
+// over their distance, so the lids move, turn and scale with the corners.
+TEST(EyeLids, OffsetsCarryTheOpeningWithTheCorners) {
+  const cv::Point2f a(50, 80), b(80, 84), upper(64, 74), lower(66, 86);
+  const LidOffsets o = lid_offsets(upper, lower, a, b);
+  EXPECT_LT(o.upper, 0.0f);  // image y down: the upper lid on the negative side
+  EXPECT_GT(o.lower, 0.0f);
+  const auto [u, l] = lids_at(o, a, b);
+  // Back at the corners' midpoint, at the same distance across the line.
+  const cv::Point2f d = (b - a) / static_cast<float>(cv::norm(b - a)), across(-d.y, d.x), mid = (a + b) * 0.5f;
+  EXPECT_NEAR((u - mid).dot(across), (upper - mid).dot(across), 1e-4);
+  EXPECT_NEAR((u - mid).dot(d), 0.0, 1e-4);
+  EXPECT_NEAR((l - mid).dot(across), (lower - mid).dot(across), 1e-4);
+  // The corners moved, turned a quarter and twice as far apart: the lids with them.
+  const auto move = [](cv::Point2f p) { return cv::Point2f(200 - 2 * (p.y - 80), 300 + 2 * (p.x - 50)); };
+  const auto [u2, l2] = lids_at(o, move(a), move(b));
+  EXPECT_LT(cv::norm(u2 - move(u)), 1e-3);
+  EXPECT_LT(cv::norm(l2 - move(l)), 1e-3);
+  EXPECT_EQ(lid_offsets(upper, lower, a, a).upper, 0.0f);  // coincident corners: no opening
+}
+
 // --- The extractor with the real models ---
 
 std::unique_ptr<MeshExtractor> make_mesh(bool tracking = true) {
@@ -363,6 +384,37 @@ TEST(MeshExtractor, TheEyeModelsLidsOnRealPhotographs) {
       }
     }
   }
+}
+
+// The eye model on one eye a tracked frame (alternate_eyes, the default): on a still face the
+// carried eye's lids stay within 0.03 eye distances of where both passes put them (the passes'
+// own frame-to-frame change there, as the tracked crop settles, is up to 0.015), at half the
+// passes; a face found afresh runs both.
+TEST(MeshExtractor, AlternateEyesHalveThePassesAndCarryTheOtherEyesLids) {
+  auto alternate = make_mesh();
+  MeshSettings s;
+  s.alternate_eyes = false;
+  auto both = MeshExtractor::create(s);
+  ASSERT_TRUE(alternate && both);
+  using P = FeaturePointId;
+  const auto faces = portraits();
+  ASSERT_FALSE(faces.empty());
+  const auto& f = faces.front();
+  const double eyes =
+      glm::length(f.reference.position[index(P::eye_l_outer)] - f.reference.position[index(P::eye_r_outer)]);
+  for (int frame = 0; frame < 5; ++frame) {
+    auto a = alternate->analyze(f.crop);
+    auto b = (*both)->analyze(f.crop);
+    ASSERT_TRUE(a && b);
+    for (P id : {P::lid_r_upper, P::lid_r_lower, P::lid_l_upper, P::lid_l_lower})
+      EXPECT_LT(glm::length(a->points.position[index(id)] - b->points.position[index(id)]) / eyes, 0.03)
+          << "frame " << frame << " point " << index(id);
+  }
+  EXPECT_EQ(alternate->eye_passes(), 2u + 4u);  // both on the detected frame, then one a frame
+  EXPECT_EQ((*both)->eye_passes(), 10u);
+  alternate->reset();  // a new session: the face is found afresh, both eyes again
+  ASSERT_TRUE(alternate->analyze(f.crop));
+  EXPECT_EQ(alternate->eye_passes(), 8u);
 }
 
 TEST(MeshExtractor, AFaceThatLeavesAndComesBack) {

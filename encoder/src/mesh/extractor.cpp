@@ -104,6 +104,13 @@ struct MeshExtractor::Impl {
   cv::dnn::Net detector, mesh, iris;
   std::vector<Anchor> anchors = blazeface_front_anchors();
   std::optional<Crop> track;  // the next frame's crop, from this frame's mesh
+  // Each eye's last measured lids (right, left) and the mesh's own lids on that frame.
+  struct EyeMemory {
+    LidOffsets model, mesh;
+  };
+  std::array<std::optional<EyeMemory>, 2> eyes;
+  std::size_t next_eye = 0;  // alternate_eyes: the eye the model sees this frame
+  std::uint64_t eye_passes = 0;
   cv::Mat rgb, crop_img, eye_img, letterbox, shrunk, scratch;
 };
 
@@ -159,7 +166,12 @@ Result<std::unique_ptr<MeshExtractor>> MeshExtractor::create(MeshSettings settin
   return std::unique_ptr<MeshExtractor>(new MeshExtractor(std::move(impl)));
 }
 
-void MeshExtractor::reset() { impl_->track.reset(); }
+std::uint64_t MeshExtractor::eye_passes() const noexcept { return impl_->eye_passes; }
+
+void MeshExtractor::reset() {
+  impl_->track.reset();
+  impl_->eyes = {};
+}
 
 std::string_view MeshExtractor::name() const noexcept { return impl_->settings.eye_model ? "mesh" : "mesh-plain"; }
 
@@ -340,18 +352,40 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
       P a, b, upper, lower;
       bool mirror;
     };
-    for (const Eye& eye : {Eye{P::eye_r_outer, P::eye_r_inner, P::lid_r_upper, P::lid_r_lower, true},
-                           Eye{P::eye_l_inner, P::eye_l_outer, P::lid_l_upper, P::lid_l_lower, false}}) {
-      const auto pa = out.points.position[index(eye.a)], pb = out.points.position[index(eye.b)];
-      const cv::Point2f a(static_cast<float>(pa.x), static_cast<float>(pa.y));
-      const cv::Point2f b(static_cast<float>(pb.x), static_cast<float>(pb.y));
-      auto e = run_eye(bgr, a, b, eye.mirror);
-      if (!e) return e.error();
-      const auto lids = lids_from_contour(e->contour, a, b);
+    const Eye eyes[] = {{P::eye_r_outer, P::eye_r_inner, P::lid_r_upper, P::lid_r_lower, true},
+                        {P::eye_l_inner, P::eye_l_outer, P::lid_l_upper, P::lid_l_lower, false}};
+    auto point = [&](P id) {
+      const auto p = out.points.position[index(id)];
+      return cv::Point2f(static_cast<float>(p.x), static_cast<float>(p.y));
+    };
+    for (std::size_t i = 0; i < 2; ++i) {
+      const Eye& eye = eyes[i];
+      const cv::Point2f a = point(eye.a), b = point(eye.b);
+      const LidOffsets mesh_lids = lid_offsets(point(eye.upper), point(eye.lower), a, b);
+      auto& memory = m.eyes[i];
+      if (!tracked) memory.reset();
+      std::optional<std::pair<cv::Point2f, cv::Point2f>> lids;
+      if (!m.settings.alternate_eyes || !memory || i == m.next_eye) {
+        auto e = run_eye(bgr, a, b, eye.mirror);
+        if (!e) return e.error();
+        ++m.eye_passes;
+        lids = lids_from_contour(e->contour, a, b);
+        memory.reset();
+        if (lids) memory = Impl::EyeMemory{lid_offsets(lids->first, lids->second, a, b), mesh_lids};
+      } else {
+        // The last measured opening, moved as the mesh's own lids moved since (they see a
+        // blink weakly, but its direction: cap13 and franck's first half, lid r 0.30 -> 0.34
+        // and 0.86 -> 0.87 against holding the opening still).
+        LidOffsets o = memory->model;
+        o.upper += mesh_lids.upper - memory->mesh.upper;
+        o.lower += mesh_lids.lower - memory->mesh.lower;
+        lids = lids_at(o, a, b);
+      }
       if (!lids) continue;  // the mesh's lids stay
       out.points.set(eye.upper, Vec2(lids->first.x, lids->first.y), out.points.confidence[index(eye.upper)]);
       out.points.set(eye.lower, Vec2(lids->second.x, lids->second.y), out.points.confidence[index(eye.lower)]);
     }
+    m.next_eye = 1 - m.next_eye;
   }
   float x0 = 1e9f, y0 = 1e9f, x1 = -1e9f, y1 = -1e9f;
   for (const auto& p : answer->points)

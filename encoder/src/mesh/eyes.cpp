@@ -43,4 +43,16 @@ std::optional<std::pair<cv::Point2f, cv::Point2f>> lids_from_contour(std::span<c
   return std::pair{m + v * *up, m + v * *down};
 }
 
+LidOffsets lid_offsets(cv::Point2f upper, cv::Point2f lower, cv::Point2f a, cv::Point2f b) {
+  const float len = std::hypot(b.x - a.x, b.y - a.y);
+  if (!(len > 0.0f)) return {};
+  const cv::Point2f u = (b - a) / len, v(-u.y, u.x), m = (a + b) * 0.5f;
+  return {(upper - m).dot(v) / len, (lower - m).dot(v) / len};
+}
+
+std::pair<cv::Point2f, cv::Point2f> lids_at(const LidOffsets& o, cv::Point2f a, cv::Point2f b) {
+  const cv::Point2f d = b - a, v(-d.y, d.x), m = (a + b) * 0.5f;  // v: across, the corners' length
+  return {m + v * o.upper, m + v * o.lower};
+}
+
 }  // namespace mbasic::encoder

@@ -138,6 +138,10 @@ struct MeshSettings {
   // instead of the mesh's vertices, which barely move in a blink (franck's first half: the
   // mesh's lids show 2 of dlib's 22 blink events, the iris model's 19).
   bool eye_model = true;
+  // The eye model on one eye a frame, right and left in turn (half its cost); the other eye's
+  // lids keep their last measured opening, carried with its corners. Both eyes on a frame the
+  // face was found afresh.
+  bool alternate_eyes = true;
 };
 
 // --- The eyes (MediaPipe's iris landmark model) ---
@@ -158,6 +162,14 @@ cv::Matx23d eye_crop(cv::Point2f corner_a, cv::Point2f corner_b, bool mirror);
 std::optional<std::pair<cv::Point2f, cv::Point2f>> lids_from_contour(std::span<const cv::Point2f> contour,
                                                                      cv::Point2f corner_a, cv::Point2f corner_b);
 
+// A lid pair as offsets across the corners' line at the corners' midpoint, over the corners'
+// distance: how an eye's opening is carried to a frame the eye model did not see.
+struct LidOffsets {
+  float upper = 0, lower = 0;
+};
+LidOffsets lid_offsets(cv::Point2f upper, cv::Point2f lower, cv::Point2f corner_a, cv::Point2f corner_b);
+std::pair<cv::Point2f, cv::Point2f> lids_at(const LidOffsets& offsets, cv::Point2f corner_a, cv::Point2f corner_b);
+
 class MeshExtractor final : public FeatureExtractor {
  public:
   // Loads and checks both models: not_found (a missing file), parse_error (a file OpenCV
@@ -175,6 +187,8 @@ class MeshExtractor final : public FeatureExtractor {
   // BlazeFace alone on a frame (and its tiles when the whole finds nothing): every face,
   // frame pixels, best first.
   Result<std::vector<FaceDetection>> detect(const cv::Mat& bgr);
+  // The eye model's passes since creation (alternate_eyes: one a tracked frame).
+  std::uint64_t eye_passes() const noexcept;
   // The iris model alone on one eye, its corners in the frame (mirror: the subject's right).
   Result<EyeAnswer> run_eye(const cv::Mat& bgr, cv::Point2f corner_a, cv::Point2f corner_b, bool mirror);
   // The mesh alone on a crop of the frame: 468 frame-pixel points and the face score.
