@@ -37,10 +37,10 @@ Vec3 muscle_displacement(const HeadAnnotation& a, std::size_t m, const Vec3& p) 
   return Vec3((sm.centre.x - p.x) * share * sm.squeeze_x, (sm.centre.y - p.y) * share * sm.squeeze_y, 0.0);
 }
 
-// The lids close with orbicularis oculi (LidSpec).
-double lid_closure(const SynthesisParams& p, std::uint8_t eye) {
-  return p[eye == 0 ? Param::orbicularis_oculi_r : Param::orbicularis_oculi_l];
-}
+// The lids close with their own parameters (LidSpec); orbicularis oculi narrows the eye
+// through the skin's squeeze alone.
+Param lid_param(std::uint8_t eye) { return eye == 0 ? Param::lid_r : Param::lid_l; }
+double lid_closure(const SynthesisParams& p, std::uint8_t eye) { return p[lid_param(eye)]; }
 
 }  // namespace
 
@@ -194,9 +194,9 @@ void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Ve
       for (std::size_t m = 0; m < kMuscleCount; ++m) moved += p.value[m] * pv.displacement[m];
       // The lid, then the jaw, each a rotation by angle = param * max * w, whose derivative
       // d/d(param) of R(angle) r is (max * w) axis x R r.
-      const Param lid_param = pv.lid_eye == 0 ? Param::orbicularis_oculi_r : Param::orbicularis_oculi_l;
+      const Param lid_p = lid_param(pv.lid_eye);
       const Vec3 lid_centre = head_.annotation.eyes[pv.lid_eye].centre, x_axis(1, 0, 0);
-      const AxisRotation lid(x_axis, p[lid_param] * pv.lid_angle);
+      const AxisRotation lid(x_axis, p[lid_p] * pv.lid_angle);
       const Vec3 lid_rotated = lid(moved - lid_centre);
       moved = lid_centre + lid_rotated;
       const AxisRotation turn(jaw.axis, p[Param::jaw] * jaw.max_angle_rad * pv.jaw);
@@ -205,7 +205,7 @@ void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Ve
       if (!jacobian) continue;
       auto& row = (*jacobian)[i];
       for (std::size_t m = 0; m < kMuscleCount; ++m) row[m] += pv.weight * turn(lid(pv.displacement[m]));
-      row[index(lid_param)] += pv.weight * pv.lid_angle * turn(glm::cross(x_axis, lid_rotated));
+      row[index(lid_p)] += pv.weight * pv.lid_angle * turn(glm::cross(x_axis, lid_rotated));
       row[index(Param::jaw)] += pv.weight * jaw.max_angle_rad * pv.jaw * glm::cross(jaw.axis, rotated);
     }
   }
@@ -261,6 +261,7 @@ SynthesisParams expression_params(Expression e) noexcept {
       both(Param::zygomaticus_major_r, 1.0);
       both(Param::levator_labii_superioris_r, 0.4);
       both(Param::orbicularis_oculi_r, 0.45);
+      both(Param::lid_r, 0.3);
       p[Param::jaw] = 0.6;
       break;
     case Expression::fear:  // brows up and drawn together, lips stretched back, jaw dropped

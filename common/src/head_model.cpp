@@ -385,16 +385,11 @@ void compute_lid_angles(HeadModel& m) {
     const Vec3 upper = a.feature_points[index(e == 0 ? P::lid_r_upper : P::lid_l_upper)];
     const Vec3 lower = a.feature_points[index(e == 0 ? P::lid_r_lower : P::lid_l_lower)];
     // Angles seen from the centre in the y-z plane, from the front (+z) toward up (+y); a
-    // rotation by +t about +x takes an angle phi to phi - t. The lids turn after the
-    // sphincter has squeezed them (face_model.cpp), so the angles are the squeezed points'.
-    const SphincterMuscle& ring = a.sphincters[e];  // orbicularis_oculi_r, _l (Param order)
-    auto squeezed = [&](const Vec3& q) {
-      const double share = std::min(1.0, ring.k / 2.0) * sphincter_weight(ring, q);
-      return Vec3(q.x, q.y + (ring.centre.y - q.y) * share * ring.squeeze_y, q.z);
-    };
-    const Vec3 upper_squeezed = squeezed(upper), lower_squeezed = squeezed(lower);
-    const double phi_upper = std::atan2(upper_squeezed.y - c.y, upper_squeezed.z - c.z);
-    const double phi_lower = std::atan2(lower_squeezed.y - c.y, lower_squeezed.z - c.z);
+    // rotation by +t about +x takes an angle phi to phi - t. A blink is the lids' own
+    // parameters without orbicularis oculi (face_model.cpp), so the angles are the resting
+    // points': shut, the margins meet; squeezed as well, they overlap behind the skin.
+    const double phi_upper = std::atan2(upper.y - c.y, upper.z - c.z);
+    const double phi_lower = std::atan2(lower.y - c.y, lower.z - c.z);
     const double phi_meet = phi_lower + a.lids.meet * (phi_upper - phi_lower);
     const double lo_x = std::min(outer.x, inner.x), hi_x = std::max(outer.x, inner.x);
     const double reach = glm::length(upper - c) + 2.0 * a.lids.fold_mm;

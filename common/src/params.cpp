@@ -36,10 +36,14 @@ constexpr std::array<ParamInfo, kParamCount> kParams{{
      1},
     {Param::depressor_anguli_oris_l, "depressor_anguli_oris_l", K::linear, "pulls the left mouth corner down (sad)", 0,
      1},
-    {Param::orbicularis_oculi_r, "orbicularis_oculi_r", K::sphincter, "closes the right eye (squint, blink)", 0, 1},
-    {Param::orbicularis_oculi_l, "orbicularis_oculi_l", K::sphincter, "closes the left eye (squint, blink)", 0, 1},
+    {Param::orbicularis_oculi_r, "orbicularis_oculi_r", K::sphincter,
+     "narrows the right eye and the skin about it (squint)", 0, 1},
+    {Param::orbicularis_oculi_l, "orbicularis_oculi_l", K::sphincter,
+     "narrows the left eye and the skin about it (squint)", 0, 1},
     {Param::orbicularis_oris, "orbicularis_oris", K::sphincter, "purses the lips", 0, 1},
     {Param::jaw, "jaw", K::jaw, "opens the jaw (fraction of the model's maximum angle)", 0, 1},
+    {Param::lid_r, "lid_r", K::lid, "closes the right lids (blink; 1 shut)", 0, 1},
+    {Param::lid_l, "lid_l", K::lid, "closes the left lids (blink; 1 shut)", 0, 1},
 }};
 
 }  // namespace
@@ -75,11 +79,16 @@ Result<void> validate(const SynthesisParams& params) {
 
 double rmse(const SynthesisParams& a, const SynthesisParams& b) noexcept {
   double sum = 0.0;
-  for (std::size_t i = 0; i < kParamCount; ++i) {
+  for (std::size_t i = 0; i < kPaperParamCount; ++i) {
     const double d = a.value[i] - b.value[i];
     sum += d * d;
   }
-  return std::sqrt(sum / kParamCount);
+  return std::sqrt(sum / kPaperParamCount);
+}
+
+double lid_rmse(const SynthesisParams& a, const SynthesisParams& b) noexcept {
+  const double r = a[Param::lid_r] - b[Param::lid_r], l = a[Param::lid_l] - b[Param::lid_l];
+  return std::sqrt((r * r + l * l) / 2);
 }
 
 Mat3 facing_camera_rotation() noexcept {

@@ -141,7 +141,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--pose", still.pose_text, "yaw=DEG,pitch=DEG,roll=DEG,x=MM,y=MM,z=MM (default z=600)")->needs(expr);
   app.add_option("--mode", still.mode, "wireframe | flat | gouraud | phong")->needs(expr);
   app.add_option("--set", still.set_text,
-                 "PARAM=VALUE,...: parameters (0..1) over the expression's, e.g. orbicularis_oculi_r=1")
+                 "PARAM=VALUE,...: parameters (0..1) over the expression's, e.g. lid_r=1,lid_l=1 for a blink")
       ->needs(expr);
   app.add_flag("--muscles", still.muscles, "draw the muscles")->needs(expr);
   app.add_flag("--points", still.points, "draw the feature points")->needs(expr);

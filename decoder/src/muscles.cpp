@@ -90,9 +90,9 @@ Result<SynthesisParams> invert_paper(const FaceModel& model, const FeaturePointS
       set_max(first, contraction_along(t, d1));
     }
   }
-  // The eyelids are not in the paper's table; the closing upper lid drives the sphincter.
-  single(P::lid_r_upper, Param::orbicularis_oculi_r);
-  single(P::lid_l_upper, Param::orbicularis_oculi_l);
+  // The eyelids are not in the paper's table; the closing upper lid drives its own parameter.
+  single(P::lid_r_upper, Param::lid_r);
+  single(P::lid_l_upper, Param::lid_l);
   // The jaw: the chin's (or the lower lip's) vertical distance to MN, against its travel.
   const P jaw_point = image.valid(P::chin) ? P::chin : P::lip_lower_r;
   set_max(Param::jaw, contraction_along(translation(jaw_point), unit_displacement(jac, jaw_point, Param::jaw)));
@@ -216,7 +216,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
     // Active set: a parameter at a bound whose gradient pushes it further out stays put.
     std::vector<bool> free(unknowns, true);
     for (int m = 0; m < kP; ++m)
-      free[m] = !((x.params.value[m] <= 0.0 && g(m) > 0) || (x.params.value[m] >= 1.0 && g(m) < 0));
+      free[m] = !((x.params.value[m] <= param_table()[m].min && g(m) > 0) ||
+                  (x.params.value[m] >= param_table()[m].max && g(m) < 0));
     const Eigen::MatrixXd h = j.transpose() * j;
     bool improved = false;
     for (int tries = 0; tries < 10 && !improved; ++tries) {
@@ -234,7 +235,8 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
       const Eigen::VectorXd step = a.ldlt().solve(rhs);
       if (!step.allFinite()) break;
       State next = x;
-      for (int m = 0; m < kP; ++m) next.params.value[m] = std::clamp(x.params.value[m] + step(m), 0.0, 1.0);
+      for (int m = 0; m < kP; ++m)
+        next.params.value[m] = std::clamp(x.params.value[m] + step(m), param_table()[m].min, param_table()[m].max);
       if (opt.refine_pose) {
         next.pose.rotation = rotation_from_vector(Vec3(step(kP), step(kP + 1), step(kP + 2))) * x.pose.rotation;
         next.pose.translation = x.pose.translation + Vec3(step(kP + 3), step(kP + 4), step(kP + 5));

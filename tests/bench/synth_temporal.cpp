@@ -118,32 +118,35 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
       for (const auto& v : variants) {
         decoder::ReconstructionPipeline pipeline(face, cam, v.options);
         if (auto c = pipeline.calibrate(seen.front()); !c) return c.error();
-        double sq = 0;
+        double sq = 0, lid_sq = 0;
         int n = 0;
         std::vector<double> vertex_errs, jaw_truth, jaw_est, lid_truth, lid_est;
         for (int i = 0; i < frames; ++i) {
           auto r = pipeline.update(seen[static_cast<std::size_t>(i)], i / kFps);
           if (!r) continue;
           const SynthesisParams& t = truth[static_cast<std::size_t>(i)];
-          for (std::size_t m = 0; m < kParamCount; ++m)
+          for (std::size_t m = 0; m < kPaperParamCount; ++m)
             sq += (r->params.value[m] - t.value[m]) * (r->params.value[m] - t.value[m]);
-          n += static_cast<int>(kParamCount);
+          n += static_cast<int>(kPaperParamCount);
+          lid_sq += lid_rmse(r->params, t) * lid_rmse(r->params, t);
           append_vertex_errors(face, moving, r->params, t, vertex_errs);
           jaw_truth.push_back(t[Param::jaw]), jaw_est.push_back(r->params[Param::jaw]);
-          lid_truth.push_back(t[Param::orbicularis_oculi_r]), lid_est.push_back(r->params[Param::orbicularis_oculi_r]);
+          lid_truth.push_back(t[Param::lid_r]), lid_est.push_back(r->params[Param::lid_r]);
         }
-        out[noise_key][script_name][v.name] = {{"param_rmse", n ? std::sqrt(sq / n) : std::nan("")},
-                                               {"vertex_error_mm_median", testing::quantile(vertex_errs, 0.5)},
-                                               {"vertex_error_mm_p95", testing::quantile(vertex_errs, 0.95)},
-                                               {"jaw_lag_frames", lag_of(jaw_truth, jaw_est)},
-                                               {"lid_lag_frames", lag_of(lid_truth, lid_est)},
-                                               // A blink that closes on the display too: the lid's and jaw's peaks.
-                                               {"lid_peak",
-                                                {{"truth", *std::max_element(lid_truth.begin(), lid_truth.end())},
-                                                 {"estimate", *std::max_element(lid_est.begin(), lid_est.end())}}},
-                                               {"jaw_peak",
-                                                {{"truth", *std::max_element(jaw_truth.begin(), jaw_truth.end())},
-                                                 {"estimate", *std::max_element(jaw_est.begin(), jaw_est.end())}}}};
+        out[noise_key][script_name][v.name] = {
+            {"param_rmse", n ? std::sqrt(sq / n) : std::nan("")},
+            {"lid_param_rmse", n ? std::sqrt(lid_sq * kPaperParamCount / n) : std::nan("")},
+            {"vertex_error_mm_median", testing::quantile(vertex_errs, 0.5)},
+            {"vertex_error_mm_p95", testing::quantile(vertex_errs, 0.95)},
+            {"jaw_lag_frames", lag_of(jaw_truth, jaw_est)},
+            {"lid_lag_frames", lag_of(lid_truth, lid_est)},
+            // A blink that closes on the display too: the lid's and jaw's peaks.
+            {"lid_peak",
+             {{"truth", *std::max_element(lid_truth.begin(), lid_truth.end())},
+              {"estimate", *std::max_element(lid_est.begin(), lid_est.end())}}},
+            {"jaw_peak",
+             {{"truth", *std::max_element(jaw_truth.begin(), jaw_truth.end())},
+              {"estimate", *std::max_element(jaw_est.begin(), jaw_est.end())}}}};
       }
     }
   }

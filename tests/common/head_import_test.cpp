@@ -86,8 +86,11 @@ TEST_P(BuiltInHead, MusclesAndJawMoveTheFaceTheWayTheirNamesSay) {
   EXPECT_LT(d(jaw, P::lip_lower_l).y, -8.0);             // the mouth opens
   EXPECT_LT(std::abs(d(jaw, P::lip_upper_l).y), 0.5);    // the upper lip stays
   EXPECT_LT(glm::length(d(jaw, P::eye_l_outer)), 1e-6);  // rigid points do not move
-  const auto blink = moved_by(Param::orbicularis_oculi_l, 1);
-  EXPECT_LT(d(blink, P::lid_l_upper).y, -3.0);  // the upper lid closes
+  // The upper lid closes: by its own parameter on a head with lids, by the sphincter's squeeze
+  // on one without (CGAL's).
+  const auto blink =
+      moved_by(built_in(GetParam()).annotation.lids.enabled ? Param::lid_l : Param::orbicularis_oculi_l, 1);
+  EXPECT_LT(d(blink, P::lid_l_upper).y, -3.0);
   EXPECT_LT(glm::length(d(blink, P::eye_l_outer)), 2.0);
 }
 
@@ -251,25 +254,31 @@ TEST(HeadImport, MakeHumanIsCutAtTheNeckAndKeepsItsEars) {
   }
 }
 
-TEST(HeadImport, MakeHumansLidsCloseOverTheEyeWithOrbicularisOculi) {
+TEST(HeadImport, MakeHumansLidsCloseOverTheEyeWithTheirOwnParameterAndASquintOnlyNarrowsIt) {
   const HeadModel& h = built_in("makehuman");
   const FaceModel fm(h);
   using P = FeaturePointId;
-  auto aperture = [&](double closure, P upper, P lower) {
+  auto aperture = [&](double lid, double squint, P upper, P lower) {
     SynthesisParams p;
-    p[Param::orbicularis_oculi_r] = closure;
-    p[Param::orbicularis_oculi_l] = closure;
+    p[Param::lid_r] = p[Param::lid_l] = lid;
+    p[Param::orbicularis_oculi_r] = p[Param::orbicularis_oculi_l] = squint;
     const auto fp = fm.feature_points(p);
     return fp[index(upper)].y - fp[index(lower)].y;
   };
-  const double open = aperture(0, P::lid_r_upper, P::lid_r_lower);
+  const double open = aperture(0, 0, P::lid_r_upper, P::lid_r_lower);
   EXPECT_GT(open, 6.0);
-  EXPECT_NEAR(aperture(0.5, P::lid_r_upper, P::lid_r_lower), 0.5 * open, 0.15 * open);  // a squint
-  EXPECT_LT(std::abs(aperture(1, P::lid_r_upper, P::lid_r_lower)), 1.0);                // a blink: closed
-  EXPECT_LT(std::abs(aperture(1, P::lid_l_upper, P::lid_l_lower)), 1.0);
-  // The closed lid covers the eyeball: every lid vertex stays outside the eyeball's sphere.
+  EXPECT_NEAR(aperture(0.5, 0, P::lid_r_upper, P::lid_r_lower), 0.5 * open, 0.15 * open);  // half shut
+  EXPECT_LT(std::abs(aperture(1, 0, P::lid_r_upper, P::lid_r_lower)), 1.0);                // a blink: closed
+  EXPECT_LT(std::abs(aperture(1, 0, P::lid_l_upper, P::lid_l_lower)), 1.0);
+  // Orbicularis oculi alone narrows the eye and leaves it open: a smile's 0.15 hardly, a full
+  // squint by less than half; with the lid shut as well the margins overlap, still closed.
+  EXPECT_GT(aperture(0, 0.15, P::lid_r_upper, P::lid_r_lower), 0.85 * open);
+  EXPECT_GT(aperture(0, 1, P::lid_r_upper, P::lid_r_lower), 0.5 * open);
+  EXPECT_LT(aperture(0, 1, P::lid_r_upper, P::lid_r_lower), 0.9 * open);
+  EXPECT_LT(aperture(1, 1, P::lid_r_upper, P::lid_r_lower), 1.0);
+  // The closed lid covers the eyeball: every lid vertex turns about the eyeball's centre.
   SynthesisParams shut;
-  shut[Param::orbicularis_oculi_r] = 1;
+  shut[Param::lid_r] = 1;
   std::vector<glm::vec3> at;
   fm.deform(shut, at);
   std::size_t lid_vertices = 0;
@@ -279,7 +288,7 @@ TEST(HeadImport, MakeHumansLidsCloseOverTheEyeWithOrbicularisOculi) {
     const Vec3 c = h.annotation.eyes[0].centre;
     const double before = glm::length(Vec3(h.positions[v].x, h.positions[v].y, h.positions[v].z) - c);
     const double after = glm::length(Vec3(at[v].x, at[v].y, at[v].z) - c);
-    EXPECT_NEAR(after, before, 1.0) << v;  // rotated about the centre (the sphincter moves it a little)
+    EXPECT_NEAR(after, before, 1e-3) << v;  // a rotation about the centre, nothing else
   }
   EXPECT_GT(lid_vertices, 30u);
   // CGAL's head has no lids block: no vertex turns.

@@ -10,9 +10,9 @@
 namespace mbasic {
 namespace {
 
-TEST(Params, TableHasNineteenMusclesAndTheJaw) {
+TEST(Params, TableHasNineteenMusclesTheJawAndTwoLids) {
   const auto& t = param_table();
-  std::size_t linear = 0, sphincter = 0, jaw = 0;
+  std::size_t linear = 0, sphincter = 0, jaw = 0, lid = 0;
   std::set<std::string_view> names;
   for (std::size_t i = 0; i < t.size(); ++i) {
     EXPECT_EQ(index(t[i].id), i);
@@ -21,6 +21,7 @@ TEST(Params, TableHasNineteenMusclesAndTheJaw) {
     linear += t[i].kind == MuscleKind::linear;
     sphincter += t[i].kind == MuscleKind::sphincter;
     jaw += t[i].kind == MuscleKind::jaw;
+    lid += t[i].kind == MuscleKind::lid;
     EXPECT_EQ(t[i].min, 0.0);
     EXPECT_EQ(t[i].max, 1.0);
   }
@@ -28,6 +29,8 @@ TEST(Params, TableHasNineteenMusclesAndTheJaw) {
   EXPECT_EQ(linear, 16u);
   EXPECT_EQ(sphincter, 3u);
   EXPECT_EQ(jaw, 1u);
+  EXPECT_EQ(lid, 2u);
+  EXPECT_EQ(index(Param::lid_r), kPaperParamCount);  // after the paper's 20
   EXPECT_EQ(linear + sphincter, kMuscleCount);
   EXPECT_FALSE(param_from_name("risorius").has_value());
 }
@@ -49,11 +52,16 @@ TEST(Params, ValidationAndClamping) {
   EXPECT_FALSE(validate(p).ok());
 }
 
-TEST(Params, RmseOverTwentyValues) {
+TEST(Params, RmseOverThePapersTwentyValuesAndTheLidsApart) {
   SynthesisParams a, b;
   b[Param::jaw] = 1.0;
   EXPECT_NEAR(rmse(a, b), std::sqrt(1.0 / 20.0), 1e-15);
   EXPECT_EQ(rmse(b, b), 0.0);
+  b[Param::lid_l] = 1.0;
+  EXPECT_NEAR(rmse(a, b), std::sqrt(1.0 / 20.0), 1e-15);  // the lids are not the paper's
+  EXPECT_NEAR(lid_rmse(a, b), std::sqrt(1.0 / 2.0), 1e-15);
+  a[Param::lid_r] = -0.1;
+  EXPECT_FALSE(validate(a).ok());  // not wider than at rest
 }
 
 TEST(HeadPose, FacingTheCameraMapsHeadAxesToCameraAxes) {

@@ -95,8 +95,9 @@ TEST(ReconstructionPipeline, CalibrationNeedsAWholeNeutralFace) {
 }
 
 // The state across frames, on scripted inputs (the model's own points, no noise, 30 fps).
-FeaturePointSet view(const PinholeCamera& cam, const SynthesisParams& p) {
-  const auto pts = testing::default_face().feature_points(p);
+FeaturePointSet view(const PinholeCamera& cam, const SynthesisParams& p,
+                     const FaceModel& face = testing::default_face()) {
+  const auto pts = face.feature_points(p);
   const HeadPose pose = HeadPose::from_euler_deg(5, -3, 0, Vec3(0, 10, 600));
   FeaturePointSet s;
   for (std::size_t k = 0; k < kFeaturePointCount; ++k)
@@ -105,7 +106,8 @@ FeaturePointSet view(const PinholeCamera& cam, const SynthesisParams& p) {
 }
 
 // A step in a muscle (a smile's zygomaticus from rest to 0.8 between two frames) and a blink
-// (orbicularis oculi to 1 and back in two frames) are followed at once: the state is a
+// (on CGAL's head, which has no lids, orbicularis oculi to 1 and back in two frames) are
+// followed at once: the state is a
 // prediction the points override, not a low-pass.
 TEST(ReconstructionState, AStepAndABlinkAreFollowedWithinAFrame) {
   const auto cam = PinholeCamera::create(800.0, 640, 480).value();
@@ -125,6 +127,37 @@ TEST(ReconstructionState, AStepAndABlinkAreFollowedWithinAFrame) {
   for (int i = 0; i < 5; ++i) step({});
   EXPECT_GT(step(blink)[Param::orbicularis_oculi_r], 0.9) << "the blink's closed frame";
   EXPECT_LT(step({})[Param::orbicularis_oculi_r], 0.1) << "open again the next frame";
+}
+
+// On a head with lids (MakeHuman's) a blink is the lids' parameters, not orbicularis oculi, and a
+// smile (whose orbicularis oculi narrows the eyes a little) leaves the lids open.
+TEST(ReconstructionState, OnAHeadWithLidsABlinkIsTheLidsAndASmileLeavesThemOpen) {
+  static const HeadModel head = load_built_in_head("makehuman").value();
+  static const FaceModel face(head);
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  ReconstructionPipeline pipe(face, cam);
+  ASSERT_TRUE(pipe.calibrate(view(cam, {}, face)).ok());
+  SynthesisParams blink;
+  blink[Param::lid_r] = blink[Param::lid_l] = 1.0;
+  const SynthesisParams smile = expression_params(Expression::smile);
+  int frame = 0;
+  const auto step = [&](const SynthesisParams& p) {
+    auto r = pipe.update(view(cam, p, face), frame++ / 30.0);
+    EXPECT_TRUE(r.ok());
+    return r ? r->params : SynthesisParams{};
+  };
+  for (int i = 0; i < 5; ++i) step({});
+  const auto shut = step(blink);
+  EXPECT_GT(shut[Param::lid_r], 0.9) << "the blink's closed frame";
+  EXPECT_GT(shut[Param::lid_l], 0.9);
+  EXPECT_LT(shut[Param::orbicularis_oculi_r], 0.1) << "a blink, not a squint";
+  EXPECT_LT(step({})[Param::lid_r], 0.1) << "open again the next frame";
+  for (int i = 0; i < 5; ++i) step({});
+  SynthesisParams seen;
+  for (int i = 0; i < 5; ++i) seen = step(smile);
+  EXPECT_GT(seen[Param::zygomaticus_major_r], 0.6) << "the smile";
+  EXPECT_LT(seen[Param::lid_r], 0.1) << "the eyes stay open";
+  EXPECT_LT(seen[Param::lid_l], 0.1);
 }
 
 // A gap longer than max_gap_s (lost frames, an outage's key frame) and time running backward

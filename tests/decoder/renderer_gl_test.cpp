@@ -304,8 +304,8 @@ TEST(RendererReferenceGLTest, TheDefaultHeadFramedMatchesTheCommittedImages) {
   ASSERT_TRUE(renderer.ok());
   FramingCamera framing(*head, cam);
   SynthesisParams blink;
-  blink[Param::orbicularis_oculi_r] = 1;
-  blink[Param::orbicularis_oculi_l] = 1;
+  blink[Param::lid_r] = 1;
+  blink[Param::lid_l] = 1;
   struct Case {
     const char* name;
     RenderMode mode;

@@ -528,11 +528,34 @@ int run_pair(const Options& o, const fs::path& dir, const std::vector<std::strin
   return 0;
 }
 
+// The truth's blinks (a run of frames with a lid at 0.9 or more) and those the decoder shows
+// (its lid at 0.5 or more within two frames of the run).
+nlohmann::json blinks_shown(const std::vector<double>& truth, const std::vector<double>& decoded) {
+  constexpr double kShut = 0.9, kShown = 0.5;
+  constexpr std::size_t kWithin = 2;
+  int events = 0, shown = 0;
+  for (std::size_t i = 0; i < truth.size();) {
+    if (truth[i] < kShut) {
+      ++i;
+      continue;
+    }
+    std::size_t end = i;
+    while (end < truth.size() && truth[end] >= kShut) ++end;
+    ++events;
+    bool seen = false;
+    for (std::size_t k = i >= kWithin ? i - kWithin : 0; k < std::min(decoded.size(), end + kWithin); ++k)
+      seen = seen || decoded[k] >= kShown;
+    shown += seen ? 1 : 0;
+    i = end;
+  }
+  return {{"truth_events", events}, {"shown", shown}};
+}
+
 // Per frame, against the truth and the encoder's line: the samples the measures summarise.
 struct Samples {
   nlohmann::json enc_summary, dec_summary;
-  std::vector<double> fp_err, rot_err, param_sq, vertex_err, lat_params, lat_render, lat_encoder, lat_decoder,
-      lat_transport, lat_reconstruct, lat_draw;
+  std::vector<double> fp_err, rot_err, param_sq, lid_sq, lid_truth, lid_decoded, vertex_err, lat_params, lat_render,
+      lat_encoder, lat_decoder, lat_transport, lat_reconstruct, lat_draw;
   std::uint64_t key_frames = 0, key_frames_agree = 0,
                 frames_agree = 0;  // frames_agree: every decoded frame whose state hash is the encoder's
   std::int64_t recovered_us = -1;  // outage end to the first frame decoded exactly
@@ -600,8 +623,12 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
       decoded_params[row.id] = d.at("params").at(n).get<double>();
       true_params[row.id] = t.at("truth").at("params").at(n).get<double>();
       const double e = decoded_params[row.id] - true_params[row.id];
-      param_sq.push_back(e * e);
+      if (mbasic::index(row.id) < mbasic::kPaperParamCount) param_sq.push_back(e * e);  // the paper's 20
     }
+    const double lid_e = mbasic::lid_rmse(decoded_params, true_params);
+    x.lid_sq.push_back(lid_e * lid_e);
+    x.lid_truth.push_back(std::max(true_params[mbasic::Param::lid_r], true_params[mbasic::Param::lid_l]));
+    x.lid_decoded.push_back(std::max(decoded_params[mbasic::Param::lid_r], decoded_params[mbasic::Param::lid_l]));
     // On the decoder's head: what the viewer sees of a wrong mix of parameters.
     mbasic::append_vertex_errors(face, moving, decoded_params, true_params, x.vertex_err);
   }
@@ -620,6 +647,8 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
   double fp_mean = 0, sq = 0;
   for (double v : fp_err) fp_mean += v;
   for (double v : param_sq) sq += v;
+  double lid_sq_sum = 0;
+  for (double v : x.lid_sq) lid_sq_sum += v;
   const double seconds = enc_summary.value("seconds", 1.0);
   // Rates per second of the stream (its frames at the source's rate), not of the run: a run
   // that falls behind real time would read low otherwise.
@@ -643,6 +672,9 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
           {"fp_err_px_mean", fp_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(fp_mean / fp_err.size())},
           {"rot_err_deg_median", rot_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(rot_err, 0.5))},
           {"param_rmse", param_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(sq / param_sq.size()))},
+          {"lid_param_rmse",
+           x.lid_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(lid_sq_sum / x.lid_sq.size()))},
+          {"blinks", blinks_shown(x.lid_truth, x.lid_decoded)},
           {"vertex_error_mm_median",
            x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.5))},
           {"vertex_error_mm_p95",

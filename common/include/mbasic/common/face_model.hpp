@@ -1,8 +1,8 @@
 #pragma once
-// The forward model: 20 synthesis parameters in, a deformed head out. Waters' linear
-// muscles with the paper's exponents (equations 3.10-3.12, ../shared/paper/NOTES.md),
-// Waters' elliptical sphincters, the eyelids' rotation over the eyeballs (with orbicularis
-// oculi, where the head has lids), and the jaw rotation. Everything that depends only on the
+// The forward model: 22 synthesis parameters in (the paper's 20, two lids), a deformed head
+// out. Waters' linear muscles with the paper's exponents (equations 3.10-3.12,
+// ../shared/paper/NOTES.md), Waters' elliptical sphincters, the eyelids' rotation over the
+// eyeballs (by the lid parameters, where the head has lids), and the jaw rotation. Everything that depends only on the
 // neutral head (each muscle's vertices and weights) is computed once, so a frame costs a
 // sparse update. The plain per-vertex formulae are kept as deform_reference(); tests hold
 // the fast path to it.

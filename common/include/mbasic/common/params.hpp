@@ -35,12 +35,18 @@ enum class Param : std::uint8_t {
   orbicularis_oculi_l,
   orbicularis_oris,
   jaw,
+  // The upper lids, apart from orbicularis oculi (which narrows the eye with the skin about it,
+  // in a smile or a squint): a blink closes the lid and nothing else.
+  lid_r,
+  lid_l,
 };
 
 inline constexpr std::size_t kMuscleCount = 19;
-inline constexpr std::size_t kParamCount = 20;
+inline constexpr std::size_t kParamCount = 22;
+// The paper's 19 muscles and the jaw: what rmse() compares, so its figures stay the paper's.
+inline constexpr std::size_t kPaperParamCount = 20;
 
-enum class MuscleKind : std::uint8_t { linear, sphincter, jaw };
+enum class MuscleKind : std::uint8_t { linear, sphincter, jaw, lid };
 
 struct ParamInfo {
   Param id;
@@ -56,8 +62,9 @@ const ParamInfo& info(Param p) noexcept;
 std::optional<Param> param_from_name(std::string_view name) noexcept;
 constexpr std::size_t index(Param p) noexcept { return static_cast<std::size_t>(p); }
 
-// The 20 values. Contractions are in [0, 1] (1 = the muscle's full pull as the head model's
-// annotation defines it); the jaw is in [0, 1] of the model's maximum opening angle.
+// The 22 values. Contractions are in [0, 1] (1 = the muscle's full pull as the head model's
+// annotation defines it); the jaw is in [0, 1] of the model's maximum opening angle; a lid in
+// [0, 1] of its way from rest to shut.
 struct SynthesisParams {
   std::array<double, kParamCount> value{};
 
@@ -71,8 +78,10 @@ struct SynthesisParams {
 
 // Data from outside: every value finite and inside its range.
 Result<void> validate(const SynthesisParams& params);
-// Root mean square difference over the 20 parameters (the evaluation metric).
+// Root mean square difference over the paper's 20 parameters (the evaluation metric).
 double rmse(const SynthesisParams& a, const SynthesisParams& b) noexcept;
+// Root mean square difference over the two lids.
+double lid_rmse(const SynthesisParams& a, const SynthesisParams& b) noexcept;
 
 // The head pose: the rigid transform from the head frame to the camera frame,
 // p_camera = rotation * p_head + translation (mm). See docs/conventions.md.

@@ -7,7 +7,7 @@
 //    contraction = |translation| / w, with the two-muscle split for the mouth corners and
 //    the paper's table of which points drive which muscles; the jaw from the chin's
 //    distance to MN (from the lower lip when the chin is missing).
-//  - invert_joint(): all 20 parameters at once, as bounded least squares on the forward
+//  - invert_joint(): all 22 parameters at once, as bounded least squares on the forward
 //    model: the reprojection error of every valid point through the posed, deformed model,
 //    contractions kept in [0, 1], and a small pull toward a prior (the previous frame), so
 //    points that several muscles move are explained together.

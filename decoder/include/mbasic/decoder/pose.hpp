@@ -58,7 +58,7 @@ inline constexpr std::array<FeaturePointId, 8> kRigidPoints = {
     FeaturePointId::brow_r_inner, FeaturePointId::brow_l_inner};
 
 // How expressions move the feature points: for each point, its head-frame displacement (mm)
-// under one typical contraction of each of the 20 parameters, taken as independent and zero
+// under one typical contraction of each of the 22 parameters, taken as independent and zero
 // mean. "Rigid" is relative: a corrugator moves the inner brow 5 mm, a levator the nostril
 // 3, while the eye corners stay within 1. expression_motion() (muscles.hpp) computes it from
 // the face model.

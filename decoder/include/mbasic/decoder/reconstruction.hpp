@@ -1,6 +1,6 @@
 #pragma once
 // One received frame of feature points to what the renderer needs: the head pose (P3P + LM
-// on the rigid points, pulled toward the previous pose) and the 20 parameters (the joint
+// on the rigid points, pulled toward the previous pose) and the 22 parameters (the joint
 // bounded least squares, with the previous frame's as the prior). Pure: no sockets, no GL.
 
 #include <array>

@@ -14,7 +14,7 @@
 // In a session each datagram is opened (AEAD, sequence), put in a reorder buffer
 // (protocol::ReorderBuffer: in order straight through; after a gap the later ones wait up to
 // the playout delay for the missing one, then go on without it, and the next predicted frame
-// waits for a key frame), decoded and reconstructed (pose + the 20 parameters). The frames of
+// waits for a key frame), decoded and reconstructed (pose + the 22 parameters). The frames of
 // one datagram (--frames-per-packet) play at once, or paced: each at its capture time after the
 // first. The stream's descriptions in a session carry the neutral frame (the carousel).
 #include <cstdint>
