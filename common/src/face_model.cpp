@@ -255,13 +255,14 @@ SynthesisParams expression_params(Expression e) noexcept {
     case Expression::smile:  // zygomaticus lifts the corners, the eyes narrow a little
       both(Param::zygomaticus_major_r, 0.8);
       both(Param::orbicularis_oculi_r, 0.15);
+      both(Param::lid_r, 0.15);
       p[Param::jaw] = 0.05;
       break;
     case Expression::laugh:  // a broad smile with the mouth open and the eyes squeezed
       both(Param::zygomaticus_major_r, 1.0);
       both(Param::levator_labii_superioris_r, 0.4);
       both(Param::orbicularis_oculi_r, 0.45);
-      both(Param::lid_r, 0.3);
+      both(Param::lid_r, 0.45);
       p[Param::jaw] = 0.6;
       break;
     case Expression::fear:  // brows up and drawn together, lips stretched back, jaw dropped
@@ -279,6 +280,7 @@ SynthesisParams expression_params(Expression e) noexcept {
     case Expression::anger:  // brows down and together, eyes narrowed, lips pressed
       both(Param::corrugator_r, 1.0);
       both(Param::orbicularis_oculi_r, 0.35);
+      both(Param::lid_r, 0.35);
       p[Param::orbicularis_oris] = 0.5;
       both(Param::levator_labii_alaeque_nasi_r, 0.3);
       break;

@@ -139,7 +139,9 @@ TEST(ReconstructionState, OnAHeadWithLidsABlinkIsTheLidsAndASmileLeavesThemOpen)
   ASSERT_TRUE(pipe.calibrate(view(cam, {}, face)).ok());
   SynthesisParams blink;
   blink[Param::lid_r] = blink[Param::lid_l] = 1.0;
-  const SynthesisParams smile = expression_params(Expression::smile);
+  SynthesisParams smile;  // the corners up, orbicularis oculi narrowing the eyes by the skin alone
+  smile[Param::zygomaticus_major_r] = smile[Param::zygomaticus_major_l] = 0.8;
+  smile[Param::orbicularis_oculi_r] = smile[Param::orbicularis_oculi_l] = 0.15;
   int frame = 0;
   const auto step = [&](const SynthesisParams& p) {
     auto r = pipe.update(view(cam, p, face), frame++ / 30.0);
