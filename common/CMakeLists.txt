@@ -7,6 +7,7 @@ add_library(mbasic_common
   src/data_dir.cpp
   src/face_model.cpp
   src/feature_points.cpp
+  src/gaze.cpp
   src/head_annotation.cpp
   src/head_model.cpp
   src/json_file.cpp

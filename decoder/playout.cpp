@@ -159,15 +159,16 @@ void Playout::on_frame(const PlayedFrame& f) {
   // The face first, the log after it: the line is not on the way to the screen.
   render_now(true);
   if (params_out_) {
-    const nlohmann::json j = {{"kind", "params"},
-                              {"ts90k", f.frame.timestamp},
-                              {"recv_us", f.arrival_us},
-                              {"ready_us", latest_ready_us_},
-                              {"state_hash", f.state_hash},
-                              {"key", f.key},
-                              {"pose", pose_json(f.reconstruction.pose)},
-                              {"params", params_json(f.reconstruction.params)},
-                              {"points", to_json(f.frame.points, "")["points"]}};
+    nlohmann::json j = {{"kind", "params"},
+                        {"ts90k", f.frame.timestamp},
+                        {"recv_us", f.arrival_us},
+                        {"ready_us", latest_ready_us_},
+                        {"state_hash", f.state_hash},
+                        {"key", f.key},
+                        {"pose", pose_json(f.reconstruction.pose)},
+                        {"params", params_json(f.reconstruction.params)},
+                        {"points", to_json(f.frame.points, "")["points"]}};
+    if (const auto& g = f.reconstruction.gaze) j["gaze"] = {{"yaw", g->yaw_deg}, {"pitch", g->pitch_deg}};
     params_out_ << j.dump() << "\n";
   }
 }

@@ -37,7 +37,7 @@ target_link_libraries(mbasic_encoder PUBLIC mbasic::common mbasic::protocol mbas
                       opencv_core opencv_imgproc opencv_objdetect opencv_imgcodecs opencv_videoio
                       PRIVATE opencv_dnn opencv_calib3d PkgConfig::SODIUM ${DLIB_LIBRARY} ${LAPACK_LIBRARY} ${BLAS_LIBRARY} Threads::Threads mbasic_warnings)
 # The synthetic camera's scripts, in the build tree's data folder and installed.
-set(_scripts asymmetry blink expressions head-turn talk)
+set(_scripts asymmetry blink expressions gaze head-turn talk)
 set(_script_copies)
 foreach(s IN LISTS _scripts)
   set(_to "${MBASIC_BUILD_DATA_DIR}/scripts/${s}.json")

@@ -11,6 +11,7 @@ endfunction()
 mbasic_add_test(common_test unit
   common/camera_test.cpp
   common/feature_points_test.cpp
+  common/gaze_test.cpp
   common/geometry_test.cpp
   common/head_import_test.cpp
   common/head_model_test.cpp

@@ -98,7 +98,7 @@ FaceModel::FaceModel(const HeadModel& head) : head_(head) {
     if (head.jaw_weight[v] > 0.0f) jaw_vertices_.push_back(static_cast<std::uint32_t>(v));
     if (head.lid_angle[v] != 0.0f) lid_vertices_.push_back(static_cast<std::uint32_t>(v));
   }
-  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
+  for (std::size_t i = 0; i < kShapePointCount; ++i) {
     const auto& sp = head.feature_points[i];
     const auto& tri = head.triangles[sp.triangle];
     neutral_all_[i] = Vec3(0.0);
@@ -166,15 +166,15 @@ std::array<Vec3, kFeaturePointCount> FaceModel::feature_points(const SynthesisPa
   return out;
 }
 
-std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& params) const {
-  std::array<Vec3, kMaxPointCount> out;
+std::array<Vec3, kShapePointCount> FaceModel::all_points(const SynthesisParams& params) const {
+  std::array<Vec3, kShapePointCount> out;
   points_and_jacobian<std::tuple_size_v<decltype(out)>>(params, out, nullptr);
   return out;
 }
 
-std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& params,
-                                                       PointJacobian<kMaxPointCount>& jacobian) const {
-  std::array<Vec3, kMaxPointCount> out;
+std::array<Vec3, kShapePointCount> FaceModel::all_points(const SynthesisParams& params,
+                                                         PointJacobian<kShapePointCount>& jacobian) const {
+  std::array<Vec3, kShapePointCount> out;
   points_and_jacobian(params, out, &jacobian);
   return out;
 }
@@ -182,7 +182,7 @@ std::array<Vec3, kMaxPointCount> FaceModel::all_points(const SynthesisParams& pa
 template <std::size_t N>
 void FaceModel::points_and_jacobian(const SynthesisParams& params, std::array<Vec3, N>& out,
                                     PointJacobian<N>* jacobian) const {
-  static_assert(N <= kMaxPointCount);
+  static_assert(N <= kShapePointCount);
   const SynthesisParams p = params.clamped();
   const auto& jaw = head_.annotation.jaw;
   for (std::size_t i = 0; i < N; ++i) {

@@ -57,12 +57,16 @@ constexpr std::array<FeaturePointInfo, kMaxPointCount> kAllTable = [] {
                                  {-1, -1},
                                  true,
                                  false};
+  t[index(P::iris_r)] = {P::iris_r, "iris_r", '-',  G::irises, "right iris, centre (where the eye looks)",
+                         {-1, -1},  true,     false};
+  t[index(P::iris_l)] = {P::iris_l, "iris_l", '-', G::irises, "left iris, centre", {-1, -1}, true, false};
   return t;
 }();
 
 constexpr std::uint64_t kAllPointsMask = (std::uint64_t{1} << kMaxPointCount) - 1u;
 constexpr std::uint64_t kCoreMask = (std::uint64_t{1} << kCorePointCount) - 1u;
 constexpr std::uint64_t kContourMask = ((std::uint64_t{1} << kLipContourCount) - 1u) << kFeaturePointCount;
+constexpr std::uint64_t kIrisMask = ((std::uint64_t{1} << kIrisCount) - 1u) << kShapePointCount;
 
 bool finite(Vec2 p) { return std::isfinite(p.x) && std::isfinite(p.y); }
 
@@ -96,17 +100,34 @@ std::string_view to_string(PointGroup group) noexcept {
       return "chin";
     case G::lip_contour:
       return "lip_contour";
+    case G::irises:
+      return "irises";
   }
   return "unknown";
 }
 
-std::string_view to_string(PointProfile p) noexcept { return p == PointProfile::paper ? "paper" : "lip_contour"; }
+std::string_view to_string(PointProfile p) noexcept {
+  switch (p) {
+    case PointProfile::paper:
+      return "paper";
+    case PointProfile::lip_contour:
+      return "lip_contour";
+    case PointProfile::eyes:
+      return "eyes";
+    case PointProfile::lip_contour_eyes:
+      return "lip_contour+eyes";
+  }
+  return "?";
+}
 
 Result<PointProfile> point_profile_from_name(std::string_view name) {
   if (name == "0" || name == "paper") return PointProfile::paper;
   if (name == "1" || name == "lip_contour") return PointProfile::lip_contour;
+  if (name == "2" || name == "eyes") return PointProfile::eyes;
+  if (name == "3" || name == "lip_contour+eyes") return PointProfile::lip_contour_eyes;
   return make_error(ErrorCode::invalid_argument,
-                    "point profile \"" + std::string(name) + "\" is not 0 (paper) or 1 (lip_contour)");
+                    "point profile \"" + std::string(name) +
+                        "\" is not 0 (paper), 1 (lip_contour), 2 (eyes) or 3 (lip_contour+eyes)");
 }
 
 void FeaturePointSet::clear(FeaturePointId id) noexcept {
@@ -116,10 +137,13 @@ void FeaturePointSet::clear(FeaturePointId id) noexcept {
 }
 
 bool FeaturePointSet::lip_contour_complete() const noexcept { return (valid_mask & kContourMask) == kContourMask; }
+bool FeaturePointSet::irises_complete() const noexcept { return (valid_mask & kIrisMask) == kIrisMask; }
 
 FeaturePointSet FeaturePointSet::restricted_to(PointProfile p) const noexcept {
   FeaturePointSet out = *this;
-  for (std::size_t i = point_count(p); i < kMaxPointCount; ++i) out.clear(static_cast<FeaturePointId>(i));
+  const std::uint64_t keep = profile_mask(p);
+  for (std::size_t i = 0; i < kMaxPointCount; ++i)
+    if (!((keep >> i) & 1u)) out.clear(static_cast<FeaturePointId>(i));
   return out;
 }
 
@@ -141,7 +165,7 @@ std::optional<Vec2> FeaturePointSet::point_n() const noexcept {
 
 Result<void> validate(const FeaturePointSet& points) {
   if (points.valid_mask & ~kAllPointsMask)
-    return make_error(ErrorCode::invalid_argument, "feature points: validity mask has bits set past the lip contour");
+    return make_error(ErrorCode::invalid_argument, "feature points: validity mask has bits set past the irises");
   for (const auto& row : kAllTable) {
     if (!points.valid(row.id)) continue;
     const auto i = index(row.id);

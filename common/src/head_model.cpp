@@ -600,9 +600,9 @@ Vec3 mesh_to_head(const HeadAnnotation& a, const Vec3& p) {
   return h;
 }
 
-std::array<Vec3, kMaxPointCount> HeadModel::feature_positions(const std::vector<glm::vec3>& at) const {
-  std::array<Vec3, kMaxPointCount> out{};
-  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
+std::array<Vec3, kShapePointCount> HeadModel::feature_positions(const std::vector<glm::vec3>& at) const {
+  std::array<Vec3, kShapePointCount> out{};
+  for (std::size_t i = 0; i < kShapePointCount; ++i) {
     const auto& sp = feature_points[i];
     const auto& t = triangles[sp.triangle];
     out[i] = sp.weights[0] * to_vec3(at[t[0]]) + sp.weights[1] * to_vec3(at[t[1]]) + sp.weights[2] * to_vec3(at[t[2]]);
@@ -750,8 +750,9 @@ Result<HeadModel> build_head_model(const RawMesh& mesh, const HeadAnnotation& a)
     const Vec3 outer = a.feature_points[index(e == 0 ? FeaturePointId::eye_r_outer : FeaturePointId::eye_l_outer)];
     const Vec3 inner = a.feature_points[index(e == 0 ? FeaturePointId::eye_r_inner : FeaturePointId::eye_l_inner)];
     const double half_span = std::max(std::abs(outer.x - eye.centre.x), std::abs(inner.x - eye.centre.x));
+    m.eyeball_semi_axes[e] = Vec3(std::max(eye.radius_mm, half_span + 1.0), eye.radius_mm, eye.radius_mm);
     add_ellipsoid(m.positions, m.triangles, m.part, e == 0 ? MeshPart::eyeball_r : MeshPart::eyeball_l, eye.centre,
-                  Vec3(std::max(eye.radius_mm, half_span + 1.0), eye.radius_mm, eye.radius_mm), false);
+                  m.eyeball_semi_axes[e], false);
   }
 
   m.jaw_weight.resize(m.positions.size(), 0.0f);  // cavity and eyeballs stay

@@ -109,8 +109,10 @@ void main() {
   if (MODE == 2) base *= v_shade;
   gloss = 0.12, sharpness = 30.0;
 #elif PART == 2
-  // The eye: white sclera, a dark iris and a black pupil around the forward axis.
-  vec3 d = v_head_pos - u_eye_centre[v_part - 2];
+  // The eye: white sclera, a dark iris and a black pupil around the forward axis, painted
+  // from the neutral position: a gaze slides the eyeball's surface (common/gaze.hpp) and the
+  // iris goes with it.
+  vec3 d = v_neutral - u_eye_centre[v_part - 2];
   float r = length(d.xy);
   base = vec3(0.92, 0.92, 0.9);
   if (d.z > 0.0 && r < u_iris_pupil.x) base = vec3(0.22, 0.14, 0.08);

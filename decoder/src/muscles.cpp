@@ -146,7 +146,7 @@ Result<JointResult> invert_joint(const FaceModel& model, const PinholeCamera& ca
     RigidTransform pose;
   };
   State x{prior, pose.head_to_camera};
-  PointJacobian<kMaxPointCount> jac;
+  PointJacobian<kShapePointCount> jac;
   const bool anchored = opt.refine_pose && opt.pose_prior > 0;
   const Eigen::Index anchor_rows = anchored ? 3 : 0;
   Eigen::VectorXd res(static_cast<Eigen::Index>(n) + kP + anchor_rows);

@@ -43,30 +43,30 @@ double neutral_value(std::vector<double>& values, AxisMotion motion, double perc
 
 NeutralEstimator::NeutralEstimator(const FaceModel& model, NeutralOptions options) : options_(options) {
   const auto& rest = model.neutral_all_points();
-  std::array<std::array<std::array<double, kParamCount>, 3>, kMaxPointCount> along{};
+  std::array<std::array<std::array<double, kParamCount>, 3>, kShapePointCount> along{};
   for (std::size_t m = 0; m < kParamCount; ++m) {
     SynthesisParams p;
     p.value[m] = kTypicalContraction;
     const auto moved = model.all_points(p);
-    for (std::size_t k = 0; k < kMaxPointCount; ++k)
+    for (std::size_t k = 0; k < kShapePointCount; ++k)
       for (int a = 0; a < 3; ++a) along[k][static_cast<std::size_t>(a)][m] = moved[k][a] - rest[k][a];
   }
-  for (std::size_t k = 0; k < kMaxPointCount; ++k)
+  for (std::size_t k = 0; k < kShapePointCount; ++k)
     for (std::size_t a = 0; a < 3; ++a) motion_[k][a] = axis_motion(along[k][a], options_.one_way_share);
   adapts_.fill(true);
   for (const auto id : kRigidPoints) adapts_[static_cast<std::size_t>(id)] = false;
 }
 
-void NeutralEstimator::reset(const std::array<Vec3, kMaxPointCount>& calibrated) {
+void NeutralEstimator::reset(const std::array<Vec3, kShapePointCount>& calibrated) {
   calibrated_ = calibrated;
   offsets_ = calibrated;
   for (auto& h : history_) h.clear();
   since_refresh_ = 0;
 }
 
-bool NeutralEstimator::add(const std::array<std::optional<Vec3>, kMaxPointCount>& candidates) {
+bool NeutralEstimator::add(const std::array<std::optional<Vec3>, kShapePointCount>& candidates) {
   if (!enabled()) return false;
-  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+  for (std::size_t k = 0; k < kShapePointCount; ++k) {
     if (!adapts_[k] || !candidates[k]) continue;
     auto& h = history_[k];
     h.push_back(*candidates[k]);
@@ -76,7 +76,7 @@ bool NeutralEstimator::add(const std::array<std::optional<Vec3>, kMaxPointCount>
   since_refresh_ = 0;
   bool changed = false;
   std::vector<double> values;
-  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+  for (std::size_t k = 0; k < kShapePointCount; ++k) {
     const auto& h = history_[k];
     if (!adapts_[k] || h.size() < options_.min_frames) continue;
     Vec3 v = calibrated_[k];

@@ -21,6 +21,26 @@ std::optional<Vec3> offset_to(const PinholeCamera& camera, const HeadPose& pose,
 }
 }  // namespace
 
+std::optional<Gaze> gaze_from_irises(const FaceModel& model, const PinholeCamera& camera, const HeadPose& pose,
+                                     const FeaturePointSet& points, const std::array<Vec3, kShapePointCount>& offset) {
+  using P = FeaturePointId;
+  constexpr P kIris[2] = {P::iris_r, P::iris_l};
+  constexpr P kCorners[2][2] = {{P::eye_r_outer, P::eye_r_inner}, {P::eye_l_outer, P::eye_l_inner}};
+  const auto& eyes = model.head().annotation.eyes;
+  double yaw = 0, pitch = 0;
+  int n = 0;
+  for (int e = 0; e < 2; ++e) {
+    if (!points.valid(kIris[e])) continue;
+    const Vec3 moved = 0.5 * (offset[index(kCorners[e][0])] + offset[index(kCorners[e][1])]);
+    const Vec3 centre = pose.head_to_camera.apply(eyes[e].centre + moved);
+    const auto g = gaze_from_iris(camera, pose.head_to_camera.rotation, centre, eyes[e].radius_mm, points.at(kIris[e]));
+    if (!g) continue;
+    yaw += g->yaw_deg, pitch += g->pitch_deg, ++n;
+  }
+  if (!n) return std::nullopt;
+  return Gaze{yaw / n, pitch / n};
+}
+
 Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
   if (!neutral.core_complete())
     return make_error(ErrorCode::invalid_argument, "calibration: the neutral face lacks some of the 22 points");
@@ -30,8 +50,8 @@ Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
   // The neutral face is neutral: the residual of the posed neutral model, taken back into the
   // head frame. (From one image a habit's rigid part cannot be told from the pose; it stays
   // in the pose, as it would.)
-  std::array<Vec3, kMaxPointCount> offset{};
-  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+  std::array<Vec3, kShapePointCount> offset{};
+  for (std::size_t k = 0; k < kShapePointCount; ++k) {
     const auto id = static_cast<FeaturePointId>(k);
     if (!neutral.valid(id)) continue;
     const auto o = offset_to(camera_, pose->pose, model[k], neutral.at(id));
@@ -39,6 +59,7 @@ Result<void> ReconstructionPipeline::calibrate(const FeaturePointSet& neutral) {
     offset[k] = *o;
   }
   offset_ = offset;
+  neutral_gaze_ = gaze_from_irises(model_, camera_, pose->pose, neutral, offset).value_or(Gaze{});
   neutral_.reset(offset);
   calibrated_ = true;
   last_.reset();
@@ -63,8 +84,8 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   if (!pose) return pose.error();
   // The speaker's neutral from the frames so far (off unless TemporalOptions::neutral asks).
   if (calibrated_ && neutral_.enabled()) {
-    std::array<std::optional<Vec3>, kMaxPointCount> candidates{};
-    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+    std::array<std::optional<Vec3>, kShapePointCount> candidates{};
+    for (std::size_t k = 0; k < kShapePointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);
       if (points.valid(id))
         candidates[k] = offset_to(camera_, pose->pose, model_.neutral_all_points()[k], points.at(id));
@@ -75,7 +96,7 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
   // the forward model explains only what changed since the neutral face.
   FeaturePointSet observed = points;
   if (calibrated_) {
-    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+    for (std::size_t k = 0; k < kShapePointCount; ++k) {
       const auto id = static_cast<FeaturePointId>(k);
       if (!points.valid(id)) continue;
       const Vec3 neutral = model_.neutral_all_points()[k];
@@ -104,7 +125,9 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
     for (std::size_t m = 0; m < kParamCount; ++m)
       change_.value[m] = (joint->params.value[m] - last_->params.value[m]) / dt;
   else change_ = {};
-  last_ = Reconstruction{joint->pose, joint->params, joint->rms_reprojection_px};
+  last_ = Reconstruction{joint->pose, joint->params, joint->rms_reprojection_px, std::nullopt};
+  if (const auto g = gaze_from_irises(model_, camera_, joint->pose, points, offset_))
+    last_->gaze = clamped(Gaze{g->yaw_deg - neutral_gaze_.yaw_deg, g->pitch_deg - neutral_gaze_.pitch_deg});
   if (time_s) last_time_s_ = time_s;
   return *last_;
 }

@@ -221,6 +221,7 @@ StreamOutcome StreamPlayer::present(const Queued& q) {
 const std::vector<glm::vec3>& StreamPlayer::deformed() {
   if (!deformed_ && latest_) {
     face_.deform(latest_->params, positions_);
+    if (latest_->gaze) turn_eyes(face_.head(), *latest_->gaze, positions_);
     deformed_ = true;
   }
   return positions_;

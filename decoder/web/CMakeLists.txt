@@ -26,6 +26,7 @@ get_target_property(portable_shim mbasic_portable_crypto MBASIC_PORTABLE_SHIM_DI
 set(src ${PROJECT_SOURCE_DIR})
 set(web_sources
   ${src}/common/src/camera.cpp ${src}/common/src/data_dir.cpp ${src}/common/src/face_model.cpp ${src}/common/src/feature_points.cpp
+  ${src}/common/src/gaze.cpp
   ${src}/common/src/geometry.cpp ${src}/common/src/head_annotation.cpp ${src}/common/src/head_model.cpp ${src}/common/src/json_file.cpp
   ${src}/common/src/mesh_io.cpp ${src}/common/src/params.cpp ${src}/common/src/result.cpp
   ${src}/protocol/src/arithmetic_coder.cpp ${src}/protocol/src/bit_io.cpp ${src}/protocol/src/control.cpp

@@ -105,7 +105,13 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
       ->check(CLI::IsMember({128, 80}));
   std::string profile = "0";
   app.add_option("--profile", profile,
-                 "point profile: 0 (paper, the 22 points and the chin) or 1 (lip_contour: and the lips' 16)");
+                 "point profile: 0 (paper, the 22 points and the chin) or 1 (lip_contour: and the lips' 16)")
+      ->check(CLI::IsMember({"0", "1", "paper", "lip_contour"}));
+  std::string eyes = "auto";
+  app.add_option("--eyes", eyes,
+                 "send the irises (where the eyes look): auto (default: with an extractor that finds them, mesh "
+                 "or truth), on or off")
+      ->check(CLI::IsMember({"auto", "on", "off"}));
   app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected and ready to receive")
       ->check(CLI::Range(0, 64));
   app.add_flag("--no-pace", o.no_pace, "do not pace file and synthetic sources to their frame rate");
@@ -152,12 +158,19 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
         "mbasic-encoder: --camera and --hfov go with the capture pipeline (--analyze prints the image's own points)");
   if ((out.options.json || !out.options.draw_dir.empty()) && !out.options.analyze)
     return make_error(ErrorCode::parse_error, "mbasic-encoder: --json and --draw go with --analyze");
-  if (out.options.profile == PointProfile::lip_contour && out.options.extractor != "mesh" &&
+  if (has_lip_contour(out.options.profile) && out.options.extractor != "mesh" &&
       out.options.extractor != "mesh-plain" && out.options.extractor != "truth")
     return make_error(
         ErrorCode::parse_error,
         "mbasic-encoder: --profile 1 needs an extractor that finds the lip contour (mesh or truth), not " +
             out.options.extractor);
+  // The irises come from the mesh's eye model and the synthetic camera's truth only.
+  const bool finds_irises = out.options.extractor == "mesh" || out.options.extractor == "truth";
+  if (eyes == "on" && !finds_irises)
+    return make_error(ErrorCode::parse_error,
+                      "mbasic-encoder: --eyes on needs an extractor that finds the irises (mesh or truth), not " +
+                          out.options.extractor);
+  out.options.profile = with_eyes(out.options.profile, eyes == "on" || (eyes == "auto" && finds_irises));
   if (const double q64 = out.options.quant_step * 64; std::abs(q64 - std::round(q64)) > 1e-9)
     return make_error(ErrorCode::parse_error,
                       "mbasic-encoder: --quant must be a multiple of 1/64 px (0.25, 0.5, 1, ...)");

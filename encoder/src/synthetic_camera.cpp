@@ -22,21 +22,17 @@ Error script_error(const std::string& what) { return make_error(ErrorCode::parse
 
 }  // namespace
 
-void Script::at(double t, SynthesisParams& params, HeadPose& pose) const {
-  if (keys.size() == 1 || t <= keys.front().t) {
-    params = keys.front().params;
-    pose = HeadPose::from_euler_deg(keys.front().yaw, keys.front().pitch, keys.front().roll, keys.front().translation);
-    return;
-  }
+void Script::at(double t, SynthesisParams& params, HeadPose& pose, Gaze& gaze) const {
+  const auto hold = [&](const ScriptKey& k) {
+    params = k.params;
+    pose = HeadPose::from_euler_deg(k.yaw, k.pitch, k.roll, k.translation);
+    gaze = k.gaze;
+  };
+  if (keys.size() == 1 || t <= keys.front().t) return hold(keys.front());
   if (loop && duration() > 0) t = std::fmod(t, duration());
   std::size_t i = 0;
   while (i + 1 < keys.size() && keys[i + 1].t < t) ++i;
-  if (i + 1 >= keys.size()) {
-    const auto& k = keys.back();
-    params = k.params;
-    pose = HeadPose::from_euler_deg(k.yaw, k.pitch, k.roll, k.translation);
-    return;
-  }
+  if (i + 1 >= keys.size()) return hold(keys.back());
   const auto& a = keys[i];
   const auto& b = keys[i + 1];
   const double s = smooth(std::clamp((t - a.t) / std::max(1e-9, b.t - a.t), 0.0, 1.0));
@@ -44,6 +40,8 @@ void Script::at(double t, SynthesisParams& params, HeadPose& pose) const {
     params.value[k] = a.params.value[k] + s * (b.params.value[k] - a.params.value[k]);
   pose = HeadPose::from_euler_deg(a.yaw + s * (b.yaw - a.yaw), a.pitch + s * (b.pitch - a.pitch),
                                   a.roll + s * (b.roll - a.roll), a.translation + s * (b.translation - a.translation));
+  gaze = {a.gaze.yaw_deg + s * (b.gaze.yaw_deg - a.gaze.yaw_deg),
+          a.gaze.pitch_deg + s * (b.gaze.pitch_deg - a.gaze.pitch_deg)};
 }
 
 Result<Script> parse_script(const nlohmann::json& j) {
@@ -87,6 +85,21 @@ Result<Script> parse_script(const nlohmann::json& j) {
       if (std::abs(key.yaw) > 90 || std::abs(key.pitch) > 90 || std::abs(key.roll) > 180 || !(key.translation.z >= 100))
         return script_error("pose outside yaw/pitch +-90, roll +-180, z >= 100 mm");
     }
+    if (auto g = k.find("gaze"); g != k.end()) {
+      if (!g->is_object()) return script_error("\"gaze\" must be an object");
+      for (auto it = g->begin(); it != g->end(); ++it) {
+        if (!it.value().is_number()) return script_error("gaze \"" + it.key() + "\" is not a number");
+        const double v = it.value().get<double>();
+        if (it.key() == "yaw") key.gaze.yaw_deg = v;
+        else if (it.key() == "pitch") key.gaze.pitch_deg = v;
+        else return script_error("unknown gaze key \"" + it.key() + "\"");
+      }
+      const Gaze c = clamped(key.gaze);
+      if (c.yaw_deg != key.gaze.yaw_deg || c.pitch_deg != key.gaze.pitch_deg)
+        return script_error("gaze outside a human eye's range (yaw +-" + std::to_string(int(kGazeMaxSideDeg)) +
+                            ", pitch -" + std::to_string(int(kGazeMaxUpDeg)) + " up to +" +
+                            std::to_string(int(kGazeMaxDownDeg)) + " down, degrees)");
+    }
     s.keys.push_back(key);
   }
   return s;
@@ -101,14 +114,16 @@ Result<Script> load_script(const std::string& path) {
 }
 
 Result<Script> builtin_script(const std::string& name, std::uint32_t seed) {
-  if (name == "talk" || name == "expressions" || name == "head-turn" || name == "blink" || name == "asymmetry") {
+  if (name == "talk" || name == "expressions" || name == "head-turn" || name == "blink" || name == "asymmetry" ||
+      name == "gaze") {
     auto s = load_script((data_dir() / "scripts" / (name + ".json")).string());
     if (!s) return make_error(s.error().code, s.error().message + data_dir_hint());
     return s;
   }
   if (name != "mixed")
-    return make_error(ErrorCode::not_found, "unknown script \"" + name +
-                                                "\" (talk, expressions, head-turn, blink, asymmetry, mixed or a file)");
+    return make_error(
+        ErrorCode::not_found,
+        "unknown script \"" + name + "\" (talk, expressions, head-turn, blink, asymmetry, gaze, mixed or a file)");
   // A seeded random walk: every half second, a few muscles, the jaw and the pose move on.
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -197,8 +212,9 @@ Result<SyntheticFrame> SyntheticCamera::next() {
   SyntheticFrame f;
   f.index = m.index++;
   f.time_s = f.index / m.options.fps;
-  m.script.at(f.time_s, f.truth.params, f.truth.pose);
+  m.script.at(f.time_s, f.truth.params, f.truth.pose, f.truth.gaze);
   m.face->deform(f.truth.params, m.positions);
+  turn_eyes(m.head, f.truth.gaze, m.positions);
   decoder::RenderOptions ro;
   ro.background = m.options.cluttered_background ? glm::vec3(1.0f, 0.0f, 1.0f) : glm::vec3(0.55f, 0.6f, 0.65f);
   auto img = m.renderer->render(m.positions, f.truth.pose, ro);
@@ -225,7 +241,7 @@ Result<SyntheticFrame> SyntheticCamera::next() {
   // The truth: each point where it projects, valid only where the skin there faces the camera.
   const auto& normals = m.renderer->last_normals();
   const auto points = m.head.feature_positions(m.positions);
-  for (std::size_t i = 0; i < kMaxPointCount; ++i) {
+  for (std::size_t i = 0; i < kShapePointCount; ++i) {
     const Vec3 pc = f.truth.pose.head_to_camera.apply(points[i]);
     const auto px = camera_.project(pc);
     if (!px || !camera_.in_image(*px)) continue;
@@ -234,6 +250,17 @@ Result<SyntheticFrame> SyntheticCamera::next() {
     const Vec3 n = f.truth.pose.head_to_camera.rotation * Vec3(nf.x, nf.y, nf.z);
     if (glm::dot(n, glm::normalize(pc)) > 0.2) continue;  // turned away from the camera
     f.truth.points.set(static_cast<FeaturePointId>(i), *px, 1.0f);
+  }
+  // The irises where the eyes look, valid where the eye's front faces the camera.
+  const auto irises = iris_centres(m.head, f.truth.gaze);
+  const Mat3 turn = gaze_rotation(f.truth.gaze);
+  for (int e = 0; e < 2; ++e) {
+    const Vec3 pc = f.truth.pose.head_to_camera.apply(irises[e]);
+    const auto px = camera_.project(pc);
+    if (!px || !camera_.in_image(*px)) continue;
+    const Vec3 n = f.truth.pose.head_to_camera.rotation * (turn * Vec3(0.0, 0.0, 1.0));
+    if (glm::dot(n, glm::normalize(pc)) > -0.2) continue;
+    f.truth.points.set(e == 0 ? FeaturePointId::iris_r : FeaturePointId::iris_l, *px, 1.0f);
   }
   return f;
 }

@@ -21,6 +21,7 @@ void add_truth(const CapturedFrame& f, nlohmann::json& line) {
   line["truth"]["pose"] = {{"yaw", yaw}, {"pitch", pitch}, {"roll", roll}, {"x", t.x}, {"y", t.y}, {"z", t.z}};
   for (const auto& row : param_table()) line["truth"]["params"][std::string(row.name)] = f.truth->params[row.id];
   line["truth"]["points"] = to_json(f.truth->points, "")["points"];
+  line["truth"]["gaze"] = {{"yaw", f.truth->gaze.yaw_deg}, {"pitch", f.truth->gaze.pitch_deg}};
 }
 
 }  // namespace

@@ -199,7 +199,7 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
           return rule_error(33, "session: tag length " + std::to_string(m.tag_bytes) + " bytes is not 16 or 10");
         if (profile > kMaxPointProfile)
           return rule_error(
-              33, "session: point profile " + std::to_string(profile) + " is not one this build decodes (0, 1)");
+              33, "session: point profile " + std::to_string(profile) + " is not one this build decodes (0 to 3)");
         if (m.payload_type < 96 || m.payload_type > 127) return rule_error(33, "session: payload type outside 96..127");
         if (m.quant_step_64 < 1 || m.quant_step_64 > 255)
           return rule_error(33, "session: quantization step outside 1..255");
@@ -225,8 +225,7 @@ Result<ControlMessage> parse_body(ControlType type, std::span<const std::uint8_t
       m.height = static_cast<std::uint16_t>(r.u16());
       const std::uint64_t high = r.u32();
       const std::uint64_t mask = (high << 32) | r.u32();
-      if (!r.error() && (mask >> kMaxPointCount))
-        return rule_error(33, "calibration: mask has bits past the lip contour");
+      if (!r.error() && (mask >> kMaxPointCount)) return rule_error(33, "calibration: mask has bits past the irises");
       for (std::size_t i = 0; i < kMaxPointCount && !r.error(); ++i) {
         if (!((mask >> i) & 1u)) continue;
         const double x = r.f32(), y = r.f32();

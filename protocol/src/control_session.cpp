@@ -69,14 +69,20 @@ Result<void> ControlSession::on_hello(const Hello& m) {
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
                 "peer speaks control protocol version " + std::to_string(m.version) + ", this build speaks " +
                     std::to_string(kControlVersion));
+  // The profile's bits are extensions (the lip contour, the eyes), not levels: a stream's
+  // every extension must be among those its decoder decodes. (Before the eyes, a decoder's
+  // "highest profile" 0 or 1 named the same set.)
   if (role_ == Role::decoder && m.profile > kMaxPointProfile)
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
                 "the encoder streams point profile " + std::to_string(m.profile) +
                     "; this decoder decodes profiles 0 to " + std::to_string(kMaxPointProfile));
-  if (role_ == Role::encoder && m.profile < static_cast<unsigned>(params_->profile))
+  if (role_ == Role::encoder &&
+      (m.profile > kMaxPointProfile || !profile_decodes(static_cast<PointProfile>(m.profile), params_->profile)))
     return fail(ByeReason::unsupported_version, ErrorCode::unsupported,
-                "the decoder decodes point profiles 0 to " + std::to_string(m.profile) + "; this stream is profile " +
-                    std::to_string(static_cast<unsigned>(params_->profile)));
+                "the decoder decodes point profile " + std::to_string(m.profile) + " (" +
+                    std::string(to_string(static_cast<PointProfile>(m.profile & kMaxPointProfile))) +
+                    "); this stream is profile " + std::to_string(static_cast<unsigned>(params_->profile)) + " (" +
+                    std::string(to_string(params_->profile)) + ")");
   const bool peer_keyed = m.capabilities & kCapAuthenticated;
   if (peer_keyed != psk_.has_value())
     return fail(ByeReason::auth_failed, ErrorCode::auth_failed,

@@ -32,14 +32,24 @@ constexpr unsigned kMaxKeyShift = 12;
 // points coded (a similarity): the default head's 39 points seen from the front, eye_r_outer
 // at the origin, eye_l_outer at (1024, 0), mirror-symmetric (docs/protocol.md, "Key frames").
 constexpr std::array<std::array<std::int32_t, 2>, kMaxPointCount> kKeyTemplate = {
-    {{-25, -137}, {1049, -137}, {176, -176}, {848, -176}, {332, -117}, {692, -117}, {0, 0},      {1024, 0},
-     {276, 19},   {748, 19},    {134, -50},  {890, -50},  {135, 47},   {889, 47},   {397, 512},  {627, 512},
-     {242, 835},  {782, 835},   {428, 746},  {596, 746},  {429, 953},  {595, 953},  {512, 1308}, {274, 822},
-     {340, 791},  {408, 757},   {477, 748},  {547, 748},  {616, 757},  {684, 791},  {750, 822},  {274, 858},
-     {341, 901},  {409, 942},   {478, 954},  {546, 954},  {615, 942},  {683, 901},  {750, 858}}};
-// The mask has one bit per point of the profile: 23 or 39.
+    {{-25, -137}, {1049, -137}, {176, -176}, {848, -176}, {332, -117}, {692, -117}, {0, 0},     {1024, 0},  {276, 19},
+     {748, 19},   {134, -50},   {890, -50},  {135, 47},   {889, 47},   {397, 512},  {627, 512}, {242, 835}, {782, 835},
+     {428, 746},  {596, 746},   {429, 953},  {595, 953},  {512, 1308}, {274, 822},  {340, 791}, {408, 757}, {477, 748},
+     {547, 748},  {616, 757},   {684, 791},  {750, 822},  {274, 858},  {341, 901},  {409, 942}, {478, 954}, {546, 954},
+     {615, 942},  {683, 901},   {750, 858},  {138, 10},   {886, 10}}};
+// The mask has one bit per point of the profile (23, 25, 39 or 41), in the profile's order
+// (feature_points.hpp, profile_point): the irises follow the chin when the lip contour is not
+// there. Profiles 0 and 1 number the mask as the ids.
 unsigned mask_bits(Profile p) { return static_cast<unsigned>(point_count(p)); }
-std::uint64_t profile_mask(Profile p) { return (std::uint64_t{1} << point_count(p)) - 1u; }
+constexpr std::uint64_t kPaperMask = (std::uint64_t{1} << kFeaturePointCount) - 1u;
+std::uint64_t wire_mask(std::uint64_t id_mask, Profile p) {
+  if (has_lip_contour(p)) return id_mask;
+  return (id_mask & kPaperMask) | (((id_mask >> kShapePointCount) & 3u) << kFeaturePointCount);
+}
+std::uint64_t id_mask(std::uint64_t wire, Profile p) {
+  if (has_lip_contour(p)) return wire;
+  return (wire & kPaperMask) | (((wire >> kFeaturePointCount) & 3u) << kShapePointCount);
+}
 constexpr unsigned kOriginBits = 24;  // signed, two's complement
 constexpr unsigned kMaxWidthBits = 24;
 constexpr unsigned kMaxEscapePrefix = 32;
@@ -47,20 +57,21 @@ constexpr unsigned kMaxEscapePrefix = 32;
 // Per context class (rigid, brows, lids, mouth, chin, lip contour): the rigid points and brows
 // move with the head, smoothly, so they get slow gains that average the jitter away; lids and
 // mouth move fast (blinks, speech) and get fast ones.
-constexpr std::array<std::int64_t, detail::kContextClasses> kAlpha = {80, 80, 160, 160, 160, 160};
-constexpr std::array<std::int64_t, detail::kContextClasses> kBeta = {10, 10, 48, 48, 48, 48};
+// The irises jump (saccades) and rest (fixations): the lids' fast gains.
+constexpr std::array<std::int64_t, detail::kContextClasses> kAlpha = {80, 80, 160, 160, 160, 160, 160};
+constexpr std::array<std::int64_t, detail::kContextClasses> kBeta = {10, 10, 48, 48, 48, 48, 48};
 // The other point of a left/right pair; the chin's partner is the right lower lip; a contour
-// place's, its mirror on the same lip.
-constexpr std::array<std::uint8_t, kMaxPointCount> kPartner = {1,  0,  3,  2,  5,  4,  7,  6,  9,  8,  11, 10, 13,
-                                                               12, 15, 14, 17, 16, 19, 18, 21, 20, 20, 30, 29, 28,
-                                                               27, 26, 25, 24, 23, 38, 37, 36, 35, 34, 33, 32, 31};
+// place's, its mirror on the same lip; an iris's, the other iris.
+constexpr std::array<std::uint8_t, kMaxPointCount> kPartner = {1,  0,  3,  2,  5,  4,  7,  6,  9,  8,  11, 10, 13, 12,
+                                                               15, 14, 17, 16, 19, 18, 21, 20, 20, 30, 29, 28, 27, 26,
+                                                               25, 24, 23, 38, 37, 36, 35, 34, 33, 32, 31, 40, 39};
 
 Error rule_error(ErrorCode code, int rule, const std::string& what) {
   return make_error(code, "[R" + std::to_string(rule) + "] " + what, rule);
 }
 
 // Coding order: the rigid points first, so their common motion can steer the rest; the lip
-// contour last (profile 0's order is profile 1's without it).
+// contour, then the irises, last (a profile's order is the whole order without the points it lacks).
 constexpr std::array<std::uint8_t, kMaxPointCount> kCodingOrder = [] {
   std::array<std::uint8_t, kMaxPointCount> order{};
   constexpr std::uint8_t rigid[] = {6, 7, 8, 9, 14, 15};
@@ -75,10 +86,14 @@ constexpr std::array<std::uint8_t, kMaxPointCount> kCodingOrder = [] {
 }();
 
 // Context class of each point: 0 rigid (eye corners, nostrils), 1 brows, 2 lids, 3 mouth,
-// 4 chin, 5 lip contour (the grouping of common/feature_points.hpp, written out for the hot loop).
-constexpr std::array<std::uint8_t, kMaxPointCount> kContextClass = {1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2,
-                                                                    2, 0, 0, 3, 3, 3, 3, 3, 3, 4, 5, 5, 5,
-                                                                    5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5};
+// 4 chin, 5 lip contour, 6 irises (the grouping of common/feature_points.hpp, written out for
+// the hot loop).
+constexpr std::array<std::uint8_t, kMaxPointCount> kContextClass = {1, 1, 1, 1, 1, 1, 0, 0, 0, 0, 2, 2, 2, 2,
+                                                                    0, 0, 3, 3, 3, 3, 3, 3, 4, 5, 5, 5, 5, 5,
+                                                                    5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 5, 6, 6};
+// The classes and points a profile without the eyes holds: the state's hash covers only
+// these there, so the hashes of profiles 0 and 1 are what they were before the eyes.
+constexpr std::size_t kClassesWithoutEyes = 6;
 
 // 65536 / (n + 1), rounded: the shrunk mean divides by a multiply (a frame has at most 39
 // points). Integer, so both sides compute the same prediction.
@@ -507,8 +522,12 @@ std::uint64_t detail::CodecState::hash() const noexcept {
   mix(static_cast<std::uint64_t>(timestamp_delta), 8);
   mix(quant_step_64, 1);
   mix(mask, 8);
-  for (auto v : value) mix(static_cast<std::uint32_t>(v), 4);
-  for (const auto& p : predictor) {
+  const bool eyes = has_eyes(profile);
+  const std::size_t coords = 2 * (eyes ? kMaxPointCount : kShapePointCount);
+  const std::size_t classes = eyes ? kContextClasses : kClassesWithoutEyes;
+  for (std::size_t k = 0; k < coords; ++k) mix(static_cast<std::uint32_t>(value[k]), 4);
+  for (std::size_t k = 0; k < coords; ++k) {
+    const auto& p = predictor[k];
     mix(static_cast<std::uint64_t>(p.position_q8), 8);
     mix(static_cast<std::uint64_t>(p.velocity_q8), 8);
     mix(p.seen, 1);
@@ -517,10 +536,10 @@ std::uint64_t detail::CodecState::hash() const noexcept {
     for (auto f : c.symbol.cdf) mix(static_cast<std::uint32_t>(f), 2);
     mix(c.symbol.count, 1);
   };
-  for (const auto& c : residual_ctx) mix_ctx(c);
+  for (std::size_t c = 0; c < 2 * classes; ++c) mix_ctx(residual_ctx[c]);
   mix_ctx(fresh_ctx);
   mix_ctx(timestamp_ctx);
-  for (const auto& c : still_ctx) mix(c.p0, 2);
+  for (std::size_t c = 0; c < classes; ++c) mix(still_ctx[c].p0, 2);
   return h;
 }
 
@@ -562,7 +581,7 @@ Result<PayloadHeader> parse_header(BitReader& r) {
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   if (h.profile > kMaxPointProfile)
     return rule_error(ErrorCode::unsupported, 3,
-                      "payload profile " + std::to_string(h.profile) + " is not supported (0, 1)");
+                      "payload profile " + std::to_string(h.profile) + " is not supported (0 to 3)");
   if (type > kHeaderTypePredicted)
     return rule_error(ErrorCode::malformed_packet, 4, "reserved frame type " + std::to_string(type));
   if (reserved) return rule_error(ErrorCode::malformed_packet, 5, "reserved header bit is set");
@@ -570,7 +589,8 @@ Result<PayloadHeader> parse_header(BitReader& r) {
   if (h.type == FrameType::key && !h.mask_present)
     return rule_error(ErrorCode::malformed_packet, 5, "key frame without its validity mask");
   if (h.type == FrameType::key) r.get(32), r.get(8);  // timestamp, quantization step
-  if (h.mask_present) h.mask = r.get64(mask_bits(static_cast<Profile>(h.profile)));
+  if (h.mask_present)
+    h.mask = id_mask(r.get64(mask_bits(static_cast<Profile>(h.profile))), static_cast<Profile>(h.profile));
   if (r.error()) return rule_error(ErrorCode::malformed_packet, 1, "payload truncated in the header");
   return h;
 }
@@ -662,7 +682,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
     put_fixed(kHeaderTypeKey, true);
     w.put(frame.timestamp, 32);
     w.put(next.quant_step_64, 8);
-    w.put64(mask, mask_bits(profile));
+    w.put64(wire_mask(mask, profile), mask_bits(profile));
     reset_for_key(next);
     if (mask && version == 1) {
       std::int32_t min_x = INT32_MAX, min_y = INT32_MAX, max_x = INT32_MIN, max_y = INT32_MIN;
@@ -712,7 +732,7 @@ Result<EncodedFrame> FrameEncoder::encode(const Frame& frame) {
   } else {
     const bool mask_changed = mask != state_.mask;
     put_fixed(kHeaderTypePredicted, mask_changed);
-    if (mask_changed) w.put64(mask, mask_bits(profile));
+    if (mask_changed) w.put64(wire_mask(mask, profile), mask_bits(profile));
     ArithmeticEncoder enc(w);
     EncodeSide side{enc};
     std::int64_t dd = static_cast<std::int32_t>(frame.timestamp - state_.timestamp) - state_.timestamp_delta;
@@ -777,7 +797,7 @@ Result<CodecState> FrameDecoder::decode_one(std::span<const std::uint8_t> payloa
     next.version = header->version;
     next.timestamp = r.get(32);
     next.quant_step_64 = r.get(8);
-    next.mask = r.get64(width);
+    next.mask = id_mask(r.get64(width), profile_);
     next.profile = profile_;
     if (next.quant_step_64 == 0) return rule_error(ErrorCode::malformed_packet, 6, "quantization step is zero");
     std::array<std::int32_t, 2 * kMaxPointCount> values{};

@@ -20,12 +20,25 @@ local POINT_NAMES = {
 -- Profile 1: the lip contour's 16 places (ids 23..38).
 for k = 1, 8 do POINT_NAMES[23 + k] = "lip_contour_upper_" .. k end
 for k = 1, 8 do POINT_NAMES[31 + k] = "lip_contour_lower_" .. k end
-local MASK_BITS = { [0] = 23, [1] = 39 }
+-- The eyes' extension (profile bit 1): the irises (ids 39, 40).
+POINT_NAMES[40] = "iris_r"
+POINT_NAMES[41] = "iris_l"
+-- The profile's bits are extensions: bit 0 the lip contour, bit 1 the eyes. The mask has a bit
+-- per point of the profile, in the profile's order (the irises after the chin without the contour).
+local MASK_BITS = { [0] = 23, [1] = 39, [2] = 25, [3] = 41 }
+local function has_contour(profile) return profile % 2 == 1 end
+local function has_eyes(profile) return profile >= 2 end
+-- The id (0-based) of the mask's bit i.
+local function wire_point(profile, i)
+  if i < 23 or has_contour(profile) then return i end
+  return i + 16
+end
 local FRAME_TYPES = { [0] = "key", [1] = "predicted", [2] = "reserved", [3] = "reserved" }
 
 local f = mbasic.fields
 f.version = ProtoField.uint8("mbasic.version", "Version")
-f.profile = ProtoField.uint8("mbasic.profile", "Profile", base.DEC, { [0] = "feature points", [1] = "feature points and lip contour" })
+f.profile = ProtoField.uint8("mbasic.profile", "Profile", base.DEC, { [0] = "feature points", [1] = "feature points and lip contour",
+  [2] = "feature points and eyes", [3] = "feature points, lip contour and eyes" })
 f.frame_type = ProtoField.uint8("mbasic.frame_type", "Frame type", base.DEC, FRAME_TYPES)
 f.mask_present = ProtoField.bool("mbasic.mask_present", "Validity mask present")
 f.frame_number = ProtoField.uint8("mbasic.frame_number", "Frame number")
@@ -34,6 +47,7 @@ f.timestamp = ProtoField.uint32("mbasic.timestamp", "Capture timestamp (90 kHz)"
 f.quant_step = ProtoField.double("mbasic.quant_step_px", "Quantization step (px)")
 f.valid_mask = ProtoField.uint32("mbasic.valid_mask", "Validity mask (points 0-22)", base.HEX)
 f.contour_mask = ProtoField.uint16("mbasic.contour_mask", "Lip contour validity (points 23-38)", base.HEX)
+f.iris_mask = ProtoField.uint8("mbasic.iris_mask", "Iris validity (points 39-40)", base.HEX)
 f.point_count = ProtoField.uint8("mbasic.point_count", "Valid points")
 f.origin_x = ProtoField.int32("mbasic.origin_x", "Origin x (quanta)")
 f.origin_y = ProtoField.int32("mbasic.origin_y", "Origin y (quanta)")
@@ -83,10 +97,11 @@ local function bit_set(m, i)
   return math.floor(m / 2 ^ i) % 2 == 1
 end
 
--- The mask's fields: the 23 points' bits, and profile 1's contour bits apart.
+-- The mask's fields: the 23 points' bits, and the extensions' bits apart.
 local function add_mask(t, range, mask, profile)
   t:add(f.valid_mask, range, mask % 2 ^ 23)
-  if profile == 1 then t:add(f.contour_mask, range, math.floor(mask / 2 ^ 23)) end
+  if has_contour(profile) then t:add(f.contour_mask, range, math.floor(mask / 2 ^ 23) % 2 ^ 16) end
+  if has_eyes(profile) then t:add(f.iris_mask, range, math.floor(mask / 2 ^ (MASK_BITS[profile] - 2))) end
   t:add(f.point_count, range, popcount(mask))
 end
 
@@ -118,7 +133,7 @@ function mbasic.dissector(tvb, pinfo, tree)
   t:add(f.frame_type, tvb(0, 1), ftype)
   t:add(f.mask_present, tvb(0, 1), mask_present == 1)
   t:add(f.frame_number, tvb(fixed - 1, 1), number)
-  if (version ~= 1 and version ~= 2) or profile > 1 or ftype > 1 or reserved ~= 0 or (ftype == 0 and mask_present ~= 1) then
+  if (version ~= 1 and version ~= 2) or profile > 3 or ftype > 1 or reserved ~= 0 or (ftype == 0 and mask_present ~= 1) then
     t:add_proto_expert_info(e_malformed, "header breaks rules R2-R5")
     return
   end
@@ -169,7 +184,7 @@ function mbasic.dissector(tvb, pinfo, tree)
         if bit_set(mask, i) then
           local x = (ox + r:get(wx)) * q64 / 64
           local y = (oy + r:get(wy)) * q64 / 64
-          local text = string.format("%s:%.6f,%.6f", POINT_NAMES[i + 1], x, y)
+          local text = string.format("%s:%.6f,%.6f", POINT_NAMES[wire_point(profile, i) + 1], x, y)
           parts[#parts + 1] = text
           t:add(f.point, tvb(math.min(math.floor(r.pos / 8), tvb:len() - 1), 1), text)
         end

@@ -26,6 +26,7 @@
 #include "bench.hpp"
 #include "dlib_judge.hpp"
 #include "fidelity.hpp"
+#include "gaze_series.hpp"
 #include "judged_series.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/params.hpp"
@@ -115,6 +116,7 @@ class Chain {
     auto rec = pipeline_.update(points, time_s);
     if (!rec) return std::optional<Shown>();
     face_.deform(rec->params, positions_);
+    if (rec->gaze) turn_eyes(face_.head(), *rec->gaze, positions_);
     auto image = renderer_->render(positions_, rec->pose, {mode_, false, false});
     if (!image) return image.error();
     return std::optional<Shown>(Shown{image->clone(), rec->pose, rec->params});
@@ -215,6 +217,7 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
     judges.push_back(std::move(*j));
   }
   testing::JudgedSeries judged(fps);
+  testing::GazeSeries gaze;
   int judge_missed_camera = 0, judge_missed_display = 0;
   cv::VideoWriter display_video;
   if (!opt.display_video.empty()) {
@@ -244,6 +247,7 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
         if (!again) return again.error();
         if (c != 0) continue;
         displayed = (*shown)->image;
+        if (*again) gaze.add(i, (*seen)->points, (*again)->points);
         if (*again && !opt.dump_dir.empty() && i % kDumpEvery == 0) {
           // Camera and display side by side, each with its tracked points, to look at.
           cv::Mat pair;
@@ -317,9 +321,12 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
     nlohmann::json j = judged.summary();
     j["judge"] = opt.judge;
     j["frames_the_judge_missed"] = {{"camera", judge_missed_camera}, {"display", judge_missed_display}};
+    j["gaze"] = gaze.summary();
     for (const int n : opt.split_at) {
       j["parts"].push_back(judged.summary(0, n - 1));
       j["parts"].push_back(judged.summary(n));
+      j["parts"][j["parts"].size() - 2]["gaze"] = gaze.summary(0, n - 1);
+      j["parts"].back()["gaze"] = gaze.summary(n);
     }
     out["judged"] = j;
     if (!opt.plot_dir.empty() && judged.size() > 0) {
@@ -334,7 +341,10 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
 
 }  // namespace
 
-Result<nlohmann::json> run_fidelity_bench(const Options& opt) {
+Result<nlohmann::json> run_fidelity_bench(const Options& given) {
+  // The irises travel as the encoder sends them: with the mesh's eye model (--eyes auto).
+  Options opt = given;
+  opt.profile = with_eyes(given.profile, given.eyes == "on" || (given.eyes == "auto" && given.extractor == "mesh"));
   std::vector<fs::path> clips;
   for (const auto& v : opt.videos) clips.emplace_back(v);
   if (clips.empty())

@@ -112,7 +112,7 @@ Result<nlohmann::json> run_synth_bench(const Options& opt) {
     s.clean_lips = s.clean;
     s.noisy_lips = s.noisy;
     const auto all = face.all_points(s.params);
-    for (std::size_t i = kFeaturePointCount; i < kMaxPointCount && inside; ++i) {
+    for (std::size_t i = kFeaturePointCount; i < kShapePointCount && inside; ++i) {
       const auto p = cam.project(s.pose.head_to_camera.apply(all[i]));
       if (!p || !cam.in_image(*p)) {
         inside = false;

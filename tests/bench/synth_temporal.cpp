@@ -105,7 +105,8 @@ Result<nlohmann::json> run_temporal_block(const Options& opt) {
       for (int i = 0; i < frames; ++i) {
         SynthesisParams p;
         HeadPose pose;
-        script->at(i / kFps, p, pose);
+        Gaze gaze;
+        script->at(i / kFps, p, pose, gaze);
         FeaturePointSet s;
         const auto pts = face.feature_points(p);
         for (std::size_t k = 0; k < kFeaturePointCount; ++k) {

@@ -56,12 +56,27 @@ TEST(FeaturePointTable, TheLipContourFollowsTheTwentyThree) {
   }
   EXPECT_EQ(names.size(), kLipContourCount);
   EXPECT_EQ(all[kFeaturePointCount].name, "lip_contour_upper_1");
-  EXPECT_EQ(all[kMaxPointCount - 1].name, "lip_contour_lower_8");
+  EXPECT_EQ(all[kShapePointCount - 1].name, "lip_contour_lower_8");
+  EXPECT_EQ(all[index(FeaturePointId::iris_r)].name, "iris_r");
+  EXPECT_EQ(all[kMaxPointCount - 1].name, "iris_l");
+  EXPECT_EQ(all[kMaxPointCount - 1].group, PointGroup::irises);
   EXPECT_EQ(point_count(PointProfile::paper), 23u);
   EXPECT_EQ(point_count(PointProfile::lip_contour), 39u);
+  EXPECT_EQ(point_count(PointProfile::eyes), 25u);
+  EXPECT_EQ(point_count(PointProfile::lip_contour_eyes), 41u);
+  // Each profile's points in its wire order, and the id mask they make.
+  for (unsigned p = 0; p <= kMaxPointProfile; ++p) {
+    const auto profile = static_cast<PointProfile>(p);
+    std::uint64_t mask = 0;
+    for (std::size_t k = 0; k < point_count(profile); ++k) mask |= std::uint64_t{1} << profile_point(profile, k);
+    EXPECT_EQ(mask, profile_mask(profile)) << p;
+  }
+  EXPECT_EQ(profile_point(PointProfile::eyes, 23), index(FeaturePointId::iris_r));
   EXPECT_EQ(point_profile_from_name("1").value(), PointProfile::lip_contour);
   EXPECT_EQ(point_profile_from_name("paper").value(), PointProfile::paper);
-  EXPECT_FALSE(point_profile_from_name("2").ok());
+  EXPECT_EQ(point_profile_from_name("2").value(), PointProfile::eyes);
+  EXPECT_EQ(point_profile_from_name("lip_contour+eyes").value(), PointProfile::lip_contour_eyes);
+  EXPECT_FALSE(point_profile_from_name("4").ok());
   EXPECT_FALSE(point_profile_from_name("").ok());
 }
 
@@ -127,6 +142,13 @@ TEST(FeaturePointSet, TheContourIsAllOrNoneAndAProfileRestrictsIt) {
   EXPECT_EQ(paper.valid_mask, s.valid_mask & ((std::uint64_t{1} << 23) - 1));
   EXPECT_EQ(paper.position[index(lip_contour_id(3))], Vec2(0.0));
   EXPECT_EQ(s.restricted_to(PointProfile::lip_contour).valid_mask, s.valid_mask);
+  // The irises go with the eyes' extension only.
+  s.set(FeaturePointId::iris_r, Vec2(1.0, 2.0));
+  s.set(FeaturePointId::iris_l, Vec2(3.0, 4.0));
+  EXPECT_TRUE(s.irises_complete());
+  EXPECT_FALSE(s.restricted_to(PointProfile::lip_contour).irises_complete());
+  EXPECT_EQ(s.restricted_to(PointProfile::eyes).valid_mask, paper.valid_mask | (std::uint64_t{3} << 39));
+  EXPECT_EQ(s.restricted_to(PointProfile::lip_contour_eyes).valid_mask, s.valid_mask);
   // JSON carries the contour by name.
   auto back = feature_points_from_json(to_json(s, "x"));
   ASSERT_TRUE(back.ok());

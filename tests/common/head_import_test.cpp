@@ -112,7 +112,7 @@ TEST_P(BuiltInHead, FastPathMatchesTheReferenceOverRandomParameters) {
     // The feature points and the lip contour the fast evaluator gives are the mesh's.
     const auto fp = fm.all_points(p);
     const auto fp_mesh = h.feature_positions(ref);
-    for (std::size_t i = 0; i < kMaxPointCount; ++i)
+    for (std::size_t i = 0; i < kShapePointCount; ++i)
       ASSERT_LT(glm::length(fp[i] - fp_mesh[i]), 1e-3) << all_points_table()[i].name;
     const auto first = fm.feature_points(p);
     for (std::size_t i = 0; i < kFeaturePointCount; ++i) ASSERT_EQ(first[i], fp[i]);
@@ -123,13 +123,13 @@ TEST_P(BuiltInHead, JacobianMatchesFiniteDifferences) {
   const FaceModel fm(built_in(GetParam()));
   SynthesisParams p;
   for (std::size_t i = 0; i < kParamCount; ++i) p.value[i] = 0.2 + 0.03 * i;
-  PointJacobian<kMaxPointCount> jac;
+  PointJacobian<kShapePointCount> jac;
   const auto base = fm.all_points(p, jac);
   for (std::size_t k = 0; k < kParamCount; ++k) {
     SynthesisParams q = p;
     q.value[k] += 1e-5;
     const auto moved = fm.all_points(q);
-    for (std::size_t i = 0; i < kMaxPointCount; ++i) {
+    for (std::size_t i = 0; i < kShapePointCount; ++i) {
       const Vec3 fd = (moved[i] - base[i]) / 1e-5;
       EXPECT_LT(glm::length(fd - jac[i][k]), 1e-3 + 1e-3 * glm::length(fd))
           << info(static_cast<Param>(k)).name << " on " << all_points_table()[i].name;

@@ -35,6 +35,18 @@ TEST(EncoderCommandLine, DefaultsAndFlags) {
   EXPECT_EQ(r->options.rd_lambda, 0.3);
   EXPECT_EQ(r->options.codec_version, 1u);
   EXPECT_EQ(r->options.frames_per_packet, 3);
+  // The eyes travel by default where the extractor finds them (the mesh, the truth), never
+  // where it does not (pfpe: the synthetic camera's default); the lip contour beside them.
+  r = encoder::parse_command_line({});
+  EXPECT_EQ(r->options.profile, PointProfile::paper);
+  r = encoder::parse_command_line({"--extractor", "mesh"});
+  EXPECT_EQ(r->options.profile, PointProfile::eyes);
+  r = encoder::parse_command_line({"--extractor", "truth", "--profile", "1"});
+  EXPECT_EQ(r->options.profile, PointProfile::lip_contour_eyes);
+  r = encoder::parse_command_line({"--extractor", "mesh", "--eyes", "off"});
+  EXPECT_EQ(r->options.profile, PointProfile::paper);
+  r = encoder::parse_command_line({"--extractor", "mesh-plain"});
+  EXPECT_EQ(r->options.profile, PointProfile::paper);
 }
 
 TEST(EncoderCommandLine, HelpAndVersionExitAtOnce) {
@@ -62,7 +74,10 @@ TEST(EncoderCommandLine, BadFlagsAreParseErrors) {
                                                                 {"--rd-lambda", "-1"},
                                                                 {"--codec-version", "3"},
                                                                 {"--quant", "5"},
-                                                                {"--quant", "0.3"}}) {
+                                                                {"--quant", "0.3"},
+                                                                {"--eyes", "on", "--extractor", "pfpe"},
+                                                                {"--eyes", "maybe"},
+                                                                {"--profile", "2"}}) {
     const auto r = encoder::parse_command_line(args);
     ASSERT_FALSE(r.ok()) << args[0];
     EXPECT_EQ(r.error().code, ErrorCode::parse_error);

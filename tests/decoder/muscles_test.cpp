@@ -19,7 +19,7 @@ FeaturePointSet image_of(const FaceModel& f, const PinholeCamera& cam, const Hea
                          bool lips = false) {
   FeaturePointSet s;
   const auto pts = f.all_points(p);
-  for (std::size_t i = 0; i < (lips ? kMaxPointCount : kFeaturePointCount); ++i)
+  for (std::size_t i = 0; i < (lips ? kShapePointCount : kFeaturePointCount); ++i)
     s.set(static_cast<FeaturePointId>(i), *cam.project(pose.head_to_camera.apply(pts[i])));
   return s;
 }

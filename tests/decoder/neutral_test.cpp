@@ -71,13 +71,13 @@ TEST(Neutral, TheEstimateFollowsTheHistoryAndLeavesTheRigidPoints) {
   o.min_frames = 20;
   o.refresh = 1;
   NeutralEstimator n(testing::default_face(), o);
-  std::array<Vec3, kMaxPointCount> calibrated{};
+  std::array<Vec3, kShapePointCount> calibrated{};
   calibrated.fill(Vec3(0.0, -4.0, 0.0));  // the first frame: the lower lip 4 mm low (the mouth open)
   n.reset(calibrated);
   const std::size_t lip = at(FeaturePointId::lip_lower_r), eye = at(FeaturePointId::eye_r_outer);
   bool changed = false;
   for (int f = 0; f < 100; ++f) {
-    std::array<std::optional<Vec3>, kMaxPointCount> c{};
+    std::array<std::optional<Vec3>, kShapePointCount> c{};
     // The lip between its rest (0) and 5 mm low; the eye corner seen 1 mm off, always.
     c[lip] = Vec3(0.0, -0.05 * f, 0.0);
     c[eye] = Vec3(1.0, 0.0, 0.0);

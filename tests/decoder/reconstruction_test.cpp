@@ -94,6 +94,37 @@ TEST(ReconstructionPipeline, CalibrationNeedsAWholeNeutralFace) {
   EXPECT_FALSE(pipe.calibrated());
 }
 
+// The gaze from the irises: relative to where the neutral frame looked (a speaker looks at
+// their screen, below the camera: that is "ahead" on the display), through a turned head.
+TEST(ReconstructionPipeline, TheGazeIsReadFromTheIrisesRelativeToTheNeutralFrames) {
+  const auto cam = PinholeCamera::create(640.0, 640, 480).value();
+  const auto& face = testing::default_face();
+  const auto with_irises = [&](const HeadPose& pose, const Gaze& g) {
+    FeaturePointSet s = biased_view(cam, pose, {});
+    const auto irises = iris_centres(face.head(), g);
+    s.set(FeaturePointId::iris_r, *cam.project(pose.head_to_camera.apply(irises[0])));
+    s.set(FeaturePointId::iris_l, *cam.project(pose.head_to_camera.apply(irises[1])));
+    return s;
+  };
+  ReconstructionPipeline pipe(face, cam);
+  const Gaze at_screen{0, 6};
+  ASSERT_TRUE(pipe.calibrate(with_irises(HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), at_screen)).ok());
+  for (const Gaze g : {Gaze{0, 6}, Gaze{20, 6}, Gaze{-15, -4}, Gaze{5, 20}}) {
+    const auto r = pipe.update(with_irises(HeadPose::from_euler_deg(12, -5, 3, Vec3(10, 5, 620)), g));
+    ASSERT_TRUE(r.ok());
+    ASSERT_TRUE(r->gaze.has_value());
+    EXPECT_NEAR(r->gaze->yaw_deg, g.yaw_deg - at_screen.yaw_deg, 1.5) << g.yaw_deg << " " << g.pitch_deg;
+    EXPECT_NEAR(r->gaze->pitch_deg, g.pitch_deg - at_screen.pitch_deg, 1.5) << g.yaw_deg << " " << g.pitch_deg;
+  }
+  // A glance past a human eye's range is shown at its edge; without irises there is no gaze.
+  const auto far = pipe.update(with_irises(HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), Gaze{45, 6}));
+  ASSERT_TRUE(far.ok() && far->gaze);
+  EXPECT_EQ(far->gaze->yaw_deg, kGazeMaxSideDeg);
+  const auto none = pipe.update(biased_view(cam, HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), {}));
+  ASSERT_TRUE(none.ok());
+  EXPECT_FALSE(none->gaze.has_value());
+}
+
 // The state across frames, on scripted inputs (the model's own points, no noise, 30 fps).
 FeaturePointSet view(const PinholeCamera& cam, const SynthesisParams& p,
                      const FaceModel& face = testing::default_face()) {

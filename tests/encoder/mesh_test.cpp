@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <tuple>
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -135,7 +136,7 @@ TEST(MeshMapping, TheTableOfTheConventions) {
   for (int i = 0; i < kMeshPointCount; ++i)
     mesh[static_cast<std::size_t>(i)] = {static_cast<float>(i), static_cast<float>(2 * i), 0};
   const auto p = points_from_mesh468(mesh, 0.75f);
-  EXPECT_EQ(p.valid_count(), kMaxPointCount);  // the 23 and the lip contour
+  EXPECT_EQ(p.valid_count(), kShapePointCount);  // the 23 and the lip contour (the irises: the eye model)
   EXPECT_EQ(p.at(FeaturePointId::chin), Vec2(152, 304));
   EXPECT_EQ(p.at(FeaturePointId::brow_r_outer), Vec2(101, 202));  // mean of 46 and 156
   EXPECT_EQ(p.at(FeaturePointId::eye_l_inner), Vec2(382, 764));
@@ -303,6 +304,16 @@ TEST(EyeLids, OffsetsCarryTheOpeningWithTheCorners) {
   EXPECT_EQ(lid_offsets(upper, lower, a, a).upper, 0.0f);  // coincident corners: no opening
 }
 
+TEST(EyeLids, AnIrisPlaceMovesWithTheCorners) {
+  const cv::Point2f a(50, 80), b(80, 84), iris(70, 81);
+  const cv::Point2f place = eye_place(iris, a, b);
+  EXPECT_GT(place.x, 0.0f);  // toward b
+  EXPECT_LT(cv::norm(at_eye_place(place, a, b) - iris), 1e-4);
+  const auto move = [](cv::Point2f p) { return cv::Point2f(200 - 2 * (p.y - 80), 300 + 2 * (p.x - 50)); };
+  EXPECT_LT(cv::norm(at_eye_place(place, move(a), move(b)) - move(iris)), 1e-3);
+  EXPECT_EQ(eye_place(iris, a, a), cv::Point2f());  // coincident corners: the midpoint
+}
+
 // --- The extractor with the real models ---
 
 std::unique_ptr<MeshExtractor> make_mesh(bool tracking = true) {
@@ -377,6 +388,20 @@ TEST(MeshExtractor, TheEyeModelsLidsOnRealPhotographs) {
     EXPECT_LT(model, 0.04) << f.image;
     for (auto [upper, lower] : {std::pair{P::lid_r_upper, P::lid_r_lower}, std::pair{P::lid_l_upper, P::lid_l_lower}})
       EXPECT_LT(a->points.position[index(upper)].y, a->points.position[index(lower)].y) << f.image;
+    // The irises: the eye model's, inside each eye (these portraits look about ahead); none
+    // without the eye model.
+    EXPECT_TRUE(a->points.irises_complete()) << f.image;
+    EXPECT_FALSE(b->points.valid(P::iris_r) || b->points.valid(P::iris_l)) << f.image;
+    for (auto [iris, outer, inner] : {std::tuple{P::iris_r, P::eye_r_outer, P::eye_r_inner},
+                                      std::tuple{P::iris_l, P::eye_l_outer, P::eye_l_inner}}) {
+      const auto at = [&](P id) {
+        const Vec2 v = a->points.position[index(id)];
+        return cv::Point2f(static_cast<float>(v.x), static_cast<float>(v.y));
+      };
+      const cv::Point2f place = eye_place(at(iris), at(outer), at(inner));
+      EXPECT_LT(std::abs(place.x), 0.3f) << f.image << " iris " << index(iris);
+      EXPECT_LT(std::abs(place.y), 0.2f) << f.image << " iris " << index(iris);
+    }
     // Everything else is the mesh's.
     for (std::size_t i = 0; i < kFeaturePointCount; ++i) {
       if (std::find(lids.begin(), lids.end(), static_cast<P>(i)) == lids.end()) {

@@ -52,8 +52,42 @@ TEST(SyntheticCameraGLTest, TruthPointsLandOnThePaintedFeatures) {
   }
 }
 
+// The gaze script films the eyes turning: the truth's irises lie on the painted pupils (dark),
+// move from between the corners toward the side the gaze says, and the truth says the gaze.
+TEST(SyntheticCameraGLTest, TheGazeScriptTurnsTheEyesAndTheIrisesAreOnThePupils) {
+  SyntheticCameraOptions o;
+  o.script = "gaze";
+  auto cam = SyntheticCamera::create(o);
+  ASSERT_TRUE(cam.ok()) << cam.error().message;
+  using P = FeaturePointId;
+  double ahead_x = 0;
+  for (int i = 0; i <= 26; ++i) {
+    auto f = (*cam)->next();
+    ASSERT_TRUE(f.ok());
+    const auto& pts = f->truth.points;
+    ASSERT_TRUE(pts.irises_complete()) << i;
+    for (P iris : {P::iris_r, P::iris_l}) EXPECT_LT(darkest_near(f->bgr, pts.at(iris), 1), 60) << i;
+    const double mid_r = 0.5 * (pts.at(P::eye_r_outer).x + pts.at(P::eye_r_inner).x);
+    if (i == 0) {
+      EXPECT_EQ(f->truth.gaze.yaw_deg, 0.0);
+      ahead_x = pts.at(P::iris_r).x - mid_r;
+    }
+    if (i == 26) {  // 0.87 s: looking 20 degrees to the subject's left (image right)
+      EXPECT_NEAR(f->truth.gaze.yaw_deg, 20.0, 1e-6);
+      EXPECT_GT(pts.at(P::iris_r).x - mid_r, ahead_x + 2.5);
+    }
+  }
+  const char* bad[] = {
+      R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "gaze": {"yaw": 40}}]})",
+      R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "gaze": {"pitch": -30}}]})",
+      R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "gaze": {"roll": 1}}]})",
+      R"({"format": "mbasic-script", "version": 1, "keys": [{"t": 0, "gaze": 3}]})",
+  };
+  for (const char* text : bad) EXPECT_FALSE(parse_script(nlohmann::json::parse(text)).ok()) << text;
+}
+
 TEST(SyntheticCameraGLTest, ScriptsMoveTheTruthAndRunsAreRepeatable) {
-  for (const char* script : {"talk", "expressions", "head-turn", "mixed"}) {
+  for (const char* script : {"talk", "expressions", "head-turn", "gaze", "mixed"}) {
     SyntheticCameraOptions o;
     o.script = script;
     o.seed = 4;
@@ -77,7 +111,8 @@ TEST(SyntheticCameraGLTest, ScriptsMoveTheTruthAndRunsAreRepeatable) {
       moved =
           std::max(moved, rmse(first, fa->truth.params) +
                               rotation_angle_between(fa->truth.pose.head_to_camera.rotation,
-                                                     HeadPose::from_euler_deg(0, 0, 0, {}).head_to_camera.rotation));
+                                                     HeadPose::from_euler_deg(0, 0, 0, {}).head_to_camera.rotation) +
+                              deg_to_rad(std::abs(fa->truth.gaze.yaw_deg)));
     }
     EXPECT_GT(moved, 0.01) << script << " does not move";
   }

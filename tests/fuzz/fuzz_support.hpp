@@ -26,8 +26,8 @@ inline protocol::FrameDecoder synced_decoder(protocol::Profile profile = protoco
   protocol::FrameDecoder dec(limits(), profile);
   for (int i = 0; i < 3; ++i) {
     protocol::Frame f;
-    for (std::size_t k = 0; k < point_count(profile); ++k)
-      if (k != index(FeaturePointId::chin))
+    for (std::size_t w = 0; w < point_count(profile); ++w)
+      if (const std::size_t k = profile_point(profile, w); k != index(FeaturePointId::chin))
         f.points.set(static_cast<FeaturePointId>(k), Vec2(200.0 + 7.5 * k + i, 150.0 + 3.25 * k - i));
     f.timestamp = 3000u * i;
     if (!dec.decode(enc.encode(f).value().bytes).ok()) std::abort();

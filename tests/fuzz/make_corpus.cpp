@@ -75,6 +75,22 @@ int main(int argc, char** argv) {
         .write(reinterpret_cast<const char*>(e.bytes.data()), static_cast<std::streamsize>(e.bytes.size()));
   }
 
+  // The eyes' payloads: alone (profile 2) and with the lip contour (3).
+  for (const auto profile : {protocol::Profile::eyes, protocol::Profile::lip_contour_eyes}) {
+    protocol::CodecSettings eyes;
+    eyes.profile = profile;
+    auto enc_eyes = protocol::FrameEncoder::create(eyes).value();
+    for (std::size_t i = 0; i < 4; ++i) {
+      FeaturePointSet points = track[i].points;
+      testing::add_extensions(points, profile, track[i].timestamp_90k / 90000.0);
+      auto e = enc_eyes.encode(protocol::Frame{points, track[i].timestamp_90k}).value();
+      std::ofstream(std::string(argv[1]) + "/frame_profile" + std::to_string(static_cast<unsigned>(profile)) + "_" +
+                        std::to_string(i),
+                    std::ios::binary)
+          .write(reinterpret_cast<const char*>(e.bytes.data()), static_cast<std::streamsize>(e.bytes.size()));
+    }
+  }
+
   // One of each control message, after the chunk-size byte.
   using namespace mbasic::protocol;
   Hello profile1_hello;
@@ -93,6 +109,14 @@ int main(int argc, char** argv) {
   all.push_back(c);
   c.neutral.set(lip_contour_id(5), {3, 4});
   all.push_back(c);
+  c.neutral.set(FeaturePointId::iris_l, {5, 6});
+  all.push_back(c);
+  Hello eyes_hello;
+  eyes_hello.profile = 3;
+  SessionParams eyes_params;
+  eyes_params.profile = PointProfile::eyes;
+  all.push_back(eyes_hello);
+  all.push_back(eyes_params);
   std::string control(1, char(7));
   for (const auto& m : all) {
     const auto b = serialize(m);

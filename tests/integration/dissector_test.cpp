@@ -104,7 +104,7 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   int index = 0;
   for (const auto& f : testing::make_face_tracks(ts)) {
     FeaturePointSet points = f.points;
-    if (profile == PointProfile::lip_contour) testing::add_lip_contour(points);
+    testing::add_extensions(points, profile, f.timestamp_90k / 90000.0);
     auto e = encoder.encode(protocol::Frame{points, f.timestamp_90k}).value();
     auto d = decoder.decode(e.bytes).value();
     sent[index++] = {e.type == protocol::FrameType::key ? "0" : "1", d};
@@ -124,7 +124,8 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
       run("tshark -r " + capture.string() + " -X lua_script:" + lua + " -d udp.port==" + std::to_string(port) +
           ",rtp -Y udp.dstport==" + std::to_string(port) + " -T fields -E separator='|' -e rtp.seq" +
           " -e mbasic.frame_type -e mbasic.frame_number -e mbasic.valid_mask -e mbasic.coords" +
-          " -e _ws.malformed -e _ws.expert.severity -e mbasic.contour_mask 2>" + (dir / "decode.log").string());
+          " -e _ws.malformed -e _ws.expert.severity -e mbasic.contour_mask -e mbasic.iris_mask 2>" +
+          (dir / "decode.log").string());
   const std::string decode_log = read_file(dir / "decode.log");
   EXPECT_EQ(decode_log.find("Lua"), std::string::npos) << "the dissector failed to load or run: " << decode_log;
   std::vector<std::string> lines;
@@ -134,7 +135,7 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   std::size_t keys = 0;
   for (const auto& line : lines) {
     const auto col = split(line, '|');
-    ASSERT_EQ(col.size(), 8u) << line;
+    ASSERT_EQ(col.size(), 9u) << line;
     const int seq = std::stoi(col[0]);
     if (seq == 2000) {
       EXPECT_GE(max_severity(col[6]), kExpertWarning) << "the bad payload was not flagged: " << line;
@@ -149,11 +150,18 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
     if (type != "0") continue;
     ++keys;
     EXPECT_EQ(std::stoul(col[3], nullptr, 16), frame.points.valid_mask & ((1u << 23) - 1));
-    if (profile == PointProfile::lip_contour) {
+    if (has_lip_contour(profile)) {
       ASSERT_FALSE(col[7].empty()) << line;
-      EXPECT_EQ(std::stoul(col[7], nullptr, 16), frame.points.valid_mask >> 23);
+      EXPECT_EQ(std::stoul(col[7], nullptr, 16), (frame.points.valid_mask >> 23) & 0xFFFFu);
     } else {
       EXPECT_TRUE(col[7].empty()) << line;
+    }
+    if (has_eyes(profile)) {
+      ASSERT_FALSE(col[8].empty()) << line;
+      EXPECT_EQ(std::stoul(col[8], nullptr, 16), frame.points.valid_mask >> kShapePointCount);
+      EXPECT_TRUE(frame.points.irises_complete()) << line;
+    } else {
+      EXPECT_TRUE(col[8].empty()) << line;
     }
     if (version == 2) {
       EXPECT_TRUE(col[4].empty()) << line;
@@ -176,7 +184,8 @@ TEST_P(Dissector, DecodesEveryPacketOfARealCapture) {
   fs::remove_all(dir);
 }
 INSTANTIATE_TEST_SUITE_P(ProfilesAndVersions, Dissector,
-                         ::testing::Combine(::testing::Values(PointProfile::paper, PointProfile::lip_contour),
+                         ::testing::Combine(::testing::Values(PointProfile::paper, PointProfile::lip_contour,
+                                                              PointProfile::eyes, PointProfile::lip_contour_eyes),
                                             ::testing::Values(1u, 2u)));
 
 }  // namespace

@@ -9,6 +9,7 @@
 
 #include "dlib_judge.hpp"
 #include "fidelity.hpp"
+#include "gaze_series.hpp"
 #include "judged_series.hpp"
 #include "mbasic/encoder/analyzer.hpp"
 
@@ -48,6 +49,7 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
   }
   const double clip_fps = cap.get(cv::CAP_PROP_FPS);
   testing::JudgedSeries judged(in.fps > 0 ? in.fps : clip_fps > 0 ? clip_fps : 25.0);
+  testing::GazeSeries gaze;
   std::int64_t at = -1;
   cv::Mat frame;
   for (const auto& [index, k] : shown) {
@@ -68,6 +70,7 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
     auto again = testing::track_face(**on_display, rendered);
     if (!again) return again.error();
     if (*seen && *again) series.add(**seen, **again);
+    if (*seen && *again) gaze.add(static_cast<int>(index), (*seen)->points, (*again)->points);
     if (judges.empty()) continue;
     auto on_camera_judged = judges[0].judge(frame);
     if (!on_camera_judged) return on_camera_judged.error();
@@ -82,6 +85,7 @@ Result<nlohmann::json> file_fidelity(const FileFidelityInput& in) {
   if (in.judge) {
     out["judged"] = judged.summary();
     out["judged"]["judge"] = "dlib";
+    out["judged"]["gaze"] = gaze.summary();
     if (!in.plot_path.empty() && judged.size() > 0) {
       if (auto p = judged.plot(in.plot_path, std::filesystem::path(in.video).filename().string()); !p) return p.error();
       out["judged"]["plot"] = in.plot_path;

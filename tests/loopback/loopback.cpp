@@ -34,6 +34,7 @@
 #include <nlohmann/json.hpp>
 
 #include "demo.hpp"
+#include "fidelity.hpp"
 #include "file_fidelity.hpp"
 #include "free_port.hpp"
 #include "mbasic/common/face_model.hpp"
@@ -71,6 +72,7 @@ struct Options {
   std::string render = "offscreen";
   std::string render_mode, view;           // --render-mode, --view: the decoder's (its defaults when empty)
   std::string profile = "0";               // --profile: the encoder's point profile
+  std::string eyes = "auto";               // --eyes: the encoder's (the irises)
   double rate_kbps = 0;                    // --rate-kbps: the encoder's rate control (0: off)
   int tag_bits = 128;                      // --tag-bits: the datagrams' tag
   std::optional<double> quant, rd_lambda;  // --quant, --rd-lambda: the encoder's (its defaults)
@@ -355,6 +357,8 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--profile", o.profile,
                  "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
       ->check(CLI::IsMember({"0", "1"}));
+  app.add_option("--eyes", o.eyes, "the encoder's --eyes: auto (its default), on or off")
+      ->check(CLI::IsMember({"auto", "on", "off"}));
   app.add_option("--rate-kbps", o.rate_kbps, "the encoder's --rate-kbps (0: off)")->check(CLI::Range(0.0, 1000.0));
   app.add_option("--tag-bits", o.tag_bits, "the encoder's --tag-bits: 128 or 80")->check(CLI::IsMember({128, 80}));
   app.add_option("--quant", o.quant, "the encoder's --quant (px)")->check(CLI::Range(1.0 / 64, 255.0 / 64));
@@ -451,6 +455,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.smooth) enc.push_back("--smooth");
   if (o.profile != "0") enc.insert(enc.end(), {"--profile", o.profile});
+  if (o.eyes != "auto") enc.insert(enc.end(), {"--eyes", o.eyes});
   if (o.rate_kbps > 0) enc.insert(enc.end(), {"--rate-kbps", std::to_string(o.rate_kbps)});
   if (o.tag_bits != 128) enc.insert(enc.end(), {"--tag-bits", std::to_string(o.tag_bits)});
   if (o.quant) enc.insert(enc.end(), {"--quant", std::to_string(*o.quant)});
@@ -556,6 +561,8 @@ struct Samples {
   nlohmann::json enc_summary, dec_summary;
   std::vector<double> fp_err, rot_err, param_sq, lid_sq, lid_truth, lid_decoded, vertex_err, lat_params, lat_render,
       lat_encoder, lat_decoder, lat_transport, lat_reconstruct, lat_draw;
+  std::vector<std::array<double, 2>> gaze_truth, gaze_decoded;  // yaw, pitch (degrees)
+  std::size_t gaze_shown = 0;
   std::uint64_t key_frames = 0, key_frames_agree = 0,
                 frames_agree = 0;  // frames_agree: every decoded frame whose state hash is the encoder's
   std::int64_t recovered_us = -1;  // outage end to the first frame decoded exactly
@@ -629,10 +636,41 @@ Samples collect_samples(const std::vector<nlohmann::json>& truth, const std::vec
     x.lid_sq.push_back(lid_e * lid_e);
     x.lid_truth.push_back(std::max(true_params[mbasic::Param::lid_r], true_params[mbasic::Param::lid_l]));
     x.lid_decoded.push_back(std::max(decoded_params[mbasic::Param::lid_r], decoded_params[mbasic::Param::lid_l]));
+    // The gaze the decoder shows against the camera's (frames with both).
+    if (t.at("truth").contains("gaze")) {
+      const auto& tg = t.at("truth").at("gaze");
+      x.gaze_truth.push_back({tg.at("yaw").get<double>(), tg.at("pitch").get<double>()});
+      const auto g = d.find("gaze");
+      x.gaze_decoded.push_back(g == d.end()
+                                   ? std::array<double, 2>{0.0, 0.0}
+                                   : std::array<double, 2>{g->at("yaw").get<double>(), g->at("pitch").get<double>()});
+      x.gaze_shown += g != d.end();
+    }
     // On the decoder's head: what the viewer sees of a wrong mix of parameters.
     mbasic::append_vertex_errors(face, moving, decoded_params, true_params, x.vertex_err);
   }
   return x;
+}
+
+// The decoded gaze against the truth's: per axis the correlation and the RMSE (degrees), over
+// the frames the truth has; a frame the decoder showed no gaze for counts as looking ahead.
+nlohmann::json gaze_measures(const Samples& x) {
+  if (x.gaze_truth.empty()) return nullptr;
+  nlohmann::json out = {{"frames", x.gaze_truth.size()}, {"shown", x.gaze_shown}};
+  const char* names[2] = {"yaw", "pitch"};
+  for (int a = 0; a < 2; ++a) {
+    std::vector<double> t, d;
+    double sq = 0;
+    for (std::size_t i = 0; i < x.gaze_truth.size(); ++i) {
+      t.push_back(x.gaze_truth[i][a]);
+      d.push_back(x.gaze_decoded[i][a]);
+      sq += (d.back() - t.back()) * (d.back() - t.back());
+    }
+    const double r = mbasic::testing::pearson(t, d);
+    out[names[a]] = {{"r", std::isfinite(r) ? nlohmann::json(r) : nlohmann::json(nullptr)},
+                     {"rmse_deg", std::sqrt(sq / x.gaze_truth.size())}};
+  }
+  return out;
 }
 
 // The run's measures against the truth, and what the proxy did: the JSON it prints.
@@ -675,6 +713,7 @@ nlohmann::json measure(const Options& o, const std::vector<nlohmann::json>& trut
           {"lid_param_rmse",
            x.lid_sq.empty() ? nlohmann::json(nullptr) : nlohmann::json(std::sqrt(lid_sq_sum / x.lid_sq.size()))},
           {"blinks", blinks_shown(x.lid_truth, x.lid_decoded)},
+          {"gaze", gaze_measures(x)},
           {"vertex_error_mm_median",
            x.vertex_err.empty() ? nlohmann::json(nullptr) : nlohmann::json(percentile(x.vertex_err, 0.5))},
           {"vertex_error_mm_p95",

@@ -109,7 +109,7 @@ TEST(SessionDescription, WithoutNeutralPointsAndBadTextsAreClear) {
   const std::string base = describe_session(example());
   for (const std::string& bad :
        {std::string("Wireshark capture"), base.substr(0, base.size() - 4), base + " neutral=zz",
-        base + " neutral=8000000000:1,2", base + " neutral=3:1,2", base + " profile=2", base + " profile=x",
+        base + " neutral=20000000000:1,2", base + " neutral=3:1,2", base + " profile=4", base + " profile=x",
         base + " tag=12", base + " neutral=1:1,nan", base + " neutral=1:1,2:3,4"}) {
     auto r = parse_session_description(bad);
     ASSERT_FALSE(r.ok()) << bad;

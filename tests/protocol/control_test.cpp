@@ -290,11 +290,23 @@ TEST(ControlMessages, ASecondProfilesSessionAndCalibrationRoundTrip) {
   EXPECT_EQ(parse_control_message(tag_bytes).error().detail, 33);
   // A profile this build does not decode is refused at the session parameters ([R33]).
   auto bytes = serialize(sp);
-  bytes[bytes.size() - 2] = 2;
+  bytes[bytes.size() - 2] = 3;  // the lip contour and the eyes: known
+  EXPECT_EQ(std::get<SessionParams>(*parse_control_message(bytes)).profile, PointProfile::lip_contour_eyes);
+  bytes[bytes.size() - 2] = 4;
   auto bad = parse_control_message(bytes);
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.error().detail, 33);
-  EXPECT_NE(bad.error().message.find("profile 2"), std::string::npos) << bad.error().message;
+  EXPECT_NE(bad.error().message.find("profile 4"), std::string::npos) << bad.error().message;
+  // The neutral irises travel in the calibration; a mask bit past them is refused.
+  Calibration eyes = c;
+  eyes.neutral.set(FeaturePointId::iris_r, Vec2(250.5, 200.25));
+  eyes.neutral.set(FeaturePointId::iris_l, Vec2(390.5, 200.75));
+  const auto eyes_back = std::get<Calibration>(*parse_control_message(serialize(eyes)));
+  EXPECT_TRUE(eyes_back.neutral.irises_complete());
+  EXPECT_FLOAT_EQ(static_cast<float>(eyes_back.neutral.at(FeaturePointId::iris_l).y), 200.75f);
+  auto past = serialize(eyes);
+  past[5 + 4 * 8 + 2 * 2 + 2] |= 0x02;  // the mask's high word: bit 41
+  EXPECT_EQ(parse_control_message(past).error().detail, 33);
 }
 
 TEST(ControlSession, AProfileOneStreamEstablishesWithThisDecoder) {
@@ -325,16 +337,31 @@ TEST(ControlSession, AProfileThePeerCannotHandleIsRefusedWithAClearReason) {
   EXPECT_EQ(r.error().code, ErrorCode::unsupported);
   EXPECT_NE(r.error().message.find("this stream is profile 1"), std::string::npos) << r.error().message;
   EXPECT_EQ(std::get<Bye>(enc.take_outgoing().back()).reason, ByeReason::unsupported_version);
+  // The extensions do not nest: a decoder of the lip contour (an older one's "profile 1")
+  // does not decode the eyes, nor one of the eyes alone the lip contour.
+  for (const auto& [stream, decodes] : {std::pair{PointProfile::eyes, 1u}, std::pair{PointProfile::lip_contour, 2u},
+                                        std::pair{PointProfile::lip_contour_eyes, 2u}}) {
+    auto e =
+        ControlSession::encoder(std::nullopt, random_session_nonce(),
+                                SessionParams{0x1234, 96, 16, 1000, 5004, false, "", stream}, sample_calibration(), {});
+    Hello h;
+    h.profile = static_cast<std::uint8_t>(decodes);
+    r = e.on_message(h, {});
+    ASSERT_FALSE(r.ok()) << to_string(stream);
+    EXPECT_NE(r.error().message.find("this stream is profile " + std::to_string(static_cast<unsigned>(stream))),
+              std::string::npos)
+        << r.error().message;
+  }
   // An encoder of a profile this decoder does not know.
   auto dec = ControlSession::decoder(std::nullopt, random_session_nonce(), {});
   Hello future;
-  future.profile = 2;
+  future.profile = 4;
   r = dec.on_message(future, {});
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().code, ErrorCode::unsupported);
-  EXPECT_NE(r.error().message.find("point profile 2"), std::string::npos) << r.error().message;
+  EXPECT_NE(r.error().message.find("point profile 4"), std::string::npos) << r.error().message;
   EXPECT_EQ(dec.state(), SessionState::closed);
-  // The decoder announces the highest profile it decodes.
+  // The decoder announces every extension it decodes.
   auto fresh = ControlSession::decoder(std::nullopt, random_session_nonce(), {});
   EXPECT_EQ(std::get<Hello>(fresh.take_outgoing().front()).profile, kMaxPointProfile);
 }

@@ -107,6 +107,20 @@ Frame with_contour(const testing::TrackFrame& f) {
   return out;
 }
 
+// The decoder takes the frame: the encoder's state, the same points, each within half a step
+// of 0.25 px (plain rounding).
+void decodes_within_half_a_step(const FrameEncoder& enc, FrameDecoder& dec, const EncodedFrame& e, const Frame& f) {
+  auto d = dec.decode(e.bytes);
+  ASSERT_TRUE(d.ok()) << d.error().message;
+  ASSERT_EQ(dec.state_hash(), enc.state_hash());
+  EXPECT_EQ(d->points.valid_mask, f.points.valid_mask);
+  for (std::size_t k = 0; k < kMaxPointCount; ++k) {
+    if (!f.points.valid(k)) continue;
+    EXPECT_LE(std::abs(d->points.position[k].x - f.points.position[k].x), 0.125 + 1e-9) << k;
+    EXPECT_LE(std::abs(d->points.position[k].y - f.points.position[k].y), 0.125 + 1e-9) << k;
+  }
+}
+
 TEST(FrameCodecProfiles, ProfileOneCarriesTheLipContourExactly) {
   CodecSettings settings;
   settings.profile = Profile::lip_contour;
@@ -124,15 +138,7 @@ TEST(FrameCodecProfiles, ProfileOneCarriesTheLipContourExactly) {
     const auto header = parse_payload_header(e->bytes);
     ASSERT_TRUE(header.ok());
     EXPECT_EQ(header->profile, 1u);
-    auto d = dec.decode(e->bytes);
-    ASSERT_TRUE(d.ok()) << d.error().message;
-    ASSERT_EQ(dec.state_hash(), enc.state_hash());
-    EXPECT_EQ(d->points.valid_mask, f.points.valid_mask);
-    for (std::size_t k = 0; k < kMaxPointCount; ++k) {
-      if (!f.points.valid(k)) continue;
-      EXPECT_LE(std::abs(d->points.position[k].x - f.points.position[k].x), 0.125 + 1e-9) << k;
-      EXPECT_LE(std::abs(d->points.position[k].y - f.points.position[k].y), 0.125 + 1e-9) << k;
-    }
+    decodes_within_half_a_step(enc, dec, *e, f);
   }
 }
 
@@ -165,6 +171,75 @@ TEST(FrameCodecProfiles, ProfileZeroDropsTheContourAndItsBitstreamIsUnchanged) {
   r = dec1.decode(FrameEncoder::create({}).value().encode(frame_of(short_track(6, 1.0)[0])).value().bytes);
   ASSERT_FALSE(r.ok());
   EXPECT_EQ(r.error().detail, 3);
+}
+
+// The eyes' extension: the irises after the profile's other points, alone (profile 2) or with
+// the lip contour (3); either comes and goes, and every point arrives within half a step.
+class FrameCodecEyes : public ::testing::TestWithParam<Profile> {};
+TEST_P(FrameCodecEyes, TheIrisesTravelExactlyBesideEitherProfile) {
+  const Profile profile = GetParam();
+  CodecSettings settings;
+  settings.profile = profile;
+  settings.rd_lambda = 0;
+  auto enc = FrameEncoder::create(settings).value();
+  FrameDecoder dec({}, profile);
+  const auto track = short_track(8, 3.0);
+  for (std::size_t i = 0; i < track.size(); ++i) {
+    Frame f = frame_of(track[i]);
+    testing::add_extensions(f.points, profile, track[i].timestamp_90k / 90000.0);
+    if (i % 13 == 4) f.points.clear(FeaturePointId::iris_l);  // an eye the model lost
+    auto e = enc.encode(f);
+    ASSERT_TRUE(e.ok()) << e.error().message;
+    const auto header = parse_payload_header(e->bytes);
+    ASSERT_TRUE(header.ok());
+    EXPECT_EQ(header->profile, static_cast<unsigned>(profile));
+    if (header->mask_present) {
+      EXPECT_EQ(header->mask, f.points.valid_mask);  // ids, not the wire's order
+    }
+    decodes_within_half_a_step(enc, dec, *e, f);
+  }
+}
+INSTANTIATE_TEST_SUITE_P(Profiles, FrameCodecEyes, ::testing::Values(Profile::eyes, Profile::lip_contour_eyes));
+
+TEST(FrameCodecEyes, ExtensionsDoNotNestAndProfilesWithoutThemAreUnchanged) {
+  // A stream without the eyes drops the irises an analyzer gives: profiles 0 and 1 write the
+  // same bytes (and hashes) as before the eyes.
+  for (const Profile p : {Profile::paper, Profile::lip_contour}) {
+    CodecSettings s;
+    s.profile = p;
+    auto with = FrameEncoder::create(s).value();
+    auto without = FrameEncoder::create(s).value();
+    for (const auto& t : short_track(9, 1.0)) {
+      Frame a = frame_of(t), b = frame_of(t);
+      testing::add_extensions(a.points, Profile::lip_contour_eyes, t.timestamp_90k / 90000.0);
+      testing::add_extensions(b.points, p);
+      ASSERT_EQ(with.encode(a).value().bytes, without.encode(b).value().bytes);
+      ASSERT_EQ(with.state_hash(), without.state_hash());
+    }
+  }
+  // Each session decodes its own profile only ([R3]), state unchanged: the eyes alone are not
+  // the lip contour's, nor the reverse.
+  for (const Profile stream : {Profile::eyes, Profile::lip_contour_eyes, Profile::lip_contour}) {
+    CodecSettings s;
+    s.profile = stream;
+    Frame f = frame_of(short_track(9, 1.0)[0]);
+    testing::add_extensions(f.points, stream);
+    const auto bytes = FrameEncoder::create(s).value().encode(f).value().bytes;
+    for (const Profile session : {Profile::paper, Profile::lip_contour, Profile::eyes, Profile::lip_contour_eyes}) {
+      if (session == stream) continue;
+      FrameDecoder dec({}, session);
+      const auto hash = dec.state_hash();
+      auto r = dec.decode(bytes);
+      ASSERT_FALSE(r.ok());
+      EXPECT_EQ(r.error().detail, 3);
+      EXPECT_EQ(dec.state_hash(), hash);
+    }
+  }
+  // The negotiation's rule: a decoder decodes a stream whose every extension it has.
+  EXPECT_TRUE(profile_decodes(Profile::lip_contour_eyes, Profile::eyes));
+  EXPECT_TRUE(profile_decodes(Profile::eyes, Profile::paper));
+  EXPECT_FALSE(profile_decodes(Profile::lip_contour, Profile::eyes));
+  EXPECT_FALSE(profile_decodes(Profile::eyes, Profile::lip_contour));
 }
 
 TEST(FrameCodec, KeyFramesAtTheIntervalAndOnRequest) {
@@ -347,15 +422,16 @@ TEST(FrameCodecRules, HeaderFieldsAreRangeChecked) {
       {1, 0b00000010, ErrorCode::unsupported, 2},       // version 0
       {1, 0b11000010, ErrorCode::unsupported, 2},       // version 3
       {1, 0b01010010, ErrorCode::unsupported, 3},       // profile 1: not this session's (0)
-      {1, 0b01100010, ErrorCode::unsupported, 3},       // profile 2: unknown
-      {1, 0b01110010, ErrorCode::unsupported, 3},       // profile 3: unknown
+      {1, 0b01100010, ErrorCode::unsupported, 3},       // profile 2 (the eyes): not this session's
+      {1, 0b01110010, ErrorCode::unsupported, 3},       // profile 3 (both): not this session's
       {1, 0b01001000, ErrorCode::malformed_packet, 4},  // frame type 2
       {1, 0b01000011, ErrorCode::malformed_packet, 5},  // reserved bit
       {1, 0b01000000, ErrorCode::malformed_packet, 5},  // key frame without mask
       {2, 0b00000100, ErrorCode::unsupported, 2},       // version 0
       {2, 0b11000100, ErrorCode::unsupported, 2},       // version 3
       {2, 0b10010100, ErrorCode::unsupported, 3},       // profile 1: not this session's
-      {2, 0b10110100, ErrorCode::unsupported, 3},       // profile 3: unknown
+      {2, 0b10100100, ErrorCode::unsupported, 3},       // profile 2: not this session's
+      {2, 0b10110100, ErrorCode::unsupported, 3},       // profile 3: not this session's
       {2, 0b10000000, ErrorCode::malformed_packet, 5},  // key frame without mask
   };
   for (const auto& c : cases) {

@@ -96,4 +96,21 @@ void add_lip_contour(FeaturePointSet& p) {
   }
 }
 
+void add_irises(FeaturePointSet& p, double t_s) {
+  using P = FeaturePointId;
+  const int glance = static_cast<int>(std::floor(t_s * 2.0));
+  const double dx = 0.08 * ((glance * 7) % 5 - 2), dy = 0.04 * ((glance * 3) % 3 - 1);
+  const auto iris = [&](P outer, P inner) {
+    const Vec2 a = p.at(outer), b = p.at(inner), d = b - a;
+    return 0.5 * (a + b) + dx * d + dy * Vec2(-d.y, d.x);
+  };
+  p.set(P::iris_r, iris(P::eye_r_outer, P::eye_r_inner));
+  p.set(P::iris_l, iris(P::eye_l_inner, P::eye_l_outer));
+}
+
+void add_extensions(FeaturePointSet& p, PointProfile profile, double t_s) {
+  if (has_lip_contour(profile)) add_lip_contour(p);
+  if (has_eyes(profile)) add_irises(p, t_s);
+}
+
 }  // namespace mbasic::testing

@@ -38,5 +38,10 @@ std::vector<TrackFrame> make_face_tracks(const TrackSettings& settings);
 // corner, bulging toward the lip points, so they move with the mouth (for protocol tests;
 // not the head model's contour).
 void add_lip_contour(FeaturePointSet& points);
+// The irises (the eyes' extension) between each eye's corners, glancing about with the frame's
+// timestamp (t_s): a saccade every half second, a few pixels.
+void add_irises(FeaturePointSet& points, double t_s = 0);
+// The points a profile carries, made from a track's 23: the lip contour, the irises.
+void add_extensions(FeaturePointSet& points, PointProfile profile, double t_s = 0);
 
 }  // namespace mbasic::testing

@@ -107,6 +107,7 @@ struct MeshExtractor::Impl {
   // Each eye's last measured lids (right, left) and the mesh's own lids on that frame.
   struct EyeMemory {
     LidOffsets model, mesh;
+    cv::Point2f iris;  // its place in the eye (eye_place)
   };
   std::array<std::optional<EyeMemory>, 2> eyes;
   std::size_t next_eye = 0;  // alternate_eyes: the eye the model sees this frame
@@ -349,11 +350,11 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
   if (!m.iris.empty()) {
     using P = FeaturePointId;
     struct Eye {
-      P a, b, upper, lower;
+      P a, b, upper, lower, iris;
       bool mirror;
     };
-    const Eye eyes[] = {{P::eye_r_outer, P::eye_r_inner, P::lid_r_upper, P::lid_r_lower, true},
-                        {P::eye_l_inner, P::eye_l_outer, P::lid_l_upper, P::lid_l_lower, false}};
+    const Eye eyes[] = {{P::eye_r_outer, P::eye_r_inner, P::lid_r_upper, P::lid_r_lower, P::iris_r, true},
+                        {P::eye_l_inner, P::eye_l_outer, P::lid_l_upper, P::lid_l_lower, P::iris_l, false}};
     auto point = [&](P id) {
       const auto p = out.points.position[index(id)];
       return cv::Point2f(static_cast<float>(p.x), static_cast<float>(p.y));
@@ -371,7 +372,9 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
         ++m.eye_passes;
         lids = lids_from_contour(e->contour, a, b);
         memory.reset();
-        if (lids) memory = Impl::EyeMemory{lid_offsets(lids->first, lids->second, a, b), mesh_lids};
+        if (lids)
+          memory =
+              Impl::EyeMemory{lid_offsets(lids->first, lids->second, a, b), mesh_lids, eye_place(e->iris[0], a, b)};
       } else {
         // The last measured opening, moved as the mesh's own lids moved since (they see a
         // blink weakly, but its direction: cap13 and franck's first half, lid r 0.30 -> 0.34
@@ -381,7 +384,10 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
         o.lower += mesh_lids.lower - memory->mesh.lower;
         lids = lids_at(o, a, b);
       }
-      if (!lids) continue;  // the mesh's lids stay
+      if (!lids) continue;  // the mesh's lids stay, and no iris
+      // The iris where the model last saw it in this eye (the eye turns seldom between two frames).
+      const cv::Point2f iris = at_eye_place(memory->iris, a, b);
+      out.points.set(eye.iris, Vec2(iris.x, iris.y), out.points.confidence[index(eye.a)]);
       out.points.set(eye.upper, Vec2(lids->first.x, lids->first.y), out.points.confidence[index(eye.upper)]);
       out.points.set(eye.lower, Vec2(lids->second.x, lids->second.y), out.points.confidence[index(eye.lower)]);
     }

@@ -55,4 +55,17 @@ std::pair<cv::Point2f, cv::Point2f> lids_at(const LidOffsets& o, cv::Point2f a, 
   return {m + v * o.upper, m + v * o.lower};
 }
 
+cv::Point2f eye_place(cv::Point2f p, cv::Point2f a, cv::Point2f b) {
+  const cv::Point2f d = b - a, m = (a + b) * 0.5f;
+  const float len2 = d.dot(d);
+  if (!(len2 > 0.0f)) return {};
+  const cv::Point2f v(-d.y, d.x);
+  return {(p - m).dot(d) / len2, (p - m).dot(v) / len2};
+}
+
+cv::Point2f at_eye_place(cv::Point2f place, cv::Point2f a, cv::Point2f b) {
+  const cv::Point2f d = b - a, v(-d.y, d.x), m = (a + b) * 0.5f;
+  return m + d * place.x + v * place.y;
+}
+
 }  // namespace mbasic::encoder

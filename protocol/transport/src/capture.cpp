@@ -448,7 +448,7 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
   if (const auto at = text.find(" profile="); at != std::string::npos) {
     const char* c = text.c_str() + at + 9;
     if (*c < '0' || *c > static_cast<char>('0' + kMaxPointProfile) || (c[1] != '\0' && c[1] != ' '))
-      return make_error(ErrorCode::parse_error, "capture comment: the point profile is not 0 or 1");
+      return make_error(ErrorCode::parse_error, "capture comment: the point profile is not 0 to 3");
     s.profile = static_cast<PointProfile>(*c - '0');
   }
   // Optional: " tag=10" (the datagrams' tag length; 16 when absent).
@@ -459,14 +459,14 @@ Result<SessionDescription> parse_session_description(const std::string& text) {
                         "capture comment: the tag length is not 10 (16 is the default, not written)");
     s.tag_bytes = protocol::kShortTagBytes;
   }
-  // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 39-bit mask).
+  // Optional: " neutral=MASK:x,y:x,y..." (one pair per set bit of the 41-bit mask).
   if (const auto at = text.find(" neutral="); at != std::string::npos) {
     const char* c = text.c_str() + at + 9;
     char* end = nullptr;
     errno = 0;
     const unsigned long long mask = std::isxdigit(static_cast<unsigned char>(*c)) ? std::strtoull(c, &end, 16) : 0;
     if (end == nullptr || end == c || errno == ERANGE || mask >= (1ull << kMaxPointCount))
-      return make_error(ErrorCode::parse_error, "capture comment: the neutral points' mask is not a 39-bit hex number");
+      return make_error(ErrorCode::parse_error, "capture comment: the neutral points' mask is not a 41-bit hex number");
     c = end;
     for (std::size_t k = 0; k < kMaxPointCount; ++k) {
       if (!((mask >> k) & 1u)) continue;

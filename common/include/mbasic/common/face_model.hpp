@@ -44,13 +44,13 @@ class FaceModel {
   std::array<Vec3, kFeaturePointCount> feature_points(const SynthesisParams& params,
                                                       PointJacobian<kFeaturePointCount>& jacobian) const;
   // The same with the lip contour after them (ids 23..38).
-  std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params) const;
-  std::array<Vec3, kMaxPointCount> all_points(const SynthesisParams& params,
-                                              PointJacobian<kMaxPointCount>& jacobian) const;
+  std::array<Vec3, kShapePointCount> all_points(const SynthesisParams& params) const;
+  std::array<Vec3, kShapePointCount> all_points(const SynthesisParams& params,
+                                                PointJacobian<kShapePointCount>& jacobian) const;
 
   const HeadModel& head() const noexcept { return head_; }
   const std::array<Vec3, kFeaturePointCount>& neutral_feature_points() const noexcept { return neutral_points_; }
-  const std::array<Vec3, kMaxPointCount>& neutral_all_points() const noexcept { return neutral_all_; }
+  const std::array<Vec3, kShapePointCount>& neutral_all_points() const noexcept { return neutral_all_; }
   // How many (vertex, muscle) pairs the precomputation kept: the cost of one frame.
   std::size_t influence_count() const noexcept;
 
@@ -75,8 +75,8 @@ class FaceModel {
   std::array<std::vector<Influence>, kMuscleCount> influence_;
   std::vector<std::uint32_t> jaw_vertices_;
   std::vector<std::uint32_t> lid_vertices_;
-  std::array<std::array<PointVertex, 3>, kMaxPointCount> point_vertices_{};
-  std::array<Vec3, kMaxPointCount> neutral_all_{};
+  std::array<std::array<PointVertex, 3>, kShapePointCount> point_vertices_{};
+  std::array<Vec3, kShapePointCount> neutral_all_{};
   std::array<Vec3, kFeaturePointCount> neutral_points_{};
 };
 

@@ -190,16 +190,20 @@ struct HeadModel {
   // oculi 1, positive closing an upper lid, negative a lower one; 0 off the lids.
   std::vector<float> lid_angle;
   std::vector<std::uint8_t> lid_eye;  // per vertex: 0 right, 1 left (where lid_angle != 0)
+  // Each eyeball's semi-axes (x, y, z; mm) about its eye's centre: an ellipsoid, wider than
+  // the eye is deep so the sclera reaches the corners. A gaze slides the eyeball's surface
+  // over this shape (common/gaze.hpp), so a turned eye never pokes through the lids.
+  std::array<Vec3, 2> eyeball_semi_axes{};
   // The 23 feature points, then the lip contour's 16 places (derived from the mouth's feature
   // points: common/src/head_model.cpp, bind_lip_contour).
-  std::array<SurfacePoint, kMaxPointCount> feature_points{};
+  std::array<SurfacePoint, kShapePointCount> feature_points{};
   HeadAnnotation annotation;
   // The mesh as it came in, in the head frame, before the cut: the input of a re-import
   // (speaker adaptation warps it and builds again).
   RawMesh source_in_head_frame;
 
   // The 23 feature points and the lip contour on a (deformed) copy of positions.
-  std::array<Vec3, kMaxPointCount> feature_positions(const std::vector<glm::vec3>& at) const;
+  std::array<Vec3, kShapePointCount> feature_positions(const std::vector<glm::vec3>& at) const;
 };
 
 // A mesh point in the head frame (the annotation's mesh_to_head).

@@ -44,21 +44,21 @@ class NeutralEstimator {
   NeutralEstimator(const FaceModel& model, NeutralOptions options);
   bool enabled() const noexcept { return options_.percentile > 0; }
   // A new calibration: the history starts again from its offsets.
-  void reset(const std::array<Vec3, kMaxPointCount>& calibrated);
+  void reset(const std::array<Vec3, kShapePointCount>& calibrated);
   // One frame's candidates (head frame, mm; std::nullopt where the point was not seen).
   // Returns true when the estimate changed.
-  bool add(const std::array<std::optional<Vec3>, kMaxPointCount>& candidates);
-  const std::array<Vec3, kMaxPointCount>& offsets() const noexcept { return offsets_; }
+  bool add(const std::array<std::optional<Vec3>, kShapePointCount>& candidates);
+  const std::array<Vec3, kShapePointCount>& offsets() const noexcept { return offsets_; }
   AxisMotion motion(std::size_t point, int axis) const { return motion_[point][static_cast<std::size_t>(axis)]; }
   bool adapts(std::size_t point) const noexcept { return adapts_[point]; }
 
  private:
   NeutralOptions options_;
-  std::array<std::array<AxisMotion, 3>, kMaxPointCount> motion_{};
-  std::array<bool, kMaxPointCount> adapts_{};
-  std::array<std::deque<Vec3>, kMaxPointCount> history_;
-  std::array<Vec3, kMaxPointCount> calibrated_{};
-  std::array<Vec3, kMaxPointCount> offsets_{};
+  std::array<std::array<AxisMotion, 3>, kShapePointCount> motion_{};
+  std::array<bool, kShapePointCount> adapts_{};
+  std::array<std::deque<Vec3>, kShapePointCount> history_;
+  std::array<Vec3, kShapePointCount> calibrated_{};
+  std::array<Vec3, kShapePointCount> offsets_{};
   std::size_t since_refresh_ = 0;
 };
 

@@ -9,6 +9,7 @@
 #include "mbasic/common/camera.hpp"
 #include "mbasic/common/face_model.hpp"
 #include "mbasic/common/feature_points.hpp"
+#include "mbasic/common/gaze.hpp"
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/result.hpp"
 #include "mbasic/decoder/neutral.hpp"
@@ -19,7 +20,16 @@ struct Reconstruction {
   HeadPose pose;
   SynthesisParams params;
   double rms_reprojection_px = 0;
+  // Where the eyes look, from the irises (the eyes' extension), relative to where they looked
+  // in the neutral frame, clamped to a human eye's range; none without irises.
+  std::optional<Gaze> gaze;
 };
+
+// The gaze a frame's irises give: each seen iris read on its eyeball (gaze_from_iris; the
+// eyeball's centre moved with its corners' offsets), the two averaged (the eyes turn together).
+// Not clamped, not relative to anything; none without an iris.
+std::optional<Gaze> gaze_from_irises(const FaceModel& model, const PinholeCamera& camera, const HeadPose& pose,
+                                     const FeaturePointSet& points, const std::array<Vec3, kShapePointCount>& offset);
 
 // What the reconstruction keeps across frames: each frame's parameters start from, and are
 // pulled toward, a prediction from the frames before (the last solution, plus a share of its
@@ -71,7 +81,8 @@ class ReconstructionPipeline {
   SynthesisParams change_;  // the last frame's change of each parameter, per second (may be negative)
   NeutralEstimator neutral_;
   bool calibrated_ = false;
-  std::array<Vec3, kMaxPointCount> offset_{};  // head frame, mm (zero until calibrated); lip contour too
+  std::array<Vec3, kShapePointCount> offset_{};  // head frame, mm (zero until calibrated); lip contour too
+  Gaze neutral_gaze_{};                          // the neutral frame's, where it had irises
 };
 
 }  // namespace mbasic::decoder

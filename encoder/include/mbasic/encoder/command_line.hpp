@@ -55,13 +55,15 @@ struct EncoderOptions {
   unsigned codec_version = protocol::kCodecVersion;  // --codec-version: the payload bitstream, 1 or 2
   int frames_per_packet = 1;                         // --frames-per-packet: frames joined in one datagram
   double key_interval_s = 1.0;
-  PointProfile profile = PointProfile::paper;  // --profile: which points travel
-  double rate_kbps = 0;                        // --rate-kbps: hold this payload rate by moving --quant (0: off)
-  int tag_bits = 128;                          // --tag-bits: the datagrams' tag, 128 or 80
-  int wait_decoders = 0;                       // start capturing once this many decoders are connected
-  bool no_pace = false;                        // do not pace a file or synthetic source to its frame rate
-  int calibration_frames = 5;                  // frames whose median points are the speaker's neutral
-  std::string truth_out;                       // JSON lines per captured frame (capture time, analysis, ground truth)
+  // --profile (the lip contour) and --eyes (the irises): which points travel, the two
+  // extensions' bits (docs/protocol.md section 7).
+  PointProfile profile = PointProfile::paper;
+  double rate_kbps = 0;        // --rate-kbps: hold this payload rate by moving --quant (0: off)
+  int tag_bits = 128;          // --tag-bits: the datagrams' tag, 128 or 80
+  int wait_decoders = 0;       // start capturing once this many decoders are connected
+  bool no_pace = false;        // do not pace a file or synthetic source to its frame rate
+  int calibration_frames = 5;  // frames whose median points are the speaker's neutral
+  std::string truth_out;       // JSON lines per captured frame (capture time, analysis, ground truth)
   double stats_interval_s = 5;
   std::string record;  // --record FILE.pcapng: every sent datagram
   // --first-sequence N: the stream's first extended sequence number (tests of the rollover;

@@ -134,7 +134,7 @@ struct MeshSettings {
   // When the whole frame gives no face, search overlapping magnified tiles too (9 more
   // detector passes: only on frames the search finds nothing in).
   bool tile_search = true;
-  // The lids from the iris landmark model (one pass an eye, on a crop about its corners)
+  // The lids and the irises from the iris landmark model (one pass an eye, on a crop about its corners)
   // instead of the mesh's vertices, which barely move in a blink (franck's first half: the
   // mesh's lids show 2 of dlib's 22 blink events, the iris model's 19).
   bool eye_model = true;
@@ -169,6 +169,10 @@ struct LidOffsets {
 };
 LidOffsets lid_offsets(cv::Point2f upper, cv::Point2f lower, cv::Point2f corner_a, cv::Point2f corner_b);
 std::pair<cv::Point2f, cv::Point2f> lids_at(const LidOffsets& offsets, cv::Point2f corner_a, cv::Point2f corner_b);
+// A point's place in its eye: along the corners' line and across it from their midpoint, over
+// the corners' distance (how an iris is carried to a frame the eye model did not see); and back.
+cv::Point2f eye_place(cv::Point2f p, cv::Point2f corner_a, cv::Point2f corner_b);
+cv::Point2f at_eye_place(cv::Point2f place, cv::Point2f corner_a, cv::Point2f corner_b);
 
 class MeshExtractor final : public FeatureExtractor {
  public:

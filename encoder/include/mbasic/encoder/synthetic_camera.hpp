@@ -14,6 +14,7 @@
 
 #include "mbasic/common/camera.hpp"
 #include "mbasic/common/face_model.hpp"
+#include "mbasic/common/gaze.hpp"
 #include "mbasic/common/head_model.hpp"
 #include "mbasic/common/params.hpp"
 #include "mbasic/common/result.hpp"
@@ -27,14 +28,15 @@ struct ScriptKey {
   SynthesisParams params;
   double yaw = 0, pitch = 0, roll = 0;  // degrees, as HeadPose::from_euler_deg
   Vec3 translation{0, 0, 600};          // mm
+  Gaze gaze;                            // the eyes in the head, inside a human eye's range
 };
 struct Script {
   std::string name;
   bool loop = true;
   std::vector<ScriptKey> keys;  // increasing t
   double duration() const { return keys.empty() ? 0 : keys.back().t; }
-  // The parameters and pose at time t (seconds).
-  void at(double t, SynthesisParams& params, HeadPose& pose) const;
+  // The parameters, pose and gaze at time t (seconds).
+  void at(double t, SynthesisParams& params, HeadPose& pose, Gaze& gaze) const;
 };
 Result<Script> parse_script(const nlohmann::json& j);
 Result<Script> load_script(const std::string& path);
@@ -56,7 +58,8 @@ struct SyntheticCameraOptions {
 struct GroundTruth {
   SynthesisParams params;
   HeadPose pose;
-  FeaturePointSet points;  // exact image positions; invalid where not visible
+  Gaze gaze;
+  FeaturePointSet points;  // exact image positions (the irises too); invalid where not visible
 };
 
 struct SyntheticFrame {

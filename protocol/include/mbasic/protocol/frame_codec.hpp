@@ -75,7 +75,7 @@ struct PayloadHeader {
   FrameType type = FrameType::key;
   std::uint8_t frame_number = 0;
   bool mask_present = false;
-  std::uint64_t mask = 0;  // only when mask_present (always for key frames); the profile's point count of bits
+  std::uint64_t mask = 0;  // only when mask_present (always for key frames); bit i = point i
 };
 Result<PayloadHeader> parse_payload_header(std::span<const std::uint8_t> payload);
 
@@ -95,7 +95,7 @@ struct PointPredictor {
 struct SignedContexts {
   SymbolContext symbol;  // 0, +1, -1, ..., +7, -7, escape
 };
-inline constexpr std::size_t kContextClasses = 6;  // rigid, brows, lids, mouth, chin, lip contour
+inline constexpr std::size_t kContextClasses = 7;  // rigid, brows, lids, mouth, chin, lip contour, irises
 struct CodecState {
   bool synced = false;
   unsigned version = kCodecVersion;
