@@ -316,6 +316,23 @@ Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& 
     const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
     return t * t * (3 - 2 * t);
   };
+  // Each eye's opening on the neutral head, seen from the front: between the corners, under an
+  // arch through the upper lid and over one through the lower. Eyeball behind the lids took the
+  // lids' colour in the frame; a gaze turns it into the opening, so it takes none (the painted
+  // sclera shows there) and the eye does not look narrower when it turns (cap13 with the eyes:
+  // 3 false blinks of dlib's on the display, against none).
+  using P = FeaturePointId;
+  const auto in_opening = [&](int e, const Vec3& q) {
+    const Vec3 a = fp(e == 0 ? P::eye_r_outer : P::eye_l_outer), b = fp(e == 0 ? P::eye_r_inner : P::eye_l_inner);
+    const Vec3 up = fp(e == 0 ? P::lid_r_upper : P::lid_l_upper), down = fp(e == 0 ? P::lid_r_lower : P::lid_l_lower);
+    const double half = 0.5 * std::abs(b.x - a.x);
+    if (!(half > 0)) return false;
+    const double t = (q.x - 0.5 * (a.x + b.x)) / half;
+    if (std::abs(t) >= 1) return false;
+    const double line = a.y + (b.y - a.y) * (q.x - a.x) / (b.x - a.x), mid = 0.5 * (a.y + b.y);
+    const double arch = 1 - t * t;
+    return q.y < line + (up.y - mid) * arch && q.y > line + (down.y - mid) * arch;
+  };
   std::vector<glm::vec3> uv_seen(head_.positions.size(), glm::vec3(0.0f));
   std::size_t seen = 0;
   std::vector<std::array<std::uint8_t, 3>> skin_pixels;
@@ -330,7 +347,9 @@ Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& 
     // Facing the camera: the normal points back along the ray.
     const double facing = smooth(0.25, 0.6, -glm::dot(n, glm::normalize(pc)));
     const double e = std::hypot(p.x / ax, (p.y - centre_y) / ay);
-    const double in_face = part == MeshPart::skin ? 1.0 - smooth(0.8, 1.05, e) : 1.0;
+    const double in_face = part == MeshPart::skin ? 1.0 - smooth(0.8, 1.05, e)
+                           : in_opening(part == MeshPart::eyeball_r ? 0 : 1, p) ? 1.0
+                                                                               : 0.0;
     const double w = facing * in_face;
     if (w <= 0.0) continue;
     const double u = (px->x + 0.5) / cam.width(), t = (px->y + 0.5) / cam.height();

@@ -67,6 +67,7 @@ struct Shown {
   cv::Mat image;
   HeadPose pose;
   SynthesisParams params;
+  std::optional<Gaze> gaze;
 };
 
 // The chain after the analyzer for one coder: codec (none: the points straight), the
@@ -119,7 +120,7 @@ class Chain {
     if (rec->gaze) turn_eyes(face_.head(), *rec->gaze, positions_);
     auto image = renderer_->render(positions_, rec->pose, {mode_, false, false});
     if (!image) return image.error();
-    return std::optional<Shown>(Shown{image->clone(), rec->pose, rec->params});
+    return std::optional<Shown>(Shown{image->clone(), rec->pose, rec->params, rec->gaze});
   }
   // The same pose with the expression at neutral (the pose-only baseline).
   Result<cv::Mat> show_pose_only(const HeadPose& pose) {
@@ -295,6 +296,11 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
           const auto v = testing::face_signals((*seen)->points);
           for (const auto sig : testing::kSignals)
             line["tracker_camera"][testing::signal_name(sig)] = v[static_cast<std::size_t>(sig)];
+          // The gaze: the decoder's, and the irises' places the eye model sees on both sides.
+          if (const auto& g = (*shown)->gaze) line["gaze"] = {{"yaw", g->yaw_deg}, {"pitch", g->pitch_deg}};
+          if (const auto at_camera = testing::GazeSeries::place((*seen)->points)) line["iris_place_camera"] = *at_camera;
+          if (*again)
+            if (const auto d = testing::GazeSeries::place((*again)->points)) line["iris_place_display"] = *d;
           params_out << line.dump() << '\n';
         }
         if (*on_cam && *on_disp)
