@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <glm/geometric.hpp>
 
@@ -294,6 +295,60 @@ HeadSurface head_surface(const HeadModel& head) {
   return out;
 }
 
+namespace {
+// Whether the segment from the camera (the origin) to p crosses the triangle (a, b, c) before
+// p (Moeller-Trumbore), all in the camera frame.
+bool occludes(const Vec3& p, const Vec3& a, const Vec3& b, const Vec3& c) {
+  const Vec3 e1 = b - a, e2 = c - a, h = glm::cross(p, e2);
+  const double det = glm::dot(e1, h);
+  if (std::abs(det) < 1e-12) return false;
+  const Vec3 s = -a;
+  const double u = glm::dot(s, h) / det;
+  if (u < 0 || u > 1) return false;
+  const Vec3 q = glm::cross(s, e1);
+  const double v = glm::dot(p, q) / det;
+  if (v < 0 || u + v > 1) return false;
+  const double t = glm::dot(e2, q) / det;  // along the segment: 0 the camera, 1 p
+  return t > 1e-6 && t < 1 - 1e-4;
+}
+
+// Eyeball the lids hide in the frame took the lids' colour; a gaze turns it into the opening,
+// where the eye then looks narrower (cap13 with the eyes on: 3 false blinks of dlib's on the
+// display, against none; cap12 7 against 1). So hidden eyeball takes the texture of the
+// nearest eyeball the frame saw, of its eye: the speaker's sclera where the eye turns.
+void extend_eyes_under_lids(const HeadModel& head, const HeadPose& pose, std::vector<glm::vec3>& uv_seen) {
+  std::vector<std::array<Vec3, 3>> lids;  // skin triangles about the eyes, in the camera frame
+  for (const auto& tri : head.triangles) {
+    if (tri[0] >= head.skin_vertices || tri[1] >= head.skin_vertices || tri[2] >= head.skin_vertices) continue;
+    const Vec3 a(head.positions[tri[0]]);
+    bool near = false;
+    for (const auto& eye : head.annotation.eyes)
+      near |= std::abs(a.x - eye.centre.x) < 25 && std::abs(a.y - eye.centre.y) < 20 && a.z > eye.centre.z;
+    if (!near) continue;
+    lids.push_back({pose.head_to_camera.apply(a), pose.head_to_camera.apply(Vec3(head.positions[tri[1]])),
+                    pose.head_to_camera.apply(Vec3(head.positions[tri[2]]))});
+  }
+  std::array<std::vector<std::uint32_t>, 2> seen, hidden;
+  for (std::uint32_t v = 0; v < head.positions.size(); ++v) {
+    const MeshPart part = head.part[v];
+    if (part != MeshPart::eyeball_r && part != MeshPart::eyeball_l) continue;
+    const int e = part == MeshPart::eyeball_r ? 0 : 1;
+    const Vec3 pc = pose.head_to_camera.apply(Vec3(head.positions[v]));
+    const bool covered =
+        std::any_of(lids.begin(), lids.end(), [&](const auto& t) { return occludes(pc, t[0], t[1], t[2]); });
+    (covered || uv_seen[v].z <= 0 ? hidden : seen)[e].push_back(v);
+  }
+  for (int e = 0; e < 2; ++e)
+    for (const auto v : hidden[e]) {
+      double best = std::numeric_limits<double>::infinity();
+      for (const auto w : seen[e]) {
+        const double d = glm::length(head.positions[v] - head.positions[w]);
+        if (d < best) best = d, uv_seen[v] = uv_seen[w];
+      }
+    }
+}
+}  // namespace
+
 Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& cam, const HeadPose& pose,
                                    const PixelReader& pixel_rgb) {
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "texture: " + v.error().message);
@@ -316,23 +371,6 @@ Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& 
     const double t = std::clamp((x - e0) / (e1 - e0), 0.0, 1.0);
     return t * t * (3 - 2 * t);
   };
-  // Each eye's opening on the neutral head, seen from the front: between the corners, under an
-  // arch through the upper lid and over one through the lower. Eyeball behind the lids took the
-  // lids' colour in the frame; a gaze turns it into the opening, so it takes none (the painted
-  // sclera shows there) and the eye does not look narrower when it turns (cap13 with the eyes:
-  // 3 false blinks of dlib's on the display, against none).
-  using P = FeaturePointId;
-  const auto in_opening = [&](int e, const Vec3& q) {
-    const Vec3 a = fp(e == 0 ? P::eye_r_outer : P::eye_l_outer), b = fp(e == 0 ? P::eye_r_inner : P::eye_l_inner);
-    const Vec3 up = fp(e == 0 ? P::lid_r_upper : P::lid_l_upper), down = fp(e == 0 ? P::lid_r_lower : P::lid_l_lower);
-    const double half = 0.5 * std::abs(b.x - a.x);
-    if (!(half > 0)) return false;
-    const double t = (q.x - 0.5 * (a.x + b.x)) / half;
-    if (std::abs(t) >= 1) return false;
-    const double line = a.y + (b.y - a.y) * (q.x - a.x) / (b.x - a.x), mid = 0.5 * (a.y + b.y);
-    const double arch = 1 - t * t;
-    return q.y < line + (up.y - mid) * arch && q.y > line + (down.y - mid) * arch;
-  };
   std::vector<glm::vec3> uv_seen(head_.positions.size(), glm::vec3(0.0f));
   std::size_t seen = 0;
   std::vector<std::array<std::uint8_t, 3>> skin_pixels;
@@ -347,9 +385,7 @@ Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& 
     // Facing the camera: the normal points back along the ray.
     const double facing = smooth(0.25, 0.6, -glm::dot(n, glm::normalize(pc)));
     const double e = std::hypot(p.x / ax, (p.y - centre_y) / ay);
-    const double in_face = part == MeshPart::skin ? 1.0 - smooth(0.8, 1.05, e)
-                           : in_opening(part == MeshPart::eyeball_r ? 0 : 1, p) ? 1.0
-                                                                               : 0.0;
+    const double in_face = part == MeshPart::skin ? 1.0 - smooth(0.8, 1.05, e) : 1.0;
     const double w = facing * in_face;
     if (w <= 0.0) continue;
     const double u = (px->x + 0.5) / cam.width(), t = (px->y + 0.5) / cam.height();
@@ -377,6 +413,7 @@ Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& 
       tone[c] = values[values.size() / 2] / 255.0f;
     }
   }
+  extend_eyes_under_lids(head_, pose, uv_seen);
   FrameTexture out;
   out.uv_seen = std::move(uv_seen);
   out.tone = tone;
