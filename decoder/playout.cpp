@@ -145,7 +145,7 @@ void Playout::apply_neutral_frame(const protocol::Calibration& c, const PinholeC
   const cv::Mat frame = cv::imdecode(c.jpeg, cv::IMREAD_COLOR);
   auto pose = frame.empty() ? Result<PoseResult>(make_error(ErrorCode::io_error, "the neutral frame does not decode"))
                             : solve_pose_refined(camera, c.neutral, face_.neutral_feature_points());
-  if (pose && renderer_->set_texture(frame, camera, pose->pose)) textured_ = true;
+  if (pose && renderer_->set_texture(frame, camera, pose->pose, has_eyes(player_.session().profile))) textured_ = true;
 }
 
 void Playout::on_undecodable(const Error&, bool frames_played) {

@@ -350,7 +350,7 @@ void extend_eyes_under_lids(const HeadModel& head, const HeadPose& pose, std::ve
 }  // namespace
 
 Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& cam, const HeadPose& pose,
-                                   const PixelReader& pixel_rgb) {
+                                   const PixelReader& pixel_rgb, bool eyes_turn) {
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "texture: " + v.error().message);
   // Texture coordinates from the neutral head seen in the frame, each with a weight: how far
   // to trust the frame there. It fades out toward the silhouette (where a pixel smears over
@@ -413,7 +413,7 @@ Result<FrameTexture> frame_texture(const HeadModel& head_, const PinholeCamera& 
       tone[c] = values[values.size() / 2] / 255.0f;
     }
   }
-  extend_eyes_under_lids(head_, pose, uv_seen);
+  if (eyes_turn) extend_eyes_under_lids(head_, pose, uv_seen);
   FrameTexture out;
   out.uv_seen = std::move(uv_seen);
   out.tone = tone;

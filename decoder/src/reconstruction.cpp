@@ -126,8 +126,17 @@ Result<Reconstruction> ReconstructionPipeline::update(const FeaturePointSet& poi
       change_.value[m] = (joint->params.value[m] - last_->params.value[m]) / dt;
   else change_ = {};
   last_ = Reconstruction{joint->pose, joint->params, joint->rms_reprojection_px, std::nullopt};
-  if (const auto g = gaze_from_irises(model_, camera_, joint->pose, points, offset_))
-    last_->gaze = clamped(Gaze{g->yaw_deg - neutral_gaze_.yaw_deg, g->pitch_deg - neutral_gaze_.pitch_deg});
+  if (const auto g = gaze_from_irises(model_, camera_, joint->pose, points, offset_)) {
+    Gaze now = clamped(Gaze{g->yaw_deg - neutral_gaze_.yaw_deg, g->pitch_deg - neutral_gaze_.pitch_deg});
+    // A closing lid hides the iris, and the eye model's iris wanders then: the eyes stay where
+    // they looked. (Halving each frame's change as well, against the eye model's jitter: cap12's
+    // false blinks 6 -> 3, franck 2400-4799's 8 -> 9 of 39, the synthetic gaze's RMSE with true
+    // points 0.1 -> 2.4 deg: not kept.)
+    const double lids = 0.5 * (joint->params[Param::lid_r] + joint->params[Param::lid_l]);
+    if (last_gaze_ && lids > kGazeHoldLid) now = *last_gaze_;
+    last_->gaze = now;
+    last_gaze_ = now;
+  }
   if (time_s) last_time_s_ = time_s;
   return *last_;
 }

@@ -85,16 +85,20 @@ void HeadRenderer::blit_to_window(int ww, int wh) const {
   glBindFramebuffer(GL_FRAMEBUFFER, gl_->fbo);
 }
 
-Result<void> HeadRenderer::set_texture(const cv::Mat& frame, const PinholeCamera& cam, const HeadPose& pose) {
+Result<void> HeadRenderer::set_texture(const cv::Mat& frame, const PinholeCamera& cam, const HeadPose& pose,
+                                       bool eyes_turn) {
   if (frame.empty() || frame.type() != CV_8UC3)
     return make_error(ErrorCode::invalid_argument, "texture: the frame must be a non-empty 8-bit BGR image");
   if (frame.cols != cam.width() || frame.rows != cam.height())
     return make_error(ErrorCode::invalid_argument, "texture: the frame's size is not the camera's");
   if (auto v = validate(pose); !v) return make_error(ErrorCode::invalid_argument, "texture: " + v.error().message);
-  auto seen = frame_texture(head_, cam, pose, [&](int x, int y) {
-    const auto& bgr = frame.at<cv::Vec3b>(y, x);
-    return std::array<std::uint8_t, 3>{bgr[2], bgr[1], bgr[0]};
-  });
+  auto seen = frame_texture(
+      head_, cam, pose,
+      [&](int x, int y) {
+        const auto& bgr = frame.at<cv::Vec3b>(y, x);
+        return std::array<std::uint8_t, 3>{bgr[2], bgr[1], bgr[0]};
+      },
+      eyes_turn);
   if (!seen) return seen.error();
   const std::vector<glm::vec3>& uv_seen = seen->uv_seen;
   gl_->speaker_tone = seen->tone;

@@ -85,10 +85,13 @@ Result<void> WebViewer::set_neutral_pixels(std::span<const std::uint8_t> rgba, i
     return make_error(ErrorCode::invalid_argument, "the neutral frame's size is not the camera's");
   auto pose = solve_pose_refined(*camera, neutral_->neutral, face_.neutral_feature_points());
   if (!pose) return pose.error();
-  auto t = frame_texture(head_, *camera, pose->pose, [&](int x, int y) {
-    const std::uint8_t* p = &rgba[4 * (std::size_t(y) * std::size_t(width) + std::size_t(x))];
-    return std::array<std::uint8_t, 3>{p[0], p[1], p[2]};
-  });
+  auto t = frame_texture(
+      head_, *camera, pose->pose,
+      [&](int x, int y) {
+        const std::uint8_t* p = &rgba[4 * (std::size_t(y) * std::size_t(width) + std::size_t(x))];
+        return std::array<std::uint8_t, 3>{p[0], p[1], p[2]};
+      },
+      has_eyes(player_.session().profile));
   if (!t) return t.error();
   texture_ = std::move(*t);
   return {};

@@ -107,10 +107,12 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
   app.add_option("--profile", profile,
                  "point profile: 0 (paper, the 22 points and the chin) or 1 (lip_contour: and the lips' 16)")
       ->check(CLI::IsMember({"0", "1", "paper", "lip_contour"}));
-  std::string eyes = "auto";
+  // Off by default: with them on, dlib's false blinks on franck's held-out half grew 2 of 34
+  // -> 8 of 37 (docs/benchmarks/fidelity.md, "The eyes' gaze").
+  std::string eyes = "off";
   app.add_option("--eyes", eyes,
-                 "send the irises (where the eyes look): auto (default: with an extractor that finds them, mesh "
-                 "or truth), on or off")
+                 "send the irises (where the eyes look; the decoder turns its eyes): off (default), on, or auto "
+                 "(on with an extractor that finds them, mesh or truth)")
       ->check(CLI::IsMember({"auto", "on", "off"}));
   app.add_option("--wait-decoders", o.wait_decoders, "capture only once N decoders are connected and ready to receive")
       ->check(CLI::Range(0, 64));

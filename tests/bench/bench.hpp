@@ -25,7 +25,7 @@ struct Options {
   std::string extractor = "mesh";   // fidelity --extractor: the analyzer on the camera's and the display's frames
   std::string render_mode = "textured";        // fidelity --render-mode
   PointProfile profile = PointProfile::paper;  // fidelity --profile: the points that travel
-  std::string eyes = "auto";                   // fidelity --eyes: the irises too (auto: as the encoder, with mesh)
+  std::string eyes = "off";                    // fidelity --eyes: the irises too (as the encoder's: off, on, auto)
   std::string judge;                           // fidelity --judge dlib: a second tracker judges the display
   int frames = 0;                              // fidelity --frames N: each clip's first N frames (0: whole clips)
   std::string display_video;                   // fidelity --display-video FILE: the display, one frame a source frame

@@ -110,7 +110,7 @@ class Chain {
       if (mode_ == decoder::RenderMode::textured) {
         auto pose = decoder::solve_pose_refined(camera_, points, face_.neutral_feature_points());
         if (!pose) return std::optional<Shown>();
-        if (auto t = renderer_->set_texture(frame, camera_, pose->pose); !t) return t.error();
+        if (auto t = renderer_->set_texture(frame, camera_, pose->pose, has_eyes(profile_)); !t) return t.error();
       }
       started_ = true;
     }
@@ -153,6 +153,7 @@ class Chain {
         camera_(camera),
         mode_(mode),
         decoder_({}, opt.profile),
+        profile_(opt.profile),
         pipeline_(face, camera, temporal(opt)),
         renderer_(std::move(renderer)),
         on_display_(std::move(on_display)) {}
@@ -162,6 +163,7 @@ class Chain {
   decoder::RenderMode mode_;
   std::optional<protocol::FrameEncoder> codec_;
   protocol::FrameDecoder decoder_;
+  PointProfile profile_;
   decoder::ReconstructionPipeline pipeline_;
   std::unique_ptr<decoder::HeadRenderer> renderer_;
   std::unique_ptr<encoder::FeatureExtractor> on_display_;
@@ -298,7 +300,8 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
             line["tracker_camera"][testing::signal_name(sig)] = v[static_cast<std::size_t>(sig)];
           // The gaze: the decoder's, and the irises' places the eye model sees on both sides.
           if (const auto& g = (*shown)->gaze) line["gaze"] = {{"yaw", g->yaw_deg}, {"pitch", g->pitch_deg}};
-          if (const auto at_camera = testing::GazeSeries::place((*seen)->points)) line["iris_place_camera"] = *at_camera;
+          if (const auto at_camera = testing::GazeSeries::place((*seen)->points))
+            line["iris_place_camera"] = *at_camera;
           if (*again)
             if (const auto d = testing::GazeSeries::place((*again)->points)) line["iris_place_display"] = *d;
           params_out << line.dump() << '\n';
@@ -348,7 +351,7 @@ Result<nlohmann::json> run_clip(const fs::path& file, const Options& opt, const 
 }  // namespace
 
 Result<nlohmann::json> run_fidelity_bench(const Options& given) {
-  // The irises travel as the encoder sends them: with the mesh's eye model (--eyes auto).
+  // The irises travel as the encoder sends them (--eyes: off by default; auto with the mesh).
   Options opt = given;
   opt.profile = with_eyes(given.profile, given.eyes == "on" || (given.eyes == "auto" && given.extractor == "mesh"));
   std::vector<fs::path> clips;

@@ -68,7 +68,7 @@ void add_suite_options(const std::string& suite, CLI::App& s, Options& o) {
           o.profile = *p;
         },
         "the points that travel (0: the paper's 22, 1: with the lip contour)");
-    s.add_option("--eyes", o.eyes, "the irises travel too: auto (as the encoder: with mesh), on or off")
+    s.add_option("--eyes", o.eyes, "the irises travel too: off (as the encoder's default), on, or auto (with mesh)")
         ->check(CLI::IsMember({"auto", "on", "off"}))
         ->capture_default_str();
     s.add_option("--judge", o.judge, "a second tracker on the camera's and the display's frames (dlib)")

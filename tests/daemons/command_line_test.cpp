@@ -35,15 +35,15 @@ TEST(EncoderCommandLine, DefaultsAndFlags) {
   EXPECT_EQ(r->options.rd_lambda, 0.3);
   EXPECT_EQ(r->options.codec_version, 1u);
   EXPECT_EQ(r->options.frames_per_packet, 3);
-  // The eyes travel by default where the extractor finds them (the mesh, the truth), never
-  // where it does not (pfpe: the synthetic camera's default); the lip contour beside them.
-  r = encoder::parse_command_line({});
-  EXPECT_EQ(r->options.profile, PointProfile::paper);
+  // The eyes travel when asked (off by default), with auto where the extractor finds them (the
+  // mesh, the truth), never where it does not (pfpe); the lip contour beside them.
   r = encoder::parse_command_line({"--extractor", "mesh"});
+  EXPECT_EQ(r->options.profile, PointProfile::paper);
+  r = encoder::parse_command_line({"--extractor", "mesh", "--eyes", "on"});
   EXPECT_EQ(r->options.profile, PointProfile::eyes);
-  r = encoder::parse_command_line({"--extractor", "truth", "--profile", "1"});
+  r = encoder::parse_command_line({"--extractor", "truth", "--profile", "1", "--eyes", "auto"});
   EXPECT_EQ(r->options.profile, PointProfile::lip_contour_eyes);
-  r = encoder::parse_command_line({"--extractor", "mesh", "--eyes", "off"});
+  r = encoder::parse_command_line({"--extractor", "pfpe", "--eyes", "auto"});
   EXPECT_EQ(r->options.profile, PointProfile::paper);
   r = encoder::parse_command_line({"--extractor", "mesh-plain"});
   EXPECT_EQ(r->options.profile, PointProfile::paper);

@@ -109,10 +109,10 @@ TEST(ReconstructionPipeline, TheGazeIsReadFromTheIrisesRelativeToTheNeutralFrame
   ReconstructionPipeline pipe(face, cam);
   const Gaze at_screen{0, 6};
   ASSERT_TRUE(pipe.calibrate(with_irises(HeadPose::from_euler_deg(0, 0, 0, Vec3(0, 0, 600)), at_screen)).ok());
+  const HeadPose turned = HeadPose::from_euler_deg(12, -5, 3, Vec3(10, 5, 620));
   for (const Gaze g : {Gaze{0, 6}, Gaze{20, 6}, Gaze{-15, -4}, Gaze{5, 20}}) {
-    const auto r = pipe.update(with_irises(HeadPose::from_euler_deg(12, -5, 3, Vec3(10, 5, 620)), g));
-    ASSERT_TRUE(r.ok());
-    ASSERT_TRUE(r->gaze.has_value());
+    auto r = pipe.update(with_irises(turned, g));
+    ASSERT_TRUE(r.ok() && r->gaze.has_value());
     EXPECT_NEAR(r->gaze->yaw_deg, g.yaw_deg - at_screen.yaw_deg, 1.5) << g.yaw_deg << " " << g.pitch_deg;
     EXPECT_NEAR(r->gaze->pitch_deg, g.pitch_deg - at_screen.pitch_deg, 1.5) << g.yaw_deg << " " << g.pitch_deg;
   }
@@ -195,6 +195,41 @@ TEST(ReconstructionState, OnAHeadWithLidsABlinkIsTheLidsAndASmileLeavesThemOpen)
 
 // A gap longer than max_gap_s (lost frames, an outage's key frame) and time running backward
 // start the state again: the frame after them is solved as a fresh pipeline solves it.
+// With the lids shut the eyes stay where they looked (the eye model's iris wanders behind a
+// closed lid); open, they follow again.
+TEST(ReconstructionState, OnAHeadWithLidsTheGazeHoldsThroughABlink) {
+  static const HeadModel head = load_built_in_head("makehuman").value();
+  static const FaceModel face(head);
+  const auto cam = PinholeCamera::create(800.0, 640, 480).value();
+  const HeadPose pose = HeadPose::from_euler_deg(5, -3, 0, Vec3(0, 10, 600));  // view()'s
+  const auto with_irises = [&](const SynthesisParams& p, const Gaze& g) {
+    FeaturePointSet s = view(cam, p, face);
+    const auto irises = iris_centres(head, g);
+    s.set(FeaturePointId::iris_r, *cam.project(pose.head_to_camera.apply(irises[0])));
+    s.set(FeaturePointId::iris_l, *cam.project(pose.head_to_camera.apply(irises[1])));
+    return s;
+  };
+  ReconstructionPipeline pipe(face, cam);
+  ASSERT_TRUE(pipe.calibrate(with_irises({}, {})).ok());
+  int frame = 0;
+  const auto step = [&](const SynthesisParams& p, const Gaze& g) {
+    auto r = pipe.update(with_irises(p, g), frame++ / 30.0);
+    EXPECT_TRUE(r.ok() && r->gaze);
+    return r.ok() && r->gaze ? *r->gaze : Gaze{};
+  };
+  Gaze shown;
+  for (int i = 0; i < 10; ++i) shown = step({}, {15, 0});
+  EXPECT_NEAR(shown.yaw_deg, 15.0, 1.5);
+  SynthesisParams blink;
+  blink[Param::lid_r] = blink[Param::lid_l] = 1.0;
+  const Gaze during = step(blink, {-25, 10});
+  EXPECT_GT(pipe.last()->params[Param::lid_r], 0.5);
+  EXPECT_EQ(during.yaw_deg, shown.yaw_deg);
+  EXPECT_EQ(during.pitch_deg, shown.pitch_deg);
+  for (int i = 0; i < 10; ++i) shown = step({}, {-10, 0});
+  EXPECT_NEAR(shown.yaw_deg, -10.0, 1.5);
+}
+
 TEST(ReconstructionState, AGapOrTimeRunningBackwardStartsTheStateAgain) {
   const auto cam = PinholeCamera::create(800.0, 640, 480).value();
   TemporalOptions sticky;

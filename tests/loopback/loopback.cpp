@@ -72,7 +72,7 @@ struct Options {
   std::string render = "offscreen";
   std::string render_mode, view;           // --render-mode, --view: the decoder's (its defaults when empty)
   std::string profile = "0";               // --profile: the encoder's point profile
-  std::string eyes = "auto";               // --eyes: the encoder's (the irises)
+  std::string eyes;                        // --eyes: the encoder's (the irises; empty: its default)
   double rate_kbps = 0;                    // --rate-kbps: the encoder's rate control (0: off)
   int tag_bits = 128;                      // --tag-bits: the datagrams' tag
   std::optional<double> quant, rd_lambda;  // --quant, --rd-lambda: the encoder's (its defaults)
@@ -357,7 +357,7 @@ std::optional<int> parse_options(int argc, char** argv, Options& o) {
   app.add_option("--profile", o.profile,
                  "the encoder's point profile: 0 (the 22 and the chin) or 1 (and the lip contour)")
       ->check(CLI::IsMember({"0", "1"}));
-  app.add_option("--eyes", o.eyes, "the encoder's --eyes: auto (its default), on or off")
+  app.add_option("--eyes", o.eyes, "the encoder's --eyes: off (its default), on or auto")
       ->check(CLI::IsMember({"auto", "on", "off"}));
   app.add_option("--rate-kbps", o.rate_kbps, "the encoder's --rate-kbps (0: off)")->check(CLI::Range(0.0, 1000.0));
   app.add_option("--tag-bits", o.tag_bits, "the encoder's --tag-bits: 128 or 80")->check(CLI::IsMember({128, 80}));
@@ -455,7 +455,7 @@ std::pair<std::vector<std::string>, std::vector<std::string>> daemon_arguments(c
   if (o.cluttered) enc.push_back("--cluttered");
   if (o.smooth) enc.push_back("--smooth");
   if (o.profile != "0") enc.insert(enc.end(), {"--profile", o.profile});
-  if (o.eyes != "auto") enc.insert(enc.end(), {"--eyes", o.eyes});
+  if (!o.eyes.empty()) enc.insert(enc.end(), {"--eyes", o.eyes});
   if (o.rate_kbps > 0) enc.insert(enc.end(), {"--rate-kbps", std::to_string(o.rate_kbps)});
   if (o.tag_bits != 128) enc.insert(enc.end(), {"--tag-bits", std::to_string(o.tag_bits)});
   if (o.quant) enc.insert(enc.end(), {"--quant", std::to_string(*o.quant)});

@@ -66,8 +66,11 @@ struct FrameTexture {
 };
 // pixel_rgb(x, y): the frame's colour at a pixel inside it.
 using PixelReader = std::function<std::array<std::uint8_t, 3>(int x, int y)>;
+// eyes_turn: the stream carries the eyes (a gaze will turn eyeball the lids hid in the frame
+// into view): hidden eyeball takes the nearest seen eyeball's texture. Without it the frame is
+// taken as it is (a hidden vertex still shades the visible part of its triangles).
 Result<FrameTexture> frame_texture(const HeadModel& head, const PinholeCamera& frame_camera, const HeadPose& frame_pose,
-                                   const PixelReader& pixel_rgb);
+                                   const PixelReader& pixel_rgb, bool eyes_turn = false);
 
 // Head frame -> GL eye space (OpenCV's camera with y and z flipped), and the pinhole
 // projection into clip space (pixel centres at integers, as in OpenCV).

@@ -68,6 +68,7 @@ class ReconstructionPipeline {
   const std::optional<Reconstruction>& last() const noexcept { return last_; }
   void reset() noexcept {
     last_.reset();
+    last_gaze_.reset();
     last_time_s_.reset();
     change_ = {};
   }
@@ -83,6 +84,8 @@ class ReconstructionPipeline {
   bool calibrated_ = false;
   std::array<Vec3, kShapePointCount> offset_{};  // head frame, mm (zero until calibrated); lip contour too
   Gaze neutral_gaze_{};                          // the neutral frame's, where it had irises
+  std::optional<Gaze> last_gaze_;                // shown on the frame before
+  static constexpr double kGazeHoldLid = 0.5;    // the lids' mean past which the gaze holds
 };
 
 }  // namespace mbasic::decoder

@@ -56,7 +56,9 @@ class HeadRenderer {
   // frame's pixel where its neutral position projects; vertices the frame cannot see
   // (turned away, outside the image) keep the skin tone. Then RenderMode::textured shows
   // the speaker's face with any expression and pose.
-  Result<void> set_texture(const cv::Mat& frame_bgr, const PinholeCamera& frame_camera, const HeadPose& frame_pose);
+  // eyes_turn: the stream carries the eyes (frame_texture).
+  Result<void> set_texture(const cv::Mat& frame_bgr, const PinholeCamera& frame_camera, const HeadPose& frame_pose,
+                           bool eyes_turn = false);
   bool has_texture() const noexcept { return has_texture_; }
   // Another camera of the same image size (the framebuffer's): new intrinsics, the rest kept,
   // so a session's renderer can be made before the session's camera is known.
