@@ -97,6 +97,10 @@ Result<CalibrationOutcome> calibrate(FrameSource& source, AnalysisStage& analysi
   calibration.width = static_cast<std::uint16_t>(size.width);
   calibration.height = static_cast<std::uint16_t>(size.height);
   calibration.neutral = median_points(neutral_sets);
+  if (!s.irises) {
+    calibration.neutral.clear(FeaturePointId::iris_r);
+    calibration.neutral.clear(FeaturePointId::iris_l);
+  }
   if (s.send_neutral_frame && !neutral_frame.empty()) {
     std::vector<std::uint8_t> jpeg;
     if (cv::imencode(".jpg", neutral_frame, jpeg, {cv::IMWRITE_JPEG_QUALITY, kNeutralJpegQuality}) &&

@@ -13,7 +13,13 @@ namespace mbasic::encoder {
 struct CalibrationSettings {
   int frames = 5;                  // --calibration-frames
   bool send_neutral_frame = true;  // not --no-neutral-frame
-  static CalibrationSettings from(const EncoderOptions& o) { return {o.calibration_frames, o.send_neutral_frame}; }
+  // The stream carries the eyes: the neutral irises go with the calibration. Without them
+  // the calibration holds none, so decoders from before the eyes (whose calibration mask ends at
+  // the lip contour) take it.
+  bool irises = false;
+  static CalibrationSettings from(const EncoderOptions& o) {
+    return {o.calibration_frames, o.send_neutral_frame, has_eyes(o.profile)};
+  }
 };
 
 struct CalibrationOutcome {

@@ -3,6 +3,8 @@
 // and every capture replayed with --replay: the same decoded parameters, frame by frame, as
 // the live decoder. Then the damaged and the wrong captures. Needs tshark and capture rights
 // (root, as in CI).
+#include <unistd.h>
+
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -122,6 +124,30 @@ int link_type_of(const fs::path& capture) {
   auto reader = mbasic::transport::CaptureReader::open(capture.string());
   EXPECT_TRUE(reader.ok()) << capture;
   return reader.ok() ? (*reader)->link_type() : -1;
+}
+
+// The neutral irises travel with the calibration only in a stream with the eyes: without them a
+// decoder from before the eyes (its calibration mask ends at the lip contour) takes the session.
+// The recording's session description holds the calibration's neutral points as sent.
+TEST(ReplayRecording, TheNeutralIrisesGoWithTheEyesOnly) {
+  const fs::path dir = fs::temp_directory_path() / ("mbasic_irises_" + std::to_string(::getpid()));
+  fs::create_directories(dir);
+  for (const char* eyes : {"off", "on"}) {
+    const fs::path rec = dir / (std::string(eyes) + ".pcapng");
+    const auto r =
+        run_process(bin("mbasic-encoder"), {"--source", "synthetic:talk", "--extractor", "truth", "--eyes", eyes,
+                                            "--frames", "12", "--no-pace", "--stats-interval", "0", "--send-to",
+                                            "127.0.0.1:" + std::to_string(free_port()), "--record", rec.string()});
+    ASSERT_EQ(r.exit_code, 0) << r.err;
+    auto reader = mbasic::transport::CaptureReader::open(rec.string());
+    ASSERT_TRUE(reader.ok()) << reader.error().message;
+    auto session = mbasic::transport::parse_session_description((*reader)->comment());
+    ASSERT_TRUE(session.ok()) << (*reader)->comment();
+    EXPECT_TRUE(session->camera.neutral.core_complete()) << eyes;
+    EXPECT_EQ(session->camera.neutral.irises_complete(), std::string(eyes) == "on") << (*reader)->comment();
+    EXPECT_EQ(session->profile, std::string(eyes) == "on" ? mbasic::PointProfile::eyes : mbasic::PointProfile::paper);
+  }
+  fs::remove_all(dir);
 }
 
 TEST_F(Replay, TsharkOnLoopbackGivesTheLiveParameters) {
