@@ -263,7 +263,7 @@ double smoothstep01(double t) {
 }
 
 // The share of the jaw rotation each skin vertex follows. At the seam the lips' edges follow
-// so that the mouth opens as an ellipse between its corners, and the corners themselves
+// so that the mouth opens as an ellipse over the middle of the lips, and the corners themselves
 // follow by kCornerJawShare (the mesh tracker's corners on cap12_edit and cap13_edit2 drop
 // 0.23-0.28 of the lower lip's drop from the upper lip): corners held still made the
 // reconstruction pull them down with the depressor anguli oris, which widens the mouth. Away
@@ -273,6 +273,11 @@ double smoothstep01(double t) {
 void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_duplicate) {
   constexpr double kCornerJawShare = 0.25;
   constexpr double kCornerFade = 15.0;  // mm beyond the corner over which its share fades out
+  // The lips part over this share of the way from the middle to each corner and stay joined
+  // beyond it, as a person's do at the commissures: parted to the corners, the display's open
+  // mouth read wider than its corners to dlib (width r camera against display, cap13_edit2
+  // 0.13 -> 0.30, cap12_edit 0.49 -> 0.54; 0.7 gave 0.33 and 0.51 and a smaller opening).
+  constexpr double kPartedWidth = 0.8;
   const auto& a = m.annotation;
   const auto& jaw = a.jaw;
   const double corner_x = a.mouth_corner_x_mm;
@@ -287,7 +292,8 @@ void compute_jaw_weights(HeadModel& m, const MouthCut& cut, std::size_t first_du
     const double ax = std::abs(p.x);
     double upper_edge = 0.0, lower_edge = 0.0;
     if (ax < corner_x) {
-      const double open = std::sqrt(1.0 - (ax / corner_x) * (ax / corner_x));  // the ellipse's height, 0-1
+      const double u = std::min(1.0, ax / (kPartedWidth * corner_x));
+      const double open = std::sqrt(1.0 - u * u);  // the ellipse's height, 0-1
       upper_edge = kCornerJawShare * (1.0 - open);
       lower_edge = kCornerJawShare + (1.0 - kCornerJawShare) * open;
     } else {

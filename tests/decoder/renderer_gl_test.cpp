@@ -353,10 +353,11 @@ TEST(RendererMouthGLTest, ALaughsOpenMouthShowsNoSkinInside) {
   const double y1 = std::min(at(FeaturePointId::lip_lower_r).y, at(FeaturePointId::lip_lower_l).y);
   ASSERT_GT(x1 - x0, 100);
   ASSERT_GT(y1 - y0, 40) << "the laugh opens the mouth";
-  // The opening: the corners' span less a tenth each side, the lips' inner edges less a
-  // fifth of the gap (the lips' own red is not the inside).
-  const cv::Rect box(cv::Point(int(x0 + 0.1 * (x1 - x0)), int(y0 + 0.2 * (y1 - y0))),
-                     cv::Point(int(x1 - 0.1 * (x1 - x0)), int(y1 - 0.2 * (y1 - y0))));
+  // The opening: the lips part over the middle 0.8 of the corners' span (the commissures stay
+  // joined), tapering toward its ends, so the span less a fifth each side; the lips' inner
+  // edges less a fifth of the gap (the lips' own red is not the inside).
+  const cv::Rect box(cv::Point(int(x0 + 0.2 * (x1 - x0)), int(y0 + 0.2 * (y1 - y0))),
+                     cv::Point(int(x1 - 0.2 * (x1 - x0)), int(y1 - 0.2 * (y1 - y0))));
   for (auto mode : {RenderMode::gouraud, RenderMode::phong}) {
     auto img = (*renderer)->render(positions, pose, {mode, false, false});
     ASSERT_TRUE(img.ok());
