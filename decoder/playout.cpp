@@ -198,16 +198,18 @@ void Playout::render_now(bool fresh) {
   }
   auto image = renderer_->render(player_.deformed(), view, ro);
   if (!image) return;
-  last_render_ = std::chrono::steady_clock::now();
-  ++rendered_;
-  const DaemonOptions& d = o_.daemon;
-  if (video_.isOpened()) video_.write(*image);
   if (window_) {
     int w = 0, h = 0;
     window_->framebuffer_size(w, h);
     renderer_->blit_to_window(w, h);
     window_->swap_and_poll();
   }
+  // Shown (a window) or read back: storing the frame below is not the display's latency.
+  const auto rendered_us = steady_now_us();
+  last_render_ = std::chrono::steady_clock::now();
+  ++rendered_;
+  const DaemonOptions& d = o_.daemon;
+  if (video_.isOpened()) video_.write(*image);
   if (!d.frames_dir.empty() && (rendered_ - 1) % static_cast<std::uint64_t>(d.save_every) == 0) {
     char name[64];
     std::snprintf(name, sizeof name, "/frame_%06llu.png", static_cast<unsigned long long>(rendered_ - 1));
@@ -217,7 +219,7 @@ void Playout::render_now(bool fresh) {
     params_out_ << nlohmann::json{{"kind", "render"},
                                   {"ts90k", latest_ts_},
                                   {"params_ready_us", latest_ready_us_},
-                                  {"rendered_us", steady_now_us()},
+                                  {"rendered_us", rendered_us},
                                   {"fresh", fresh}}
                        .dump()
                 << "\n";
