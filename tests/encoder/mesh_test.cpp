@@ -442,6 +442,37 @@ TEST(MeshExtractor, AlternateEyesHalveThePassesAndCarryTheOtherEyesLids) {
   EXPECT_EQ(alternate->eye_passes(), 8u);
 }
 
+// A blink seen in one eye has the other seen on the same frame: with both eyes painted over
+// with the cheek's skin (shut), the frames that close, stay shut and open again run both
+// passes; the open frames around them one.
+TEST(MeshExtractor, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
+  auto mesh = make_mesh();
+  ASSERT_TRUE(mesh);
+  using P = FeaturePointId;
+  const auto faces = portraits();
+  ASSERT_FALSE(faces.empty());
+  const auto& f = faces.front();
+  cv::Mat shut = f.crop.clone();
+  for (const auto& [outer, inner] :
+       {std::pair{P::eye_r_outer, P::eye_r_inner}, std::pair{P::eye_l_outer, P::eye_l_inner}}) {
+    const Vec2 a = f.reference.position[index(outer)], b = f.reference.position[index(inner)];
+    const double w = glm::length(b - a);
+    const Vec2 c = 0.5 * (a + b);
+    const cv::Vec3b skin = f.crop.at<cv::Vec3b>(static_cast<int>(c.y + 0.8 * w), static_cast<int>(c.x));
+    cv::ellipse(shut, cv::Point(static_cast<int>(c.x), static_cast<int>(c.y)),
+                cv::Size(static_cast<int>(0.7 * w), static_cast<int>(0.35 * w)), 0, 0, 360, cv::Scalar(skin),
+                cv::FILLED);
+  }
+  std::vector<std::uint64_t> passes;
+  const cv::Mat& open = f.crop;
+  for (const cv::Mat* frame : std::vector<const cv::Mat*>{&open, &open, &open, &shut, &shut, &open, &open}) {
+    const std::uint64_t before = mesh->eye_passes();
+    ASSERT_TRUE(mesh->analyze(*frame));
+    passes.push_back(mesh->eye_passes() - before);
+  }
+  EXPECT_EQ(passes, (std::vector<std::uint64_t>{2, 1, 1, 2, 2, 2, 1}));
+}
+
 TEST(MeshExtractor, AFaceThatLeavesAndComesBack) {
   auto mesh = make_mesh();
   ASSERT_TRUE(mesh);

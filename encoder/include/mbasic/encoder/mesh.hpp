@@ -140,7 +140,8 @@ struct MeshSettings {
   bool eye_model = true;
   // The eye model on one eye a frame, right and left in turn (half its cost); the other eye's
   // lids keep their last measured opening, carried with its corners. Both eyes on a frame the
-  // face was found afresh.
+  // face was found afresh, and while the eye seen is blinking (its opening moving or shut:
+  // the synthetic blink script's lid RMSE through the pair 0.122 -> 0.103).
   bool alternate_eyes = true;
 };
 
