@@ -4,6 +4,7 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <numeric>
 #include <tuple>
 
 #include <gtest/gtest.h>
@@ -442,16 +443,9 @@ TEST(MeshExtractor, AlternateEyesHalveThePassesAndCarryTheOtherEyesLids) {
   EXPECT_EQ(alternate->eye_passes(), 8u);
 }
 
-// A blink seen in one eye has the other seen on the same frame: with both eyes painted over
-// with the cheek's skin (shut), the frames that close, stay shut and open again run both
-// passes; the open frames around them one.
-TEST(MeshExtractor, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
-  auto mesh = make_mesh();
-  ASSERT_TRUE(mesh);
+// The portrait with both eyes painted over with the skin below them: shut, to the eye model.
+cv::Mat painted_shut(const test::RealFace& f) {
   using P = FeaturePointId;
-  const auto faces = portraits();
-  ASSERT_FALSE(faces.empty());
-  const auto& f = faces.front();
   cv::Mat shut = f.crop.clone();
   for (const auto& [outer, inner] :
        {std::pair{P::eye_r_outer, P::eye_r_inner}, std::pair{P::eye_l_outer, P::eye_l_inner}}) {
@@ -463,14 +457,54 @@ TEST(MeshExtractor, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
                 cv::Size(static_cast<int>(0.7 * w), static_cast<int>(0.35 * w)), 0, 0, 360, cv::Scalar(skin),
                 cv::FILLED);
   }
+  return shut;
+}
+
+// The eye model's passes on each of frames, analysed in turn; every frame after the first
+// must be tracked (so two passes come from a blink, not from a face found afresh).
+std::vector<std::uint64_t> passes_over(MeshExtractor& mesh, const std::vector<const cv::Mat*>& frames) {
   std::vector<std::uint64_t> passes;
-  const cv::Mat& open = f.crop;
-  for (const cv::Mat* frame : std::vector<const cv::Mat*>{&open, &open, &open, &shut, &shut, &open, &open}) {
-    const std::uint64_t before = mesh->eye_passes();
-    ASSERT_TRUE(mesh->analyze(*frame));
-    passes.push_back(mesh->eye_passes() - before);
+  for (const cv::Mat* frame : frames) {
+    const std::uint64_t before = mesh.eye_passes();
+    auto r = mesh.analyze(*frame);
+    EXPECT_TRUE(r && (passes.empty() || r->tracked)) << "frame " << passes.size();
+    passes.push_back(mesh.eye_passes() - before);
   }
-  EXPECT_EQ(passes, (std::vector<std::uint64_t>{2, 1, 1, 2, 2, 2, 1}));
+  return passes;
+}
+
+// A blink seen in one eye has the other seen on the same frame: with both eyes painted shut,
+// the frames that close, stay shut and open again run both passes; the open frames around
+// them one.
+TEST(MeshExtractor, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
+  auto mesh = make_mesh();
+  ASSERT_TRUE(mesh);
+  const auto faces = portraits();
+  ASSERT_FALSE(faces.empty());
+  const auto& f = faces.front();
+  const cv::Mat shut = painted_shut(f);
+  const cv::Mat& open = f.crop;
+  EXPECT_EQ(passes_over(*mesh, {&open, &open, &open, &shut, &shut, &open, &open}),
+            (std::vector<std::uint64_t>{2, 1, 1, 2, 2, 2, 1}));
+}
+
+// An eye that stays under its open level (looking down, a squint) is not a blink for ever:
+// after half a second of seen frames its open level starts again from there, and the frames
+// go back to about one pass (without that, two on every frame).
+TEST(MeshExtractor, EyesThatStayShutGoBackToOnePass) {
+  auto mesh = make_mesh();
+  ASSERT_TRUE(mesh);
+  const auto faces = portraits();
+  ASSERT_FALSE(faces.empty());
+  const auto& f = faces.front();
+  const cv::Mat shut = painted_shut(f);
+  std::vector<const cv::Mat*> frames(3, &f.crop);
+  frames.resize(3 + 24, &shut);
+  const auto passes = passes_over(*mesh, frames);
+  EXPECT_EQ(passes[3], 2u) << "the closing is a blink";
+  // Still shut from the 17th frame on: about one pass a frame again (an opening near nothing
+  // moves by its own noise now and then), not two.
+  EXPECT_LE(std::accumulate(passes.end() - 8, passes.end(), std::uint64_t{0}), 10u);
 }
 
 TEST(MeshExtractor, AFaceThatLeavesAndComesBack) {
