@@ -39,7 +39,7 @@ Result<CommandLineOutcome> parse_command_line(const std::vector<std::string>& ar
          "--extractor", out.options.extractor,
          "feature point extractor: auto (default: mesh on cameras, video files and GStreamer, pfpe on the "
          "synthetic camera), mesh (BlazeFace and MediaPipe's face mesh, the lids from its iris model), mesh-plain "
-         "(the mesh's own lids: no eye model, about 6 ms a frame less), pfpe (the paper's, with an eye detector "
+         "(the mesh's own lids: no eye model, about 3 ms a frame less), pfpe (the paper's, with an eye detector "
          "where its dark objects give no eyes), pfpe-paper (the paper's steps alone), dlib, pfpe+dlib; truth "
          "(capture pipeline, synthetic source only) sends the camera's true points, to measure everything after "
          "the analyzer")
