@@ -473,17 +473,24 @@ std::vector<std::uint64_t> passes_over(MeshExtractor& mesh, const std::vector<co
   return passes;
 }
 
-// A blink seen in one eye has the other seen on the same frame: with both eyes painted shut,
-// the frames that close, stay shut and open again run both passes; the open frames around
-// them one.
-TEST(MeshExtractor, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
-  auto mesh = make_mesh();
-  ASSERT_TRUE(mesh);
-  const auto faces = portraits();
-  ASSERT_FALSE(faces.empty());
-  const auto& f = faces.front();
-  const cv::Mat shut = painted_shut(f);
-  const cv::Mat& open = f.crop;
+// The eye model through blinks: a portrait, and the same with its eyes painted shut.
+class MeshBlinkTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    mesh = make_mesh();
+    ASSERT_TRUE(mesh);
+    const auto faces = portraits();
+    ASSERT_FALSE(faces.empty());
+    open = faces.front().crop;
+    shut = painted_shut(faces.front());
+  }
+  std::unique_ptr<MeshExtractor> mesh;
+  cv::Mat open, shut;
+};
+
+// A blink seen in one eye has the other seen on the same frame: the frames that close, stay
+// shut and open again run both passes; the open frames around them one.
+TEST_F(MeshBlinkTest, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
   EXPECT_EQ(passes_over(*mesh, {&open, &open, &open, &shut, &shut, &open, &open}),
             (std::vector<std::uint64_t>{2, 1, 1, 2, 2, 2, 1}));
 }
@@ -491,14 +498,8 @@ TEST(MeshExtractor, ABlinkInTheEyeSeenHasTheOtherSeenToo) {
 // An eye that stays under its open level (looking down, a squint) is not a blink for ever:
 // after half a second of seen frames its open level starts again from there, and the frames
 // go back to about one pass (without that, two on every frame).
-TEST(MeshExtractor, EyesThatStayShutGoBackToOnePass) {
-  auto mesh = make_mesh();
-  ASSERT_TRUE(mesh);
-  const auto faces = portraits();
-  ASSERT_FALSE(faces.empty());
-  const auto& f = faces.front();
-  const cv::Mat shut = painted_shut(f);
-  std::vector<const cv::Mat*> frames(3, &f.crop);
+TEST_F(MeshBlinkTest, EyesThatStayShutGoBackToOnePass) {
+  std::vector<const cv::Mat*> frames(3, &open);
   frames.resize(3 + 24, &shut);
   const auto passes = passes_over(*mesh, frames);
   EXPECT_EQ(passes[3], 2u) << "the closing is a blink";

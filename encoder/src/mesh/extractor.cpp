@@ -411,8 +411,12 @@ Result<FaceAnalysis> MeshExtractor::analyze(const cv::Mat& bgr) {
             blinking = true;
           int& shut = m.shut_frames[i];
           shut = open > 0.0f && opening < kBlinkShut * open ? shut + 1 : 0;
-          if (open <= 0.0f || shut >= kBlinkMaxFrames) open = opening, shut = 0;
-          else if (opening > kBlinkShut * open) open += kOpenLevelRate * (opening - open);
+          if (open <= 0.0f || shut >= kBlinkMaxFrames) {
+            open = opening;
+            shut = 0;
+          } else if (opening > kBlinkShut * open) {
+            open += kOpenLevelRate * (opening - open);
+          }
         }
       } else {
         // The last measured opening, moved as the mesh's own lids moved since (they see a
